@@ -1,0 +1,322 @@
+//! The `step` entry point: measurement in, four wheel torques out.
+
+use crate::kinematic::{fierro_lewis, vfo, KinematicLaw, KinematicOutput, KinematicState, RobotState};
+use crate::params::VehicleParams;
+use crate::trajectory::{reference, Path, Reference};
+use crate::velocity::{velocity_step, VelocityOutput, VelocityParams, VelocityState};
+use core::fmt;
+
+/// Everything the controller is built from. [`ControllerConfig::validate`] checks it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ControllerConfig {
+    /// The controller's (nominal) model of the vehicle.
+    pub vehicle: VehicleParams,
+    pub kinematic: KinematicLaw,
+    pub velocity: VelocityParams,
+    pub path: Path,
+    /// Control period, s.
+    pub dt: f32,
+    pub limits: InputLimits,
+}
+
+/// Measurements outside these bounds are rejected (and give zero torque).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InputLimits {
+    /// |X|, |Y| bound, m.
+    pub position_m: f32,
+    /// |theta| bound, rad (the heading may be unwrapped over many turns).
+    pub theta_rad: f32,
+    /// |v_x| bound, m/s.
+    pub v_x_mps: f32,
+    /// |w| bound, rad/s.
+    pub w_radps: f32,
+    /// Largest time, s.
+    pub t_s: f32,
+}
+
+impl InputLimits {
+    /// A 150 kg robot on a 1 km site: 5 m/s and 10 rad/s are well beyond what it can do.
+    pub const DEFAULT: Self = Self {
+        position_m: 1000.0,
+        theta_rad: 1.0e4,
+        v_x_mps: 5.0,
+        w_radps: 10.0,
+        t_s: 1.0e6,
+    };
+}
+
+/// One measurement: pose and body velocities of the COM at time `t`.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Measurement {
+    /// Time since the start of the trajectory, s.
+    pub t: f32,
+    pub state: RobotState,
+}
+
+/// The measurement fields, named in errors.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Field {
+    T,
+    X,
+    Y,
+    Theta,
+    Vx,
+    W,
+}
+
+impl Field {
+    pub fn name(self) -> &'static str {
+        match self {
+            Field::T => "t",
+            Field::X => "x",
+            Field::Y => "y",
+            Field::Theta => "theta",
+            Field::Vx => "v_x",
+            Field::W => "w",
+        }
+    }
+}
+
+/// Why a step gave zero torque.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum StepError {
+    NonFinite { field: Field, value: f32 },
+    OutOfRange { field: Field, value: f32, limit: f32 },
+    /// The computation produced a non-finite torque (never seen; guarded all the same).
+    NonFiniteOutput,
+}
+
+impl fmt::Display for StepError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            StepError::NonFinite { field, value } => write!(f, "measurement {} is {value}", field.name()),
+            StepError::OutOfRange { field, value, limit } => {
+                write!(f, "measurement {} = {value} is outside +-{limit}", field.name())
+            }
+            StepError::NonFiniteOutput => write!(f, "the control law produced a non-finite torque"),
+        }
+    }
+}
+
+/// A configuration value that cannot work.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ConfigError {
+    pub field: &'static str,
+    pub value: f32,
+    pub requirement: &'static str,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} = {} but it must be {}", self.field, self.value, self.requirement)
+    }
+}
+
+/// What one step computed besides the torques.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Diagnostics {
+    pub reference: Reference,
+    pub kinematic: KinematicOutput,
+    pub velocity: VelocityOutput,
+}
+
+/// The result of one step: the torques to apply (zero on any error) and what happened.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Step {
+    /// Wheel torque commands [fl, rl, fr, rr], N m.
+    pub torques: [f32; 4],
+    pub outcome: Result<Diagnostics, StepError>,
+}
+
+/// Fixed-size state of the whole controller.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct ControllerState {
+    pub kinematic: KinematicState,
+    pub velocity: VelocityState,
+}
+
+/// The VFO (or Fierro-Lewis) + CTM/SMC controller.
+#[derive(Clone, Debug)]
+pub struct Controller {
+    config: ControllerConfig,
+    state: ControllerState,
+}
+
+impl Controller {
+    pub fn new(config: ControllerConfig) -> Result<Self, ConfigError> {
+        config.validate()?;
+        Ok(Self {
+            config,
+            state: ControllerState::default(),
+        })
+    }
+
+    pub fn config(&self) -> &ControllerConfig {
+        &self.config
+    }
+
+    pub fn state(&self) -> &ControllerState {
+        &self.state
+    }
+
+    /// One control period: validate, reference, kinematic level, velocity level. On any error
+    /// the torques are zero and the state is left as it was.
+    pub fn step(&mut self, m: &Measurement) -> Step {
+        match self.compute(m) {
+            Ok((diag, next)) => {
+                self.state = next;
+                Step {
+                    torques: diag.velocity.tau,
+                    outcome: Ok(diag),
+                }
+            }
+            Err(e) => Step {
+                torques: [0.0; 4],
+                outcome: Err(e),
+            },
+        }
+    }
+
+    fn compute(&self, m: &Measurement) -> Result<(Diagnostics, ControllerState), StepError> {
+        let c = &self.config;
+        validate(m, &c.limits)?;
+        let q = &m.state;
+        let r = reference(&c.path, c.vehicle.d, m.t);
+        let (kin, kin_state) = match c.kinematic {
+            KinematicLaw::Vfo { gains, law } => vfo(&gains, law, c.vehicle.d, q, &r, &self.state.kinematic, c.dt),
+            KinematicLaw::FierroLewis(g) => (fierro_lewis(&g, c.vehicle.d, q, &r), self.state.kinematic),
+        };
+        let (vel, vel_state) = velocity_step(
+            &c.velocity,
+            &c.vehicle,
+            [kin.v_c, kin.w_c],
+            [q.v_x, q.w],
+            &self.state.velocity,
+            c.dt,
+        );
+        if !vel.tau.iter().all(|t| t.is_finite()) {
+            return Err(StepError::NonFiniteOutput);
+        }
+        let diag = Diagnostics {
+            reference: r,
+            kinematic: kin,
+            velocity: vel,
+        };
+        Ok((
+            diag,
+            ControllerState {
+                kinematic: kin_state,
+                velocity: vel_state,
+            },
+        ))
+    }
+}
+
+fn validate(m: &Measurement, l: &InputLimits) -> Result<(), StepError> {
+    let q = &m.state;
+    let checks = [
+        (Field::T, m.t, l.t_s),
+        (Field::X, q.x, l.position_m),
+        (Field::Y, q.y, l.position_m),
+        (Field::Theta, q.theta, l.theta_rad),
+        (Field::Vx, q.v_x, l.v_x_mps),
+        (Field::W, q.w, l.w_radps),
+    ];
+    for (field, value, limit) in checks {
+        if !value.is_finite() {
+            return Err(StepError::NonFinite { field, value });
+        }
+        if value.abs() > limit {
+            return Err(StepError::OutOfRange { field, value, limit });
+        }
+    }
+    if m.t < 0.0 {
+        return Err(StepError::OutOfRange {
+            field: Field::T,
+            value: m.t,
+            limit: l.t_s,
+        });
+    }
+    Ok(())
+}
+
+impl ControllerConfig {
+    /// Checks every value the step divides by or relies on, and names the first bad one.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let v = &self.vehicle;
+        let vel = &self.velocity;
+        let positive: [(&'static str, f32); 12] = [
+            ("vehicle.m", v.m),
+            ("vehicle.i", v.i),
+            ("vehicle.r", v.r),
+            ("vehicle.c", v.c),
+            ("vehicle.a", v.a),
+            ("vehicle.b", v.b),
+            ("vehicle.g", v.g),
+            ("dt", self.dt),
+            ("velocity.tau_max", vel.tau_max),
+            ("velocity.force.limit", vel.force.limit),
+            ("velocity.force.max_rate", vel.force.max_rate),
+            ("limits.position_m", self.limits.position_m),
+        ];
+        let non_negative: [(&'static str, f32); 6] = [
+            ("vehicle.mu_x", v.mu_x),
+            ("vehicle.mu_y", v.mu_y),
+            ("vehicle.i_w", v.i_w),
+            ("vehicle.d", v.d),
+            ("velocity.force.tau_s", vel.force.tau_s),
+            ("velocity.eta_c_dot_tau_s", vel.eta_c_dot_tau_s),
+        ];
+        for (field, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(ConfigError { field, value, requirement: "finite and > 0" });
+            }
+        }
+        for (field, value) in non_negative {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(ConfigError { field, value, requirement: "finite and >= 0" });
+            }
+        }
+        for (field, value) in [("velocity.k_v", vel.k_eta[0]), ("velocity.k_w", vel.k_eta[1])] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(ConfigError { field, value, requirement: "finite and >= 0" });
+            }
+        }
+        if let crate::velocity::VelocityLaw::Smc(s) = vel.law {
+            s.validate()?;
+        }
+        Ok(())
+    }
+}
+
+impl crate::velocity::SmcParams {
+    fn validate(&self) -> Result<(), ConfigError> {
+        let checks: [(&'static str, f32, bool); 9] = [
+            ("smc.rho_v", self.rho_v, self.rho_v >= 0.0),
+            ("smc.rho_w", self.rho_w, self.rho_w >= 0.0),
+            ("smc.sigma_v.tau_s", self.sigma_v.tau_s, self.sigma_v.tau_s >= 0.0),
+            ("smc.sigma_v.max_rate", self.sigma_v.max_rate, self.sigma_v.max_rate > 0.0),
+            ("smc.sigma_v.limit", self.sigma_v.limit, self.sigma_v.limit > 0.0),
+            ("smc.sigma_w.tau_s", self.sigma_w.tau_s, self.sigma_w.tau_s >= 0.0),
+            ("smc.sigma_w.max_rate", self.sigma_w.max_rate, self.sigma_w.max_rate > 0.0),
+            ("smc.sigma_w.limit", self.sigma_w.limit, self.sigma_w.limit > 0.0),
+            (
+                "smc.boundary_width",
+                match self.sign {
+                    crate::math::Sign::Boundary { width } => width,
+                    crate::math::Sign::Hard => 1.0,
+                },
+                match self.sign {
+                    crate::math::Sign::Boundary { width } => width > 0.0,
+                    crate::math::Sign::Hard => true,
+                },
+            ),
+        ];
+        for (field, value, ok) in checks {
+            if !(value.is_finite() && ok) {
+                return Err(ConfigError { field, value, requirement: "finite and positive (rates, limits, widths) or >= 0 (gains, time constants)" });
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,21 @@
+#![cfg_attr(not(test), no_std)]
+#![doc = include_str!("../README.md")]
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing, clippy::panic)]
+
+pub mod controller;
+pub mod kinematic;
+pub mod math;
+pub mod model;
+pub mod params;
+pub mod presets;
+pub mod trajectory;
+pub mod velocity;
+
+pub use controller::{
+    ConfigError, Controller, ControllerConfig, ControllerState, Diagnostics, Field, InputLimits, Measurement, Step,
+    StepError,
+};
+pub use kinematic::{KinematicLaw, OrientingLaw, RobotState};
+pub use params::VehicleParams;
+pub use presets::ControllerKind;
+pub use trajectory::{Path, Reference};

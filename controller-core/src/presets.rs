@@ -1,0 +1,108 @@
+//! The four controllers compared in the paper, with its gains (Sec. 4) and our documented
+//! choices for what it leaves open (the chattering-reduction blocks, the torque limit).
+
+use crate::controller::{ControllerConfig, InputLimits};
+use crate::kinematic::{FlGains, KinematicLaw, OrientingLaw, VfoGains};
+use crate::math::Sign;
+use crate::params::VehicleParams;
+use crate::trajectory::Path;
+use crate::velocity::{Shaping, SmcParams, VelocityLaw, VelocityParams};
+
+/// The controller combinations of the paper plus the Fierro-Lewis baseline.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ControllerKind {
+    /// Fierro-Lewis (Eq. 24) + CTM.
+    FlCtm,
+    /// VFO with the original orienting law + CTM (the paper's Fig. 7).
+    VfoCtm,
+    /// VFO with the original orienting law + CTM + SMC (Fig. 8).
+    VfoSmc,
+    /// VFO with the multi-parameter orienting law (Eq. 30) + CTM + SMC.
+    VfoPidSmc,
+}
+
+impl ControllerKind {
+    pub const ALL: [ControllerKind; 4] = [Self::FlCtm, Self::VfoCtm, Self::VfoSmc, Self::VfoPidSmc];
+
+    /// The name used on the command line and in logs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::FlCtm => "fl-ctm",
+            Self::VfoCtm => "vfo-ctm",
+            Self::VfoSmc => "vfo-smc",
+            Self::VfoPidSmc => "vfo-pid-smc",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == name)
+    }
+}
+
+/// Drive torque limit per wheel, N m. The steady circle at 0.5 m/s needs about 25 N m per wheel
+/// nominal and 87 N m at 87.5 % perturbation (reduced model); 150 N m leaves room to correct.
+pub const TAU_MAX_NM: f32 = 150.0;
+
+/// Side-force saturation, N: 2 * 120 N m / r, so that D F stays 30 N m under the torque limit
+/// for the wheel-inertia term of Eq. 33.
+pub const FORCE_LIMIT_N: f32 = 1200.0;
+
+/// The paper's SMC gains with our shaping (Sec. 4 names the blocks, not their values):
+/// sgn filtered at 20 ms, its rate limited, saturated at rho (the value sgn already gives).
+pub fn paper_smc() -> SmcParams {
+    SmcParams {
+        rho_v: 100.0,
+        rho_w: 225.0,
+        sign: Sign::Hard,
+        sigma_v: Shaping {
+            tau_s: 0.02,
+            max_rate: 500.0,
+            limit: 100.0,
+        },
+        sigma_w: Shaping {
+            tau_s: 0.02,
+            max_rate: 1125.0,
+            limit: 225.0,
+        },
+    }
+}
+
+impl ControllerConfig {
+    /// The paper's vehicle, gains and circle for `kind`, at the 1 kHz control rate.
+    pub fn paper(kind: ControllerKind) -> Self {
+        let kinematic = match kind {
+            ControllerKind::FlCtm => KinematicLaw::FierroLewis(FlGains::DEFAULT),
+            ControllerKind::VfoCtm | ControllerKind::VfoSmc => KinematicLaw::Vfo {
+                gains: VfoGains::PAPER,
+                law: OrientingLaw::Original,
+            },
+            ControllerKind::VfoPidSmc => KinematicLaw::Vfo {
+                gains: VfoGains::PAPER,
+                law: OrientingLaw::MultiParameter,
+            },
+        };
+        let law = match kind {
+            ControllerKind::FlCtm | ControllerKind::VfoCtm => VelocityLaw::Ctm,
+            ControllerKind::VfoSmc | ControllerKind::VfoPidSmc => VelocityLaw::Smc(paper_smc()),
+        };
+        Self {
+            vehicle: VehicleParams::PAPER,
+            kinematic,
+            velocity: VelocityParams {
+                k_eta: [10.0, 10.0],
+                law,
+                force: Shaping {
+                    tau_s: 0.005,
+                    max_rate: 50_000.0,
+                    limit: FORCE_LIMIT_N,
+                },
+                friction_sign: Sign::Hard,
+                eta_c_dot_tau_s: 0.01,
+                tau_max: TAU_MAX_NM,
+            },
+            path: Path::PAPER_CIRCLE,
+            dt: 1e-3,
+            limits: InputLimits::DEFAULT,
+        }
+    }
+}

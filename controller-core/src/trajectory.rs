@@ -1,0 +1,182 @@
+//! Reference trajectories. Each is a path of the reference vehicle's COG, the point that moves
+//! like a unicycle (Eq. 25); the reference heading is the direction of travel, so the reference
+//! obeys the ICR constraint and is admissible and persistently exciting (Eq. 22, v_d > 0).
+
+use core::f32::consts::FRAC_PI_2;
+
+/// A reference path of the COG, evaluated in closed form (no loops, no state).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Path {
+    /// Counter-clockwise circle about `center` (m) of radius `radius` (m) at `speed` (m/s),
+    /// starting at polar angle `phase` (rad).
+    Circle {
+        center: [f32; 2],
+        radius: f32,
+        phase: f32,
+        speed: f32,
+    },
+    /// Lemniscate of Gerono about `center`: x = A sin(W t), y = A/2 sin(2 W t), W = 2 pi / period;
+    /// `half_width` A in m, `period` in s. Its speed stays between A W and A W sqrt(2).
+    FigureEight {
+        center: [f32; 2],
+        half_width: f32,
+        period: f32,
+    },
+    /// Straight line from `start` (m) along `heading` (rad) at `speed` (m/s).
+    Line {
+        start: [f32; 2],
+        heading: f32,
+        speed: f32,
+    },
+}
+
+impl Path {
+    /// The paper's circle (Sec. 4): radius 2.5 m about the origin, the reference COG starting
+    /// at (2.5, 0) with yaw pi/2 and going counter-clockwise, at 0.5 m/s (the paper gives no
+    /// speed; 0.5 m/s is a brisk walk, w_d = 0.2 rad/s, one lap in 31.4 s).
+    pub const PAPER_CIRCLE: Path = Path::Circle {
+        center: [0.0, 0.0],
+        radius: 2.5,
+        phase: 0.0,
+        speed: 0.5,
+    };
+}
+
+/// The reference at one instant.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Reference {
+    /// COM pose of the reference vehicle q_d = [X_d, Y_d, theta_d], m and rad.
+    pub q_d: [f32; 3],
+    /// COG position of the reference vehicle q_cd (Eq. 25), m.
+    pub q_cd: [f32; 2],
+    /// Reference velocities eta_d = [v_d, w_d] (Eq. 22), m/s and rad/s.
+    pub v_d: f32,
+    pub w_d: f32,
+    /// Their derivatives, m/s^2 and rad/s^2.
+    pub v_d_dot: f32,
+    pub w_d_dot: f32,
+}
+
+/// Evaluates `path` at time `t` (s) for a vehicle whose COM is `d` (m) ahead of its COG.
+pub fn reference(path: &Path, d: f32, t: f32) -> Reference {
+    let (q_cd, theta_d, v_d, w_d, v_d_dot, w_d_dot) = match *path {
+        Path::Circle {
+            center,
+            radius,
+            phase,
+            speed,
+        } => {
+            let w = speed / radius;
+            let phi = phase + w * t;
+            let (s, c) = libm::sincosf(phi);
+            let q = [center[0] + radius * c, center[1] + radius * s];
+            (q, phi + FRAC_PI_2, speed, w, 0.0, 0.0)
+        }
+        Path::FigureEight {
+            center,
+            half_width: a,
+            period,
+        } => {
+            let w = 2.0 * core::f32::consts::PI / period;
+            let (s1, c1) = libm::sincosf(w * t);
+            let (s2, c2) = libm::sincosf(2.0 * w * t);
+            let q = [center[0] + a * s1, center[1] + 0.5 * a * s2];
+            // first, second and third derivatives of the path
+            let d1 = [a * w * c1, a * w * c2];
+            let d2 = [-a * w * w * s1, -2.0 * a * w * w * s2];
+            let d3 = [-a * w * w * w * c1, -4.0 * a * w * w * w * c2];
+            let (theta, v, wd, vd_dot, wd_dot) = unicycle_from_derivatives(d1, d2, d3);
+            (q, theta, v, wd, vd_dot, wd_dot)
+        }
+        Path::Line {
+            start,
+            heading,
+            speed,
+        } => {
+            let (s, c) = libm::sincosf(heading);
+            let q = [start[0] + speed * t * c, start[1] + speed * t * s];
+            (q, heading, speed, 0.0, 0.0, 0.0)
+        }
+    };
+    let (s, c) = libm::sincosf(theta_d);
+    Reference {
+        q_d: [q_cd[0] + d * c, q_cd[1] + d * s, theta_d],
+        q_cd,
+        v_d,
+        w_d,
+        v_d_dot,
+        w_d_dot,
+    }
+}
+
+/// Heading, speed, yaw rate and their derivatives of a unicycle following a planar curve with
+/// derivatives `d1`, `d2`, `d3`. The speed is floored at 1 mm/s only to keep this total; the
+/// paths above never come near it.
+fn unicycle_from_derivatives(
+    d1: [f32; 2],
+    d2: [f32; 2],
+    d3: [f32; 2],
+) -> (f32, f32, f32, f32, f32) {
+    let v2 = (d1[0] * d1[0] + d1[1] * d1[1]).max(1e-6);
+    let v = libm::sqrtf(v2);
+    let cross = d1[0] * d2[1] - d1[1] * d2[0];
+    let dot = d1[0] * d2[0] + d1[1] * d2[1];
+    let cross_dot = d1[0] * d3[1] - d1[1] * d3[0];
+    let w = cross / v2;
+    let w_dot = (cross_dot * v2 - 2.0 * cross * dot) / (v2 * v2);
+    (libm::atan2f(d1[1], d1[0]), v, w, dot / v, w_dot)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::wrap_angle;
+
+    /// Central differences of the closed forms: the analytic derivatives must agree.
+    fn check_derivatives(path: Path) {
+        let h = 1e-2;
+        for k in 0..40 {
+            let t = 0.731 * k as f32 + 0.1;
+            let (r0, r1, r2) = (
+                reference(&path, 0.05, t - h),
+                reference(&path, 0.05, t),
+                reference(&path, 0.05, t + h),
+            );
+            assert!(r1.v_d > 0.0, "persistently exciting");
+            let vx = (r2.q_cd[0] - r0.q_cd[0]) / (2.0 * h);
+            let vy = (r2.q_cd[1] - r0.q_cd[1]) / (2.0 * h);
+            let (s, c) = libm::sincosf(r1.q_d[2]);
+            assert!((vx - r1.v_d * c).abs() < 2e-3 && (vy - r1.v_d * s).abs() < 2e-3, "{path:?} t={t}");
+            let w = wrap_angle(r2.q_d[2] - r0.q_d[2]) / (2.0 * h);
+            assert!((w - r1.w_d).abs() < 2e-3, "w_d at {t}: {w} vs {}", r1.w_d);
+            assert!(((r2.v_d - r0.v_d) / (2.0 * h) - r1.v_d_dot).abs() < 3e-3);
+            assert!(((r2.w_d - r0.w_d) / (2.0 * h) - r1.w_d_dot).abs() < 3e-3);
+        }
+    }
+
+    #[test]
+    fn analytic_derivatives_agree_with_finite_differences() {
+        check_derivatives(Path::PAPER_CIRCLE);
+        check_derivatives(Path::FigureEight {
+            center: [0.0, 0.0],
+            half_width: 2.5,
+            period: 40.0,
+        });
+        check_derivatives(Path::Line {
+            start: [0.0, 0.0],
+            heading: 0.3,
+            speed: 0.4,
+        });
+    }
+
+    #[test]
+    fn paper_circle_starts_where_the_paper_says() {
+        let r = reference(&Path::PAPER_CIRCLE, 0.05, 0.0);
+        assert!((r.q_cd[0] - 2.5).abs() < 1e-6 && r.q_cd[1].abs() < 1e-6);
+        assert!((r.q_d[2] - FRAC_PI_2).abs() < 1e-6);
+        // the COM is d ahead of the COG, along the heading
+        assert!((r.q_d[1] - 0.05).abs() < 1e-6);
+        let quarter = reference(&Path::PAPER_CIRCLE, 0.05, core::f32::consts::PI * 2.5);
+        assert!(quarter.q_cd[0].abs() < 1e-4 && (quarter.q_cd[1] - 2.5).abs() < 1e-4);
+    }
+}

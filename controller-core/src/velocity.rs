@@ -1,0 +1,262 @@
+//! The velocity level (Sec. 3.3): computed torque (Eqs. 31-33), optionally with the sliding
+//! mode term (Eqs. 34-40), and the chattering reduction of Sec. 4: each of F, sigma_v and
+//! sigma_w passes a first-order low-pass filter, a rate limiter and a saturation.
+
+use crate::math::{sat, Sign};
+use crate::model::{b_bar_inv, c_bar, d_matrix, m_bar, r_bar, wheel_rates};
+use crate::params::VehicleParams;
+use nalgebra::Vector2;
+
+/// Low-pass filter, then rate limiter, then saturation, on one signal.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Shaping {
+    /// Time constant of the first-order low-pass filter, s (0 = no filter).
+    pub tau_s: f32,
+    /// Largest rate of change of the output, signal units per second.
+    pub max_rate: f32,
+    /// Saturation of the output, signal units.
+    pub limit: f32,
+}
+
+/// State of one shaped signal: the low-pass filter output and the shaped output.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct ShapedState {
+    pub filtered: f32,
+    pub out: f32,
+}
+
+/// One step of a first-order low-pass filter (backward Euler: stable for any `dt`, `tau`).
+pub fn low_pass(prev: f32, x: f32, tau_s: f32, dt: f32) -> f32 {
+    prev + dt / (tau_s + dt) * (x - prev)
+}
+
+/// One step of [`Shaping`]: the rate limiter acts on the saturated output, so it cannot wind up.
+pub fn shape(p: &Shaping, st: &ShapedState, x: f32, dt: f32) -> ShapedState {
+    let filtered = low_pass(st.filtered, x, p.tau_s, dt);
+    let step = sat(filtered - st.out, p.max_rate * dt);
+    ShapedState {
+        filtered,
+        out: sat(st.out + step, p.limit),
+    }
+}
+
+/// The sliding mode term sigma_eta = [rho_v sgn(s_v), rho_w sgn(s_w)], s_eta = e_eta
+/// (Eqs. 38, 39), each shaped.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SmcParams {
+    /// rho_v, m/s^2, and rho_w, rad/s^2 (Eq. 39; the paper: 100 and 225 = rho_v c m / I).
+    pub rho_v: f32,
+    pub rho_w: f32,
+    /// The switching function: the paper's sgn, or a boundary layer.
+    pub sign: Sign,
+    /// Shaping of sigma_v (m/s^2) and sigma_w (rad/s^2).
+    pub sigma_v: Shaping,
+    pub sigma_w: Shaping,
+}
+
+/// CTM alone (sigma = 0) or CTM + SMC.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum VelocityLaw {
+    Ctm,
+    Smc(SmcParams),
+}
+
+/// Everything the velocity level needs besides the vehicle model.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct VelocityParams {
+    /// K_eta = diag(k_v, k_w), 1/s (Eq. 34; the paper: diag(10, 10)).
+    pub k_eta: [f32; 2],
+    pub law: VelocityLaw,
+    /// Shaping of each side force F_L, F_R, N.
+    pub force: Shaping,
+    /// Sign function of the friction model inside Rbar.
+    pub friction_sign: Sign,
+    /// Time constant of the filtered differentiation of eta_c, s.
+    pub eta_c_dot_tau_s: f32,
+    /// Drive torque limit, N m per wheel: the torque command never exceeds it.
+    pub tau_max: f32,
+}
+
+/// State of the velocity level.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct VelocityState {
+    /// Low-pass filtered eta_c of the previous step (filtered differentiation).
+    pub eta_c_filtered: [f32; 2],
+    pub sigma: [ShapedState; 2],
+    pub force: [ShapedState; 2],
+    pub started: bool,
+}
+
+/// What the velocity level computed.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct VelocityOutput {
+    /// Estimated eta_c-dot, m/s^2 and rad/s^2.
+    pub eta_c_dot: [f32; 2],
+    /// Velocity error e_eta = eta_c - eta (Eq. 35).
+    pub e_eta: [f32; 2],
+    /// Shaped sliding term sigma_eta (Eq. 39).
+    pub sigma: [f32; 2],
+    /// Commanded acceleration u (Eq. 34).
+    pub u: [f32; 2],
+    /// Shaped side forces [F_L, F_R], N (Eq. 33 before D).
+    pub force: [f32; 2],
+    /// Wheel torque commands [fl, rl, fr, rr], N m (Eq. 33).
+    pub tau: [f32; 4],
+    /// A side force or a wheel torque is at its limit.
+    pub saturated: bool,
+}
+
+/// One step of the velocity level: eta_c (command), eta (measured) to wheel torques.
+pub fn velocity_step(
+    vp: &VelocityParams,
+    p: &VehicleParams,
+    eta_c: [f32; 2],
+    eta: [f32; 2],
+    st: &VelocityState,
+    dt: f32,
+) -> (VelocityOutput, VelocityState) {
+    // filtered differentiation of eta_c: d/dt of its low-pass filtered value
+    let prev = if st.started { st.eta_c_filtered } else { eta_c };
+    let filt = [
+        low_pass(prev[0], eta_c[0], vp.eta_c_dot_tau_s, dt),
+        low_pass(prev[1], eta_c[1], vp.eta_c_dot_tau_s, dt),
+    ];
+    let eta_c_dot = [(filt[0] - prev[0]) / dt, (filt[1] - prev[1]) / dt];
+    let e_eta = [eta_c[0] - eta[0], eta_c[1] - eta[1]]; // Eq. 35
+    let sigma = match vp.law {
+        VelocityLaw::Ctm => st.sigma,
+        VelocityLaw::Smc(s) => [
+            shape(&s.sigma_v, &st.sigma[0], s.rho_v * s.sign.of(e_eta[0]), dt), // Eq. 39
+            shape(&s.sigma_w, &st.sigma[1], s.rho_w * s.sign.of(e_eta[1]), dt),
+        ],
+    };
+    // Eq. 34
+    let u = Vector2::new(
+        eta_c_dot[0] + vp.k_eta[0] * e_eta[0] + sigma[0].out,
+        eta_c_dot[1] + vp.k_eta[1] * e_eta[1] + sigma[1].out,
+    );
+    let eta_v = Vector2::new(eta[0], eta[1]);
+    // Eq. 33: F = Bbar^-1 (Mbar u + Cbar eta + Rbar)
+    let f_raw = b_bar_inv(p) * (m_bar(p) * u + c_bar(p, eta[1]) * eta_v + r_bar(p, &eta_v, vp.friction_sign));
+    let force = [
+        shape(&vp.force, &st.force[0], f_raw.x, dt),
+        shape(&vp.force, &st.force[1], f_raw.y, dt),
+    ];
+    let f = Vector2::new(force[0].out, force[1].out);
+    // Eq. 33: tau = D F + I_w w_w-dot, the wheels accelerating with the body at u
+    let tau_f = d_matrix(p) * f;
+    let acc = wheel_rates(p, &u);
+    let tau_raw = [
+        tau_f.x + p.i_w * acc[0],
+        tau_f.y + p.i_w * acc[1],
+        tau_f.z + p.i_w * acc[2],
+        tau_f.w + p.i_w * acc[3],
+    ];
+    let tau = tau_raw.map(|t| sat(t, vp.tau_max));
+    let at_limit = |x: f32, l: f32| x.abs() >= l;
+    let saturated = at_limit(f.x, vp.force.limit)
+        || at_limit(f.y, vp.force.limit)
+        || tau.iter().any(|t| at_limit(*t, vp.tau_max));
+    let out = VelocityOutput {
+        eta_c_dot,
+        e_eta,
+        sigma: [sigma[0].out, sigma[1].out],
+        u: [u.x, u.y],
+        force: [f.x, f.y],
+        tau,
+        saturated,
+    };
+    let next = VelocityState {
+        eta_c_filtered: filt,
+        sigma,
+        force,
+        started: true,
+    };
+    (out, next)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const P: VehicleParams = VehicleParams::PAPER;
+
+    fn params(law: VelocityLaw) -> VelocityParams {
+        VelocityParams {
+            k_eta: [10.0, 10.0],
+            law,
+            force: Shaping { tau_s: 0.0, max_rate: 1e9, limit: 1e5 },
+            friction_sign: Sign::Hard,
+            eta_c_dot_tau_s: 0.0,
+            tau_max: 1e5,
+        }
+    }
+
+    fn smc(sign: Sign) -> VelocityLaw {
+        let open = Shaping { tau_s: 0.0, max_rate: 1e9, limit: 1e9 };
+        VelocityLaw::Smc(SmcParams { rho_v: 100.0, rho_w: 225.0, sign, sigma_v: open, sigma_w: open })
+    }
+
+    #[test]
+    fn shaping_filters_limits_the_rate_and_saturates() {
+        let p = Shaping { tau_s: 0.01, max_rate: 100.0, limit: 0.5 };
+        let s = shape(&p, &ShapedState::default(), 1.0, 1e-3);
+        assert!((s.filtered - 1e-3 / 0.011).abs() < 1e-6, "low-pass step");
+        assert_eq!(s.out, s.filtered, "under the rate limit the filter output passes");
+        let fast = Shaping { tau_s: 0.0, max_rate: 100.0, limit: 0.5 };
+        let s = shape(&fast, &ShapedState::default(), 1.0, 1e-3);
+        assert!((s.out - 0.1).abs() < 1e-6, "rate limited to 100/s: {}", s.out);
+        let mut st = ShapedState::default();
+        for _ in 0..100 {
+            st = shape(&fast, &st, 1.0, 1e-3);
+        }
+        assert_eq!(st.out, 0.5, "saturated");
+        // coming back starts from the limit at once (no wind-up)
+        let back = shape(&fast, &st, -1.0, 1e-3);
+        assert!((back.out - 0.4).abs() < 1e-6, "{}", back.out);
+    }
+
+    #[test]
+    fn ctm_holds_a_steady_turn_with_the_model_forces() {
+        let eta = [0.5, 0.2];
+        let st = VelocityState { eta_c_filtered: eta, started: true, ..Default::default() };
+        let (o, _) = velocity_step(&params(VelocityLaw::Ctm), &P, eta, eta, &st, 1e-3);
+        assert!((o.force[0] + 244.0).abs() < 1.0 && (o.force[1] - 248.1).abs() < 1.0, "{:?}", o.force);
+        assert!((o.tau[0] - 0.1 * o.force[0]).abs() < 1e-3 && (o.tau[3] - 0.1 * o.force[1]).abs() < 1e-3);
+    }
+
+    #[test]
+    fn smc_pushes_against_the_velocity_error_with_its_full_gain() {
+        let st = VelocityState { eta_c_filtered: [0.5, 0.2], started: true, ..Default::default() };
+        // too slow and turning too little: sigma = [+rho_v, +rho_w]
+        let (o, _) = velocity_step(&params(smc(Sign::Hard)), &P, [0.5, 0.2], [0.45, 0.1], &st, 1e-3);
+        assert_eq!(o.sigma, [100.0, 225.0]);
+        let (ctm, _) = velocity_step(&params(VelocityLaw::Ctm), &P, [0.5, 0.2], [0.45, 0.1], &st, 1e-3);
+        assert!(o.force[0] + o.force[1] > ctm.force[0] + ctm.force[1] + 1e4, "more push");
+        assert!(o.force[1] - o.force[0] > ctm.force[1] - ctm.force[0] + 1e4, "more turn");
+        // too fast: the sign flips
+        let (o, _) = velocity_step(&params(smc(Sign::Hard)), &P, [0.5, 0.2], [0.55, 0.3], &st, 1e-3);
+        assert_eq!(o.sigma, [-100.0, -225.0]);
+    }
+
+    #[test]
+    fn boundary_layer_makes_sigma_proportional_inside_it() {
+        let st = VelocityState { eta_c_filtered: [0.5, 0.2], started: true, ..Default::default() };
+        let law = smc(Sign::Boundary { width: 0.1 });
+        let (o, _) = velocity_step(&params(law), &P, [0.5, 0.2], [0.48, 0.15], &st, 1e-3);
+        assert!((o.sigma[0] - 100.0 * 0.2).abs() < 1e-3, "{:?}", o.sigma);
+        assert!((o.sigma[1] - 225.0 * 0.5).abs() < 1e-3, "{:?}", o.sigma);
+        let (o, _) = velocity_step(&params(law), &P, [0.5, 0.2], [0.1, 0.9], &st, 1e-3);
+        assert_eq!(o.sigma, [100.0, -225.0], "outside the layer it is the full gain");
+    }
+
+    #[test]
+    fn torques_never_exceed_the_drive_limit() {
+        let mut vp = params(smc(Sign::Hard));
+        vp.tau_max = 150.0;
+        let st = VelocityState { started: true, ..Default::default() };
+        let (o, _) = velocity_step(&vp, &P, [2.0, 3.0], [0.0, -3.0], &st, 1e-3);
+        assert!(o.tau.iter().all(|t| t.abs() <= 150.0), "{:?}", o.tau);
+        assert!(o.saturated);
+    }
+}
