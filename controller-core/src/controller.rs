@@ -241,7 +241,8 @@ fn validate(m: &Measurement, l: &InputLimits) -> Result<(), StepError> {
 }
 
 impl ControllerConfig {
-    /// Checks every value the step divides by or relies on, and names the first bad one.
+    /// Checks every value the step divides by or relies on, and names the first bad one by its
+    /// key in a hil-sim scenario file.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let v = &self.vehicle;
         let vel = &self.velocity;
@@ -253,10 +254,10 @@ impl ControllerConfig {
             ("vehicle.a", v.a),
             ("vehicle.b", v.b),
             ("vehicle.g", v.g),
-            ("dt", self.dt),
-            ("velocity.tau_max", vel.tau_max),
-            ("velocity.force.limit", vel.force.limit),
-            ("velocity.force.max_rate", vel.force.max_rate),
+            ("control_rate_hz (as dt)", self.dt),
+            ("drive.tau_max_nm", vel.tau_max),
+            ("shaping.force.limit", vel.force.limit),
+            ("shaping.force.max_rate", vel.force.max_rate),
             ("limits.position_m", self.limits.position_m),
         ];
         let non_negative: [(&'static str, f32); 6] = [
@@ -264,8 +265,8 @@ impl ControllerConfig {
             ("vehicle.mu_y", v.mu_y),
             ("vehicle.i_w", v.i_w),
             ("vehicle.d", v.d),
-            ("velocity.force.tau_s", vel.force.tau_s),
-            ("velocity.eta_c_dot_tau_s", vel.eta_c_dot_tau_s),
+            ("shaping.force.tau_s", vel.force.tau_s),
+            ("shaping.eta_c_dot_tau_s", vel.eta_c_dot_tau_s),
         ];
         for (field, value) in positive {
             if !(value.is_finite() && value > 0.0) {
@@ -277,7 +278,7 @@ impl ControllerConfig {
                 return Err(ConfigError { field, value, requirement: "finite and >= 0" });
             }
         }
-        for (field, value) in [("velocity.k_v", vel.k_eta[0]), ("velocity.k_w", vel.k_eta[1])] {
+        for (field, value) in [("gains.k_v", vel.k_eta[0]), ("gains.k_w", vel.k_eta[1])] {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(ConfigError { field, value, requirement: "finite and >= 0" });
             }
@@ -292,16 +293,16 @@ impl ControllerConfig {
 impl crate::velocity::SmcParams {
     fn validate(&self) -> Result<(), ConfigError> {
         let checks: [(&'static str, f32, bool); 9] = [
-            ("smc.rho_v", self.rho_v, self.rho_v >= 0.0),
-            ("smc.rho_w", self.rho_w, self.rho_w >= 0.0),
-            ("smc.sigma_v.tau_s", self.sigma_v.tau_s, self.sigma_v.tau_s >= 0.0),
-            ("smc.sigma_v.max_rate", self.sigma_v.max_rate, self.sigma_v.max_rate > 0.0),
-            ("smc.sigma_v.limit", self.sigma_v.limit, self.sigma_v.limit > 0.0),
-            ("smc.sigma_w.tau_s", self.sigma_w.tau_s, self.sigma_w.tau_s >= 0.0),
-            ("smc.sigma_w.max_rate", self.sigma_w.max_rate, self.sigma_w.max_rate > 0.0),
-            ("smc.sigma_w.limit", self.sigma_w.limit, self.sigma_w.limit > 0.0),
+            ("gains.rho_v", self.rho_v, self.rho_v >= 0.0),
+            ("gains.rho_w", self.rho_w, self.rho_w >= 0.0),
+            ("shaping.sigma_v.tau_s", self.sigma_v.tau_s, self.sigma_v.tau_s >= 0.0),
+            ("shaping.sigma_v.max_rate", self.sigma_v.max_rate, self.sigma_v.max_rate > 0.0),
+            ("shaping.sigma_v.limit", self.sigma_v.limit, self.sigma_v.limit > 0.0),
+            ("shaping.sigma_w.tau_s", self.sigma_w.tau_s, self.sigma_w.tau_s >= 0.0),
+            ("shaping.sigma_w.max_rate", self.sigma_w.max_rate, self.sigma_w.max_rate > 0.0),
+            ("shaping.sigma_w.limit", self.sigma_w.limit, self.sigma_w.limit > 0.0),
             (
-                "smc.boundary_width",
+                "shaping.smc_boundary_width",
                 match self.sign {
                     crate::math::Sign::Boundary { width } => width,
                     crate::math::Sign::Hard => 1.0,

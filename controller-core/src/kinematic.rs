@@ -21,6 +21,7 @@ pub struct RobotState {
 
 /// VFO gains (Sec. 4: k_c = 1, k_1 = 5, k_2 = 1, k_3 = 1).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(deny_unknown_fields))]
 pub struct VfoGains {
     /// Position gain of the convergence field, 1/s (Eq. 26).
     pub k_c: f32,
@@ -44,6 +45,7 @@ impl VfoGains {
 /// Fierro-Lewis gains (Eq. 24). The paper gives none: k_2 = 16 1/m^2 and k_3 = 8 1/m give the
 /// linearised lateral/heading error a double pole at 2 rad/s at v_d = 0.5 m/s; k_1 = 2 1/s.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(deny_unknown_fields))]
 pub struct FlGains {
     pub k_1: f32,
     pub k_2: f32,

@@ -47,8 +47,16 @@ pub const TAU_MAX_NM: f32 = 150.0;
 /// for the wheel-inertia term of Eq. 33.
 pub const FORCE_LIMIT_N: f32 = 1200.0;
 
-/// The paper's SMC gains with our shaping (Sec. 4 names the blocks, not their values):
-/// sgn filtered at 20 ms, its rate limited, saturated at rho (the value sgn already gives).
+/// The paper's SMC gains with our shaping (Sec. 4 names the blocks, not their values).
+///
+/// With sgn at rho_v = 100 m/s^2 and rho_w = 225 rad/s^2 the switching term asks for side
+/// forces of 15 kN: unless sigma itself is saturated, F sits at its saturation and the loop
+/// settles into a bang-bang limit cycle (README, "The paper's SMC gains"). So sigma is
+/// saturated at about the size of the uncertainty it must reject at 87.5 % perturbation:
+/// |n_2| = (1.875^2 - 1) x 221.5 N m / 30.4 kg m^2 = 18 rad/s^2 of unmodelled friction moment
+/// (reduced model), so 25 rad/s^2; |n_1| is a fraction of 1 m/s^2, so 2 m/s^2. Its rate is
+/// limited to 5 m/s^3 and 60 rad/s^3, which turns the switching into an integral of sgn(e)
+/// that settles on the uncertainty and dithers about it; the 20 ms low-pass smooths the steps.
 pub fn paper_smc() -> SmcParams {
     SmcParams {
         rho_v: 100.0,
@@ -56,13 +64,13 @@ pub fn paper_smc() -> SmcParams {
         sign: Sign::Hard,
         sigma_v: Shaping {
             tau_s: 0.02,
-            max_rate: 500.0,
-            limit: 100.0,
+            max_rate: 5.0,
+            limit: 2.0,
         },
         sigma_w: Shaping {
             tau_s: 0.02,
-            max_rate: 1125.0,
-            limit: 225.0,
+            max_rate: 60.0,
+            limit: 25.0,
         },
     }
 }

@@ -6,6 +6,11 @@ use core::f32::consts::FRAC_PI_2;
 
 /// A reference path of the COG, evaluated in closed form (no loops, no state).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)
+)]
 pub enum Path {
     /// Counter-clockwise circle about `center` (m) of radius `radius` (m) at `speed` (m/s),
     /// starting at polar angle `phase` (rad).

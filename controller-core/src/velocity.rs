@@ -9,6 +9,7 @@ use nalgebra::Vector2;
 
 /// Low-pass filter, then rate limiter, then saturation, on one signal.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(deny_unknown_fields))]
 pub struct Shaping {
     /// Time constant of the first-order low-pass filter, s (0 = no filter).
     pub tau_s: f32,

@@ -1,1 +1,148 @@
-fn main() {}
+//! `hil-sim`: closed-loop runs of the 4WD SSMR controller against a simulated robot.
+
+use clap::{Parser, Subcommand};
+use hil_sim::output::write_run;
+use hil_sim::plant::PlantModel;
+use hil_sim::scenario::Scenario;
+use hil_sim::sim::simulate;
+use hil_sim::table::{markdown, run_table, table_scenarios};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "hil-sim", about = "Closed-loop simulation of the 4WD skid-steered robot and its controller")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// One run: writes log.csv, summary.json and PNG plots into --out.
+    Run {
+        /// paper-circle, figure-eight or line (ignored when --scenario names its own preset).
+        #[arg(long, default_value = "paper-circle")]
+        preset: String,
+        /// A TOML file that sets any parameter; the flags below override it.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// fl-ctm, vfo-ctm, vfo-smc or vfo-pid-smc.
+        #[arg(long)]
+        controller: Option<String>,
+        /// Plant = (1 + p) x the controller's model in mass, inertia and friction.
+        #[arg(long)]
+        perturbation: Option<f64>,
+        /// Simulated seconds.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// full (default) or reduced.
+        #[arg(long, value_parser = ["full", "reduced"])]
+        plant: Option<String>,
+        #[arg(long)]
+        seed: Option<u64>,
+        #[arg(long, default_value = "out/run")]
+        out: PathBuf,
+        /// Skip the PNG plots.
+        #[arg(long)]
+        no_plots: bool,
+    },
+    /// Every controller at p = 0, 0.3, 0.875 on the paper circle: table.md and table.json.
+    Table {
+        #[arg(long, default_value = "out/table")]
+        out: PathBuf,
+        #[arg(long, default_value_t = 40.0)]
+        duration: f64,
+    },
+}
+
+fn progress_bar(total: u64, what: &str) -> ProgressBar {
+    let bar = ProgressBar::new(total);
+    if let Ok(style) = ProgressStyle::with_template("{msg} [{bar:40}] {percent:>3}% {elapsed_precise} eta {eta}") {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.set_message(what.to_string());
+    bar
+}
+
+fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
+    match cli.command {
+        Command::Run {
+            preset,
+            scenario,
+            controller,
+            perturbation,
+            duration,
+            plant,
+            seed,
+            out,
+            no_plots,
+        } => {
+            let mut sc = match &scenario {
+                Some(path) => {
+                    let text = std::fs::read_to_string(path)
+                        .map_err(|e| format!("cannot read scenario {}: {e}", path.display()))?;
+                    let text = if text.contains("preset") { text } else { format!("preset = \"{preset}\"\n{text}") };
+                    Scenario::from_toml(&text).map_err(|e| format!("{}: {e}", path.display()))?
+                }
+                None => Scenario::preset(&preset)?,
+            };
+            if let Some(c) = controller {
+                sc.controller = c;
+            }
+            if let Some(p) = perturbation {
+                sc.perturbation = p;
+            }
+            if let Some(d) = duration {
+                sc.duration_s = d;
+            }
+            if let Some(p) = plant {
+                sc.plant.model = if p == "reduced" { PlantModel::Reduced } else { PlantModel::Full };
+            }
+            if let Some(s) = seed {
+                sc.seed = s;
+            }
+            sc.validate()?;
+            let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
+            let bar = progress_bar(ticks, &format!("{} p={}", sc.controller, sc.perturbation));
+            let run = simulate(&sc, |k| {
+                if k % 1000 == 0 {
+                    bar.set_position(k);
+                }
+            })?;
+            bar.finish_and_clear();
+            write_run(&out, &run, sc.vehicle.d as f64, !no_plots)?;
+            std::fs::write(out.join("scenario.toml"), toml::to_string(&sc)?)?;
+            println!("{}", serde_json::to_string_pretty(&run.summary)?);
+            println!("wrote {}", out.display());
+        }
+        Command::Table { out, duration } => {
+            let scenarios = table_scenarios(duration)?;
+            let total: u64 = scenarios.iter().map(|s| (s.duration_s * s.control_rate_hz).round() as u64).sum();
+            let bar = progress_bar(total, &format!("{} runs", scenarios.len()));
+            let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let rows = run_table(&scenarios, threads, &|done| bar.set_position(done))?;
+            bar.finish_and_clear();
+            std::fs::create_dir_all(&out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+            let md = markdown(&rows);
+            std::fs::write(out.join("table.md"), &md)?;
+            std::fs::write(
+                out.join("table.json"),
+                serde_json::to_string_pretty(&serde_json::json!({ "rows": rows }))? + "\n",
+            )?;
+            print!("{md}");
+            println!("wrote {}", out.display());
+        }
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("hil-sim: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

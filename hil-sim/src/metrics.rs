@@ -1,0 +1,98 @@
+//! The numbers that say how well a run tracked (summary.json, the results table).
+
+use crate::scenario::Scenario;
+use crate::sim::Row;
+use controller_core::math::wrap_angle;
+use controller_core::velocity::low_pass;
+use serde::{Deserialize, Serialize};
+
+/// Position error under which a run counts as settled, m.
+pub const SETTLED_M: f64 = 0.05;
+
+/// Time constant of the low-pass whose residual defines the chattering index, s.
+pub const CHATTER_TAU_S: f32 = 0.05;
+
+/// Summary of one run. "Steady" means the last 25 % of the run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub preset: String,
+    pub controller: String,
+    pub perturbation: f64,
+    pub plant: String,
+    pub duration_s: f64,
+    pub control_rate_hz: f64,
+    /// RMS of the true COG position error |q_cd - q_c| over the steady window, m.
+    pub steady_rms_pos_err_m: f64,
+    /// RMS of the wrapped heading error theta_d - theta over the steady window, rad.
+    pub steady_rms_heading_err_rad: f64,
+    pub max_pos_err_m: f64,
+    pub final_pos_err_m: f64,
+    /// Time after which the position error stays under 5 cm, s; null if it never does.
+    pub settling_time_s: Option<f64>,
+    pub max_abs_wheel_torque_nm: f64,
+    /// RMS over the steady window, averaged over both sides, of F minus its 50 ms low-pass: the
+    /// side-force content above about 3 Hz, N.
+    pub chattering_index: f64,
+    /// Share of control ticks with a side force at its saturation.
+    pub frac_time_saturated: f64,
+    /// Mean lateral speed of the true COG (v_y - d w) over the steady window, m/s: zero when
+    /// the plant obeys the paper's ICR constraint.
+    pub steady_mean_cog_lateral_speed_mps: f64,
+    /// Control ticks whose step returned an error (zero torque).
+    pub step_errors: u64,
+}
+
+fn rms(xs: impl Iterator<Item = f64>) -> f64 {
+    let (sum, n) = xs.fold((0.0, 0usize), |(s, n), x| (s + x * x, n + 1));
+    if n == 0 {
+        0.0
+    } else {
+        (sum / n as f64).sqrt()
+    }
+}
+
+pub fn summarize(sc: &Scenario, rows: &[Row], force_limit_n: f32) -> Summary {
+    let d = sc.vehicle.d as f64;
+    let steady = &rows[rows.len() * 3 / 4..];
+    let pos: Vec<f64> = rows.iter().map(|r| r.pos_err(d)).collect();
+    let last_unsettled = pos.iter().rposition(|e| *e >= SETTLED_M);
+    let settling_time_s = match last_unsettled {
+        None => Some(0.0),
+        Some(i) if i + 1 < rows.len() => Some(rows[i + 1].t),
+        Some(_) => None,
+    };
+    let dt = (1.0 / sc.control_rate_hz) as f32;
+    let mut lp = [0.0f32; 2];
+    let mut hp = Vec::with_capacity(rows.len());
+    for r in rows {
+        let f = [r.f_l, r.f_r].map(|x| if x.is_finite() { x } else { 0.0 });
+        lp = [low_pass(lp[0], f[0], CHATTER_TAU_S, dt), low_pass(lp[1], f[1], CHATTER_TAU_S, dt)];
+        hp.push((((f[0] - lp[0]).powi(2) + (f[1] - lp[1]).powi(2)) / 2.0) as f64);
+    }
+    let saturated = rows
+        .iter()
+        .filter(|r| r.f_l.abs() >= force_limit_n || r.f_r.abs() >= force_limit_n)
+        .count();
+    let n_steady = steady.len().max(1) as f64;
+    Summary {
+        preset: sc.preset.clone(),
+        controller: sc.controller.clone(),
+        perturbation: sc.perturbation,
+        plant: sc.plant.model.name().to_string(),
+        duration_s: sc.duration_s,
+        control_rate_hz: sc.control_rate_hz,
+        steady_rms_pos_err_m: rms(pos[rows.len() * 3 / 4..].iter().copied()),
+        steady_rms_heading_err_rad: rms(steady.iter().map(|r| wrap_angle(r.theta_d - r.theta as f32) as f64)),
+        max_pos_err_m: pos.iter().copied().fold(0.0, f64::max),
+        final_pos_err_m: pos.last().copied().unwrap_or(0.0),
+        settling_time_s,
+        max_abs_wheel_torque_nm: rows
+            .iter()
+            .flat_map(|r| r.tau)
+            .fold(0.0f64, |m, t| m.max(t.abs() as f64)),
+        chattering_index: (hp[rows.len() * 3 / 4..].iter().sum::<f64>() / n_steady).sqrt(),
+        frac_time_saturated: saturated as f64 / rows.len().max(1) as f64,
+        steady_mean_cog_lateral_speed_mps: steady.iter().map(|r| r.vy - d * r.w).sum::<f64>() / n_steady,
+        step_errors: rows.iter().filter(|r| !r.step_ok).count() as u64,
+    }
+}

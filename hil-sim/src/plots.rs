@@ -1,0 +1,164 @@
+//! PNG plots of one run, after the paper's Fig. 8: (a) the XY path against the reference,
+//! (b) desired, commanded and actual v and w, (c) the left and right side forces; plus the
+//! tracking errors over time. The font is embedded (DejaVu Sans), so no system fonts are needed.
+
+use crate::sim::Row;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::Path;
+use std::sync::Once;
+
+type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
+type PlotResult = Result<(), Box<dyn std::error::Error>>;
+
+const REFERENCE: RGBColor = RGBColor(120, 120, 120);
+const COMMAND: RGBColor = RGBColor(220, 120, 0);
+const ACTUAL: RGBColor = RGBColor(0, 90, 200);
+const RIGHT: RGBColor = RGBColor(200, 30, 30);
+
+fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // The embedded font is a valid TrueType file; failure would only mean no text.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
+    });
+}
+
+fn range(series: &[Series]) -> (f64, f64) {
+    let (lo, hi) = series
+        .iter()
+        .flat_map(|s| s.2.iter().map(|p| p.1))
+        .filter(|v| v.is_finite())
+        .fold((f64::MAX, f64::MIN), |(lo, hi), v| (lo.min(v), hi.max(v)));
+    if lo > hi {
+        return (-1.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.08).max(1e-3);
+    (lo - pad, hi + pad)
+}
+
+fn panel(area: &DrawingArea<BitMapBackend, Shift>, title: &str, y_label: &str, series: &[Series]) -> PlotResult {
+    let t_end = series.iter().flat_map(|s| s.2.last()).map(|p| p.0).fold(1e-3, f64::max);
+    let (lo, hi) = range(series);
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 20))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..t_end, lo..hi)?;
+    chart.configure_mesh().x_desc("t [s]").y_desc(y_label).draw()?;
+    for (name, color, points) in series {
+        let c = *color;
+        chart
+            .draw_series(LineSeries::new(points.iter().copied().filter(|p| p.1.is_finite()), c.stroke_width(2)))?
+            .label(*name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    Ok(())
+}
+
+fn every(rows: &[Row]) -> impl Iterator<Item = &Row> {
+    let stride = (rows.len() / 4000).max(1);
+    rows.iter().step_by(stride)
+}
+
+fn series<'a>(rows: &[Row], name: &'a str, color: RGBColor, f: impl Fn(&Row) -> f64) -> Series<'a> {
+    (name, color, every(rows).map(|r| (r.t, f(r))).collect())
+}
+
+/// Writes xy.png, velocities.png, forces.png and errors.png into `dir`.
+pub fn plot_run(dir: &Path, rows: &[Row], d: f64, title: &str) -> PlotResult {
+    register_font();
+    let cog = |x: f64, y: f64, th: f64| (x - d * th.cos(), y - d * th.sin());
+    // (a) path of the COG, the point VFO steers
+    {
+        let file = dir.join("xy.png");
+        let root = BitMapBackend::new(&file, (900, 900)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let reference: Vec<(f64, f64)> =
+            every(rows).map(|r| cog(r.x_d as f64, r.y_d as f64, r.theta_d as f64)).collect();
+        let actual: Vec<(f64, f64)> = every(rows).map(|r| cog(r.x, r.y, r.theta)).collect();
+        let all = reference.iter().chain(&actual);
+        let (x0, x1, y0, y1) = all.fold((f64::MAX, f64::MIN, f64::MAX, f64::MIN), |b, p| {
+            (b.0.min(p.0), b.1.max(p.0), b.2.min(p.1), b.3.max(p.1))
+        });
+        let half = ((x1 - x0).max(y1 - y0) / 2.0 + 0.2).max(0.5);
+        let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+        let mut chart = ChartBuilder::on(&root)
+            .caption(format!("{title}: COG path"), ("sans-serif", 22))
+            .margin(15)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d(cx - half..cx + half, cy - half..cy + half)?;
+        chart.configure_mesh().x_desc("X [m]").y_desc("Y [m]").draw()?;
+        for (name, color, width, pts) in [("reference", REFERENCE, 5, reference), ("robot", ACTUAL, 2, actual)] {
+            let start = pts.first().copied();
+            chart
+                .draw_series(LineSeries::new(pts, color.stroke_width(width)))?
+                .label(name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+            if let Some(p) = start {
+                chart.draw_series(std::iter::once(Circle::new(p, 6, color.filled())))?;
+            }
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()?;
+        root.present()?;
+    }
+    // (b) velocities
+    {
+        let file = dir.join("velocities.png");
+        let root = BitMapBackend::new(&file, (1200, 900)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let parts = root.split_evenly((2, 1));
+        let v = [
+            series(rows, "v_d (desired)", REFERENCE, |r| r.v_d as f64),
+            series(rows, "v_c (commanded)", COMMAND, |r| r.v_c as f64),
+            series(rows, "v_x (actual)", ACTUAL, |r| r.vx),
+        ];
+        panel(&parts[0], &format!("{title}: linear velocity"), "v [m/s]", &v)?;
+        let w = [
+            series(rows, "w_d (desired)", REFERENCE, |r| r.w_d as f64),
+            series(rows, "w_c (commanded)", COMMAND, |r| r.w_c as f64),
+            series(rows, "w (actual)", ACTUAL, |r| r.w),
+        ];
+        panel(&parts[1], "angular velocity", "w [rad/s]", &w)?;
+        root.present()?;
+    }
+    // (c) side forces
+    {
+        let file = dir.join("forces.png");
+        let root = BitMapBackend::new(&file, (1200, 600)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let f = [
+            series(rows, "F_L (left)", ACTUAL, |r| r.f_l as f64),
+            series(rows, "F_R (right)", RIGHT, |r| r.f_r as f64),
+        ];
+        panel(&root, &format!("{title}: side forces"), "F [N]", &f)?;
+        root.present()?;
+    }
+    // tracking errors
+    {
+        let file = dir.join("errors.png");
+        let root = BitMapBackend::new(&file, (1200, 800)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let parts = root.split_evenly((2, 1));
+        let e = [series(rows, "|q_cd - q_c|", ACTUAL, |r| r.pos_err(d))];
+        panel(&parts[0], &format!("{title}: COG position error"), "[m]", &e)?;
+        let h = [series(rows, "theta_d - theta", ACTUAL, |r| {
+            controller_core::math::wrap_angle(r.theta_d - r.theta as f32) as f64
+        })];
+        panel(&parts[1], "heading error", "[rad]", &h)?;
+        root.present()?;
+    }
+    Ok(())
+}

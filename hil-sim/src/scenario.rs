@@ -1,0 +1,433 @@
+//! A scenario: every parameter of one closed-loop run. Presets give complete scenarios; a
+//! TOML file starts from a preset (its `preset` key, default `paper-circle`) and overrides any
+//! key. Unknown keys, wrong types and bad values are errors that name the key.
+
+use crate::drive::DriveParams;
+use crate::plant::{PlantModel, TyreParams};
+use controller_core::kinematic::{FlGains, KinematicLaw, VfoGains};
+use controller_core::math::Sign;
+use controller_core::velocity::{Shaping, VelocityLaw};
+use controller_core::{ControllerConfig, ControllerKind, Path, VehicleParams};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::FRAC_PI_4;
+use std::fmt;
+
+/// Everything one run needs. Units are in the key names or documented per field.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// The preset this scenario started from.
+    pub preset: String,
+    /// fl-ctm, vfo-ctm, vfo-smc or vfo-pid-smc.
+    pub controller: String,
+    /// The plant's mass, yaw inertia and friction coefficients are (1 + perturbation) times
+    /// the controller's nominal values.
+    pub perturbation: f64,
+    pub duration_s: f64,
+    pub control_rate_hz: f64,
+    /// Plant integration steps per control period (10 at 1 kHz: the plant runs at 10 kHz).
+    pub plant_steps_per_tick: u32,
+    /// Seed of the measurement noise.
+    pub seed: u64,
+    pub plant: PlantSection,
+    /// The controller's nominal vehicle model; the plant is this, perturbed.
+    pub vehicle: VehicleParams,
+    pub drive: DriveParams,
+    pub gains: Gains,
+    pub shaping: ShapingSection,
+    pub trajectory: Path,
+    pub initial: Initial,
+    pub noise: Noise,
+    pub disturbance: DisturbanceSection,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantSection {
+    pub model: PlantModel,
+    pub tyre: TyreParams,
+}
+
+/// Controller gains (Sec. 4 of the paper unless noted in controller-core).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gains {
+    pub vfo: VfoGains,
+    pub fl: FlGains,
+    /// K_eta = diag(k_v, k_w), 1/s.
+    pub k_v: f32,
+    pub k_w: f32,
+    /// Sliding-mode gains, m/s^2 and rad/s^2.
+    pub rho_v: f32,
+    pub rho_w: f32,
+}
+
+/// The chattering-reduction blocks and the filters.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShapingSection {
+    /// On each side force F_L, F_R (N).
+    pub force: Shaping,
+    /// On sigma_v (m/s^2) and sigma_w (rad/s^2).
+    pub sigma_v: Shaping,
+    pub sigma_w: Shaping,
+    /// Time constant of the filtered differentiation of eta_c, s.
+    pub eta_c_dot_tau_s: f32,
+    /// Boundary layer of the SMC switching function (units of e_v, e_w); 0 = the paper's sgn.
+    pub smc_boundary_width: f32,
+    /// Smoothing of the friction sign in the controller's model, m/s; 0 = sgn.
+    pub friction_boundary_width_mps: f32,
+}
+
+/// Initial COM pose of the robot, at rest.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Initial {
+    pub x_m: f64,
+    pub y_m: f64,
+    pub theta_rad: f64,
+}
+
+/// Standard deviations of white Gaussian measurement noise.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Noise {
+    pub position_m: f64,
+    pub theta_rad: f64,
+    pub v_x_mps: f64,
+    pub w_radps: f64,
+}
+
+/// A constant external force and moment on the body (body frame, at the COM) between
+/// `start_s` and `end_s`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DisturbanceSection {
+    pub force_x_n: f64,
+    pub force_y_n: f64,
+    pub moment_nm: f64,
+    pub start_s: f64,
+    pub end_s: f64,
+}
+
+/// A scenario that cannot run, with the key at fault.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScenarioError(pub String);
+
+impl fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+fn err<T>(msg: impl Into<String>) -> Result<T, ScenarioError> {
+    Err(ScenarioError(msg.into()))
+}
+
+pub const PRESETS: [&str; 3] = ["paper-circle", "figure-eight", "line"];
+
+/// The robot at rest with its COG at (x, y) and heading theta: its COM pose.
+fn initial_from_cog(d: f64, x: f64, y: f64, theta: f64) -> Initial {
+    Initial {
+        x_m: x + d * theta.cos(),
+        y_m: y + d * theta.sin(),
+        theta_rad: theta,
+    }
+}
+
+impl Scenario {
+    /// A complete scenario by name:
+    /// - `paper-circle`: the paper's circle (Sec. 4) at 0.5 m/s; the robot starts at rest with
+    ///   its COG half a metre inside the circle, at (2.0, 0), heading pi/4: 45 degrees off the
+    ///   reference heading pi/2.
+    /// - `figure-eight`: a lemniscate 5 m wide, one loop in 40 s (0.39-0.56 m/s); the robot
+    ///   starts 0.3 m to the right of its start, heading 0 (45 degrees off).
+    /// - `line`: along the x axis at 0.5 m/s; the robot starts 0.5 m to the left, heading -pi/4.
+    pub fn preset(name: &str) -> Result<Self, ScenarioError> {
+        let kind = ControllerKind::VfoPidSmc;
+        let paper = ControllerConfig::paper(kind);
+        let d = paper.vehicle.d as f64;
+        let (trajectory, initial, duration_s) = match name {
+            "paper-circle" => (Path::PAPER_CIRCLE, initial_from_cog(d, 2.0, 0.0, FRAC_PI_4), 40.0),
+            "figure-eight" => (
+                Path::FigureEight {
+                    center: [0.0, 0.0],
+                    half_width: 2.5,
+                    period: 40.0,
+                },
+                initial_from_cog(d, 0.0, -0.3, 0.0),
+                80.0,
+            ),
+            "line" => (
+                Path::Line {
+                    start: [0.0, 0.0],
+                    heading: 0.0,
+                    speed: 0.5,
+                },
+                initial_from_cog(d, 0.0, 0.5, -FRAC_PI_4),
+                20.0,
+            ),
+            other => return err(format!("unknown preset `{other}`; presets: {}", PRESETS.join(", "))),
+        };
+        let (vfo, fl) = (VfoGains::PAPER, FlGains::DEFAULT);
+        let VelocityLaw::Smc(smc) = paper.velocity.law else {
+            return err("the vfo-pid-smc preset has no SMC");
+        };
+        let v = &paper.velocity;
+        Ok(Self {
+            preset: name.to_string(),
+            controller: kind.name().to_string(),
+            perturbation: 0.0,
+            duration_s,
+            control_rate_hz: (1.0 / paper.dt as f64).round(),
+            plant_steps_per_tick: 10,
+            seed: 1,
+            plant: PlantSection {
+                model: PlantModel::Full,
+                tyre: TyreParams::DEFAULT,
+            },
+            vehicle: paper.vehicle,
+            drive: DriveParams::DEFAULT,
+            gains: Gains {
+                vfo,
+                fl,
+                k_v: v.k_eta[0],
+                k_w: v.k_eta[1],
+                rho_v: smc.rho_v,
+                rho_w: smc.rho_w,
+            },
+            shaping: ShapingSection {
+                force: v.force,
+                sigma_v: smc.sigma_v,
+                sigma_w: smc.sigma_w,
+                eta_c_dot_tau_s: v.eta_c_dot_tau_s,
+                smc_boundary_width: 0.0,
+                friction_boundary_width_mps: 0.0,
+            },
+            trajectory,
+            initial,
+            noise: Noise {
+                position_m: 0.0,
+                theta_rad: 0.0,
+                v_x_mps: 0.0,
+                w_radps: 0.0,
+            },
+            disturbance: DisturbanceSection {
+                force_x_n: 0.0,
+                force_y_n: 0.0,
+                moment_nm: 0.0,
+                start_s: 0.0,
+                end_s: 0.0,
+            },
+        })
+    }
+
+    /// Reads a scenario file's text: the preset it names, overridden by every key it sets.
+    pub fn from_toml(text: &str) -> Result<Self, ScenarioError> {
+        let user: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| ScenarioError(format!("scenario file: {e}")))?;
+        let preset = match user.get("preset") {
+            None => "paper-circle",
+            Some(toml::Value::String(s)) => s.as_str(),
+            Some(other) => return err(format!("preset = {other}: must be a string ({})", PRESETS.join(", "))),
+        };
+        let base = Self::preset(preset)?;
+        let mut merged = toml::Table::try_from(&base).map_err(|e| ScenarioError(e.to_string()))?;
+        merge(&mut merged, &user, "")?;
+        let sc: Scenario = toml::Value::Table(merged)
+            .try_into()
+            .map_err(|e: toml::de::Error| ScenarioError(format!("scenario file: {}", e.message())))?;
+        sc.validate()?;
+        Ok(sc)
+    }
+
+    pub fn kind(&self) -> Result<ControllerKind, ScenarioError> {
+        ControllerKind::from_name(&self.controller).ok_or_else(|| {
+            let names: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).collect();
+            ScenarioError(format!("controller = `{}`: must be one of {}", self.controller, names.join(", ")))
+        })
+    }
+
+    /// The controller this scenario runs.
+    pub fn controller_config(&self) -> Result<ControllerConfig, ScenarioError> {
+        let kind = self.kind()?;
+        let mut c = ControllerConfig::paper(kind);
+        let boundary = |w: f32| if w == 0.0 { Sign::Hard } else { Sign::Boundary { width: w } };
+        c.vehicle = self.vehicle;
+        c.kinematic = match c.kinematic {
+            KinematicLaw::Vfo { law, .. } => KinematicLaw::Vfo {
+                gains: self.gains.vfo,
+                law,
+            },
+            KinematicLaw::FierroLewis(_) => KinematicLaw::FierroLewis(self.gains.fl),
+        };
+        let v = &mut c.velocity;
+        v.k_eta = [self.gains.k_v, self.gains.k_w];
+        v.force = self.shaping.force;
+        v.friction_sign = boundary(self.shaping.friction_boundary_width_mps);
+        v.eta_c_dot_tau_s = self.shaping.eta_c_dot_tau_s;
+        v.tau_max = self.drive.tau_max_nm as f32;
+        if let VelocityLaw::Smc(s) = &mut v.law {
+            s.rho_v = self.gains.rho_v;
+            s.rho_w = self.gains.rho_w;
+            s.sign = boundary(self.shaping.smc_boundary_width);
+            s.sigma_v = self.shaping.sigma_v;
+            s.sigma_w = self.shaping.sigma_w;
+        }
+        c.path = self.trajectory;
+        c.dt = (1.0 / self.control_rate_hz) as f32;
+        c.validate().map_err(|e| ScenarioError(e.to_string()))?;
+        Ok(c)
+    }
+
+    /// Every value the simulator relies on; the controller's own are checked by
+    /// [`ControllerConfig::validate`].
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        self.controller_config()?;
+        let t = &self.plant.tyre;
+        let dr = &self.drive;
+        let n = &self.noise;
+        let di = &self.disturbance;
+        let positive = [
+            ("duration_s", self.duration_s),
+            ("control_rate_hz", self.control_rate_hz),
+            ("plant.tyre.mu_peak", t.mu_peak),
+            ("plant.tyre.v_slip_x_mps", t.v_slip_x_mps),
+            ("plant.tyre.v_slip_y_mps", t.v_slip_y_mps),
+            ("plant.tyre.v_roll_mps", t.v_roll_mps),
+            ("drive.tau_max_nm", dr.tau_max_nm),
+            ("drive.time_constant_s", dr.time_constant_s),
+            ("drive.torque_step_nm", dr.torque_step_nm),
+            ("drive.encoder_counts_per_rev", dr.encoder_counts_per_rev as f64),
+            ("plant_steps_per_tick", self.plant_steps_per_tick as f64),
+        ];
+        for (key, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return err(format!("{key} = {value}: must be finite and > 0"));
+            }
+        }
+        let non_negative = [
+            ("noise.position_m", n.position_m),
+            ("noise.theta_rad", n.theta_rad),
+            ("noise.v_x_mps", n.v_x_mps),
+            ("noise.w_radps", n.w_radps),
+        ];
+        for (key, value) in non_negative {
+            if !(value.is_finite() && value >= 0.0) {
+                return err(format!("{key} = {value}: must be finite and >= 0"));
+            }
+        }
+        let finite = [
+            ("initial.x_m", self.initial.x_m),
+            ("initial.y_m", self.initial.y_m),
+            ("initial.theta_rad", self.initial.theta_rad),
+            ("disturbance.force_x_n", di.force_x_n),
+            ("disturbance.force_y_n", di.force_y_n),
+            ("disturbance.moment_nm", di.moment_nm),
+            ("disturbance.start_s", di.start_s),
+            ("disturbance.end_s", di.end_s),
+        ];
+        for (key, value) in finite {
+            if !value.is_finite() {
+                return err(format!("{key} = {value}: must be finite"));
+            }
+        }
+        if !(self.perturbation > -1.0 && self.perturbation <= 10.0) {
+            return err(format!(
+                "perturbation = {}: must be in (-1, 10] (the plant is (1 + p) times the model)",
+                self.perturbation
+            ));
+        }
+        if self.duration_s * self.control_rate_hz > 1e8 {
+            return err(format!(
+                "duration_s = {} at control_rate_hz = {}: more than 1e8 control ticks",
+                self.duration_s, self.control_rate_hz
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Overlays `user` onto `base`, naming the first key that `base` does not have or whose type
+/// differs. Integers are accepted where a float is expected. A trajectory of another `kind`
+/// replaces the preset's trajectory whole.
+fn merge(base: &mut toml::Table, user: &toml::Table, path: &str) -> Result<(), ScenarioError> {
+    for (key, value) in user {
+        let full = if path.is_empty() { key.clone() } else { format!("{path}.{key}") };
+        let Some(slot) = base.get_mut(key) else {
+            let known: Vec<&str> = base.keys().map(|k| k.as_str()).collect();
+            return err(format!("unknown key `{full}` (known here: {})", known.join(", ")));
+        };
+        match (slot, value) {
+            (toml::Value::Table(b), toml::Value::Table(u)) => {
+                let new_kind = u.get("kind").filter(|k| Some(*k) != b.get("kind"));
+                if full == "trajectory" && new_kind.is_some() {
+                    *b = u.clone();
+                } else {
+                    merge(b, u, &full)?;
+                }
+            }
+            (slot @ toml::Value::Float(_), toml::Value::Integer(i)) => *slot = toml::Value::Float(*i as f64),
+            (slot, value) if slot.same_type(value) => *slot = value.clone(),
+            (slot, value) => {
+                return err(format!(
+                    "`{full}` = {value}: expected a {} like {slot}",
+                    slot.type_str()
+                ))
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_preset_is_valid_and_round_trips_through_toml() {
+        for name in PRESETS {
+            let sc = Scenario::preset(name).unwrap();
+            sc.validate().unwrap();
+            let text = toml::to_string(&sc).unwrap();
+            assert_eq!(Scenario::from_toml(&text).unwrap(), sc, "{name}");
+        }
+    }
+
+    #[test]
+    fn a_file_overrides_the_preset() {
+        let sc = Scenario::from_toml(
+            "controller = \"vfo-smc\"\nperturbation = 0.3\nduration_s = 12\n[vehicle]\nm = 160\n[plant]\nmodel = \"reduced\"\n",
+        )
+        .unwrap();
+        assert_eq!(sc.controller, "vfo-smc");
+        assert_eq!((sc.perturbation, sc.duration_s, sc.vehicle.m), (0.3, 12.0, 160.0));
+        assert_eq!(sc.plant.model, PlantModel::Reduced);
+        assert_eq!(sc.gains.vfo, VfoGains::PAPER, "untouched keys keep the preset's values");
+        let eight = Scenario::from_toml("[trajectory]\nkind = \"figure-eight\"\ncenter = [0, 0]\nhalf_width = 2.0\nperiod = 30\n").unwrap();
+        assert!(matches!(eight.trajectory, Path::FigureEight { period, .. } if period == 30.0));
+    }
+
+    #[test]
+    fn errors_name_the_bad_key_or_value() {
+        let cases = [
+            ("[vehicle]\nmass = 3\n", "vehicle.mass"),
+            ("[plant.tyre]\nmu_peak = \"high\"\n", "plant.tyre.mu_peak"),
+            ("[vehicle]\nm = -150\n", "vehicle.m"),
+            ("controller = \"pid\"\n", "pid"),
+            ("perturbation = -2\n", "perturbation"),
+            ("[shaping.force]\nlimit = 0\n", "shaping.force.limit"),
+            ("[noise]\nposition_m = -0.1\n", "noise.position_m"),
+            ("preset = \"square\"\n", "square"),
+            ("[plant]\nmodel = \"rigid\"\n", "rigid"),
+            ("duration_s = [1]\n", "duration_s"),
+        ];
+        for (text, needle) in cases {
+            let e = Scenario::from_toml(text).unwrap_err().to_string();
+            assert!(e.contains(needle), "`{text}` gave `{e}`, which does not name `{needle}`");
+        }
+    }
+}

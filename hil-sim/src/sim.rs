@@ -1,0 +1,199 @@
+//! The closed loop at a fixed control rate: measure, decide, act, then integrate the plant
+//! over the control period at the plant rate.
+
+use crate::drive::{encoder_counts, encoder_speed, Drive};
+use crate::metrics::{summarize, Summary};
+use crate::plant::{Plant, PlantParams};
+use crate::rng::Rng;
+use crate::scenario::{Scenario, ScenarioError};
+use controller_core::kinematic::RobotState;
+use controller_core::trajectory::reference;
+use controller_core::{Controller, Measurement};
+
+/// One control tick: the true state at the measurement instant, what the controller received,
+/// the reference, and what the controller commanded. Controller outputs are NaN on a tick whose
+/// step returned an error (the torques are then zero).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Row {
+    pub t: f64,
+    pub x: f64,
+    pub y: f64,
+    pub theta: f64,
+    pub vx: f64,
+    pub vy: f64,
+    pub w: f64,
+    pub x_m: f32,
+    pub y_m: f32,
+    pub theta_m: f32,
+    pub vx_m: f32,
+    pub w_m: f32,
+    pub x_d: f32,
+    pub y_d: f32,
+    pub theta_d: f32,
+    pub v_d: f32,
+    pub w_d: f32,
+    pub v_d_dot: f32,
+    pub w_d_dot: f32,
+    pub v_c: f32,
+    pub w_c: f32,
+    pub e_a: f32,
+    pub theta_a: f32,
+    pub e_a_int: f32,
+    pub sigma_v: f32,
+    pub sigma_w: f32,
+    pub f_l: f32,
+    pub f_r: f32,
+    /// Wheel torque commands [fl, rl, fr, rr], N m.
+    pub tau: [f32; 4],
+    /// Wheel speeds from the drives' encoders, rad/s.
+    pub omega_m: [f64; 4],
+    pub step_ok: bool,
+}
+
+/// Column names of [`Row`] in log.csv, in order.
+pub const COLUMNS: [&str; 39] = [
+    "t", "x", "y", "theta", "vx", "vy", "w", "x_m", "y_m", "theta_m", "vx_m", "w_m", "x_d", "y_d", "theta_d",
+    "v_d", "w_d", "v_d_dot", "w_d_dot", "v_c", "w_c", "e_a", "theta_a", "e_a_int", "sigma_v", "sigma_w", "f_l",
+    "f_r", "tau_fl", "tau_rl", "tau_fr", "tau_rr", "omega_fl_m", "omega_rl_m", "omega_fr_m", "omega_rr_m",
+    "step_ok", "plant_vy_minus_dw", "e_pos",
+];
+
+/// A finished run.
+pub struct Run {
+    pub rows: Vec<Row>,
+    pub summary: Summary,
+}
+
+/// Runs the scenario; `on_tick` is called every control tick with the tick index (progress).
+pub fn simulate(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<Run, ScenarioError> {
+    sc.validate()?;
+    let config = sc.controller_config()?;
+    let mut controller = Controller::new(config).map_err(|e| ScenarioError(e.to_string()))?;
+    let params = PlantParams::perturbed(&sc.vehicle, &sc.plant.tyre, sc.perturbation);
+    let mut plant = Plant::new(sc.plant.model, params, sc.initial.x_m, sc.initial.y_m, sc.initial.theta_rad);
+    let mut drives = [Drive::default(); 4];
+    let mut rng = Rng::new(sc.seed);
+    let period = 1.0 / sc.control_rate_hz;
+    let h = period / sc.plant_steps_per_tick as f64;
+    let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
+    let d = sc.vehicle.d;
+    let mut counts_before = plant.state.phi.map(|p| encoder_counts(&sc.drive, p));
+    let mut rows = Vec::with_capacity(ticks as usize);
+    for k in 0..ticks {
+        let t = k as f64 * period;
+        let s = plant.state;
+        // measure
+        let n = &sc.noise;
+        let meas = Measurement {
+            t: t as f32,
+            state: RobotState {
+                x: (s.x + rng.normal(n.position_m)) as f32,
+                y: (s.y + rng.normal(n.position_m)) as f32,
+                theta: (s.theta + rng.normal(n.theta_rad)) as f32,
+                v_x: (s.vx + rng.normal(n.v_x_mps)) as f32,
+                w: (s.w + rng.normal(n.w_radps)) as f32,
+            },
+        };
+        let counts = s.phi.map(|p| encoder_counts(&sc.drive, p));
+        let omega_m = [0, 1, 2, 3].map(|i| encoder_speed(&sc.drive, counts[i], counts_before[i], period));
+        counts_before = counts;
+        // decide
+        let step = controller.step(&meas);
+        // act
+        for (drive, tau) in drives.iter_mut().zip(step.torques) {
+            drive.command(&sc.drive, tau as f64);
+        }
+        let dist = if t >= sc.disturbance.start_s && t < sc.disturbance.end_s {
+            [sc.disturbance.force_x_n, sc.disturbance.force_y_n, sc.disturbance.moment_nm]
+        } else {
+            [0.0; 3]
+        };
+        for _ in 0..sc.plant_steps_per_tick {
+            let applied = drives.map(|dr| dr.applied_nm);
+            plant.step(&applied, &dist, h);
+            for drive in drives.iter_mut() {
+                drive.advance(&sc.drive, h);
+            }
+        }
+        let r = reference(&sc.trajectory, d, t as f32);
+        let st = controller.state();
+        let mut row = Row {
+            t,
+            x: s.x,
+            y: s.y,
+            theta: s.theta,
+            vx: s.vx,
+            vy: s.vy,
+            w: s.w,
+            x_m: meas.state.x,
+            y_m: meas.state.y,
+            theta_m: meas.state.theta,
+            vx_m: meas.state.v_x,
+            w_m: meas.state.w,
+            x_d: r.q_d[0],
+            y_d: r.q_d[1],
+            theta_d: r.q_d[2],
+            v_d: r.v_d,
+            w_d: r.w_d,
+            v_d_dot: r.v_d_dot,
+            w_d_dot: r.w_d_dot,
+            tau: step.torques,
+            omega_m,
+            e_a_int: st.kinematic.e_a_int,
+            ..Default::default()
+        };
+        match step.outcome {
+            Ok(diag) => {
+                let (kin, vel) = (diag.kinematic, diag.velocity);
+                row.v_c = kin.v_c;
+                row.w_c = kin.w_c;
+                row.e_a = kin.e_a;
+                row.theta_a = kin.theta_a;
+                row.sigma_v = vel.sigma[0];
+                row.sigma_w = vel.sigma[1];
+                row.f_l = vel.force[0];
+                row.f_r = vel.force[1];
+                row.step_ok = true;
+            }
+            Err(_) => {
+                let nan = f32::NAN;
+                (row.v_c, row.w_c, row.e_a, row.theta_a) = (nan, nan, nan, nan);
+                (row.sigma_v, row.sigma_w, row.f_l, row.f_r) = (nan, nan, nan, nan);
+            }
+        }
+        rows.push(row);
+        on_tick(k);
+    }
+    let summary = summarize(sc, &rows, controller.config().velocity.force.limit);
+    Ok(Run { rows, summary })
+}
+
+impl Row {
+    /// COG position error |q_cd - q_c| of the true state, m.
+    pub fn pos_err(&self, d: f64) -> f64 {
+        let (xc, yc) = (self.x - d * self.theta.cos(), self.y - d * self.theta.sin());
+        let td = self.theta_d as f64;
+        let (xcd, ycd) = (self.x_d as f64 - d * td.cos(), self.y_d as f64 - d * td.sin());
+        (xcd - xc).hypot(ycd - yc)
+    }
+
+    /// The CSV line of this row (floats in shortest round-trip form).
+    pub fn csv(&self, d: f64) -> String {
+        let mut f: Vec<String> = Vec::with_capacity(COLUMNS.len());
+        f.extend([self.t, self.x, self.y, self.theta, self.vx, self.vy, self.w].map(|v| v.to_string()));
+        f.extend(
+            [
+                self.x_m, self.y_m, self.theta_m, self.vx_m, self.w_m, self.x_d, self.y_d, self.theta_d, self.v_d,
+                self.w_d, self.v_d_dot, self.w_d_dot, self.v_c, self.w_c, self.e_a, self.theta_a, self.e_a_int,
+                self.sigma_v, self.sigma_w, self.f_l, self.f_r,
+            ]
+            .map(|v| v.to_string()),
+        );
+        f.extend(self.tau.map(|v| v.to_string()));
+        f.extend(self.omega_m.map(|v| v.to_string()));
+        f.push(u8::from(self.step_ok).to_string());
+        f.push((self.vy - d * self.w).to_string());
+        f.push(self.pos_err(d).to_string());
+        f.join(",")
+    }
+}

@@ -1,0 +1,87 @@
+//! The results table: every controller at perturbations 0, 0.3 and 0.875 on the paper circle
+//! with the full plant.
+
+use crate::metrics::Summary;
+use crate::scenario::{Scenario, ScenarioError};
+use crate::sim::simulate;
+use controller_core::ControllerKind;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
+
+pub const PERTURBATIONS: [f64; 3] = [0.0, 0.3, 0.875];
+
+/// The scenarios of the table, in row order.
+pub fn table_scenarios(duration_s: f64) -> Result<Vec<Scenario>, ScenarioError> {
+    let mut out = Vec::new();
+    for kind in ControllerKind::ALL {
+        for p in PERTURBATIONS {
+            let mut sc = Scenario::preset("paper-circle")?;
+            sc.controller = kind.name().to_string();
+            sc.perturbation = p;
+            sc.duration_s = duration_s;
+            out.push(sc);
+        }
+    }
+    Ok(out)
+}
+
+/// Runs the scenarios on `threads` worker threads; `progress` gets the total of control ticks
+/// done so far. Rows come back in the order of `scenarios`.
+pub fn run_table(
+    scenarios: &[Scenario],
+    threads: usize,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<Vec<Summary>, ScenarioError> {
+    let next = AtomicU64::new(0);
+    let ticks = AtomicU64::new(0);
+    let results: Mutex<Vec<Option<Result<Summary, ScenarioError>>>> = Mutex::new(vec![None; scenarios.len()]);
+    std::thread::scope(|s| {
+        for _ in 0..threads.max(1) {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::SeqCst) as usize;
+                let Some(sc) = scenarios.get(i) else { break };
+                let r = simulate(sc, |k| {
+                    if k % 1000 == 999 {
+                        progress(ticks.fetch_add(1000, Ordering::Relaxed) + 1000);
+                    }
+                })
+                .map(|run| run.summary);
+                if let Ok(mut all) = results.lock() {
+                    all[i] = Some(r);
+                }
+            });
+        }
+    });
+    let all = results.into_inner().map_err(|_| ScenarioError("a table worker panicked".into()))?;
+    all.into_iter()
+        .map(|r| r.unwrap_or_else(|| Err(ScenarioError("a table run did not finish".into()))))
+        .collect()
+}
+
+fn opt(x: Option<f64>) -> String {
+    x.map_or("never".to_string(), |v| format!("{v:.2}"))
+}
+
+/// The table as Markdown.
+pub fn markdown(rows: &[Summary]) -> String {
+    let mut s = String::from(
+        "| controller | p | steady RMS pos [m] | steady RMS heading [rad] | max pos [m] | final pos [m] | settling [s] | max torque [N m] | chattering [N] | saturated | COG lateral [m/s] |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        s += &format!(
+            "| {} | {} | {:.4} | {:.4} | {:.3} | {:.4} | {} | {:.1} | {:.1} | {:.1} % | {:.4} |\n",
+            r.controller,
+            r.perturbation,
+            r.steady_rms_pos_err_m,
+            r.steady_rms_heading_err_rad,
+            r.max_pos_err_m,
+            r.final_pos_err_m,
+            opt(r.settling_time_s),
+            r.max_abs_wheel_torque_nm,
+            r.chattering_index,
+            100.0 * r.frac_time_saturated,
+            r.steady_mean_cog_lateral_speed_mps,
+        );
+    }
+    s
+}
