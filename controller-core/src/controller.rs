@@ -1,6 +1,8 @@
 //! The `step` entry point: measurement in, four wheel torques out.
 
-use crate::kinematic::{fierro_lewis, vfo, KinematicLaw, KinematicOutput, KinematicState, RobotState};
+use crate::kinematic::{
+    fierro_lewis, vfo, KinematicLaw, KinematicOutput, KinematicState, RobotState,
+};
 use crate::params::VehicleParams;
 use crate::trajectory::{reference, Path, Reference};
 use crate::velocity::{velocity_step, VelocityOutput, VelocityParams, VelocityState};
@@ -80,8 +82,15 @@ impl Field {
 /// Why a step gave zero torque.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum StepError {
-    NonFinite { field: Field, value: f32 },
-    OutOfRange { field: Field, value: f32, limit: f32 },
+    NonFinite {
+        field: Field,
+        value: f32,
+    },
+    OutOfRange {
+        field: Field,
+        value: f32,
+        limit: f32,
+    },
     /// The computation produced a non-finite torque (never seen; guarded all the same).
     NonFiniteOutput,
 }
@@ -89,9 +98,19 @@ pub enum StepError {
 impl fmt::Display for StepError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            StepError::NonFinite { field, value } => write!(f, "measurement {} is {value}", field.name()),
-            StepError::OutOfRange { field, value, limit } => {
-                write!(f, "measurement {} = {value} is outside +-{limit}", field.name())
+            StepError::NonFinite { field, value } => {
+                write!(f, "measurement {} is {value}", field.name())
+            }
+            StepError::OutOfRange {
+                field,
+                value,
+                limit,
+            } => {
+                write!(
+                    f,
+                    "measurement {} = {value} is outside +-{limit}",
+                    field.name()
+                )
             }
             StepError::NonFiniteOutput => write!(f, "the control law produced a non-finite torque"),
         }
@@ -108,7 +127,11 @@ pub struct ConfigError {
 
 impl fmt::Display for ConfigError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{} = {} but it must be {}", self.field, self.value, self.requirement)
+        write!(
+            f,
+            "{} = {} but it must be {}",
+            self.field, self.value, self.requirement
+        )
     }
 }
 
@@ -183,8 +206,12 @@ impl Controller {
         let q = &m.state;
         let r = reference(&c.path, c.vehicle.d, m.t);
         let (kin, kin_state) = match c.kinematic {
-            KinematicLaw::Vfo { gains, law } => vfo(&gains, law, c.vehicle.d, q, &r, &self.state.kinematic, c.dt),
-            KinematicLaw::FierroLewis(g) => (fierro_lewis(&g, c.vehicle.d, q, &r), self.state.kinematic),
+            KinematicLaw::Vfo { gains, law } => {
+                vfo(&gains, law, c.vehicle.d, q, &r, &self.state.kinematic, c.dt)
+            }
+            KinematicLaw::FierroLewis(g) => {
+                (fierro_lewis(&g, c.vehicle.d, q, &r), self.state.kinematic)
+            }
         };
         let (vel, vel_state) = velocity_step(
             &c.velocity,
@@ -227,7 +254,11 @@ fn validate(m: &Measurement, l: &InputLimits) -> Result<(), StepError> {
             return Err(StepError::NonFinite { field, value });
         }
         if value.abs() > limit {
-            return Err(StepError::OutOfRange { field, value, limit });
+            return Err(StepError::OutOfRange {
+                field,
+                value,
+                limit,
+            });
         }
     }
     if m.t < 0.0 {
@@ -270,17 +301,29 @@ impl ControllerConfig {
         ];
         for (field, value) in positive {
             if !(value.is_finite() && value > 0.0) {
-                return Err(ConfigError { field, value, requirement: "finite and > 0" });
+                return Err(ConfigError {
+                    field,
+                    value,
+                    requirement: "finite and > 0",
+                });
             }
         }
         for (field, value) in non_negative {
             if !(value.is_finite() && value >= 0.0) {
-                return Err(ConfigError { field, value, requirement: "finite and >= 0" });
+                return Err(ConfigError {
+                    field,
+                    value,
+                    requirement: "finite and >= 0",
+                });
             }
         }
         for (field, value) in [("gains.k_v", vel.k_eta[0]), ("gains.k_w", vel.k_eta[1])] {
             if !(value.is_finite() && value >= 0.0) {
-                return Err(ConfigError { field, value, requirement: "finite and >= 0" });
+                return Err(ConfigError {
+                    field,
+                    value,
+                    requirement: "finite and >= 0",
+                });
             }
         }
         if let crate::velocity::VelocityLaw::Smc(s) = vel.law {
@@ -295,12 +338,36 @@ impl crate::velocity::SmcParams {
         let checks: [(&'static str, f32, bool); 9] = [
             ("gains.rho_v", self.rho_v, self.rho_v >= 0.0),
             ("gains.rho_w", self.rho_w, self.rho_w >= 0.0),
-            ("shaping.sigma_v.tau_s", self.sigma_v.tau_s, self.sigma_v.tau_s >= 0.0),
-            ("shaping.sigma_v.max_rate", self.sigma_v.max_rate, self.sigma_v.max_rate > 0.0),
-            ("shaping.sigma_v.limit", self.sigma_v.limit, self.sigma_v.limit > 0.0),
-            ("shaping.sigma_w.tau_s", self.sigma_w.tau_s, self.sigma_w.tau_s >= 0.0),
-            ("shaping.sigma_w.max_rate", self.sigma_w.max_rate, self.sigma_w.max_rate > 0.0),
-            ("shaping.sigma_w.limit", self.sigma_w.limit, self.sigma_w.limit > 0.0),
+            (
+                "shaping.sigma_v.tau_s",
+                self.sigma_v.tau_s,
+                self.sigma_v.tau_s >= 0.0,
+            ),
+            (
+                "shaping.sigma_v.max_rate",
+                self.sigma_v.max_rate,
+                self.sigma_v.max_rate > 0.0,
+            ),
+            (
+                "shaping.sigma_v.limit",
+                self.sigma_v.limit,
+                self.sigma_v.limit > 0.0,
+            ),
+            (
+                "shaping.sigma_w.tau_s",
+                self.sigma_w.tau_s,
+                self.sigma_w.tau_s >= 0.0,
+            ),
+            (
+                "shaping.sigma_w.max_rate",
+                self.sigma_w.max_rate,
+                self.sigma_w.max_rate > 0.0,
+            ),
+            (
+                "shaping.sigma_w.limit",
+                self.sigma_w.limit,
+                self.sigma_w.limit > 0.0,
+            ),
             (
                 "shaping.smc_boundary_width",
                 match self.sign {
@@ -319,5 +386,170 @@ impl crate::velocity::SmcParams {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::presets::ControllerKind;
+
+    fn start() -> Measurement {
+        Measurement {
+            t: 0.5,
+            state: RobotState {
+                x: 2.0,
+                y: 0.1,
+                theta: 0.8,
+                v_x: 0.3,
+                w: 0.1,
+            },
+        }
+    }
+
+    #[test]
+    fn non_finite_or_out_of_range_input_gives_zero_torque_a_typed_error_and_no_state_change() {
+        for kind in ControllerKind::ALL {
+            let mut c = Controller::new(ControllerConfig::paper(kind)).unwrap();
+            let good = c.step(&start());
+            assert!(good.outcome.is_ok() && good.torques.iter().any(|t| *t != 0.0));
+            let before = *c.state();
+            let cases: [(Measurement, Field); 7] = [
+                (
+                    Measurement {
+                        t: f32::NAN,
+                        ..start()
+                    },
+                    Field::T,
+                ),
+                (
+                    Measurement {
+                        state: RobotState {
+                            x: f32::INFINITY,
+                            ..start().state
+                        },
+                        ..start()
+                    },
+                    Field::X,
+                ),
+                (
+                    Measurement {
+                        state: RobotState {
+                            y: f32::NEG_INFINITY,
+                            ..start().state
+                        },
+                        ..start()
+                    },
+                    Field::Y,
+                ),
+                (
+                    Measurement {
+                        state: RobotState {
+                            theta: f32::NAN,
+                            ..start().state
+                        },
+                        ..start()
+                    },
+                    Field::Theta,
+                ),
+                (
+                    Measurement {
+                        state: RobotState {
+                            v_x: 99.0,
+                            ..start().state
+                        },
+                        ..start()
+                    },
+                    Field::Vx,
+                ),
+                (
+                    Measurement {
+                        state: RobotState {
+                            w: -11.0,
+                            ..start().state
+                        },
+                        ..start()
+                    },
+                    Field::W,
+                ),
+                (Measurement { t: -1.0, ..start() }, Field::T),
+            ];
+            for (m, field) in cases {
+                let s = c.step(&m);
+                assert_eq!(s.torques, [0.0; 4], "{m:?}");
+                let e = s.outcome.unwrap_err();
+                match e {
+                    StepError::NonFinite { field: f, .. }
+                    | StepError::OutOfRange { field: f, .. } => {
+                        assert_eq!(f, field, "{e}")
+                    }
+                    StepError::NonFiniteOutput => panic!("{e}"),
+                }
+                assert_eq!(
+                    *c.state(),
+                    before,
+                    "a rejected measurement changed the state"
+                );
+            }
+            // and the next good measurement gives the same torques as if nothing had happened
+            let mut fresh = Controller::new(ControllerConfig::paper(kind)).unwrap();
+            fresh.step(&start());
+            let next = Measurement {
+                t: 0.501,
+                ..start()
+            };
+            assert_eq!(c.step(&next).torques, fresh.step(&next).torques);
+        }
+    }
+
+    #[test]
+    fn errors_say_what_was_wrong_with_the_value() {
+        let e = StepError::OutOfRange {
+            field: Field::Vx,
+            value: 99.0,
+            limit: 5.0,
+        };
+        assert_eq!(e.to_string(), "measurement v_x = 99 is outside +-5");
+        let mut cfg = ControllerConfig::paper(ControllerKind::VfoSmc);
+        cfg.vehicle.m = -1.0;
+        let e = Controller::new(cfg).unwrap_err();
+        assert_eq!(e.field, "vehicle.m");
+        assert!(e.to_string().contains("-1"), "{e}");
+        let mut cfg = ControllerConfig::paper(ControllerKind::VfoSmc);
+        if let crate::velocity::VelocityLaw::Smc(s) = &mut cfg.velocity.law {
+            s.sigma_w.max_rate = f32::NAN;
+        }
+        assert_eq!(
+            Controller::new(cfg).unwrap_err().field,
+            "shaping.sigma_w.max_rate"
+        );
+    }
+
+    #[test]
+    fn torques_stay_finite_and_bounded_over_a_sweep_of_extreme_states() {
+        // large errors, the near-singular convergence field and saturation, for every law
+        for kind in ControllerKind::ALL {
+            let mut c = Controller::new(ControllerConfig::paper(kind)).unwrap();
+            for k in 0..2000 {
+                let f = k as f32;
+                let m = Measurement {
+                    t: f * 0.01,
+                    state: RobotState {
+                        x: 900.0 * libm::sinf(f * 0.37),
+                        y: 2.5 * libm::cosf(f * 0.011),
+                        theta: 50.0 * libm::sinf(f * 0.13),
+                        v_x: 4.9 * libm::sinf(f * 0.7),
+                        w: 9.9 * libm::cosf(f * 0.3),
+                    },
+                };
+                let s = c.step(&m);
+                assert!(s.outcome.is_ok(), "{m:?}: {:?}", s.outcome);
+                assert!(
+                    s.torques.iter().all(|t| t.is_finite() && t.abs() <= 150.0),
+                    "{:?}",
+                    s.torques
+                );
+            }
+        }
     }
 }

@@ -21,7 +21,11 @@ pub struct RobotState {
 
 /// VFO gains (Sec. 4: k_c = 1, k_1 = 5, k_2 = 1, k_3 = 1).
 #[derive(Clone, Copy, Debug, PartialEq)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(deny_unknown_fields))]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct VfoGains {
     /// Position gain of the convergence field, 1/s (Eq. 26).
     pub k_c: f32,
@@ -45,7 +49,11 @@ impl VfoGains {
 /// Fierro-Lewis gains (Eq. 24). The paper gives none: k_2 = 16 1/m^2 and k_3 = 8 1/m give the
 /// linearised lateral/heading error a double pole at 2 rad/s at v_d = 0.5 m/s; k_1 = 2 1/s.
 #[derive(Clone, Copy, Debug, PartialEq)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(deny_unknown_fields))]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct FlGains {
     pub k_1: f32,
     pub k_2: f32,
@@ -134,8 +142,8 @@ pub fn vfo(
         previous
     };
     let e_a = wrap_angle(theta_a - q.theta); // Eq. 27
-    // h*-dot = k_c (q_cd-dot - q_c-dot) + v_d-dot S1(theta_d) + v_d w_d S1perp(theta_d),
-    // with q_cd-dot = v_d S1(theta_d) and q_c-dot = v_x S1(theta) (Eq. 25)
+                                             // h*-dot = k_c (q_cd-dot - q_c-dot) + v_d-dot S1(theta_d) + v_d w_d S1perp(theta_d),
+                                             // with q_cd-dot = v_d S1(theta_d) and q_c-dot = v_x S1(theta) (Eq. 25)
     let h_dot = [
         g.k_c * (r.v_d * cd - q.v_x * c) + r.v_d_dot * cd - r.v_d * r.w_d * sd,
         g.k_c * (r.v_d * sd - q.v_x * s) + r.v_d_dot * sd + r.v_d * r.w_d * cd,
@@ -195,7 +203,11 @@ mod tests {
     fn reference_at(x_cd: f32, y_cd: f32, theta_d: f32, v_d: f32, w_d: f32) -> Reference {
         let d = 0.05;
         Reference {
-            q_d: [x_cd + d * libm::cosf(theta_d), y_cd + d * libm::sinf(theta_d), theta_d],
+            q_d: [
+                x_cd + d * libm::cosf(theta_d),
+                y_cd + d * libm::sinf(theta_d),
+                theta_d,
+            ],
             q_cd: [x_cd, y_cd],
             v_d,
             w_d,
@@ -219,7 +231,15 @@ mod tests {
             v_x: 0.5,
             w: 0.2,
         };
-        let (o, _) = vfo(&VfoGains::PAPER, OrientingLaw::Original, 0.05, &q, &r, &KinematicState::default(), 1e-3);
+        let (o, _) = vfo(
+            &VfoGains::PAPER,
+            OrientingLaw::Original,
+            0.05,
+            &q,
+            &r,
+            &KinematicState::default(),
+            1e-3,
+        );
         close(o.e_a, 0.0, "e_a");
         close(o.v_c, 0.5, "v_c");
         // h* = v_d S1, h*-dot = v_d w_d S1perp, so theta_a-dot = w_d
@@ -234,8 +254,22 @@ mod tests {
         // e_c = (1, 0); h* = (1.5, 0); theta_a = 0; e_a = 0; v_c = 1.5.
         // h*-dot = k_c (0.5 - 0.2) S1 = (0.3, 0): theta_a-dot = 0, w_c = 0.
         let r = reference_at(1.0, 0.0, 0.0, 0.5, 0.0);
-        let q = RobotState { x: 0.05, y: 0.0, theta: 0.0, v_x: 0.2, w: 0.1 };
-        let (o, _) = vfo(&VfoGains::PAPER, OrientingLaw::Original, 0.05, &q, &r, &KinematicState::default(), 1e-3);
+        let q = RobotState {
+            x: 0.05,
+            y: 0.0,
+            theta: 0.0,
+            v_x: 0.2,
+            w: 0.1,
+        };
+        let (o, _) = vfo(
+            &VfoGains::PAPER,
+            OrientingLaw::Original,
+            0.05,
+            &q,
+            &r,
+            &KinematicState::default(),
+            1e-3,
+        );
         close(o.v_c, 1.5, "v_c");
         close(o.w_c, 0.0, "w_c");
 
@@ -244,7 +278,15 @@ mod tests {
         // h*-dot = k_c((1, 0) - (0.2, 0)) + v_d w_d (0, 1) = (0.8, 0.5);
         // theta_a-dot = (1*0.5 - 1*0.8)/2 = -0.15; w_c = 5 pi/4 - 0.15.
         let r = reference_at(0.0, 1.0, 0.0, 1.0, 0.5);
-        let (o, st) = vfo(&VfoGains::PAPER, OrientingLaw::Original, 0.05, &q, &r, &KinematicState::default(), 1e-3);
+        let (o, st) = vfo(
+            &VfoGains::PAPER,
+            OrientingLaw::Original,
+            0.05,
+            &q,
+            &r,
+            &KinematicState::default(),
+            1e-3,
+        );
         let pi4 = core::f32::consts::FRAC_PI_4;
         close(o.e_a, pi4, "e_a");
         close(o.v_c, 1.0, "v_c");
@@ -252,26 +294,67 @@ mod tests {
         close(o.w_c, 5.0 * pi4 - 0.15, "w_c original");
         // Eq. 30 with k_2 = 1, k_3 = 1 at the same state, integral from the previous step
         // (e_a_int 0.002 + pi/4 * 0.001): k_1 e_a + (theta_a-dot - w) + int + w.
-        let prev = KinematicState { e_a_int: 0.002, ..st };
-        let (p, _) = vfo(&VfoGains::PAPER, OrientingLaw::MultiParameter, 0.05, &q, &r, &prev, 1e-3);
-        close(p.w_c, 5.0 * pi4 - 0.15 + 0.002 + pi4 * 1e-3, "w_c multi-parameter");
+        let prev = KinematicState {
+            e_a_int: 0.002,
+            ..st
+        };
+        let (p, _) = vfo(
+            &VfoGains::PAPER,
+            OrientingLaw::MultiParameter,
+            0.05,
+            &q,
+            &r,
+            &prev,
+            1e-3,
+        );
+        close(
+            p.w_c,
+            5.0 * pi4 - 0.15 + 0.002 + pi4 * 1e-3,
+            "w_c multi-parameter",
+        );
         // with k_3 = 0 the two laws coincide (model-notes.md)
-        let g = VfoGains { k_3: 0.0, ..VfoGains::PAPER };
+        let g = VfoGains {
+            k_3: 0.0,
+            ..VfoGains::PAPER
+        };
         let (m, _) = vfo(&g, OrientingLaw::MultiParameter, 0.05, &q, &r, &prev, 1e-3);
         close(m.w_c, o.w_c, "k_3 = 0");
     }
 
     #[test]
     fn theta_a_is_continuous_across_the_branch_cut_and_held_at_the_singularity() {
-        let q = RobotState { theta: 3.1, ..Default::default() };
+        let q = RobotState {
+            theta: 3.1,
+            ..Default::default()
+        };
         // h* pointing just past pi: atan2 jumps to -pi, theta_a must not
         let r = reference_at(-1.0, -0.01, 3.13, 0.0, 0.0);
-        let st = KinematicState { theta_a: 3.1, e_a_int: 0.0, started: true };
-        let (o, _) = vfo(&VfoGains::PAPER, OrientingLaw::Original, 0.0, &q, &r, &st, 1e-3);
+        let st = KinematicState {
+            theta_a: 3.1,
+            e_a_int: 0.0,
+            started: true,
+        };
+        let (o, _) = vfo(
+            &VfoGains::PAPER,
+            OrientingLaw::Original,
+            0.0,
+            &q,
+            &r,
+            &st,
+            1e-3,
+        );
         assert!(o.theta_a > 3.1 && o.theta_a < 3.2, "theta_a {}", o.theta_a);
         // h* = 0 (robot COG on the reference, v_d = 0): theta_a held, no NaN
         let r0 = reference_at(0.0, 0.0, 0.0, 0.0, 0.0);
-        let (z, _) = vfo(&VfoGains::PAPER, OrientingLaw::MultiParameter, 0.0, &RobotState::default(), &r0, &st, 1e-3);
+        let (z, _) = vfo(
+            &VfoGains::PAPER,
+            OrientingLaw::MultiParameter,
+            0.0,
+            &RobotState::default(),
+            &r0,
+            &st,
+            1e-3,
+        );
         assert_eq!(z.theta_a, 3.1);
         assert!(z.w_c.is_finite() && z.v_c == 0.0 && z.theta_a_dot == 0.0);
     }
@@ -281,9 +364,16 @@ mod tests {
         // Robot COG at origin heading 0; reference COG at (0.1, 0.2) heading 0.3, v_d = 0.5,
         // w_d = 0.2: e_x = 0.1, e_y = 0.2, e_theta = 0.3.
         let r = reference_at(0.1, 0.2, 0.3, 0.5, 0.2);
-        let q = RobotState { x: 0.05, ..Default::default() };
+        let q = RobotState {
+            x: 0.05,
+            ..Default::default()
+        };
         let o = fierro_lewis(&FlGains::DEFAULT, 0.05, &q, &r);
         close(o.v_c, 0.5 * libm::cosf(0.3) + 2.0 * 0.1, "v_c");
-        close(o.w_c, 0.2 + 16.0 * 0.5 * 0.2 + 8.0 * 0.5 * libm::sinf(0.3), "w_c");
+        close(
+            o.w_c,
+            0.2 + 16.0 * 0.5 * 0.2 + 8.0 * 0.5 * libm::sinf(0.3),
+            "w_c",
+        );
     }
 }

@@ -1,6 +1,15 @@
 #![cfg_attr(not(test), no_std)]
 #![doc = include_str!("../README.md")]
-#![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing, clippy::panic)]
+// No panicking paths on the control path (the tests may unwrap).
+#![cfg_attr(
+    not(test),
+    deny(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::indexing_slicing,
+        clippy::panic
+    )
+)]
 
 pub mod controller;
 pub mod kinematic;
@@ -12,8 +21,8 @@ pub mod trajectory;
 pub mod velocity;
 
 pub use controller::{
-    ConfigError, Controller, ControllerConfig, ControllerState, Diagnostics, Field, InputLimits, Measurement, Step,
-    StepError,
+    ConfigError, Controller, ControllerConfig, ControllerState, Diagnostics, Field, InputLimits,
+    Measurement, Step, StepError,
 };
 pub use kinematic::{KinematicLaw, OrientingLaw, RobotState};
 pub use params::VehicleParams;

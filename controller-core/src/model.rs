@@ -72,7 +72,12 @@ pub fn friction(p: &VehicleParams, eta: &Vector2<f32>, sign: Sign) -> Friction {
     // Eq. 14, per wheel: fl, rl, fr, rr.
     let fx = |n: f32, y_i: f32| p.mu_x * n * sign.of(v - w * y_i);
     let fy = |n: f32, x_i: f32| p.mu_y * n * sign.of(w * (p.d + x_i));
-    let (flx, rlx, frx, rrx) = (fx(n_front, p.c), fx(n_rear, p.c), fx(n_front, -p.c), fx(n_rear, -p.c));
+    let (flx, rlx, frx, rrx) = (
+        fx(n_front, p.c),
+        fx(n_rear, p.c),
+        fx(n_front, -p.c),
+        fx(n_rear, -p.c),
+    );
     let (fly, rly) = (fy(n_front, p.a), fy(n_rear, -p.b));
     let (fry, rry) = (fly, rly);
     Friction {
@@ -100,7 +105,10 @@ pub fn eta_dot(
     friction_sign: Sign,
 ) -> Vector2<f32> {
     let reflected = 4.0 * p.i_w / (p.r * p.r);
-    let m_eff = Vector2::new(p.m + reflected, p.i + p.m * p.d * p.d + reflected * p.c * p.c);
+    let m_eff = Vector2::new(
+        p.m + reflected,
+        p.i + p.m * p.d * p.d + reflected * p.c * p.c,
+    );
     let f_d_bar = Vector2::new(f_d[0], p.d * f_d[1] + f_d[2]);
     let rhs = b_bar(p) * f - c_bar(p, eta.y) * eta - r_bar(p, eta, friction_sign) + f_d_bar;
     rhs.component_div(&m_eff)
@@ -154,7 +162,11 @@ mod tests {
         let f = friction(&P, &Vector2::new(0.5, 0.2), Sign::Hard);
         let mg = P.m * P.g;
         assert!((f.f_x - 0.003 * mg).abs() < 1e-3, "f_x {}", f.f_x);
-        assert!((f.f_y - 0.6 * (2.0 * 441.45 - 2.0 * 294.3)).abs() < 1e-2, "f_y {}", f.f_y);
+        assert!(
+            (f.f_y - 0.6 * (2.0 * 441.45 - 2.0 * 294.3)).abs() < 1e-2,
+            "f_y {}",
+            f.f_y
+        );
         let m_r = 0.2 * 0.6 * 2.0 * 441.45 + 0.3 * 0.6 * 2.0 * 294.3;
         assert!((f.m_r - m_r).abs() < 1e-2, "M_r {} vs {m_r}", f.m_r);
         // A turn the other way flips both.
@@ -175,7 +187,10 @@ mod tests {
         // about -244 / +248 N.
         let eta = Vector2::new(0.5, 0.2);
         let f = b_bar_inv(&P) * (c_bar(&P, eta.y) * eta + r_bar(&P, &eta, Sign::Hard));
-        assert!((f.x + 244.0).abs() < 1.0 && (f.y - 248.1).abs() < 1.0, "{f}");
+        assert!(
+            (f.x + 244.0).abs() < 1.0 && (f.y - 248.1).abs() < 1.0,
+            "{f}"
+        );
         let acc = eta_dot(&P, &eta, &f, &[0.0; 3], Sign::Hard);
         assert!(acc.amax() < 1e-4, "{acc}");
     }

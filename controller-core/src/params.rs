@@ -2,7 +2,11 @@
 
 /// Physical parameters of the 4WD SSMR, SI units. Names follow the paper.
 #[derive(Clone, Copy, Debug, PartialEq)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(deny_unknown_fields))]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct VehicleParams {
     /// Mass m, kg.
     pub m: f32,

@@ -151,7 +151,10 @@ mod tests {
             let vx = (r2.q_cd[0] - r0.q_cd[0]) / (2.0 * h);
             let vy = (r2.q_cd[1] - r0.q_cd[1]) / (2.0 * h);
             let (s, c) = libm::sincosf(r1.q_d[2]);
-            assert!((vx - r1.v_d * c).abs() < 2e-3 && (vy - r1.v_d * s).abs() < 2e-3, "{path:?} t={t}");
+            assert!(
+                (vx - r1.v_d * c).abs() < 2e-3 && (vy - r1.v_d * s).abs() < 2e-3,
+                "{path:?} t={t}"
+            );
             let w = wrap_angle(r2.q_d[2] - r0.q_d[2]) / (2.0 * h);
             assert!((w - r1.w_d).abs() < 2e-3, "w_d at {t}: {w} vs {}", r1.w_d);
             assert!(((r2.v_d - r0.v_d) / (2.0 * h) - r1.v_d_dot).abs() < 3e-3);

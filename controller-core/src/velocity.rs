@@ -9,7 +9,11 @@ use nalgebra::Vector2;
 
 /// Low-pass filter, then rate limiter, then saturation, on one signal.
 #[derive(Clone, Copy, Debug, PartialEq)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(deny_unknown_fields))]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct Shaping {
     /// Time constant of the first-order low-pass filter, s (0 = no filter).
     pub tau_s: f32,
@@ -138,7 +142,8 @@ pub fn velocity_step(
     );
     let eta_v = Vector2::new(eta[0], eta[1]);
     // Eq. 33: F = Bbar^-1 (Mbar u + Cbar eta + Rbar)
-    let f_raw = b_bar_inv(p) * (m_bar(p) * u + c_bar(p, eta[1]) * eta_v + r_bar(p, &eta_v, vp.friction_sign));
+    let f_raw = b_bar_inv(p)
+        * (m_bar(p) * u + c_bar(p, eta[1]) * eta_v + r_bar(p, &eta_v, vp.friction_sign));
     let force = [
         shape(&vp.force, &st.force[0], f_raw.x, dt),
         shape(&vp.force, &st.force[1], f_raw.y, dt),
@@ -186,7 +191,11 @@ mod tests {
         VelocityParams {
             k_eta: [10.0, 10.0],
             law,
-            force: Shaping { tau_s: 0.0, max_rate: 1e9, limit: 1e5 },
+            force: Shaping {
+                tau_s: 0.0,
+                max_rate: 1e9,
+                limit: 1e5,
+            },
             friction_sign: Sign::Hard,
             eta_c_dot_tau_s: 0.0,
             tau_max: 1e5,
@@ -194,19 +203,44 @@ mod tests {
     }
 
     fn smc(sign: Sign) -> VelocityLaw {
-        let open = Shaping { tau_s: 0.0, max_rate: 1e9, limit: 1e9 };
-        VelocityLaw::Smc(SmcParams { rho_v: 100.0, rho_w: 225.0, sign, sigma_v: open, sigma_w: open })
+        let open = Shaping {
+            tau_s: 0.0,
+            max_rate: 1e9,
+            limit: 1e9,
+        };
+        VelocityLaw::Smc(SmcParams {
+            rho_v: 100.0,
+            rho_w: 225.0,
+            sign,
+            sigma_v: open,
+            sigma_w: open,
+        })
     }
 
     #[test]
     fn shaping_filters_limits_the_rate_and_saturates() {
-        let p = Shaping { tau_s: 0.01, max_rate: 100.0, limit: 0.5 };
+        let p = Shaping {
+            tau_s: 0.01,
+            max_rate: 100.0,
+            limit: 0.5,
+        };
         let s = shape(&p, &ShapedState::default(), 1.0, 1e-3);
         assert!((s.filtered - 1e-3 / 0.011).abs() < 1e-6, "low-pass step");
-        assert_eq!(s.out, s.filtered, "under the rate limit the filter output passes");
-        let fast = Shaping { tau_s: 0.0, max_rate: 100.0, limit: 0.5 };
+        assert_eq!(
+            s.out, s.filtered,
+            "under the rate limit the filter output passes"
+        );
+        let fast = Shaping {
+            tau_s: 0.0,
+            max_rate: 100.0,
+            limit: 0.5,
+        };
         let s = shape(&fast, &ShapedState::default(), 1.0, 1e-3);
-        assert!((s.out - 0.1).abs() < 1e-6, "rate limited to 100/s: {}", s.out);
+        assert!(
+            (s.out - 0.1).abs() < 1e-6,
+            "rate limited to 100/s: {}",
+            s.out
+        );
         let mut st = ShapedState::default();
         for _ in 0..100 {
             st = shape(&fast, &st, 1.0, 1e-3);
@@ -220,42 +254,95 @@ mod tests {
     #[test]
     fn ctm_holds_a_steady_turn_with_the_model_forces() {
         let eta = [0.5, 0.2];
-        let st = VelocityState { eta_c_filtered: eta, started: true, ..Default::default() };
+        let st = VelocityState {
+            eta_c_filtered: eta,
+            started: true,
+            ..Default::default()
+        };
         let (o, _) = velocity_step(&params(VelocityLaw::Ctm), &P, eta, eta, &st, 1e-3);
-        assert!((o.force[0] + 244.0).abs() < 1.0 && (o.force[1] - 248.1).abs() < 1.0, "{:?}", o.force);
-        assert!((o.tau[0] - 0.1 * o.force[0]).abs() < 1e-3 && (o.tau[3] - 0.1 * o.force[1]).abs() < 1e-3);
+        assert!(
+            (o.force[0] + 244.0).abs() < 1.0 && (o.force[1] - 248.1).abs() < 1.0,
+            "{:?}",
+            o.force
+        );
+        assert!(
+            (o.tau[0] - 0.1 * o.force[0]).abs() < 1e-3
+                && (o.tau[3] - 0.1 * o.force[1]).abs() < 1e-3
+        );
     }
 
     #[test]
     fn smc_pushes_against_the_velocity_error_with_its_full_gain() {
-        let st = VelocityState { eta_c_filtered: [0.5, 0.2], started: true, ..Default::default() };
+        let st = VelocityState {
+            eta_c_filtered: [0.5, 0.2],
+            started: true,
+            ..Default::default()
+        };
         // too slow and turning too little: sigma = [+rho_v, +rho_w]
-        let (o, _) = velocity_step(&params(smc(Sign::Hard)), &P, [0.5, 0.2], [0.45, 0.1], &st, 1e-3);
+        let (o, _) = velocity_step(
+            &params(smc(Sign::Hard)),
+            &P,
+            [0.5, 0.2],
+            [0.45, 0.1],
+            &st,
+            1e-3,
+        );
         assert_eq!(o.sigma, [100.0, 225.0]);
-        let (ctm, _) = velocity_step(&params(VelocityLaw::Ctm), &P, [0.5, 0.2], [0.45, 0.1], &st, 1e-3);
-        assert!(o.force[0] + o.force[1] > ctm.force[0] + ctm.force[1] + 1e4, "more push");
-        assert!(o.force[1] - o.force[0] > ctm.force[1] - ctm.force[0] + 1e4, "more turn");
+        let (ctm, _) = velocity_step(
+            &params(VelocityLaw::Ctm),
+            &P,
+            [0.5, 0.2],
+            [0.45, 0.1],
+            &st,
+            1e-3,
+        );
+        assert!(
+            o.force[0] + o.force[1] > ctm.force[0] + ctm.force[1] + 1e4,
+            "more push"
+        );
+        assert!(
+            o.force[1] - o.force[0] > ctm.force[1] - ctm.force[0] + 1e4,
+            "more turn"
+        );
         // too fast: the sign flips
-        let (o, _) = velocity_step(&params(smc(Sign::Hard)), &P, [0.5, 0.2], [0.55, 0.3], &st, 1e-3);
+        let (o, _) = velocity_step(
+            &params(smc(Sign::Hard)),
+            &P,
+            [0.5, 0.2],
+            [0.55, 0.3],
+            &st,
+            1e-3,
+        );
         assert_eq!(o.sigma, [-100.0, -225.0]);
     }
 
     #[test]
     fn boundary_layer_makes_sigma_proportional_inside_it() {
-        let st = VelocityState { eta_c_filtered: [0.5, 0.2], started: true, ..Default::default() };
+        let st = VelocityState {
+            eta_c_filtered: [0.5, 0.2],
+            started: true,
+            ..Default::default()
+        };
         let law = smc(Sign::Boundary { width: 0.1 });
         let (o, _) = velocity_step(&params(law), &P, [0.5, 0.2], [0.48, 0.15], &st, 1e-3);
         assert!((o.sigma[0] - 100.0 * 0.2).abs() < 1e-3, "{:?}", o.sigma);
         assert!((o.sigma[1] - 225.0 * 0.5).abs() < 1e-3, "{:?}", o.sigma);
         let (o, _) = velocity_step(&params(law), &P, [0.5, 0.2], [0.1, 0.9], &st, 1e-3);
-        assert_eq!(o.sigma, [100.0, -225.0], "outside the layer it is the full gain");
+        assert_eq!(
+            o.sigma,
+            [100.0, -225.0],
+            "outside the layer it is the full gain"
+        );
     }
 
     #[test]
     fn torques_never_exceed_the_drive_limit() {
         let mut vp = params(smc(Sign::Hard));
         vp.tau_max = 150.0;
-        let st = VelocityState { started: true, ..Default::default() };
+        let st = VelocityState {
+            started: true,
+            ..Default::default()
+        };
         let (o, _) = velocity_step(&vp, &P, [2.0, 3.0], [0.0, -3.0], &st, 1e-3);
         assert!(o.tau.iter().all(|t| t.abs() <= 150.0), "{:?}", o.tau);
         assert!(o.saturated);

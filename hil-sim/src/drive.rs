@@ -74,7 +74,10 @@ mod tests {
         d.command(&p, 12.3456);
         assert!((d.setpoint_nm - 12.35).abs() < 1e-9);
         d.advance(&p, 1e-3);
-        assert!((d.applied_nm - 12.35 * (1.0 - (-1.0f64).exp())).abs() < 1e-9, "one time constant");
+        assert!(
+            (d.applied_nm - 12.35 * (1.0 - (-1.0f64).exp())).abs() < 1e-9,
+            "one time constant"
+        );
     }
 
     #[test]

@@ -11,7 +11,10 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "hil-sim", about = "Closed-loop simulation of the 4WD skid-steered robot and its controller")]
+#[command(
+    name = "hil-sim",
+    about = "Closed-loop simulation of the 4WD skid-steered robot and its controller"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -58,7 +61,9 @@ enum Command {
 
 fn progress_bar(total: u64, what: &str) -> ProgressBar {
     let bar = ProgressBar::new(total);
-    if let Ok(style) = ProgressStyle::with_template("{msg} [{bar:40}] {percent:>3}% {elapsed_precise} eta {eta}") {
+    if let Ok(style) =
+        ProgressStyle::with_template("{msg} [{bar:40}] {percent:>3}% {elapsed_precise} eta {eta}")
+    {
         bar.set_style(style.progress_chars("=> "));
     }
     bar.set_message(what.to_string());
@@ -82,7 +87,11 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 Some(path) => {
                     let text = std::fs::read_to_string(path)
                         .map_err(|e| format!("cannot read scenario {}: {e}", path.display()))?;
-                    let text = if text.contains("preset") { text } else { format!("preset = \"{preset}\"\n{text}") };
+                    let text = if text.contains("preset") {
+                        text
+                    } else {
+                        format!("preset = \"{preset}\"\n{text}")
+                    };
                     Scenario::from_toml(&text).map_err(|e| format!("{}: {e}", path.display()))?
                 }
                 None => Scenario::preset(&preset)?,
@@ -97,7 +106,11 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 sc.duration_s = d;
             }
             if let Some(p) = plant {
-                sc.plant.model = if p == "reduced" { PlantModel::Reduced } else { PlantModel::Full };
+                sc.plant.model = if p == "reduced" {
+                    PlantModel::Reduced
+                } else {
+                    PlantModel::Full
+                };
             }
             if let Some(s) = seed {
                 sc.seed = s;
@@ -118,12 +131,16 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
         }
         Command::Table { out, duration } => {
             let scenarios = table_scenarios(duration)?;
-            let total: u64 = scenarios.iter().map(|s| (s.duration_s * s.control_rate_hz).round() as u64).sum();
+            let total: u64 = scenarios
+                .iter()
+                .map(|s| (s.duration_s * s.control_rate_hz).round() as u64)
+                .sum();
             let bar = progress_bar(total, &format!("{} runs", scenarios.len()));
             let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
             let rows = run_table(&scenarios, threads, &|done| bar.set_position(done))?;
             bar.finish_and_clear();
-            std::fs::create_dir_all(&out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+            std::fs::create_dir_all(&out)
+                .map_err(|e| format!("cannot create {}: {e}", out.display()))?;
             let md = markdown(&rows);
             std::fs::write(out.join("table.md"), &md)?;
             std::fs::write(

@@ -66,7 +66,10 @@ pub fn summarize(sc: &Scenario, rows: &[Row], force_limit_n: f32) -> Summary {
     let mut hp = Vec::with_capacity(rows.len());
     for r in rows {
         let f = [r.f_l, r.f_r].map(|x| if x.is_finite() { x } else { 0.0 });
-        lp = [low_pass(lp[0], f[0], CHATTER_TAU_S, dt), low_pass(lp[1], f[1], CHATTER_TAU_S, dt)];
+        lp = [
+            low_pass(lp[0], f[0], CHATTER_TAU_S, dt),
+            low_pass(lp[1], f[1], CHATTER_TAU_S, dt),
+        ];
         hp.push((((f[0] - lp[0]).powi(2) + (f[1] - lp[1]).powi(2)) / 2.0) as f64);
     }
     let saturated = rows
@@ -82,7 +85,9 @@ pub fn summarize(sc: &Scenario, rows: &[Row], force_limit_n: f32) -> Summary {
         duration_s: sc.duration_s,
         control_rate_hz: sc.control_rate_hz,
         steady_rms_pos_err_m: rms(pos[rows.len() * 3 / 4..].iter().copied()),
-        steady_rms_heading_err_rad: rms(steady.iter().map(|r| wrap_angle(r.theta_d - r.theta as f32) as f64)),
+        steady_rms_heading_err_rad: rms(steady
+            .iter()
+            .map(|r| wrap_angle(r.theta_d - r.theta as f32) as f64)),
         max_pos_err_m: pos.iter().copied().fold(0.0, f64::max),
         final_pos_err_m: pos.last().copied().unwrap_or(0.0),
         settling_time_s,
@@ -92,7 +97,8 @@ pub fn summarize(sc: &Scenario, rows: &[Row], force_limit_n: f32) -> Summary {
             .fold(0.0f64, |m, t| m.max(t.abs() as f64)),
         chattering_index: (hp[rows.len() * 3 / 4..].iter().sum::<f64>() / n_steady).sqrt(),
         frac_time_saturated: saturated as f64 / rows.len().max(1) as f64,
-        steady_mean_cog_lateral_speed_mps: steady.iter().map(|r| r.vy - d * r.w).sum::<f64>() / n_steady,
+        steady_mean_cog_lateral_speed_mps: steady.iter().map(|r| r.vy - d * r.w).sum::<f64>()
+            / n_steady,
         step_errors: rows.iter().filter(|r| !r.step_ok).count() as u64,
     }
 }

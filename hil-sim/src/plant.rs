@@ -108,7 +108,9 @@ const N: usize = 14;
 fn pack(s: &PlantState) -> [f64; N] {
     let o = s.omega;
     let p = s.phi;
-    [s.x, s.y, s.theta, s.vx, s.vy, s.w, o[0], o[1], o[2], o[3], p[0], p[1], p[2], p[3]]
+    [
+        s.x, s.y, s.theta, s.vx, s.vy, s.w, o[0], o[1], o[2], o[3], p[0], p[1], p[2], p[3],
+    ]
 }
 
 fn unpack(v: &[f64; N]) -> PlantState {
@@ -125,7 +127,12 @@ fn unpack(v: &[f64; N]) -> PlantState {
 }
 
 /// The state derivative of the `full` plant under wheel torques `tau` (N m).
-pub fn full_derivative(p: &PlantParams, s: &PlantState, tau: &[f64; 4], dist: &Disturbance) -> PlantState {
+pub fn full_derivative(
+    p: &PlantParams,
+    s: &PlantState,
+    tau: &[f64; 4],
+    dist: &Disturbance,
+) -> PlantState {
     let v = &p.vehicle;
     let t = &p.tyre;
     let (m, iz, r, i_w) = (v.m as f64, v.i as f64, v.r as f64, v.i_w as f64);
@@ -171,12 +178,20 @@ pub fn full_derivative(p: &PlantParams, s: &PlantState, tau: &[f64; 4], dist: &D
 
 /// The state derivative of the `reduced` plant: Eq. 20 with the true parameters, the ICR
 /// constraint imposed (v_y = d w) and the wheels rolling without slip.
-pub fn reduced_derivative(p: &PlantParams, s: &PlantState, tau: &[f64; 4], dist: &Disturbance) -> PlantState {
+pub fn reduced_derivative(
+    p: &PlantParams,
+    s: &PlantState,
+    tau: &[f64; 4],
+    dist: &Disturbance,
+) -> PlantState {
     let v = &p.vehicle;
     let eta = nalgebra::Vector2::new(s.vx as f32, s.w as f32);
     // side forces from the wheel torques (Eq. 10); the wheel inertia is in model::eta_dot
     let r = v.r as f64;
-    let f = nalgebra::Vector2::new(((tau[0] + tau[1]) / r) as f32, ((tau[2] + tau[3]) / r) as f32);
+    let f = nalgebra::Vector2::new(
+        ((tau[0] + tau[1]) / r) as f32,
+        ((tau[2] + tau[3]) / r) as f32,
+    );
     let dist32 = dist.map(|x| x as f32);
     let sign = Sign::Boundary {
         width: p.reduced_sign_width_mps as f32,

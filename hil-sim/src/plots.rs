@@ -20,7 +20,11 @@ fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // The embedded font is a valid TrueType file; failure would only mean no text.
-        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            dejavu::sans::regular(),
+        );
     });
 }
 
@@ -37,8 +41,17 @@ fn range(series: &[Series]) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
-fn panel(area: &DrawingArea<BitMapBackend, Shift>, title: &str, y_label: &str, series: &[Series]) -> PlotResult {
-    let t_end = series.iter().flat_map(|s| s.2.last()).map(|p| p.0).fold(1e-3, f64::max);
+fn panel(
+    area: &DrawingArea<BitMapBackend, Shift>,
+    title: &str,
+    y_label: &str,
+    series: &[Series],
+) -> PlotResult {
+    let t_end = series
+        .iter()
+        .flat_map(|s| s.2.last())
+        .map(|p| p.0)
+        .fold(1e-3, f64::max);
     let (lo, hi) = range(series);
     let mut chart = ChartBuilder::on(area)
         .caption(title, ("sans-serif", 20))
@@ -46,11 +59,18 @@ fn panel(area: &DrawingArea<BitMapBackend, Shift>, title: &str, y_label: &str, s
         .x_label_area_size(35)
         .y_label_area_size(60)
         .build_cartesian_2d(0.0..t_end, lo..hi)?;
-    chart.configure_mesh().x_desc("t [s]").y_desc(y_label).draw()?;
+    chart
+        .configure_mesh()
+        .x_desc("t [s]")
+        .y_desc(y_label)
+        .draw()?;
     for (name, color, points) in series {
         let c = *color;
         chart
-            .draw_series(LineSeries::new(points.iter().copied().filter(|p| p.1.is_finite()), c.stroke_width(2)))?
+            .draw_series(LineSeries::new(
+                points.iter().copied().filter(|p| p.1.is_finite()),
+                c.stroke_width(2),
+            ))?
             .label(*name)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
     }
@@ -80,8 +100,9 @@ pub fn plot_run(dir: &Path, rows: &[Row], d: f64, title: &str) -> PlotResult {
         let file = dir.join("xy.png");
         let root = BitMapBackend::new(&file, (900, 900)).into_drawing_area();
         root.fill(&WHITE)?;
-        let reference: Vec<(f64, f64)> =
-            every(rows).map(|r| cog(r.x_d as f64, r.y_d as f64, r.theta_d as f64)).collect();
+        let reference: Vec<(f64, f64)> = every(rows)
+            .map(|r| cog(r.x_d as f64, r.y_d as f64, r.theta_d as f64))
+            .collect();
         let actual: Vec<(f64, f64)> = every(rows).map(|r| cog(r.x, r.y, r.theta)).collect();
         let all = reference.iter().chain(&actual);
         let (x0, x1, y0, y1) = all.fold((f64::MAX, f64::MIN, f64::MAX, f64::MIN), |b, p| {
@@ -95,13 +116,22 @@ pub fn plot_run(dir: &Path, rows: &[Row], d: f64, title: &str) -> PlotResult {
             .x_label_area_size(40)
             .y_label_area_size(50)
             .build_cartesian_2d(cx - half..cx + half, cy - half..cy + half)?;
-        chart.configure_mesh().x_desc("X [m]").y_desc("Y [m]").draw()?;
-        for (name, color, width, pts) in [("reference", REFERENCE, 5, reference), ("robot", ACTUAL, 2, actual)] {
+        chart
+            .configure_mesh()
+            .x_desc("X [m]")
+            .y_desc("Y [m]")
+            .draw()?;
+        for (name, color, width, pts) in [
+            ("reference", REFERENCE, 5, reference),
+            ("robot", ACTUAL, 2, actual),
+        ] {
             let start = pts.first().copied();
             chart
                 .draw_series(LineSeries::new(pts, color.stroke_width(width)))?
                 .label(name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
             if let Some(p) = start {
                 chart.draw_series(std::iter::once(Circle::new(p, 6, color.filled())))?;
             }
@@ -125,7 +155,12 @@ pub fn plot_run(dir: &Path, rows: &[Row], d: f64, title: &str) -> PlotResult {
             series(rows, "v_c (commanded)", COMMAND, |r| r.v_c as f64),
             series(rows, "v_x (actual)", ACTUAL, |r| r.vx),
         ];
-        panel(&parts[0], &format!("{title}: linear velocity"), "v [m/s]", &v)?;
+        panel(
+            &parts[0],
+            &format!("{title}: linear velocity"),
+            "v [m/s]",
+            &v,
+        )?;
         let w = [
             series(rows, "w_d (desired)", REFERENCE, |r| r.w_d as f64),
             series(rows, "w_c (commanded)", COMMAND, |r| r.w_c as f64),
@@ -153,7 +188,12 @@ pub fn plot_run(dir: &Path, rows: &[Row], d: f64, title: &str) -> PlotResult {
         root.fill(&WHITE)?;
         let parts = root.split_evenly((2, 1));
         let e = [series(rows, "|q_cd - q_c|", ACTUAL, |r| r.pos_err(d))];
-        panel(&parts[0], &format!("{title}: COG position error"), "[m]", &e)?;
+        panel(
+            &parts[0],
+            &format!("{title}: COG position error"),
+            "[m]",
+            &e,
+        )?;
         let h = [series(rows, "theta_d - theta", ACTUAL, |r| {
             controller_core::math::wrap_angle(r.theta_d - r.theta as f32) as f64
         })];

@@ -150,7 +150,11 @@ impl Scenario {
         let paper = ControllerConfig::paper(kind);
         let d = paper.vehicle.d as f64;
         let (trajectory, initial, duration_s) = match name {
-            "paper-circle" => (Path::PAPER_CIRCLE, initial_from_cog(d, 2.0, 0.0, FRAC_PI_4), 40.0),
+            "paper-circle" => (
+                Path::PAPER_CIRCLE,
+                initial_from_cog(d, 2.0, 0.0, FRAC_PI_4),
+                40.0,
+            ),
             "figure-eight" => (
                 Path::FigureEight {
                     center: [0.0, 0.0],
@@ -169,7 +173,12 @@ impl Scenario {
                 initial_from_cog(d, 0.0, 0.5, -FRAC_PI_4),
                 20.0,
             ),
-            other => return err(format!("unknown preset `{other}`; presets: {}", PRESETS.join(", "))),
+            other => {
+                return err(format!(
+                    "unknown preset `{other}`; presets: {}",
+                    PRESETS.join(", ")
+                ))
+            }
         };
         let (vfo, fl) = (VfoGains::PAPER, FlGains::DEFAULT);
         let VelocityLaw::Smc(smc) = paper.velocity.law else {
@@ -232,14 +241,22 @@ impl Scenario {
         let preset = match user.get("preset") {
             None => "paper-circle",
             Some(toml::Value::String(s)) => s.as_str(),
-            Some(other) => return err(format!("preset = {other}: must be a string ({})", PRESETS.join(", "))),
+            Some(other) => {
+                return err(format!(
+                    "preset = {other}: must be a string ({})",
+                    PRESETS.join(", ")
+                ))
+            }
         };
         let base = Self::preset(preset)?;
         let mut merged = toml::Table::try_from(&base).map_err(|e| ScenarioError(e.to_string()))?;
         merge(&mut merged, &user, "")?;
-        let sc: Scenario = toml::Value::Table(merged)
-            .try_into()
-            .map_err(|e: toml::de::Error| ScenarioError(format!("scenario file: {}", e.message())))?;
+        let sc: Scenario =
+            toml::Value::Table(merged)
+                .try_into()
+                .map_err(|e: toml::de::Error| {
+                    ScenarioError(format!("scenario file: {}", e.message()))
+                })?;
         sc.validate()?;
         Ok(sc)
     }
@@ -247,7 +264,11 @@ impl Scenario {
     pub fn kind(&self) -> Result<ControllerKind, ScenarioError> {
         ControllerKind::from_name(&self.controller).ok_or_else(|| {
             let names: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).collect();
-            ScenarioError(format!("controller = `{}`: must be one of {}", self.controller, names.join(", ")))
+            ScenarioError(format!(
+                "controller = `{}`: must be one of {}",
+                self.controller,
+                names.join(", ")
+            ))
         })
     }
 
@@ -255,7 +276,13 @@ impl Scenario {
     pub fn controller_config(&self) -> Result<ControllerConfig, ScenarioError> {
         let kind = self.kind()?;
         let mut c = ControllerConfig::paper(kind);
-        let boundary = |w: f32| if w == 0.0 { Sign::Hard } else { Sign::Boundary { width: w } };
+        let boundary = |w: f32| {
+            if w == 0.0 {
+                Sign::Hard
+            } else {
+                Sign::Boundary { width: w }
+            }
+        };
         c.vehicle = self.vehicle;
         c.kinematic = match c.kinematic {
             KinematicLaw::Vfo { law, .. } => KinematicLaw::Vfo {
@@ -301,7 +328,10 @@ impl Scenario {
             ("drive.tau_max_nm", dr.tau_max_nm),
             ("drive.time_constant_s", dr.time_constant_s),
             ("drive.torque_step_nm", dr.torque_step_nm),
-            ("drive.encoder_counts_per_rev", dr.encoder_counts_per_rev as f64),
+            (
+                "drive.encoder_counts_per_rev",
+                dr.encoder_counts_per_rev as f64,
+            ),
             ("plant_steps_per_tick", self.plant_steps_per_tick as f64),
         ];
         for (key, value) in positive {
@@ -356,10 +386,17 @@ impl Scenario {
 /// replaces the preset's trajectory whole.
 fn merge(base: &mut toml::Table, user: &toml::Table, path: &str) -> Result<(), ScenarioError> {
     for (key, value) in user {
-        let full = if path.is_empty() { key.clone() } else { format!("{path}.{key}") };
+        let full = if path.is_empty() {
+            key.clone()
+        } else {
+            format!("{path}.{key}")
+        };
         let Some(slot) = base.get_mut(key) else {
             let known: Vec<&str> = base.keys().map(|k| k.as_str()).collect();
-            return err(format!("unknown key `{full}` (known here: {})", known.join(", ")));
+            return err(format!(
+                "unknown key `{full}` (known here: {})",
+                known.join(", ")
+            ));
         };
         match (slot, value) {
             (toml::Value::Table(b), toml::Value::Table(u)) => {
@@ -370,7 +407,9 @@ fn merge(base: &mut toml::Table, user: &toml::Table, path: &str) -> Result<(), S
                     merge(b, u, &full)?;
                 }
             }
-            (slot @ toml::Value::Float(_), toml::Value::Integer(i)) => *slot = toml::Value::Float(*i as f64),
+            (slot @ toml::Value::Float(_), toml::Value::Integer(i)) => {
+                *slot = toml::Value::Float(*i as f64)
+            }
             (slot, value) if slot.same_type(value) => *slot = value.clone(),
             (slot, value) => {
                 return err(format!(
@@ -404,9 +443,16 @@ mod tests {
         )
         .unwrap();
         assert_eq!(sc.controller, "vfo-smc");
-        assert_eq!((sc.perturbation, sc.duration_s, sc.vehicle.m), (0.3, 12.0, 160.0));
+        assert_eq!(
+            (sc.perturbation, sc.duration_s, sc.vehicle.m),
+            (0.3, 12.0, 160.0)
+        );
         assert_eq!(sc.plant.model, PlantModel::Reduced);
-        assert_eq!(sc.gains.vfo, VfoGains::PAPER, "untouched keys keep the preset's values");
+        assert_eq!(
+            sc.gains.vfo,
+            VfoGains::PAPER,
+            "untouched keys keep the preset's values"
+        );
         let eight = Scenario::from_toml("[trajectory]\nkind = \"figure-eight\"\ncenter = [0, 0]\nhalf_width = 2.0\nperiod = 30\n").unwrap();
         assert!(matches!(eight.trajectory, Path::FigureEight { period, .. } if period == 30.0));
     }
@@ -427,7 +473,10 @@ mod tests {
         ];
         for (text, needle) in cases {
             let e = Scenario::from_toml(text).unwrap_err().to_string();
-            assert!(e.contains(needle), "`{text}` gave `{e}`, which does not name `{needle}`");
+            assert!(
+                e.contains(needle),
+                "`{text}` gave `{e}`, which does not name `{needle}`"
+            );
         }
     }
 }

@@ -52,10 +52,45 @@ pub struct Row {
 
 /// Column names of [`Row`] in log.csv, in order.
 pub const COLUMNS: [&str; 39] = [
-    "t", "x", "y", "theta", "vx", "vy", "w", "x_m", "y_m", "theta_m", "vx_m", "w_m", "x_d", "y_d", "theta_d",
-    "v_d", "w_d", "v_d_dot", "w_d_dot", "v_c", "w_c", "e_a", "theta_a", "e_a_int", "sigma_v", "sigma_w", "f_l",
-    "f_r", "tau_fl", "tau_rl", "tau_fr", "tau_rr", "omega_fl_m", "omega_rl_m", "omega_fr_m", "omega_rr_m",
-    "step_ok", "plant_vy_minus_dw", "e_pos",
+    "t",
+    "x",
+    "y",
+    "theta",
+    "vx",
+    "vy",
+    "w",
+    "x_m",
+    "y_m",
+    "theta_m",
+    "vx_m",
+    "w_m",
+    "x_d",
+    "y_d",
+    "theta_d",
+    "v_d",
+    "w_d",
+    "v_d_dot",
+    "w_d_dot",
+    "v_c",
+    "w_c",
+    "e_a",
+    "theta_a",
+    "e_a_int",
+    "sigma_v",
+    "sigma_w",
+    "f_l",
+    "f_r",
+    "tau_fl",
+    "tau_rl",
+    "tau_fr",
+    "tau_rr",
+    "omega_fl_m",
+    "omega_rl_m",
+    "omega_fr_m",
+    "omega_rr_m",
+    "step_ok",
+    "plant_vy_minus_dw",
+    "e_pos",
 ];
 
 /// A finished run.
@@ -70,7 +105,13 @@ pub fn simulate(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<Run, Scen
     let config = sc.controller_config()?;
     let mut controller = Controller::new(config).map_err(|e| ScenarioError(e.to_string()))?;
     let params = PlantParams::perturbed(&sc.vehicle, &sc.plant.tyre, sc.perturbation);
-    let mut plant = Plant::new(sc.plant.model, params, sc.initial.x_m, sc.initial.y_m, sc.initial.theta_rad);
+    let mut plant = Plant::new(
+        sc.plant.model,
+        params,
+        sc.initial.x_m,
+        sc.initial.y_m,
+        sc.initial.theta_rad,
+    );
     let mut drives = [Drive::default(); 4];
     let mut rng = Rng::new(sc.seed);
     let period = 1.0 / sc.control_rate_hz;
@@ -95,7 +136,8 @@ pub fn simulate(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<Run, Scen
             },
         };
         let counts = s.phi.map(|p| encoder_counts(&sc.drive, p));
-        let omega_m = [0, 1, 2, 3].map(|i| encoder_speed(&sc.drive, counts[i], counts_before[i], period));
+        let omega_m =
+            [0, 1, 2, 3].map(|i| encoder_speed(&sc.drive, counts[i], counts_before[i], period));
         counts_before = counts;
         // decide
         let step = controller.step(&meas);
@@ -104,7 +146,11 @@ pub fn simulate(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<Run, Scen
             drive.command(&sc.drive, tau as f64);
         }
         let dist = if t >= sc.disturbance.start_s && t < sc.disturbance.end_s {
-            [sc.disturbance.force_x_n, sc.disturbance.force_y_n, sc.disturbance.moment_nm]
+            [
+                sc.disturbance.force_x_n,
+                sc.disturbance.force_y_n,
+                sc.disturbance.moment_nm,
+            ]
         } else {
             [0.0; 3]
         };
@@ -173,19 +219,42 @@ impl Row {
     pub fn pos_err(&self, d: f64) -> f64 {
         let (xc, yc) = (self.x - d * self.theta.cos(), self.y - d * self.theta.sin());
         let td = self.theta_d as f64;
-        let (xcd, ycd) = (self.x_d as f64 - d * td.cos(), self.y_d as f64 - d * td.sin());
+        let (xcd, ycd) = (
+            self.x_d as f64 - d * td.cos(),
+            self.y_d as f64 - d * td.sin(),
+        );
         (xcd - xc).hypot(ycd - yc)
     }
 
     /// The CSV line of this row (floats in shortest round-trip form).
     pub fn csv(&self, d: f64) -> String {
         let mut f: Vec<String> = Vec::with_capacity(COLUMNS.len());
-        f.extend([self.t, self.x, self.y, self.theta, self.vx, self.vy, self.w].map(|v| v.to_string()));
+        f.extend(
+            [self.t, self.x, self.y, self.theta, self.vx, self.vy, self.w].map(|v| v.to_string()),
+        );
         f.extend(
             [
-                self.x_m, self.y_m, self.theta_m, self.vx_m, self.w_m, self.x_d, self.y_d, self.theta_d, self.v_d,
-                self.w_d, self.v_d_dot, self.w_d_dot, self.v_c, self.w_c, self.e_a, self.theta_a, self.e_a_int,
-                self.sigma_v, self.sigma_w, self.f_l, self.f_r,
+                self.x_m,
+                self.y_m,
+                self.theta_m,
+                self.vx_m,
+                self.w_m,
+                self.x_d,
+                self.y_d,
+                self.theta_d,
+                self.v_d,
+                self.w_d,
+                self.v_d_dot,
+                self.w_d_dot,
+                self.v_c,
+                self.w_c,
+                self.e_a,
+                self.theta_a,
+                self.e_a_int,
+                self.sigma_v,
+                self.sigma_w,
+                self.f_l,
+                self.f_r,
             ]
             .map(|v| v.to_string()),
         );

@@ -34,7 +34,8 @@ pub fn run_table(
 ) -> Result<Vec<Summary>, ScenarioError> {
     let next = AtomicU64::new(0);
     let ticks = AtomicU64::new(0);
-    let results: Mutex<Vec<Option<Result<Summary, ScenarioError>>>> = Mutex::new(vec![None; scenarios.len()]);
+    let results: Mutex<Vec<Option<Result<Summary, ScenarioError>>>> =
+        Mutex::new(vec![None; scenarios.len()]);
     std::thread::scope(|s| {
         for _ in 0..threads.max(1) {
             s.spawn(|| loop {
@@ -52,7 +53,9 @@ pub fn run_table(
             });
         }
     });
-    let all = results.into_inner().map_err(|_| ScenarioError("a table worker panicked".into()))?;
+    let all = results
+        .into_inner()
+        .map_err(|_| ScenarioError("a table worker panicked".into()))?;
     all.into_iter()
         .map(|r| r.unwrap_or_else(|| Err(ScenarioError("a table run did not finish".into()))))
         .collect()

@@ -1,0 +1,125 @@
+//! Closed-loop results that the acceptance list and the paper's claims rest on.
+
+use hil_sim::plant::PlantModel;
+use hil_sim::scenario::Scenario;
+use hil_sim::sim::simulate;
+use hil_sim::table::{run_table, table_scenarios};
+
+fn circle(controller: &str, p: f64, duration_s: f64) -> Scenario {
+    let mut sc = Scenario::preset("paper-circle").unwrap();
+    sc.controller = controller.to_string();
+    sc.perturbation = p;
+    sc.duration_s = duration_s;
+    sc
+}
+
+#[test]
+fn table_meets_the_acceptance_limits_and_smc_is_robust_where_ctm_is_not() {
+    let scenarios = table_scenarios(40.0).unwrap();
+    let rows = run_table(&scenarios, 2, &|_| {}).unwrap();
+    assert_eq!(rows.len(), 12);
+    let tau_max = scenarios[0].drive.tau_max_nm;
+    let find = |c: &str, p: f64| {
+        rows.iter()
+            .find(|r| r.controller == c && r.perturbation == p)
+            .unwrap_or_else(|| panic!("no row {c} {p}"))
+    };
+    for r in &rows {
+        assert_eq!(r.step_errors, 0, "{r:?}");
+        assert!(
+            r.max_abs_wheel_torque_nm <= tau_max,
+            "torque limit {tau_max} N m exceeded: {r:?}"
+        );
+        assert!(r.steady_rms_pos_err_m.is_finite() && r.plant == "full");
+    }
+    let pid = find("vfo-pid-smc", 0.875);
+    assert!(pid.steady_rms_pos_err_m <= 0.02, "{pid:?}");
+    assert!(pid.steady_rms_heading_err_rad <= 0.02, "{pid:?}");
+    let orig = find("vfo-smc", 0.875);
+    assert!(orig.steady_rms_pos_err_m <= 0.05, "{orig:?}");
+    assert!(orig.steady_rms_heading_err_rad <= 0.03, "{orig:?}");
+    // the paper's robustness claim: at 87.5 % SMC holds the circle, CTM alone drifts off it
+    let ctm = find("vfo-ctm", 0.875);
+    assert!(
+        ctm.steady_rms_pos_err_m > 3.0 * orig.steady_rms_pos_err_m,
+        "{ctm:?} vs {orig:?}"
+    );
+    // and SMC converges from the 0.5 m initial offset: settled within 5 s
+    for r in [pid, orig] {
+        assert!(r.settling_time_s.is_some_and(|t| t < 5.0), "{r:?}");
+    }
+}
+
+#[test]
+fn halving_the_plant_step_barely_changes_the_run() {
+    let coarse = circle("vfo-pid-smc", 0.875, 10.0);
+    let fine = Scenario {
+        plant_steps_per_tick: 2 * coarse.plant_steps_per_tick,
+        ..coarse.clone()
+    };
+    let a = simulate(&coarse, |_| {}).unwrap();
+    let b = simulate(&fine, |_| {}).unwrap();
+    let worst = a
+        .rows
+        .iter()
+        .zip(&b.rows)
+        .map(|(r, s)| (r.x - s.x).hypot(r.y - s.y))
+        .fold(0.0, f64::max);
+    // 1 mm over 10 s of a 0.5 m/s run with a switching controller
+    assert!(
+        worst < 1e-3,
+        "paths differ by {worst} m between 10 kHz and 20 kHz"
+    );
+    let da = a.summary.steady_rms_pos_err_m - b.summary.steady_rms_pos_err_m;
+    assert!(da.abs() < 2e-4, "steady error moves by {da} m");
+}
+
+#[test]
+fn the_icr_constraint_holds_in_the_reduced_plant_and_emerges_roughly_in_the_full_one() {
+    let mut reduced = circle("vfo-ctm", 0.0, 20.0);
+    reduced.plant.model = PlantModel::Reduced;
+    let r = simulate(&reduced, |_| {}).unwrap();
+    let d = reduced.vehicle.d as f64;
+    let worst = r
+        .rows
+        .iter()
+        .map(|x| (x.vy - d * x.w).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-12, "reduced plant: v_y - d w reached {worst}");
+    let f = simulate(&circle("vfo-ctm", 0.0, 20.0), |_| {}).unwrap();
+    let lat = f.summary.steady_mean_cog_lateral_speed_mps;
+    // not imposed, so not zero; but the COG slides sideways at under 2 % of the forward speed
+    assert!(
+        lat.abs() > 1e-4 && lat.abs() < 0.01,
+        "full plant COG lateral speed {lat} m/s"
+    );
+}
+
+#[test]
+fn measurement_noise_degrades_tracking_gracefully() {
+    let mut noisy = circle("vfo-pid-smc", 0.875, 20.0);
+    noisy.noise.position_m = 0.002;
+    noisy.noise.theta_rad = 0.002;
+    noisy.noise.v_x_mps = 0.01;
+    noisy.noise.w_radps = 0.01;
+    let run = simulate(&noisy, |_| {}).unwrap();
+    let s = &run.summary;
+    assert!(s.steady_rms_pos_err_m < 0.02 && s.step_errors == 0, "{s:?}");
+    // the same seed gives the same run, another seed another one
+    let again = simulate(&noisy, |_| {}).unwrap();
+    assert_eq!(again.summary, run.summary);
+    noisy.seed = 2;
+    let other = simulate(&noisy, |_| {}).unwrap();
+    assert_ne!(other.summary.steady_rms_pos_err_m, s.steady_rms_pos_err_m);
+}
+
+#[test]
+fn a_disturbance_force_is_rejected_by_smc() {
+    let mut sc = circle("vfo-pid-smc", 0.3, 30.0);
+    sc.disturbance.force_x_n = -100.0;
+    sc.disturbance.moment_nm = 80.0;
+    sc.disturbance.start_s = 10.0;
+    sc.disturbance.end_s = 30.0;
+    let s = simulate(&sc, |_| {}).unwrap().summary;
+    assert!(s.steady_rms_pos_err_m < 0.02, "{s:?}");
+}

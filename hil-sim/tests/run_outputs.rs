@@ -1,0 +1,201 @@
+//! The command line and what a run writes: the files, the columns, and a log whose kinematic
+//! commands are exactly what Eqs. 25-30 give for the logged controller inputs.
+
+use std::collections::HashMap;
+use std::f64::consts::PI;
+use std::path::Path;
+use std::process::Command;
+
+const BIN: &str = env!("CARGO_BIN_EXE_hil-sim");
+
+fn hil_sim(args: &[&str]) -> std::process::Output {
+    Command::new(BIN).args(args).output().unwrap()
+}
+
+fn read_log(dir: &Path) -> (Vec<String>, Vec<HashMap<String, f64>>) {
+    let text = std::fs::read_to_string(dir.join("log.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines
+        .map(|l| {
+            header
+                .iter()
+                .cloned()
+                .zip(l.split(',').map(|v| v.parse::<f64>().unwrap()))
+                .collect()
+        })
+        .collect();
+    (header, rows)
+}
+
+fn wrap(a: f64) -> f64 {
+    a - 2.0 * PI * ((a + PI) / (2.0 * PI)).floor()
+}
+
+/// Eqs. 25-30 in f64, written again from the paper, on one logged row. The integral of e_a
+/// comes from the previous row's `e_a_int` (checked separately).
+fn vfo_reference(
+    r: &HashMap<String, f64>,
+    int_before: f64,
+    multi: bool,
+    dt: f64,
+) -> (f64, f64, f64) {
+    let (k_c, k_1, k_2, k_3, d) = (1.0, 5.0, 1.0, 1.0, 0.05);
+    let g = |k: &str| r[k];
+    let (th, th_d) = (g("theta_m"), g("theta_d"));
+    let qc = (g("x_m") - d * th.cos(), g("y_m") - d * th.sin()); // Eq. 25
+    let qcd = (g("x_d") - d * th_d.cos(), g("y_d") - d * th_d.sin());
+    let e_c = (qcd.0 - qc.0, qcd.1 - qc.1);
+    let (v_d, w_d, v_d_dot) = (g("v_d"), g("w_d"), g("v_d_dot"));
+    let h = (
+        k_c * e_c.0 + v_d * th_d.cos(),
+        k_c * e_c.1 + v_d * th_d.sin(),
+    ); // Eq. 26
+    let e_a = wrap(h.1.atan2(h.0) - th); // Eqs. 27-28
+    let h_dot = (
+        k_c * (v_d * th_d.cos() - g("vx_m") * th.cos()) + v_d_dot * th_d.cos()
+            - v_d * w_d * th_d.sin(),
+        k_c * (v_d * th_d.sin() - g("vx_m") * th.sin())
+            + v_d_dot * th_d.sin()
+            + v_d * w_d * th_d.cos(),
+    );
+    let n2 = h.0 * h.0 + h.1 * h.1;
+    let theta_a_dot = (h.0 * h_dot.1 - h.1 * h_dot.0) / n2;
+    let v_c = n2.sqrt() * e_a.cos(); // Eq. 29
+    let int = int_before + e_a * dt;
+    let w_c = if multi {
+        let w = g("w_m");
+        k_1 * e_a + k_2 * (theta_a_dot - w) + k_3 * int + w // Eq. 30
+    } else {
+        k_1 * e_a + theta_a_dot // Eq. 26
+    };
+    (v_c, w_c, e_a)
+}
+
+#[test]
+fn logged_commands_are_what_eqs_25_to_30_give_for_the_logged_inputs() {
+    for (controller, multi) in [("vfo-pid-smc", true), ("vfo-smc", false)] {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().to_str().unwrap();
+        let o = hil_sim(&[
+            "run",
+            "--controller",
+            controller,
+            "--perturbation",
+            "0.875",
+            "--duration",
+            "8",
+            "--out",
+            out,
+            "--no-plots",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let (_, rows) = read_log(dir.path());
+        assert_eq!(rows.len(), 8000);
+        let mut int_before = 0.0;
+        let (mut worst_v, mut worst_w) = (0.0f64, 0.0f64);
+        for r in &rows {
+            let (v_c, w_c, e_a) = vfo_reference(r, int_before, multi, 1e-3);
+            // f32 arithmetic in the controller against f64 here (seen: 4e-7 and 5e-6)
+            worst_v = worst_v.max((v_c - r["v_c"]).abs());
+            worst_w = worst_w.max((w_c - r["w_c"]).abs());
+            assert!((e_a - r["e_a"]).abs() < 1e-4, "e_a at t={}", r["t"]);
+            assert!(
+                (r["e_a_int"] - (int_before + r["e_a"] * 1e-3)).abs() < 1e-6,
+                "integral at t={}",
+                r["t"]
+            );
+            int_before = r["e_a_int"];
+        }
+        assert!(
+            worst_v < 1e-5 && worst_w < 1e-4,
+            "{controller}: |dv_c| {worst_v}, |dw_c| {worst_w}"
+        );
+    }
+}
+
+#[test]
+fn a_run_writes_the_log_the_summary_and_the_plots() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let o = hil_sim(&[
+        "run",
+        "--preset",
+        "paper-circle",
+        "--controller",
+        "fl-ctm",
+        "--duration",
+        "3",
+        "--out",
+        out,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (header, rows) = read_log(dir.path());
+    let required = "t x y theta vx vy w x_m y_m theta_m vx_m w_m x_d y_d theta_d v_d w_d v_c w_c f_l f_r tau_fl tau_rl tau_fr tau_rr";
+    for c in required.split(' ') {
+        assert!(header.iter().any(|h| h == c), "log.csv has no column {c}");
+    }
+    assert_eq!(rows.len(), 3000);
+    assert!(
+        (rows[1]["t"] - 0.001).abs() < 1e-12,
+        "one row per 1 ms control tick"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap())
+            .unwrap();
+    for k in [
+        "controller",
+        "perturbation",
+        "plant",
+        "duration_s",
+        "steady_rms_pos_err_m",
+        "steady_rms_heading_err_rad",
+        "max_pos_err_m",
+        "final_pos_err_m",
+        "settling_time_s",
+        "max_abs_wheel_torque_nm",
+        "chattering_index",
+        "frac_time_saturated",
+    ] {
+        assert!(summary.get(k).is_some(), "summary.json has no {k}");
+    }
+    assert_eq!(summary["controller"], "fl-ctm");
+    assert_eq!(summary["plant"], "full");
+    for png in ["xy.png", "velocities.png", "forces.png", "errors.png"] {
+        let bytes = std::fs::read(dir.path().join(png)).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG", "{png}");
+        assert!(
+            bytes.len() > 20_000,
+            "{png} is only {} bytes: an empty plot?",
+            bytes.len()
+        );
+    }
+}
+
+#[test]
+fn bad_input_on_the_command_line_is_an_error_that_names_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("bad.toml");
+    std::fs::write(&scenario, "[plant.tyre]\nmu_peek = 0.8\n").unwrap();
+    let out = dir.path().join("o");
+    let o = hil_sim(&[
+        "run",
+        "--scenario",
+        scenario.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("plant.tyre.mu_peek") && err.contains("mu_peak"),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing written for a bad scenario");
+    let o = hil_sim(&["run", "--controller", "lqr", "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("lqr"));
+    let o = hil_sim(&["run", "--perturbation=-3", "--out", out.to_str().unwrap()]);
+    assert!(
+        !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("perturbation = -3")
+    );
+}
