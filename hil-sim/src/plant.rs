@@ -315,11 +315,13 @@ mod tests {
     #[test]
     fn opposite_torques_turn_the_full_plant_on_the_spot_with_skidding() {
         let mut plant = Plant::new(PlantModel::Full, params(0.0), 0.0, 0.0, 0.0);
-        for _ in 0..20_000 {
+        for _ in 0..5_000 {
             plant.step(&[-40.0, -40.0, 40.0, 40.0], &[0.0; 3], 1e-4);
         }
         let s = plant.state;
-        assert!(s.w > 0.1, "turns left: {s:?}");
-        assert!(s.x.abs() < 0.05 && s.y.abs() < 0.05, "on the spot: {s:?}");
+        assert!(s.w > 0.5 && s.theta > 0.2, "turns left: {s:?}");
+        // the COM wanders a little (it is off the geometric centre) but the robot turns in place
+        assert!(s.x.hypot(s.y) < 0.1 * s.theta, "on the spot: {s:?}");
+        assert!(s.vy.abs() > 1e-3, "the ICR is not imposed: the COM slides sideways");
     }
 }
