@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Every test of the project, in the order CI runs them. Needs only the Rust toolchain (rustup):
+# it installs the Cortex-M4F target and the components it uses.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+step() { printf '\n== %s\n' "$*"; }
+
+step "toolchain: thumbv7em-none-eabihf target, rustfmt, clippy"
+rustup target add thumbv7em-none-eabihf
+rustup component add rustfmt clippy
+
+step "formatting"
+cargo fmt --all --check
+
+step "lints"
+cargo clippy --workspace --all-targets -- -D warnings
+
+step "controller-core for the Cortex-M4F (no_std, no heap)"
+cargo build --release -p controller-core --target thumbv7em-none-eabihf
+
+step "unit, closed-loop and command-line tests"
+cargo test --workspace
