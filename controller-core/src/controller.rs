@@ -3,9 +3,10 @@
 use crate::kinematic::{
     fierro_lewis, vfo, KinematicLaw, KinematicOutput, KinematicState, RobotState,
 };
+use crate::math::Sign;
 use crate::params::VehicleParams;
 use crate::trajectory::{reference, Path, Reference};
-use crate::velocity::{velocity_step, VelocityOutput, VelocityParams, VelocityState};
+use crate::velocity::{velocity_step, VelocityLaw, VelocityOutput, VelocityParams, VelocityState};
 use core::fmt;
 
 /// Everything the controller is built from. [`ControllerConfig::validate`] checks it.
@@ -271,118 +272,99 @@ fn validate(m: &Measurement, l: &InputLimits) -> Result<(), StepError> {
     Ok(())
 }
 
+/// `Err` naming `field` unless `value` is finite and `ok`.
+fn check(
+    field: &'static str,
+    value: f32,
+    ok: bool,
+    requirement: &'static str,
+) -> Result<(), ConfigError> {
+    if value.is_finite() && ok {
+        Ok(())
+    } else {
+        Err(ConfigError {
+            field,
+            value,
+            requirement,
+        })
+    }
+}
+
+fn positive(field: &'static str, value: f32) -> Result<(), ConfigError> {
+    check(field, value, value > 0.0, "finite and > 0")
+}
+
+fn non_negative(field: &'static str, value: f32) -> Result<(), ConfigError> {
+    check(field, value, value >= 0.0, "finite and >= 0")
+}
+
+fn sign_width(field: &'static str, s: Sign) -> Result<(), ConfigError> {
+    match s {
+        Sign::Hard => Ok(()),
+        Sign::Boundary { width } => positive(field, width),
+    }
+}
+
 impl ControllerConfig {
     /// Checks every value the step divides by or relies on, and names the first bad one by its
     /// key in a hil-sim scenario file.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let v = &self.vehicle;
         let vel = &self.velocity;
-        let positive: [(&'static str, f32); 12] = [
+        for (field, value) in [
             ("vehicle.m", v.m),
             ("vehicle.i", v.i),
             ("vehicle.r", v.r),
-            ("vehicle.c", v.c),
             ("vehicle.a", v.a),
             ("vehicle.b", v.b),
+            ("vehicle.c", v.c),
             ("vehicle.g", v.g),
             ("control_rate_hz (as dt)", self.dt),
             ("drive.tau_max_nm", vel.tau_max),
             ("shaping.force.limit", vel.force.limit),
             ("shaping.force.max_rate", vel.force.max_rate),
-            ("limits.position_m", self.limits.position_m),
-        ];
-        let non_negative: [(&'static str, f32); 6] = [
+        ] {
+            positive(field, value)?;
+        }
+        for (field, value) in [
             ("vehicle.mu_x", v.mu_x),
             ("vehicle.mu_y", v.mu_y),
             ("vehicle.i_w", v.i_w),
             ("vehicle.d", v.d),
             ("shaping.force.tau_s", vel.force.tau_s),
             ("shaping.eta_c_dot_tau_s", vel.eta_c_dot_tau_s),
-        ];
-        for (field, value) in positive {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(ConfigError {
-                    field,
-                    value,
-                    requirement: "finite and > 0",
-                });
-            }
+            ("gains.k_v", vel.k_eta[0]),
+            ("gains.k_w", vel.k_eta[1]),
+        ] {
+            non_negative(field, value)?;
         }
-        for (field, value) in non_negative {
-            if !(value.is_finite() && value >= 0.0) {
-                return Err(ConfigError {
-                    field,
-                    value,
-                    requirement: "finite and >= 0",
-                });
-            }
-        }
-        for (field, value) in [("gains.k_v", vel.k_eta[0]), ("gains.k_w", vel.k_eta[1])] {
-            if !(value.is_finite() && value >= 0.0) {
-                return Err(ConfigError {
-                    field,
-                    value,
-                    requirement: "finite and >= 0",
-                });
-            }
-        }
-        if let crate::velocity::VelocityLaw::Smc(s) = vel.law {
-            s.validate()?;
-        }
-        Ok(())
-    }
-}
-
-impl crate::velocity::SmcParams {
-    fn validate(&self) -> Result<(), ConfigError> {
-        let checks: [(&'static str, f32, bool); 9] = [
-            ("gains.rho_v", self.rho_v, self.rho_v >= 0.0),
-            ("gains.rho_w", self.rho_w, self.rho_w >= 0.0),
-            (
-                "shaping.sigma_v.tau_s",
-                self.sigma_v.tau_s,
-                self.sigma_v.tau_s >= 0.0,
-            ),
-            (
-                "shaping.sigma_v.max_rate",
-                self.sigma_v.max_rate,
-                self.sigma_v.max_rate > 0.0,
-            ),
-            (
-                "shaping.sigma_v.limit",
-                self.sigma_v.limit,
-                self.sigma_v.limit > 0.0,
-            ),
-            (
-                "shaping.sigma_w.tau_s",
-                self.sigma_w.tau_s,
-                self.sigma_w.tau_s >= 0.0,
-            ),
-            (
-                "shaping.sigma_w.max_rate",
-                self.sigma_w.max_rate,
-                self.sigma_w.max_rate > 0.0,
-            ),
-            (
-                "shaping.sigma_w.limit",
-                self.sigma_w.limit,
-                self.sigma_w.limit > 0.0,
-            ),
-            (
-                "shaping.smc_boundary_width",
-                match self.sign {
-                    crate::math::Sign::Boundary { width } => width,
-                    crate::math::Sign::Hard => 1.0,
-                },
-                match self.sign {
-                    crate::math::Sign::Boundary { width } => width > 0.0,
-                    crate::math::Sign::Hard => true,
-                },
-            ),
-        ];
-        for (field, value, ok) in checks {
-            if !(value.is_finite() && ok) {
-                return Err(ConfigError { field, value, requirement: "finite and positive (rates, limits, widths) or >= 0 (gains, time constants)" });
+        sign_width("shaping.friction_boundary_width_mps", vel.friction_sign)?;
+        if let VelocityLaw::Smc(s) = vel.law {
+            non_negative("gains.rho_v", s.rho_v)?;
+            non_negative("gains.rho_w", s.rho_w)?;
+            sign_width("shaping.smc_boundary_width", s.sign)?;
+            let sigma_keys = [
+                (
+                    [
+                        "shaping.sigma_v.tau_s",
+                        "shaping.sigma_v.max_rate",
+                        "shaping.sigma_v.limit",
+                    ],
+                    s.sigma_v,
+                ),
+                (
+                    [
+                        "shaping.sigma_w.tau_s",
+                        "shaping.sigma_w.max_rate",
+                        "shaping.sigma_w.limit",
+                    ],
+                    s.sigma_w,
+                ),
+            ];
+            for ([tau, rate, limit], sh) in sigma_keys {
+                non_negative(tau, sh.tau_s)?;
+                positive(rate, sh.max_rate)?;
+                positive(limit, sh.limit)?;
             }
         }
         Ok(())
@@ -516,7 +498,7 @@ mod tests {
         assert_eq!(e.field, "vehicle.m");
         assert!(e.to_string().contains("-1"), "{e}");
         let mut cfg = ControllerConfig::paper(ControllerKind::VfoSmc);
-        if let crate::velocity::VelocityLaw::Smc(s) = &mut cfg.velocity.law {
+        if let VelocityLaw::Smc(s) = &mut cfg.velocity.law {
             s.sigma_w.max_rate = f32::NAN;
         }
         assert_eq!(

@@ -322,6 +322,9 @@ mod tests {
         assert!(s.w > 0.5 && s.theta > 0.2, "turns left: {s:?}");
         // the COM wanders a little (it is off the geometric centre) but the robot turns in place
         assert!(s.x.hypot(s.y) < 0.1 * s.theta, "on the spot: {s:?}");
-        assert!(s.vy.abs() > 1e-3, "the ICR is not imposed: the COM slides sideways");
+        assert!(
+            s.vy.abs() > 1e-3,
+            "the ICR is not imposed: the COM slides sideways"
+        );
     }
 }
