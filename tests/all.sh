@@ -20,4 +20,10 @@ step "controller-core for the Cortex-M4F (no_std, no heap)"
 cargo build --release -p controller-core --target thumbv7em-none-eabihf
 
 step "unit, closed-loop and command-line tests"
-cargo test --workspace
+log=$(mktemp)
+trap 'rm -f "$log"' EXIT
+cargo test --workspace 2>&1 | tee "$log"
+
+# One closing line over all test binaries (cargo prints one per binary, the last often empty).
+awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
+     END { printf "\ntests: %d passed, %d failed\n", p, f }' "$log"
