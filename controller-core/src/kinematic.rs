@@ -216,6 +216,23 @@ mod tests {
         }
     }
 
+    /// VFO with the paper's gains and d = 0.05 m from a fresh state.
+    fn vfo_paper(
+        law: OrientingLaw,
+        q: &RobotState,
+        r: &Reference,
+    ) -> (KinematicOutput, KinematicState) {
+        vfo(
+            &VfoGains::PAPER,
+            law,
+            0.05,
+            q,
+            r,
+            &KinematicState::default(),
+            1e-3,
+        )
+    }
+
     fn close(a: f32, b: f32, what: &str) {
         assert!((a - b).abs() < 1e-5, "{what}: {a} vs hand value {b}");
     }
@@ -231,15 +248,7 @@ mod tests {
             v_x: 0.5,
             w: 0.2,
         };
-        let (o, _) = vfo(
-            &VfoGains::PAPER,
-            OrientingLaw::Original,
-            0.05,
-            &q,
-            &r,
-            &KinematicState::default(),
-            1e-3,
-        );
+        let (o, _) = vfo_paper(OrientingLaw::Original, &q, &r);
         close(o.e_a, 0.0, "e_a");
         close(o.v_c, 0.5, "v_c");
         // h* = v_d S1, h*-dot = v_d w_d S1perp, so theta_a-dot = w_d
@@ -261,15 +270,7 @@ mod tests {
             v_x: 0.2,
             w: 0.1,
         };
-        let (o, _) = vfo(
-            &VfoGains::PAPER,
-            OrientingLaw::Original,
-            0.05,
-            &q,
-            &r,
-            &KinematicState::default(),
-            1e-3,
-        );
+        let (o, _) = vfo_paper(OrientingLaw::Original, &q, &r);
         close(o.v_c, 1.5, "v_c");
         close(o.w_c, 0.0, "w_c");
 
@@ -278,15 +279,7 @@ mod tests {
         // h*-dot = k_c((1, 0) - (0.2, 0)) + v_d w_d (0, 1) = (0.8, 0.5);
         // theta_a-dot = (1*0.5 - 1*0.8)/2 = -0.15; w_c = 5 pi/4 - 0.15.
         let r = reference_at(0.0, 1.0, 0.0, 1.0, 0.5);
-        let (o, st) = vfo(
-            &VfoGains::PAPER,
-            OrientingLaw::Original,
-            0.05,
-            &q,
-            &r,
-            &KinematicState::default(),
-            1e-3,
-        );
+        let (o, st) = vfo_paper(OrientingLaw::Original, &q, &r);
         let pi4 = core::f32::consts::FRAC_PI_4;
         close(o.e_a, pi4, "e_a");
         close(o.v_c, 1.0, "v_c");

@@ -87,12 +87,8 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 Some(path) => {
                     let text = std::fs::read_to_string(path)
                         .map_err(|e| format!("cannot read scenario {}: {e}", path.display()))?;
-                    let text = if text.contains("preset") {
-                        text
-                    } else {
-                        format!("preset = \"{preset}\"\n{text}")
-                    };
-                    Scenario::from_toml(&text).map_err(|e| format!("{}: {e}", path.display()))?
+                    Scenario::from_toml(&text, &preset)
+                        .map_err(|e| format!("{}: {e}", path.display()))?
                 }
                 None => Scenario::preset(&preset)?,
             };

@@ -233,13 +233,14 @@ impl Scenario {
         })
     }
 
-    /// Reads a scenario file's text: the preset it names, overridden by every key it sets.
-    pub fn from_toml(text: &str) -> Result<Self, ScenarioError> {
+    /// Reads a scenario file's text: the preset it names (`default_preset` if it names none),
+    /// overridden by every key it sets.
+    pub fn from_toml(text: &str, default_preset: &str) -> Result<Self, ScenarioError> {
         let user: toml::Table = text
             .parse()
             .map_err(|e: toml::de::Error| ScenarioError(format!("scenario file: {e}")))?;
         let preset = match user.get("preset") {
-            None => "paper-circle",
+            None => default_preset,
             Some(toml::Value::String(s)) => s.as_str(),
             Some(other) => {
                 return err(format!(
@@ -432,7 +433,7 @@ mod tests {
             let sc = Scenario::preset(name).unwrap();
             sc.validate().unwrap();
             let text = toml::to_string(&sc).unwrap();
-            assert_eq!(Scenario::from_toml(&text).unwrap(), sc, "{name}");
+            assert_eq!(Scenario::from_toml(&text, "line").unwrap(), sc, "{name}");
         }
     }
 
@@ -440,6 +441,7 @@ mod tests {
     fn a_file_overrides_the_preset() {
         let sc = Scenario::from_toml(
             "controller = \"vfo-smc\"\nperturbation = 0.3\nduration_s = 12\n[vehicle]\nm = 160\n[plant]\nmodel = \"reduced\"\n",
+            "paper-circle",
         )
         .unwrap();
         assert_eq!(sc.controller, "vfo-smc");
@@ -453,7 +455,7 @@ mod tests {
             VfoGains::PAPER,
             "untouched keys keep the preset's values"
         );
-        let eight = Scenario::from_toml("[trajectory]\nkind = \"figure-eight\"\ncenter = [0, 0]\nhalf_width = 2.0\nperiod = 30\n").unwrap();
+        let eight = Scenario::from_toml("[trajectory]\nkind = \"figure-eight\"\ncenter = [0, 0]\nhalf_width = 2.0\nperiod = 30\n", "paper-circle").unwrap();
         assert!(matches!(eight.trajectory, Path::FigureEight { period, .. } if period == 30.0));
     }
 
@@ -472,7 +474,9 @@ mod tests {
             ("duration_s = [1]\n", "duration_s"),
         ];
         for (text, needle) in cases {
-            let e = Scenario::from_toml(text).unwrap_err().to_string();
+            let e = Scenario::from_toml(text, "paper-circle")
+                .unwrap_err()
+                .to_string();
             assert!(
                 e.contains(needle),
                 "`{text}` gave `{e}`, which does not name `{needle}`"
