@@ -175,10 +175,6 @@ impl Controller {
         })
     }
 
-    pub fn config(&self) -> &ControllerConfig {
-        &self.config
-    }
-
     pub fn state(&self) -> &ControllerState {
         &self.state
     }

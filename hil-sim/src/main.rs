@@ -111,7 +111,6 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             if let Some(s) = seed {
                 sc.seed = s;
             }
-            sc.validate()?;
             let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
             let bar = progress_bar(ticks, &format!("{} p={}", sc.controller, sc.perturbation));
             let run = simulate(&sc, |k| {

@@ -51,7 +51,8 @@ fn rms(xs: impl Iterator<Item = f64>) -> f64 {
     }
 }
 
-pub fn summarize(sc: &Scenario, rows: &[Row], force_limit_n: f32) -> Summary {
+pub fn summarize(sc: &Scenario, rows: &[Row]) -> Summary {
+    let force_limit_n = sc.shaping.force.limit;
     let d = sc.vehicle.d as f64;
     let steady = &rows[rows.len() * 3 / 4..];
     let pos: Vec<f64> = rows.iter().map(|r| r.pos_err(d)).collect();

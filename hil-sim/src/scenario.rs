@@ -273,7 +273,8 @@ impl Scenario {
         })
     }
 
-    /// The controller this scenario runs.
+    /// The controller this scenario runs (checked by [`Scenario::validate`] and
+    /// [`controller_core::Controller::new`]).
     pub fn controller_config(&self) -> Result<ControllerConfig, ScenarioError> {
         let kind = self.kind()?;
         let mut c = ControllerConfig::paper(kind);
@@ -307,14 +308,15 @@ impl Scenario {
         }
         c.path = self.trajectory;
         c.dt = (1.0 / self.control_rate_hz) as f32;
-        c.validate().map_err(|e| ScenarioError(e.to_string()))?;
         Ok(c)
     }
 
     /// Every value the simulator relies on; the controller's own are checked by
     /// [`ControllerConfig::validate`].
     pub fn validate(&self) -> Result<(), ScenarioError> {
-        self.controller_config()?;
+        self.controller_config()?
+            .validate()
+            .map_err(|e| ScenarioError(e.to_string()))?;
         let t = &self.plant.tyre;
         let dr = &self.drive;
         let n = &self.noise;

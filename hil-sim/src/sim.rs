@@ -102,8 +102,8 @@ pub struct Run {
 /// Runs the scenario; `on_tick` is called every control tick with the tick index (progress).
 pub fn simulate(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<Run, ScenarioError> {
     sc.validate()?;
-    let config = sc.controller_config()?;
-    let mut controller = Controller::new(config).map_err(|e| ScenarioError(e.to_string()))?;
+    let mut controller =
+        Controller::new(sc.controller_config()?).map_err(|e| ScenarioError(e.to_string()))?;
     let params = PlantParams::perturbed(&sc.vehicle, &sc.plant.tyre, sc.perturbation);
     let mut plant = Plant::new(
         sc.plant.model,
@@ -210,7 +210,7 @@ pub fn simulate(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<Run, Scen
         rows.push(row);
         on_tick(k);
     }
-    let summary = summarize(sc, &rows, controller.config().velocity.force.limit);
+    let summary = summarize(sc, &rows);
     Ok(Run { rows, summary })
 }
 
