@@ -1,2 +1,37 @@
 #![cfg_attr(not(test), no_std)]
 #![doc = include_str!("../README.md")]
+// Decoding must never panic, whatever arrives on the bus (the tests may unwrap).
+#![cfg_attr(
+    not(test),
+    deny(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::indexing_slicing,
+        clippy::panic
+    )
+)]
+
+pub mod bus_load;
+pub mod candump;
+pub mod dbc;
+pub mod e2e;
+pub mod enums;
+pub mod error;
+pub mod frame;
+pub mod link;
+pub mod message;
+pub mod signal;
+pub mod spec;
+
+pub use enums::{
+    ControllerState, Drive, DriveCommand, DriveFault, DriveState, MissionAction, Node, SensorState,
+    Trajectory,
+};
+pub use error::{DecodeError, EncodeError, RxError, SequenceError};
+pub use frame::CanFrame;
+pub use link::{Received, Receiver, RxStats, Transmitter};
+pub use message::{
+    decode, encode, ControllerStatus, Decoded, DriveControl, DriveFeedback, DriveStatus,
+    EmergencyStop, Message, MissionCommand, Pose, SensorStatus, TorqueCommand, YawRate,
+};
+pub use spec::MessageSpec;

@@ -1,0 +1,219 @@
+//! The candump log format of can-utils (`candump -l`), which `canplayer` replays and
+//! python-can reads: one frame per line, `(seconds.micros) iface ID#DATA`, e.g.
+//! `(0000000012.001000) vcan0 010#5A03E803E803E803`. IDs are 3 hex digits (standard) or 8
+//! (extended); a remote frame is `ID#R` with an optional DLC digit.
+
+use core::fmt;
+
+use embedded_can::Frame;
+
+use crate::frame::{id_from_raw, raw_id, CanFrame};
+
+/// Writes one log line (with its newline).
+pub fn write_line(
+    w: &mut impl fmt::Write,
+    time_us: u64,
+    iface: &str,
+    frame: &impl Frame,
+) -> fmt::Result {
+    write!(
+        w,
+        "({:010}.{:06}) {iface} ",
+        time_us / 1_000_000,
+        time_us % 1_000_000
+    )?;
+    if frame.is_extended() {
+        write!(w, "{:08X}#", raw_id(frame.id()))?;
+    } else {
+        write!(w, "{:03X}#", raw_id(frame.id()))?;
+    }
+    if frame.is_remote_frame() {
+        w.write_char('R')?;
+        if frame.dlc() > 0 {
+            write!(w, "{:X}", frame.dlc())?;
+        }
+    } else {
+        for byte in frame.data() {
+            write!(w, "{byte:02X}")?;
+        }
+    }
+    w.write_char('\n')
+}
+
+/// One line of a log.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LogLine<'a> {
+    /// Timestamp, microseconds.
+    pub time_us: u64,
+    pub iface: &'a str,
+    pub frame: CanFrame,
+}
+
+/// Why a log line could not be read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CandumpError {
+    /// Not `(seconds.fraction)`.
+    BadTimestamp,
+    MissingInterface,
+    /// No `ID#DATA` field, or text after it.
+    BadFrameField,
+    /// Not 3 or 8 hex digits, or beyond 11 / 29 bits.
+    BadId,
+    /// Odd number of hex digits, a non-hex digit, or more than 8 bytes.
+    BadData,
+    /// A CAN FD frame (`ID##FLAGS DATA`): classic CAN only.
+    FdFrame,
+}
+
+impl fmt::Display for CandumpError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Self::BadTimestamp => "timestamp is not (seconds.fraction)",
+            Self::MissingInterface => "no interface name",
+            Self::BadFrameField => "frame is not one ID#DATA field",
+            Self::BadId => "ID is not 3 or 8 hex digits of an 11/29-bit ID",
+            Self::BadData => "data is not up to 8 bytes of hex",
+            Self::FdFrame => "CAN FD frame (##): only classic CAN is supported",
+        })
+    }
+}
+
+/// Reads one log line (surrounding whitespace allowed).
+pub fn parse_line(line: &str) -> Result<LogLine<'_>, CandumpError> {
+    let mut fields = line.split_ascii_whitespace();
+    let time_us = parse_time(fields.next().ok_or(CandumpError::BadTimestamp)?)?;
+    let iface = fields.next().ok_or(CandumpError::MissingInterface)?;
+    let frame = fields.next().ok_or(CandumpError::BadFrameField)?;
+    if fields.next().is_some() {
+        return Err(CandumpError::BadFrameField);
+    }
+    Ok(LogLine {
+        time_us,
+        iface,
+        frame: parse_frame(frame)?,
+    })
+}
+
+fn parse_time(field: &str) -> Result<u64, CandumpError> {
+    let inner = field
+        .strip_prefix('(')
+        .and_then(|f| f.strip_suffix(')'))
+        .ok_or(CandumpError::BadTimestamp)?;
+    let (secs, frac) = inner.split_once('.').ok_or(CandumpError::BadTimestamp)?;
+    let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+    if !digits(secs) || !digits(frac) || frac.len() > 9 {
+        return Err(CandumpError::BadTimestamp);
+    }
+    let secs: u64 = secs.parse().map_err(|_| CandumpError::BadTimestamp)?;
+    // Microseconds from the first six fraction digits, right-padded.
+    let micros = frac
+        .bytes()
+        .chain(core::iter::repeat(b'0'))
+        .take(6)
+        .fold(0u64, |acc, b| acc * 10 + u64::from(b - b'0'));
+    secs.checked_mul(1_000_000)
+        .and_then(|us| us.checked_add(micros))
+        .ok_or(CandumpError::BadTimestamp)
+}
+
+fn parse_frame(field: &str) -> Result<CanFrame, CandumpError> {
+    let (id, data) = field.split_once('#').ok_or(CandumpError::BadFrameField)?;
+    if data.starts_with('#') {
+        return Err(CandumpError::FdFrame);
+    }
+    let extended = match id.len() {
+        3 => false,
+        8 => true,
+        _ => return Err(CandumpError::BadId),
+    };
+    let raw = u32::from_str_radix(id, 16).map_err(|_| CandumpError::BadId)?;
+    if !id.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return Err(CandumpError::BadId);
+    }
+    let id = id_from_raw(raw, extended).ok_or(CandumpError::BadId)?;
+    if let Some(dlc) = data.strip_prefix('R') {
+        let dlc = match dlc {
+            "" => 0,
+            d => usize::from_str_radix(d, 16).map_err(|_| CandumpError::BadData)?,
+        };
+        return CanFrame::new_remote(id, dlc).ok_or(CandumpError::BadData);
+    }
+    if data.len() % 2 != 0 || data.len() > 16 {
+        return Err(CandumpError::BadData);
+    }
+    let mut bytes = [0u8; 8];
+    for (k, pair) in data.as_bytes().chunks(2).enumerate() {
+        let text = core::str::from_utf8(pair).map_err(|_| CandumpError::BadData)?;
+        if !text.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return Err(CandumpError::BadData);
+        }
+        let byte = u8::from_str_radix(text, 16).map_err(|_| CandumpError::BadData)?;
+        *bytes.get_mut(k).ok_or(CandumpError::BadData)? = byte;
+    }
+    CanFrame::new(id, bytes.get(..data.len() / 2).unwrap_or(&[])).ok_or(CandumpError::BadData)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use embedded_can::{ExtendedId, StandardId};
+
+    fn line(time_us: u64, frame: &CanFrame) -> String {
+        let mut s = String::new();
+        write_line(&mut s, time_us, "vcan0", frame).unwrap();
+        s
+    }
+
+    #[test]
+    fn writes_the_candump_l_format() {
+        let id = StandardId::new(0x10).unwrap();
+        let f = CanFrame::new(id, &[0x5A, 0x03, 0xE8]).unwrap();
+        assert_eq!(
+            line(12_001_000, &f),
+            "(0000000012.001000) vcan0 010#5A03E8\n"
+        );
+        let x = CanFrame::new(ExtendedId::new(0x1ABCDEF).unwrap(), &[]).unwrap();
+        assert_eq!(line(0, &x), "(0000000000.000000) vcan0 01ABCDEF#\n");
+        let r = CanFrame::new_remote(id, 3).unwrap();
+        assert_eq!(line(1, &r), "(0000000000.000001) vcan0 010#R3\n");
+    }
+
+    #[test]
+    fn reads_what_candump_writes() {
+        // Lines as can-utils' candump -l and python-can write them.
+        let l = parse_line("(1436509052.249713) vcan0 044#2A366C2BBA").unwrap();
+        assert_eq!(l.time_us, 1_436_509_052_249_713);
+        assert_eq!(l.iface, "vcan0");
+        assert_eq!(l.frame.raw_id(), 0x044);
+        assert_eq!(l.frame.data(), &[0x2A, 0x36, 0x6C, 0x2B, 0xBA]);
+        let r = parse_line("(1.5) can0 12345678#R").unwrap();
+        assert_eq!(
+            (r.time_us, r.frame.is_extended(), r.frame.is_remote_frame()),
+            (1_500_000, true, true)
+        );
+        assert_eq!(parse_line("(0.0) can0 7FF#").unwrap().frame.dlc(), 0);
+    }
+
+    #[test]
+    fn rejects_malformed_lines_with_the_reason() {
+        use CandumpError::*;
+        for (text, err) in [
+            ("vcan0 010#00", BadTimestamp),
+            ("(12) vcan0 010#00", BadTimestamp),
+            ("(1.x) vcan0 010#00", BadTimestamp),
+            ("(1.0)", MissingInterface),
+            ("(1.0) vcan0", BadFrameField),
+            ("(1.0) vcan0 010#00 extra", BadFrameField),
+            ("(1.0) vcan0 10#00", BadId),
+            ("(1.0) vcan0 800#00", BadId),
+            ("(1.0) vcan0 +10#00", BadId),
+            ("(1.0) vcan0 010#0", BadData),
+            ("(1.0) vcan0 010#0G", BadData),
+            ("(1.0) vcan0 010#000000000000000000", BadData),
+            ("(1.0) vcan0 010#R9", BadData),
+            ("(1.0) vcan0 010##100", FdFrame),
+        ] {
+            assert_eq!(parse_line(text), Err(err), "{text}");
+        }
+    }
+}

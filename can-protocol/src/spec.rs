@@ -1,0 +1,425 @@
+//! The ID plan and every message's layout: the one table the codec, the DBC file and the
+//! bus-load budget are all read from.
+
+use crate::enums::{
+    ControllerState, Drive, DriveCommand, DriveFault, DriveState, MissionAction, Node, SensorState,
+    Trajectory,
+};
+use crate::signal::{union_mask, Signal};
+
+/// The ID plan: 11-bit IDs, lower wins arbitration. Per-drive messages use four consecutive IDs
+/// from the one given (FL, RL, FR, RR), the heartbeats `0x070 + node`.
+pub mod id {
+    pub const EMERGENCY_STOP: u16 = 0x000;
+    pub const TORQUE_COMMAND: u16 = 0x010;
+    pub const DRIVE_FEEDBACK: u16 = 0x020;
+    pub const POSE: u16 = 0x030;
+    pub const YAW_RATE: u16 = 0x031;
+    pub const DRIVE_CONTROL: u16 = 0x040;
+    pub const MISSION_COMMAND: u16 = 0x050;
+    pub const CONTROLLER_STATUS: u16 = 0x060;
+    pub const DRIVE_STATUS: u16 = 0x070;
+    pub const SENSOR_STATUS: u16 = 0x074;
+}
+
+/// How often a message is sent; the bus-load budget counts each at this rate.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Rate {
+    /// Once per control cycle.
+    EveryCycle,
+    /// Periodically, Hz.
+    Periodic(f32),
+    /// On events, at most this often, Hz (the sender enforces it).
+    Sporadic(f32),
+}
+
+/// Who sends a message.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Sender {
+    Node(Node),
+    /// Each drive sends its own instance.
+    EachDrive,
+    /// Any node may send it.
+    Any,
+}
+
+/// The layout of one message.
+#[derive(Debug, PartialEq)]
+pub struct MessageSpec {
+    /// Name, as in the DBC file (per-drive messages add `_FL` ... `_RR`).
+    pub name: &'static str,
+    /// 11-bit CAN ID; for a per-drive message the ID of FL, followed by RL, FR, RR.
+    pub id: u16,
+    /// One instance per drive, on IDs `id + Drive::raw()`.
+    pub per_drive: bool,
+    /// Fixed data length, bytes.
+    pub len: usize,
+    /// Carries the E2E CRC (byte 0) and rolling counter (low nibble of byte 1).
+    pub e2e: bool,
+    pub sender: Sender,
+    pub receivers: &'static [Node],
+    pub rate: Rate,
+    /// The payload's own signals (the E2E signals come on top, see [`E2E_SIGNALS`]).
+    pub signals: &'static [Signal],
+    pub comment: &'static str,
+}
+
+/// CRC-8 SAE J1850 over the ID (two bytes, little endian) and data bytes 1..len.
+pub const CRC: Signal = Signal::unsigned(
+    "E2E_CRC",
+    0,
+    8,
+    1.0,
+    "",
+    "CRC-8 SAE J1850 over the 11-bit ID (2 bytes, little endian) and data bytes 1..DLC-1",
+);
+/// Rolling counter, +1 (mod 16) per frame sent on this ID.
+pub const COUNTER: Signal = Signal::unsigned(
+    "E2E_Counter",
+    8,
+    4,
+    1.0,
+    "",
+    "rolling counter, +1 mod 16 per frame on this ID",
+);
+/// The E2E signals of every protected message.
+pub const E2E_SIGNALS: [Signal; 2] = [CRC, COUNTER];
+
+const ALL_NODES: &[Node] = &[
+    Node::DriveFl,
+    Node::DriveRl,
+    Node::DriveFr,
+    Node::DriveRr,
+    Node::PoseSensor,
+    Node::Controller,
+    Node::Host,
+];
+const DRIVES: &[Node] = &[Node::DriveFl, Node::DriveRl, Node::DriveFr, Node::DriveRr];
+const CONTROLLER: &[Node] = &[Node::Controller];
+const CONTROLLER_HOST: &[Node] = &[Node::Controller, Node::Host];
+
+// Emergency stop, ID 0x000.
+pub const ESTOP_SOURCE: Signal =
+    Signal::enumerated("Source", 0, 8, Node::NAMES, "node that sent the stop");
+
+// Torque command, one frame for the four drives.
+pub const TORQUE: [Signal; 4] = [
+    torque_signal("Torque_FL", 16),
+    torque_signal("Torque_RL", 28),
+    torque_signal("Torque_FR", 40),
+    torque_signal("Torque_RR", 52),
+];
+const fn torque_signal(name: &'static str, start: u32) -> Signal {
+    Signal::signed(
+        name,
+        start,
+        12,
+        0.1,
+        "N.m",
+        "wheel torque set-point, + drives forward",
+    )
+}
+
+// Drive feedback, every cycle.
+pub const FEEDBACK_STATE: Signal =
+    Signal::enumerated("State", 12, 4, DriveState::NAMES, "drive state");
+pub const FEEDBACK_SPEED: Signal = Signal::signed(
+    "Speed",
+    16,
+    12,
+    0.01,
+    "rad/s",
+    "wheel speed from the encoder, + forward",
+);
+pub const FEEDBACK_TORQUE: Signal = Signal::signed(
+    "Torque",
+    28,
+    12,
+    0.1,
+    "N.m",
+    "torque the drive applies, + forward",
+);
+
+// Drive status, the drives' heartbeat.
+pub const STATUS_STATE: Signal = FEEDBACK_STATE;
+pub const STATUS_FAULT: Signal = Signal::enumerated(
+    "Fault",
+    16,
+    8,
+    DriveFault::NAMES,
+    "fault code, None unless Fault",
+);
+pub const STATUS_ANGLE: Signal = Signal::ranged(
+    "Angle",
+    24,
+    16,
+    false,
+    1e-4,
+    0,
+    62832,
+    "rad",
+    "wheel angle within one revolution, [0, 2 pi], + forward",
+);
+
+// Drive control.
+pub const DRIVE_COMMAND: Signal = Signal::enumerated(
+    "Command",
+    12,
+    4,
+    DriveCommand::NAMES,
+    "requested drive transition",
+);
+
+// Pose.
+pub const POSE_THETA: Signal = Signal::ranged(
+    "Theta",
+    12,
+    16,
+    true,
+    1e-4,
+    -31416,
+    31416,
+    "rad",
+    "heading of the body x axis, [-pi, pi]",
+);
+pub const POSE_X: Signal = Signal::signed("X", 28, 18, 0.00025, "m", "COM position, world X");
+pub const POSE_Y: Signal = Signal::signed("Y", 46, 18, 0.00025, "m", "COM position, world Y");
+
+// Yaw rate.
+pub const YAW_RATE: Signal = Signal::signed("YawRate", 16, 16, 0.001, "rad/s", "yaw rate w");
+
+// Pose sensor heartbeat.
+pub const SENSOR_STATE: Signal =
+    Signal::enumerated("State", 12, 4, SensorState::NAMES, "pose sensor state");
+
+// Mission command.
+pub const MISSION_ACTION: Signal =
+    Signal::enumerated("Action", 12, 4, MissionAction::NAMES, "what the host asks");
+pub const MISSION_TRAJECTORY: Signal = Signal::enumerated(
+    "Trajectory",
+    16,
+    8,
+    Trajectory::NAMES,
+    "trajectory to select (0 unless Action = Select)",
+);
+
+// Controller status.
+pub const CONTROLLER_STATE: Signal =
+    Signal::enumerated("State", 12, 4, ControllerState::NAMES, "controller state");
+pub const POS_ERROR: Signal = Signal::unsigned(
+    "PosError",
+    16,
+    16,
+    0.001,
+    "m",
+    "tracking position error |e_p|",
+);
+pub const HEADING_ERROR: Signal = Signal::ranged(
+    "HeadingError",
+    32,
+    16,
+    false,
+    1e-4,
+    0,
+    31416,
+    "rad",
+    "tracking heading error |e_theta|, [0, pi]",
+);
+pub const OVERRUNS: Signal = Signal::unsigned(
+    "DeadlineOverruns",
+    48,
+    16,
+    1.0,
+    "",
+    "control deadlines missed since boot (saturates at 65535)",
+);
+
+/// Every message of the plan, in ID (priority) order.
+pub const MESSAGES: [&MessageSpec; 10] = [
+    &EMERGENCY_STOP,
+    &TORQUE_COMMAND,
+    &DRIVE_FEEDBACK,
+    &POSE,
+    &YAW_RATE_MSG,
+    &DRIVE_CONTROL,
+    &MISSION_COMMAND,
+    &CONTROLLER_STATUS,
+    &DRIVE_STATUS,
+    &SENSOR_STATUS,
+];
+
+pub const EMERGENCY_STOP: MessageSpec = MessageSpec {
+    name: "EmergencyStop",
+    id: id::EMERGENCY_STOP,
+    per_drive: false,
+    len: 1,
+    e2e: false,
+    sender: Sender::Any,
+    receivers: ALL_NODES,
+    rate: Rate::Sporadic(10.0),
+    signals: &[ESTOP_SOURCE],
+    comment: "zero torque now; any frame on this ID stops, whatever its payload",
+};
+pub const TORQUE_COMMAND: MessageSpec = MessageSpec {
+    name: "TorqueCommand",
+    id: id::TORQUE_COMMAND,
+    per_drive: false,
+    len: 8,
+    e2e: true,
+    sender: Sender::Node(Node::Controller),
+    receivers: DRIVES,
+    rate: Rate::EveryCycle,
+    signals: &TORQUE,
+    comment: "torque set-points of all four drives",
+};
+pub const DRIVE_FEEDBACK: MessageSpec = MessageSpec {
+    name: "DriveFeedback",
+    id: id::DRIVE_FEEDBACK,
+    per_drive: true,
+    len: 5,
+    e2e: true,
+    sender: Sender::EachDrive,
+    receivers: CONTROLLER,
+    rate: Rate::EveryCycle,
+    signals: &[FEEDBACK_STATE, FEEDBACK_SPEED, FEEDBACK_TORQUE],
+    comment: "state, speed and torque of one drive, every control cycle",
+};
+pub const POSE: MessageSpec = MessageSpec {
+    name: "Pose",
+    id: id::POSE,
+    per_drive: false,
+    len: 8,
+    e2e: true,
+    sender: Sender::Node(Node::PoseSensor),
+    receivers: CONTROLLER,
+    rate: Rate::Periodic(100.0),
+    signals: &[POSE_THETA, POSE_X, POSE_Y],
+    comment: "measured pose of the COM",
+};
+pub const YAW_RATE_MSG: MessageSpec = MessageSpec {
+    name: "YawRate",
+    id: id::YAW_RATE,
+    per_drive: false,
+    len: 4,
+    e2e: true,
+    sender: Sender::Node(Node::PoseSensor),
+    receivers: CONTROLLER,
+    rate: Rate::Periodic(100.0),
+    signals: &[YAW_RATE],
+    comment: "measured yaw rate",
+};
+pub const DRIVE_CONTROL: MessageSpec = MessageSpec {
+    name: "DriveControl",
+    id: id::DRIVE_CONTROL,
+    per_drive: true,
+    len: 2,
+    e2e: true,
+    sender: Sender::Node(Node::Controller),
+    receivers: DRIVES,
+    rate: Rate::Sporadic(10.0),
+    signals: &[DRIVE_COMMAND],
+    comment: "enable, disable or clear the fault of one drive",
+};
+pub const MISSION_COMMAND: MessageSpec = MessageSpec {
+    name: "MissionCommand",
+    id: id::MISSION_COMMAND,
+    per_drive: false,
+    len: 3,
+    e2e: true,
+    sender: Sender::Node(Node::Host),
+    receivers: CONTROLLER,
+    rate: Rate::Sporadic(10.0),
+    signals: &[MISSION_ACTION, MISSION_TRAJECTORY],
+    comment: "select a trajectory, start or stop tracking",
+};
+pub const CONTROLLER_STATUS: MessageSpec = MessageSpec {
+    name: "ControllerStatus",
+    id: id::CONTROLLER_STATUS,
+    per_drive: false,
+    len: 8,
+    e2e: true,
+    sender: Sender::Node(Node::Controller),
+    receivers: &[Node::Host],
+    rate: Rate::Periodic(10.0),
+    signals: &[CONTROLLER_STATE, POS_ERROR, HEADING_ERROR, OVERRUNS],
+    comment: "controller state, tracking error and deadline overruns",
+};
+pub const DRIVE_STATUS: MessageSpec = MessageSpec {
+    name: "DriveStatus",
+    id: id::DRIVE_STATUS,
+    per_drive: true,
+    len: 5,
+    e2e: true,
+    sender: Sender::EachDrive,
+    receivers: CONTROLLER_HOST,
+    rate: Rate::Periodic(10.0),
+    signals: &[STATUS_STATE, STATUS_FAULT, STATUS_ANGLE],
+    comment: "heartbeat of one drive: state, fault code and wheel angle",
+};
+pub const SENSOR_STATUS: MessageSpec = MessageSpec {
+    name: "SensorStatus",
+    id: id::SENSOR_STATUS,
+    per_drive: false,
+    len: 2,
+    e2e: true,
+    sender: Sender::Node(Node::PoseSensor),
+    receivers: CONTROLLER_HOST,
+    rate: Rate::Periodic(10.0),
+    signals: &[SENSOR_STATE],
+    comment: "heartbeat of the pose sensor",
+};
+
+impl MessageSpec {
+    /// How many IDs (instances) the message has.
+    pub const fn instances(&self) -> u16 {
+        if self.per_drive {
+            Drive::ALL.len() as u16
+        } else {
+            1
+        }
+    }
+
+    /// The payload bits that signals use, E2E included; `None` if the layout is invalid
+    /// (overlapping signals, or bits beyond the data length).
+    pub const fn used_bits(&self) -> Option<u64> {
+        let Some(payload) = union_mask(self.signals) else {
+            return None;
+        };
+        let e2e = if self.e2e {
+            CRC.mask() | COUNTER.mask()
+        } else {
+            0
+        };
+        if payload & e2e != 0 || self.len == 0 || self.len > 8 {
+            return None;
+        }
+        let all = payload | e2e;
+        if all >> (8 * self.len as u32 - 1) >> 1 != 0 {
+            return None;
+        }
+        Some(all)
+    }
+
+    /// The message and instance on a standard ID.
+    pub fn lookup(id: u16) -> Option<(&'static MessageSpec, u16)> {
+        MESSAGES.iter().find_map(|spec| {
+            let k = id.checked_sub(spec.id)?;
+            (k < spec.instances()).then_some((*spec, k))
+        })
+    }
+}
+
+/// Every layout checked at compile time: signals do not overlap, stay within the data length,
+/// and every frame fits a classic 8-byte CAN frame; IDs are 11-bit and do not collide.
+const _: () = {
+    let mut rest: &[&MessageSpec] = &MESSAGES;
+    while let [spec, tail @ ..] = rest {
+        assert!(spec.used_bits().is_some(), "invalid message layout");
+        let last = spec.id + spec.instances() - 1;
+        assert!(last <= 0x7FF, "not an 11-bit ID");
+        if let [next, ..] = tail {
+            assert!(last < next.id, "IDs overlap or are not in priority order");
+        }
+        rest = tail;
+    }
+};
