@@ -16,14 +16,21 @@ cargo fmt --all --check
 step "lints"
 cargo clippy --workspace --all-targets -- -D warnings
 
-step "controller-core for the Cortex-M4F (no_std, no heap)"
-cargo build --release -p controller-core --target thumbv7em-none-eabihf
+step "controller-core and can-protocol for the Cortex-M4F (no_std, no heap)"
+cargo build --release -p controller-core -p can-protocol --target thumbv7em-none-eabihf
 
 step "unit, closed-loop and command-line tests"
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
 cargo test --workspace 2>&1 | tee "$log"
 
+step "DBC cross-check: Rust encoder -> candump log -> python-can + cantools"
+dbc=$(bash tests/dbc-cross-check.sh | tee /dev/stderr | tail -n 1)
+
+step "fuzzing the can-protocol receiver (cargo-fuzz, 60 s)"
+fuzz=$(bash tests/fuzz-smoke.sh 60 | tee /dev/stderr | tail -n 1)
+
 # One closing line over all test binaries (cargo prints one per binary, the last often empty).
 awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
      END { printf "\ntests: %d passed, %d failed\n", p, f }' "$log"
+printf '%s\n%s\n' "$dbc" "$fuzz"
