@@ -10,17 +10,15 @@ use can_protocol::message::{decode, pack_raw, Sink};
 use can_protocol::signal::Signal;
 use can_protocol::spec::MESSAGES;
 use can_protocol::{candump, CanFrame, EncodeError, MissionAction};
+use proptest::prelude::Rng as _;
+use proptest::test_runner::{RngAlgorithm, TestRng};
 
-/// SplitMix64: a fixed seed gives the same vectors on every machine.
-struct Rng(u64);
+/// Random raw values from proptest's seeded generator: the same vectors on every machine.
+struct Rng(TestRng);
 
 impl Rng {
     fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.0.next_u64()
     }
 
     /// A raw value in the signal's range, its ends one time in four.
@@ -58,7 +56,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dir = std::path::PathBuf::from(args.next().ok_or("usage: dbc-vectors OUT_DIR [N]")?);
     let per_id: u32 = args.next().map_or(Ok(200), |n| n.parse())?;
     std::fs::create_dir_all(&dir)?;
-    let mut rng = Rng(0x5353_4D52_2026);
+    let mut rng = Rng(TestRng::deterministic_rng(RngAlgorithm::ChaCha));
     let (mut log, mut json) = (String::new(), String::new());
     let mut time_us = 0u64;
     for round in 0..per_id {
