@@ -2,7 +2,7 @@
 //! reference (Sec. 3.2). VFO (Eqs. 25-29) with the original orienting law (Eq. 26) or the
 //! multi-parameter PID law (Eq. 30), and the Fierro-Lewis law (Eq. 24) as a baseline.
 
-use crate::math::wrap_angle;
+use crate::math::{self, wrap_angle};
 use crate::trajectory::Reference;
 
 /// Below this |h*| (m/s) the direction of the convergence field is undefined: theta_a is held
@@ -113,7 +113,7 @@ pub struct KinematicOutput {
 
 /// COG of a robot whose COM is at (x, y) with heading theta (Eq. 25).
 pub fn cog(d: f32, x: f32, y: f32, theta: f32) -> [f32; 2] {
-    let (s, c) = libm::sincosf(theta);
+    let (s, c) = math::sin_cos(theta);
     [x - d * c, y - d * s]
 }
 
@@ -128,8 +128,8 @@ pub fn vfo(
     st: &KinematicState,
     dt: f32,
 ) -> (KinematicOutput, KinematicState) {
-    let (s, c) = libm::sincosf(q.theta);
-    let (sd, cd) = libm::sincosf(r.q_d[2]);
+    let (s, c) = math::sin_cos(q.theta);
+    let (sd, cd) = math::sin_cos(r.q_d[2]);
     let q_c = cog(d, q.x, q.y, q.theta);
     let e_c = [r.q_cd[0] - q_c[0], r.q_cd[1] - q_c[1]]; // Eq. 25
     let h = [g.k_c * e_c[0] + r.v_d * cd, g.k_c * e_c[1] + r.v_d * sd]; // h*, Eq. 26
@@ -137,7 +137,7 @@ pub fn vfo(
     let defined = h2 > H_STAR_MIN * H_STAR_MIN;
     let previous = if st.started { st.theta_a } else { q.theta };
     let theta_a = if defined {
-        previous + wrap_angle(libm::atan2f(h[1], h[0]) - previous) // Eq. 28, unwrapped
+        previous + wrap_angle(math::atan2(h[1], h[0]) - previous) // Eq. 28, unwrapped
     } else {
         previous
     };
@@ -154,7 +154,7 @@ pub fn vfo(
         0.0
     };
     let e_a_int = st.e_a_int + e_a * dt;
-    let v_c = libm::sqrtf(h2) * libm::cosf(e_a); // Eq. 29
+    let v_c = math::sqrt(h2) * math::cos(e_a); // Eq. 29
     let w_c = match law {
         OrientingLaw::Original => g.k_1 * e_a + theta_a_dot, // Eq. 26
         OrientingLaw::MultiParameter => {
@@ -180,15 +180,15 @@ pub fn vfo(
 
 /// The Fierro-Lewis law (Eq. 24), on the COG errors in the robot frame.
 pub fn fierro_lewis(g: &FlGains, d: f32, q: &RobotState, r: &Reference) -> KinematicOutput {
-    let (s, c) = libm::sincosf(q.theta);
+    let (s, c) = math::sin_cos(q.theta);
     let q_c = cog(d, q.x, q.y, q.theta);
     let e_c = [r.q_cd[0] - q_c[0], r.q_cd[1] - q_c[1]];
     let e_x = c * e_c[0] + s * e_c[1];
     let e_y = -s * e_c[0] + c * e_c[1];
     let e_theta = wrap_angle(r.q_d[2] - q.theta);
     KinematicOutput {
-        v_c: r.v_d * libm::cosf(e_theta) + g.k_1 * e_x,
-        w_c: r.w_d + g.k_2 * r.v_d * e_y + g.k_3 * r.v_d * libm::sinf(e_theta),
+        v_c: r.v_d * math::cos(e_theta) + g.k_1 * e_x,
+        w_c: r.w_d + g.k_2 * r.v_d * e_y + g.k_3 * r.v_d * math::sin(e_theta),
         e_a: e_theta,
         theta_a: r.q_d[2],
         theta_a_dot: r.w_d,
@@ -204,8 +204,8 @@ mod tests {
         let d = 0.05;
         Reference {
             q_d: [
-                x_cd + d * libm::cosf(theta_d),
-                y_cd + d * libm::sinf(theta_d),
+                x_cd + d * math::cos(theta_d),
+                y_cd + d * math::sin(theta_d),
                 theta_d,
             ],
             q_cd: [x_cd, y_cd],

@@ -9,6 +9,31 @@ pub fn wrap_angle(a: f32) -> f32 {
     a - 2.0 * PI * libm::floorf((a + PI) / (2.0 * PI))
 }
 
+/// (sin x, cos x).
+pub fn sin_cos(x: f32) -> (f32, f32) {
+    libm::sincosf(x)
+}
+
+/// sin x.
+pub fn sin(x: f32) -> f32 {
+    libm::sinf(x)
+}
+
+/// cos x.
+pub fn cos(x: f32) -> f32 {
+    libm::cosf(x)
+}
+
+/// atan2(y, x) in [-pi, pi].
+pub fn atan2(y: f32, x: f32) -> f32 {
+    libm::atan2f(y, x)
+}
+
+/// Square root.
+pub fn sqrt(x: f32) -> f32 {
+    libm::sqrtf(x)
+}
+
 /// Symmetric saturation `clamp(x, -limit, limit)` for `limit >= 0`, written with `max`/`min`
 /// so that it can never panic.
 pub fn sat(x: f32, limit: f32) -> f32 {

@@ -2,19 +2,19 @@
 //! of the parameters and the state; the controller evaluates them with its nominal
 //! parameters, the `reduced` plant of hil-sim with the true ones.
 
-use crate::math::Sign;
+use crate::math::{self, Sign};
 use crate::params::VehicleParams;
 use nalgebra::{Matrix2, Matrix3x2, Matrix4x2, RowVector3, Vector2};
 
 /// S(q): maps eta = [v_x, w] to q-dot = [X-dot, Y-dot, theta-dot] (Eq. 6).
 pub fn s_matrix(p: &VehicleParams, theta: f32) -> Matrix3x2<f32> {
-    let (s, c) = libm::sincosf(theta);
+    let (s, c) = math::sin_cos(theta);
     Matrix3x2::new(c, -p.d * s, s, p.d * c, 0.0, 1.0)
 }
 
 /// A(q): the ICR constraint row, A(q) q-dot = 0 (Eq. 4).
 pub fn a_row(p: &VehicleParams, theta: f32) -> RowVector3<f32> {
-    let (s, c) = libm::sincosf(theta);
+    let (s, c) = math::sin_cos(theta);
     RowVector3::new(-s, c, -p.d)
 }
 

@@ -4,6 +4,8 @@
 
 use core::f32::consts::FRAC_PI_2;
 
+use crate::math;
+
 /// A reference path of the COG, evaluated in closed form (no loops, no state).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(
@@ -45,6 +47,20 @@ impl Path {
         phase: 0.0,
         speed: 0.5,
     };
+
+    /// A lemniscate 5 m wide about the origin, one loop in 40 s (0.39-0.56 m/s).
+    pub const FIGURE_EIGHT: Path = Path::FigureEight {
+        center: [0.0, 0.0],
+        half_width: 2.5,
+        period: 40.0,
+    };
+
+    /// Along the world x axis from the origin at 0.5 m/s.
+    pub const LINE: Path = Path::Line {
+        start: [0.0, 0.0],
+        heading: 0.0,
+        speed: 0.5,
+    };
 }
 
 /// The reference at one instant.
@@ -73,7 +89,7 @@ pub fn reference(path: &Path, d: f32, t: f32) -> Reference {
         } => {
             let w = speed / radius;
             let phi = phase + w * t;
-            let (s, c) = libm::sincosf(phi);
+            let (s, c) = math::sin_cos(phi);
             let q = [center[0] + radius * c, center[1] + radius * s];
             (q, phi + FRAC_PI_2, speed, w, 0.0, 0.0)
         }
@@ -83,8 +99,8 @@ pub fn reference(path: &Path, d: f32, t: f32) -> Reference {
             period,
         } => {
             let w = 2.0 * core::f32::consts::PI / period;
-            let (s1, c1) = libm::sincosf(w * t);
-            let (s2, c2) = libm::sincosf(2.0 * w * t);
+            let (s1, c1) = math::sin_cos(w * t);
+            let (s2, c2) = math::sin_cos(2.0 * w * t);
             let q = [center[0] + a * s1, center[1] + 0.5 * a * s2];
             // first, second and third derivatives of the path
             let d1 = [a * w * c1, a * w * c2];
@@ -98,12 +114,12 @@ pub fn reference(path: &Path, d: f32, t: f32) -> Reference {
             heading,
             speed,
         } => {
-            let (s, c) = libm::sincosf(heading);
+            let (s, c) = math::sin_cos(heading);
             let q = [start[0] + speed * t * c, start[1] + speed * t * s];
             (q, heading, speed, 0.0, 0.0, 0.0)
         }
     };
-    let (s, c) = libm::sincosf(theta_d);
+    let (s, c) = math::sin_cos(theta_d);
     Reference {
         q_d: [q_cd[0] + d * c, q_cd[1] + d * s, theta_d],
         q_cd,
@@ -123,13 +139,13 @@ fn unicycle_from_derivatives(
     d3: [f32; 2],
 ) -> (f32, f32, f32, f32, f32) {
     let v2 = (d1[0] * d1[0] + d1[1] * d1[1]).max(1e-6);
-    let v = libm::sqrtf(v2);
+    let v = math::sqrt(v2);
     let cross = d1[0] * d2[1] - d1[1] * d2[0];
     let dot = d1[0] * d2[0] + d1[1] * d2[1];
     let cross_dot = d1[0] * d3[1] - d1[1] * d3[0];
     let w = cross / v2;
     let w_dot = (cross_dot * v2 - 2.0 * cross * dot) / (v2 * v2);
-    (libm::atan2f(d1[1], d1[0]), v, w, dot / v, w_dot)
+    (math::atan2(d1[1], d1[0]), v, w, dot / v, w_dot)
 }
 
 #[cfg(test)]

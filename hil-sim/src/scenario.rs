@@ -156,23 +156,11 @@ impl Scenario {
                 40.0,
             ),
             "figure-eight" => (
-                Path::FigureEight {
-                    center: [0.0, 0.0],
-                    half_width: 2.5,
-                    period: 40.0,
-                },
+                Path::FIGURE_EIGHT,
                 initial_from_cog(d, 0.0, -0.3, 0.0),
                 80.0,
             ),
-            "line" => (
-                Path::Line {
-                    start: [0.0, 0.0],
-                    heading: 0.0,
-                    speed: 0.5,
-                },
-                initial_from_cog(d, 0.0, 0.5, -FRAC_PI_4),
-                20.0,
-            ),
+            "line" => (Path::LINE, initial_from_cog(d, 0.0, 0.5, -FRAC_PI_4), 20.0),
             other => {
                 return err(format!(
                     "unknown preset `{other}`; presets: {}",

@@ -1,0 +1,488 @@
+//! The controller node's application: a state machine driven by a fixed-rate `tick` and by
+//! `on_frame` for every frame received. Hardware independent: the MCU binary and the Linux
+//! twin only move frames and call these two functions.
+//!
+//! Boot -> WaitForNodes (heartbeats of the four drives and the pose sensor) -> Enabling (enable
+//! each drive, wait for its confirmation) -> Ready -> Tracking (the host's mission command) ->
+//! Stopping -> SafeStop. Any timeout, drive fault, emergency stop or controller error ends in
+//! SafeStop: zero torque commanded from that tick on, and every drive told to disable.
+
+use can_protocol::spec::id;
+use can_protocol::{
+    CanFrame, ControllerState as State, ControllerStatus, Drive, DriveCommand, DriveControl,
+    DriveState, Message, MissionCommand, Node, Receiver, RxStats, SensorState, TorqueCommand,
+    Trajectory, Transmitter,
+};
+use controller_core::{ConfigError, Controller, ControllerConfig, Measurement, Path};
+use embedded_can::{Frame, Id};
+
+use crate::estimator::Estimator;
+
+/// Timing and safety parameters of the node.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AppConfig {
+    /// The controller; its `dt` is the control period.
+    pub controller: ControllerConfig,
+    /// A drive's feedback may be missing for this many control periods; one more and the
+    /// node goes to SafeStop.
+    pub feedback_timeout_periods: u32,
+    /// The pose may be this old, s, before SafeStop (the sensor sends at 100 Hz).
+    pub pose_timeout_s: f32,
+    /// A node's heartbeat may be this old, s (heartbeats come at 10 Hz).
+    pub heartbeat_timeout_s: f32,
+    /// Enabling may take this long, s, before SafeStop.
+    pub enable_timeout_s: f32,
+    /// Stopping brakes the wheels for at most this long, s, before disabling the drives.
+    pub stop_timeout_s: f32,
+    /// Braking torque per wheel speed while stopping, N m per rad/s.
+    pub brake_gain_nm_per_radps: f32,
+    /// Largest braking torque, N m.
+    pub brake_torque_nm: f32,
+    /// Frames of one ID that may go missing between two accepted ones.
+    pub max_lost_frames: u8,
+}
+
+impl AppConfig {
+    /// The paper's controller (VFO + multi-parameter law + SMC) at 1 kHz with the bus's rates.
+    pub fn paper() -> Self {
+        Self {
+            controller: ControllerConfig::paper(controller_core::ControllerKind::VfoPidSmc),
+            feedback_timeout_periods: 3,
+            pose_timeout_s: 0.05,
+            heartbeat_timeout_s: 0.5,
+            enable_timeout_s: 1.0,
+            stop_timeout_s: 3.0,
+            brake_gain_nm_per_radps: 20.0,
+            brake_torque_nm: 50.0,
+            max_lost_frames: 2,
+        }
+    }
+
+    fn periods(&self, seconds: f32) -> u32 {
+        (seconds / self.controller.dt) as u32
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        let checks = [
+            ("pose_timeout_s", self.pose_timeout_s),
+            ("heartbeat_timeout_s", self.heartbeat_timeout_s),
+            ("enable_timeout_s", self.enable_timeout_s),
+            ("stop_timeout_s", self.stop_timeout_s),
+            ("brake_gain_nm_per_radps", self.brake_gain_nm_per_radps),
+            ("brake_torque_nm", self.brake_torque_nm),
+        ];
+        for (field, value) in checks {
+            // Negated so that NaN fails too.
+            if !(value > 0.0 && value < 1e6) {
+                return Err(ConfigError {
+                    field,
+                    value,
+                    requirement: "positive and finite",
+                });
+            }
+        }
+        if self.feedback_timeout_periods == 0 {
+            return Err(ConfigError {
+                field: "feedback_timeout_periods",
+                value: 0.0,
+                requirement: "at least 1",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Why the node went to SafeStop (or Fault); kept until reset, and reported by the tests and
+/// the Linux twin.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum StopCause {
+    /// The host asked to stop.
+    Requested,
+    EmergencyStop,
+    FeedbackTimeout(Drive),
+    PoseTimeout,
+    HeartbeatTimeout(Node),
+    EnableTimeout,
+    DriveFault(Drive),
+    /// The controller rejected its measurement or produced no torque.
+    ControllerError,
+    /// The configuration cannot run.
+    Config(ConfigError),
+}
+
+/// Frames one tick sends, in priority order.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Outbox {
+    frames: [Option<CanFrame>; 6],
+}
+
+impl Outbox {
+    fn push(&mut self, frame: CanFrame) {
+        if let Some(slot) = self.frames.iter_mut().find(|f| f.is_none()) {
+            *slot = Some(frame);
+        }
+    }
+
+    /// The frames to send.
+    pub fn frames(&self) -> impl Iterator<Item = &CanFrame> {
+        self.frames.iter().flatten()
+    }
+}
+
+/// What the node knows of one drive.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct DriveView {
+    /// Tick stamp of the last feedback and of the last status (heartbeat).
+    feedback_at: Option<u32>,
+    status_at: Option<u32>,
+    state: Option<DriveState>,
+    speed_radps: f32,
+}
+
+/// The controller node.
+#[derive(Clone, Debug)]
+pub struct App {
+    config: AppConfig,
+    controller: Option<Controller>,
+    state: State,
+    cause: Option<StopCause>,
+    rx: Receiver,
+    tx: Transmitter,
+    /// Ticks done; frames received before tick n are stamped n.
+    ticks: u32,
+    /// Tick at which the current state was entered.
+    entered_at: u32,
+    drives: [DriveView; 4],
+    pose_at: Option<u32>,
+    sensor_at: Option<u32>,
+    estimator: Estimator,
+    trajectory: Trajectory,
+    emergency_stop: bool,
+    start_requested: bool,
+    stop_requested: bool,
+    overruns: u16,
+    last_errors: (f32, f32),
+}
+
+impl App {
+    /// A node in Boot; an invalid configuration sends it to Fault on the first tick.
+    pub fn new(config: AppConfig) -> Self {
+        let controller = config
+            .validate()
+            .and_then(|()| Controller::new(config.controller));
+        let (controller, cause) = match controller {
+            Ok(c) => (Some(c), None),
+            Err(e) => (None, Some(StopCause::Config(e))),
+        };
+        Self {
+            config,
+            controller,
+            state: State::Boot,
+            cause,
+            rx: Receiver::new(config.max_lost_frames),
+            tx: Transmitter::default(),
+            ticks: 0,
+            entered_at: 0,
+            drives: [DriveView::default(); 4],
+            pose_at: None,
+            sensor_at: None,
+            estimator: Estimator::default(),
+            trajectory: Trajectory::PaperCircle,
+            emergency_stop: false,
+            start_requested: false,
+            stop_requested: false,
+            overruns: 0,
+            last_errors: (0.0, 0.0),
+        }
+    }
+
+    pub fn state(&self) -> State {
+        self.state
+    }
+
+    /// Why the node stopped, once it has.
+    pub fn cause(&self) -> Option<StopCause> {
+        self.cause
+    }
+
+    /// Frames accepted and dropped (by reason) so far.
+    pub fn rx_stats(&self) -> RxStats {
+        self.rx.stats()
+    }
+
+    /// Deadline overruns reported by the platform.
+    pub fn overruns(&self) -> u16 {
+        self.overruns
+    }
+
+    /// The platform missed `n` control deadlines; reported in the controller status.
+    pub fn record_overruns(&mut self, n: u32) {
+        let n = u16::try_from(n).unwrap_or(u16::MAX);
+        self.overruns = self.overruns.saturating_add(n);
+    }
+
+    /// One received frame. A frame that fails decoding or the counter check is dropped and
+    /// counted; any frame on the emergency-stop ID stops the robot, decoded or not.
+    pub fn on_frame(&mut self, frame: &impl Frame) {
+        if matches!(frame.id(), Id::Standard(s) if s.as_raw() == id::EMERGENCY_STOP) {
+            self.emergency_stop = true;
+        }
+        let Ok(received) = self.rx.receive(frame) else {
+            return;
+        };
+        let now = self.ticks;
+        match received.message {
+            Message::EmergencyStop(_) => self.emergency_stop = true,
+            Message::DriveFeedback(f) => {
+                let d = drive_mut(&mut self.drives, f.drive);
+                d.feedback_at = Some(now);
+                d.state = Some(f.state);
+                d.speed_radps = f.speed_radps;
+            }
+            Message::DriveStatus(s) => {
+                let d = drive_mut(&mut self.drives, s.drive);
+                d.status_at = Some(now);
+                d.state = Some(s.state);
+            }
+            Message::Pose(p) => {
+                self.estimator.on_pose(&p);
+                self.pose_at = Some(now);
+            }
+            Message::YawRate(y) => self.estimator.on_yaw_rate(&y),
+            Message::SensorStatus(s) => {
+                if s.state == SensorState::Valid {
+                    self.sensor_at = Some(now);
+                }
+            }
+            Message::MissionCommand(m) => match m {
+                MissionCommand::Select(t) => self.trajectory = t,
+                MissionCommand::Start => self.start_requested = true,
+                MissionCommand::Stop => self.stop_requested = true,
+            },
+            // Our own messages, seen on a bus that echoes them: nothing to do.
+            Message::TorqueCommand(_) | Message::DriveControl(_) | Message::ControllerStatus(_) => {
+            }
+        }
+    }
+
+    /// One control period: check the rules, move the state machine, compute and send.
+    pub fn tick(&mut self) -> Outbox {
+        let next = self.transition();
+        if next != self.state {
+            self.state = next;
+            self.entered_at = self.ticks;
+            if next == State::Tracking {
+                // A fresh controller on the chosen path: its state starts from rest.
+                let path = path_of(self.trajectory);
+                let config = ControllerConfig {
+                    path,
+                    ..self.config.controller
+                };
+                self.controller = Controller::new(config).ok();
+            }
+        }
+        let mut out = Outbox::default();
+        let torques = self.torques();
+        self.send(
+            &mut out,
+            Message::TorqueCommand(TorqueCommand { torque_nm: torques }),
+        );
+        self.drive_controls(&mut out);
+        if self.ticks.is_multiple_of(self.config.periods(0.1)) {
+            let (pos, heading) = self.last_errors;
+            let status = ControllerStatus {
+                state: self.state,
+                pos_err_m: pos.min(65.535),
+                heading_err_rad: heading.min(core::f32::consts::PI),
+                deadline_overruns: self.overruns,
+            };
+            self.send(&mut out, Message::ControllerStatus(status));
+        }
+        self.ticks = self.ticks.wrapping_add(1);
+        out
+    }
+
+    fn age(&self, stamp: Option<u32>) -> u32 {
+        stamp.map_or(u32::MAX, |s| self.ticks.wrapping_sub(s))
+    }
+
+    fn in_state(&self) -> u32 {
+        self.ticks.wrapping_sub(self.entered_at)
+    }
+
+    /// The state this tick runs in, with the cause when it is a stop.
+    fn transition(&mut self) -> State {
+        use State::*;
+        if self.controller.is_none() {
+            return Fault;
+        }
+        if matches!(self.state, SafeStop | Fault) {
+            return self.state;
+        }
+        if let Some(cause) = self.safety_violation() {
+            self.cause = Some(cause);
+            return SafeStop;
+        }
+        let heartbeat = self.config.periods(self.config.heartbeat_timeout_s);
+        let all_alive = self
+            .drives
+            .iter()
+            .all(|d| self.age(d.status_at) <= heartbeat)
+            && self.age(self.sensor_at) <= heartbeat
+            && self.age(self.pose_at) <= self.config.periods(self.config.pose_timeout_s);
+        let all_enabled = self
+            .drives
+            .iter()
+            .all(|d| d.state == Some(DriveState::Enabled));
+        match self.state {
+            Boot => WaitForNodes,
+            WaitForNodes if all_alive => Enabling,
+            Enabling if all_enabled => Ready,
+            Enabling if self.in_state() > self.config.periods(self.config.enable_timeout_s) => {
+                self.cause = Some(StopCause::EnableTimeout);
+                SafeStop
+            }
+            Ready if core::mem::take(&mut self.start_requested) => Tracking,
+            Tracking if core::mem::take(&mut self.stop_requested) => Stopping,
+            Stopping if self.stopped() => {
+                self.cause = Some(StopCause::Requested);
+                SafeStop
+            }
+            s => s,
+        }
+    }
+
+    /// The first broken safety rule, in the states where it applies.
+    fn safety_violation(&self) -> Option<StopCause> {
+        use State::*;
+        if self.emergency_stop {
+            return Some(StopCause::EmergencyStop);
+        }
+        let running = matches!(self.state, Enabling | Ready | Tracking | Stopping);
+        if !running {
+            return None;
+        }
+        let heartbeat = self.config.periods(self.config.heartbeat_timeout_s);
+        for (d, view) in Drive::ALL.iter().zip(&self.drives) {
+            if view.state == Some(DriveState::Fault) {
+                return Some(StopCause::DriveFault(*d));
+            }
+            // While enabling, only the heartbeat counts: feedback may start with the enable.
+            let feedback_late = self.age(view.feedback_at) > self.config.feedback_timeout_periods;
+            if self.state != Enabling && feedback_late {
+                return Some(StopCause::FeedbackTimeout(*d));
+            }
+            if self.age(view.status_at) > heartbeat {
+                return Some(StopCause::HeartbeatTimeout(d.node()));
+            }
+        }
+        if self.age(self.pose_at) > self.config.periods(self.config.pose_timeout_s) {
+            return Some(StopCause::PoseTimeout);
+        }
+        if self.age(self.sensor_at) > heartbeat {
+            return Some(StopCause::HeartbeatTimeout(Node::PoseSensor));
+        }
+        None
+    }
+
+    /// Stopping is over when every wheel is still, or it took too long.
+    fn stopped(&self) -> bool {
+        let still = self.drives.iter().all(|d| d.speed_radps.abs() < 0.05);
+        still || self.in_state() > self.config.periods(self.config.stop_timeout_s)
+    }
+
+    /// This tick's wheel torques: the controller while tracking, a wheel-speed brake while
+    /// stopping, zero otherwise.
+    fn torques(&mut self) -> [f32; 4] {
+        let dt = self.config.controller.dt;
+        let speeds = self.drives.map(|d| d.speed_radps);
+        self.estimator
+            .on_wheel_speeds(speeds, self.config.controller.vehicle.r);
+        let measured = self.estimator.state();
+        self.estimator.predict(dt);
+        match self.state {
+            State::Tracking => {
+                let t = self.in_state() as f32 * dt;
+                let (Some(controller), Some(state)) = (self.controller.as_mut(), measured) else {
+                    return [0.0; 4];
+                };
+                let step = controller.step(&Measurement { t, state });
+                match step.outcome {
+                    Ok(diag) => {
+                        let [x_d, y_d, theta_d] = diag.reference.q_d;
+                        let (ex, ey) = (x_d - state.x, y_d - state.y);
+                        self.last_errors = (
+                            controller_core::math::sqrt(ex * ex + ey * ey),
+                            controller_core::math::wrap_angle(theta_d - state.theta).abs(),
+                        );
+                        step.torques
+                    }
+                    Err(_) => {
+                        self.cause = Some(StopCause::ControllerError);
+                        self.state = State::SafeStop;
+                        self.entered_at = self.ticks;
+                        [0.0; 4]
+                    }
+                }
+            }
+            State::Stopping => {
+                let (k, limit) = (
+                    self.config.brake_gain_nm_per_radps,
+                    self.config.brake_torque_nm,
+                );
+                speeds.map(|w| controller_core::math::sat(-k * w, limit))
+            }
+            _ => [0.0; 4],
+        }
+    }
+
+    /// Enable requests while enabling, disable requests once stopped, to each drive not yet
+    /// in the wanted state, at 10 Hz.
+    fn drive_controls(&mut self, out: &mut Outbox) {
+        let (command, wanted) = match self.state {
+            State::Enabling => (DriveCommand::Enable, DriveState::Enabled),
+            State::SafeStop | State::Fault => (DriveCommand::Disable, DriveState::Disabled),
+            _ => return,
+        };
+        if !self.in_state().is_multiple_of(self.config.periods(0.1)) {
+            return;
+        }
+        for (drive, view) in Drive::ALL.iter().zip(self.drives) {
+            if view.state != Some(wanted) || command == DriveCommand::Disable {
+                let m = Message::DriveControl(DriveControl {
+                    drive: *drive,
+                    command,
+                });
+                self.send(out, m);
+            }
+        }
+    }
+
+    fn send(&mut self, out: &mut Outbox, message: Message) {
+        // Values are in range by construction (torques are capped by the controller); a
+        // message that still fails to encode is not sent, and the drives' command watchdogs
+        // then zero their torque.
+        if let Ok(frame) = self.tx.encode(&message) {
+            out.push(frame);
+        }
+    }
+}
+
+fn drive_mut(drives: &mut [DriveView; 4], drive: Drive) -> &mut DriveView {
+    let [fl, rl, fr, rr] = drives;
+    match drive {
+        Drive::Fl => fl,
+        Drive::Rl => rl,
+        Drive::Fr => fr,
+        Drive::Rr => rr,
+    }
+}
+
+/// The path of a trajectory the host can choose.
+pub fn path_of(t: Trajectory) -> Path {
+    match t {
+        Trajectory::PaperCircle => Path::PAPER_CIRCLE,
+        Trajectory::FigureEight => Path::FIGURE_EIGHT,
+        Trajectory::Line => Path::LINE,
+    }
+}

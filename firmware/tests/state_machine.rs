@@ -1,0 +1,380 @@
+//! The node's state machine and safety rules against scripted drives and pose sensor, frame
+//! by frame through can-protocol, one control period per tick.
+
+use can_protocol::{
+    decode, CanFrame, ControllerState as State, Drive, DriveCommand, DriveFault, DriveFeedback,
+    DriveState, DriveStatus, Message, MissionCommand, Pose, SensorState, SensorStatus, Trajectory,
+    Transmitter, YawRate,
+};
+use embedded_can::{Frame, StandardId};
+use firmware::{App, AppConfig, Outbox, StopCause};
+
+/// Four drives and a pose sensor that do what a healthy bus does, unless told otherwise.
+struct Nodes {
+    tx: Transmitter,
+    drives: [DriveState; 4],
+    silent: [bool; 4],
+    never_enable: [bool; 4],
+    pose: bool,
+}
+
+impl Nodes {
+    fn new() -> Self {
+        Self {
+            tx: Transmitter::default(),
+            drives: [DriveState::Disabled; 4],
+            silent: [false; 4],
+            never_enable: [false; 4],
+            pose: true,
+        }
+    }
+
+    fn frame(&mut self, m: Message) -> CanFrame {
+        self.tx.encode(&m).unwrap()
+    }
+
+    /// What arrives during the period before `tick`: feedback every period, pose and yaw
+    /// rate at 100 Hz, heartbeats at 10 Hz.
+    fn frames(&mut self, tick: u32) -> Vec<CanFrame> {
+        let mut out = vec![];
+        for (k, &drive) in Drive::ALL.iter().enumerate() {
+            if self.silent[k] {
+                continue;
+            }
+            let state = self.drives[k];
+            let speed_radps = if state == DriveState::Enabled {
+                2.0
+            } else {
+                0.0
+            };
+            out.push(self.frame(Message::DriveFeedback(DriveFeedback {
+                drive,
+                state,
+                speed_radps,
+                torque_nm: 0.0,
+            })));
+            if tick.is_multiple_of(100) {
+                let status = DriveStatus {
+                    drive,
+                    state,
+                    fault: DriveFault::None,
+                    angle_rad: 0.0,
+                };
+                out.push(self.frame(Message::DriveStatus(status)));
+            }
+        }
+        if self.pose && tick.is_multiple_of(10) {
+            // The robot 0.4 m inside the paper circle, heading along it.
+            out.push(self.frame(Message::Pose(Pose {
+                x_m: 2.1,
+                y_m: 0.0,
+                theta_rad: 1.5,
+            })));
+            out.push(self.frame(Message::YawRate(YawRate { w_radps: 0.0 })));
+        }
+        if tick.is_multiple_of(100) {
+            out.push(self.frame(Message::SensorStatus(SensorStatus {
+                state: SensorState::Valid,
+            })));
+        }
+        out
+    }
+
+    /// The drives act on the node's drive-control frames.
+    fn obey(&mut self, out: &Outbox) {
+        for m in messages(out) {
+            if let Message::DriveControl(c) = m {
+                let k = c.drive as usize;
+                match c.command {
+                    DriveCommand::Enable if !self.never_enable[k] => {
+                        self.drives[k] = DriveState::Enabled
+                    }
+                    DriveCommand::Disable => self.drives[k] = DriveState::Disabled,
+                    _ => {}
+                }
+            }
+        }
+    }
+}
+
+fn messages(out: &Outbox) -> Vec<Message> {
+    out.frames().map(|f| decode(f).unwrap().message).collect()
+}
+
+fn torques(out: &Outbox) -> [f32; 4] {
+    messages(out)
+        .into_iter()
+        .find_map(|m| match m {
+            Message::TorqueCommand(t) => Some(t.torque_nm),
+            _ => None,
+        })
+        .expect("a torque command every tick")
+}
+
+struct Rig {
+    app: App,
+    nodes: Nodes,
+    tick: u32,
+}
+
+impl Rig {
+    fn new() -> Self {
+        Self {
+            app: App::new(AppConfig::paper()),
+            nodes: Nodes::new(),
+            tick: 0,
+        }
+    }
+
+    /// One period: the nodes' frames, then the node's tick, then the drives obey.
+    fn step(&mut self) -> Outbox {
+        for f in self.nodes.frames(self.tick) {
+            self.app.on_frame(&f);
+        }
+        let out = self.app.tick();
+        self.nodes.obey(&out);
+        self.tick += 1;
+        out
+    }
+
+    fn run_until(&mut self, state: State, max_ticks: u32) -> Outbox {
+        for _ in 0..max_ticks {
+            let out = self.step();
+            if self.app.state() == state {
+                return out;
+            }
+        }
+        panic!(
+            "not in {state:?} after {max_ticks} ticks, in {:?} ({:?})",
+            self.app.state(),
+            self.app.cause()
+        );
+    }
+
+    fn mission(&mut self, m: MissionCommand) {
+        let f = self.nodes.frame(Message::MissionCommand(m));
+        self.app.on_frame(&f);
+    }
+
+    /// Through start-up into tracking the paper circle, past the first second.
+    fn tracking() -> Self {
+        let mut rig = Self::new();
+        rig.run_until(State::Ready, 400);
+        rig.mission(MissionCommand::Select(Trajectory::PaperCircle));
+        rig.mission(MissionCommand::Start);
+        rig.run_until(State::Tracking, 2);
+        for _ in 0..1000 {
+            assert_ne!(torques(&rig.step()), [0.0; 4]);
+        }
+        assert_eq!(rig.app.state(), State::Tracking, "{:?}", rig.app.cause());
+        rig
+    }
+}
+
+fn zero_and_disabling(out: &Outbox) -> bool {
+    let disables = messages(out)
+        .iter()
+        .filter(|m| matches!(m, Message::DriveControl(c) if c.command == DriveCommand::Disable))
+        .count();
+    torques(out) == [0.0; 4] && disables == 4
+}
+
+#[test]
+fn starts_up_tracks_and_stops_on_request() {
+    let mut rig = Rig::new();
+    assert_eq!(rig.app.state(), State::Boot);
+    rig.run_until(State::WaitForNodes, 1);
+    rig.run_until(State::Enabling, 200);
+    rig.run_until(State::Ready, 200);
+    assert_eq!(rig.nodes.drives, [DriveState::Enabled; 4]);
+    // Start without a selection tracks the paper circle.
+    rig.mission(MissionCommand::Start);
+    rig.run_until(State::Tracking, 2);
+    let out = (0..500).map(|_| rig.step()).last().unwrap();
+    let tau = torques(&out);
+    assert!(
+        tau.iter().all(|t| t.abs() > 0.1 && t.abs() <= 150.0),
+        "{tau:?}"
+    );
+    rig.mission(MissionCommand::Stop);
+    rig.run_until(State::Stopping, 2);
+    // The scripted wheels keep turning, so stopping ends by its 3 s time-out.
+    let out = rig.run_until(State::SafeStop, 3100);
+    assert!(zero_and_disabling(&out));
+    assert_eq!(rig.app.cause(), Some(StopCause::Requested));
+    assert_eq!(rig.nodes.drives, [DriveState::Disabled; 4]);
+}
+
+#[test]
+fn a_silent_drive_means_zero_torque_three_periods_after_its_first_missing_frame() {
+    let mut rig = Rig::tracking();
+    rig.nodes.silent[Drive::Fr as usize] = true;
+    // Periods 1, 2, 3 without FR's feedback: still tracking.
+    for k in 1..=3 {
+        let out = rig.step();
+        assert_ne!(torques(&out), [0.0; 4], "period {k}");
+    }
+    let out = rig.step();
+    assert!(zero_and_disabling(&out), "{:?}", messages(&out));
+    assert_eq!(rig.app.state(), State::SafeStop);
+    assert_eq!(rig.app.cause(), Some(StopCause::FeedbackTimeout(Drive::Fr)));
+    for _ in 0..50 {
+        assert_eq!(torques(&rig.step()), [0.0; 4], "SafeStop is latched");
+    }
+}
+
+#[test]
+fn a_lost_pose_means_safe_stop_after_its_time_out() {
+    let mut rig = Rig::tracking();
+    rig.nodes.pose = false;
+    let limit = (AppConfig::paper().pose_timeout_s / 1e-3) as u32 + 10;
+    let out = rig.run_until(State::SafeStop, limit + 1);
+    assert!(zero_and_disabling(&out));
+    assert_eq!(rig.app.cause(), Some(StopCause::PoseTimeout));
+}
+
+#[test]
+fn an_emergency_stop_frame_zeroes_the_torque_on_the_next_tick() {
+    // A decodable stop, as `cansend can0 000#06` sends it, and an undecodable one.
+    for payload in [&[0x06u8][..], &[]] {
+        let mut rig = Rig::tracking();
+        let frame = CanFrame::new(StandardId::ZERO, payload).unwrap();
+        rig.app.on_frame(&frame);
+        let out = rig.app.tick();
+        assert!(zero_and_disabling(&out), "{payload:?}");
+        assert_eq!(rig.app.cause(), Some(StopCause::EmergencyStop));
+    }
+}
+
+#[test]
+fn corrupted_replayed_and_stale_frames_are_dropped_counted_and_never_used() {
+    let mut rig = Rig::tracking();
+    let before = rig.app.rx_stats();
+    // FR reports a fault, but the frame is corrupted on the way: the CRC no longer matches.
+    let fault = DriveFeedback {
+        drive: Drive::Fr,
+        state: DriveState::Fault,
+        speed_radps: 0.0,
+        torque_nm: 0.0,
+    };
+    let good = rig.nodes.frame(Message::DriveFeedback(fault));
+    let mut data = good.data().to_vec();
+    data[2] ^= 0x01;
+    rig.app.on_frame(&CanFrame::new(good.id(), &data).unwrap());
+    // A replay of the last pose frame, and a pose with a counter that jumped back.
+    let pose = rig.nodes.frame(Message::Pose(Pose {
+        x_m: 9.0,
+        y_m: 9.0,
+        theta_rad: 0.0,
+    }));
+    rig.app.on_frame(&pose);
+    rig.app.on_frame(&pose);
+    let mut stale = pose.data().to_vec();
+    stale[1] = (stale[1] & 0xF0) | ((stale[1].wrapping_sub(3)) & 0x0F);
+    stale[0] = can_protocol::e2e::crc8(0x030, &stale[1..]);
+    rig.app.on_frame(&CanFrame::new(pose.id(), &stale).unwrap());
+    let after = rig.app.rx_stats();
+    assert_eq!(after.bad_crc - before.bad_crc, 1);
+    assert_eq!(after.repeated - before.repeated, 1);
+    assert_eq!(after.stale - before.stale, 1);
+    let out = rig.step();
+    assert_eq!(
+        rig.app.state(),
+        State::Tracking,
+        "the corrupted fault was used: {:?}",
+        rig.app.cause()
+    );
+    assert_ne!(torques(&out), [0.0; 4]);
+}
+
+#[test]
+fn a_drive_sending_only_corrupted_frames_is_a_silent_drive() {
+    let mut rig = Rig::tracking();
+    rig.nodes.silent[Drive::Rl as usize] = true;
+    let mut stopped_after = None;
+    for k in 1..=10 {
+        let fb = DriveFeedback {
+            drive: Drive::Rl,
+            state: DriveState::Enabled,
+            speed_radps: 2.0,
+            torque_nm: 0.0,
+        };
+        let f = rig.nodes.frame(Message::DriveFeedback(fb));
+        let mut data = f.data().to_vec();
+        data[4] ^= 0x80;
+        rig.app.on_frame(&CanFrame::new(f.id(), &data).unwrap());
+        rig.step();
+        if rig.app.state() == State::SafeStop {
+            stopped_after = Some(k);
+            break;
+        }
+    }
+    assert_eq!(stopped_after, Some(4));
+    assert_eq!(rig.app.cause(), Some(StopCause::FeedbackTimeout(Drive::Rl)));
+}
+
+#[test]
+fn a_drive_fault_stops_and_an_enable_that_never_comes_times_out() {
+    let mut rig = Rig::tracking();
+    let fb = DriveFeedback {
+        drive: Drive::Rr,
+        state: DriveState::Fault,
+        speed_radps: 0.0,
+        torque_nm: 0.0,
+    };
+    let f = rig.nodes.frame(Message::DriveFeedback(fb));
+    rig.app.on_frame(&f);
+    assert!(zero_and_disabling(&rig.app.tick()));
+    assert_eq!(rig.app.cause(), Some(StopCause::DriveFault(Drive::Rr)));
+
+    let mut rig = Rig::new();
+    rig.nodes.never_enable[Drive::Fl as usize] = true;
+    rig.run_until(State::Enabling, 200);
+    let out = rig.run_until(State::SafeStop, 1100);
+    assert!(zero_and_disabling(&out));
+    assert_eq!(rig.app.cause(), Some(StopCause::EnableTimeout));
+}
+
+#[test]
+fn deadline_overruns_are_reported_in_the_controller_status() {
+    let mut rig = Rig::tracking();
+    rig.app.record_overruns(3);
+    let status = (0..100)
+        .flat_map(|_| messages(&rig.step()))
+        .find_map(|m| match m {
+            Message::ControllerStatus(s) => Some(s),
+            _ => None,
+        })
+        .expect("a status every 100 ms");
+    assert_eq!(
+        (status.state, status.deadline_overruns),
+        (State::Tracking, 3)
+    );
+    assert!(
+        status.pos_err_m > 0.1 && status.pos_err_m < 1.0,
+        "{status:?}"
+    );
+}
+
+#[test]
+fn nodes_that_never_appear_keep_it_waiting_with_zero_torque() {
+    let mut rig = Rig::new();
+    rig.nodes.silent = [true; 4];
+    for _ in 0..1000 {
+        assert_eq!(torques(&rig.step()), [0.0; 4]);
+    }
+    assert_eq!(rig.app.state(), State::WaitForNodes);
+}
+
+#[test]
+fn a_configuration_that_cannot_run_is_a_fault_naming_the_value() {
+    let mut config = AppConfig::paper();
+    config.pose_timeout_s = f32::NAN;
+    let mut app = App::new(config);
+    assert!(zero_and_disabling(&app.tick()));
+    assert_eq!(app.state(), State::Fault);
+    match app.cause() {
+        Some(StopCause::Config(e)) => assert_eq!(e.field, "pose_timeout_s"),
+        other => panic!("{other:?}"),
+    }
+}
