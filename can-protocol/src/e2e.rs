@@ -2,18 +2,40 @@
 //! data ID and the payload, and a 4-bit rolling counter that the receiver checks for repeated,
 //! stale and out-of-order frames.
 
-use crc::{Crc, CRC_8_SAE_J1850};
-
 use crate::error::SequenceError;
 
-const J1850: Crc<u8> = Crc::<u8>::new(&CRC_8_SAE_J1850);
+/// CRC-8 SAE J1850: polynomial x^8 + x^4 + x^3 + x^2 + 1 (0x1D), initial value and final xor
+/// 0xFF, not reflected.
+const POLY: u8 = 0x1D;
+
+/// The CRC of each byte value, computed at compile time: one table lookup per byte (an index
+/// out of bounds here is a compile error, not a panic).
+#[allow(clippy::indexing_slicing)]
+const TABLE: [u8; 256] = {
+    let mut table = [0u8; 256];
+    let mut i = 0;
+    while i < 256 {
+        let mut c = i as u8;
+        let mut bit = 0;
+        while bit < 8 {
+            c = if c & 0x80 != 0 {
+                (c << 1) ^ POLY
+            } else {
+                c << 1
+            };
+            bit += 1;
+        }
+        table[i] = c;
+        i += 1;
+    }
+    table
+};
 
 /// CRC-8 SAE J1850 over the 11-bit ID (two bytes, little endian) followed by `data`.
 pub fn crc8(id: u16, data: &[u8]) -> u8 {
-    let mut digest = J1850.digest();
-    digest.update(&id.to_le_bytes());
-    digest.update(data);
-    digest.finalize()
+    let step = |crc: u8, byte: &u8| TABLE.get(usize::from(crc ^ byte)).copied().unwrap_or(0);
+    let crc = id.to_le_bytes().iter().fold(0xFF, step);
+    data.iter().fold(crc, step) ^ 0xFF
 }
 
 /// Counter values per ID: 0..=15.
@@ -67,8 +89,21 @@ mod tests {
 
     #[test]
     fn crc_is_sae_j1850() {
-        // The catalogue's check value: CRC of "123456789" is 0x4B.
-        assert_eq!(J1850.checksum(b"123456789"), 0x4B);
+        // Against the crc crate's catalogue entry, including its check value for "123456789".
+        let j1850 = crc::Crc::<u8>::new(&crc::CRC_8_SAE_J1850);
+        assert_eq!(j1850.checksum(b"123456789"), 0x4B);
+        let mut x = 0x1234_5678u32;
+        for n in 0..2000 {
+            let bytes: [u8; 10] = core::array::from_fn(|_| {
+                x ^= x << 13;
+                x ^= x >> 17;
+                x ^= x << 5;
+                x as u8
+            });
+            let len = 2 + n % 9;
+            let id = u16::from_le_bytes([bytes[0], bytes[1]]);
+            assert_eq!(crc8(id, &bytes[2..len]), j1850.checksum(&bytes[..len]));
+        }
         assert_ne!(
             crc8(0x010, &[1, 2, 3]),
             crc8(0x011, &[1, 2, 3]),

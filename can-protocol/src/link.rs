@@ -5,30 +5,8 @@ use embedded_can::Frame;
 
 use crate::e2e::{RxCounter, TxCounter};
 use crate::error::{DecodeError, EncodeError, RxError, SequenceError};
-use crate::message::{decode, Message};
-use crate::spec::{MessageSpec, MESSAGES};
-
-/// One slot per ID of the plan.
-pub const SLOTS: usize = {
-    let mut n = 0;
-    let mut rest: &[&MessageSpec] = &MESSAGES;
-    while let [spec, tail @ ..] = rest {
-        n += spec.instances() as usize;
-        rest = tail;
-    }
-    n
-};
-
-/// The slot of an ID of the plan.
-fn slot(id: u16) -> Option<usize> {
-    let (spec, instance) = MessageSpec::lookup(id)?;
-    let before: usize = MESSAGES
-        .iter()
-        .take_while(|s| s.id < spec.id)
-        .map(|s| usize::from(s.instances()))
-        .sum();
-    Some(before + usize::from(instance))
-}
+use crate::message::{decode_located, Message};
+use crate::spec::{MessageSpec, SLOTS};
 
 /// Encodes messages with a per-ID rolling counter.
 #[derive(Clone, Debug, Default)]
@@ -39,7 +17,7 @@ pub struct Transmitter {
 impl Transmitter {
     /// The frame for a message; the counter of its ID advances only when encoding succeeds.
     pub fn encode<F: Frame>(&mut self, message: &Message) -> Result<F, EncodeError> {
-        let slot = slot(message.id());
+        let slot = MessageSpec::locate(message.id()).map(|l| l.slot);
         let mut counter = slot
             .and_then(|k| self.counters.get(k))
             .copied()
@@ -142,16 +120,12 @@ impl Receiver {
     }
 
     fn check(&mut self, frame: &impl Frame) -> Result<Received, RxError> {
-        let decoded = decode(frame)?;
-        let lost = match decoded.counter {
-            None => 0,
-            Some(counter) => {
-                let id = decoded.message.id();
-                match slot(id).and_then(|k| self.counters.get_mut(k)) {
-                    Some(rx) => rx.check(id, counter, self.max_lost)?,
-                    None => 0,
-                }
+        let (decoded, location) = decode_located(frame)?;
+        let lost = match (decoded.counter, self.counters.get_mut(location.slot)) {
+            (Some(counter), Some(rx)) => {
+                rx.check(location.spec.id + location.instance, counter, self.max_lost)?
             }
+            _ => 0,
         };
         Ok(Received {
             message: decoded.message,

@@ -12,7 +12,7 @@ use crate::enums::{
 };
 use crate::error::{DecodeError, EncodeError};
 use crate::signal::Signal;
-use crate::spec::{self, id, MessageSpec, COUNTER, CRC};
+use crate::spec::{self, id, Location, MessageSpec, COUNTER, CRC};
 
 /// Receives the signal values of a message being encoded.
 pub trait Sink {
@@ -454,6 +454,11 @@ pub struct Decoded {
 /// Decodes any `embedded_can::Frame`: checks ID, length, CRC, reserved bits and every signal's
 /// range, in that order, and never panics. The counter is checked by [`crate::Receiver`].
 pub fn decode(frame: &impl Frame) -> Result<Decoded, DecodeError> {
+    decode_located(frame).map(|(decoded, _)| decoded)
+}
+
+/// [`decode`], also telling where the ID sits in the plan.
+pub(crate) fn decode_located(frame: &impl Frame) -> Result<(Decoded, Location), DecodeError> {
     let id = match frame.id() {
         Id::Standard(id) => id.as_raw(),
         Id::Extended(id) => {
@@ -466,10 +471,11 @@ pub fn decode(frame: &impl Frame) -> Result<Decoded, DecodeError> {
     if frame.is_remote_frame() {
         return Err(DecodeError::RemoteFrame { id: u32::from(id) });
     }
-    let (spec, instance) = MessageSpec::lookup(id).ok_or(DecodeError::UnknownId {
+    let location = MessageSpec::locate(id).ok_or(DecodeError::UnknownId {
         id: u32::from(id),
         extended: false,
     })?;
+    let (spec, instance) = (location.spec, location.instance);
     let data = frame.data();
     let bad_length = DecodeError::BadLength {
         id,
@@ -492,7 +498,7 @@ pub fn decode(frame: &impl Frame) -> Result<Decoded, DecodeError> {
             return Err(DecodeError::BadCrc { id, expected, got });
         }
     }
-    let reserved = word & !spec.used_bits().unwrap_or(u64::MAX);
+    let reserved = word & !location.used_bits;
     if reserved != 0 {
         return Err(DecodeError::ReservedBits { id, bits: reserved });
     }
@@ -515,8 +521,9 @@ pub fn decode(frame: &impl Frame) -> Result<Decoded, DecodeError> {
             })
         }
     };
-    Ok(Decoded {
+    let decoded = Decoded {
         message,
         counter: spec.e2e.then(|| COUNTER.read(word) as u8),
-    })
+    };
+    Ok((decoded, location))
 }

@@ -137,7 +137,12 @@ impl Signal {
                 max: self.max(),
             });
         }
-        Ok(libm::roundf(counts) as i32)
+        // Round half away from zero; the cast truncates.
+        Ok((if counts >= 0.0 {
+            counts + 0.5
+        } else {
+            counts - 0.5
+        }) as i32)
     }
 
     /// Checks a raw count against the valid range.

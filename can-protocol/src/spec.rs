@@ -400,14 +400,64 @@ impl MessageSpec {
         Some(all)
     }
 
-    /// The message and instance on a standard ID.
-    pub fn lookup(id: u16) -> Option<(&'static MessageSpec, u16)> {
-        MESSAGES.iter().find_map(|spec| {
-            let k = id.checked_sub(spec.id)?;
-            (k < spec.instances()).then_some((*spec, k))
-        })
+    /// Where a standard ID sits in the plan.
+    pub fn locate(id: u16) -> Option<Location> {
+        let mut slot = 0;
+        for (index, spec) in MESSAGES.iter().enumerate() {
+            let instances = spec.instances();
+            if let Some(instance) = id.checked_sub(spec.id).filter(|k| *k < instances) {
+                return Some(Location {
+                    spec,
+                    used_bits: USED_BITS.get(index).copied().unwrap_or(u64::MAX),
+                    instance,
+                    slot: slot + usize::from(instance),
+                });
+            }
+            slot += usize::from(instances);
+        }
+        None
     }
 }
+
+/// A standard ID's place in the plan.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Location {
+    pub spec: &'static MessageSpec,
+    /// The payload bits its signals use (see [`MessageSpec::used_bits`]).
+    pub used_bits: u64,
+    /// Which drive, for per-drive messages; 0 otherwise.
+    pub instance: u16,
+    /// Its index among all IDs of the plan, 0..[`SLOTS`].
+    pub slot: usize,
+}
+
+/// How many IDs the plan has.
+pub const SLOTS: usize = {
+    let mut n = 0;
+    let mut rest: &[&MessageSpec] = &MESSAGES;
+    while let [spec, tail @ ..] = rest {
+        n += spec.instances() as usize;
+        rest = tail;
+    }
+    n
+};
+
+/// Each message's used bits, computed once at compile time (an index out of bounds here is a
+/// compile error, not a panic).
+#[allow(clippy::indexing_slicing)]
+const USED_BITS: [u64; MESSAGES.len()] = {
+    let mut used = [0; MESSAGES.len()];
+    let mut k = 0;
+    let mut rest: &[&MessageSpec] = &MESSAGES;
+    while let [spec, tail @ ..] = rest {
+        if let Some(bits) = spec.used_bits() {
+            used[k] = bits;
+        }
+        k += 1;
+        rest = tail;
+    }
+    used
+};
 
 /// Every layout checked at compile time: signals do not overlap, stay within the data length,
 /// and every frame fits a classic 8-byte CAN frame; IDs are 11-bit and do not collide.

@@ -138,7 +138,8 @@ fn unicycle_from_derivatives(
     d2: [f32; 2],
     d3: [f32; 2],
 ) -> (f32, f32, f32, f32, f32) {
-    let v2 = (d1[0] * d1[0] + d1[1] * d1[1]).max(1e-6);
+    let v2 = d1[0] * d1[0] + d1[1] * d1[1];
+    let v2 = if v2 > 1e-6 { v2 } else { 1e-6 };
     let v = math::sqrt(v2);
     let cross = d1[0] * d2[1] - d1[1] * d2[0];
     let dot = d1[0] * d2[0] + d1[1] * d2[1];

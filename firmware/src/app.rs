@@ -62,6 +62,17 @@ impl AppConfig {
         (seconds / self.controller.dt) as u32
     }
 
+    fn limits(&self) -> Limits {
+        Limits {
+            feedback: self.feedback_timeout_periods,
+            pose: self.periods(self.pose_timeout_s),
+            heartbeat: self.periods(self.heartbeat_timeout_s),
+            enable: self.periods(self.enable_timeout_s),
+            stop: self.periods(self.stop_timeout_s),
+            ten_hz: self.periods(0.1).max(1),
+        }
+    }
+
     fn validate(&self) -> Result<(), ConfigError> {
         let checks = [
             ("pose_timeout_s", self.pose_timeout_s),
@@ -90,6 +101,18 @@ impl AppConfig {
         }
         Ok(())
     }
+}
+
+/// The time limits in control periods.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Limits {
+    feedback: u32,
+    pose: u32,
+    heartbeat: u32,
+    enable: u32,
+    stop: u32,
+    /// Periods between 10 Hz messages.
+    ten_hz: u32,
 }
 
 /// Why the node went to SafeStop (or Fault); kept until reset, and reported by the tests and
@@ -143,6 +166,7 @@ struct DriveView {
 #[derive(Clone, Debug)]
 pub struct App {
     config: AppConfig,
+    limits: Limits,
     controller: Option<Controller>,
     state: State,
     cause: Option<StopCause>,
@@ -176,6 +200,7 @@ impl App {
         };
         Self {
             config,
+            limits: config.limits(),
             controller,
             state: State::Boot,
             cause,
@@ -288,7 +313,7 @@ impl App {
             Message::TorqueCommand(TorqueCommand { torque_nm: torques }),
         );
         self.drive_controls(&mut out);
-        if self.ticks.is_multiple_of(self.config.periods(0.1)) {
+        if self.ticks.is_multiple_of(self.limits.ten_hz) {
             let (pos, heading) = self.last_errors;
             let status = ControllerStatus {
                 state: self.state,
@@ -323,13 +348,13 @@ impl App {
             self.cause = Some(cause);
             return SafeStop;
         }
-        let heartbeat = self.config.periods(self.config.heartbeat_timeout_s);
+        let l = self.limits;
         let all_alive = self
             .drives
             .iter()
-            .all(|d| self.age(d.status_at) <= heartbeat)
-            && self.age(self.sensor_at) <= heartbeat
-            && self.age(self.pose_at) <= self.config.periods(self.config.pose_timeout_s);
+            .all(|d| self.age(d.status_at) <= l.heartbeat)
+            && self.age(self.sensor_at) <= l.heartbeat
+            && self.age(self.pose_at) <= l.pose;
         let all_enabled = self
             .drives
             .iter()
@@ -338,7 +363,7 @@ impl App {
             Boot => WaitForNodes,
             WaitForNodes if all_alive => Enabling,
             Enabling if all_enabled => Ready,
-            Enabling if self.in_state() > self.config.periods(self.config.enable_timeout_s) => {
+            Enabling if self.in_state() > l.enable => {
                 self.cause = Some(StopCause::EnableTimeout);
                 SafeStop
             }
@@ -362,24 +387,24 @@ impl App {
         if !running {
             return None;
         }
-        let heartbeat = self.config.periods(self.config.heartbeat_timeout_s);
+        let l = self.limits;
         for (d, view) in Drive::ALL.iter().zip(&self.drives) {
             if view.state == Some(DriveState::Fault) {
                 return Some(StopCause::DriveFault(*d));
             }
             // While enabling, only the heartbeat counts: feedback may start with the enable.
-            let feedback_late = self.age(view.feedback_at) > self.config.feedback_timeout_periods;
+            let feedback_late = self.age(view.feedback_at) > l.feedback;
             if self.state != Enabling && feedback_late {
                 return Some(StopCause::FeedbackTimeout(*d));
             }
-            if self.age(view.status_at) > heartbeat {
+            if self.age(view.status_at) > l.heartbeat {
                 return Some(StopCause::HeartbeatTimeout(d.node()));
             }
         }
-        if self.age(self.pose_at) > self.config.periods(self.config.pose_timeout_s) {
+        if self.age(self.pose_at) > l.pose {
             return Some(StopCause::PoseTimeout);
         }
-        if self.age(self.sensor_at) > heartbeat {
+        if self.age(self.sensor_at) > l.heartbeat {
             return Some(StopCause::HeartbeatTimeout(Node::PoseSensor));
         }
         None
@@ -388,7 +413,7 @@ impl App {
     /// Stopping is over when every wheel is still, or it took too long.
     fn stopped(&self) -> bool {
         let still = self.drives.iter().all(|d| d.speed_radps.abs() < 0.05);
-        still || self.in_state() > self.config.periods(self.config.stop_timeout_s)
+        still || self.in_state() > self.limits.stop
     }
 
     /// This tick's wheel torques: the controller while tracking, a wheel-speed brake while
@@ -444,7 +469,7 @@ impl App {
             State::SafeStop | State::Fault => (DriveCommand::Disable, DriveState::Disabled),
             _ => return,
         };
-        if !self.in_state().is_multiple_of(self.config.periods(0.1)) {
+        if !self.in_state().is_multiple_of(self.limits.ten_hz) {
             return;
         }
         for (drive, view) in Drive::ALL.iter().zip(self.drives) {

@@ -1,0 +1,261 @@
+//! The controller node's control step on a Cortex-M4F, instruction by instruction: the frames
+//! of one cycle through `App::on_frame` (four drive feedbacks, pose, yaw rate) and `App::tick`
+//! (estimator, controller-core step, torque command and status encode), over 1,200 varied
+//! cycles. Run under QEMU's mps2-an386 with `-icount shift=10`, where the APB timer counts
+//! exactly 25.6 ticks per instruction. Prints one line for tests/timing-budget.sh to check.
+#![no_std]
+#![no_main]
+
+use can_protocol::{
+    CanFrame, ControllerState as State, Drive, DriveCommand, DriveFault, DriveFeedback, DriveState,
+    DriveStatus, Message, MissionCommand, Pose, SensorState, SensorStatus, Transmitter, YawRate,
+};
+use core::f32::consts::PI;
+
+use cortex_m_rt::entry;
+use cortex_m_semihosting::{debug, hprintln};
+use embedded_can::Frame;
+use firmware::{App, AppConfig, Outbox};
+
+/// CMSDK APB timer 0: counts down at 25 MHz.
+const TIMER0: *mut u32 = 0x4000_0000 as *mut u32;
+const CYCLES: usize = 1200;
+const WARM_UP: usize = 200;
+
+fn timer_start() {
+    // SAFETY: the mps2-an386 APB timer 0 registers; nothing else uses them.
+    unsafe {
+        TIMER0.add(2).write_volatile(u32::MAX); // RELOAD
+        TIMER0.add(1).write_volatile(u32::MAX); // VALUE
+        TIMER0.write_volatile(1); // CTRL: enable
+    }
+}
+
+#[inline(always)]
+fn timer() -> u32 {
+    // SAFETY: as above; reading VALUE has no side effect.
+    unsafe { TIMER0.add(1).read_volatile() }
+}
+
+/// Timer ticks to instructions: 1024 ns per instruction, 40 ns per tick.
+fn instructions(ticks: u32) -> u32 {
+    (ticks as u64 * 40 / 1024) as u32
+}
+
+/// xorshift32: the varied inputs, the same on every run.
+struct Rng(u32);
+
+impl Rng {
+    fn unit(&mut self) -> f32 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 17;
+        self.0 ^= self.0 << 5;
+        (self.0 >> 8) as f32 / (1u32 << 24) as f32
+    }
+
+    fn range(&mut self, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * self.unit()
+    }
+}
+
+/// The drives and pose sensor of the cycle: frames in, drive-control frames obeyed.
+struct Nodes {
+    tx: Transmitter,
+    drives: [DriveState; 4],
+}
+
+impl Nodes {
+    fn encode(&mut self, m: Message) -> CanFrame {
+        match self.tx.encode(&m) {
+            Ok(f) => f,
+            Err(_) => fail("a test frame did not encode"),
+        }
+    }
+
+    fn obey(&mut self, out: &Outbox) {
+        for f in out.frames() {
+            if let Ok(d) = can_protocol::decode(f) {
+                if let Message::DriveControl(c) = d.message {
+                    if c.command == DriveCommand::Enable {
+                        self.drives[c.drive as usize] = DriveState::Enabled;
+                    }
+                }
+            }
+        }
+    }
+
+    /// One cycle's frames: four feedbacks, pose and yaw rate, and at 10 Hz the heartbeats.
+    fn cycle(&mut self, pose: Pose, speeds: [f32; 4], w: f32) -> [CanFrame; 6] {
+        let fb = |n: &mut Self, i: usize| {
+            let (drive, state) = (Drive::ALL[i], n.drives[i]);
+            n.encode(Message::DriveFeedback(DriveFeedback {
+                drive,
+                state,
+                speed_radps: speeds[i],
+                torque_nm: 10.0,
+            }))
+        };
+        [
+            fb(self, 0),
+            fb(self, 1),
+            fb(self, 2),
+            fb(self, 3),
+            self.encode(Message::Pose(pose)),
+            self.encode(Message::YawRate(YawRate { w_radps: w })),
+        ]
+    }
+
+    /// The heartbeats, at 10 Hz.
+    fn heartbeats(&mut self) -> [CanFrame; 5] {
+        let hb = |n: &mut Self, i: usize| {
+            let (drive, state) = (Drive::ALL[i], n.drives[i]);
+            n.encode(Message::DriveStatus(DriveStatus {
+                drive,
+                state,
+                fault: DriveFault::None,
+                angle_rad: 1.0,
+            }))
+        };
+        [
+            hb(self, 0),
+            hb(self, 1),
+            hb(self, 2),
+            hb(self, 3),
+            self.encode(Message::SensorStatus(SensorStatus {
+                state: SensorState::Valid,
+            })),
+        ]
+    }
+}
+
+fn fail(why: &str) -> ! {
+    hprintln!("timing-budget: {}", why);
+    debug::exit(debug::EXIT_FAILURE);
+    loop {
+        core::hint::spin_loop();
+    }
+}
+
+#[entry]
+fn main() -> ! {
+    timer_start();
+    let mut app = App::new(AppConfig::paper());
+    let mut rng = Rng(0x2026_1212);
+    let mut nodes = Nodes {
+        tx: Transmitter::default(),
+        drives: [DriveState::Disabled; 4],
+    };
+    let mut counts = [0u32; CYCLES];
+    let overhead = {
+        let t0 = timer();
+        let t1 = timer();
+        t0.wrapping_sub(t1)
+    };
+    // The FPU paths that only exist on this target (vsqrt, the f32 trigonometry) give the
+    // values the host tests check.
+    let (s, c) = controller_core::math::sin_cos(2.0);
+    let root = controller_core::math::sqrt(2.0);
+    let close = |a: f32, b: f32| (a - b).abs() <= 3e-7;
+    if !(close(root, core::f32::consts::SQRT_2) && close(s, 0.909_297_4) && close(c, -0.416_146_84))
+    {
+        fail("sqrt or sin_cos on the FPU differ from their reference values");
+    }
+    let mut started = false;
+    let mut measured = 0;
+    for k in 0..(WARM_UP + CYCLES + 1000) {
+        // The inputs: a quarter each of large errors (saturating), the near-singular field
+        // (robot ahead of its reference, h* ~ 0), moderate errors, and errors with a bad frame.
+        let class = k % 4;
+        let t = k as f32 * 1e-3;
+        let (s, c) = (libm::sinf(0.2 * t), libm::cosf(0.2 * t));
+        let on_path = [2.5 * c, 2.5 * s];
+        let pose = match class {
+            0 => Pose {
+                x_m: rng.range(-20.0, 20.0),
+                y_m: rng.range(-20.0, 20.0),
+                theta_rad: rng.range(-PI, PI),
+            },
+            1 => Pose {
+                x_m: on_path[0] - 0.1 * s,
+                y_m: on_path[1] + 0.1 * c,
+                theta_rad: 0.2 * t % 3.0,
+            },
+            _ => Pose {
+                x_m: on_path[0] + rng.range(-0.5, 0.5),
+                y_m: on_path[1] + rng.range(-0.5, 0.5),
+                theta_rad: rng.range(-PI, PI),
+            },
+        };
+        let speeds = [
+            rng.range(-15.0, 15.0),
+            rng.range(-15.0, 15.0),
+            rng.range(-15.0, 15.0),
+            rng.range(-15.0, 15.0),
+        ];
+        let mut frames = nodes.cycle(pose, speeds, rng.range(-3.0, 3.0));
+        if class == 3 {
+            // Corrupt one frame (CRC no longer matches): dropped and counted, not used.
+            let f = &mut frames[k / 4 % 6];
+            let mut data = [0u8; 8];
+            let n = f.dlc();
+            data[..n].copy_from_slice(f.data());
+            data[n - 1] ^= 0x40;
+            *f = CanFrame::new(f.id(), &data[..n]).unwrap_or(*f);
+        }
+        if k % 100 == 0 {
+            for f in &nodes.heartbeats() {
+                app.on_frame(f);
+            }
+        }
+        if app.state() == State::Ready && !started {
+            let start = nodes.encode(Message::MissionCommand(MissionCommand::Start));
+            app.on_frame(&start);
+            started = true;
+        }
+        let tracking = app.state() == State::Tracking;
+        let t0 = timer();
+        for f in &frames {
+            app.on_frame(f);
+        }
+        let out = app.tick();
+        let t1 = timer();
+        nodes.obey(&out);
+        if tracking && app.state() == State::Tracking {
+            if (WARM_UP..WARM_UP + CYCLES).contains(&measured) {
+                counts[measured - WARM_UP] =
+                    instructions(t0.wrapping_sub(t1).wrapping_sub(overhead));
+            }
+            measured += 1;
+        }
+        if measured >= WARM_UP + CYCLES {
+            break;
+        }
+        if started && app.state() != State::Tracking && app.state() != State::Ready {
+            hprintln!("stopped: {:?}", app.cause());
+            fail("the node left Tracking during the measurement");
+        }
+    }
+    if measured < WARM_UP + CYCLES {
+        fail("the node did not reach Tracking");
+    }
+    counts.sort_unstable();
+    hprintln!(
+        "control_step instructions: min={} median={} max={}",
+        counts[0],
+        counts[CYCLES / 2],
+        counts[CYCLES - 1]
+    );
+    debug::exit(debug::EXIT_SUCCESS);
+    loop {
+        core::hint::spin_loop();
+    }
+}
+
+#[panic_handler]
+fn panic(info: &core::panic::PanicInfo) -> ! {
+    hprintln!("timing-budget: panic: {}", info);
+    debug::exit(debug::EXIT_FAILURE);
+    loop {
+        core::hint::spin_loop();
+    }
+}
