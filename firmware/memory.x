@@ -1,0 +1,6 @@
+/* STM32G474RE: 512 KiB flash (single bank), SRAM1 80 KiB + SRAM2 16 KiB contiguous. */
+MEMORY
+{
+  FLASH : ORIGIN = 0x08000000, LENGTH = 512K
+  RAM   : ORIGIN = 0x20000000, LENGTH = 96K
+}

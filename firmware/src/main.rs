@@ -1,0 +1,174 @@
+//! The controller node on the NUCLEO-G474RE (STM32G474RE, Cortex-M4F at 170 MHz).
+//!
+//! - FDCAN1 at 1 Mbit/s (PA11 RX, PA12 TX) to a CAN transceiver.
+//! - The control loop: a task on an interrupt executor at the highest priority, woken every
+//!   1 ms by embassy-time's hardware timer (TIM2). Each tick drains the receive queue into
+//!   `App::on_frame`, runs `App::tick`, queues its frames for transmission, counts a deadline
+//!   overrun when the tick ends after its period, and pets the independent watchdog.
+//! - Reception: the FDCAN RX-FIFO interrupt wakes a thread-mode task that moves frames into a
+//!   fixed-capacity queue (no heap); a full queue drops the frame and counts it.
+//! - A panic logs over defmt/RTT and resets the MCU; the drives' command watchdogs zero their
+//!   torques meanwhile. A stalled loop is reset by the watchdog after 20 ms.
+//!
+//! On any other target this file is a program that says so: build it with
+//! `cargo build --release -p firmware --target thumbv7em-none-eabihf`, or run `firmware-host`.
+#![cfg_attr(target_os = "none", no_std, no_main)]
+
+#[cfg(target_os = "none")]
+mod mcu {
+    use core::sync::atomic::{AtomicU32, Ordering};
+
+    use defmt_rtt as _;
+    use embassy_executor::{Executor, InterruptExecutor, Spawner};
+    use embassy_stm32::can::{self, CanRx, CanTx, Frame};
+    use embassy_stm32::interrupt::{self, InterruptExt, Priority};
+    use embassy_stm32::peripherals::{FDCAN1, IWDG};
+    use embassy_stm32::rcc::{self, mux};
+    use embassy_stm32::time::Hertz;
+    use embassy_stm32::wdg::IndependentWatchdog;
+    use embassy_stm32::{bind_interrupts, Config};
+    use embassy_sync::blocking_mutex::raw::CriticalSectionRawMutex;
+    use embassy_sync::channel::Channel;
+    use embassy_time::{Duration, Instant, Ticker};
+    use embedded_can::Frame as _;
+    use firmware::{App, AppConfig};
+    use static_cell::StaticCell;
+
+    bind_interrupts!(struct Irqs {
+        FDCAN1_IT0 => can::IT0InterruptHandler<FDCAN1>;
+        FDCAN1_IT1 => can::IT1InterruptHandler<FDCAN1>;
+    });
+
+    /// Control period.
+    const PERIOD: Duration = Duration::from_micros(1000);
+    /// Frames received between two ticks: 4 feedbacks, pose, yaw rate and some heartbeats
+    /// per period at the schedule's rates; 64 leaves room for bursts.
+    static RX_QUEUE: Channel<CriticalSectionRawMutex, Frame, 64> = Channel::new();
+    static RX_OVERFLOWS: AtomicU32 = AtomicU32::new(0);
+    static CONTROL_EXECUTOR: InterruptExecutor = InterruptExecutor::new();
+    static THREAD_EXECUTOR: StaticCell<Executor> = StaticCell::new();
+
+    /// The control executor runs in this (otherwise unused) interrupt's handler; the vector
+    /// table finds it by name, as bind_interrupts! does for the FDCAN handlers.
+    #[no_mangle]
+    unsafe extern "C" fn UART4() {
+        // SAFETY: the handler of the interrupt the executor was started on.
+        unsafe { CONTROL_EXECUTOR.on_interrupt() }
+    }
+
+    /// 24 MHz HSE crystal (X3 on the NUCLEO) -> PLL: /6 x85 /2 = 170 MHz SYSCLK; FDCAN
+    /// clocked from the HSE, 24 time quanta per bit at 1 Mbit/s.
+    fn clocks() -> Config {
+        let mut config = Config::default();
+        config.rcc.hse = Some(rcc::Hse {
+            freq: Hertz(24_000_000),
+            mode: rcc::HseMode::Oscillator,
+        });
+        config.rcc.pll = Some(rcc::Pll {
+            source: rcc::PllSource::HSE,
+            prediv: rcc::PllPreDiv::DIV6,
+            mul: rcc::PllMul::MUL85,
+            divp: None,
+            divq: None,
+            divr: Some(rcc::PllRDiv::DIV2),
+        });
+        config.rcc.sys = rcc::Sysclk::PLL1_R;
+        config.rcc.boost = true;
+        config.rcc.mux.fdcansel = mux::Fdcansel::HSE;
+        config
+    }
+
+    #[cortex_m_rt::entry]
+    fn main() -> ! {
+        let p = embassy_stm32::init(clocks());
+        defmt::info!("controller node: booting");
+
+        let mut can = can::CanConfigurator::new(p.FDCAN1, p.PA11, p.PA12, Irqs);
+        can.set_bitrate(1_000_000);
+        let (tx, rx, _) = can.start(can::OperatingMode::NormalOperationMode).split();
+
+        let mut watchdog = IndependentWatchdog::new(p.IWDG, 20_000);
+        watchdog.unleash();
+
+        interrupt::UART4.set_priority(Priority::P0);
+        let control_spawner = CONTROL_EXECUTOR.start(interrupt::UART4);
+        match control(tx, watchdog) {
+            Ok(token) => control_spawner.spawn(token),
+            Err(_) => defmt::panic!("control task already running"),
+        }
+        THREAD_EXECUTOR
+            .init(Executor::new())
+            .run(|spawner: Spawner| match receive(rx) {
+                Ok(token) => spawner.spawn(token),
+                Err(_) => defmt::panic!("receive task already running"),
+            })
+    }
+
+    /// Frames from the FDCAN RX FIFO into the queue.
+    #[embassy_executor::task]
+    async fn receive(mut rx: CanRx<'static>) {
+        loop {
+            match rx.read().await {
+                Ok(envelope) => {
+                    if RX_QUEUE.try_send(envelope.frame).is_err() {
+                        RX_OVERFLOWS.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+                Err(e) => defmt::warn!("CAN bus error: {}", e),
+            }
+        }
+    }
+
+    /// The fixed-rate control loop: measure (drain the queue), decide (`App::tick`), act
+    /// (send its frames).
+    #[embassy_executor::task]
+    async fn control(mut tx: CanTx<'static>, mut watchdog: IndependentWatchdog<'static, IWDG>) {
+        let mut app = App::new(AppConfig::paper());
+        let mut ticker = Ticker::every(PERIOD);
+        let mut state = app.state();
+        loop {
+            ticker.next().await;
+            let deadline = Instant::now() + PERIOD;
+            while let Ok(frame) = RX_QUEUE.try_receive() {
+                app.on_frame(&frame);
+            }
+            let out = app.tick();
+            for f in out.frames() {
+                if let Some(frame) = embedded_can::Frame::new(f.id(), f.data()) {
+                    // A lower-priority frame pushed out of the mailboxes is dropped.
+                    let _ = tx.write(&frame).await;
+                }
+            }
+            if Instant::now() > deadline {
+                app.record_overruns(1);
+            }
+            if app.state() != state {
+                state = app.state();
+                defmt::info!(
+                    "state {} (cause {}), rx overflows {}",
+                    state.name(),
+                    defmt::Debug2Format(&app.cause()),
+                    RX_OVERFLOWS.load(Ordering::Relaxed)
+                );
+            }
+            watchdog.pet();
+        }
+    }
+
+    #[panic_handler]
+    fn panic(info: &core::panic::PanicInfo) -> ! {
+        defmt::error!("panic: {}", defmt::Display2Format(info));
+        cortex_m::peripheral::SCB::sys_reset()
+    }
+}
+
+#[cfg(not(target_os = "none"))]
+fn main() {
+    eprintln!(
+        "firmware: this is the STM32G474 binary. Build it with \
+         `cargo build --release -p firmware --target thumbv7em-none-eabihf` (or `cargo run \
+         --release` inside firmware/ to flash it), or run the Linux twin: \
+         `cargo run --release -p firmware-host -- --can vcan0`."
+    );
+    std::process::exit(2);
+}
