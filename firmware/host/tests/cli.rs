@@ -1,0 +1,41 @@
+//! The command line: bad interfaces and bad values are clear errors, not panics.
+
+use std::process::Command;
+
+fn run(args: &[&str]) -> (Option<i32>, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_firmware-host"))
+        .args(args)
+        .output()
+        .expect("firmware-host runs");
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn a_can_interface_that_does_not_exist_is_a_clear_error() {
+    let (code, stderr) = run(&["--can", "nosuchcan7", "--duration", "1"]);
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(
+        stderr.starts_with("firmware-host: cannot open CAN interface `nosuchcan7`: "),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+#[test]
+fn bad_rates_and_durations_are_named() {
+    for (args, needle) in [
+        (["--can", "vcan0", "--rate", "0"], "--rate 0 Hz"),
+        (["--can", "vcan0", "--rate", "NaN"], "--rate NaN Hz"),
+        (
+            ["--can", "vcan0", "--duration=-1", "--rate=1000"],
+            "--duration -1 s",
+        ),
+    ] {
+        let (code, stderr) = run(&args);
+        assert_eq!(code, Some(1), "{args:?}: {stderr}");
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
+    }
+}
