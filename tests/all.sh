@@ -19,6 +19,13 @@ cargo clippy --workspace --all-targets -- -D warnings
 step "controller-core and can-protocol for the Cortex-M4F (no_std, no heap)"
 cargo build --release -p controller-core -p can-protocol --target thumbv7em-none-eabihf
 
+step "the STM32G474 binary: lints, build and size budget"
+cargo clippy --release -p firmware --target thumbv7em-none-eabihf -- -D warnings
+size=$(bash tests/firmware-size.sh | tee /dev/stderr | tail -n 1)
+
+step "timing budget: the control step on a Cortex-M4F under QEMU"
+timing=$(bash tests/timing-budget.sh | tee /dev/stderr | tail -n 2)
+
 step "unit, closed-loop and command-line tests"
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
@@ -33,4 +40,4 @@ fuzz=$(bash tests/fuzz-smoke.sh 60 | tee /dev/stderr | tail -n 1)
 # One closing line over all test binaries (cargo prints one per binary, the last often empty).
 awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
      END { printf "\ntests: %d passed, %d failed\n", p, f }' "$log"
-printf '%s\n%s\n' "$dbc" "$fuzz"
+printf '%s\n%s\n%s\n%s\n' "$size" "$timing" "$dbc" "$fuzz"
