@@ -13,7 +13,7 @@ use can_protocol::{
     DriveState, Message, MissionCommand, Node, Receiver, RxStats, SensorState, TorqueCommand,
     Trajectory, Transmitter,
 };
-use controller_core::{ConfigError, Controller, ControllerConfig, Measurement, Path};
+use controller_core::{ConfigError, Controller, ControllerConfig, Diagnostics, Measurement, Path};
 use embedded_can::{Frame, Id};
 
 use crate::estimator::Estimator;
@@ -180,7 +180,10 @@ pub struct App {
     pose_at: Option<u32>,
     sensor_at: Option<u32>,
     estimator: Estimator,
-    trajectory: Trajectory,
+    /// The host's choice; without one, tracking follows the configured path.
+    trajectory: Option<Trajectory>,
+    /// The last tracking step: what the controller was given and what it computed.
+    last_step: Option<(Measurement, Diagnostics)>,
     emergency_stop: bool,
     start_requested: bool,
     stop_requested: bool,
@@ -212,7 +215,8 @@ impl App {
             pose_at: None,
             sensor_at: None,
             estimator: Estimator::default(),
-            trajectory: Trajectory::PaperCircle,
+            trajectory: None,
+            last_step: None,
             emergency_stop: false,
             start_requested: false,
             stop_requested: false,
@@ -233,6 +237,16 @@ impl App {
     /// Frames accepted and dropped (by reason) so far.
     pub fn rx_stats(&self) -> RxStats {
         self.rx.stats()
+    }
+
+    /// The last tracking step's measurement and controller diagnostics (for logs).
+    pub fn last_step(&self) -> Option<&(Measurement, Diagnostics)> {
+        self.last_step.as_ref()
+    }
+
+    /// The controller's internal state (for logs).
+    pub fn controller_state(&self) -> Option<&controller_core::ControllerState> {
+        self.controller.as_ref().map(|c| c.state())
     }
 
     /// Deadline overruns reported by the platform.
@@ -280,7 +294,7 @@ impl App {
                 }
             }
             Message::MissionCommand(m) => match m {
-                MissionCommand::Select(t) => self.trajectory = t,
+                MissionCommand::Select(t) => self.trajectory = Some(t),
                 MissionCommand::Start => self.start_requested = true,
                 MissionCommand::Stop => self.stop_requested = true,
             },
@@ -292,13 +306,14 @@ impl App {
 
     /// One control period: check the rules, move the state machine, compute and send.
     pub fn tick(&mut self) -> Outbox {
+        self.last_step = None;
         let next = self.transition();
         if next != self.state {
             self.state = next;
             self.entered_at = self.ticks;
             if next == State::Tracking {
                 // A fresh controller on the chosen path: its state starts from rest.
-                let path = path_of(self.trajectory);
+                let path = self.trajectory.map_or(self.config.controller.path, path_of);
                 let config = ControllerConfig {
                     path,
                     ..self.config.controller
@@ -314,6 +329,15 @@ impl App {
         );
         self.drive_controls(&mut out);
         if self.ticks.is_multiple_of(self.limits.ten_hz) {
+            // The tracking errors of this tick's step, or of the last one.
+            if let Some((m, diag)) = &self.last_step {
+                let [x_d, y_d, theta_d] = diag.reference.q_d;
+                let (ex, ey) = (x_d - m.state.x, y_d - m.state.y);
+                self.last_errors = (
+                    controller_core::math::sqrt(ex * ex + ey * ey),
+                    controller_core::math::wrap_angle(theta_d - m.state.theta).abs(),
+                );
+            }
             let (pos, heading) = self.last_errors;
             let status = ControllerStatus {
                 state: self.state,
@@ -431,15 +455,11 @@ impl App {
                 let (Some(controller), Some(state)) = (self.controller.as_mut(), measured) else {
                     return [0.0; 4];
                 };
-                let step = controller.step(&Measurement { t, state });
+                let measurement = Measurement { t, state };
+                let step = controller.step(&measurement);
                 match step.outcome {
                     Ok(diag) => {
-                        let [x_d, y_d, theta_d] = diag.reference.q_d;
-                        let (ex, ey) = (x_d - state.x, y_d - state.y);
-                        self.last_errors = (
-                            controller_core::math::sqrt(ex * ex + ey * ey),
-                            controller_core::math::wrap_angle(theta_d - state.theta).abs(),
-                        );
+                        self.last_step = Some((measurement, diag));
                         step.torques
                     }
                     Err(_) => {

@@ -1,7 +1,10 @@
 #![doc = include_str!("../README.md")]
 
+pub mod bus;
 pub mod drive;
+pub mod hil;
 pub mod metrics;
+pub mod nodes;
 pub mod output;
 pub mod plant;
 pub mod plots;

@@ -1,6 +1,7 @@
 //! `hil-sim`: closed-loop runs of the 4WD SSMR controller against a simulated robot.
 
 use clap::{Parser, Subcommand};
+use hil_sim::hil::{simulate_bus, BusSummary};
 use hil_sim::output::write_run;
 use hil_sim::plant::PlantModel;
 use hil_sim::scenario::Scenario;
@@ -49,6 +50,11 @@ enum Command {
         /// Skip the PNG plots.
         #[arg(long)]
         no_plots: bool,
+        /// in-process: the firmware application, the emulated drives, pose sensor and host on
+        /// an in-memory CAN bus, in lockstep (default); direct: controller-core alone, fed the
+        /// true state plus noise, without a bus.
+        #[arg(long, default_value = "in-process", value_parser = ["in-process", "direct"])]
+        transport: String,
     },
     /// Every controller at p = 0, 0.3, 0.875 on the paper circle: table.md and table.json.
     Table {
@@ -82,6 +88,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             seed,
             out,
             no_plots,
+            transport,
         } => {
             let mut sc = match &scenario {
                 Some(path) => {
@@ -113,15 +120,30 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             }
             let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
             let bar = progress_bar(ticks, &format!("{} p={}", sc.controller, sc.perturbation));
-            let run = simulate(&sc, |k| {
-                if k % 1000 == 0 {
+            let progress = |k: u64| {
+                if k.is_multiple_of(1000) {
                     bar.set_position(k);
                 }
-            })?;
+            };
+            let title = format!("{} p={}", sc.controller, sc.perturbation);
+            let plots = (!no_plots).then_some(title.as_str());
+            let d = sc.vehicle.d as f64;
+            let summary = if transport == "direct" {
+                let run = simulate(&sc, progress)?;
+                write_run(&out, &run.rows, &run.summary, None, d, plots)?;
+                serde_json::to_value(&run.summary)?
+            } else {
+                let run = simulate_bus(&sc, progress)?;
+                let summary = BusSummary {
+                    tracking: &run.summary,
+                    bus: &run.report,
+                };
+                write_run(&out, &run.rows, &summary, Some(&run.candump), d, plots)?;
+                serde_json::to_value(&summary)?
+            };
             bar.finish_and_clear();
-            write_run(&out, &run, sc.vehicle.d as f64, !no_plots)?;
             std::fs::write(out.join("scenario.toml"), toml::to_string(&sc)?)?;
-            println!("{}", serde_json::to_string_pretty(&run.summary)?);
+            println!("{}", serde_json::to_string_pretty(&summary)?);
             println!("wrote {}", out.display());
         }
         Command::Table { out, duration } => {

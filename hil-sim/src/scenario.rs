@@ -39,6 +39,104 @@ pub struct Scenario {
     pub initial: Initial,
     pub noise: Noise,
     pub disturbance: DisturbanceSection,
+    /// The simulated bus and its nodes (runs through the firmware application).
+    pub bus: BusSection,
+    /// Faults injected on the bus, in tracking time (t = 0 when tracking starts).
+    pub faults: FaultSection,
+}
+
+/// The bus and the simulated nodes on it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BusSection {
+    /// Bit rate, bit/s: frames beyond what a period carries wait for the next.
+    pub bitrate_bps: f64,
+    /// Pose and yaw-rate frames per second from the pose sensor.
+    pub pose_rate_hz: f64,
+    /// Pose sensor latency from measurement to the bus, s.
+    pub pose_latency_s: f64,
+    /// A drive without a valid torque command for this long zeroes its torque and faults, s.
+    pub drive_watchdog_s: f64,
+}
+
+/// Faults to inject. Times are tracking time, s; an empty drive name or window means none.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultSection {
+    /// Share of frames lost on the bus, [0, 1].
+    pub drop_rate: f64,
+    /// Share of frames delivered with one data bit flipped, [0, 1].
+    pub corrupt_rate: f64,
+    /// Added latency of every frame, s.
+    pub latency_s: f64,
+    /// Extra latency per frame, uniform in [0, jitter_s], s.
+    pub jitter_s: f64,
+    /// FL, RL, FR or RR: this drive stops sending at `drive_silent_at_s`.
+    pub drive_silent: String,
+    pub drive_silent_at_s: f64,
+    /// FL, RL, FR or RR: this drive latches an over-current fault at `drive_fault_at_s`.
+    pub drive_fault: String,
+    pub drive_fault_at_s: f64,
+    /// The pose sensor measures nothing in [start, end).
+    pub pose_dropout_start_s: f64,
+    pub pose_dropout_end_s: f64,
+    /// The host sends an emergency stop at `emergency_stop_at_s`.
+    pub emergency_stop: bool,
+    pub emergency_stop_at_s: f64,
+    /// A node floods `babbler_id` with random frames at `babbler_rate_hz` in [start, end).
+    pub babbler_id: u16,
+    pub babbler_rate_hz: f64,
+    pub babbler_start_s: f64,
+    pub babbler_end_s: f64,
+}
+
+impl BusSection {
+    pub const DEFAULT: Self = Self {
+        bitrate_bps: 1e6,
+        pose_rate_hz: 100.0,
+        pose_latency_s: 0.002,
+        drive_watchdog_s: 0.003,
+    };
+}
+
+impl FaultSection {
+    pub fn none() -> Self {
+        Self {
+            drop_rate: 0.0,
+            corrupt_rate: 0.0,
+            latency_s: 0.0,
+            jitter_s: 0.0,
+            drive_silent: String::new(),
+            drive_silent_at_s: 0.0,
+            drive_fault: String::new(),
+            drive_fault_at_s: 0.0,
+            pose_dropout_start_s: 0.0,
+            pose_dropout_end_s: 0.0,
+            emergency_stop: false,
+            emergency_stop_at_s: 0.0,
+            babbler_id: 0x001,
+            babbler_rate_hz: 0.0,
+            babbler_start_s: 0.0,
+            babbler_end_s: 0.0,
+        }
+    }
+
+    /// A drive named by a fault key, or an error naming the key.
+    pub fn drive(key: &str, name: &str) -> Result<Option<can_protocol::Drive>, ScenarioError> {
+        if name.is_empty() {
+            return Ok(None);
+        }
+        can_protocol::Drive::ALL
+            .iter()
+            .find(|d| d.name() == name)
+            .copied()
+            .map(Some)
+            .ok_or_else(|| {
+                ScenarioError(format!(
+                    "faults.{key} = `{name}`: must be FL, RL, FR, RR or empty"
+                ))
+            })
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -218,6 +316,8 @@ impl Scenario {
                 start_s: 0.0,
                 end_s: 0.0,
             },
+            bus: BusSection::DEFAULT,
+            faults: FaultSection::none(),
         })
     }
 
@@ -362,6 +462,58 @@ impl Scenario {
                 self.perturbation
             ));
         }
+        let (b, f) = (&self.bus, &self.faults);
+        let positive = [
+            ("bus.bitrate_bps", b.bitrate_bps),
+            ("bus.pose_rate_hz", b.pose_rate_hz),
+            ("bus.drive_watchdog_s", b.drive_watchdog_s),
+        ];
+        let non_negative = [
+            ("bus.pose_latency_s", b.pose_latency_s),
+            ("faults.latency_s", f.latency_s),
+            ("faults.jitter_s", f.jitter_s),
+            ("faults.babbler_rate_hz", f.babbler_rate_hz),
+        ];
+        for (key, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return err(format!("{key} = {value}: must be finite and > 0"));
+            }
+        }
+        for (key, value) in non_negative {
+            if !(value.is_finite() && value >= 0.0) {
+                return err(format!("{key} = {value}: must be finite and >= 0"));
+            }
+        }
+        for (key, value) in [
+            ("faults.drop_rate", f.drop_rate),
+            ("faults.corrupt_rate", f.corrupt_rate),
+        ] {
+            if !(0.0..=1.0).contains(&value) {
+                return err(format!("{key} = {value}: must be in [0, 1]"));
+            }
+        }
+        let times = [
+            ("faults.drive_silent_at_s", f.drive_silent_at_s),
+            ("faults.drive_fault_at_s", f.drive_fault_at_s),
+            ("faults.pose_dropout_start_s", f.pose_dropout_start_s),
+            ("faults.pose_dropout_end_s", f.pose_dropout_end_s),
+            ("faults.emergency_stop_at_s", f.emergency_stop_at_s),
+            ("faults.babbler_start_s", f.babbler_start_s),
+            ("faults.babbler_end_s", f.babbler_end_s),
+        ];
+        for (key, value) in times {
+            if !value.is_finite() {
+                return err(format!("{key} = {value}: must be finite"));
+            }
+        }
+        if f.babbler_id > 0x7FF {
+            return err(format!(
+                "faults.babbler_id = {}: must be an 11-bit ID",
+                f.babbler_id
+            ));
+        }
+        FaultSection::drive("drive_silent", &f.drive_silent)?;
+        FaultSection::drive("drive_fault", &f.drive_fault)?;
         if self.duration_s * self.control_rate_hz > 1e8 {
             return err(format!(
                 "duration_s = {} at control_rate_hz = {}: more than 1e8 control ticks",

@@ -104,14 +104,7 @@ pub fn simulate(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<Run, Scen
     sc.validate()?;
     let mut controller =
         Controller::new(sc.controller_config()?).map_err(|e| ScenarioError(e.to_string()))?;
-    let params = PlantParams::perturbed(&sc.vehicle, &sc.plant.tyre, sc.perturbation);
-    let mut plant = Plant::new(
-        sc.plant.model,
-        params,
-        sc.initial.x_m,
-        sc.initial.y_m,
-        sc.initial.theta_rad,
-    );
+    let mut plant = plant_of(sc);
     let mut drives = [Drive::default(); 4];
     let mut rng = Rng::new(sc.seed);
     let period = 1.0 / sc.control_rate_hz;
@@ -145,22 +138,7 @@ pub fn simulate(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<Run, Scen
         for (drive, tau) in drives.iter_mut().zip(step.torques) {
             drive.command(&sc.drive, tau as f64);
         }
-        let dist = if t >= sc.disturbance.start_s && t < sc.disturbance.end_s {
-            [
-                sc.disturbance.force_x_n,
-                sc.disturbance.force_y_n,
-                sc.disturbance.moment_nm,
-            ]
-        } else {
-            [0.0; 3]
-        };
-        for _ in 0..sc.plant_steps_per_tick {
-            let applied = drives.map(|dr| dr.applied_nm);
-            plant.step(&applied, &dist, h);
-            for drive in drives.iter_mut() {
-                drive.advance(&sc.drive, h);
-            }
-        }
+        integrate(sc, &mut plant, &mut drives, t, h);
         let r = reference(&sc.trajectory, d, t as f32);
         let st = controller.state();
         let mut row = Row {
@@ -212,6 +190,41 @@ pub fn simulate(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<Run, Scen
     }
     let summary = summarize(sc, &rows);
     Ok(Run { rows, summary })
+}
+
+/// The external disturbance [F_x, F_y, M] acting at time `t`, N and N m.
+fn disturbance_at(sc: &Scenario, t: f64) -> [f64; 3] {
+    let di = &sc.disturbance;
+    if t >= di.start_s && t < di.end_s {
+        [di.force_x_n, di.force_y_n, di.moment_nm]
+    } else {
+        [0.0; 3]
+    }
+}
+
+/// Integrates the plant and the drives' torque response over one control period starting at
+/// `t`, in steps of `h`.
+pub(crate) fn integrate(sc: &Scenario, plant: &mut Plant, drives: &mut [Drive; 4], t: f64, h: f64) {
+    let dist = disturbance_at(sc, t);
+    for _ in 0..sc.plant_steps_per_tick {
+        let applied = drives.map(|dr| dr.applied_nm);
+        plant.step(&applied, &dist, h);
+        for drive in drives.iter_mut() {
+            drive.advance(&sc.drive, h);
+        }
+    }
+}
+
+/// The plant of a scenario at its initial pose.
+pub(crate) fn plant_of(sc: &Scenario) -> Plant {
+    let params = PlantParams::perturbed(&sc.vehicle, &sc.plant.tyre, sc.perturbation);
+    Plant::new(
+        sc.plant.model,
+        params,
+        sc.initial.x_m,
+        sc.initial.y_m,
+        sc.initial.theta_rad,
+    )
 }
 
 impl Row {

@@ -1,0 +1,212 @@
+//! The in-process CAN bus: arbitration by ID within the bus's bit budget per control period
+//! (frames that do not fit wait for the next), the injected link faults (loss, corruption,
+//! latency, jitter, a babbling node), and a candump log of every frame that went on the wire.
+
+use can_protocol::bus_load::frame_bits;
+use can_protocol::{candump, CanFrame};
+use embedded_can::{Frame, Id, StandardId};
+
+use crate::rng::Rng;
+
+/// Faults of the link itself.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinkFaults {
+    /// Share of frames lost, [0, 1].
+    pub drop_rate: f64,
+    /// Share of frames delivered with one data bit flipped, [0, 1].
+    pub corrupt_rate: f64,
+    /// Added delivery latency, s.
+    pub latency_s: f64,
+    /// Extra latency, uniform in [0, jitter_s], s.
+    pub jitter_s: f64,
+}
+
+impl LinkFaults {
+    pub const NONE: Self = Self {
+        drop_rate: 0.0,
+        corrupt_rate: 0.0,
+        latency_s: 0.0,
+        jitter_s: 0.0,
+    };
+}
+
+/// A node that floods one ID with garbage in a time window.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Babbler {
+    /// 11-bit ID it floods (low IDs win arbitration).
+    pub id: u16,
+    /// Frames it tries to send per second.
+    pub rate_hz: f64,
+    pub start_s: f64,
+    pub end_s: f64,
+}
+
+/// Who put a frame on the bus; a node does not receive its own frames.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Origin {
+    Controller,
+    Simulator,
+}
+
+struct Queued {
+    /// Earliest delivery time, s.
+    ready_s: f64,
+    seq: u64,
+    origin: Origin,
+    frame: CanFrame,
+}
+
+/// Counts of what the bus did to frames.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct BusCounts {
+    pub sent: u64,
+    pub dropped: u64,
+    pub corrupted: u64,
+    pub babbled: u64,
+    /// Frames that had to wait at least one period for the bus.
+    pub delayed: u64,
+}
+
+/// The bus.
+pub struct MemoryBus {
+    bitrate: f64,
+    faults: LinkFaults,
+    babbler: Option<Babbler>,
+    babble_due: f64,
+    queue: Vec<Queued>,
+    /// Bits left in the current control period.
+    budget_bits: f64,
+    seq: u64,
+    rng: Rng,
+    log: String,
+    pub counts: BusCounts,
+}
+
+impl MemoryBus {
+    pub fn new(bitrate: f64, faults: LinkFaults, seed: u64) -> Self {
+        Self {
+            bitrate,
+            faults,
+            babbler: None,
+            babble_due: 0.0,
+            queue: vec![],
+            budget_bits: 0.0,
+            seq: 0,
+            rng: Rng::new(seed ^ 0xB05),
+            log: String::new(),
+            counts: BusCounts::default(),
+        }
+    }
+
+    /// From now on `b` floods the bus in its window (times since power-up).
+    pub fn set_babbler(&mut self, b: Babbler) {
+        self.babbler = Some(b);
+        self.babble_due = b.start_s;
+    }
+
+    /// A frame handed to the bus at time `t`, s.
+    pub fn send(&mut self, t: f64, origin: Origin, frame: CanFrame) {
+        let f = &self.faults;
+        let extra = f.latency_s
+            + if f.jitter_s > 0.0 {
+                self.rng.uniform() * f.jitter_s
+            } else {
+                0.0
+            };
+        self.seq += 1;
+        self.queue.push(Queued {
+            ready_s: t + extra,
+            seq: self.seq,
+            origin,
+            frame,
+        });
+    }
+
+    /// The babbler's frames for the period [t, t + period): random data on its ID.
+    fn babble(&mut self, t: f64, period: f64) {
+        let Some(b) = self.babbler else { return };
+        while self.babble_due < (t + period).min(b.end_s) {
+            if self.babble_due >= b.start_s {
+                let data: Vec<u8> = (0..8).map(|_| (self.rng.uniform() * 256.0) as u8).collect();
+                if let Some(f) = StandardId::new(b.id).and_then(|id| CanFrame::new(id, &data)) {
+                    self.seq += 1;
+                    self.queue.push(Queued {
+                        ready_s: self.babble_due,
+                        seq: self.seq,
+                        origin: Origin::Simulator,
+                        frame: f,
+                    });
+                    self.counts.babbled += 1;
+                }
+            }
+            self.babble_due += 1.0 / b.rate_hz;
+        }
+    }
+
+    /// A new control period [t, t + period): the bus carries `bitrate x period` bits in it;
+    /// the babbler queues its frames for the period.
+    pub fn start_period(&mut self, t: f64, period: f64) {
+        self.budget_bits = self.bitrate * period;
+        self.babble(t, period);
+    }
+
+    /// The frames that go on the wire up to time `until`, in order: those ready by then, by ID
+    /// (lowest first, then first come), while the period's bits last. The rest wait for the
+    /// next period. Each frame on the wire may still be lost or corrupted on its way.
+    pub fn transmit(&mut self, until: f64, log_us: u64, iface: &str) -> Vec<(Origin, CanFrame)> {
+        let (mut ready, mut waiting): (Vec<Queued>, Vec<Queued>) = self
+            .queue
+            .drain(..)
+            .partition(|q| q.ready_s <= until + 1e-12);
+        ready.sort_by_key(|q| (raw_id(&q.frame), q.seq));
+        let mut out = vec![];
+        for q in ready {
+            let bits = f64::from(frame_bits(&q.frame));
+            if bits > self.budget_bits {
+                self.counts.delayed += 1;
+                // Arbitration is lost for the rest of the period: nothing smaller jumps ahead.
+                self.budget_bits = 0.0;
+                waiting.push(q);
+                continue;
+            }
+            self.budget_bits -= bits;
+            if self.rng.uniform() < self.faults.drop_rate {
+                self.counts.dropped += 1;
+                continue;
+            }
+            let mut frame = q.frame;
+            if self.rng.uniform() < self.faults.corrupt_rate && frame.dlc() > 0 {
+                frame = flip_bit(&frame, &mut self.rng);
+                self.counts.corrupted += 1;
+            }
+            self.counts.sent += 1;
+            let _ = candump::write_line(&mut self.log, log_us, iface, &frame);
+            out.push((q.origin, frame));
+        }
+        waiting.sort_by_key(|q| q.seq);
+        self.queue = waiting;
+        out
+    }
+
+    /// The candump log so far.
+    pub fn log(&self) -> &str {
+        &self.log
+    }
+}
+
+fn raw_id(f: &CanFrame) -> u32 {
+    match f.id() {
+        Id::Standard(id) => u32::from(id.as_raw()),
+        // Extended IDs lose arbitration against standard ones with the same base.
+        Id::Extended(id) => (id.as_raw() >> 18) << 1 | 1,
+    }
+}
+
+fn flip_bit(f: &CanFrame, rng: &mut Rng) -> CanFrame {
+    let mut data = f.data().to_vec();
+    let bit = (rng.uniform() * (8 * data.len()) as f64) as usize % (8 * data.len());
+    data[bit / 8] ^= 1 << (bit % 8);
+    CanFrame::new(f.id(), &data).unwrap_or(*f)
+}

@@ -1,0 +1,302 @@
+//! The bus nodes the simulator stands in for: four torque servo drives, the pose sensor and
+//! the host. Each speaks can-protocol through its own transmitter and receiver, so a bad frame
+//! is rejected and counted by the node that receives it, as on the robot.
+
+use can_protocol::{
+    CanFrame, ControllerState, Drive, DriveCommand, DriveFault, DriveFeedback, DriveState,
+    DriveStatus, EmergencyStop, Message, MissionCommand, Node, Pose, Receiver, RxStats,
+    SensorState, SensorStatus, Transmitter, YawRate,
+};
+
+use crate::drive::{self, DriveParams};
+use crate::plant::PlantState;
+use crate::rng::Rng;
+
+/// A torque servo drive: its state machine, command watchdog and feedback.
+pub struct DriveNode {
+    pub drive: Drive,
+    pub state: DriveState,
+    pub fault: DriveFault,
+    /// The physical torque loop (limit, quantisation, lag).
+    pub torque: drive::Drive,
+    rx: Receiver,
+    tx: Transmitter,
+    /// When the last valid torque command arrived, s.
+    last_command_s: f64,
+    watchdog_s: f64,
+    /// From this time on the node sends nothing (it still listens).
+    pub silent_from_s: Option<f64>,
+    /// At this time the node latches this fault.
+    pub fault_at: Option<(f64, DriveFault)>,
+    counts_before: Option<i64>,
+    /// The encoder speed of the last feedback, rad/s.
+    pub last_speed_radps: f64,
+}
+
+impl DriveNode {
+    pub fn new(drive: Drive, watchdog_s: f64) -> Self {
+        Self {
+            drive,
+            state: DriveState::Disabled,
+            fault: DriveFault::None,
+            torque: drive::Drive::default(),
+            rx: Receiver::new(2),
+            tx: Transmitter::default(),
+            last_command_s: f64::NEG_INFINITY,
+            watchdog_s,
+            silent_from_s: None,
+            fault_at: None,
+            counts_before: None,
+            last_speed_radps: 0.0,
+        }
+    }
+
+    pub fn rx_stats(&self) -> RxStats {
+        self.rx.stats()
+    }
+
+    fn trip(&mut self, fault: DriveFault, p: &DriveParams) {
+        self.state = DriveState::Fault;
+        self.fault = fault;
+        self.torque.command(p, 0.0);
+    }
+
+    /// A frame seen on the bus at time `t`, s.
+    pub fn on_frame(&mut self, frame: &CanFrame, t: f64, p: &DriveParams) {
+        let Ok(r) = self.rx.receive(frame) else {
+            return;
+        };
+        match r.message {
+            Message::EmergencyStop(_) => self.trip(DriveFault::EmergencyStop, p),
+            Message::TorqueCommand(c) => {
+                self.last_command_s = t;
+                let tau = c.torque_nm[self.drive as usize];
+                let set = if self.state == DriveState::Enabled {
+                    tau
+                } else {
+                    0.0
+                };
+                self.torque.command(p, f64::from(set));
+            }
+            Message::DriveControl(c) if c.drive == self.drive => match (c.command, self.state) {
+                (DriveCommand::Enable, DriveState::Disabled) => {
+                    self.state = DriveState::Enabled;
+                    // The watchdog starts with the enable.
+                    self.last_command_s = t;
+                }
+                (DriveCommand::Disable, DriveState::Enabled) => {
+                    self.state = DriveState::Disabled;
+                    self.torque.command(p, 0.0);
+                }
+                (DriveCommand::ClearFault, DriveState::Fault) => {
+                    self.state = DriveState::Disabled;
+                    self.fault = DriveFault::None;
+                }
+                _ => {}
+            },
+            _ => {}
+        }
+    }
+
+    /// The drive's frames for the period starting at `t`: feedback every period, status at
+    /// 10 Hz (when `status` is set); and its watchdog and injected faults.
+    pub fn tick(
+        &mut self,
+        t: f64,
+        period_s: f64,
+        phi_rad: f64,
+        status: bool,
+        p: &DriveParams,
+    ) -> Vec<CanFrame> {
+        if let Some((at, fault)) = self.fault_at {
+            if t >= at && self.state != DriveState::Fault {
+                self.trip(fault, p);
+            }
+        }
+        if self.state == DriveState::Enabled && t - self.last_command_s > self.watchdog_s {
+            self.trip(DriveFault::CommandTimeout, p);
+        }
+        let counts = drive::encoder_counts(p, phi_rad);
+        let before = self.counts_before.replace(counts).unwrap_or(counts);
+        let speed = drive::encoder_speed(p, counts, before, period_s);
+        self.last_speed_radps = speed;
+        if self.silent_from_s.is_some_and(|s| t >= s) {
+            return vec![];
+        }
+        let drive = self.drive;
+        let mut out = vec![];
+        let feedback = DriveFeedback {
+            drive,
+            state: self.state,
+            speed_radps: speed as f32,
+            torque_nm: self.torque.applied_nm as f32,
+        };
+        out.extend(
+            self.tx
+                .encode::<CanFrame>(&Message::DriveFeedback(feedback))
+                .ok(),
+        );
+        if status {
+            let angle = phi_rad.rem_euclid(std::f64::consts::TAU) as f32;
+            let s = DriveStatus {
+                drive,
+                state: self.state,
+                fault: self.fault,
+                angle_rad: angle,
+            };
+            out.extend(self.tx.encode::<CanFrame>(&Message::DriveStatus(s)).ok());
+        }
+        out
+    }
+}
+
+/// Pose sensor settings.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseSensorParams {
+    /// Pose and yaw-rate frames per second.
+    pub rate_hz: f64,
+    /// Time from measurement to the frame entering the bus, s.
+    pub latency_s: f64,
+}
+
+impl PoseSensorParams {
+    /// 100 Hz, as the bus schedule budgets it, and 2 ms of processing latency.
+    pub const DEFAULT: Self = Self {
+        rate_hz: 100.0,
+        latency_s: 0.002,
+    };
+}
+
+/// The pose sensor node: measures the COM pose with noise, sends it after its latency.
+pub struct PoseSensorNode {
+    pub params: PoseSensorParams,
+    tx: Transmitter,
+    /// Measured, not yet sent: (send time, frames).
+    pending: Vec<(f64, [Message; 2])>,
+    next_sample_s: f64,
+    /// No measurements in this window (tracking time), s.
+    pub dropout: Option<(f64, f64)>,
+}
+
+impl PoseSensorNode {
+    pub fn new(params: PoseSensorParams) -> Self {
+        Self {
+            params,
+            tx: Transmitter::default(),
+            pending: vec![],
+            next_sample_s: 0.0,
+            dropout: None,
+        }
+    }
+
+    /// Frames for the period starting at `t`: samples due, sent once their latency has passed,
+    /// and the heartbeat at 10 Hz.
+    pub fn tick(
+        &mut self,
+        t: f64,
+        s: &PlantState,
+        noise: &crate::scenario::Noise,
+        rng: &mut Rng,
+        status: bool,
+    ) -> Vec<CanFrame> {
+        let eps = 1e-9;
+        if t + eps >= self.next_sample_s {
+            self.next_sample_s += 1.0 / self.params.rate_hz;
+            let out = self.dropout.is_some_and(|(a, b)| t >= a && t < b);
+            if !out {
+                let theta = s.theta + rng.normal(noise.theta_rad);
+                let pose = Pose {
+                    x_m: (s.x + rng.normal(noise.position_m)) as f32,
+                    y_m: (s.y + rng.normal(noise.position_m)) as f32,
+                    theta_rad: controller_core::math::wrap_angle(theta as f32),
+                };
+                let yaw = YawRate {
+                    w_radps: (s.w + rng.normal(noise.w_radps)) as f32,
+                };
+                let due = t + self.params.latency_s;
+                self.pending
+                    .push((due, [Message::Pose(pose), Message::YawRate(yaw)]));
+            }
+        }
+        let mut out = vec![];
+        let (due, later): (Vec<_>, Vec<_>) =
+            self.pending.drain(..).partition(|(at, _)| *at <= t + eps);
+        self.pending = later;
+        for (_, messages) in due {
+            for m in messages {
+                out.extend(self.tx.encode::<CanFrame>(&m).ok());
+            }
+        }
+        if status {
+            let s = SensorStatus {
+                state: SensorState::Valid,
+            };
+            out.extend(self.tx.encode::<CanFrame>(&Message::SensorStatus(s)).ok());
+        }
+        out
+    }
+}
+
+/// The host: starts tracking once the controller reports Ready; sends an emergency stop when
+/// the scenario says so.
+pub struct HostNode {
+    tx: Transmitter,
+    rx: Receiver,
+    started: bool,
+    pub emergency_stop_at_s: Option<f64>,
+    stopped: bool,
+}
+
+impl HostNode {
+    pub fn new() -> Self {
+        Self {
+            tx: Transmitter::default(),
+            rx: Receiver::new(2),
+            started: false,
+            emergency_stop_at_s: None,
+            stopped: false,
+        }
+    }
+
+    pub fn rx_stats(&self) -> RxStats {
+        self.rx.stats()
+    }
+
+    /// Frames for this period, given the frames it saw.
+    pub fn tick(&mut self, seen: &[CanFrame], tracking_t: Option<f64>) -> Vec<CanFrame> {
+        let mut out = vec![];
+        for f in seen {
+            if let Ok(r) = self.rx.receive(f) {
+                if let Message::ControllerStatus(s) = r.message {
+                    if s.state == ControllerState::Ready && !self.started {
+                        self.started = true;
+                        out.extend(
+                            self.tx
+                                .encode::<CanFrame>(&Message::MissionCommand(MissionCommand::Start))
+                                .ok(),
+                        );
+                    }
+                }
+            }
+        }
+        if let (Some(at), Some(t)) = (self.emergency_stop_at_s, tracking_t) {
+            if t >= at && !self.stopped {
+                self.stopped = true;
+                let stop = EmergencyStop { source: Node::Host };
+                out.extend(
+                    self.tx
+                        .encode::<CanFrame>(&Message::EmergencyStop(stop))
+                        .ok(),
+                );
+            }
+        }
+        out
+    }
+}
+
+impl Default for HostNode {
+    fn default() -> Self {
+        Self::new()
+    }
+}
