@@ -38,7 +38,8 @@ pub struct AppConfig {
     pub brake_gain_nm_per_radps: f32,
     /// Largest braking torque, N m.
     pub brake_torque_nm: f32,
-    /// Frames of one ID that may go missing between two accepted ones.
+    /// Frames of one ID that may go missing between two accepted ones; at least the feedback
+    /// time-out, so that a gap the time-out rides through is not then rejected as stale.
     pub max_lost_frames: u8,
 }
 
@@ -54,7 +55,7 @@ impl AppConfig {
             stop_timeout_s: 3.0,
             brake_gain_nm_per_radps: 20.0,
             brake_torque_nm: 50.0,
-            max_lost_frames: 2,
+            max_lost_frames: 3,
         }
     }
 

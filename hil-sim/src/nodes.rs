@@ -40,7 +40,8 @@ impl DriveNode {
             state: DriveState::Disabled,
             fault: DriveFault::None,
             torque: drive::Drive::default(),
-            rx: Receiver::new(2),
+            // Up to 4 lost commands pass the counter check; the watchdog decides.
+            rx: Receiver::new(4),
             tx: Transmitter::default(),
             last_command_s: f64::NEG_INFINITY,
             watchdog_s,

@@ -95,7 +95,7 @@ impl BusSection {
         bitrate_bps: 1e6,
         pose_rate_hz: 100.0,
         pose_latency_s: 0.002,
-        drive_watchdog_s: 0.003,
+        drive_watchdog_s: 0.005,
     };
 }
 
