@@ -11,7 +11,13 @@
     )
 )]
 
+#[cfg(feature = "std")]
+extern crate std;
+
 pub mod app;
+/// Fixed-rate loops on Linux (the Linux twin and the simulator's real-time clock).
+#[cfg(feature = "std")]
+pub mod clock;
 pub mod estimator;
 
 pub use app::{path_of, App, AppConfig, Outbox, StopCause};

@@ -8,15 +8,18 @@
 //! the bus delivers what wins arbitration -> the firmware application takes its frames and
 //! ticks -> its frames go on the bus -> the drives take theirs -> the plant integrates.
 
-use can_protocol::{decode, CanFrame, ControllerState, Drive, DriveFault, Message, RxStats};
+use can_protocol::{
+    decode, CanFrame, ControllerState, Decoded, Drive, DriveFault, Message, RxStats,
+};
 use controller_core::trajectory::reference;
+use controller_core::{Diagnostics, Measurement};
 use firmware::{App, AppConfig};
 use serde::Serialize;
 
 use crate::bus::{Babbler, BusCounts, LinkFaults, MemoryBus, Origin};
-use crate::drive::DriveParams;
 use crate::metrics::{summarize, Summary};
 use crate::nodes::{DriveNode, HostNode, PoseSensorNode, PoseSensorParams};
+use crate::plant::Plant;
 use crate::rng::Rng;
 use crate::scenario::{FaultSection, Scenario, ScenarioError};
 use crate::sim::{integrate, plant_of, Row};
@@ -52,6 +55,9 @@ pub struct BusReport {
     pub events: Vec<Event>,
     pub frames: Vec<NodeFrames>,
     pub bus: BusCounts,
+    pub clock: Pacing,
+    /// Realtime only: periods that ended after their deadline.
+    pub overruns: u64,
 }
 
 /// summary.json of a bus run: the tracking summary and, under `bus`, the report.
@@ -93,190 +99,246 @@ pub const IFACE: &str = "sim0";
 /// Longest start-up allowed before the run is declared failed, s.
 const STARTUP_LIMIT_S: f64 = 5.0;
 
-/// Runs the scenario through the firmware application on the in-memory bus; `on_tick` is
-/// called every control period with the number of tracking ticks done.
-pub fn simulate_bus(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<BusRun, ScenarioError> {
-    sc.validate()?;
-    let f = &sc.faults;
-    let period = 1.0 / sc.control_rate_hz;
-    let h = period / sc.plant_steps_per_tick as f64;
-    let mut app_config = AppConfig::paper();
-    app_config.controller = sc.controller_config()?;
-    let mut app = App::new(app_config);
-    let mut plant = plant_of(sc);
-    let mut rng = Rng::new(sc.seed);
-    let (link, babbler) = link_faults(f);
-    // The babbler is armed with the other faults when tracking starts.
-    let mut bus = MemoryBus::new(sc.bus.bitrate_bps, link, sc.seed);
-    let mut drives = [Drive::Fl, Drive::Rl, Drive::Fr, Drive::Rr]
-        .map(|d| DriveNode::new(d, sc.bus.drive_watchdog_s));
-    let silent = FaultSection::drive("drive_silent", &f.drive_silent)?;
-    let faulty = FaultSection::drive("drive_fault", &f.drive_fault)?;
-    let mut pose_sensor = PoseSensorNode::new(PoseSensorParams {
-        rate_hz: sc.bus.pose_rate_hz,
-        latency_s: sc.bus.pose_latency_s,
-    });
-    let mut host = HostNode::new();
-    if f.emergency_stop {
-        host.emergency_stop_at_s = Some(f.emergency_stop_at_s);
-    }
-    let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
-    let mut rows = Vec::with_capacity(ticks as usize);
-    let mut events = vec![];
-    // Injected faults in tracking time, announced as events when their time comes.
-    let mut scheduled: Vec<(f64, String)> = vec![];
-    if let Some(dr) = silent {
-        scheduled.push((
-            f.drive_silent_at_s,
-            format!("injected: drive {} goes silent", dr.name()),
-        ));
-    }
-    if let Some(dr) = faulty {
-        scheduled.push((
-            f.drive_fault_at_s,
-            format!("injected: drive {} over-current fault", dr.name()),
-        ));
-    }
-    if f.pose_dropout_end_s > f.pose_dropout_start_s {
-        scheduled.push((
-            f.pose_dropout_start_s,
-            "injected: pose dropout starts".into(),
-        ));
-        scheduled.push((f.pose_dropout_end_s, "injected: pose dropout ends".into()));
-    }
-    if f.emergency_stop {
-        scheduled.push((
-            f.emergency_stop_at_s,
-            "injected: the host sends an emergency stop".into(),
-        ));
-    }
-    if let Some(b) = babbler {
-        scheduled.push((
-            b.start_s,
-            format!("injected: a node babbles on ID {:#05x}", b.id),
-        ));
-    }
-    let mut tracking_start: Option<u64> = None;
-    let mut first_fault: Option<f64> = None;
-    let mut zero_at: Option<f64> = None;
-    let mut last_state = app.state();
-    let mut drive_states = drives.each_ref().map(|d| (d.state, d.fault));
-    let mut to_host = vec![];
-    let d = sc.vehicle.d;
-    let status_every = ((0.1 / period).round() as u64).max(1);
-    let mut k: u64 = 0;
-    loop {
-        let t_sim = k as f64 * period;
-        let tracking_ticks = tracking_start.map(|s| k - s);
-        let t = tracking_ticks.map(|n| n as f64 * period);
-        if tracking_ticks.is_some_and(|n| n >= ticks) {
-            break;
+/// How simulated time advances.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Pacing {
+    /// A period ends when the controller's command for it has been delivered: deterministic.
+    Lockstep,
+    /// A period ends at its wall-clock deadline; a late one is an overrun.
+    Realtime,
+}
+
+/// What the controller did in a period, as far as the simulator can see it.
+pub struct ControllerView<'a> {
+    pub state: ControllerState,
+    pub cause: Option<String>,
+    /// The torque command that reached the bus this period.
+    pub commanded: Option<[f32; 4]>,
+    /// In-process only: the measurement, diagnostics and e_a integral of its step.
+    pub step: Option<(&'a Measurement, &'a Diagnostics, f32)>,
+}
+
+/// The simulated robot around the controller: the plant, the four drive nodes, the pose
+/// sensor and the host, the injected faults, and the log, events and report they produce.
+/// Both transports drive it the same way each period: `send`, then `receive` every frame seen,
+/// then `observe` the controller, then `advance`.
+pub struct Rig<'s> {
+    sc: &'s Scenario,
+    period: f64,
+    h: f64,
+    status_every: u64,
+    ticks: u64,
+    pub plant: Plant,
+    rng: Rng,
+    pub drives: [DriveNode; 4],
+    pose_sensor: PoseSensorNode,
+    pub host: HostNode,
+    silent: Option<Drive>,
+    faulty: Option<Drive>,
+    babbler: Option<Babbler>,
+    /// Injected faults in tracking time, announced as events when their time comes.
+    scheduled: Vec<(f64, String)>,
+    k: u64,
+    tracking_start: Option<u64>,
+    first_fault: Option<f64>,
+    zero_at: Option<f64>,
+    last_state: ControllerState,
+    drive_states: [(can_protocol::DriveState, DriveFault); 4],
+    seen: Vec<CanFrame>,
+    events: Vec<Event>,
+    rows: Vec<Row>,
+    last_command: [f32; 4],
+}
+
+impl<'s> Rig<'s> {
+    pub fn new(sc: &'s Scenario) -> Result<Self, ScenarioError> {
+        sc.validate()?;
+        let f = &sc.faults;
+        let period = 1.0 / sc.control_rate_hz;
+        let drives = [Drive::Fl, Drive::Rl, Drive::Fr, Drive::Rr]
+            .map(|d| DriveNode::new(d, sc.bus.drive_watchdog_s));
+        let silent = FaultSection::drive("drive_silent", &f.drive_silent)?;
+        let faulty = FaultSection::drive("drive_fault", &f.drive_fault)?;
+        let mut host = HostNode::new();
+        if f.emergency_stop {
+            host.emergency_stop_at_s = Some(f.emergency_stop_at_s);
         }
-        if tracking_start.is_none() && t_sim > STARTUP_LIMIT_S {
+        let (_, babbler) = link_faults(f);
+        let mut scheduled: Vec<(f64, String)> = vec![];
+        if let Some(dr) = silent {
+            scheduled.push((
+                f.drive_silent_at_s,
+                format!("injected: drive {} goes silent", dr.name()),
+            ));
+        }
+        if let Some(dr) = faulty {
+            scheduled.push((
+                f.drive_fault_at_s,
+                format!("injected: drive {} over-current fault", dr.name()),
+            ));
+        }
+        if f.pose_dropout_end_s > f.pose_dropout_start_s {
+            scheduled.push((
+                f.pose_dropout_start_s,
+                "injected: pose dropout starts".into(),
+            ));
+            scheduled.push((f.pose_dropout_end_s, "injected: pose dropout ends".into()));
+        }
+        if f.emergency_stop {
+            scheduled.push((
+                f.emergency_stop_at_s,
+                "injected: the host sends an emergency stop".into(),
+            ));
+        }
+        if let Some(b) = babbler {
+            scheduled.push((
+                b.start_s,
+                format!("injected: a node babbles on ID {:#05x}", b.id),
+            ));
+        }
+        let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
+        Ok(Self {
+            sc,
+            period,
+            h: period / sc.plant_steps_per_tick as f64,
+            status_every: ((0.1 / period).round() as u64).max(1),
+            ticks,
+            plant: plant_of(sc),
+            rng: Rng::new(sc.seed),
+            drive_states: drives.each_ref().map(|d| (d.state, d.fault)),
+            drives,
+            pose_sensor: PoseSensorNode::new(PoseSensorParams {
+                rate_hz: sc.bus.pose_rate_hz,
+                latency_s: sc.bus.pose_latency_s,
+            }),
+            host,
+            silent,
+            faulty,
+            babbler,
+            scheduled,
+            k: 0,
+            tracking_start: None,
+            first_fault: None,
+            zero_at: None,
+            last_state: ControllerState::Boot,
+            seen: vec![],
+            events: vec![],
+            rows: Vec::with_capacity(ticks as usize),
+            last_command: [0.0; 4],
+        })
+    }
+
+    /// Time since power-up, s.
+    pub fn t_sim(&self) -> f64 {
+        self.k as f64 * self.period
+    }
+
+    pub fn period(&self) -> f64 {
+        self.period
+    }
+
+    /// Tracking time, s, once tracking has started.
+    pub fn tracking_t(&self) -> Option<f64> {
+        self.tracking_start
+            .map(|s| (self.k - s) as f64 * self.period)
+    }
+
+    /// The run is over: `duration_s` of tracking logged. An error when tracking never started.
+    pub fn done(&self) -> Result<bool, ScenarioError> {
+        if self.tracking_start.is_none() && self.t_sim() > STARTUP_LIMIT_S {
             return Err(ScenarioError(format!(
-                "the controller did not start tracking within {STARTUP_LIMIT_S} s (state {}, {:?})",
-                app.state().name(),
-                app.cause()
+                "the controller did not start tracking within {STARTUP_LIMIT_S} s (last state {})",
+                self.last_state.name()
             )));
         }
+        Ok(self.rows.len() as u64 >= self.ticks)
+    }
+
+    /// The babbler's window in time since power-up, once tracking has started.
+    pub fn babbler(&self) -> Option<Babbler> {
+        let t0 = self.tracking_start? as f64 * self.period;
+        self.babbler.map(|b| Babbler {
+            start_s: t0 + b.start_s,
+            end_s: t0 + b.end_s,
+            ..b
+        })
+    }
+
+    /// The simulated nodes' frames for this period.
+    pub fn send(&mut self) -> Vec<CanFrame> {
+        let (t_sim, t) = (self.t_sim(), self.tracking_t());
         if let Some(tt) = t {
-            for (at, what) in scheduled
+            for (at, what) in self
+                .scheduled
                 .iter()
-                .filter(|(at, _)| (tt - at).abs() < period / 2.0)
+                .filter(|(at, _)| (tt - at).abs() < self.period / 2.0)
             {
-                events.push(Event {
+                self.events.push(Event {
                     power_up_s: t_sim,
                     t: Some(*at),
                     what: what.clone(),
                 });
-                first_fault.get_or_insert(*at);
+                self.first_fault.get_or_insert(*at);
             }
         }
-        let log_us = (t_sim * 1e6).round() as u64;
-        // The simulated nodes send.
         // Heartbeats at 10 Hz, each node at its own phase (as independent nodes would be):
         // drives at 10, 30, 50, 70 ms, the pose sensor at 90 ms of every 100 ms.
-        let status =
-            |slot: u64| (k + status_every - slot * status_every / 10).is_multiple_of(status_every);
-        let s = plant.state;
-        for ((node, phi), slot) in drives.iter_mut().zip(s.phi).zip([1, 3, 5, 7]) {
-            for fr in node.tick(t_sim, period, phi, status(slot), &sc.drive) {
-                bus.send(t_sim, Origin::Simulator, fr);
+        let (k, every) = (self.k, self.status_every);
+        let status = |slot: u64| (k + every - slot * every / 10).is_multiple_of(every);
+        let s = self.plant.state;
+        let mut out = vec![];
+        for ((node, phi), slot) in self.drives.iter_mut().zip(s.phi).zip([1, 3, 5, 7]) {
+            out.extend(node.tick(t_sim, self.period, phi, status(slot), &self.sc.drive));
+        }
+        out.extend(
+            self.pose_sensor
+                .tick(t_sim, &s, &self.sc.noise, &mut self.rng, status(9)),
+        );
+        out.extend(self.host.tick(&self.seen, t));
+        self.seen.clear();
+        out
+    }
+
+    /// A frame seen on the bus this period.
+    pub fn receive(&mut self, frame: &CanFrame) {
+        let t = self.t_sim();
+        for node in self.drives.iter_mut() {
+            node.on_frame(frame, t, &self.sc.drive);
+        }
+        self.seen.push(*frame);
+    }
+
+    /// What the controller did this period: state changes, the tracking start (which arms the
+    /// injected faults), the time to zero torque, and the log row.
+    pub fn observe(&mut self, c: &ControllerView, mut on_tick: impl FnMut(u64)) {
+        let t_sim = self.t_sim();
+        if let Some(tau) = c.commanded {
+            self.last_command = tau;
+        }
+        if c.state != self.last_state {
+            if c.state == ControllerState::Tracking && self.tracking_start.is_none() {
+                self.tracking_start = Some(self.k);
+                self.arm_faults(t_sim);
             }
-        }
-        for fr in pose_sensor.tick(t_sim, &s, &sc.noise, &mut rng, status(9)) {
-            bus.send(t_sim, Origin::Simulator, fr);
-        }
-        for fr in host.tick(&to_host, t) {
-            bus.send(t_sim, Origin::Simulator, fr);
-        }
-        to_host.clear();
-        // The nodes' frames reach the controller.
-        bus.start_period(t_sim, period);
-        for (origin, fr) in bus.transmit(t_sim, log_us, IFACE) {
-            deliver(
-                origin,
-                &fr,
-                &mut app,
-                &mut drives,
-                &mut to_host,
-                t_sim,
-                &sc.drive,
-            );
-        }
-        // The controller decides.
-        let out = app.tick();
-        let mut commanded = [0.0f32; 4];
-        for fr in out.frames() {
-            if let Ok(dm) = decode(fr) {
-                if let Message::TorqueCommand(c) = dm.message {
-                    commanded = c.torque_nm;
-                }
-            }
-            bus.send(t_sim, Origin::Controller, *fr);
-        }
-        // Its frames reach the drives, in the same period.
-        let t_cmd = t_sim + period / 2.0;
-        for (origin, fr) in bus.transmit(t_cmd, (t_cmd * 1e6).round() as u64, IFACE) {
-            deliver(
-                origin,
-                &fr,
-                &mut app,
-                &mut drives,
-                &mut to_host,
-                t_sim,
-                &sc.drive,
-            );
-        }
-        // Events: state changes of the controller and the drives.
-        if app.state() != last_state {
-            if app.state() == ControllerState::Tracking && tracking_start.is_none() {
-                tracking_start = Some(k);
-                arm_faults(
-                    sc,
-                    t_sim,
-                    silent,
-                    faulty,
-                    &mut drives,
-                    &mut pose_sensor,
-                    &mut bus,
-                );
-            }
-            let cause = app.cause().map_or(String::new(), |c| format!(" ({c:?})"));
+            let cause = c
+                .cause
+                .as_ref()
+                .map_or(String::new(), |c| format!(" ({c})"));
             let what = format!(
                 "controller: {} -> {}{cause}",
-                last_state.name(),
-                app.state().name()
+                self.last_state.name(),
+                c.state.name()
             );
-            let t = tracking_start.map(|s| (k - s) as f64 * period);
-            events.push(Event {
+            self.events.push(Event {
                 power_up_s: t_sim,
-                t,
+                t: self.tracking_t(),
                 what,
             });
-            last_state = app.state();
+            self.last_state = c.state;
         }
-        for (node, before) in drives.iter().zip(drive_states.iter_mut()) {
+        let t = self.tracking_t();
+        for (node, before) in self.drives.iter().zip(self.drive_states.iter_mut()) {
             if (node.state, node.fault) != *before {
                 let what = format!(
                     "drive {}: {} -> {} ({})",
@@ -285,7 +347,7 @@ pub fn simulate_bus(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<BusRu
                     node.state.name(),
                     node.fault.name()
                 );
-                events.push(Event {
+                self.events.push(Event {
                     power_up_s: t_sim,
                     t,
                     what,
@@ -293,158 +355,224 @@ pub fn simulate_bus(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<BusRu
                 *before = (node.state, node.fault);
             }
         }
-        if let (Some(f0), Some(tt)) = (first_fault, t) {
-            if zero_at.is_none() && drives.iter().all(|n| n.torque.setpoint_nm == 0.0) {
-                zero_at = Some(tt);
+        if let (Some(f0), Some(tt)) = (self.first_fault, t) {
+            if self.zero_at.is_none() && self.drives.iter().all(|n| n.torque.setpoint_nm == 0.0) {
+                self.zero_at = Some(tt);
                 let what = format!(
                     "every drive's torque set-point is zero, {:.4} s after the first fault",
                     tt - f0
                 );
-                events.push(Event {
+                self.events.push(Event {
                     power_up_s: t_sim,
                     t,
                     what,
                 });
             }
         }
-        // Log the tracking ticks.
-        if let Some(n) =
-            tracking_ticks.or_else(|| (app.state() == ControllerState::Tracking).then_some(0))
-        {
-            let tt = n as f64 * period;
-            let r = reference(&sc.trajectory, d, tt as f32);
-            let mut row = Row {
-                t: tt,
-                x: s.x,
-                y: s.y,
-                theta: s.theta,
-                vx: s.vx,
-                vy: s.vy,
-                w: s.w,
-                x_d: r.q_d[0],
-                y_d: r.q_d[1],
-                theta_d: r.q_d[2],
-                v_d: r.v_d,
-                w_d: r.w_d,
-                v_d_dot: r.v_d_dot,
-                w_d_dot: r.w_d_dot,
-                tau: commanded,
-                omega_m: drives.each_ref().map(|n| n.last_speed_radps),
-                ..Default::default()
-            };
-            match app.last_step() {
-                Some((m, diag)) => {
-                    let (kin, vel) = (diag.kinematic, diag.velocity);
-                    (row.x_m, row.y_m, row.theta_m) = (m.state.x, m.state.y, m.state.theta);
-                    (row.vx_m, row.w_m) = (m.state.v_x, m.state.w);
-                    (row.v_c, row.w_c, row.e_a, row.theta_a) =
-                        (kin.v_c, kin.w_c, kin.e_a, kin.theta_a);
-                    (row.sigma_v, row.sigma_w) = (vel.sigma[0], vel.sigma[1]);
-                    (row.f_l, row.f_r) = (vel.force[0], vel.force[1]);
-                    row.e_a_int = app
-                        .controller_state()
-                        .map_or(f32::NAN, |c| c.kinematic.e_a_int);
-                    row.step_ok = true;
-                }
-                None => {
-                    let nan = f32::NAN;
-                    (row.x_m, row.y_m, row.theta_m, row.vx_m, row.w_m) = (nan, nan, nan, nan, nan);
-                    (row.v_c, row.w_c, row.e_a, row.theta_a) = (nan, nan, nan, nan);
-                    (row.sigma_v, row.sigma_w, row.f_l, row.f_r) = (nan, nan, nan, nan);
-                    row.e_a_int = nan;
-                }
-            }
-            rows.push(row);
-            on_tick(n);
+        if let Some(tt) = t {
+            self.rows.push(self.row(tt, c));
+            on_tick(self.rows.len() as u64);
         }
-        // The plant advances over the period with what the drives apply.
-        let mut torque = drives.each_ref().map(|n| n.torque);
-        integrate(sc, &mut plant, &mut torque, t_sim, h);
-        for (node, tq) in drives.iter_mut().zip(torque) {
+    }
+
+    fn row(&self, tt: f64, c: &ControllerView) -> Row {
+        let s = self.plant.state;
+        let r = reference(&self.sc.trajectory, self.sc.vehicle.d, tt as f32);
+        let nan = f32::NAN;
+        let mut row = Row {
+            t: tt,
+            x: s.x,
+            y: s.y,
+            theta: s.theta,
+            vx: s.vx,
+            vy: s.vy,
+            w: s.w,
+            x_d: r.q_d[0],
+            y_d: r.q_d[1],
+            theta_d: r.q_d[2],
+            v_d: r.v_d,
+            w_d: r.w_d,
+            v_d_dot: r.v_d_dot,
+            w_d_dot: r.w_d_dot,
+            tau: self.last_command,
+            omega_m: self.drives.each_ref().map(|n| n.last_speed_radps),
+            ..Default::default()
+        };
+        (row.x_m, row.y_m, row.theta_m, row.vx_m, row.w_m) = (nan, nan, nan, nan, nan);
+        (row.v_c, row.w_c, row.e_a, row.theta_a, row.e_a_int) = (nan, nan, nan, nan, nan);
+        (row.sigma_v, row.sigma_w, row.f_l, row.f_r) = (nan, nan, nan, nan);
+        if let Some((m, diag, e_a_int)) = c.step {
+            let (kin, vel) = (diag.kinematic, diag.velocity);
+            (row.x_m, row.y_m, row.theta_m) = (m.state.x, m.state.y, m.state.theta);
+            (row.vx_m, row.w_m) = (m.state.v_x, m.state.w);
+            (row.v_c, row.w_c, row.e_a, row.theta_a) = (kin.v_c, kin.w_c, kin.e_a, kin.theta_a);
+            (row.sigma_v, row.sigma_w) = (vel.sigma[0], vel.sigma[1]);
+            (row.f_l, row.f_r) = (vel.force[0], vel.force[1]);
+            row.e_a_int = e_a_int;
+            row.step_ok = true;
+        }
+        row
+    }
+
+    /// Sets the injected faults' absolute times once tracking starts at `t0`, s since power-up.
+    fn arm_faults(&mut self, t0: f64) {
+        let f = &self.sc.faults;
+        if let Some(dr) = self.silent {
+            self.drives[dr as usize].silent_from_s = Some(t0 + f.drive_silent_at_s);
+        }
+        if let Some(dr) = self.faulty {
+            self.drives[dr as usize].fault_at =
+                Some((t0 + f.drive_fault_at_s, DriveFault::OverCurrent));
+        }
+        if f.pose_dropout_end_s > f.pose_dropout_start_s {
+            self.pose_sensor.dropout =
+                Some((t0 + f.pose_dropout_start_s, t0 + f.pose_dropout_end_s));
+        }
+    }
+
+    /// The plant advances one period with what the drives apply.
+    pub fn advance(&mut self) {
+        let mut torque = self.drives.each_ref().map(|n| n.torque);
+        let t = self.t_sim();
+        integrate(self.sc, &mut self.plant, &mut torque, t, self.h);
+        for (node, tq) in self.drives.iter_mut().zip(torque) {
             node.torque = tq;
         }
-        k += 1;
+        self.k += 1;
     }
-    let summary = summarize(sc, &rows);
-    let frames = node_frames(&app.rx_stats(), &drives, &host);
-    let report = BusReport {
-        startup_s: tracking_start.map_or(f64::NAN, |s| s as f64 * period),
-        final_state: app.state().name().to_string(),
-        stop_cause: app.cause().map(|c| format!("{c:?}")),
-        time_to_zero_torque_s: first_fault.zip(zero_at).map(|(a, b)| b - a),
-        events,
-        frames,
-        bus: bus.counts,
-    };
-    Ok(BusRun {
-        rows,
-        summary,
-        report,
-        candump: bus.log().to_string(),
-    })
+
+    /// The finished run, with the controller's frame counts when they are known.
+    #[allow(clippy::too_many_arguments)]
+    pub fn finish(
+        self,
+        controller: Option<RxStats>,
+        state: ControllerState,
+        cause: Option<String>,
+        bus: BusCounts,
+        candump: String,
+        clock: Pacing,
+        overruns: u64,
+    ) -> BusRun {
+        let summary = summarize(self.sc, &self.rows);
+        let mut frames = vec![];
+        let row = |node: String, s: RxStats| NodeFrames {
+            node,
+            accepted: s.accepted,
+            rejected: s.rejected(),
+            lost: s.lost,
+        };
+        if let Some(c) = controller {
+            frames.push(row("controller".into(), c));
+        }
+        frames.extend(
+            self.drives
+                .iter()
+                .map(|n| row(format!("drive {}", n.drive.name()), n.rx_stats())),
+        );
+        frames.push(row("host".into(), self.host.rx_stats()));
+        let report = BusReport {
+            startup_s: self
+                .tracking_start
+                .map_or(f64::NAN, |s| s as f64 * self.period),
+            final_state: state.name().to_string(),
+            stop_cause: cause,
+            time_to_zero_torque_s: self.first_fault.zip(self.zero_at).map(|(a, b)| b - a),
+            events: self.events,
+            frames,
+            bus,
+            clock,
+            overruns,
+        };
+        BusRun {
+            rows: self.rows,
+            summary,
+            report,
+            candump,
+        }
+    }
 }
 
-/// Sets the injected faults' absolute times once tracking starts at `t0`, s since power-up.
-fn arm_faults(
+/// Runs the scenario through the firmware application on the in-memory bus;
+/// `on_tick` is called every control period with the number of tracking ticks done.
+pub fn simulate_bus(
     sc: &Scenario,
-    t0: f64,
-    silent: Option<Drive>,
-    faulty: Option<Drive>,
-    drives: &mut [DriveNode; 4],
-    pose_sensor: &mut PoseSensorNode,
-    bus: &mut MemoryBus,
-) {
-    let f = &sc.faults;
-    if let Some(dr) = silent {
-        drives[dr as usize].silent_from_s = Some(t0 + f.drive_silent_at_s);
-    }
-    if let Some(dr) = faulty {
-        drives[dr as usize].fault_at = Some((t0 + f.drive_fault_at_s, DriveFault::OverCurrent));
-    }
-    if f.pose_dropout_end_s > f.pose_dropout_start_s {
-        pose_sensor.dropout = Some((t0 + f.pose_dropout_start_s, t0 + f.pose_dropout_end_s));
-    }
-    if let (_, Some(b)) = link_faults(f) {
-        bus.set_babbler(Babbler {
-            start_s: t0 + b.start_s,
-            end_s: t0 + b.end_s,
-            ..b
+    pacing: Pacing,
+    mut on_tick: impl FnMut(u64),
+) -> Result<BusRun, ScenarioError> {
+    let mut rig = Rig::new(sc)?;
+    let mut clock = firmware::clock::Clock::start(std::time::Duration::from_secs_f64(rig.period()));
+    let mut overruns = 0u64;
+    let mut app_config = AppConfig::paper();
+    app_config.controller = sc.controller_config()?;
+    let mut app = App::new(app_config);
+    let (link, _) = link_faults(&sc.faults);
+    let mut bus = MemoryBus::new(sc.bus.bitrate_bps, link, sc.seed);
+    let mut babbling = false;
+    while !rig.done()? {
+        let t_sim = rig.t_sim();
+        for fr in rig.send() {
+            bus.send(t_sim, Origin::Simulator, fr);
+        }
+        // The nodes' frames reach the controller.
+        bus.start_period(t_sim, rig.period());
+        for (origin, fr) in bus.transmit(t_sim, (t_sim * 1e6).round() as u64, IFACE) {
+            if origin != Origin::Controller {
+                app.on_frame(&fr);
+            }
+            rig.receive(&fr);
+        }
+        // The controller decides; its frames reach the drives in the same period.
+        let out = app.tick();
+        let mut commanded = None;
+        for fr in out.frames() {
+            if let Ok(Decoded {
+                message: Message::TorqueCommand(c),
+                ..
+            }) = decode(fr)
+            {
+                commanded = Some(c.torque_nm);
+            }
+            bus.send(t_sim, Origin::Controller, *fr);
+        }
+        let t_cmd = t_sim + rig.period() / 2.0;
+        for (_, fr) in bus.transmit(t_cmd, (t_cmd * 1e6).round() as u64, IFACE) {
+            rig.receive(&fr);
+        }
+        let step = app.last_step().map(|(m, d)| {
+            let e_a_int = app
+                .controller_state()
+                .map_or(f32::NAN, |c| c.kinematic.e_a_int);
+            (m, d, e_a_int)
         });
+        let view = ControllerView {
+            state: app.state(),
+            cause: app.cause().map(|c| format!("{c:?}")),
+            commanded,
+            step,
+        };
+        rig.observe(&view, &mut on_tick);
+        if let (false, Some(b)) = (babbling, rig.babbler()) {
+            bus.set_babbler(b);
+            babbling = true;
+        }
+        rig.advance();
+        if pacing == Pacing::Realtime {
+            let late = clock.wait();
+            overruns += u64::from(late.missed);
+            app.record_overruns(late.missed);
+        }
     }
-}
-
-/// Gives a frame to every node but its sender.
-fn deliver(
-    origin: Origin,
-    frame: &CanFrame,
-    app: &mut App,
-    drives: &mut [DriveNode; 4],
-    to_host: &mut Vec<CanFrame>,
-    t: f64,
-    p: &DriveParams,
-) {
-    if origin != Origin::Controller {
-        app.on_frame(frame);
-    }
-    for node in drives.iter_mut() {
-        node.on_frame(frame, t, p);
-    }
-    to_host.push(*frame);
-}
-
-fn node_frames(controller: &RxStats, drives: &[DriveNode; 4], host: &HostNode) -> Vec<NodeFrames> {
-    let row = |node: String, s: RxStats| NodeFrames {
-        node,
-        accepted: s.accepted,
-        rejected: s.rejected(),
-        lost: s.lost,
-    };
-    let mut v = vec![row("controller".into(), *controller)];
-    v.extend(
-        drives
-            .iter()
-            .map(|n| row(format!("drive {}", n.drive.name()), n.rx_stats())),
-    );
-    v.push(row("host".into(), host.rx_stats()));
-    v
+    let state = app.state();
+    let cause = app.cause().map(|c| format!("{c:?}"));
+    let counts = bus.counts;
+    let log = bus.log().to_string();
+    Ok(rig.finish(
+        Some(app.rx_stats()),
+        state,
+        cause,
+        counts,
+        log,
+        pacing,
+        overruns,
+    ))
 }

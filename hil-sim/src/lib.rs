@@ -11,4 +11,6 @@ pub mod plots;
 pub mod rng;
 pub mod scenario;
 pub mod sim;
+#[cfg(target_os = "linux")]
+pub mod socket;
 pub mod table;

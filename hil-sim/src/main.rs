@@ -1,11 +1,12 @@
 //! `hil-sim`: closed-loop runs of the 4WD SSMR controller against a simulated robot.
 
 use clap::{Parser, Subcommand};
-use hil_sim::hil::{simulate_bus, BusSummary};
+use hil_sim::hil::{simulate_bus, BusSummary, Pacing};
 use hil_sim::output::write_run;
 use hil_sim::plant::PlantModel;
 use hil_sim::scenario::Scenario;
 use hil_sim::sim::simulate;
+use hil_sim::socket::simulate_socket;
 use hil_sim::table::{markdown, run_table, table_scenarios};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
@@ -21,6 +22,8 @@ struct Cli {
     command: Command,
 }
 
+// Parsed once per process: the size difference between the variants does not matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(Subcommand)]
 enum Command {
     /// One run: writes log.csv, summary.json and PNG plots into --out.
@@ -55,6 +58,14 @@ enum Command {
         /// true state plus noise, without a bus.
         #[arg(long, default_value = "in-process", value_parser = ["in-process", "direct"])]
         transport: String,
+        /// Run against a controller node on this SocketCAN interface (vcan0, can0: the board
+        /// or firmware-host) instead of in-process.
+        #[arg(long)]
+        can: Option<String>,
+        /// lockstep: a period ends when the controller's command has arrived (deterministic;
+        /// default); realtime: paced by the wall clock, late periods counted as overruns.
+        #[arg(long, default_value = "lockstep", value_parser = ["lockstep", "realtime"])]
+        clock: String,
     },
     /// Every controller at p = 0, 0.3, 0.875 on the paper circle: table.md and table.json.
     Table {
@@ -89,6 +100,8 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             out,
             no_plots,
             transport,
+            can,
+            clock,
         } => {
             let mut sc = match &scenario {
                 Some(path) => {
@@ -128,12 +141,23 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             let title = format!("{} p={}", sc.controller, sc.perturbation);
             let plots = (!no_plots).then_some(title.as_str());
             let d = sc.vehicle.d as f64;
+            if can.is_some() && transport == "direct" {
+                return Err("--can needs the bus: drop --transport direct".into());
+            }
+            let pacing = if clock == "realtime" {
+                Pacing::Realtime
+            } else {
+                Pacing::Lockstep
+            };
             let summary = if transport == "direct" {
                 let run = simulate(&sc, progress)?;
                 write_run(&out, &run.rows, &run.summary, None, d, plots)?;
                 serde_json::to_value(&run.summary)?
             } else {
-                let run = simulate_bus(&sc, progress)?;
+                let run = match &can {
+                    Some(iface) => simulate_socket(&sc, iface, pacing, progress)?,
+                    None => simulate_bus(&sc, pacing, progress)?,
+                };
                 let summary = BusSummary {
                     tracking: &run.summary,
                     bus: &run.report,

@@ -264,6 +264,11 @@ impl HostNode {
         self.rx.stats()
     }
 
+    /// Whether it has sent the start command.
+    pub fn started(&self) -> bool {
+        self.started
+    }
+
     /// Frames for this period, given the frames it saw.
     pub fn tick(&mut self, seen: &[CanFrame], tracking_t: Option<f64>) -> Vec<CanFrame> {
         let mut out = vec![];

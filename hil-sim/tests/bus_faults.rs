@@ -2,7 +2,7 @@
 //! required, lockstep runs repeat byte for byte, and each injected fault has the outcome the
 //! safety rules require (zero torque within 3 control periods) or is ridden through.
 
-use hil_sim::hil::{simulate_bus, BusRun};
+use hil_sim::hil::{simulate_bus, BusRun, Pacing};
 use hil_sim::scenario::Scenario;
 
 const PERIOD_S: f64 = 1e-3;
@@ -15,16 +15,22 @@ fn paper(duration_s: f64) -> Scenario {
 }
 
 fn run(sc: &Scenario) -> BusRun {
-    simulate_bus(sc, |_| {}).unwrap()
+    simulate_bus(sc, Pacing::Lockstep, |_| {}).unwrap()
 }
 
 fn csv(run: &BusRun, sc: &Scenario) -> String {
-    run.rows.iter().map(|r| r.csv(sc.vehicle.d as f64) + "\n").collect()
+    run.rows
+        .iter()
+        .map(|r| r.csv(sc.vehicle.d as f64) + "\n")
+        .collect()
 }
 
 /// The commanded torques from tracking time `t` on are all zero.
 fn zero_from(run: &BusRun, t: f64) -> bool {
-    run.rows.iter().filter(|r| r.t >= t - 1e-9).all(|r| r.tau == [0.0; 4])
+    run.rows
+        .iter()
+        .filter(|r| r.t >= t - 1e-9)
+        .all(|r| r.tau == [0.0; 4])
 }
 
 #[test]
@@ -32,17 +38,27 @@ fn the_default_run_tracks_through_firmware_protocol_and_drives() {
     let sc = paper(40.0);
     let r = run(&sc);
     assert!(r.summary.steady_rms_pos_err_m <= 0.02, "{:?}", r.summary);
-    assert!(r.summary.steady_rms_heading_err_rad <= 0.02, "{:?}", r.summary);
+    assert!(
+        r.summary.steady_rms_heading_err_rad <= 0.02,
+        "{:?}",
+        r.summary
+    );
     assert_eq!(r.report.final_state, "Tracking");
     assert_eq!(r.rows.len(), 40_000);
     // Every frame went through the codec: the controller accepted thousands and rejected none;
     // the log has the command and the four feedbacks of every period.
     let controller = &r.report.frames[0];
-    assert!(controller.accepted > 150_000 && controller.rejected == 0, "{controller:?}");
+    assert!(
+        controller.accepted > 150_000 && controller.rejected == 0,
+        "{controller:?}"
+    );
     let lines = r.candump.lines().count() as u64;
     assert_eq!(lines, r.report.bus.sent);
     let commands = r.candump.lines().filter(|l| l.contains(" 010#")).count();
-    assert!(commands >= 40_000, "{commands} torque commands in the bus log");
+    assert!(
+        commands >= 40_000,
+        "{commands} torque commands in the bus log"
+    );
 }
 
 #[test]
@@ -66,7 +82,15 @@ fn a_silent_drive_means_zero_torque_within_three_periods() {
     let ttz = r.report.time_to_zero_torque_s.expect("torque reached zero");
     assert!(ttz <= 3.0 * PERIOD_S + 1e-9, "{ttz} s");
     assert!(zero_from(&r, 2.0 + ttz));
-    assert!(r.report.stop_cause.as_deref().unwrap().contains("FeedbackTimeout(Fr)"), "{:?}", r.report.stop_cause);
+    assert!(
+        r.report
+            .stop_cause
+            .as_deref()
+            .unwrap()
+            .contains("FeedbackTimeout(Fr)"),
+        "{:?}",
+        r.report.stop_cause
+    );
 }
 
 #[test]
@@ -77,7 +101,12 @@ fn a_drive_fault_means_zero_torque_within_three_periods() {
     let r = run(&sc);
     let ttz = r.report.time_to_zero_torque_s.unwrap();
     assert!(ttz <= 3.0 * PERIOD_S + 1e-9, "{ttz} s");
-    assert!(r.report.stop_cause.as_deref().unwrap().contains("DriveFault(Rl)"));
+    assert!(r
+        .report
+        .stop_cause
+        .as_deref()
+        .unwrap()
+        .contains("DriveFault(Rl)"));
 }
 
 #[test]
@@ -94,7 +123,11 @@ fn a_pose_dropout_past_its_timeout_stops_and_a_short_one_is_ridden_through() {
 
     sc.faults.pose_dropout_end_s = 1.03;
     let r = run(&sc);
-    assert_eq!(r.report.final_state, "Tracking", "{:?}", r.report.stop_cause);
+    assert_eq!(
+        r.report.final_state, "Tracking",
+        "{:?}",
+        r.report.stop_cause
+    );
 }
 
 #[test]
@@ -114,13 +147,26 @@ fn corrupted_and_dropped_frames_are_counted_and_ridden_through() {
     sc.faults.corrupt_rate = 0.01;
     sc.faults.drop_rate = 0.01;
     let r = run(&sc);
-    assert_eq!(r.report.final_state, "Tracking", "{:?}", r.report.stop_cause);
+    assert_eq!(
+        r.report.final_state, "Tracking",
+        "{:?}",
+        r.report.stop_cause
+    );
     assert!(r.summary.steady_rms_pos_err_m <= 0.02, "{:?}", r.summary);
     let corrupted = r.report.bus.corrupted;
-    let rejected: u32 = r.report.frames.iter().filter(|n| n.node == "controller").map(|n| n.rejected).sum();
+    let rejected: u32 = r
+        .report
+        .frames
+        .iter()
+        .filter(|n| n.node == "controller")
+        .map(|n| n.rejected)
+        .sum();
     assert!(corrupted > 1000, "{corrupted}");
     // Frames to the controller are a share of all; every corrupted one it saw was rejected.
-    assert!(rejected > 300, "{rejected} rejected of {corrupted} corrupted");
+    assert!(
+        rejected > 300,
+        "{rejected} rejected of {corrupted} corrupted"
+    );
 }
 
 #[test]
@@ -134,6 +180,10 @@ fn a_babbling_node_starves_the_bus_and_the_drives_zero_their_torque() {
     // Nothing else gets through: the drives' command watchdogs (3 ms) zero them.
     let ttz = r.report.time_to_zero_torque_s.unwrap();
     assert!(ttz <= sc.bus.drive_watchdog_s + 2.0 * PERIOD_S, "{ttz} s");
-    assert!(r.report.events.iter().any(|e| e.what.contains("CommandTimeout")));
+    assert!(r
+        .report
+        .events
+        .iter()
+        .any(|e| e.what.contains("CommandTimeout")));
     assert!(r.report.bus.babbled > 10_000);
 }

@@ -161,6 +161,15 @@ fn a_run_writes_the_log_the_summary_and_the_plots() {
     }
     assert_eq!(summary["controller"], "fl-ctm");
     assert_eq!(summary["plant"], "full");
+    // The default run is the bus run: the report, and a bus log a candump reader takes.
+    assert_eq!(summary["bus"]["final_state"], "Tracking");
+    assert!(summary["bus"]["events"].as_array().unwrap().len() >= 3);
+    let bus_log = std::fs::read_to_string(dir.path().join("bus.log")).unwrap();
+    let lines: Vec<_> = bus_log.lines().collect();
+    assert!(lines.len() > 15_000, "{} frames in bus.log", lines.len());
+    for l in lines.iter().step_by(997) {
+        can_protocol::candump::parse_line(l).unwrap_or_else(|e| panic!("{l}: {e}"));
+    }
     for png in ["xy.png", "velocities.png", "forces.png", "errors.png"] {
         let bytes = std::fs::read(dir.path().join(png)).unwrap();
         assert_eq!(&bytes[1..4], b"PNG", "{png}");
@@ -198,4 +207,13 @@ fn bad_input_on_the_command_line_is_an_error_that_names_it() {
     assert!(
         !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("perturbation = -3")
     );
+    // A CAN interface this machine does not have.
+    let o = hil_sim(&["run", "--can", "nosuchcan7", "--out", out.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("cannot open CAN interface `nosuchcan7`"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked") && !out.exists(), "{err}");
 }

@@ -14,9 +14,7 @@ use clap::Parser;
 use firmware::{App, AppConfig};
 use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Socket};
 
-mod clock;
-
-use clock::{Clock, Jitter};
+use firmware::clock::{self, Clock, Jitter};
 
 /// The controller node on a SocketCAN interface.
 #[derive(Parser, Debug)]

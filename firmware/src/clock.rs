@@ -1,7 +1,11 @@
 //! The fixed-rate loop's clock: absolute deadlines on CLOCK_MONOTONIC, so that lateness never
 //! accumulates, and the statistics of how late each wake-up was.
 
+use std::format;
+use std::string::String;
 use std::time::Duration;
+use std::vec;
+use std::vec::Vec;
 
 /// Sleeps to absolute deadlines one period apart.
 pub struct Clock {
@@ -105,8 +109,10 @@ impl Jitter {
         self.count += 1;
         self.sum_us += us;
         self.max_us = self.max_us.max(us);
-        let bin = (us as usize).min(self.bins.len() - 1);
-        self.bins[bin] += 1;
+        let last = self.bins.len().saturating_sub(1);
+        if let Some(n) = self.bins.get_mut((us as usize).min(last)) {
+            *n += 1;
+        }
     }
 
     pub fn mean_us(&self) -> f64 {

@@ -1,0 +1,167 @@
+//! The robot on a real SocketCAN interface (vcan0, or can0 with a USB adapter): the simulated
+//! nodes and the plant on one side, the controller node (the board, or `firmware-host`) on
+//! the other. The same nodes, codec and log as in-process; the injected link faults act on the
+//! frames the simulator sends and receives.
+//!
+//! Lockstep: each period waits for the controller's torque command before the plant advances,
+//! so simulated time follows the controller's clock. Realtime: each period sleeps to its
+//! absolute deadline and takes whatever arrived; a late period is counted as an overrun.
+
+use std::io::ErrorKind;
+use std::time::{Duration, Instant};
+
+use can_protocol::{candump, decode, CanFrame, ControllerState, Decoded, Message};
+use embedded_can::Id;
+use firmware::clock::Clock;
+use socketcan::{CanSocket, EmbeddedFrame, Socket};
+
+use crate::bus::BusCounts;
+use crate::hil::{BusRun, ControllerView, Pacing, Rig};
+use crate::rng::Rng;
+use crate::scenario::{Scenario, ScenarioError};
+
+/// How long a lockstep period waits for the controller's command.
+const LOCKSTEP_TIMEOUT: Duration = Duration::from_millis(100);
+
+/// Opens a CAN interface, non-blocking, with an error that says what to do.
+pub fn open(iface: &str) -> Result<CanSocket, ScenarioError> {
+    let socket = CanSocket::open(iface).map_err(|e| {
+        let hint = match e.raw_os_error() {
+            Some(libc::ENODEV) => format!(
+                "no such interface; create a virtual one with `ip link add dev {iface} type vcan && ip link set up {iface}`, or run in-process without --can"
+            ),
+            Some(libc::EAFNOSUPPORT) => "this kernel has no SocketCAN support (load can, can-raw and vcan)".into(),
+            _ => "is the interface up?".into(),
+        };
+        ScenarioError(format!("cannot open CAN interface `{iface}`: {e}: {hint}"))
+    })?;
+    socket
+        .set_nonblocking(true)
+        .map_err(|e| ScenarioError(format!("cannot make `{iface}` non-blocking: {e}")))?;
+    Ok(socket)
+}
+
+fn from_socket(f: &socketcan::CanFrame) -> Option<CanFrame> {
+    match f {
+        socketcan::CanFrame::Error(_) => None,
+        socketcan::CanFrame::Remote(r) => CanFrame::new_remote(r.id(), r.dlc()),
+        socketcan::CanFrame::Data(d) => CanFrame::new(d.id(), d.data()),
+    }
+}
+
+fn to_socket(f: &CanFrame) -> Option<socketcan::CanFrame> {
+    socketcan::CanFrame::new(f.id(), f.data())
+}
+
+/// Runs the scenario against the controller node on `iface`.
+pub fn simulate_socket(
+    sc: &Scenario,
+    iface: &str,
+    pacing: Pacing,
+    mut on_tick: impl FnMut(u64),
+) -> Result<BusRun, ScenarioError> {
+    let socket = open(iface)?;
+    let mut rig = Rig::new(sc)?;
+    let mut rng = Rng::new(sc.seed ^ 0x50C);
+    let faults = &sc.faults;
+    let mut counts = BusCounts::default();
+    let mut log = String::new();
+    let mut clock = Clock::start(Duration::from_secs_f64(rig.period()));
+    let start = Instant::now();
+    let mut state = ControllerState::Boot;
+    let mut babble_due = None;
+    let mut overruns = 0u64;
+    while !rig.done()? {
+        let t_sim = rig.t_sim();
+        let mut outgoing = rig.send();
+        if let Some(b) = rig.babbler() {
+            let due = babble_due.get_or_insert(b.start_s);
+            while *due < (t_sim + rig.period()).min(b.end_s) {
+                if *due >= b.start_s {
+                    let data: Vec<u8> = (0..8).map(|_| (rng.uniform() * 256.0) as u8).collect();
+                    let id = embedded_can::StandardId::new(b.id).map(Id::Standard);
+                    outgoing.extend(id.and_then(|id| CanFrame::new(id, &data)));
+                    counts.babbled += 1;
+                }
+                *due += 1.0 / b.rate_hz;
+            }
+        }
+        let stamp = |t0: Instant| t0.elapsed().as_micros() as u64;
+        for f in outgoing {
+            if rng.uniform() < faults.drop_rate {
+                counts.dropped += 1;
+                continue;
+            }
+            if let Some(frame) = to_socket(&f) {
+                if socket.write_frame(&frame).is_ok() {
+                    counts.sent += 1;
+                    let _ = candump::write_line(&mut log, stamp(start), iface, &f);
+                }
+            }
+        }
+        // What the controller sends this period.
+        let mut commanded = None;
+        let deadline = Instant::now() + LOCKSTEP_TIMEOUT;
+        if pacing == Pacing::Realtime {
+            overruns += u64::from(clock.wait().missed);
+        }
+        loop {
+            match socket.read_frame() {
+                Ok(frame) => {
+                    let Some(mut f) = from_socket(&frame) else {
+                        continue;
+                    };
+                    let _ = candump::write_line(&mut log, stamp(start), iface, &f);
+                    if rng.uniform() < faults.corrupt_rate && f.dlc() > 0 {
+                        let mut data = f.data().to_vec();
+                        let bit =
+                            (rng.uniform() * (8 * data.len()) as f64) as usize % (8 * data.len());
+                        data[bit / 8] ^= 1 << (bit % 8);
+                        f = CanFrame::new(f.id(), &data).unwrap_or(f);
+                        counts.corrupted += 1;
+                    }
+                    rig.receive(&f);
+                    match decode(&f) {
+                        Ok(Decoded {
+                            message: Message::TorqueCommand(c),
+                            ..
+                        }) => commanded = Some(c.torque_nm),
+                        // The 10 Hz status lags; once tracking is seen, Ready is stale.
+                        Ok(Decoded {
+                            message: Message::ControllerStatus(s),
+                            ..
+                        }) if !(state == ControllerState::Tracking
+                            && s.state == ControllerState::Ready) =>
+                        {
+                            state = s.state;
+                        }
+                        _ => {}
+                    }
+                }
+                Err(e) if e.kind() == ErrorKind::WouldBlock => {
+                    let lockstep_wait = pacing == Pacing::Lockstep && commanded.is_none();
+                    if !lockstep_wait || Instant::now() > deadline {
+                        break;
+                    }
+                    std::thread::sleep(Duration::from_micros(50));
+                }
+                Err(e) => return Err(ScenarioError(format!("reading {iface}: {e}"))),
+            }
+        }
+        // Tracking starts with the first torque command after the host's start: the status
+        // would tell only up to 100 ms later.
+        let first_command = commanded.is_some_and(|tau| tau.iter().any(|t| *t != 0.0));
+        if rig.host.started() && rig.tracking_t().is_none() && first_command {
+            state = ControllerState::Tracking;
+        }
+        let view = ControllerView {
+            state,
+            cause: None,
+            commanded,
+            step: None,
+        };
+        rig.observe(&view, &mut on_tick);
+        rig.advance();
+    }
+    Ok(rig.finish(None, state, None, counts, log, pacing, overruns))
+}
