@@ -48,6 +48,9 @@ pub struct Babbler {
 pub enum Origin {
     Controller,
     Simulator,
+    /// The babbling node: its frames flood a FIFO, not a mailbox, and what it could not send in
+    /// a period is replaced by new garbage in the next.
+    Babbler,
 }
 
 struct Queued {
@@ -65,8 +68,10 @@ pub struct BusCounts {
     pub dropped: u64,
     pub corrupted: u64,
     pub babbled: u64,
-    /// Frames that had to wait at least one period for the bus.
+    /// Times a frame had to wait for the next period, the bus being full.
     pub delayed: u64,
+    /// Frames replaced in their mailbox by a newer one before they could go out.
+    pub overwritten: u64,
 }
 
 /// The bus.
@@ -106,22 +111,34 @@ impl MemoryBus {
         self.babble_due = b.start_s;
     }
 
-    /// A frame handed to the bus at time `t`, s.
+    /// A frame handed to the bus at time `t`, s. Each ID has one transmit mailbox, as in a
+    /// CAN controller: a newer frame on an ID whose last one has not gone out yet replaces it
+    /// (so a starved bus holds one frame per ID, not an ever-growing backlog).
     pub fn send(&mut self, t: f64, origin: Origin, frame: CanFrame) {
         let f = &self.faults;
-        let extra = f.latency_s
-            + if f.jitter_s > 0.0 {
-                self.rng.uniform() * f.jitter_s
-            } else {
-                0.0
-            };
+        let jitter = if f.jitter_s > 0.0 {
+            self.rng.uniform() * f.jitter_s
+        } else {
+            0.0
+        };
         self.seq += 1;
-        self.queue.push(Queued {
-            ready_s: t + extra,
+        let q = Queued {
+            ready_s: t + f.latency_s + jitter,
             seq: self.seq,
             origin,
             frame,
-        });
+        };
+        match self
+            .queue
+            .iter_mut()
+            .find(|p| p.frame.id() == frame.id() && p.ready_s <= t)
+        {
+            Some(pending) => {
+                *pending = q;
+                self.counts.overwritten += 1;
+            }
+            None => self.queue.push(q),
+        }
     }
 
     /// The babbler's frames for the period [t, t + period): random data on its ID.
@@ -132,10 +149,11 @@ impl MemoryBus {
                 let data: Vec<u8> = (0..8).map(|_| (self.rng.uniform() * 256.0) as u8).collect();
                 if let Some(f) = StandardId::new(b.id).and_then(|id| CanFrame::new(id, &data)) {
                     self.seq += 1;
+                    let (ready_s, seq) = (self.babble_due, self.seq);
                     self.queue.push(Queued {
-                        ready_s: self.babble_due,
-                        seq: self.seq,
-                        origin: Origin::Simulator,
+                        ready_s,
+                        seq,
+                        origin: Origin::Babbler,
                         frame: f,
                     });
                     self.counts.babbled += 1;
@@ -186,6 +204,7 @@ impl MemoryBus {
             out.push((q.origin, frame));
         }
         waiting.sort_by_key(|q| q.seq);
+        waiting.retain(|q| q.origin != Origin::Babbler || q.ready_s > until);
         self.queue = waiting;
         out
     }
