@@ -379,25 +379,8 @@ impl<'s> Rig<'s> {
         let s = self.plant.state;
         let r = reference(&self.sc.trajectory, self.sc.vehicle.d, tt as f32);
         let nan = f32::NAN;
-        let mut row = Row {
-            t: tt,
-            x: s.x,
-            y: s.y,
-            theta: s.theta,
-            vx: s.vx,
-            vy: s.vy,
-            w: s.w,
-            x_d: r.q_d[0],
-            y_d: r.q_d[1],
-            theta_d: r.q_d[2],
-            v_d: r.v_d,
-            w_d: r.w_d,
-            v_d_dot: r.v_d_dot,
-            w_d_dot: r.w_d_dot,
-            tau: self.last_command,
-            omega_m: self.drives.each_ref().map(|n| n.last_speed_radps),
-            ..Default::default()
-        };
+        let omega_m = self.drives.each_ref().map(|n| n.last_speed_radps);
+        let mut row = Row::of(tt, &s, &r, self.last_command, omega_m);
         (row.x_m, row.y_m, row.theta_m, row.vx_m, row.w_m) = (nan, nan, nan, nan, nan);
         (row.v_c, row.w_c, row.e_a, row.theta_a, row.e_a_int) = (nan, nan, nan, nan, nan);
         (row.sigma_v, row.sigma_w, row.f_l, row.f_r) = (nan, nan, nan, nan);

@@ -424,6 +424,9 @@ impl Scenario {
                 dr.encoder_counts_per_rev as f64,
             ),
             ("plant_steps_per_tick", self.plant_steps_per_tick as f64),
+            ("bus.bitrate_bps", self.bus.bitrate_bps),
+            ("bus.pose_rate_hz", self.bus.pose_rate_hz),
+            ("bus.drive_watchdog_s", self.bus.drive_watchdog_s),
         ];
         for (key, value) in positive {
             if !(value.is_finite() && value > 0.0) {
@@ -435,6 +438,10 @@ impl Scenario {
             ("noise.theta_rad", n.theta_rad),
             ("noise.v_x_mps", n.v_x_mps),
             ("noise.w_radps", n.w_radps),
+            ("bus.pose_latency_s", self.bus.pose_latency_s),
+            ("faults.latency_s", self.faults.latency_s),
+            ("faults.jitter_s", self.faults.jitter_s),
+            ("faults.babbler_rate_hz", self.faults.babbler_rate_hz),
         ];
         for (key, value) in non_negative {
             if !(value.is_finite() && value >= 0.0) {
@@ -450,6 +457,19 @@ impl Scenario {
             ("disturbance.moment_nm", di.moment_nm),
             ("disturbance.start_s", di.start_s),
             ("disturbance.end_s", di.end_s),
+            ("faults.drive_silent_at_s", self.faults.drive_silent_at_s),
+            ("faults.drive_fault_at_s", self.faults.drive_fault_at_s),
+            (
+                "faults.pose_dropout_start_s",
+                self.faults.pose_dropout_start_s,
+            ),
+            ("faults.pose_dropout_end_s", self.faults.pose_dropout_end_s),
+            (
+                "faults.emergency_stop_at_s",
+                self.faults.emergency_stop_at_s,
+            ),
+            ("faults.babbler_start_s", self.faults.babbler_start_s),
+            ("faults.babbler_end_s", self.faults.babbler_end_s),
         ];
         for (key, value) in finite {
             if !value.is_finite() {
@@ -462,48 +482,13 @@ impl Scenario {
                 self.perturbation
             ));
         }
-        let (b, f) = (&self.bus, &self.faults);
-        let positive = [
-            ("bus.bitrate_bps", b.bitrate_bps),
-            ("bus.pose_rate_hz", b.pose_rate_hz),
-            ("bus.drive_watchdog_s", b.drive_watchdog_s),
-        ];
-        let non_negative = [
-            ("bus.pose_latency_s", b.pose_latency_s),
-            ("faults.latency_s", f.latency_s),
-            ("faults.jitter_s", f.jitter_s),
-            ("faults.babbler_rate_hz", f.babbler_rate_hz),
-        ];
-        for (key, value) in positive {
-            if !(value.is_finite() && value > 0.0) {
-                return err(format!("{key} = {value}: must be finite and > 0"));
-            }
-        }
-        for (key, value) in non_negative {
-            if !(value.is_finite() && value >= 0.0) {
-                return err(format!("{key} = {value}: must be finite and >= 0"));
-            }
-        }
+        let f = &self.faults;
         for (key, value) in [
             ("faults.drop_rate", f.drop_rate),
             ("faults.corrupt_rate", f.corrupt_rate),
         ] {
             if !(0.0..=1.0).contains(&value) {
                 return err(format!("{key} = {value}: must be in [0, 1]"));
-            }
-        }
-        let times = [
-            ("faults.drive_silent_at_s", f.drive_silent_at_s),
-            ("faults.drive_fault_at_s", f.drive_fault_at_s),
-            ("faults.pose_dropout_start_s", f.pose_dropout_start_s),
-            ("faults.pose_dropout_end_s", f.pose_dropout_end_s),
-            ("faults.emergency_stop_at_s", f.emergency_stop_at_s),
-            ("faults.babbler_start_s", f.babbler_start_s),
-            ("faults.babbler_end_s", f.babbler_end_s),
-        ];
-        for (key, value) in times {
-            if !value.is_finite() {
-                return err(format!("{key} = {value}: must be finite"));
             }
         }
         if f.babbler_id > 0x7FF {

@@ -3,11 +3,11 @@
 
 use crate::drive::{encoder_counts, encoder_speed, Drive};
 use crate::metrics::{summarize, Summary};
-use crate::plant::{Plant, PlantParams};
+use crate::plant::{Plant, PlantParams, PlantState};
 use crate::rng::Rng;
 use crate::scenario::{Scenario, ScenarioError};
 use controller_core::kinematic::RobotState;
-use controller_core::trajectory::reference;
+use controller_core::trajectory::{reference, Reference};
 use controller_core::{Controller, Measurement};
 
 /// One control tick: the true state at the measurement instant, what the controller received,
@@ -142,29 +142,13 @@ pub fn simulate(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<Run, Scen
         let r = reference(&sc.trajectory, d, t as f32);
         let st = controller.state();
         let mut row = Row {
-            t,
-            x: s.x,
-            y: s.y,
-            theta: s.theta,
-            vx: s.vx,
-            vy: s.vy,
-            w: s.w,
             x_m: meas.state.x,
             y_m: meas.state.y,
             theta_m: meas.state.theta,
             vx_m: meas.state.v_x,
             w_m: meas.state.w,
-            x_d: r.q_d[0],
-            y_d: r.q_d[1],
-            theta_d: r.q_d[2],
-            v_d: r.v_d,
-            w_d: r.w_d,
-            v_d_dot: r.v_d_dot,
-            w_d_dot: r.w_d_dot,
-            tau: step.torques,
-            omega_m,
             e_a_int: st.kinematic.e_a_int,
-            ..Default::default()
+            ..Row::of(t, &s, &r, step.torques, omega_m)
         };
         match step.outcome {
             Ok(diag) => {
@@ -228,6 +212,30 @@ pub(crate) fn plant_of(sc: &Scenario) -> Plant {
 }
 
 impl Row {
+    /// The row of tracking time `t`: the true state, the reference, the commanded torques and
+    /// the encoder speeds; everything the controller computed is left at its default.
+    pub fn of(t: f64, s: &PlantState, r: &Reference, tau: [f32; 4], omega_m: [f64; 4]) -> Self {
+        Row {
+            t,
+            x: s.x,
+            y: s.y,
+            theta: s.theta,
+            vx: s.vx,
+            vy: s.vy,
+            w: s.w,
+            x_d: r.q_d[0],
+            y_d: r.q_d[1],
+            theta_d: r.q_d[2],
+            v_d: r.v_d,
+            w_d: r.w_d,
+            v_d_dot: r.v_d_dot,
+            w_d_dot: r.w_d_dot,
+            tau,
+            omega_m,
+            ..Default::default()
+        }
+    }
+
     /// COG position error |q_cd - q_c| of the true state, m.
     pub fn pos_err(&self, d: f64) -> f64 {
         let (xc, yc) = (self.x - d * self.theta.cos(), self.y - d * self.theta.sin());
