@@ -88,6 +88,14 @@ pub struct FaultSection {
     pub babbler_rate_hz: f64,
     pub babbler_start_s: f64,
     pub babbler_end_s: f64,
+    /// A patch of ground, [x_min, x_max] x [y_min, y_max] in m, where every friction
+    /// coefficient (mu_x, mu_y, mu_peak) is `patch_mu_scale` times the plant's; it acts while
+    /// the COM is on it. An empty rectangle means none.
+    pub patch_x_min_m: f64,
+    pub patch_x_max_m: f64,
+    pub patch_y_min_m: f64,
+    pub patch_y_max_m: f64,
+    pub patch_mu_scale: f64,
 }
 
 impl BusSection {
@@ -118,7 +126,20 @@ impl FaultSection {
             babbler_rate_hz: 0.0,
             babbler_start_s: 0.0,
             babbler_end_s: 0.0,
+            patch_x_min_m: 0.0,
+            patch_x_max_m: 0.0,
+            patch_y_min_m: 0.0,
+            patch_y_max_m: 0.0,
+            patch_mu_scale: 1.0,
         }
+    }
+
+    /// Whether the COM at (x, y) is on the friction patch.
+    pub fn on_patch(&self, x: f64, y: f64) -> bool {
+        (self.patch_x_min_m..=self.patch_x_max_m).contains(&x)
+            && (self.patch_y_min_m..=self.patch_y_max_m).contains(&y)
+            && self.patch_x_max_m > self.patch_x_min_m
+            && self.patch_y_max_m > self.patch_y_min_m
     }
 
     /// A drive named by a fault key, or an error naming the key.
@@ -427,6 +448,7 @@ impl Scenario {
             ("bus.bitrate_bps", self.bus.bitrate_bps),
             ("bus.pose_rate_hz", self.bus.pose_rate_hz),
             ("bus.drive_watchdog_s", self.bus.drive_watchdog_s),
+            ("faults.patch_mu_scale", self.faults.patch_mu_scale),
         ];
         for (key, value) in positive {
             if !(value.is_finite() && value > 0.0) {
@@ -470,6 +492,10 @@ impl Scenario {
             ),
             ("faults.babbler_start_s", self.faults.babbler_start_s),
             ("faults.babbler_end_s", self.faults.babbler_end_s),
+            ("faults.patch_x_min_m", self.faults.patch_x_min_m),
+            ("faults.patch_x_max_m", self.faults.patch_x_max_m),
+            ("faults.patch_y_min_m", self.faults.patch_y_min_m),
+            ("faults.patch_y_max_m", self.faults.patch_y_max_m),
         ];
         for (key, value) in finite {
             if !value.is_finite() {

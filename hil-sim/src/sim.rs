@@ -187,9 +187,17 @@ fn disturbance_at(sc: &Scenario, t: f64) -> [f64; 3] {
 }
 
 /// Integrates the plant and the drives' torque response over one control period starting at
-/// `t`, in steps of `h`.
+/// `t`, in steps of `h`; on the scenario's friction patch the friction coefficients are scaled.
 pub(crate) fn integrate(sc: &Scenario, plant: &mut Plant, drives: &mut [Drive; 4], t: f64, h: f64) {
     let dist = disturbance_at(sc, t);
+    let mut params = PlantParams::perturbed(&sc.vehicle, &sc.plant.tyre, sc.perturbation);
+    if sc.faults.on_patch(plant.state.x, plant.state.y) {
+        let k = sc.faults.patch_mu_scale;
+        params.vehicle.mu_x *= k as f32;
+        params.vehicle.mu_y *= k as f32;
+        params.tyre.mu_peak *= k;
+    }
+    plant.params = params;
     for _ in 0..sc.plant_steps_per_tick {
         let applied = drives.map(|dr| dr.applied_nm);
         plant.step(&applied, &dist, h);

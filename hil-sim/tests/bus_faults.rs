@@ -187,3 +187,31 @@ fn a_babbling_node_starves_the_bus_and_the_drives_zero_their_torque() {
         .any(|e| e.what.contains("CommandTimeout")));
     assert!(r.report.bus.babbled > 10_000);
 }
+
+#[test]
+fn a_slippery_patch_changes_the_ride_and_is_ridden_through() {
+    let plain = run(&paper(40.0));
+    let mut sc = paper(40.0);
+    sc.faults.patch_x_min_m = 0.0;
+    sc.faults.patch_x_max_m = 10.0;
+    sc.faults.patch_y_min_m = -10.0;
+    sc.faults.patch_y_max_m = 10.0;
+    sc.faults.patch_mu_scale = 0.5;
+    let r = run(&sc);
+    assert_eq!(
+        r.report.final_state, "Tracking",
+        "{:?}",
+        r.report.stop_cause
+    );
+    assert!(r.summary.steady_rms_pos_err_m <= 0.02, "{:?}", r.summary);
+    // Half the friction on half the circle: the heading error (the crab angle of the sliding
+    // COG) grows measurably, so the patch does act.
+    let (a, b) = (
+        plain.summary.steady_rms_heading_err_rad,
+        r.summary.steady_rms_heading_err_rad,
+    );
+    assert!(
+        b > 1.2 * a,
+        "heading error {a} without the patch, {b} with it"
+    );
+}
