@@ -56,6 +56,8 @@ pub enum Origin {
 struct Queued {
     /// Earliest delivery time, s.
     ready_s: f64,
+    /// It lost arbitration for a whole period already (the bus was full).
+    blocked: bool,
     seq: u64,
     origin: Origin,
     frame: CanFrame,
@@ -112,8 +114,8 @@ impl MemoryBus {
     }
 
     /// A frame handed to the bus at time `t`, s. Each ID has one transmit mailbox, as in a
-    /// CAN controller: a newer frame on an ID whose last one has not gone out yet replaces it
-    /// (so a starved bus holds one frame per ID, not an ever-growing backlog).
+    /// CAN controller: a newer frame on an ID whose last one lost arbitration (the bus was
+    /// full) replaces it, so a starved bus holds one frame per ID, not a growing backlog.
     pub fn send(&mut self, t: f64, origin: Origin, frame: CanFrame) {
         let f = &self.faults;
         let jitter = if f.jitter_s > 0.0 {
@@ -124,6 +126,7 @@ impl MemoryBus {
         self.seq += 1;
         let q = Queued {
             ready_s: t + f.latency_s + jitter,
+            blocked: false,
             seq: self.seq,
             origin,
             frame,
@@ -131,7 +134,7 @@ impl MemoryBus {
         match self
             .queue
             .iter_mut()
-            .find(|p| p.frame.id() == frame.id() && p.ready_s <= t)
+            .find(|p| p.frame.id() == frame.id() && p.blocked)
         {
             Some(pending) => {
                 *pending = q;
@@ -152,6 +155,7 @@ impl MemoryBus {
                     let (ready_s, seq) = (self.babble_due, self.seq);
                     self.queue.push(Queued {
                         ready_s,
+                        blocked: false,
                         seq,
                         origin: Origin::Babbler,
                         frame: f,
@@ -186,7 +190,7 @@ impl MemoryBus {
                 self.counts.delayed += 1;
                 // Arbitration is lost for the rest of the period: nothing smaller jumps ahead.
                 self.budget_bits = 0.0;
-                waiting.push(q);
+                waiting.push(Queued { blocked: true, ..q });
                 continue;
             }
             self.budget_bits -= bits;

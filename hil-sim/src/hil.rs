@@ -144,6 +144,7 @@ pub struct Rig<'s> {
     first_fault: Option<f64>,
     zero_at: Option<f64>,
     last_state: ControllerState,
+    last_cause: Option<String>,
     drive_states: [(can_protocol::DriveState, DriveFault); 4],
     seen: Vec<CanFrame>,
     events: Vec<Event>,
@@ -222,6 +223,7 @@ impl<'s> Rig<'s> {
             first_fault: None,
             zero_at: None,
             last_state: ControllerState::Boot,
+            last_cause: None,
             seen: vec![],
             events: vec![],
             rows: Vec::with_capacity(ticks as usize),
@@ -248,8 +250,9 @@ impl<'s> Rig<'s> {
     pub fn done(&self) -> Result<bool, ScenarioError> {
         if self.tracking_start.is_none() && self.t_sim() > STARTUP_LIMIT_S {
             return Err(ScenarioError(format!(
-                "the controller did not start tracking within {STARTUP_LIMIT_S} s (last state {})",
-                self.last_state.name()
+                "the controller did not start tracking within {STARTUP_LIMIT_S} s (last state {}, cause {:?})",
+                self.last_state.name(),
+                self.last_cause
             )));
         }
         Ok(self.rows.len() as u64 >= self.ticks)
@@ -316,6 +319,7 @@ impl<'s> Rig<'s> {
         if let Some(tau) = c.commanded {
             self.last_command = tau;
         }
+        self.last_cause.clone_from(&c.cause);
         if c.state != self.last_state {
             if c.state == ControllerState::Tracking && self.tracking_start.is_none() {
                 self.tracking_start = Some(self.k);
@@ -518,7 +522,11 @@ pub fn simulate_bus(
             bus.send(t_sim, Origin::Controller, *fr);
         }
         let t_cmd = t_sim + rig.period() / 2.0;
-        for (_, fr) in bus.transmit(t_cmd, (t_cmd * 1e6).round() as u64, IFACE) {
+        // (Late node frames go out now too: the controller has them for its next tick.)
+        for (origin, fr) in bus.transmit(t_cmd, (t_cmd * 1e6).round() as u64, IFACE) {
+            if origin != Origin::Controller {
+                app.on_frame(&fr);
+            }
             rig.receive(&fr);
         }
         let step = app.last_step().map(|(m, d)| {

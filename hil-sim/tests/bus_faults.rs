@@ -215,3 +215,20 @@ fn a_slippery_patch_changes_the_ride_and_is_ridden_through() {
         "heading error {a} without the patch, {b} with it"
     );
 }
+
+#[test]
+fn latency_and_jitter_within_the_time_outs_are_ridden_through() {
+    let mut sc = paper(20.0);
+    sc.faults.latency_s = 0.001;
+    sc.faults.jitter_s = 0.001;
+    let r = run(&sc);
+    assert_eq!(
+        r.report.final_state, "Tracking",
+        "{:?}",
+        r.report.stop_cause
+    );
+    assert!(r.summary.steady_rms_pos_err_m <= 0.02, "{:?}", r.summary);
+    // Frames do arrive late: some feedback shows up a period after it was sent.
+    let on_time = run(&paper(20.0));
+    assert_ne!(r.candump, on_time.candump);
+}
