@@ -43,6 +43,26 @@ pub struct Babbler {
     pub end_s: f64,
 }
 
+impl Babbler {
+    /// Its frames due before `until` (times since power-up), random data on its ID; `due` is
+    /// the time of its next frame and moves on.
+    pub(crate) fn frames(&self, due: &mut f64, until: f64, rng: &mut Rng) -> Vec<(f64, CanFrame)> {
+        let mut out = vec![];
+        while *due < until.min(self.end_s) {
+            if *due >= self.start_s {
+                let data: Vec<u8> = (0..8).map(|_| (rng.uniform() * 256.0) as u8).collect();
+                out.extend(
+                    StandardId::new(self.id)
+                        .and_then(|id| CanFrame::new(id, &data))
+                        .map(|f| (*due, f)),
+                );
+            }
+            *due += 1.0 / self.rate_hz;
+        }
+        out
+    }
+}
+
 /// Who put a frame on the bus; a node does not receive its own frames.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Origin {
@@ -144,26 +164,20 @@ impl MemoryBus {
         }
     }
 
-    /// The babbler's frames for the period [t, t + period): random data on its ID.
+    /// Queues the babbler's frames for the period [t, t + period).
     fn babble(&mut self, t: f64, period: f64) {
         let Some(b) = self.babbler else { return };
-        while self.babble_due < (t + period).min(b.end_s) {
-            if self.babble_due >= b.start_s {
-                let data: Vec<u8> = (0..8).map(|_| (self.rng.uniform() * 256.0) as u8).collect();
-                if let Some(f) = StandardId::new(b.id).and_then(|id| CanFrame::new(id, &data)) {
-                    self.seq += 1;
-                    let (ready_s, seq) = (self.babble_due, self.seq);
-                    self.queue.push(Queued {
-                        ready_s,
-                        blocked: false,
-                        seq,
-                        origin: Origin::Babbler,
-                        frame: f,
-                    });
-                    self.counts.babbled += 1;
-                }
-            }
-            self.babble_due += 1.0 / b.rate_hz;
+        for (ready_s, frame) in b.frames(&mut self.babble_due, t + period, &mut self.rng) {
+            self.seq += 1;
+            let (blocked, seq, origin) = (false, self.seq, Origin::Babbler);
+            self.queue.push(Queued {
+                ready_s,
+                blocked,
+                seq,
+                origin,
+                frame,
+            });
+            self.counts.babbled += 1;
         }
     }
 
@@ -199,7 +213,7 @@ impl MemoryBus {
                 continue;
             }
             let mut frame = q.frame;
-            if self.rng.uniform() < self.faults.corrupt_rate && frame.dlc() > 0 {
+            if self.rng.uniform() < self.faults.corrupt_rate {
                 frame = flip_bit(&frame, &mut self.rng);
                 self.counts.corrupted += 1;
             }
@@ -227,7 +241,11 @@ fn raw_id(f: &CanFrame) -> u32 {
     }
 }
 
-fn flip_bit(f: &CanFrame, rng: &mut Rng) -> CanFrame {
+/// The frame with one random data bit flipped (a frame without data as it is).
+pub(crate) fn flip_bit(f: &CanFrame, rng: &mut Rng) -> CanFrame {
+    if f.dlc() == 0 {
+        return *f;
+    }
     let mut data = f.data().to_vec();
     let bit = (rng.uniform() * (8 * data.len()) as f64) as usize % (8 * data.len());
     data[bit / 8] ^= 1 << (bit % 8);

@@ -1,10 +1,11 @@
-//! The robot on a CAN bus, in one process and in lockstep: four emulated drives, the pose
-//! sensor and the host exchange frames over the in-memory bus with the firmware application
-//! itself (`firmware::App`), and the plant advances one control period once the controller's
-//! command for it has been delivered. Deterministic: the same scenario and seed give the same
-//! bytes.
+//! The robot on a CAN bus. `Rig` is the simulated side that every transport shares: the plant,
+//! the emulated drives, pose sensor and host, the injected faults, the log and the report.
+//! `simulate_bus` runs it in one process with the firmware application itself
+//! (`firmware::App`) on the in-memory bus; `crate::socket` runs it against a controller node
+//! on SocketCAN. In lockstep the plant advances one control period once the controller's
+//! command for it has been delivered: the same scenario and seed give the same bytes.
 //!
-//! One period starting at t: the simulated nodes send (feedback, pose, heartbeats, host) ->
+//! One in-process period starting at t: the simulated nodes send (feedback, pose, heartbeats, host) ->
 //! the bus delivers what wins arbitration -> the firmware application takes its frames and
 //! ticks -> its frames go on the bus -> the drives take theirs -> the plant integrates.
 

@@ -11,11 +11,10 @@ use std::io::ErrorKind;
 use std::time::{Duration, Instant};
 
 use can_protocol::{candump, decode, CanFrame, ControllerState, Decoded, Message};
-use embedded_can::Id;
 use firmware::clock::Clock;
 use socketcan::{CanSocket, EmbeddedFrame, Socket};
 
-use crate::bus::BusCounts;
+use crate::bus::{flip_bit, BusCounts};
 use crate::hil::{BusRun, ControllerView, Pacing, Rig};
 use crate::rng::Rng;
 use crate::scenario::{Scenario, ScenarioError};
@@ -76,15 +75,9 @@ pub fn simulate_socket(
         let mut outgoing = rig.send();
         if let Some(b) = rig.babbler() {
             let due = babble_due.get_or_insert(b.start_s);
-            while *due < (t_sim + rig.period()).min(b.end_s) {
-                if *due >= b.start_s {
-                    let data: Vec<u8> = (0..8).map(|_| (rng.uniform() * 256.0) as u8).collect();
-                    let id = embedded_can::StandardId::new(b.id).map(Id::Standard);
-                    outgoing.extend(id.and_then(|id| CanFrame::new(id, &data)));
-                    counts.babbled += 1;
-                }
-                *due += 1.0 / b.rate_hz;
-            }
+            let frames = b.frames(due, t_sim + rig.period(), &mut rng);
+            counts.babbled += frames.len() as u64;
+            outgoing.extend(frames.into_iter().map(|(_, f)| f));
         }
         let stamp = |t0: Instant| t0.elapsed().as_micros() as u64;
         for f in outgoing {
@@ -112,12 +105,8 @@ pub fn simulate_socket(
                         continue;
                     };
                     let _ = candump::write_line(&mut log, stamp(start), iface, &f);
-                    if rng.uniform() < faults.corrupt_rate && f.dlc() > 0 {
-                        let mut data = f.data().to_vec();
-                        let bit =
-                            (rng.uniform() * (8 * data.len()) as f64) as usize % (8 * data.len());
-                        data[bit / 8] ^= 1 << (bit % 8);
-                        f = CanFrame::new(f.id(), &data).unwrap_or(f);
+                    if rng.uniform() < faults.corrupt_rate {
+                        f = flip_bit(&f, &mut rng);
                         counts.corrupted += 1;
                     }
                     rig.receive(&f);
