@@ -392,7 +392,11 @@ impl App {
                 self.cause = Some(StopCause::EnableTimeout);
                 SafeStop
             }
-            Ready if core::mem::take(&mut self.start_requested) => Tracking,
+            Ready if core::mem::take(&mut self.start_requested) => {
+                // A stop asked for before this start is not for this run.
+                self.stop_requested = false;
+                Tracking
+            }
             Tracking if core::mem::take(&mut self.stop_requested) => Stopping,
             Stopping if self.stopped() => {
                 self.cause = Some(StopCause::Requested);

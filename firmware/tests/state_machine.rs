@@ -378,3 +378,16 @@ fn a_configuration_that_cannot_run_is_a_fault_naming_the_value() {
         other => panic!("{other:?}"),
     }
 }
+
+#[test]
+fn a_stop_sent_before_the_start_does_not_end_the_run() {
+    let mut rig = Rig::new();
+    rig.run_until(State::Ready, 400);
+    rig.mission(MissionCommand::Stop);
+    rig.mission(MissionCommand::Start);
+    rig.run_until(State::Tracking, 2);
+    for _ in 0..10 {
+        rig.step();
+    }
+    assert_eq!(rig.app.state(), State::Tracking);
+}
