@@ -9,8 +9,7 @@ use embedded_can::{Frame, Id, StandardId};
 use crate::rng::Rng;
 
 /// Faults of the link itself.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LinkFaults {
     /// Share of frames lost, [0, 1].
     pub drop_rate: f64,
@@ -22,18 +21,8 @@ pub struct LinkFaults {
     pub jitter_s: f64,
 }
 
-impl LinkFaults {
-    pub const NONE: Self = Self {
-        drop_rate: 0.0,
-        corrupt_rate: 0.0,
-        latency_s: 0.0,
-        jitter_s: 0.0,
-    };
-}
-
 /// A node that floods one ID with garbage in a time window.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Babbler {
     /// 11-bit ID it floods (low IDs win arbitration).
     pub id: u16,

@@ -152,21 +152,12 @@ impl DriveNode {
 }
 
 /// Pose sensor settings.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PoseSensorParams {
     /// Pose and yaw-rate frames per second.
     pub rate_hz: f64,
     /// Time from measurement to the frame entering the bus, s.
     pub latency_s: f64,
-}
-
-impl PoseSensorParams {
-    /// 100 Hz, as the bus schedule budgets it, and 2 ms of processing latency.
-    pub const DEFAULT: Self = Self {
-        rate_hz: 100.0,
-        latency_s: 0.002,
-    };
 }
 
 /// The pose sensor node: measures the COM pose with noise, sends it after its latency.
@@ -176,7 +167,7 @@ pub struct PoseSensorNode {
     /// Measured, not yet sent: (send time, frames).
     pending: Vec<(f64, [Message; 2])>,
     next_sample_s: f64,
-    /// No measurements in this window (tracking time), s.
+    /// No measurements in this window (time since power-up), s.
     pub dropout: Option<(f64, f64)>,
 }
 
