@@ -37,7 +37,10 @@ dbc=$(bash tests/dbc-cross-check.sh | tee /dev/stderr | tail -n 1)
 step "fuzzing the can-protocol receiver (cargo-fuzz, 60 s)"
 fuzz=$(bash tests/fuzz-smoke.sh 60 | tee /dev/stderr | tail -n 1)
 
+step "HIL on a real vcan bus in a QEMU VM: simulator and firmware twin as separate processes"
+vcan=$(bash tests/vcan-hil.sh | tee /dev/stderr | tail -n 1)
+
 # One closing line over all test binaries (cargo prints one per binary, the last often empty).
 awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
      END { printf "\ntests: %d passed, %d failed\n", p, f }' "$log"
-printf '%s\n%s\n%s\n%s\n' "$size" "$timing" "$dbc" "$fuzz"
+printf '%s\n%s\n%s\n%s\n%s\n' "$size" "$timing" "$dbc" "$fuzz" "$vcan"

@@ -6,17 +6,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-as_root() { if [ "$(id -u)" = 0 ]; then "$@"; else sudo "$@"; fi; }
-
-if ! python3 -c 'import venv, ensurepip' 2>/dev/null; then
-    as_root apt-get update -q
-    as_root apt-get install -y -q python3 python3-venv
-fi
-venv=target/pyenv
-[ -x "$venv/bin/python" ] || python3 -m venv "$venv"
-"$venv/bin/pip" install --quiet --disable-pip-version-check cantools==45.1.0 python-can==4.6.1
+source tests/lib.sh
+python=$(pyenv)
 
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 cargo run --quiet -p can-protocol --example dbc-vectors -- "$out" 200
-"$venv/bin/python" can-protocol/tests/cross_decode.py can-protocol/ssmr.dbc "$out/frames.log" "$out/expected.jsonl"
+"$python" can-protocol/tests/cross_decode.py can-protocol/ssmr.dbc "$out/frames.log" "$out/expected.jsonl"

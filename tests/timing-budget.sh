@@ -6,11 +6,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/timing-budget"
 
-as_root() { if [ "$(id -u)" = 0 ]; then "$@"; else sudo "$@"; fi; }
-if ! command -v qemu-system-arm >/dev/null; then
-    as_root apt-get update -q
-    as_root apt-get install -y -q qemu-system-arm
-fi
+source ../lib.sh
+need_packages qemu-system-arm:qemu-system-arm
 rustup target add thumbv7em-none-eabihf >/dev/null 2>&1
 
 cargo build --release --quiet

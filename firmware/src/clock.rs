@@ -46,8 +46,8 @@ impl Clock {
     /// Sleeps until the next deadline, then moves it one period on (past any missed ones).
     pub fn wait(&mut self) -> Wake {
         let deadline = libc::timespec {
-            tv_sec: (self.next_ns / 1_000_000_000) as libc::time_t,
-            tv_nsec: (self.next_ns % 1_000_000_000) as libc::c_long,
+            tv_sec: (self.next_ns / 1_000_000_000) as _,
+            tv_nsec: (self.next_ns % 1_000_000_000) as _,
         };
         // SAFETY: a valid absolute time; EINTR (Ctrl-C) just ends the sleep early.
         unsafe {
@@ -70,9 +70,9 @@ impl Clock {
 
 /// Runs this thread under SCHED_FIFO.
 pub fn set_fifo(priority: i32) -> Result<(), String> {
-    let param = libc::sched_param {
-        sched_priority: priority,
-    };
+    // SAFETY: sched_param is plain data (glibc has one field, musl more); all zero is valid.
+    let mut param: libc::sched_param = unsafe { std::mem::zeroed() };
+    param.sched_priority = priority;
     // SAFETY: sched_setscheduler reads the parameter struct it is given.
     if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } != 0 {
         return Err(format!(

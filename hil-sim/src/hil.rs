@@ -116,8 +116,12 @@ pub struct ControllerView<'a> {
     pub cause: Option<String>,
     /// The torque command that reached the bus this period.
     pub commanded: Option<[f32; 4]>,
-    /// In-process only: the measurement, diagnostics and e_a integral of its step.
+    /// In-process: the measurement, diagnostics and e_a integral of its step, when it made one.
+    /// Over SocketCAN its steps are not visible: `None`, and a tracking period counts as a
+    /// good step when its torque command arrived.
     pub step: Option<(&'a Measurement, &'a Diagnostics, f32)>,
+    /// Whether `step` can be seen at all (in-process).
+    pub steps_visible: bool,
 }
 
 /// The simulated robot around the controller: the plant, the four drive nodes, the pose
@@ -389,6 +393,8 @@ impl<'s> Rig<'s> {
         (row.x_m, row.y_m, row.theta_m, row.vx_m, row.w_m) = (nan, nan, nan, nan, nan);
         (row.v_c, row.w_c, row.e_a, row.theta_a, row.e_a_int) = (nan, nan, nan, nan, nan);
         (row.sigma_v, row.sigma_w, row.f_l, row.f_r) = (nan, nan, nan, nan);
+        row.step_ok =
+            !c.steps_visible && c.state == ControllerState::Tracking && c.commanded.is_some();
         if let Some((m, diag, e_a_int)) = c.step {
             let (kin, vel) = (diag.kinematic, diag.velocity);
             (row.x_m, row.y_m, row.theta_m) = (m.state.x, m.state.y, m.state.theta);
@@ -541,6 +547,7 @@ pub fn simulate_bus(
             cause: app.cause().map(|c| format!("{c:?}")),
             commanded,
             step,
+            steps_visible: true,
         };
         rig.observe(&view, &mut on_tick);
         if let (false, Some(b)) = (babbling, rig.babbler()) {

@@ -21,6 +21,8 @@ use crate::scenario::{Scenario, ScenarioError};
 
 /// How long a lockstep period waits for the controller's command.
 const LOCKSTEP_TIMEOUT: Duration = Duration::from_millis(100);
+/// Lockstep periods in a row without a command after which there is no controller to wait for.
+const LOCKSTEP_GIVE_UP: u32 = 10;
 
 /// Opens a CAN interface, non-blocking, with an error that says what to do.
 pub fn open(iface: &str) -> Result<CanSocket, ScenarioError> {
@@ -70,6 +72,7 @@ pub fn simulate_socket(
     let mut state = ControllerState::Boot;
     let mut babble_due = None;
     let mut overruns = 0u64;
+    let mut silent_periods = 0u32;
     while !rig.done()? {
         let t_sim = rig.t_sim();
         let mut outgoing = rig.send();
@@ -137,6 +140,18 @@ pub fn simulate_socket(
                 Err(e) => return Err(ScenarioError(format!("reading {iface}: {e}"))),
             }
         }
+        silent_periods = if commanded.is_some() {
+            0
+        } else {
+            silent_periods + 1
+        };
+        if pacing == Pacing::Lockstep && silent_periods >= LOCKSTEP_GIVE_UP {
+            return Err(ScenarioError(format!(
+                "no torque command on {iface} for {LOCKSTEP_GIVE_UP} periods of {} ms: is the \
+                 controller node (the board or firmware-host) running?",
+                LOCKSTEP_TIMEOUT.as_millis()
+            )));
+        }
         // Tracking starts with the first torque command after the host's start: the status
         // would tell only up to 100 ms later.
         let first_command = commanded.is_some_and(|tau| tau.iter().any(|t| *t != 0.0));
@@ -148,6 +163,7 @@ pub fn simulate_socket(
             cause: None,
             commanded,
             step: None,
+            steps_visible: false,
         };
         rig.observe(&view, &mut on_tick);
         rig.advance();

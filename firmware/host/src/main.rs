@@ -8,8 +8,9 @@
 use std::io::ErrorKind;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
+use can_protocol::{decode, Decoded, Message};
 use clap::Parser;
 use firmware::{App, AppConfig};
 use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Socket};
@@ -35,6 +36,69 @@ struct Args {
     /// Seconds between progress lines on stderr.
     #[arg(long, default_value_t = 1.0)]
     report_every: f64,
+    /// realtime: tick on the wall clock (default); lockstep: tick when the period's feedback
+    /// of all four drives has arrived, or 20 ms after the first of it (a drive may be silent),
+    /// for a simulator slower than real time (`hil-sim --can IFACE --clock lockstep`).
+    #[arg(long, default_value = "realtime", value_parser = ["realtime", "lockstep"])]
+    clock: String,
+    /// Also write the final counts as JSON to this file.
+    #[arg(long)]
+    summary: Option<std::path::PathBuf>,
+}
+
+/// In lockstep, how long a period waits for the rest of the drives' feedback after the first.
+const LOCKSTEP_WINDOW: Duration = Duration::from_millis(20);
+/// In lockstep, the longest wait for any feedback before ticking anyway (the safety rules
+/// then count the missing periods).
+const LOCKSTEP_IDLE: Duration = Duration::from_millis(200);
+
+/// Waits for one lockstep period's frames, giving each to the application.
+fn lockstep_period(
+    socket: &CanSocket,
+    app: &mut App,
+    error_frames: &mut u64,
+) -> std::io::Result<()> {
+    let begin = Instant::now();
+    let mut first: Option<Instant> = None;
+    let mut seen = [false; 4];
+    loop {
+        match socket.read_frame() {
+            Ok(CanFrame::Error(_)) => *error_frames += 1,
+            Ok(frame) => {
+                app.on_frame(&frame);
+                if let Ok(Decoded {
+                    message: Message::DriveFeedback(f),
+                    ..
+                }) = decode(&frame)
+                {
+                    seen[f.drive as usize] = true;
+                    first.get_or_insert_with(Instant::now);
+                }
+            }
+            Err(e) if e.kind() == ErrorKind::WouldBlock => {
+                let now = Instant::now();
+                let window = first.is_some_and(|t| now - t > LOCKSTEP_WINDOW);
+                if seen.iter().all(|s| *s) || window || now - begin > LOCKSTEP_IDLE {
+                    // Whatever else is already queued belongs to this period too.
+                    return drain(socket, app, error_frames);
+                }
+                std::thread::sleep(Duration::from_micros(20));
+            }
+            Err(e) => return Err(e),
+        }
+    }
+}
+
+/// Gives every frame already received to the application.
+fn drain(socket: &CanSocket, app: &mut App, error_frames: &mut u64) -> std::io::Result<()> {
+    loop {
+        match socket.read_frame() {
+            Ok(CanFrame::Error(_)) => *error_frames += 1,
+            Ok(frame) => app.on_frame(&frame),
+            Err(e) if e.kind() == ErrorKind::WouldBlock => return Ok(()),
+            Err(e) => return Err(e),
+        }
+    }
 }
 
 static STOP: AtomicBool = AtomicBool::new(false);
@@ -81,25 +145,25 @@ fn run(args: &Args) -> Result<(), String> {
     let total_ticks = args.duration.map(|d| (d * args.rate).round() as u64);
     let report_ticks = ((args.report_every * args.rate).round() as u64).max(1);
     eprintln!(
-        "firmware-host: {} at {} Hz{}",
+        "firmware-host: {} at {} Hz, {} clock{}",
         args.can,
         args.rate,
+        args.clock,
         args.fifo
             .map_or(String::new(), |p| format!(", SCHED_FIFO {p}"))
     );
+    let lockstep = args.clock == "lockstep";
     while !STOP.load(Ordering::Relaxed) && total_ticks.is_none_or(|n| ticks < n) {
-        let late = clock.wait();
-        jitter.add(late.lateness);
-        app.record_overruns(late.missed);
-        // Measure: every frame that arrived during the period.
-        loop {
-            match socket.read_frame() {
-                Ok(CanFrame::Error(_)) => error_frames += 1,
-                Ok(frame) => app.on_frame(&frame),
-                Err(e) if e.kind() == ErrorKind::WouldBlock => break,
-                Err(e) => return Err(format!("reading {}: {e}", args.can)),
-            }
-        }
+        // Measure: every frame of the period.
+        let read = if lockstep {
+            lockstep_period(&socket, &mut app, &mut error_frames)
+        } else {
+            let late = clock.wait();
+            jitter.add(late.lateness);
+            app.record_overruns(late.missed);
+            drain(&socket, &mut app, &mut error_frames)
+        };
+        read.map_err(|e| format!("reading {}: {e}", args.can))?;
         // Decide and act.
         for f in app.tick().frames() {
             let frame = CanFrame::new(f.id(), f.data())
@@ -140,6 +204,28 @@ fn run(args: &Args) -> Result<(), String> {
         rx.rejected(),
         rx,
     );
+    if let Some(path) = &args.summary {
+        let cause = app
+            .cause()
+            .map_or("null".to_string(), |c| format!("\"{c:?}\""));
+        let json = format!(
+            "{{\"ticks\": {ticks}, \"state\": \"{}\", \"cause\": {cause}, \"overruns\": {}, \"accepted\": {}, \"rejected\": {}, \"lost\": {}, \"unknown_id\": {}, \"remote\": {}, \"bad_length\": {}, \"bad_crc\": {}, \"reserved_bits\": {}, \"out_of_range\": {}, \"repeated\": {}, \"stale\": {}, \"error_frames\": {error_frames}, \"sent\": {sent}, \"send_errors\": {send_errors}}}\n",
+            app.state().name(),
+            app.overruns(),
+            rx.accepted,
+            rx.rejected(),
+            rx.lost,
+            rx.unknown_id,
+            rx.remote,
+            rx.bad_length,
+            rx.bad_crc,
+            rx.reserved_bits,
+            rx.out_of_range,
+            rx.repeated,
+            rx.stale,
+        );
+        std::fs::write(path, json).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
     Ok(())
 }
 

@@ -1,0 +1,91 @@
+#!/usr/bin/env bash
+# Hardware-in-the-loop on a real virtual CAN bus. This machine's kernel has no CAN, so a small
+# QEMU VM (TCG) boots Debian's own kernel with an initramfs: busybox, the CAN modules, can-utils
+# and static builds of hil-sim and firmware-host. In it, vcan0 is real, and the simulator and
+# the firmware twin run as separate processes, both in lockstep (the guest runs ~5x slower
+# than real time). The results come back on a raw disk image and are checked here
+# (tests/vcan-hil/check.py). Ends with `vcan HIL: N passed, N failed`; exits non-zero on a
+# failure or a time-out. VCAN_HIL_BREAK=no-firmware leaves the twin out, which must fail.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+source tests/lib.sh
+
+work=target/vcan-hil
+mkdir -p "$work"
+need_packages qemu-system-x86_64:qemu-system-x86 busybox:busybox-static candump:can-utils \
+    cpio:cpio xz:xz-utils
+python=$(pyenv)
+
+# The kernel: whatever linux-image-amd64 depends on today, booted as the uncompressed ELF.
+kernel_package() {
+    apt-cache depends linux-image-amd64 2>/dev/null | awk '/Depends: linux-image-[0-9]/ { print $2; exit }'
+}
+kpkg=$(kernel_package)
+if [ -z "$kpkg" ]; then
+    as_root apt-get update -q
+    kpkg=$(kernel_package)
+fi
+[ -n "$kpkg" ] || { echo "vcan HIL: apt knows no linux-image-amd64"; exit 1; }
+kdir="$work/$kpkg"
+if [ ! -f "$kdir/vmlinux" ]; then
+    rm -rf "$kdir" && mkdir -p "$kdir"
+    (cd "$kdir" && apt-get download "$kpkg" >/dev/null 2>&1)
+    dpkg-deb -x "$kdir"/*.deb "$kdir/x"
+    bz=$(ls "$kdir"/x/boot/vmlinuz-*)
+    # The bzImage's payload is xz: decompress from its magic (FD 37 7A 58 5A 00).
+    off=$(LC_ALL=C grep -obUaP '\xfd7zXZ\x00' "$bz" | head -n 1 | cut -d: -f1)
+    tail -c +$((off + 1)) "$bz" | xz -dc --single-stream > "$kdir/vmlinux" 2>/dev/null || true
+    [ -s "$kdir/vmlinux" ] || { echo "vcan HIL: cannot unpack the kernel of $kpkg"; exit 1; }
+fi
+kver=${kpkg#linux-image-}
+mods=$(ls -d "$kdir"/x/lib/modules/*)
+
+# Static binaries.
+rustup target add x86_64-unknown-linux-musl >/dev/null 2>&1
+cargo build --release --quiet --target x86_64-unknown-linux-musl -p hil-sim -p firmware-host
+bin=target/x86_64-unknown-linux-musl/release
+
+# The initramfs.
+root="$work/root"
+rm -rf "$root" && mkdir -p "$root"/{bin,proc,sys,dev,tmp,out,mods,scen,lib64,lib/x86_64-linux-gnu}
+cp "$(command -v busybox)" "$root/bin/"
+for m in drivers/net/can/dev/can-dev drivers/net/can/vcan net/can/can net/can/can-raw \
+    drivers/virtio/virtio drivers/virtio/virtio_ring drivers/virtio/virtio_pci_modern_dev \
+    drivers/virtio/virtio_pci_legacy_dev drivers/virtio/virtio_pci drivers/block/virtio_blk; do
+    cp "$mods/kernel/$m.ko" "$root/mods/"
+done
+for t in candump cansend cangen; do cp "$(command -v $t)" "$root/bin/"; done
+for lib in $(ldd "$(command -v candump)" | awk '/=> \// { print $3 } /^[ \t]*\// { print $1 }'); do
+    cp --parents "$lib" "$root/" 2>/dev/null || cp "$lib" "$root/lib64/"
+done
+cp "$bin/hil-sim" "$bin/firmware-host" "$root/bin/"
+cp tests/vcan-hil/*.toml "$root/scen/"
+cp tests/vcan-hil/guest.sh "$root/guest.sh"
+cat > "$root/init" <<INIT
+#!/bin/busybox sh
+/bin/busybox --install -s /bin
+mount -t proc proc /proc; mount -t sysfs sys /sys; mount -t devtmpfs dev /dev
+BREAK=${VCAN_HIL_BREAK:-} sh /guest.sh
+poweroff -f
+INIT
+chmod +x "$root/init"
+(cd "$root" && find . | cpio -o -H newc 2>/dev/null | gzip -1) > "$work/initrd.gz"
+
+# Boot, run, bring the results back.
+rm -f "$work/results.img" && truncate -s 256M "$work/results.img"
+echo "vcan HIL: booting $kver under QEMU (TCG)"
+status=0
+timeout 1200 qemu-system-x86_64 -M pc -accel tcg -smp 2 -m 1024 -nographic -no-reboot \
+    -kernel "$kdir/vmlinux" -initrd "$work/initrd.gz" \
+    -append "console=ttyS0 quiet panic=-1" \
+    -drive file="$work/results.img",format=raw,if=virtio > "$work/console.log" 2>&1 || status=$?
+grep -a '^vcan HIL' "$work/console.log" || true
+if [ "$status" != 0 ]; then
+    tail -n 30 "$work/console.log"
+    echo "vcan HIL: the VM failed or timed out (exit $status)"
+    echo "vcan HIL: 0 passed, 1 failed"
+    exit 1
+fi
+rm -rf "$work/out" && mkdir -p "$work/out"
+tar xf "$work/results.img" -C "$work/out" 2>/dev/null || true
+"$python" tests/vcan-hil/check.py "$work/out" can-protocol/ssmr.dbc
