@@ -25,6 +25,16 @@ fn csv(run: &BusRun, sc: &Scenario) -> String {
         .collect()
 }
 
+/// The fault was ridden through: still tracking at the end, within the 0.02 m bound.
+fn assert_rides_through(r: &BusRun) {
+    assert_eq!(
+        r.report.final_state, "Tracking",
+        "{:?}",
+        r.report.stop_cause
+    );
+    assert!(r.summary.steady_rms_pos_err_m <= 0.02, "{:?}", r.summary);
+}
+
 /// The commanded torques from tracking time `t` on are all zero.
 fn zero_from(run: &BusRun, t: f64) -> bool {
     run.rows
@@ -147,12 +157,7 @@ fn corrupted_and_dropped_frames_are_counted_and_ridden_through() {
     sc.faults.corrupt_rate = 0.01;
     sc.faults.drop_rate = 0.01;
     let r = run(&sc);
-    assert_eq!(
-        r.report.final_state, "Tracking",
-        "{:?}",
-        r.report.stop_cause
-    );
-    assert!(r.summary.steady_rms_pos_err_m <= 0.02, "{:?}", r.summary);
+    assert_rides_through(&r);
     let corrupted = r.report.bus.corrupted;
     let rejected: u32 = r
         .report
@@ -198,12 +203,7 @@ fn a_slippery_patch_changes_the_ride_and_is_ridden_through() {
     sc.faults.patch_y_max_m = 10.0;
     sc.faults.patch_mu_scale = 0.5;
     let r = run(&sc);
-    assert_eq!(
-        r.report.final_state, "Tracking",
-        "{:?}",
-        r.report.stop_cause
-    );
-    assert!(r.summary.steady_rms_pos_err_m <= 0.02, "{:?}", r.summary);
+    assert_rides_through(&r);
     // Half the friction on half the circle: the heading error (the crab angle of the sliding
     // COG) grows measurably, so the patch does act.
     let (a, b) = (
@@ -222,12 +222,7 @@ fn latency_and_jitter_within_the_time_outs_are_ridden_through() {
     sc.faults.latency_s = 0.001;
     sc.faults.jitter_s = 0.001;
     let r = run(&sc);
-    assert_eq!(
-        r.report.final_state, "Tracking",
-        "{:?}",
-        r.report.stop_cause
-    );
-    assert!(r.summary.steady_rms_pos_err_m <= 0.02, "{:?}", r.summary);
+    assert_rides_through(&r);
     // Frames do arrive late: some feedback shows up a period after it was sent.
     let on_time = run(&paper(20.0));
     assert_ne!(r.candump, on_time.candump);

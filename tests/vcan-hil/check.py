@@ -7,14 +7,9 @@ import sys
 import can
 import cantools
 
-
-def crc8_sae_j1850(data: bytes) -> int:
-    crc = 0xFF
-    for byte in data:
-        crc ^= byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-    return crc ^ 0xFF
+# The CRC from its definition, shared with the DBC cross-check.
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "can-protocol", "tests"))
+from cross_decode import crc8_sae_j1850  # noqa: E402
 
 
 def load(out, case, name, default=None):
