@@ -19,5 +19,8 @@ pub mod app;
 #[cfg(feature = "std")]
 pub mod clock;
 pub mod estimator;
+/// Opening a SocketCAN interface (the Linux twin and the simulator).
+#[cfg(feature = "socketcan")]
+pub mod socket;
 
 pub use app::{path_of, App, AppConfig, Outbox, StopCause};

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use can_protocol::{candump, decode, CanFrame, ControllerState, Decoded, Message};
 use firmware::clock::Clock;
-use socketcan::{CanSocket, EmbeddedFrame, Socket};
+use socketcan::{EmbeddedFrame, Socket};
 
 use crate::bus::{flip_bit, BusCounts};
 use crate::hil::{BusRun, ControllerView, Pacing, Rig};
@@ -23,24 +23,6 @@ use crate::scenario::{Scenario, ScenarioError};
 const LOCKSTEP_TIMEOUT: Duration = Duration::from_millis(100);
 /// Lockstep periods in a row without a command after which there is no controller to wait for.
 const LOCKSTEP_GIVE_UP: u32 = 10;
-
-/// Opens a CAN interface, non-blocking, with an error that says what to do.
-pub fn open(iface: &str) -> Result<CanSocket, ScenarioError> {
-    let socket = CanSocket::open(iface).map_err(|e| {
-        let hint = match e.raw_os_error() {
-            Some(libc::ENODEV) => format!(
-                "no such interface; create a virtual one with `ip link add dev {iface} type vcan && ip link set up {iface}`, or run in-process without --can"
-            ),
-            Some(libc::EAFNOSUPPORT) => "this kernel has no SocketCAN support (load can, can-raw and vcan)".into(),
-            _ => "is the interface up?".into(),
-        };
-        ScenarioError(format!("cannot open CAN interface `{iface}`: {e}: {hint}"))
-    })?;
-    socket
-        .set_nonblocking(true)
-        .map_err(|e| ScenarioError(format!("cannot make `{iface}` non-blocking: {e}")))?;
-    Ok(socket)
-}
 
 fn from_socket(f: &socketcan::CanFrame) -> Option<CanFrame> {
     match f {
@@ -61,7 +43,8 @@ pub fn simulate_socket(
     pacing: Pacing,
     mut on_tick: impl FnMut(u64),
 ) -> Result<BusRun, ScenarioError> {
-    let socket = open(iface)?;
+    let socket = firmware::socket::open(iface)
+        .map_err(|e| ScenarioError(format!("{e}; or run in-process without --can")))?;
     let mut rig = Rig::new(sc)?;
     let mut rng = Rng::new(sc.seed ^ 0x50C);
     let faults = &sc.faults;

@@ -127,7 +127,7 @@ fn run(args: &Args) -> Result<(), String> {
             return Err(format!("--duration {d} s must be positive"));
         }
     }
-    let socket = open(&args.can)?;
+    let socket = firmware::socket::open(&args.can)?;
     if let Some(priority) = args.fifo {
         clock::set_fifo(priority).map_err(|e| format!("--fifo {priority}: {e}"))?;
     }
@@ -227,24 +227,4 @@ fn run(args: &Args) -> Result<(), String> {
         std::fs::write(path, json).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
     Ok(())
-}
-
-/// Opens the interface non-blocking, with an error that says what is wrong and what to do.
-fn open(iface: &str) -> Result<CanSocket, String> {
-    let socket = CanSocket::open(iface).map_err(|e| {
-        let hint = match e.raw_os_error() {
-            Some(libc::ENODEV) => format!(
-                "no such interface; create a virtual one with `ip link add dev {iface} type vcan && ip link set up {iface}`"
-            ),
-            Some(libc::EAFNOSUPPORT) => {
-                "this kernel has no SocketCAN support (load can, can-raw and vcan)".to_string()
-            }
-            _ => "is the interface up?".to_string(),
-        };
-        format!("cannot open CAN interface `{iface}`: {e}: {hint}")
-    })?;
-    socket
-        .set_nonblocking(true)
-        .map_err(|e| format!("cannot make `{iface}` non-blocking: {e}"))?;
-    Ok(socket)
 }
