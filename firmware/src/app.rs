@@ -59,8 +59,11 @@ impl AppConfig {
         }
     }
 
+    /// A time limit in whole control periods, to the nearest one: 0.5 s at 1 kHz is 500
+    /// periods, where truncating `0.5 / 1e-3 = 499.99997` would give 499. `validate` keeps
+    /// both positive and finite, so adding one half and truncating rounds.
     fn periods(&self, seconds: f32) -> u32 {
-        (seconds / self.controller.dt) as u32
+        (seconds / self.controller.dt + 0.5) as u32
     }
 
     fn limits(&self) -> Limits {

@@ -14,6 +14,8 @@ struct Nodes {
     tx: Transmitter,
     drives: [DriveState; 4],
     silent: [bool; 4],
+    /// Feedback still comes, the 10 Hz status (the heartbeat) does not.
+    no_heartbeat: [bool; 4],
     never_enable: [bool; 4],
     pose: bool,
 }
@@ -24,6 +26,7 @@ impl Nodes {
             tx: Transmitter::default(),
             drives: [DriveState::Disabled; 4],
             silent: [false; 4],
+            no_heartbeat: [false; 4],
             never_enable: [false; 4],
             pose: true,
         }
@@ -53,7 +56,7 @@ impl Nodes {
                 speed_radps,
                 torque_nm: 0.0,
             })));
-            if tick.is_multiple_of(100) {
+            if tick.is_multiple_of(100) && !self.no_heartbeat[k] {
                 let status = DriveStatus {
                     drive,
                     state,
@@ -231,6 +234,36 @@ fn a_lost_pose_means_safe_stop_after_its_time_out() {
     let out = rig.run_until(State::SafeStop, limit + 1);
     assert!(zero_and_disabling(&out));
     assert_eq!(rig.app.cause(), Some(StopCause::PoseTimeout));
+}
+
+#[test]
+fn a_lost_heartbeat_stops_when_it_is_one_period_older_than_its_limit() {
+    // 0.5 s at 1 kHz is 500 periods; 0.5 / 1e-3 in f32 is 499.99997, and truncating it made
+    // every limit given in seconds one period short.
+    let limit = 500;
+    assert_eq!(AppConfig::paper().heartbeat_timeout_s, 0.5);
+    let mut rig = Rig::tracking();
+    // Statuses come at ticks that are multiples of 100: stop RL's just after one.
+    while rig.tick % 100 != 1 {
+        rig.step();
+    }
+    rig.nodes.no_heartbeat[1] = true;
+    // The last status arrived before the tick one period ago: it is 1 period old now.
+    for age in 1..=limit {
+        rig.step();
+        assert_eq!(
+            rig.app.state(),
+            State::Tracking,
+            "heartbeat {age} periods old"
+        );
+    }
+    let out = rig.step();
+    assert_eq!(rig.app.state(), State::SafeStop);
+    assert!(zero_and_disabling(&out));
+    assert_eq!(
+        rig.app.cause(),
+        Some(StopCause::HeartbeatTimeout(Drive::Rl.node()))
+    );
 }
 
 #[test]
