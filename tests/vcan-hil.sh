@@ -5,16 +5,29 @@
 # the firmware twin run as separate processes, both in lockstep (the guest runs ~5x slower
 # than real time). The results come back on a raw disk image and are checked here
 # (tests/vcan-hil/check.py). Ends with `vcan HIL: N passed, N failed`; exits non-zero on a
-# failure or a time-out. VCAN_HIL_BREAK=no-firmware leaves the twin out, which must fail.
+# failure or a time-out. VCAN_HIL_BREAK=no-firmware leaves the twin out, which must fail;
+# VCAN_HIL_BREAK=module-order loads the modules backwards, which must be reported as such.
+#
+# The kernel modules are loaded in the order their own `depends=` strings give
+# (tests/vcan-hil/modules.py); that order logic is checked first, on the committed fixture of
+# a kernel that broke a hand-written order and on the kernel booted today.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source tests/lib.sh
 
-work=target/vcan-hil
+target=$(target_dir)
+work="$target/vcan-hil"
 mkdir -p "$work"
 need_packages qemu-system-x86_64:qemu-system-x86 busybox:busybox-static candump:can-utils \
     cpio:cpio xz:xz-utils
 python=$(pyenv)
+
+# fail MESSAGE: the closing lines of a run that could not check anything.
+fail() {
+    echo "vcan HIL: $*"
+    echo "vcan HIL: 0 passed, 1 failed"
+    exit 1
+}
 
 # The kernel: whatever linux-image-amd64 depends on today, booted as the uncompressed ELF.
 kernel_package() {
@@ -25,7 +38,7 @@ if [ -z "$kpkg" ]; then
     as_root apt-get update -q
     kpkg=$(kernel_package)
 fi
-[ -n "$kpkg" ] || { echo "vcan HIL: apt knows no linux-image-amd64"; exit 1; }
+[ -n "$kpkg" ] || fail "apt knows no linux-image-amd64"
 kdir="$work/$kpkg"
 if [ ! -f "$kdir/vmlinux" ]; then
     rm -rf "$kdir" && mkdir -p "$kdir"
@@ -35,25 +48,28 @@ if [ ! -f "$kdir/vmlinux" ]; then
     # The bzImage's payload is xz: decompress from its magic (FD 37 7A 58 5A 00).
     off=$(LC_ALL=C grep -obUaP '\xfd7zXZ\x00' "$bz" | head -n 1 | cut -d: -f1)
     tail -c +$((off + 1)) "$bz" | xz -dc --single-stream > "$kdir/vmlinux" 2>/dev/null || true
-    [ -s "$kdir/vmlinux" ] || { echo "vcan HIL: cannot unpack the kernel of $kpkg"; exit 1; }
+    [ -s "$kdir/vmlinux" ] || fail "cannot unpack the kernel of $kpkg"
 fi
 kver=${kpkg#linux-image-}
 mods=$(ls -d "$kdir"/x/lib/modules/*)
 
+# The load-order logic, on the fixture and on today's kernel: every module after what it needs.
+order_ok=true
+for source in tests/vcan-hil/modules-6.1.0-58.txt "$mods"; do
+    "$python" tests/vcan-hil/modules.py check "$source" || order_ok=false
+done
+$order_ok || fail "the module load order is wrong (see the module order lines above)"
+
 # Static binaries.
 rustup target add x86_64-unknown-linux-musl >/dev/null 2>&1
 cargo build --release --quiet --target x86_64-unknown-linux-musl -p hil-sim -p firmware-host
-bin=target/x86_64-unknown-linux-musl/release
+bin="$target/x86_64-unknown-linux-musl/release"
 
 # The initramfs.
 root="$work/root"
 rm -rf "$root" && mkdir -p "$root"/{bin,proc,sys,dev,tmp,out,mods,scen,lib64,lib/x86_64-linux-gnu}
 cp "$(command -v busybox)" "$root/bin/"
-for m in drivers/net/can/dev/can-dev drivers/net/can/vcan net/can/can net/can/can-raw \
-    drivers/virtio/virtio drivers/virtio/virtio_ring drivers/virtio/virtio_pci_modern_dev \
-    drivers/virtio/virtio_pci_legacy_dev drivers/virtio/virtio_pci drivers/block/virtio_blk; do
-    cp "$mods/kernel/$m.ko" "$root/mods/"
-done
+"$python" tests/vcan-hil/modules.py install "$mods" "$root/mods" || fail "cannot collect the kernel modules"
 for t in candump cansend cangen; do cp "$(command -v $t)" "$root/bin/"; done
 for lib in $(ldd "$(command -v candump)" | awk '/=> \// { print $3 } /^[ \t]*\// { print $1 }'); do
     cp --parents "$lib" "$root/" 2>/dev/null || cp "$lib" "$root/lib64/"
@@ -80,12 +96,18 @@ timeout 1200 qemu-system-x86_64 -M pc -accel tcg -smp 2 -m 1024 -nographic -no-r
     -append "console=ttyS0 quiet panic=-1" \
     -drive file="$work/results.img",format=raw,if=virtio > "$work/console.log" 2>&1 || status=$?
 grep -a '^vcan HIL' "$work/console.log" || true
+console_tail() { echo "vcan HIL: the console's last lines ($work/console.log):"; tail -n 30 "$work/console.log"; }
 if [ "$status" != 0 ]; then
-    tail -n 30 "$work/console.log"
-    echo "vcan HIL: the VM failed or timed out (exit $status)"
-    echo "vcan HIL: 0 passed, 1 failed"
-    exit 1
+    console_tail
+    fail "the VM failed or timed out (exit $status)"
+fi
+if grep -aq '^vcan HIL: module .* did not load' "$work/console.log"; then
+    fail "kernel modules did not load in the guest (lines above), so the cases could not run"
 fi
 rm -rf "$work/out" && mkdir -p "$work/out"
 tar xf "$work/results.img" -C "$work/out" 2>/dev/null || true
+if [ -z "$(ls -A "$work/out")" ]; then
+    console_tail
+    fail "no results came back: the guest's results disk was missing or empty"
+fi
 "$python" tests/vcan-hil/check.py "$work/out" can-protocol/ssmr.dbc

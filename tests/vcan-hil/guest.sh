@@ -2,12 +2,34 @@
 # Runs inside the VM: real vcan0, the simulator and the firmware twin as separate processes,
 # can-utils as a third client. Each case leaves its files in /out/<case>; the host checks them.
 set -u
-# CAN, then the virtio disk that carries the results out.
-for m in can-dev vcan can can-raw virtio virtio_ring virtio_pci_modern_dev virtio_pci_legacy_dev \
-    virtio_pci virtio_blk; do
-    insmod /mods/$m.ko
-done
+echo; echo "vcan HIL: guest kernel $(uname -r)"
+# CAN, and the virtio disk that carries the results out, in the order the host computed from
+# the modules' own depends= (tests/vcan-hil/modules.py). A failure is named with the kernel's
+# words, on the console, which the host reads. BREAK=module-order loads them backwards, to
+# show that report.
+order=/mods/load-order
+[ "${BREAK:-}" = module-order ] && tac /mods/load-order > /tmp/order && order=/tmp/order
+failed=0
+while read -r m; do
+    if ! err=$(insmod "/mods/$m.ko" 2>&1); then
+        echo "vcan HIL: module $m did not load: $err; kernel: $(dmesg | tail -n 2 | tr '\n' ' ')"
+        failed=1
+    fi
+done < "$order"
+# Without its modules no case can run: the host reports the lines above.
+[ $failed = 0 ] || poweroff -f
 ip link add dev vcan0 type vcan && ip link set up vcan0
+
+# after_tracking PERIODS: returns once the controller's status reports Tracking and PERIODS
+# torque commands (control periods) have followed it: the same point of the run however fast
+# this guest is. ControllerStatus is 0x060, its state the high nibble of byte 1 (Tracking = 4);
+# the torque command is 0x010.
+after_tracking() {
+    candump -L vcan0,060:7FF,010:7FF | awk -v n="$1" '
+        { split($3, f, "#") }
+        f[1] == "060" && substr(f[2], 3, 1) == "4" { tracking = 1 }
+        tracking && f[1] == "010" && ++seen >= n { exit }'
+}
 
 # case NAME SCENARIO [EXTRA]: firmware-host, candump and hil-sim on vcan0; EXTRA is a shell
 # command run alongside (a third-party client).
@@ -23,7 +45,9 @@ case_run() {
         fw=$!
     fi
     if [ -n "$extra" ]; then
-        sh -c "$extra" > "$out/extra.log" 2>&1 &
+        # A subshell, so that it knows after_tracking; EXTRA ends with exec, so $ex is the
+        # client itself.
+        (eval "$extra") > "$out/extra.log" 2>&1 &
         ex=$!
     fi
     hil-sim run --can vcan0 --clock lockstep --scenario "/scen/$scenario.toml" --no-plots --out "$out" > "$out/sim.log" 2>&1
@@ -37,6 +61,8 @@ case_run() {
     sleep 0.2
     kill -INT $dump
     wait $dump
+    # What an EXTRA left waiting (a case that never reached tracking) ends with its case.
+    killall -q candump cangen 2>/dev/null
     echo "vcan HIL: $name: simulator exit $(cat "$out/sim.rc"), firmware exit $(cat "$out/fw.rc" 2>/dev/null)"
     [ "$(cat "$out/sim.rc")" = 0 ] || tail -n 3 "$out/sim.log"
 }
@@ -44,11 +70,16 @@ case_run() {
 case_run nominal nominal
 case_run perturbed perturbed
 case_run drive-silent drive-silent
-# A stop typed with can-utils, 4 s (wall) into the run: well into tracking in this guest.
-case_run estop estop "sleep 4; cansend vcan0 000#06"
-# Garbage at 500 frames/s: random extended IDs, lengths and data, from 3 s (wall) on.
-case_run garbage garbage "sleep 3; cangen vcan0 -e -g 2 -I r -L r -D r"
+# A stop typed with can-utils, 2 s of tracking into the run.
+case_run estop estop "after_tracking 2000 && exec cansend vcan0 000#06"
+# Garbage at 500 frames/s (wall clock): random extended IDs, lengths and data, from 2 s of
+# tracking on.
+case_run garbage garbage "after_tracking 2000 && exec cangen vcan0 -e -g 2 -I r -L r -D r"
 
 for i in 1 2 3 4 5 6 7 8 9 10; do [ -b /dev/vda ] && break; sleep 0.2; done
-cd /out && tar cf /dev/vda .
-echo "vcan HIL: guest done"
+if [ -b /dev/vda ]; then
+    cd /out && tar cf /dev/vda .
+    echo "vcan HIL: guest done"
+else
+    echo "vcan HIL: the results disk /dev/vda did not appear; the block devices: $(ls /sys/block | tr '\n' ' ')"
+fi
