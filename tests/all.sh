@@ -1,14 +1,33 @@
 #!/usr/bin/env bash
 # Every test of the project, in the order CI runs them. Needs only the Rust toolchain (rustup):
-# it installs the Cortex-M4F target and the components it uses.
+# it installs the Cortex-M4F target and the components it uses, and each script installs what
+# it needs. `--quick` runs formatting, lints, the no_std builds and the cargo tests only.
+#
+# Every step's output goes to this script's stdout as it comes (no second open of the log,
+# which would truncate it when stdout is a file), and a copy to a file per step, from which the
+# closing summary takes the step's last lines.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-step() { printf '\n== %s\n' "$*"; }
+quick=false
+case "${1:-}" in
+    "") ;;
+    --quick) quick=true ;;
+    *) echo "usage: bash tests/all.sh [--quick]" >&2; exit 1 ;;
+esac
 
-step "toolchain: thumbv7em-none-eabihf target, rustfmt, clippy"
-rustup target add thumbv7em-none-eabihf
-rustup component add rustfmt clippy
+steps=$(mktemp -d)
+trap 'rm -rf "$steps"' EXIT
+step() { printf '\n== %s\n' "$*"; }
+# keep NAME CMD...: runs CMD with its output to stdout and to $steps/NAME.
+keep() { local name=$1; shift; "$@" 2>&1 | tee "$steps/$name"; }
+last() { tail -n "${2:-1}" "$steps/$1"; }
+
+step "toolchain: the version rust-toolchain.toml pins, with its target and components"
+# Installed explicitly: rustup does not install it by itself where RUSTUP_AUTO_INSTALL=0.
+toolchain=$(sed -n 's/^channel = "\(.*\)"$/\1/p' rust-toolchain.toml)
+rustup toolchain install "$toolchain" --profile minimal -c rustfmt -c clippy -t thumbv7em-none-eabihf
+rustup show active-toolchain
 
 step "formatting"
 cargo fmt --all --check
@@ -19,28 +38,38 @@ cargo clippy --workspace --all-targets -- -D warnings
 step "controller-core and can-protocol for the Cortex-M4F (no_std, no heap)"
 cargo build --release -p controller-core -p can-protocol --target thumbv7em-none-eabihf
 
-step "the STM32G474 binary: lints, build and size budget"
-cargo clippy --release -p firmware --target thumbv7em-none-eabihf -- -D warnings
-size=$(bash tests/firmware-size.sh | tee /dev/stderr | tail -n 1)
+if ! $quick; then
+    step "the STM32G474 binary: lints, build and size budget"
+    cargo clippy --release -p firmware --target thumbv7em-none-eabihf -- -D warnings
+    keep size bash tests/firmware-size.sh
 
-step "timing budget: the control step on a Cortex-M4F under QEMU"
-timing=$(bash tests/timing-budget.sh | tee /dev/stderr | tail -n 2)
+    step "timing budget: the control step on a Cortex-M4F under QEMU"
+    keep timing bash tests/timing-budget.sh
+fi
 
 step "unit, closed-loop and command-line tests"
-log=$(mktemp)
-trap 'rm -f "$log"' EXIT
-cargo test --workspace 2>&1 | tee "$log"
+keep cargo cargo test --workspace
 
-step "DBC cross-check: Rust encoder -> candump log -> python-can + cantools"
-dbc=$(bash tests/dbc-cross-check.sh | tee /dev/stderr | tail -n 1)
+if ! $quick; then
+    step "DBC cross-check: Rust encoder -> candump log -> python-can + cantools"
+    keep dbc bash tests/dbc-cross-check.sh
 
-step "fuzzing the can-protocol receiver (cargo-fuzz, 60 s)"
-fuzz=$(bash tests/fuzz-smoke.sh 60 | tee /dev/stderr | tail -n 1)
+    step "fuzzing the can-protocol receiver (cargo-fuzz, 60 s)"
+    keep fuzz bash tests/fuzz-smoke.sh 60
 
-step "HIL on a real vcan bus in a QEMU VM: simulator and firmware twin as separate processes"
-vcan=$(bash tests/vcan-hil.sh | tee /dev/stderr | tail -n 1)
+    step "HIL on a real vcan bus in a QEMU VM: simulator and firmware twin as separate processes"
+    keep vcan bash tests/vcan-hil.sh
+fi
 
 # One closing line over all test binaries (cargo prints one per binary, the last often empty).
+step "summary"
 awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
-     END { printf "\ntests: %d passed, %d failed\n", p, f }' "$log"
-printf '%s\n%s\n%s\n%s\n%s\n' "$size" "$timing" "$dbc" "$fuzz" "$vcan"
+     END { printf "tests: %d passed, %d failed\n", p, f }' "$steps/cargo"
+if ! $quick; then
+    last size
+    last timing 2
+    last dbc
+    last fuzz
+    grep '^module order:' "$steps/vcan"
+    last vcan
+fi

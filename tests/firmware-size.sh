@@ -4,12 +4,13 @@
 # RAM (.data, .bss, .uninit; the stack comes on top). Uses llvm-size from rustup's llvm-tools.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+source tests/lib.sh
 
 rustup target add thumbv7em-none-eabihf >/dev/null 2>&1
 rustup component add llvm-tools >/dev/null 2>&1
 cargo build --release -p firmware --target thumbv7em-none-eabihf
 size_tool="$(rustc --print sysroot)/lib/rustlib/$(rustc -vV | sed -n 's/^host: //p')/bin/llvm-size"
-"$size_tool" -A target/thumbv7em-none-eabihf/release/firmware | awk '
+"$size_tool" -A "$(target_dir)/thumbv7em-none-eabihf/release/firmware" | awk '
     $1 == ".vector_table" || $1 == ".text" || $1 == ".rodata" { flash += $2 }
     $1 == ".data" { flash += $2; ram += $2 }
     $1 == ".bss" || $1 == ".uninit" { ram += $2 }

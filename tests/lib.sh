@@ -1,6 +1,17 @@
-# Shared by the test scripts (sourced): root for apt-get, and the Python tools in target/pyenv.
+# Shared by the test scripts (sourced): root for apt-get, cargo's target directory, the pinned
+# nightly, and the Python tools in a venv under the target directory.
 
 as_root() { if [ "$(id -u)" = 0 ]; then "$@"; else sudo "$@"; fi; }
+
+# The nightly that cargo-fuzz runs on, dated so that a new nightly cannot break the test run.
+NIGHTLY=nightly-2026-05-20
+
+# cargo's target directory, absolute, wherever CARGO_TARGET_DIR or a config file put it. Run
+# from inside the workspace it is asked about.
+target_dir() {
+    cargo metadata --format-version 1 --no-deps |
+        sed -n 's/.*"target_directory":"\([^"]*\)".*/\1/p'
+}
 
 # Installs the Debian packages given as "command:package" pairs whose command is missing.
 need_packages() {
@@ -14,14 +25,22 @@ need_packages() {
     fi
 }
 
-# python3 with cantools and python-can in target/pyenv; prints the interpreter's path.
+# python3 with tests/requirements.txt in TARGET/pyenv; prints the interpreter's path. pip runs
+# only when the venv is new or the requirements changed since it was filled.
 pyenv() {
     if ! python3 -c 'import venv, ensurepip' 2>/dev/null; then
         as_root apt-get update -q >&2
         as_root apt-get install -y -q python3 python3-venv >&2
     fi
-    local venv=target/pyenv
+    local venv req here
+    here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
+    req="$here/requirements.txt"
+    venv="$(cd "$here/.." && target_dir)/pyenv"
     [ -x "$venv/bin/python" ] || python3 -m venv "$venv" >&2
-    "$venv/bin/pip" install --quiet --disable-pip-version-check cantools==45.1.0 python-can==4.6.1 >&2
+    if ! cmp -s "$req" "$venv/installed-requirements.txt"; then
+        "$venv/bin/pip" install --quiet --disable-pip-version-check --no-deps -r "$req" >&2
+        "$venv/bin/pip" check --disable-pip-version-check >&2
+        cp "$req" "$venv/installed-requirements.txt"
+    fi
     echo "$venv/bin/python"
 }
