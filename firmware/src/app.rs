@@ -4,8 +4,11 @@
 //!
 //! Boot -> WaitForNodes (heartbeats of the four drives and the pose sensor) -> Enabling (enable
 //! each drive, wait for its confirmation) -> Ready -> Tracking (the host's mission command) ->
-//! Stopping -> SafeStop. Any timeout, drive fault, emergency stop or controller error ends in
-//! SafeStop: zero torque commanded from that tick on, and every drive told to disable.
+//! Stopping -> SafeStop. Any timeout, drive fault, emergency stop or controller error stops
+//! the robot by its stop category (`AppConfig::stop_categories`): category 1 brakes to
+//! standstill in Stopping (`crate::brake`) while the drives still answer, then SafeStop;
+//! category 0, or braking that is impossible, is SafeStop at once. SafeStop commands zero
+//! torque and tells every drive to disable.
 
 use can_protocol::spec::id;
 use can_protocol::{
@@ -16,6 +19,7 @@ use can_protocol::{
 use controller_core::{ConfigError, Controller, ControllerConfig, Diagnostics, Measurement, Path};
 use embedded_can::{Frame, Id};
 
+use crate::brake::{brake_speeds, Brake, BrakeConfig, StopCategories, StopCategory};
 use crate::estimator::Estimator;
 
 /// Timing and safety parameters of the node.
@@ -34,10 +38,10 @@ pub struct AppConfig {
     pub enable_timeout_s: f32,
     /// Stopping brakes the wheels for at most this long, s, before disabling the drives.
     pub stop_timeout_s: f32,
-    /// Braking torque per wheel speed while stopping, N m per rad/s.
-    pub brake_gain_nm_per_radps: f32,
-    /// Largest braking torque, N m.
-    pub brake_torque_nm: f32,
+    /// Controlled braking to standstill (category-1 stops).
+    pub brake: BrakeConfig,
+    /// The stop category of each cause.
+    pub stop_categories: StopCategories,
     /// Frames of one ID that may go missing between two accepted ones; at least the feedback
     /// time-out, so that a gap the time-out rides through is not then rejected as stale.
     pub max_lost_frames: u8,
@@ -53,8 +57,8 @@ impl AppConfig {
             heartbeat_timeout_s: 0.5,
             enable_timeout_s: 1.0,
             stop_timeout_s: 3.0,
-            brake_gain_nm_per_radps: 20.0,
-            brake_torque_nm: 50.0,
+            brake: BrakeConfig::DEFAULT,
+            stop_categories: StopCategories::DEFAULT,
             max_lost_frames: 3,
         }
     }
@@ -83,8 +87,11 @@ impl AppConfig {
             ("heartbeat_timeout_s", self.heartbeat_timeout_s),
             ("enable_timeout_s", self.enable_timeout_s),
             ("stop_timeout_s", self.stop_timeout_s),
-            ("brake_gain_nm_per_radps", self.brake_gain_nm_per_radps),
-            ("brake_torque_nm", self.brake_torque_nm),
+            ("brake.decel_mps2", self.brake.decel_mps2),
+            ("brake.gain_nm_per_radps", self.brake.gain_nm_per_radps),
+            ("brake.torque_nm", self.brake.torque_nm),
+            ("brake.standstill_radps", self.brake.standstill_radps),
+            ("brake.standstill_s", self.brake.standstill_s),
         ];
         for (field, value) in checks {
             // Negated so that NaN fails too.
@@ -137,6 +144,23 @@ pub enum StopCause {
     Config(ConfigError),
 }
 
+impl StopCause {
+    /// Its stop category in `c`.
+    pub fn category(self, c: &StopCategories) -> StopCategory {
+        match self {
+            StopCause::Requested => c.requested,
+            StopCause::EmergencyStop => c.emergency_stop,
+            StopCause::FeedbackTimeout(_) => c.feedback_timeout,
+            StopCause::PoseTimeout => c.pose_timeout,
+            StopCause::HeartbeatTimeout(_) => c.heartbeat_timeout,
+            StopCause::EnableTimeout => c.enable_timeout,
+            StopCause::DriveFault(_) => c.drive_fault,
+            StopCause::ControllerError => c.controller_error,
+            StopCause::Config(_) => StopCategory::Cat0,
+        }
+    }
+}
+
 /// Frames one tick sends, in priority order.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Outbox {
@@ -184,6 +208,8 @@ pub struct App {
     pose_at: Option<u32>,
     sensor_at: Option<u32>,
     estimator: Estimator,
+    /// The braking of a category-1 stop, while Stopping.
+    brake: Brake,
     /// The host's choice; without one, tracking follows the configured path.
     trajectory: Option<Trajectory>,
     /// The last tracking step: what the controller was given and what it computed.
@@ -219,6 +245,7 @@ impl App {
             pose_at: None,
             sensor_at: None,
             estimator: Estimator::default(),
+            brake: Brake::default(),
             trajectory: None,
             last_step: None,
             emergency_stop: false,
@@ -373,8 +400,7 @@ impl App {
             return self.state;
         }
         if let Some(cause) = self.safety_violation() {
-            self.cause = Some(cause);
-            return SafeStop;
+            return self.stop(cause);
         }
         let l = self.limits;
         let all_alive = self
@@ -400,13 +426,45 @@ impl App {
                 self.stop_requested = false;
                 Tracking
             }
-            Tracking if core::mem::take(&mut self.stop_requested) => Stopping,
-            Stopping if self.stopped() => {
-                self.cause = Some(StopCause::Requested);
-                SafeStop
+            Tracking if core::mem::take(&mut self.stop_requested) => {
+                self.stop(StopCause::Requested)
             }
+            Stopping if self.stopped() => SafeStop,
             s => s,
         }
+    }
+
+    /// The state a stop for `cause` goes to: Stopping (braking) for a category-1 cause while
+    /// the drives are enabled and braking is possible, SafeStop otherwise. A stop already
+    /// braking goes on braking; its cause stays the first fault (a fault during a requested
+    /// stop becomes the cause).
+    fn stop(&mut self, cause: StopCause) -> State {
+        let braking = self.state == State::Stopping;
+        if !braking || self.cause == Some(StopCause::Requested) {
+            self.cause = Some(cause);
+        }
+        let first = self.cause.unwrap_or(cause);
+        let enabled = matches!(self.state, State::Ready | State::Tracking | State::Stopping);
+        let cat1 = first.category(&self.config.stop_categories) == StopCategory::Cat1;
+        match self.brake_speeds() {
+            Some(_) if braking && self.stopped() => State::SafeStop,
+            Some(speeds) if enabled && cat1 => {
+                if !braking {
+                    self.brake = Brake::start(speeds);
+                }
+                State::Stopping
+            }
+            _ => State::SafeStop,
+        }
+    }
+
+    /// Each wheel's speed for braking; `None` when braking is impossible (a side lost).
+    fn brake_speeds(&self) -> Option<[f32; 4]> {
+        let limit = self.limits.feedback;
+        let known = self
+            .drives
+            .map(|d| (self.age(d.feedback_at) <= limit).then_some(d.speed_radps));
+        brake_speeds(known)
     }
 
     /// The first broken safety rule, in the states where it applies.
@@ -442,14 +500,14 @@ impl App {
         None
     }
 
-    /// Stopping is over when every wheel is still, or it took too long.
+    /// Stopping is over at standstill, or when it took too long.
     fn stopped(&self) -> bool {
-        let still = self.drives.iter().all(|d| d.speed_radps.abs() < 0.05);
-        still || self.in_state() > self.limits.stop
+        let dt = self.config.controller.dt;
+        self.brake.at_standstill(&self.config.brake, dt) || self.in_state() > self.limits.stop
     }
 
-    /// This tick's wheel torques: the controller while tracking, a wheel-speed brake while
-    /// stopping, zero otherwise.
+    /// This tick's wheel torques: the controller while tracking, the brake while stopping,
+    /// zero otherwise.
     fn torques(&mut self) -> [f32; 4] {
         let dt = self.config.controller.dt;
         let speeds = self.drives.map(|d| d.speed_radps);
@@ -471,20 +529,22 @@ impl App {
                         step.torques
                     }
                     Err(_) => {
-                        self.cause = Some(StopCause::ControllerError);
-                        self.state = State::SafeStop;
+                        // Zero for this tick; braking from the next.
+                        self.state = self.stop(StopCause::ControllerError);
                         self.entered_at = self.ticks;
                         [0.0; 4]
                     }
                 }
             }
-            State::Stopping => {
-                let (k, limit) = (
-                    self.config.brake_gain_nm_per_radps,
-                    self.config.brake_torque_nm,
-                );
-                speeds.map(|w| controller_core::math::sat(-k * w, limit))
-            }
+            State::Stopping => match self.brake_speeds() {
+                Some(speeds) => {
+                    let c = &self.config;
+                    self.brake
+                        .torques(&c.brake, &c.controller.vehicle, speeds, dt)
+                }
+                // A side lost while braking: torque off (SafeStop from the next tick).
+                None => [0.0; 4],
+            },
             _ => [0.0; 4],
         }
     }

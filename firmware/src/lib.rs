@@ -15,6 +15,7 @@
 extern crate std;
 
 pub mod app;
+pub mod brake;
 /// Fixed-rate loops on Linux (the Linux twin and the simulator's real-time clock).
 #[cfg(feature = "std")]
 pub mod clock;
@@ -24,3 +25,4 @@ pub mod estimator;
 pub mod socket;
 
 pub use app::{path_of, App, AppConfig, Outbox, StopCause};
+pub use brake::{BrakeConfig, StopCategories, StopCategory};

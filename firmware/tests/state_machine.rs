@@ -7,7 +7,7 @@ use can_protocol::{
     Transmitter, YawRate,
 };
 use embedded_can::{Frame, StandardId};
-use firmware::{App, AppConfig, Outbox, StopCause};
+use firmware::{App, AppConfig, Outbox, StopCategory, StopCause};
 
 /// Four drives and a pose sensor that do what a healthy bus does, unless told otherwise.
 struct Nodes {
@@ -18,7 +18,16 @@ struct Nodes {
     no_heartbeat: [bool; 4],
     never_enable: [bool; 4],
     pose: bool,
+    /// Wheel speeds of the enabled drives, rad/s.
+    speeds: [f32; 4],
+    /// The wheels turn with the commanded torque (else they keep their speed).
+    physical: bool,
 }
+
+/// What one wheel carries when the wheels turn with their torque: I_w + m r^2 / 4 of the
+/// paper's vehicle, kg m^2.
+const WHEEL_INERTIA: f32 = 0.1 + 150.0 * 0.2 * 0.2 / 4.0;
+const DT: f32 = 1e-3;
 
 impl Nodes {
     fn new() -> Self {
@@ -29,6 +38,8 @@ impl Nodes {
             no_heartbeat: [false; 4],
             never_enable: [false; 4],
             pose: true,
+            speeds: [2.0; 4],
+            physical: false,
         }
     }
 
@@ -45,10 +56,11 @@ impl Nodes {
                 continue;
             }
             let state = self.drives[k];
-            let speed_radps = if state == DriveState::Enabled {
-                2.0
-            } else {
+            // A disabled drive's wheel stands; a faulted one still turns and says so.
+            let speed_radps = if state == DriveState::Disabled {
                 0.0
+            } else {
+                self.speeds[k]
             };
             out.push(self.frame(Message::DriveFeedback(DriveFeedback {
                 drive,
@@ -83,8 +95,24 @@ impl Nodes {
         out
     }
 
-    /// The drives act on the node's drive-control frames.
+    /// The drives act on the node's drive-control frames and, when `physical`, apply the
+    /// torque command to their wheels (a silent drive still listens; a faulted one does not).
     fn obey(&mut self, out: &Outbox) {
+        if self.physical {
+            let tau = torques(out);
+            for ((speed, state), tau) in self.speeds.iter_mut().zip(self.drives).zip(tau) {
+                if state == DriveState::Enabled {
+                    *speed += tau / WHEEL_INERTIA * DT;
+                }
+            }
+            // A faulted drive's wheel rolls free with the body: at its side partner's speed
+            // (FL-RL, FR-RR are 0-1 and 2-3).
+            for k in 0..4 {
+                if self.drives[k] == DriveState::Fault {
+                    self.speeds[k] = self.speeds[k ^ 1];
+                }
+            }
+        }
         for m in messages(out) {
             if let Message::DriveControl(c) = m {
                 let k = c.drive as usize;
@@ -161,7 +189,15 @@ impl Rig {
 
     /// Through start-up into tracking the paper circle, past the first second.
     fn tracking() -> Self {
-        let mut rig = Self::new();
+        Self::tracking_with(AppConfig::paper())
+    }
+
+    fn tracking_with(config: AppConfig) -> Self {
+        let mut rig = Self {
+            app: App::new(config),
+            nodes: Nodes::new(),
+            tick: 0,
+        };
         rig.run_until(State::Ready, 400);
         rig.mission(MissionCommand::Select(Trajectory::PaperCircle));
         rig.mission(MissionCommand::Start);
@@ -172,6 +208,45 @@ impl Rig {
         assert_eq!(rig.app.state(), State::Tracking, "{:?}", rig.app.cause());
         rig
     }
+}
+
+/// A category-1 stop: from the stop on, every wheel is braked (torque against its motion, no
+/// disable requested) until the wheels stand still, then SafeStop with zero torque and the
+/// drives disabled. The wheels turn with their torque from the stop on. Braking 2 rad/s at
+/// 2 m/s^2 (10 rad/s^2 at r = 0.2 m) takes 200 periods; the wheels then trail the ramp by the
+/// speed filter's lag, which the speed loop (critically damped with the 20 ms filter on this
+/// inertia) takes about 130 periods to bring under 0.05 rad/s; standstill is 50 more. SafeStop
+/// must come within 400, long before the 3 s braking time limit.
+fn assert_brakes_to_standstill(rig: &mut Rig, cause: StopCause) {
+    assert_eq!(rig.app.state(), State::Stopping);
+    assert_eq!(rig.app.cause(), Some(cause));
+    rig.nodes.physical = true;
+    for k in 0..400 {
+        let out = rig.step();
+        if rig.app.state() == State::SafeStop {
+            assert!(zero_and_disabling(&out));
+            assert!(
+                rig.nodes.speeds.iter().all(|s| s.abs() < 0.05),
+                "{:?}",
+                rig.nodes.speeds
+            );
+            assert!(
+                k > 200,
+                "standstill after {k} periods: too soon for the ramp"
+            );
+            assert_eq!(rig.app.cause(), Some(cause), "the first cause is kept");
+            return;
+        }
+        assert_eq!(rig.app.state(), State::Stopping);
+        let tau = torques(&out);
+        let moving = rig.nodes.speeds.iter().any(|s| *s > 0.1);
+        assert!(
+            !moving || tau.iter().all(|t| *t <= 0.0 && t.abs() <= 50.0),
+            "period {k}: {tau:?} at {:?}",
+            rig.nodes.speeds
+        );
+    }
+    panic!("no standstill within 400 periods: {:?}", rig.nodes.speeds);
 }
 
 fn zero_and_disabling(out: &Outbox) -> bool {
@@ -209,31 +284,55 @@ fn starts_up_tracks_and_stops_on_request() {
 }
 
 #[test]
-fn a_silent_drive_means_zero_torque_three_periods_after_its_first_missing_frame() {
+fn a_silent_drive_means_braking_three_periods_after_its_first_missing_frame() {
     let mut rig = Rig::tracking();
     rig.nodes.silent[Drive::Fr as usize] = true;
     // Periods 1, 2, 3 without FR's feedback: still tracking.
     for k in 1..=3 {
-        let out = rig.step();
-        assert_ne!(torques(&out), [0.0; 4], "period {k}");
+        rig.step();
+        assert_eq!(rig.app.state(), State::Tracking, "period {k}");
     }
     let out = rig.step();
-    assert!(zero_and_disabling(&out), "{:?}", messages(&out));
-    assert_eq!(rig.app.state(), State::SafeStop);
-    assert_eq!(rig.app.cause(), Some(StopCause::FeedbackTimeout(Drive::Fr)));
+    assert_eq!(rig.app.state(), State::Stopping);
+    // FR, which may still listen, gets the torque of its side partner RR.
+    let tau = torques(&out);
+    assert_eq!(tau[Drive::Fr as usize], tau[Drive::Rr as usize], "{tau:?}");
+    assert_brakes_to_standstill(&mut rig, StopCause::FeedbackTimeout(Drive::Fr));
     for _ in 0..50 {
         assert_eq!(torques(&rig.step()), [0.0; 4], "SafeStop is latched");
     }
 }
 
 #[test]
-fn a_lost_pose_means_safe_stop_after_its_time_out() {
+fn with_both_drives_of_one_side_lost_braking_is_impossible_and_the_torque_goes_off() {
+    let mut rig = Rig::tracking();
+    rig.nodes.silent[Drive::Fl as usize] = true;
+    rig.nodes.silent[Drive::Rl as usize] = true;
+    let out = rig.run_until(State::SafeStop, 4);
+    assert!(zero_and_disabling(&out));
+    assert_eq!(rig.app.cause(), Some(StopCause::FeedbackTimeout(Drive::Fl)));
+}
+
+#[test]
+fn a_cause_of_category_0_stops_with_the_torque_off_at_once() {
+    let mut config = AppConfig::paper();
+    config.stop_categories.emergency_stop = StopCategory::Cat0;
+    let mut rig = Rig::tracking_with(config);
+    rig.app
+        .on_frame(&CanFrame::new(StandardId::ZERO, &[0x06]).unwrap());
+    assert!(zero_and_disabling(&rig.app.tick()));
+    assert_eq!(rig.app.state(), State::SafeStop);
+}
+
+#[test]
+fn a_lost_pose_means_braking_after_its_time_out() {
     let mut rig = Rig::tracking();
     rig.nodes.pose = false;
+    // The last pose came in the 10 ms before: stopping within its 50 ms limit plus that.
     let limit = (AppConfig::paper().pose_timeout_s / 1e-3) as u32 + 10;
-    let out = rig.run_until(State::SafeStop, limit + 1);
-    assert!(zero_and_disabling(&out));
-    assert_eq!(rig.app.cause(), Some(StopCause::PoseTimeout));
+    rig.run_until(State::Stopping, limit + 1);
+    // Braking needs only the wheel speeds.
+    assert_brakes_to_standstill(&mut rig, StopCause::PoseTimeout);
 }
 
 #[test]
@@ -257,25 +356,19 @@ fn a_lost_heartbeat_stops_when_it_is_one_period_older_than_its_limit() {
             "heartbeat {age} periods old"
         );
     }
-    let out = rig.step();
-    assert_eq!(rig.app.state(), State::SafeStop);
-    assert!(zero_and_disabling(&out));
-    assert_eq!(
-        rig.app.cause(),
-        Some(StopCause::HeartbeatTimeout(Drive::Rl.node()))
-    );
+    rig.step();
+    assert_brakes_to_standstill(&mut rig, StopCause::HeartbeatTimeout(Drive::Rl.node()));
 }
 
 #[test]
-fn an_emergency_stop_frame_zeroes_the_torque_on_the_next_tick() {
+fn an_emergency_stop_frame_brakes_from_the_next_tick() {
     // A decodable stop, as `cansend can0 000#06` sends it, and an undecodable one.
     for payload in [&[0x06u8][..], &[]] {
         let mut rig = Rig::tracking();
         let frame = CanFrame::new(StandardId::ZERO, payload).unwrap();
         rig.app.on_frame(&frame);
-        let out = rig.app.tick();
-        assert!(zero_and_disabling(&out), "{payload:?}");
-        assert_eq!(rig.app.cause(), Some(StopCause::EmergencyStop));
+        rig.step();
+        assert_brakes_to_standstill(&mut rig, StopCause::EmergencyStop);
     }
 }
 
@@ -337,28 +430,22 @@ fn a_drive_sending_only_corrupted_frames_is_a_silent_drive() {
         data[4] ^= 0x80;
         rig.app.on_frame(&CanFrame::new(f.id(), &data).unwrap());
         rig.step();
-        if rig.app.state() == State::SafeStop {
+        if rig.app.state() != State::Tracking {
             stopped_after = Some(k);
             break;
         }
     }
     assert_eq!(stopped_after, Some(4));
-    assert_eq!(rig.app.cause(), Some(StopCause::FeedbackTimeout(Drive::Rl)));
+    assert_brakes_to_standstill(&mut rig, StopCause::FeedbackTimeout(Drive::Rl));
 }
 
 #[test]
 fn a_drive_fault_stops_and_an_enable_that_never_comes_times_out() {
+    // A faulted drive cuts its own torque and keeps reporting: the other three brake.
     let mut rig = Rig::tracking();
-    let fb = DriveFeedback {
-        drive: Drive::Rr,
-        state: DriveState::Fault,
-        speed_radps: 0.0,
-        torque_nm: 0.0,
-    };
-    let f = rig.nodes.frame(Message::DriveFeedback(fb));
-    rig.app.on_frame(&f);
-    assert!(zero_and_disabling(&rig.app.tick()));
-    assert_eq!(rig.app.cause(), Some(StopCause::DriveFault(Drive::Rr)));
+    rig.nodes.drives[Drive::Rr as usize] = DriveState::Fault;
+    rig.step();
+    assert_brakes_to_standstill(&mut rig, StopCause::DriveFault(Drive::Rr));
 
     let mut rig = Rig::new();
     rig.nodes.never_enable[Drive::Fl as usize] = true;
