@@ -15,17 +15,88 @@ pub struct DriveParams {
     pub torque_step_nm: f64,
     /// Encoder counts per wheel revolution.
     pub encoder_counts_per_rev: u32,
+    /// Quick-stop ramp of the drive's own fault reaction (its command watchdog fired): the
+    /// wheel speed set-point falls at this rate to zero, rad/s^2.
+    pub quick_stop_decel_radps2: f64,
+    /// Speed-loop gain of the quick stop, N m per rad/s.
+    pub quick_stop_gain_nm_per_radps: f64,
+    /// Largest quick-stop torque, N m.
+    pub quick_stop_torque_nm: f64,
+    /// After an emergency-stop frame the drive follows the controller's (braking) commands for
+    /// at most this long, then cuts its torque (SS1-t), s.
+    pub estop_sto_delay_s: f64,
 }
 
 impl DriveParams {
     /// A 150 N m wheel drive with a 1 ms current loop, 0.01 N m resolution and a 14-bit
     /// encoder at the wheel.
+    /// The quick stop at 10 rad/s^2 (2 m/s^2 at the 0.2 m wheel, as the controller brakes)
+    /// with 20 N m per rad/s up to 50 N m; the emergency stop's torque-off 4 s after the
+    /// frame (the controller brakes for at most 3 s).
     pub const DEFAULT: Self = Self {
         tau_max_nm: controller_core::presets::TAU_MAX_NM as f64,
         time_constant_s: 1e-3,
         torque_step_nm: 0.01,
         encoder_counts_per_rev: 16384,
+        quick_stop_decel_radps2: 10.0,
+        quick_stop_gain_nm_per_radps: 20.0,
+        quick_stop_torque_nm: 50.0,
+        estop_sto_delay_s: 4.0,
     };
+}
+
+/// A wheel slower than this is still, rad/s.
+pub const STILL_RADPS: f64 = 0.05;
+
+/// The quick stop's speed loop and standstill work on the encoder speed low-passed over this
+/// time, s: one period's encoder speed is quantised to one count (0.38 rad/s at 1 kHz with
+/// 14 bits), and a wheel at rest on a count's edge reads a count now and then.
+pub const SPEED_FILTER_S: f64 = 0.02;
+
+/// A quick stop still counts this long as standstill before the drive holds zero torque, s.
+pub const STILL_S: f64 = 0.05;
+
+/// The fault reaction of a drive whose commands stopped (what a real servo drive calls its
+/// quick-stop ramp): its own speed loop brings the wheel down a ramp to standstill, then the
+/// drive holds zero torque.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QuickStop {
+    /// Speed set-point, rad/s.
+    pub omega_ref_radps: f64,
+    /// The encoder speed low-passed over `SPEED_FILTER_S`, rad/s.
+    filtered_radps: f64,
+    /// Time the wheel has been still with the set-point at zero, s.
+    still_s: f64,
+}
+
+impl QuickStop {
+    pub fn start(speed_radps: f64) -> Self {
+        Self {
+            omega_ref_radps: speed_radps,
+            filtered_radps: speed_radps,
+            still_s: 0.0,
+        }
+    }
+
+    /// The torque for the next `dt` seconds at wheel speed `speed`; `None` once at standstill.
+    pub fn torque(&mut self, p: &DriveParams, speed: f64, dt: f64) -> Option<f64> {
+        let step = p.quick_stop_decel_radps2 * dt;
+        let w = self.omega_ref_radps;
+        self.omega_ref_radps = if w.abs() <= step {
+            0.0
+        } else {
+            w - step * w.signum()
+        };
+        self.filtered_radps += (dt / SPEED_FILTER_S).min(1.0) * (speed - self.filtered_radps);
+        let speed = self.filtered_radps;
+        if self.omega_ref_radps == 0.0 && speed.abs() < STILL_RADPS {
+            self.still_s += dt;
+        } else {
+            self.still_s = 0.0;
+        }
+        let tau = p.quick_stop_gain_nm_per_radps * (self.omega_ref_radps - speed);
+        (self.still_s < STILL_S).then(|| tau.clamp(-p.quick_stop_torque_nm, p.quick_stop_torque_nm))
+    }
 }
 
 /// State of one drive: the torque it applies now.

@@ -9,11 +9,13 @@
 //! the bus delivers what wins arbitration -> the firmware application takes its frames and
 //! ticks -> its frames go on the bus -> the drives take theirs -> the plant integrates.
 
+use can_protocol::spec::id;
 use can_protocol::{
     decode, CanFrame, ControllerState, Decoded, Drive, DriveFault, Message, RxStats,
 };
 use controller_core::trajectory::reference;
 use controller_core::{Diagnostics, Measurement};
+use embedded_can::{Frame, Id};
 use firmware::{App, AppConfig};
 use serde::Serialize;
 
@@ -24,6 +26,7 @@ use crate::plant::Plant;
 use crate::rng::Rng;
 use crate::scenario::{FaultSection, Scenario, ScenarioError};
 use crate::sim::{integrate, plant_of, Row};
+use crate::stopping::{stop_report, StopReport};
 
 /// Something that happened on the bus or to a node: `t` is tracking time (t = 0 at the first
 /// tracking tick, the time of log.csv), `power_up_s` the time since the nodes powered up.
@@ -53,6 +56,8 @@ pub struct BusReport {
     pub stop_cause: Option<String>,
     /// First injected fault to the first period with every drive's torque set-point at zero, s.
     pub time_to_zero_torque_s: Option<f64>,
+    /// The stop from the first fault (or emergency-stop frame) on, from the true motion.
+    pub stop: Option<StopReport>,
     pub events: Vec<Event>,
     pub frames: Vec<NodeFrames>,
     pub bus: BusCounts,
@@ -197,6 +202,12 @@ impl<'s> Rig<'s> {
                 "injected: the host sends an emergency stop".into(),
             ));
         }
+        if f.controller_dead {
+            scheduled.push((
+                f.controller_dead_at_s,
+                "injected: the controller node dies".into(),
+            ));
+        }
         if let Some(b) = babbler {
             scheduled.push((
                 b.start_s,
@@ -308,9 +319,21 @@ impl<'s> Rig<'s> {
         out
     }
 
-    /// A frame seen on the bus this period.
+    /// A frame seen on the bus this period. An emergency-stop frame from any node (the host,
+    /// or `cansend` on a real bus) starts the stop that the report measures.
     pub fn receive(&mut self, frame: &CanFrame) {
         let t = self.t_sim();
+        let estop = matches!(frame.id(), Id::Standard(s) if s.as_raw() == id::EMERGENCY_STOP);
+        if let (true, Some(tt)) = (estop, self.tracking_t()) {
+            if self.first_fault.is_none() {
+                self.first_fault = Some(tt);
+                self.events.push(Event {
+                    power_up_s: t,
+                    t: Some(tt),
+                    what: "an emergency-stop frame is on the bus".into(),
+                });
+            }
+        }
         for node in self.drives.iter_mut() {
             node.on_frame(frame, t, &self.sc.drive);
         }
@@ -448,6 +471,10 @@ impl<'s> Rig<'s> {
         overruns: u64,
     ) -> BusRun {
         let summary = summarize(self.sc, &self.rows);
+        let decel = f64::from(AppConfig::paper().brake.decel_mps2);
+        let stop = self
+            .first_fault
+            .and_then(|t| stop_report(&self.sc.vehicle, &self.rows, t, decel));
         let mut frames = vec![];
         let row = |node: String, s: RxStats| NodeFrames {
             node,
@@ -471,6 +498,7 @@ impl<'s> Rig<'s> {
             final_state: state.name().to_string(),
             stop_cause: cause,
             time_to_zero_torque_s: self.first_fault.zip(self.zero_at).map(|(a, b)| b - a),
+            stop,
             events: self.events,
             frames,
             bus,
@@ -515,10 +543,16 @@ pub fn simulate_bus(
             }
             rig.receive(&fr);
         }
-        // The controller decides; its frames reach the drives in the same period.
+        // The controller decides; its frames reach the drives in the same period (unless it
+        // is dead).
         let out = app.tick();
+        let f = &sc.faults;
+        let dead = f.controller_dead
+            && rig
+                .tracking_t()
+                .is_some_and(|t| t >= f.controller_dead_at_s);
         let mut commanded = None;
-        for fr in out.frames() {
+        for fr in out.frames().filter(|_| !dead) {
             if let Ok(Decoded {
                 message: Message::TorqueCommand(c),
                 ..

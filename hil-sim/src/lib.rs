@@ -2,6 +2,7 @@
 
 pub mod bus;
 pub mod drive;
+pub mod fault_table;
 pub mod hil;
 pub mod metrics;
 pub mod nodes;
@@ -13,4 +14,5 @@ pub mod scenario;
 pub mod sim;
 #[cfg(target_os = "linux")]
 pub mod socket;
+pub mod stopping;
 pub mod table;

@@ -1,6 +1,7 @@
 //! `hil-sim`: closed-loop runs of the 4WD SSMR controller against a simulated robot.
 
 use clap::{Parser, Subcommand};
+use hil_sim::fault_table;
 use hil_sim::hil::{simulate_bus, BusSummary, Pacing};
 use hil_sim::output::write_run;
 use hil_sim::plant::PlantModel;
@@ -73,6 +74,14 @@ enum Command {
         out: PathBuf,
         #[arg(long, default_value_t = 40.0)]
         duration: f64,
+    },
+    /// Every fault scenario of a folder on the in-process bus, on the paper circle and the
+    /// line: the outcome and how the robot stopped (faults.md and faults.json).
+    Faults {
+        #[arg(long, default_value = "hil-sim/scenarios/faults")]
+        scenarios: PathBuf,
+        #[arg(long, default_value = "out/faults")]
+        out: PathBuf,
     },
 }
 
@@ -186,6 +195,19 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             std::fs::write(out.join("table.md"), &md)?;
             std::fs::write(
                 out.join("table.json"),
+                serde_json::to_string_pretty(&serde_json::json!({ "rows": rows }))? + "\n",
+            )?;
+            print!("{md}");
+            println!("wrote {}", out.display());
+        }
+        Command::Faults { scenarios, out } => {
+            std::fs::create_dir_all(&out)
+                .map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+            let rows = fault_table::run_faults(&scenarios, |what| eprintln!("running {what}"))?;
+            let md = fault_table::markdown(&rows);
+            std::fs::write(out.join("faults.md"), &md)?;
+            std::fs::write(
+                out.join("faults.json"),
                 serde_json::to_string_pretty(&serde_json::json!({ "rows": rows }))? + "\n",
             )?;
             print!("{md}");

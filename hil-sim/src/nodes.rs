@@ -8,11 +8,19 @@ use can_protocol::{
     SensorState, SensorStatus, Transmitter, YawRate,
 };
 
-use crate::drive::{self, DriveParams};
+use crate::drive::{self, DriveParams, QuickStop};
 use crate::plant::PlantState;
 use crate::rng::Rng;
 
 /// A torque servo drive: its state machine, command watchdog and feedback.
+///
+/// Its own safety reactions, as real servo drives have them:
+/// - **command watchdog:** no valid torque command for `watchdog_s` latches CommandTimeout, and
+///   the fault reaction brakes the wheel down a quick-stop ramp to standstill (its own speed
+///   loop on its encoder), then holds zero torque;
+/// - **emergency stop:** a frame on 0x000 lets the controller brake for at most
+///   `estop_sto_delay_s` (SS1-t), then latches EmergencyStop with the torque off;
+/// - an injected over-current fault cuts the torque at once.
 pub struct DriveNode {
     pub drive: Drive,
     pub state: DriveState,
@@ -31,6 +39,10 @@ pub struct DriveNode {
     counts_before: Option<i64>,
     /// The encoder speed of the last feedback, rad/s.
     pub last_speed_radps: f64,
+    /// The quick-stop fault reaction, while it runs.
+    pub quick_stop: Option<QuickStop>,
+    /// When the first emergency-stop frame arrived, s.
+    estop_at_s: Option<f64>,
 }
 
 impl DriveNode {
@@ -49,6 +61,8 @@ impl DriveNode {
             fault_at: None,
             counts_before: None,
             last_speed_radps: 0.0,
+            quick_stop: None,
+            estop_at_s: None,
         }
     }
 
@@ -59,6 +73,7 @@ impl DriveNode {
     fn trip(&mut self, fault: DriveFault, p: &DriveParams) {
         self.state = DriveState::Fault;
         self.fault = fault;
+        self.quick_stop = None;
         self.torque.command(p, 0.0);
     }
 
@@ -68,16 +83,17 @@ impl DriveNode {
             return;
         };
         match r.message {
-            Message::EmergencyStop(_) => self.trip(DriveFault::EmergencyStop, p),
+            Message::EmergencyStop(_) => {
+                self.estop_at_s.get_or_insert(t);
+            }
             Message::TorqueCommand(c) => {
                 self.last_command_s = t;
                 let tau = c.torque_nm[self.drive as usize];
-                let set = if self.state == DriveState::Enabled {
-                    tau
-                } else {
-                    0.0
-                };
-                self.torque.command(p, f64::from(set));
+                if self.state == DriveState::Enabled {
+                    self.torque.command(p, f64::from(tau));
+                } else if self.quick_stop.is_none() {
+                    self.torque.command(p, 0.0);
+                }
             }
             Message::DriveControl(c) if c.drive == self.drive => match (c.command, self.state) {
                 (DriveCommand::Enable, DriveState::Disabled) => {
@@ -92,6 +108,8 @@ impl DriveNode {
                 (DriveCommand::ClearFault, DriveState::Fault) => {
                     self.state = DriveState::Disabled;
                     self.fault = DriveFault::None;
+                    self.quick_stop = None;
+                    self.torque.command(p, 0.0);
                 }
                 _ => {}
             },
@@ -114,13 +132,27 @@ impl DriveNode {
                 self.trip(fault, p);
             }
         }
-        if self.state == DriveState::Enabled && t - self.last_command_s > self.watchdog_s {
-            self.trip(DriveFault::CommandTimeout, p);
+        let sto_due = self
+            .estop_at_s
+            .is_some_and(|at| t - at >= p.estop_sto_delay_s);
+        if sto_due && self.state == DriveState::Enabled {
+            self.trip(DriveFault::EmergencyStop, p);
         }
         let counts = drive::encoder_counts(p, phi_rad);
         let before = self.counts_before.replace(counts).unwrap_or(counts);
         let speed = drive::encoder_speed(p, counts, before, period_s);
         self.last_speed_radps = speed;
+        if self.state == DriveState::Enabled && t - self.last_command_s > self.watchdog_s {
+            self.trip(DriveFault::CommandTimeout, p);
+            self.quick_stop = Some(QuickStop::start(speed));
+        }
+        if let Some(q) = self.quick_stop.as_mut() {
+            let tau = q.torque(p, speed, period_s);
+            self.torque.command(p, tau.unwrap_or(0.0));
+            if tau.is_none() {
+                self.quick_stop = None;
+            }
+        }
         if self.silent_from_s.is_some_and(|s| t >= s) {
             return vec![];
         }
@@ -295,5 +327,93 @@ impl HostNode {
 impl Default for HostNode {
     fn default() -> Self {
         Self::new()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use can_protocol::{DriveControl, TorqueCommand};
+
+    const P: DriveParams = DriveParams::DEFAULT;
+    const PERIOD: f64 = 1e-3;
+
+    fn frame(tx: &mut Transmitter, m: Message) -> CanFrame {
+        tx.encode(&m).unwrap()
+    }
+
+    /// An enabled FL drive.
+    fn enabled(tx: &mut Transmitter) -> DriveNode {
+        let mut d = DriveNode::new(Drive::Fl, 0.005);
+        let enable = DriveControl {
+            drive: Drive::Fl,
+            command: DriveCommand::Enable,
+        };
+        d.on_frame(&frame(tx, Message::DriveControl(enable)), 0.0, &P);
+        assert_eq!(d.state, DriveState::Enabled);
+        d
+    }
+
+    fn command(tx: &mut Transmitter, tau: f32) -> CanFrame {
+        frame(
+            tx,
+            Message::TorqueCommand(TorqueCommand {
+                torque_nm: [tau; 4],
+            }),
+        )
+    }
+
+    #[test]
+    fn a_fired_watchdog_brakes_the_wheel_to_standstill_then_holds_zero_torque() {
+        let mut tx = Transmitter::default();
+        let mut d = enabled(&mut tx);
+        // The wheel of a quarter of the robot (I_w + m r^2 / 4 = 1.6 kg m^2) at 2.5 rad/s.
+        let (inertia, mut omega, mut phi) = (1.6, 2.5, 0.0);
+        let mut t = 0.0;
+        let mut braked = false;
+        for _ in 0..2000 {
+            d.tick(t, PERIOD, phi, false, &P);
+            if d.state == DriveState::Fault && d.quick_stop.is_some() {
+                braked = true;
+                assert!(d.torque.setpoint_nm <= 0.0, "brakes against the motion");
+            }
+            omega += d.torque.setpoint_nm / inertia * PERIOD;
+            phi += omega * PERIOD;
+            t += PERIOD;
+        }
+        assert!(braked);
+        assert_eq!(d.fault, DriveFault::CommandTimeout);
+        assert!(omega.abs() < 0.05, "{omega} rad/s");
+        assert_eq!(d.torque.setpoint_nm, 0.0);
+        // Commands that come back later do not drive a faulted wheel.
+        d.on_frame(&command(&mut tx, 40.0), t, &P);
+        d.tick(t, PERIOD, phi, false, &P);
+        assert_eq!(d.torque.setpoint_nm, 0.0);
+    }
+
+    #[test]
+    fn an_emergency_stop_leaves_the_controller_its_braking_time_then_cuts_the_torque() {
+        let mut tx = Transmitter::default();
+        let mut d = enabled(&mut tx);
+        let stop = EmergencyStop { source: Node::Host };
+        d.on_frame(&frame(&mut tx, Message::EmergencyStop(stop)), 0.0, &P);
+        let mut t = 0.0;
+        while t < P.estop_sto_delay_s - 0.01 {
+            d.on_frame(&command(&mut tx, -20.0), t, &P);
+            d.tick(t, PERIOD, 0.0, false, &P);
+            assert_eq!(d.state, DriveState::Enabled, "at {t} s");
+            assert_eq!(d.torque.setpoint_nm, -20.0);
+            t += PERIOD;
+        }
+        for _ in 0..20 {
+            d.on_frame(&command(&mut tx, -20.0), t, &P);
+            d.tick(t, PERIOD, 0.0, false, &P);
+            t += PERIOD;
+        }
+        assert_eq!(
+            (d.state, d.fault),
+            (DriveState::Fault, DriveFault::EmergencyStop)
+        );
+        assert_eq!(d.torque.setpoint_nm, 0.0);
     }
 }

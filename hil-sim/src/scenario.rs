@@ -83,6 +83,11 @@ pub struct FaultSection {
     /// The host sends an emergency stop at `emergency_stop_at_s`.
     pub emergency_stop: bool,
     pub emergency_stop_at_s: f64,
+    /// The controller node dies at `controller_dead_at_s`: nothing it sends reaches the bus
+    /// from then on, and the drives' command watchdogs must stop the robot. In-process only
+    /// (on a real bus, stop the node).
+    pub controller_dead: bool,
+    pub controller_dead_at_s: f64,
     /// A node floods `babbler_id` with random frames at `babbler_rate_hz` in [start, end).
     pub babbler_id: u16,
     pub babbler_rate_hz: f64,
@@ -122,6 +127,8 @@ impl FaultSection {
             pose_dropout_end_s: 0.0,
             emergency_stop: false,
             emergency_stop_at_s: 0.0,
+            controller_dead: false,
+            controller_dead_at_s: 0.0,
             babbler_id: 0x001,
             babbler_rate_hz: 0.0,
             babbler_start_s: 0.0,
@@ -440,6 +447,13 @@ impl Scenario {
             ("drive.tau_max_nm", dr.tau_max_nm),
             ("drive.time_constant_s", dr.time_constant_s),
             ("drive.torque_step_nm", dr.torque_step_nm),
+            ("drive.quick_stop_decel_radps2", dr.quick_stop_decel_radps2),
+            (
+                "drive.quick_stop_gain_nm_per_radps",
+                dr.quick_stop_gain_nm_per_radps,
+            ),
+            ("drive.quick_stop_torque_nm", dr.quick_stop_torque_nm),
+            ("drive.estop_sto_delay_s", dr.estop_sto_delay_s),
             (
                 "drive.encoder_counts_per_rev",
                 dr.encoder_counts_per_rev as f64,

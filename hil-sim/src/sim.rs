@@ -47,11 +47,13 @@ pub struct Row {
     pub tau: [f32; 4],
     /// Wheel speeds from the drives' encoders, rad/s.
     pub omega_m: [f64; 4],
+    /// True wheel speeds, rad/s.
+    pub omega: [f64; 4],
     pub step_ok: bool,
 }
 
 /// Column names of [`Row`] in log.csv, in order.
-pub const COLUMNS: [&str; 39] = [
+pub const COLUMNS: [&str; 43] = [
     "t",
     "x",
     "y",
@@ -88,6 +90,10 @@ pub const COLUMNS: [&str; 39] = [
     "omega_rl_m",
     "omega_fr_m",
     "omega_rr_m",
+    "omega_fl",
+    "omega_rl",
+    "omega_fr",
+    "omega_rr",
     "step_ok",
     "plant_vy_minus_dw",
     "e_pos",
@@ -240,6 +246,7 @@ impl Row {
             w_d_dot: r.w_d_dot,
             tau,
             omega_m,
+            omega: s.omega,
             ..Default::default()
         }
     }
@@ -289,6 +296,7 @@ impl Row {
         );
         f.extend(self.tau.map(|v| v.to_string()));
         f.extend(self.omega_m.map(|v| v.to_string()));
+        f.extend(self.omega.map(|v| v.to_string()));
         f.push(u8::from(self.step_ok).to_string());
         f.push((self.vy - d * self.w).to_string());
         f.push(self.pos_err(d).to_string());

@@ -45,6 +45,12 @@ pub fn simulate_socket(
 ) -> Result<BusRun, ScenarioError> {
     let socket = firmware::socket::open(iface)
         .map_err(|e| ScenarioError(format!("{e}; or run in-process without --can")))?;
+    if sc.faults.controller_dead {
+        return Err(ScenarioError(
+            "faults.controller_dead: only in-process; on a real bus, stop the controller node"
+                .into(),
+        ));
+    }
     let mut rig = Rig::new(sc)?;
     let mut rng = Rng::new(sc.seed ^ 0x50C);
     let faults = &sc.faults;

@@ -35,14 +35,6 @@ fn assert_rides_through(r: &BusRun) {
     assert!(r.summary.steady_rms_pos_err_m <= 0.02, "{:?}", r.summary);
 }
 
-/// The commanded torques from tracking time `t` on are all zero.
-fn zero_from(run: &BusRun, t: f64) -> bool {
-    run.rows
-        .iter()
-        .filter(|r| r.t >= t - 1e-9)
-        .all(|r| r.tau == [0.0; 4])
-}
-
 #[test]
 fn the_default_run_tracks_through_firmware_protocol_and_drives() {
     let sc = paper(40.0);
@@ -83,54 +75,101 @@ fn two_lockstep_runs_are_byte_identical() {
     assert_ne!(csv(&run(&sc), &sc), csv(&a, &sc), "the seed must matter");
 }
 
-#[test]
-fn a_silent_drive_means_zero_torque_within_three_periods() {
-    let mut sc = paper(3.0);
-    sc.faults.drive_silent = "FR".into();
-    sc.faults.drive_silent_at_s = 2.0;
-    let r = run(&sc);
-    let ttz = r.report.time_to_zero_torque_s.expect("torque reached zero");
-    assert!(ttz <= 3.0 * PERIOD_S + 1e-9, "{ttz} s");
-    assert!(zero_from(&r, 2.0 + ttz));
-    assert!(
-        r.report
-            .stop_cause
-            .as_deref()
-            .unwrap()
-            .contains("FeedbackTimeout(Fr)"),
-        "{:?}",
-        r.report.stop_cause
+/// A fault scenario of `hil-sim/scenarios/faults/` on `preset` at perturbation `p`.
+fn fault_scenario(file: &str, preset: &str, p: f64) -> Scenario {
+    let path = format!(
+        "{}/scenarios/faults/{file}.toml",
+        env!("CARGO_MANIFEST_DIR")
     );
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut sc = Scenario::from_toml(&text, preset).unwrap();
+    sc.perturbation = p;
+    sc
+}
+
+/// Tracking time of the controller's first move out of Tracking, s.
+fn stop_began(r: &BusRun) -> f64 {
+    r.report
+        .events
+        .iter()
+        .find(|e| e.what.starts_with("controller: Tracking ->"))
+        .and_then(|e| e.t)
+        .expect("the controller left Tracking")
+}
+
+/// The stop measured from the true motion is within `k` times the braking bound
+/// v^2 / (2 a_max) x 1.5 + 0.05 m, turns the robot less than `max_turn_rad`, locks no wheel for
+/// more than 50 ms, and ends with every drive's torque set-point at zero (the robot then
+/// stays at standstill to the end: the report's standstill is for good).
+fn assert_stops_within(r: &BusRun, k: f64, max_turn_rad: f64, what: &str) {
+    let s = r.report.stop.as_ref().expect("a stop report");
+    let bound = k * (1.5 * s.floor_m + 0.05);
+    assert!(
+        s.time_to_standstill_s.is_some(),
+        "{what}: never at standstill: {s:?}"
+    );
+    assert!(
+        s.distance_m <= bound,
+        "{what}: {} m > {bound} m: {s:?}",
+        s.distance_m
+    );
+    assert!(s.max_heading_change_rad < max_turn_rad, "{what}: {s:?}");
+    assert!(s.longest_wheel_lock_s <= 0.05, "{what}: {s:?}");
+    assert!(
+        s.speed_mps > 0.3,
+        "{what}: the fault must come while driving: {s:?}"
+    );
+    assert!(r.report.time_to_zero_torque_s.is_some(), "{what}");
 }
 
 #[test]
-fn a_drive_fault_means_zero_torque_within_three_periods() {
-    let mut sc = paper(3.0);
-    sc.faults.drive_fault = "RL".into();
-    sc.faults.drive_fault_at_s = 1.5;
-    let r = run(&sc);
-    let ttz = r.report.time_to_zero_torque_s.unwrap();
-    assert!(ttz <= 3.0 * PERIOD_S + 1e-9, "{ttz} s");
-    assert!(r
-        .report
-        .stop_cause
-        .as_deref()
-        .unwrap()
-        .contains("DriveFault(Rl)"));
+fn every_fault_the_drives_answer_brakes_to_standstill_within_the_bound() {
+    // (scenario, detection time limit s, bound factor, heading change limit rad). A silent
+    // drive is noticed after its 3-period time-out; a lost pose after its 50 ms time-out plus
+    // the age of the last pose (a 10 ms period and 2 ms latency) and 3 periods. With a drive
+    // lost or faulted the three others brake, within twice the bound, turning under 0.5 rad.
+    let cases = [
+        ("emergency-stop", PERIOD_S, 1.0, 0.2),
+        (
+            "pose-dropout",
+            0.05 + 0.01 + 0.002 + 3.0 * PERIOD_S,
+            1.0,
+            0.2,
+        ),
+        ("drive-silent", 3.0 * PERIOD_S, 2.0, 0.5),
+        ("drive-fault", PERIOD_S, 2.0, 0.5),
+    ];
+    for (file, detect_s, k, turn) in cases {
+        for preset in ["paper-circle", "line"] {
+            for p in [0.0, 0.875] {
+                let sc = fault_scenario(file, preset, p);
+                let what = format!("{file} on {preset} at p = {p}");
+                let r = run(&sc);
+                assert_eq!(r.report.final_state, "SafeStop", "{what}");
+                let began = stop_began(&r) - r.report.stop.as_ref().unwrap().from_t_s;
+                assert!(
+                    began <= detect_s + 1e-9,
+                    "{what}: braking began {began} s after the fault"
+                );
+                assert_stops_within(&r, k, turn, &what);
+                // The controller ended it: zero torque commanded, the drives disabled.
+                assert_eq!(r.rows.last().unwrap().tau, [0.0; 4], "{what}");
+                let disabled = r
+                    .report
+                    .events
+                    .iter()
+                    .filter(|e| e.what.contains("-> Disabled"))
+                    .count();
+                assert!(disabled >= 3, "{what}: {:?}", r.report.events);
+            }
+        }
+    }
 }
 
 #[test]
-fn a_pose_dropout_past_its_timeout_stops_and_a_short_one_is_ridden_through() {
+fn a_pose_dropout_shorter_than_its_timeout_is_ridden_through() {
     let mut sc = paper(3.0);
     sc.faults.pose_dropout_start_s = 1.0;
-    sc.faults.pose_dropout_end_s = 2.0;
-    let r = run(&sc);
-    // The last pose before the dropout is at most one pose period (10 ms) old when it starts;
-    // the rule allows 50 ms; then zero torque within 3 periods.
-    let ttz = r.report.time_to_zero_torque_s.unwrap();
-    assert!(ttz <= 0.05 + 0.01 + 0.002 + 3.0 * PERIOD_S, "{ttz} s");
-    assert!(r.report.stop_cause.as_deref() == Some("PoseTimeout"));
-
     sc.faults.pose_dropout_end_s = 1.03;
     let r = run(&sc);
     assert_eq!(
@@ -141,16 +180,26 @@ fn a_pose_dropout_past_its_timeout_stops_and_a_short_one_is_ridden_through() {
 }
 
 #[test]
-fn an_emergency_stop_zeroes_the_torque_on_the_next_tick() {
-    let mut sc = paper(3.0);
-    sc.faults.emergency_stop = true;
-    sc.faults.emergency_stop_at_s = 1.0;
-    let r = run(&sc);
-    assert!(r.report.time_to_zero_torque_s.unwrap() <= PERIOD_S + 1e-9);
-    assert!(zero_from(&r, 1.0 + PERIOD_S));
-    assert_eq!(r.report.stop_cause.as_deref(), Some("EmergencyStop"));
+fn a_dead_controller_is_stopped_by_the_drives_own_quick_stops() {
+    // Every drive's watchdog fires and its own ramp (2 m/s^2 at the wheel, like the
+    // controller's) brakes its wheel. Its speed loop has no feed-forward and lags the ramp, so
+    // the bound is twice the controller's.
+    for preset in ["paper-circle", "line"] {
+        for p in [0.0, 0.875] {
+            let sc = fault_scenario("controller-dead", preset, p);
+            let what = format!("dead controller on {preset} at p = {p}");
+            let r = run(&sc);
+            let timeouts = r
+                .report
+                .events
+                .iter()
+                .filter(|e| e.what.ends_with("-> Fault (CommandTimeout)"))
+                .count();
+            assert_eq!(timeouts, 4, "{what}: {:?}", r.report.events);
+            assert_stops_within(&r, 2.0, 0.2, &what);
+        }
+    }
 }
-
 #[test]
 fn corrupted_and_dropped_frames_are_counted_and_ridden_through() {
     let mut sc = paper(20.0);
@@ -175,22 +224,25 @@ fn corrupted_and_dropped_frames_are_counted_and_ridden_through() {
 }
 
 #[test]
-fn a_babbling_node_starves_the_bus_and_the_drives_zero_their_torque() {
-    let mut sc = paper(2.0);
+fn a_babbling_node_starves_the_bus_and_the_drives_brake_by_themselves() {
+    let mut sc = paper(3.0);
     sc.faults.babbler_id = 0x001;
     sc.faults.babbler_rate_hz = 20_000.0;
     sc.faults.babbler_start_s = 1.0;
-    sc.faults.babbler_end_s = 2.0;
+    sc.faults.babbler_end_s = 3.0;
     let r = run(&sc);
-    // Nothing else gets through: the drives' command watchdogs (3 ms) zero them.
-    let ttz = r.report.time_to_zero_torque_s.unwrap();
-    assert!(ttz <= sc.bus.drive_watchdog_s + 2.0 * PERIOD_S, "{ttz} s");
+    // Nothing else gets through: the drives' command watchdogs fire within their 5 ms and
+    // their quick stops bring the robot to standstill.
     assert!(r
         .report
         .events
         .iter()
+        .filter(|e| e
+            .t
+            .is_some_and(|t| t <= 1.0 + sc.bus.drive_watchdog_s + 2.0 * PERIOD_S))
         .any(|e| e.what.contains("CommandTimeout")));
     assert!(r.report.bus.babbled > 10_000);
+    assert_stops_within(&r, 2.0, 0.2, "babbler");
 }
 
 #[test]

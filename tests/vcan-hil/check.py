@@ -26,16 +26,6 @@ def frames(out, case):
     return list(can.LogReader(path)) if os.path.exists(path) else []
 
 
-def commands(db, msgs, start=0):
-    """The torque commands (four floats) in the log from index `start` on."""
-    out = []
-    for m in msgs[start:]:
-        if not m.is_extended_id and m.arbitration_id == 0x010 and len(m.data) == 8:
-            s = db.decode_message(0x010, bytes(m.data))
-            out.append([s["Torque_FL"], s["Torque_RL"], s["Torque_FR"], s["Torque_RR"]])
-    return out
-
-
 def main(out, dbc_path):
     db = cantools.database.load_file(dbc_path)
     results = []
@@ -58,23 +48,31 @@ def main(out, dbc_path):
         pos, head, text = steady(case)
         check(f"{case} circle converges", ran(case) and pos <= 0.02 and head <= 0.02, text)
 
-    msgs = frames(out, "drive-silent")
-    fr = [i for i, m in enumerate(msgs) if not m.is_extended_id and m.arbitration_id == 0x022]
-    fw = load(out, "drive-silent", "fw.json", {})
-    after = commands(db, msgs, fr[-1] + 1) if fr else []
-    zero = next((i for i, c in enumerate(after) if all(t == 0 for t in c)), None)
-    # The first command answers FR's last feedback; then at most 3 periods without it.
-    check("silent drive -> zero torque within 3 periods", ran("drive-silent") and zero is not None
-          and zero <= 4 and "FeedbackTimeout(Fr)" in str(fw.get("cause")),
-          f"{zero} non-zero commands after FR's last feedback, firmware {fw.get('state')} {fw.get('cause')}")
+    def stopped(case, k, max_turn):
+        """The simulator's stop report (from the plant's true motion, from the stop's first
+        frame on): standstill within k x (v^2 / (2 a_max) x 1.5 + 0.05 m), turning less than
+        max_turn rad, no wheel locked over 50 ms."""
+        s = (load(out, case, "summary.json") or {}).get("bus", {}).get("stop")
+        if not s or s["time_to_standstill_s"] is None:
+            return False, f"no standstill: {s}"
+        bound = k * (1.5 * s["floor_m"] + 0.05)
+        ok = (s["distance_m"] <= bound and s["max_heading_change_rad"] < max_turn
+              and s["longest_wheel_lock_s"] <= 0.05 and s["speed_mps"] > 0.3)
+        return ok, (f"from {s['speed_mps']:.2f} m/s: standstill after {s['time_to_standstill_s']:.3f} s "
+                    f"and {s['distance_m']:.3f} m (bound {bound:.3f} m), turned {s['max_heading_change_rad']:.3f} rad, "
+                    f"longest wheel lock {s['longest_wheel_lock_s']:.3f} s")
 
-    msgs = frames(out, "estop")
-    stops = [i for i, m in enumerate(msgs) if not m.is_extended_id and m.arbitration_id == 0x000]
-    nxt = commands(db, msgs, stops[0] + 1)[:1] if stops else []
+    fw = load(out, "drive-silent", "fw.json", {})
+    ok, text = stopped("drive-silent", 2.0, 0.5)
+    check("silent drive -> the other drives brake to standstill", ran("drive-silent") and ok
+          and "FeedbackTimeout(Fr)" in str(fw.get("cause")) and fw.get("state") == "SafeStop",
+          f"{text}, firmware {fw.get('state')} {fw.get('cause')}")
+
     fw = load(out, "estop", "fw.json", {})
-    check("cansend emergency stop -> zero torque on the next cycle",
-          ran("estop") and nxt == [[0.0] * 4] and fw.get("cause") == "EmergencyStop",
-          f"next command {nxt}, firmware {fw.get('state')} {fw.get('cause')}")
+    ok, text = stopped("estop", 1.0, 0.2)
+    check("cansend emergency stop -> braking to standstill",
+          ran("estop") and ok and fw.get("cause") == "EmergencyStop" and fw.get("state") == "SafeStop",
+          f"{text}, firmware {fw.get('state')} {fw.get('cause')}")
 
     msgs = frames(out, "garbage")
     garbage = sum(1 for m in msgs if m.is_extended_id or m.is_remote_frame)
