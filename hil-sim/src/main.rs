@@ -5,6 +5,7 @@ use hil_sim::fault_table;
 use hil_sim::hil::{simulate_bus, BusSummary, Pacing};
 use hil_sim::output::write_run;
 use hil_sim::plant::PlantModel;
+use hil_sim::plots::plot_stop;
 use hil_sim::scenario::Scenario;
 use hil_sim::sim::simulate;
 use hil_sim::socket::simulate_socket;
@@ -172,6 +173,9 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                     bus: &run.report,
                 };
                 write_run(&out, &run.rows, &summary, Some(&run.candump), d, plots)?;
+                if let (Some(title), Some(stop)) = (plots, &run.report.stop) {
+                    plot_stop(&out, &run.rows, stop, title)?;
+                }
                 serde_json::to_value(&summary)?
             };
             bar.finish_and_clear();

@@ -1,8 +1,9 @@
 //! PNG plots of one run, after the paper's Fig. 8: (a) the XY path against the reference,
 //! (b) desired, commanded and actual v and w, (c) the left and right side forces; plus the
-//! tracking errors over time. The font is embedded (DejaVu Sans), so no system fonts are needed.
+//! tracking errors over time; and, for a run that stopped, how it stopped. The font is embedded (DejaVu Sans), so no system fonts are needed.
 
 use crate::sim::Row;
+use crate::stopping::StopReport;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -200,5 +201,101 @@ pub fn plot_run(dir: &Path, rows: &[Row], d: f64, title: &str) -> PlotResult {
         panel(&parts[1], "heading error", "[rad]", &h)?;
         root.present()?;
     }
+    Ok(())
+}
+
+/// Writes stop.png: the COM's path from the stop's start (in the robot's frame then, cm:
+/// forward and left) and its speed and yaw rate, from 0.5 s before the stop to 0.5 s after
+/// standstill (or the end of the run).
+pub fn plot_stop(dir: &Path, rows: &[Row], stop: &StopReport, title: &str) -> PlotResult {
+    register_font();
+    let t0 = stop.from_t_s;
+    let t1 = t0 + stop.time_to_standstill_s.unwrap_or(f64::INFINITY) + 0.5;
+    let window: Vec<&Row> = rows
+        .iter()
+        .filter(|r| r.t >= t0 - 0.5 && r.t <= t1)
+        .collect();
+    let Some(origin) = rows.iter().find(|r| r.t >= t0 - 1e-9) else {
+        return Ok(());
+    };
+    let (c, s) = (origin.theta.cos(), origin.theta.sin());
+    let local = |r: &Row| {
+        let (dx, dy) = (r.x - origin.x, r.y - origin.y);
+        (100.0 * (c * dx + s * dy), 100.0 * (-s * dx + c * dy))
+    };
+    let file = dir.join("stop.png");
+    let root = BitMapBackend::new(&file, (1400, 700)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (left, right) = root.split_horizontally(700);
+    let path: Vec<(f64, f64)> = window.iter().map(|r| local(r)).collect();
+    let braking: Vec<(f64, f64)> = window
+        .iter()
+        .filter(|r| r.t >= t0 - 1e-9)
+        .map(|r| local(r))
+        .collect();
+    let reach = path
+        .iter()
+        .fold(5.0f64, |m, p| m.max(p.0.abs()).max(p.1.abs()))
+        * 1.1;
+    let mut chart = ChartBuilder::on(&left)
+        .caption(
+            format!(
+                "{title}: stop in {:.1} cm (floor {:.1} cm)",
+                100.0 * stop.distance_m,
+                100.0 * stop.floor_m
+            ),
+            ("sans-serif", 20),
+        )
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(-reach..reach, -reach..reach)?;
+    chart
+        .configure_mesh()
+        .x_desc("forward at the stop's start [cm]")
+        .y_desc("left [cm]")
+        .draw()?;
+    chart
+        .draw_series(LineSeries::new(path, REFERENCE.stroke_width(2)))?
+        .label("COM, 0.5 s before")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], REFERENCE.stroke_width(2)));
+    let end = braking.last().copied();
+    chart
+        .draw_series(LineSeries::new(braking, ACTUAL.stroke_width(3)))?
+        .label("COM while stopping")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], ACTUAL.stroke_width(3)));
+    chart.draw_series(
+        [(0.0, 0.0)]
+            .into_iter()
+            .chain(end)
+            .map(|p| Circle::new(p, 6, RIGHT.filled())),
+    )?;
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    let parts = right.split_evenly((2, 1));
+    let speed: Vec<Row> = window
+        .iter()
+        .map(|r| Row {
+            t: r.t - t0 + 0.5,
+            ..**r
+        })
+        .collect();
+    panel(
+        &parts[0],
+        "COM speed (t = 0.5 s: the stop starts)",
+        "[m/s]",
+        &[series(&speed, "|v|", ACTUAL, |r| r.vx.hypot(r.vy))],
+    )?;
+    panel(
+        &parts[1],
+        "yaw rate",
+        "[rad/s]",
+        &[series(&speed, "w", ACTUAL, |r| r.w)],
+    )?;
+    root.present()?;
     Ok(())
 }
