@@ -62,7 +62,7 @@ pub fn run_faults(dir: &Path, progress: impl Fn(&str)) -> Result<Vec<FaultRow>, 
 /// The table as Markdown.
 pub fn markdown(rows: &[FaultRow]) -> String {
     let mut s = String::from(
-        "| scenario | preset | outcome | fault to zero torque [ms] | to standstill [s] | stopping distance [m] | floor v^2/(2 a_max) [m] | heading change [rad] | peak wheel slip [m/s] | longest wheel lock [ms] |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        "| scenario | preset | outcome | fault to stop decision [ms] | fault to zero torque [ms] | to standstill [s] | stopping distance [m] | floor v^2/(2 a_max) [m] | heading change [rad] | peak wheel slip [m/s] | longest wheel lock [ms] |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         let outcome = match &r.bus.stop_cause {
@@ -75,6 +75,15 @@ pub fn markdown(rows: &[FaultRow]) -> String {
             ),
         };
         let ms = |x: Option<f64>| x.map_or("-".into(), |v| format!("{:.0}", 1e3 * v));
+        // The controller leaving Tracking, after the first fault.
+        let decided = r
+            .bus
+            .events
+            .iter()
+            .find(|e| e.what.starts_with("controller: Tracking ->"))
+            .and_then(|e| e.t)
+            .zip(r.bus.stop.as_ref())
+            .map(|(t, st)| t - st.from_t_s);
         // How it stopped, for the runs that did.
         let stop: [String; 6] = match &r.bus.stop {
             Some(st) if r.bus.stop_cause.is_some() => [
@@ -89,9 +98,10 @@ pub fn markdown(rows: &[FaultRow]) -> String {
             _ => std::array::from_fn(|_| "-".into()),
         };
         s += &format!(
-            "| {} | {} | {outcome} | {} | {} |\n",
+            "| {} | {} | {outcome} | {} | {} | {} |\n",
             r.scenario,
             r.preset,
+            ms(decided),
             ms(r.bus.time_to_zero_torque_s),
             stop.join(" | "),
         );
