@@ -11,7 +11,7 @@ use hil_sim::sim::simulate;
 use hil_sim::socket::simulate_socket;
 use hil_sim::table::{markdown, run_table, table_scenarios};
 use indicatif::{ProgressBar, ProgressStyle};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -193,31 +193,29 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
             let rows = run_table(&scenarios, threads, &|done| bar.set_position(done))?;
             bar.finish_and_clear();
-            std::fs::create_dir_all(&out)
-                .map_err(|e| format!("cannot create {}: {e}", out.display()))?;
-            let md = markdown(&rows);
-            std::fs::write(out.join("table.md"), &md)?;
-            std::fs::write(
-                out.join("table.json"),
-                serde_json::to_string_pretty(&serde_json::json!({ "rows": rows }))? + "\n",
-            )?;
-            print!("{md}");
-            println!("wrote {}", out.display());
+            write_table(&out, "table", &markdown(&rows), &rows)?;
         }
         Command::Faults { scenarios, out } => {
-            std::fs::create_dir_all(&out)
-                .map_err(|e| format!("cannot create {}: {e}", out.display()))?;
             let rows = fault_table::run_faults(&scenarios, |what| eprintln!("running {what}"))?;
-            let md = fault_table::markdown(&rows);
-            std::fs::write(out.join("faults.md"), &md)?;
-            std::fs::write(
-                out.join("faults.json"),
-                serde_json::to_string_pretty(&serde_json::json!({ "rows": rows }))? + "\n",
-            )?;
-            print!("{md}");
-            println!("wrote {}", out.display());
+            write_table(&out, "faults", &fault_table::markdown(&rows), &rows)?;
         }
     }
+    Ok(())
+}
+
+/// Writes NAME.md and NAME.json (`{"rows": [...]}`) into `out` and prints the Markdown.
+fn write_table(
+    out: &Path,
+    name: &str,
+    md: &str,
+    rows: &impl serde::Serialize,
+) -> Result<(), Box<dyn std::error::Error>> {
+    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    std::fs::write(out.join(format!("{name}.md")), md)?;
+    let json = serde_json::to_string_pretty(&serde_json::json!({ "rows": rows }))? + "\n";
+    std::fs::write(out.join(format!("{name}.json")), json)?;
+    print!("{md}");
+    println!("wrote {}", out.display());
     Ok(())
 }
 
