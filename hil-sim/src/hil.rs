@@ -54,6 +54,10 @@ pub struct BusReport {
     /// The controller's state at the end, and why it stopped if it did.
     pub final_state: String,
     pub stop_cause: Option<String>,
+    /// Set when the run ended out of Tracking although nothing asked for a stop (no injected
+    /// fault had come, no emergency-stop frame was on the bus): the cause, or the state. The
+    /// command line exits with 2 then.
+    pub unasked_stop: Option<String>,
     /// First injected fault to the first period with every drive's torque set-point at zero, s.
     pub time_to_zero_torque_s: Option<f64>,
     /// The stop from the first fault (or emergency-stop frame) on, from the true motion.
@@ -491,11 +495,14 @@ impl<'s> Rig<'s> {
                 .map(|n| row(format!("drive {}", n.drive.name()), n.rx_stats())),
         );
         frames.push(row("host".into(), self.host.rx_stats()));
+        let unasked_stop = (state != ControllerState::Tracking && self.first_fault.is_none())
+            .then(|| cause.clone().unwrap_or_else(|| state.name().to_string()));
         let report = BusReport {
             startup_s: self
                 .tracking_start
                 .map_or(f64::NAN, |s| s as f64 * self.period),
             final_state: state.name().to_string(),
+            unasked_stop,
             stop_cause: cause,
             time_to_zero_torque_s: self.first_fault.zip(self.zero_at).map(|(a, b)| b - a),
             stop,

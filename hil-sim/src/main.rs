@@ -97,7 +97,16 @@ fn progress_bar(total: u64, what: &str) -> ProgressBar {
     bar
 }
 
-fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
+/// How a command ended, when it did not fail.
+enum Outcome {
+    /// As the scenario expects.
+    Expected,
+    /// The run stopped, or its controller refused steps, although nothing asked for it.
+    Unasked(String),
+}
+
+fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
+    let mut outcome = Outcome::Expected;
     match cli.command {
         Command::Run {
             preset,
@@ -162,6 +171,13 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             let summary = if transport == "direct" {
                 let run = simulate(&sc, progress)?;
                 write_run(&out, &run.rows, &run.summary, None, d, plots)?;
+                if run.summary.step_errors > 0 {
+                    outcome = Outcome::Unasked(format!(
+                        "the controller refused {} of {} steps (zero torque)",
+                        run.summary.step_errors,
+                        run.rows.len()
+                    ));
+                }
                 serde_json::to_value(&run.summary)?
             } else {
                 let run = match &can {
@@ -175,6 +191,12 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 write_run(&out, &run.rows, &summary, Some(&run.candump), d, plots)?;
                 if let (Some(title), Some(stop)) = (plots, &run.report.stop) {
                     plot_stop(&out, &run.rows, stop, title)?;
+                }
+                if let Some(cause) = &run.report.unasked_stop {
+                    let t = run.rows.last().map_or(0.0, |r| r.t);
+                    outcome = Outcome::Unasked(format!(
+                        "the controller stopped ({cause}) with no fault injected and no emergency stop on the bus; the log ends at {t:.3} s of tracking"
+                    ));
                 }
                 serde_json::to_value(&summary)?
             };
@@ -200,7 +222,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             write_table(&out, "faults", &fault_table::markdown(&rows), &rows)?;
         }
     }
-    Ok(())
+    Ok(outcome)
 }
 
 /// Writes NAME.md and NAME.json (`{"rows": [...]}`) into `out` and prints the Markdown.
@@ -219,9 +241,23 @@ fn write_table(
     Ok(())
 }
 
+/// Exit codes: 0 when the run ended as its scenario expects; 2 when it stopped for a reason
+/// nothing asked for (the outputs are kept, summary.json names the cause); 1 for an input or
+/// I/O error, command-line errors included.
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            return ExitCode::from(if e.use_stderr() { 1 } else { 0 });
+        }
+    };
+    match run(cli) {
+        Ok(Outcome::Expected) => ExitCode::SUCCESS,
+        Ok(Outcome::Unasked(why)) => {
+            eprintln!("hil-sim: stopped unasked: {why}");
+            ExitCode::from(2)
+        }
         Err(e) => {
             eprintln!("hil-sim: error: {e}");
             ExitCode::FAILURE

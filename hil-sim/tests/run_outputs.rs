@@ -194,7 +194,7 @@ fn bad_input_on_the_command_line_is_an_error_that_names_it() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert!(!o.status.success());
+    assert_eq!(o.status.code(), Some(1));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         err.contains("plant.tyre.mu_peek") && err.contains("mu_peak"),
@@ -202,7 +202,10 @@ fn bad_input_on_the_command_line_is_an_error_that_names_it() {
     );
     assert!(!out.exists(), "nothing written for a bad scenario");
     let o = hil_sim(&["run", "--controller", "lqr", "--out", out.to_str().unwrap()]);
-    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("lqr"));
+    assert!(o.status.code() == Some(1) && String::from_utf8_lossy(&o.stderr).contains("lqr"));
+    // A flag clap does not know is an input error too (clap alone would exit with 2).
+    let o = hil_sim(&["run", "--no-such-flag"]);
+    assert_eq!(o.status.code(), Some(1));
     let o = hil_sim(&["run", "--perturbation=-3", "--out", out.to_str().unwrap()]);
     assert!(
         !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("perturbation = -3")
@@ -216,4 +219,53 @@ fn bad_input_on_the_command_line_is_an_error_that_names_it() {
         "{err}"
     );
     assert!(!err.contains("panicked") && !out.exists(), "{err}");
+}
+
+#[test]
+fn a_run_that_stops_unasked_exits_2_and_says_why_and_an_asked_for_stop_exits_0() {
+    let dir = tempfile::tempdir().unwrap();
+    // 15 % of the frames lost: four lost feedbacks of one drive in a row (0.15^4 a period and
+    // drive, about two a second over four drives) stop the controller, though no fault asked
+    // for a stop. The seed is the preset's: the run is the same every time.
+    let lossy = dir.path().join("lossy.toml");
+    std::fs::write(&lossy, "duration_s = 2.0\n[faults]\ndrop_rate = 0.15\n").unwrap();
+    let out = dir.path().join("lossy");
+    let args = ["run", "--no-plots", "--scenario", lossy.to_str().unwrap()];
+    let o = hil_sim(&[&args[..], &["--out", out.to_str().unwrap()]].concat());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    let line: Vec<&str> = err
+        .lines()
+        .filter(|l| l.contains("stopped unasked"))
+        .collect();
+    assert!(
+        line.len() == 1 && line[0].contains("FeedbackTimeout"),
+        "{err}"
+    );
+    // The outputs are kept, and summary.json names the cause.
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let unasked = summary["bus"]["unasked_stop"].as_str().unwrap_or_default();
+    assert!(unasked.contains("FeedbackTimeout"), "{summary}");
+    assert!(out.join("log.csv").exists() && out.join("bus.log").exists());
+    // An emergency stop the scenario sends is asked for: exit 0, with the stop in the summary.
+    let estop = dir.path().join("estop.toml");
+    std::fs::write(
+        &estop,
+        "duration_s = 2.0\n[faults]\nemergency_stop = true\nemergency_stop_at_s = 1.0\n",
+    )
+    .unwrap();
+    let out = dir.path().join("estop");
+    let args = ["run", "--no-plots", "--scenario", estop.to_str().unwrap()];
+    let o = hil_sim(&[&args[..], &["--out", out.to_str().unwrap()]].concat());
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert!(summary["bus"]["unasked_stop"].is_null(), "{summary}");
+    assert_eq!(summary["bus"]["stop_cause"], "EmergencyStop");
 }
