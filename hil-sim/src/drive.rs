@@ -15,6 +15,10 @@ pub struct DriveParams {
     pub torque_step_nm: f64,
     /// Encoder counts per wheel revolution.
     pub encoder_counts_per_rev: u32,
+    /// The motor's no-load speed at the wheel, rad/s: driving torque falls linearly from
+    /// `tau_max_nm` at standstill to zero here (the back-EMF reaches the supply voltage);
+    /// braking torque is not limited by speed.
+    pub no_load_speed_radps: f64,
     /// Quick-stop ramp of the drive's own fault reaction (its command watchdog fired): the
     /// wheel speed set-point falls at this rate to zero, rad/s^2.
     pub quick_stop_decel_radps2: f64,
@@ -30,7 +34,10 @@ pub struct DriveParams {
 impl DriveParams {
     /// A 150 N m wheel drive with a 1 ms current loop, 0.01 N m resolution and a 14-bit
     /// encoder at the wheel.
-    /// The quick stop at 10 rad/s^2 (2 m/s^2 at the 0.2 m wheel, as the controller brakes)
+    /// The motor: a 48 V brushless gear motor with 150 N m at the wheel at stall and a no-load
+    /// speed of 30 rad/s (286 rpm, 6 m/s at the 0.2 m wheel; 1.1 kW at half speed), so that the
+    /// 1 m/s paths keep over 75 % of the torque. The quick stop at 10 rad/s^2 (2 m/s^2 at the
+    /// 0.2 m wheel, as the controller brakes)
     /// with 20 N m per rad/s up to 50 N m; the emergency stop's torque-off 4 s after the
     /// frame (the controller brakes for at most 3 s).
     pub const DEFAULT: Self = Self {
@@ -38,6 +45,7 @@ impl DriveParams {
         time_constant_s: 1e-3,
         torque_step_nm: 0.01,
         encoder_counts_per_rev: 16384,
+        no_load_speed_radps: 30.0,
         quick_stop_decel_radps2: 10.0,
         quick_stop_gain_nm_per_radps: 20.0,
         quick_stop_torque_nm: 50.0,
@@ -115,10 +123,16 @@ impl Drive {
         self.setpoint_nm = (limited / p.torque_step_nm).round() * p.torque_step_nm;
     }
 
-    /// Advances the torque response by `h` seconds (exact for a held set point).
-    pub fn advance(&mut self, p: &DriveParams, h: f64) {
+    /// Advances the torque response by `h` seconds (exact for a held set point) at wheel speed
+    /// `omega` (rad/s): the torque-speed curve caps a driving torque at
+    /// tau_max (1 - |omega| / omega_0).
+    pub fn advance(&mut self, p: &DriveParams, h: f64, omega: f64) {
         let k = 1.0 - (-h / p.time_constant_s).exp();
         self.applied_nm += k * (self.setpoint_nm - self.applied_nm);
+        if self.applied_nm * omega > 0.0 {
+            let cap = p.tau_max_nm * (1.0 - omega.abs() / p.no_load_speed_radps).max(0.0);
+            self.applied_nm = self.applied_nm.clamp(-cap, cap);
+        }
     }
 }
 
@@ -137,6 +151,32 @@ mod tests {
     use super::*;
 
     #[test]
+    fn driving_torque_falls_to_zero_at_the_no_load_speed_and_braking_does_not() {
+        let p = DriveParams::DEFAULT;
+        let w0 = p.no_load_speed_radps;
+        let settled = |tau: f64, omega: f64| {
+            let mut d = Drive::default();
+            d.command(&p, tau);
+            // 20 time constants: the set point is reached to 2e-9.
+            for _ in 0..200 {
+                d.advance(&p, 1e-4, omega);
+            }
+            d.applied_nm
+        };
+        assert!((settled(150.0, w0 / 2.0) - 75.0).abs() < 1e-6);
+        assert!((settled(-150.0, -w0 / 2.0) + 75.0).abs() < 1e-6);
+        assert_eq!(settled(100.0, w0 * 1.2), 0.0);
+        assert!(
+            (settled(-150.0, w0 * 0.9) + 150.0).abs() < 1e-3,
+            "braking at speed"
+        );
+        assert!(
+            (settled(40.0, 5.0) - 40.0).abs() < 1e-3,
+            "under the curve: as commanded"
+        );
+    }
+
+    #[test]
     fn command_is_limited_and_quantised_and_the_response_lags() {
         let p = DriveParams::DEFAULT;
         let mut d = Drive::default();
@@ -144,7 +184,7 @@ mod tests {
         assert_eq!(d.setpoint_nm, 150.0);
         d.command(&p, 12.3456);
         assert!((d.setpoint_nm - 12.35).abs() < 1e-9);
-        d.advance(&p, 1e-3);
+        d.advance(&p, 1e-3, 0.0);
         assert!(
             (d.applied_nm - 12.35 * (1.0 - (-1.0f64).exp())).abs() < 1e-9,
             "one time constant"

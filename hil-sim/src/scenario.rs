@@ -447,6 +447,7 @@ impl Scenario {
             ("drive.tau_max_nm", dr.tau_max_nm),
             ("drive.time_constant_s", dr.time_constant_s),
             ("drive.torque_step_nm", dr.torque_step_nm),
+            ("drive.no_load_speed_radps", dr.no_load_speed_radps),
             ("drive.quick_stop_decel_radps2", dr.quick_stop_decel_radps2),
             (
                 "drive.quick_stop_gain_nm_per_radps",

@@ -207,8 +207,8 @@ pub(crate) fn integrate(sc: &Scenario, plant: &mut Plant, drives: &mut [Drive; 4
     for _ in 0..sc.plant_steps_per_tick {
         let applied = drives.map(|dr| dr.applied_nm);
         plant.step(&applied, &dist, h);
-        for drive in drives.iter_mut() {
-            drive.advance(&sc.drive, h);
+        for (drive, omega) in drives.iter_mut().zip(plant.state.omega) {
+            drive.advance(&sc.drive, h, omega);
         }
     }
 }

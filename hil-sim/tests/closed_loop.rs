@@ -123,3 +123,22 @@ fn a_disturbance_force_is_rejected_by_smc() {
     let s = simulate(&sc, |_| {}).unwrap().summary;
     assert!(s.steady_rms_pos_err_m < 0.02, "{s:?}");
 }
+
+#[test]
+fn the_motors_torque_speed_curve_keeps_the_wheels_under_their_no_load_speed() {
+    // The figure-eight at nominal grip asks for more torque than the tyres carry at the start
+    // (issue 11): without the curve the wheels spun up to 1,500 rad/s.
+    let mut sc = Scenario::preset("figure-eight").unwrap();
+    sc.perturbation = 0.0;
+    sc.duration_s = 10.0;
+    let run = simulate(&sc, |_| {}).unwrap();
+    let w0 = sc.drive.no_load_speed_radps;
+    let fastest = run
+        .rows
+        .iter()
+        .flat_map(|r| r.omega)
+        .fold(0.0f64, |m, w| m.max(w.abs()));
+    assert!(fastest <= w0, "{fastest} rad/s past the no-load speed {w0}");
+    // The curve acts: the spinning wheels reach well past what the path needs (~3 rad/s).
+    assert!(fastest > 10.0, "{fastest} rad/s");
+}
