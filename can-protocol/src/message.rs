@@ -116,8 +116,11 @@ impl Payload for TorqueCommand {
 pub struct DriveFeedback {
     pub drive: Drive,
     pub state: DriveState,
-    /// Wheel speed, rad/s, 0.01 rad/s resolution, [-20.48, 20.47].
+    /// Wheel speed, rad/s, 0.01 rad/s resolution, [-40.96, 40.95].
     pub speed_radps: f32,
+    /// The speed was beyond its range and `speed_radps` is the range's end: a drive sends
+    /// its feedback anyway, and the controller does not trust the speed.
+    pub speed_clamped: bool,
     /// Applied torque, N m, 0.1 N m resolution, [-204.8, 204.7].
     pub torque_nm: f32,
 }
@@ -129,6 +132,7 @@ impl Payload for DriveFeedback {
     }
     fn put<S: Sink>(&self, s: &mut S) -> Result<(), EncodeError> {
         s.raw(&spec::FEEDBACK_STATE, i32::from(self.state.raw()))?;
+        s.raw(&spec::FEEDBACK_SPEED_CLAMPED, i32::from(self.speed_clamped))?;
         s.phys(&spec::FEEDBACK_SPEED, self.speed_radps)?;
         s.phys(&spec::FEEDBACK_TORQUE, self.torque_nm)
     }
@@ -136,6 +140,7 @@ impl Payload for DriveFeedback {
         Ok(Self {
             drive: drive_of(instance)?,
             state: f.named(&spec::FEEDBACK_STATE, DriveState::from_raw)?,
+            speed_clamped: f.named(&spec::FEEDBACK_SPEED_CLAMPED, |r| Some(r == 1))?,
             speed_radps: f.phys(&spec::FEEDBACK_SPEED)?,
             torque_nm: f.phys(&spec::FEEDBACK_TORQUE)?,
         })

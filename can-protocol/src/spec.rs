@@ -121,12 +121,22 @@ const fn torque_signal(name: &'static str, start: u32) -> Signal {
 }
 
 // Drive feedback, every cycle.
+// The 4 bits the state had are state (2 bits: 3 values), the speed's range flag and one more
+// speed bit: the speed's range covers the motor's no-load speed (30 rad/s) with margin, and a
+// speed beyond it is sent at the range end, flagged, instead of not at all.
 pub const FEEDBACK_STATE: Signal =
-    Signal::enumerated("State", 12, 4, DriveState::NAMES, "drive state");
+    Signal::enumerated("State", 12, 2, DriveState::NAMES, "drive state");
+pub const FEEDBACK_SPEED_CLAMPED: Signal = Signal::enumerated(
+    "SpeedClamped",
+    14,
+    1,
+    &["InRange", "Clamped"],
+    "the wheel speed was beyond the Speed range and is sent at its end: not to be trusted",
+);
 pub const FEEDBACK_SPEED: Signal = Signal::signed(
     "Speed",
-    16,
-    12,
+    15,
+    13,
     0.01,
     "rad/s",
     "wheel speed from the encoder, + forward",
@@ -141,7 +151,8 @@ pub const FEEDBACK_TORQUE: Signal = Signal::signed(
 );
 
 // Drive status, the drives' heartbeat.
-pub const STATUS_STATE: Signal = FEEDBACK_STATE;
+pub const STATUS_STATE: Signal =
+    Signal::enumerated("State", 12, 4, DriveState::NAMES, "drive state");
 pub const STATUS_FAULT: Signal = Signal::enumerated(
     "Fault",
     16,
@@ -281,8 +292,14 @@ pub const DRIVE_FEEDBACK: MessageSpec = MessageSpec {
     sender: Sender::EachDrive,
     receivers: CONTROLLER,
     rate: Rate::EveryCycle,
-    signals: &[FEEDBACK_STATE, FEEDBACK_SPEED, FEEDBACK_TORQUE],
-    comment: "state, speed and torque of one drive, every control cycle",
+    signals: &[
+        FEEDBACK_STATE,
+        FEEDBACK_SPEED_CLAMPED,
+        FEEDBACK_SPEED,
+        FEEDBACK_TORQUE,
+    ],
+    comment:
+        "state, speed (flagged when beyond its range) and torque of one drive, every control cycle",
 };
 pub const POSE: MessageSpec = MessageSpec {
     name: "Pose",

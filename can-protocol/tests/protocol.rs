@@ -68,7 +68,7 @@ proptest! {
     #[test]
     fn physical_values_round_trip_within_half_an_lsb(
         tau in prop::array::uniform4(-204.8f32..204.7),
-        speed in -20.48f32..20.47,
+        (speed, speed_clamped) in (-40.96f32..40.95, any::<bool>()),
         angle in 0.0f32..core::f32::consts::TAU,
         (x, y) in (-32.768f32..32.767, -32.768f32..32.767),
         theta in -core::f32::consts::PI..core::f32::consts::PI,
@@ -83,10 +83,10 @@ proptest! {
             prop_assert!(close(*got, want, sig));
         }
 
-        let fb = DriveFeedback { drive: Drive::Fr, state: DriveState::Enabled, speed_radps: speed, torque_nm: tau[0] };
+        let fb = DriveFeedback { drive: Drive::Fr, state: DriveState::Enabled, speed_radps: speed, speed_clamped, torque_nm: tau[0] };
         let Message::DriveFeedback(f) = back(Message::DriveFeedback(fb)) else { panic!() };
         prop_assert!(close(f.speed_radps, speed, &spec::FEEDBACK_SPEED) && close(f.torque_nm, tau[0], &spec::FEEDBACK_TORQUE));
-        prop_assert_eq!((f.drive, f.state), (Drive::Fr, DriveState::Enabled));
+        prop_assert_eq!((f.drive, f.state, f.speed_clamped), (Drive::Fr, DriveState::Enabled, speed_clamped));
 
         let st = DriveStatus { drive: Drive::Rr, state: DriveState::Fault, fault: DriveFault::OverCurrent, angle_rad: angle };
         let Message::DriveStatus(s) = back(Message::DriveStatus(st)) else { panic!() };
@@ -253,10 +253,11 @@ fn bad_frames_get_typed_errors() {
         decode(&CanFrame::new_remote(cmd.id(), 8).unwrap()),
         Err(DecodeError::RemoteFrame { id: 0x010 })
     );
-    // A valid CRC over an unnamed state, an out-of-range angle and a reserved bit.
+    // A valid CRC over an unnamed state (3: the one value of its 2 bits that names none), an
+    // out-of-range angle and a reserved bit.
     let state = pack_raw::<CanFrame>(&spec::DRIVE_FEEDBACK, 2, 1, |s| {
         if s.name == "State" {
-            9
+            3
         } else {
             0
         }
@@ -266,7 +267,7 @@ fn bad_frames_get_typed_errors() {
         decode(&state),
         Err(DecodeError::OutOfRange {
             signal: "State",
-            raw: 9
+            raw: 3
         })
     );
     let angle = pack_raw::<CanFrame>(&spec::DRIVE_STATUS, 0, 1, |s| {
@@ -315,6 +316,7 @@ fn feedback(speed: f32) -> Message {
         drive: Drive::Rl,
         state: DriveState::Enabled,
         speed_radps: speed,
+        speed_clamped: false,
         torque_nm: 0.0,
     })
 }

@@ -138,6 +138,9 @@ pub enum StopCause {
     HeartbeatTimeout(Node),
     EnableTimeout,
     DriveFault(Drive),
+    /// A drive's speed came flagged as beyond its range for longer than the feedback
+    /// time-out: the drive answers, but what it measures cannot be trusted.
+    MeasurementOutOfRange(Drive),
     /// The controller rejected its measurement or produced no torque.
     ControllerError,
     /// The configuration cannot run.
@@ -155,6 +158,7 @@ impl StopCause {
             StopCause::HeartbeatTimeout(_) => c.heartbeat_timeout,
             StopCause::EnableTimeout => c.enable_timeout,
             StopCause::DriveFault(_) => c.drive_fault,
+            StopCause::MeasurementOutOfRange(_) => c.measurement_out_of_range,
             StopCause::ControllerError => c.controller_error,
             StopCause::Config(_) => StopCategory::Cat0,
         }
@@ -187,7 +191,10 @@ struct DriveView {
     feedback_at: Option<u32>,
     status_at: Option<u32>,
     state: Option<DriveState>,
+    /// The last trusted speed: a flagged (clamped) one is not taken.
     speed_radps: f32,
+    /// Tick stamp of the last feedback whose speed was in range.
+    trusted_at: Option<u32>,
 }
 
 /// The controller node.
@@ -307,7 +314,10 @@ impl App {
                 let d = drive_mut(&mut self.drives, f.drive);
                 d.feedback_at = Some(now);
                 d.state = Some(f.state);
-                d.speed_radps = f.speed_radps;
+                if !f.speed_clamped {
+                    d.speed_radps = f.speed_radps;
+                    d.trusted_at = Some(now);
+                }
             }
             Message::DriveStatus(s) => {
                 let d = drive_mut(&mut self.drives, s.drive);
@@ -463,7 +473,7 @@ impl App {
         let limit = self.limits.feedback;
         let known = self
             .drives
-            .map(|d| (self.age(d.feedback_at) <= limit).then_some(d.speed_radps));
+            .map(|d| (self.age(d.trusted_at) <= limit).then_some(d.speed_radps));
         brake_speeds(known)
     }
 
@@ -486,6 +496,9 @@ impl App {
             let feedback_late = self.age(view.feedback_at) > l.feedback;
             if self.state != Enabling && feedback_late {
                 return Some(StopCause::FeedbackTimeout(*d));
+            }
+            if self.state != Enabling && self.age(view.trusted_at) > l.feedback {
+                return Some(StopCause::MeasurementOutOfRange(*d));
             }
             if self.age(view.status_at) > l.heartbeat {
                 return Some(StopCause::HeartbeatTimeout(d.node()));

@@ -8,7 +8,8 @@
 //!   speed loop, and the ramp never asks for more than the tyres carry.
 //! - **Straight stop:** the ramp is common to all four wheels, so left and right end up at the
 //!   same speed and the yaw rate goes to zero while the robot slows down.
-//! - **A lost drive** (no feedback) gets the torque of its side partner (FL with RL, FR with
+//! - **A lost drive** (no feedback, or a speed flagged as beyond its range) gets the torque of
+//!   its side partner (FL with RL, FR with
 //!   RR), computed from the partner's speed: a silent drive that still listens brakes with its
 //!   side, and one that does not leaves its partner's speed loop to take the whole side's share.
 //!   With both drives of one side lost, braking would spin the robot: it is impossible, and the
@@ -51,6 +52,8 @@ pub struct StopCategories {
     pub enable_timeout: StopCategory,
     /// A drive reports a fault: it has cut its own torque, the others brake.
     pub drive_fault: StopCategory,
+    /// A drive's speed is flagged as beyond its range: it is braked as a lost drive.
+    pub measurement_out_of_range: StopCategory,
     /// The controller rejected its measurement or produced no torque.
     pub controller_error: StopCategory,
 }
@@ -65,6 +68,7 @@ impl StopCategories {
         heartbeat_timeout: StopCategory::Cat1,
         enable_timeout: StopCategory::Cat0,
         drive_fault: StopCategory::Cat1,
+        measurement_out_of_range: StopCategory::Cat1,
         controller_error: StopCategory::Cat1,
     };
 }

@@ -16,6 +16,8 @@ struct Nodes {
     silent: [bool; 4],
     /// Feedback still comes, the 10 Hz status (the heartbeat) does not.
     no_heartbeat: [bool; 4],
+    /// The speed comes at its range end, flagged.
+    clamped: [bool; 4],
     never_enable: [bool; 4],
     pose: bool,
     /// Wheel speeds of the enabled drives, rad/s.
@@ -36,6 +38,7 @@ impl Nodes {
             drives: [DriveState::Disabled; 4],
             silent: [false; 4],
             no_heartbeat: [false; 4],
+            clamped: [false; 4],
             never_enable: [false; 4],
             pose: true,
             speeds: [2.0; 4],
@@ -65,7 +68,8 @@ impl Nodes {
             out.push(self.frame(Message::DriveFeedback(DriveFeedback {
                 drive,
                 state,
-                speed_radps,
+                speed_radps: if self.clamped[k] { 40.95 } else { speed_radps },
+                speed_clamped: self.clamped[k],
                 torque_nm: 0.0,
             })));
             if tick.is_multiple_of(100) && !self.no_heartbeat[k] {
@@ -304,6 +308,32 @@ fn a_silent_drive_means_braking_three_periods_after_its_first_missing_frame() {
 }
 
 #[test]
+fn a_flagged_speed_is_not_trusted_and_when_it_persists_the_robot_brakes() {
+    let mut rig = Rig::tracking();
+    // Two flagged frames are ridden through.
+    rig.nodes.clamped[Drive::Rr as usize] = true;
+    rig.step();
+    rig.step();
+    rig.nodes.clamped[Drive::Rr as usize] = false;
+    for _ in 0..10 {
+        rig.step();
+    }
+    assert_eq!(rig.app.state(), State::Tracking);
+    // Persisting: the drive answers, but its speed is out of range. Three periods of feedback
+    // time-out, then braking, with RR given its partner FR's torque (its 40.95 rad/s would
+    // otherwise ask for all the braking torque there is).
+    rig.nodes.clamped[Drive::Rr as usize] = true;
+    for k in 1..=3 {
+        rig.step();
+        assert_eq!(rig.app.state(), State::Tracking, "period {k}");
+    }
+    let out = rig.step();
+    let tau = torques(&out);
+    assert_eq!(tau[Drive::Rr as usize], tau[Drive::Fr as usize], "{tau:?}");
+    assert_brakes_to_standstill(&mut rig, StopCause::MeasurementOutOfRange(Drive::Rr));
+}
+
+#[test]
 fn with_both_drives_of_one_side_lost_braking_is_impossible_and_the_torque_goes_off() {
     let mut rig = Rig::tracking();
     rig.nodes.silent[Drive::Fl as usize] = true;
@@ -381,6 +411,7 @@ fn corrupted_replayed_and_stale_frames_are_dropped_counted_and_never_used() {
         drive: Drive::Fr,
         state: DriveState::Fault,
         speed_radps: 0.0,
+        speed_clamped: false,
         torque_nm: 0.0,
     };
     let good = rig.nodes.frame(Message::DriveFeedback(fault));
@@ -423,6 +454,7 @@ fn a_drive_sending_only_corrupted_frames_is_a_silent_drive() {
             drive: Drive::Rl,
             state: DriveState::Enabled,
             speed_radps: 2.0,
+            speed_clamped: false,
             torque_nm: 0.0,
         };
         let f = rig.nodes.frame(Message::DriveFeedback(fb));

@@ -64,6 +64,8 @@ pub struct BusReport {
     pub stop: Option<StopReport>,
     pub events: Vec<Event>,
     pub frames: Vec<NodeFrames>,
+    /// Drive feedback frames whose speed was past its range, sent at the range end, flagged.
+    pub speed_clamped_frames: u64,
     pub bus: BusCounts,
     pub clock: Pacing,
     /// Realtime only: periods that ended after their deadline.
@@ -506,6 +508,7 @@ impl<'s> Rig<'s> {
             stop_cause: cause,
             time_to_zero_torque_s: self.first_fault.zip(self.zero_at).map(|(a, b)| b - a),
             stop,
+            speed_clamped_frames: self.drives.iter().map(|n| n.clamped_speeds).sum(),
             events: self.events,
             frames,
             bus,

@@ -43,6 +43,8 @@ pub struct DriveNode {
     pub quick_stop: Option<QuickStop>,
     /// When the first emergency-stop frame arrived, s.
     estop_at_s: Option<f64>,
+    /// Feedback frames sent with the speed at its range end, flagged.
+    pub clamped_speeds: u64,
 }
 
 impl DriveNode {
@@ -63,6 +65,7 @@ impl DriveNode {
             last_speed_radps: 0.0,
             quick_stop: None,
             estop_at_s: None,
+            clamped_speeds: 0,
         }
     }
 
@@ -158,10 +161,17 @@ impl DriveNode {
         }
         let drive = self.drive;
         let mut out = vec![];
+        // A speed beyond the signal's range goes out at the range's end, flagged: the drive
+        // never falls silent because of what it measures.
+        let range = &can_protocol::spec::FEEDBACK_SPEED;
+        let speed_clamped = !(range.min()..=range.max()).contains(&(speed as f32));
+        let sent = (speed as f32).clamp(range.min(), range.max());
+        self.clamped_speeds += u64::from(speed_clamped);
         let feedback = DriveFeedback {
             drive,
             state: self.state,
-            speed_radps: speed as f32,
+            speed_radps: sent,
+            speed_clamped,
             torque_nm: self.torque.applied_nm as f32,
         };
         out.extend(
@@ -333,7 +343,7 @@ impl Default for HostNode {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use can_protocol::{DriveControl, TorqueCommand};
+    use can_protocol::{DriveControl, Receiver, TorqueCommand};
 
     const P: DriveParams = DriveParams::DEFAULT;
     const PERIOD: f64 = 1e-3;
@@ -389,6 +399,30 @@ mod tests {
         d.on_frame(&command(&mut tx, 40.0), t, &P);
         d.tick(t, PERIOD, phi, false, &P);
         assert_eq!(d.torque.setpoint_nm, 0.0);
+    }
+
+    #[test]
+    fn a_speed_past_its_range_is_sent_at_the_range_end_flagged_and_counted() {
+        let mut tx = Transmitter::default();
+        let mut d = enabled(&mut tx);
+        let mut rx = Receiver::new(4);
+        let mut phi = 0.0;
+        for k in 0..5 {
+            // 45 rad/s: past the 40.95 rad/s of the signal.
+            let frames = d.tick(k as f64 * PERIOD, PERIOD, phi, false, &P);
+            phi += 45.0 * PERIOD;
+            let fb = frames
+                .iter()
+                .find_map(|f| match rx.receive(f).map(|r| r.message) {
+                    Ok(Message::DriveFeedback(fb)) => Some(fb),
+                    _ => None,
+                })
+                .expect("a feedback frame every period");
+            if k > 0 {
+                assert!(fb.speed_clamped && fb.speed_radps == 40.95, "{fb:?}");
+            }
+        }
+        assert_eq!(d.clamped_speeds, 4);
     }
 
     #[test]

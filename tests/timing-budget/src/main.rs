@@ -92,6 +92,7 @@ impl Nodes {
                 drive,
                 state,
                 speed_radps: speeds[i],
+                speed_clamped: false,
                 torque_nm: 10.0,
             }))
         };
