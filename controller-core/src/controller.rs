@@ -1,7 +1,8 @@
 //! The `step` entry point: measurement in, four wheel torques out.
 
 use crate::kinematic::{
-    fierro_lewis, vfo, KinematicLaw, KinematicOutput, KinematicState, RobotState,
+    fierro_lewis, limit_command, vfo, CommandLimits, KinematicLaw, KinematicOutput, KinematicState,
+    RobotState,
 };
 use crate::math::Sign;
 use crate::params::VehicleParams;
@@ -20,6 +21,8 @@ pub struct ControllerConfig {
     /// Control period, s.
     pub dt: f32,
     pub limits: InputLimits,
+    /// Bounds on the kinematic command and its rates.
+    pub commands: CommandLimits,
 }
 
 /// Measurements outside these bounds are rejected (and give zero torque).
@@ -202,18 +205,22 @@ impl Controller {
         validate(m, &c.limits)?;
         let q = &m.state;
         let r = reference(&c.path, c.vehicle.d, m.t);
-        let (kin, kin_state) = match c.kinematic {
-            KinematicLaw::Vfo { gains, law } => {
-                vfo(&gains, law, c.vehicle.d, q, &r, &self.state.kinematic, c.dt)
-            }
-            KinematicLaw::FierroLewis(g) => {
-                (fierro_lewis(&g, c.vehicle.d, q, &r), self.state.kinematic)
-            }
+        let before = &self.state.kinematic;
+        let (mut kin, mut kin_state) = match c.kinematic {
+            KinematicLaw::Vfo { gains, law } => vfo(&gains, law, c.vehicle.d, q, &r, before, c.dt),
+            KinematicLaw::FierroLewis(g) => (fierro_lewis(&g, c.vehicle.d, q, &r), *before),
         };
+        let last = before.eta_c.unwrap_or([q.v_x, q.w]);
+        (kin.eta_c, kin.limited) = limit_command(&c.commands, [kin.v_c, kin.w_c], last, c.dt);
+        kin_state.eta_c = Some(kin.eta_c);
+        if kin.limited {
+            // No wind-up: the integral of e_a (Eq. 30) holds while the command is limited.
+            kin_state.e_a_int = before.e_a_int;
+        }
         let (vel, vel_state) = velocity_step(
             &c.velocity,
             &c.vehicle,
-            [kin.v_c, kin.w_c],
+            kin.eta_c,
             [q.v_x, q.w],
             &self.state.velocity,
             c.dt,
@@ -319,6 +326,10 @@ impl ControllerConfig {
             ("drive.tau_max_nm", vel.tau_max),
             ("shaping.force.limit", vel.force.limit),
             ("shaping.force.max_rate", vel.force.max_rate),
+            ("commands.v_mps", self.commands.v_mps),
+            ("commands.w_radps", self.commands.w_radps),
+            ("commands.a_mps2", self.commands.a_mps2),
+            ("commands.alpha_radps2", self.commands.alpha_radps2),
         ] {
             positive(field, value)?;
         }
@@ -383,6 +394,40 @@ mod tests {
                 w: 0.1,
             },
         }
+    }
+
+    #[test]
+    fn the_e_a_integral_holds_while_the_command_is_limited() {
+        // At rest, facing away from the path: the VFO asks for a fast turn that the rate
+        // limit spreads over many periods.
+        let mut c = Controller::new(ControllerConfig::paper(ControllerKind::VfoPidSmc)).unwrap();
+        let m = |t: f32| Measurement {
+            t,
+            state: RobotState {
+                x: 2.0,
+                y: 0.0,
+                theta: -1.5,
+                v_x: 0.0,
+                w: 0.0,
+            },
+        };
+        let mut limited = 0;
+        for k in 0..200 {
+            let step = c.step(&m(k as f32 * 1e-3));
+            let kin = step.outcome.unwrap().kinematic;
+            let [v, w] = kin.eta_c;
+            let l = ControllerConfig::paper(ControllerKind::VfoPidSmc).commands;
+            assert!(v.abs() <= l.v_mps && w.abs() <= l.w_radps, "{kin:?}");
+            assert!(
+                w.abs() <= l.alpha_radps2 * 1e-3 * (k + 1) as f32 + 1e-5,
+                "{kin:?}"
+            );
+            if kin.limited {
+                limited += 1;
+                assert_eq!(c.state().kinematic.e_a_int, 0.0, "wound up at {k}");
+            }
+        }
+        assert!(limited > 100, "the limits acted in {limited} periods");
     }
 
     #[test]

@@ -93,6 +93,79 @@ pub struct KinematicState {
     pub e_a_int: f32,
     /// Whether `theta_a` holds a value yet.
     pub started: bool,
+    /// The last command [v_c, w_c] after `limit_command`, m/s and rad/s; `None` before the
+    /// first (the rate limit then starts from the measured velocity).
+    pub eta_c: Option<[f32; 2]>,
+}
+
+/// What the vehicle can follow: bounds on the kinematic command eta_c and on its rates.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
+pub struct CommandLimits {
+    /// |v_c|, m/s.
+    pub v_mps: f32,
+    /// |w_c|, rad/s.
+    pub w_radps: f32,
+    /// |v_c-dot|, m/s^2.
+    pub a_mps2: f32,
+    /// |w_c-dot|, rad/s^2.
+    pub alpha_radps2: f32,
+}
+
+impl CommandLimits {
+    /// From the vehicle and the drives' top wheel speed `wheel_radps` (their no-load speed):
+    /// - speeds: half the wheel-speed budget for v, half for turning: v <= wheel r / 2,
+    ///   w <= wheel r / (2 c) (3 m/s and 6.7 rad/s for the paper's robot at 30 rad/s), so that
+    ///   v and w at their limits together stay within the wheels' speed;
+    /// - accelerations: half the grip, a <= mu_y g / 2 (2.9 m/s^2), leaving the other half to
+    ///   the side forces of a turn, and the yaw acceleration of that force difference at the
+    ///   half track, alpha <= a / c (6.5 rad/s^2).
+    pub fn for_vehicle(v: &crate::VehicleParams, wheel_radps: f32) -> Self {
+        let a = v.mu_y * v.g / 2.0;
+        Self {
+            v_mps: wheel_radps * v.r / 2.0,
+            w_radps: wheel_radps * v.r / (2.0 * v.c),
+            a_mps2: a,
+            alpha_radps2: a / v.c,
+        }
+    }
+}
+
+/// eta_c within `l`, and whether it had to be changed. The pair is scaled by one factor until
+/// |v_c| and |w_c| are within their bounds, so the curvature w_c / v_c that the VFO field asks
+/// for is kept; then each channel moves at most `a dt` and `alpha dt` from the last command
+/// (a rate-limited command reaches the asked one within a few periods where the field turns
+/// smoothly). No loop: bounded time whatever the input.
+pub fn limit_command(
+    l: &CommandLimits,
+    eta_c: [f32; 2],
+    last: [f32; 2],
+    dt: f32,
+) -> ([f32; 2], bool) {
+    let [v, w] = eta_c;
+    // The largest k <= 1 with |k v| <= v_max and |k w| <= w_max (comparisons, no division
+    // by a zero command).
+    let kv = if v.abs() > l.v_mps {
+        l.v_mps / v.abs()
+    } else {
+        1.0
+    };
+    let kw = if w.abs() > l.w_radps {
+        l.w_radps / w.abs()
+    } else {
+        1.0
+    };
+    let k = if kv < kw { kv } else { kw };
+    let step = |x: f32, from: f32, rate: f32| from + math::sat(x - from, rate * dt);
+    let out = [
+        step(k * v, last[0], l.a_mps2),
+        step(k * w, last[1], l.alpha_radps2),
+    ];
+    (out, out != eta_c)
 }
 
 /// What the kinematic level computed, for the velocity level and the log.
@@ -109,6 +182,11 @@ pub struct KinematicOutput {
     pub theta_a_dot: f32,
     /// COG position error e_c (Eq. 25), m.
     pub e_c: [f32; 2],
+    /// The command the velocity level follows: [v_c, w_c] after `limit_command`, m/s, rad/s
+    /// (set by `Controller::step`; the laws leave it zero).
+    pub eta_c: [f32; 2],
+    /// Whether the limits changed it (the integral of e_a then holds: no wind-up).
+    pub limited: bool,
 }
 
 /// COG of a robot whose COM is at (x, y) with heading theta (Eq. 25).
@@ -169,11 +247,13 @@ pub fn vfo(
         theta_a,
         theta_a_dot,
         e_c,
+        ..Default::default()
     };
     let next = KinematicState {
         theta_a,
         e_a_int,
         started: true,
+        eta_c: st.eta_c,
     };
     (out, next)
 }
@@ -193,12 +273,60 @@ pub fn fierro_lewis(g: &FlGains, d: f32, q: &RobotState, r: &Reference) -> Kinem
         theta_a: r.q_d[2],
         theta_a_dot: r.w_d,
         e_c,
+        ..Default::default()
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    const L: CommandLimits = CommandLimits {
+        v_mps: 3.0,
+        w_radps: 6.0,
+        a_mps2: 2.0,
+        alpha_radps2: 5.0,
+    };
+
+    #[test]
+    fn the_paper_robots_limits_come_from_its_wheels_and_grip() {
+        let l = CommandLimits::for_vehicle(&crate::VehicleParams::PAPER, 30.0);
+        // 30 rad/s x 0.2 m / 2; / 0.45 m; 0.6 x 9.81 / 2; / 0.45 m.
+        assert!((l.v_mps - 3.0).abs() < 1e-6 && (l.w_radps - 6.6667).abs() < 1e-3);
+        assert!((l.a_mps2 - 2.943).abs() < 1e-3 && (l.alpha_radps2 - 6.54).abs() < 1e-2);
+    }
+
+    #[test]
+    fn a_command_within_the_limits_passes_unchanged() {
+        let (out, limited) = limit_command(&L, [0.5, 0.2], [0.5005, 0.2], 1e-3);
+        assert_eq!((out, limited), ([0.5, 0.2], false));
+    }
+
+    #[test]
+    fn too_large_a_command_is_scaled_as_a_pair_keeping_its_curvature() {
+        // w 12 rad/s is twice its limit: both halve, w / v stays 3 rad/m.
+        let (out, limited) = limit_command(&L, [4.0, 12.0], [2.0, 6.0], 1e-3);
+        assert!(limited);
+        assert!(
+            (out[0] - 2.0).abs() < 1e-6 && (out[1] - 6.0).abs() < 1e-6,
+            "{out:?}"
+        );
+        let (out, _) = limit_command(&L, [-9.0, 1.5], [-3.0, 0.5], 1e-3);
+        assert!(
+            (out[0] + 3.0).abs() < 1e-6 && (out[1] - 0.5).abs() < 1e-6,
+            "{out:?}"
+        );
+    }
+
+    #[test]
+    fn each_channel_moves_at_most_its_rate_per_period() {
+        let (out, limited) = limit_command(&L, [1.0, -2.0], [0.0, 0.0], 1e-3);
+        assert!(limited);
+        assert!(
+            (out[0] - 0.002).abs() < 1e-7 && (out[1] + 0.005).abs() < 1e-7,
+            "{out:?}"
+        );
+    }
 
     fn reference_at(x_cd: f32, y_cd: f32, theta_d: f32, v_d: f32, w_d: f32) -> Reference {
         let d = 0.05;
@@ -326,6 +454,7 @@ mod tests {
             theta_a: 3.1,
             e_a_int: 0.0,
             started: true,
+            eta_c: None,
         };
         let (o, _) = vfo(
             &VfoGains::PAPER,

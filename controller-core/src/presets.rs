@@ -2,7 +2,7 @@
 //! choices for what it leaves open (the chattering-reduction blocks, the torque limit).
 
 use crate::controller::{ControllerConfig, InputLimits};
-use crate::kinematic::{FlGains, KinematicLaw, OrientingLaw, VfoGains};
+use crate::kinematic::{CommandLimits, FlGains, KinematicLaw, OrientingLaw, VfoGains};
 use crate::math::Sign;
 use crate::params::VehicleParams;
 use crate::trajectory::Path;
@@ -38,6 +38,10 @@ impl ControllerKind {
         Self::ALL.into_iter().find(|k| k.name() == name)
     }
 }
+
+/// The drives' top wheel speed, rad/s: their motor's no-load speed (hil-sim's drive model),
+/// from which the command limits are derived (`CommandLimits::for_vehicle`).
+pub const WHEEL_SPEED_MAX_RADPS: f32 = 30.0;
 
 /// Drive torque limit per wheel, N m. The steady circle at 0.5 m/s needs about 25 N m per wheel
 /// nominal and 87 N m at 87.5 % perturbation (reduced model); 150 N m leaves room to correct.
@@ -111,6 +115,7 @@ impl ControllerConfig {
             path: Path::PAPER_CIRCLE,
             dt: 1e-3,
             limits: InputLimits::DEFAULT,
+            commands: CommandLimits::for_vehicle(&VehicleParams::PAPER, WHEEL_SPEED_MAX_RADPS),
         }
     }
 }

@@ -4,7 +4,7 @@
 
 use crate::drive::DriveParams;
 use crate::plant::{PlantModel, TyreParams};
-use controller_core::kinematic::{FlGains, KinematicLaw, VfoGains};
+use controller_core::kinematic::{CommandLimits, FlGains, KinematicLaw, VfoGains};
 use controller_core::math::Sign;
 use controller_core::velocity::{Shaping, VelocityLaw};
 use controller_core::{ControllerConfig, ControllerKind, Path, VehicleParams};
@@ -402,6 +402,8 @@ impl Scenario {
             }
         };
         c.vehicle = self.vehicle;
+        c.commands =
+            CommandLimits::for_vehicle(&self.vehicle, self.drive.no_load_speed_radps as f32);
         c.kinematic = match c.kinematic {
             KinematicLaw::Vfo { law, .. } => KinematicLaw::Vfo {
                 gains: self.gains.vfo,

@@ -36,6 +36,11 @@ pub struct Row {
     pub w_d_dot: f32,
     pub v_c: f32,
     pub w_c: f32,
+    /// The command after the limits (what the velocity level follows), and whether the limits
+    /// changed it (the e_a integral then held).
+    pub v_cl: f32,
+    pub w_cl: f32,
+    pub cmd_limited: bool,
     pub e_a: f32,
     pub theta_a: f32,
     pub e_a_int: f32,
@@ -53,7 +58,7 @@ pub struct Row {
 }
 
 /// Column names of [`Row`] in log.csv, in order.
-pub const COLUMNS: [&str; 43] = [
+pub const COLUMNS: [&str; 46] = [
     "t",
     "x",
     "y",
@@ -75,6 +80,9 @@ pub const COLUMNS: [&str; 43] = [
     "w_d_dot",
     "v_c",
     "w_c",
+    "v_cl",
+    "w_cl",
+    "cmd_limited",
     "e_a",
     "theta_a",
     "e_a_int",
@@ -161,6 +169,8 @@ pub fn simulate(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<Run, Scen
                 let (kin, vel) = (diag.kinematic, diag.velocity);
                 row.v_c = kin.v_c;
                 row.w_c = kin.w_c;
+                [row.v_cl, row.w_cl] = kin.eta_c;
+                row.cmd_limited = kin.limited;
                 row.e_a = kin.e_a;
                 row.theta_a = kin.theta_a;
                 row.sigma_v = vel.sigma[0];
@@ -172,6 +182,7 @@ pub fn simulate(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<Run, Scen
             Err(_) => {
                 let nan = f32::NAN;
                 (row.v_c, row.w_c, row.e_a, row.theta_a) = (nan, nan, nan, nan);
+                (row.v_cl, row.w_cl) = (nan, nan);
                 (row.sigma_v, row.sigma_w, row.f_l, row.f_r) = (nan, nan, nan, nan);
             }
         }
@@ -284,6 +295,9 @@ impl Row {
                 self.w_d_dot,
                 self.v_c,
                 self.w_c,
+                self.v_cl,
+                self.w_cl,
+                f32::from(u8::from(self.cmd_limited)),
                 self.e_a,
                 self.theta_a,
                 self.e_a_int,

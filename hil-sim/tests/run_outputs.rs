@@ -100,8 +100,11 @@ fn logged_commands_are_what_eqs_25_to_30_give_for_the_logged_inputs() {
             worst_v = worst_v.max((v_c - r["v_c"]).abs());
             worst_w = worst_w.max((w_c - r["w_c"]).abs());
             assert!((e_a - r["e_a"]).abs() < 1e-4, "e_a at t={}", r["t"]);
+            // The integral holds while the command is limited (no wind-up).
+            let held = r["cmd_limited"] == 1.0;
+            let expected = int_before + if held { 0.0 } else { r["e_a"] * 1e-3 };
             assert!(
-                (r["e_a_int"] - (int_before + r["e_a"] * 1e-3)).abs() < 1e-6,
+                (r["e_a_int"] - expected).abs() < 1e-6,
                 "integral at t={}",
                 r["t"]
             );
