@@ -149,9 +149,17 @@ pub fn velocity_step(
         shape(&vp.force, &st.force[1], f_raw.y, dt),
     ];
     let f = Vector2::new(force[0].out, force[1].out);
-    // Eq. 33: tau = D F + I_w w_w-dot, the wheels accelerating with the body at u
+    // Eq. 33: tau = D F + I_w w_w-dot, with the wheels accelerating as the body does under the
+    // shaped F (not the raw u): u_f = u + Mbar^-1 Bbar (F - F_raw), since Bbar F_raw = Mbar u +
+    // Cbar eta + Rbar. So the wheel-inertia term passes the shaping too: with sigma at the
+    // paper's rho it otherwise carried ~50 N m per wheel past every chattering-reduction block.
+    let df = f - f_raw;
+    let u_f = Vector2::new(
+        u.x + (df.x + df.y) / p.m,
+        u.y + p.c * (df.y - df.x) / (p.i + p.m * p.d * p.d),
+    );
     let tau_f = d_matrix(p) * f;
-    let acc = wheel_rates(p, &u);
+    let acc = wheel_rates(p, &u_f);
     let tau_raw = [
         tau_f.x + p.i_w * acc[0],
         tau_f.y + p.i_w * acc[1],
@@ -333,6 +341,37 @@ mod tests {
             [100.0, -225.0],
             "outside the layer it is the full gain"
         );
+    }
+
+    #[test]
+    fn the_wheel_inertia_term_follows_the_shaped_forces_not_the_raw_demand() {
+        // A large speed error asks for about 1.6 kN a side; the force saturates at 100 N.
+        let mut vp = params(VelocityLaw::Ctm);
+        vp.force.limit = 100.0;
+        let st = VelocityState {
+            started: true,
+            ..Default::default()
+        };
+        let eta = Vector2::new(0.3, 0.2);
+        let (o, _) = velocity_step(&vp, &P, [2.0, 0.2], [eta.x, eta.y], &st, 1e-3);
+        assert_eq!(o.force, [100.0, 100.0]);
+        // What the shaped F makes the body do, from the model (Eq. 20 without the wheels):
+        // u_f = Mbar^-1 (Bbar F - Cbar eta - Rbar), and the wheels turn with it.
+        let f = Vector2::new(o.force[0], o.force[1]);
+        let m_inv = m_bar(&P).try_inverse().unwrap();
+        let u_f = m_inv
+            * (crate::model::b_bar(&P) * f - c_bar(&P, eta.y) * eta - r_bar(&P, &eta, Sign::Hard));
+        let acc = wheel_rates(&P, &u_f);
+        let tau_f = d_matrix(&P) * f;
+        for (k, tau) in o.tau.iter().enumerate() {
+            let want = tau_f[k] + P.i_w * acc[k];
+            assert!((tau - want).abs() < 1e-3, "wheel {k}: {tau} against {want}");
+        }
+        // The raw u (the step in eta_c differentiated: 2000 m/s^2) would have added 1000 N m
+        // per wheel past the saturation; the shaped one adds under 3 N m to the 10 N m of F.
+        let raw = wheel_rates(&P, &Vector2::new(o.u[0], o.u[1]));
+        assert!(P.i_w * raw[0] > 500.0, "{o:?}");
+        assert!(o.tau.iter().all(|t| (*t - 10.0).abs() < 3.0), "{o:?}");
     }
 
     #[test]

@@ -30,10 +30,13 @@ pub struct Summary {
     /// Time after which the position error stays under 5 cm, s; null if it never does.
     pub settling_time_s: Option<f64>,
     pub max_abs_wheel_torque_nm: f64,
-    /// RMS over the steady window, averaged over both sides, of F minus its 50 ms low-pass: the
-    /// side-force content above about 3 Hz, N.
+    /// RMS over the steady window, averaged over both sides, of the applied side force minus
+    /// its 50 ms low-pass: the side-force content above about 3 Hz, N. The applied side force
+    /// is what the wheel torques exert, (tau_front + tau_rear) / r per side, wheel-inertia
+    /// term included.
     pub chattering_index: f64,
-    /// Share of control ticks with a side force at its saturation.
+    /// Share of control ticks with an applied side force at the force saturation or a wheel
+    /// torque at the drive limit.
     pub frac_time_saturated: f64,
     /// Mean lateral speed of the true COG (v_y - d w) over the steady window, m/s: zero when
     /// the plant obeys the paper's ICR constraint.
@@ -63,19 +66,25 @@ pub fn summarize(sc: &Scenario, rows: &[Row]) -> Summary {
         Some(_) => None,
     };
     let dt = (1.0 / sc.control_rate_hz) as f32;
+    let wheel_r = sc.vehicle.r;
+    let applied = |r: &Row| [r.tau[0] + r.tau[1], r.tau[2] + r.tau[3]].map(|t| t / wheel_r);
     let mut lp = [0.0f32; 2];
     let mut hp = Vec::with_capacity(rows.len());
     for r in rows {
-        let f = [r.f_l, r.f_r].map(|x| if x.is_finite() { x } else { 0.0 });
+        let f = applied(r);
         lp = [
             low_pass(lp[0], f[0], CHATTER_TAU_S, dt),
             low_pass(lp[1], f[1], CHATTER_TAU_S, dt),
         ];
         hp.push((((f[0] - lp[0]).powi(2) + (f[1] - lp[1]).powi(2)) / 2.0) as f64);
     }
+    let tau_max = sc.drive.tau_max_nm as f32;
     let saturated = rows
         .iter()
-        .filter(|r| r.f_l.abs() >= force_limit_n || r.f_r.abs() >= force_limit_n)
+        .filter(|r| {
+            applied(r).iter().any(|f| f.abs() >= force_limit_n)
+                || r.tau.iter().any(|t| t.abs() >= tau_max)
+        })
         .count();
     let n_steady = steady.len().max(1) as f64;
     Summary {
