@@ -52,7 +52,12 @@ case_run() {
     fi
     hil-sim run --can vcan0 --clock lockstep --scenario "/scen/$scenario.toml" --no-plots --out "$out" > "$out/sim.log" 2>&1
     echo $? > "$out/sim.rc"
-    [ -n "$extra" ] && kill $ex 2>/dev/null
+    # The third client stops first, for good, so that every frame it sent is queued at the
+    # firmware (which drains its socket before its summary) and in candump.
+    if [ -n "$extra" ]; then
+        kill $ex 2>/dev/null
+        wait $ex 2>/dev/null
+    fi
     if [ "${BREAK:-}" != no-firmware ]; then
         kill -INT $fw
         wait $fw

@@ -191,6 +191,10 @@ fn run(args: &Args) -> Result<(), String> {
             );
         }
     }
+    // Frames that arrived before the stop count too: a summary that left them unread would
+    // miss the last ones another client sent.
+    drain(&socket, &mut app, &mut error_frames)
+        .map_err(|e| format!("reading {}: {e}", args.can))?;
     let rx = app.rx_stats();
     println!(
         "firmware-host: {ticks} ticks, final state {} ({:?}), deadline overruns {}, period jitter mean {:.1} us max {:.1} us p99 {:.1} us, frames accepted {} rejected {} ({:?}), error frames {error_frames}, sent {sent}, send errors {send_errors}",
