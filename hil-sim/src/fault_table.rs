@@ -75,15 +75,6 @@ pub fn markdown(rows: &[FaultRow]) -> String {
             ),
         };
         let ms = |x: Option<f64>| x.map_or("-".into(), |v| format!("{:.0}", 1e3 * v));
-        // The controller leaving Tracking, after the first fault.
-        let decided = r
-            .bus
-            .events
-            .iter()
-            .find(|e| e.what.starts_with("controller: Tracking ->"))
-            .and_then(|e| e.t)
-            .zip(r.bus.stop.as_ref())
-            .map(|(t, st)| t - st.from_t_s);
         // How it stopped, for the runs that did.
         let stop: [String; 6] = match &r.bus.stop {
             Some(st) if r.bus.stop_cause.is_some() => [
@@ -101,7 +92,7 @@ pub fn markdown(rows: &[FaultRow]) -> String {
             "| {} | {} | {outcome} | {} | {} | {} |\n",
             r.scenario,
             r.preset,
-            ms(decided),
+            ms(r.bus.stop_decided_after_s()),
             ms(r.bus.time_to_zero_torque_s),
             stop.join(" | "),
         );

@@ -72,6 +72,19 @@ pub struct BusReport {
     pub overruns: u64,
 }
 
+impl BusReport {
+    /// The first fault (or emergency-stop frame) to the controller leaving Tracking, s: how
+    /// long the stop took to be decided. `None` without a stop or if it never left Tracking.
+    pub fn stop_decided_after_s(&self) -> Option<f64> {
+        let left = self
+            .events
+            .iter()
+            .find(|e| e.what.starts_with("controller: Tracking ->"))
+            .and_then(|e| e.t)?;
+        Some(left - self.stop.as_ref()?.from_t_s)
+    }
+}
+
 /// summary.json of a bus run: the tracking summary and, under `bus`, the report.
 #[derive(Serialize)]
 pub struct BusSummary<'a> {

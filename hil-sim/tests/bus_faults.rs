@@ -87,16 +87,6 @@ fn fault_scenario(file: &str, preset: &str, p: f64) -> Scenario {
     sc
 }
 
-/// Tracking time of the controller's first move out of Tracking, s.
-fn stop_began(r: &BusRun) -> f64 {
-    r.report
-        .events
-        .iter()
-        .find(|e| e.what.starts_with("controller: Tracking ->"))
-        .and_then(|e| e.t)
-        .expect("the controller left Tracking")
-}
-
 /// The stop measured from the true motion is within `k` times the braking bound
 /// v^2 / (2 a_max) x 1.5 + 0.05 m, turns the robot less than `max_turn_rad`, locks no wheel for
 /// more than 50 ms, and ends with every drive's torque set-point at zero (the robot then
@@ -146,7 +136,7 @@ fn every_fault_the_drives_answer_brakes_to_standstill_within_the_bound() {
                 let what = format!("{file} on {preset} at p = {p}");
                 let r = run(&sc);
                 assert_eq!(r.report.final_state, "SafeStop", "{what}");
-                let began = stop_began(&r) - r.report.stop.as_ref().unwrap().from_t_s;
+                let began = r.report.stop_decided_after_s().expect("a stop decided");
                 assert!(
                     began <= detect_s + 1e-9,
                     "{what}: braking began {began} s after the fault"
