@@ -3,7 +3,7 @@
 //! sigma_w passes a first-order low-pass filter, a rate limiter and a saturation.
 
 use crate::math::{sat, Sign};
-use crate::model::{b_bar_inv, c_bar, d_matrix, m_bar, r_bar, wheel_rates};
+use crate::model::{b_bar, b_bar_inv, c_bar, d_matrix, m_bar, r_bar, wheel_rates};
 use crate::params::VehicleParams;
 use nalgebra::Vector2;
 
@@ -142,8 +142,9 @@ pub fn velocity_step(
     );
     let eta_v = Vector2::new(eta[0], eta[1]);
     // Eq. 33: F = Bbar^-1 (Mbar u + Cbar eta + Rbar)
-    let f_raw = b_bar_inv(p)
-        * (m_bar(p) * u + c_bar(p, eta[1]) * eta_v + r_bar(p, &eta_v, vp.friction_sign));
+    let m = m_bar(p);
+    let f_raw =
+        b_bar_inv(p) * (m * u + c_bar(p, eta[1]) * eta_v + r_bar(p, &eta_v, vp.friction_sign));
     let force = [
         shape(&vp.force, &st.force[0], f_raw.x, dt),
         shape(&vp.force, &st.force[1], f_raw.y, dt),
@@ -153,11 +154,9 @@ pub fn velocity_step(
     // shaped F (not the raw u): u_f = u + Mbar^-1 Bbar (F - F_raw), since Bbar F_raw = Mbar u +
     // Cbar eta + Rbar. So the wheel-inertia term passes the shaping too: with sigma at the
     // paper's rho it otherwise carried ~50 N m per wheel past every chattering-reduction block.
-    let df = f - f_raw;
-    let u_f = Vector2::new(
-        u.x + (df.x + df.y) / p.m,
-        u.y + p.c * (df.y - df.x) / (p.i + p.m * p.d * p.d),
-    );
+    // Mbar is diagonal: its inverse is the reciprocal of each entry.
+    let push = b_bar(p) * (f - f_raw);
+    let u_f = Vector2::new(u.x + push.x / m.m11, u.y + push.y / m.m22);
     let tau_f = d_matrix(p) * f;
     let acc = wheel_rates(p, &u_f);
     let tau_raw = [
