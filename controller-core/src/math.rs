@@ -148,6 +148,23 @@ pub enum Sign {
 }
 
 impl Sign {
+    /// `Hard` for a width of 0, else a boundary layer of that half-width.
+    pub fn from_width(width: f32) -> Self {
+        if width == 0.0 {
+            Sign::Hard
+        } else {
+            Sign::Boundary { width }
+        }
+    }
+
+    /// The boundary layer's half-width; 0 for `Hard`.
+    pub fn width(self) -> f32 {
+        match self {
+            Sign::Hard => 0.0,
+            Sign::Boundary { width } => width,
+        }
+    }
+
     pub fn of(self, s: f32) -> f32 {
         match self {
             Sign::Hard => {

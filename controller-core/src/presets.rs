@@ -47,6 +47,12 @@ pub const WHEEL_SPEED_MAX_RADPS: f32 = 30.0;
 /// nominal and 87 N m at 87.5 % perturbation (reduced model); 150 N m leaves room to correct.
 pub const TAU_MAX_NM: f32 = 150.0;
 
+/// Half-width of the boundary layer of the friction signs in Rbar, m/s of wheel contact speed
+/// (evaluated at the command): under the 0.04 m/s the front wheels slide sideways on the
+/// paper circle, so the compensation there is the full Coulomb force, while a command whose
+/// yaw rate crosses zero on a straight line no longer flips the friction moment in one step.
+pub const FRICTION_SIGN_WIDTH_MPS: f32 = 0.03;
+
 /// Side-force saturation, N: 2 * 120 N m / r, so that D F stays 30 N m under the torque limit
 /// for the wheel-inertia term of Eq. 33.
 pub const FORCE_LIMIT_N: f32 = 1200.0;
@@ -59,8 +65,12 @@ pub const FORCE_LIMIT_N: f32 = 1200.0;
 /// saturated at about the size of the uncertainty it must reject at 87.5 % perturbation:
 /// |n_2| = (1.875^2 - 1) x 221.5 N m / 30.4 kg m^2 = 18 rad/s^2 of unmodelled friction moment
 /// (reduced model), so 25 rad/s^2; |n_1| is a fraction of 1 m/s^2, so 2 m/s^2. Its rate is
-/// limited to 5 m/s^3 and 60 rad/s^3, which turns the switching into an integral of sgn(e)
+/// limited to 5 m/s^3 and 15 rad/s^3, which turns the switching into an integral of sgn(e)
 /// that settles on the uncertainty and dithers about it; the 20 ms low-pass smooths the steps.
+/// The dither is a relay limit cycle whose amplitude grows with that rate: the yaw-rate ripple
+/// on the straight line (p = 0, direct) is 0.041 rad/s at 60 rad/s^3, 0.020 at 30 and 0.010 at
+/// 15, so 15 keeps it at half the 0.02 rad/s bound; sigma_w then takes 1.7 s to reach its
+/// limit, against the 5-10 s the VFO takes to settle.
 pub fn paper_smc() -> SmcParams {
     SmcParams {
         rho_v: 100.0,
@@ -73,7 +83,7 @@ pub fn paper_smc() -> SmcParams {
         },
         sigma_w: Shaping {
             tau_s: 0.02,
-            max_rate: 60.0,
+            max_rate: 15.0,
             limit: 25.0,
         },
     }
@@ -108,7 +118,9 @@ impl ControllerConfig {
                     max_rate: 50_000.0,
                     limit: FORCE_LIMIT_N,
                 },
-                friction_sign: Sign::Hard,
+                friction_sign: Sign::Boundary {
+                    width: FRICTION_SIGN_WIDTH_MPS,
+                },
                 eta_c_dot_tau_s: 0.01,
                 tau_max: TAU_MAX_NM,
             },

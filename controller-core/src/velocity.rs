@@ -74,7 +74,7 @@ pub struct VelocityParams {
     pub law: VelocityLaw,
     /// Shaping of each side force F_L, F_R, N.
     pub force: Shaping,
-    /// Sign function of the friction model inside Rbar.
+    /// Sign function of the friction model inside Rbar, evaluated at the command eta_c.
     pub friction_sign: Sign,
     /// Time constant of the filtered differentiation of eta_c, s.
     pub eta_c_dot_tau_s: f32,
@@ -143,8 +143,13 @@ pub fn velocity_step(
     let eta_v = Vector2::new(eta[0], eta[1]);
     // Eq. 33: F = Bbar^-1 (Mbar u + Cbar eta + Rbar)
     let m = m_bar(p);
+    // Rbar's friction signs come from the command eta_c, not the measured eta: taken from the
+    // measurement they closed a relay loop around w = 0 (the friction moment flips with the
+    // sign of the measured yaw rate) that held every controller in a yaw limit cycle of
+    // 0.24-0.41 rad/s std on the straight line.
+    let eta_c_v = Vector2::new(eta_c[0], eta_c[1]);
     let f_raw =
-        b_bar_inv(p) * (m * u + c_bar(p, eta[1]) * eta_v + r_bar(p, &eta_v, vp.friction_sign));
+        b_bar_inv(p) * (m * u + c_bar(p, eta[1]) * eta_v + r_bar(p, &eta_c_v, vp.friction_sign));
     let force = [
         shape(&vp.force, &st.force[0], f_raw.x, dt),
         shape(&vp.force, &st.force[1], f_raw.y, dt),

@@ -201,7 +201,8 @@ pub struct ShapingSection {
     pub eta_c_dot_tau_s: f32,
     /// Boundary layer of the SMC switching function (units of e_v, e_w); 0 = the paper's sgn.
     pub smc_boundary_width: f32,
-    /// Smoothing of the friction sign in the controller's model, m/s; 0 = sgn.
+    /// Half-width of the boundary layer of the friction signs in the controller's model, m/s of
+    /// wheel contact speed at the command (default 0.03); 0 = sgn.
     pub friction_boundary_width_mps: f32,
 }
 
@@ -326,8 +327,8 @@ impl Scenario {
                 sigma_v: smc.sigma_v,
                 sigma_w: smc.sigma_w,
                 eta_c_dot_tau_s: v.eta_c_dot_tau_s,
-                smc_boundary_width: 0.0,
-                friction_boundary_width_mps: 0.0,
+                smc_boundary_width: smc.sign.width(),
+                friction_boundary_width_mps: v.friction_sign.width(),
             },
             trajectory,
             initial,
@@ -394,13 +395,6 @@ impl Scenario {
     pub fn controller_config(&self) -> Result<ControllerConfig, ScenarioError> {
         let kind = self.kind()?;
         let mut c = ControllerConfig::paper(kind);
-        let boundary = |w: f32| {
-            if w == 0.0 {
-                Sign::Hard
-            } else {
-                Sign::Boundary { width: w }
-            }
-        };
         c.vehicle = self.vehicle;
         c.commands =
             CommandLimits::for_vehicle(&self.vehicle, self.drive.no_load_speed_radps as f32);
@@ -414,13 +408,13 @@ impl Scenario {
         let v = &mut c.velocity;
         v.k_eta = [self.gains.k_v, self.gains.k_w];
         v.force = self.shaping.force;
-        v.friction_sign = boundary(self.shaping.friction_boundary_width_mps);
+        v.friction_sign = Sign::from_width(self.shaping.friction_boundary_width_mps);
         v.eta_c_dot_tau_s = self.shaping.eta_c_dot_tau_s;
         v.tau_max = self.drive.tau_max_nm as f32;
         if let VelocityLaw::Smc(s) = &mut v.law {
             s.rho_v = self.gains.rho_v;
             s.rho_w = self.gains.rho_w;
-            s.sign = boundary(self.shaping.smc_boundary_width);
+            s.sign = Sign::from_width(self.shaping.smc_boundary_width);
             s.sigma_v = self.shaping.sigma_v;
             s.sigma_w = self.shaping.sigma_w;
         }
