@@ -41,8 +41,44 @@ pub struct Summary {
     /// Mean lateral speed of the true COG (v_y - d w) over the steady window, m/s: zero when
     /// the plant obeys the paper's ICR constraint.
     pub steady_mean_cog_lateral_speed_mps: f64,
+    /// Standard deviation of w - w_d over the steady window, rad/s: the yaw ripple.
+    pub steady_yaw_ripple_radps: f64,
+    /// The crab-angle floor, rad: RMS over the steady window of the 1 s moving average of the
+    /// true COG's drift angle atan2(v_y - d w, v_x). Where the COG slides sideways the heading
+    /// must differ from the path's tangent by that angle, whatever the controller does; the
+    /// average keeps the curvature-driven part and drops the wobble.
+    pub steady_crab_floor_rad: f64,
     /// Control ticks whose step returned an error (zero torque).
     pub step_errors: u64,
+}
+
+/// Window of the moving average in the crab-angle floor, s.
+pub const CRAB_AVERAGE_S: f64 = 1.0;
+
+fn std_dev(xs: &[f64]) -> f64 {
+    if xs.is_empty() {
+        return 0.0;
+    }
+    let n = xs.len() as f64;
+    let mean = xs.iter().sum::<f64>() / n;
+    (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt()
+}
+
+/// RMS over `rows[from..]` of the trailing moving average (over `window` rows) of `x`.
+fn rms_of_moving_average(x: &[f64], from: usize, window: usize) -> f64 {
+    let window = window.max(1);
+    let mut sum = 0.0;
+    let mut avg = Vec::with_capacity(x.len().saturating_sub(from));
+    for (k, v) in x.iter().enumerate() {
+        sum += v;
+        if k >= window {
+            sum -= x[k - window];
+        }
+        if k >= from {
+            avg.push(sum / (k + 1).min(window) as f64);
+        }
+    }
+    rms(avg.into_iter())
 }
 
 fn rms(xs: impl Iterator<Item = f64>) -> f64 {
@@ -109,6 +145,43 @@ pub fn summarize(sc: &Scenario, rows: &[Row]) -> Summary {
         frac_time_saturated: saturated as f64 / rows.len().max(1) as f64,
         steady_mean_cog_lateral_speed_mps: steady.iter().map(|r| r.vy - d * r.w).sum::<f64>()
             / n_steady,
+        steady_yaw_ripple_radps: std_dev(
+            &steady
+                .iter()
+                .map(|r| r.w - r.w_d as f64)
+                .collect::<Vec<_>>(),
+        ),
+        steady_crab_floor_rad: rms_of_moving_average(
+            &rows
+                .iter()
+                .map(|r| (r.vy - d * r.w).atan2(r.vx))
+                .collect::<Vec<_>>(),
+            rows.len() * 3 / 4,
+            (CRAB_AVERAGE_S * sc.control_rate_hz).round() as usize,
+        ),
         step_errors: rows.iter().filter(|r| !r.step_ok).count() as u64,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_crab_floor_keeps_a_steady_drift_and_drops_a_wobble_of_the_window_period() {
+        // 1 kHz, 10 s: a constant 0.05 rad drift plus a 0.2 rad wobble at 1 Hz.
+        let x: Vec<f64> = (0..10_000)
+            .map(|k| 0.05 + 0.2 * (2.0 * std::f64::consts::PI * k as f64 / 1000.0).sin())
+            .collect();
+        let floor = rms_of_moving_average(&x, 7_500, 1000);
+        assert!((floor - 0.05).abs() < 1e-3, "{floor}");
+        // without the average the wobble dominates
+        assert!(rms(x[7_500..].iter().copied()) > 0.14);
+    }
+
+    #[test]
+    fn std_dev_ignores_the_mean() {
+        assert!((std_dev(&[1.0, 3.0, 1.0, 3.0]) - 1.0).abs() < 1e-12);
+        assert_eq!(std_dev(&[]), 0.0);
     }
 }
