@@ -462,6 +462,24 @@ pub fn decode(frame: &impl Frame) -> Result<Decoded, DecodeError> {
     decode_located(frame).map(|(decoded, _)| decoded)
 }
 
+/// A classic CAN payload (0-8 bytes) zero-padded to 8 bytes; `None` past 8. One pattern per
+/// length instead of `copy_from_slice`, whose call to memcpy for these few bytes cost about 50
+/// instructions a frame on the Cortex-M4F (tests/timing-budget).
+fn padded(data: &[u8]) -> Option<[u8; 8]> {
+    Some(match *data {
+        [] => [0; 8],
+        [a] => [a, 0, 0, 0, 0, 0, 0, 0],
+        [a, b] => [a, b, 0, 0, 0, 0, 0, 0],
+        [a, b, c] => [a, b, c, 0, 0, 0, 0, 0],
+        [a, b, c, d] => [a, b, c, d, 0, 0, 0, 0],
+        [a, b, c, d, e] => [a, b, c, d, e, 0, 0, 0],
+        [a, b, c, d, e, f] => [a, b, c, d, e, f, 0, 0],
+        [a, b, c, d, e, f, g] => [a, b, c, d, e, f, g, 0],
+        [a, b, c, d, e, f, g, h] => [a, b, c, d, e, f, g, h],
+        _ => return None,
+    })
+}
+
 /// [`decode`], also telling where the ID sits in the plan.
 pub(crate) fn decode_located(frame: &impl Frame) -> Result<(Decoded, Location), DecodeError> {
     let id = match frame.id() {
@@ -490,12 +508,7 @@ pub(crate) fn decode_located(frame: &impl Frame) -> Result<(Decoded, Location), 
     if data.len() != spec.len {
         return Err(bad_length);
     }
-    let mut bytes = [0u8; 8];
-    bytes
-        .get_mut(..data.len())
-        .ok_or(bad_length)?
-        .copy_from_slice(data);
-    let word = u64::from_le_bytes(bytes);
+    let word = u64::from_le_bytes(padded(data).ok_or(bad_length)?);
     if spec.e2e {
         let expected = crc8(id, data.get(1..).unwrap_or(&[]));
         let got = CRC.read(word) as u8;
