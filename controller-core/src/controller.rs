@@ -6,6 +6,7 @@ use crate::kinematic::{
 };
 use crate::math::Sign;
 use crate::params::VehicleParams;
+use crate::traction::{traction, TractionParams};
 use crate::trajectory::{reference, Path, Reference};
 use crate::velocity::{velocity_step, VelocityLaw, VelocityOutput, VelocityParams, VelocityState};
 use core::fmt;
@@ -23,6 +24,8 @@ pub struct ControllerConfig {
     pub limits: InputLimits,
     /// Bounds on the kinematic command and its rates.
     pub commands: CommandLimits,
+    /// The traction control on the wheel torques.
+    pub traction: TractionParams,
 }
 
 /// Measurements outside these bounds are rejected (and give zero torque).
@@ -36,6 +39,8 @@ pub struct InputLimits {
     pub v_x_mps: f32,
     /// |w| bound, rad/s.
     pub w_radps: f32,
+    /// |omega| bound of each wheel speed, rad/s.
+    pub wheel_radps: f32,
     /// Largest time, s.
     pub t_s: f32,
 }
@@ -47,16 +52,20 @@ impl InputLimits {
         theta_rad: 1.0e4,
         v_x_mps: 5.0,
         w_radps: 10.0,
+        wheel_radps: 100.0,
         t_s: 1.0e6,
     };
 }
 
-/// One measurement: pose and body velocities of the COM at time `t`.
+/// One measurement: pose and body velocities of the COM at time `t`, and the wheel speeds.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Measurement {
     /// Time since the start of the trajectory, s.
     pub t: f32,
     pub state: RobotState,
+    /// Wheel speeds [fl, rl, fr, rr], rad/s (the traction control compares them with the
+    /// body's speed at each wheel).
+    pub omega: [f32; 4],
 }
 
 /// The measurement fields, named in errors.
@@ -68,6 +77,10 @@ pub enum Field {
     Theta,
     Vx,
     W,
+    OmegaFl,
+    OmegaRl,
+    OmegaFr,
+    OmegaRr,
 }
 
 impl Field {
@@ -79,6 +92,10 @@ impl Field {
             Field::Theta => "theta",
             Field::Vx => "v_x",
             Field::W => "w",
+            Field::OmegaFl => "omega_fl",
+            Field::OmegaRl => "omega_rl",
+            Field::OmegaFr => "omega_fr",
+            Field::OmegaRr => "omega_rr",
         }
     }
 }
@@ -145,14 +162,17 @@ pub struct Diagnostics {
     pub reference: Reference,
     pub kinematic: KinematicOutput,
     pub velocity: VelocityOutput,
+    /// Wheel torques [fl, rl, fr, rr] after the traction control (what the step returns), N m.
+    pub tau: [f32; 4],
 }
 
-/// The result of one step: the torques to apply (zero on any error) and what happened.
+/// The result of one step: the torques to apply (zero on any error) and whether the step
+/// computed them; what it computed is [`Controller::diagnostics`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Step {
     /// Wheel torque commands [fl, rl, fr, rr], N m.
     pub torques: [f32; 4],
-    pub outcome: Result<Diagnostics, StepError>,
+    pub outcome: Result<(), StepError>,
 }
 
 /// Fixed-size state of the whole controller.
@@ -167,6 +187,8 @@ pub struct ControllerState {
 pub struct Controller {
     config: ControllerConfig,
     state: ControllerState,
+    /// What the last successful step computed, kept in place (not copied out each period).
+    diag: Diagnostics,
 }
 
 impl Controller {
@@ -175,11 +197,17 @@ impl Controller {
         Ok(Self {
             config,
             state: ControllerState::default(),
+            diag: Diagnostics::default(),
         })
     }
 
     pub fn state(&self) -> &ControllerState {
         &self.state
+    }
+
+    /// What the last successful step computed (all zero before the first).
+    pub fn diagnostics(&self) -> &Diagnostics {
+        &self.diag
     }
 
     /// One control period: validate, reference, kinematic level, velocity level. On any error
@@ -188,9 +216,10 @@ impl Controller {
         match self.compute(m) {
             Ok((diag, next)) => {
                 self.state = next;
+                self.diag = diag;
                 Step {
-                    torques: diag.velocity.tau,
-                    outcome: Ok(diag),
+                    torques: diag.tau,
+                    outcome: Ok(()),
                 }
             }
             Err(e) => Step {
@@ -225,13 +254,15 @@ impl Controller {
             &self.state.velocity,
             c.dt,
         );
-        if !vel.tau.iter().all(|t| t.is_finite()) {
+        let tau = traction(&c.traction, &c.vehicle, vel.tau, m.omega, q.v_x, q.w);
+        if !tau.iter().all(|t| t.is_finite()) {
             return Err(StepError::NonFiniteOutput);
         }
         let diag = Diagnostics {
             reference: r,
             kinematic: kin,
             velocity: vel,
+            tau,
         };
         Ok((
             diag,
@@ -252,16 +283,22 @@ fn validate(m: &Measurement, l: &InputLimits) -> Result<(), StepError> {
         (Field::Theta, q.theta, l.theta_rad),
         (Field::Vx, q.v_x, l.v_x_mps),
         (Field::W, q.w, l.w_radps),
+        (Field::OmegaFl, m.omega[0], l.wheel_radps),
+        (Field::OmegaRl, m.omega[1], l.wheel_radps),
+        (Field::OmegaFr, m.omega[2], l.wheel_radps),
+        (Field::OmegaRr, m.omega[3], l.wheel_radps),
     ];
     for (field, value, limit) in checks {
-        if !value.is_finite() {
-            return Err(StepError::NonFinite { field, value });
-        }
-        if value.abs() > limit {
-            return Err(StepError::OutOfRange {
-                field,
-                value,
-                limit,
+        // One comparison on the path taken every period: NaN and infinities fail it too.
+        if !(value.abs() <= limit) {
+            return Err(if value.is_finite() {
+                StepError::OutOfRange {
+                    field,
+                    value,
+                    limit,
+                }
+            } else {
+                StepError::NonFinite { field, value }
             });
         }
     }
@@ -330,6 +367,7 @@ impl ControllerConfig {
             ("commands.w_radps", self.commands.w_radps),
             ("commands.a_mps2", self.commands.a_mps2),
             ("commands.alpha_radps2", self.commands.alpha_radps2),
+            ("traction.band_mps", self.traction.band_mps),
         ] {
             positive(field, value)?;
         }
@@ -345,6 +383,7 @@ impl ControllerConfig {
         ] {
             non_negative(field, value)?;
         }
+        non_negative("traction.slip_mps", self.traction.slip_mps)?;
         sign_width("shaping.friction_boundary_width_mps", vel.friction_sign)?;
         if let VelocityLaw::Smc(s) = vel.law {
             non_negative("gains.rho_v", s.rho_v)?;
@@ -393,6 +432,8 @@ mod tests {
                 v_x: 0.3,
                 w: 0.1,
             },
+            // rolling without slip at v_x 0.3, w 0.1: (v -+ c w) / r
+            omega: [1.275, 1.275, 1.725, 1.725],
         }
     }
 
@@ -410,11 +451,12 @@ mod tests {
                 v_x: 0.0,
                 w: 0.0,
             },
+            ..Default::default()
         };
         let mut limited = 0;
         for k in 0..200 {
-            let step = c.step(&m(k as f32 * 1e-3));
-            let kin = step.outcome.unwrap().kinematic;
+            c.step(&m(k as f32 * 1e-3)).outcome.unwrap();
+            let kin = c.diagnostics().kinematic;
             let [v, w] = kin.eta_c;
             let l = ControllerConfig::paper(ControllerKind::VfoPidSmc).commands;
             assert!(v.abs() <= l.v_mps && w.abs() <= l.w_radps, "{kin:?}");
@@ -437,7 +479,7 @@ mod tests {
             let good = c.step(&start());
             assert!(good.outcome.is_ok() && good.torques.iter().any(|t| *t != 0.0));
             let before = *c.state();
-            let cases: [(Measurement, Field); 7] = [
+            let cases: [(Measurement, Field); 9] = [
                 (
                     Measurement {
                         t: f32::NAN,
@@ -496,6 +538,20 @@ mod tests {
                     Field::W,
                 ),
                 (Measurement { t: -1.0, ..start() }, Field::T),
+                (
+                    Measurement {
+                        omega: [1.275, f32::NAN, 1.725, 1.725],
+                        ..start()
+                    },
+                    Field::OmegaRl,
+                ),
+                (
+                    Measurement {
+                        omega: [1.275, 1.275, 1.725, -101.0],
+                        ..start()
+                    },
+                    Field::OmegaRr,
+                ),
             ];
             for (m, field) in cases {
                 let s = c.step(&m);
@@ -564,6 +620,7 @@ mod tests {
                         v_x: 4.9 * libm::sinf(f * 0.7),
                         w: 9.9 * libm::cosf(f * 0.3),
                     },
+                    omega: [0.0, 1.0, 2.0, 3.0].map(|k| 99.0 * libm::sinf(f * 0.21 + k)),
                 };
                 let s = c.step(&m);
                 assert!(s.outcome.is_ok(), "{m:?}: {:?}", s.outcome);

@@ -17,6 +17,7 @@ pub mod math;
 pub mod model;
 pub mod params;
 pub mod presets;
+pub mod traction;
 pub mod trajectory;
 pub mod velocity;
 

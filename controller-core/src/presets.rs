@@ -5,6 +5,7 @@ use crate::controller::{ControllerConfig, InputLimits};
 use crate::kinematic::{CommandLimits, FlGains, KinematicLaw, OrientingLaw, VfoGains};
 use crate::math::Sign;
 use crate::params::VehicleParams;
+use crate::traction::TractionParams;
 use crate::trajectory::Path;
 use crate::velocity::{Shaping, SmcParams, VelocityLaw, VelocityParams};
 
@@ -128,6 +129,7 @@ impl ControllerConfig {
             dt: 1e-3,
             limits: InputLimits::DEFAULT,
             commands: CommandLimits::for_vehicle(&VehicleParams::PAPER, WHEEL_SPEED_MAX_RADPS),
+            traction: TractionParams::DEFAULT,
         }
     }
 }

@@ -220,7 +220,8 @@ pub struct App {
     /// The host's choice; without one, tracking follows the configured path.
     trajectory: Option<Trajectory>,
     /// The last tracking step: what the controller was given and what it computed.
-    last_step: Option<(Measurement, Diagnostics)>,
+    /// The last tracking step's measurement (its diagnostics stay in the controller).
+    last_measurement: Option<Measurement>,
     emergency_stop: bool,
     start_requested: bool,
     stop_requested: bool,
@@ -254,7 +255,7 @@ impl App {
             estimator: Estimator::default(),
             brake: Brake::default(),
             trajectory: None,
-            last_step: None,
+            last_measurement: None,
             emergency_stop: false,
             start_requested: false,
             stop_requested: false,
@@ -278,8 +279,11 @@ impl App {
     }
 
     /// The last tracking step's measurement and controller diagnostics (for logs).
-    pub fn last_step(&self) -> Option<&(Measurement, Diagnostics)> {
-        self.last_step.as_ref()
+    pub fn last_step(&self) -> Option<(&Measurement, &Diagnostics)> {
+        Some((
+            self.last_measurement.as_ref()?,
+            self.controller.as_ref()?.diagnostics(),
+        ))
     }
 
     /// The controller's internal state (for logs).
@@ -347,7 +351,7 @@ impl App {
 
     /// One control period: check the rules, move the state machine, compute and send.
     pub fn tick(&mut self) -> Outbox {
-        self.last_step = None;
+        self.last_measurement = None;
         let next = self.transition();
         if next != self.state {
             self.state = next;
@@ -371,7 +375,7 @@ impl App {
         self.drive_controls(&mut out);
         if self.ticks.is_multiple_of(self.limits.ten_hz) {
             // The tracking errors of this tick's step, or of the last one.
-            if let Some((m, diag)) = &self.last_step {
+            if let Some((m, diag)) = self.last_step() {
                 let [x_d, y_d, theta_d] = diag.reference.q_d;
                 let (ex, ey) = (x_d - m.state.x, y_d - m.state.y);
                 self.last_errors = (
@@ -534,11 +538,15 @@ impl App {
                 let (Some(controller), Some(state)) = (self.controller.as_mut(), measured) else {
                     return [0.0; 4];
                 };
-                let measurement = Measurement { t, state };
+                let measurement = Measurement {
+                    t,
+                    state,
+                    omega: speeds,
+                };
                 let step = controller.step(&measurement);
                 match step.outcome {
-                    Ok(diag) => {
-                        self.last_step = Some((measurement, diag));
+                    Ok(()) => {
+                        self.last_measurement = Some(measurement);
                         step.torques
                     }
                     Err(_) => {

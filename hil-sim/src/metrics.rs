@@ -2,6 +2,7 @@
 
 use crate::scenario::Scenario;
 use crate::sim::Row;
+use crate::stopping::contact_speeds;
 use controller_core::math::wrap_angle;
 use controller_core::velocity::low_pass;
 use serde::{Deserialize, Serialize};
@@ -48,6 +49,9 @@ pub struct Summary {
     /// must differ from the path's tangent by that angle, whatever the controller does; the
     /// average keeps the curvature-driven part and drops the wobble.
     pub steady_crab_floor_rad: f64,
+    /// Largest longitudinal wheel slip |r omega - (v_x - w y)| of the true motion over the
+    /// run, any wheel, m/s.
+    pub max_wheel_slip_mps: f64,
     /// Control ticks whose step returned an error (zero torque).
     pub step_errors: u64,
 }
@@ -159,6 +163,13 @@ pub fn summarize(sc: &Scenario, rows: &[Row]) -> Summary {
             rows.len() * 3 / 4,
             (CRAB_AVERAGE_S * sc.control_rate_hz).round() as usize,
         ),
+        max_wheel_slip_mps: rows
+            .iter()
+            .flat_map(|r| {
+                let v_c = contact_speeds(&sc.vehicle, r);
+                [0, 1, 2, 3].map(|k| sc.vehicle.r as f64 * r.omega[k] - v_c[k])
+            })
+            .fold(0.0, |m, s| m.max(s.abs())),
         step_errors: rows.iter().filter(|r| !r.step_ok).count() as u64,
     }
 }

@@ -6,6 +6,7 @@ use crate::drive::DriveParams;
 use crate::plant::{PlantModel, TyreParams};
 use controller_core::kinematic::{CommandLimits, FlGains, KinematicLaw, VfoGains};
 use controller_core::math::Sign;
+use controller_core::traction::TractionParams;
 use controller_core::velocity::{Shaping, VelocityLaw};
 use controller_core::{ControllerConfig, ControllerKind, Path, VehicleParams};
 use serde::{Deserialize, Serialize};
@@ -35,6 +36,9 @@ pub struct Scenario {
     pub drive: DriveParams,
     pub gains: Gains,
     pub shaping: ShapingSection,
+    /// The controller's traction control: slip speed past which a wheel's torque is backed
+    /// off, and the band over which it falls to zero, m/s.
+    pub traction: TractionParams,
     pub trajectory: Path,
     pub initial: Initial,
     pub noise: Noise,
@@ -330,6 +334,7 @@ impl Scenario {
                 smc_boundary_width: smc.sign.width(),
                 friction_boundary_width_mps: v.friction_sign.width(),
             },
+            traction: paper.traction,
             trajectory,
             initial,
             noise: Noise {
@@ -396,6 +401,7 @@ impl Scenario {
         let kind = self.kind()?;
         let mut c = ControllerConfig::paper(kind);
         c.vehicle = self.vehicle;
+        c.traction = self.traction;
         c.commands =
             CommandLimits::for_vehicle(&self.vehicle, self.drive.no_load_speed_radps as f32);
         c.kinematic = match c.kinematic {

@@ -132,6 +132,10 @@ pub fn simulate(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<Run, Scen
         let s = plant.state;
         // measure
         let n = &sc.noise;
+        let counts = s.phi.map(|p| encoder_counts(&sc.drive, p));
+        let omega_m =
+            [0, 1, 2, 3].map(|i| encoder_speed(&sc.drive, counts[i], counts_before[i], period));
+        counts_before = counts;
         let meas = Measurement {
             t: t as f32,
             state: RobotState {
@@ -141,11 +145,8 @@ pub fn simulate(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<Run, Scen
                 v_x: (s.vx + rng.normal(n.v_x_mps)) as f32,
                 w: (s.w + rng.normal(n.w_radps)) as f32,
             },
+            omega: omega_m.map(|w| w as f32),
         };
-        let counts = s.phi.map(|p| encoder_counts(&sc.drive, p));
-        let omega_m =
-            [0, 1, 2, 3].map(|i| encoder_speed(&sc.drive, counts[i], counts_before[i], period));
-        counts_before = counts;
         // decide
         let step = controller.step(&meas);
         // act
@@ -165,7 +166,8 @@ pub fn simulate(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<Run, Scen
             ..Row::of(t, &s, &r, step.torques, omega_m)
         };
         match step.outcome {
-            Ok(diag) => {
+            Ok(()) => {
+                let diag = controller.diagnostics();
                 let (kin, vel) = (diag.kinematic, diag.velocity);
                 row.v_c = kin.v_c;
                 row.w_c = kin.w_c;

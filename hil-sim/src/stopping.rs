@@ -37,8 +37,8 @@ pub struct StopReport {
     pub longest_wheel_lock_s: f64,
 }
 
-/// The contact point's forward speed of each wheel, m/s: v_x - w y_i.
-fn contact_speeds(v: &VehicleParams, r: &Row) -> [f64; 4] {
+/// The body's speed at each wheel's contact point [fl, rl, fr, rr], m/s: v_x - w y_i.
+pub(crate) fn contact_speeds(v: &VehicleParams, r: &Row) -> [f64; 4] {
     v.wheel_positions().map(|[_, y]| r.vx - r.w * y as f64)
 }
 
