@@ -329,7 +329,9 @@ impl App {
                 d.state = Some(s.state);
             }
             Message::Pose(p) => {
-                self.estimator.on_pose(&p);
+                let dt = self.config.controller.dt;
+                let since = self.pose_at.map(|at| now.wrapping_sub(at) as f32 * dt);
+                self.estimator.on_pose(&p, since);
                 self.pose_at = Some(now);
             }
             Message::YawRate(y) => self.estimator.on_yaw_rate(&y),
@@ -529,7 +531,7 @@ impl App {
         let dt = self.config.controller.dt;
         let speeds = self.drives.map(|d| d.speed_radps);
         self.estimator
-            .on_wheel_speeds(speeds, self.config.controller.vehicle.r);
+            .on_wheel_speeds(speeds, &self.config.controller.vehicle);
         let measured = self.estimator.state();
         self.estimator.predict(dt);
         match self.state {

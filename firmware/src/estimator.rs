@@ -1,22 +1,50 @@
 //! The controller's measurement from what the bus brings: the pose sensor's pose (100 Hz) and
 //! yaw rate, and the drives' wheel speeds (every cycle). Between poses the pose is dead
-//! reckoned with the yaw rate and the mean wheel speed.
+//! reckoned with the yaw rate and the forward speed v_x, which comes from the wheels and is
+//! held within [`GROUND_SPEED_TOLERANCE_MPS`] of the speed the poses show.
 
 use can_protocol::{Pose, YawRate};
 use controller_core::math::wrap_angle;
-use controller_core::RobotState;
+use controller_core::{RobotState, VehicleParams};
+
+/// How far v_x from the wheels may be from the COM's forward speed between the last two
+/// poses, m/s. A quarter of the traction control's 0.2 m/s slip threshold, so that it sees a
+/// slip to within 0.05 m/s even when a whole side spins (the wheels' median then sits half-way
+/// between the rolling and the spinning side: turning in place, 0.3 m/s too high, and with a
+/// 0.1 m/s tolerance the true slip still reached 0.55 m/s); about the pose-derived speed's own
+/// error in the simulator (0.25 mm pose resolution over 10 ms: 0.025 m/s, plus 0.03 m/s of
+/// speed change within a pose period at the 2.9 m/s^2 command limit). A pose sensor with
+/// sqrt(2) x position noise / pose period well over 0.05 m/s needs it raised.
+pub const GROUND_SPEED_TOLERANCE_MPS: f32 = 0.05;
+
+/// A speed between two poses past this is a jump of the pose, not the robot's speed, m/s: the
+/// controller's own bound on v_x (`InputLimits::DEFAULT`).
+pub const GROUND_SPEED_MAX_MPS: f32 = controller_core::InputLimits::DEFAULT.v_x_mps;
 
 /// The estimate of the COM pose and body velocities.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Estimator {
     state: RobotState,
     has_pose: bool,
+    /// The last pose as measured, m.
+    pose_xy: [f32; 2],
+    /// The COM's forward speed between the last two poses, m/s.
+    ground_speed: Option<f32>,
 }
 
 impl Estimator {
-    /// A new pose from the sensor. The heading is kept continuous (the sensor's is in
-    /// [-pi, pi]) by taking the measured heading nearest the current estimate.
-    pub fn on_pose(&mut self, pose: &Pose) {
+    /// A new pose from the sensor, `since_last_s` after the previous one. The heading is kept
+    /// continuous (the sensor's is in [-pi, pi]) by taking the measured heading nearest the
+    /// current estimate.
+    pub fn on_pose(&mut self, pose: &Pose, since_last_s: Option<f32>) {
+        if let (true, Some(dt)) = (self.has_pose, since_last_s.filter(|dt| *dt > 0.0)) {
+            let (sin, cos) = controller_core::math::sin_cos(pose.theta_rad);
+            let [dx, dy] = [pose.x_m - self.pose_xy[0], pose.y_m - self.pose_xy[1]];
+            let g = (dx * cos + dy * sin) / dt;
+            // A pose that jumped (a glitch, a relocalisation) gives no speed to go by.
+            self.ground_speed = (g.abs() <= GROUND_SPEED_MAX_MPS).then_some(g);
+        }
+        self.pose_xy = [pose.x_m, pose.y_m];
         let s = &mut self.state;
         s.theta = if self.has_pose {
             s.theta + wrap_angle(pose.theta_rad - s.theta)
@@ -32,10 +60,20 @@ impl Estimator {
         self.state.w = yaw.w_radps;
     }
 
-    /// Wheel speeds [fl, rl, fr, rr], rad/s: v_x is the mean wheel rim speed (the two sides
-    /// move at v_x -+ c w, so their mean is v_x without slip).
-    pub fn on_wheel_speeds(&mut self, omega: [f32; 4], wheel_radius_m: f32) {
-        self.state.v_x = wheel_radius_m * omega.iter().sum::<f32>() / 4.0;
+    /// Wheel speeds [fl, rl, fr, rr], rad/s. Each wheel, with the gyro's yaw rate, implies a
+    /// body speed: r omega + w y (a side at y = +-c rolls at v_x -+ c w). v_x is the median of
+    /// the four, so one wheel that spins or locks does not drag it along (their mean did), held
+    /// within the tolerance of the poses' speed, so that a whole side spinning does not either
+    /// (turning in place, the median sat half the driven side's slip too high, and the traction
+    /// control let that slip grow to 0.7 m/s).
+    pub fn on_wheel_speeds(&mut self, omega: [f32; 4], v: &VehicleParams) {
+        let cw = v.c * self.state.w;
+        let [fl, rl, fr, rr] = omega.map(|o| v.r * o);
+        let wheels = median4([fl + cw, rl + cw, fr - cw, rr - cw]);
+        self.state.v_x = match self.ground_speed {
+            Some(g) => controller_core::math::sat(wheels - g, GROUND_SPEED_TOLERANCE_MPS) + g,
+            None => wheels,
+        };
     }
 
     /// Dead reckoning over one control period dt, s (Eq. 3: X-dot = v_x cos(theta) - v_y
@@ -54,6 +92,18 @@ impl Estimator {
     }
 }
 
+/// The median of four values (the mean of the middle two), by a five-comparison network: no
+/// data-dependent loop.
+fn median4(x: [f32; 4]) -> f32 {
+    let sort2 = |a: f32, b: f32| if a <= b { (a, b) } else { (b, a) };
+    let (a, b) = sort2(x[0], x[1]);
+    let (c, d) = sort2(x[2], x[3]);
+    // min(a, c) and max(b, d) are the extremes; the middle two are max(a, c) and min(b, d)
+    let lo = if a <= c { c } else { a };
+    let hi = if b <= d { b } else { d };
+    0.5 * (lo + hi)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -66,14 +116,69 @@ mod tests {
             x_m: 1.0,
             y_m: 2.0,
             theta_rad: 3.1,
-        });
+        }, None);
         e.on_pose(&Pose {
             x_m: 1.0,
             y_m: 2.0,
             theta_rad: -3.1,
-        });
+        }, None);
         let theta = e.state().unwrap().theta;
         assert!((theta - (2.0 * PI - 3.1)).abs() < 1e-5, "{theta}");
+    }
+
+    #[test]
+    fn one_spinning_or_locked_wheel_does_not_move_the_speed_estimate() {
+        let p = VehicleParams::PAPER;
+        let mut e = Estimator::default();
+        e.on_pose(&Pose {
+            x_m: 0.0,
+            y_m: 0.0,
+            theta_rad: 0.0,
+        }, None);
+        e.on_yaw_rate(&YawRate { w_radps: 1.0 });
+        // v_x 0.6 m/s, w 1 rad/s: left wheels at (0.6 - 0.45) / 0.2, right at (0.6 + 0.45) / 0.2
+        let rolling = [0.75, 0.75, 5.25, 5.25];
+        e.on_wheel_speeds(rolling, &p);
+        assert!((e.state().unwrap().v_x - 0.6).abs() < 1e-6);
+        for (k, slip_radps) in [(3, 15.0), (0, -4.0), (1, 20.0), (2, -5.25)] {
+            let mut omega = rolling;
+            omega[k] += slip_radps;
+            e.on_wheel_speeds(omega, &p);
+            let v_x = e.state().unwrap().v_x;
+            // the other three still agree, and the median is theirs
+            assert!((v_x - 0.6).abs() < 1e-6, "wheel {k}: v_x {v_x}");
+        }
+        // the mean would have moved by a quarter of the slip: 0.75 m/s for the first case
+        assert!(median4([1.0, 2.0, 3.0, 10.0]) == 2.5 && median4([4.0, -1.0, 3.0, 0.0]) == 1.5);
+    }
+
+    #[test]
+    fn a_whole_side_spinning_is_held_to_the_speed_the_poses_show() {
+        let p = VehicleParams::PAPER;
+        let mut e = Estimator::default();
+        let pose = |x_m: f32| Pose {
+            x_m,
+            y_m: 0.0,
+            theta_rad: 0.0,
+        };
+        e.on_pose(&pose(0.0), None);
+        // 5 mm in 10 ms: 0.5 m/s along the heading
+        e.on_pose(&pose(0.005), Some(0.01));
+        e.on_yaw_rate(&YawRate { w_radps: 0.0 });
+        // both right wheels spin 0.6 m/s ahead of the body: the median is 0.3 m/s too high
+        e.on_wheel_speeds([2.5, 2.5, 5.5, 5.5], &p);
+        let v_x = e.state().unwrap().v_x;
+        assert!((v_x - 0.55).abs() < 1e-5, "{v_x}");
+        // rolling wheels within the tolerance pass as they are
+        e.on_wheel_speeds([2.6, 2.6, 2.6, 2.6], &p);
+        assert!((e.state().unwrap().v_x - 0.52).abs() < 1e-5);
+        // a pose that jumps 9 m is no speed: the wheels alone count until the next good pair
+        e.on_pose(&pose(9.0), Some(0.01));
+        e.on_wheel_speeds([2.5, 2.5, 5.5, 5.5], &p);
+        assert!((e.state().unwrap().v_x - 0.8).abs() < 1e-5);
+        e.on_pose(&pose(9.006), Some(0.01));
+        e.on_wheel_speeds([2.5, 2.5, 5.5, 5.5], &p);
+        assert!((e.state().unwrap().v_x - 0.65).abs() < 1e-4);
     }
 
     #[test]
@@ -83,8 +188,8 @@ mod tests {
             x_m: 0.0,
             y_m: 0.0,
             theta_rad: PI / 2.0,
-        });
-        e.on_wheel_speeds([2.5; 4], 0.2);
+        }, None);
+        e.on_wheel_speeds([2.5; 4], &VehicleParams::PAPER);
         for _ in 0..100 {
             e.predict(1e-3);
         }
