@@ -67,7 +67,7 @@ awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += 
      END { printf "tests: %d passed, %d failed\n", p, f }' "$steps/cargo"
 if ! $quick; then
     last size
-    last timing 2
+    last timing 3
     last dbc
     last fuzz
     grep '^module order:' "$steps/vcan"
