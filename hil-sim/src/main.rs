@@ -69,12 +69,14 @@ enum Command {
         #[arg(long, default_value = "lockstep", value_parser = ["lockstep", "realtime"])]
         clock: String,
     },
-    /// Every controller at p = 0, 0.3, 0.875 on the paper circle: table.md and table.json.
+    /// Every controller on every preset at p = 0, 0.3, 0.875 and 1.5: table.md and table.json.
     Table {
         #[arg(long, default_value = "out/table")]
         out: PathBuf,
-        #[arg(long, default_value_t = 40.0)]
-        duration: f64,
+        /// Simulated seconds per run [default: the preset's: circle 40, figure-eight 80,
+        /// line 20]
+        #[arg(long)]
+        duration: Option<f64>,
     },
     /// Every fault scenario of a folder on the in-process bus, on the paper circle and the
     /// line: the outcome and how the robot stopped (faults.md and faults.json).

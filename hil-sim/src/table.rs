@@ -1,25 +1,31 @@
-//! The results table: every controller at perturbations 0, 0.3 and 0.875 on the paper circle
-//! with the full plant.
+//! The results table: every controller on every preset (the paper circle, the figure-eight,
+//! the line) at perturbations 0, 0.3, 0.875 and 1.5, with the full plant.
 
 use crate::metrics::Summary;
-use crate::scenario::{Scenario, ScenarioError};
+use crate::scenario::{Scenario, ScenarioError, PRESETS};
 use crate::sim::simulate;
 use controller_core::ControllerKind;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 
-pub const PERTURBATIONS: [f64; 3] = [0.0, 0.3, 0.875];
+/// The paper's 0, 0.3 and 0.875, and 1.5 beyond it.
+pub const PERTURBATIONS: [f64; 4] = [0.0, 0.3, 0.875, 1.5];
 
-/// The scenarios of the table, in row order.
-pub fn table_scenarios(duration_s: f64) -> Result<Vec<Scenario>, ScenarioError> {
+/// The scenarios of the table, in row order (preset, controller, perturbation); each runs for
+/// its preset's duration unless `duration_s` is given.
+pub fn table_scenarios(duration_s: Option<f64>) -> Result<Vec<Scenario>, ScenarioError> {
     let mut out = Vec::new();
-    for kind in ControllerKind::ALL {
-        for p in PERTURBATIONS {
-            let mut sc = Scenario::preset("paper-circle")?;
-            sc.controller = kind.name().to_string();
-            sc.perturbation = p;
-            sc.duration_s = duration_s;
-            out.push(sc);
+    for preset in PRESETS {
+        for kind in ControllerKind::ALL {
+            for p in PERTURBATIONS {
+                let mut sc = Scenario::preset(preset)?;
+                sc.controller = kind.name().to_string();
+                sc.perturbation = p;
+                if let Some(d) = duration_s {
+                    sc.duration_s = d;
+                }
+                out.push(sc);
+            }
         }
     }
     Ok(out)
@@ -68,17 +74,19 @@ fn opt(x: Option<f64>) -> String {
 /// The table as Markdown.
 pub fn markdown(rows: &[Summary]) -> String {
     let mut s = String::from(
-        "| controller | p | steady RMS pos [m] | steady RMS heading [rad] | max pos [m] | final pos [m] | settling [s] | max torque [N m] | chattering [N] | saturated | COG lateral [m/s] |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| preset | controller | p | steady RMS pos [m] | steady RMS heading [rad] | crab floor [rad] | yaw ripple [rad/s] | max pos [m] | settling [s] | max torque [N m] | chattering [N] | saturated | COG lateral [m/s] |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         s += &format!(
-            "| {} | {} | {:.4} | {:.4} | {:.3} | {:.4} | {} | {:.1} | {:.1} | {:.1} % | {:.4} |\n",
+            "| {} | {} | {} | {:.4} | {:.4} | {:.4} | {:.4} | {:.3} | {} | {:.1} | {:.1} | {:.1} % | {:.4} |\n",
+            r.preset,
             r.controller,
             r.perturbation,
             r.steady_rms_pos_err_m,
             r.steady_rms_heading_err_rad,
+            r.steady_crab_floor_rad,
+            r.steady_yaw_ripple_radps,
             r.max_pos_err_m,
-            r.final_pos_err_m,
             opt(r.settling_time_s),
             r.max_abs_wheel_torque_nm,
             r.chattering_index,
