@@ -290,7 +290,8 @@ fn validate(m: &Measurement, l: &InputLimits) -> Result<(), StepError> {
     ];
     for (field, value, limit) in checks {
         // One comparison on the path taken every period: NaN and infinities fail it too.
-        if !(value.abs() <= limit) {
+        let within = value.abs() <= limit;
+        if !within {
             return Err(if value.is_finite() {
                 StepError::OutOfRange {
                     field,

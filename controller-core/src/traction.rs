@@ -96,7 +96,14 @@ mod tests {
     #[test]
     fn rolling_wheels_keep_their_torque() {
         let tau = [30.0, 30.0, -20.0, 45.0];
-        let o = traction(&T, &P, tau, rolling(0.5, 0.8, [0.1, -0.15, 0.19, 0.0]), 0.5, 0.8);
+        let o = traction(
+            &T,
+            &P,
+            tau,
+            rolling(0.5, 0.8, [0.1, -0.15, 0.19, 0.0]),
+            0.5,
+            0.8,
+        );
         assert_eq!(o, tau);
     }
 
@@ -104,11 +111,25 @@ mod tests {
     fn a_spinning_wheel_loses_its_torque_over_the_band() {
         // rear right spins ahead of the body: 0.3 m/s of slip is half-way through the band
         let tau = [10.0, 10.0, 80.0, 80.0];
-        let o = traction(&T, &P, tau, rolling(0.6, 2.0, [0.0, 0.0, 0.1, 0.3]), 0.6, 2.0);
+        let o = traction(
+            &T,
+            &P,
+            tau,
+            rolling(0.6, 2.0, [0.0, 0.0, 0.1, 0.3]),
+            0.6,
+            2.0,
+        );
         assert!((o[3] - 40.0).abs() < 1e-3, "{o:?}");
         assert_eq!(o[..3], tau[..3]);
         // past slip + band: no torque at all
-        let o = traction(&T, &P, tau, rolling(0.6, 2.0, [0.0, 0.0, 0.0, 1.5]), 0.6, 2.0);
+        let o = traction(
+            &T,
+            &P,
+            tau,
+            rolling(0.6, 2.0, [0.0, 0.0, 0.0, 1.5]),
+            0.6,
+            2.0,
+        );
         assert_eq!(o[3], 0.0);
     }
 
@@ -124,7 +145,14 @@ mod tests {
 
     #[test]
     fn non_finite_speeds_never_raise_a_torque() {
-        let o = traction(&T, &P, [50.0; 4], [f32::NAN, f32::INFINITY, 1.0, 1.0], 0.2, 0.0);
-        assert!(o.iter().all(|t| !(t.abs() > 50.0)), "{o:?}");
+        let o = traction(
+            &T,
+            &P,
+            [50.0; 4],
+            [f32::NAN, f32::INFINITY, 1.0, 1.0],
+            0.2,
+            0.0,
+        );
+        assert!(o.iter().all(|t| t.abs() <= 50.0), "{o:?}");
     }
 }

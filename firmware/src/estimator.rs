@@ -112,16 +112,22 @@ mod tests {
     #[test]
     fn heading_stays_continuous_across_the_sensor_wrap() {
         let mut e = Estimator::default();
-        e.on_pose(&Pose {
-            x_m: 1.0,
-            y_m: 2.0,
-            theta_rad: 3.1,
-        }, None);
-        e.on_pose(&Pose {
-            x_m: 1.0,
-            y_m: 2.0,
-            theta_rad: -3.1,
-        }, None);
+        e.on_pose(
+            &Pose {
+                x_m: 1.0,
+                y_m: 2.0,
+                theta_rad: 3.1,
+            },
+            None,
+        );
+        e.on_pose(
+            &Pose {
+                x_m: 1.0,
+                y_m: 2.0,
+                theta_rad: -3.1,
+            },
+            None,
+        );
         let theta = e.state().unwrap().theta;
         assert!((theta - (2.0 * PI - 3.1)).abs() < 1e-5, "{theta}");
     }
@@ -130,11 +136,14 @@ mod tests {
     fn one_spinning_or_locked_wheel_does_not_move_the_speed_estimate() {
         let p = VehicleParams::PAPER;
         let mut e = Estimator::default();
-        e.on_pose(&Pose {
-            x_m: 0.0,
-            y_m: 0.0,
-            theta_rad: 0.0,
-        }, None);
+        e.on_pose(
+            &Pose {
+                x_m: 0.0,
+                y_m: 0.0,
+                theta_rad: 0.0,
+            },
+            None,
+        );
         e.on_yaw_rate(&YawRate { w_radps: 1.0 });
         // v_x 0.6 m/s, w 1 rad/s: left wheels at (0.6 - 0.45) / 0.2, right at (0.6 + 0.45) / 0.2
         let rolling = [0.75, 0.75, 5.25, 5.25];
@@ -184,11 +193,14 @@ mod tests {
     #[test]
     fn dead_reckoning_follows_a_straight_run() {
         let mut e = Estimator::default();
-        e.on_pose(&Pose {
-            x_m: 0.0,
-            y_m: 0.0,
-            theta_rad: PI / 2.0,
-        }, None);
+        e.on_pose(
+            &Pose {
+                x_m: 0.0,
+                y_m: 0.0,
+                theta_rad: PI / 2.0,
+            },
+            None,
+        );
         e.on_wheel_speeds([2.5; 4], &VehicleParams::PAPER);
         for _ in 0..100 {
             e.predict(1e-3);
