@@ -35,7 +35,7 @@ pub struct InputLimits {
     pub position_m: f32,
     /// |theta| bound, rad (the heading may be unwrapped over many turns).
     pub theta_rad: f32,
-    /// |v_x| bound, m/s.
+    /// |v_x| and |v_y| bound, m/s.
     pub v_x_mps: f32,
     /// |w| bound, rad/s.
     pub w_radps: f32,
@@ -77,6 +77,7 @@ pub enum Field {
     Theta,
     Vx,
     W,
+    Vy,
     OmegaFl,
     OmegaRl,
     OmegaFr,
@@ -92,6 +93,7 @@ impl Field {
             Field::Theta => "theta",
             Field::Vx => "v_x",
             Field::W => "w",
+            Field::Vy => "v_y",
             Field::OmegaFl => "omega_fl",
             Field::OmegaRl => "omega_rl",
             Field::OmegaFr => "omega_fr",
@@ -283,6 +285,7 @@ fn validate(m: &Measurement, l: &InputLimits) -> Result<(), StepError> {
         (Field::Theta, q.theta, l.theta_rad),
         (Field::Vx, q.v_x, l.v_x_mps),
         (Field::W, q.w, l.w_radps),
+        (Field::Vy, q.v_y, l.v_x_mps),
         (Field::OmegaFl, m.omega[0], l.wheel_radps),
         (Field::OmegaRl, m.omega[1], l.wheel_radps),
         (Field::OmegaFr, m.omega[2], l.wheel_radps),
@@ -385,6 +388,17 @@ impl ControllerConfig {
             non_negative(field, value)?;
         }
         non_negative("traction.slip_mps", self.traction.slip_mps)?;
+        if let KinematicLaw::Vfo { gains: g, .. } = self.kinematic {
+            for (field, value) in [
+                ("gains.vfo.k_c", g.k_c),
+                ("gains.vfo.k_1", g.k_1),
+                ("gains.vfo.k_2", g.k_2),
+                ("gains.vfo.k_3", g.k_3),
+                ("gains.vfo.gamma_crab", g.gamma_crab),
+            ] {
+                non_negative(field, value)?;
+            }
+        }
         sign_width("shaping.friction_boundary_width_mps", vel.friction_sign)?;
         if let VelocityLaw::Smc(s) = vel.law {
             non_negative("gains.rho_v", s.rho_v)?;
@@ -432,6 +446,7 @@ mod tests {
                 theta: 0.8,
                 v_x: 0.3,
                 w: 0.1,
+                v_y: 0.0,
             },
             // rolling without slip at v_x 0.3, w 0.1: (v -+ c w) / r
             omega: [1.275, 1.275, 1.725, 1.725],
@@ -451,6 +466,7 @@ mod tests {
                 theta: -1.5,
                 v_x: 0.0,
                 w: 0.0,
+                v_y: 0.0,
             },
             ..Default::default()
         };
@@ -480,7 +496,7 @@ mod tests {
             let good = c.step(&start());
             assert!(good.outcome.is_ok() && good.torques.iter().any(|t| *t != 0.0));
             let before = *c.state();
-            let cases: [(Measurement, Field); 9] = [
+            let cases: [(Measurement, Field); 10] = [
                 (
                     Measurement {
                         t: f32::NAN,
@@ -539,6 +555,16 @@ mod tests {
                     Field::W,
                 ),
                 (Measurement { t: -1.0, ..start() }, Field::T),
+                (
+                    Measurement {
+                        state: RobotState {
+                            v_y: f32::INFINITY,
+                            ..start().state
+                        },
+                        ..start()
+                    },
+                    Field::Vy,
+                ),
                 (
                     Measurement {
                         omega: [1.275, f32::NAN, 1.725, 1.725],
@@ -620,6 +646,7 @@ mod tests {
                         theta: 50.0 * libm::sinf(f * 0.13),
                         v_x: 4.9 * libm::sinf(f * 0.7),
                         w: 9.9 * libm::cosf(f * 0.3),
+                        v_y: 0.0,
                     },
                     omega: [0.0, 1.0, 2.0, 3.0].map(|k| 99.0 * libm::sinf(f * 0.21 + k)),
                 };

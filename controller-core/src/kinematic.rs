@@ -17,6 +17,9 @@ pub struct RobotState {
     pub theta: f32,
     pub v_x: f32,
     pub w: f32,
+    /// Lateral speed of the COM in the body frame, m/s: d w where the paper's ICR constraint
+    /// holds (Eq. 4); the crab feedforward learns from how far it is off.
+    pub v_y: f32,
 }
 
 /// VFO gains (Sec. 4: k_c = 1, k_1 = 5, k_2 = 1, k_3 = 1).
@@ -35,15 +38,55 @@ pub struct VfoGains {
     pub k_2: f32,
     /// Integral orienting gain, 1/s^2 (Eq. 30).
     pub k_3: f32,
+    /// Adaptation rate of the crab feedforward, 1/s (not in the paper; 0 = none).
+    pub gamma_crab: f32,
 }
 
 impl VfoGains {
+    /// The paper's gains, without the crab feedforward.
     pub const PAPER: Self = Self {
         k_c: 1.0,
         k_1: 5.0,
         k_2: 1.0,
         k_3: 1.0,
+        gamma_crab: 0.0,
     };
+}
+
+/// The crab feedforward learns only while the robot drives forward faster than this, m/s: the
+/// drift model is one of a rolling robot, not of one turning on the spot.
+pub const CRAB_LEARN_MIN_MPS: f32 = 0.2;
+
+/// Largest crab feedforward, as a share of v_d: a drift angle of 0.3 rad.
+pub const CRAB_MAX: f32 = 0.3;
+
+/// The COG's sideways drift u_P = v_y - d w: zero under the paper's ICR constraint (Eq. 4). In
+/// turns the real tyres slide, and the VFO, whose field corrects a position error at k_c,
+/// turns a drift u_P into a lateral error of u_P / k_c (5 cm at the figure-eight's tips, 9 cm
+/// on a 1.5 m circle at 1 m/s, at the paper's k_c = 1/s). Fed back as measured (orienting the
+/// COG's velocity instead of the heading) it is unstable: more yaw gives more drift, and at
+/// the figure-eight's tips k_1 d(drift angle)/dw is about 4. So the drift is modelled as
+/// u_P = th_1 w + th_3 w^3, the two parameters adapted by a normalised gradient from the
+/// measured (w, u_P) at rate `gamma_crab`, and applied as a feedforward at the reference's
+/// w_d, through which it cannot feed back. Returns (the new parameters, u_P at w_d).
+pub fn crab_feedforward(
+    gamma: f32,
+    th: [f32; 2],
+    q: &RobotState,
+    d: f32,
+    r: &Reference,
+    dt: f32,
+) -> ([f32; 2], f32) {
+    let phi = [q.w, q.w * q.w * q.w];
+    let th = if q.v_x > CRAB_LEARN_MIN_MPS {
+        let err = q.v_y - d * q.w - (th[0] * phi[0] + th[1] * phi[1]);
+        let k = gamma * dt * err / (1.0 + phi[0] * phi[0] + phi[1] * phi[1]);
+        [th[0] + k * phi[0], th[1] + k * phi[1]]
+    } else {
+        th
+    };
+    let u = th[0] * r.w_d + th[1] * r.w_d * r.w_d * r.w_d;
+    (th, math::sat(u, CRAB_MAX * r.v_d.abs()))
 }
 
 /// Fierro-Lewis gains (Eq. 24). The paper gives none: k_2 = 16 1/m^2 and k_3 = 8 1/m give the
@@ -91,6 +134,8 @@ pub struct KinematicState {
     pub theta_a: f32,
     /// Integral of e_a, rad s (Eq. 30).
     pub e_a_int: f32,
+    /// The crab model's [th_1, th_3], m and m s^2 ([`crab_feedforward`]).
+    pub crab: [f32; 2],
     /// Whether `theta_a` holds a value yet.
     pub started: bool,
     /// The last command [v_c, w_c] after `limit_command`, m/s and rad/s; `None` before the
@@ -182,6 +227,8 @@ pub struct KinematicOutput {
     pub theta_a_dot: f32,
     /// COG position error e_c (Eq. 25), m.
     pub e_c: [f32; 2],
+    /// The crab feedforward: the COG's sideways drift expected at w_d, m/s.
+    pub u_crab: f32,
     /// The command the velocity level follows: [v_c, w_c] after `limit_command`, m/s, rad/s
     /// (set by `Controller::step`; the laws leave it zero).
     pub eta_c: [f32; 2],
@@ -210,7 +257,12 @@ pub fn vfo(
     let (sd, cd) = math::sin_cos(r.q_d[2]);
     let q_c = cog(d, q.x, q.y, q.theta);
     let e_c = [r.q_cd[0] - q_c[0], r.q_cd[1] - q_c[1]]; // Eq. 25
-    let h = [g.k_c * e_c[0] + r.v_d * cd, g.k_c * e_c[1] + r.v_d * sd]; // h*, Eq. 26
+    let (crab, u_crab) = crab_feedforward(g.gamma_crab, st.crab, q, d, r, dt);
+    // h*, Eq. 26, minus the drift the robot will have: -u_crab S1perp(theta_d)
+    let h = [
+        g.k_c * e_c[0] + r.v_d * cd + u_crab * sd,
+        g.k_c * e_c[1] + r.v_d * sd - u_crab * cd,
+    ];
     let h2 = h[0] * h[0] + h[1] * h[1];
     let defined = h2 > H_STAR_MIN * H_STAR_MIN;
     let previous = if st.started { st.theta_a } else { q.theta };
@@ -222,9 +274,14 @@ pub fn vfo(
     let e_a = wrap_angle(theta_a - q.theta); // Eq. 27
                                              // h*-dot = k_c (q_cd-dot - q_c-dot) + v_d-dot S1(theta_d) + v_d w_d S1perp(theta_d),
                                              // with q_cd-dot = v_d S1(theta_d) and q_c-dot = v_x S1(theta) (Eq. 25)
+                                             // and of the feedforward term, with the parameters held: d/dt(u_crab S1perp(theta_d))
+    let u_crab_dot = (crab[0] + 3.0 * crab[1] * r.w_d * r.w_d) * r.w_d_dot;
     let h_dot = [
-        g.k_c * (r.v_d * cd - q.v_x * c) + r.v_d_dot * cd - r.v_d * r.w_d * sd,
-        g.k_c * (r.v_d * sd - q.v_x * s) + r.v_d_dot * sd + r.v_d * r.w_d * cd,
+        g.k_c * (r.v_d * cd - q.v_x * c) + r.v_d_dot * cd - r.v_d * r.w_d * sd
+            + u_crab_dot * sd
+            + u_crab * r.w_d * cd,
+        g.k_c * (r.v_d * sd - q.v_x * s) + r.v_d_dot * sd + r.v_d * r.w_d * cd - u_crab_dot * cd
+            + u_crab * r.w_d * sd,
     ];
     let theta_a_dot = if defined {
         (h[0] * h_dot[1] - h[1] * h_dot[0]) / h2
@@ -247,11 +304,13 @@ pub fn vfo(
         theta_a,
         theta_a_dot,
         e_c,
+        u_crab,
         ..Default::default()
     };
     let next = KinematicState {
         theta_a,
         e_a_int,
+        crab,
         started: true,
         eta_c: st.eta_c,
     };
@@ -344,6 +403,79 @@ mod tests {
         }
     }
 
+    #[test]
+    fn the_crab_model_learns_a_steady_drift_and_feeds_it_forward_at_the_reference() {
+        // A steady turn at w = 0.667 rad/s whose COG drifts outwards at 0.1 m/s (the 1.5 m
+        // circle at 1 m/s in hil-sim's full plant): v_y = d w - 0.1.
+        let d = 0.05;
+        let q = RobotState {
+            v_x: 1.0,
+            w: 0.667,
+            v_y: d * 0.667 - 0.1,
+            ..Default::default()
+        };
+        let r = reference_at(0.0, 0.0, 0.0, 1.0, 0.667);
+        let mut th = [0.0; 2];
+        let mut u = 0.0;
+        // the normalised gradient's rate here: 0.5 (w^2 + w^6) / (1 + w^2 + w^6) = 0.17 1/s
+        for _ in 0..40_000 {
+            (th, u) = crab_feedforward(0.5, th, &q, d, &r, 1e-3);
+        }
+        assert!((u + 0.1).abs() < 1e-3, "after 40 s: {u} m/s, th {th:?}");
+        // fed forward at the reference's rate, not the measured one: a wobble in w moves nothing
+        let wobbling = RobotState { w: 0.9, ..q };
+        let (_, u_wobble) = crab_feedforward(0.0, th, &wobbling, d, &r, 1e-3);
+        assert_eq!(u_wobble, u);
+        // a turn the other way drifts the other way (the model is odd in w)
+        let (_, u_left) = crab_feedforward(
+            0.0,
+            th,
+            &q,
+            d,
+            &reference_at(0.0, 0.0, 0.0, 1.0, -0.667),
+            1e-3,
+        );
+        assert!((u_left + u).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_crab_model_learns_nothing_turning_on_the_spot_and_stays_bounded() {
+        let d = 0.05;
+        let spinning = RobotState {
+            v_x: 0.1,
+            w: 2.0,
+            v_y: 0.5,
+            ..Default::default()
+        };
+        let r = reference_at(0.0, 0.0, 0.0, 0.5, 0.2);
+        let (th, u) = crab_feedforward(0.5, [0.0; 2], &spinning, d, &r, 1e-3);
+        assert_eq!((th, u), ([0.0; 2], 0.0));
+        // however wrong the parameters, the drift fed forward stays within 0.3 v_d
+        let (_, u) = crab_feedforward(0.0, [-50.0, 80.0], &spinning, d, &r, 1e-3);
+        assert!((u.abs() - CRAB_MAX * 0.5).abs() < 1e-6, "{u}");
+    }
+
+    #[test]
+    fn without_the_crab_feedforward_the_field_is_the_papers() {
+        // gamma 0 and no learned drift: the same command as the paper's VFO with u_P ignored
+        let q = RobotState {
+            x: 1.0,
+            y: -0.3,
+            theta: 0.4,
+            v_x: 0.5,
+            w: 0.3,
+            v_y: -0.2,
+        };
+        let r = reference_at(1.2, 0.0, 0.5, 0.5, 0.2);
+        let straight = RobotState {
+            v_y: 0.05 * 0.3,
+            ..q
+        };
+        let (a, _) = vfo_paper(OrientingLaw::MultiParameter, &q, &r);
+        let (b, _) = vfo_paper(OrientingLaw::MultiParameter, &straight, &r);
+        assert_eq!((a.v_c, a.w_c, a.u_crab), (b.v_c, b.w_c, 0.0));
+    }
+
     /// VFO with the paper's gains and d = 0.05 m from a fresh state.
     fn vfo_paper(
         law: OrientingLaw,
@@ -375,6 +507,7 @@ mod tests {
             theta: core::f32::consts::FRAC_PI_2,
             v_x: 0.5,
             w: 0.2,
+            v_y: 0.0,
         };
         let (o, _) = vfo_paper(OrientingLaw::Original, &q, &r);
         close(o.e_a, 0.0, "e_a");
@@ -397,6 +530,7 @@ mod tests {
             theta: 0.0,
             v_x: 0.2,
             w: 0.1,
+            v_y: 0.0,
         };
         let (o, _) = vfo_paper(OrientingLaw::Original, &q, &r);
         close(o.v_c, 1.5, "v_c");
@@ -452,9 +586,8 @@ mod tests {
         let r = reference_at(-1.0, -0.01, 3.13, 0.0, 0.0);
         let st = KinematicState {
             theta_a: 3.1,
-            e_a_int: 0.0,
             started: true,
-            eta_c: None,
+            ..Default::default()
         };
         let (o, _) = vfo(
             &VfoGains::PAPER,

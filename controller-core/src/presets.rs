@@ -48,6 +48,17 @@ pub const WHEEL_SPEED_MAX_RADPS: f32 = 30.0;
 /// nominal and 87 N m at 87.5 % perturbation (reduced model); 150 N m leaves room to correct.
 pub const TAU_MAX_NM: f32 = 150.0;
 
+/// The paper's VFO gains with the crab feedforward (`kinematic::crab_feedforward`) adapting at
+/// 0.5 1/s: on the 1.5 m circle at 1 m/s its error decays with a time constant of about 6 s
+/// (the normalised gradient's rate 0.5 (w^2 + w^6) / (1 + w^2 + w^6)), slow enough that the
+/// drift it feeds forward follows the path's curvature rather than the robot's yaw wobble.
+/// Measured (figure-eight, p = 0, direct): 0.5 gives 11.4 mm steady RMS, 2 gives 12.3 mm, 8
+/// gives 12.9 mm.
+pub const VFO_GAINS: VfoGains = VfoGains {
+    gamma_crab: 0.5,
+    ..VfoGains::PAPER
+};
+
 /// Half-width of the boundary layer of the friction signs in Rbar, m/s of wheel contact speed
 /// (evaluated at the command): under the 0.04 m/s the front wheels slide sideways on the
 /// paper circle, so the compensation there is the full Coulomb force, while a command whose
@@ -96,11 +107,11 @@ impl ControllerConfig {
         let kinematic = match kind {
             ControllerKind::FlCtm => KinematicLaw::FierroLewis(FlGains::DEFAULT),
             ControllerKind::VfoCtm | ControllerKind::VfoSmc => KinematicLaw::Vfo {
-                gains: VfoGains::PAPER,
+                gains: VFO_GAINS,
                 law: OrientingLaw::Original,
             },
             ControllerKind::VfoPidSmc => KinematicLaw::Vfo {
-                gains: VfoGains::PAPER,
+                gains: VFO_GAINS,
                 law: OrientingLaw::MultiParameter,
             },
         };

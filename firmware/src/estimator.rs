@@ -28,8 +28,8 @@ pub struct Estimator {
     has_pose: bool,
     /// The last pose as measured, m.
     pose_xy: [f32; 2],
-    /// The COM's forward speed between the last two poses, m/s.
-    ground_speed: Option<f32>,
+    /// The COM's forward and lateral speed between the last two poses, m/s.
+    ground_speed: Option<[f32; 2]>,
 }
 
 impl Estimator {
@@ -40,9 +40,11 @@ impl Estimator {
         if let (true, Some(dt)) = (self.has_pose, since_last_s.filter(|dt| *dt > 0.0)) {
             let (sin, cos) = controller_core::math::sin_cos(pose.theta_rad);
             let [dx, dy] = [pose.x_m - self.pose_xy[0], pose.y_m - self.pose_xy[1]];
-            let g = (dx * cos + dy * sin) / dt;
+            let g = [(dx * cos + dy * sin) / dt, (dy * cos - dx * sin) / dt];
             // A pose that jumped (a glitch, a relocalisation) gives no speed to go by.
-            self.ground_speed = (g.abs() <= GROUND_SPEED_MAX_MPS).then_some(g);
+            let plausible =
+                g[0].abs() <= GROUND_SPEED_MAX_MPS && g[1].abs() <= GROUND_SPEED_MAX_MPS;
+            self.ground_speed = plausible.then_some(g);
         }
         self.pose_xy = [pose.x_m, pose.y_m];
         let s = &mut self.state;
@@ -70,19 +72,23 @@ impl Estimator {
         let cw = v.c * self.state.w;
         let [fl, rl, fr, rr] = omega.map(|o| v.r * o);
         let wheels = median4([fl + cw, rl + cw, fr - cw, rr - cw]);
-        self.state.v_x = match self.ground_speed {
-            Some(g) => controller_core::math::sat(wheels - g, GROUND_SPEED_TOLERANCE_MPS) + g,
-            None => wheels,
+        (self.state.v_x, self.state.v_y) = match self.ground_speed {
+            Some([g, lateral]) => (
+                controller_core::math::sat(wheels - g, GROUND_SPEED_TOLERANCE_MPS) + g,
+                lateral,
+            ),
+            // no drift known: the paper's ICR constraint (Eq. 4)
+            None => (wheels, v.d * self.state.w),
         };
     }
 
     /// Dead reckoning over one control period dt, s (Eq. 3: X-dot = v_x cos(theta) - v_y
-    /// sin(theta), with v_y = 0 for the estimate).
+    /// sin(theta), Y-dot = v_x sin(theta) + v_y cos(theta)).
     pub fn predict(&mut self, dt: f32) {
         let s = &mut self.state;
         let (sin, cos) = controller_core::math::sin_cos(s.theta);
-        s.x += s.v_x * cos * dt;
-        s.y += s.v_x * sin * dt;
+        s.x += (s.v_x * cos - s.v_y * sin) * dt;
+        s.y += (s.v_x * sin + s.v_y * cos) * dt;
         s.theta += s.w * dt;
     }
 

@@ -433,22 +433,15 @@ impl<'s> Rig<'s> {
         let omega_m = self.drives.each_ref().map(|n| n.last_speed_radps);
         let mut row = Row::of(tt, &s, &r, self.last_command, omega_m);
         (row.x_m, row.y_m, row.theta_m, row.vx_m, row.w_m) = (nan, nan, nan, nan, nan);
-        (row.v_c, row.w_c, row.e_a, row.theta_a, row.e_a_int) = (nan, nan, nan, nan, nan);
-        (row.v_cl, row.w_cl) = (nan, nan);
-        (row.sigma_v, row.sigma_w, row.f_l, row.f_r) = (nan, nan, nan, nan);
+        row.e_a_int = nan;
+        row.clear_step();
         row.step_ok =
             !c.steps_visible && c.state == ControllerState::Tracking && c.commanded.is_some();
         if let Some((m, diag, e_a_int)) = c.step {
-            let (kin, vel) = (diag.kinematic, diag.velocity);
             (row.x_m, row.y_m, row.theta_m) = (m.state.x, m.state.y, m.state.theta);
             (row.vx_m, row.w_m) = (m.state.v_x, m.state.w);
-            (row.v_c, row.w_c, row.e_a, row.theta_a) = (kin.v_c, kin.w_c, kin.e_a, kin.theta_a);
-            [row.v_cl, row.w_cl] = kin.eta_c;
-            row.cmd_limited = kin.limited;
-            (row.sigma_v, row.sigma_w) = (vel.sigma[0], vel.sigma[1]);
-            (row.f_l, row.f_r) = (vel.force[0], vel.force[1]);
+            row.set_step(diag);
             row.e_a_int = e_a_int;
-            row.step_ok = true;
         }
         row
     }

@@ -299,7 +299,10 @@ impl Scenario {
                 ))
             }
         };
-        let (vfo, fl) = (VfoGains::PAPER, FlGains::DEFAULT);
+        let KinematicLaw::Vfo { gains: vfo, .. } = paper.kinematic else {
+            return err("the vfo-pid-smc preset has no VFO");
+        };
+        let fl = FlGains::DEFAULT;
         let VelocityLaw::Smc(smc) = paper.velocity.law else {
             return err("the vfo-pid-smc preset has no SMC");
         };
@@ -622,7 +625,7 @@ mod tests {
         assert_eq!(sc.plant.model, PlantModel::Reduced);
         assert_eq!(
             sc.gains.vfo,
-            VfoGains::PAPER,
+            controller_core::presets::VFO_GAINS,
             "untouched keys keep the preset's values"
         );
         let eight = Scenario::from_toml("[trajectory]\nkind = \"figure-eight\"\ncenter = [0, 0]\nhalf_width = 2.0\nperiod = 30\n", "paper-circle").unwrap();

@@ -8,7 +8,7 @@ use crate::rng::Rng;
 use crate::scenario::{Scenario, ScenarioError};
 use controller_core::kinematic::RobotState;
 use controller_core::trajectory::{reference, Reference};
-use controller_core::{Controller, Measurement};
+use controller_core::{Controller, Diagnostics, Measurement};
 
 /// One control tick: the true state at the measurement instant, what the controller received,
 /// the reference, and what the controller commanded. Controller outputs are NaN on a tick whose
@@ -44,6 +44,8 @@ pub struct Row {
     pub e_a: f32,
     pub theta_a: f32,
     pub e_a_int: f32,
+    /// The crab feedforward: the COG drift the VFO expects at w_d, m/s.
+    pub u_crab: f32,
     pub sigma_v: f32,
     pub sigma_w: f32,
     pub f_l: f32,
@@ -58,7 +60,7 @@ pub struct Row {
 }
 
 /// Column names of [`Row`] in log.csv, in order.
-pub const COLUMNS: [&str; 46] = [
+pub const COLUMNS: [&str; 47] = [
     "t",
     "x",
     "y",
@@ -86,6 +88,7 @@ pub const COLUMNS: [&str; 46] = [
     "e_a",
     "theta_a",
     "e_a_int",
+    "u_crab",
     "sigma_v",
     "sigma_w",
     "f_l",
@@ -144,6 +147,7 @@ pub fn simulate(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<Run, Scen
                 theta: (s.theta + rng.normal(n.theta_rad)) as f32,
                 v_x: (s.vx + rng.normal(n.v_x_mps)) as f32,
                 w: (s.w + rng.normal(n.w_radps)) as f32,
+                v_y: (s.vy + rng.normal(n.v_x_mps)) as f32,
             },
             omega: omega_m.map(|w| w as f32),
         };
@@ -166,27 +170,8 @@ pub fn simulate(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<Run, Scen
             ..Row::of(t, &s, &r, step.torques, omega_m)
         };
         match step.outcome {
-            Ok(()) => {
-                let diag = controller.diagnostics();
-                let (kin, vel) = (diag.kinematic, diag.velocity);
-                row.v_c = kin.v_c;
-                row.w_c = kin.w_c;
-                [row.v_cl, row.w_cl] = kin.eta_c;
-                row.cmd_limited = kin.limited;
-                row.e_a = kin.e_a;
-                row.theta_a = kin.theta_a;
-                row.sigma_v = vel.sigma[0];
-                row.sigma_w = vel.sigma[1];
-                row.f_l = vel.force[0];
-                row.f_r = vel.force[1];
-                row.step_ok = true;
-            }
-            Err(_) => {
-                let nan = f32::NAN;
-                (row.v_c, row.w_c, row.e_a, row.theta_a) = (nan, nan, nan, nan);
-                (row.v_cl, row.w_cl) = (nan, nan);
-                (row.sigma_v, row.sigma_w, row.f_l, row.f_r) = (nan, nan, nan, nan);
-            }
+            Ok(()) => row.set_step(controller.diagnostics()),
+            Err(_) => row.clear_step(),
         }
         rows.push(row);
         on_tick(k);
@@ -265,6 +250,26 @@ impl Row {
     }
 
     /// COG position error |q_cd - q_c| of the true state, m.
+    /// The controller's side of the row from what its step computed.
+    pub fn set_step(&mut self, diag: &Diagnostics) {
+        let (kin, vel) = (diag.kinematic, diag.velocity);
+        (self.v_c, self.w_c, self.e_a, self.theta_a) = (kin.v_c, kin.w_c, kin.e_a, kin.theta_a);
+        [self.v_cl, self.w_cl] = kin.eta_c;
+        self.cmd_limited = kin.limited;
+        self.u_crab = kin.u_crab;
+        (self.sigma_v, self.sigma_w) = (vel.sigma[0], vel.sigma[1]);
+        (self.f_l, self.f_r) = (vel.force[0], vel.force[1]);
+        self.step_ok = true;
+    }
+
+    /// No step this tick: the controller's side of the row is NaN.
+    pub fn clear_step(&mut self) {
+        let nan = f32::NAN;
+        (self.v_c, self.w_c, self.e_a, self.theta_a, self.u_crab) = (nan, nan, nan, nan, nan);
+        (self.v_cl, self.w_cl) = (nan, nan);
+        (self.sigma_v, self.sigma_w, self.f_l, self.f_r) = (nan, nan, nan, nan);
+    }
+
     pub fn pos_err(&self, d: f64) -> f64 {
         let (xc, yc) = (self.x - d * self.theta.cos(), self.y - d * self.theta.sin());
         let td = self.theta_d as f64;
@@ -303,6 +308,7 @@ impl Row {
                 self.e_a,
                 self.theta_a,
                 self.e_a_int,
+                self.u_crab,
                 self.sigma_v,
                 self.sigma_w,
                 self.f_l,

@@ -47,17 +47,23 @@ fn vfo_reference(
     let qcd = (g("x_d") - d * th_d.cos(), g("y_d") - d * th_d.sin());
     let e_c = (qcd.0 - qc.0, qcd.1 - qc.1);
     let (v_d, w_d, v_d_dot) = (g("v_d"), g("w_d"), g("v_d_dot"));
+    // Eq. 26, minus the crab feedforward's drift u along the path's left normal
+    let u = g("u_crab");
     let h = (
-        k_c * e_c.0 + v_d * th_d.cos(),
-        k_c * e_c.1 + v_d * th_d.sin(),
-    ); // Eq. 26
+        k_c * e_c.0 + v_d * th_d.cos() + u * th_d.sin(),
+        k_c * e_c.1 + v_d * th_d.sin() - u * th_d.cos(),
+    );
     let e_a = wrap(h.1.atan2(h.0) - th); // Eqs. 27-28
+    // (on the circle w_d is constant, so the feedforward's own rate is zero)
+    assert_eq!(g("w_d_dot"), 0.0);
     let h_dot = (
         k_c * (v_d * th_d.cos() - g("vx_m") * th.cos()) + v_d_dot * th_d.cos()
-            - v_d * w_d * th_d.sin(),
+            - v_d * w_d * th_d.sin()
+            + u * w_d * th_d.cos(),
         k_c * (v_d * th_d.sin() - g("vx_m") * th.sin())
             + v_d_dot * th_d.sin()
-            + v_d * w_d * th_d.cos(),
+            + v_d * w_d * th_d.cos()
+            + u * w_d * th_d.sin(),
     );
     let n2 = h.0 * h.0 + h.1 * h.1;
     let theta_a_dot = (h.0 * h_dot.1 - h.1 * h_dot.0) / n2;
