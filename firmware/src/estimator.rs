@@ -5,6 +5,7 @@
 
 use can_protocol::{Pose, YawRate};
 use controller_core::math::wrap_angle;
+use controller_core::velocity::low_pass;
 use controller_core::{RobotState, VehicleParams};
 
 /// How far v_x from the wheels may be from the COM's forward speed between the last two
@@ -21,6 +22,16 @@ pub const GROUND_SPEED_TOLERANCE_MPS: f32 = 0.05;
 /// controller's own bound on v_x (`InputLimits::DEFAULT`).
 pub const GROUND_SPEED_MAX_MPS: f32 = controller_core::InputLimits::DEFAULT.v_x_mps;
 
+/// Spread of the four wheels' implied body speeds past which some wheel is taken to slip,
+/// m/s: the traction control's slip threshold. Turning on the circle at p = 0.875 the axles'
+/// longitudinal slips already differ by over 0.1 m/s, and a gate there let the poses' noise in
+/// (chattering index 60 N against 44 N with 2 mm of pose noise).
+pub const SLIP_SPREAD_MPS: f32 = 0.2;
+
+/// Time constant of the low-pass on the lateral speed from the poses, s: the drift it measures
+/// changes over seconds (the crab feedforward adapts at 0.5 1/s), the poses' noise at 100 Hz.
+pub const LATERAL_TAU_S: f32 = 0.1;
+
 /// The estimate of the COM pose and body velocities.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Estimator {
@@ -28,7 +39,8 @@ pub struct Estimator {
     has_pose: bool,
     /// The last pose as measured, m.
     pose_xy: [f32; 2],
-    /// The COM's forward and lateral speed between the last two poses, m/s.
+    /// The COM's forward speed between the last two poses, and its lateral speed low-passed
+    /// over [`LATERAL_TAU_S`], m/s.
     ground_speed: Option<[f32; 2]>,
 }
 
@@ -44,7 +56,11 @@ impl Estimator {
             // A pose that jumped (a glitch, a relocalisation) gives no speed to go by.
             let plausible =
                 g[0].abs() <= GROUND_SPEED_MAX_MPS && g[1].abs() <= GROUND_SPEED_MAX_MPS;
-            self.ground_speed = plausible.then_some(g);
+            let lateral = match self.ground_speed {
+                Some([_, before]) => low_pass(before, g[1], LATERAL_TAU_S, dt),
+                None => g[1],
+            };
+            self.ground_speed = plausible.then_some([g[0], lateral]);
         }
         self.pose_xy = [pose.x_m, pose.y_m];
         let s = &mut self.state;
@@ -64,19 +80,23 @@ impl Estimator {
 
     /// Wheel speeds [fl, rl, fr, rr], rad/s. Each wheel, with the gyro's yaw rate, implies a
     /// body speed: r omega + w y (a side at y = +-c rolls at v_x -+ c w). v_x is the median of
-    /// the four, so one wheel that spins or locks does not drag it along (their mean did), held
-    /// within the tolerance of the poses' speed, so that a whole side spinning does not either
-    /// (turning in place, the median sat half the driven side's slip too high, and the traction
-    /// control let that slip grow to 0.7 m/s).
+    /// the four, so one wheel that spins or locks does not drag it along (their mean did).
+    /// Where the four disagree by over [`SLIP_SPREAD_MPS`], some wheel slips, and v_x is also
+    /// held within the tolerance of the poses' speed, so that a whole side spinning does not
+    /// drag it either (turning in place, the median sat half the driven side's slip too high,
+    /// and the traction control let that slip grow to 0.7 m/s). Rolling wheels agree, and
+    /// then the poses' noise (0.28 m/s between two poses 10 ms apart with 2 mm of position
+    /// noise) stays out of v_x.
     pub fn on_wheel_speeds(&mut self, omega: [f32; 4], v: &VehicleParams) {
         let cw = v.c * self.state.w;
         let [fl, rl, fr, rr] = omega.map(|o| v.r * o);
-        let wheels = median4([fl + cw, rl + cw, fr - cw, rr - cw]);
+        let (wheels, spread) = median_and_spread([fl + cw, rl + cw, fr - cw, rr - cw]);
         (self.state.v_x, self.state.v_y) = match self.ground_speed {
-            Some([g, lateral]) => (
+            Some([g, lateral]) if spread > SLIP_SPREAD_MPS => (
                 controller_core::math::sat(wheels - g, GROUND_SPEED_TOLERANCE_MPS) + g,
                 lateral,
             ),
+            Some([_, lateral]) => (wheels, lateral),
             // no drift known: the paper's ICR constraint (Eq. 4)
             None => (wheels, v.d * self.state.w),
         };
@@ -98,16 +118,16 @@ impl Estimator {
     }
 }
 
-/// The median of four values (the mean of the middle two), by a five-comparison network: no
-/// data-dependent loop.
-fn median4(x: [f32; 4]) -> f32 {
+/// The median of four values (the mean of the middle two) and their spread (max - min), by
+/// comparisons: no data-dependent loop.
+fn median_and_spread(x: [f32; 4]) -> (f32, f32) {
     let sort2 = |a: f32, b: f32| if a <= b { (a, b) } else { (b, a) };
     let (a, b) = sort2(x[0], x[1]);
     let (c, d) = sort2(x[2], x[3]);
-    // min(a, c) and max(b, d) are the extremes; the middle two are max(a, c) and min(b, d)
-    let lo = if a <= c { c } else { a };
-    let hi = if b <= d { b } else { d };
-    0.5 * (lo + hi)
+    // the extremes are min(a, c) and max(b, d); the middle two max(a, c) and min(b, d)
+    let (min, lo) = sort2(a, c);
+    let (hi, max) = sort2(b, d);
+    (0.5 * (lo + hi), max - min)
 }
 
 #[cfg(test)]
@@ -164,7 +184,8 @@ mod tests {
             assert!((v_x - 0.6).abs() < 1e-6, "wheel {k}: v_x {v_x}");
         }
         // the mean would have moved by a quarter of the slip: 0.75 m/s for the first case
-        assert!(median4([1.0, 2.0, 3.0, 10.0]) == 2.5 && median4([4.0, -1.0, 3.0, 0.0]) == 1.5);
+        assert_eq!(median_and_spread([1.0, 2.0, 3.0, 10.0]), (2.5, 9.0));
+        assert_eq!(median_and_spread([4.0, -1.0, 3.0, 0.0]), (1.5, 5.0));
     }
 
     #[test]
@@ -184,9 +205,11 @@ mod tests {
         e.on_wheel_speeds([2.5, 2.5, 5.5, 5.5], &p);
         let v_x = e.state().unwrap().v_x;
         assert!((v_x - 0.55).abs() < 1e-5, "{v_x}");
-        // rolling wheels within the tolerance pass as they are
+        // four wheels that agree are taken as they are, whatever the (noisy) poses say
         e.on_wheel_speeds([2.6, 2.6, 2.6, 2.6], &p);
         assert!((e.state().unwrap().v_x - 0.52).abs() < 1e-5);
+        e.on_wheel_speeds([2.0, 2.0, 2.0, 2.0], &p);
+        assert!((e.state().unwrap().v_x - 0.4).abs() < 1e-5);
         // a pose that jumps 9 m is no speed: the wheels alone count until the next good pair
         e.on_pose(&pose(9.0), Some(0.01));
         e.on_wheel_speeds([2.5, 2.5, 5.5, 5.5], &p);

@@ -269,3 +269,27 @@ fn latency_and_jitter_within_the_time_outs_are_ridden_through() {
     let on_time = run(&paper(20.0));
     assert_ne!(r.candump, on_time.candump);
 }
+
+#[test]
+fn pose_noise_on_the_bus_stays_out_of_the_speed_estimate() {
+    // 2 mm of position noise is 0.28 m/s between two poses 10 ms apart: the firmware uses the
+    // poses' speed only where the wheels disagree (a slip), or the noise reaches v_x and the
+    // torques (when it always did, the chattering index here was 153 N: 6 times the direct
+    // run's). What remains comes from the estimator taking each noisy pose as it is and
+    // holding it for 10 ms (seen: 1.8 times the direct run's).
+    let mut sc = paper(20.0);
+    sc.noise.position_m = 0.002;
+    sc.noise.theta_rad = 0.002;
+    let bus = run(&sc).summary;
+    let direct = hil_sim::sim::simulate(&sc, |_| {}).unwrap().summary;
+    assert!(
+        bus.steady_rms_pos_err_m <= 0.02 && bus.steady_rms_heading_err_rad <= 0.02,
+        "{bus:?}"
+    );
+    assert!(
+        bus.chattering_index <= 2.0 * direct.chattering_index,
+        "chattering {} N on the bus against {} N direct",
+        bus.chattering_index,
+        direct.chattering_index
+    );
+}
