@@ -181,8 +181,19 @@ fn every_preset_at_every_perturbation_on_both_transports() {
 }
 
 #[test]
-fn circles_down_to_one_and_a_half_metres_at_one_metre_per_second() {
+fn circles_down_to_one_and_a_half_metres_and_the_line_at_one_metre_per_second() {
     let mut cases = Vec::new();
+    for p in [0.0, 0.875] {
+        let mut c = case("line", "vfo-pid-smc", p);
+        c.sc.trajectory = controller_core::Path::Line {
+            start: [0.0, 0.0],
+            heading: 0.0,
+            speed: 1.0,
+        };
+        c.name = format!("line at 1 m/s p={p}");
+        start_off(&mut c, 0.0, 0.5, 0.0);
+        cases.push(c);
+    }
     for radius in [1.5f32, 3.0] {
         for p in [0.0, 0.875] {
             let mut c = case("paper-circle", "vfo-pid-smc", p);

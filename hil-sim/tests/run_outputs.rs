@@ -53,9 +53,9 @@ fn vfo_reference(
         k_c * e_c.0 + v_d * th_d.cos() + u * th_d.sin(),
         k_c * e_c.1 + v_d * th_d.sin() - u * th_d.cos(),
     );
-    let e_a = wrap(h.1.atan2(h.0) - th); // Eqs. 27-28
-    // (on the circle w_d is constant, so the feedforward's own rate is zero)
+    // on the circle w_d is constant, so the feedforward's own rate is zero
     assert_eq!(g("w_d_dot"), 0.0);
+    let e_a = wrap(h.1.atan2(h.0) - th); // Eqs. 27-28
     let h_dot = (
         k_c * (v_d * th_d.cos() - g("vx_m") * th.cos()) + v_d_dot * th_d.cos()
             - v_d * w_d * th_d.sin()
