@@ -1,6 +1,7 @@
 //! The controller on any path (issue 11's acceptance): every preset at every perturbation,
-//! circles down to 1.5 m radius at 1 m/s, starts off the path, and half the friction; each run
-//! on both transports (controller-core direct, and the firmware App on the in-process bus).
+//! circles down to 1.5 m radius and the line at 1 m/s, starts off the path, and half the
+//! friction; each run on both transports (controller-core direct, and the firmware App on the
+//! in-process bus).
 //!
 //! A run passes when it never stops on its own, has no step error, settles (position error
 //! under 5 cm for good) within 10 s, tracks to a steady RMS position error of 0.02 m and a
