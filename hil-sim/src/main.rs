@@ -39,8 +39,8 @@ enum Command {
         /// fl-ctm, vfo-ctm, vfo-smc or vfo-pid-smc.
         #[arg(long)]
         controller: Option<String>,
-        /// Plant = (1 + p) x the controller's model in mass, inertia and friction.
-        #[arg(long)]
+        /// Plant = (1 + p) x the controller's model in mass, inertia and friction; p in (-1, 10].
+        #[arg(long, allow_negative_numbers = true)]
         perturbation: Option<f64>,
         /// Simulated seconds.
         #[arg(long)]
@@ -152,6 +152,12 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             if let Some(s) = seed {
                 sc.seed = s;
             }
+            // the flags are checked as the file's keys are, before anything is written
+            sc.validate()?;
+            if can.is_some() && transport == "direct" {
+                return Err("--can needs the bus: drop --transport direct".into());
+            }
+            check_out(&out)?;
             let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
             let bar = progress_bar(ticks, &format!("{} p={}", sc.controller, sc.perturbation));
             let progress = |k: u64| {
@@ -162,9 +168,6 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             let title = format!("{} p={}", sc.controller, sc.perturbation);
             let plots = (!no_plots).then_some(title.as_str());
             let d = sc.vehicle.d as f64;
-            if can.is_some() && transport == "direct" {
-                return Err("--can needs the bus: drop --transport direct".into());
-            }
             let pacing = if clock == "realtime" {
                 Pacing::Realtime
             } else {
@@ -204,11 +207,18 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             };
             bar.finish_and_clear();
             std::fs::write(out.join("scenario.toml"), toml::to_string(&sc)?)?;
-            println!("{}", serde_json::to_string_pretty(&summary)?);
-            println!("wrote {}", out.display());
+            say(&format!(
+                "{}\nwrote {}",
+                serde_json::to_string_pretty(&summary)?,
+                out.display()
+            ))?;
         }
         Command::Table { out, duration } => {
             let scenarios = table_scenarios(duration)?;
+            for sc in &scenarios {
+                sc.validate()?;
+            }
+            check_out(&out)?;
             let total: u64 = scenarios
                 .iter()
                 .map(|s| (s.duration_s * s.control_rate_hz).round() as u64)
@@ -220,6 +230,7 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             write_table(&out, "table", &markdown(&rows), &rows)?;
         }
         Command::Faults { scenarios, out } => {
+            check_out(&out)?;
             let rows = fault_table::run_faults(&scenarios, |what| eprintln!("running {what}"))?;
             write_table(&out, "faults", &fault_table::markdown(&rows), &rows)?;
         }
@@ -238,9 +249,47 @@ fn write_table(
     std::fs::write(out.join(format!("{name}.md")), md)?;
     let json = serde_json::to_string_pretty(&serde_json::json!({ "rows": rows }))? + "\n";
     std::fs::write(out.join(format!("{name}.json")), json)?;
-    print!("{md}");
-    println!("wrote {}", out.display());
+    say(&format!("{md}wrote {}", out.display()))?;
     Ok(())
+}
+
+/// One line (or block) on stdout. A reader that went away (`hil-sim run ... | head -1`) is not
+/// an error: the outputs are written by then.
+fn say(text: &str) -> std::io::Result<()> {
+    use std::io::Write;
+    match writeln!(std::io::stdout().lock(), "{text}") {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => other,
+    }
+}
+
+/// Checks before the run that `--out` can be written, so that a bad one fails at once rather
+/// than after the whole simulation, and without creating anything: it must be a folder, or not
+/// exist yet under a folder this process can write into. The error names the path.
+fn check_out(out: &Path) -> Result<(), String> {
+    let shown = out.display();
+    if out.exists() && !out.is_dir() {
+        return Err(format!("--out {shown}: exists and is not a folder"));
+    }
+    let absolute = std::path::absolute(out).map_err(|e| format!("--out {shown}: {e}"))?;
+    let Some(existing) = absolute.ancestors().find(|a| a.exists()) else {
+        return Err(format!("--out {shown}: no part of the path exists"));
+    };
+    if !existing.is_dir() {
+        return Err(format!(
+            "--out {shown}: {} is not a folder",
+            existing.display()
+        ));
+    }
+    let probe = existing.join(format!(".hil-sim-write-test-{}", std::process::id()));
+    std::fs::write(&probe, b"")
+        .and_then(|()| std::fs::remove_file(&probe))
+        .map_err(|e| {
+            format!(
+                "--out {shown}: cannot write into {}: {e}",
+                existing.display()
+            )
+        })
 }
 
 /// Exit codes: 0 when the run ended as its scenario expects; 2 when it stopped for a reason

@@ -259,6 +259,10 @@ fn err<T>(msg: impl Into<String>) -> Result<T, ScenarioError> {
 
 pub const PRESETS: [&str; 3] = ["paper-circle", "figure-eight", "line"];
 
+/// Shortest run, s: the metrics' windows need it (issue 16: a 0.4 ms run gave a summary of
+/// zeros that read as perfect tracking).
+pub const MIN_DURATION_S: f64 = 1.0;
+
 /// The robot at rest with its COG at (x, y) and heading theta: its COM pose.
 fn initial_from_cog(d: f64, x: f64, y: f64, theta: f64) -> Initial {
     Initial {
@@ -545,6 +549,34 @@ impl Scenario {
         }
         FaultSection::drive("drive_silent", &f.drive_silent)?;
         FaultSection::drive("drive_fault", &f.drive_fault)?;
+        if self.duration_s < MIN_DURATION_S {
+            return err(format!(
+                "duration_s = {}: must be >= {MIN_DURATION_S} s (the crab floor averages over 1 s, and the steady window is the last quarter of the run)",
+                self.duration_s
+            ));
+        }
+        let period_s = 1.0 / self.control_rate_hz;
+        let frame_bits = can_protocol::bus_load::worst_case_bits(8, false) as f64;
+        if self.bus.bitrate_bps * period_s < frame_bits {
+            return err(format!(
+                "bus.bitrate_bps = {} at control_rate_hz = {}: a control period carries {:.1} bits, under one {frame_bits}-bit frame",
+                self.bus.bitrate_bps,
+                self.control_rate_hz,
+                self.bus.bitrate_bps * period_s
+            ));
+        }
+        if self.bus.drive_watchdog_s <= period_s {
+            return err(format!(
+                "bus.drive_watchdog_s = {}: must be longer than the control period ({period_s} s at control_rate_hz = {}), or every drive times out between two commands",
+                self.bus.drive_watchdog_s, self.control_rate_hz
+            ));
+        }
+        if self.bus.pose_rate_hz > self.control_rate_hz {
+            return err(format!(
+                "bus.pose_rate_hz = {}: must be <= control_rate_hz = {} (one pose a period at most)",
+                self.bus.pose_rate_hz, self.control_rate_hz
+            ));
+        }
         if self.duration_s * self.control_rate_hz > 1e8 {
             return err(format!(
                 "duration_s = {} at control_rate_hz = {}: more than 1e8 control ticks",

@@ -278,3 +278,94 @@ fn a_run_that_stops_unasked_exits_2_and_says_why_and_an_asked_for_stop_exits_0()
     assert!(summary["bus"]["unasked_stop"].is_null(), "{summary}");
     assert_eq!(summary["bus"]["stop_cause"], "EmergencyStop");
 }
+
+#[test]
+fn bad_values_and_cross_checks_are_refused_before_anything_is_written() {
+    // (scenario file text or "", extra flags, what the message must name)
+    let cases: [(&str, &[&str], &str); 8] = [
+        ("", &["--duration", "0.0004"], "duration_s = 0.0004"),
+        ("", &["--perturbation", "10.5"], "perturbation = 10.5"),
+        ("control_rate_hz = 1e7\n", &[], "bus.bitrate_bps"),
+        ("control_rate_hz = 20\n", &[], "bus.drive_watchdog_s"),
+        ("[bus]\npose_rate_hz = 2000\n", &[], "bus.pose_rate_hz"),
+        (
+            "[traction]\nslip_mps = 0.2\nband_mps = 0\n",
+            &[],
+            "traction.band_mps",
+        ),
+        ("[gains.vfo]\nk_1 = -5\n", &[], "gains.vfo.k_1"),
+        ("duration_s = 1e9\n", &[], "duration_s"),
+    ];
+    for (text, flags, names) in cases {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("o");
+        let mut args = vec!["run", "--no-plots", "--out", out.to_str().unwrap()];
+        let scenario = dir.path().join("s.toml");
+        if !text.is_empty() {
+            std::fs::write(&scenario, text).unwrap();
+            args.extend(["--scenario", scenario.to_str().unwrap()]);
+        }
+        args.extend(flags);
+        let o = hil_sim(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert!(err.contains(names), "{args:?}: {err}");
+        assert!(!out.exists(), "{args:?} created {}", out.display());
+    }
+}
+
+#[test]
+fn out_is_checked_before_the_run_negative_flags_parse_and_a_closed_stdout_is_quiet() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, "not a folder").unwrap();
+    let o = hil_sim(&["run", "--duration", "1", "--out", file.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.code() == Some(1) && err.contains("--out") && err.contains("not a folder"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "not a folder");
+    // a documented negative perturbation parses without the = form
+    let out = dir.path().join("neg");
+    let o = hil_sim(&[
+        "run",
+        "--perturbation",
+        "-0.5",
+        "--duration",
+        "1",
+        "--no-plots",
+        "--transport",
+        "direct",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["perturbation"], -0.5);
+    // `hil-sim run ... | head -1`: the reader goes away; no panic, exit 0
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_hil-sim"))
+        .args([
+            "run",
+            "--duration",
+            "1",
+            "--no-plots",
+            "--transport",
+            "direct",
+            "--out",
+        ])
+        .arg(dir.path().join("pipe"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.success() && !err.contains("panicked"),
+        "{:?} {err}",
+        o.status
+    );
+}

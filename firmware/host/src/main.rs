@@ -127,6 +127,21 @@ fn run(args: &Args) -> Result<(), String> {
             return Err(format!("--duration {d} s must be positive"));
         }
     }
+    // every flag is checked before the interface is opened
+    if !(args.report_every.is_finite() && args.report_every >= 1.0 / args.rate) {
+        return Err(format!(
+            "--report-every {} s must be finite and at least one period ({} s at --rate {})",
+            args.report_every,
+            1.0 / args.rate,
+            args.rate
+        ));
+    }
+    if args.can.is_empty() || args.can.len() > 15 {
+        return Err(format!(
+            "--can `{}`: a Linux interface name has 1 to 15 characters",
+            args.can
+        ));
+    }
     let socket = firmware::socket::open(&args.can)?;
     if let Some(priority) = args.fifo {
         clock::set_fifo(priority).map_err(|e| format!("--fifo {priority}: {e}"))?;

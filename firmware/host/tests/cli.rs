@@ -33,6 +33,22 @@ fn bad_rates_and_durations_are_named() {
             ["--can", "vcan0", "--duration=-1", "--rate=1000"],
             "--duration -1 s",
         ),
+        (
+            ["--can", "vcan0", "--report-every", "0"],
+            "--report-every 0 s",
+        ),
+        (
+            ["--can", "vcan0", "--report-every", "NaN"],
+            "--report-every NaN s",
+        ),
+        (
+            ["--can", "", "--rate", "1000"],
+            "--can ``: a Linux interface name has 1 to 15 characters",
+        ),
+        (
+            ["--can", "a-name-of-16-chr", "--rate", "1000"],
+            "1 to 15 characters",
+        ),
     ] {
         let (code, stderr) = run(&args);
         assert_eq!(code, Some(1), "{args:?}: {stderr}");
