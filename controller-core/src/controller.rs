@@ -169,11 +169,15 @@ pub struct Diagnostics {
 }
 
 /// The result of one step: the torques to apply (zero on any error) and whether the step
-/// computed them; what it computed is [`Controller::diagnostics`].
+/// computed them; with the `diagnostics` feature, what it computed is
+/// [`Controller::diagnostics`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Step {
     /// Wheel torque commands [fl, rl, fr, rr], N m.
     pub torques: [f32; 4],
+    /// The reference COM pose q_d = [X_d, Y_d, theta_d] the step tracked (m, rad); zero on an
+    /// error. For status reports of the tracking error.
+    pub q_d: [f32; 3],
     pub outcome: Result<(), StepError>,
 }
 
@@ -189,7 +193,9 @@ pub struct ControllerState {
 pub struct Controller {
     config: ControllerConfig,
     state: ControllerState,
-    /// What the last successful step computed, kept in place (not copied out each period).
+    /// What the last successful step computed, kept for a simulator's log. Off on the board:
+    /// keeping it costs about 100 instructions a period on the Cortex-M4F.
+    #[cfg(feature = "diagnostics")]
     diag: Diagnostics,
 }
 
@@ -199,6 +205,7 @@ impl Controller {
         Ok(Self {
             config,
             state: ControllerState::default(),
+            #[cfg(feature = "diagnostics")]
             diag: Diagnostics::default(),
         })
     }
@@ -208,6 +215,7 @@ impl Controller {
     }
 
     /// What the last successful step computed (all zero before the first).
+    #[cfg(feature = "diagnostics")]
     pub fn diagnostics(&self) -> &Diagnostics {
         &self.diag
     }
@@ -218,14 +226,19 @@ impl Controller {
         match self.compute(m) {
             Ok((diag, next)) => {
                 self.state = next;
-                self.diag = diag;
+                #[cfg(feature = "diagnostics")]
+                {
+                    self.diag = diag;
+                }
                 Step {
                     torques: diag.tau,
+                    q_d: diag.reference.q_d,
                     outcome: Ok(()),
                 }
             }
             Err(e) => Step {
                 torques: [0.0; 4],
+                q_d: [0.0; 3],
                 outcome: Err(e),
             },
         }
@@ -454,6 +467,7 @@ mod tests {
     }
 
     #[test]
+    #[cfg(feature = "diagnostics")]
     fn the_e_a_integral_holds_while_the_command_is_limited() {
         // At rest, facing away from the path: the VFO asks for a fast turn that the rate
         // limit spreads over many periods.

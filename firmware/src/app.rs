@@ -16,7 +16,9 @@ use can_protocol::{
     DriveState, Message, MissionCommand, Node, Receiver, RxStats, SensorState, TorqueCommand,
     Trajectory, Transmitter,
 };
-use controller_core::{ConfigError, Controller, ControllerConfig, Diagnostics, Measurement, Path};
+#[cfg(feature = "sim-diagnostics")]
+use controller_core::Diagnostics;
+use controller_core::{ConfigError, Controller, ControllerConfig, Measurement, Path};
 use embedded_can::{Frame, Id};
 
 use crate::brake::{brake_speeds, Brake, BrakeConfig, StopCategories, StopCategory};
@@ -219,8 +221,12 @@ pub struct App {
     brake: Brake,
     /// The host's choice; without one, tracking follows the configured path.
     trajectory: Option<Trajectory>,
-    /// The last tracking step: what the controller was given and what it computed.
-    /// The last tracking step's measurement (its diagnostics stay in the controller).
+    /// The last tracking step's reference pose q_d and measured pose [x, y, theta], for the
+    /// 10 Hz status's tracking errors.
+    last_poses: Option<([f32; 3], [f32; 3])>,
+    /// The last tracking step's measurement (its diagnostics stay in the controller), for a
+    /// simulator's log.
+    #[cfg(feature = "sim-diagnostics")]
     last_measurement: Option<Measurement>,
     emergency_stop: bool,
     start_requested: bool,
@@ -255,6 +261,8 @@ impl App {
             estimator: Estimator::default(),
             brake: Brake::default(),
             trajectory: None,
+            last_poses: None,
+            #[cfg(feature = "sim-diagnostics")]
             last_measurement: None,
             emergency_stop: false,
             start_requested: false,
@@ -278,7 +286,9 @@ impl App {
         self.rx.stats()
     }
 
-    /// The last tracking step's measurement and controller diagnostics (for logs).
+    /// The last tracking step's measurement and controller diagnostics (for a simulator's log;
+    /// the `sim-diagnostics` feature, off on the board).
+    #[cfg(feature = "sim-diagnostics")]
     pub fn last_step(&self) -> Option<(&Measurement, &Diagnostics)> {
         Some((
             self.last_measurement.as_ref()?,
@@ -353,7 +363,11 @@ impl App {
 
     /// One control period: check the rules, move the state machine, compute and send.
     pub fn tick(&mut self) -> Outbox {
-        self.last_measurement = None;
+        self.last_poses = None;
+        #[cfg(feature = "sim-diagnostics")]
+        {
+            self.last_measurement = None;
+        }
         let next = self.transition();
         if next != self.state {
             self.state = next;
@@ -377,12 +391,11 @@ impl App {
         self.drive_controls(&mut out);
         if self.ticks.is_multiple_of(self.limits.ten_hz) {
             // The tracking errors of this tick's step, or of the last one.
-            if let Some((m, diag)) = self.last_step() {
-                let [x_d, y_d, theta_d] = diag.reference.q_d;
-                let (ex, ey) = (x_d - m.state.x, y_d - m.state.y);
+            if let Some(([x_d, y_d, theta_d], [x, y, theta])) = self.last_poses {
+                let (ex, ey) = (x_d - x, y_d - y);
                 self.last_errors = (
                     controller_core::math::sqrt(ex * ex + ey * ey),
-                    controller_core::math::wrap_angle(theta_d - m.state.theta).abs(),
+                    controller_core::math::wrap_angle(theta_d - theta).abs(),
                 );
             }
             let (pos, heading) = self.last_errors;
@@ -548,7 +561,12 @@ impl App {
                 let step = controller.step(&measurement);
                 match step.outcome {
                     Ok(()) => {
-                        self.last_measurement = Some(measurement);
+                        let q = &measurement.state;
+                        self.last_poses = Some((step.q_d, [q.x, q.y, q.theta]));
+                        #[cfg(feature = "sim-diagnostics")]
+                        {
+                            self.last_measurement = Some(measurement);
+                        }
                         step.torques
                     }
                     Err(_) => {
