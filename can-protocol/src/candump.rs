@@ -78,6 +78,8 @@ impl fmt::Display for CandumpError {
     }
 }
 
+impl core::error::Error for CandumpError {}
+
 /// Reads one log line (surrounding whitespace allowed).
 pub fn parse_line(line: &str) -> Result<LogLine<'_>, CandumpError> {
     let mut fields = line.split_ascii_whitespace();

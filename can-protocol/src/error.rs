@@ -30,6 +30,8 @@ impl fmt::Display for EncodeError {
     }
 }
 
+impl core::error::Error for EncodeError {}
+
 /// Why a frame was rejected. A rejected frame is never used.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum DecodeError {
@@ -71,6 +73,8 @@ impl fmt::Display for DecodeError {
     }
 }
 
+impl core::error::Error for DecodeError {}
+
 /// Why a frame that decoded correctly was still dropped by the receiver's counter check.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SequenceError {
@@ -96,6 +100,8 @@ impl fmt::Display for SequenceError {
         }
     }
 }
+
+impl core::error::Error for SequenceError {}
 
 /// Why the receiver dropped a frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -124,3 +130,5 @@ impl fmt::Display for RxError {
         }
     }
 }
+
+impl core::error::Error for RxError {}

@@ -408,3 +408,19 @@ fn transmitter_keeps_a_counter_per_id_and_skips_failed_encodes() {
         "FL has its own counter"
     );
 }
+
+/// A decoder used from an application: every error goes into `Box<dyn Error>` with `?` and
+/// reports what was wrong.
+fn decode_in_an_application(frame: &CanFrame) -> Result<Message, Box<dyn std::error::Error>> {
+    Ok(decode(frame)?.message)
+}
+
+#[test]
+fn decode_errors_are_std_errors_that_say_what_was_wrong() {
+    // a drive feedback one byte short
+    let f = CanFrame::new(std_id(spec::id::DRIVE_FEEDBACK), &[0, 0, 0, 0]).unwrap();
+    let e = decode_in_an_application(&f).unwrap_err();
+    let text = e.to_string();
+    assert_eq!(text, "ID 0x020: 4 data bytes, expected 5");
+    assert!(e.downcast_ref::<DecodeError>().is_some(), "{e:?}");
+}

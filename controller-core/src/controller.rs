@@ -140,6 +140,8 @@ impl fmt::Display for StepError {
     }
 }
 
+impl core::error::Error for StepError {}
+
 /// A configuration value that cannot work.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ConfigError {
@@ -157,6 +159,8 @@ impl fmt::Display for ConfigError {
         )
     }
 }
+
+impl core::error::Error for ConfigError {}
 
 /// What one step computed besides the torques.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -620,6 +624,27 @@ mod tests {
             };
             assert_eq!(c.step(&next).torques, fresh.step(&next).torques);
         }
+    }
+
+    #[test]
+    fn step_and_config_errors_are_errors_an_application_can_box() {
+        fn step_in_an_application(
+            c: &mut Controller,
+            m: &Measurement,
+        ) -> Result<(), std::boxed::Box<dyn core::error::Error>> {
+            Ok(c.step(m).outcome?)
+        }
+        let mut c = Controller::new(ControllerConfig::paper(ControllerKind::VfoPidSmc)).unwrap();
+        let bad = Measurement {
+            t: f32::NAN,
+            ..start()
+        };
+        let e = step_in_an_application(&mut c, &bad).unwrap_err();
+        assert_eq!(e.to_string(), "measurement t is NaN");
+        let mut cfg = ControllerConfig::paper(ControllerKind::VfoPidSmc);
+        cfg.dt = -1.0;
+        let e: std::boxed::Box<dyn core::error::Error> = Controller::new(cfg).unwrap_err().into();
+        assert!(e.to_string().contains("-1"), "{e}");
     }
 
     #[test]
