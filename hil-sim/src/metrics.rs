@@ -2,7 +2,7 @@
 
 use crate::scenario::Scenario;
 use crate::sim::Row;
-use crate::stopping::contact_speeds;
+use crate::stopping::wheel_slips;
 use controller_core::math::wrap_angle;
 use controller_core::velocity::low_pass;
 use serde::{Deserialize, Serialize};
@@ -165,10 +165,7 @@ pub fn summarize(sc: &Scenario, rows: &[Row]) -> Summary {
         ),
         max_wheel_slip_mps: rows
             .iter()
-            .flat_map(|r| {
-                let v_c = contact_speeds(&sc.vehicle, r);
-                [0, 1, 2, 3].map(|k| sc.vehicle.r as f64 * r.omega[k] - v_c[k])
-            })
+            .flat_map(|r| wheel_slips(&sc.vehicle, r))
             .fold(0.0, |m, s| m.max(s.abs())),
         step_errors: rows.iter().filter(|r| !r.step_ok).count() as u64,
     }

@@ -38,8 +38,14 @@ pub struct StopReport {
 }
 
 /// The body's speed at each wheel's contact point [fl, rl, fr, rr], m/s: v_x - w y_i.
-pub(crate) fn contact_speeds(v: &VehicleParams, r: &Row) -> [f64; 4] {
+fn contact_speeds(v: &VehicleParams, r: &Row) -> [f64; 4] {
     v.wheel_positions().map(|[_, y]| r.vx - r.w * y as f64)
+}
+
+/// Each wheel's longitudinal slip r omega - v_contact of the true motion [fl, rl, fr, rr], m/s.
+pub(crate) fn wheel_slips(v: &VehicleParams, r: &Row) -> [f64; 4] {
+    let v_c = contact_speeds(v, r);
+    [0, 1, 2, 3].map(|k| v.r as f64 * r.omega[k] - v_c[k])
 }
 
 /// The stop from tracking time `from_t_s` on; `decel_mps2` is the braking deceleration the
@@ -69,13 +75,13 @@ pub fn stop_report(
         .iter()
         .map(|r| wrap_angle((r.theta - first.theta) as f32).abs() as f64)
         .fold(0.0, f64::max);
-    let wheel_r = v.r as f64;
     let mut peak_wheel_slip_mps = 0.0f64;
     let (mut locked_s, mut longest_wheel_lock_s) = ([0.0f64; 4], 0.0f64);
     let dt = after.get(1).map_or(0.0, |r| r.t - first.t);
     for r in after {
+        let slips = wheel_slips(v, r);
         for (k, (omega, v_c)) in r.omega.iter().zip(contact_speeds(v, r)).enumerate() {
-            peak_wheel_slip_mps = peak_wheel_slip_mps.max((wheel_r * omega - v_c).abs());
+            peak_wheel_slip_mps = peak_wheel_slip_mps.max(slips[k].abs());
             let locked = omega.abs() < LOCKED_RADPS && v_c.abs() > SLIDING_MPS;
             locked_s[k] = if locked { locked_s[k] + dt } else { 0.0 };
             longest_wheel_lock_s = longest_wheel_lock_s.max(locked_s[k]);
