@@ -259,9 +259,9 @@ fn err<T>(msg: impl Into<String>) -> Result<T, ScenarioError> {
 
 pub const PRESETS: [&str; 3] = ["paper-circle", "figure-eight", "line"];
 
-/// Shortest run, s: the metrics' windows need it (issue 16: a 0.4 ms run gave a summary of
-/// zeros that read as perfect tracking).
-pub const MIN_DURATION_S: f64 = 1.0;
+/// Shortest run, s: the crab floor's moving average needs that much (issue 16: a 0.4 ms run
+/// gave a summary of zeros that read as perfect tracking).
+pub const MIN_DURATION_S: f64 = crate::metrics::CRAB_AVERAGE_S;
 
 /// The robot at rest with its COG at (x, y) and heading theta: its COM pose.
 fn initial_from_cog(d: f64, x: f64, y: f64, theta: f64) -> Initial {
@@ -551,7 +551,7 @@ impl Scenario {
         FaultSection::drive("drive_fault", &f.drive_fault)?;
         if self.duration_s < MIN_DURATION_S {
             return err(format!(
-                "duration_s = {}: must be >= {MIN_DURATION_S} s (the crab floor averages over 1 s, and the steady window is the last quarter of the run)",
+                "duration_s = {}: must be >= {MIN_DURATION_S} s (the crab floor's moving average; the steady window is the last quarter of the run)",
                 self.duration_s
             ));
         }
