@@ -33,12 +33,10 @@ impl TractionParams {
     };
 }
 
-/// One wheel at lateral position y (left +c, right -c): its body speed is v_x - w y; where its
-/// slip s = r omega - (v_x - w y) and its torque have the same sign and |s| is past `slip`,
-/// the torque is scaled by 1 - (|s| - slip) / band, down to zero. A torque against the slip
-/// (one that brings the wheel back to the body's speed) passes.
-fn wheel(tp: &TractionParams, r: f32, tau: f32, omega: f32, v_x: f32, w: f32, y: f32) -> f32 {
-    let s = r * omega - (v_x - w * y);
+/// One wheel with slip speed s = r omega - (v_x - w y): where s and the torque have the same
+/// sign and |s| is past `slip`, the torque is scaled by 1 - (|s| - slip) / band, down to zero.
+/// A torque against the slip (one that brings the wheel back to the body's speed) passes.
+fn wheel(tp: &TractionParams, tau: f32, s: f32) -> f32 {
     let excess = s.abs() - tp.slip_mps;
     if tau * s > 0.0 && excess > 0.0 {
         let k = 1.0 - excess / tp.band_mps;
@@ -53,7 +51,8 @@ fn wheel(tp: &TractionParams, r: f32, tau: f32, omega: f32, v_x: f32, w: f32, y:
 }
 
 /// One step over the four wheels [fl, rl, fr, rr] (torques in N m, speeds in rad/s), pure and
-/// loop-free: the torques after the traction control.
+/// loop-free: the torques after the traction control. The wheel at lateral position y (left
+/// +c, right -c) meets the ground at body speed v_x - w y.
 pub fn traction(
     tp: &TractionParams,
     p: &VehicleParams,
@@ -62,7 +61,7 @@ pub fn traction(
     v_x: f32,
     w: f32,
 ) -> [f32; 4] {
-    let at = |t: f32, o: f32, y: f32| wheel(tp, p.r, t, o, v_x, w, y);
+    let at = |t: f32, o: f32, y: f32| wheel(tp, t, p.r * o - (v_x - w * y));
     let [t_fl, t_rl, t_fr, t_rr] = tau;
     let [o_fl, o_rl, o_fr, o_rr] = omega;
     [
@@ -82,15 +81,9 @@ mod tests {
 
     /// Wheel speeds of a robot rolling without slip at (v, w), plus `extra` m/s of rim speed.
     fn rolling(v: f32, w: f32, extra: [f32; 4]) -> [f32; 4] {
-        let l = (v - P.c * w) / P.r;
-        let r = (v + P.c * w) / P.r;
-        [l, l, r, r]
-            .iter()
-            .zip(extra)
-            .map(|(o, e)| o + e / P.r)
-            .collect::<Vec<_>>()
-            .try_into()
-            .unwrap()
+        let (l, r) = ((v - P.c * w) / P.r, (v + P.c * w) / P.r);
+        let base = [l, l, r, r];
+        core::array::from_fn(|k| base[k] + extra[k] / P.r)
     }
 
     #[test]
