@@ -272,9 +272,10 @@ pub fn vfo(
         previous
     };
     let e_a = wrap_angle(theta_a - q.theta); // Eq. 27
-                                             // h*-dot = k_c (q_cd-dot - q_c-dot) + v_d-dot S1(theta_d) + v_d w_d S1perp(theta_d),
-                                             // with q_cd-dot = v_d S1(theta_d) and q_c-dot = v_x S1(theta) (Eq. 25)
-                                             // and of the feedforward term, with the parameters held: d/dt(u_crab S1perp(theta_d))
+
+    // h*-dot = k_c (q_cd-dot - q_c-dot) + v_d-dot S1(theta_d) + v_d w_d S1perp(theta_d)
+    // - d/dt(u_crab S1perp(theta_d)), with q_cd-dot = v_d S1(theta_d), q_c-dot = v_x S1(theta)
+    // (Eq. 25) and the crab parameters held over the step
     let u_crab_dot = (crab[0] + 3.0 * crab[1] * r.w_d * r.w_d) * r.w_d_dot;
     let h_dot = [
         g.k_c * (r.v_d * cd - q.v_x * c) + r.v_d_dot * cd - r.v_d * r.w_d * sd
