@@ -356,15 +356,18 @@ mod tests {
             started: true,
             ..Default::default()
         };
-        let eta = Vector2::new(0.3, 0.2);
-        let (o, _) = velocity_step(&vp, &P, [2.0, 0.2], [eta.x, eta.y], &st, 1e-3);
+        let (eta, eta_c) = (Vector2::new(0.3, 0.2), Vector2::new(2.0, 0.2));
+        let (o, _) = velocity_step(&vp, &P, [eta_c.x, eta_c.y], [eta.x, eta.y], &st, 1e-3);
         assert_eq!(o.force, [100.0, 100.0]);
         // What the shaped F makes the body do, from the model (Eq. 20 without the wheels):
-        // u_f = Mbar^-1 (Bbar F - Cbar eta - Rbar), and the wheels turn with it.
+        // u_f = Mbar^-1 (Bbar F - Cbar eta - Rbar), Rbar at the command as the controller
+        // takes it, and the wheels turn with it.
         let f = Vector2::new(o.force[0], o.force[1]);
         let m_inv = m_bar(&P).try_inverse().unwrap();
         let u_f = m_inv
-            * (crate::model::b_bar(&P) * f - c_bar(&P, eta.y) * eta - r_bar(&P, &eta, Sign::Hard));
+            * (crate::model::b_bar(&P) * f
+                - c_bar(&P, eta.y) * eta
+                - r_bar(&P, &eta_c, Sign::Hard));
         let acc = wheel_rates(&P, &u_f);
         let tau_f = d_matrix(&P) * f;
         for (k, tau) in o.tau.iter().enumerate() {

@@ -1,7 +1,8 @@
 //! The controller's measurement from what the bus brings: the pose sensor's pose (100 Hz) and
 //! yaw rate, and the drives' wheel speeds (every cycle). Between poses the pose is dead
-//! reckoned with the yaw rate and the forward speed v_x, which comes from the wheels and is
-//! held within [`GROUND_SPEED_TOLERANCE_MPS`] of the speed the poses show.
+//! reckoned with the yaw rate, v_x and v_y. v_x comes from the wheels, and where they
+//! disagree (a slip) is held within [`GROUND_SPEED_TOLERANCE_MPS`] of the speed the poses
+//! show; v_y comes from the poses.
 
 use can_protocol::{Pose, YawRate};
 use controller_core::math::wrap_angle;
