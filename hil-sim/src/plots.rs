@@ -4,6 +4,7 @@
 
 use crate::sim::Row;
 use crate::stopping::StopReport;
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -11,6 +12,8 @@ use std::sync::Once;
 
 type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
 type PlotResult = Result<(), Box<dyn std::error::Error>>;
+type Chart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 const REFERENCE: RGBColor = RGBColor(120, 120, 120);
 const COMMAND: RGBColor = RGBColor(220, 120, 0);
@@ -40,6 +43,22 @@ fn range(series: &[Series]) -> (f64, f64) {
     }
     let pad = ((hi - lo) * 0.08).max(1e-3);
     (lo - pad, hi + pad)
+}
+
+/// A legend entry: a short line in the series' colour and width.
+fn legend_line(color: RGBColor, width: u32) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(width))
+}
+
+/// The chart's legend box, at `position`.
+fn draw_legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, position: SeriesLabelPosition) -> PlotResult {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    Ok(())
 }
 
 fn panel(
@@ -73,14 +92,9 @@ fn panel(
                 c.stroke_width(2),
             ))?
             .label(*name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+            .legend(legend_line(c, 2));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()?;
-    Ok(())
+    draw_legend(&mut chart, SeriesLabelPosition::MiddleRight)
 }
 
 fn every(rows: &[Row]) -> impl Iterator<Item = &Row> {
@@ -130,19 +144,12 @@ pub fn plot_run(dir: &Path, rows: &[Row], d: f64, title: &str) -> PlotResult {
             chart
                 .draw_series(LineSeries::new(pts, color.stroke_width(width)))?
                 .label(name)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
+                .legend(legend_line(color, 2));
             if let Some(p) = start {
                 chart.draw_series(std::iter::once(Circle::new(p, 6, color.filled())))?;
             }
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         root.present()?;
     }
     // (b) velocities
@@ -258,24 +265,19 @@ pub fn plot_stop(dir: &Path, rows: &[Row], stop: &StopReport, title: &str) -> Pl
     chart
         .draw_series(LineSeries::new(path, REFERENCE.stroke_width(2)))?
         .label("COM, 0.5 s before")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], REFERENCE.stroke_width(2)));
+        .legend(legend_line(REFERENCE, 2));
     let end = braking.last().copied();
     chart
         .draw_series(LineSeries::new(braking, ACTUAL.stroke_width(3)))?
         .label("COM while stopping")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], ACTUAL.stroke_width(3)));
+        .legend(legend_line(ACTUAL, 3));
     chart.draw_series(
         [(0.0, 0.0)]
             .into_iter()
             .chain(end)
             .map(|p| Circle::new(p, 6, RIGHT.filled())),
     )?;
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()?;
+    draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
     let parts = right.split_evenly((2, 1));
     let speed: Vec<Row> = window
         .iter()
