@@ -7,6 +7,7 @@ pub mod hil;
 pub mod metrics;
 pub mod nodes;
 pub mod output;
+pub mod parallel;
 pub mod plant;
 pub mod plots;
 pub mod rng;

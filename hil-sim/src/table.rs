@@ -2,11 +2,11 @@
 //! the line) at perturbations 0, 0.3, 0.875 and 1.5, with the full plant.
 
 use crate::metrics::Summary;
+use crate::parallel::par_map;
 use crate::scenario::{Scenario, ScenarioError, PRESETS};
 use crate::sim::simulate;
 use controller_core::ControllerKind;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Mutex;
 
 /// The paper's 0, 0.3 and 0.875, and 1.5 beyond it.
 pub const PERTURBATIONS: [f64; 4] = [0.0, 0.3, 0.875, 1.5];
@@ -38,33 +38,17 @@ pub fn run_table(
     threads: usize,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<Vec<Summary>, ScenarioError> {
-    let next = AtomicU64::new(0);
     let ticks = AtomicU64::new(0);
-    let results: Mutex<Vec<Option<Result<Summary, ScenarioError>>>> =
-        Mutex::new(vec![None; scenarios.len()]);
-    std::thread::scope(|s| {
-        for _ in 0..threads.max(1) {
-            s.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::SeqCst) as usize;
-                let Some(sc) = scenarios.get(i) else { break };
-                let r = simulate(sc, |k| {
-                    if k % 1000 == 999 {
-                        progress(ticks.fetch_add(1000, Ordering::Relaxed) + 1000);
-                    }
-                })
-                .map(|run| run.summary);
-                if let Ok(mut all) = results.lock() {
-                    all[i] = Some(r);
-                }
-            });
-        }
-    });
-    let all = results
-        .into_inner()
-        .map_err(|_| ScenarioError("a table worker panicked".into()))?;
-    all.into_iter()
-        .map(|r| r.unwrap_or_else(|| Err(ScenarioError("a table run did not finish".into()))))
-        .collect()
+    par_map(scenarios, threads, |sc| {
+        simulate(sc, |k| {
+            if k % 1000 == 999 {
+                progress(ticks.fetch_add(1000, Ordering::Relaxed) + 1000);
+            }
+        })
+        .map(|run| run.summary)
+    })
+    .into_iter()
+    .collect()
 }
 
 fn opt(x: Option<f64>) -> String {

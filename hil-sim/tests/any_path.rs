@@ -12,11 +12,11 @@
 use controller_core::trajectory::reference;
 use hil_sim::hil::{simulate_bus, Pacing};
 use hil_sim::metrics::Summary;
+use hil_sim::parallel::par_map;
 use hil_sim::scenario::Scenario;
 use hil_sim::sim::simulate;
 use hil_sim::table::PERTURBATIONS;
 use std::f64::consts::{FRAC_PI_2, PI};
-use std::sync::Mutex;
 
 /// Settled within this long of the start, s.
 const SETTLE_S: f64 = 10.0;
@@ -99,41 +99,26 @@ fn run_all(cases: Vec<Case>) {
     let jobs: Vec<(usize, Transport)> = (0..cases.len())
         .flat_map(|i| [(i, Transport::Direct), (i, Transport::Bus)])
         .collect();
-    let next = Mutex::new(0usize);
-    let failures = Mutex::new(Vec::new());
-    std::thread::scope(|s| {
-        for _ in 0..2 {
-            s.spawn(|| loop {
-                let job = {
-                    let mut n = next.lock().unwrap();
-                    *n += 1;
-                    jobs.get(*n - 1).copied()
-                };
-                let Some((i, transport)) = job else { break };
-                let case = &cases[i];
-                let (s, why) = check(case, transport);
-                println!(
-                    "{:<44} {:?}: pos {:.4} m, heading {:.4} (floor {:.4}) rad, ripple {:.4} rad/s, settled {:?} s, slip {:.3} m/s {}",
-                    case.name,
-                    transport,
-                    s.steady_rms_pos_err_m,
-                    s.steady_rms_heading_err_rad,
-                    s.steady_crab_floor_rad,
-                    s.steady_yaw_ripple_radps,
-                    s.settling_time_s,
-                    s.max_wheel_slip_mps,
-                    if why.is_empty() { "ok" } else { "FAILED" }
-                );
-                if !why.is_empty() {
-                    failures
-                        .lock()
-                        .unwrap()
-                        .push(format!("{} {transport:?}: {}", case.name, why.join(", ")));
-                }
-            });
+    let results = par_map(&jobs, 2, |&(i, transport)| check(&cases[i], transport));
+    let mut failures = Vec::new();
+    for (&(i, transport), (s, why)) in jobs.iter().zip(results) {
+        let case = &cases[i];
+        println!(
+            "{:<44} {:?}: pos {:.4} m, heading {:.4} (floor {:.4}) rad, ripple {:.4} rad/s, settled {:?} s, slip {:.3} m/s {}",
+            case.name,
+            transport,
+            s.steady_rms_pos_err_m,
+            s.steady_rms_heading_err_rad,
+            s.steady_crab_floor_rad,
+            s.steady_yaw_ripple_radps,
+            s.settling_time_s,
+            s.max_wheel_slip_mps,
+            if why.is_empty() { "ok" } else { "FAILED" }
+        );
+        if !why.is_empty() {
+            failures.push(format!("{} {transport:?}: {}", case.name, why.join(", ")));
         }
-    });
-    let failures = failures.into_inner().unwrap();
+    }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
