@@ -28,7 +28,7 @@ struct Args {
     #[arg(long, default_value_t = 1000.0)]
     rate: f64,
     /// Run under SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE).
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(i32).range(1..=99))]
     fifo: Option<i32>,
     /// Stop after this many seconds (default: run until Ctrl-C).
     #[arg(long)]
@@ -136,12 +136,16 @@ fn run(args: &Args) -> Result<(), String> {
             args.rate
         ));
     }
-    if args.can.is_empty() || args.can.len() > 15 {
-        return Err(format!(
-            "--can `{}`: a Linux interface name has 1 to 15 characters",
-            args.can
-        ));
+    if let Some(path) = &args.summary {
+        let parent = path.parent().filter(|p| !p.as_os_str().is_empty());
+        if path.is_dir() || parent.is_some_and(|p| !p.is_dir()) {
+            return Err(format!(
+                "--summary {}: must be a file in an existing folder",
+                path.display()
+            ));
+        }
     }
+    firmware::socket::check_name(&args.can).map_err(|e| format!("--can {e}"))?;
     let socket = firmware::socket::open(&args.can)?;
     if let Some(priority) = args.fifo {
         clock::set_fifo(priority).map_err(|e| format!("--fifo {priority}: {e}"))?;

@@ -25,6 +25,33 @@ fn a_can_interface_that_does_not_exist_is_a_clear_error() {
 }
 
 #[test]
+fn the_hint_tells_a_missing_interface_from_a_kernel_without_can() {
+    let (_, stderr) = run(&["--can", "nosuchcan7", "--duration", "1"]);
+    // the kernel's own word, after the attempt (which loads the can module if there is one)
+    let kernel_has_can = std::path::Path::new("/proc/net/can").exists();
+    if kernel_has_can {
+        assert!(
+            stderr.contains("ip link add dev nosuchcan7 type vcan"),
+            "{stderr}"
+        );
+    } else {
+        assert!(
+            stderr.contains("this kernel has no SocketCAN") && !stderr.contains("ip link add"),
+            "{stderr}"
+        );
+    }
+}
+
+#[test]
+fn a_fifo_priority_out_of_1_to_99_is_refused_by_the_parser() {
+    for p in ["0", "100"] {
+        let (code, stderr) = run(&["--can", "vcan0", "--fifo", p]);
+        assert_eq!(code, Some(2), "{stderr}");
+        assert!(stderr.contains("--fifo"), "{stderr}");
+    }
+}
+
+#[test]
 fn bad_rates_and_durations_are_named() {
     for (args, needle) in [
         (["--can", "vcan0", "--rate", "0"], "--rate 0 Hz"),
@@ -49,6 +76,12 @@ fn bad_rates_and_durations_are_named() {
             ["--can", "a-name-of-16-chr", "--rate", "1000"],
             "1 to 15 characters",
         ),
+        (["--can", "a b", "--rate", "1000"], "1 to 15 characters"),
+        (
+            ["--can", "vcan0", "--summary", "/nonexistent/s.json"],
+            "--summary",
+        ),
+        (["--can", "vcan0", "--summary", "/tmp"], "--summary"),
     ] {
         let (code, stderr) = run(&args);
         assert_eq!(code, Some(1), "{args:?}: {stderr}");
