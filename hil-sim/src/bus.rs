@@ -1,9 +1,9 @@
 //! The in-process CAN bus: arbitration by ID within the bus's bit budget per control period
 //! (frames that do not fit wait for the next), the injected link faults (loss, corruption,
-//! latency, jitter, a babbling node), and a candump log of every frame that went on the wire.
+//! latency, jitter, a babbling node). The frames it puts on the wire go to the run's bus log.
 
 use can_protocol::bus_load::frame_bits;
-use can_protocol::{candump, CanFrame};
+use can_protocol::CanFrame;
 use embedded_can::{Frame, Id, StandardId};
 
 use crate::rng::Rng;
@@ -96,7 +96,6 @@ pub struct MemoryBus {
     budget_bits: f64,
     seq: u64,
     rng: Rng,
-    log: String,
     pub counts: BusCounts,
 }
 
@@ -111,7 +110,6 @@ impl MemoryBus {
             budget_bits: 0.0,
             seq: 0,
             rng: Rng::new(seed ^ 0xB05),
-            log: String::new(),
             counts: BusCounts::default(),
         }
     }
@@ -180,7 +178,7 @@ impl MemoryBus {
     /// The frames that go on the wire up to time `until`, in order: those ready by then, by ID
     /// (lowest first, then first come), while the period's bits last. The rest wait for the
     /// next period. Each frame on the wire may still be lost or corrupted on its way.
-    pub fn transmit(&mut self, until: f64, log_us: u64, iface: &str) -> Vec<(Origin, CanFrame)> {
+    pub fn transmit(&mut self, until: f64) -> Vec<(Origin, CanFrame)> {
         let (mut ready, mut waiting): (Vec<Queued>, Vec<Queued>) = self
             .queue
             .drain(..)
@@ -207,18 +205,12 @@ impl MemoryBus {
                 self.counts.corrupted += 1;
             }
             self.counts.sent += 1;
-            let _ = candump::write_line(&mut self.log, log_us, iface, &frame);
             out.push((q.origin, frame));
         }
         waiting.sort_by_key(|q| q.seq);
         waiting.retain(|q| q.origin != Origin::Babbler || q.ready_s > until);
         self.queue = waiting;
         out
-    }
-
-    /// The candump log so far.
-    pub fn log(&self) -> &str {
-        &self.log
     }
 }
 

@@ -2,8 +2,9 @@
 //! in-process bus, on the paper circle and the line, with its outcome and how the robot
 //! stopped, measured from the plant's true motion.
 
-use crate::hil::{simulate_bus, BusReport, Pacing};
+use crate::hil::{simulate_bus_with, BusReport, Pacing};
 use crate::metrics::Summary;
+use crate::record::Keep;
 use crate::scenario::{Scenario, ScenarioError};
 use serde::Serialize;
 use std::path::Path;
@@ -40,13 +41,10 @@ pub fn run_faults(dir: &Path, progress: impl Fn(&str)) -> Result<Vec<FaultRow>, 
         let name = file
             .file_stem()
             .map_or(String::new(), |s| s.to_string_lossy().into_owned());
-        let text = std::fs::read_to_string(&file)
-            .map_err(|e| ScenarioError(format!("cannot read {}: {e}", file.display())))?;
         for preset in PRESETS {
             progress(&format!("{name} on {preset}"));
-            let sc = Scenario::from_toml(&text, preset)
-                .map_err(|e| ScenarioError(format!("{}: {e}", file.display())))?;
-            let run = simulate_bus(&sc, Pacing::Lockstep, |_| {})?;
+            let sc = Scenario::from_file(&file, preset)?;
+            let run = simulate_bus_with(&sc, Pacing::Lockstep, &Keep::default(), |_| {})?;
             rows.push(FaultRow {
                 scenario: name.clone(),
                 preset: preset.to_string(),

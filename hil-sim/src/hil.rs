@@ -20,13 +20,14 @@ use firmware::{App, AppConfig};
 use serde::Serialize;
 
 use crate::bus::{Babbler, BusCounts, LinkFaults, MemoryBus, Origin};
-use crate::metrics::{summarize, Summary};
+use crate::metrics::{Divergence, Summary};
 use crate::nodes::{DriveNode, HostNode, PoseSensorNode, PoseSensorParams};
 use crate::plant::Plant;
+use crate::record::{Keep, PlotRows, Recorder};
 use crate::rng::Rng;
-use crate::scenario::{FaultSection, Scenario, ScenarioError};
-use crate::sim::{integrate, plant_of, Row};
-use crate::stopping::{stop_report, StopReport};
+use crate::scenario::{FaultSection, Scenario, ScenarioError, STARTUP_LIMIT_S};
+use crate::sim::{divergence, integrate, plant_of, Row};
+use crate::stopping::StopReport;
 
 /// Something that happened on the bus or to a node: `t` is tracking time (t = 0 at the first
 /// tracking tick, the time of log.csv), `power_up_s` the time since the nodes powered up.
@@ -95,11 +96,24 @@ pub struct BusSummary<'a> {
 
 /// A finished bus run.
 pub struct BusRun {
+    /// Every row, when asked for ([`Keep::all_in_memory`]).
     pub rows: Vec<Row>,
     pub summary: Summary,
     pub report: BusReport,
-    /// Every frame on the bus, candump format.
+    /// Every frame on the bus, candump format, when asked for (else it is in bus.log).
     pub candump: String,
+    pub plots: PlotRows,
+}
+
+/// How the controller's side ended, for [`Rig::finish`].
+pub struct Ending {
+    /// The controller's frame counts, when they are known (in-process).
+    pub controller: Option<RxStats>,
+    pub state: ControllerState,
+    pub cause: Option<String>,
+    pub bus: BusCounts,
+    pub clock: Pacing,
+    pub overruns: u64,
 }
 
 fn link_faults(f: &FaultSection) -> (LinkFaults, Option<Babbler>) {
@@ -120,9 +134,6 @@ fn link_faults(f: &FaultSection) -> (LinkFaults, Option<Babbler>) {
 
 /// The interface name in the bus log.
 pub const IFACE: &str = "sim0";
-
-/// Longest start-up allowed before the run is declared failed, s.
-const STARTUP_LIMIT_S: f64 = 5.0;
 
 /// How simulated time advances.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -177,12 +188,14 @@ pub struct Rig<'s> {
     drive_states: [(can_protocol::DriveState, DriveFault); 4],
     seen: Vec<CanFrame>,
     events: Vec<Event>,
-    rows: Vec<Row>,
+    record: Recorder,
+    diverged: Option<Divergence>,
     last_command: [f32; 4],
 }
 
 impl<'s> Rig<'s> {
-    pub fn new(sc: &'s Scenario) -> Result<Self, ScenarioError> {
+    /// The rig of a scenario; its rows and frames are kept as `keep` says.
+    pub fn new(sc: &'s Scenario, keep: &Keep) -> Result<Self, ScenarioError> {
         sc.validate()?;
         let f = &sc.faults;
         let period = 1.0 / sc.control_rate_hz;
@@ -261,7 +274,8 @@ impl<'s> Rig<'s> {
             last_cause: None,
             seen: vec![],
             events: vec![],
-            rows: Vec::with_capacity(ticks as usize),
+            record: Recorder::new(sc, ticks, true, keep)?,
+            diverged: None,
             last_command: [0.0; 4],
         })
     }
@@ -281,8 +295,15 @@ impl<'s> Rig<'s> {
             .map(|s| (self.k - s) as f64 * self.period)
     }
 
-    /// The run is over: `duration_s` of tracking logged. An error when tracking never started.
+    /// The run is over: `duration_s` of tracking logged, or the plant diverged. An error when
+    /// tracking never started or a log could not be written.
     pub fn done(&self) -> Result<bool, ScenarioError> {
+        if let Some(e) = self.record.error() {
+            return Err(e);
+        }
+        if self.diverged.is_some() {
+            return Ok(true);
+        }
         if self.tracking_start.is_none() && self.t_sim() > STARTUP_LIMIT_S {
             return Err(ScenarioError(format!(
                 "the controller did not start tracking within {STARTUP_LIMIT_S} s (last state {}, cause {:?})",
@@ -290,7 +311,22 @@ impl<'s> Rig<'s> {
                 self.last_cause
             )));
         }
-        Ok(self.rows.len() as u64 >= self.ticks)
+        Ok(self.record.len() >= self.ticks)
+    }
+
+    /// A frame on the bus, to the bus log: `us` since power-up.
+    pub fn log_frame(&mut self, us: u64, iface: &str, frame: &CanFrame) {
+        self.record.frame(us, iface, frame);
+    }
+
+    /// The first fault (or emergency-stop frame) at tracking time `t`: the stop is measured
+    /// from the first.
+    fn fault_at(&mut self, t: f64) {
+        if self.first_fault.is_none() {
+            self.first_fault = Some(t);
+            let decel = f64::from(AppConfig::paper().brake.decel_mps2);
+            self.record.arm_stop(&self.sc.vehicle, t, decel);
+        }
     }
 
     /// The babbler's window in time since power-up, once tracking has started.
@@ -307,17 +343,19 @@ impl<'s> Rig<'s> {
     pub fn send(&mut self) -> Vec<CanFrame> {
         let (t_sim, t) = (self.t_sim(), self.tracking_t());
         if let Some(tt) = t {
-            for (at, what) in self
+            let due: Vec<(f64, String)> = self
                 .scheduled
                 .iter()
                 .filter(|(at, _)| (tt - at).abs() < self.period / 2.0)
-            {
+                .cloned()
+                .collect();
+            for (at, what) in due {
                 self.events.push(Event {
                     power_up_s: t_sim,
-                    t: Some(*at),
-                    what: what.clone(),
+                    t: Some(at),
+                    what,
                 });
-                self.first_fault.get_or_insert(*at);
+                self.fault_at(at);
             }
         }
         // Heartbeats at 10 Hz, each node at its own phase (as independent nodes would be):
@@ -345,7 +383,7 @@ impl<'s> Rig<'s> {
         let estop = matches!(frame.id(), Id::Standard(s) if s.as_raw() == id::EMERGENCY_STOP);
         if let (true, Some(tt)) = (estop, self.tracking_t()) {
             if self.first_fault.is_none() {
-                self.first_fault = Some(tt);
+                self.fault_at(tt);
                 self.events.push(Event {
                     power_up_s: t,
                     t: Some(tt),
@@ -421,8 +459,9 @@ impl<'s> Rig<'s> {
             }
         }
         if let Some(tt) = t {
-            self.rows.push(self.row(tt, c));
-            on_tick(self.rows.len() as u64);
+            let row = self.row(tt, c);
+            self.record.row(row);
+            on_tick(self.record.len());
         }
     }
 
@@ -471,25 +510,13 @@ impl<'s> Rig<'s> {
             node.torque = tq;
         }
         self.k += 1;
+        self.diverged = divergence(self.sc, &self.plant.state, self.tracking_t());
     }
 
-    /// The finished run, with the controller's frame counts when they are known.
-    #[allow(clippy::too_many_arguments)]
-    pub fn finish(
-        self,
-        controller: Option<RxStats>,
-        state: ControllerState,
-        cause: Option<String>,
-        bus: BusCounts,
-        candump: String,
-        clock: Pacing,
-        overruns: u64,
-    ) -> BusRun {
-        let summary = summarize(self.sc, &self.rows);
-        let decel = f64::from(AppConfig::paper().brake.decel_mps2);
-        let stop = self
-            .first_fault
-            .and_then(|t| stop_report(&self.sc.vehicle, &self.rows, t, decel));
+    /// The finished run: the report from what the rig saw and how the controller ended.
+    pub fn finish(self, end: Ending) -> Result<BusRun, ScenarioError> {
+        let mut recording = self.record.finish(self.sc)?;
+        recording.summary.diverged = self.diverged;
         let mut frames = vec![];
         let row = |node: String, s: RxStats| NodeFrames {
             node,
@@ -497,7 +524,7 @@ impl<'s> Rig<'s> {
             rejected: s.rejected(),
             lost: s.lost,
         };
-        if let Some(c) = controller {
+        if let Some(c) = end.controller {
             frames.push(row("controller".into(), c));
         }
         frames.extend(
@@ -506,41 +533,57 @@ impl<'s> Rig<'s> {
                 .map(|n| row(format!("drive {}", n.drive.name()), n.rx_stats())),
         );
         frames.push(row("host".into(), self.host.rx_stats()));
-        let unasked_stop = (state != ControllerState::Tracking && self.first_fault.is_none())
-            .then(|| cause.clone().unwrap_or_else(|| state.name().to_string()));
+        let unasked_stop = (end.state != ControllerState::Tracking && self.first_fault.is_none())
+            .then(|| {
+                end.cause
+                    .clone()
+                    .unwrap_or_else(|| end.state.name().to_string())
+            });
         let report = BusReport {
             startup_s: self
                 .tracking_start
                 .map_or(f64::NAN, |s| s as f64 * self.period),
-            final_state: state.name().to_string(),
+            final_state: end.state.name().to_string(),
             unasked_stop,
-            stop_cause: cause,
+            stop_cause: end.cause,
             time_to_zero_torque_s: self.first_fault.zip(self.zero_at).map(|(a, b)| b - a),
-            stop,
+            stop: recording.stop,
             speed_clamped_frames: self.drives.iter().map(|n| n.clamped_speeds).sum(),
             events: self.events,
             frames,
-            bus,
-            clock,
-            overruns,
+            bus: end.bus,
+            clock: end.clock,
+            overruns: end.overruns,
         };
-        BusRun {
-            rows: self.rows,
-            summary,
+        Ok(BusRun {
+            rows: recording.rows,
+            summary: recording.summary,
             report,
-            candump,
-        }
+            candump: recording.candump,
+            plots: recording.plots,
+        })
     }
 }
 
-/// Runs the scenario through the firmware application on the in-memory bus;
-/// `on_tick` is called every control period with the number of tracking ticks done.
+/// Runs the scenario through the firmware application on the in-memory bus, every row and
+/// frame kept in memory; `on_tick` is called every control period with the number of tracking
+/// ticks done.
 pub fn simulate_bus(
     sc: &Scenario,
     pacing: Pacing,
+    on_tick: impl FnMut(u64),
+) -> Result<BusRun, ScenarioError> {
+    simulate_bus_with(sc, pacing, &Keep::memory(), on_tick)
+}
+
+/// [`simulate_bus`], keeping what `keep` says.
+pub fn simulate_bus_with(
+    sc: &Scenario,
+    pacing: Pacing,
+    keep: &Keep,
     mut on_tick: impl FnMut(u64),
 ) -> Result<BusRun, ScenarioError> {
-    let mut rig = Rig::new(sc)?;
+    let mut rig = Rig::new(sc, keep)?;
     let mut clock = firmware::clock::Clock::start(std::time::Duration::from_secs_f64(rig.period()));
     let mut overruns = 0u64;
     let mut app_config = AppConfig::paper();
@@ -556,12 +599,7 @@ pub fn simulate_bus(
         }
         // The nodes' frames reach the controller.
         bus.start_period(t_sim, rig.period());
-        for (origin, fr) in bus.transmit(t_sim, (t_sim * 1e6).round() as u64, IFACE) {
-            if origin != Origin::Controller {
-                app.on_frame(&fr);
-            }
-            rig.receive(&fr);
-        }
+        deliver(&mut bus, &mut rig, &mut app, t_sim);
         // The controller decides; its frames reach the drives in the same period (unless it
         // is dead).
         let out = app.tick();
@@ -581,14 +619,9 @@ pub fn simulate_bus(
             }
             bus.send(t_sim, Origin::Controller, *fr);
         }
-        let t_cmd = t_sim + rig.period() / 2.0;
         // (Late node frames go out now too: the controller has them for its next tick.)
-        for (origin, fr) in bus.transmit(t_cmd, (t_cmd * 1e6).round() as u64, IFACE) {
-            if origin != Origin::Controller {
-                app.on_frame(&fr);
-            }
-            rig.receive(&fr);
-        }
+        let t_cmd = t_sim + rig.period() / 2.0;
+        deliver(&mut bus, &mut rig, &mut app, t_cmd);
         let step = app.last_step().map(|(m, d)| {
             let e_a_int = app
                 .controller_state()
@@ -614,17 +647,25 @@ pub fn simulate_bus(
             app.record_overruns(late.missed);
         }
     }
-    let state = app.state();
-    let cause = app.cause().map(|c| format!("{c:?}"));
-    let counts = bus.counts;
-    let log = bus.log().to_string();
-    Ok(rig.finish(
-        Some(app.rx_stats()),
-        state,
-        cause,
-        counts,
-        log,
-        pacing,
+    rig.finish(Ending {
+        controller: Some(app.rx_stats()),
+        state: app.state(),
+        cause: app.cause().map(|c| format!("{c:?}")),
+        bus: bus.counts,
+        clock: pacing,
         overruns,
-    ))
+    })
+}
+
+/// The frames on the wire up to `until`: to the bus log, to the application (not its own), to
+/// the rig.
+fn deliver(bus: &mut MemoryBus, rig: &mut Rig, app: &mut App, until: f64) {
+    let us = (until * 1e6).round() as u64;
+    for (origin, fr) in bus.transmit(until) {
+        rig.log_frame(us, IFACE, &fr);
+        if origin != Origin::Controller {
+            app.on_frame(&fr);
+        }
+        rig.receive(&fr);
+    }
 }

@@ -1,5 +1,6 @@
 #![doc = include_str!("../README.md")]
 
+pub mod bounds;
 pub mod bus;
 pub mod drive;
 pub mod fault_table;
@@ -10,6 +11,7 @@ pub mod output;
 pub mod parallel;
 pub mod plant;
 pub mod plots;
+pub mod record;
 pub mod rng;
 pub mod scenario;
 pub mod sim;

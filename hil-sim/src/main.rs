@@ -2,12 +2,12 @@
 
 use clap::{Parser, Subcommand};
 use hil_sim::fault_table;
-use hil_sim::hil::{simulate_bus, BusSummary, Pacing};
-use hil_sim::output::write_run;
+use hil_sim::hil::{simulate_bus_with, BusSummary, Pacing};
+use hil_sim::output::{write_summary_and_plots, Staging, RUN_FILES};
 use hil_sim::plant::PlantModel;
-use hil_sim::plots::plot_stop;
-use hil_sim::scenario::Scenario;
-use hil_sim::sim::simulate;
+use hil_sim::record::Keep;
+use hil_sim::scenario::{Scenario, MAX_PLANT_STEPS};
+use hil_sim::sim::simulate_with;
 use hil_sim::socket::simulate_socket;
 use hil_sim::table::{markdown, run_table, table_scenarios};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -48,10 +48,16 @@ enum Command {
         /// full (default) or reduced.
         #[arg(long, value_parser = ["full", "reduced"])]
         plant: Option<String>,
-        #[arg(long)]
+        /// Seed of the measurement noise, 0 to 2^63 - 1 (what a TOML file holds).
+        #[arg(long, allow_negative_numbers = true,
+              value_parser = clap::value_parser!(u64).range(0..=i64::MAX as u64))]
         seed: Option<u64>,
         #[arg(long, default_value = "out/run")]
         out: PathBuf,
+        /// Refuse a run of more plant steps than this (ticks including the 5 s start-up limit,
+        /// times plant_steps_per_tick).
+        #[arg(long, default_value_t = MAX_PLANT_STEPS)]
+        max_plant_steps: u64,
         /// Skip the PNG plots.
         #[arg(long)]
         no_plots: bool,
@@ -77,7 +83,13 @@ enum Command {
         /// line 20]
         #[arg(long)]
         duration: Option<f64>,
+        /// Refuse a table of more plant steps than this, all runs together.
+        #[arg(long, default_value_t = MAX_PLANT_STEPS)]
+        max_plant_steps: u64,
     },
+    /// The range of every numeric scenario key, as a Markdown table (the one in
+    /// hil-sim/scenarios/README.md).
+    Keys,
     /// Every fault scenario of a folder on the in-process bus, on the paper circle and the
     /// line: the outcome and how the robot stopped (faults.md and faults.json).
     Faults {
@@ -119,18 +131,14 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             plant,
             seed,
             out,
+            max_plant_steps,
             no_plots,
             transport,
             can,
             clock,
         } => {
             let mut sc = match &scenario {
-                Some(path) => {
-                    let text = std::fs::read_to_string(path)
-                        .map_err(|e| format!("cannot read scenario {}: {e}", path.display()))?;
-                    Scenario::from_toml(&text, &preset)
-                        .map_err(|e| format!("{}: {e}", path.display()))?
-                }
+                Some(path) => Scenario::from_file(path, &preset)?,
                 None => Scenario::preset(&preset)?,
             };
             if let Some(c) = controller {
@@ -154,8 +162,12 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             }
             // the flags are checked as the file's keys are, before anything is written
             sc.validate()?;
+            check_work(sc.plant_steps(), max_plant_steps)?;
             if can.is_some() && transport == "direct" {
                 return Err("--can needs the bus: drop --transport direct".into());
+            }
+            if let Some(iface) = &can {
+                firmware::socket::check_name(iface).map_err(|e| format!("--can {e}"))?;
             }
             check_out(&out)?;
             let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
@@ -166,58 +178,82 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                 }
             };
             let title = format!("{} p={}", sc.controller, sc.perturbation);
-            let plots = (!no_plots).then_some(title.as_str());
             let d = sc.vehicle.d as f64;
             let pacing = if clock == "realtime" {
                 Pacing::Realtime
             } else {
                 Pacing::Lockstep
             };
-            let summary = if transport == "direct" {
-                let run = simulate(&sc, progress)?;
-                write_run(&out, &run.rows, &run.summary, None, d, plots)?;
+            let staging = Staging::new(&out)?;
+            let keep = Keep {
+                all_in_memory: false,
+                dir: Some(staging.dir().to_path_buf()),
+                plots: !no_plots,
+            };
+            let (summary, diverged) = if transport == "direct" {
+                let run = simulate_with(&sc, &keep, progress)?;
+                let plots = keep.plots.then_some((title.as_str(), &run.plots));
+                write_summary_and_plots(&staging, &run.summary, plots, None, d)?;
                 if run.summary.step_errors > 0 {
                     outcome = Outcome::Unasked(format!(
-                        "the controller refused {} of {} steps (zero torque)",
+                        "the controller refused {} of {ticks} steps (zero torque)",
                         run.summary.step_errors,
-                        run.rows.len()
                     ));
                 }
-                serde_json::to_value(&run.summary)?
+                (serde_json::to_value(&run.summary)?, run.summary.diverged)
             } else {
                 let run = match &can {
-                    Some(iface) => simulate_socket(&sc, iface, pacing, progress)?,
-                    None => simulate_bus(&sc, pacing, progress)?,
+                    Some(iface) => simulate_socket(&sc, iface, pacing, &keep, progress)?,
+                    None => simulate_bus_with(&sc, pacing, &keep, progress)?,
                 };
                 let summary = BusSummary {
                     tracking: &run.summary,
                     bus: &run.report,
                 };
-                write_run(&out, &run.rows, &summary, Some(&run.candump), d, plots)?;
-                if let (Some(title), Some(stop)) = (plots, &run.report.stop) {
-                    plot_stop(&out, &run.rows, stop, title)?;
-                }
+                let plots = keep.plots.then_some((title.as_str(), &run.plots));
+                write_summary_and_plots(&staging, &summary, plots, run.report.stop.as_ref(), d)?;
                 if let Some(cause) = &run.report.unasked_stop {
-                    let t = run.rows.last().map_or(0.0, |r| r.t);
                     outcome = Outcome::Unasked(format!(
-                        "the controller stopped ({cause}) with no fault injected and no emergency stop on the bus; the log ends at {t:.3} s of tracking"
+                        "the controller stopped ({cause}) with no fault injected and no emergency stop on the bus; summary.json has the events"
                     ));
                 }
-                serde_json::to_value(&summary)?
+                (
+                    serde_json::to_value(&summary)?,
+                    run.summary.diverged.clone(),
+                )
             };
             bar.finish_and_clear();
-            std::fs::write(out.join("scenario.toml"), toml::to_string(&sc)?)?;
+            staging.write("scenario.toml", toml::to_string(&sc)?)?;
+            staging.commit(&RUN_FILES)?;
+            if let Some(d) = diverged {
+                let at = d
+                    .t_s
+                    .map_or("before tracking".into(), |t| format!("at t = {t:.3} s"));
+                outcome = Outcome::Unasked(format!(
+                    "the plant diverged {at}: {}; the log up to there is in {}",
+                    d.what,
+                    out.display()
+                ));
+            }
             say(&format!(
                 "{}\nwrote {}",
                 serde_json::to_string_pretty(&summary)?,
                 out.display()
             ))?;
         }
-        Command::Table { out, duration } => {
+        Command::Table {
+            out,
+            duration,
+            max_plant_steps,
+        } => {
             let scenarios = table_scenarios(duration)?;
             for sc in &scenarios {
                 sc.validate()?;
             }
+            check_work(
+                scenarios.iter().map(Scenario::plant_steps).sum(),
+                max_plant_steps,
+            )?;
             check_out(&out)?;
             let total: u64 = scenarios
                 .iter()
@@ -229,6 +265,7 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             bar.finish_and_clear();
             write_table(&out, "table", &markdown(&rows), &rows)?;
         }
+        Command::Keys => say(hil_sim::bounds::markdown().trim_end())?,
         Command::Faults { scenarios, out } => {
             check_out(&out)?;
             let rows = fault_table::run_faults(&scenarios, |what| eprintln!("running {what}"))?;
@@ -238,18 +275,31 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
     Ok(outcome)
 }
 
-/// Writes NAME.md and NAME.json (`{"rows": [...]}`) into `out` and prints the Markdown.
+/// Writes NAME.md and NAME.json (`{"rows": [...]}`) into `out`, all or nothing, and prints
+/// the Markdown.
 fn write_table(
     out: &Path,
     name: &str,
     md: &str,
     rows: &impl serde::Serialize,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
-    std::fs::write(out.join(format!("{name}.md")), md)?;
+    let staging = Staging::new(out)?;
+    staging.write(&format!("{name}.md"), md)?;
     let json = serde_json::to_string_pretty(&serde_json::json!({ "rows": rows }))? + "\n";
-    std::fs::write(out.join(format!("{name}.json")), json)?;
+    staging.write(&format!("{name}.json"), json)?;
+    staging.commit(&[])?;
     say(&format!("{md}wrote {}", out.display()))?;
+    Ok(())
+}
+
+/// Refuses more than `cap` plant steps, saying how to raise the cap.
+fn check_work(steps: f64, cap: u64) -> Result<(), String> {
+    if steps > cap as f64 {
+        return Err(format!(
+            "{steps:.3e} plant steps (duration_s + the 5 s start-up limit, x control_rate_hz x plant_steps_per_tick): over the cap of {cap:.0e}; raise it with --max-plant-steps {:.0}",
+            steps.ceil()
+        ));
+    }
     Ok(())
 }
 

@@ -6,6 +6,7 @@ use crate::stopping::wheel_slips;
 use controller_core::math::wrap_angle;
 use controller_core::velocity::low_pass;
 use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, VecDeque};
 
 /// Position error under which a run counts as settled, m.
 pub const SETTLED_M: f64 = 0.05;
@@ -13,7 +14,8 @@ pub const SETTLED_M: f64 = 0.05;
 /// Time constant of the low-pass whose residual defines the chattering index, s.
 pub const CHATTER_TAU_S: f32 = 0.05;
 
-/// Summary of one run. "Steady" means the last 25 % of the run.
+/// Summary of one run. "Steady" means the last 25 % of the run. A metric whose window the run
+/// did not reach is NaN, written as null in summary.json, and `null_reasons` says why.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     pub preset: String,
@@ -54,120 +56,248 @@ pub struct Summary {
     pub max_wheel_slip_mps: f64,
     /// Control ticks whose step returned an error (zero torque).
     pub step_errors: u64,
+    /// Why a metric is null (NaN here): its window is empty or the run ended before it.
+    pub null_reasons: BTreeMap<String, String>,
+    /// Set when the plant's state left its physical bounds and the run ended there.
+    pub diverged: Option<Divergence>,
+}
+
+/// The plant left its physical bounds: the run ends, and its log up to then is kept.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Divergence {
+    /// Tracking time of the last logged row, s (null before tracking started).
+    pub t_s: Option<f64>,
+    /// Which state and its value.
+    pub what: String,
 }
 
 /// Window of the moving average in the crab-angle floor, s.
 pub const CRAB_AVERAGE_S: f64 = 1.0;
 
-fn std_dev(xs: &[f64]) -> f64 {
-    if xs.is_empty() {
-        return 0.0;
-    }
-    let n = xs.len() as f64;
-    let mean = xs.iter().sum::<f64>() / n;
-    (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt()
-}
+/// The metrics over the steady window: NaN (null in summary.json) when the run did not reach
+/// the end of it, with the reason in `null_reasons`.
+pub const STEADY_METRICS: [&str; 6] = [
+    "steady_rms_pos_err_m",
+    "steady_rms_heading_err_rad",
+    "chattering_index",
+    "steady_mean_cog_lateral_speed_mps",
+    "steady_yaw_ripple_radps",
+    "steady_crab_floor_rad",
+];
 
-/// RMS over `rows[from..]` of the trailing moving average (over `window` rows) of `x`.
-fn rms_of_moving_average(x: &[f64], from: usize, window: usize) -> f64 {
-    let window = window.max(1);
-    let mut sum = 0.0;
-    let mut avg = Vec::with_capacity(x.len().saturating_sub(from));
-    for (k, v) in x.iter().enumerate() {
-        sum += v;
-        if k >= window {
-            sum -= x[k - window];
-        }
-        if k >= from {
-            avg.push(sum / (k + 1).min(window) as f64);
-        }
-    }
-    rms(avg.into_iter())
-}
-
-fn rms(xs: impl Iterator<Item = f64>) -> f64 {
-    let (sum, n) = xs.fold((0.0, 0usize), |(s, n), x| (s + x * x, n + 1));
-    if n == 0 {
-        0.0
-    } else {
-        (sum / n as f64).sqrt()
-    }
-}
-
+/// The summary of logged rows, all in memory (see [`Tally`] for a run's rows as they come).
 pub fn summarize(sc: &Scenario, rows: &[Row]) -> Summary {
-    let force_limit_n = sc.shaping.force.limit;
-    let d = sc.vehicle.d as f64;
-    let steady = &rows[rows.len() * 3 / 4..];
-    let pos: Vec<f64> = rows.iter().map(|r| r.pos_err(d)).collect();
-    let last_unsettled = pos.iter().rposition(|e| *e >= SETTLED_M);
-    let settling_time_s = match last_unsettled {
-        None => Some(0.0),
-        Some(i) if i + 1 < rows.len() => Some(rows[i + 1].t),
-        Some(_) => None,
-    };
-    let dt = (1.0 / sc.control_rate_hz) as f32;
-    let wheel_r = sc.vehicle.r;
-    let applied = |r: &Row| [r.tau[0] + r.tau[1], r.tau[2] + r.tau[3]].map(|t| t / wheel_r);
-    let mut lp = [0.0f32; 2];
-    let mut hp = Vec::with_capacity(rows.len());
+    let mut tally = Tally::new(sc, rows.len() as u64);
     for r in rows {
-        let f = applied(r);
-        lp = [
-            low_pass(lp[0], f[0], CHATTER_TAU_S, dt),
-            low_pass(lp[1], f[1], CHATTER_TAU_S, dt),
-        ];
-        hp.push((((f[0] - lp[0]).powi(2) + (f[1] - lp[1]).powi(2)) / 2.0) as f64);
+        tally.push(r);
     }
-    let tau_max = sc.drive.tau_max_nm as f32;
-    let saturated = rows
-        .iter()
-        .filter(|r| {
-            applied(r).iter().any(|f| f.abs() >= force_limit_n)
-                || r.tau.iter().any(|t| t.abs() >= tau_max)
-        })
-        .count();
-    let n_steady = steady.len().max(1) as f64;
-    Summary {
-        preset: sc.preset.clone(),
-        controller: sc.controller.clone(),
-        perturbation: sc.perturbation,
-        plant: sc.plant.model.name().to_string(),
-        duration_s: sc.duration_s,
-        control_rate_hz: sc.control_rate_hz,
-        steady_rms_pos_err_m: rms(pos[rows.len() * 3 / 4..].iter().copied()),
-        steady_rms_heading_err_rad: rms(steady
+    tally.finish(sc)
+}
+
+/// Mean and variance in one pass (Welford).
+#[derive(Default)]
+struct Welford {
+    n: u64,
+    mean: f64,
+    m2: f64,
+}
+
+impl Welford {
+    fn push(&mut self, x: f64) {
+        self.n += 1;
+        let delta = x - self.mean;
+        self.mean += delta / self.n as f64;
+        self.m2 += delta * (x - self.mean);
+    }
+
+    fn std_dev(&self) -> f64 {
+        (self.m2 / self.n as f64).sqrt()
+    }
+}
+
+/// Running sums of a [`Summary`], fed one row at a time: memory stays the same whatever the
+/// run's length (a ring over the crab floor's 1 s window is all it keeps). "Steady" is the last
+/// 25 % of the `expected` rows.
+pub struct Tally {
+    d: f64,
+    dt: f32,
+    wheel_r: f32,
+    force_limit_n: f32,
+    tau_max: f32,
+    vehicle: controller_core::VehicleParams,
+    expected: u64,
+    steady_from: u64,
+    n: u64,
+    pos_sq: f64,
+    heading_sq: f64,
+    max_pos: f64,
+    last_pos: f64,
+    ever_unsettled: bool,
+    settled_since: Option<f64>,
+    max_tau: f64,
+    lp: [f32; 2],
+    hp_sum: f64,
+    saturated: u64,
+    lateral_sum: f64,
+    ripple: Welford,
+    crab_window: VecDeque<f64>,
+    crab_len: usize,
+    crab_sum: f64,
+    crab_sq: f64,
+    max_slip: f64,
+    step_errors: u64,
+    last_t: f64,
+}
+
+impl Tally {
+    /// For a run of `expected` rows (ticks).
+    pub fn new(sc: &Scenario, expected: u64) -> Self {
+        let crab_len = ((CRAB_AVERAGE_S * sc.control_rate_hz).round() as usize).max(1);
+        Self {
+            d: sc.vehicle.d as f64,
+            dt: (1.0 / sc.control_rate_hz) as f32,
+            wheel_r: sc.vehicle.r,
+            force_limit_n: sc.shaping.force.limit,
+            tau_max: sc.drive.tau_max_nm as f32,
+            vehicle: sc.vehicle,
+            expected,
+            steady_from: expected * 3 / 4,
+            n: 0,
+            pos_sq: 0.0,
+            heading_sq: 0.0,
+            max_pos: 0.0,
+            last_pos: f64::NAN,
+            ever_unsettled: false,
+            settled_since: None,
+            max_tau: 0.0,
+            lp: [0.0; 2],
+            hp_sum: 0.0,
+            saturated: 0,
+            lateral_sum: 0.0,
+            ripple: Welford::default(),
+            crab_window: VecDeque::with_capacity(crab_len + 1),
+            crab_len,
+            crab_sum: 0.0,
+            crab_sq: 0.0,
+            max_slip: 0.0,
+            step_errors: 0,
+            last_t: f64::NAN,
+        }
+    }
+
+    pub fn push(&mut self, r: &Row) {
+        let steady = self.n >= self.steady_from;
+        let pos = r.pos_err(self.d);
+        if pos >= SETTLED_M {
+            self.ever_unsettled = true;
+            self.settled_since = None;
+        } else if self.settled_since.is_none() {
+            self.settled_since = Some(r.t);
+        }
+        self.max_pos = self.max_pos.max(pos);
+        self.last_pos = pos;
+        self.max_tau = r
+            .tau
             .iter()
-            .map(|r| wrap_angle(r.theta_d - r.theta as f32) as f64)),
-        max_pos_err_m: pos.iter().copied().fold(0.0, f64::max),
-        final_pos_err_m: pos.last().copied().unwrap_or(0.0),
-        settling_time_s,
-        max_abs_wheel_torque_nm: rows
+            .fold(self.max_tau, |m, t| m.max(t.abs() as f64));
+        let wheel_r = self.wheel_r;
+        // the applied side forces, and their content above the 50 ms low-pass
+        let f = [r.tau[0] + r.tau[1], r.tau[2] + r.tau[3]].map(|t| t / wheel_r);
+        self.lp = [
+            low_pass(self.lp[0], f[0], CHATTER_TAU_S, self.dt),
+            low_pass(self.lp[1], f[1], CHATTER_TAU_S, self.dt),
+        ];
+        let hp = (((f[0] - self.lp[0]).powi(2) + (f[1] - self.lp[1]).powi(2)) / 2.0) as f64;
+        if f.iter().any(|f| f.abs() >= self.force_limit_n)
+            || r.tau.iter().any(|t| t.abs() >= self.tau_max)
+        {
+            self.saturated += 1;
+        }
+        let lateral = r.vy - self.d * r.w;
+        // the crab angle's trailing moving average (over fewer rows at the start)
+        let crab = lateral.atan2(r.vx);
+        self.crab_sum += crab;
+        self.crab_window.push_back(crab);
+        if self.crab_window.len() > self.crab_len {
+            self.crab_sum -= self.crab_window.pop_front().unwrap_or(0.0);
+        }
+        if steady {
+            self.pos_sq += pos * pos;
+            let heading = wrap_angle(r.theta_d - r.theta as f32) as f64;
+            self.heading_sq += heading * heading;
+            self.hp_sum += hp;
+            self.lateral_sum += lateral;
+            self.ripple.push(r.w - r.w_d as f64);
+            let avg = self.crab_sum / self.crab_window.len() as f64;
+            self.crab_sq += avg * avg;
+        }
+        self.max_slip = wheel_slips(&self.vehicle, r)
             .iter()
-            .flat_map(|r| r.tau)
-            .fold(0.0f64, |m, t| m.max(t.abs() as f64)),
-        chattering_index: (hp[rows.len() * 3 / 4..].iter().sum::<f64>() / n_steady).sqrt(),
-        frac_time_saturated: saturated as f64 / rows.len().max(1) as f64,
-        steady_mean_cog_lateral_speed_mps: steady.iter().map(|r| r.vy - d * r.w).sum::<f64>()
-            / n_steady,
-        steady_yaw_ripple_radps: std_dev(
-            &steady
-                .iter()
-                .map(|r| r.w - r.w_d as f64)
-                .collect::<Vec<_>>(),
-        ),
-        steady_crab_floor_rad: rms_of_moving_average(
-            &rows
-                .iter()
-                .map(|r| (r.vy - d * r.w).atan2(r.vx))
-                .collect::<Vec<_>>(),
-            rows.len() * 3 / 4,
-            (CRAB_AVERAGE_S * sc.control_rate_hz).round() as usize,
-        ),
-        max_wheel_slip_mps: rows
-            .iter()
-            .flat_map(|r| wheel_slips(&sc.vehicle, r))
-            .fold(0.0, |m, s| m.max(s.abs())),
-        step_errors: rows.iter().filter(|r| !r.step_ok).count() as u64,
+            .fold(self.max_slip, |m, s| m.max(s.abs()));
+        self.step_errors += u64::from(!r.step_ok);
+        self.last_t = r.t;
+        self.n += 1;
+    }
+
+    /// The summary of the rows pushed.
+    pub fn finish(self, sc: &Scenario) -> Summary {
+        let complete = self.n == self.expected && self.n > self.steady_from;
+        let n_steady = self.n.saturating_sub(self.steady_from) as f64;
+        let steady = |x: f64| if complete { x } else { f64::NAN };
+        let any = |x: f64| if self.n > 0 { x } else { f64::NAN };
+        let mut null_reasons = BTreeMap::new();
+        let why = if self.n == 0 {
+            "the run logged no tracking tick".to_string()
+        } else {
+            format!(
+                "the run ended after {} of its {} ticks (t = {:.3} s), before the end of its steady window (the last 25 %)",
+                self.n, self.expected, self.last_t
+            )
+        };
+        if !complete {
+            for key in STEADY_METRICS {
+                null_reasons.insert(key.to_string(), why.clone());
+            }
+        }
+        if self.n == 0 {
+            for key in [
+                "max_pos_err_m",
+                "final_pos_err_m",
+                "max_abs_wheel_torque_nm",
+            ] {
+                null_reasons.insert(key.to_string(), why.clone());
+            }
+            for key in ["frac_time_saturated", "max_wheel_slip_mps"] {
+                null_reasons.insert(key.to_string(), why.clone());
+            }
+        }
+        Summary {
+            preset: sc.preset.clone(),
+            controller: sc.controller.clone(),
+            perturbation: sc.perturbation,
+            plant: sc.plant.model.name().to_string(),
+            duration_s: sc.duration_s,
+            control_rate_hz: sc.control_rate_hz,
+            steady_rms_pos_err_m: steady((self.pos_sq / n_steady).sqrt()),
+            steady_rms_heading_err_rad: steady((self.heading_sq / n_steady).sqrt()),
+            max_pos_err_m: any(self.max_pos),
+            final_pos_err_m: self.last_pos,
+            settling_time_s: match (self.n, self.ever_unsettled) {
+                (0, _) => None,
+                (_, false) => Some(0.0),
+                (_, true) => self.settled_since,
+            },
+            max_abs_wheel_torque_nm: any(self.max_tau),
+            chattering_index: steady((self.hp_sum / n_steady).sqrt()),
+            frac_time_saturated: any(self.saturated as f64 / self.n as f64),
+            steady_mean_cog_lateral_speed_mps: steady(self.lateral_sum / n_steady),
+            steady_yaw_ripple_radps: steady(self.ripple.std_dev()),
+            steady_crab_floor_rad: steady((self.crab_sq / n_steady).sqrt()),
+            max_wheel_slip_mps: any(self.max_slip),
+            step_errors: self.step_errors,
+            null_reasons,
+            diverged: None,
+        }
     }
 }
 
@@ -175,21 +305,60 @@ pub fn summarize(sc: &Scenario, rows: &[Row]) -> Summary {
 mod tests {
     use super::*;
 
-    #[test]
-    fn the_crab_floor_keeps_a_steady_drift_and_drops_a_wobble_of_the_window_period() {
-        // 1 kHz, 10 s: a constant 0.05 rad drift plus a 0.2 rad wobble at 1 Hz.
-        let x: Vec<f64> = (0..10_000)
-            .map(|k| 0.05 + 0.2 * (2.0 * std::f64::consts::PI * k as f64 / 1000.0).sin())
-            .collect();
-        let floor = rms_of_moving_average(&x, 7_500, 1000);
-        assert!((floor - 0.05).abs() < 1e-3, "{floor}");
-        // without the average the wobble dominates
-        assert!(rms(x[7_500..].iter().copied()) > 0.14);
+    /// 10 s at 1 kHz of rows at 1 m/s whose COG drifts at `crab(k)` rad and whose yaw rate
+    /// is `w(k)` against w_d = 0.
+    fn rows(crab: impl Fn(usize) -> f64, w: impl Fn(usize) -> f64) -> Vec<Row> {
+        let d = Scenario::preset("line").unwrap().vehicle.d as f64;
+        (0..10_000)
+            .map(|k| Row {
+                t: k as f64 * 1e-3,
+                vx: 1.0,
+                w: w(k),
+                vy: crab(k).tan() + d * w(k),
+                step_ok: true,
+                ..Default::default()
+            })
+            .collect()
     }
 
     #[test]
-    fn std_dev_ignores_the_mean() {
-        assert!((std_dev(&[1.0, 3.0, 1.0, 3.0]) - 1.0).abs() < 1e-12);
-        assert_eq!(std_dev(&[]), 0.0);
+    fn the_crab_floor_keeps_a_steady_drift_and_drops_a_wobble_of_the_window_period() {
+        let sc = Scenario::preset("line").unwrap();
+        let wobble = |k: usize| 0.2 * (2.0 * std::f64::consts::PI * k as f64 / 1000.0).sin();
+        let s = summarize(&sc, &rows(|k| 0.05 + wobble(k), |_| 0.0));
+        assert!((s.steady_crab_floor_rad - 0.05).abs() < 1e-3, "{s:?}");
+        // without the wobble's average it would be the RMS of the angle, about 0.15
+        let still = summarize(&sc, &rows(wobble, |_| 0.0));
+        assert!(still.steady_crab_floor_rad < 1e-3, "{still:?}");
+    }
+
+    #[test]
+    fn the_yaw_ripple_is_the_spread_of_w_around_its_mean() {
+        let sc = Scenario::preset("line").unwrap();
+        let s = summarize(
+            &sc,
+            &rows(|_| 0.0, |k| 0.3 + if k % 2 == 0 { 1.0 } else { -1.0 }),
+        );
+        assert!((s.steady_yaw_ripple_radps - 1.0).abs() < 1e-9, "{s:?}");
+    }
+
+    #[test]
+    fn a_run_that_ends_early_has_null_steady_metrics_with_the_reason() {
+        let sc = Scenario::preset("line").unwrap();
+        let all = rows(|_| 0.01, |_| 0.0);
+        let mut tally = Tally::new(&sc, 20_000);
+        for r in &all {
+            tally.push(r);
+        }
+        let s = tally.finish(&sc);
+        assert!(s.steady_rms_pos_err_m.is_nan() && s.steady_crab_floor_rad.is_nan());
+        assert!(s.max_pos_err_m.is_finite());
+        assert_eq!(s.null_reasons.len(), STEADY_METRICS.len());
+        assert!(s.null_reasons["steady_rms_pos_err_m"].contains("10000 of its 20000"));
+        let json = serde_json::to_value(&s).unwrap();
+        assert!(json["steady_rms_pos_err_m"].is_null(), "{json}");
+        // with every row it expected, nothing is null
+        let full = summarize(&sc, &all);
+        assert!(full.null_reasons.is_empty() && full.steady_rms_pos_err_m.is_finite());
     }
 }

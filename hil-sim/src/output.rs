@@ -1,40 +1,161 @@
-//! Writing a run to its output folder: log.csv, summary.json and the plots.
+//! A command's output folder, written all or nothing. Every file of hil-sim's goes into a
+//! staging folder inside `--out` first and is renamed into place when the whole command has
+//! written it, so a failed run leaves the folder as it was; a finished run then removes
+//! hil-sim's own files of an earlier run that it did not write again (an old bus.log, stale
+//! plots). Files that other programs put there stay. Every I/O error names its path.
 
-use crate::plots::plot_run;
-use crate::sim::{Row, COLUMNS};
+use crate::plots::{plot_run, plot_stop};
+use crate::record::PlotRows;
+use crate::stopping::StopReport;
 use std::fs;
-use std::io::{BufWriter, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-/// Writes log.csv and summary.json into `dir` (created if missing), the bus log `bus.log`
-/// (candump format) when there is one, and the PNG plots titled `title` unless `plots` is false.
-pub fn write_run(
-    dir: &Path,
-    rows: &[Row],
+/// The files `hil-sim run` writes; those of an earlier run it does not write again are removed.
+pub const RUN_FILES: [&str; 9] = [
+    "log.csv",
+    "summary.json",
+    "scenario.toml",
+    "bus.log",
+    "xy.png",
+    "velocities.png",
+    "forces.png",
+    "errors.png",
+    "stop.png",
+];
+
+const STAGING_PREFIX: &str = ".hil-sim-staging-";
+
+/// The staging folder of one command's outputs. Dropped without [`Staging::commit`], it is
+/// removed, and so is `--out` if this command created it.
+pub struct Staging {
+    out: PathBuf,
+    dir: PathBuf,
+    created_out: bool,
+    committed: bool,
+}
+
+fn io_error(what: &str, path: &Path, e: std::io::Error) -> String {
+    format!("cannot {what} {}: {e}", path.display())
+}
+
+impl Staging {
+    /// Creates `out` if it is missing, and the staging folder in it; removes staging folders
+    /// that killed runs left behind.
+    pub fn new(out: &Path) -> Result<Self, String> {
+        let created_out = !out.exists();
+        fs::create_dir_all(out).map_err(|e| io_error("create", out, e))?;
+        remove_abandoned(out);
+        let dir = out.join(format!("{STAGING_PREFIX}{}", std::process::id()));
+        if dir.exists() {
+            fs::remove_dir_all(&dir).map_err(|e| io_error("remove", &dir, e))?;
+        }
+        fs::create_dir(&dir).map_err(|e| io_error("create", &dir, e))?;
+        Ok(Self {
+            out: out.to_path_buf(),
+            dir,
+            created_out,
+            committed: false,
+        })
+    }
+
+    /// The folder the outputs are written into until the commit.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Writes `name` into the staging folder.
+    pub fn write(&self, name: &str, bytes: impl AsRef<[u8]>) -> Result<(), String> {
+        let path = self.dir.join(name);
+        fs::write(&path, bytes).map_err(|e| io_error("write", &path, e))
+    }
+
+    /// Moves every staged file into `--out` (replacing the earlier run's), then removes the
+    /// files of `own` that this command did not write.
+    pub fn commit(mut self, own: &[&str]) -> Result<(), String> {
+        let staged: Vec<PathBuf> = fs::read_dir(&self.dir)
+            .map_err(|e| io_error("list", &self.dir, e))?
+            .map(|entry| entry.map(|e| e.path()))
+            .collect::<Result<_, _>>()
+            .map_err(|e| io_error("list", &self.dir, e))?;
+        // Nothing is renamed while a destination is a folder: that rename would fail halfway.
+        for from in &staged {
+            let to = self.out.join(from.file_name().unwrap_or_default());
+            if to.is_dir() {
+                return Err(format!("cannot replace {}: it is a folder", to.display()));
+            }
+        }
+        for from in &staged {
+            let to = self.out.join(from.file_name().unwrap_or_default());
+            fs::rename(from, &to).map_err(|e| io_error("move into place", &to, e))?;
+        }
+        let written = |name: &str| staged.iter().any(|p| p.file_name() == Some(name.as_ref()));
+        for name in own.iter().filter(|n| !written(n)) {
+            let stale = self.out.join(name);
+            if stale.is_file() {
+                fs::remove_file(&stale).map_err(|e| io_error("remove the stale", &stale, e))?;
+            }
+        }
+        self.committed = true;
+        fs::remove_dir(&self.dir).map_err(|e| io_error("remove", &self.dir, e))
+    }
+}
+
+impl Drop for Staging {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = fs::remove_dir_all(&self.dir);
+            if self.created_out {
+                // only if empty: nothing else is lost
+                let _ = fs::remove_dir(&self.out);
+            }
+        }
+    }
+}
+
+/// Staging folders in `out` whose process is gone (Linux: no /proc/PID).
+fn remove_abandoned(out: &Path) {
+    let Ok(entries) = fs::read_dir(out) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let Some(pid) = name.to_str().and_then(|n| n.strip_prefix(STAGING_PREFIX)) else {
+            continue;
+        };
+        if cfg!(target_os = "linux") && !Path::new("/proc").join(pid).exists() {
+            let _ = fs::remove_dir_all(entry.path());
+        }
+    }
+}
+
+/// Writes summary.json and, when `plots` has a title, the PNG plots (stop.png too when the
+/// run stopped) into the staging folder.
+pub fn write_summary_and_plots(
+    staging: &Staging,
     summary: &impl serde::Serialize,
-    candump: Option<&str>,
+    plots: Option<(&str, &PlotRows)>,
+    stop: Option<&StopReport>,
     d: f64,
-    plots: Option<&str>,
-) -> Result<(), Box<dyn std::error::Error>> {
-    fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-    let log = dir.join("log.csv");
-    let mut w = BufWriter::new(
-        fs::File::create(&log).map_err(|e| format!("cannot write {}: {e}", log.display()))?,
-    );
-    writeln!(w, "{}", COLUMNS.join(","))?;
-    for row in rows {
-        writeln!(w, "{}", row.csv(d))?;
-    }
-    w.flush()?;
-    fs::write(
-        dir.join("summary.json"),
-        serde_json::to_string_pretty(summary)? + "\n",
-    )?;
-    if let Some(text) = candump {
-        fs::write(dir.join("bus.log"), text)?;
-    }
-    if let Some(title) = plots {
-        plot_run(dir, rows, d, title)?;
+) -> Result<(), String> {
+    let json = serde_json::to_string_pretty(summary).map_err(|e| e.to_string())? + "\n";
+    staging.write("summary.json", json)?;
+    if let Some((title, rows)) = plots {
+        let dir = staging.dir();
+        let out = staging.out.display();
+        plot_run(dir, &rows.run, d, title).map_err(|e| {
+            format!(
+                "cannot write the plots of {out} (staged in {}): {e}",
+                dir.display()
+            )
+        })?;
+        if let Some(stop) = stop {
+            plot_stop(dir, &rows.stop, stop, title).map_err(|e| {
+                format!(
+                    "cannot write {out}/stop.png (staged in {}): {e}",
+                    dir.display()
+                )
+            })?;
+        }
     }
     Ok(())
 }

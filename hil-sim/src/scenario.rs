@@ -263,6 +263,17 @@ pub const PRESETS: [&str; 3] = ["paper-circle", "figure-eight", "line"];
 /// gave a summary of zeros that read as perfect tracking).
 pub const MIN_DURATION_S: f64 = crate::metrics::CRAB_AVERAGE_S;
 
+/// Longest start-up (power-up to tracking) before a bus run is declared failed, s.
+pub const STARTUP_LIMIT_S: f64 = 5.0;
+
+/// Most plant steps one command runs unless told otherwise (`--max-plant-steps`): about an
+/// hour of CPU here. An hour simulated at 1 kHz x 10 is 3.6e7.
+pub const MAX_PLANT_STEPS: u64 = 400_000_000;
+
+/// Largest scenario file read, bytes: a scenario is a few kB; a larger file is refused before
+/// it is parsed (issue 16: a 48 MB file took 2.4 GB to report an unknown key).
+pub const MAX_SCENARIO_BYTES: u64 = 1 << 20;
+
 /// The robot at rest with its COG at (x, y) and heading theta: its COM pose.
 fn initial_from_cog(d: f64, x: f64, y: f64, theta: f64) -> Initial {
     Initial {
@@ -381,6 +392,7 @@ impl Scenario {
         let base = Self::preset(preset)?;
         let mut merged = toml::Table::try_from(&base).map_err(|e| ScenarioError(e.to_string()))?;
         merge(&mut merged, &user, "")?;
+        crate::bounds::check(&merged)?;
         let sc: Scenario =
             toml::Value::Table(merged)
                 .try_into()
@@ -389,6 +401,33 @@ impl Scenario {
                 })?;
         sc.validate()?;
         Ok(sc)
+    }
+
+    /// Reads a scenario file (see [`Scenario::from_toml`]); a file over
+    /// [`MAX_SCENARIO_BYTES`] is refused before it is read. Errors name the path.
+    pub fn from_file(path: &std::path::Path, default_preset: &str) -> Result<Self, ScenarioError> {
+        use std::io::Read;
+        let shown = path.display();
+        let file = std::fs::File::open(path)
+            .map_err(|e| ScenarioError(format!("cannot read scenario {shown}: {e}")))?;
+        let mut text = String::new();
+        file.take(MAX_SCENARIO_BYTES + 1)
+            .read_to_string(&mut text)
+            .map_err(|e| ScenarioError(format!("cannot read scenario {shown}: {e}")))?;
+        if text.len() as u64 > MAX_SCENARIO_BYTES {
+            return err(format!(
+                "scenario {shown}: larger than {MAX_SCENARIO_BYTES} bytes; a scenario is a few kB"
+            ));
+        }
+        Self::from_toml(&text, default_preset).map_err(|e| ScenarioError(format!("{shown}: {e}")))
+    }
+
+    /// Plant steps the run takes at most: ticks including the start-up limit, times
+    /// `plant_steps_per_tick`.
+    pub fn plant_steps(&self) -> f64 {
+        (self.duration_s + STARTUP_LIMIT_S)
+            * self.control_rate_hz
+            * self.plant_steps_per_tick as f64
     }
 
     pub fn kind(&self) -> Result<ControllerKind, ScenarioError> {
@@ -436,123 +475,25 @@ impl Scenario {
         Ok(c)
     }
 
-    /// Every value the simulator relies on; the controller's own are checked by
-    /// [`ControllerConfig::validate`].
+    /// Every value the simulator relies on: each key within its range ([`crate::bounds`]),
+    /// then the checks across keys; the controller's own by [`ControllerConfig::validate`].
     pub fn validate(&self) -> Result<(), ScenarioError> {
+        let table = toml::Table::try_from(self).map_err(|e| ScenarioError(e.to_string()))?;
+        crate::bounds::check(&table)?;
+        self.cross_check()?;
         self.controller_config()?
             .validate()
-            .map_err(|e| ScenarioError(e.to_string()))?;
-        let t = &self.plant.tyre;
-        let dr = &self.drive;
-        let n = &self.noise;
-        let di = &self.disturbance;
-        let positive = [
-            ("duration_s", self.duration_s),
-            ("control_rate_hz", self.control_rate_hz),
-            ("plant.tyre.mu_peak", t.mu_peak),
-            ("plant.tyre.v_slip_x_mps", t.v_slip_x_mps),
-            ("plant.tyre.v_slip_y_mps", t.v_slip_y_mps),
-            ("plant.tyre.v_roll_mps", t.v_roll_mps),
-            ("drive.tau_max_nm", dr.tau_max_nm),
-            ("drive.time_constant_s", dr.time_constant_s),
-            ("drive.torque_step_nm", dr.torque_step_nm),
-            ("drive.no_load_speed_radps", dr.no_load_speed_radps),
-            ("drive.quick_stop_decel_radps2", dr.quick_stop_decel_radps2),
-            (
-                "drive.quick_stop_gain_nm_per_radps",
-                dr.quick_stop_gain_nm_per_radps,
-            ),
-            ("drive.quick_stop_torque_nm", dr.quick_stop_torque_nm),
-            ("drive.estop_sto_delay_s", dr.estop_sto_delay_s),
-            (
-                "drive.encoder_counts_per_rev",
-                dr.encoder_counts_per_rev as f64,
-            ),
-            ("plant_steps_per_tick", self.plant_steps_per_tick as f64),
-            ("bus.bitrate_bps", self.bus.bitrate_bps),
-            ("bus.pose_rate_hz", self.bus.pose_rate_hz),
-            ("bus.drive_watchdog_s", self.bus.drive_watchdog_s),
-            ("faults.patch_mu_scale", self.faults.patch_mu_scale),
-        ];
-        for (key, value) in positive {
-            if !(value.is_finite() && value > 0.0) {
-                return err(format!("{key} = {value}: must be finite and > 0"));
-            }
-        }
-        let non_negative = [
-            ("noise.position_m", n.position_m),
-            ("noise.theta_rad", n.theta_rad),
-            ("noise.v_x_mps", n.v_x_mps),
-            ("noise.w_radps", n.w_radps),
-            ("bus.pose_latency_s", self.bus.pose_latency_s),
-            ("faults.latency_s", self.faults.latency_s),
-            ("faults.jitter_s", self.faults.jitter_s),
-            ("faults.babbler_rate_hz", self.faults.babbler_rate_hz),
-        ];
-        for (key, value) in non_negative {
-            if !(value.is_finite() && value >= 0.0) {
-                return err(format!("{key} = {value}: must be finite and >= 0"));
-            }
-        }
-        let finite = [
-            ("initial.x_m", self.initial.x_m),
-            ("initial.y_m", self.initial.y_m),
-            ("initial.theta_rad", self.initial.theta_rad),
-            ("disturbance.force_x_n", di.force_x_n),
-            ("disturbance.force_y_n", di.force_y_n),
-            ("disturbance.moment_nm", di.moment_nm),
-            ("disturbance.start_s", di.start_s),
-            ("disturbance.end_s", di.end_s),
-            ("faults.drive_silent_at_s", self.faults.drive_silent_at_s),
-            ("faults.drive_fault_at_s", self.faults.drive_fault_at_s),
-            (
-                "faults.pose_dropout_start_s",
-                self.faults.pose_dropout_start_s,
-            ),
-            ("faults.pose_dropout_end_s", self.faults.pose_dropout_end_s),
-            (
-                "faults.emergency_stop_at_s",
-                self.faults.emergency_stop_at_s,
-            ),
-            ("faults.babbler_start_s", self.faults.babbler_start_s),
-            ("faults.babbler_end_s", self.faults.babbler_end_s),
-            ("faults.patch_x_min_m", self.faults.patch_x_min_m),
-            ("faults.patch_x_max_m", self.faults.patch_x_max_m),
-            ("faults.patch_y_min_m", self.faults.patch_y_min_m),
-            ("faults.patch_y_max_m", self.faults.patch_y_max_m),
-        ];
-        for (key, value) in finite {
-            if !value.is_finite() {
-                return err(format!("{key} = {value}: must be finite"));
-            }
-        }
-        if !(self.perturbation > -1.0 && self.perturbation <= 10.0) {
+            .map_err(|e| ScenarioError(e.to_string()))
+    }
+
+    /// The checks that involve more than one key.
+    fn cross_check(&self) -> Result<(), ScenarioError> {
+        let v = &self.vehicle;
+        if v.d >= (v.a + v.b) / 2.0 {
             return err(format!(
-                "perturbation = {}: must be in (-1, 10] (the plant is (1 + p) times the model)",
-                self.perturbation
-            ));
-        }
-        let f = &self.faults;
-        for (key, value) in [
-            ("faults.drop_rate", f.drop_rate),
-            ("faults.corrupt_rate", f.corrupt_rate),
-        ] {
-            if !(0.0..=1.0).contains(&value) {
-                return err(format!("{key} = {value}: must be in [0, 1]"));
-            }
-        }
-        if f.babbler_id > 0x7FF {
-            return err(format!(
-                "faults.babbler_id = {}: must be an 11-bit ID",
-                f.babbler_id
-            ));
-        }
-        FaultSection::drive("drive_silent", &f.drive_silent)?;
-        FaultSection::drive("drive_fault", &f.drive_fault)?;
-        if self.duration_s < MIN_DURATION_S {
-            return err(format!(
-                "duration_s = {}: must be >= {MIN_DURATION_S} s (the crab floor's moving average; the steady window is the last quarter of the run)",
-                self.duration_s
+                "vehicle.d = {}: must be under (vehicle.a + vehicle.b) / 2 = {} m (the COM inside the wheelbase)",
+                v.d,
+                (v.a + v.b) / 2.0
             ));
         }
         let period_s = 1.0 / self.control_rate_hz;
@@ -577,13 +518,168 @@ impl Scenario {
                 self.bus.pose_rate_hz, self.control_rate_hz
             ));
         }
-        if self.duration_s * self.control_rate_hz > 1e8 {
+        let f = &self.faults;
+        // The shortest frame (no data) bounds what the bus can carry; a babbler may exceed it
+        // on purpose, but not without bound: what it generates is queued each period.
+        let capacity_hz =
+            self.bus.bitrate_bps / can_protocol::bus_load::worst_case_bits(0, false) as f64;
+        if f.babbler_rate_hz > 10.0 * capacity_hz {
             return err(format!(
-                "duration_s = {} at control_rate_hz = {}: more than 1e8 control ticks",
-                self.duration_s, self.control_rate_hz
+                "faults.babbler_rate_hz = {}: must be at most 10 x the {capacity_hz:.0} frames/s that bus.bitrate_bps = {} carries",
+                f.babbler_rate_hz, self.bus.bitrate_bps
             ));
         }
+        self.check_windows()?;
+        self.check_path_is_drivable()
+    }
+
+    /// Every fault and disturbance window that is set: start before end, inside the run; every
+    /// fault time inside the run.
+    fn check_windows(&self) -> Result<(), ScenarioError> {
+        let (f, di, end) = (&self.faults, &self.disturbance, self.duration_s);
+        let pushing = di.force_x_n != 0.0 || di.force_y_n != 0.0 || di.moment_nm != 0.0;
+        let windows = [
+            (
+                "disturbance.start_s",
+                "disturbance.end_s",
+                di.start_s,
+                di.end_s,
+                pushing,
+            ),
+            (
+                "faults.pose_dropout_start_s",
+                "faults.pose_dropout_end_s",
+                f.pose_dropout_start_s,
+                f.pose_dropout_end_s,
+                f.pose_dropout_start_s != 0.0 || f.pose_dropout_end_s != 0.0,
+            ),
+            (
+                "faults.babbler_start_s",
+                "faults.babbler_end_s",
+                f.babbler_start_s,
+                f.babbler_end_s,
+                f.babbler_rate_hz > 0.0,
+            ),
+        ];
+        for (start_key, end_key, start, stop, set) in windows {
+            if set && !(start < stop && stop <= end) {
+                return err(format!(
+                    "{start_key} = {start}, {end_key} = {stop}: the window must start before it ends, inside the run (duration_s = {end})"
+                ));
+            }
+        }
+        let times = [
+            (
+                "faults.drive_silent_at_s",
+                f.drive_silent_at_s,
+                !f.drive_silent.is_empty(),
+            ),
+            (
+                "faults.drive_fault_at_s",
+                f.drive_fault_at_s,
+                !f.drive_fault.is_empty(),
+            ),
+            (
+                "faults.emergency_stop_at_s",
+                f.emergency_stop_at_s,
+                f.emergency_stop,
+            ),
+            (
+                "faults.controller_dead_at_s",
+                f.controller_dead_at_s,
+                f.controller_dead,
+            ),
+        ];
+        for (key, at, set) in times {
+            if set && at >= end {
+                return err(format!(
+                    "{key} = {at}: must be inside the run, before duration_s = {end}"
+                ));
+            }
+        }
+        let patch = [
+            f.patch_x_min_m,
+            f.patch_x_max_m,
+            f.patch_y_min_m,
+            f.patch_y_max_m,
+        ];
+        if patch.iter().any(|x| *x != 0.0)
+            && !(f.patch_x_min_m < f.patch_x_max_m && f.patch_y_min_m < f.patch_y_max_m)
+        {
+            return err(format!(
+                "faults.patch_x_min_m .. patch_y_max_m = {patch:?}: the patch must have x_min < x_max and y_min < y_max (all four 0 for none)"
+            ));
+        }
+        FaultSection::drive("drive_silent", &f.drive_silent)?;
+        FaultSection::drive("drive_fault", &f.drive_fault)?;
         Ok(())
+    }
+
+    /// The trajectory within what the drives and tyres can do, sampled over one loop: the
+    /// faster wheel under its no-load speed, the accelerations within the controller's
+    /// command limits (from mu_y g) and the friction circle (the lower of mu_peak and mu_y,
+    /// times g).
+    fn check_path_is_drivable(&self) -> Result<(), ScenarioError> {
+        let v = &self.vehicle;
+        let limits = CommandLimits::for_vehicle(v, self.drive.no_load_speed_radps as f32);
+        let loop_s = match self.trajectory {
+            Path::FigureEight { period, .. } => period.min(self.duration_s as f32),
+            _ => 1.0,
+        };
+        const SAMPLES: u16 = 2000;
+        let (mut wheel, mut accel, mut v_dot, mut w_dot) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
+        for n in 0..=SAMPLES {
+            let t = loop_s * f32::from(n) / f32::from(SAMPLES);
+            let r = controller_core::trajectory::reference(&self.trajectory, v.d, t);
+            wheel = wheel.max((r.v_d.abs() + v.c * r.w_d.abs()) / v.r);
+            accel = accel.max(r.v_d_dot.hypot(r.v_d * r.w_d));
+            v_dot = v_dot.max(r.v_d_dot.abs());
+            w_dot = w_dot.max(r.w_d_dot.abs());
+        }
+        // the lower of the tyres' peak and the model's lateral friction carries the turn
+        let friction = (self.plant.tyre.mu_peak as f32).min(v.mu_y) * v.g;
+        let checks = [
+            (
+                "the faster wheel's speed",
+                wheel,
+                self.drive.no_load_speed_radps as f32,
+                "rad/s, drive.no_load_speed_radps",
+            ),
+            (
+                "the acceleration",
+                accel,
+                friction,
+                "m/s^2, min(plant.tyre.mu_peak, vehicle.mu_y) x vehicle.g",
+            ),
+            (
+                "dv_d/dt",
+                v_dot,
+                limits.a_mps2,
+                "m/s^2, vehicle.mu_y x vehicle.g / 2",
+            ),
+            (
+                "dw_d/dt",
+                w_dot,
+                limits.alpha_radps2,
+                "rad/s^2, vehicle.mu_y x vehicle.g / (2 c)",
+            ),
+        ];
+        for (what, needed, limit, source) in checks {
+            if needed > limit {
+                return err(format!(
+                    "trajectory ({}): {what} reaches {needed:.3}, over the {limit:.3} {source} allow",
+                    self.trajectory_summary()
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The trajectory's keys in one line, for messages.
+    fn trajectory_summary(&self) -> String {
+        toml::to_string(&self.trajectory)
+            .map(|s| s.lines().collect::<Vec<_>>().join(", "))
+            .unwrap_or_default()
     }
 }
 

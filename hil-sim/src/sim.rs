@@ -2,8 +2,9 @@
 //! over the control period at the plant rate.
 
 use crate::drive::{encoder_counts, encoder_speed, Drive};
-use crate::metrics::{summarize, Summary};
+use crate::metrics::{Divergence, Summary};
 use crate::plant::{Plant, PlantParams, PlantState};
+use crate::record::{Keep, PlotRows, Recorder};
 use crate::rng::Rng;
 use crate::scenario::{Scenario, ScenarioError};
 use controller_core::kinematic::RobotState;
@@ -112,12 +113,24 @@ pub const COLUMNS: [&str; 47] = [
 
 /// A finished run.
 pub struct Run {
+    /// Every row, when asked for ([`Keep::all_in_memory`]).
     pub rows: Vec<Row>,
     pub summary: Summary,
+    pub plots: PlotRows,
 }
 
-/// Runs the scenario; `on_tick` is called every control tick with the tick index (progress).
-pub fn simulate(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<Run, ScenarioError> {
+/// Runs the scenario with every row in memory; `on_tick` is called every control tick with
+/// the tick index (progress).
+pub fn simulate(sc: &Scenario, on_tick: impl FnMut(u64)) -> Result<Run, ScenarioError> {
+    simulate_with(sc, &Keep::memory(), on_tick)
+}
+
+/// Runs the scenario, keeping what `keep` says.
+pub fn simulate_with(
+    sc: &Scenario,
+    keep: &Keep,
+    mut on_tick: impl FnMut(u64),
+) -> Result<Run, ScenarioError> {
     sc.validate()?;
     let mut controller =
         Controller::new(sc.controller_config()?).map_err(|e| ScenarioError(e.to_string()))?;
@@ -129,7 +142,8 @@ pub fn simulate(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<Run, Scen
     let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
     let d = sc.vehicle.d;
     let mut counts_before = plant.state.phi.map(|p| encoder_counts(&sc.drive, p));
-    let mut rows = Vec::with_capacity(ticks as usize);
+    let mut record = Recorder::new(sc, ticks, false, keep)?;
+    let mut diverged = None;
     for k in 0..ticks {
         let t = k as f64 * period;
         let s = plant.state;
@@ -173,11 +187,62 @@ pub fn simulate(sc: &Scenario, mut on_tick: impl FnMut(u64)) -> Result<Run, Scen
             Ok(()) => row.set_step(controller.diagnostics()),
             Err(_) => row.clear_step(),
         }
-        rows.push(row);
+        record.row(row);
         on_tick(k);
+        if let Some(e) = record.error() {
+            return Err(e);
+        }
+        diverged = divergence(sc, &plant.state, Some(t + period));
+        if diverged.is_some() {
+            break;
+        }
     }
-    let summary = summarize(sc, &rows);
-    Ok(Run { rows, summary })
+    let mut out = record.finish(sc)?;
+    out.summary.diverged = diverged;
+    Ok(Run {
+        rows: out.rows,
+        summary: out.summary,
+        plots: out.plots,
+    })
+}
+
+/// Fastest COM speed a plant state may have, m/s: four times the controller's 5 m/s input
+/// bound, which no robot of the keys' ranges reaches on its motors.
+pub const DIVERGED_MPS: f64 = 20.0;
+/// Fastest yaw rate, rad/s (the controller's bound is 10).
+pub const DIVERGED_RADPS: f64 = 50.0;
+/// Fastest wheel, as a multiple of the motor's no-load speed (which only the ground can
+/// exceed, never by this much).
+pub const DIVERGED_WHEEL_X_NO_LOAD: f64 = 10.0;
+
+/// Why the plant state at tracking time `t` (if tracking) is past its physical bounds (non-finite, or
+/// faster than anything the robot can do), or `None`.
+pub fn divergence(sc: &Scenario, s: &PlantState, t: Option<f64>) -> Option<Divergence> {
+    let wheel = DIVERGED_WHEEL_X_NO_LOAD * sc.drive.no_load_speed_radps;
+    let checks = [
+        ("x_m", s.x, f64::INFINITY),
+        ("y_m", s.y, f64::INFINITY),
+        ("theta_rad", s.theta, f64::INFINITY),
+        ("vx_mps", s.vx, DIVERGED_MPS),
+        ("vy_mps", s.vy, DIVERGED_MPS),
+        ("w_radps", s.w, DIVERGED_RADPS),
+    ];
+    let wheels = ["omega_fl", "omega_rl", "omega_fr", "omega_rr"]
+        .into_iter()
+        .zip(s.omega)
+        .map(|(k, w)| (k, w, wheel));
+    checks
+        .into_iter()
+        .chain(wheels)
+        .find(|(_, value, bound)| !(value.is_finite() && value.abs() <= *bound))
+        .map(|(key, value, bound)| Divergence {
+            t_s: t,
+            what: if value.is_finite() {
+                format!("the plant's {key} = {value} passed {bound}")
+            } else {
+                format!("the plant's {key} = {value}")
+            },
+        })
 }
 
 /// The external disturbance [F_x, F_y, M] acting at time `t`, N and N m.

@@ -10,12 +10,13 @@
 use std::io::ErrorKind;
 use std::time::{Duration, Instant};
 
-use can_protocol::{candump, decode, CanFrame, ControllerState, Decoded, Message};
+use can_protocol::{decode, CanFrame, ControllerState, Decoded, Message};
 use firmware::clock::Clock;
 use socketcan::{EmbeddedFrame, Socket};
 
 use crate::bus::{flip_bit, BusCounts};
-use crate::hil::{BusRun, ControllerView, Pacing, Rig};
+use crate::hil::{BusRun, ControllerView, Ending, Pacing, Rig};
+use crate::record::Keep;
 use crate::rng::Rng;
 use crate::scenario::{Scenario, ScenarioError};
 
@@ -41,6 +42,7 @@ pub fn simulate_socket(
     sc: &Scenario,
     iface: &str,
     pacing: Pacing,
+    keep: &Keep,
     mut on_tick: impl FnMut(u64),
 ) -> Result<BusRun, ScenarioError> {
     let socket = firmware::socket::open(iface)
@@ -51,11 +53,10 @@ pub fn simulate_socket(
                 .into(),
         ));
     }
-    let mut rig = Rig::new(sc)?;
+    let mut rig = Rig::new(sc, keep)?;
     let mut rng = Rng::new(sc.seed ^ 0x50C);
     let faults = &sc.faults;
     let mut counts = BusCounts::default();
-    let mut log = String::new();
     let mut clock = Clock::start(Duration::from_secs_f64(rig.period()));
     let start = Instant::now();
     let mut state = ControllerState::Boot;
@@ -80,7 +81,7 @@ pub fn simulate_socket(
             if let Some(frame) = to_socket(&f) {
                 if socket.write_frame(&frame).is_ok() {
                     counts.sent += 1;
-                    let _ = candump::write_line(&mut log, stamp(start), iface, &f);
+                    rig.log_frame(stamp(start), iface, &f);
                 }
             }
         }
@@ -96,7 +97,7 @@ pub fn simulate_socket(
                     let Some(mut f) = from_socket(&frame) else {
                         continue;
                     };
-                    let _ = candump::write_line(&mut log, stamp(start), iface, &f);
+                    rig.log_frame(stamp(start), iface, &f);
                     if rng.uniform() < faults.corrupt_rate {
                         f = flip_bit(&f, &mut rng);
                         counts.corrupted += 1;
@@ -157,5 +158,12 @@ pub fn simulate_socket(
         rig.observe(&view, &mut on_tick);
         rig.advance();
     }
-    Ok(rig.finish(None, state, None, counts, log, pacing, overruns))
+    rig.finish(Ending {
+        controller: None,
+        state,
+        cause: None,
+        bus: counts,
+        clock: pacing,
+        overruns,
+    })
 }

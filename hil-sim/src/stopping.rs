@@ -48,56 +48,124 @@ pub(crate) fn wheel_slips(v: &VehicleParams, r: &Row) -> [f64; 4] {
     [0, 1, 2, 3].map(|k| v.r as f64 * r.omega[k] - v_c[k])
 }
 
-/// The stop from tracking time `from_t_s` on; `decel_mps2` is the braking deceleration the
-/// floor is computed with. `None` when the log has no row from then on.
+/// The stop from tracking time `from_t_s` on, over logged rows in memory (see [`StopTally`]);
+/// `decel_mps2` is the braking deceleration the floor is computed with. `None` when the log
+/// has no row from then on.
 pub fn stop_report(
     v: &VehicleParams,
     rows: &[Row],
     from_t_s: f64,
     decel_mps2: f64,
 ) -> Option<StopReport> {
-    let start = rows.iter().position(|r| r.t >= from_t_s - 1e-9)?;
-    let after = rows.get(start..)?;
-    let first = after.first()?;
-    let moving = |r: &Row| r.vx.hypot(r.vy) >= STANDSTILL_MPS || r.w.abs() >= STANDSTILL_RADPS;
-    // Standstill from the row after the last moving one.
-    let still_from = match after.iter().rposition(moving) {
-        None => Some(0),
-        Some(i) if i + 1 < after.len() => Some(i + 1),
-        Some(_) => None,
-    };
-    let stopping = &after[..=still_from.unwrap_or(after.len() - 1)];
-    let distance_m = stopping
-        .windows(2)
-        .map(|w| (w[1].x - w[0].x).hypot(w[1].y - w[0].y))
-        .sum();
-    let max_heading_change_rad = stopping
-        .iter()
-        .map(|r| wrap_angle((r.theta - first.theta) as f32).abs() as f64)
-        .fold(0.0, f64::max);
-    let mut peak_wheel_slip_mps = 0.0f64;
-    let (mut locked_s, mut longest_wheel_lock_s) = ([0.0f64; 4], 0.0f64);
-    let dt = after.get(1).map_or(0.0, |r| r.t - first.t);
-    for r in after {
-        let slips = wheel_slips(v, r);
-        for (k, (omega, v_c)) in r.omega.iter().zip(contact_speeds(v, r)).enumerate() {
-            peak_wheel_slip_mps = peak_wheel_slip_mps.max(slips[k].abs());
-            let locked = omega.abs() < LOCKED_RADPS && v_c.abs() > SLIDING_MPS;
-            locked_s[k] = if locked { locked_s[k] + dt } else { 0.0 };
-            longest_wheel_lock_s = longest_wheel_lock_s.max(locked_s[k]);
+    let dt = rows
+        .get(1)
+        .zip(rows.first())
+        .map_or(0.0, |(b, a)| b.t - a.t);
+    let mut tally = StopTally::new(*v, from_t_s, decel_mps2, dt);
+    for r in rows {
+        tally.push(r);
+    }
+    tally.finish()
+}
+
+/// A [`StopReport`] fed one row at a time, from the first row at or after `from_t_s`: it keeps
+/// running sums only. Standstill "for good" is from the row after the last moving one.
+pub struct StopTally {
+    v: VehicleParams,
+    from_t_s: f64,
+    decel_mps2: f64,
+    dt: f64,
+    first: Option<Row>,
+    last_xy: (f64, f64),
+    distance: f64,
+    heading: f64,
+    /// Distance, heading change and time at the row after the last moving one (the candidate
+    /// standstill); `None` while the last row seen moves.
+    still: Option<(f64, f64, f64)>,
+    last_moving: bool,
+    peak_slip: f64,
+    locked_s: [f64; 4],
+    longest_lock: f64,
+}
+
+impl StopTally {
+    /// Rows come every `dt`, s.
+    pub fn new(v: VehicleParams, from_t_s: f64, decel_mps2: f64, dt: f64) -> Self {
+        Self {
+            v,
+            from_t_s,
+            decel_mps2,
+            dt,
+            first: None,
+            last_xy: (0.0, 0.0),
+            distance: 0.0,
+            heading: 0.0,
+            still: None,
+            last_moving: false,
+            peak_slip: 0.0,
+            locked_s: [0.0; 4],
+            longest_lock: 0.0,
         }
     }
-    let speed_mps = first.vx.hypot(first.vy);
-    Some(StopReport {
-        from_t_s: first.t,
-        speed_mps,
-        time_to_standstill_s: still_from.and_then(|i| after.get(i)).map(|r| r.t - first.t),
-        distance_m,
-        floor_m: speed_mps * speed_mps / (2.0 * decel_mps2),
-        max_heading_change_rad,
-        peak_wheel_slip_mps,
-        longest_wheel_lock_s,
-    })
+
+    pub fn push(&mut self, r: &Row) {
+        if r.t < self.from_t_s - 1e-9 {
+            return;
+        }
+        let first = match self.first {
+            None => {
+                self.first = Some(*r);
+                self.still = Some((0.0, 0.0, r.t));
+                *r
+            }
+            Some(first) => {
+                self.distance += (r.x - self.last_xy.0).hypot(r.y - self.last_xy.1);
+                first
+            }
+        };
+        self.last_xy = (r.x, r.y);
+        self.heading = self
+            .heading
+            .max(wrap_angle((r.theta - first.theta) as f32).abs() as f64);
+        if self.last_moving {
+            self.still = Some((self.distance, self.heading, r.t));
+        }
+        self.last_moving = r.vx.hypot(r.vy) >= STANDSTILL_MPS || r.w.abs() >= STANDSTILL_RADPS;
+        if self.last_moving {
+            self.still = None;
+        }
+        let slips = wheel_slips(&self.v, r);
+        for (k, (omega, v_c)) in r.omega.iter().zip(contact_speeds(&self.v, r)).enumerate() {
+            self.peak_slip = self.peak_slip.max(slips[k].abs());
+            let locked = omega.abs() < LOCKED_RADPS && v_c.abs() > SLIDING_MPS;
+            self.locked_s[k] = if locked {
+                self.locked_s[k] + self.dt
+            } else {
+                0.0
+            };
+            self.longest_lock = self.longest_lock.max(self.locked_s[k]);
+        }
+    }
+
+    /// The report, `None` when no row came from `from_t_s` on.
+    pub fn finish(self) -> Option<StopReport> {
+        let first = self.first?;
+        let (distance_m, max_heading_change_rad, still_t) = match self.still {
+            Some((d, h, t)) => (d, h, Some(t)),
+            None => (self.distance, self.heading, None),
+        };
+        let speed_mps = first.vx.hypot(first.vy);
+        Some(StopReport {
+            from_t_s: first.t,
+            speed_mps,
+            time_to_standstill_s: still_t.map(|t| t - first.t),
+            distance_m,
+            floor_m: speed_mps * speed_mps / (2.0 * self.decel_mps2),
+            max_heading_change_rad,
+            peak_wheel_slip_mps: self.peak_slip,
+            longest_wheel_lock_s: self.longest_lock,
+        })
+    }
 }
 
 #[cfg(test)]

@@ -3,8 +3,9 @@
 
 use crate::metrics::Summary;
 use crate::parallel::par_map;
+use crate::record::Keep;
 use crate::scenario::{Scenario, ScenarioError, PRESETS};
-use crate::sim::simulate;
+use crate::sim::simulate_with;
 use controller_core::ControllerKind;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -40,7 +41,7 @@ pub fn run_table(
 ) -> Result<Vec<Summary>, ScenarioError> {
     let ticks = AtomicU64::new(0);
     par_map(scenarios, threads, |sc| {
-        simulate(sc, |k| {
+        simulate_with(sc, &Keep::default(), |k| {
             if k % 1000 == 999 {
                 progress(ticks.fetch_add(1000, Ordering::Relaxed) + 1000);
             }

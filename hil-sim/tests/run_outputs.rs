@@ -280,41 +280,6 @@ fn a_run_that_stops_unasked_exits_2_and_says_why_and_an_asked_for_stop_exits_0()
 }
 
 #[test]
-fn bad_values_and_cross_checks_are_refused_before_anything_is_written() {
-    // (scenario file text or "", extra flags, what the message must name)
-    let cases: [(&str, &[&str], &str); 8] = [
-        ("", &["--duration", "0.0004"], "duration_s = 0.0004"),
-        ("", &["--perturbation", "10.5"], "perturbation = 10.5"),
-        ("control_rate_hz = 1e7\n", &[], "bus.bitrate_bps"),
-        ("control_rate_hz = 20\n", &[], "bus.drive_watchdog_s"),
-        ("[bus]\npose_rate_hz = 2000\n", &[], "bus.pose_rate_hz"),
-        (
-            "[traction]\nslip_mps = 0.2\nband_mps = 0\n",
-            &[],
-            "traction.band_mps",
-        ),
-        ("[gains.vfo]\nk_1 = -5\n", &[], "gains.vfo.k_1"),
-        ("duration_s = 1e9\n", &[], "duration_s"),
-    ];
-    for (text, flags, names) in cases {
-        let dir = tempfile::tempdir().unwrap();
-        let out = dir.path().join("o");
-        let mut args = vec!["run", "--no-plots", "--out", out.to_str().unwrap()];
-        let scenario = dir.path().join("s.toml");
-        if !text.is_empty() {
-            std::fs::write(&scenario, text).unwrap();
-            args.extend(["--scenario", scenario.to_str().unwrap()]);
-        }
-        args.extend(flags);
-        let o = hil_sim(&args);
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
-        assert!(err.contains(names), "{args:?}: {err}");
-        assert!(!out.exists(), "{args:?} created {}", out.display());
-    }
-}
-
-#[test]
 fn out_is_checked_before_the_run_negative_flags_parse_and_a_closed_stdout_is_quiet() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("a-file");
@@ -368,4 +333,63 @@ fn out_is_checked_before_the_run_negative_flags_parse_and_a_closed_stdout_is_qui
         "{:?} {err}",
         o.status
     );
+}
+
+#[test]
+fn a_plant_that_diverges_ends_the_run_keeps_its_log_and_names_the_divergence() {
+    // 10 kN forward from 1 s on against the tyres' at most mu_peak m g = 1.3 kN: 58 to 76 m/s^2,
+    // so the COM passes the 20 m/s bound 0.25 to 0.35 s later (in-process the robot is a
+    // little faster at 1 s).
+    let dir = tempfile::tempdir().unwrap();
+    let shove = dir.path().join("shove.toml");
+    std::fs::write(
+        &shove,
+        "[disturbance]\nforce_x_n = 10000\nstart_s = 1\nend_s = 3\n",
+    )
+    .unwrap();
+    for transport in ["direct", "in-process"] {
+        let out = dir.path().join(transport);
+        let args = [
+            "run",
+            "--no-plots",
+            "--duration",
+            "5",
+            "--transport",
+            transport,
+        ];
+        let o = hil_sim(
+            &[
+                &args[..],
+                &[
+                    "--scenario",
+                    shove.to_str().unwrap(),
+                    "--out",
+                    out.to_str().unwrap(),
+                ],
+            ]
+            .concat(),
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{transport}: {err}");
+        assert!(err.contains("diverged") && err.contains("vx_mps"), "{err}");
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        let t = summary["diverged"]["t_s"].as_f64().unwrap();
+        assert!((1.2..1.4).contains(&t), "{transport}: diverged at {t}");
+        // the log up to the divergence, one row per tick
+        let (_, rows) = read_log(&out);
+        assert!(
+            (rows.len() as f64 - t * 1000.0).abs() <= 1.0,
+            "{} rows",
+            rows.len()
+        );
+        // a run that ended before its steady window has no steady metrics: null, with the reason
+        assert!(summary["steady_rms_pos_err_m"].is_null(), "{summary}");
+        let why = summary["null_reasons"]["steady_rms_pos_err_m"]
+            .as_str()
+            .unwrap();
+        assert!(why.contains("of its 5000 ticks"), "{why}");
+        assert!(summary["max_pos_err_m"].as_f64().unwrap() > 0.1);
+    }
 }

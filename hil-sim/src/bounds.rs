@@ -1,0 +1,352 @@
+//! The allowed range of every numeric scenario key, in one table: [`check`] validates a
+//! scenario against it before anything is allocated or simulated, and the scenario README
+//! lists it (`hil-sim keys` prints the same Markdown). A key without a row here is refused, so
+//! a new key cannot arrive without its range.
+//!
+//! Ranges apply to the value as written. The keys marked `x (1 + p)` are the controller's
+//! nominal values; the plant gets them times (1 + perturbation), p in (-1, 10].
+
+use crate::scenario::ScenarioError;
+use std::fmt::Write as _;
+
+/// One end of a range.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Edge {
+    /// The end itself is allowed.
+    In(f64),
+    /// Values up to the end, not the end itself.
+    Ex(f64),
+}
+
+use Edge::{Ex, In};
+
+/// A numeric key's allowed values.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KeyRange {
+    /// Dotted TOML key; an array's elements are each checked against it.
+    pub key: &'static str,
+    pub min: Edge,
+    pub max: Edge,
+    /// Unit, or `-` for a dimensionless number.
+    pub unit: &'static str,
+    /// Where the bounds come from.
+    pub why: &'static str,
+    /// The plant's value is this times (1 + perturbation).
+    pub perturbed: bool,
+}
+
+const fn k(
+    key: &'static str,
+    min: Edge,
+    max: Edge,
+    unit: &'static str,
+    why: &'static str,
+) -> KeyRange {
+    KeyRange {
+        key,
+        min,
+        max,
+        unit,
+        why,
+        perturbed: false,
+    }
+}
+
+/// A key whose plant value is (1 + p) times the value written.
+const fn kp(
+    key: &'static str,
+    min: Edge,
+    max: Edge,
+    unit: &'static str,
+    why: &'static str,
+) -> KeyRange {
+    KeyRange {
+        perturbed: true,
+        ..k(key, min, max, unit, why)
+    }
+}
+
+/// The largest integer a TOML file holds (a signed 64-bit integer).
+pub const TOML_INT_MAX: f64 = i64::MAX as f64;
+
+/// Every numeric key of a scenario with its range.
+#[rustfmt::skip]
+pub const KEYS: &[KeyRange] = &[
+    k("perturbation", Ex(-1.0), In(10.0), "-", "plant = (1 + p) x the model; -1 would be a massless plant"),
+    k("duration_s", In(crate::scenario::MIN_DURATION_S), In(86_400.0), "s", "at least the crab floor's 1 s average; at most a day"),
+    k("control_rate_hz", In(50.0), In(20_000.0), "Hz", "the paper's 1 kHz within a factor 20 up, 20 down"),
+    k("plant_steps_per_tick", In(1.0), In(1000.0), "-", "the plant at 10 kHz by default"),
+    k("seed", In(0.0), In(TOML_INT_MAX), "-", "a TOML integer: the range a written scenario.toml reloads"),
+    kp("plant.tyre.mu_peak", Ex(0.0), In(3.0), "-", "peak tyre friction: ice 0.1, dry asphalt 0.9, racing rubber 2"),
+    k("plant.tyre.v_slip_x_mps", Ex(0.0), In(1.0), "m/s", "slip speed at the longitudinal peak"),
+    k("plant.tyre.v_slip_y_mps", Ex(0.0), In(1.0), "m/s", "slip speed at the lateral peak"),
+    k("plant.tyre.v_roll_mps", Ex(0.0), In(1.0), "m/s", "width of the rolling resistance's sign"),
+    kp("vehicle.m", In(10.0), In(2000.0), "kg", "a mobile robot: 10 kg to 2 t (the paper: 150)"),
+    kp("vehicle.i", In(0.1), In(2000.0), "kg m^2", "yaw inertia of such a robot (the paper: 30)"),
+    kp("vehicle.mu_x", In(0.0), In(3.0), "-", "friction coefficient (the paper's rolling: 0.003)"),
+    kp("vehicle.mu_y", In(0.0), In(3.0), "-", "friction coefficient (the paper's lateral: 0.6)"),
+    k("vehicle.r", In(0.02), In(1.0), "m", "wheel radius"),
+    k("vehicle.a", In(0.02), In(2.0), "m", "COM to front axle"),
+    k("vehicle.b", In(0.02), In(2.0), "m", "COM to rear axle"),
+    k("vehicle.c", In(0.05), In(2.0), "m", "half track"),
+    k("vehicle.d", In(0.0), Ex(2.0), "m", "COM ahead of the COG; also under (a + b) / 2: inside the wheelbase"),
+    k("vehicle.i_w", Ex(0.0), In(10.0), "kg m^2", "one wheel with its gearbox reflected; the full plant divides by it"),
+    k("vehicle.g", In(9.76), In(9.84), "m/s^2", "gravity on the Earth's surface, 9.78 to 9.83"),
+    k("drive.tau_max_nm", Ex(0.0), In(1000.0), "N m", "torque at the wheel"),
+    k("drive.time_constant_s", Ex(0.0), In(0.1), "s", "current loop; slower than 0.1 s is no torque drive"),
+    k("drive.torque_step_nm", Ex(0.0), In(10.0), "N m", "command resolution"),
+    k("drive.encoder_counts_per_rev", In(16.0), In(16_777_216.0), "-", "4 to 24 bits"),
+    k("drive.no_load_speed_radps", Ex(0.0), In(500.0), "rad/s", "at the wheel"),
+    k("drive.quick_stop_decel_radps2", Ex(0.0), In(1000.0), "rad/s^2", "the drive's own fault ramp"),
+    k("drive.quick_stop_gain_nm_per_radps", Ex(0.0), In(1000.0), "N m s/rad", "its speed loop"),
+    k("drive.quick_stop_torque_nm", Ex(0.0), In(1000.0), "N m", "its torque"),
+    k("drive.estop_sto_delay_s", Ex(0.0), In(60.0), "s", "SS1-t: braking before the torque is cut"),
+    k("gains.k_v", In(0.0), In(1000.0), "1/s", "K_eta (Eq. 34)"),
+    k("gains.k_w", In(0.0), In(1000.0), "1/s", "K_eta (Eq. 34)"),
+    k("gains.rho_v", In(0.0), In(10_000.0), "m/s^2", "sliding-mode gain (Eq. 36)"),
+    k("gains.rho_w", In(0.0), In(10_000.0), "rad/s^2", "sliding-mode gain (Eq. 36)"),
+    k("gains.vfo.k_c", In(0.0), In(100.0), "1/s", "Eq. 26 (the paper: 1)"),
+    k("gains.vfo.k_1", In(0.0), In(100.0), "1/s", "Eq. 30 (the paper: 5)"),
+    k("gains.vfo.k_2", In(0.0), In(100.0), "-", "Eq. 30 (the paper: 1)"),
+    k("gains.vfo.k_3", In(0.0), In(100.0), "1/s^2", "Eq. 30 (the paper: 1)"),
+    k("gains.vfo.gamma_crab", In(0.0), In(10.0), "-", "the crab feedforward's learning rate (0: the paper)"),
+    k("gains.fl.k_1", In(0.0), In(1000.0), "1/s", "Fierro-Lewis"),
+    k("gains.fl.k_2", In(0.0), In(1000.0), "1/m^2", "Fierro-Lewis"),
+    k("gains.fl.k_3", In(0.0), In(1000.0), "1/s", "Fierro-Lewis"),
+    k("shaping.eta_c_dot_tau_s", In(0.0), In(1.0), "s", "filtered differentiation of eta_c"),
+    k("shaping.smc_boundary_width", In(0.0), In(10.0), "m/s, rad/s", "0 is the paper's sgn"),
+    k("shaping.friction_boundary_width_mps", In(0.0), In(1.0), "m/s", "0 is sgn"),
+    k("shaping.force.tau_s", In(0.0), In(1.0), "s", "low-pass of the side forces"),
+    k("shaping.force.max_rate", Ex(0.0), In(1e12), "N/s", "rate limit of the side forces; 1e9: none"),
+    k("shaping.force.limit", Ex(0.0), In(1e5), "N", "saturation of the side forces"),
+    k("shaping.sigma_v.tau_s", In(0.0), In(1.0), "s", "low-pass of the sgn term"),
+    k("shaping.sigma_v.max_rate", Ex(0.0), In(1e12), "m/s^3", "rate limit of the sgn term; 1e9: none"),
+    k("shaping.sigma_v.limit", Ex(0.0), In(1e4), "m/s^2", "saturation of the sgn term"),
+    k("shaping.sigma_w.tau_s", In(0.0), In(1.0), "s", "low-pass of the sgn term"),
+    k("shaping.sigma_w.max_rate", Ex(0.0), In(1e12), "rad/s^3", "rate limit of the sgn term; 1e9: none"),
+    k("shaping.sigma_w.limit", Ex(0.0), In(1e4), "rad/s^2", "saturation of the sgn term"),
+    k("traction.slip_mps", In(0.0), In(1000.0), "m/s", "slip past which the torque backs off; 1e3: off"),
+    k("traction.band_mps", Ex(0.0), In(5.0), "m/s", "band over which it falls to zero"),
+    k("trajectory.center", In(-1000.0), In(1000.0), "m", "the controller's 1 km site"),
+    k("trajectory.start", In(-1000.0), In(1000.0), "m", "the controller's 1 km site"),
+    k("trajectory.radius", In(0.05), In(500.0), "m", "circle"),
+    k("trajectory.phase", In(-100.0), In(100.0), "rad", "circle: start angle"),
+    k("trajectory.speed", Ex(0.0), In(5.0), "m/s", "forwards, at most the controller's 5 m/s"),
+    k("trajectory.half_width", In(0.1), In(500.0), "m", "figure-eight"),
+    k("trajectory.period", In(1.0), In(1e5), "s", "figure-eight: one loop"),
+    k("trajectory.heading", In(-100.0), In(100.0), "rad", "line"),
+    k("initial.x_m", In(-1000.0), In(1000.0), "m", "the controller's 1 km site"),
+    k("initial.y_m", In(-1000.0), In(1000.0), "m", "the controller's 1 km site"),
+    k("initial.theta_rad", In(-100.0), In(100.0), "rad", "heading, unwrapped"),
+    k("noise.position_m", In(0.0), In(1.0), "m", "standard deviation"),
+    k("noise.theta_rad", In(0.0), In(1.0), "rad", "standard deviation"),
+    k("noise.v_x_mps", In(0.0), In(1.0), "m/s", "standard deviation"),
+    k("noise.w_radps", In(0.0), In(1.0), "rad/s", "standard deviation"),
+    k("disturbance.force_x_n", In(-10_000.0), In(10_000.0), "N", "at the COM, body frame"),
+    k("disturbance.force_y_n", In(-10_000.0), In(10_000.0), "N", "at the COM, body frame"),
+    k("disturbance.moment_nm", In(-10_000.0), In(10_000.0), "N m", "about the COM"),
+    k("disturbance.start_s", In(0.0), In(86_400.0), "s", "inside the run, before end_s"),
+    k("disturbance.end_s", In(0.0), In(86_400.0), "s", "inside the run"),
+    k("bus.bitrate_bps", In(10_000.0), In(1_000_000.0), "bit/s", "classic CAN"),
+    k("bus.pose_rate_hz", Ex(0.0), In(20_000.0), "Hz", "also at most control_rate_hz"),
+    k("bus.pose_latency_s", In(0.0), Ex(0.05), "s", "under the controller's 50 ms pose timeout"),
+    k("bus.drive_watchdog_s", Ex(0.0), In(10.0), "s", "also over one control period"),
+    k("faults.drop_rate", In(0.0), In(1.0), "-", "share of frames"),
+    k("faults.corrupt_rate", In(0.0), In(1.0), "-", "share of frames"),
+    k("faults.latency_s", In(0.0), In(1.0), "s", "added to every frame"),
+    k("faults.jitter_s", In(0.0), In(1.0), "s", "uniform extra latency"),
+    k("faults.drive_silent_at_s", In(0.0), In(86_400.0), "s", "inside the run"),
+    k("faults.drive_fault_at_s", In(0.0), In(86_400.0), "s", "inside the run"),
+    k("faults.pose_dropout_start_s", In(0.0), In(86_400.0), "s", "inside the run, before the end"),
+    k("faults.pose_dropout_end_s", In(0.0), In(86_400.0), "s", "inside the run"),
+    k("faults.emergency_stop_at_s", In(0.0), In(86_400.0), "s", "inside the run"),
+    k("faults.controller_dead_at_s", In(0.0), In(86_400.0), "s", "inside the run"),
+    k("faults.babbler_id", In(0.0), In(2047.0), "-", "an 11-bit ID"),
+    k("faults.babbler_rate_hz", In(0.0), In(1e6), "Hz", "also at most 10 x what the bus carries"),
+    k("faults.babbler_start_s", In(0.0), In(86_400.0), "s", "inside the run, before the end"),
+    k("faults.babbler_end_s", In(0.0), In(86_400.0), "s", "inside the run"),
+    k("faults.patch_x_min_m", In(-1000.0), In(1000.0), "m", "the friction patch; all four 0: none"),
+    k("faults.patch_x_max_m", In(-1000.0), In(1000.0), "m", "over patch_x_min_m"),
+    k("faults.patch_y_min_m", In(-1000.0), In(1000.0), "m", "the friction patch"),
+    k("faults.patch_y_max_m", In(-1000.0), In(1000.0), "m", "over patch_y_min_m"),
+    k("faults.patch_mu_scale", In(0.01), In(10.0), "-", "every friction coefficient on the patch"),
+];
+
+impl KeyRange {
+    pub fn contains(&self, x: f64) -> bool {
+        let above = match self.min {
+            In(m) => x >= m,
+            Ex(m) => x > m,
+        };
+        let below = match self.max {
+            In(m) => x <= m,
+            Ex(m) => x < m,
+        };
+        above && below
+    }
+
+    /// `[a, b]`, `(a, b]`, ...
+    pub fn interval(&self) -> String {
+        let (open, lo) = match self.min {
+            In(m) => ('[', m),
+            Ex(m) => ('(', m),
+        };
+        let (close, hi) = match self.max {
+            In(m) => (']', m),
+            Ex(m) => (')', m),
+        };
+        format!("{open}{}, {}{close}", number(lo), number(hi))
+    }
+}
+
+/// A bound as people write it: 1e6 rather than 1000000, i64::MAX as 2^63 - 1.
+fn number(x: f64) -> String {
+    if x == TOML_INT_MAX {
+        "2^63 - 1".into()
+    } else if x.abs() >= 1e5 && x.fract() == 0.0 && x != 86_400.0 && x.log10().fract() == 0.0 {
+        format!("1e{}", x.log10())
+    } else {
+        x.to_string()
+    }
+}
+
+pub fn range_of(key: &str) -> Option<&'static KeyRange> {
+    KEYS.iter().find(|r| r.key == key)
+}
+
+/// Checks every number in a scenario's TOML form (the file's values over its preset's, as
+/// written) against [`KEYS`]; the error names the key, the value and the range.
+pub fn check(table: &toml::Table) -> Result<(), ScenarioError> {
+    check_under(table, "")
+}
+
+fn check_under(table: &toml::Table, path: &str) -> Result<(), ScenarioError> {
+    for (key, value) in table {
+        let full = if path.is_empty() {
+            key.clone()
+        } else {
+            format!("{path}.{key}")
+        };
+        match value {
+            toml::Value::Table(t) => check_under(t, &full)?,
+            toml::Value::Array(items) => {
+                for (i, item) in items.iter().enumerate() {
+                    check_number(&full, &format!("{full}[{i}]"), item)?;
+                }
+            }
+            other => check_number(&full, &full, other)?,
+        }
+    }
+    Ok(())
+}
+
+fn check_number(key: &str, shown: &str, value: &toml::Value) -> Result<(), ScenarioError> {
+    let x = match value {
+        toml::Value::Float(x) => *x,
+        toml::Value::Integer(i) => *i as f64,
+        _ => return Ok(()),
+    };
+    let Some(range) = range_of(key) else {
+        return Err(ScenarioError(format!(
+            "{shown} = {value}: hil-sim has no range for this key (a bug: add it to bounds::KEYS)"
+        )));
+    };
+    if range.contains(x) {
+        return Ok(());
+    }
+    let unit = if range.unit == "-" {
+        String::new()
+    } else {
+        format!(" {}", range.unit)
+    };
+    Err(ScenarioError(format!(
+        "{shown} = {value}: must be in {}{unit} ({})",
+        range.interval(),
+        range.why
+    )))
+}
+
+/// The table of [`KEYS`] in Markdown, as the scenario README has it.
+pub fn markdown() -> String {
+    let mut s =
+        String::from("| key | range | unit | plant value | bounds |\n|---|---|---|---|---|\n");
+    for r in KEYS {
+        let plant = if r.perturbed {
+            "x (1 + p)"
+        } else {
+            "as written"
+        };
+        let _ = writeln!(
+            s,
+            "| `{}` | {} | {} | {plant} | {} |",
+            r.key,
+            r.interval(),
+            r.unit,
+            r.why
+        );
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::{Scenario, PRESETS};
+    use controller_core::Path;
+
+    fn numeric_keys(table: &toml::Table, path: &str, out: &mut Vec<String>) {
+        for (key, value) in table {
+            let full = if path.is_empty() {
+                key.clone()
+            } else {
+                format!("{path}.{key}")
+            };
+            match value {
+                toml::Value::Table(t) => numeric_keys(t, &full, out),
+                toml::Value::Float(_) | toml::Value::Integer(_) | toml::Value::Array(_) => {
+                    out.push(full)
+                }
+                _ => {}
+            }
+        }
+    }
+
+    #[test]
+    fn every_key_of_every_preset_and_path_has_a_range_that_its_preset_value_is_in() {
+        let mut seen = vec![];
+        for name in PRESETS {
+            let mut sc = Scenario::preset(name).unwrap();
+            for path in [Path::PAPER_CIRCLE, Path::FIGURE_EIGHT, Path::LINE] {
+                sc.trajectory = path;
+                let t = toml::Table::try_from(&sc).unwrap();
+                check(&t).unwrap_or_else(|e| panic!("{name}: {e}"));
+                numeric_keys(&t, "", &mut seen);
+            }
+        }
+        for r in KEYS {
+            assert!(
+                seen.iter().any(|k| k == r.key),
+                "{} is no scenario key",
+                r.key
+            );
+        }
+    }
+
+    #[test]
+    fn open_and_closed_ends_are_told_apart() {
+        let r = range_of("perturbation").unwrap();
+        assert!(!r.contains(-1.0) && r.contains(-0.999) && r.contains(10.0) && !r.contains(10.001));
+        assert!(!r.contains(f64::NAN) && !r.contains(f64::INFINITY));
+        assert_eq!(r.interval(), "(-1, 10]");
+        assert_eq!(range_of("seed").unwrap().interval(), "[0, 2^63 - 1]");
+    }
+
+    #[test]
+    fn the_readme_lists_the_table() {
+        let readme = include_str!("../scenarios/README.md");
+        assert!(
+            readme.contains(&markdown()),
+            "hil-sim/scenarios/README.md does not have the current key table: paste the output of `hil-sim keys`"
+        );
+    }
+}

@@ -1,0 +1,238 @@
+//! Where a run's rows and bus frames go as they come: the summary's and the stop's running
+//! sums, log.csv and bus.log streamed to files (or kept in memory for the library's callers),
+//! and the few rows the plots draw. Memory stays flat whatever the duration unless all rows
+//! are asked for.
+
+use crate::metrics::{Summary, Tally};
+use crate::scenario::{Scenario, ScenarioError};
+use crate::sim::{Row, COLUMNS};
+use crate::stopping::{StopReport, StopTally};
+use can_protocol::{candump, CanFrame};
+use std::collections::VecDeque;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+
+/// Points per series the plots draw at most (`plots.rs` strides to it).
+pub const PLOT_POINTS: u64 = 4000;
+/// The stop plot shows this long before the first fault, s...
+pub const STOP_BEFORE_S: f64 = 0.5;
+/// ...and at most this long after it, s.
+pub const STOP_AFTER_S: f64 = 30.0;
+
+/// What a run keeps.
+#[derive(Clone, Debug, Default)]
+pub struct Keep {
+    /// Every row and the bus log in memory (tests and library callers).
+    pub all_in_memory: bool,
+    /// log.csv (and bus.log for a bus run) streamed into this folder.
+    pub dir: Option<PathBuf>,
+    /// The rows the plots need.
+    pub plots: bool,
+}
+
+impl Keep {
+    /// Every row and frame in memory.
+    pub fn memory() -> Self {
+        Self {
+            all_in_memory: true,
+            ..Self::default()
+        }
+    }
+}
+
+/// A text file written line by line; the first error is kept (with the path) and ends the
+/// writing.
+struct Sink {
+    path: PathBuf,
+    w: BufWriter<File>,
+    error: Option<String>,
+}
+
+impl Sink {
+    fn create(path: PathBuf) -> Result<Self, ScenarioError> {
+        let file = File::create(&path)
+            .map_err(|e| ScenarioError(format!("cannot create {}: {e}", path.display())))?;
+        Ok(Self {
+            w: BufWriter::new(file),
+            path,
+            error: None,
+        })
+    }
+
+    fn line(&mut self, text: &str) {
+        if self.error.is_none() {
+            if let Err(e) = writeln!(self.w, "{text}") {
+                self.error = Some(format!("cannot write {}: {e}", self.path.display()));
+            }
+        }
+    }
+
+    fn finish(mut self) -> Result<(), ScenarioError> {
+        if let Some(e) = self.error {
+            return Err(ScenarioError(e));
+        }
+        self.w
+            .flush()
+            .and_then(|()| self.w.get_ref().sync_all())
+            .map_err(|e| ScenarioError(format!("cannot write {}: {e}", self.path.display())))
+    }
+}
+
+/// The rows the plots draw: every `stride`-th row of the run, and the rows around the stop.
+#[derive(Clone, Debug, Default)]
+pub struct PlotRows {
+    pub run: Vec<Row>,
+    /// From `STOP_BEFORE_S` before the first fault to `STOP_AFTER_S` after it.
+    pub stop: Vec<Row>,
+}
+
+/// A run's rows and frames, as they come.
+pub struct Recorder {
+    d: f64,
+    dt: f64,
+    tally: Tally,
+    stop: Option<(f64, StopTally)>,
+    rows: Option<Vec<Row>>,
+    csv: Option<Sink>,
+    candump_memory: Option<String>,
+    candump_file: Option<Sink>,
+    line: String,
+    plots: Option<(u64, PlotRows, VecDeque<Row>)>,
+    n: u64,
+}
+
+/// What a run recorded.
+pub struct Recording {
+    pub summary: Summary,
+    pub stop: Option<StopReport>,
+    /// Every row, when kept in memory (else empty).
+    pub rows: Vec<Row>,
+    /// The bus log, when kept in memory (else empty).
+    pub candump: String,
+    pub plots: PlotRows,
+}
+
+impl Recorder {
+    /// For a run of `expected` rows; `bus` says whether there is a bus log. Creates log.csv
+    /// (and bus.log) in `keep.dir`.
+    pub fn new(
+        sc: &Scenario,
+        expected: u64,
+        bus: bool,
+        keep: &Keep,
+    ) -> Result<Self, ScenarioError> {
+        let file = |name: &str| keep.dir.as_deref().map(|d| Sink::create(d.join(name)));
+        let mut csv = file("log.csv").transpose()?;
+        if let Some(csv) = &mut csv {
+            csv.line(&COLUMNS.join(","));
+        }
+        let candump_file = if bus {
+            file("bus.log").transpose()?
+        } else {
+            None
+        };
+        let stride = (expected / PLOT_POINTS).max(1);
+        Ok(Self {
+            d: sc.vehicle.d as f64,
+            dt: 1.0 / sc.control_rate_hz,
+            tally: Tally::new(sc, expected),
+            stop: None,
+            rows: keep
+                .all_in_memory
+                .then(|| Vec::with_capacity(expected as usize)),
+            csv,
+            candump_memory: (bus && keep.all_in_memory).then(String::new),
+            candump_file,
+            line: String::new(),
+            plots: keep
+                .plots
+                .then(|| (stride, PlotRows::default(), VecDeque::new())),
+            n: 0,
+        })
+    }
+
+    /// From tracking time `from_t_s` on, the rows also feed the stop report.
+    pub fn arm_stop(&mut self, v: &controller_core::VehicleParams, from_t_s: f64, decel_mps2: f64) {
+        if self.stop.is_none() {
+            self.stop = Some((from_t_s, StopTally::new(*v, from_t_s, decel_mps2, self.dt)));
+        }
+    }
+
+    pub fn row(&mut self, r: Row) {
+        self.tally.push(&r);
+        if let Some((_, stop)) = &mut self.stop {
+            stop.push(&r);
+        }
+        if let Some(csv) = &mut self.csv {
+            csv.line(&r.csv(self.d));
+        }
+        if let Some((stride, plots, before)) = &mut self.plots {
+            if self.n.is_multiple_of(*stride) {
+                plots.run.push(r);
+            }
+            match self.stop {
+                None => {
+                    before.push_back(r);
+                    while before.front().is_some_and(|b| b.t < r.t - STOP_BEFORE_S) {
+                        before.pop_front();
+                    }
+                }
+                Some((from, _)) => {
+                    plots.stop.extend(before.drain(..));
+                    if r.t <= from + STOP_AFTER_S {
+                        plots.stop.push(r);
+                    }
+                }
+            }
+        }
+        if let Some(rows) = &mut self.rows {
+            rows.push(r);
+        }
+        self.n += 1;
+    }
+
+    /// Rows recorded so far.
+    pub fn len(&self) -> u64 {
+        self.n
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// A frame on the bus at `us` since power-up.
+    pub fn frame(&mut self, us: u64, iface: &str, frame: &CanFrame) {
+        if let Some(text) = &mut self.candump_memory {
+            let _ = candump::write_line(text, us, iface, frame);
+        }
+        if let Some(sink) = &mut self.candump_file {
+            self.line.clear();
+            let _ = candump::write_line(&mut self.line, us, iface, frame);
+            sink.line(self.line.trim_end());
+        }
+    }
+
+    /// The first write error, naming its file: the run should end.
+    pub fn error(&self) -> Option<ScenarioError> {
+        [&self.csv, &self.candump_file]
+            .into_iter()
+            .flatten()
+            .find_map(|s| s.error.clone())
+            .map(ScenarioError)
+    }
+
+    /// Flushes the files to disk and gives what was recorded.
+    pub fn finish(self, sc: &Scenario) -> Result<Recording, ScenarioError> {
+        for sink in [self.csv, self.candump_file].into_iter().flatten() {
+            sink.finish()?;
+        }
+        Ok(Recording {
+            summary: self.tally.finish(sc),
+            stop: self.stop.and_then(|(_, s)| s.finish()),
+            rows: self.rows.unwrap_or_default(),
+            candump: self.candump_memory.unwrap_or_default(),
+            plots: self.plots.map(|(_, p, _)| p).unwrap_or_default(),
+        })
+    }
+}

@@ -1,0 +1,101 @@
+//! A run's output folder is all or nothing: a write that fails partway leaves the earlier
+//! run's files as they were, and a finished run leaves its own files and none of hil-sim's
+//! from an earlier run, while files that other programs put there stay.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::Command;
+
+const BIN: &str = env!("CARGO_BIN_EXE_hil-sim");
+
+fn snapshot(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .map(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            (name, std::fs::read(e.path()).unwrap_or_default())
+        })
+        .collect()
+}
+
+fn run(args: &[&str], out: &Path) -> std::process::Output {
+    Command::new(BIN)
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn a_failed_write_leaves_the_earlier_run_as_it_was() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let o = run(&["run", "--duration", "2"], &out);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::write(out.join("candump-vcan0.log"), "another program's file\n").unwrap();
+    let before = snapshot(&out);
+    // The same run, under a 64 KiB file-size limit (SIGXFSZ ignored, so a write past it fails
+    // with EFBIG): log.csv cannot be written whole.
+    let o = Command::new("sh")
+        .args(["-c", "ulimit -f 128; trap '' XFSZ; exec \"$0\" \"$@\"", BIN])
+        .args(["run", "--duration", "2", "--seed", "7", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("log.csv") && err.contains(out.to_str().unwrap()),
+        "{err}"
+    );
+    assert_eq!(snapshot(&out), before, "the folder changed: {err}");
+}
+
+#[test]
+fn a_rerun_replaces_the_earlier_runs_files_and_keeps_other_programs_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let o = run(&["run", "--duration", "2"], &out);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.join("xy.png").exists() && out.join("bus.log").exists());
+    std::fs::write(out.join("candump-vcan0.log"), "another program's file\n").unwrap();
+    std::fs::write(out.join("firmware-host.json"), "{}\n").unwrap();
+    // direct, without plots: no bus.log and no PNG of its own
+    let o = run(
+        &[
+            "run",
+            "--duration",
+            "1",
+            "--transport",
+            "direct",
+            "--no-plots",
+        ],
+        &out,
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let files: Vec<String> = snapshot(&out).into_keys().collect();
+    assert_eq!(
+        files,
+        [
+            "candump-vcan0.log",
+            "firmware-host.json",
+            "log.csv",
+            "scenario.toml",
+            "summary.json"
+        ],
+        "stale files of the earlier run, or lost ones of other programs"
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("candump-vcan0.log")).unwrap(),
+        "another program's file\n"
+    );
+    let log = std::fs::read_to_string(out.join("log.csv")).unwrap();
+    assert_eq!(log.lines().count(), 1 + 1000, "the new run's 1 s at 1 kHz");
+    let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    assert!(
+        !summary.contains("\"bus\""),
+        "the direct run's summary: {summary}"
+    );
+}

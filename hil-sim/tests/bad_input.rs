@@ -1,0 +1,348 @@
+//! Bad input never passes as a result: every case of the table below (scenario keys as
+//! written, checks across keys, the work and size caps, command-line flags) exits 1 with a
+//! message that names the key or flag, and leaves the output folder as it was: not created
+//! when it did not exist, untouched when an earlier run's files are in it.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::Command;
+
+const BIN: &str = env!("CARGO_BIN_EXE_hil-sim");
+
+/// (scenario file text, or "" for none; arguments, `OUT` standing for the output folder and
+/// `FILE` for a regular file; what the message must contain).
+type Case = (&'static str, &'static [&'static str], &'static str);
+
+const RUN: &[&str] = &["run", "--no-plots", "--out", "OUT"];
+
+const CASES: &[Case] = &[
+    // the file itself
+    ("[vehicle\nm = 1\n", RUN, "line 1"),
+    ("duration_s = \"long\"\n", RUN, "duration_s"),
+    ("[vehicle]\nmass = 3\n", RUN, "vehicle.mass"),
+    ("duration_s = 1\nduration_s = 2\n", RUN, "duration_s"),
+    ("preset = \"square\"\n", RUN, "square"),
+    ("preset = 3\n", RUN, "preset"),
+    ("controller = \"pid\"\n", RUN, "pid"),
+    ("[plant]\nmodel = \"rigid\"\n", RUN, "rigid"),
+    ("[trajectory]\nkind = \"spiral\"\n", RUN, "spiral"),
+    // each key within its range, as written
+    ("perturbation = -1\n", RUN, "perturbation = -1"),
+    ("duration_s = 0.0004\n", RUN, "duration_s = 0.0004"),
+    ("duration_s = 1e9\n", RUN, "duration_s"),
+    ("control_rate_hz = 0\n", RUN, "control_rate_hz = 0"),
+    ("control_rate_hz = 1e7\n", RUN, "control_rate_hz"),
+    (
+        "plant_steps_per_tick = -1\n",
+        RUN,
+        "plant_steps_per_tick = -1",
+    ),
+    ("plant_steps_per_tick = 0\n", RUN, "plant_steps_per_tick"),
+    ("seed = -1\n", RUN, "seed = -1"),
+    ("[vehicle]\nm = 1e-30\n", RUN, "vehicle.m"),
+    ("[vehicle]\nd = 100\n", RUN, "vehicle.d = 100"),
+    ("[vehicle]\ng = 1.62\n", RUN, "vehicle.g"),
+    ("[vehicle]\nmu_y = -0.1\n", RUN, "vehicle.mu_y"),
+    ("[vehicle]\ni = nan\n", RUN, "vehicle.i = nan"),
+    ("[vehicle]\nr = inf\n", RUN, "vehicle.r = inf"),
+    ("[plant.tyre]\nmu_peak = 5\n", RUN, "plant.tyre.mu_peak"),
+    (
+        "[plant.tyre]\nv_slip_x_mps = 0\n",
+        RUN,
+        "plant.tyre.v_slip_x_mps",
+    ),
+    ("[drive]\ntau_max_nm = 0\n", RUN, "drive.tau_max_nm"),
+    (
+        "[drive]\nencoder_counts_per_rev = 0\n",
+        RUN,
+        "drive.encoder_counts_per_rev",
+    ),
+    (
+        "[drive]\ntime_constant_s = 1\n",
+        RUN,
+        "drive.time_constant_s",
+    ),
+    ("[gains.vfo]\nk_1 = -5\n", RUN, "gains.vfo.k_1"),
+    ("[gains]\nrho_v = -1\n", RUN, "gains.rho_v"),
+    ("[gains.fl]\nk_2 = 1e9\n", RUN, "gains.fl.k_2"),
+    ("[shaping.force]\nlimit = 0\n", RUN, "shaping.force.limit"),
+    (
+        "[shaping.sigma_w]\ntau_s = -0.1\n",
+        RUN,
+        "shaping.sigma_w.tau_s",
+    ),
+    ("[traction]\nband_mps = 0\n", RUN, "traction.band_mps"),
+    ("[trajectory]\nradius = 0\n", RUN, "trajectory.radius = 0"),
+    ("[trajectory]\nradius = -2.5\n", RUN, "trajectory.radius"),
+    ("[trajectory]\nspeed = 0\n", RUN, "trajectory.speed = 0"),
+    ("[trajectory]\nspeed = -0.5\n", RUN, "trajectory.speed"),
+    ("[trajectory]\nspeed = 100\n", RUN, "trajectory.speed"),
+    (
+        "[trajectory]\ncenter = [0, 1e6]\n",
+        RUN,
+        "trajectory.center[1]",
+    ),
+    ("[initial]\nx_m = 1e6\n", RUN, "initial.x_m"),
+    ("[initial]\ntheta_rad = nan\n", RUN, "initial.theta_rad"),
+    ("[noise]\nposition_m = -0.1\n", RUN, "noise.position_m"),
+    ("[noise]\nw_radps = 10\n", RUN, "noise.w_radps"),
+    ("[bus]\npose_latency_s = 1e6\n", RUN, "bus.pose_latency_s"),
+    ("[bus]\nbitrate_bps = 0\n", RUN, "bus.bitrate_bps"),
+    ("[faults]\ndrop_rate = 1.5\n", RUN, "faults.drop_rate"),
+    ("[faults]\nbabbler_id = 4096\n", RUN, "faults.babbler_id"),
+    (
+        "[faults]\nemergency_stop = true\nemergency_stop_at_s = -1\n",
+        RUN,
+        "faults.emergency_stop_at_s",
+    ),
+    (
+        "[disturbance]\nmoment_nm = 1e9\n",
+        RUN,
+        "disturbance.moment_nm",
+    ),
+    // checks across keys
+    ("[vehicle]\nd = 0.3\n", RUN, "vehicle.d = 0.3"),
+    (
+        "[bus]\ndrive_watchdog_s = 1e-9\n",
+        RUN,
+        "bus.drive_watchdog_s",
+    ),
+    ("control_rate_hz = 100\n", RUN, "bus.drive_watchdog_s"),
+    ("[bus]\nbitrate_bps = 100000\n", RUN, "bus.bitrate_bps"),
+    ("[bus]\npose_rate_hz = 2000\n", RUN, "bus.pose_rate_hz"),
+    (
+        "[faults]\nbabbler_rate_hz = 1e6\nbabbler_start_s = 1\nbabbler_end_s = 2\n",
+        RUN,
+        "faults.babbler_rate_hz",
+    ),
+    (
+        "[faults]\nbabbler_rate_hz = 100\nbabbler_start_s = 5\nbabbler_end_s = 2\n",
+        RUN,
+        "faults.babbler_start_s",
+    ),
+    (
+        "[faults]\npose_dropout_start_s = 50\npose_dropout_end_s = 60\n",
+        RUN,
+        "faults.pose_dropout_start_s",
+    ),
+    (
+        "[faults]\ndrive_silent = \"FL\"\ndrive_silent_at_s = 100\n",
+        RUN,
+        "faults.drive_silent_at_s",
+    ),
+    (
+        "[faults]\ndrive_fault = \"XX\"\n",
+        RUN,
+        "faults.drive_fault",
+    ),
+    (
+        "[faults]\npatch_x_min_m = 5\npatch_x_max_m = 1\npatch_y_max_m = 1\n",
+        RUN,
+        "faults.patch",
+    ),
+    (
+        "[disturbance]\nforce_x_n = 50\nstart_s = 10\nend_s = 5\n",
+        RUN,
+        "disturbance.start_s",
+    ),
+    ("[trajectory]\nspeed = 4\n", RUN, "trajectory"),
+    (
+        "[trajectory]\nkind = \"figure-eight\"\ncenter = [0, 0]\nhalf_width = 2.5\nperiod = 2\n",
+        RUN,
+        "trajectory",
+    ),
+    // bounded work
+    ("duration_s = 86400\n", RUN, "--max-plant-steps"),
+    (
+        "",
+        &["run", "--duration", "40000", "--out", "OUT"],
+        "--max-plant-steps",
+    ),
+    (
+        "",
+        &["run", "--max-plant-steps", "1000", "--out", "OUT"],
+        "--max-plant-steps",
+    ),
+    (
+        "",
+        &["table", "--max-plant-steps", "10", "--out", "OUT"],
+        "--max-plant-steps",
+    ),
+    // command-line flags
+    (
+        "",
+        &["run", "--perturbation", "-1", "--out", "OUT"],
+        "perturbation = -1",
+    ),
+    (
+        "",
+        &["run", "--perturbation", "11", "--out", "OUT"],
+        "perturbation = 11",
+    ),
+    (
+        "",
+        &["run", "--duration", "0", "--out", "OUT"],
+        "duration_s = 0",
+    ),
+    (
+        "",
+        &["run", "--duration", "nan", "--out", "OUT"],
+        "duration_s = nan",
+    ),
+    (
+        "",
+        &["run", "--duration", "1e5", "--out", "OUT"],
+        "duration_s",
+    ),
+    (
+        "",
+        &["run", "--seed", "9223372036854775808", "--out", "OUT"],
+        "--seed",
+    ),
+    ("", &["run", "--seed", "-1", "--out", "OUT"], "--seed"),
+    ("", &["run", "--controller", "lqr", "--out", "OUT"], "lqr"),
+    ("", &["run", "--plant", "rigid", "--out", "OUT"], "--plant"),
+    (
+        "",
+        &["run", "--transport", "can", "--out", "OUT"],
+        "--transport",
+    ),
+    ("", &["run", "--clock", "fast", "--out", "OUT"], "--clock"),
+    ("", &["run", "--preset", "square", "--out", "OUT"], "square"),
+    (
+        "",
+        &["run", "--scenario", "/nonexistent/s.toml", "--out", "OUT"],
+        "/nonexistent/s.toml",
+    ),
+    ("", &["run", "--can", "", "--out", "OUT"], "--can"),
+    (
+        "",
+        &["run", "--can", "0123456789abcdef", "--out", "OUT"],
+        "--can",
+    ),
+    (
+        "",
+        &[
+            "run",
+            "--can",
+            "vcan0",
+            "--transport",
+            "direct",
+            "--out",
+            "OUT",
+        ],
+        "--can",
+    ),
+    (
+        "",
+        &["run", "--no-such-flag", "--out", "OUT"],
+        "--no-such-flag",
+    ),
+    ("", &["run", "--duration", "1", "--out", "FILE"], "--out"),
+    (
+        "",
+        &["run", "--duration", "1", "--out", "FILE/sub"],
+        "--out",
+    ),
+    (
+        "",
+        &["table", "--duration", "0.5", "--out", "OUT"],
+        "duration_s = 0.5",
+    ),
+    (
+        "",
+        &["faults", "--scenarios", "/nonexistent", "--out", "OUT"],
+        "/nonexistent",
+    ),
+];
+
+/// Every file under `dir` with its bytes.
+fn snapshot(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut files = BTreeMap::new();
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            files.insert(name, std::fs::read(e.path()).unwrap_or_default());
+        }
+    }
+    files
+}
+
+fn run_case(dir: &Path, (text, args, needle): &Case, out_exists: bool) {
+    let out = dir.join("out");
+    let file = dir.join("a-file");
+    std::fs::write(&file, "an earlier file\n").unwrap();
+    if out_exists {
+        std::fs::create_dir_all(&out).unwrap();
+        std::fs::write(out.join("log.csv"), "t,x\n0,1\n").unwrap();
+        std::fs::write(out.join("summary.json"), "{}\n").unwrap();
+        std::fs::write(out.join("candump-vcan0.log"), "another program's\n").unwrap();
+    }
+    let before = (snapshot(&out), std::fs::read(&file).unwrap());
+    let mut cmd: Vec<String> = args
+        .iter()
+        .map(|a| {
+            a.replace("OUT", out.to_str().unwrap())
+                .replace("FILE", file.to_str().unwrap())
+        })
+        .collect();
+    if !text.is_empty() {
+        let scenario = dir.join("s.toml");
+        std::fs::write(&scenario, text).unwrap();
+        cmd.splice(
+            1..1,
+            ["--scenario".to_string(), scenario.display().to_string()],
+        );
+    }
+    let o = Command::new(BIN).args(&cmd).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    let what = format!("{text:?} {cmd:?} (output folder existed: {out_exists})");
+    assert_eq!(o.status.code(), Some(1), "{what}: {err}");
+    assert!(
+        err.contains(needle),
+        "{what}: `{err}` does not name `{needle}`"
+    );
+    assert!(!err.contains("panicked"), "{what}: {err}");
+    assert_eq!(out.exists(), out_exists, "{what}: the output folder");
+    assert!(
+        (snapshot(&out), std::fs::read(&file).unwrap()) == before,
+        "{what}: changed the output folder or the file"
+    );
+}
+
+#[test]
+fn every_bad_input_exits_1_names_the_key_or_flag_and_leaves_the_output_folder_as_it_was() {
+    assert!(CASES.len() >= 60, "{} cases", CASES.len());
+    for case in CASES {
+        for out_exists in [false, true] {
+            let dir = tempfile::tempdir().unwrap();
+            run_case(dir.path(), case, out_exists);
+        }
+    }
+}
+
+#[test]
+fn a_scenario_file_over_the_size_cap_is_refused_before_it_is_parsed() {
+    let dir = tempfile::tempdir().unwrap();
+    let big = dir.path().join("big.toml");
+    // 2 MiB of comments: a valid file, only too big
+    std::fs::write(&big, "# padding\n".repeat(200_000)).unwrap();
+    let out = dir.path().join("out");
+    let o = Command::new(BIN)
+        .args([
+            "run",
+            "--scenario",
+            big.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("big.toml") && err.contains("larger than 1048576 bytes"),
+        "{err}"
+    );
+    assert!(!out.exists());
+}
