@@ -43,7 +43,7 @@ enum Command {
         #[arg(long, allow_negative_numbers = true)]
         perturbation: Option<f64>,
         /// Simulated seconds.
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         duration: Option<f64>,
         /// full (default) or reduced.
         #[arg(long, value_parser = ["full", "reduced"])]
@@ -56,7 +56,7 @@ enum Command {
         out: PathBuf,
         /// Refuse a run of more plant steps than this (ticks including the 5 s start-up limit,
         /// times plant_steps_per_tick).
-        #[arg(long, default_value_t = MAX_PLANT_STEPS)]
+        #[arg(long, allow_negative_numbers = true, default_value_t = MAX_PLANT_STEPS)]
         max_plant_steps: u64,
         /// Skip the PNG plots.
         #[arg(long)]
@@ -81,10 +81,10 @@ enum Command {
         out: PathBuf,
         /// Simulated seconds per run [default: the preset's: circle 40, figure-eight 80,
         /// line 20]
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         duration: Option<f64>,
         /// Refuse a table of more plant steps than this, all runs together.
-        #[arg(long, default_value_t = MAX_PLANT_STEPS)]
+        #[arg(long, allow_negative_numbers = true, default_value_t = MAX_PLANT_STEPS)]
         max_plant_steps: u64,
     },
     /// The range of every numeric scenario key, as a Markdown table (the one in

@@ -616,55 +616,69 @@ impl Scenario {
     }
 
     /// The trajectory within what the drives and tyres can do, sampled over one loop: the
-    /// faster wheel under its no-load speed, the accelerations within the controller's
-    /// command limits (from mu_y g) and the friction circle (the lower of mu_peak and mu_y,
-    /// times g).
+    /// faster wheel under its no-load speed, the speeds and accelerations within the
+    /// controller's command limits (half the no-load speed at the wheel, mu_y g) and the
+    /// friction circle (the lower of mu_peak and mu_y, times g).
     fn check_path_is_drivable(&self) -> Result<(), ScenarioError> {
-        let v = &self.vehicle;
-        let limits = CommandLimits::for_vehicle(v, self.drive.no_load_speed_radps as f32);
+        let veh = &self.vehicle;
+        let limits = CommandLimits::for_vehicle(veh, self.drive.no_load_speed_radps as f32);
         let loop_s = match self.trajectory {
             Path::FigureEight { period, .. } => period.min(self.duration_s as f32),
             _ => 1.0,
         };
         const SAMPLES: u16 = 2000;
-        let (mut wheel, mut accel, mut v_dot, mut w_dot) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
+        // the largest |.| over the loop of: wheel speed, acceleration, v_d, w_d, their rates
+        let mut most = [0.0f32; 6];
         for n in 0..=SAMPLES {
             let t = loop_s * f32::from(n) / f32::from(SAMPLES);
-            let r = controller_core::trajectory::reference(&self.trajectory, v.d, t);
-            wheel = wheel.max((r.v_d.abs() + v.c * r.w_d.abs()) / v.r);
-            accel = accel.max(r.v_d_dot.hypot(r.v_d * r.w_d));
-            v_dot = v_dot.max(r.v_d_dot.abs());
-            w_dot = w_dot.max(r.w_d_dot.abs());
+            let r = controller_core::trajectory::reference(&self.trajectory, veh.d, t);
+            let now = [
+                (r.v_d.abs() + veh.c * r.w_d.abs()) / veh.r,
+                r.v_d_dot.hypot(r.v_d * r.w_d),
+                r.v_d,
+                r.w_d,
+                r.v_d_dot,
+                r.w_d_dot,
+            ];
+            for (m, x) in most.iter_mut().zip(now) {
+                *m = m.max(x.abs());
+            }
         }
         // the lower of the tyres' peak and the model's lateral friction carries the turn
-        let friction = (self.plant.tyre.mu_peak as f32).min(v.mu_y) * v.g;
-        let checks = [
+        let friction = (self.plant.tyre.mu_peak as f32).min(veh.mu_y) * veh.g;
+        let limits = [
             (
                 "the faster wheel's speed",
-                wheel,
                 self.drive.no_load_speed_radps as f32,
                 "rad/s, drive.no_load_speed_radps",
             ),
             (
                 "the acceleration",
-                accel,
                 friction,
                 "m/s^2, min(plant.tyre.mu_peak, vehicle.mu_y) x vehicle.g",
             ),
             (
+                "v_d",
+                limits.v_mps,
+                "m/s, drive.no_load_speed_radps x vehicle.r / 2",
+            ),
+            (
+                "w_d",
+                limits.w_radps,
+                "rad/s, drive.no_load_speed_radps x vehicle.r / (2 c)",
+            ),
+            (
                 "dv_d/dt",
-                v_dot,
                 limits.a_mps2,
                 "m/s^2, vehicle.mu_y x vehicle.g / 2",
             ),
             (
                 "dw_d/dt",
-                w_dot,
                 limits.alpha_radps2,
                 "rad/s^2, vehicle.mu_y x vehicle.g / (2 c)",
             ),
         ];
-        for (what, needed, limit, source) in checks {
+        for (needed, (what, limit, source)) in most.into_iter().zip(limits) {
             if needed > limit {
                 return err(format!(
                     "trajectory ({}): {what} reaches {needed:.3}, over the {limit:.3} {source} allow",

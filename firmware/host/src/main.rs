@@ -25,16 +25,16 @@ struct Args {
     #[arg(long)]
     can: String,
     /// Control rate, Hz (the controller's step follows it).
-    #[arg(long, default_value_t = 1000.0)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1000.0)]
     rate: f64,
     /// Run under SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE).
-    #[arg(long, value_parser = clap::value_parser!(i32).range(1..=99))]
+    #[arg(long, allow_negative_numbers = true, value_parser = clap::value_parser!(i32).range(1..=99))]
     fifo: Option<i32>,
     /// Stop after this many seconds (default: run until Ctrl-C).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     duration: Option<f64>,
     /// Seconds between progress lines on stderr.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1.0)]
     report_every: f64,
     /// realtime: tick on the wall clock (default); lockstep: tick when the period's feedback
     /// of all four drives has arrived, or 20 ms after the first of it (a drive may be silent),

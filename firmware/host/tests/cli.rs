@@ -77,6 +77,12 @@ fn bad_rates_and_durations_are_named() {
             "1 to 15 characters",
         ),
         (["--can", "a b", "--rate", "1000"], "1 to 15 characters"),
+        (["--can", "vcan0", "--rate", "-5"], "--rate -5 Hz"),
+        (["--can", "vcan0", "--duration", "-1"], "--duration -1 s"),
+        (
+            ["--can", "vcan0", "--report-every", "-1"],
+            "--report-every -1 s",
+        ),
         (
             ["--can", "vcan0", "--summary", "/nonexistent/s.json"],
             "--summary",
