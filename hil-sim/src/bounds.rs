@@ -6,7 +6,11 @@
 //! Ranges apply to the value as written. The keys marked `x (1 + p)` are the controller's
 //! nominal values; the plant gets them times (1 + perturbation), p in (-1, 10].
 
-use crate::scenario::ScenarioError;
+use crate::error::ScenarioError;
+
+/// Shortest run, s: the crab floor's moving average needs that much (issue 16: a 0.4 ms run
+/// gave a summary of zeros that read as perfect tracking).
+pub const MIN_DURATION_S: f64 = crate::metrics::CRAB_AVERAGE_S;
 use std::fmt::Write as _;
 
 /// One end of a range.
@@ -73,7 +77,7 @@ pub const TOML_INT_MAX: f64 = i64::MAX as f64;
 #[rustfmt::skip]
 pub const KEYS: &[KeyRange] = &[
     k("perturbation", Ex(-1.0), In(10.0), "-", "plant = (1 + p) x the model; -1 would be a massless plant"),
-    k("duration_s", In(crate::scenario::MIN_DURATION_S), In(86_400.0), "s", "at least the crab floor's 1 s average; at most a day"),
+    k("duration_s", In(MIN_DURATION_S), In(86_400.0), "s", "at least the crab floor's 1 s average; at most a day"),
     k("control_rate_hz", In(50.0), In(20_000.0), "Hz", "the paper's 1 kHz within a factor 20 up, 20 down"),
     k("plant_steps_per_tick", In(1.0), In(1000.0), "-", "the plant at 10 kHz by default"),
     k("seed", In(0.0), In(TOML_INT_MAX), "-", "a TOML integer: the range a written scenario.toml reloads"),

@@ -2,10 +2,11 @@
 //! in-process bus, on the paper circle and the line, with its outcome and how the robot
 //! stopped, measured from the plant's true motion.
 
-use crate::hil::{simulate_bus_with, BusReport, Pacing};
 use crate::metrics::Summary;
 use crate::record::Keep;
+use crate::report::{BusReport, Pacing};
 use crate::scenario::{Scenario, ScenarioError};
+use crate::transport::memory::simulate_bus_with;
 use serde::Serialize;
 use std::path::Path;
 

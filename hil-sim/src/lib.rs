@@ -1,21 +1,20 @@
 #![doc = include_str!("../README.md")]
 
 pub mod bounds;
-pub mod bus;
-pub mod drive;
+pub mod error;
 pub mod fault_table;
-pub mod hil;
+pub mod log;
 pub mod metrics;
 pub mod nodes;
 pub mod output;
 pub mod parallel;
-pub mod plant;
 pub mod plots;
 pub mod record;
+pub mod report;
+pub mod rig;
 pub mod rng;
 pub mod scenario;
-pub mod sim;
-#[cfg(target_os = "linux")]
-pub mod socket;
 pub mod stopping;
 pub mod table;
+pub mod transport;
+pub mod world;

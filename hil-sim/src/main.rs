@@ -2,14 +2,15 @@
 
 use clap::{Parser, Subcommand};
 use hil_sim::fault_table;
-use hil_sim::hil::{simulate_bus_with, BusSummary, Pacing};
 use hil_sim::output::{write_summary_and_plots, Staging, RUN_FILES};
-use hil_sim::plant::PlantModel;
 use hil_sim::record::Keep;
+use hil_sim::report::{BusSummary, Pacing};
 use hil_sim::scenario::{Scenario, MAX_PLANT_STEPS};
-use hil_sim::sim::simulate_with;
-use hil_sim::socket::simulate_socket;
 use hil_sim::table::{markdown, run_table, table_scenarios};
+use hil_sim::transport::direct::simulate_with;
+use hil_sim::transport::memory::simulate_bus_with;
+use hil_sim::transport::socketcan::simulate_socket;
+use hil_sim::world::plant::PlantModel;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;

@@ -1,10 +1,11 @@
 //! The numbers that say how well a run tracked (summary.json, the results table).
 
-use crate::scenario::Scenario;
-use crate::sim::Row;
+use crate::log::Row;
 use crate::stopping::wheel_slips;
+use crate::world::Divergence;
 use controller_core::math::wrap_angle;
 use controller_core::velocity::low_pass;
+use controller_core::VehicleParams;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, VecDeque};
 
@@ -62,17 +63,26 @@ pub struct Summary {
     pub diverged: Option<Divergence>,
 }
 
-/// The plant left its physical bounds: the run ends, and its log up to then is kept.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Divergence {
-    /// Tracking time of the last logged row, s (null before tracking started).
-    pub t_s: Option<f64>,
-    /// Which state and its value.
-    pub what: String,
-}
-
 /// Window of the moving average in the crab-angle floor, s.
 pub const CRAB_AVERAGE_S: f64 = 1.0;
+
+/// What the summary needs to know of a run (`Scenario::setup`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunSetup {
+    pub preset: String,
+    pub controller: String,
+    pub perturbation: f64,
+    /// The plant model's name.
+    pub plant: String,
+    pub duration_s: f64,
+    pub control_rate_hz: f64,
+    /// The controller's nominal vehicle.
+    pub vehicle: VehicleParams,
+    /// The side forces' saturation, N.
+    pub force_limit_n: f32,
+    /// The drives' torque limit, N m.
+    pub tau_max_nm: f32,
+}
 
 /// The metrics over the steady window: NaN (null in summary.json) when the run did not reach
 /// the end of it, with the reason in `null_reasons`.
@@ -86,12 +96,12 @@ pub const STEADY_METRICS: [&str; 6] = [
 ];
 
 /// The summary of logged rows, all in memory (see [`Tally`] for a run's rows as they come).
-pub fn summarize(sc: &Scenario, rows: &[Row]) -> Summary {
-    let mut tally = Tally::new(sc, rows.len() as u64);
+pub fn summarize(setup: &RunSetup, rows: &[Row]) -> Summary {
+    let mut tally = Tally::new(setup, rows.len() as u64);
     for r in rows {
         tally.push(r);
     }
-    tally.finish(sc)
+    tally.finish(setup)
 }
 
 /// Mean and variance in one pass (Welford).
@@ -151,15 +161,15 @@ pub struct Tally {
 
 impl Tally {
     /// For a run of `expected` rows (ticks).
-    pub fn new(sc: &Scenario, expected: u64) -> Self {
-        let crab_len = ((CRAB_AVERAGE_S * sc.control_rate_hz).round() as usize).max(1);
+    pub fn new(setup: &RunSetup, expected: u64) -> Self {
+        let crab_len = ((CRAB_AVERAGE_S * setup.control_rate_hz).round() as usize).max(1);
         Self {
-            d: sc.vehicle.d as f64,
-            dt: (1.0 / sc.control_rate_hz) as f32,
-            wheel_r: sc.vehicle.r,
-            force_limit_n: sc.shaping.force.limit,
-            tau_max: sc.drive.tau_max_nm as f32,
-            vehicle: sc.vehicle,
+            d: setup.vehicle.d as f64,
+            dt: (1.0 / setup.control_rate_hz) as f32,
+            wheel_r: setup.vehicle.r,
+            force_limit_n: setup.force_limit_n,
+            tau_max: setup.tau_max_nm,
+            vehicle: setup.vehicle,
             expected,
             steady_from: expected * 3 / 4,
             n: 0,
@@ -240,7 +250,7 @@ impl Tally {
     }
 
     /// The summary of the rows pushed.
-    pub fn finish(self, sc: &Scenario) -> Summary {
+    pub fn finish(self, setup: &RunSetup) -> Summary {
         let complete = self.n == self.expected && self.n > self.steady_from;
         let n_steady = self.n.saturating_sub(self.steady_from) as f64;
         let steady = |x: f64| if complete { x } else { f64::NAN };
@@ -272,12 +282,12 @@ impl Tally {
             }
         }
         Summary {
-            preset: sc.preset.clone(),
-            controller: sc.controller.clone(),
-            perturbation: sc.perturbation,
-            plant: sc.plant.model.name().to_string(),
-            duration_s: sc.duration_s,
-            control_rate_hz: sc.control_rate_hz,
+            preset: setup.preset.clone(),
+            controller: setup.controller.clone(),
+            perturbation: setup.perturbation,
+            plant: setup.plant.clone(),
+            duration_s: setup.duration_s,
+            control_rate_hz: setup.control_rate_hz,
             steady_rms_pos_err_m: steady((self.pos_sq / n_steady).sqrt()),
             steady_rms_heading_err_rad: steady((self.heading_sq / n_steady).sqrt()),
             max_pos_err_m: any(self.max_pos),
@@ -304,6 +314,7 @@ impl Tally {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scenario::Scenario;
 
     /// 10 s at 1 kHz of rows at 1 m/s whose COG drifts at `crab(k)` rad and whose yaw rate
     /// is `w(k)` against w_d = 0.
@@ -325,10 +336,10 @@ mod tests {
     fn the_crab_floor_keeps_a_steady_drift_and_drops_a_wobble_of_the_window_period() {
         let sc = Scenario::preset("line").unwrap();
         let wobble = |k: usize| 0.2 * (2.0 * std::f64::consts::PI * k as f64 / 1000.0).sin();
-        let s = summarize(&sc, &rows(|k| 0.05 + wobble(k), |_| 0.0));
+        let s = summarize(&sc.setup(), &rows(|k| 0.05 + wobble(k), |_| 0.0));
         assert!((s.steady_crab_floor_rad - 0.05).abs() < 1e-3, "{s:?}");
         // without the wobble's average it would be the RMS of the angle, about 0.15
-        let still = summarize(&sc, &rows(wobble, |_| 0.0));
+        let still = summarize(&sc.setup(), &rows(wobble, |_| 0.0));
         assert!(still.steady_crab_floor_rad < 1e-3, "{still:?}");
     }
 
@@ -336,7 +347,7 @@ mod tests {
     fn the_yaw_ripple_is_the_spread_of_w_around_its_mean() {
         let sc = Scenario::preset("line").unwrap();
         let s = summarize(
-            &sc,
+            &sc.setup(),
             &rows(|_| 0.0, |k| 0.3 + if k % 2 == 0 { 1.0 } else { -1.0 }),
         );
         assert!((s.steady_yaw_ripple_radps - 1.0).abs() < 1e-9, "{s:?}");
@@ -346,11 +357,11 @@ mod tests {
     fn a_run_that_ends_early_has_null_steady_metrics_with_the_reason() {
         let sc = Scenario::preset("line").unwrap();
         let all = rows(|_| 0.01, |_| 0.0);
-        let mut tally = Tally::new(&sc, 20_000);
+        let mut tally = Tally::new(&sc.setup(), 20_000);
         for r in &all {
             tally.push(r);
         }
-        let s = tally.finish(&sc);
+        let s = tally.finish(&sc.setup());
         assert!(s.steady_rms_pos_err_m.is_nan() && s.steady_crab_floor_rad.is_nan());
         assert!(s.max_pos_err_m.is_finite());
         assert_eq!(s.null_reasons.len(), STEADY_METRICS.len());
@@ -358,7 +369,7 @@ mod tests {
         let json = serde_json::to_value(&s).unwrap();
         assert!(json["steady_rms_pos_err_m"].is_null(), "{json}");
         // with every row it expected, nothing is null
-        let full = summarize(&sc, &all);
+        let full = summarize(&sc.setup(), &all);
         assert!(full.null_reasons.is_empty() && full.steady_rms_pos_err_m.is_finite());
     }
 }

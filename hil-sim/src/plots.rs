@@ -2,7 +2,7 @@
 //! (b) desired, commanded and actual v and w, (c) the left and right side forces; plus the
 //! tracking errors over time; and, for a run that stopped, how it stopped. The font is embedded (DejaVu Sans), so no system fonts are needed.
 
-use crate::sim::Row;
+use crate::log::Row;
 use crate::stopping::StopReport;
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;

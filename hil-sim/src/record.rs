@@ -3,9 +3,10 @@
 //! and the few rows the plots draw. Memory stays flat whatever the duration unless all rows
 //! are asked for.
 
-use crate::metrics::{Summary, Tally};
-use crate::scenario::{Scenario, ScenarioError};
-use crate::sim::{Row, COLUMNS};
+use crate::error::ScenarioError;
+use crate::log::{Row, COLUMNS};
+use crate::metrics::{RunSetup, Summary, Tally};
+use crate::scenario::Scenario;
 use crate::stopping::{StopReport, StopTally};
 use can_protocol::{candump, CanFrame};
 use std::collections::VecDeque;
@@ -91,6 +92,7 @@ pub struct PlotRows {
 pub struct Recorder {
     d: f64,
     dt: f64,
+    setup: RunSetup,
     tally: Tally,
     stop: Option<(f64, StopTally)>,
     rows: Option<Vec<Row>>,
@@ -136,7 +138,8 @@ impl Recorder {
         Ok(Self {
             d: sc.vehicle.d as f64,
             dt: 1.0 / sc.control_rate_hz,
-            tally: Tally::new(sc, expected),
+            setup: sc.setup(),
+            tally: Tally::new(&sc.setup(), expected),
             stop: None,
             rows: keep
                 .all_in_memory
@@ -223,12 +226,12 @@ impl Recorder {
     }
 
     /// Flushes the files to disk and gives what was recorded.
-    pub fn finish(self, sc: &Scenario) -> Result<Recording, ScenarioError> {
+    pub fn finish(self) -> Result<Recording, ScenarioError> {
         for sink in [self.csv, self.candump_file].into_iter().flatten() {
             sink.finish()?;
         }
         Ok(Recording {
-            summary: self.tally.finish(sc),
+            summary: self.tally.finish(&self.setup),
             stop: self.stop.and_then(|(_, s)| s.finish()),
             rows: self.rows.unwrap_or_default(),
             candump: self.candump_memory.unwrap_or_default(),

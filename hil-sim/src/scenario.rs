@@ -2,8 +2,11 @@
 //! TOML file starts from a preset (its `preset` key, default `paper-circle`) and overrides any
 //! key. Unknown keys, wrong types and bad values are errors that name the key.
 
-use crate::drive::DriveParams;
-use crate::plant::{PlantModel, TyreParams};
+pub use crate::error::ScenarioError;
+use crate::metrics::RunSetup;
+use crate::world::drive::DriveParams;
+use crate::world::plant::{PlantModel, TyreParams};
+use crate::world::{DisturbanceSection, Patch, Physics};
 use controller_core::kinematic::{CommandLimits, FlGains, KinematicLaw, VfoGains};
 use controller_core::math::Sign;
 use controller_core::traction::TractionParams;
@@ -11,7 +14,6 @@ use controller_core::velocity::{Shaping, VelocityLaw};
 use controller_core::{ControllerConfig, ControllerKind, Path, VehicleParams};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::FRAC_PI_4;
-use std::fmt;
 
 /// Everything one run needs. Units are in the key names or documented per field.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -145,14 +147,6 @@ impl FaultSection {
         }
     }
 
-    /// Whether the COM at (x, y) is on the friction patch.
-    pub fn on_patch(&self, x: f64, y: f64) -> bool {
-        (self.patch_x_min_m..=self.patch_x_max_m).contains(&x)
-            && (self.patch_y_min_m..=self.patch_y_max_m).contains(&y)
-            && self.patch_x_max_m > self.patch_x_min_m
-            && self.patch_y_max_m > self.patch_y_min_m
-    }
-
     /// A drive named by a fault key, or an error naming the key.
     pub fn drive(key: &str, name: &str) -> Result<Option<can_protocol::Drive>, ScenarioError> {
         if name.is_empty() {
@@ -219,6 +213,13 @@ pub struct Initial {
     pub theta_rad: f64,
 }
 
+impl Initial {
+    /// [x, y, theta], m, m and rad.
+    pub fn pose(&self) -> [f64; 3] {
+        [self.x_m, self.y_m, self.theta_rad]
+    }
+}
+
 /// Standard deviations of white Gaussian measurement noise.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -229,39 +230,14 @@ pub struct Noise {
     pub w_radps: f64,
 }
 
-/// A constant external force and moment on the body (body frame, at the COM) between
-/// `start_s` and `end_s`.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DisturbanceSection {
-    pub force_x_n: f64,
-    pub force_y_n: f64,
-    pub moment_nm: f64,
-    pub start_s: f64,
-    pub end_s: f64,
-}
-
-/// A scenario that cannot run, with the key at fault.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ScenarioError(pub String);
-
-impl fmt::Display for ScenarioError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for ScenarioError {}
-
 fn err<T>(msg: impl Into<String>) -> Result<T, ScenarioError> {
     Err(ScenarioError(msg.into()))
 }
 
 pub const PRESETS: [&str; 3] = ["paper-circle", "figure-eight", "line"];
 
-/// Shortest run, s: the crab floor's moving average needs that much (issue 16: a 0.4 ms run
-/// gave a summary of zeros that read as perfect tracking).
-pub const MIN_DURATION_S: f64 = crate::metrics::CRAB_AVERAGE_S;
+/// Shortest run, s (see [`crate::bounds::MIN_DURATION_S`]).
+pub const MIN_DURATION_S: f64 = crate::bounds::MIN_DURATION_S;
 
 /// Longest start-up (power-up to tracking) before a bus run is declared failed, s.
 pub const STARTUP_LIMIT_S: f64 = 5.0;
@@ -420,6 +396,42 @@ impl Scenario {
             ));
         }
         Self::from_toml(&text, default_preset).map_err(|e| ScenarioError(format!("{shown}: {e}")))
+    }
+
+    /// The simulated world of this scenario.
+    pub fn physics(&self) -> Physics {
+        let f = &self.faults;
+        Physics {
+            vehicle: self.vehicle,
+            tyre: self.plant.tyre,
+            perturbation: self.perturbation,
+            model: self.plant.model,
+            drive: self.drive,
+            disturbance: self.disturbance,
+            patch: Patch {
+                x_min_m: f.patch_x_min_m,
+                x_max_m: f.patch_x_max_m,
+                y_min_m: f.patch_y_min_m,
+                y_max_m: f.patch_y_max_m,
+                mu_scale: f.patch_mu_scale,
+            },
+            steps_per_tick: self.plant_steps_per_tick,
+        }
+    }
+
+    /// What the summary needs to know of this run.
+    pub fn setup(&self) -> RunSetup {
+        RunSetup {
+            preset: self.preset.clone(),
+            controller: self.controller.clone(),
+            perturbation: self.perturbation,
+            plant: self.plant.model.name().to_string(),
+            duration_s: self.duration_s,
+            control_rate_hz: self.control_rate_hz,
+            vehicle: self.vehicle,
+            force_limit_n: self.shaping.force.limit,
+            tau_max_nm: self.drive.tau_max_nm as f32,
+        }
     }
 
     /// Plant steps the run takes at most: ticks including the start-up limit, times

@@ -2,7 +2,7 @@
 //! emergency stop seen on the bus) to standstill. Nothing here trusts what the controller
 //! reports.
 
-use crate::sim::Row;
+use crate::log::Row;
 use controller_core::math::wrap_angle;
 use controller_core::VehicleParams;
 use serde::Serialize;

@@ -5,7 +5,7 @@ use crate::metrics::Summary;
 use crate::parallel::par_map;
 use crate::record::Keep;
 use crate::scenario::{Scenario, ScenarioError, PRESETS};
-use crate::sim::simulate_with;
+use crate::transport::direct::simulate_with;
 use controller_core::ControllerKind;
 use std::sync::atomic::{AtomicU64, Ordering};
 

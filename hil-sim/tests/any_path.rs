@@ -10,12 +10,13 @@
 //! half the friction the error bounds are twice as loose.
 
 use controller_core::trajectory::reference;
-use hil_sim::hil::{simulate_bus, Pacing};
 use hil_sim::metrics::Summary;
 use hil_sim::parallel::par_map;
+use hil_sim::report::Pacing;
 use hil_sim::scenario::Scenario;
-use hil_sim::sim::simulate;
 use hil_sim::table::PERTURBATIONS;
+use hil_sim::transport::direct::simulate;
+use hil_sim::transport::memory::simulate_bus;
 use std::f64::consts::{FRAC_PI_2, PI};
 
 /// Settled within this long of the start, s.

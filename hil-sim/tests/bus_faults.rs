@@ -2,8 +2,9 @@
 //! required, lockstep runs repeat byte for byte, and each injected fault has the outcome the
 //! safety rules require (zero torque within 3 control periods) or is ridden through.
 
-use hil_sim::hil::{simulate_bus, BusRun, Pacing};
+use hil_sim::report::{BusRun, Pacing};
 use hil_sim::scenario::Scenario;
+use hil_sim::transport::memory::simulate_bus;
 
 const PERIOD_S: f64 = 1e-3;
 
@@ -281,7 +282,9 @@ fn pose_noise_on_the_bus_stays_out_of_the_speed_estimate() {
     sc.noise.position_m = 0.002;
     sc.noise.theta_rad = 0.002;
     let bus = run(&sc).summary;
-    let direct = hil_sim::sim::simulate(&sc, |_| {}).unwrap().summary;
+    let direct = hil_sim::transport::direct::simulate(&sc, |_| {})
+        .unwrap()
+        .summary;
     assert!(
         bus.steady_rms_pos_err_m <= 0.02 && bus.steady_rms_heading_err_rad <= 0.02,
         "{bus:?}"

@@ -1,11 +1,11 @@
 //! Closed-loop results that the acceptance list and the paper's claims rest on.
 
 use controller_core::ControllerKind;
-use hil_sim::plant::PlantModel;
 use hil_sim::scenario::Scenario;
 use hil_sim::scenario::PRESETS;
-use hil_sim::sim::simulate;
 use hil_sim::table::{run_table, table_scenarios, PERTURBATIONS};
+use hil_sim::transport::direct::simulate;
+use hil_sim::world::plant::PlantModel;
 
 fn circle(controller: &str, p: f64, duration_s: f64) -> Scenario {
     let mut sc = Scenario::preset("paper-circle").unwrap();

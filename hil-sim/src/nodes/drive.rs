@@ -1,16 +1,12 @@
-//! The bus nodes the simulator stands in for: four torque servo drives, the pose sensor and
-//! the host. Each speaks can-protocol through its own transmitter and receiver, so a bad frame
-//! is rejected and counted by the node that receives it, as on the robot.
+//! A torque servo drive node: its state machine, command watchdog, fault reactions and
+//! feedback, over the drive physics of `world::drive`.
 
 use can_protocol::{
-    CanFrame, ControllerState, Drive, DriveCommand, DriveFault, DriveFeedback, DriveState,
-    DriveStatus, EmergencyStop, Message, MissionCommand, Node, Pose, Receiver, RxStats,
-    SensorState, SensorStatus, Transmitter, YawRate,
+    CanFrame, Drive, DriveCommand, DriveFault, DriveFeedback, DriveState, DriveStatus, Message,
+    Receiver, RxStats, Transmitter,
 };
 
-use crate::drive::{self, DriveParams, QuickStop};
-use crate::plant::PlantState;
-use crate::rng::Rng;
+use crate::world::drive::{self, DriveParams, QuickStop};
 
 /// A torque servo drive: its state machine, command watchdog and feedback.
 ///
@@ -45,12 +41,16 @@ pub struct DriveNode {
     estop_at_s: Option<f64>,
     /// Feedback frames sent with the speed at its range end, flagged.
     pub clamped_speeds: u64,
+    /// Its physics: torque limit, lag, encoder, quick stop.
+    pub params: DriveParams,
 }
 
 impl DriveNode {
-    pub fn new(drive: Drive, watchdog_s: f64) -> Self {
+    /// The node of `drive` with the physics `params` and a command watchdog of `watchdog_s`.
+    pub fn new(drive: Drive, watchdog_s: f64, params: DriveParams) -> Self {
         Self {
             drive,
+            params,
             state: DriveState::Disabled,
             fault: DriveFault::None,
             torque: drive::Drive::default(),
@@ -73,7 +73,8 @@ impl DriveNode {
         self.rx.stats()
     }
 
-    fn trip(&mut self, fault: DriveFault, p: &DriveParams) {
+    fn trip(&mut self, fault: DriveFault) {
+        let p = &self.params;
         self.state = DriveState::Fault;
         self.fault = fault;
         self.quick_stop = None;
@@ -81,7 +82,9 @@ impl DriveNode {
     }
 
     /// A frame seen on the bus at time `t`, s.
-    pub fn on_frame(&mut self, frame: &CanFrame, t: f64, p: &DriveParams) {
+    pub fn on_frame(&mut self, frame: &CanFrame, t: f64) {
+        let params = self.params;
+        let p = &params;
         let Ok(r) = self.rx.receive(frame) else {
             return;
         };
@@ -122,31 +125,26 @@ impl DriveNode {
 
     /// The drive's frames for the period starting at `t`: feedback every period, status at
     /// 10 Hz (when `status` is set); and its watchdog and injected faults.
-    pub fn tick(
-        &mut self,
-        t: f64,
-        period_s: f64,
-        phi_rad: f64,
-        status: bool,
-        p: &DriveParams,
-    ) -> Vec<CanFrame> {
+    pub fn tick(&mut self, t: f64, period_s: f64, phi_rad: f64, status: bool) -> Vec<CanFrame> {
+        let params = self.params;
+        let p = &params;
         if let Some((at, fault)) = self.fault_at {
             if t >= at && self.state != DriveState::Fault {
-                self.trip(fault, p);
+                self.trip(fault);
             }
         }
         let sto_due = self
             .estop_at_s
             .is_some_and(|at| t - at >= p.estop_sto_delay_s);
         if sto_due && self.state == DriveState::Enabled {
-            self.trip(DriveFault::EmergencyStop, p);
+            self.trip(DriveFault::EmergencyStop);
         }
         let counts = drive::encoder_counts(p, phi_rad);
         let before = self.counts_before.replace(counts).unwrap_or(counts);
         let speed = drive::encoder_speed(p, counts, before, period_s);
         self.last_speed_radps = speed;
         if self.state == DriveState::Enabled && t - self.last_command_s > self.watchdog_s {
-            self.trip(DriveFault::CommandTimeout, p);
+            self.trip(DriveFault::CommandTimeout);
             self.quick_stop = Some(QuickStop::start(speed));
         }
         if let Some(q) = self.quick_stop.as_mut() {
@@ -193,157 +191,10 @@ impl DriveNode {
     }
 }
 
-/// Pose sensor settings.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct PoseSensorParams {
-    /// Pose and yaw-rate frames per second.
-    pub rate_hz: f64,
-    /// Time from measurement to the frame entering the bus, s.
-    pub latency_s: f64,
-}
-
-/// The pose sensor node: measures the COM pose with noise, sends it after its latency.
-pub struct PoseSensorNode {
-    pub params: PoseSensorParams,
-    tx: Transmitter,
-    /// Measured, not yet sent: (send time, frames).
-    pending: Vec<(f64, [Message; 2])>,
-    next_sample_s: f64,
-    /// No measurements in this window (time since power-up), s.
-    pub dropout: Option<(f64, f64)>,
-}
-
-impl PoseSensorNode {
-    pub fn new(params: PoseSensorParams) -> Self {
-        Self {
-            params,
-            tx: Transmitter::default(),
-            pending: vec![],
-            next_sample_s: 0.0,
-            dropout: None,
-        }
-    }
-
-    /// Frames for the period starting at `t`: samples due, sent once their latency has passed,
-    /// and the heartbeat at 10 Hz.
-    pub fn tick(
-        &mut self,
-        t: f64,
-        s: &PlantState,
-        noise: &crate::scenario::Noise,
-        rng: &mut Rng,
-        status: bool,
-    ) -> Vec<CanFrame> {
-        let eps = 1e-9;
-        if t + eps >= self.next_sample_s {
-            self.next_sample_s += 1.0 / self.params.rate_hz;
-            let out = self.dropout.is_some_and(|(a, b)| t >= a && t < b);
-            if !out {
-                let theta = s.theta + rng.normal(noise.theta_rad);
-                let pose = Pose {
-                    x_m: (s.x + rng.normal(noise.position_m)) as f32,
-                    y_m: (s.y + rng.normal(noise.position_m)) as f32,
-                    theta_rad: controller_core::math::wrap_angle(theta as f32),
-                };
-                let yaw = YawRate {
-                    w_radps: (s.w + rng.normal(noise.w_radps)) as f32,
-                };
-                let due = t + self.params.latency_s;
-                self.pending
-                    .push((due, [Message::Pose(pose), Message::YawRate(yaw)]));
-            }
-        }
-        let mut out = vec![];
-        let (due, later): (Vec<_>, Vec<_>) =
-            self.pending.drain(..).partition(|(at, _)| *at <= t + eps);
-        self.pending = later;
-        for (_, messages) in due {
-            for m in messages {
-                out.extend(self.tx.encode::<CanFrame>(&m).ok());
-            }
-        }
-        if status {
-            let s = SensorStatus {
-                state: SensorState::Valid,
-            };
-            out.extend(self.tx.encode::<CanFrame>(&Message::SensorStatus(s)).ok());
-        }
-        out
-    }
-}
-
-/// The host: starts tracking once the controller reports Ready; sends an emergency stop when
-/// the scenario says so.
-pub struct HostNode {
-    tx: Transmitter,
-    rx: Receiver,
-    started: bool,
-    pub emergency_stop_at_s: Option<f64>,
-    stopped: bool,
-}
-
-impl HostNode {
-    pub fn new() -> Self {
-        Self {
-            tx: Transmitter::default(),
-            rx: Receiver::new(2),
-            started: false,
-            emergency_stop_at_s: None,
-            stopped: false,
-        }
-    }
-
-    pub fn rx_stats(&self) -> RxStats {
-        self.rx.stats()
-    }
-
-    /// Whether it has sent the start command.
-    pub fn started(&self) -> bool {
-        self.started
-    }
-
-    /// Frames for this period, given the frames it saw.
-    pub fn tick(&mut self, seen: &[CanFrame], tracking_t: Option<f64>) -> Vec<CanFrame> {
-        let mut out = vec![];
-        for f in seen {
-            if let Ok(r) = self.rx.receive(f) {
-                if let Message::ControllerStatus(s) = r.message {
-                    if s.state == ControllerState::Ready && !self.started {
-                        self.started = true;
-                        out.extend(
-                            self.tx
-                                .encode::<CanFrame>(&Message::MissionCommand(MissionCommand::Start))
-                                .ok(),
-                        );
-                    }
-                }
-            }
-        }
-        if let (Some(at), Some(t)) = (self.emergency_stop_at_s, tracking_t) {
-            if t >= at && !self.stopped {
-                self.stopped = true;
-                let stop = EmergencyStop { source: Node::Host };
-                out.extend(
-                    self.tx
-                        .encode::<CanFrame>(&Message::EmergencyStop(stop))
-                        .ok(),
-                );
-            }
-        }
-        out
-    }
-}
-
-impl Default for HostNode {
-    fn default() -> Self {
-        Self::new()
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use can_protocol::{DriveControl, Receiver, TorqueCommand};
+    use can_protocol::{DriveControl, EmergencyStop, Node, Receiver, TorqueCommand};
 
     const P: DriveParams = DriveParams::DEFAULT;
     const PERIOD: f64 = 1e-3;
@@ -354,12 +205,12 @@ mod tests {
 
     /// An enabled FL drive.
     fn enabled(tx: &mut Transmitter) -> DriveNode {
-        let mut d = DriveNode::new(Drive::Fl, 0.005);
+        let mut d = DriveNode::new(Drive::Fl, 0.005, P);
         let enable = DriveControl {
             drive: Drive::Fl,
             command: DriveCommand::Enable,
         };
-        d.on_frame(&frame(tx, Message::DriveControl(enable)), 0.0, &P);
+        d.on_frame(&frame(tx, Message::DriveControl(enable)), 0.0);
         assert_eq!(d.state, DriveState::Enabled);
         d
     }
@@ -382,7 +233,7 @@ mod tests {
         let mut t = 0.0;
         let mut braked = false;
         for _ in 0..2000 {
-            d.tick(t, PERIOD, phi, false, &P);
+            d.tick(t, PERIOD, phi, false);
             if d.state == DriveState::Fault && d.quick_stop.is_some() {
                 braked = true;
                 assert!(d.torque.setpoint_nm <= 0.0, "brakes against the motion");
@@ -396,8 +247,8 @@ mod tests {
         assert!(omega.abs() < 0.05, "{omega} rad/s");
         assert_eq!(d.torque.setpoint_nm, 0.0);
         // Commands that come back later do not drive a faulted wheel.
-        d.on_frame(&command(&mut tx, 40.0), t, &P);
-        d.tick(t, PERIOD, phi, false, &P);
+        d.on_frame(&command(&mut tx, 40.0), t);
+        d.tick(t, PERIOD, phi, false);
         assert_eq!(d.torque.setpoint_nm, 0.0);
     }
 
@@ -409,7 +260,7 @@ mod tests {
         let mut phi = 0.0;
         for k in 0..5 {
             // 45 rad/s: past the 40.95 rad/s of the signal.
-            let frames = d.tick(k as f64 * PERIOD, PERIOD, phi, false, &P);
+            let frames = d.tick(k as f64 * PERIOD, PERIOD, phi, false);
             phi += 45.0 * PERIOD;
             let fb = frames
                 .iter()
@@ -430,18 +281,18 @@ mod tests {
         let mut tx = Transmitter::default();
         let mut d = enabled(&mut tx);
         let stop = EmergencyStop { source: Node::Host };
-        d.on_frame(&frame(&mut tx, Message::EmergencyStop(stop)), 0.0, &P);
+        d.on_frame(&frame(&mut tx, Message::EmergencyStop(stop)), 0.0);
         let mut t = 0.0;
         while t < P.estop_sto_delay_s - 0.01 {
-            d.on_frame(&command(&mut tx, -20.0), t, &P);
-            d.tick(t, PERIOD, 0.0, false, &P);
+            d.on_frame(&command(&mut tx, -20.0), t);
+            d.tick(t, PERIOD, 0.0, false);
             assert_eq!(d.state, DriveState::Enabled, "at {t} s");
             assert_eq!(d.torque.setpoint_nm, -20.0);
             t += PERIOD;
         }
         for _ in 0..20 {
-            d.on_frame(&command(&mut tx, -20.0), t, &P);
-            d.tick(t, PERIOD, 0.0, false, &P);
+            d.on_frame(&command(&mut tx, -20.0), t);
+            d.tick(t, PERIOD, 0.0, false);
             t += PERIOD;
         }
         assert_eq!(

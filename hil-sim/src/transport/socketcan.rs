@@ -14,11 +14,12 @@ use can_protocol::{decode, CanFrame, ControllerState, Decoded, Message};
 use firmware::clock::Clock;
 use socketcan::{EmbeddedFrame, Socket};
 
-use crate::bus::{flip_bit, BusCounts};
-use crate::hil::{BusRun, ControllerView, Ending, Pacing, Rig};
 use crate::record::Keep;
+use crate::report::{BusCounts, BusRun, Pacing};
+use crate::rig::{ControllerView, Ending, Rig};
 use crate::rng::Rng;
 use crate::scenario::{Scenario, ScenarioError};
+use crate::transport::link::flip_bit;
 
 /// How long a lockstep period waits for the controller's command.
 const LOCKSTEP_TIMEOUT: Duration = Duration::from_millis(100);

@@ -1,56 +1,26 @@
 //! The in-process CAN bus: arbitration by ID within the bus's bit budget per control period
 //! (frames that do not fit wait for the next), the injected link faults (loss, corruption,
 //! latency, jitter, a babbling node). The frames it puts on the wire go to the run's bus log.
+//! `simulate_bus` runs the rig with the firmware application itself (`firmware::App`) on it,
+//! in lockstep: the same scenario and seed give the same bytes.
+//!
+//! One period starting at t: the simulated nodes send (feedback, pose, heartbeats, host) ->
+//! the bus delivers what wins arbitration -> the firmware application takes its frames and
+//! ticks -> its frames go on the bus -> the drives take theirs -> the plant integrates.
 
 use can_protocol::bus_load::frame_bits;
 use can_protocol::CanFrame;
-use embedded_can::{Frame, Id, StandardId};
+use embedded_can::{Frame, Id};
 
+use crate::nodes::babbler::Babbler;
+use crate::record::Keep;
+use crate::report::{BusCounts, BusRun, Pacing};
+use crate::rig::{ControllerView, Ending, Rig};
 use crate::rng::Rng;
-
-/// Faults of the link itself.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct LinkFaults {
-    /// Share of frames lost, [0, 1].
-    pub drop_rate: f64,
-    /// Share of frames delivered with one data bit flipped, [0, 1].
-    pub corrupt_rate: f64,
-    /// Added delivery latency, s.
-    pub latency_s: f64,
-    /// Extra latency, uniform in [0, jitter_s], s.
-    pub jitter_s: f64,
-}
-
-/// A node that floods one ID with garbage in a time window.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Babbler {
-    /// 11-bit ID it floods (low IDs win arbitration).
-    pub id: u16,
-    /// Frames it tries to send per second.
-    pub rate_hz: f64,
-    pub start_s: f64,
-    pub end_s: f64,
-}
-
-impl Babbler {
-    /// Its frames due before `until` (times since power-up), random data on its ID; `due` is
-    /// the time of its next frame and moves on.
-    pub(crate) fn frames(&self, due: &mut f64, until: f64, rng: &mut Rng) -> Vec<(f64, CanFrame)> {
-        let mut out = vec![];
-        while *due < until.min(self.end_s) {
-            if *due >= self.start_s {
-                let data: Vec<u8> = (0..8).map(|_| (rng.uniform() * 256.0) as u8).collect();
-                out.extend(
-                    StandardId::new(self.id)
-                        .and_then(|id| CanFrame::new(id, &data))
-                        .map(|f| (*due, f)),
-                );
-            }
-            *due += 1.0 / self.rate_hz;
-        }
-        out
-    }
-}
+use crate::scenario::{Scenario, ScenarioError};
+use crate::transport::link::{flip_bit, LinkFaults};
+use can_protocol::{decode, Decoded, Message};
+use firmware::{App, AppConfig};
 
 /// Who put a frame on the bus; a node does not receive its own frames.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -70,19 +40,6 @@ struct Queued {
     seq: u64,
     origin: Origin,
     frame: CanFrame,
-}
-
-/// Counts of what the bus did to frames.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
-pub struct BusCounts {
-    pub sent: u64,
-    pub dropped: u64,
-    pub corrupted: u64,
-    pub babbled: u64,
-    /// Times a frame had to wait for the next period, the bus being full.
-    pub delayed: u64,
-    /// Frames replaced in their mailbox by a newer one before they could go out.
-    pub overwritten: u64,
 }
 
 /// The bus.
@@ -222,13 +179,110 @@ fn raw_id(f: &CanFrame) -> u32 {
     }
 }
 
-/// The frame with one random data bit flipped (a frame without data as it is).
-pub(crate) fn flip_bit(f: &CanFrame, rng: &mut Rng) -> CanFrame {
-    if f.dlc() == 0 {
-        return *f;
+/// The interface name in the bus log.
+pub const IFACE: &str = "sim0";
+
+/// Runs the scenario through the firmware application on the in-memory bus, every row and
+/// frame kept in memory; `on_tick` is called every control period with the number of tracking
+/// ticks done.
+pub fn simulate_bus(
+    sc: &Scenario,
+    pacing: Pacing,
+    on_tick: impl FnMut(u64),
+) -> Result<BusRun, ScenarioError> {
+    simulate_bus_with(sc, pacing, &Keep::memory(), on_tick)
+}
+
+/// [`simulate_bus`], keeping what `keep` says.
+pub fn simulate_bus_with(
+    sc: &Scenario,
+    pacing: Pacing,
+    keep: &Keep,
+    mut on_tick: impl FnMut(u64),
+) -> Result<BusRun, ScenarioError> {
+    let mut rig = Rig::new(sc, keep)?;
+    let mut clock = firmware::clock::Clock::start(std::time::Duration::from_secs_f64(rig.period()));
+    let mut overruns = 0u64;
+    let mut app_config = AppConfig::paper();
+    app_config.controller = sc.controller_config()?;
+    let mut app = App::new(app_config);
+    let link = LinkFaults::of(&sc.faults);
+    let mut bus = MemoryBus::new(sc.bus.bitrate_bps, link, sc.seed);
+    let mut babbling = false;
+    while !rig.done()? {
+        let t_sim = rig.t_sim();
+        for fr in rig.send() {
+            bus.send(t_sim, Origin::Simulator, fr);
+        }
+        // The nodes' frames reach the controller.
+        bus.start_period(t_sim, rig.period());
+        deliver(&mut bus, &mut rig, &mut app, t_sim);
+        // The controller decides; its frames reach the drives in the same period (unless it
+        // is dead).
+        let out = app.tick();
+        let f = &sc.faults;
+        let dead = f.controller_dead
+            && rig
+                .tracking_t()
+                .is_some_and(|t| t >= f.controller_dead_at_s);
+        let mut commanded = None;
+        for fr in out.frames().filter(|_| !dead) {
+            if let Ok(Decoded {
+                message: Message::TorqueCommand(c),
+                ..
+            }) = decode(fr)
+            {
+                commanded = Some(c.torque_nm);
+            }
+            bus.send(t_sim, Origin::Controller, *fr);
+        }
+        // (Late node frames go out now too: the controller has them for its next tick.)
+        let t_cmd = t_sim + rig.period() / 2.0;
+        deliver(&mut bus, &mut rig, &mut app, t_cmd);
+        let step = app.last_step().map(|(m, d)| {
+            let e_a_int = app
+                .controller_state()
+                .map_or(f32::NAN, |c| c.kinematic.e_a_int);
+            (m, d, e_a_int)
+        });
+        let view = ControllerView {
+            state: app.state(),
+            cause: app.cause().map(|c| format!("{c:?}")),
+            commanded,
+            step,
+            steps_visible: true,
+        };
+        rig.observe(&view, &mut on_tick);
+        if let (false, Some(b)) = (babbling, rig.babbler()) {
+            bus.set_babbler(b);
+            babbling = true;
+        }
+        rig.advance();
+        if pacing == Pacing::Realtime {
+            let late = clock.wait();
+            overruns += u64::from(late.missed);
+            app.record_overruns(late.missed);
+        }
     }
-    let mut data = f.data().to_vec();
-    let bit = (rng.uniform() * (8 * data.len()) as f64) as usize % (8 * data.len());
-    data[bit / 8] ^= 1 << (bit % 8);
-    CanFrame::new(f.id(), &data).unwrap_or(*f)
+    rig.finish(Ending {
+        controller: Some(app.rx_stats()),
+        state: app.state(),
+        cause: app.cause().map(|c| format!("{c:?}")),
+        bus: bus.counts,
+        clock: pacing,
+        overruns,
+    })
+}
+
+/// The frames on the wire up to `until`: to the bus log, to the application (not its own), to
+/// the rig.
+fn deliver(bus: &mut MemoryBus, rig: &mut Rig, app: &mut App, until: f64) {
+    let us = (until * 1e6).round() as u64;
+    for (origin, fr) in bus.transmit(until) {
+        rig.log_frame(us, IFACE, &fr);
+        if origin != Origin::Controller {
+            app.on_frame(&fr);
+        }
+        rig.receive(&fr);
+    }
 }

@@ -1,109 +1,26 @@
-//! The robot on a CAN bus. `Rig` is the simulated side that every transport shares: the plant,
-//! the emulated drives, pose sensor and host, the injected faults, the log and the report.
-//! `simulate_bus` runs it in one process with the firmware application itself
-//! (`firmware::App`) on the in-memory bus; `crate::socket` runs it against a controller node
-//! on SocketCAN. In lockstep the plant advances one control period once the controller's
-//! command for it has been delivered: the same scenario and seed give the same bytes.
-//!
-//! One in-process period starting at t: the simulated nodes send (feedback, pose, heartbeats, host) ->
-//! the bus delivers what wins arbitration -> the firmware application takes its frames and
-//! ticks -> its frames go on the bus -> the drives take theirs -> the plant integrates.
+//! The robot on a CAN bus. `Rig` is the simulated side that the bus transports share
+//! (`transport::memory` in one process, `transport::socketcan` against a controller node on a
+//! real bus): the world, the emulated drives, pose sensor and host, the injected faults, the
+//! log and the report. Each period: `send`, then `receive` every frame seen, then `observe`
+//! the controller, then `advance`.
 
 use can_protocol::spec::id;
-use can_protocol::{
-    decode, CanFrame, ControllerState, Decoded, Drive, DriveFault, Message, RxStats,
-};
+use can_protocol::{CanFrame, ControllerState, Drive, DriveFault, RxStats};
 use controller_core::trajectory::reference;
 use controller_core::{Diagnostics, Measurement};
 use embedded_can::{Frame, Id};
-use firmware::{App, AppConfig};
-use serde::Serialize;
+use firmware::AppConfig;
 
-use crate::bus::{Babbler, BusCounts, LinkFaults, MemoryBus, Origin};
-use crate::metrics::{Divergence, Summary};
+use crate::error::ScenarioError;
+use crate::log::Row;
+use crate::nodes::babbler::Babbler;
 use crate::nodes::{DriveNode, HostNode, PoseSensorNode, PoseSensorParams};
-use crate::plant::Plant;
-use crate::record::{Keep, PlotRows, Recorder};
+use crate::record::{Keep, Recorder};
+use crate::report::{BusCounts, BusReport, BusRun, Event, NodeFrames, Pacing};
 use crate::rng::Rng;
-use crate::scenario::{FaultSection, Scenario, ScenarioError, STARTUP_LIMIT_S};
-use crate::sim::{divergence, integrate, plant_of, Row};
-use crate::stopping::StopReport;
-
-/// Something that happened on the bus or to a node: `t` is tracking time (t = 0 at the first
-/// tracking tick, the time of log.csv), `power_up_s` the time since the nodes powered up.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct Event {
-    pub power_up_s: f64,
-    pub t: Option<f64>,
-    pub what: String,
-}
-
-/// Frames each node received and dropped.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct NodeFrames {
-    pub node: String,
-    pub accepted: u32,
-    pub rejected: u32,
-    pub lost: u32,
-}
-
-/// What the bus run adds to the tracking summary.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct BusReport {
-    /// Power-up to the first tracking tick, s.
-    pub startup_s: f64,
-    /// The controller's state at the end, and why it stopped if it did.
-    pub final_state: String,
-    pub stop_cause: Option<String>,
-    /// Set when the run ended out of Tracking although nothing asked for a stop (no injected
-    /// fault had come, no emergency-stop frame was on the bus): the cause, or the state. The
-    /// command line exits with 2 then.
-    pub unasked_stop: Option<String>,
-    /// First injected fault to the first period with every drive's torque set-point at zero, s.
-    pub time_to_zero_torque_s: Option<f64>,
-    /// The stop from the first fault (or emergency-stop frame) on, from the true motion.
-    pub stop: Option<StopReport>,
-    pub events: Vec<Event>,
-    pub frames: Vec<NodeFrames>,
-    /// Drive feedback frames whose speed was past its range, sent at the range end, flagged.
-    pub speed_clamped_frames: u64,
-    pub bus: BusCounts,
-    pub clock: Pacing,
-    /// Realtime only: periods that ended after their deadline.
-    pub overruns: u64,
-}
-
-impl BusReport {
-    /// The first fault (or emergency-stop frame) to the controller leaving Tracking, s: how
-    /// long the stop took to be decided. `None` without a stop or if it never left Tracking.
-    pub fn stop_decided_after_s(&self) -> Option<f64> {
-        let left = self
-            .events
-            .iter()
-            .find(|e| e.what.starts_with("controller: Tracking ->"))
-            .and_then(|e| e.t)?;
-        Some(left - self.stop.as_ref()?.from_t_s)
-    }
-}
-
-/// summary.json of a bus run: the tracking summary and, under `bus`, the report.
-#[derive(Serialize)]
-pub struct BusSummary<'a> {
-    #[serde(flatten)]
-    pub tracking: &'a Summary,
-    pub bus: &'a BusReport,
-}
-
-/// A finished bus run.
-pub struct BusRun {
-    /// Every row, when asked for ([`Keep::all_in_memory`]).
-    pub rows: Vec<Row>,
-    pub summary: Summary,
-    pub report: BusReport,
-    /// Every frame on the bus, candump format, when asked for (else it is in bus.log).
-    pub candump: String,
-    pub plots: PlotRows,
-}
+use crate::scenario::{FaultSection, Scenario, STARTUP_LIMIT_S};
+use crate::world::plant::Plant;
+use crate::world::{divergence, integrate, plant_at, Divergence, Physics};
 
 /// How the controller's side ended, for [`Rig::finish`].
 pub struct Ending {
@@ -114,35 +31,6 @@ pub struct Ending {
     pub bus: BusCounts,
     pub clock: Pacing,
     pub overruns: u64,
-}
-
-fn link_faults(f: &FaultSection) -> (LinkFaults, Option<Babbler>) {
-    let link = LinkFaults {
-        drop_rate: f.drop_rate,
-        corrupt_rate: f.corrupt_rate,
-        latency_s: f.latency_s,
-        jitter_s: f.jitter_s,
-    };
-    let babbler = (f.babbler_rate_hz > 0.0).then_some(Babbler {
-        id: f.babbler_id,
-        rate_hz: f.babbler_rate_hz,
-        start_s: f.babbler_start_s,
-        end_s: f.babbler_end_s,
-    });
-    (link, babbler)
-}
-
-/// The interface name in the bus log.
-pub const IFACE: &str = "sim0";
-
-/// How simulated time advances.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Pacing {
-    /// A period ends when the controller's command for it has been delivered: deterministic.
-    Lockstep,
-    /// A period ends at its wall-clock deadline; a late one is an overrun.
-    Realtime,
 }
 
 /// What the controller did in a period, as far as the simulator can see it.
@@ -170,6 +58,7 @@ pub struct Rig<'s> {
     status_every: u64,
     ticks: u64,
     pub plant: Plant,
+    physics: Physics,
     rng: Rng,
     pub drives: [DriveNode; 4],
     pose_sensor: PoseSensorNode,
@@ -200,14 +89,14 @@ impl<'s> Rig<'s> {
         let f = &sc.faults;
         let period = 1.0 / sc.control_rate_hz;
         let drives = [Drive::Fl, Drive::Rl, Drive::Fr, Drive::Rr]
-            .map(|d| DriveNode::new(d, sc.bus.drive_watchdog_s));
+            .map(|d| DriveNode::new(d, sc.bus.drive_watchdog_s, sc.drive));
         let silent = FaultSection::drive("drive_silent", &f.drive_silent)?;
         let faulty = FaultSection::drive("drive_fault", &f.drive_fault)?;
         let mut host = HostNode::new();
         if f.emergency_stop {
             host.emergency_stop_at_s = Some(f.emergency_stop_at_s);
         }
-        let (_, babbler) = link_faults(f);
+        let babbler = Babbler::of(f);
         let mut scheduled: Vec<(f64, String)> = vec![];
         if let Some(dr) = silent {
             scheduled.push((
@@ -247,19 +136,22 @@ impl<'s> Rig<'s> {
             ));
         }
         let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
+        let physics = sc.physics();
         Ok(Self {
             sc,
             period,
             h: period / sc.plant_steps_per_tick as f64,
             status_every: ((0.1 / period).round() as u64).max(1),
             ticks,
-            plant: plant_of(sc),
+            plant: plant_at(&physics, sc.initial.pose()),
+            physics,
             rng: Rng::new(sc.seed),
             drive_states: drives.each_ref().map(|d| (d.state, d.fault)),
             drives,
             pose_sensor: PoseSensorNode::new(PoseSensorParams {
                 rate_hz: sc.bus.pose_rate_hz,
                 latency_s: sc.bus.pose_latency_s,
+                noise: sc.noise,
             }),
             host,
             silent,
@@ -365,12 +257,9 @@ impl<'s> Rig<'s> {
         let s = self.plant.state;
         let mut out = vec![];
         for ((node, phi), slot) in self.drives.iter_mut().zip(s.phi).zip([1, 3, 5, 7]) {
-            out.extend(node.tick(t_sim, self.period, phi, status(slot), &self.sc.drive));
+            out.extend(node.tick(t_sim, self.period, phi, status(slot)));
         }
-        out.extend(
-            self.pose_sensor
-                .tick(t_sim, &s, &self.sc.noise, &mut self.rng, status(9)),
-        );
+        out.extend(self.pose_sensor.tick(t_sim, &s, &mut self.rng, status(9)));
         out.extend(self.host.tick(&self.seen, t));
         self.seen.clear();
         out
@@ -392,7 +281,7 @@ impl<'s> Rig<'s> {
             }
         }
         for node in self.drives.iter_mut() {
-            node.on_frame(frame, t, &self.sc.drive);
+            node.on_frame(frame, t);
         }
         self.seen.push(*frame);
     }
@@ -505,17 +394,17 @@ impl<'s> Rig<'s> {
     pub fn advance(&mut self) {
         let mut torque = self.drives.each_ref().map(|n| n.torque);
         let t = self.t_sim();
-        integrate(self.sc, &mut self.plant, &mut torque, t, self.h);
+        integrate(&self.physics, &mut self.plant, &mut torque, t, self.h);
         for (node, tq) in self.drives.iter_mut().zip(torque) {
             node.torque = tq;
         }
         self.k += 1;
-        self.diverged = divergence(self.sc, &self.plant.state, self.tracking_t());
+        self.diverged = divergence(&self.physics, &self.plant.state, self.tracking_t());
     }
 
     /// The finished run: the report from what the rig saw and how the controller ended.
     pub fn finish(self, end: Ending) -> Result<BusRun, ScenarioError> {
-        let mut recording = self.record.finish(self.sc)?;
+        let mut recording = self.record.finish()?;
         recording.summary.diverged = self.diverged;
         let mut frames = vec![];
         let row = |node: String, s: RxStats| NodeFrames {
@@ -562,110 +451,5 @@ impl<'s> Rig<'s> {
             candump: recording.candump,
             plots: recording.plots,
         })
-    }
-}
-
-/// Runs the scenario through the firmware application on the in-memory bus, every row and
-/// frame kept in memory; `on_tick` is called every control period with the number of tracking
-/// ticks done.
-pub fn simulate_bus(
-    sc: &Scenario,
-    pacing: Pacing,
-    on_tick: impl FnMut(u64),
-) -> Result<BusRun, ScenarioError> {
-    simulate_bus_with(sc, pacing, &Keep::memory(), on_tick)
-}
-
-/// [`simulate_bus`], keeping what `keep` says.
-pub fn simulate_bus_with(
-    sc: &Scenario,
-    pacing: Pacing,
-    keep: &Keep,
-    mut on_tick: impl FnMut(u64),
-) -> Result<BusRun, ScenarioError> {
-    let mut rig = Rig::new(sc, keep)?;
-    let mut clock = firmware::clock::Clock::start(std::time::Duration::from_secs_f64(rig.period()));
-    let mut overruns = 0u64;
-    let mut app_config = AppConfig::paper();
-    app_config.controller = sc.controller_config()?;
-    let mut app = App::new(app_config);
-    let (link, _) = link_faults(&sc.faults);
-    let mut bus = MemoryBus::new(sc.bus.bitrate_bps, link, sc.seed);
-    let mut babbling = false;
-    while !rig.done()? {
-        let t_sim = rig.t_sim();
-        for fr in rig.send() {
-            bus.send(t_sim, Origin::Simulator, fr);
-        }
-        // The nodes' frames reach the controller.
-        bus.start_period(t_sim, rig.period());
-        deliver(&mut bus, &mut rig, &mut app, t_sim);
-        // The controller decides; its frames reach the drives in the same period (unless it
-        // is dead).
-        let out = app.tick();
-        let f = &sc.faults;
-        let dead = f.controller_dead
-            && rig
-                .tracking_t()
-                .is_some_and(|t| t >= f.controller_dead_at_s);
-        let mut commanded = None;
-        for fr in out.frames().filter(|_| !dead) {
-            if let Ok(Decoded {
-                message: Message::TorqueCommand(c),
-                ..
-            }) = decode(fr)
-            {
-                commanded = Some(c.torque_nm);
-            }
-            bus.send(t_sim, Origin::Controller, *fr);
-        }
-        // (Late node frames go out now too: the controller has them for its next tick.)
-        let t_cmd = t_sim + rig.period() / 2.0;
-        deliver(&mut bus, &mut rig, &mut app, t_cmd);
-        let step = app.last_step().map(|(m, d)| {
-            let e_a_int = app
-                .controller_state()
-                .map_or(f32::NAN, |c| c.kinematic.e_a_int);
-            (m, d, e_a_int)
-        });
-        let view = ControllerView {
-            state: app.state(),
-            cause: app.cause().map(|c| format!("{c:?}")),
-            commanded,
-            step,
-            steps_visible: true,
-        };
-        rig.observe(&view, &mut on_tick);
-        if let (false, Some(b)) = (babbling, rig.babbler()) {
-            bus.set_babbler(b);
-            babbling = true;
-        }
-        rig.advance();
-        if pacing == Pacing::Realtime {
-            let late = clock.wait();
-            overruns += u64::from(late.missed);
-            app.record_overruns(late.missed);
-        }
-    }
-    rig.finish(Ending {
-        controller: Some(app.rx_stats()),
-        state: app.state(),
-        cause: app.cause().map(|c| format!("{c:?}")),
-        bus: bus.counts,
-        clock: pacing,
-        overruns,
-    })
-}
-
-/// The frames on the wire up to `until`: to the bus log, to the application (not its own), to
-/// the rig.
-fn deliver(bus: &mut MemoryBus, rig: &mut Rig, app: &mut App, until: f64) {
-    let us = (until * 1e6).round() as u64;
-    for (origin, fr) in bus.transmit(until) {
-        rig.log_frame(us, IFACE, &fr);
-        if origin != Origin::Controller {
-            app.on_frame(&fr);
-        }
-        rig.receive(&fr);
     }
 }

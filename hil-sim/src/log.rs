@@ -1,0 +1,208 @@
+//! The run's log: one [`Row`] per control tick, and its line in log.csv.
+
+use crate::world::plant::PlantState;
+use controller_core::trajectory::Reference;
+use controller_core::Diagnostics;
+
+/// One control tick: the true state at the measurement instant, what the controller received,
+/// the reference, and what the controller commanded. Controller outputs are NaN on a tick whose
+/// step returned an error (the torques are then zero).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Row {
+    pub t: f64,
+    pub x: f64,
+    pub y: f64,
+    pub theta: f64,
+    pub vx: f64,
+    pub vy: f64,
+    pub w: f64,
+    pub x_m: f32,
+    pub y_m: f32,
+    pub theta_m: f32,
+    pub vx_m: f32,
+    pub w_m: f32,
+    pub x_d: f32,
+    pub y_d: f32,
+    pub theta_d: f32,
+    pub v_d: f32,
+    pub w_d: f32,
+    pub v_d_dot: f32,
+    pub w_d_dot: f32,
+    pub v_c: f32,
+    pub w_c: f32,
+    /// The command after the limits (what the velocity level follows), and whether the limits
+    /// changed it (the e_a integral then held).
+    pub v_cl: f32,
+    pub w_cl: f32,
+    pub cmd_limited: bool,
+    pub e_a: f32,
+    pub theta_a: f32,
+    pub e_a_int: f32,
+    /// The crab feedforward: the COG drift the VFO expects at w_d, m/s.
+    pub u_crab: f32,
+    pub sigma_v: f32,
+    pub sigma_w: f32,
+    pub f_l: f32,
+    pub f_r: f32,
+    /// Wheel torque commands [fl, rl, fr, rr], N m.
+    pub tau: [f32; 4],
+    /// Wheel speeds from the drives' encoders, rad/s.
+    pub omega_m: [f64; 4],
+    /// True wheel speeds, rad/s.
+    pub omega: [f64; 4],
+    pub step_ok: bool,
+}
+
+/// Column names of [`Row`] in log.csv, in order.
+pub const COLUMNS: [&str; 47] = [
+    "t",
+    "x",
+    "y",
+    "theta",
+    "vx",
+    "vy",
+    "w",
+    "x_m",
+    "y_m",
+    "theta_m",
+    "vx_m",
+    "w_m",
+    "x_d",
+    "y_d",
+    "theta_d",
+    "v_d",
+    "w_d",
+    "v_d_dot",
+    "w_d_dot",
+    "v_c",
+    "w_c",
+    "v_cl",
+    "w_cl",
+    "cmd_limited",
+    "e_a",
+    "theta_a",
+    "e_a_int",
+    "u_crab",
+    "sigma_v",
+    "sigma_w",
+    "f_l",
+    "f_r",
+    "tau_fl",
+    "tau_rl",
+    "tau_fr",
+    "tau_rr",
+    "omega_fl_m",
+    "omega_rl_m",
+    "omega_fr_m",
+    "omega_rr_m",
+    "omega_fl",
+    "omega_rl",
+    "omega_fr",
+    "omega_rr",
+    "step_ok",
+    "plant_vy_minus_dw",
+    "e_pos",
+];
+
+impl Row {
+    /// The row of tracking time `t`: the true state, the reference, the commanded torques and
+    /// the encoder speeds; everything the controller computed is left at its default.
+    pub fn of(t: f64, s: &PlantState, r: &Reference, tau: [f32; 4], omega_m: [f64; 4]) -> Self {
+        Row {
+            t,
+            x: s.x,
+            y: s.y,
+            theta: s.theta,
+            vx: s.vx,
+            vy: s.vy,
+            w: s.w,
+            x_d: r.q_d[0],
+            y_d: r.q_d[1],
+            theta_d: r.q_d[2],
+            v_d: r.v_d,
+            w_d: r.w_d,
+            v_d_dot: r.v_d_dot,
+            w_d_dot: r.w_d_dot,
+            tau,
+            omega_m,
+            omega: s.omega,
+            ..Default::default()
+        }
+    }
+
+    /// COG position error |q_cd - q_c| of the true state, m.
+    /// The controller's side of the row from what its step computed.
+    pub fn set_step(&mut self, diag: &Diagnostics) {
+        let (kin, vel) = (diag.kinematic, diag.velocity);
+        (self.v_c, self.w_c, self.e_a, self.theta_a) = (kin.v_c, kin.w_c, kin.e_a, kin.theta_a);
+        [self.v_cl, self.w_cl] = kin.eta_c;
+        self.cmd_limited = kin.limited;
+        self.u_crab = kin.u_crab;
+        (self.sigma_v, self.sigma_w) = (vel.sigma[0], vel.sigma[1]);
+        (self.f_l, self.f_r) = (vel.force[0], vel.force[1]);
+        self.step_ok = true;
+    }
+
+    /// No step this tick: the controller's side of the row is NaN.
+    pub fn clear_step(&mut self) {
+        let nan = f32::NAN;
+        (self.v_c, self.w_c, self.e_a, self.theta_a, self.u_crab) = (nan, nan, nan, nan, nan);
+        (self.v_cl, self.w_cl) = (nan, nan);
+        (self.sigma_v, self.sigma_w, self.f_l, self.f_r) = (nan, nan, nan, nan);
+    }
+
+    pub fn pos_err(&self, d: f64) -> f64 {
+        let (xc, yc) = (self.x - d * self.theta.cos(), self.y - d * self.theta.sin());
+        let td = self.theta_d as f64;
+        let (xcd, ycd) = (
+            self.x_d as f64 - d * td.cos(),
+            self.y_d as f64 - d * td.sin(),
+        );
+        (xcd - xc).hypot(ycd - yc)
+    }
+
+    /// The CSV line of this row (floats in shortest round-trip form).
+    pub fn csv(&self, d: f64) -> String {
+        let mut f: Vec<String> = Vec::with_capacity(COLUMNS.len());
+        f.extend(
+            [self.t, self.x, self.y, self.theta, self.vx, self.vy, self.w].map(|v| v.to_string()),
+        );
+        f.extend(
+            [
+                self.x_m,
+                self.y_m,
+                self.theta_m,
+                self.vx_m,
+                self.w_m,
+                self.x_d,
+                self.y_d,
+                self.theta_d,
+                self.v_d,
+                self.w_d,
+                self.v_d_dot,
+                self.w_d_dot,
+                self.v_c,
+                self.w_c,
+                self.v_cl,
+                self.w_cl,
+                f32::from(u8::from(self.cmd_limited)),
+                self.e_a,
+                self.theta_a,
+                self.e_a_int,
+                self.u_crab,
+                self.sigma_v,
+                self.sigma_w,
+                self.f_l,
+                self.f_r,
+            ]
+            .map(|v| v.to_string()),
+        );
+        f.extend(self.tau.map(|v| v.to_string()));
+        f.extend(self.omega_m.map(|v| v.to_string()));
+        f.extend(self.omega.map(|v| v.to_string()));
+        f.push(u8::from(self.step_ok).to_string());
+        f.push((self.vy - d * self.w).to_string());
+        f.push(self.pos_err(d).to_string());
+        f.join(",")
+    }
+}

@@ -1,0 +1,108 @@
+//! What a bus run reports beside the tracking summary (summary.json's `bus`): the events, the
+//! frames each node took and refused, the bus's counts, the stop.
+
+use serde::Serialize;
+
+use crate::log::Row;
+use crate::metrics::Summary;
+use crate::record::PlotRows;
+use crate::stopping::StopReport;
+
+/// Something that happened on the bus or to a node: `t` is tracking time (t = 0 at the first
+/// tracking tick, the time of log.csv), `power_up_s` the time since the nodes powered up.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Event {
+    pub power_up_s: f64,
+    pub t: Option<f64>,
+    pub what: String,
+}
+
+/// Frames each node received and dropped.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct NodeFrames {
+    pub node: String,
+    pub accepted: u32,
+    pub rejected: u32,
+    pub lost: u32,
+}
+
+/// What the bus run adds to the tracking summary.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct BusReport {
+    /// Power-up to the first tracking tick, s.
+    pub startup_s: f64,
+    /// The controller's state at the end, and why it stopped if it did.
+    pub final_state: String,
+    pub stop_cause: Option<String>,
+    /// Set when the run ended out of Tracking although nothing asked for a stop (no injected
+    /// fault had come, no emergency-stop frame was on the bus): the cause, or the state. The
+    /// command line exits with 2 then.
+    pub unasked_stop: Option<String>,
+    /// First injected fault to the first period with every drive's torque set-point at zero, s.
+    pub time_to_zero_torque_s: Option<f64>,
+    /// The stop from the first fault (or emergency-stop frame) on, from the true motion.
+    pub stop: Option<StopReport>,
+    pub events: Vec<Event>,
+    pub frames: Vec<NodeFrames>,
+    /// Drive feedback frames whose speed was past its range, sent at the range end, flagged.
+    pub speed_clamped_frames: u64,
+    pub bus: BusCounts,
+    pub clock: Pacing,
+    /// Realtime only: periods that ended after their deadline.
+    pub overruns: u64,
+}
+
+impl BusReport {
+    /// The first fault (or emergency-stop frame) to the controller leaving Tracking, s: how
+    /// long the stop took to be decided. `None` without a stop or if it never left Tracking.
+    pub fn stop_decided_after_s(&self) -> Option<f64> {
+        let left = self
+            .events
+            .iter()
+            .find(|e| e.what.starts_with("controller: Tracking ->"))
+            .and_then(|e| e.t)?;
+        Some(left - self.stop.as_ref()?.from_t_s)
+    }
+}
+
+/// summary.json of a bus run: the tracking summary and, under `bus`, the report.
+#[derive(Serialize)]
+pub struct BusSummary<'a> {
+    #[serde(flatten)]
+    pub tracking: &'a Summary,
+    pub bus: &'a BusReport,
+}
+
+/// A finished bus run.
+pub struct BusRun {
+    /// Every row, when asked for ([`Keep::all_in_memory`]).
+    pub rows: Vec<Row>,
+    pub summary: Summary,
+    pub report: BusReport,
+    /// Every frame on the bus, candump format, when asked for (else it is in bus.log).
+    pub candump: String,
+    pub plots: PlotRows,
+}
+
+/// How simulated time advances.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Pacing {
+    /// A period ends when the controller's command for it has been delivered: deterministic.
+    Lockstep,
+    /// A period ends at its wall-clock deadline; a late one is an overrun.
+    Realtime,
+}
+
+/// Counts of what the bus did to frames.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct BusCounts {
+    pub sent: u64,
+    pub dropped: u64,
+    pub corrupted: u64,
+    pub babbled: u64,
+    /// Times a frame had to wait for the next period, the bus being full.
+    pub delayed: u64,
+    /// Frames replaced in their mailbox by a newer one before they could go out.
+    pub overwritten: u64,
+}

@@ -1,0 +1,146 @@
+//! The simulated world: the plant (`plant.rs`), each wheel's drive physics (`drive.rs`), the
+//! external push and the friction patch. [`integrate`] advances it one control period;
+//! [`divergence`] tells a state past its physical bounds.
+
+pub mod drive;
+pub mod plant;
+
+use controller_core::VehicleParams;
+use drive::{Drive, DriveParams};
+use plant::{Plant, PlantModel, PlantParams, PlantState, TyreParams};
+use serde::{Deserialize, Serialize};
+
+/// A constant external force and moment on the body (body frame, at the COM) between
+/// `start_s` and `end_s`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DisturbanceSection {
+    pub force_x_n: f64,
+    pub force_y_n: f64,
+    pub moment_nm: f64,
+    pub start_s: f64,
+    pub end_s: f64,
+}
+
+/// A patch of ground, [x_min, x_max] x [y_min, y_max] in m, where every friction coefficient
+/// (mu_x, mu_y, mu_peak) is `mu_scale` times the plant's while the COM is on it. An empty
+/// rectangle is no patch.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Patch {
+    pub x_min_m: f64,
+    pub x_max_m: f64,
+    pub y_min_m: f64,
+    pub y_max_m: f64,
+    pub mu_scale: f64,
+}
+
+impl Patch {
+    /// Whether the COM at (x, y) is on the patch.
+    pub fn on(&self, x: f64, y: f64) -> bool {
+        (self.x_min_m..=self.x_max_m).contains(&x)
+            && (self.y_min_m..=self.y_max_m).contains(&y)
+            && self.x_max_m > self.x_min_m
+            && self.y_max_m > self.y_min_m
+    }
+}
+
+/// What the world is made of in one run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Physics {
+    /// The controller's nominal vehicle; the plant is this, perturbed.
+    pub vehicle: VehicleParams,
+    pub tyre: TyreParams,
+    /// Mass, yaw inertia and friction are (1 + perturbation) times the nominal.
+    pub perturbation: f64,
+    pub model: PlantModel,
+    pub drive: DriveParams,
+    pub disturbance: DisturbanceSection,
+    pub patch: Patch,
+    /// Plant integration steps per control period.
+    pub steps_per_tick: u32,
+}
+
+/// The plant left its physical bounds: the run ends, and its log up to then is kept.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Divergence {
+    /// Tracking time of the last logged row, s (null before tracking started).
+    pub t_s: Option<f64>,
+    /// Which state and its value.
+    pub what: String,
+}
+
+/// Fastest COM speed a plant state may have, m/s: four times the controller's 5 m/s input
+/// bound, which no robot of the keys' ranges reaches on its motors.
+pub const DIVERGED_MPS: f64 = 20.0;
+/// Fastest yaw rate, rad/s (the controller's bound is 10).
+pub const DIVERGED_RADPS: f64 = 50.0;
+/// Fastest wheel, as a multiple of the motor's no-load speed (which only the ground can
+/// exceed, never by this much).
+pub const DIVERGED_WHEEL_X_NO_LOAD: f64 = 10.0;
+
+/// Why the plant state at tracking time `t` (if tracking) is past its physical bounds (non-finite, or
+/// faster than anything the robot can do), or `None`.
+pub fn divergence(ph: &Physics, s: &PlantState, t: Option<f64>) -> Option<Divergence> {
+    let wheel = DIVERGED_WHEEL_X_NO_LOAD * ph.drive.no_load_speed_radps;
+    let checks = [
+        ("x_m", s.x, f64::INFINITY),
+        ("y_m", s.y, f64::INFINITY),
+        ("theta_rad", s.theta, f64::INFINITY),
+        ("vx_mps", s.vx, DIVERGED_MPS),
+        ("vy_mps", s.vy, DIVERGED_MPS),
+        ("w_radps", s.w, DIVERGED_RADPS),
+    ];
+    let wheels = ["omega_fl", "omega_rl", "omega_fr", "omega_rr"]
+        .into_iter()
+        .zip(s.omega)
+        .map(|(k, w)| (k, w, wheel));
+    checks
+        .into_iter()
+        .chain(wheels)
+        .find(|(_, value, bound)| !(value.is_finite() && value.abs() <= *bound))
+        .map(|(key, value, bound)| Divergence {
+            t_s: t,
+            what: if value.is_finite() {
+                format!("the plant's {key} = {value} passed {bound}")
+            } else {
+                format!("the plant's {key} = {value}")
+            },
+        })
+}
+
+/// The external disturbance [F_x, F_y, M] acting at time `t`, N and N m.
+fn disturbance_at(ph: &Physics, t: f64) -> [f64; 3] {
+    let di = &ph.disturbance;
+    if t >= di.start_s && t < di.end_s {
+        [di.force_x_n, di.force_y_n, di.moment_nm]
+    } else {
+        [0.0; 3]
+    }
+}
+
+/// Integrates the plant and the drives' torque response over one control period starting at
+/// `t`, in steps of `h`; on the scenario's friction patch the friction coefficients are scaled.
+pub fn integrate(ph: &Physics, plant: &mut Plant, drives: &mut [Drive; 4], t: f64, h: f64) {
+    let dist = disturbance_at(ph, t);
+    let mut params = PlantParams::perturbed(&ph.vehicle, &ph.tyre, ph.perturbation);
+    if ph.patch.on(plant.state.x, plant.state.y) {
+        let k = ph.patch.mu_scale;
+        params.vehicle.mu_x *= k as f32;
+        params.vehicle.mu_y *= k as f32;
+        params.tyre.mu_peak *= k;
+    }
+    plant.params = params;
+    for _ in 0..ph.steps_per_tick {
+        let applied = drives.map(|dr| dr.applied_nm);
+        plant.step(&applied, &dist, h);
+        for (drive, omega) in drives.iter_mut().zip(plant.state.omega) {
+            drive.advance(&ph.drive, h, omega);
+        }
+    }
+}
+
+/// The plant at rest at the COM pose [x, y, theta] (m, m, rad).
+pub fn plant_at(ph: &Physics, pose: [f64; 3]) -> Plant {
+    let params = PlantParams::perturbed(&ph.vehicle, &ph.tyre, ph.perturbation);
+    Plant::new(ph.model, params, pose[0], pose[1], pose[2])
+}
