@@ -3,6 +3,24 @@
 use crate::world::plant::PlantState;
 use controller_core::trajectory::Reference;
 use controller_core::Diagnostics;
+use std::fmt;
+
+/// One log.csv cell.
+enum Cell {
+    F64(f64),
+    F32(f32),
+    Flag(bool),
+}
+
+impl fmt::Display for Cell {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Cell::F64(x) => write!(f, "{x}"),
+            Cell::F32(x) => write!(f, "{x}"),
+            Cell::Flag(b) => write!(f, "{}", u8::from(*b)),
+        }
+    }
+}
 
 /// One control tick: the true state at the measurement instant, what the controller received,
 /// the reference, and what the controller commanded. Controller outputs are NaN on a tick whose
@@ -52,57 +70,6 @@ pub struct Row {
     pub omega: [f64; 4],
     pub step_ok: bool,
 }
-
-/// Column names of [`Row`] in log.csv, in order.
-pub const COLUMNS: [&str; 47] = [
-    "t",
-    "x",
-    "y",
-    "theta",
-    "vx",
-    "vy",
-    "w",
-    "x_m",
-    "y_m",
-    "theta_m",
-    "vx_m",
-    "w_m",
-    "x_d",
-    "y_d",
-    "theta_d",
-    "v_d",
-    "w_d",
-    "v_d_dot",
-    "w_d_dot",
-    "v_c",
-    "w_c",
-    "v_cl",
-    "w_cl",
-    "cmd_limited",
-    "e_a",
-    "theta_a",
-    "e_a_int",
-    "u_crab",
-    "sigma_v",
-    "sigma_w",
-    "f_l",
-    "f_r",
-    "tau_fl",
-    "tau_rl",
-    "tau_fr",
-    "tau_rr",
-    "omega_fl_m",
-    "omega_rl_m",
-    "omega_fr_m",
-    "omega_rr_m",
-    "omega_fl",
-    "omega_rl",
-    "omega_fr",
-    "omega_rr",
-    "step_ok",
-    "plant_vy_minus_dw",
-    "e_pos",
-];
 
 impl Row {
     /// The row of tracking time `t`: the true state, the reference, the commanded torques and
@@ -161,48 +128,71 @@ impl Row {
         (xcd - xc).hypot(ycd - yc)
     }
 
-    /// The CSV line of this row (floats in shortest round-trip form).
+    /// Every column of log.csv: its name and this row's value (`d`, the COM offset, m, for
+    /// the derived columns). The one list the header and the lines come from.
+    fn cells(&self, d: f64) -> [(&'static str, Cell); 47] {
+        use Cell::{Flag, F32, F64};
+        let [tau_fl, tau_rl, tau_fr, tau_rr] = self.tau;
+        let [om_fl, om_rl, om_fr, om_rr] = self.omega_m;
+        let [o_fl, o_rl, o_fr, o_rr] = self.omega;
+        [
+            ("t", F64(self.t)),
+            ("x", F64(self.x)),
+            ("y", F64(self.y)),
+            ("theta", F64(self.theta)),
+            ("vx", F64(self.vx)),
+            ("vy", F64(self.vy)),
+            ("w", F64(self.w)),
+            ("x_m", F32(self.x_m)),
+            ("y_m", F32(self.y_m)),
+            ("theta_m", F32(self.theta_m)),
+            ("vx_m", F32(self.vx_m)),
+            ("w_m", F32(self.w_m)),
+            ("x_d", F32(self.x_d)),
+            ("y_d", F32(self.y_d)),
+            ("theta_d", F32(self.theta_d)),
+            ("v_d", F32(self.v_d)),
+            ("w_d", F32(self.w_d)),
+            ("v_d_dot", F32(self.v_d_dot)),
+            ("w_d_dot", F32(self.w_d_dot)),
+            ("v_c", F32(self.v_c)),
+            ("w_c", F32(self.w_c)),
+            ("v_cl", F32(self.v_cl)),
+            ("w_cl", F32(self.w_cl)),
+            ("cmd_limited", Flag(self.cmd_limited)),
+            ("e_a", F32(self.e_a)),
+            ("theta_a", F32(self.theta_a)),
+            ("e_a_int", F32(self.e_a_int)),
+            ("u_crab", F32(self.u_crab)),
+            ("sigma_v", F32(self.sigma_v)),
+            ("sigma_w", F32(self.sigma_w)),
+            ("f_l", F32(self.f_l)),
+            ("f_r", F32(self.f_r)),
+            ("tau_fl", F32(tau_fl)),
+            ("tau_rl", F32(tau_rl)),
+            ("tau_fr", F32(tau_fr)),
+            ("tau_rr", F32(tau_rr)),
+            ("omega_fl_m", F64(om_fl)),
+            ("omega_rl_m", F64(om_rl)),
+            ("omega_fr_m", F64(om_fr)),
+            ("omega_rr_m", F64(om_rr)),
+            ("omega_fl", F64(o_fl)),
+            ("omega_rl", F64(o_rl)),
+            ("omega_fr", F64(o_fr)),
+            ("omega_rr", F64(o_rr)),
+            ("step_ok", Flag(self.step_ok)),
+            ("plant_vy_minus_dw", F64(self.vy - d * self.w)),
+            ("e_pos", F64(self.pos_err(d))),
+        ]
+    }
+
+    /// log.csv's header line.
+    pub fn header() -> String {
+        Row::default().cells(0.0).map(|(name, _)| name).join(",")
+    }
+
+    /// The CSV line of this row (floats in shortest round-trip form, flags as 0 or 1).
     pub fn csv(&self, d: f64) -> String {
-        let mut f: Vec<String> = Vec::with_capacity(COLUMNS.len());
-        f.extend(
-            [self.t, self.x, self.y, self.theta, self.vx, self.vy, self.w].map(|v| v.to_string()),
-        );
-        f.extend(
-            [
-                self.x_m,
-                self.y_m,
-                self.theta_m,
-                self.vx_m,
-                self.w_m,
-                self.x_d,
-                self.y_d,
-                self.theta_d,
-                self.v_d,
-                self.w_d,
-                self.v_d_dot,
-                self.w_d_dot,
-                self.v_c,
-                self.w_c,
-                self.v_cl,
-                self.w_cl,
-                f32::from(u8::from(self.cmd_limited)),
-                self.e_a,
-                self.theta_a,
-                self.e_a_int,
-                self.u_crab,
-                self.sigma_v,
-                self.sigma_w,
-                self.f_l,
-                self.f_r,
-            ]
-            .map(|v| v.to_string()),
-        );
-        f.extend(self.tau.map(|v| v.to_string()));
-        f.extend(self.omega_m.map(|v| v.to_string()));
-        f.extend(self.omega.map(|v| v.to_string()));
-        f.push(u8::from(self.step_ok).to_string());
-        f.push((self.vy - d * self.w).to_string());
-        f.push(self.pos_err(d).to_string());
-        f.join(",")
+        self.cells(d).map(|(_, cell)| cell.to_string()).join(",")
     }
 }

@@ -4,7 +4,7 @@
 //! are asked for.
 
 use crate::error::ScenarioError;
-use crate::log::{Row, COLUMNS};
+use crate::log::Row;
 use crate::metrics::{RunSetup, Summary, Tally};
 use crate::scenario::Scenario;
 use crate::stopping::{StopReport, StopTally};
@@ -127,7 +127,7 @@ impl Recorder {
         let file = |name: &str| keep.dir.as_deref().map(|d| Sink::create(d.join(name)));
         let mut csv = file("log.csv").transpose()?;
         if let Some(csv) = &mut csv {
-            csv.line(&COLUMNS.join(","));
+            csv.line(&Row::header());
         }
         let candump_file = if bus {
             file("bus.log").transpose()?
