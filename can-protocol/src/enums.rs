@@ -31,6 +31,14 @@ macro_rules! bus_enum {
                 Self::NAMES.get(self as usize).copied().unwrap_or("?")
             }
         }
+
+        /// By its DBC name.
+        #[cfg(feature = "serde")]
+        impl serde::Serialize for $name {
+            fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                s.serialize_str(self.name())
+            }
+        }
     };
 }
 

@@ -144,6 +144,7 @@ impl core::error::Error for StepError {}
 
 /// A configuration value that cannot work.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct ConfigError {
     pub field: &'static str,
     pub value: f32,

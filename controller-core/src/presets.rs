@@ -9,8 +9,14 @@ use crate::traction::TractionParams;
 use crate::trajectory::Path;
 use crate::velocity::{Shaping, SmcParams, VelocityLaw, VelocityParams};
 
-/// The controller combinations of the paper plus the Fierro-Lewis baseline.
+/// The controller combinations of the paper plus the Fierro-Lewis baseline. Serialized by
+/// [`ControllerKind::name`] (`vfo-pid-smc`, ...).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "kebab-case")
+)]
 pub enum ControllerKind {
     /// Fierro-Lewis (Eq. 24) + CTM.
     FlCtm,

@@ -129,8 +129,10 @@ struct Limits {
 }
 
 /// Why the node went to SafeStop (or Fault); kept until reset, and reported by the tests and
-/// the Linux twin.
+/// the Linux twin. Serialized (feature `serde`) by variant name, with its drive or node:
+/// `"EmergencyStop"`, `{"FeedbackTimeout": "FR"}`.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub enum StopCause {
     /// The host asked to stop.
     Requested,

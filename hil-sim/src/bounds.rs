@@ -159,21 +159,21 @@ pub const KEYS: &[KeyRange] = &[
     k("faults.corrupt_rate", In(0.0), In(1.0), "-", "share of frames"),
     k("faults.latency_s", In(0.0), In(1.0), "s", "added to every frame"),
     k("faults.jitter_s", In(0.0), In(1.0), "s", "uniform extra latency"),
-    k("faults.drive_silent_at_s", In(0.0), In(86_400.0), "s", "inside the run"),
-    k("faults.drive_fault_at_s", In(0.0), In(86_400.0), "s", "inside the run"),
-    k("faults.pose_dropout_start_s", In(0.0), In(86_400.0), "s", "inside the run, before the end"),
-    k("faults.pose_dropout_end_s", In(0.0), In(86_400.0), "s", "inside the run"),
-    k("faults.emergency_stop_at_s", In(0.0), In(86_400.0), "s", "inside the run"),
-    k("faults.controller_dead_at_s", In(0.0), In(86_400.0), "s", "inside the run"),
-    k("faults.babbler_id", In(0.0), In(2047.0), "-", "an 11-bit ID"),
-    k("faults.babbler_rate_hz", In(0.0), In(1e6), "Hz", "also at most 10 x what the bus carries"),
-    k("faults.babbler_start_s", In(0.0), In(86_400.0), "s", "inside the run, before the end"),
-    k("faults.babbler_end_s", In(0.0), In(86_400.0), "s", "inside the run"),
-    k("faults.patch_x_min_m", In(-1000.0), In(1000.0), "m", "the friction patch; all four 0: none"),
-    k("faults.patch_x_max_m", In(-1000.0), In(1000.0), "m", "over patch_x_min_m"),
-    k("faults.patch_y_min_m", In(-1000.0), In(1000.0), "m", "the friction patch"),
-    k("faults.patch_y_max_m", In(-1000.0), In(1000.0), "m", "over patch_y_min_m"),
-    k("faults.patch_mu_scale", In(0.01), In(10.0), "-", "every friction coefficient on the patch"),
+    k("faults.drive_silent.at_s", In(0.0), In(86_400.0), "s", "inside the run"),
+    k("faults.drive_fault.at_s", In(0.0), In(86_400.0), "s", "inside the run"),
+    k("faults.pose_dropout.start_s", In(0.0), In(86_400.0), "s", "inside the run, before the end"),
+    k("faults.pose_dropout.end_s", In(0.0), In(86_400.0), "s", "inside the run"),
+    k("faults.emergency_stop.at_s", In(0.0), In(86_400.0), "s", "inside the run"),
+    k("faults.controller_dead.at_s", In(0.0), In(86_400.0), "s", "inside the run"),
+    k("faults.babbler.id", In(0.0), In(2047.0), "-", "an 11-bit ID"),
+    k("faults.babbler.rate_hz", In(0.0), In(1e6), "Hz", "also at most 10 x what the bus carries"),
+    k("faults.babbler.start_s", In(0.0), In(86_400.0), "s", "inside the run, before the end"),
+    k("faults.babbler.end_s", In(0.0), In(86_400.0), "s", "inside the run"),
+    k("faults.patch.x_min_m", In(-1000.0), In(1000.0), "m", "the friction patch"),
+    k("faults.patch.x_max_m", In(-1000.0), In(1000.0), "m", "over x_min_m"),
+    k("faults.patch.y_min_m", In(-1000.0), In(1000.0), "m", "the friction patch"),
+    k("faults.patch.y_max_m", In(-1000.0), In(1000.0), "m", "over y_min_m"),
+    k("faults.patch.mu_scale", In(0.01), In(10.0), "-", "every friction coefficient on the patch"),
 ];
 
 impl KeyRange {
@@ -315,11 +315,42 @@ mod tests {
         }
     }
 
+    /// Every optional fault table set, at values inside their ranges.
+    fn with_every_fault(sc: &mut Scenario) {
+        use crate::scenario::{At, DriveAt, Window};
+        let f = &mut sc.faults;
+        let at = At { at_s: 1.0 };
+        let drive_at = DriveAt {
+            drive: can_protocol::Drive::Fl,
+            at_s: 1.0,
+        };
+        (f.drive_silent, f.drive_fault) = (Some(drive_at), Some(drive_at));
+        (f.emergency_stop, f.controller_dead) = (Some(at), Some(at));
+        f.pose_dropout = Some(Window {
+            start_s: 1.0,
+            end_s: 2.0,
+        });
+        f.babbler = Some(crate::nodes::babbler::Babbler {
+            id: 1,
+            rate_hz: 100.0,
+            start_s: 1.0,
+            end_s: 2.0,
+        });
+        f.patch = Some(crate::world::Patch {
+            x_min_m: 0.0,
+            x_max_m: 1.0,
+            y_min_m: 0.0,
+            y_max_m: 1.0,
+            mu_scale: 0.5,
+        });
+    }
+
     #[test]
     fn every_key_of_every_preset_and_path_has_a_range_that_its_preset_value_is_in() {
         let mut seen = vec![];
         for name in PRESETS {
             let mut sc = Scenario::preset(name).unwrap();
+            with_every_fault(&mut sc);
             for path in [Path::PAPER_CIRCLE, Path::FIGURE_EIGHT, Path::LINE] {
                 sc.trajectory = path;
                 let t = toml::Table::try_from(&sc).unwrap();

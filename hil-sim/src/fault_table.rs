@@ -65,10 +65,10 @@ pub fn markdown(rows: &[FaultRow]) -> String {
     );
     for r in rows {
         let outcome = match &r.bus.stop_cause {
-            Some(cause) => format!("{}: {cause}", r.bus.final_state),
+            Some(cause) => format!("{}: {cause:?}", r.bus.final_state.name()),
             None => format!(
                 "{}: {:.1} mm, {:.4} rad",
-                r.bus.final_state,
+                r.bus.final_state.name(),
                 1e3 * r.summary.steady_rms_pos_err_m,
                 r.summary.steady_rms_heading_err_rad
             ),

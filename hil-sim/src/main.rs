@@ -1,6 +1,7 @@
 //! `hil-sim`: closed-loop runs of the 4WD SSMR controller against a simulated robot.
 
 use clap::{Parser, Subcommand};
+use controller_core::ControllerKind;
 use hil_sim::fault_table;
 use hil_sim::output::{write_summary_and_plots, Staging, RUN_FILES};
 use hil_sim::record::Keep;
@@ -37,18 +38,17 @@ enum Command {
         /// A TOML file that sets any parameter; the flags below override it.
         #[arg(long)]
         scenario: Option<PathBuf>,
-        /// fl-ctm, vfo-ctm, vfo-smc or vfo-pid-smc.
-        #[arg(long)]
-        controller: Option<String>,
+        #[arg(long, value_enum)]
+        controller: Option<Kind>,
         /// Plant = (1 + p) x the controller's model in mass, inertia and friction; p in (-1, 10].
         #[arg(long, allow_negative_numbers = true)]
         perturbation: Option<f64>,
         /// Simulated seconds.
         #[arg(long, allow_negative_numbers = true)]
         duration: Option<f64>,
-        /// full (default) or reduced.
-        #[arg(long, value_parser = ["full", "reduced"])]
-        plant: Option<String>,
+        /// The plant model [default: the scenario's, full].
+        #[arg(long, value_enum)]
+        plant: Option<PlantModel>,
         /// Seed of the measurement noise, 0 to 2^63 - 1 (what a TOML file holds).
         #[arg(long, allow_negative_numbers = true,
               value_parser = clap::value_parser!(u64).range(0..=i64::MAX as u64))]
@@ -62,19 +62,14 @@ enum Command {
         /// Skip the PNG plots.
         #[arg(long)]
         no_plots: bool,
-        /// in-process: the firmware application, the emulated drives, pose sensor and host on
-        /// an in-memory CAN bus, in lockstep (default); direct: controller-core alone, fed the
-        /// true state plus noise, without a bus.
-        #[arg(long, default_value = "in-process", value_parser = ["in-process", "direct"])]
-        transport: String,
+        #[arg(long, value_enum, default_value_t = Transport::InProcess)]
+        transport: Transport,
         /// Run against a controller node on this SocketCAN interface (vcan0, can0: the board
         /// or firmware-host) instead of in-process.
         #[arg(long)]
         can: Option<String>,
-        /// lockstep: a period ends when the controller's command has arrived (deterministic;
-        /// default); realtime: paced by the wall clock, late periods counted as overruns.
-        #[arg(long, default_value = "lockstep", value_parser = ["lockstep", "realtime"])]
-        clock: String,
+        #[arg(long, value_enum, default_value_t = Pacing::Lockstep)]
+        clock: Pacing,
     },
     /// Every controller on every preset at p = 0, 0.3, 0.875 and 1.5: table.md and table.json.
     Table {
@@ -99,6 +94,36 @@ enum Command {
         #[arg(long, default_value = "out/faults")]
         out: PathBuf,
     },
+}
+
+/// How the run reaches the controller.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum Transport {
+    /// The firmware application, the emulated drives, pose sensor and host on an in-memory CAN
+    /// bus, in lockstep.
+    InProcess,
+    /// controller-core alone, fed the true state plus noise, without a bus.
+    Direct,
+}
+
+/// A controller kind on the command line.
+#[derive(Clone, Copy, Debug)]
+struct Kind(ControllerKind);
+
+impl clap::ValueEnum for Kind {
+    fn value_variants<'a>() -> &'a [Self] {
+        const ALL: [Kind; 4] = [
+            Kind(ControllerKind::FlCtm),
+            Kind(ControllerKind::VfoCtm),
+            Kind(ControllerKind::VfoSmc),
+            Kind(ControllerKind::VfoPidSmc),
+        ];
+        &ALL
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        Some(clap::builder::PossibleValue::new(self.0.name()))
+    }
 }
 
 fn progress_bar(total: u64, what: &str) -> ProgressBar {
@@ -142,7 +167,7 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                 Some(path) => Scenario::from_file(path, &preset)?,
                 None => Scenario::preset(&preset)?,
             };
-            if let Some(c) = controller {
+            if let Some(Kind(c)) = controller {
                 sc.controller = c;
             }
             if let Some(p) = perturbation {
@@ -152,11 +177,7 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                 sc.duration_s = d;
             }
             if let Some(p) = plant {
-                sc.plant.model = if p == "reduced" {
-                    PlantModel::Reduced
-                } else {
-                    PlantModel::Full
-                };
+                sc.plant.model = p;
             }
             if let Some(s) = seed {
                 sc.seed = s;
@@ -164,7 +185,7 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             // the flags are checked as the file's keys are, before anything is written
             sc.validate()?;
             check_work(sc.plant_steps(), max_plant_steps)?;
-            if can.is_some() && transport == "direct" {
+            if can.is_some() && transport == Transport::Direct {
                 return Err("--can needs the bus: drop --transport direct".into());
             }
             if let Some(iface) = &can {
@@ -172,26 +193,25 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             }
             check_out(&out)?;
             let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
-            let bar = progress_bar(ticks, &format!("{} p={}", sc.controller, sc.perturbation));
+            let bar = progress_bar(
+                ticks,
+                &format!("{} p={}", sc.controller.name(), sc.perturbation),
+            );
             let progress = |k: u64| {
                 if k.is_multiple_of(1000) {
                     bar.set_position(k);
                 }
             };
-            let title = format!("{} p={}", sc.controller, sc.perturbation);
+            let title = format!("{} p={}", sc.controller.name(), sc.perturbation);
             let d = sc.vehicle.d as f64;
-            let pacing = if clock == "realtime" {
-                Pacing::Realtime
-            } else {
-                Pacing::Lockstep
-            };
+            let pacing = clock;
             let staging = Staging::new(&out)?;
             let keep = Keep {
                 all_in_memory: false,
                 dir: Some(staging.dir().to_path_buf()),
                 plots: !no_plots,
             };
-            let (summary, diverged) = if transport == "direct" {
+            let (summary, diverged) = if transport == Transport::Direct {
                 let run = simulate_with(&sc, &keep, progress)?;
                 let plots = keep.plots.then_some((title.as_str(), &run.plots));
                 write_summary_and_plots(&staging, &run.summary, plots, None, d)?;
@@ -213,9 +233,11 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                 };
                 let plots = keep.plots.then_some((title.as_str(), &run.plots));
                 write_summary_and_plots(&staging, &summary, plots, run.report.stop.as_ref(), d)?;
-                if let Some(cause) = &run.report.unasked_stop {
+                if let Some(stop) = &run.report.unasked_stop {
+                    let cause = stop.cause.map_or(String::new(), |c| format!(", {c:?}"));
                     outcome = Outcome::Unasked(format!(
-                        "the controller stopped ({cause}) with no fault injected and no emergency stop on the bus; summary.json has the events"
+                        "the controller stopped ({}{cause}) with no fault injected and no emergency stop on the bus; summary.json has the events",
+                        stop.state.name()
                     ));
                 }
                 (

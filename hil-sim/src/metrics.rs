@@ -2,10 +2,11 @@
 
 use crate::log::Row;
 use crate::stopping::wheel_slips;
+use crate::world::plant::PlantModel;
 use crate::world::Divergence;
 use controller_core::math::wrap_angle;
 use controller_core::velocity::low_pass;
-use controller_core::VehicleParams;
+use controller_core::{ControllerKind, VehicleParams};
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, VecDeque};
 
@@ -20,9 +21,9 @@ pub const CHATTER_TAU_S: f32 = 0.05;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     pub preset: String,
-    pub controller: String,
+    pub controller: ControllerKind,
     pub perturbation: f64,
-    pub plant: String,
+    pub plant: PlantModel,
     pub duration_s: f64,
     pub control_rate_hz: f64,
     /// RMS of the true COG position error |q_cd - q_c| over the steady window, m.
@@ -70,10 +71,9 @@ pub const CRAB_AVERAGE_S: f64 = 1.0;
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunSetup {
     pub preset: String,
-    pub controller: String,
+    pub controller: ControllerKind,
     pub perturbation: f64,
-    /// The plant model's name.
-    pub plant: String,
+    pub plant: PlantModel,
     pub duration_s: f64,
     pub control_rate_hz: f64,
     /// The controller's nominal vehicle.
@@ -283,9 +283,9 @@ impl Tally {
         }
         Summary {
             preset: setup.preset.clone(),
-            controller: setup.controller.clone(),
+            controller: setup.controller,
             perturbation: setup.perturbation,
-            plant: setup.plant.clone(),
+            plant: setup.plant,
             duration_s: setup.duration_s,
             control_rate_hz: setup.control_rate_hz,
             steady_rms_pos_err_m: steady((self.pos_sq / n_steady).sqrt()),

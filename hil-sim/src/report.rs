@@ -1,6 +1,8 @@
 //! What a bus run reports beside the tracking summary (summary.json's `bus`): the events, the
 //! frames each node took and refused, the bus's counts, the stop.
 
+use can_protocol::{ControllerState, Drive, DriveFault, DriveState};
+use firmware::StopCause;
 use serde::Serialize;
 
 use crate::log::Row;
@@ -9,12 +11,60 @@ use crate::record::PlotRows;
 use crate::stopping::StopReport;
 
 /// Something that happened on the bus or to a node: `t` is tracking time (t = 0 at the first
-/// tracking tick, the time of log.csv), `power_up_s` the time since the nodes powered up.
+/// tracking tick, the time of log.csv), `power_up_s` the time since the nodes powered up. In
+/// summary.json `what` is flattened: `{"power_up_s": .., "t": .., "event": "controller", ..}`.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Event {
     pub power_up_s: f64,
     pub t: Option<f64>,
-    pub what: String,
+    #[serde(flatten)]
+    pub what: What,
+}
+
+/// The kinds of event, by the stable names summary.json gives them under `event`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum What {
+    /// The controller's state changed (`cause`: why it stopped, in-process).
+    Controller {
+        from: ControllerState,
+        to: ControllerState,
+        cause: Option<StopCause>,
+    },
+    /// A drive's state or fault changed.
+    Drive {
+        drive: Drive,
+        from: DriveState,
+        to: DriveState,
+        fault: DriveFault,
+    },
+    /// A fault the scenario injects, when its time comes.
+    Injected { fault: Injected },
+    /// An emergency-stop frame on the bus, from any node (the host, or `cansend`).
+    EmergencyStopFrame,
+    /// Every drive's torque set-point is zero, `after_fault_s` after the first fault.
+    TorqueZero { after_fault_s: f64 },
+}
+
+/// The faults a scenario injects, as events name them (`"pose_dropout_starts"`,
+/// `{"drive_silent": {"drive": "FR"}}`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Injected {
+    DriveSilent { drive: Drive },
+    DriveOverCurrent { drive: Drive },
+    PoseDropoutStarts,
+    PoseDropoutEnds,
+    EmergencyStop,
+    ControllerDies,
+    Babbler { id: u16 },
+}
+
+/// The run left Tracking although nothing asked for it: the state, and the cause when known.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct UnaskedStop {
+    pub state: ControllerState,
+    pub cause: Option<StopCause>,
 }
 
 /// Frames each node received and dropped.
@@ -31,13 +81,14 @@ pub struct NodeFrames {
 pub struct BusReport {
     /// Power-up to the first tracking tick, s.
     pub startup_s: f64,
-    /// The controller's state at the end, and why it stopped if it did.
-    pub final_state: String,
-    pub stop_cause: Option<String>,
+    /// The controller's state at the end, and why it stopped if it did (in-process: over
+    /// SocketCAN the cause is the node's own to report).
+    pub final_state: ControllerState,
+    pub stop_cause: Option<StopCause>,
     /// Set when the run ended out of Tracking although nothing asked for a stop (no injected
-    /// fault had come, no emergency-stop frame was on the bus): the cause, or the state. The
-    /// command line exits with 2 then.
-    pub unasked_stop: Option<String>,
+    /// fault had come, no emergency-stop frame was on the bus). The command line exits with 2
+    /// then.
+    pub unasked_stop: Option<UnaskedStop>,
     /// First injected fault to the first period with every drive's torque set-point at zero, s.
     pub time_to_zero_torque_s: Option<f64>,
     /// The stop from the first fault (or emergency-stop frame) on, from the true motion.
@@ -59,7 +110,15 @@ impl BusReport {
         let left = self
             .events
             .iter()
-            .find(|e| e.what.starts_with("controller: Tracking ->"))
+            .find(|e| {
+                matches!(
+                    e.what,
+                    What::Controller {
+                        from: ControllerState::Tracking,
+                        ..
+                    }
+                )
+            })
             .and_then(|e| e.t)?;
         Some(left - self.stop.as_ref()?.from_t_s)
     }
@@ -84,8 +143,8 @@ pub struct BusRun {
     pub plots: PlotRows,
 }
 
-/// How simulated time advances.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+/// How simulated time advances (`--clock`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Pacing {
     /// A period ends when the controller's command for it has been delivered: deterministic.

@@ -16,18 +16,21 @@ use crate::log::Row;
 use crate::nodes::babbler::Babbler;
 use crate::nodes::{DriveNode, HostNode, PoseSensorNode, PoseSensorParams};
 use crate::record::{Keep, Recorder};
-use crate::report::{BusCounts, BusReport, BusRun, Event, NodeFrames, Pacing};
+use crate::report::{
+    BusCounts, BusReport, BusRun, Event, Injected, NodeFrames, Pacing, UnaskedStop, What,
+};
 use crate::rng::Rng;
-use crate::scenario::{FaultSection, Scenario, STARTUP_LIMIT_S};
+use crate::scenario::{Scenario, STARTUP_LIMIT_S};
 use crate::world::plant::Plant;
 use crate::world::{divergence, integrate, plant_at, Divergence, Physics};
+use firmware::StopCause;
 
 /// How the controller's side ended, for [`Rig::finish`].
 pub struct Ending {
     /// The controller's frame counts, when they are known (in-process).
     pub controller: Option<RxStats>,
     pub state: ControllerState,
-    pub cause: Option<String>,
+    pub cause: Option<StopCause>,
     pub bus: BusCounts,
     pub clock: Pacing,
     pub overruns: u64,
@@ -36,7 +39,7 @@ pub struct Ending {
 /// What the controller did in a period, as far as the simulator can see it.
 pub struct ControllerView<'a> {
     pub state: ControllerState,
-    pub cause: Option<String>,
+    pub cause: Option<StopCause>,
     /// The torque command that reached the bus this period.
     pub commanded: Option<[f32; 4]>,
     /// In-process: the measurement, diagnostics and e_a integral of its step, when it made one.
@@ -63,17 +66,15 @@ pub struct Rig<'s> {
     pub drives: [DriveNode; 4],
     pose_sensor: PoseSensorNode,
     pub host: HostNode,
-    silent: Option<Drive>,
-    faulty: Option<Drive>,
     babbler: Option<Babbler>,
     /// Injected faults in tracking time, announced as events when their time comes.
-    scheduled: Vec<(f64, String)>,
+    scheduled: Vec<(f64, Injected)>,
     k: u64,
     tracking_start: Option<u64>,
     first_fault: Option<f64>,
     zero_at: Option<f64>,
     last_state: ControllerState,
-    last_cause: Option<String>,
+    last_cause: Option<StopCause>,
     drive_states: [(can_protocol::DriveState, DriveFault); 4],
     seen: Vec<CanFrame>,
     events: Vec<Event>,
@@ -90,50 +91,28 @@ impl<'s> Rig<'s> {
         let period = 1.0 / sc.control_rate_hz;
         let drives = [Drive::Fl, Drive::Rl, Drive::Fr, Drive::Rr]
             .map(|d| DriveNode::new(d, sc.bus.drive_watchdog_s, sc.drive));
-        let silent = FaultSection::drive("drive_silent", &f.drive_silent)?;
-        let faulty = FaultSection::drive("drive_fault", &f.drive_fault)?;
         let mut host = HostNode::new();
-        if f.emergency_stop {
-            host.emergency_stop_at_s = Some(f.emergency_stop_at_s);
+        host.emergency_stop_at_s = f.emergency_stop.map(|e| e.at_s);
+        let babbler = f.babbler;
+        let mut scheduled: Vec<(f64, Injected)> = vec![];
+        if let Some(d) = f.drive_silent {
+            scheduled.push((d.at_s, Injected::DriveSilent { drive: d.drive }));
         }
-        let babbler = Babbler::of(f);
-        let mut scheduled: Vec<(f64, String)> = vec![];
-        if let Some(dr) = silent {
-            scheduled.push((
-                f.drive_silent_at_s,
-                format!("injected: drive {} goes silent", dr.name()),
-            ));
+        if let Some(d) = f.drive_fault {
+            scheduled.push((d.at_s, Injected::DriveOverCurrent { drive: d.drive }));
         }
-        if let Some(dr) = faulty {
-            scheduled.push((
-                f.drive_fault_at_s,
-                format!("injected: drive {} over-current fault", dr.name()),
-            ));
+        if let Some(w) = f.pose_dropout {
+            scheduled.push((w.start_s, Injected::PoseDropoutStarts));
+            scheduled.push((w.end_s, Injected::PoseDropoutEnds));
         }
-        if f.pose_dropout_end_s > f.pose_dropout_start_s {
-            scheduled.push((
-                f.pose_dropout_start_s,
-                "injected: pose dropout starts".into(),
-            ));
-            scheduled.push((f.pose_dropout_end_s, "injected: pose dropout ends".into()));
+        if let Some(e) = f.emergency_stop {
+            scheduled.push((e.at_s, Injected::EmergencyStop));
         }
-        if f.emergency_stop {
-            scheduled.push((
-                f.emergency_stop_at_s,
-                "injected: the host sends an emergency stop".into(),
-            ));
-        }
-        if f.controller_dead {
-            scheduled.push((
-                f.controller_dead_at_s,
-                "injected: the controller node dies".into(),
-            ));
+        if let Some(c) = f.controller_dead {
+            scheduled.push((c.at_s, Injected::ControllerDies));
         }
         if let Some(b) = babbler {
-            scheduled.push((
-                b.start_s,
-                format!("injected: a node babbles on ID {:#05x}", b.id),
-            ));
+            scheduled.push((b.start_s, Injected::Babbler { id: b.id }));
         }
         let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
         let physics = sc.physics();
@@ -154,8 +133,6 @@ impl<'s> Rig<'s> {
                 noise: sc.noise,
             }),
             host,
-            silent,
-            faulty,
             babbler,
             scheduled,
             k: 0,
@@ -235,17 +212,17 @@ impl<'s> Rig<'s> {
     pub fn send(&mut self) -> Vec<CanFrame> {
         let (t_sim, t) = (self.t_sim(), self.tracking_t());
         if let Some(tt) = t {
-            let due: Vec<(f64, String)> = self
+            let due: Vec<(f64, Injected)> = self
                 .scheduled
                 .iter()
                 .filter(|(at, _)| (tt - at).abs() < self.period / 2.0)
                 .cloned()
                 .collect();
-            for (at, what) in due {
+            for (at, fault) in due {
                 self.events.push(Event {
                     power_up_s: t_sim,
                     t: Some(at),
-                    what,
+                    what: What::Injected { fault },
                 });
                 self.fault_at(at);
             }
@@ -276,7 +253,7 @@ impl<'s> Rig<'s> {
                 self.events.push(Event {
                     power_up_s: t,
                     t: Some(tt),
-                    what: "an emergency-stop frame is on the bus".into(),
+                    what: What::EmergencyStopFrame,
                 });
             }
         }
@@ -293,21 +270,17 @@ impl<'s> Rig<'s> {
         if let Some(tau) = c.commanded {
             self.last_command = tau;
         }
-        self.last_cause.clone_from(&c.cause);
+        self.last_cause = c.cause;
         if c.state != self.last_state {
             if c.state == ControllerState::Tracking && self.tracking_start.is_none() {
                 self.tracking_start = Some(self.k);
                 self.arm_faults(t_sim);
             }
-            let cause = c
-                .cause
-                .as_ref()
-                .map_or(String::new(), |c| format!(" ({c})"));
-            let what = format!(
-                "controller: {} -> {}{cause}",
-                self.last_state.name(),
-                c.state.name()
-            );
+            let what = What::Controller {
+                from: self.last_state,
+                to: c.state,
+                cause: c.cause,
+            };
             self.events.push(Event {
                 power_up_s: t_sim,
                 t: self.tracking_t(),
@@ -318,13 +291,12 @@ impl<'s> Rig<'s> {
         let t = self.tracking_t();
         for (node, before) in self.drives.iter().zip(self.drive_states.iter_mut()) {
             if (node.state, node.fault) != *before {
-                let what = format!(
-                    "drive {}: {} -> {} ({})",
-                    node.drive.name(),
-                    before.0.name(),
-                    node.state.name(),
-                    node.fault.name()
-                );
+                let what = What::Drive {
+                    drive: node.drive,
+                    from: before.0,
+                    to: node.state,
+                    fault: node.fault,
+                };
                 self.events.push(Event {
                     power_up_s: t_sim,
                     t,
@@ -336,10 +308,9 @@ impl<'s> Rig<'s> {
         if let (Some(f0), Some(tt)) = (self.first_fault, t) {
             if self.zero_at.is_none() && self.drives.iter().all(|n| n.torque.setpoint_nm == 0.0) {
                 self.zero_at = Some(tt);
-                let what = format!(
-                    "every drive's torque set-point is zero, {:.4} s after the first fault",
-                    tt - f0
-                );
+                let what = What::TorqueZero {
+                    after_fault_s: tt - f0,
+                };
                 self.events.push(Event {
                     power_up_s: t_sim,
                     t,
@@ -377,16 +348,14 @@ impl<'s> Rig<'s> {
     /// Sets the injected faults' absolute times once tracking starts at `t0`, s since power-up.
     fn arm_faults(&mut self, t0: f64) {
         let f = &self.sc.faults;
-        if let Some(dr) = self.silent {
-            self.drives[dr as usize].silent_from_s = Some(t0 + f.drive_silent_at_s);
+        if let Some(d) = f.drive_silent {
+            self.drives[d.drive as usize].silent_from_s = Some(t0 + d.at_s);
         }
-        if let Some(dr) = self.faulty {
-            self.drives[dr as usize].fault_at =
-                Some((t0 + f.drive_fault_at_s, DriveFault::OverCurrent));
+        if let Some(d) = f.drive_fault {
+            self.drives[d.drive as usize].fault_at = Some((t0 + d.at_s, DriveFault::OverCurrent));
         }
-        if f.pose_dropout_end_s > f.pose_dropout_start_s {
-            self.pose_sensor.dropout =
-                Some((t0 + f.pose_dropout_start_s, t0 + f.pose_dropout_end_s));
+        if let Some(w) = f.pose_dropout {
+            self.pose_sensor.dropout = Some((t0 + w.start_s, t0 + w.end_s));
         }
     }
 
@@ -423,16 +392,15 @@ impl<'s> Rig<'s> {
         );
         frames.push(row("host".into(), self.host.rx_stats()));
         let unasked_stop = (end.state != ControllerState::Tracking && self.first_fault.is_none())
-            .then(|| {
-                end.cause
-                    .clone()
-                    .unwrap_or_else(|| end.state.name().to_string())
+            .then_some(UnaskedStop {
+                state: end.state,
+                cause: end.cause,
             });
         let report = BusReport {
             startup_s: self
                 .tracking_start
                 .map_or(f64::NAN, |s| s as f64 * self.period),
-            final_state: end.state.name().to_string(),
+            final_state: end.state,
             unasked_stop,
             stop_cause: end.cause,
             time_to_zero_torque_s: self.first_fault.zip(self.zero_at).map(|(a, b)| b - a),

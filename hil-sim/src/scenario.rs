@@ -4,6 +4,7 @@
 
 pub use crate::error::ScenarioError;
 use crate::metrics::RunSetup;
+use crate::nodes::babbler::Babbler;
 use crate::world::drive::DriveParams;
 use crate::world::plant::{PlantModel, TyreParams};
 use crate::world::{DisturbanceSection, Patch, Physics};
@@ -22,7 +23,7 @@ pub struct Scenario {
     /// The preset this scenario started from.
     pub preset: String,
     /// fl-ctm, vfo-ctm, vfo-smc or vfo-pid-smc.
-    pub controller: String,
+    pub controller: ControllerKind,
     /// The plant's mass, yaw inertia and friction coefficients are (1 + perturbation) times
     /// the controller's nominal values.
     pub perturbation: f64,
@@ -65,8 +66,9 @@ pub struct BusSection {
     pub drive_watchdog_s: f64,
 }
 
-/// Faults to inject. Times are tracking time, s; an empty drive name or window means none.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// Faults to inject. Times are tracking time, s (t = 0 when tracking starts). The link's
+/// rates are 0 when unset; every other fault is a table of its own, absent when unset.
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FaultSection {
     /// Share of frames lost on the bus, [0, 1].
@@ -77,36 +79,138 @@ pub struct FaultSection {
     pub latency_s: f64,
     /// Extra latency per frame, uniform in [0, jitter_s], s.
     pub jitter_s: f64,
-    /// FL, RL, FR or RR: this drive stops sending at `drive_silent_at_s`.
-    pub drive_silent: String,
-    pub drive_silent_at_s: f64,
-    /// FL, RL, FR or RR: this drive latches an over-current fault at `drive_fault_at_s`.
-    pub drive_fault: String,
-    pub drive_fault_at_s: f64,
-    /// The pose sensor measures nothing in [start, end).
-    pub pose_dropout_start_s: f64,
-    pub pose_dropout_end_s: f64,
-    /// The host sends an emergency stop at `emergency_stop_at_s`.
-    pub emergency_stop: bool,
-    pub emergency_stop_at_s: f64,
-    /// The controller node dies at `controller_dead_at_s`: nothing it sends reaches the bus
-    /// from then on, and the drives' command watchdogs must stop the robot. In-process only
-    /// (on a real bus, stop the node).
-    pub controller_dead: bool,
-    pub controller_dead_at_s: f64,
-    /// A node floods `babbler_id` with random frames at `babbler_rate_hz` in [start, end).
-    pub babbler_id: u16,
-    pub babbler_rate_hz: f64,
-    pub babbler_start_s: f64,
-    pub babbler_end_s: f64,
-    /// A patch of ground, [x_min, x_max] x [y_min, y_max] in m, where every friction
-    /// coefficient (mu_x, mu_y, mu_peak) is `patch_mu_scale` times the plant's; it acts while
-    /// the COM is on it. An empty rectangle means none.
-    pub patch_x_min_m: f64,
-    pub patch_x_max_m: f64,
-    pub patch_y_min_m: f64,
-    pub patch_y_max_m: f64,
-    pub patch_mu_scale: f64,
+    /// This drive stops sending at `at_s`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drive_silent: Option<DriveAt>,
+    /// This drive latches an over-current fault at `at_s`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drive_fault: Option<DriveAt>,
+    /// The pose sensor measures nothing in [start_s, end_s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pose_dropout: Option<Window>,
+    /// The host sends an emergency stop at `at_s`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub emergency_stop: Option<At>,
+    /// The controller node dies at `at_s`: nothing it sends reaches the bus from then on, and
+    /// the drives' command watchdogs must stop the robot. In-process only (on a real bus, stop
+    /// the node).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller_dead: Option<At>,
+    /// A node floods `id` with random frames at `rate_hz` in [start_s, end_s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub babbler: Option<Babbler>,
+    /// A patch of ground where every friction coefficient is `mu_scale` times the plant's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub patch: Option<Patch>,
+}
+
+/// A fault of one drive at a time.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriveAt {
+    /// FL, RL, FR or RR.
+    #[serde(with = "drive_name")]
+    pub drive: can_protocol::Drive,
+    pub at_s: f64,
+}
+
+/// A fault at a time.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct At {
+    pub at_s: f64,
+}
+
+/// A fault over [start_s, end_s).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Window {
+    pub start_s: f64,
+    pub end_s: f64,
+}
+
+/// A drive by its name on the bus (FL, RL, FR, RR).
+mod drive_name {
+    use can_protocol::Drive;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(d: &Drive, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(d.name())
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Drive, D::Error> {
+        let name = String::deserialize(d)?;
+        Drive::ALL
+            .iter()
+            .copied()
+            .find(|dr| dr.name() == name)
+            .ok_or_else(|| serde::de::Error::custom(format!("`{name}`: must be FL, RL, FR or RR")))
+    }
+}
+
+/// The keys of the flat `[faults]` section before each fault had its table, and where they
+/// are now.
+const MOVED_FAULT_KEYS: [(&str, &str); 19] = [
+    ("drive_silent_at_s", "faults.drive_silent.at_s"),
+    ("drive_fault_at_s", "faults.drive_fault.at_s"),
+    ("pose_dropout_start_s", "faults.pose_dropout.start_s"),
+    ("pose_dropout_end_s", "faults.pose_dropout.end_s"),
+    ("emergency_stop_at_s", "faults.emergency_stop.at_s"),
+    ("controller_dead_at_s", "faults.controller_dead.at_s"),
+    ("babbler_id", "faults.babbler.id"),
+    ("babbler_rate_hz", "faults.babbler.rate_hz"),
+    ("babbler_start_s", "faults.babbler.start_s"),
+    ("babbler_end_s", "faults.babbler.end_s"),
+    ("patch_x_min_m", "faults.patch.x_min_m"),
+    ("patch_x_max_m", "faults.patch.x_max_m"),
+    ("patch_y_min_m", "faults.patch.y_min_m"),
+    ("patch_y_max_m", "faults.patch.y_max_m"),
+    ("patch_mu_scale", "faults.patch.mu_scale"),
+    ("drive_silent", "faults.drive_silent.drive"),
+    ("drive_fault", "faults.drive_fault.drive"),
+    ("emergency_stop", "faults.emergency_stop.at_s"),
+    ("controller_dead", "faults.controller_dead.at_s"),
+];
+
+/// `v` as a TOML table.
+fn example<T: Serialize>(v: T) -> toml::Table {
+    toml::Table::try_from(v).unwrap_or_default()
+}
+
+/// The optional tables a file may add where its preset has none, each as an example (which
+/// gives its keys and their types; every key must be set).
+fn optional_tables() -> Vec<(&'static str, toml::Table)> {
+    let drive_at = DriveAt {
+        drive: can_protocol::Drive::Fl,
+        at_s: 0.0,
+    };
+    let at = At { at_s: 0.0 };
+    let window = Window {
+        start_s: 0.0,
+        end_s: 0.0,
+    };
+    let babbler = Babbler {
+        id: 1,
+        rate_hz: 0.0,
+        start_s: 0.0,
+        end_s: 0.0,
+    };
+    let patch = Patch {
+        x_min_m: 0.0,
+        x_max_m: 0.0,
+        y_min_m: 0.0,
+        y_max_m: 0.0,
+        mu_scale: 1.0,
+    };
+    vec![
+        ("faults.drive_silent", example(drive_at)),
+        ("faults.drive_fault", example(drive_at)),
+        ("faults.pose_dropout", example(window)),
+        ("faults.emergency_stop", example(at)),
+        ("faults.controller_dead", example(at)),
+        ("faults.babbler", example(babbler)),
+        ("faults.patch", example(patch)),
+    ]
 }
 
 impl BusSection {
@@ -116,53 +220,6 @@ impl BusSection {
         pose_latency_s: 0.002,
         drive_watchdog_s: 0.005,
     };
-}
-
-impl FaultSection {
-    pub fn none() -> Self {
-        Self {
-            drop_rate: 0.0,
-            corrupt_rate: 0.0,
-            latency_s: 0.0,
-            jitter_s: 0.0,
-            drive_silent: String::new(),
-            drive_silent_at_s: 0.0,
-            drive_fault: String::new(),
-            drive_fault_at_s: 0.0,
-            pose_dropout_start_s: 0.0,
-            pose_dropout_end_s: 0.0,
-            emergency_stop: false,
-            emergency_stop_at_s: 0.0,
-            controller_dead: false,
-            controller_dead_at_s: 0.0,
-            babbler_id: 0x001,
-            babbler_rate_hz: 0.0,
-            babbler_start_s: 0.0,
-            babbler_end_s: 0.0,
-            patch_x_min_m: 0.0,
-            patch_x_max_m: 0.0,
-            patch_y_min_m: 0.0,
-            patch_y_max_m: 0.0,
-            patch_mu_scale: 1.0,
-        }
-    }
-
-    /// A drive named by a fault key, or an error naming the key.
-    pub fn drive(key: &str, name: &str) -> Result<Option<can_protocol::Drive>, ScenarioError> {
-        if name.is_empty() {
-            return Ok(None);
-        }
-        can_protocol::Drive::ALL
-            .iter()
-            .find(|d| d.name() == name)
-            .copied()
-            .map(Some)
-            .ok_or_else(|| {
-                ScenarioError(format!(
-                    "faults.{key} = `{name}`: must be FL, RL, FR, RR or empty"
-                ))
-            })
-    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -300,7 +357,7 @@ impl Scenario {
         let v = &paper.velocity;
         Ok(Self {
             preset: name.to_string(),
-            controller: kind.name().to_string(),
+            controller: kind,
             perturbation: 0.0,
             duration_s,
             control_rate_hz: (1.0 / paper.dt as f64).round(),
@@ -345,7 +402,7 @@ impl Scenario {
                 end_s: 0.0,
             },
             bus: BusSection::DEFAULT,
-            faults: FaultSection::none(),
+            faults: FaultSection::default(),
         })
     }
 
@@ -369,12 +426,9 @@ impl Scenario {
         let mut merged = toml::Table::try_from(&base).map_err(|e| ScenarioError(e.to_string()))?;
         merge(&mut merged, &user, "")?;
         crate::bounds::check(&merged)?;
-        let sc: Scenario =
-            toml::Value::Table(merged)
-                .try_into()
-                .map_err(|e: toml::de::Error| {
-                    ScenarioError(format!("scenario file: {}", e.message()))
-                })?;
+        // the path of the field that fails, which toml's own error does not give
+        let sc: Scenario = serde_path_to_error::deserialize(toml::Value::Table(merged))
+            .map_err(|e| ScenarioError(format!("{}: {}", e.path(), e.inner().message())))?;
         sc.validate()?;
         Ok(sc)
     }
@@ -400,7 +454,6 @@ impl Scenario {
 
     /// The simulated world of this scenario.
     pub fn physics(&self) -> Physics {
-        let f = &self.faults;
         Physics {
             vehicle: self.vehicle,
             tyre: self.plant.tyre,
@@ -408,13 +461,7 @@ impl Scenario {
             model: self.plant.model,
             drive: self.drive,
             disturbance: self.disturbance,
-            patch: Patch {
-                x_min_m: f.patch_x_min_m,
-                x_max_m: f.patch_x_max_m,
-                y_min_m: f.patch_y_min_m,
-                y_max_m: f.patch_y_max_m,
-                mu_scale: f.patch_mu_scale,
-            },
+            patch: self.faults.patch,
             steps_per_tick: self.plant_steps_per_tick,
         }
     }
@@ -423,9 +470,9 @@ impl Scenario {
     pub fn setup(&self) -> RunSetup {
         RunSetup {
             preset: self.preset.clone(),
-            controller: self.controller.clone(),
+            controller: self.controller,
             perturbation: self.perturbation,
-            plant: self.plant.model.name().to_string(),
+            plant: self.plant.model,
             duration_s: self.duration_s,
             control_rate_hz: self.control_rate_hz,
             vehicle: self.vehicle,
@@ -442,22 +489,10 @@ impl Scenario {
             * self.plant_steps_per_tick as f64
     }
 
-    pub fn kind(&self) -> Result<ControllerKind, ScenarioError> {
-        ControllerKind::from_name(&self.controller).ok_or_else(|| {
-            let names: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).collect();
-            ScenarioError(format!(
-                "controller = `{}`: must be one of {}",
-                self.controller,
-                names.join(", ")
-            ))
-        })
-    }
-
     /// The controller this scenario runs (checked by [`Scenario::validate`] and
     /// [`controller_core::Controller::new`]).
     pub fn controller_config(&self) -> Result<ControllerConfig, ScenarioError> {
-        let kind = self.kind()?;
-        let mut c = ControllerConfig::paper(kind);
+        let mut c = ControllerConfig::paper(self.controller);
         c.vehicle = self.vehicle;
         c.traction = self.traction;
         c.commands =
@@ -535,10 +570,10 @@ impl Scenario {
         // on purpose, but not without bound: what it generates is queued each period.
         let capacity_hz =
             self.bus.bitrate_bps / can_protocol::bus_load::worst_case_bits(0, false) as f64;
-        if f.babbler_rate_hz > 10.0 * capacity_hz {
+        if let Some(b) = f.babbler.filter(|b| b.rate_hz > 10.0 * capacity_hz) {
             return err(format!(
-                "faults.babbler_rate_hz = {}: must be at most 10 x the {capacity_hz:.0} frames/s that bus.bitrate_bps = {} carries",
-                f.babbler_rate_hz, self.bus.bitrate_bps
+                "faults.babbler.rate_hz = {}: must be at most 10 x the {capacity_hz:.0} frames/s that bus.bitrate_bps = {} carries",
+                b.rate_hz, self.bus.bitrate_bps
             ));
         }
         self.check_windows()?;
@@ -546,7 +581,7 @@ impl Scenario {
     }
 
     /// Every fault and disturbance window that is set: start before end, inside the run; every
-    /// fault time inside the run.
+    /// fault time inside the run; a patch with an area.
     fn check_windows(&self) -> Result<(), ScenarioError> {
         let (f, di, end) = (&self.faults, &self.disturbance, self.duration_s);
         let pushing = di.force_x_n != 0.0 || di.force_y_n != 0.0 || di.moment_nm != 0.0;
@@ -554,76 +589,53 @@ impl Scenario {
             (
                 "disturbance.start_s",
                 "disturbance.end_s",
-                di.start_s,
-                di.end_s,
-                pushing,
+                pushing.then_some((di.start_s, di.end_s)),
             ),
             (
-                "faults.pose_dropout_start_s",
-                "faults.pose_dropout_end_s",
-                f.pose_dropout_start_s,
-                f.pose_dropout_end_s,
-                f.pose_dropout_start_s != 0.0 || f.pose_dropout_end_s != 0.0,
+                "faults.pose_dropout.start_s",
+                "faults.pose_dropout.end_s",
+                f.pose_dropout.map(|w| (w.start_s, w.end_s)),
             ),
             (
-                "faults.babbler_start_s",
-                "faults.babbler_end_s",
-                f.babbler_start_s,
-                f.babbler_end_s,
-                f.babbler_rate_hz > 0.0,
+                "faults.babbler.start_s",
+                "faults.babbler.end_s",
+                f.babbler.map(|b| (b.start_s, b.end_s)),
             ),
         ];
-        for (start_key, end_key, start, stop, set) in windows {
-            if set && !(start < stop && stop <= end) {
+        for (start_key, end_key, window) in windows {
+            if let Some((start, stop)) = window.filter(|(a, b)| !(a < b && *b <= end)) {
                 return err(format!(
                     "{start_key} = {start}, {end_key} = {stop}: the window must start before it ends, inside the run (duration_s = {end})"
                 ));
             }
         }
         let times = [
+            ("faults.drive_silent.at_s", f.drive_silent.map(|d| d.at_s)),
+            ("faults.drive_fault.at_s", f.drive_fault.map(|d| d.at_s)),
             (
-                "faults.drive_silent_at_s",
-                f.drive_silent_at_s,
-                !f.drive_silent.is_empty(),
+                "faults.emergency_stop.at_s",
+                f.emergency_stop.map(|a| a.at_s),
             ),
             (
-                "faults.drive_fault_at_s",
-                f.drive_fault_at_s,
-                !f.drive_fault.is_empty(),
-            ),
-            (
-                "faults.emergency_stop_at_s",
-                f.emergency_stop_at_s,
-                f.emergency_stop,
-            ),
-            (
-                "faults.controller_dead_at_s",
-                f.controller_dead_at_s,
-                f.controller_dead,
+                "faults.controller_dead.at_s",
+                f.controller_dead.map(|a| a.at_s),
             ),
         ];
-        for (key, at, set) in times {
-            if set && at >= end {
+        for (key, at) in times {
+            if let Some(at) = at.filter(|at| *at >= end) {
                 return err(format!(
                     "{key} = {at}: must be inside the run, before duration_s = {end}"
                 ));
             }
         }
-        let patch = [
-            f.patch_x_min_m,
-            f.patch_x_max_m,
-            f.patch_y_min_m,
-            f.patch_y_max_m,
-        ];
-        if patch.iter().any(|x| *x != 0.0)
-            && !(f.patch_x_min_m < f.patch_x_max_m && f.patch_y_min_m < f.patch_y_max_m)
-        {
-            return err(format!(
-                "faults.patch_x_min_m .. patch_y_max_m = {patch:?}: the patch must have x_min < x_max and y_min < y_max (all four 0 for none)"
-            ));
+        if let Some(p) = f.patch {
+            if !(p.x_min_m < p.x_max_m && p.y_min_m < p.y_max_m) {
+                return err(format!(
+                    "faults.patch: x_min_m = {}, x_max_m = {}, y_min_m = {}, y_max_m = {}: the patch must have x_min_m < x_max_m and y_min_m < y_max_m",
+                    p.x_min_m, p.x_max_m, p.y_min_m, p.y_max_m
+                ));
+            }
         }
-        FaultSection::drive("drive_silent", &f.drive_silent)?;
-        FaultSection::drive("drive_fault", &f.drive_fault)?;
         Ok(())
     }
 
@@ -719,8 +731,44 @@ fn merge(base: &mut toml::Table, user: &toml::Table, path: &str) -> Result<(), S
         } else {
             format!("{path}.{key}")
         };
+        if path == "faults" {
+            if let Some((_, now)) = MOVED_FAULT_KEYS
+                .iter()
+                .find(|(old, _)| old == key && !value.is_table())
+            {
+                return err(format!(
+                    "`{full}` = {value}: each fault has its own table now; this is `{now}` (see hil-sim/scenarios/README.md)"
+                ));
+            }
+        }
+        if !base.contains_key(key) {
+            if let Some((_, example)) = optional_tables().into_iter().find(|(p, _)| *p == full) {
+                let toml::Value::Table(user) = value else {
+                    return err(format!("`{full}` = {value}: must be a table"));
+                };
+                let mut filled = example.clone();
+                merge(&mut filled, user, &full)?;
+                if let Some(missing) = example.keys().find(|k| !user.contains_key(*k)) {
+                    let keys: Vec<&str> = example.keys().map(|k| k.as_str()).collect();
+                    return err(format!(
+                        "`{full}.{missing}` is missing: a [{full}] table sets {}",
+                        keys.join(", ")
+                    ));
+                }
+                base.insert(key.clone(), toml::Value::Table(filled));
+                continue;
+            }
+        }
         let Some(slot) = base.get_mut(key) else {
-            let known: Vec<&str> = base.keys().map(|k| k.as_str()).collect();
+            let mut known: Vec<&str> = base.keys().map(|k| k.as_str()).collect();
+            let optional = optional_tables();
+            let under = format!("{path}.");
+            known.extend(
+                optional
+                    .iter()
+                    .filter_map(|(p, _)| p.strip_prefix(under.as_str()))
+                    .filter(|k| !base.contains_key(*k)),
+            );
             return err(format!(
                 "unknown key `{full}` (known here: {})",
                 known.join(", ")
@@ -771,7 +819,7 @@ mod tests {
             "paper-circle",
         )
         .unwrap();
-        assert_eq!(sc.controller, "vfo-smc");
+        assert_eq!(sc.controller, ControllerKind::VfoSmc);
         assert_eq!(
             (sc.perturbation, sc.duration_s, sc.vehicle.m),
             (0.3, 12.0, 160.0)
@@ -792,7 +840,7 @@ mod tests {
             ("[vehicle]\nmass = 3\n", "vehicle.mass"),
             ("[plant.tyre]\nmu_peak = \"high\"\n", "plant.tyre.mu_peak"),
             ("[vehicle]\nm = -150\n", "vehicle.m"),
-            ("controller = \"pid\"\n", "pid"),
+            ("controller = \"pid\"\n", "controller"),
             ("perturbation = -2\n", "perturbation"),
             ("[shaping.force]\nlimit = 0\n", "shaping.force.limit"),
             ("[noise]\nposition_m = -0.1\n", "noise.position_m"),

@@ -20,7 +20,7 @@ pub fn table_scenarios(duration_s: Option<f64>) -> Result<Vec<Scenario>, Scenari
         for kind in ControllerKind::ALL {
             for p in PERTURBATIONS {
                 let mut sc = Scenario::preset(preset)?;
-                sc.controller = kind.name().to_string();
+                sc.controller = kind;
                 sc.perturbation = p;
                 if let Some(d) = duration_s {
                     sc.duration_s = d;
@@ -65,7 +65,7 @@ pub fn markdown(rows: &[Summary]) -> String {
         s += &format!(
             "| {} | {} | {} | {:.4} | {:.4} | {:.4} | {:.4} | {:.3} | {} | {:.1} | {:.1} | {:.1} % | {:.4} |\n",
             r.preset,
-            r.controller,
+            r.controller.name(),
             r.perturbation,
             r.steady_rms_pos_err_m,
             r.steady_rms_heading_err_rad,

@@ -9,6 +9,7 @@
 //! every wheel's slip under 0.5 m/s, and on the line has under 0.02 rad/s of yaw ripple. With
 //! half the friction the error bounds are twice as loose.
 
+use can_protocol::ControllerState;
 use controller_core::trajectory::reference;
 use hil_sim::metrics::Summary;
 use hil_sim::parallel::par_map;
@@ -60,9 +61,9 @@ fn check(case: &Case, transport: Transport) -> (Summary, Vec<String>) {
         Transport::Direct => simulate(&case.sc, |_| {}).unwrap().summary,
         Transport::Bus => {
             let run = simulate_bus(&case.sc, Pacing::Lockstep, |_| {}).unwrap();
-            if run.report.final_state != "Tracking" {
+            if run.report.final_state != ControllerState::Tracking {
                 why.push(format!(
-                    "ended in {} ({:?})",
+                    "ended in {:?} ({:?})",
                     run.report.final_state, run.report.stop_cause
                 ));
             }
@@ -125,7 +126,7 @@ fn run_all(cases: Vec<Case>) {
 
 fn case(preset: &str, controller: &str, p: f64) -> Case {
     let mut sc = Scenario::preset(preset).unwrap();
-    sc.controller = controller.to_string();
+    sc.controller = controller_core::ControllerKind::from_name(controller).unwrap();
     sc.perturbation = p;
     Case {
         name: format!("{preset} {controller} p={p}"),
@@ -234,9 +235,13 @@ fn half_the_friction_still_converges_on_every_preset() {
         let mut c = case(preset, "vfo-pid-smc", 0.0);
         // every friction coefficient of the plant (mu_x, mu_y, mu_peak) halved everywhere
         let f = &mut c.sc.faults;
-        (f.patch_x_min_m, f.patch_x_max_m) = (-1e3, 1e3);
-        (f.patch_y_min_m, f.patch_y_max_m) = (-1e3, 1e3);
-        f.patch_mu_scale = 0.5;
+        f.patch = Some(hil_sim::world::Patch {
+            x_min_m: -1e3,
+            x_max_m: 1e3,
+            y_min_m: -1e3,
+            y_max_m: 1e3,
+            mu_scale: 0.5,
+        });
         c.loose = 2.0;
         c.name += " half friction";
         cases.push(c);

@@ -2,7 +2,8 @@
 //! required, lockstep runs repeat byte for byte, and each injected fault has the outcome the
 //! safety rules require (zero torque within 3 control periods) or is ridden through.
 
-use hil_sim::report::{BusRun, Pacing};
+use can_protocol::{ControllerState, DriveFault, DriveState};
+use hil_sim::report::{BusRun, Pacing, What};
 use hil_sim::scenario::Scenario;
 use hil_sim::transport::memory::simulate_bus;
 
@@ -29,7 +30,8 @@ fn csv(run: &BusRun, sc: &Scenario) -> String {
 /// The fault was ridden through: still tracking at the end, within the 0.02 m bound.
 fn assert_rides_through(r: &BusRun) {
     assert_eq!(
-        r.report.final_state, "Tracking",
+        r.report.final_state,
+        ControllerState::Tracking,
         "{:?}",
         r.report.stop_cause
     );
@@ -46,7 +48,7 @@ fn the_default_run_tracks_through_firmware_protocol_and_drives() {
         "{:?}",
         r.summary
     );
-    assert_eq!(r.report.final_state, "Tracking");
+    assert_eq!(r.report.final_state, ControllerState::Tracking);
     assert_eq!(r.rows.len(), 40_000);
     // Every frame went through the codec: the controller accepted thousands and rejected none;
     // the log has the command and the four feedbacks of every period.
@@ -136,7 +138,7 @@ fn every_fault_the_drives_answer_brakes_to_standstill_within_the_bound() {
                 let sc = fault_scenario(file, preset, p);
                 let what = format!("{file} on {preset} at p = {p}");
                 let r = run(&sc);
-                assert_eq!(r.report.final_state, "SafeStop", "{what}");
+                assert_eq!(r.report.final_state, ControllerState::SafeStop, "{what}");
                 let began = r.report.stop_decided_after_s().expect("a stop decided");
                 assert!(
                     began <= detect_s + 1e-9,
@@ -149,7 +151,15 @@ fn every_fault_the_drives_answer_brakes_to_standstill_within_the_bound() {
                     .report
                     .events
                     .iter()
-                    .filter(|e| e.what.contains("-> Disabled"))
+                    .filter(|e| {
+                        matches!(
+                            e.what,
+                            What::Drive {
+                                to: DriveState::Disabled,
+                                ..
+                            }
+                        )
+                    })
                     .count();
                 assert!(disabled >= 3, "{what}: {:?}", r.report.events);
             }
@@ -160,11 +170,14 @@ fn every_fault_the_drives_answer_brakes_to_standstill_within_the_bound() {
 #[test]
 fn a_pose_dropout_shorter_than_its_timeout_is_ridden_through() {
     let mut sc = paper(3.0);
-    sc.faults.pose_dropout_start_s = 1.0;
-    sc.faults.pose_dropout_end_s = 1.03;
+    sc.faults.pose_dropout = Some(hil_sim::scenario::Window {
+        start_s: 1.0,
+        end_s: 1.03,
+    });
     let r = run(&sc);
     assert_eq!(
-        r.report.final_state, "Tracking",
+        r.report.final_state,
+        ControllerState::Tracking,
         "{:?}",
         r.report.stop_cause
     );
@@ -184,7 +197,16 @@ fn a_dead_controller_is_stopped_by_the_drives_own_quick_stops() {
                 .report
                 .events
                 .iter()
-                .filter(|e| e.what.ends_with("-> Fault (CommandTimeout)"))
+                .filter(|e| {
+                    matches!(
+                        e.what,
+                        What::Drive {
+                            to: DriveState::Fault,
+                            fault: DriveFault::CommandTimeout,
+                            ..
+                        }
+                    )
+                })
                 .count();
             assert_eq!(timeouts, 4, "{what}: {:?}", r.report.events);
             assert_stops_within(&r, 2.0, 0.2, &what);
@@ -217,10 +239,12 @@ fn corrupted_and_dropped_frames_are_counted_and_ridden_through() {
 #[test]
 fn a_babbling_node_starves_the_bus_and_the_drives_brake_by_themselves() {
     let mut sc = paper(3.0);
-    sc.faults.babbler_id = 0x001;
-    sc.faults.babbler_rate_hz = 20_000.0;
-    sc.faults.babbler_start_s = 1.0;
-    sc.faults.babbler_end_s = 3.0;
+    sc.faults.babbler = Some(hil_sim::nodes::babbler::Babbler {
+        id: 0x001,
+        rate_hz: 20_000.0,
+        start_s: 1.0,
+        end_s: 3.0,
+    });
     let r = run(&sc);
     // Nothing else gets through: the drives' command watchdogs fire within their 5 ms and
     // their quick stops bring the robot to standstill.
@@ -231,7 +255,13 @@ fn a_babbling_node_starves_the_bus_and_the_drives_brake_by_themselves() {
         .filter(|e| e
             .t
             .is_some_and(|t| t <= 1.0 + sc.bus.drive_watchdog_s + 2.0 * PERIOD_S))
-        .any(|e| e.what.contains("CommandTimeout")));
+        .any(|e| matches!(
+            e.what,
+            What::Drive {
+                fault: DriveFault::CommandTimeout,
+                ..
+            }
+        )));
     assert!(r.report.bus.babbled > 10_000);
     assert_stops_within(&r, 2.0, 0.2, "babbler");
 }
@@ -240,11 +270,13 @@ fn a_babbling_node_starves_the_bus_and_the_drives_brake_by_themselves() {
 fn a_slippery_patch_changes_the_ride_and_is_ridden_through() {
     let plain = run(&paper(40.0));
     let mut sc = paper(40.0);
-    sc.faults.patch_x_min_m = 0.0;
-    sc.faults.patch_x_max_m = 10.0;
-    sc.faults.patch_y_min_m = -10.0;
-    sc.faults.patch_y_max_m = 10.0;
-    sc.faults.patch_mu_scale = 0.5;
+    sc.faults.patch = Some(hil_sim::world::Patch {
+        x_min_m: 0.0,
+        x_max_m: 10.0,
+        y_min_m: -10.0,
+        y_max_m: 10.0,
+        mu_scale: 0.5,
+    });
     let r = run(&sc);
     assert_rides_through(&r);
     // Half the friction on half the circle: the heading error (the crab angle of the sliding

@@ -9,7 +9,7 @@ use hil_sim::world::plant::PlantModel;
 
 fn circle(controller: &str, p: f64, duration_s: f64) -> Scenario {
     let mut sc = Scenario::preset("paper-circle").unwrap();
-    sc.controller = controller.to_string();
+    sc.controller = controller_core::ControllerKind::from_name(controller).unwrap();
     sc.perturbation = p;
     sc.duration_s = duration_s;
     sc
@@ -29,9 +29,7 @@ fn the_table_covers_every_preset_and_smc_is_robust_where_ctm_is_not() {
             for p in PERTURBATIONS {
                 let n = rows
                     .iter()
-                    .filter(|r| {
-                        r.preset == preset && r.controller == kind.name() && r.perturbation == p
-                    })
+                    .filter(|r| r.preset == preset && r.controller == kind && r.perturbation == p)
                     .count();
                 assert_eq!(n, 1, "{preset} {} {p}", kind.name());
             }
@@ -44,11 +42,11 @@ fn the_table_covers_every_preset_and_smc_is_robust_where_ctm_is_not() {
             r.max_abs_wheel_torque_nm <= tau_max,
             "torque limit {tau_max} N m exceeded: {r:?}"
         );
-        assert!(r.steady_rms_pos_err_m.is_finite() && r.plant == "full");
+        assert!(r.steady_rms_pos_err_m.is_finite() && r.plant == PlantModel::Full);
     }
     let find = |c: &str, p: f64| {
         rows.iter()
-            .find(|r| r.preset == "paper-circle" && r.controller == c && r.perturbation == p)
+            .find(|r| r.preset == "paper-circle" && r.controller.name() == c && r.perturbation == p)
             .unwrap_or_else(|| panic!("no row {c} {p}"))
     };
     // the paper's robustness claim: at 87.5 % SMC holds the circle, CTM alone drifts off it

@@ -254,14 +254,19 @@ fn a_run_that_stops_unasked_exits_2_and_says_why_and_an_asked_for_stop_exits_0()
     // The outputs are kept, and summary.json names the cause.
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    let unasked = summary["bus"]["unasked_stop"].as_str().unwrap_or_default();
-    assert!(unasked.contains("FeedbackTimeout"), "{summary}");
+    // typed: the state, and the cause with its drive (which one depends on the seed)
+    let unasked = &summary["bus"]["unasked_stop"];
+    assert_eq!(unasked["state"], "SafeStop", "{summary}");
+    let drive = unasked["cause"]["FeedbackTimeout"]
+        .as_str()
+        .unwrap_or_default();
+    assert!(["FL", "RL", "FR", "RR"].contains(&drive), "{summary}");
     assert!(out.join("log.csv").exists() && out.join("bus.log").exists());
     // An emergency stop the scenario sends is asked for: exit 0, with the stop in the summary.
     let estop = dir.path().join("estop.toml");
     std::fs::write(
         &estop,
-        "duration_s = 2.0\n[faults]\nemergency_stop = true\nemergency_stop_at_s = 1.0\n",
+        "duration_s = 2.0\n[faults.emergency_stop]\nat_s = 1.0\n",
     )
     .unwrap();
     let out = dir.path().join("estop");

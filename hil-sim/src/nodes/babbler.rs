@@ -4,10 +4,10 @@ use can_protocol::CanFrame;
 use embedded_can::{Frame, StandardId};
 
 use crate::rng::Rng;
-use crate::scenario::FaultSection;
 
-/// A node that floods one ID with garbage in a time window.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// A node that floods one ID with garbage in a time window (`[faults.babbler]`).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Babbler {
     /// 11-bit ID it floods (low IDs win arbitration).
     pub id: u16,
@@ -34,17 +34,5 @@ impl Babbler {
             *due += 1.0 / self.rate_hz;
         }
         out
-    }
-}
-
-impl Babbler {
-    /// The babbler a scenario injects, if any (times in tracking time).
-    pub fn of(f: &FaultSection) -> Option<Self> {
-        (f.babbler_rate_hz > 0.0).then_some(Self {
-            id: f.babbler_id,
-            rate_hz: f.babbler_rate_hz,
-            start_s: f.babbler_start_s,
-            end_s: f.babbler_end_s,
-        })
     }
 }

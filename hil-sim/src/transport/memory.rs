@@ -221,10 +221,10 @@ pub fn simulate_bus_with(
         // is dead).
         let out = app.tick();
         let f = &sc.faults;
-        let dead = f.controller_dead
-            && rig
-                .tracking_t()
-                .is_some_and(|t| t >= f.controller_dead_at_s);
+        let dead = f
+            .controller_dead
+            .zip(rig.tracking_t())
+            .is_some_and(|(c, t)| t >= c.at_s);
         let mut commanded = None;
         for fr in out.frames().filter(|_| !dead) {
             if let Ok(Decoded {
@@ -247,7 +247,7 @@ pub fn simulate_bus_with(
         });
         let view = ControllerView {
             state: app.state(),
-            cause: app.cause().map(|c| format!("{c:?}")),
+            cause: app.cause(),
             commanded,
             step,
             steps_visible: true,
@@ -267,7 +267,7 @@ pub fn simulate_bus_with(
     rig.finish(Ending {
         controller: Some(app.rx_stats()),
         state: app.state(),
-        cause: app.cause().map(|c| format!("{c:?}")),
+        cause: app.cause(),
         bus: bus.counts,
         clock: pacing,
         overruns,

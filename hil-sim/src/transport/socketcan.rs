@@ -48,7 +48,7 @@ pub fn simulate_socket(
 ) -> Result<BusRun, ScenarioError> {
     let socket = firmware::socket::open(iface)
         .map_err(|e| ScenarioError(format!("{e}; or run in-process without --can")))?;
-    if sc.faults.controller_dead {
+    if sc.faults.controller_dead.is_some() {
         return Err(ScenarioError(
             "faults.controller_dead: only in-process; on a real bus, stop the controller node"
                 .into(),

@@ -25,7 +25,8 @@ pub struct DisturbanceSection {
 /// A patch of ground, [x_min, x_max] x [y_min, y_max] in m, where every friction coefficient
 /// (mu_x, mu_y, mu_peak) is `mu_scale` times the plant's while the COM is on it. An empty
 /// rectangle is no patch.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Patch {
     pub x_min_m: f64,
     pub x_max_m: f64,
@@ -55,7 +56,7 @@ pub struct Physics {
     pub model: PlantModel,
     pub drive: DriveParams,
     pub disturbance: DisturbanceSection,
-    pub patch: Patch,
+    pub patch: Option<Patch>,
     /// Plant integration steps per control period.
     pub steps_per_tick: u32,
 }
@@ -123,8 +124,8 @@ fn disturbance_at(ph: &Physics, t: f64) -> [f64; 3] {
 pub fn integrate(ph: &Physics, plant: &mut Plant, drives: &mut [Drive; 4], t: f64, h: f64) {
     let dist = disturbance_at(ph, t);
     let mut params = PlantParams::perturbed(&ph.vehicle, &ph.tyre, ph.perturbation);
-    if ph.patch.on(plant.state.x, plant.state.y) {
-        let k = ph.patch.mu_scale;
+    if let Some(patch) = ph.patch.filter(|p| p.on(plant.state.x, plant.state.y)) {
+        let k = patch.mu_scale;
         params.vehicle.mu_x *= k as f32;
         params.vehicle.mu_y *= k as f32;
         params.tyre.mu_peak *= k;

@@ -7,7 +7,9 @@ use controller_core::model;
 use controller_core::VehicleParams;
 
 /// Which plant model runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum PlantModel {
     Full,
