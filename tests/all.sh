@@ -35,6 +35,10 @@ cargo fmt --all --check
 step "lints"
 cargo clippy --workspace --all-targets -- -D warnings
 
+step "the library crates' examples: one controller step loop, one candump decoder"
+cargo run -q -p controller-core --example step
+cargo run -q -p can-protocol --example decode
+
 step "controller-core and can-protocol for the Cortex-M4F (no_std, no heap)"
 cargo build --release -p controller-core -p can-protocol --target thumbv7em-none-eabihf
 
