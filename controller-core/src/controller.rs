@@ -334,42 +334,47 @@ fn validate(m: &Measurement, l: &InputLimits) -> Result<(), StepError> {
     Ok(())
 }
 
-/// `Err` naming `field` unless `value` is finite and `ok`.
-fn check(
-    field: &'static str,
-    value: f32,
-    ok: bool,
-    requirement: &'static str,
-) -> Result<(), ConfigError> {
-    if value.is_finite() && ok {
-        Ok(())
-    } else {
-        Err(ConfigError {
-            field,
-            value,
-            requirement,
-        })
+impl ConfigError {
+    /// `Err` naming `field` unless `value` is finite and `ok`: the one range check of the
+    /// configurations (the controller's and the firmware application's).
+    pub fn require(
+        field: &'static str,
+        value: f32,
+        ok: bool,
+        requirement: &'static str,
+    ) -> Result<(), ConfigError> {
+        if value.is_finite() && ok {
+            Ok(())
+        } else {
+            Err(ConfigError {
+                field,
+                value,
+                requirement,
+            })
+        }
     }
-}
 
-fn positive(field: &'static str, value: f32) -> Result<(), ConfigError> {
-    check(field, value, value > 0.0, "finite and > 0")
-}
+    /// `value` finite and > 0.
+    pub fn positive(field: &'static str, value: f32) -> Result<(), ConfigError> {
+        Self::require(field, value, value > 0.0, "finite and > 0")
+    }
 
-fn non_negative(field: &'static str, value: f32) -> Result<(), ConfigError> {
-    check(field, value, value >= 0.0, "finite and >= 0")
+    /// `value` finite and >= 0.
+    pub fn non_negative(field: &'static str, value: f32) -> Result<(), ConfigError> {
+        Self::require(field, value, value >= 0.0, "finite and >= 0")
+    }
 }
 
 fn sign_width(field: &'static str, s: Sign) -> Result<(), ConfigError> {
     match s {
         Sign::Hard => Ok(()),
-        Sign::Boundary { width } => positive(field, width),
+        Sign::Boundary { width } => ConfigError::positive(field, width),
     }
 }
 
 impl ControllerConfig {
     /// Checks every value the step divides by or relies on, and names the first bad one by its
-    /// key in a hil-sim scenario file.
+    /// path in this struct (`vehicle.m`, `velocity.law.rho_v`, `dt`).
     pub fn validate(&self) -> Result<(), ConfigError> {
         let v = &self.vehicle;
         let vel = &self.velocity;
@@ -381,69 +386,69 @@ impl ControllerConfig {
             ("vehicle.b", v.b),
             ("vehicle.c", v.c),
             ("vehicle.g", v.g),
-            ("control_rate_hz (as dt)", self.dt),
-            ("drive.tau_max_nm", vel.tau_max),
-            ("shaping.force.limit", vel.force.limit),
-            ("shaping.force.max_rate", vel.force.max_rate),
+            ("dt", self.dt),
+            ("velocity.tau_max", vel.tau_max),
+            ("velocity.force.limit", vel.force.limit),
+            ("velocity.force.max_rate", vel.force.max_rate),
             ("commands.v_mps", self.commands.v_mps),
             ("commands.w_radps", self.commands.w_radps),
             ("commands.a_mps2", self.commands.a_mps2),
             ("commands.alpha_radps2", self.commands.alpha_radps2),
             ("traction.band_mps", self.traction.band_mps),
         ] {
-            positive(field, value)?;
+            ConfigError::positive(field, value)?;
         }
         for (field, value) in [
             ("vehicle.mu_x", v.mu_x),
             ("vehicle.mu_y", v.mu_y),
             ("vehicle.i_w", v.i_w),
             ("vehicle.d", v.d),
-            ("shaping.force.tau_s", vel.force.tau_s),
-            ("shaping.eta_c_dot_tau_s", vel.eta_c_dot_tau_s),
-            ("gains.k_v", vel.k_eta[0]),
-            ("gains.k_w", vel.k_eta[1]),
+            ("velocity.force.tau_s", vel.force.tau_s),
+            ("velocity.eta_c_dot_tau_s", vel.eta_c_dot_tau_s),
+            ("velocity.k_eta[0]", vel.k_eta[0]),
+            ("velocity.k_eta[1]", vel.k_eta[1]),
         ] {
-            non_negative(field, value)?;
+            ConfigError::non_negative(field, value)?;
         }
-        non_negative("traction.slip_mps", self.traction.slip_mps)?;
+        ConfigError::non_negative("traction.slip_mps", self.traction.slip_mps)?;
         if let KinematicLaw::Vfo { gains: g, .. } = self.kinematic {
             for (field, value) in [
-                ("gains.vfo.k_c", g.k_c),
-                ("gains.vfo.k_1", g.k_1),
-                ("gains.vfo.k_2", g.k_2),
-                ("gains.vfo.k_3", g.k_3),
-                ("gains.vfo.gamma_crab", g.gamma_crab),
+                ("kinematic.gains.k_c", g.k_c),
+                ("kinematic.gains.k_1", g.k_1),
+                ("kinematic.gains.k_2", g.k_2),
+                ("kinematic.gains.k_3", g.k_3),
+                ("kinematic.gains.gamma_crab", g.gamma_crab),
             ] {
-                non_negative(field, value)?;
+                ConfigError::non_negative(field, value)?;
             }
         }
-        sign_width("shaping.friction_boundary_width_mps", vel.friction_sign)?;
+        sign_width("velocity.friction_sign.width", vel.friction_sign)?;
         if let VelocityLaw::Smc(s) = vel.law {
-            non_negative("gains.rho_v", s.rho_v)?;
-            non_negative("gains.rho_w", s.rho_w)?;
-            sign_width("shaping.smc_boundary_width", s.sign)?;
+            ConfigError::non_negative("velocity.law.rho_v", s.rho_v)?;
+            ConfigError::non_negative("velocity.law.rho_w", s.rho_w)?;
+            sign_width("velocity.law.sign.width", s.sign)?;
             let sigma_keys = [
                 (
                     [
-                        "shaping.sigma_v.tau_s",
-                        "shaping.sigma_v.max_rate",
-                        "shaping.sigma_v.limit",
+                        "velocity.law.sigma_v.tau_s",
+                        "velocity.law.sigma_v.max_rate",
+                        "velocity.law.sigma_v.limit",
                     ],
                     s.sigma_v,
                 ),
                 (
                     [
-                        "shaping.sigma_w.tau_s",
-                        "shaping.sigma_w.max_rate",
-                        "shaping.sigma_w.limit",
+                        "velocity.law.sigma_w.tau_s",
+                        "velocity.law.sigma_w.max_rate",
+                        "velocity.law.sigma_w.limit",
                     ],
                     s.sigma_w,
                 ),
             ];
             for ([tau, rate, limit], sh) in sigma_keys {
-                non_negative(tau, sh.tau_s)?;
-                positive(rate, sh.max_rate)?;
-                positive(limit, sh.limit)?;
+                ConfigError::non_negative(tau, sh.tau_s)?;
+                ConfigError::positive(rate, sh.max_rate)?;
+                ConfigError::positive(limit, sh.limit)?;
             }
         }
         Ok(())
@@ -667,7 +672,7 @@ mod tests {
         }
         assert_eq!(
             Controller::new(cfg).unwrap_err().field,
-            "shaping.sigma_w.max_rate"
+            "velocity.law.sigma_w.max_rate"
         );
     }
 

@@ -96,23 +96,15 @@ impl AppConfig {
             ("brake.standstill_s", self.brake.standstill_s),
         ];
         for (field, value) in checks {
-            // Negated so that NaN fails too.
-            if !(value > 0.0 && value < 1e6) {
-                return Err(ConfigError {
-                    field,
-                    value,
-                    requirement: "positive and finite",
-                });
-            }
+            ConfigError::require(field, value, value > 0.0 && value < 1e6, "in (0, 1e6)")?;
         }
-        if self.feedback_timeout_periods == 0 {
-            return Err(ConfigError {
-                field: "feedback_timeout_periods",
-                value: 0.0,
-                requirement: "at least 1",
-            });
-        }
-        Ok(())
+        let periods = self.feedback_timeout_periods;
+        ConfigError::require(
+            "feedback_timeout_periods",
+            periods as f32,
+            periods >= 1,
+            "at least 1",
+        )
     }
 }
 

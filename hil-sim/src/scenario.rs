@@ -528,9 +528,12 @@ impl Scenario {
         let table = toml::Table::try_from(self).map_err(|e| ScenarioError(e.to_string()))?;
         crate::bounds::check(&table)?;
         self.cross_check()?;
-        self.controller_config()?
-            .validate()
-            .map_err(|e| ScenarioError(e.to_string()))
+        self.controller_config()?.validate().map_err(|e| {
+            ScenarioError(format!(
+                "{}: controller-core refuses {e}",
+                scenario_key(e.field)
+            ))
+        })
     }
 
     /// The checks that involve more than one key.
@@ -721,6 +724,43 @@ impl Scenario {
     }
 }
 
+/// controller-core's names of what it checks (`ConfigError::field`, paths in
+/// `ControllerConfig`), by prefix, and the scenario keys they come from.
+const CONTROLLER_KEYS: [(&str, &str); 13] = [
+    ("dt", "control_rate_hz"),
+    ("velocity.tau_max", "drive.tau_max_nm"),
+    ("velocity.force.", "shaping.force."),
+    ("velocity.eta_c_dot_tau_s", "shaping.eta_c_dot_tau_s"),
+    ("velocity.k_eta[0]", "gains.k_v"),
+    ("velocity.k_eta[1]", "gains.k_w"),
+    (
+        "velocity.friction_sign.width",
+        "shaping.friction_boundary_width_mps",
+    ),
+    ("velocity.law.rho_", "gains.rho_"),
+    ("velocity.law.sign.width", "shaping.smc_boundary_width"),
+    ("velocity.law.sigma_", "shaping.sigma_"),
+    ("kinematic.gains.", "gains.vfo."),
+    (
+        "commands.",
+        "drive.no_load_speed_radps (the command limits' ",
+    ),
+    ("", ""),
+];
+
+/// The scenario key of a controller-core configuration field.
+fn scenario_key(field: &str) -> String {
+    CONTROLLER_KEYS
+        .iter()
+        .find_map(|(core, key)| {
+            field.strip_prefix(core).map(|rest| match *core {
+                "commands." => format!("{key}{rest})"),
+                _ => format!("{key}{rest}"),
+            })
+        })
+        .unwrap_or_else(|| field.to_string())
+}
+
 /// Overlays `user` onto `base`, naming the first key that `base` does not have or whose type
 /// differs. Integers are accepted where a float is expected. A trajectory of another `kind`
 /// replaces the preset's trajectory whole.
@@ -832,6 +872,23 @@ mod tests {
         );
         let eight = Scenario::from_toml("[trajectory]\nkind = \"figure-eight\"\ncenter = [0, 0]\nhalf_width = 2.0\nperiod = 30\n", "paper-circle").unwrap();
         assert!(matches!(eight.trajectory, Path::FigureEight { period, .. } if period == 30.0));
+    }
+
+    #[test]
+    fn controller_core_fields_map_to_their_scenario_keys() {
+        for (field, key) in [
+            ("dt", "control_rate_hz"),
+            ("velocity.force.limit", "shaping.force.limit"),
+            ("velocity.law.sigma_w.max_rate", "shaping.sigma_w.max_rate"),
+            ("velocity.law.rho_v", "gains.rho_v"),
+            ("kinematic.gains.k_1", "gains.vfo.k_1"),
+            ("velocity.k_eta[1]", "gains.k_w"),
+            ("vehicle.m", "vehicle.m"),
+            ("traction.band_mps", "traction.band_mps"),
+        ] {
+            assert_eq!(scenario_key(field), key);
+        }
+        assert!(scenario_key("commands.v_mps").starts_with("drive.no_load_speed_radps"));
     }
 
     #[test]
