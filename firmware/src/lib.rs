@@ -11,18 +11,9 @@
     )
 )]
 
-#[cfg(feature = "std")]
-extern crate std;
-
 pub mod app;
 pub mod brake;
-/// Fixed-rate loops on Linux (the Linux twin and the simulator's real-time clock).
-#[cfg(feature = "std")]
-pub mod clock;
 pub mod estimator;
-/// Opening a SocketCAN interface (the Linux twin and the simulator).
-#[cfg(feature = "socketcan")]
-pub mod socket;
 
 pub use app::{path_of, App, AppConfig, Outbox, StopCause};
 pub use brake::{BrakeConfig, StopCategories, StopCategory};

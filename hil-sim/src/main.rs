@@ -189,7 +189,7 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                 return Err("--can needs the bus: drop --transport direct".into());
             }
             if let Some(iface) = &can {
-                firmware::socket::check_name(iface).map_err(|e| format!("--can {e}"))?;
+                firmware_linux::socket::check_name(iface).map_err(|e| format!("--can {e}"))?;
             }
             check_out(&out)?;
             let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;

@@ -15,7 +15,7 @@ use clap::Parser;
 use firmware::{App, AppConfig};
 use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Socket};
 
-use firmware::clock::{self, Clock, Jitter};
+use firmware_linux::clock::{self, Clock, Jitter};
 
 /// The controller node on a SocketCAN interface.
 #[derive(Parser, Debug)]
@@ -145,8 +145,8 @@ fn run(args: &Args) -> Result<(), String> {
             ));
         }
     }
-    firmware::socket::check_name(&args.can).map_err(|e| format!("--can {e}"))?;
-    let socket = firmware::socket::open(&args.can)?;
+    firmware_linux::socket::check_name(&args.can).map_err(|e| format!("--can {e}"))?;
+    let socket = firmware_linux::socket::open(&args.can)?;
     if let Some(priority) = args.fifo {
         clock::set_fifo(priority).map_err(|e| format!("--fifo {priority}: {e}"))?;
     }

@@ -201,7 +201,8 @@ pub fn simulate_bus_with(
     mut on_tick: impl FnMut(u64),
 ) -> Result<BusRun, ScenarioError> {
     let mut rig = Rig::new(sc, keep)?;
-    let mut clock = firmware::clock::Clock::start(std::time::Duration::from_secs_f64(rig.period()));
+    let mut clock =
+        firmware_linux::clock::Clock::start(std::time::Duration::from_secs_f64(rig.period()));
     let mut overruns = 0u64;
     let mut app_config = AppConfig::paper();
     app_config.controller = sc.controller_config()?;

@@ -11,7 +11,7 @@ use std::io::ErrorKind;
 use std::time::{Duration, Instant};
 
 use can_protocol::{decode, CanFrame, ControllerState, Decoded, Message};
-use firmware::clock::Clock;
+use firmware_linux::clock::Clock;
 use socketcan::{EmbeddedFrame, Socket};
 
 use crate::record::Keep;
@@ -46,7 +46,7 @@ pub fn simulate_socket(
     keep: &Keep,
     mut on_tick: impl FnMut(u64),
 ) -> Result<BusRun, ScenarioError> {
-    let socket = firmware::socket::open(iface)
+    let socket = firmware_linux::socket::open(iface)
         .map_err(|e| ScenarioError(format!("{e}; or run in-process without --can")))?;
     if sc.faults.controller_dead.is_some() {
         return Err(ScenarioError(

@@ -1,9 +1,6 @@
 //! Opening a SocketCAN interface for a fixed-rate loop (the Linux twin and the simulator):
 //! non-blocking, with an error that says what is wrong and what to do.
 
-use std::format;
-use std::string::{String, ToString};
-
 use socketcan::{CanSocket, Socket};
 
 /// Longest Linux interface name (IFNAMSIZ less the terminating NUL).

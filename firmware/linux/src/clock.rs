@@ -1,11 +1,7 @@
 //! The fixed-rate loop's clock: absolute deadlines on CLOCK_MONOTONIC, so that lateness never
 //! accumulates, and the statistics of how late each wake-up was.
 
-use std::format;
-use std::string::String;
 use std::time::Duration;
-use std::vec;
-use std::vec::Vec;
 
 /// Sleeps to absolute deadlines one period apart.
 pub struct Clock {
