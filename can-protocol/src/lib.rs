@@ -1,15 +1,5 @@
 #![cfg_attr(not(test), no_std)]
 #![doc = include_str!("../README.md")]
-// Decoding must never panic, whatever arrives on the bus (the tests may unwrap).
-#![cfg_attr(
-    not(test),
-    deny(
-        clippy::unwrap_used,
-        clippy::expect_used,
-        clippy::indexing_slicing,
-        clippy::panic
-    )
-)]
 
 pub mod bus_load;
 pub mod candump;

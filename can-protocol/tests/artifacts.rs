@@ -1,6 +1,14 @@
 //! What the crate writes for other tools: the committed DBC file, the README's bus-load
 //! figures, candump logs; and the frame-length arithmetic behind the budget.
 
+// The workspace lints keep panics off the robot's code paths; a test's helpers may panic.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::panic
+)]
+
 use can_protocol::bus_load::{frame_bits, load, worst_case_bits, write_report, MAX_LOAD};
 use can_protocol::{candump, dbc, CanFrame};
 use embedded_can::{ExtendedId, Frame, Id, StandardId};

@@ -1,6 +1,14 @@
 //! The bus contract through the public API: round trips of every message, rejection of bad
 //! frames with the right error, the receiver's counter checks and counts.
 
+// The workspace lints keep panics off the robot's code paths; a test's helpers may panic.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::panic
+)]
+
 use can_protocol::message::pack_raw;
 use can_protocol::signal::Signal;
 use can_protocol::spec::{self, MessageSpec, MESSAGES};

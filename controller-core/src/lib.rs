@@ -1,15 +1,5 @@
 #![cfg_attr(not(test), no_std)]
 #![doc = include_str!("../README.md")]
-// No panicking paths on the control path (the tests may unwrap).
-#![cfg_attr(
-    not(test),
-    deny(
-        clippy::unwrap_used,
-        clippy::expect_used,
-        clippy::indexing_slicing,
-        clippy::panic
-    )
-)]
 
 pub mod controller;
 pub mod kinematic;

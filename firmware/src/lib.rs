@@ -1,15 +1,5 @@
 #![cfg_attr(not(test), no_std)]
 #![doc = include_str!("../README.md")]
-// No panicking paths in the node (the tests may unwrap).
-#![cfg_attr(
-    not(test),
-    deny(
-        clippy::unwrap_used,
-        clippy::expect_used,
-        clippy::indexing_slicing,
-        clippy::panic
-    )
-)]
 
 pub mod app;
 pub mod brake;

@@ -1,6 +1,14 @@
 //! The node's state machine and safety rules against scripted drives and pose sensor, frame
 //! by frame through can-protocol, one control period per tick.
 
+// The workspace lints keep panics off the robot's code paths; a test's helpers may panic.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::panic
+)]
+
 use can_protocol::{
     decode, CanFrame, ControllerState as State, Drive, DriveCommand, DriveFault, DriveFeedback,
     DriveState, DriveStatus, Message, MissionCommand, Pose, SensorState, SensorStatus, Trajectory,
