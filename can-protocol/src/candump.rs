@@ -51,6 +51,7 @@ pub struct LogLine<'a> {
 
 /// Why a log line could not be read.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum CandumpError {
     /// Not `(seconds.fraction)`.
     BadTimestamp,

@@ -4,6 +4,7 @@ use core::fmt;
 
 /// Why a message could not be encoded. Nothing is sent.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum EncodeError {
     /// A physical value is not finite or outside the signal's range.
     OutOfRange {
@@ -34,6 +35,7 @@ impl core::error::Error for EncodeError {}
 
 /// Why a frame was rejected. A rejected frame is never used.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum DecodeError {
     /// An ID outside the plan (extended IDs are all outside it).
     UnknownId { id: u32, extended: bool },
@@ -77,6 +79,7 @@ impl core::error::Error for DecodeError {}
 
 /// Why a frame that decoded correctly was still dropped by the receiver's counter check.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum SequenceError {
     /// The same counter as the last accepted frame: a repeated (stuck or replayed) frame.
     Repeated { id: u16, counter: u8 },
@@ -105,6 +108,7 @@ impl core::error::Error for SequenceError {}
 
 /// Why the receiver dropped a frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum RxError {
     Decode(DecodeError),
     Sequence(SequenceError),

@@ -333,6 +333,7 @@ impl Payload for ControllerStatus {
 
 /// Any message of the plan.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum Message {
     EmergencyStop(EmergencyStop),
     TorqueCommand(TorqueCommand),

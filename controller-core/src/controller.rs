@@ -70,6 +70,7 @@ pub struct Measurement {
 
 /// The measurement fields, named in errors.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum Field {
     T,
     X,
@@ -104,6 +105,7 @@ impl Field {
 
 /// Why a step gave zero torque.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum StepError {
     NonFinite {
         field: Field,

@@ -113,6 +113,7 @@ impl FlGains {
 
 /// The orienting control of VFO.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum OrientingLaw {
     /// w_c = k_1 e_a + theta_a-dot (Eq. 26, as corrected in model-notes.md).
     Original,
@@ -122,6 +123,7 @@ pub enum OrientingLaw {
 
 /// Which kinematic law produces eta_c.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum KinematicLaw {
     FierroLewis(FlGains),
     Vfo { gains: VfoGains, law: OrientingLaw },

@@ -17,6 +17,7 @@ use crate::velocity::{Shaping, SmcParams, VelocityLaw, VelocityParams};
     derive(serde::Serialize, serde::Deserialize),
     serde(rename_all = "kebab-case")
 )]
+#[non_exhaustive]
 pub enum ControllerKind {
     /// Fierro-Lewis (Eq. 24) + CTM.
     FlCtm,

@@ -13,6 +13,7 @@ use crate::math;
     derive(serde::Serialize, serde::Deserialize),
     serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)
 )]
+#[non_exhaustive]
 pub enum Path {
     /// Counter-clockwise circle about `center` (m) of radius `radius` (m) at `speed` (m/s),
     /// starting at polar angle `phase` (rad).

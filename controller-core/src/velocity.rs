@@ -61,6 +61,7 @@ pub struct SmcParams {
 
 /// CTM alone (sigma = 0) or CTM + SMC.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum VelocityLaw {
     Ctm,
     Smc(SmcParams),

@@ -125,6 +125,7 @@ struct Limits {
 /// `"EmergencyStop"`, `{"FeedbackTimeout": "FR"}`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize))]
+#[non_exhaustive]
 pub enum StopCause {
     /// The host asked to stop.
     Requested,
@@ -339,10 +340,8 @@ impl App {
                 self.pose_at = Some(now);
             }
             Message::YawRate(y) => self.estimator.on_yaw_rate(&y),
-            Message::SensorStatus(s) => {
-                if s.state == SensorState::Valid {
-                    self.sensor_at = Some(now);
-                }
+            Message::SensorStatus(s) if s.state == SensorState::Valid => {
+                self.sensor_at = Some(now);
             }
             Message::MissionCommand(m) => match m {
                 MissionCommand::Select(t) => self.trajectory = Some(t),
@@ -352,6 +351,8 @@ impl App {
             // Our own messages, seen on a bus that echoes them: nothing to do.
             Message::TorqueCommand(_) | Message::DriveControl(_) | Message::ControllerStatus(_) => {
             }
+            // Messages the protocol may add for other nodes (Message is non_exhaustive).
+            _ => {}
         }
     }
 

@@ -503,6 +503,8 @@ impl Scenario {
                 law,
             },
             KinematicLaw::FierroLewis(_) => KinematicLaw::FierroLewis(self.gains.fl),
+            // a law that a later controller-core adds keeps its preset gains
+            other => other,
         };
         let v = &mut c.velocity;
         v.k_eta = [self.gains.k_v, self.gains.k_w];
