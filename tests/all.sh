@@ -35,6 +35,9 @@ cargo fmt --all --check
 step "lints"
 cargo clippy --workspace --all-targets -- -D warnings
 
+step "docs: every public item of controller-core and can-protocol documented (missing_docs), no broken link"
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps
+
 step "the library crates' examples: one controller step loop, one candump decoder"
 cargo run -q -p controller-core --example step
 cargo run -q -p can-protocol --example decode

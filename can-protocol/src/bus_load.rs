@@ -101,6 +101,7 @@ impl Wire {
 /// One message's share of the schedule.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Share {
+    /// The message's name, as in the DBC.
     pub name: &'static str,
     /// First and last ID.
     pub ids: (u16, u16),

@@ -45,7 +45,9 @@ pub fn write_line(
 pub struct LogLine<'a> {
     /// Timestamp, microseconds.
     pub time_us: u64,
+    /// Interface name (`can0`, `vcan0`, `sim0`).
     pub iface: &'a str,
+    /// The frame.
     pub frame: CanFrame,
 }
 
@@ -55,6 +57,7 @@ pub struct LogLine<'a> {
 pub enum CandumpError {
     /// Not `(seconds.fraction)`.
     BadTimestamp,
+    /// No interface name after the timestamp.
     MissingInterface,
     /// No `ID#DATA` field, or text after it.
     BadFrameField,

@@ -8,7 +8,7 @@ macro_rules! bus_enum {
         $(#[$meta])*
         #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
         #[repr(u8)]
-        pub enum $name { $($(#[$vmeta])* $variant),+ }
+        pub enum $name { $($(#[$vmeta])* #[doc = concat!("`", $text, "` in the DBC.")] $variant),+ }
 
         impl $name {
             /// Every value, in raw order.

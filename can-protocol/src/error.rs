@@ -8,13 +8,20 @@ use core::fmt;
 pub enum EncodeError {
     /// A physical value is not finite or outside the signal's range.
     OutOfRange {
+        /// The signal's DBC name.
         signal: &'static str,
+        /// The value asked for, in the signal's unit.
         value: f32,
+        /// The signal's range, in its unit.
         min: f32,
+        /// See `min`.
         max: f32,
     },
     /// The frame type refused the ID or the data (a driver frame type with tighter limits).
-    FrameRejected { id: u16 },
+    FrameRejected {
+        /// The 11-bit ID.
+        id: u16,
+    },
 }
 
 impl fmt::Display for EncodeError {
@@ -38,21 +45,49 @@ impl core::error::Error for EncodeError {}
 #[non_exhaustive]
 pub enum DecodeError {
     /// An ID outside the plan (extended IDs are all outside it).
-    UnknownId { id: u32, extended: bool },
+    UnknownId {
+        /// The ID, 11 or 29 bits.
+        id: u32,
+        /// Whether it is a 29-bit ID.
+        extended: bool,
+    },
     /// A remote frame: the plan has none.
-    RemoteFrame { id: u32 },
+    RemoteFrame {
+        /// The ID, 11 or 29 bits.
+        id: u32,
+    },
     /// The data length differs from the message's fixed length.
     BadLength {
+        /// The 11-bit ID.
         id: u16,
+        /// The message's length, bytes.
         expected: usize,
+        /// The frame's length, bytes.
         got: usize,
     },
     /// The CRC-8 over ID and payload does not match the frame's CRC byte.
-    BadCrc { id: u16, expected: u8, got: u8 },
+    BadCrc {
+        /// The 11-bit ID.
+        id: u16,
+        /// The CRC of the ID and payload.
+        expected: u8,
+        /// The frame's CRC byte.
+        got: u8,
+    },
     /// Bits that no signal uses are not zero.
-    ReservedBits { id: u16, bits: u64 },
+    ReservedBits {
+        /// The 11-bit ID.
+        id: u16,
+        /// The reserved bits that are set (a mask over the 64-bit payload).
+        bits: u64,
+    },
     /// A raw value outside the signal's valid range (or an unnamed enumeration value).
-    OutOfRange { signal: &'static str, raw: i32 },
+    OutOfRange {
+        /// The signal's DBC name.
+        signal: &'static str,
+        /// The raw value on the bus.
+        raw: i32,
+    },
 }
 
 impl fmt::Display for DecodeError {
@@ -82,10 +117,22 @@ impl core::error::Error for DecodeError {}
 #[non_exhaustive]
 pub enum SequenceError {
     /// The same counter as the last accepted frame: a repeated (stuck or replayed) frame.
-    Repeated { id: u16, counter: u8 },
+    Repeated {
+        /// The 11-bit ID.
+        id: u16,
+        /// The repeated counter.
+        counter: u8,
+    },
     /// A counter behind the last accepted one, or further ahead than the allowed loss: a stale,
     /// out-of-order or replayed frame. The next frame in sequence with it is accepted again.
-    Stale { id: u16, expected: u8, got: u8 },
+    Stale {
+        /// The 11-bit ID.
+        id: u16,
+        /// The counter after the last accepted one.
+        expected: u8,
+        /// The frame's counter.
+        got: u8,
+    },
 }
 
 impl fmt::Display for SequenceError {
@@ -110,7 +157,9 @@ impl core::error::Error for SequenceError {}
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[non_exhaustive]
 pub enum RxError {
+    /// The frame itself is bad.
     Decode(DecodeError),
+    /// The frame is good but out of sequence.
     Sequence(SequenceError),
 }
 

@@ -1,5 +1,6 @@
 #![cfg_attr(not(test), no_std)]
 #![doc = include_str!("../README.md")]
+#![warn(missing_docs)]
 
 pub mod bus_load;
 pub mod candump;

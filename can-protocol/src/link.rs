@@ -33,16 +33,25 @@ impl Transmitter {
 /// Frames dropped by the receiver, by reason, and frames accepted. Counts saturate.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct RxStats {
+    /// Frames accepted.
     pub accepted: u32,
     /// Frames missing between accepted ones, from the counter gaps.
     pub lost: u32,
+    /// Dropped: an ID outside the plan.
     pub unknown_id: u32,
+    /// Dropped: a remote frame.
     pub remote: u32,
+    /// Dropped: the wrong data length.
     pub bad_length: u32,
+    /// Dropped: a CRC mismatch.
     pub bad_crc: u32,
+    /// Dropped: reserved bits set.
     pub reserved_bits: u32,
+    /// Dropped: a raw value outside its signal's range.
     pub out_of_range: u32,
+    /// Dropped: a repeated counter.
     pub repeated: u32,
+    /// Dropped: a stale or out-of-order counter.
     pub stale: u32,
 }
 
@@ -81,6 +90,7 @@ impl RxStats {
 /// A frame the receiver accepted.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Received {
+    /// The message it carried.
     pub message: Message,
     /// Frames of this ID missed just before it (counter gap).
     pub lost: u8,

@@ -73,6 +73,7 @@ fn drive_of(instance: u16) -> Result<Drive, DecodeError> {
 /// stops on any frame with this ID even when its payload does not decode.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EmergencyStop {
+    /// The node that sent the stop.
     pub source: Node,
 }
 
@@ -114,7 +115,9 @@ impl Payload for TorqueCommand {
 /// One drive's state, speed and torque, sent every control cycle.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DriveFeedback {
+    /// The drive that sends it.
     pub drive: Drive,
+    /// Its state.
     pub state: DriveState,
     /// Wheel speed, rad/s, 0.01 rad/s resolution, [-40.96, 40.95].
     pub speed_radps: f32,
@@ -150,8 +153,11 @@ impl Payload for DriveFeedback {
 /// One drive's heartbeat, 10 Hz.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DriveStatus {
+    /// The drive that sends it.
     pub drive: Drive,
+    /// Its state.
     pub state: DriveState,
+    /// Its latched fault (`None` when there is none).
     pub fault: DriveFault,
     /// Wheel angle within one revolution, rad, 1e-4 rad resolution, [0, 2 pi].
     pub angle_rad: f32,
@@ -180,7 +186,9 @@ impl Payload for DriveStatus {
 /// Enable, disable or clear the fault of one drive.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DriveControl {
+    /// The drive it addresses.
     pub drive: Drive,
+    /// What the drive is to do.
     pub command: DriveCommand,
 }
 
@@ -249,6 +257,7 @@ impl Payload for YawRate {
 /// The pose sensor's heartbeat, 10 Hz.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SensorStatus {
+    /// Whether its measurements are valid.
     pub state: SensorState,
 }
 
@@ -267,8 +276,11 @@ impl Payload for SensorStatus {
 /// What the host asks of the controller.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum MissionCommand {
+    /// Stop tracking and brake to standstill.
     Stop,
+    /// Start tracking the selected trajectory.
     Start,
+    /// Select the trajectory to track next.
     Select(Trajectory),
 }
 
@@ -304,6 +316,7 @@ impl Payload for MissionCommand {
 /// The controller's report to the host, 10 Hz.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ControllerStatus {
+    /// The node's state.
     pub state: ControllerState,
     /// Position error |e_p|, m, 1 mm resolution, [0, 65.535].
     pub pos_err_m: f32,
@@ -335,15 +348,25 @@ impl Payload for ControllerStatus {
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[non_exhaustive]
 pub enum Message {
+    /// ID 0x000, any node: stop now.
     EmergencyStop(EmergencyStop),
+    /// ID 0x010, the controller: the four wheel torques.
     TorqueCommand(TorqueCommand),
+    /// IDs 0x020-0x023, each drive: speed, torque and state every period.
     DriveFeedback(DriveFeedback),
+    /// ID 0x030, the pose sensor: the COM pose.
     Pose(Pose),
+    /// ID 0x031, the pose sensor: the yaw rate.
     YawRate(YawRate),
+    /// IDs 0x040-0x043, the controller: enable or disable a drive, or clear its fault.
     DriveControl(DriveControl),
+    /// ID 0x050, the host: select a trajectory, start, stop.
     MissionCommand(MissionCommand),
+    /// ID 0x060, the controller: its state and tracking errors at 10 Hz.
     ControllerStatus(ControllerStatus),
+    /// IDs 0x070-0x073, each drive: its heartbeat at 10 Hz.
     DriveStatus(DriveStatus),
+    /// ID 0x074, the pose sensor: its heartbeat at 10 Hz.
     SensorStatus(SensorStatus),
 }
 
@@ -453,7 +476,9 @@ pub fn pack_raw<F: Frame>(
 /// A frame that passed decoding, with its rolling counter when it has one.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Decoded {
+    /// The message.
     pub message: Message,
+    /// Its rolling counter, for messages with E2E protection.
     pub counter: Option<u8>,
 }
 

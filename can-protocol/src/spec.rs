@@ -10,15 +10,25 @@ use crate::signal::{union_mask, Signal};
 /// The ID plan: 11-bit IDs, lower wins arbitration. Per-drive messages use four consecutive IDs
 /// from the one given (FL, RL, FR, RR), the heartbeats `0x070 + node`.
 pub mod id {
+    /// Any node: the emergency stop (wins every arbitration).
     pub const EMERGENCY_STOP: u16 = 0x000;
+    /// The controller's torque command.
     pub const TORQUE_COMMAND: u16 = 0x010;
+    /// The drives' feedback, FL (+1 RL, +2 FR, +3 RR).
     pub const DRIVE_FEEDBACK: u16 = 0x020;
+    /// The pose sensor's pose.
     pub const POSE: u16 = 0x030;
+    /// The pose sensor's yaw rate.
     pub const YAW_RATE: u16 = 0x031;
+    /// The controller's drive control, FL (+1 RL, +2 FR, +3 RR).
     pub const DRIVE_CONTROL: u16 = 0x040;
+    /// The host's mission command.
     pub const MISSION_COMMAND: u16 = 0x050;
+    /// The controller's status.
     pub const CONTROLLER_STATUS: u16 = 0x060;
+    /// The drives' heartbeats, FL (+1 RL, +2 FR, +3 RR).
     pub const DRIVE_STATUS: u16 = 0x070;
+    /// The pose sensor's heartbeat.
     pub const SENSOR_STATUS: u16 = 0x074;
 }
 
@@ -36,6 +46,7 @@ pub enum Rate {
 /// Who sends a message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Sender {
+    /// A single node.
     Node(Node),
     /// Each drive sends its own instance.
     EachDrive,
@@ -56,11 +67,15 @@ pub struct MessageSpec {
     pub len: usize,
     /// Carries the E2E CRC (byte 0) and rolling counter (low nibble of byte 1).
     pub e2e: bool,
+    /// Who sends it.
     pub sender: Sender,
+    /// Who acts on it.
     pub receivers: &'static [Node],
+    /// How often it is sent.
     pub rate: Rate,
     /// The payload's own signals (the E2E signals come on top, see [`E2E_SIGNALS`]).
     pub signals: &'static [Signal],
+    /// What it is for (the DBC comment).
     pub comment: &'static str,
 }
 
@@ -99,10 +114,12 @@ const CONTROLLER: &[Node] = &[Node::Controller];
 const CONTROLLER_HOST: &[Node] = &[Node::Controller, Node::Host];
 
 // Emergency stop, ID 0x000.
+/// The emergency stop's sending node.
 pub const ESTOP_SOURCE: Signal =
     Signal::enumerated("Source", 0, 8, Node::NAMES, "node that sent the stop");
 
 // Torque command, one frame for the four drives.
+/// The torque command's four torques, FL, RL, FR, RR.
 pub const TORQUE: [Signal; 4] = [
     torque_signal("Torque_FL", 16),
     torque_signal("Torque_RL", 28),
@@ -124,8 +141,10 @@ const fn torque_signal(name: &'static str, start: u32) -> Signal {
 // The 4 bits the state had are state (2 bits: 3 values), the speed's range flag and one more
 // speed bit: the speed's range covers the motor's no-load speed (30 rad/s) with margin, and a
 // speed beyond it is sent at the range end, flagged, instead of not at all.
+/// The drive feedback's drive state.
 pub const FEEDBACK_STATE: Signal =
     Signal::enumerated("State", 12, 2, DriveState::NAMES, "drive state");
+/// The drive feedback's flag: the speed was past its range and is sent at the range end.
 pub const FEEDBACK_SPEED_CLAMPED: Signal = Signal::enumerated(
     "SpeedClamped",
     14,
@@ -133,6 +152,7 @@ pub const FEEDBACK_SPEED_CLAMPED: Signal = Signal::enumerated(
     &["InRange", "Clamped"],
     "the wheel speed was beyond the Speed range and is sent at its end: not to be trusted",
 );
+/// The drive feedback's wheel speed.
 pub const FEEDBACK_SPEED: Signal = Signal::signed(
     "Speed",
     15,
@@ -141,6 +161,7 @@ pub const FEEDBACK_SPEED: Signal = Signal::signed(
     "rad/s",
     "wheel speed from the encoder, + forward",
 );
+/// The drive feedback's applied torque.
 pub const FEEDBACK_TORQUE: Signal = Signal::signed(
     "Torque",
     28,
@@ -151,8 +172,10 @@ pub const FEEDBACK_TORQUE: Signal = Signal::signed(
 );
 
 // Drive status, the drives' heartbeat.
+/// The drive heartbeat's state.
 pub const STATUS_STATE: Signal =
     Signal::enumerated("State", 12, 4, DriveState::NAMES, "drive state");
+/// The drive heartbeat's latched fault.
 pub const STATUS_FAULT: Signal = Signal::enumerated(
     "Fault",
     16,
@@ -160,6 +183,7 @@ pub const STATUS_FAULT: Signal = Signal::enumerated(
     DriveFault::NAMES,
     "fault code, None unless Fault",
 );
+/// The drive heartbeat's wheel angle.
 pub const STATUS_ANGLE: Signal = Signal::ranged(
     "Angle",
     24,
@@ -173,6 +197,7 @@ pub const STATUS_ANGLE: Signal = Signal::ranged(
 );
 
 // Drive control.
+/// The drive control's command.
 pub const DRIVE_COMMAND: Signal = Signal::enumerated(
     "Command",
     12,
@@ -182,6 +207,7 @@ pub const DRIVE_COMMAND: Signal = Signal::enumerated(
 );
 
 // Pose.
+/// The pose's heading.
 pub const POSE_THETA: Signal = Signal::ranged(
     "Theta",
     12,
@@ -193,19 +219,25 @@ pub const POSE_THETA: Signal = Signal::ranged(
     "rad",
     "heading of the body x axis, [-pi, pi]",
 );
+/// The pose's X.
 pub const POSE_X: Signal = Signal::signed("X", 28, 18, 0.00025, "m", "COM position, world X");
+/// The pose's Y.
 pub const POSE_Y: Signal = Signal::signed("Y", 46, 18, 0.00025, "m", "COM position, world Y");
 
 // Yaw rate.
+/// The yaw rate.
 pub const YAW_RATE: Signal = Signal::signed("YawRate", 16, 16, 0.001, "rad/s", "yaw rate w");
 
 // Pose sensor heartbeat.
+/// The pose sensor heartbeat's state.
 pub const SENSOR_STATE: Signal =
     Signal::enumerated("State", 12, 4, SensorState::NAMES, "pose sensor state");
 
 // Mission command.
+/// The mission command's action.
 pub const MISSION_ACTION: Signal =
     Signal::enumerated("Action", 12, 4, MissionAction::NAMES, "what the host asks");
+/// The mission command's trajectory.
 pub const MISSION_TRAJECTORY: Signal = Signal::enumerated(
     "Trajectory",
     16,
@@ -215,8 +247,10 @@ pub const MISSION_TRAJECTORY: Signal = Signal::enumerated(
 );
 
 // Controller status.
+/// The controller status's state.
 pub const CONTROLLER_STATE: Signal =
     Signal::enumerated("State", 12, 4, ControllerState::NAMES, "controller state");
+/// The controller status's position error.
 pub const POS_ERROR: Signal = Signal::unsigned(
     "PosError",
     16,
@@ -225,6 +259,7 @@ pub const POS_ERROR: Signal = Signal::unsigned(
     "m",
     "tracking position error |e_p|",
 );
+/// The controller status's heading error.
 pub const HEADING_ERROR: Signal = Signal::ranged(
     "HeadingError",
     32,
@@ -236,6 +271,7 @@ pub const HEADING_ERROR: Signal = Signal::ranged(
     "rad",
     "tracking heading error |e_theta|, [0, pi]",
 );
+/// The controller status's count of deadline overruns.
 pub const OVERRUNS: Signal = Signal::unsigned(
     "DeadlineOverruns",
     48,
@@ -259,6 +295,7 @@ pub const MESSAGES: [&MessageSpec; 10] = [
     &SENSOR_STATUS,
 ];
 
+/// The emergency stop.
 pub const EMERGENCY_STOP: MessageSpec = MessageSpec {
     name: "EmergencyStop",
     id: id::EMERGENCY_STOP,
@@ -271,6 +308,7 @@ pub const EMERGENCY_STOP: MessageSpec = MessageSpec {
     signals: &[ESTOP_SOURCE],
     comment: "zero torque now; any frame on this ID stops, whatever its payload",
 };
+/// The torque command.
 pub const TORQUE_COMMAND: MessageSpec = MessageSpec {
     name: "TorqueCommand",
     id: id::TORQUE_COMMAND,
@@ -283,6 +321,7 @@ pub const TORQUE_COMMAND: MessageSpec = MessageSpec {
     signals: &TORQUE,
     comment: "torque set-points of all four drives",
 };
+/// The drive feedback (per drive).
 pub const DRIVE_FEEDBACK: MessageSpec = MessageSpec {
     name: "DriveFeedback",
     id: id::DRIVE_FEEDBACK,
@@ -301,6 +340,7 @@ pub const DRIVE_FEEDBACK: MessageSpec = MessageSpec {
     comment:
         "state, speed (flagged when beyond its range) and torque of one drive, every control cycle",
 };
+/// The pose.
 pub const POSE: MessageSpec = MessageSpec {
     name: "Pose",
     id: id::POSE,
@@ -313,6 +353,7 @@ pub const POSE: MessageSpec = MessageSpec {
     signals: &[POSE_THETA, POSE_X, POSE_Y],
     comment: "measured pose of the COM",
 };
+/// The yaw rate.
 pub const YAW_RATE_MSG: MessageSpec = MessageSpec {
     name: "YawRate",
     id: id::YAW_RATE,
@@ -325,6 +366,7 @@ pub const YAW_RATE_MSG: MessageSpec = MessageSpec {
     signals: &[YAW_RATE],
     comment: "measured yaw rate",
 };
+/// The drive control (per drive).
 pub const DRIVE_CONTROL: MessageSpec = MessageSpec {
     name: "DriveControl",
     id: id::DRIVE_CONTROL,
@@ -337,6 +379,7 @@ pub const DRIVE_CONTROL: MessageSpec = MessageSpec {
     signals: &[DRIVE_COMMAND],
     comment: "enable, disable or clear the fault of one drive",
 };
+/// The mission command.
 pub const MISSION_COMMAND: MessageSpec = MessageSpec {
     name: "MissionCommand",
     id: id::MISSION_COMMAND,
@@ -349,6 +392,7 @@ pub const MISSION_COMMAND: MessageSpec = MessageSpec {
     signals: &[MISSION_ACTION, MISSION_TRAJECTORY],
     comment: "select a trajectory, start or stop tracking",
 };
+/// The controller status.
 pub const CONTROLLER_STATUS: MessageSpec = MessageSpec {
     name: "ControllerStatus",
     id: id::CONTROLLER_STATUS,
@@ -361,6 +405,7 @@ pub const CONTROLLER_STATUS: MessageSpec = MessageSpec {
     signals: &[CONTROLLER_STATE, POS_ERROR, HEADING_ERROR, OVERRUNS],
     comment: "controller state, tracking error and deadline overruns",
 };
+/// The drive heartbeat (per drive).
 pub const DRIVE_STATUS: MessageSpec = MessageSpec {
     name: "DriveStatus",
     id: id::DRIVE_STATUS,
@@ -373,6 +418,7 @@ pub const DRIVE_STATUS: MessageSpec = MessageSpec {
     signals: &[STATUS_STATE, STATUS_FAULT, STATUS_ANGLE],
     comment: "heartbeat of one drive: state, fault code and wheel angle",
 };
+/// The pose sensor heartbeat.
 pub const SENSOR_STATUS: MessageSpec = MessageSpec {
     name: "SensorStatus",
     id: id::SENSOR_STATUS,
@@ -439,6 +485,7 @@ impl MessageSpec {
 /// A standard ID's place in the plan.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Location {
+    /// The message whose ID it is.
     pub spec: &'static MessageSpec,
     /// The payload bits its signals use (see [`MessageSpec::used_bits`]).
     pub used_bits: u64,

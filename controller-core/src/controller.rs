@@ -16,11 +16,15 @@ use core::fmt;
 pub struct ControllerConfig {
     /// The controller's (nominal) model of the vehicle.
     pub vehicle: VehicleParams,
+    /// The kinematic law and its gains.
     pub kinematic: KinematicLaw,
+    /// The velocity level: CTM or CTM + SMC, its gains and shaping.
     pub velocity: VelocityParams,
+    /// The reference path.
     pub path: Path,
     /// Control period, s.
     pub dt: f32,
+    /// The bounds a measurement must be within (else the step gives zero torque).
     pub limits: InputLimits,
     /// Bounds on the kinematic command and its rates.
     pub commands: CommandLimits,
@@ -62,6 +66,7 @@ impl InputLimits {
 pub struct Measurement {
     /// Time since the start of the trajectory, s.
     pub t: f32,
+    /// Pose and body velocities of the COM.
     pub state: RobotState,
     /// Wheel speeds [fl, rl, fr, rr], rad/s (the traction control compares them with the
     /// body's speed at each wheel).
@@ -72,20 +77,32 @@ pub struct Measurement {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[non_exhaustive]
 pub enum Field {
+    /// Time `t`, s.
     T,
+    /// COM position `x`, m.
     X,
+    /// COM position `y`, m.
     Y,
+    /// Heading `theta`, rad.
     Theta,
+    /// Forward speed `v_x`, m/s.
     Vx,
+    /// Yaw rate `w`, rad/s.
     W,
+    /// Lateral speed `v_y`, m/s.
     Vy,
+    /// Front-left wheel speed, rad/s.
     OmegaFl,
+    /// Rear-left wheel speed, rad/s.
     OmegaRl,
+    /// Front-right wheel speed, rad/s.
     OmegaFr,
+    /// Rear-right wheel speed, rad/s.
     OmegaRr,
 }
 
 impl Field {
+    /// Its name in messages (`v_x`, `omega_fl`).
     pub fn name(self) -> &'static str {
         match self {
             Field::T => "t",
@@ -107,13 +124,20 @@ impl Field {
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[non_exhaustive]
 pub enum StepError {
+    /// A measured value is NaN or infinite.
     NonFinite {
+        /// Which.
         field: Field,
+        /// Its value.
         value: f32,
     },
+    /// A measured value is outside its bound (`InputLimits`).
     OutOfRange {
+        /// Which.
         field: Field,
+        /// Its value.
         value: f32,
+        /// The bound on its magnitude.
         limit: f32,
     },
     /// The computation produced a non-finite torque (never seen; guarded all the same).
@@ -148,8 +172,11 @@ impl core::error::Error for StepError {}
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct ConfigError {
+    /// Its path in [`ControllerConfig`] (`vehicle.m`, `velocity.law.rho_v`, `dt`).
     pub field: &'static str,
+    /// The value.
     pub value: f32,
+    /// What it must be.
     pub requirement: &'static str,
 }
 
@@ -168,8 +195,11 @@ impl core::error::Error for ConfigError {}
 /// What one step computed besides the torques.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Diagnostics {
+    /// The reference at the step's time.
     pub reference: Reference,
+    /// What the kinematic level computed.
     pub kinematic: KinematicOutput,
+    /// What the velocity level computed.
     pub velocity: VelocityOutput,
     /// Wheel torques [fl, rl, fr, rr] after the traction control (what the step returns), N m.
     pub tau: [f32; 4],
@@ -185,13 +215,16 @@ pub struct Step {
     /// The reference COM pose q_d = [X_d, Y_d, theta_d] the step tracked (m, rad); zero on an
     /// error. For status reports of the tracking error.
     pub q_d: [f32; 3],
+    /// `Err` when the step refused its measurement or its result (the torques are then zero).
     pub outcome: Result<(), StepError>,
 }
 
 /// Fixed-size state of the whole controller.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct ControllerState {
+    /// The kinematic level's state.
     pub kinematic: KinematicState,
+    /// The velocity level's state.
     pub velocity: VelocityState,
 }
 
@@ -207,6 +240,7 @@ pub struct Controller {
 }
 
 impl Controller {
+    /// A controller at rest, or the first value of `config` that cannot work.
     pub fn new(config: ControllerConfig) -> Result<Self, ConfigError> {
         config.validate()?;
         Ok(Self {
@@ -217,6 +251,7 @@ impl Controller {
         })
     }
 
+    /// Its state after the last step.
     pub fn state(&self) -> &ControllerState {
         &self.state
     }

@@ -12,10 +12,15 @@ pub const H_STAR_MIN: f32 = 1e-4;
 /// Robot pose q = [X, Y, theta] (COM, m and rad) and body velocities eta = [v_x, w] (m/s, rad/s).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct RobotState {
+    /// COM position X, m.
     pub x: f32,
+    /// COM position Y, m.
     pub y: f32,
+    /// Heading theta, rad.
     pub theta: f32,
+    /// Forward speed v_x, m/s.
     pub v_x: f32,
+    /// Yaw rate w, rad/s.
     pub w: f32,
     /// Lateral speed of the COM in the body frame, m/s: d w where the paper's ICR constraint
     /// holds (Eq. 4); the crab feedforward learns from how far it is off.
@@ -98,12 +103,16 @@ pub fn crab_feedforward(
     serde(deny_unknown_fields)
 )]
 pub struct FlGains {
+    /// k_1 of Eq. 24, 1/s.
     pub k_1: f32,
+    /// k_2 of Eq. 24, 1/m^2.
     pub k_2: f32,
+    /// k_3 of Eq. 24, 1/s.
     pub k_3: f32,
 }
 
 impl FlGains {
+    /// The gains of the Fierro-Lewis baseline here.
     pub const DEFAULT: Self = Self {
         k_1: 2.0,
         k_2: 16.0,
@@ -125,8 +134,15 @@ pub enum OrientingLaw {
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[non_exhaustive]
 pub enum KinematicLaw {
+    /// Fierro-Lewis (Eq. 24), the baseline.
     FierroLewis(FlGains),
-    Vfo { gains: VfoGains, law: OrientingLaw },
+    /// Vector field orientation (Eqs. 25-30).
+    Vfo {
+        /// k_c, k_1, k_2, k_3 and the crab feedforward's rate.
+        gains: VfoGains,
+        /// The orienting law: the original (Eq. 26) or the multi-parameter one (Eq. 30).
+        law: OrientingLaw,
+    },
 }
 
 /// State carried by the kinematic level between steps.
@@ -226,6 +242,7 @@ pub struct KinematicOutput {
     pub e_a: f32,
     /// Auxiliary angle theta_a, rad (Eq. 28), and its time derivative, rad/s.
     pub theta_a: f32,
+    /// d theta_a / dt, rad/s.
     pub theta_a_dot: f32,
     /// COG position error e_c (Eq. 25), m.
     pub e_c: [f32; 2],

@@ -144,7 +144,10 @@ pub enum Sign {
     Hard,
     /// Boundary layer of half-width `width` (same unit as the argument): `sat(s / width)`,
     /// linear inside the layer, +-1 outside.
-    Boundary { width: f32 },
+    Boundary {
+        /// Half-width of the layer, > 0.
+        width: f32,
+    },
 }
 
 impl Sign {
@@ -165,6 +168,7 @@ impl Sign {
         }
     }
 
+    /// The sign of `s`: `sgn(s)`, or `sat(s / width)` in a boundary layer.
     pub fn of(self, s: f32) -> f32 {
         match self {
             Sign::Hard => {

@@ -30,6 +30,7 @@ pub enum ControllerKind {
 }
 
 impl ControllerKind {
+    /// Every kind, in the order of the paper's comparison.
     pub const ALL: [ControllerKind; 4] = [Self::FlCtm, Self::VfoCtm, Self::VfoSmc, Self::VfoPidSmc];
 
     /// The name used on the command line and in logs.
@@ -42,6 +43,7 @@ impl ControllerKind {
         }
     }
 
+    /// The kind of this [`ControllerKind::name`].
     pub fn from_name(name: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|k| k.name() == name)
     }

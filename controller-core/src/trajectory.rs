@@ -18,22 +18,32 @@ pub enum Path {
     /// Counter-clockwise circle about `center` (m) of radius `radius` (m) at `speed` (m/s),
     /// starting at polar angle `phase` (rad).
     Circle {
+        /// Centre, m.
         center: [f32; 2],
+        /// Radius, m.
         radius: f32,
+        /// Polar angle of the start, rad.
         phase: f32,
+        /// Speed, m/s.
         speed: f32,
     },
     /// Lemniscate of Gerono about `center`: x = A sin(W t), y = A/2 sin(2 W t), W = 2 pi / period;
     /// `half_width` A in m, `period` in s. Its speed stays between A W and A W sqrt(2).
     FigureEight {
+        /// Centre, m.
         center: [f32; 2],
+        /// Half-width A, m.
         half_width: f32,
+        /// One loop, s.
         period: f32,
     },
     /// Straight line from `start` (m) along `heading` (rad) at `speed` (m/s).
     Line {
+        /// Start, m.
         start: [f32; 2],
+        /// Heading, rad.
         heading: f32,
+        /// Speed, m/s.
         speed: f32,
     },
 }
@@ -73,9 +83,11 @@ pub struct Reference {
     pub q_cd: [f32; 2],
     /// Reference velocities eta_d = [v_d, w_d] (Eq. 22), m/s and rad/s.
     pub v_d: f32,
+    /// See `v_d`.
     pub w_d: f32,
     /// Their derivatives, m/s^2 and rad/s^2.
     pub v_d_dot: f32,
+    /// See `v_d_dot`.
     pub w_d_dot: f32,
 }
 

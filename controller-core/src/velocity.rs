@@ -26,7 +26,9 @@ pub struct Shaping {
 /// State of one shaped signal: the low-pass filter output and the shaped output.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct ShapedState {
+    /// The low-pass filter's output.
     pub filtered: f32,
+    /// The shaped output: rate-limited and saturated.
     pub out: f32,
 }
 
@@ -51,11 +53,13 @@ pub fn shape(p: &Shaping, st: &ShapedState, x: f32, dt: f32) -> ShapedState {
 pub struct SmcParams {
     /// rho_v, m/s^2, and rho_w, rad/s^2 (Eq. 39; the paper: 100 and 225 = rho_v c m / I).
     pub rho_v: f32,
+    /// See `rho_v`.
     pub rho_w: f32,
     /// The switching function: the paper's sgn, or a boundary layer.
     pub sign: Sign,
     /// Shaping of sigma_v (m/s^2) and sigma_w (rad/s^2).
     pub sigma_v: Shaping,
+    /// See `sigma_v`.
     pub sigma_w: Shaping,
 }
 
@@ -63,7 +67,9 @@ pub struct SmcParams {
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[non_exhaustive]
 pub enum VelocityLaw {
+    /// The computed torque method alone (sigma = 0).
     Ctm,
+    /// CTM plus the shaped sliding-mode term.
     Smc(SmcParams),
 }
 
@@ -72,6 +78,7 @@ pub enum VelocityLaw {
 pub struct VelocityParams {
     /// K_eta = diag(k_v, k_w), 1/s (Eq. 34; the paper: diag(10, 10)).
     pub k_eta: [f32; 2],
+    /// CTM, or CTM + SMC with its parameters.
     pub law: VelocityLaw,
     /// Shaping of each side force F_L, F_R, N.
     pub force: Shaping,
@@ -88,8 +95,11 @@ pub struct VelocityParams {
 pub struct VelocityState {
     /// Low-pass filtered eta_c of the previous step (filtered differentiation).
     pub eta_c_filtered: [f32; 2],
+    /// The shaped sliding-mode terms [sigma_v, sigma_w].
     pub sigma: [ShapedState; 2],
+    /// The shaped side forces [F_L, F_R].
     pub force: [ShapedState; 2],
+    /// Whether a step has run (the first one starts the filters at their input).
     pub started: bool,
 }
 

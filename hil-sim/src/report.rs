@@ -134,7 +134,7 @@ pub struct BusSummary<'a> {
 
 /// A finished bus run.
 pub struct BusRun {
-    /// Every row, when asked for ([`Keep::all_in_memory`]).
+    /// Every row, when asked for ([`crate::record::Keep::all_in_memory`]).
     pub rows: Vec<Row>,
     pub summary: Summary,
     pub report: BusReport,

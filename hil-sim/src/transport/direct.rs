@@ -15,7 +15,7 @@ use controller_core::{Controller, Measurement};
 
 /// A finished run.
 pub struct Run {
-    /// Every row, when asked for ([`Keep::all_in_memory`]).
+    /// Every row, when asked for ([`crate::record::Keep::all_in_memory`]).
     pub rows: Vec<Row>,
     pub summary: Summary,
     pub plots: PlotRows,
