@@ -7,6 +7,7 @@ macro_rules! bus_enum {
     ($(#[$meta:meta])* $name:ident { $($(#[$vmeta:meta])* $variant:ident = $text:literal),+ $(,)? }) => {
         $(#[$meta])*
         #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+        #[cfg_attr(feature = "defmt", derive(defmt::Format))]
         #[repr(u8)]
         pub enum $name { $($(#[$vmeta])* #[doc = concat!("`", $text, "` in the DBC.")] $variant),+ }
 

@@ -4,6 +4,7 @@ use core::fmt;
 
 /// Why a message could not be encoded. Nothing is sent.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
 #[non_exhaustive]
 pub enum EncodeError {
     /// A physical value is not finite or outside the signal's range.
@@ -42,6 +43,7 @@ impl core::error::Error for EncodeError {}
 
 /// Why a frame was rejected. A rejected frame is never used.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
 #[non_exhaustive]
 pub enum DecodeError {
     /// An ID outside the plan (extended IDs are all outside it).
@@ -114,6 +116,7 @@ impl core::error::Error for DecodeError {}
 
 /// Why a frame that decoded correctly was still dropped by the receiver's counter check.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
 #[non_exhaustive]
 pub enum SequenceError {
     /// The same counter as the last accepted frame: a repeated (stuck or replayed) frame.
@@ -155,6 +158,7 @@ impl core::error::Error for SequenceError {}
 
 /// Why the receiver dropped a frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
 #[non_exhaustive]
 pub enum RxError {
     /// The frame itself is bad.

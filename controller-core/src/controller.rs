@@ -75,6 +75,7 @@ pub struct Measurement {
 
 /// The measurement fields, named in errors.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
 #[non_exhaustive]
 pub enum Field {
     /// Time `t`, s.
@@ -122,6 +123,7 @@ impl Field {
 
 /// Why a step gave zero torque.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
 #[non_exhaustive]
 pub enum StepError {
     /// A measured value is NaN or infinite.
@@ -171,6 +173,7 @@ impl core::error::Error for StepError {}
 /// A configuration value that cannot work.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize))]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct ConfigError {
     /// Its path in [`ControllerConfig`] (`vehicle.m`, `velocity.law.rho_v`, `dt`).
     pub field: &'static str,

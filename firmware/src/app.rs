@@ -125,6 +125,7 @@ struct Limits {
 /// `"EmergencyStop"`, `{"FeedbackTimeout": "FR"}`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize))]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
 #[non_exhaustive]
 pub enum StopCause {
     /// The host asked to stop.

@@ -147,7 +147,7 @@ mod mcu {
                 defmt::info!(
                     "state {} (cause {}), rx overflows {}",
                     state.name(),
-                    defmt::Debug2Format(&app.cause()),
+                    app.cause(),
                     RX_OVERFLOWS.load(Ordering::Relaxed)
                 );
             }
