@@ -29,7 +29,7 @@ awk -v min="$min" -v max="$max" -v base="$baseline" 'BEGIN {
     ceiling = 8500
     fits = max <= ceiling && ratio <= 1.25
     drift = max > base * 1.05 ? "over" : (max < base * 0.95 ? "under" : "")
-    printf "timing budget: max %d <= %d and max/min %.3f <= 1.25: %s\n", max, ceiling, ratio, fits ? "ok" : "FAILED"
+    printf "timing budget (the board build, without the simulator diagnostics): max %d <= %d and max/min %.3f <= 1.25: %s\n", max, ceiling, ratio, fits ? "ok" : "FAILED"
     if (drift != "")
         printf "timing baseline: max %d is more than 5 %% %s tests/timing-budget/baseline-max (%d): FAILED (commit the new max there, with the reason)\n", max, drift, base
     else

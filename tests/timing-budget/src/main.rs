@@ -241,6 +241,14 @@ fn main() -> ! {
     }
     counts.sort_unstable();
     hprintln!(
+        "build: {}",
+        if cfg!(feature = "sim-diagnostics") {
+            "the simulator's App (with sim-diagnostics: the per-tick diagnostics for its log)"
+        } else {
+            "the board's App (without the simulator's diagnostics)"
+        }
+    );
+    hprintln!(
         "control_step instructions: min={} median={} max={}",
         counts[0],
         counts[CYCLES / 2],
