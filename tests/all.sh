@@ -34,6 +34,7 @@ cargo fmt --all --check
 
 step "lints"
 cargo clippy --workspace --all-targets -- -D warnings
+for crate in hil-sim controller-core can-protocol firmware; do python3 tests/module-cycles.py $crate/src; done
 
 step "docs: every public item of controller-core and can-protocol documented (missing_docs), no broken link"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps
