@@ -20,12 +20,9 @@ pub const CHATTER_TAU_S: f32 = 0.05;
 /// did not reach is NaN, written as null in summary.json, and `null_reasons` says why.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
-    pub preset: String,
-    pub controller: ControllerKind,
-    pub perturbation: f64,
-    pub plant: PlantModel,
-    pub duration_s: f64,
-    pub control_rate_hz: f64,
+    /// Which run (flattened: `preset`, `controller`, ... at the top of summary.json).
+    #[serde(flatten)]
+    pub run: RunInfo,
     /// RMS of the true COG position error |q_cd - q_c| over the steady window, m.
     pub steady_rms_pos_err_m: f64,
     /// RMS of the wrapped heading error theta_d - theta over the steady window, rad.
@@ -67,15 +64,22 @@ pub struct Summary {
 /// Window of the moving average in the crab-angle floor, s.
 pub const CRAB_AVERAGE_S: f64 = 1.0;
 
-/// What the summary needs to know of a run (`Scenario::setup`).
-#[derive(Clone, Debug, PartialEq)]
-pub struct RunSetup {
+/// Which run a summary is of.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunInfo {
     pub preset: String,
     pub controller: ControllerKind,
     pub perturbation: f64,
     pub plant: PlantModel,
     pub duration_s: f64,
     pub control_rate_hz: f64,
+}
+
+/// What the summary needs to know of a run (`Scenario::setup`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunSetup {
+    /// Which run.
+    pub info: RunInfo,
     /// The controller's nominal vehicle.
     pub vehicle: VehicleParams,
     /// The side forces' saturation, N.
@@ -162,10 +166,10 @@ pub struct Tally {
 impl Tally {
     /// For a run of `expected` rows (ticks).
     pub fn new(setup: &RunSetup, expected: u64) -> Self {
-        let crab_len = ((CRAB_AVERAGE_S * setup.control_rate_hz).round() as usize).max(1);
+        let crab_len = ((CRAB_AVERAGE_S * setup.info.control_rate_hz).round() as usize).max(1);
         Self {
             d: setup.vehicle.d as f64,
-            dt: (1.0 / setup.control_rate_hz) as f32,
+            dt: (1.0 / setup.info.control_rate_hz) as f32,
             wheel_r: setup.vehicle.r,
             force_limit_n: setup.force_limit_n,
             tau_max: setup.tau_max_nm,
@@ -282,12 +286,7 @@ impl Tally {
             }
         }
         Summary {
-            preset: setup.preset.clone(),
-            controller: setup.controller,
-            perturbation: setup.perturbation,
-            plant: setup.plant,
-            duration_s: setup.duration_s,
-            control_rate_hz: setup.control_rate_hz,
+            run: setup.info.clone(),
             steady_rms_pos_err_m: steady((self.pos_sq / n_steady).sqrt()),
             steady_rms_heading_err_rad: steady((self.heading_sq / n_steady).sqrt()),
             max_pos_err_m: any(self.max_pos),

@@ -3,7 +3,7 @@
 //! key. Unknown keys, wrong types and bad values are errors that name the key.
 
 pub use crate::error::ScenarioError;
-use crate::metrics::RunSetup;
+use crate::metrics::{RunInfo, RunSetup};
 use crate::nodes::babbler::Babbler;
 use crate::world::drive::DriveParams;
 use crate::world::plant::{PlantModel, TyreParams};
@@ -469,12 +469,14 @@ impl Scenario {
     /// What the summary needs to know of this run.
     pub fn setup(&self) -> RunSetup {
         RunSetup {
-            preset: self.preset.clone(),
-            controller: self.controller,
-            perturbation: self.perturbation,
-            plant: self.plant.model,
-            duration_s: self.duration_s,
-            control_rate_hz: self.control_rate_hz,
+            info: RunInfo {
+                preset: self.preset.clone(),
+                controller: self.controller,
+                perturbation: self.perturbation,
+                plant: self.plant.model,
+                duration_s: self.duration_s,
+                control_rate_hz: self.control_rate_hz,
+            },
             vehicle: self.vehicle,
             force_limit_n: self.shaping.force.limit,
             tau_max_nm: self.drive.tau_max_nm as f32,

@@ -64,9 +64,9 @@ pub fn markdown(rows: &[Summary]) -> String {
     for r in rows {
         s += &format!(
             "| {} | {} | {} | {:.4} | {:.4} | {:.4} | {:.4} | {:.3} | {} | {:.1} | {:.1} | {:.1} % | {:.4} |\n",
-            r.preset,
-            r.controller.name(),
-            r.perturbation,
+            r.run.preset,
+            r.run.controller.name(),
+            r.run.perturbation,
             r.steady_rms_pos_err_m,
             r.steady_rms_heading_err_rad,
             r.steady_crab_floor_rad,

@@ -29,7 +29,11 @@ fn the_table_covers_every_preset_and_smc_is_robust_where_ctm_is_not() {
             for p in PERTURBATIONS {
                 let n = rows
                     .iter()
-                    .filter(|r| r.preset == preset && r.controller == kind && r.perturbation == p)
+                    .filter(|r| {
+                        r.run.preset == preset
+                            && r.run.controller == kind
+                            && r.run.perturbation == p
+                    })
                     .count();
                 assert_eq!(n, 1, "{preset} {} {p}", kind.name());
             }
@@ -42,11 +46,15 @@ fn the_table_covers_every_preset_and_smc_is_robust_where_ctm_is_not() {
             r.max_abs_wheel_torque_nm <= tau_max,
             "torque limit {tau_max} N m exceeded: {r:?}"
         );
-        assert!(r.steady_rms_pos_err_m.is_finite() && r.plant == PlantModel::Full);
+        assert!(r.steady_rms_pos_err_m.is_finite() && r.run.plant == PlantModel::Full);
     }
     let find = |c: &str, p: f64| {
         rows.iter()
-            .find(|r| r.preset == "paper-circle" && r.controller.name() == c && r.perturbation == p)
+            .find(|r| {
+                r.run.preset == "paper-circle"
+                    && r.run.controller.name() == c
+                    && r.run.perturbation == p
+            })
             .unwrap_or_else(|| panic!("no row {c} {p}"))
     };
     // the paper's robustness claim: at 87.5 % SMC holds the circle, CTM alone drifts off it
