@@ -28,13 +28,19 @@ fn run(args: &[&str], out: &Path) -> std::process::Output {
         .unwrap()
 }
 
-#[test]
-fn a_failed_write_leaves_the_earlier_run_as_it_was() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("out");
+/// `dir/out` after a 2 s in-process run with plots, and a file of another program in it.
+fn earlier_run(dir: &Path) -> std::path::PathBuf {
+    let out = dir.join("out");
     let o = run(&["run", "--duration", "2"], &out);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     std::fs::write(out.join("candump-vcan0.log"), "another program's file\n").unwrap();
+    out
+}
+
+#[test]
+fn a_failed_write_leaves_the_earlier_run_as_it_was() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = earlier_run(dir.path());
     let before = snapshot(&out);
     // The same run, under a 64 KiB file-size limit (SIGXFSZ ignored, so a write past it fails
     // with EFBIG): log.csv cannot be written whole.
@@ -56,11 +62,8 @@ fn a_failed_write_leaves_the_earlier_run_as_it_was() {
 #[test]
 fn a_rerun_replaces_the_earlier_runs_files_and_keeps_other_programs_files() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("out");
-    let o = run(&["run", "--duration", "2"], &out);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = earlier_run(dir.path());
     assert!(out.join("xy.png").exists() && out.join("bus.log").exists());
-    std::fs::write(out.join("candump-vcan0.log"), "another program's file\n").unwrap();
     std::fs::write(out.join("firmware-host.json"), "{}\n").unwrap();
     // direct, without plots: no bus.log and no PNG of its own
     let o = run(
