@@ -48,7 +48,9 @@ pub struct Summary {
     /// The crab-angle floor, rad: RMS over the steady window of the 1 s moving average of the
     /// true COG's drift angle atan2(v_y - d w, v_x). Where the COG slides sideways the heading
     /// must differ from the path's tangent by that angle, whatever the controller does; the
-    /// average keeps the curvature-driven part and drops the wobble.
+    /// average keeps the curvature-driven part and drops the wobble. Only rows with
+    /// |v_x| >= 0.05 m/s count (below, the angle is the noise of a standing robot); null when
+    /// none of the steady window does.
     pub steady_crab_floor_rad: f64,
     /// Largest longitudinal wheel slip |r omega - (v_x - w y)| of the true motion over the
     /// run, any wheel, m/s.
@@ -63,6 +65,10 @@ pub struct Summary {
 
 /// Window of the moving average in the crab-angle floor, s.
 pub const CRAB_AVERAGE_S: f64 = 1.0;
+
+/// Slowest forward speed at which a row's drift angle atan2(v_y - d w, v_x) counts, m/s: a
+/// standing robot's angle is the angle of its noise (3 rad seen after an emergency stop).
+pub const CRAB_MIN_SPEED_MPS: f64 = 0.05;
 
 /// Which run a summary is of.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -158,6 +164,7 @@ pub struct Tally {
     crab_len: usize,
     crab_sum: f64,
     crab_sq: f64,
+    crab_n: u64,
     max_slip: f64,
     step_errors: u64,
     last_t: f64,
@@ -193,6 +200,7 @@ impl Tally {
             crab_len,
             crab_sum: 0.0,
             crab_sq: 0.0,
+            crab_n: 0,
             max_slip: 0.0,
             step_errors: 0,
             last_t: f64::NAN,
@@ -228,12 +236,15 @@ impl Tally {
             self.saturated += 1;
         }
         let lateral = r.vy - self.d * r.w;
-        // the crab angle's trailing moving average (over fewer rows at the start)
-        let crab = lateral.atan2(r.vx);
-        self.crab_sum += crab;
-        self.crab_window.push_back(crab);
-        if self.crab_window.len() > self.crab_len {
-            self.crab_sum -= self.crab_window.pop_front().unwrap_or(0.0);
+        // the crab angle's trailing moving average over the moving rows (fewer at the start)
+        let moving = r.vx.abs() >= CRAB_MIN_SPEED_MPS;
+        if moving {
+            let crab = lateral.atan2(r.vx);
+            self.crab_sum += crab;
+            self.crab_window.push_back(crab);
+            if self.crab_window.len() > self.crab_len {
+                self.crab_sum -= self.crab_window.pop_front().unwrap_or(0.0);
+            }
         }
         if steady {
             self.pos_sq += pos * pos;
@@ -242,8 +253,11 @@ impl Tally {
             self.hp_sum += hp;
             self.lateral_sum += lateral;
             self.ripple.push(r.w - r.w_d as f64);
-            let avg = self.crab_sum / self.crab_window.len() as f64;
-            self.crab_sq += avg * avg;
+            if moving {
+                let avg = self.crab_sum / self.crab_window.len() as f64;
+                self.crab_sq += avg * avg;
+                self.crab_n += 1;
+            }
         }
         self.max_slip = wheel_slips(&self.vehicle, r)
             .iter()
@@ -272,6 +286,11 @@ impl Tally {
             for key in STEADY_METRICS {
                 null_reasons.insert(key.to_string(), why.clone());
             }
+        } else if self.crab_n == 0 {
+            null_reasons.insert(
+                "steady_crab_floor_rad".to_string(),
+                format!("the COM moved slower than {CRAB_MIN_SPEED_MPS} m/s over the whole steady window: no drift angle"),
+            );
         }
         if self.n == 0 {
             for key in [
@@ -301,7 +320,11 @@ impl Tally {
             frac_time_saturated: any(self.saturated as f64 / self.n as f64),
             steady_mean_cog_lateral_speed_mps: steady(self.lateral_sum / n_steady),
             steady_yaw_ripple_radps: steady(self.ripple.std_dev()),
-            steady_crab_floor_rad: steady((self.crab_sq / n_steady).sqrt()),
+            steady_crab_floor_rad: if self.crab_n > 0 {
+                steady((self.crab_sq / self.crab_n as f64).sqrt())
+            } else {
+                f64::NAN
+            },
             max_wheel_slip_mps: any(self.max_slip),
             step_errors: self.step_errors,
             null_reasons,
@@ -340,6 +363,25 @@ mod tests {
         // without the wobble's average it would be the RMS of the angle, about 0.15
         let still = summarize(&sc.setup(), &rows(wobble, |_| 0.0));
         assert!(still.steady_crab_floor_rad < 1e-3, "{still:?}");
+    }
+
+    #[test]
+    fn a_robot_standing_over_the_steady_window_has_no_crab_floor_only_a_reason() {
+        let sc = Scenario::preset("line").unwrap();
+        let mut standing = rows(|_| 0.5, |_| 0.0);
+        for r in standing.iter_mut().skip(5_000) {
+            // at rest with a little noise: atan2 of it is anything up to pi
+            (r.vx, r.vy) = (-0.001, 0.002);
+        }
+        let s = summarize(&sc.setup(), &standing);
+        assert!(s.steady_crab_floor_rad.is_nan(), "{s:?}");
+        assert!(s.null_reasons["steady_crab_floor_rad"].contains("slower than 0.05"));
+        // moving, the same rows give the drift
+        let moving = summarize(&sc.setup(), &rows(|_| 0.5, |_| 0.0));
+        assert!(
+            (moving.steady_crab_floor_rad - 0.5).abs() < 1e-9,
+            "{moving:?}"
+        );
     }
 
     #[test]
