@@ -3,6 +3,35 @@
 //! Each enum's variant order is its raw value and its `NAMES` are the DBC value table, so the
 //! two cannot drift apart.
 
+/// A bus enum's values and their DBC names, for deserializing by name.
+#[cfg(feature = "serde")]
+trait Named: Copy + 'static {
+    const ALL: &'static [Self];
+    const NAMES: &'static [&'static str];
+}
+
+/// Reads a bus enum from its DBC name (borrowed or owned strings alike).
+#[cfg(feature = "serde")]
+struct ByName<T>(core::marker::PhantomData<T>);
+
+#[cfg(feature = "serde")]
+impl<T: Named> serde::de::Visitor<'_> for ByName<T> {
+    type Value = T;
+
+    fn expecting(&self, f: &mut core::fmt::Formatter) -> core::fmt::Result {
+        f.write_str("one of the DBC names")
+    }
+
+    fn visit_str<E: serde::de::Error>(self, name: &str) -> Result<T, E> {
+        T::NAMES
+            .iter()
+            .zip(T::ALL)
+            .find(|(n, _)| **n == name)
+            .map(|(_, v)| *v)
+            .ok_or_else(|| E::unknown_variant(name, T::NAMES))
+    }
+}
+
 macro_rules! bus_enum {
     ($(#[$meta:meta])* $name:ident { $($(#[$vmeta:meta])* $variant:ident = $text:literal),+ $(,)? }) => {
         $(#[$meta])*
@@ -39,6 +68,20 @@ macro_rules! bus_enum {
             fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
                 s.serialize_str(self.name())
             }
+        }
+
+        /// From its DBC name; another name is an error that lists them.
+        #[cfg(feature = "serde")]
+        impl<'de> serde::Deserialize<'de> for $name {
+            fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+                d.deserialize_str(crate::enums::ByName::<Self>(core::marker::PhantomData))
+            }
+        }
+
+        #[cfg(feature = "serde")]
+        impl crate::enums::Named for $name {
+            const ALL: &'static [Self] = Self::ALL;
+            const NAMES: &'static [&'static str] = Self::NAMES;
         }
     };
 }
@@ -156,5 +199,26 @@ bus_enum! {
         Stop = "Stop",
         Start = "Start",
         Select = "Select",
+    }
+}
+
+#[cfg(all(test, feature = "serde"))]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_bus_enum_reads_and_writes_its_dbc_name_and_refuses_another() {
+        for d in Drive::ALL {
+            let json = serde_json::to_string(d).unwrap();
+            assert_eq!(json, format!("\"{}\"", d.name()));
+            assert_eq!(serde_json::from_str::<Drive>(&json).unwrap(), *d);
+        }
+        let e = serde_json::from_str::<Drive>("\"XX\"")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("`XX`") && e.contains("`FL`, `RL`, `FR`, `RR`"),
+            "{e}"
+        );
     }
 }

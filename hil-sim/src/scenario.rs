@@ -109,7 +109,6 @@ pub struct FaultSection {
 #[serde(deny_unknown_fields)]
 pub struct DriveAt {
     /// FL, RL, FR or RR.
-    #[serde(with = "drive_name")]
     pub drive: can_protocol::Drive,
     pub at_s: f64,
 }
@@ -127,25 +126,6 @@ pub struct At {
 pub struct Window {
     pub start_s: f64,
     pub end_s: f64,
-}
-
-/// A drive by its name on the bus (FL, RL, FR, RR).
-mod drive_name {
-    use can_protocol::Drive;
-    use serde::{Deserialize, Deserializer, Serializer};
-
-    pub fn serialize<S: Serializer>(d: &Drive, s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_str(d.name())
-    }
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Drive, D::Error> {
-        let name = String::deserialize(d)?;
-        Drive::ALL
-            .iter()
-            .copied()
-            .find(|dr| dr.name() == name)
-            .ok_or_else(|| serde::de::Error::custom(format!("`{name}`: must be FL, RL, FR or RR")))
-    }
 }
 
 /// The keys of the flat `[faults]` section before each fault had its table, and where they
