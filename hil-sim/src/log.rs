@@ -193,6 +193,17 @@ impl Row {
 
     /// The CSV line of this row (floats in shortest round-trip form, flags as 0 or 1).
     pub fn csv(&self, d: f64) -> String {
-        self.cells(d).map(|(_, cell)| cell.to_string()).join(",")
+        let mut line = String::new();
+        self.write_csv(d, &mut line);
+        line
+    }
+
+    /// Appends the CSV line of this row to `out`, without a newline.
+    pub fn write_csv(&self, d: f64, out: &mut String) {
+        use std::fmt::Write as _;
+        for (k, (_, cell)) in self.cells(d).iter().enumerate() {
+            let comma = if k == 0 { "" } else { "," };
+            let _ = write!(out, "{comma}{cell}");
+        }
     }
 }

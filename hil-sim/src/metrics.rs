@@ -107,11 +107,11 @@ pub const STEADY_METRICS: [&str; 6] = [
 
 /// The summary of logged rows, all in memory (see [`Tally`] for a run's rows as they come).
 pub fn summarize(setup: &RunSetup, rows: &[Row]) -> Summary {
-    let mut tally = Tally::new(setup, rows.len() as u64);
+    let mut tally = Tally::new(setup.clone(), rows.len() as u64);
     for r in rows {
         tally.push(r);
     }
-    tally.finish(setup)
+    tally.finish()
 }
 
 /// Mean and variance in one pass (Welford).
@@ -139,12 +139,8 @@ impl Welford {
 /// run's length (a ring over the crab floor's 1 s window is all it keeps). "Steady" is the last
 /// 25 % of the `expected` rows.
 pub struct Tally {
-    d: f64,
+    setup: RunSetup,
     dt: f32,
-    wheel_r: f32,
-    force_limit_n: f32,
-    tau_max: f32,
-    vehicle: controller_core::VehicleParams,
     expected: u64,
     steady_from: u64,
     n: u64,
@@ -172,15 +168,11 @@ pub struct Tally {
 
 impl Tally {
     /// For a run of `expected` rows (ticks).
-    pub fn new(setup: &RunSetup, expected: u64) -> Self {
+    pub fn new(setup: RunSetup, expected: u64) -> Self {
         let crab_len = ((CRAB_AVERAGE_S * setup.info.control_rate_hz).round() as usize).max(1);
         Self {
-            d: setup.vehicle.d as f64,
             dt: (1.0 / setup.info.control_rate_hz) as f32,
-            wheel_r: setup.vehicle.r,
-            force_limit_n: setup.force_limit_n,
-            tau_max: setup.tau_max_nm,
-            vehicle: setup.vehicle,
+            setup,
             expected,
             steady_from: expected * 3 / 4,
             n: 0,
@@ -207,9 +199,15 @@ impl Tally {
         }
     }
 
+    /// The run it sums.
+    pub fn setup(&self) -> &RunSetup {
+        &self.setup
+    }
+
     pub fn push(&mut self, r: &Row) {
         let steady = self.n >= self.steady_from;
-        let pos = r.pos_err(self.d);
+        let (v, d) = (&self.setup.vehicle, self.setup.vehicle.d as f64);
+        let pos = r.pos_err(d);
         if pos >= SETTLED_M {
             self.ever_unsettled = true;
             self.settled_since = None;
@@ -222,20 +220,19 @@ impl Tally {
             .tau
             .iter()
             .fold(self.max_tau, |m, t| m.max(t.abs() as f64));
-        let wheel_r = self.wheel_r;
         // the applied side forces, and their content above the 50 ms low-pass
-        let f = [r.tau[0] + r.tau[1], r.tau[2] + r.tau[3]].map(|t| t / wheel_r);
+        let f = [r.tau[0] + r.tau[1], r.tau[2] + r.tau[3]].map(|t| t / v.r);
         self.lp = [
             low_pass(self.lp[0], f[0], CHATTER_TAU_S, self.dt),
             low_pass(self.lp[1], f[1], CHATTER_TAU_S, self.dt),
         ];
         let hp = (((f[0] - self.lp[0]).powi(2) + (f[1] - self.lp[1]).powi(2)) / 2.0) as f64;
-        if f.iter().any(|f| f.abs() >= self.force_limit_n)
-            || r.tau.iter().any(|t| t.abs() >= self.tau_max)
+        if f.iter().any(|f| f.abs() >= self.setup.force_limit_n)
+            || r.tau.iter().any(|t| t.abs() >= self.setup.tau_max_nm)
         {
             self.saturated += 1;
         }
-        let lateral = r.vy - self.d * r.w;
+        let lateral = r.vy - d * r.w;
         // the crab angle's trailing moving average over the moving rows (fewer at the start)
         let moving = r.vx.abs() >= CRAB_MIN_SPEED_MPS;
         if moving {
@@ -259,7 +256,7 @@ impl Tally {
                 self.crab_n += 1;
             }
         }
-        self.max_slip = wheel_slips(&self.vehicle, r)
+        self.max_slip = wheel_slips(v, r)
             .iter()
             .fold(self.max_slip, |m, s| m.max(s.abs()));
         self.step_errors += u64::from(!r.step_ok);
@@ -268,7 +265,7 @@ impl Tally {
     }
 
     /// The summary of the rows pushed.
-    pub fn finish(self, setup: &RunSetup) -> Summary {
+    pub fn finish(self) -> Summary {
         let complete = self.n == self.expected && self.n > self.steady_from;
         let n_steady = self.n.saturating_sub(self.steady_from) as f64;
         let steady = |x: f64| if complete { x } else { f64::NAN };
@@ -297,15 +294,14 @@ impl Tally {
                 "max_pos_err_m",
                 "final_pos_err_m",
                 "max_abs_wheel_torque_nm",
+                "frac_time_saturated",
+                "max_wheel_slip_mps",
             ] {
-                null_reasons.insert(key.to_string(), why.clone());
-            }
-            for key in ["frac_time_saturated", "max_wheel_slip_mps"] {
                 null_reasons.insert(key.to_string(), why.clone());
             }
         }
         Summary {
-            run: setup.info.clone(),
+            run: self.setup.info,
             steady_rms_pos_err_m: steady((self.pos_sq / n_steady).sqrt()),
             steady_rms_heading_err_rad: steady((self.heading_sq / n_steady).sqrt()),
             max_pos_err_m: any(self.max_pos),
@@ -398,11 +394,11 @@ mod tests {
     fn a_run_that_ends_early_has_null_steady_metrics_with_the_reason() {
         let sc = Scenario::preset("line").unwrap();
         let all = rows(|_| 0.01, |_| 0.0);
-        let mut tally = Tally::new(&sc.setup(), 20_000);
+        let mut tally = Tally::new(sc.setup(), 20_000);
         for r in &all {
             tally.push(r);
         }
-        let s = tally.finish(&sc.setup());
+        let s = tally.finish();
         assert!(s.steady_rms_pos_err_m.is_nan() && s.steady_crab_floor_rad.is_nan());
         assert!(s.max_pos_err_m.is_finite());
         assert_eq!(s.null_reasons.len(), STEADY_METRICS.len());

@@ -5,7 +5,7 @@
 
 use crate::error::ScenarioError;
 use crate::log::Row;
-use crate::metrics::{RunSetup, Summary, Tally};
+use crate::metrics::{Summary, Tally};
 use crate::scenario::Scenario;
 use crate::stopping::{StopReport, StopTally};
 use can_protocol::{candump, CanFrame};
@@ -90,15 +90,13 @@ pub struct PlotRows {
 
 /// A run's rows and frames, as they come.
 pub struct Recorder {
-    d: f64,
-    dt: f64,
-    setup: RunSetup,
     tally: Tally,
     stop: Option<(f64, StopTally)>,
     rows: Option<Vec<Row>>,
     csv: Option<Sink>,
     candump_memory: Option<String>,
     candump_file: Option<Sink>,
+    /// One line of log.csv or bus.log, reused.
     line: String,
     plots: Option<(u64, PlotRows, VecDeque<Row>)>,
     n: u64,
@@ -136,10 +134,7 @@ impl Recorder {
         };
         let stride = (expected / PLOT_POINTS).max(1);
         Ok(Self {
-            d: sc.vehicle.d as f64,
-            dt: 1.0 / sc.control_rate_hz,
-            setup: sc.setup(),
-            tally: Tally::new(&sc.setup(), expected),
+            tally: Tally::new(sc.setup(), expected),
             stop: None,
             rows: keep
                 .all_in_memory
@@ -158,7 +153,8 @@ impl Recorder {
     /// From tracking time `from_t_s` on, the rows also feed the stop report.
     pub fn arm_stop(&mut self, v: &controller_core::VehicleParams, from_t_s: f64, decel_mps2: f64) {
         if self.stop.is_none() {
-            self.stop = Some((from_t_s, StopTally::new(*v, from_t_s, decel_mps2, self.dt)));
+            let dt = 1.0 / self.tally.setup().info.control_rate_hz;
+            self.stop = Some((from_t_s, StopTally::new(*v, from_t_s, decel_mps2, dt)));
         }
     }
 
@@ -168,7 +164,9 @@ impl Recorder {
             stop.push(&r);
         }
         if let Some(csv) = &mut self.csv {
-            csv.line(&r.csv(self.d));
+            self.line.clear();
+            r.write_csv(self.tally.setup().vehicle.d as f64, &mut self.line);
+            csv.line(&self.line);
         }
         if let Some((stride, plots, before)) = &mut self.plots {
             if self.n.is_multiple_of(*stride) {
@@ -196,12 +194,8 @@ impl Recorder {
     }
 
     /// Rows recorded so far.
-    pub fn len(&self) -> u64 {
+    pub fn rows(&self) -> u64 {
         self.n
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.n == 0
     }
 
     /// A frame on the bus at `us` since power-up.
@@ -231,7 +225,7 @@ impl Recorder {
             sink.finish()?;
         }
         Ok(Recording {
-            summary: self.tally.finish(&self.setup),
+            summary: self.tally.finish(),
             stop: self.stop.and_then(|(_, s)| s.finish()),
             rows: self.rows.unwrap_or_default(),
             candump: self.candump_memory.unwrap_or_default(),

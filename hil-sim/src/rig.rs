@@ -180,7 +180,7 @@ impl<'s> Rig<'s> {
                 self.last_cause
             )));
         }
-        Ok(self.record.len() >= self.ticks)
+        Ok(self.record.rows() >= self.ticks)
     }
 
     /// A frame on the bus, to the bus log: `us` since power-up.
@@ -321,7 +321,7 @@ impl<'s> Rig<'s> {
         if let Some(tt) = t {
             let row = self.row(tt, c);
             self.record.row(row);
-            on_tick(self.record.len());
+            on_tick(self.record.rows());
         }
     }
 
