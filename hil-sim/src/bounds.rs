@@ -207,8 +207,9 @@ impl KeyRange {
 fn number(x: f64) -> String {
     if x == TOML_INT_MAX {
         "2^63 - 1".into()
-    } else if x.abs() >= 1e5 && x.fract() == 0.0 && x != 86_400.0 && x.log10().fract() == 0.0 {
-        format!("1e{}", x.log10())
+    } else if x.abs() >= 1e5 && x.abs().log10().fract() == 0.0 {
+        let sign = if x < 0.0 { "-" } else { "" };
+        format!("{sign}1e{}", x.abs().log10())
     } else {
         x.to_string()
     }
@@ -224,13 +225,18 @@ pub fn check(table: &toml::Table) -> Result<(), ScenarioError> {
     check_under(table, "")
 }
 
+/// The dotted key of `key` in the table at `path` ("" at the top).
+pub fn join_key(path: &str, key: &str) -> String {
+    if path.is_empty() {
+        key.to_string()
+    } else {
+        format!("{path}.{key}")
+    }
+}
+
 fn check_under(table: &toml::Table, path: &str) -> Result<(), ScenarioError> {
     for (key, value) in table {
-        let full = if path.is_empty() {
-            key.clone()
-        } else {
-            format!("{path}.{key}")
-        };
+        let full = join_key(path, key);
         match value {
             toml::Value::Table(t) => check_under(t, &full)?,
             toml::Value::Array(items) => {
@@ -300,11 +306,7 @@ mod tests {
 
     fn numeric_keys(table: &toml::Table, path: &str, out: &mut Vec<String>) {
         for (key, value) in table {
-            let full = if path.is_empty() {
-                key.clone()
-            } else {
-                format!("{path}.{key}")
-            };
+            let full = join_key(path, key);
             match value {
                 toml::Value::Table(t) => numeric_keys(t, &full, out),
                 toml::Value::Float(_) | toml::Value::Integer(_) | toml::Value::Array(_) => {

@@ -193,18 +193,14 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             }
             check_out(&out)?;
             let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
-            let bar = progress_bar(
-                ticks,
-                &format!("{} p={}", sc.controller.name(), sc.perturbation),
-            );
+            let title = format!("{} p={}", sc.controller.name(), sc.perturbation);
+            let bar = progress_bar(ticks, &title);
             let progress = |k: u64| {
                 if k.is_multiple_of(1000) {
                     bar.set_position(k);
                 }
             };
-            let title = format!("{} p={}", sc.controller.name(), sc.perturbation);
             let d = sc.vehicle.d as f64;
-            let pacing = clock;
             let staging = Staging::new(&out)?;
             let keep = Keep {
                 all_in_memory: false,
@@ -214,25 +210,31 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             let (summary, diverged) = if transport == Transport::Direct {
                 let run = simulate_with(&sc, &keep, progress)?;
                 let plots = keep.plots.then_some((title.as_str(), &run.plots));
-                write_summary_and_plots(&staging, &run.summary, plots, None, d)?;
+                let json = write_summary_and_plots(&staging, &run.summary, plots, None, d)?;
                 if run.summary.step_errors > 0 {
                     outcome = Outcome::Unasked(format!(
                         "the controller refused {} of {ticks} steps (zero torque)",
                         run.summary.step_errors,
                     ));
                 }
-                (serde_json::to_value(&run.summary)?, run.summary.diverged)
+                (json, run.summary.diverged)
             } else {
                 let run = match &can {
-                    Some(iface) => simulate_socket(&sc, iface, pacing, &keep, progress)?,
-                    None => simulate_bus_with(&sc, pacing, &keep, progress)?,
+                    Some(iface) => simulate_socket(&sc, iface, clock, &keep, progress)?,
+                    None => simulate_bus_with(&sc, clock, &keep, progress)?,
                 };
                 let summary = BusSummary {
                     tracking: &run.summary,
                     bus: &run.report,
                 };
                 let plots = keep.plots.then_some((title.as_str(), &run.plots));
-                write_summary_and_plots(&staging, &summary, plots, run.report.stop.as_ref(), d)?;
+                let json = write_summary_and_plots(
+                    &staging,
+                    &summary,
+                    plots,
+                    run.report.stop.as_ref(),
+                    d,
+                )?;
                 if let Some(stop) = &run.report.unasked_stop {
                     let cause = stop.cause.map_or(String::new(), |c| format!(", {c:?}"));
                     outcome = Outcome::Unasked(format!(
@@ -240,10 +242,7 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                         stop.state.name()
                     ));
                 }
-                (
-                    serde_json::to_value(&summary)?,
-                    run.summary.diverged.clone(),
-                )
+                (json, run.summary.diverged.clone())
             };
             bar.finish_and_clear();
             staging.write("scenario.toml", toml::to_string(&sc)?)?;
@@ -258,11 +257,7 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                     out.display()
                 ));
             }
-            say(&format!(
-                "{}\nwrote {}",
-                serde_json::to_string_pretty(&summary)?,
-                out.display()
-            ))?;
+            say(&format!("{summary}wrote {}", out.display()))?;
         }
         Command::Table {
             out,

@@ -129,16 +129,16 @@ fn remove_abandoned(out: &Path) {
 }
 
 /// Writes summary.json and, when `plots` has a title, the PNG plots (stop.png too when the
-/// run stopped) into the staging folder.
+/// run stopped) into the staging folder; gives the JSON written.
 pub fn write_summary_and_plots(
     staging: &Staging,
     summary: &impl serde::Serialize,
     plots: Option<(&str, &PlotRows)>,
     stop: Option<&StopReport>,
     d: f64,
-) -> Result<(), String> {
+) -> Result<String, String> {
     let json = serde_json::to_string_pretty(summary).map_err(|e| e.to_string())? + "\n";
-    staging.write("summary.json", json)?;
+    staging.write("summary.json", &json)?;
     if let Some((title, rows)) = plots {
         let dir = staging.dir();
         let out = staging.out.display();
@@ -157,5 +157,5 @@ pub fn write_summary_and_plots(
             })?;
         }
     }
-    Ok(())
+    Ok(json)
 }

@@ -183,6 +183,15 @@ impl<'s> Rig<'s> {
         Ok(self.record.rows() >= self.ticks)
     }
 
+    /// An event now, at tracking time `t`.
+    fn event(&mut self, t: Option<f64>, what: What) {
+        self.events.push(Event {
+            power_up_s: self.t_sim(),
+            t,
+            what,
+        });
+    }
+
     /// A frame on the bus, to the bus log: `us` since power-up.
     pub fn log_frame(&mut self, us: u64, iface: &str, frame: &CanFrame) {
         self.record.frame(us, iface, frame);
@@ -212,19 +221,12 @@ impl<'s> Rig<'s> {
     pub fn send(&mut self) -> Vec<CanFrame> {
         let (t_sim, t) = (self.t_sim(), self.tracking_t());
         if let Some(tt) = t {
-            let due: Vec<(f64, Injected)> = self
-                .scheduled
-                .iter()
-                .filter(|(at, _)| (tt - at).abs() < self.period / 2.0)
-                .cloned()
-                .collect();
-            for (at, fault) in due {
-                self.events.push(Event {
-                    power_up_s: t_sim,
-                    t: Some(at),
-                    what: What::Injected { fault },
-                });
-                self.fault_at(at);
+            for k in 0..self.scheduled.len() {
+                let (at, fault) = self.scheduled[k];
+                if (tt - at).abs() < self.period / 2.0 {
+                    self.event(Some(at), What::Injected { fault });
+                    self.fault_at(at);
+                }
             }
         }
         // Heartbeats at 10 Hz, each node at its own phase (as independent nodes would be):
@@ -250,11 +252,7 @@ impl<'s> Rig<'s> {
         if let (true, Some(tt)) = (estop, self.tracking_t()) {
             if self.first_fault.is_none() {
                 self.fault_at(tt);
-                self.events.push(Event {
-                    power_up_s: t,
-                    t: Some(tt),
-                    what: What::EmergencyStopFrame,
-                });
+                self.event(Some(tt), What::EmergencyStopFrame);
             }
         }
         for node in self.drives.iter_mut() {
@@ -281,41 +279,32 @@ impl<'s> Rig<'s> {
                 to: c.state,
                 cause: c.cause,
             };
-            self.events.push(Event {
-                power_up_s: t_sim,
-                t: self.tracking_t(),
-                what,
-            });
+            self.event(self.tracking_t(), what);
             self.last_state = c.state;
         }
         let t = self.tracking_t();
-        for (node, before) in self.drives.iter().zip(self.drive_states.iter_mut()) {
-            if (node.state, node.fault) != *before {
+        for k in 0..self.drives.len() {
+            let (node, before) = (&self.drives[k], self.drive_states[k]);
+            if (node.state, node.fault) != before {
                 let what = What::Drive {
                     drive: node.drive,
                     from: before.0,
                     to: node.state,
                     fault: node.fault,
                 };
-                self.events.push(Event {
-                    power_up_s: t_sim,
-                    t,
-                    what,
-                });
-                *before = (node.state, node.fault);
+                self.drive_states[k] = (node.state, node.fault);
+                self.event(t, what);
             }
         }
         if let (Some(f0), Some(tt)) = (self.first_fault, t) {
             if self.zero_at.is_none() && self.drives.iter().all(|n| n.torque.setpoint_nm == 0.0) {
                 self.zero_at = Some(tt);
-                let what = What::TorqueZero {
-                    after_fault_s: tt - f0,
-                };
-                self.events.push(Event {
-                    power_up_s: t_sim,
+                self.event(
                     t,
-                    what,
-                });
+                    What::TorqueZero {
+                        after_fault_s: tt - f0,
+                    },
+                );
             }
         }
         if let Some(tt) = t {

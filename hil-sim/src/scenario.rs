@@ -709,8 +709,9 @@ impl Scenario {
 }
 
 /// controller-core's names of what it checks (`ConfigError::field`, paths in
-/// `ControllerConfig`), by prefix, and the scenario keys they come from.
-const CONTROLLER_KEYS: [(&str, &str); 13] = [
+/// `ControllerConfig`), by prefix, and the scenario keys they come from; a field of another
+/// prefix (`vehicle.`, `traction.`) has the scenario key of its own name.
+const CONTROLLER_KEYS: [(&str, &str); 12] = [
     ("dt", "control_rate_hz"),
     ("velocity.tau_max", "drive.tau_max_nm"),
     ("velocity.force.", "shaping.force."),
@@ -727,21 +728,15 @@ const CONTROLLER_KEYS: [(&str, &str); 13] = [
     ("kinematic.gains.", "gains.vfo."),
     (
         "commands.",
-        "drive.no_load_speed_radps (the command limits' ",
+        "drive.no_load_speed_radps and vehicle, through commands.",
     ),
-    ("", ""),
 ];
 
 /// The scenario key of a controller-core configuration field.
 fn scenario_key(field: &str) -> String {
     CONTROLLER_KEYS
         .iter()
-        .find_map(|(core, key)| {
-            field.strip_prefix(core).map(|rest| match *core {
-                "commands." => format!("{key}{rest})"),
-                _ => format!("{key}{rest}"),
-            })
-        })
+        .find_map(|(core, key)| field.strip_prefix(core).map(|rest| format!("{key}{rest}")))
         .unwrap_or_else(|| field.to_string())
 }
 
@@ -750,11 +745,7 @@ fn scenario_key(field: &str) -> String {
 /// replaces the preset's trajectory whole.
 fn merge(base: &mut toml::Table, user: &toml::Table, path: &str) -> Result<(), ScenarioError> {
     for (key, value) in user {
-        let full = if path.is_empty() {
-            key.clone()
-        } else {
-            format!("{path}.{key}")
-        };
+        let full = crate::bounds::join_key(path, key);
         if path == "faults" {
             if let Some((_, now)) = MOVED_FAULT_KEYS
                 .iter()
