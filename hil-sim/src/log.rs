@@ -1,7 +1,9 @@
 //! The run's log: one [`Row`] per control tick, and its line in log.csv.
 
 use crate::world::plant::PlantState;
+use controller_core::kinematic::{KinematicOutput, RobotState};
 use controller_core::trajectory::Reference;
+use controller_core::velocity::VelocityOutput;
 use controller_core::Diagnostics;
 use std::fmt;
 
@@ -23,108 +25,62 @@ impl fmt::Display for Cell {
 }
 
 /// One control tick: the true state at the measurement instant, what the controller received,
-/// the reference, and what the controller commanded. Controller outputs are NaN on a tick whose
-/// step returned an error (the torques are then zero).
-#[derive(Clone, Copy, Debug, Default)]
+/// the reference, and what the controller commanded. What the controller computed is NaN in
+/// log.csv on a tick without a step to show (its step returned an error, or the controller
+/// runs in another process); the torques are then what the drives last received.
+#[derive(Clone, Copy, Debug)]
 pub struct Row {
+    /// Tracking time, s.
     pub t: f64,
-    pub x: f64,
-    pub y: f64,
-    pub theta: f64,
-    pub vx: f64,
-    pub vy: f64,
-    pub w: f64,
-    pub x_m: f32,
-    pub y_m: f32,
-    pub theta_m: f32,
-    pub vx_m: f32,
-    pub w_m: f32,
-    pub x_d: f32,
-    pub y_d: f32,
-    pub theta_d: f32,
-    pub v_d: f32,
-    pub w_d: f32,
-    pub v_d_dot: f32,
-    pub w_d_dot: f32,
-    pub v_c: f32,
-    pub w_c: f32,
-    /// The command after the limits (what the velocity level follows), and whether the limits
-    /// changed it (the e_a integral then held).
-    pub v_cl: f32,
-    pub w_cl: f32,
-    pub cmd_limited: bool,
-    pub e_a: f32,
-    pub theta_a: f32,
+    /// The plant's true state.
+    pub truth: PlantState,
+    /// What the controller received (NaN when not known).
+    pub measured: RobotState,
+    /// The reference at `t`.
+    pub reference: Reference,
+    /// What the step computed, when it computed and the run can see it.
+    pub step: Option<Diagnostics>,
+    /// The e_a integral after the step (NaN when not known).
     pub e_a_int: f32,
-    /// The crab feedforward: the COG drift the VFO expects at w_d, m/s.
-    pub u_crab: f32,
-    pub sigma_v: f32,
-    pub sigma_w: f32,
-    pub f_l: f32,
-    pub f_r: f32,
     /// Wheel torque commands [fl, rl, fr, rr], N m.
     pub tau: [f32; 4],
     /// Wheel speeds from the drives' encoders, rad/s.
     pub omega_m: [f64; 4],
-    /// True wheel speeds, rad/s.
-    pub omega: [f64; 4],
+    /// The controller tracked this tick without a step error.
     pub step_ok: bool,
 }
 
 impl Row {
     /// The row of tracking time `t`: the true state, the reference, the commanded torques and
-    /// the encoder speeds; everything the controller computed is left at its default.
-    pub fn of(t: f64, s: &PlantState, r: &Reference, tau: [f32; 4], omega_m: [f64; 4]) -> Self {
+    /// the encoder speeds; what the controller received and computed is not known yet.
+    pub fn of(t: f64, truth: &PlantState, r: &Reference, tau: [f32; 4], omega_m: [f64; 4]) -> Self {
+        let nan = f32::NAN;
         Row {
             t,
-            x: s.x,
-            y: s.y,
-            theta: s.theta,
-            vx: s.vx,
-            vy: s.vy,
-            w: s.w,
-            x_d: r.q_d[0],
-            y_d: r.q_d[1],
-            theta_d: r.q_d[2],
-            v_d: r.v_d,
-            w_d: r.w_d,
-            v_d_dot: r.v_d_dot,
-            w_d_dot: r.w_d_dot,
+            truth: *truth,
+            measured: RobotState {
+                x: nan,
+                y: nan,
+                theta: nan,
+                v_x: nan,
+                w: nan,
+                v_y: nan,
+            },
+            reference: *r,
+            step: None,
+            e_a_int: nan,
             tau,
             omega_m,
-            omega: s.omega,
-            ..Default::default()
+            step_ok: false,
         }
     }
 
-    /// COG position error |q_cd - q_c| of the true state, m.
-    /// The controller's side of the row from what its step computed.
-    pub fn set_step(&mut self, diag: &Diagnostics) {
-        let (kin, vel) = (diag.kinematic, diag.velocity);
-        (self.v_c, self.w_c, self.e_a, self.theta_a) = (kin.v_c, kin.w_c, kin.e_a, kin.theta_a);
-        [self.v_cl, self.w_cl] = kin.eta_c;
-        self.cmd_limited = kin.limited;
-        self.u_crab = kin.u_crab;
-        (self.sigma_v, self.sigma_w) = (vel.sigma[0], vel.sigma[1]);
-        (self.f_l, self.f_r) = (vel.force[0], vel.force[1]);
-        self.step_ok = true;
-    }
-
-    /// No step this tick: the controller's side of the row is NaN.
-    pub fn clear_step(&mut self) {
-        let nan = f32::NAN;
-        (self.v_c, self.w_c, self.e_a, self.theta_a, self.u_crab) = (nan, nan, nan, nan, nan);
-        (self.v_cl, self.w_cl) = (nan, nan);
-        (self.sigma_v, self.sigma_w, self.f_l, self.f_r) = (nan, nan, nan, nan);
-    }
-
+    /// COG position error |q_cd - q_c| of the true state, m (`d`, the COM offset, m).
     pub fn pos_err(&self, d: f64) -> f64 {
-        let (xc, yc) = (self.x - d * self.theta.cos(), self.y - d * self.theta.sin());
-        let td = self.theta_d as f64;
-        let (xcd, ycd) = (
-            self.x_d as f64 - d * td.cos(),
-            self.y_d as f64 - d * td.sin(),
-        );
+        let s = &self.truth;
+        let (xc, yc) = (s.x - d * s.theta.cos(), s.y - d * s.theta.sin());
+        let [x_d, y_d, theta_d] = self.reference.q_d.map(f64::from);
+        let (xcd, ycd) = (x_d - d * theta_d.cos(), y_d - d * theta_d.sin());
         (xcd - xc).hypot(ycd - yc)
     }
 
@@ -132,42 +88,51 @@ impl Row {
     /// the derived columns). The one list the header and the lines come from.
     fn cells(&self, d: f64) -> [(&'static str, Cell); 47] {
         use Cell::{Flag, F32, F64};
+        let (s, m, r) = (&self.truth, &self.measured, &self.reference);
+        let nan = f32::NAN;
+        let kin = self.step.map(|st| st.kinematic);
+        let vel = self.step.map(|st| st.velocity);
+        let k = |f: fn(&KinematicOutput) -> f32| F32(kin.as_ref().map_or(nan, f));
+        let v = |f: fn(&VelocityOutput) -> f32| F32(vel.as_ref().map_or(nan, f));
         let [tau_fl, tau_rl, tau_fr, tau_rr] = self.tau;
         let [om_fl, om_rl, om_fr, om_rr] = self.omega_m;
-        let [o_fl, o_rl, o_fr, o_rr] = self.omega;
+        let [o_fl, o_rl, o_fr, o_rr] = s.omega;
         [
             ("t", F64(self.t)),
-            ("x", F64(self.x)),
-            ("y", F64(self.y)),
-            ("theta", F64(self.theta)),
-            ("vx", F64(self.vx)),
-            ("vy", F64(self.vy)),
-            ("w", F64(self.w)),
-            ("x_m", F32(self.x_m)),
-            ("y_m", F32(self.y_m)),
-            ("theta_m", F32(self.theta_m)),
-            ("vx_m", F32(self.vx_m)),
-            ("w_m", F32(self.w_m)),
-            ("x_d", F32(self.x_d)),
-            ("y_d", F32(self.y_d)),
-            ("theta_d", F32(self.theta_d)),
-            ("v_d", F32(self.v_d)),
-            ("w_d", F32(self.w_d)),
-            ("v_d_dot", F32(self.v_d_dot)),
-            ("w_d_dot", F32(self.w_d_dot)),
-            ("v_c", F32(self.v_c)),
-            ("w_c", F32(self.w_c)),
-            ("v_cl", F32(self.v_cl)),
-            ("w_cl", F32(self.w_cl)),
-            ("cmd_limited", Flag(self.cmd_limited)),
-            ("e_a", F32(self.e_a)),
-            ("theta_a", F32(self.theta_a)),
+            ("x", F64(s.x)),
+            ("y", F64(s.y)),
+            ("theta", F64(s.theta)),
+            ("vx", F64(s.vx)),
+            ("vy", F64(s.vy)),
+            ("w", F64(s.w)),
+            ("x_m", F32(m.x)),
+            ("y_m", F32(m.y)),
+            ("theta_m", F32(m.theta)),
+            ("vx_m", F32(m.v_x)),
+            ("w_m", F32(m.w)),
+            ("x_d", F32(r.q_d[0])),
+            ("y_d", F32(r.q_d[1])),
+            ("theta_d", F32(r.q_d[2])),
+            ("v_d", F32(r.v_d)),
+            ("w_d", F32(r.w_d)),
+            ("v_d_dot", F32(r.v_d_dot)),
+            ("w_d_dot", F32(r.w_d_dot)),
+            ("v_c", k(|o| o.v_c)),
+            ("w_c", k(|o| o.w_c)),
+            // the command after the limits (what the velocity level follows), and whether the
+            // limits changed it (the e_a integral then held)
+            ("v_cl", k(|o| o.eta_c[0])),
+            ("w_cl", k(|o| o.eta_c[1])),
+            ("cmd_limited", Flag(kin.is_some_and(|o| o.limited))),
+            ("e_a", k(|o| o.e_a)),
+            ("theta_a", k(|o| o.theta_a)),
             ("e_a_int", F32(self.e_a_int)),
-            ("u_crab", F32(self.u_crab)),
-            ("sigma_v", F32(self.sigma_v)),
-            ("sigma_w", F32(self.sigma_w)),
-            ("f_l", F32(self.f_l)),
-            ("f_r", F32(self.f_r)),
+            // the crab feedforward: the COG drift the VFO expects at w_d, m/s
+            ("u_crab", k(|o| o.u_crab)),
+            ("sigma_v", v(|o| o.sigma[0])),
+            ("sigma_w", v(|o| o.sigma[1])),
+            ("f_l", v(|o| o.force[0])),
+            ("f_r", v(|o| o.force[1])),
             ("tau_fl", F32(tau_fl)),
             ("tau_rl", F32(tau_rl)),
             ("tau_fr", F32(tau_fr)),
@@ -181,14 +146,23 @@ impl Row {
             ("omega_fr", F64(o_fr)),
             ("omega_rr", F64(o_rr)),
             ("step_ok", Flag(self.step_ok)),
-            ("plant_vy_minus_dw", F64(self.vy - d * self.w)),
+            ("plant_vy_minus_dw", F64(s.vy - d * s.w)),
             ("e_pos", F64(self.pos_err(d))),
         ]
     }
 
     /// log.csv's header line.
     pub fn header() -> String {
-        Row::default().cells(0.0).map(|(name, _)| name).join(",")
+        Row::of(
+            0.0,
+            &PlantState::default(),
+            &Reference::default(),
+            [0.0; 4],
+            [0.0; 4],
+        )
+        .cells(0.0)
+        .map(|(name, _)| name)
+        .join(",")
     }
 
     /// The CSV line of this row (floats in shortest round-trip form, flags as 0 or 1).

@@ -232,11 +232,11 @@ impl Tally {
         {
             self.saturated += 1;
         }
-        let lateral = r.vy - d * r.w;
+        let lateral = r.truth.vy - d * r.truth.w;
         // the crab angle's trailing moving average over the moving rows (fewer at the start)
-        let moving = r.vx.abs() >= CRAB_MIN_SPEED_MPS;
+        let moving = r.truth.vx.abs() >= CRAB_MIN_SPEED_MPS;
         if moving {
-            let crab = lateral.atan2(r.vx);
+            let crab = lateral.atan2(r.truth.vx);
             self.crab_sum += crab;
             self.crab_window.push_back(crab);
             if self.crab_window.len() > self.crab_len {
@@ -245,11 +245,11 @@ impl Tally {
         }
         if steady {
             self.pos_sq += pos * pos;
-            let heading = wrap_angle(r.theta_d - r.theta as f32) as f64;
+            let heading = wrap_angle(r.reference.q_d[2] - r.truth.theta as f32) as f64;
             self.heading_sq += heading * heading;
             self.hp_sum += hp;
             self.lateral_sum += lateral;
-            self.ripple.push(r.w - r.w_d as f64);
+            self.ripple.push(r.truth.w - r.reference.w_d as f64);
             if moving {
                 let avg = self.crab_sum / self.crab_window.len() as f64;
                 self.crab_sq += avg * avg;
@@ -333,19 +333,29 @@ impl Tally {
 mod tests {
     use super::*;
     use crate::scenario::Scenario;
+    use crate::world::plant::PlantState;
 
     /// 10 s at 1 kHz of rows at 1 m/s whose COG drifts at `crab(k)` rad and whose yaw rate
     /// is `w(k)` against w_d = 0.
     fn rows(crab: impl Fn(usize) -> f64, w: impl Fn(usize) -> f64) -> Vec<Row> {
         let d = Scenario::preset("line").unwrap().vehicle.d as f64;
         (0..10_000)
-            .map(|k| Row {
-                t: k as f64 * 1e-3,
-                vx: 1.0,
-                w: w(k),
-                vy: crab(k).tan() + d * w(k),
-                step_ok: true,
-                ..Default::default()
+            .map(|k| {
+                let truth = PlantState {
+                    vx: 1.0,
+                    w: w(k),
+                    vy: crab(k).tan() + d * w(k),
+                    ..Default::default()
+                };
+                let mut r = Row::of(
+                    k as f64 * 1e-3,
+                    &truth,
+                    &Default::default(),
+                    [0.0; 4],
+                    [0.0; 4],
+                );
+                r.step_ok = true;
+                r
             })
             .collect()
     }
@@ -367,7 +377,7 @@ mod tests {
         let mut standing = rows(|_| 0.5, |_| 0.0);
         for r in standing.iter_mut().skip(5_000) {
             // at rest with a little noise: atan2 of it is anything up to pi
-            (r.vx, r.vy) = (-0.001, 0.002);
+            (r.truth.vx, r.truth.vy) = (-0.001, 0.002);
         }
         let s = summarize(&sc.setup(), &standing);
         assert!(s.steady_crab_floor_rad.is_nan(), "{s:?}");

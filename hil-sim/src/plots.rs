@@ -116,9 +116,17 @@ pub fn plot_run(dir: &Path, rows: &[Row], d: f64, title: &str) -> PlotResult {
         let root = BitMapBackend::new(&file, (900, 900)).into_drawing_area();
         root.fill(&WHITE)?;
         let reference: Vec<(f64, f64)> = every(rows)
-            .map(|r| cog(r.x_d as f64, r.y_d as f64, r.theta_d as f64))
+            .map(|r| {
+                cog(
+                    r.reference.q_d[0] as f64,
+                    r.reference.q_d[1] as f64,
+                    r.reference.q_d[2] as f64,
+                )
+            })
             .collect();
-        let actual: Vec<(f64, f64)> = every(rows).map(|r| cog(r.x, r.y, r.theta)).collect();
+        let actual: Vec<(f64, f64)> = every(rows)
+            .map(|r| cog(r.truth.x, r.truth.y, r.truth.theta))
+            .collect();
         let all = reference.iter().chain(&actual);
         let (x0, x1, y0, y1) = all.fold((f64::MAX, f64::MIN, f64::MAX, f64::MIN), |b, p| {
             (b.0.min(p.0), b.1.max(p.0), b.2.min(p.1), b.3.max(p.1))
@@ -159,9 +167,11 @@ pub fn plot_run(dir: &Path, rows: &[Row], d: f64, title: &str) -> PlotResult {
         root.fill(&WHITE)?;
         let parts = root.split_evenly((2, 1));
         let v = [
-            series(rows, "v_d (desired)", REFERENCE, |r| r.v_d as f64),
-            series(rows, "v_c (commanded)", COMMAND, |r| r.v_c as f64),
-            series(rows, "v_x (actual)", ACTUAL, |r| r.vx),
+            series(rows, "v_d (desired)", REFERENCE, |r| r.reference.v_d as f64),
+            series(rows, "v_c (commanded)", COMMAND, |r| {
+                r.step.map_or(f64::NAN, |s| s.kinematic.v_c as f64)
+            }),
+            series(rows, "v_x (actual)", ACTUAL, |r| r.truth.vx),
         ];
         panel(
             &parts[0],
@@ -170,9 +180,11 @@ pub fn plot_run(dir: &Path, rows: &[Row], d: f64, title: &str) -> PlotResult {
             &v,
         )?;
         let w = [
-            series(rows, "w_d (desired)", REFERENCE, |r| r.w_d as f64),
-            series(rows, "w_c (commanded)", COMMAND, |r| r.w_c as f64),
-            series(rows, "w (actual)", ACTUAL, |r| r.w),
+            series(rows, "w_d (desired)", REFERENCE, |r| r.reference.w_d as f64),
+            series(rows, "w_c (commanded)", COMMAND, |r| {
+                r.step.map_or(f64::NAN, |s| s.kinematic.w_c as f64)
+            }),
+            series(rows, "w (actual)", ACTUAL, |r| r.truth.w),
         ];
         panel(&parts[1], "angular velocity", "w [rad/s]", &w)?;
         root.present()?;
@@ -183,8 +195,12 @@ pub fn plot_run(dir: &Path, rows: &[Row], d: f64, title: &str) -> PlotResult {
         let root = BitMapBackend::new(&file, (1200, 600)).into_drawing_area();
         root.fill(&WHITE)?;
         let f = [
-            series(rows, "F_L (left)", ACTUAL, |r| r.f_l as f64),
-            series(rows, "F_R (right)", RIGHT, |r| r.f_r as f64),
+            series(rows, "F_L (left)", ACTUAL, |r| {
+                r.step.map_or(f64::NAN, |s| s.velocity.force[0] as f64)
+            }),
+            series(rows, "F_R (right)", RIGHT, |r| {
+                r.step.map_or(f64::NAN, |s| s.velocity.force[1] as f64)
+            }),
         ];
         panel(&root, &format!("{title}: side forces"), "F [N]", &f)?;
         root.present()?;
@@ -203,7 +219,7 @@ pub fn plot_run(dir: &Path, rows: &[Row], d: f64, title: &str) -> PlotResult {
             &e,
         )?;
         let h = [series(rows, "theta_d - theta", ACTUAL, |r| {
-            controller_core::math::wrap_angle(r.theta_d - r.theta as f32) as f64
+            controller_core::math::wrap_angle(r.reference.q_d[2] - r.truth.theta as f32) as f64
         })];
         panel(&parts[1], "heading error", "[rad]", &h)?;
         root.present()?;
@@ -225,9 +241,9 @@ pub fn plot_stop(dir: &Path, rows: &[Row], stop: &StopReport, title: &str) -> Pl
     let Some(origin) = rows.iter().find(|r| r.t >= t0 - 1e-9) else {
         return Ok(());
     };
-    let (c, s) = (origin.theta.cos(), origin.theta.sin());
+    let (c, s) = (origin.truth.theta.cos(), origin.truth.theta.sin());
     let local = |r: &Row| {
-        let (dx, dy) = (r.x - origin.x, r.y - origin.y);
+        let (dx, dy) = (r.truth.x - origin.truth.x, r.truth.y - origin.truth.y);
         (100.0 * (c * dx + s * dy), 100.0 * (-s * dx + c * dy))
     };
     let file = dir.join("stop.png");
@@ -290,13 +306,15 @@ pub fn plot_stop(dir: &Path, rows: &[Row], stop: &StopReport, title: &str) -> Pl
         &parts[0],
         "COM speed (t = 0.5 s: the stop starts)",
         "[m/s]",
-        &[series(&speed, "|v|", ACTUAL, |r| r.vx.hypot(r.vy))],
+        &[series(&speed, "|v|", ACTUAL, |r| {
+            r.truth.vx.hypot(r.truth.vy)
+        })],
     )?;
     panel(
         &parts[1],
         "yaw rate",
         "[rad/s]",
-        &[series(&speed, "w", ACTUAL, |r| r.w)],
+        &[series(&speed, "w", ACTUAL, |r| r.truth.w)],
     )?;
     root.present()?;
     Ok(())

@@ -317,19 +317,15 @@ impl<'s> Rig<'s> {
     fn row(&self, tt: f64, c: &ControllerView) -> Row {
         let s = self.plant.state;
         let r = reference(&self.sc.trajectory, self.sc.vehicle.d, tt as f32);
-        let nan = f32::NAN;
         let omega_m = self.drives.each_ref().map(|n| n.last_speed_radps);
         let mut row = Row::of(tt, &s, &r, self.last_command, omega_m);
-        (row.x_m, row.y_m, row.theta_m, row.vx_m, row.w_m) = (nan, nan, nan, nan, nan);
-        row.e_a_int = nan;
-        row.clear_step();
         row.step_ok =
             !c.steps_visible && c.state == ControllerState::Tracking && c.commanded.is_some();
         if let Some((m, diag, e_a_int)) = c.step {
-            (row.x_m, row.y_m, row.theta_m) = (m.state.x, m.state.y, m.state.theta);
-            (row.vx_m, row.w_m) = (m.state.v_x, m.state.w);
-            row.set_step(diag);
+            row.measured = m.state;
+            row.step = Some(*diag);
             row.e_a_int = e_a_int;
+            row.step_ok = true;
         }
         row
     }

@@ -39,13 +39,14 @@ pub struct StopReport {
 
 /// The body's speed at each wheel's contact point [fl, rl, fr, rr], m/s: v_x - w y_i.
 fn contact_speeds(v: &VehicleParams, r: &Row) -> [f64; 4] {
-    v.wheel_positions().map(|[_, y]| r.vx - r.w * y as f64)
+    v.wheel_positions()
+        .map(|[_, y]| r.truth.vx - r.truth.w * y as f64)
 }
 
 /// Each wheel's longitudinal slip r omega - v_contact of the true motion [fl, rl, fr, rr], m/s.
 pub(crate) fn wheel_slips(v: &VehicleParams, r: &Row) -> [f64; 4] {
     let v_c = contact_speeds(v, r);
-    [0, 1, 2, 3].map(|k| v.r as f64 * r.omega[k] - v_c[k])
+    [0, 1, 2, 3].map(|k| v.r as f64 * r.truth.omega[k] - v_c[k])
 }
 
 /// The stop from tracking time `from_t_s` on, over logged rows in memory (see [`StopTally`]);
@@ -119,23 +120,30 @@ impl StopTally {
                 *r
             }
             Some(first) => {
-                self.distance += (r.x - self.last_xy.0).hypot(r.y - self.last_xy.1);
+                self.distance += (r.truth.x - self.last_xy.0).hypot(r.truth.y - self.last_xy.1);
                 first
             }
         };
-        self.last_xy = (r.x, r.y);
+        self.last_xy = (r.truth.x, r.truth.y);
         self.heading = self
             .heading
-            .max(wrap_angle((r.theta - first.theta) as f32).abs() as f64);
+            .max(wrap_angle((r.truth.theta - first.truth.theta) as f32).abs() as f64);
         if self.last_moving {
             self.still = Some((self.distance, self.heading, r.t));
         }
-        self.last_moving = r.vx.hypot(r.vy) >= STANDSTILL_MPS || r.w.abs() >= STANDSTILL_RADPS;
+        self.last_moving =
+            r.truth.vx.hypot(r.truth.vy) >= STANDSTILL_MPS || r.truth.w.abs() >= STANDSTILL_RADPS;
         if self.last_moving {
             self.still = None;
         }
         let slips = wheel_slips(&self.v, r);
-        for (k, (omega, v_c)) in r.omega.iter().zip(contact_speeds(&self.v, r)).enumerate() {
+        for (k, (omega, v_c)) in r
+            .truth
+            .omega
+            .iter()
+            .zip(contact_speeds(&self.v, r))
+            .enumerate()
+        {
             self.peak_slip = self.peak_slip.max(slips[k].abs());
             let locked = omega.abs() < LOCKED_RADPS && v_c.abs() > SLIDING_MPS;
             self.locked_s[k] = if locked {
@@ -154,7 +162,7 @@ impl StopTally {
             Some((d, h, t)) => (d, h, Some(t)),
             None => (self.distance, self.heading, None),
         };
-        let speed_mps = first.vx.hypot(first.vy);
+        let speed_mps = first.truth.vx.hypot(first.truth.vy);
         Some(StopReport {
             from_t_s: first.t,
             speed_mps,
@@ -171,16 +179,17 @@ impl StopTally {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::world::plant::PlantState;
 
     fn row(t: f64, x: f64, vx: f64, theta: f64, omega: f64) -> Row {
-        Row {
-            t,
+        let truth = PlantState {
             x,
             vx,
             theta,
             omega: [omega; 4],
             ..Default::default()
-        }
+        };
+        Row::of(t, &truth, &Default::default(), [0.0; 4], [0.0; 4])
     }
 
     #[test]

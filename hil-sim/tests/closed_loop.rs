@@ -79,7 +79,7 @@ fn halving_the_plant_step_barely_changes_the_run() {
         .rows
         .iter()
         .zip(&b.rows)
-        .map(|(r, s)| (r.x - s.x).hypot(r.y - s.y))
+        .map(|(r, s)| (r.truth.x - s.truth.x).hypot(r.truth.y - s.truth.y))
         .fold(0.0, f64::max);
     // 1 mm over 10 s of a 0.5 m/s run with a switching controller
     assert!(
@@ -99,7 +99,7 @@ fn the_icr_constraint_holds_in_the_reduced_plant_and_emerges_roughly_in_the_full
     let worst = r
         .rows
         .iter()
-        .map(|x| (x.vy - d * x.w).abs())
+        .map(|x| (x.truth.vy - d * x.truth.w).abs())
         .fold(0.0, f64::max);
     assert!(worst < 1e-12, "reduced plant: v_y - d w reached {worst}");
     let f = simulate(&circle("vfo-ctm", 0.0, 20.0), |_| {}).unwrap();
@@ -154,7 +154,7 @@ fn the_motors_torque_speed_curve_keeps_the_wheels_under_their_no_load_speed() {
     let fastest = run
         .rows
         .iter()
-        .flat_map(|r| r.omega)
+        .flat_map(|r| r.truth.omega)
         .fold(0.0f64, |m, w| m.max(w.abs()));
     assert!(fastest <= w0, "{fastest} rad/s past the no-load speed {w0}");
     // The curve acts: the spinning wheels reach well past what the path needs (~3 rad/s).

@@ -77,19 +77,11 @@ pub fn simulate_with(
         integrate(&physics, &mut plant, &mut drives, t, h);
         let r = reference(&sc.trajectory, d, t as f32);
         let st = controller.state();
-        let mut row = Row {
-            x_m: meas.state.x,
-            y_m: meas.state.y,
-            theta_m: meas.state.theta,
-            vx_m: meas.state.v_x,
-            w_m: meas.state.w,
-            e_a_int: st.kinematic.e_a_int,
-            ..Row::of(t, &s, &r, step.torques, omega_m)
-        };
-        match step.outcome {
-            Ok(()) => row.set_step(controller.diagnostics()),
-            Err(_) => row.clear_step(),
-        }
+        let mut row = Row::of(t, &s, &r, step.torques, omega_m);
+        row.measured = meas.state;
+        row.e_a_int = st.kinematic.e_a_int;
+        row.step_ok = step.outcome.is_ok();
+        row.step = row.step_ok.then(|| *controller.diagnostics());
         record.row(row);
         on_tick(k);
         if let Some(e) = record.error() {
