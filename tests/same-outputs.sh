@@ -20,6 +20,9 @@ build() { # REV or "" (the working tree) -> its hil-sim binary, then its source 
 }
 read -r old_bin old_dir <<<"$(build "$old" old)"
 read -r new_bin new_dir <<<"$(build "$new" new)"
+for bin in "$old_bin" "$new_bin"; do
+  [ -x "$bin" ] || { echo "same-outputs: no binary at $bin (the build failed)" >&2; exit 1; }
+done
 cases=(
   "circle|run --out OUT"
   "figure-eight-direct|run --preset figure-eight --transport direct --duration 20 --out OUT"
@@ -32,6 +35,8 @@ for c in "${cases[@]}"; do
   name=${c%%|*}; args=${c#*|}
   a=${args//OUT/$work/old-$name}; (cd "$old_dir" && "$old_bin" ${a//SRC/$old_dir} >/dev/null 2>&1) || true
   a=${args//OUT/$work/new-$name}; (cd "$new_dir" && "$new_bin" ${a//SRC/$new_dir} >/dev/null 2>&1) || true
+  if [ ! -d "$work/old-$name" ] || [ ! -d "$work/new-$name" ]; then
+    echo "MISSING  $name (a run wrote no folder)"; differ=1; continue; fi
   for f in $(ls "$work/old-$name"); do
     if cmp -s "$work/old-$name/$f" "$work/new-$name/$f"; then echo "same     $name/$f"
     else echo "DIFFERS  $name/$f"; differ=1; fi

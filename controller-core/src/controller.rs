@@ -6,6 +6,7 @@ use crate::kinematic::{
 };
 use crate::math::Sign;
 use crate::params::VehicleParams;
+use crate::range::{ConfigError, Range};
 use crate::traction::{traction, TractionParams};
 use crate::trajectory::{reference, Path, Reference};
 use crate::velocity::{velocity_step, VelocityLaw, VelocityOutput, VelocityParams, VelocityState};
@@ -18,8 +19,10 @@ pub struct ControllerConfig {
     pub vehicle: VehicleParams,
     /// The kinematic law and its gains.
     pub kinematic: KinematicLaw,
-    /// The velocity level: CTM or CTM + SMC, its gains and shaping.
+    /// The velocity level's computed torque part: gains, shaping and limits.
     pub velocity: VelocityParams,
+    /// The velocity law on top of it: CTM alone, or CTM + SMC.
+    pub velocity_law: VelocityLaw,
     /// The reference path.
     pub path: Path,
     /// Control period, s.
@@ -170,31 +173,6 @@ impl fmt::Display for StepError {
 
 impl core::error::Error for StepError {}
 
-/// A configuration value that cannot work.
-#[derive(Clone, Copy, Debug, PartialEq)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize))]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct ConfigError {
-    /// Its path in [`ControllerConfig`] (`vehicle.m`, `velocity.law.rho_v`, `dt`).
-    pub field: &'static str,
-    /// The value.
-    pub value: f32,
-    /// What it must be.
-    pub requirement: &'static str,
-}
-
-impl fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "{} = {} but it must be {}",
-            self.field, self.value, self.requirement
-        )
-    }
-}
-
-impl core::error::Error for ConfigError {}
-
 /// What one step computed besides the torques.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Diagnostics {
@@ -308,6 +286,7 @@ impl Controller {
         }
         let (vel, vel_state) = velocity_step(
             &c.velocity,
+            &c.velocity_law,
             &c.vehicle,
             kin.eta_c,
             [q.v_x, q.w],
@@ -374,47 +353,16 @@ fn validate(m: &Measurement, l: &InputLimits) -> Result<(), StepError> {
     Ok(())
 }
 
-impl ConfigError {
-    /// `Err` naming `field` unless `value` is finite and `ok`: the one range check of the
-    /// configurations (the controller's and the firmware application's).
-    pub fn require(
-        field: &'static str,
-        value: f32,
-        ok: bool,
-        requirement: &'static str,
-    ) -> Result<(), ConfigError> {
-        if value.is_finite() && ok {
-            Ok(())
-        } else {
-            Err(ConfigError {
-                field,
-                value,
-                requirement,
-            })
-        }
-    }
-
-    /// `value` finite and > 0.
-    pub fn positive(field: &'static str, value: f32) -> Result<(), ConfigError> {
-        Self::require(field, value, value > 0.0, "finite and > 0")
-    }
-
-    /// `value` finite and >= 0.
-    pub fn non_negative(field: &'static str, value: f32) -> Result<(), ConfigError> {
-        Self::require(field, value, value >= 0.0, "finite and >= 0")
-    }
-}
-
 fn sign_width(field: &'static str, s: Sign) -> Result<(), ConfigError> {
     match s {
         Sign::Hard => Ok(()),
-        Sign::Boundary { width } => ConfigError::positive(field, width),
+        Sign::Boundary { width } => Range::POSITIVE.check(field, width),
     }
 }
 
 impl ControllerConfig {
     /// Checks every value the step divides by or relies on, and names the first bad one by its
-    /// path in this struct (`vehicle.m`, `velocity.law.rho_v`, `dt`).
+    /// path in this struct (`vehicle.m`, `velocity_law.rho_v`, `dt`).
     pub fn validate(&self) -> Result<(), ConfigError> {
         let v = &self.vehicle;
         let vel = &self.velocity;
@@ -436,7 +384,7 @@ impl ControllerConfig {
             ("commands.alpha_radps2", self.commands.alpha_radps2),
             ("traction.band_mps", self.traction.band_mps),
         ] {
-            ConfigError::positive(field, value)?;
+            Range::POSITIVE.check(field, value)?;
         }
         for (field, value) in [
             ("vehicle.mu_x", v.mu_x),
@@ -448,9 +396,9 @@ impl ControllerConfig {
             ("velocity.k_eta[0]", vel.k_eta[0]),
             ("velocity.k_eta[1]", vel.k_eta[1]),
         ] {
-            ConfigError::non_negative(field, value)?;
+            Range::NON_NEGATIVE.check(field, value)?;
         }
-        ConfigError::non_negative("traction.slip_mps", self.traction.slip_mps)?;
+        Range::NON_NEGATIVE.check("traction.slip_mps", self.traction.slip_mps)?;
         if let KinematicLaw::Vfo { gains: g, .. } = self.kinematic {
             for (field, value) in [
                 ("kinematic.gains.k_c", g.k_c),
@@ -459,36 +407,36 @@ impl ControllerConfig {
                 ("kinematic.gains.k_3", g.k_3),
                 ("kinematic.gains.gamma_crab", g.gamma_crab),
             ] {
-                ConfigError::non_negative(field, value)?;
+                Range::NON_NEGATIVE.check(field, value)?;
             }
         }
         sign_width("velocity.friction_sign.width", vel.friction_sign)?;
-        if let VelocityLaw::Smc(s) = vel.law {
-            ConfigError::non_negative("velocity.law.rho_v", s.rho_v)?;
-            ConfigError::non_negative("velocity.law.rho_w", s.rho_w)?;
-            sign_width("velocity.law.sign.width", s.sign)?;
+        if let VelocityLaw::Smc(s) = self.velocity_law {
+            Range::NON_NEGATIVE.check("velocity_law.rho_v", s.rho_v)?;
+            Range::NON_NEGATIVE.check("velocity_law.rho_w", s.rho_w)?;
+            sign_width("velocity_law.sign.width", s.sign)?;
             let sigma_keys = [
                 (
                     [
-                        "velocity.law.sigma_v.tau_s",
-                        "velocity.law.sigma_v.max_rate",
-                        "velocity.law.sigma_v.limit",
+                        "velocity_law.sigma_v.tau_s",
+                        "velocity_law.sigma_v.max_rate",
+                        "velocity_law.sigma_v.limit",
                     ],
                     s.sigma_v,
                 ),
                 (
                     [
-                        "velocity.law.sigma_w.tau_s",
-                        "velocity.law.sigma_w.max_rate",
-                        "velocity.law.sigma_w.limit",
+                        "velocity_law.sigma_w.tau_s",
+                        "velocity_law.sigma_w.max_rate",
+                        "velocity_law.sigma_w.limit",
                     ],
                     s.sigma_w,
                 ),
             ];
             for ([tau, rate, limit], sh) in sigma_keys {
-                ConfigError::non_negative(tau, sh.tau_s)?;
-                ConfigError::positive(rate, sh.max_rate)?;
-                ConfigError::positive(limit, sh.limit)?;
+                Range::NON_NEGATIVE.check(tau, sh.tau_s)?;
+                Range::POSITIVE.check(rate, sh.max_rate)?;
+                Range::POSITIVE.check(limit, sh.limit)?;
             }
         }
         Ok(())
@@ -707,12 +655,12 @@ mod tests {
         assert_eq!(e.field, "vehicle.m");
         assert!(e.to_string().contains("-1"), "{e}");
         let mut cfg = ControllerConfig::paper(ControllerKind::VfoSmc);
-        if let VelocityLaw::Smc(s) = &mut cfg.velocity.law {
+        if let VelocityLaw::Smc(s) = &mut cfg.velocity_law {
             s.sigma_w.max_rate = f32::NAN;
         }
         assert_eq!(
             Controller::new(cfg).unwrap_err().field,
-            "velocity.law.sigma_w.max_rate"
+            "velocity_law.sigma_w.max_rate"
         );
     }
 

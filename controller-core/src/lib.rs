@@ -8,15 +8,17 @@ pub mod math;
 pub mod model;
 pub mod params;
 pub mod presets;
+pub mod range;
 pub mod traction;
 pub mod trajectory;
 pub mod velocity;
 
 pub use controller::{
-    ConfigError, Controller, ControllerConfig, ControllerState, Diagnostics, Field, InputLimits,
-    Measurement, Step, StepError,
+    Controller, ControllerConfig, ControllerState, Diagnostics, Field, InputLimits, Measurement,
+    Step, StepError,
 };
 pub use kinematic::{KinematicLaw, OrientingLaw, RobotState};
 pub use params::VehicleParams;
 pub use presets::ControllerKind;
+pub use range::{ConfigError, Range};
 pub use trajectory::{Path, Reference};

@@ -137,8 +137,13 @@ pub fn sat(x: f32, limit: f32) -> f32 {
 }
 
 /// The sign function used by the Coulomb friction model (Eq. 14) and the sliding-mode law
-/// (Eq. 39).
+/// (Eq. 39). Serialized as its boundary layer's half-width, `{ width = 0.03 }`, 0 for `Hard`.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(from = "SignWidth", into = "SignWidth")
+)]
 pub enum Sign {
     /// `sgn(s)`: -1, 0 or +1, as in the paper.
     Hard,
@@ -148,6 +153,28 @@ pub enum Sign {
         /// Half-width of the layer, > 0.
         width: f32,
     },
+}
+
+/// [`Sign`]'s serialized form: its [`Sign::width`].
+#[cfg(feature = "serde")]
+#[derive(Clone, Copy, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SignWidth {
+    width: f32,
+}
+
+#[cfg(feature = "serde")]
+impl From<SignWidth> for Sign {
+    fn from(w: SignWidth) -> Self {
+        Sign::from_width(w.width)
+    }
+}
+
+#[cfg(feature = "serde")]
+impl From<Sign> for SignWidth {
+    fn from(s: Sign) -> Self {
+        SignWidth { width: s.width() }
+    }
 }
 
 impl Sign {

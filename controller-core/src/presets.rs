@@ -92,59 +92,92 @@ pub const FORCE_LIMIT_N: f32 = 1200.0;
 /// on the straight line (p = 0, direct) is 0.041 rad/s at 60 rad/s^3, 0.020 at 30 and 0.010 at
 /// 15, so 15 keeps it at half the 0.02 rad/s bound; sigma_w then takes 1.7 s to reach its
 /// limit, against the 5-10 s the VFO takes to settle.
-pub fn paper_smc() -> SmcParams {
-    SmcParams {
-        rho_v: 100.0,
-        rho_w: 225.0,
-        sign: Sign::Hard,
-        sigma_v: Shaping {
-            tau_s: 0.02,
-            max_rate: 5.0,
-            limit: 2.0,
+pub const PAPER_SMC: SmcParams = SmcParams {
+    rho_v: 100.0,
+    rho_w: 225.0,
+    sign: Sign::Hard,
+    sigma_v: Shaping {
+        tau_s: 0.02,
+        max_rate: 5.0,
+        limit: 2.0,
+    },
+    sigma_w: Shaping {
+        tau_s: 0.02,
+        max_rate: 15.0,
+        limit: 25.0,
+    },
+};
+
+/// The gains of every law, so that one set tunes each [`ControllerKind`]: the kind picks the
+/// ones it runs ([`ControllerConfig::tuned`]), so a comparison of kinds shares them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
+pub struct Tuning {
+    /// The VFO kinds' kinematic gains.
+    pub vfo: VfoGains,
+    /// The Fierro-Lewis kind's kinematic gains.
+    pub fl: FlGains,
+    /// The computed torque level every kind runs.
+    pub velocity: VelocityParams,
+    /// The sliding-mode term of the SMC kinds.
+    pub smc: SmcParams,
+}
+
+impl Tuning {
+    /// The paper's gains (Sec. 4) with our documented choices.
+    pub const PAPER: Self = Self {
+        vfo: VFO_GAINS,
+        fl: FlGains::DEFAULT,
+        velocity: VelocityParams {
+            k_eta: [10.0, 10.0],
+            force: Shaping {
+                tau_s: 0.005,
+                max_rate: 50_000.0,
+                limit: FORCE_LIMIT_N,
+            },
+            friction_sign: Sign::Boundary {
+                width: FRICTION_SIGN_WIDTH_MPS,
+            },
+            eta_c_dot_tau_s: 0.01,
+            tau_max: TAU_MAX_NM,
         },
-        sigma_w: Shaping {
-            tau_s: 0.02,
-            max_rate: 15.0,
-            limit: 25.0,
-        },
-    }
+        smc: PAPER_SMC,
+    };
 }
 
 impl ControllerConfig {
     /// The paper's vehicle, gains and circle for `kind`, at the 1 kHz control rate.
     pub fn paper(kind: ControllerKind) -> Self {
+        Self::tuned(kind, &Tuning::PAPER)
+    }
+
+    /// The paper's vehicle and circle at the 1 kHz control rate, running `kind` with the gains
+    /// of `tuning` that it uses.
+    pub fn tuned(kind: ControllerKind, tuning: &Tuning) -> Self {
         let kinematic = match kind {
-            ControllerKind::FlCtm => KinematicLaw::FierroLewis(FlGains::DEFAULT),
+            ControllerKind::FlCtm => KinematicLaw::FierroLewis(tuning.fl),
             ControllerKind::VfoCtm | ControllerKind::VfoSmc => KinematicLaw::Vfo {
-                gains: VFO_GAINS,
+                gains: tuning.vfo,
                 law: OrientingLaw::Original,
             },
             ControllerKind::VfoPidSmc => KinematicLaw::Vfo {
-                gains: VFO_GAINS,
+                gains: tuning.vfo,
                 law: OrientingLaw::MultiParameter,
             },
         };
-        let law = match kind {
+        let velocity_law = match kind {
             ControllerKind::FlCtm | ControllerKind::VfoCtm => VelocityLaw::Ctm,
-            ControllerKind::VfoSmc | ControllerKind::VfoPidSmc => VelocityLaw::Smc(paper_smc()),
+            ControllerKind::VfoSmc | ControllerKind::VfoPidSmc => VelocityLaw::Smc(tuning.smc),
         };
         Self {
             vehicle: VehicleParams::PAPER,
             kinematic,
-            velocity: VelocityParams {
-                k_eta: [10.0, 10.0],
-                law,
-                force: Shaping {
-                    tau_s: 0.005,
-                    max_rate: 50_000.0,
-                    limit: FORCE_LIMIT_N,
-                },
-                friction_sign: Sign::Boundary {
-                    width: FRICTION_SIGN_WIDTH_MPS,
-                },
-                eta_c_dot_tau_s: 0.01,
-                tau_max: TAU_MAX_NM,
-            },
+            velocity: tuning.velocity,
+            velocity_law,
             path: Path::PAPER_CIRCLE,
             dt: 1e-3,
             limits: InputLimits::DEFAULT,

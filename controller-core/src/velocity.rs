@@ -50,6 +50,11 @@ pub fn shape(p: &Shaping, st: &ShapedState, x: f32, dt: f32) -> ShapedState {
 /// The sliding mode term sigma_eta = [rho_v sgn(s_v), rho_w sgn(s_w)], s_eta = e_eta
 /// (Eqs. 38, 39), each shaped.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct SmcParams {
     /// rho_v, m/s^2, and rho_w, rad/s^2 (Eq. 39; the paper: 100 and 225 = rho_v c m / I).
     pub rho_v: f32,
@@ -73,13 +78,17 @@ pub enum VelocityLaw {
     Smc(SmcParams),
 }
 
-/// Everything the velocity level needs besides the vehicle model.
+/// The computed torque part of the velocity level (Eqs. 31-34), which every [`VelocityLaw`]
+/// shares: its gains, shaping and limits.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct VelocityParams {
     /// K_eta = diag(k_v, k_w), 1/s (Eq. 34; the paper: diag(10, 10)).
     pub k_eta: [f32; 2],
-    /// CTM, or CTM + SMC with its parameters.
-    pub law: VelocityLaw,
     /// Shaping of each side force F_L, F_R, N.
     pub force: Shaping,
     /// Sign function of the friction model inside Rbar, evaluated at the command eta_c.
@@ -122,9 +131,11 @@ pub struct VelocityOutput {
     pub saturated: bool,
 }
 
-/// One step of the velocity level: eta_c (command), eta (measured) to wheel torques.
+/// One step of the velocity level under `law`: eta_c (command), eta (measured) to wheel
+/// torques.
 pub fn velocity_step(
     vp: &VelocityParams,
+    law: &VelocityLaw,
     p: &VehicleParams,
     eta_c: [f32; 2],
     eta: [f32; 2],
@@ -139,7 +150,7 @@ pub fn velocity_step(
     ];
     let eta_c_dot = [(filt[0] - prev[0]) / dt, (filt[1] - prev[1]) / dt];
     let e_eta = [eta_c[0] - eta[0], eta_c[1] - eta[1]]; // Eq. 35
-    let sigma = match vp.law {
+    let sigma = match *law {
         VelocityLaw::Ctm => st.sigma,
         VelocityLaw::Smc(s) => [
             shape(&s.sigma_v, &st.sigma[0], s.rho_v * s.sign.of(e_eta[0]), dt), // Eq. 39
@@ -210,10 +221,9 @@ mod tests {
 
     const P: VehicleParams = VehicleParams::PAPER;
 
-    fn params(law: VelocityLaw) -> VelocityParams {
+    fn params() -> VelocityParams {
         VelocityParams {
             k_eta: [10.0, 10.0],
-            law,
             force: Shaping {
                 tau_s: 0.0,
                 max_rate: 1e9,
@@ -282,7 +292,7 @@ mod tests {
             started: true,
             ..Default::default()
         };
-        let (o, _) = velocity_step(&params(VelocityLaw::Ctm), &P, eta, eta, &st, 1e-3);
+        let (o, _) = velocity_step(&params(), &VelocityLaw::Ctm, &P, eta, eta, &st, 1e-3);
         assert!(
             (o.force[0] + 244.0).abs() < 1.0 && (o.force[1] - 248.1).abs() < 1.0,
             "{:?}",
@@ -303,7 +313,8 @@ mod tests {
         };
         // too slow and turning too little: sigma = [+rho_v, +rho_w]
         let (o, _) = velocity_step(
-            &params(smc(Sign::Hard)),
+            &params(),
+            &smc(Sign::Hard),
             &P,
             [0.5, 0.2],
             [0.45, 0.1],
@@ -312,7 +323,8 @@ mod tests {
         );
         assert_eq!(o.sigma, [100.0, 225.0]);
         let (ctm, _) = velocity_step(
-            &params(VelocityLaw::Ctm),
+            &params(),
+            &VelocityLaw::Ctm,
             &P,
             [0.5, 0.2],
             [0.45, 0.1],
@@ -329,7 +341,8 @@ mod tests {
         );
         // too fast: the sign flips
         let (o, _) = velocity_step(
-            &params(smc(Sign::Hard)),
+            &params(),
+            &smc(Sign::Hard),
             &P,
             [0.5, 0.2],
             [0.55, 0.3],
@@ -347,10 +360,10 @@ mod tests {
             ..Default::default()
         };
         let law = smc(Sign::Boundary { width: 0.1 });
-        let (o, _) = velocity_step(&params(law), &P, [0.5, 0.2], [0.48, 0.15], &st, 1e-3);
+        let (o, _) = velocity_step(&params(), &law, &P, [0.5, 0.2], [0.48, 0.15], &st, 1e-3);
         assert!((o.sigma[0] - 100.0 * 0.2).abs() < 1e-3, "{:?}", o.sigma);
         assert!((o.sigma[1] - 225.0 * 0.5).abs() < 1e-3, "{:?}", o.sigma);
-        let (o, _) = velocity_step(&params(law), &P, [0.5, 0.2], [0.1, 0.9], &st, 1e-3);
+        let (o, _) = velocity_step(&params(), &law, &P, [0.5, 0.2], [0.1, 0.9], &st, 1e-3);
         assert_eq!(
             o.sigma,
             [100.0, -225.0],
@@ -361,14 +374,14 @@ mod tests {
     #[test]
     fn the_wheel_inertia_term_follows_the_shaped_forces_not_the_raw_demand() {
         // A large speed error asks for about 1.6 kN a side; the force saturates at 100 N.
-        let mut vp = params(VelocityLaw::Ctm);
+        let (mut vp, law) = (params(), VelocityLaw::Ctm);
         vp.force.limit = 100.0;
         let st = VelocityState {
             started: true,
             ..Default::default()
         };
         let (eta, eta_c) = (Vector2::new(0.3, 0.2), Vector2::new(2.0, 0.2));
-        let (o, _) = velocity_step(&vp, &P, [eta_c.x, eta_c.y], [eta.x, eta.y], &st, 1e-3);
+        let (o, _) = velocity_step(&vp, &law, &P, [eta_c.x, eta_c.y], [eta.x, eta.y], &st, 1e-3);
         assert_eq!(o.force, [100.0, 100.0]);
         // What the shaped F makes the body do, from the model (Eq. 20 without the wheels):
         // u_f = Mbar^-1 (Bbar F - Cbar eta - Rbar), Rbar at the command as the controller
@@ -394,13 +407,13 @@ mod tests {
 
     #[test]
     fn torques_never_exceed_the_drive_limit() {
-        let mut vp = params(smc(Sign::Hard));
+        let (mut vp, law) = (params(), smc(Sign::Hard));
         vp.tau_max = 150.0;
         let st = VelocityState {
             started: true,
             ..Default::default()
         };
-        let (o, _) = velocity_step(&vp, &P, [2.0, 3.0], [0.0, -3.0], &st, 1e-3);
+        let (o, _) = velocity_step(&vp, &law, &P, [2.0, 3.0], [0.0, -3.0], &st, 1e-3);
         assert!(o.tau.iter().all(|t| t.abs() <= 150.0), "{:?}", o.tau);
         assert!(o.saturated);
     }

@@ -16,9 +16,10 @@ use can_protocol::{
     DriveState, Message, MissionCommand, Node, Receiver, RxStats, SensorState, TorqueCommand,
     Trajectory, Transmitter,
 };
+use controller_core::range::Edge;
 #[cfg(feature = "sim-diagnostics")]
 use controller_core::Diagnostics;
-use controller_core::{ConfigError, Controller, ControllerConfig, Measurement, Path};
+use controller_core::{ConfigError, Controller, ControllerConfig, Measurement, Path, Range};
 use embedded_can::{Frame, Id};
 
 use crate::brake::{brake_speeds, Brake, BrakeConfig, StopCategories, StopCategory};
@@ -96,15 +97,10 @@ impl AppConfig {
             ("brake.standstill_s", self.brake.standstill_s),
         ];
         for (field, value) in checks {
-            ConfigError::require(field, value, value > 0.0 && value < 1e6, "in (0, 1e6)")?;
+            Range::new(Edge::Ex(0.0), Edge::Ex(1e6)).check(field, value)?;
         }
-        let periods = self.feedback_timeout_periods;
-        ConfigError::require(
-            "feedback_timeout_periods",
-            periods as f32,
-            periods >= 1,
-            "at least 1",
-        )
+        let periods = self.feedback_timeout_periods as f32;
+        Range::from(Edge::In(1.0)).check("feedback_timeout_periods", periods)
     }
 }
 

@@ -13,15 +13,7 @@ use crate::error::ScenarioError;
 pub const MIN_DURATION_S: f64 = crate::metrics::CRAB_AVERAGE_S;
 use std::fmt::Write as _;
 
-/// One end of a range.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Edge {
-    /// The end itself is allowed.
-    In(f64),
-    /// Values up to the end, not the end itself.
-    Ex(f64),
-}
-
+use controller_core::range::{Edge, Range};
 use Edge::{Ex, In};
 
 /// A numeric key's allowed values.
@@ -29,8 +21,7 @@ use Edge::{Ex, In};
 pub struct KeyRange {
     /// Dotted TOML key; an array's elements are each checked against it.
     pub key: &'static str,
-    pub min: Edge,
-    pub max: Edge,
+    pub range: Range<f64>,
     /// Unit, or `-` for a dimensionless number.
     pub unit: &'static str,
     /// Where the bounds come from.
@@ -41,15 +32,14 @@ pub struct KeyRange {
 
 const fn k(
     key: &'static str,
-    min: Edge,
-    max: Edge,
+    min: Edge<f64>,
+    max: Edge<f64>,
     unit: &'static str,
     why: &'static str,
 ) -> KeyRange {
     KeyRange {
         key,
-        min,
-        max,
+        range: Range::new(min, max),
         unit,
         why,
         perturbed: false,
@@ -59,8 +49,8 @@ const fn k(
 /// A key whose plant value is (1 + p) times the value written.
 const fn kp(
     key: &'static str,
-    min: Edge,
-    max: Edge,
+    min: Edge<f64>,
+    max: Edge<f64>,
     unit: &'static str,
     why: &'static str,
 ) -> KeyRange {
@@ -70,8 +60,6 @@ const fn kp(
     }
 }
 
-/// The largest integer a TOML file holds (a signed 64-bit integer).
-pub const TOML_INT_MAX: f64 = i64::MAX as f64;
 
 /// Every numeric key of a scenario with its range.
 #[rustfmt::skip]
@@ -80,7 +68,10 @@ pub const KEYS: &[KeyRange] = &[
     k("duration_s", In(MIN_DURATION_S), In(86_400.0), "s", "at least the crab floor's 1 s average; at most a day"),
     k("control_rate_hz", In(50.0), In(20_000.0), "Hz", "the paper's 1 kHz within a factor 20 up, 20 down"),
     k("plant_steps_per_tick", In(1.0), In(1000.0), "-", "the plant at 10 kHz by default"),
-    k("seed", In(0.0), In(TOML_INT_MAX), "-", "a TOML integer: the range a written scenario.toml reloads"),
+    KeyRange {
+        range: Range::from(In(0.0)),
+        ..k("seed", In(0.0), In(0.0), "-", "a TOML integer (at most 2^63 - 1): the range a written scenario.toml reloads")
+    },
     kp("plant.tyre.mu_peak", Ex(0.0), In(3.0), "-", "peak tyre friction: ice 0.1, dry asphalt 0.9, racing rubber 2"),
     k("plant.tyre.v_slip_x_mps", Ex(0.0), In(1.0), "m/s", "slip speed at the longitudinal peak"),
     k("plant.tyre.v_slip_y_mps", Ex(0.0), In(1.0), "m/s", "slip speed at the lateral peak"),
@@ -105,30 +96,30 @@ pub const KEYS: &[KeyRange] = &[
     k("drive.quick_stop_gain_nm_per_radps", Ex(0.0), In(1000.0), "N m s/rad", "its speed loop"),
     k("drive.quick_stop_torque_nm", Ex(0.0), In(1000.0), "N m", "its torque"),
     k("drive.estop_sto_delay_s", Ex(0.0), In(60.0), "s", "SS1-t: braking before the torque is cut"),
-    k("gains.k_v", In(0.0), In(1000.0), "1/s", "K_eta (Eq. 34)"),
-    k("gains.k_w", In(0.0), In(1000.0), "1/s", "K_eta (Eq. 34)"),
-    k("gains.rho_v", In(0.0), In(10_000.0), "m/s^2", "sliding-mode gain (Eq. 36)"),
-    k("gains.rho_w", In(0.0), In(10_000.0), "rad/s^2", "sliding-mode gain (Eq. 36)"),
-    k("gains.vfo.k_c", In(0.0), In(100.0), "1/s", "Eq. 26 (the paper: 1)"),
-    k("gains.vfo.k_1", In(0.0), In(100.0), "1/s", "Eq. 30 (the paper: 5)"),
-    k("gains.vfo.k_2", In(0.0), In(100.0), "-", "Eq. 30 (the paper: 1)"),
-    k("gains.vfo.k_3", In(0.0), In(100.0), "1/s^2", "Eq. 30 (the paper: 1)"),
-    k("gains.vfo.gamma_crab", In(0.0), In(10.0), "-", "the crab feedforward's learning rate (0: the paper)"),
-    k("gains.fl.k_1", In(0.0), In(1000.0), "1/s", "Fierro-Lewis"),
-    k("gains.fl.k_2", In(0.0), In(1000.0), "1/m^2", "Fierro-Lewis"),
-    k("gains.fl.k_3", In(0.0), In(1000.0), "1/s", "Fierro-Lewis"),
-    k("shaping.eta_c_dot_tau_s", In(0.0), In(1.0), "s", "filtered differentiation of eta_c"),
-    k("shaping.smc_boundary_width", In(0.0), In(10.0), "m/s, rad/s", "0 is the paper's sgn"),
-    k("shaping.friction_boundary_width_mps", In(0.0), In(1.0), "m/s", "0 is sgn"),
-    k("shaping.force.tau_s", In(0.0), In(1.0), "s", "low-pass of the side forces"),
-    k("shaping.force.max_rate", Ex(0.0), In(1e12), "N/s", "rate limit of the side forces; 1e9: none"),
-    k("shaping.force.limit", Ex(0.0), In(1e5), "N", "saturation of the side forces"),
-    k("shaping.sigma_v.tau_s", In(0.0), In(1.0), "s", "low-pass of the sgn term"),
-    k("shaping.sigma_v.max_rate", Ex(0.0), In(1e12), "m/s^3", "rate limit of the sgn term; 1e9: none"),
-    k("shaping.sigma_v.limit", Ex(0.0), In(1e4), "m/s^2", "saturation of the sgn term"),
-    k("shaping.sigma_w.tau_s", In(0.0), In(1.0), "s", "low-pass of the sgn term"),
-    k("shaping.sigma_w.max_rate", Ex(0.0), In(1e12), "rad/s^3", "rate limit of the sgn term; 1e9: none"),
-    k("shaping.sigma_w.limit", Ex(0.0), In(1e4), "rad/s^2", "saturation of the sgn term"),
+    k("tuning.vfo.k_c", In(0.0), In(100.0), "1/s", "Eq. 26 (the paper: 1)"),
+    k("tuning.vfo.k_1", In(0.0), In(100.0), "1/s", "Eq. 30 (the paper: 5)"),
+    k("tuning.vfo.k_2", In(0.0), In(100.0), "-", "Eq. 30 (the paper: 1)"),
+    k("tuning.vfo.k_3", In(0.0), In(100.0), "1/s^2", "Eq. 30 (the paper: 1)"),
+    k("tuning.vfo.gamma_crab", In(0.0), In(10.0), "-", "the crab feedforward's learning rate (0: the paper)"),
+    k("tuning.fl.k_1", In(0.0), In(1000.0), "1/s", "Fierro-Lewis"),
+    k("tuning.fl.k_2", In(0.0), In(1000.0), "1/m^2", "Fierro-Lewis"),
+    k("tuning.fl.k_3", In(0.0), In(1000.0), "1/s", "Fierro-Lewis"),
+    k("tuning.velocity.k_eta", In(0.0), In(1000.0), "1/s", "K_eta = diag(k_v, k_w) (Eq. 34)"),
+    k("tuning.velocity.eta_c_dot_tau_s", In(0.0), In(1.0), "s", "filtered differentiation of eta_c"),
+    k("tuning.velocity.friction_sign.width", In(0.0), In(1.0), "m/s", "friction signs in Rbar; 0 is sgn"),
+    k("tuning.velocity.tau_max", Ex(0.0), In(1000.0), "N m", "the controller's torque limit, at most drive.tau_max_nm"),
+    k("tuning.velocity.force.tau_s", In(0.0), In(1.0), "s", "low-pass of the side forces"),
+    k("tuning.velocity.force.max_rate", Ex(0.0), In(1e12), "N/s", "rate limit of the side forces; 1e9: none"),
+    k("tuning.velocity.force.limit", Ex(0.0), In(1e5), "N", "saturation of the side forces"),
+    k("tuning.smc.rho_v", In(0.0), In(10_000.0), "m/s^2", "sliding-mode gain (Eq. 39)"),
+    k("tuning.smc.rho_w", In(0.0), In(10_000.0), "rad/s^2", "sliding-mode gain (Eq. 39)"),
+    k("tuning.smc.sign.width", In(0.0), In(10.0), "m/s, rad/s", "boundary layer of sgn(e_eta); 0 is the paper's sgn"),
+    k("tuning.smc.sigma_v.tau_s", In(0.0), In(1.0), "s", "low-pass of the sgn term"),
+    k("tuning.smc.sigma_v.max_rate", Ex(0.0), In(1e12), "m/s^3", "rate limit of the sgn term; 1e9: none"),
+    k("tuning.smc.sigma_v.limit", Ex(0.0), In(1e4), "m/s^2", "saturation of the sgn term"),
+    k("tuning.smc.sigma_w.tau_s", In(0.0), In(1.0), "s", "low-pass of the sgn term"),
+    k("tuning.smc.sigma_w.max_rate", Ex(0.0), In(1e12), "rad/s^3", "rate limit of the sgn term; 1e9: none"),
+    k("tuning.smc.sigma_w.limit", Ex(0.0), In(1e4), "rad/s^2", "saturation of the sgn term"),
     k("traction.slip_mps", In(0.0), In(1000.0), "m/s", "slip past which the torque backs off; 1e3: off"),
     k("traction.band_mps", Ex(0.0), In(5.0), "m/s", "band over which it falls to zero"),
     k("trajectory.center", In(-1000.0), In(1000.0), "m", "the controller's 1 km site"),
@@ -176,45 +167,6 @@ pub const KEYS: &[KeyRange] = &[
     k("faults.patch.mu_scale", In(0.01), In(10.0), "-", "every friction coefficient on the patch"),
 ];
 
-impl KeyRange {
-    pub fn contains(&self, x: f64) -> bool {
-        let above = match self.min {
-            In(m) => x >= m,
-            Ex(m) => x > m,
-        };
-        let below = match self.max {
-            In(m) => x <= m,
-            Ex(m) => x < m,
-        };
-        above && below
-    }
-
-    /// `[a, b]`, `(a, b]`, ...
-    pub fn interval(&self) -> String {
-        let (open, lo) = match self.min {
-            In(m) => ('[', m),
-            Ex(m) => ('(', m),
-        };
-        let (close, hi) = match self.max {
-            In(m) => (']', m),
-            Ex(m) => (')', m),
-        };
-        format!("{open}{}, {}{close}", number(lo), number(hi))
-    }
-}
-
-/// A bound as people write it: 1e6 rather than 1000000, i64::MAX as 2^63 - 1.
-fn number(x: f64) -> String {
-    if x == TOML_INT_MAX {
-        "2^63 - 1".into()
-    } else if x.abs() >= 1e5 && x.abs().log10().fract() == 0.0 {
-        let sign = if x < 0.0 { "-" } else { "" };
-        format!("{sign}1e{}", x.abs().log10())
-    } else {
-        x.to_string()
-    }
-}
-
 pub fn range_of(key: &str) -> Option<&'static KeyRange> {
     KEYS.iter().find(|r| r.key == key)
 }
@@ -261,7 +213,7 @@ fn check_number(key: &str, shown: &str, value: &toml::Value) -> Result<(), Scena
             "{shown} = {value}: hil-sim has no range for this key (a bug: add it to bounds::KEYS)"
         )));
     };
-    if range.contains(x) {
+    if range.range.contains(x) {
         return Ok(());
     }
     let unit = if range.unit == "-" {
@@ -270,9 +222,8 @@ fn check_number(key: &str, shown: &str, value: &toml::Value) -> Result<(), Scena
         format!(" {}", range.unit)
     };
     Err(ScenarioError(format!(
-        "{shown} = {value}: must be in {}{unit} ({})",
-        range.interval(),
-        range.why
+        "{shown} = {value}: must be {}{unit} ({})",
+        range.range, range.why
     )))
 }
 
@@ -290,7 +241,7 @@ pub fn markdown() -> String {
             s,
             "| `{}` | {} | {} | {plant} | {} |",
             r.key,
-            r.interval(),
+            r.range,
             r.unit,
             r.why
         );
@@ -370,12 +321,11 @@ mod tests {
     }
 
     #[test]
-    fn open_and_closed_ends_are_told_apart() {
-        let r = range_of("perturbation").unwrap();
-        assert!(!r.contains(-1.0) && r.contains(-0.999) && r.contains(10.0) && !r.contains(10.001));
-        assert!(!r.contains(f64::NAN) && !r.contains(f64::INFINITY));
-        assert_eq!(r.interval(), "(-1, 10]");
-        assert_eq!(range_of("seed").unwrap().interval(), "[0, 2^63 - 1]");
+    fn a_key_out_of_its_range_is_named_with_its_range_and_unit() {
+        let t: toml::Table = "perturbation = -1\n[trajectory]\nradius = 1e6\n".parse().unwrap();
+        let e = check(&t).unwrap_err().to_string();
+        assert_eq!(e, "perturbation = -1: must be in (-1, 10] (plant = (1 + p) x the model; -1 would be a massless plant)");
+        assert_eq!(range_of("seed").unwrap().range.to_string(), ">= 0");
     }
 
     #[test]

@@ -8,10 +8,9 @@ use crate::nodes::babbler::Babbler;
 use crate::world::drive::DriveParams;
 use crate::world::plant::{PlantModel, TyreParams};
 use crate::world::{DisturbanceSection, Patch, Physics};
-use controller_core::kinematic::{CommandLimits, FlGains, KinematicLaw, VfoGains};
-use controller_core::math::Sign;
+use controller_core::kinematic::CommandLimits;
+use controller_core::presets::Tuning;
 use controller_core::traction::TractionParams;
-use controller_core::velocity::{Shaping, VelocityLaw};
 use controller_core::{ControllerConfig, ControllerKind, Path, VehicleParams};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::FRAC_PI_4;
@@ -37,8 +36,9 @@ pub struct Scenario {
     /// The controller's nominal vehicle model; the plant is this, perturbed.
     pub vehicle: VehicleParams,
     pub drive: DriveParams,
-    pub gains: Gains,
-    pub shaping: ShapingSection,
+    /// The controller's gains, shaping and torque limit for every kind: controller-core's
+    /// [`Tuning`], of which the `controller` kind runs its own.
+    pub tuning: Tuning,
     /// The controller's traction control: slip speed past which a wheel's torque is backed
     /// off, and the band over which it falls to zero, m/s.
     pub traction: TractionParams,
@@ -128,29 +128,65 @@ pub struct Window {
     pub end_s: f64,
 }
 
-/// The keys of the flat `[faults]` section before each fault had its table, and where they
-/// are now.
-const MOVED_FAULT_KEYS: [(&str, &str); 19] = [
-    ("drive_silent_at_s", "faults.drive_silent.at_s"),
-    ("drive_fault_at_s", "faults.drive_fault.at_s"),
-    ("pose_dropout_start_s", "faults.pose_dropout.start_s"),
-    ("pose_dropout_end_s", "faults.pose_dropout.end_s"),
-    ("emergency_stop_at_s", "faults.emergency_stop.at_s"),
-    ("controller_dead_at_s", "faults.controller_dead.at_s"),
-    ("babbler_id", "faults.babbler.id"),
-    ("babbler_rate_hz", "faults.babbler.rate_hz"),
-    ("babbler_start_s", "faults.babbler.start_s"),
-    ("babbler_end_s", "faults.babbler.end_s"),
-    ("patch_x_min_m", "faults.patch.x_min_m"),
-    ("patch_x_max_m", "faults.patch.x_max_m"),
-    ("patch_y_min_m", "faults.patch.y_min_m"),
-    ("patch_y_max_m", "faults.patch.y_max_m"),
-    ("patch_mu_scale", "faults.patch.mu_scale"),
-    ("drive_silent", "faults.drive_silent.drive"),
-    ("drive_fault", "faults.drive_fault.drive"),
-    ("emergency_stop", "faults.emergency_stop.at_s"),
-    ("controller_dead", "faults.controller_dead.at_s"),
+/// Keys of older scenario forms and where they are now: the flat `[faults]` section before each
+/// fault had its table, and `[gains]`/`[shaping]` before the controller's sections were
+/// controller-core's [`Tuning`]. An entry ending in `.` or `_` moves every key it begins.
+const MOVED_KEYS: [(&str, &str); 31] = [
+    ("faults.drive_silent_at_s", "faults.drive_silent.at_s"),
+    ("faults.drive_fault_at_s", "faults.drive_fault.at_s"),
+    ("faults.pose_dropout_start_s", "faults.pose_dropout.start_s"),
+    ("faults.pose_dropout_end_s", "faults.pose_dropout.end_s"),
+    ("faults.emergency_stop_at_s", "faults.emergency_stop.at_s"),
+    ("faults.controller_dead_at_s", "faults.controller_dead.at_s"),
+    ("faults.babbler_id", "faults.babbler.id"),
+    ("faults.babbler_rate_hz", "faults.babbler.rate_hz"),
+    ("faults.babbler_start_s", "faults.babbler.start_s"),
+    ("faults.babbler_end_s", "faults.babbler.end_s"),
+    ("faults.patch_x_min_m", "faults.patch.x_min_m"),
+    ("faults.patch_x_max_m", "faults.patch.x_max_m"),
+    ("faults.patch_y_min_m", "faults.patch.y_min_m"),
+    ("faults.patch_y_max_m", "faults.patch.y_max_m"),
+    ("faults.patch_mu_scale", "faults.patch.mu_scale"),
+    ("faults.drive_silent", "faults.drive_silent.drive"),
+    ("faults.drive_fault", "faults.drive_fault.drive"),
+    ("faults.emergency_stop", "faults.emergency_stop.at_s"),
+    ("faults.controller_dead", "faults.controller_dead.at_s"),
+    ("gains.vfo.", "tuning.vfo."),
+    ("gains.fl.", "tuning.fl."),
+    ("gains.k_v", "tuning.velocity.k_eta[0]"),
+    ("gains.k_w", "tuning.velocity.k_eta[1]"),
+    ("gains.rho_", "tuning.smc.rho_"),
+    ("shaping.force.", "tuning.velocity.force."),
+    ("shaping.sigma_", "tuning.smc.sigma_"),
+    ("shaping.eta_c_dot_tau_s", "tuning.velocity.eta_c_dot_tau_s"),
+    ("shaping.smc_boundary_width", "tuning.smc.sign.width"),
+    (
+        "shaping.friction_boundary_width_mps",
+        "tuning.velocity.friction_sign.width",
+    ),
+    ("gains.", "tuning."),
+    ("shaping.", "tuning."),
 ];
+
+/// The error for the first key of an older form at `full` (the whole table's, when `value`
+/// is one), naming its place now.
+fn moved(full: &str, value: &toml::Value) -> Option<ScenarioError> {
+    if let toml::Value::Table(t) = value {
+        return t
+            .iter()
+            .find_map(|(k, v)| moved(&crate::bounds::join_key(full, k), v));
+    }
+    let now = MOVED_KEYS.iter().find_map(|(old, new)| {
+        if old.ends_with(['.', '_']) {
+            full.strip_prefix(old).map(|rest| format!("{new}{rest}"))
+        } else {
+            (full == *old).then(|| new.to_string())
+        }
+    })?;
+    Some(ScenarioError(format!(
+        "`{full}` = {value}: this key is `{now}` now (see hil-sim/scenarios/README.md)"
+    )))
+}
 
 /// `v` as a TOML table.
 fn example<T: Serialize>(v: T) -> toml::Table {
@@ -207,38 +243,6 @@ impl BusSection {
 pub struct PlantSection {
     pub model: PlantModel,
     pub tyre: TyreParams,
-}
-
-/// Controller gains (Sec. 4 of the paper unless noted in controller-core).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Gains {
-    pub vfo: VfoGains,
-    pub fl: FlGains,
-    /// K_eta = diag(k_v, k_w), 1/s.
-    pub k_v: f32,
-    pub k_w: f32,
-    /// Sliding-mode gains, m/s^2 and rad/s^2.
-    pub rho_v: f32,
-    pub rho_w: f32,
-}
-
-/// The chattering-reduction blocks and the filters.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ShapingSection {
-    /// On each side force F_L, F_R (N).
-    pub force: Shaping,
-    /// On sigma_v (m/s^2) and sigma_w (rad/s^2).
-    pub sigma_v: Shaping,
-    pub sigma_w: Shaping,
-    /// Time constant of the filtered differentiation of eta_c, s.
-    pub eta_c_dot_tau_s: f32,
-    /// Boundary layer of the SMC switching function (units of e_v, e_w); 0 = the paper's sgn.
-    pub smc_boundary_width: f32,
-    /// Half-width of the boundary layer of the friction signs in the controller's model, m/s of
-    /// wheel contact speed at the command (default 0.03); 0 = sgn.
-    pub friction_boundary_width_mps: f32,
 }
 
 /// Initial COM pose of the robot, at rest.
@@ -327,14 +331,6 @@ impl Scenario {
                 ))
             }
         };
-        let KinematicLaw::Vfo { gains: vfo, .. } = paper.kinematic else {
-            return err("the vfo-pid-smc preset has no VFO");
-        };
-        let fl = FlGains::DEFAULT;
-        let VelocityLaw::Smc(smc) = paper.velocity.law else {
-            return err("the vfo-pid-smc preset has no SMC");
-        };
-        let v = &paper.velocity;
         Ok(Self {
             preset: name.to_string(),
             controller: kind,
@@ -349,22 +345,7 @@ impl Scenario {
             },
             vehicle: paper.vehicle,
             drive: DriveParams::DEFAULT,
-            gains: Gains {
-                vfo,
-                fl,
-                k_v: v.k_eta[0],
-                k_w: v.k_eta[1],
-                rho_v: smc.rho_v,
-                rho_w: smc.rho_w,
-            },
-            shaping: ShapingSection {
-                force: v.force,
-                sigma_v: smc.sigma_v,
-                sigma_w: smc.sigma_w,
-                eta_c_dot_tau_s: v.eta_c_dot_tau_s,
-                smc_boundary_width: smc.sign.width(),
-                friction_boundary_width_mps: v.friction_sign.width(),
-            },
+            tuning: Tuning::PAPER,
             traction: paper.traction,
             trajectory,
             initial,
@@ -458,8 +439,8 @@ impl Scenario {
                 control_rate_hz: self.control_rate_hz,
             },
             vehicle: self.vehicle,
-            force_limit_n: self.shaping.force.limit,
-            tau_max_nm: self.drive.tau_max_nm as f32,
+            force_limit_n: self.tuning.velocity.force.limit,
+            tau_max_nm: self.tuning.velocity.tau_max,
         }
     }
 
@@ -474,33 +455,11 @@ impl Scenario {
     /// The controller this scenario runs (checked by [`Scenario::validate`] and
     /// [`controller_core::Controller::new`]).
     pub fn controller_config(&self) -> Result<ControllerConfig, ScenarioError> {
-        let mut c = ControllerConfig::paper(self.controller);
+        let mut c = ControllerConfig::tuned(self.controller, &self.tuning);
         c.vehicle = self.vehicle;
         c.traction = self.traction;
         c.commands =
             CommandLimits::for_vehicle(&self.vehicle, self.drive.no_load_speed_radps as f32);
-        c.kinematic = match c.kinematic {
-            KinematicLaw::Vfo { law, .. } => KinematicLaw::Vfo {
-                gains: self.gains.vfo,
-                law,
-            },
-            KinematicLaw::FierroLewis(_) => KinematicLaw::FierroLewis(self.gains.fl),
-            // a law that a later controller-core adds keeps its preset gains
-            other => other,
-        };
-        let v = &mut c.velocity;
-        v.k_eta = [self.gains.k_v, self.gains.k_w];
-        v.force = self.shaping.force;
-        v.friction_sign = Sign::from_width(self.shaping.friction_boundary_width_mps);
-        v.eta_c_dot_tau_s = self.shaping.eta_c_dot_tau_s;
-        v.tau_max = self.drive.tau_max_nm as f32;
-        if let VelocityLaw::Smc(s) = &mut v.law {
-            s.rho_v = self.gains.rho_v;
-            s.rho_w = self.gains.rho_w;
-            s.sign = Sign::from_width(self.shaping.smc_boundary_width);
-            s.sigma_v = self.shaping.sigma_v;
-            s.sigma_w = self.shaping.sigma_w;
-        }
         c.path = self.trajectory;
         c.dt = (1.0 / self.control_rate_hz) as f32;
         Ok(c)
@@ -523,6 +482,12 @@ impl Scenario {
     /// The checks that involve more than one key.
     fn cross_check(&self) -> Result<(), ScenarioError> {
         let v = &self.vehicle;
+        if f64::from(self.tuning.velocity.tau_max) > self.drive.tau_max_nm {
+            return err(format!(
+                "tuning.velocity.tau_max = {}: must be <= drive.tau_max_nm = {} N m (the controller would command torque the drives cut without telling it)",
+                self.tuning.velocity.tau_max, self.drive.tau_max_nm
+            ));
+        }
         if v.d >= (v.a + v.b) / 2.0 {
             return err(format!(
                 "vehicle.d = {}: must be under (vehicle.a + vehicle.b) / 2 = {} m (the COM inside the wheelbase)",
@@ -711,21 +676,11 @@ impl Scenario {
 /// controller-core's names of what it checks (`ConfigError::field`, paths in
 /// `ControllerConfig`), by prefix, and the scenario keys they come from; a field of another
 /// prefix (`vehicle.`, `traction.`) has the scenario key of its own name.
-const CONTROLLER_KEYS: [(&str, &str); 12] = [
+const CONTROLLER_KEYS: [(&str, &str); 5] = [
     ("dt", "control_rate_hz"),
-    ("velocity.tau_max", "drive.tau_max_nm"),
-    ("velocity.force.", "shaping.force."),
-    ("velocity.eta_c_dot_tau_s", "shaping.eta_c_dot_tau_s"),
-    ("velocity.k_eta[0]", "gains.k_v"),
-    ("velocity.k_eta[1]", "gains.k_w"),
-    (
-        "velocity.friction_sign.width",
-        "shaping.friction_boundary_width_mps",
-    ),
-    ("velocity.law.rho_", "gains.rho_"),
-    ("velocity.law.sign.width", "shaping.smc_boundary_width"),
-    ("velocity.law.sigma_", "shaping.sigma_"),
-    ("kinematic.gains.", "gains.vfo."),
+    ("velocity.", "tuning.velocity."),
+    ("velocity_law.", "tuning.smc."),
+    ("kinematic.gains.", "tuning.vfo."),
     (
         "commands.",
         "drive.no_load_speed_radps and vehicle, through commands.",
@@ -746,18 +701,13 @@ fn scenario_key(field: &str) -> String {
 fn merge(base: &mut toml::Table, user: &toml::Table, path: &str) -> Result<(), ScenarioError> {
     for (key, value) in user {
         let full = crate::bounds::join_key(path, key);
-        if path == "faults" {
-            if let Some((_, now)) = MOVED_FAULT_KEYS
-                .iter()
-                .find(|(old, _)| old == key && !value.is_table())
-            {
-                return err(format!(
-                    "`{full}` = {value}: each fault has its own table now; this is `{now}` (see hil-sim/scenarios/README.md)"
-                ));
-            }
-        }
         if !base.contains_key(key) {
-            if let Some((_, example)) = optional_tables().into_iter().find(|(p, _)| *p == full) {
+            let optional = optional_tables().into_iter().find(|(p, _)| *p == full);
+            if let Some(e) = moved(&full, value).filter(|_| optional.is_none() || !value.is_table())
+            {
+                return Err(e);
+            }
+            if let Some((_, example)) = optional {
                 let toml::Value::Table(user) = value else {
                     return err(format!("`{full}` = {value}: must be a table"));
                 };
@@ -841,7 +791,7 @@ mod tests {
         );
         assert_eq!(sc.plant.model, PlantModel::Reduced);
         assert_eq!(
-            sc.gains.vfo,
+            sc.tuning.vfo,
             controller_core::presets::VFO_GAINS,
             "untouched keys keep the preset's values"
         );
@@ -853,17 +803,51 @@ mod tests {
     fn controller_core_fields_map_to_their_scenario_keys() {
         for (field, key) in [
             ("dt", "control_rate_hz"),
-            ("velocity.force.limit", "shaping.force.limit"),
-            ("velocity.law.sigma_w.max_rate", "shaping.sigma_w.max_rate"),
-            ("velocity.law.rho_v", "gains.rho_v"),
-            ("kinematic.gains.k_1", "gains.vfo.k_1"),
-            ("velocity.k_eta[1]", "gains.k_w"),
+            ("velocity.force.limit", "tuning.velocity.force.limit"),
+            (
+                "velocity_law.sigma_w.max_rate",
+                "tuning.smc.sigma_w.max_rate",
+            ),
+            ("velocity_law.rho_v", "tuning.smc.rho_v"),
+            ("kinematic.gains.k_1", "tuning.vfo.k_1"),
+            ("velocity.k_eta[1]", "tuning.velocity.k_eta[1]"),
             ("vehicle.m", "vehicle.m"),
             ("traction.band_mps", "traction.band_mps"),
         ] {
             assert_eq!(scenario_key(field), key);
         }
         assert!(scenario_key("commands.v_mps").starts_with("drive.no_load_speed_radps"));
+    }
+
+    #[test]
+    fn a_key_of_an_older_form_names_its_place_now() {
+        for (text, now) in [
+            (
+                "[gains.vfo]\nk_1 = 4\n",
+                "`gains.vfo.k_1` = 4: this key is `tuning.vfo.k_1` now",
+            ),
+            ("[gains]\nk_w = 8\n", "`tuning.velocity.k_eta[1]`"),
+            ("[gains]\nrho_w = 8\n", "`tuning.smc.rho_w`"),
+            (
+                "[shaping.sigma_v]\nlimit = 3\n",
+                "`tuning.smc.sigma_v.limit`",
+            ),
+            (
+                "[shaping]\nsmc_boundary_width = 0.1\n",
+                "`tuning.smc.sign.width`",
+            ),
+            (
+                "[faults]\ndrive_silent = \"fl\"\n",
+                "`faults.drive_silent.drive`",
+            ),
+            (
+                "[faults]\nbabbler_rate_hz = 10\n",
+                "`faults.babbler.rate_hz`",
+            ),
+        ] {
+            let e = Scenario::from_toml(text, "line").unwrap_err().to_string();
+            assert!(e.contains(now), "`{text}` gave `{e}`");
+        }
     }
 
     #[test]
@@ -874,7 +858,13 @@ mod tests {
             ("[vehicle]\nm = -150\n", "vehicle.m"),
             ("controller = \"pid\"\n", "controller"),
             ("perturbation = -2\n", "perturbation"),
-            ("[shaping.force]\nlimit = 0\n", "shaping.force.limit"),
+            (
+                "[tuning.velocity.force]\nlimit = 0\n",
+                "tuning.velocity.force.limit",
+            ),
+            ("[tuning.velocity]\ntau_max = 200\n", "drive.tau_max_nm"),
+            ("[tuning.smc.sign]\nwidth = -1\n", "tuning.smc.sign.width"),
+            ("[tuning.velocity]\nk_eta = [10]\n", "tuning.velocity.k_eta"),
             ("[noise]\nposition_m = -0.1\n", "noise.position_m"),
             ("preset = \"square\"\n", "square"),
             ("[plant]\nmodel = \"rigid\"\n", "rigid"),
