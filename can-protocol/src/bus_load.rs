@@ -229,8 +229,8 @@ impl fmt::Display for RateText {
     }
 }
 
-/// An ID or a range of IDs, as the report prints them.
-struct IdRange((u16, u16));
+/// An ID or a range of IDs, as the reports print them.
+pub(crate) struct IdRange(pub(crate) (u16, u16));
 
 impl fmt::Display for IdRange {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {

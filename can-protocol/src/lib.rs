@@ -4,6 +4,7 @@
 
 pub mod bus_load;
 pub mod candump;
+pub mod canopen;
 pub mod dbc;
 pub mod e2e;
 pub mod enums;

@@ -40,6 +40,38 @@ fn readme_bus_load_figures_are_the_codes() {
 }
 
 #[test]
+fn readme_cia402_layout_figures_are_the_codes() {
+    let mut report = String::new();
+    can_protocol::canopen::layout::write_report(&mut report).unwrap();
+    assert!(
+        crate_file("README.md").contains(&report),
+        "can-protocol/README.md's CiA 402 load section differs from `cargo run -p can-protocol --example bus-load`:\n{report}"
+    );
+}
+
+/// Each bus of the CiA 402 layout stays under the budget with every flow at its worst case,
+/// and a single bus for all four drives would not.
+#[test]
+fn each_cia402_bus_fits_the_budget_and_one_bus_would_not() {
+    use can_protocol::canopen::layout::{load as bus_load, Bus, CONTROL_HZ};
+    for bus in Bus::ALL {
+        let l = bus_load(bus, CONTROL_HZ, 1e6);
+        assert!(
+            l <= MAX_LOAD,
+            "{}: worst-case load {:.1} %",
+            bus.name(),
+            100.0 * l
+        );
+    }
+    let both = bus_load(Bus::Fdcan1, CONTROL_HZ, 1e6) + bus_load(Bus::Fdcan2, CONTROL_HZ, 1e6);
+    assert!(
+        both > 1.0,
+        "the two buses' traffic would fit one bus: {:.1} %",
+        100.0 * both
+    );
+}
+
+#[test]
 fn the_schedule_fits_the_budget_at_1_khz_on_1_mbit() {
     let l = load(1000.0, 1e6);
     assert!(

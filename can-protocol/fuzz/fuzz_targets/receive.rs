@@ -1,10 +1,11 @@
 //! Arbitrary frames into the receiver: it must never panic, must account for every frame, and
 //! whatever it accepts must be exactly the frame the encoder makes of the decoded message.
-//! The same bytes also go through the candump line parser.
+//! Each frame also goes through the CANopen decoder: whatever it accepts must encode to a frame
+//! that decodes to the same message. The same bytes also go through the candump line parser.
 #![no_main]
 
 use can_protocol::frame::id_from_raw;
-use can_protocol::{candump, decode, CanFrame, Receiver};
+use can_protocol::{candump, canopen, decode, CanFrame, Receiver};
 use embedded_can::Frame;
 use libfuzzer_sys::fuzz_target;
 
@@ -34,6 +35,10 @@ fuzz_target!(|input: &[u8]| {
     let mut fed = 0u32;
     for frame in frames(input) {
         fed += 1;
+        if let Ok(m) = canopen::decode(&frame) {
+            let again: CanFrame = canopen::encode(&m).expect("decoded CANopen messages encode");
+            assert_eq!(canopen::decode(&again), Ok(m), "CANopen message not canonical");
+        }
         if rx.receive(&frame).is_ok() {
             let decoded = decode(&frame).expect("accepted frames decode");
             let again: CanFrame = decoded

@@ -1,0 +1,237 @@
+//! The bus layout of the CiA 402 profile: which drive is on which FDCAN, their node IDs, what
+//! each PDO carries and how often, and the worst-case load of each bus, counted as
+//! [`crate::bus_load`] counts the native schedule.
+//!
+//! Four drives on one 1 Mbit/s bus at 1 kHz do not fit: SYNC, four 4-byte RPDOs and four
+//! 8-byte TPDOs take 975 bits a cycle, 97.5 % before any heartbeat. So the drives are on two
+//! buses, two each: FL and RL on FDCAN1 with the pose sensor and the host, FR and RR on FDCAN2
+//! with the host's emergency stop line. Each carries SYNC, two RPDOs and two TPDOs a cycle
+//! (515 bits) and stays under [`crate::bus_load::MAX_LOAD`] with the heartbeats, EMCY, the
+//! 10 Hz position TPDO and a 10 Hz SDO allowance for the host.
+
+use super::pdo::{PdoMap, RPDO1, TPDO1, TPDO2};
+use super::NodeId;
+use crate::bus_load::{worst_case_bits, IdRange, Share};
+use crate::Drive;
+use core::fmt;
+
+/// One of the board's CAN buses that the drives are on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Bus {
+    /// FDCAN1: FL and RL, the pose sensor, the host.
+    Fdcan1,
+    /// FDCAN2: FR and RR, the host's emergency stop.
+    Fdcan2,
+}
+
+impl Bus {
+    /// Both buses.
+    pub const ALL: [Self; 2] = [Self::Fdcan1, Self::Fdcan2];
+
+    /// The drives on it.
+    pub const fn drives(self) -> [Drive; 2] {
+        match self {
+            Self::Fdcan1 => [Drive::Fl, Drive::Rl],
+            Self::Fdcan2 => [Drive::Fr, Drive::Rr],
+        }
+    }
+
+    /// The bus of a drive.
+    pub const fn of(drive: Drive) -> Self {
+        match drive {
+            Drive::Fl | Drive::Rl => Self::Fdcan1,
+            Drive::Fr | Drive::Rr => Self::Fdcan2,
+        }
+    }
+
+    /// Its name on the board.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Fdcan1 => "FDCAN1",
+            Self::Fdcan2 => "FDCAN2",
+        }
+    }
+}
+
+/// The drives' CANopen node IDs: FL 1, RL 2, FR 3, RR 4 (the paper's wheel order), set on the
+/// drives by their DIP switches or their vendor tool.
+pub const fn drive_node(drive: Drive) -> NodeId {
+    NodeId(match drive {
+        Drive::Fl => 1,
+        Drive::Rl => 2,
+        Drive::Fr => 3,
+        Drive::Rr => 4,
+    })
+}
+
+impl NodeId {
+    /// The controller's own node ID on both buses: its heartbeat is 0x705.
+    pub const MASTER: NodeId = NodeId(5);
+}
+
+/// The controller's heartbeat period, ms (its producer time, 0x1017 on the board).
+pub const MASTER_HEARTBEAT_MS: u16 = 20;
+/// The drives' heartbeat consumer time for the controller, ms (0x1016 sub 1): three missed
+/// heartbeats. A drive whose controller is silent that long takes its communication error
+/// reaction (0x1029: Stopped, then 0x6007: quick stop).
+pub const MASTER_HEARTBEAT_TIMEOUT_MS: u16 = 3 * MASTER_HEARTBEAT_MS;
+/// The drives' heartbeat period, ms (0x1017 on each drive).
+pub const DRIVE_HEARTBEAT_MS: u16 = 100;
+/// How long the controller waits for a drive's heartbeat before it counts the drive lost, ms:
+/// three periods.
+pub const DRIVE_HEARTBEAT_TIMEOUT_MS: u16 = 3 * DRIVE_HEARTBEAT_MS;
+/// RPDO deadline, ms (0x1400 sub 5, the event timer): a drive that has had no torque command
+/// for this long quick-stops by itself and sends EMCY 0x8250.
+pub const RPDO_DEADLINE_MS: u16 = 5;
+/// TPDO2 (position) every this many SYNCs: 10 Hz at 1 kHz.
+pub const TPDO2_EVERY_SYNCS: u8 = 100;
+
+/// The control rate the layout is counted at, Hz.
+pub const CONTROL_HZ: f32 = 1000.0;
+
+fn share(name: &'static str, ids: (u16, u16), len: usize, per_s: f32, per_cycle: bool) -> Share {
+    Share {
+        name,
+        ids,
+        len,
+        bits: worst_case_bits(len, false),
+        frames_per_s: per_s,
+        per_cycle,
+    }
+}
+
+fn map_len(entries: &[super::pdo::MapEntry]) -> usize {
+    PdoMap::new(entries).map_or(8, |m| m.len())
+}
+
+/// Every flow on `bus` at `control_hz`, sporadic ones at the rate their senders are held to.
+pub fn schedule(bus: Bus, control_hz: f32) -> impl Iterator<Item = Share> {
+    let [a, b] = bus.drives().map(|d| u16::from(drive_node(d).get()));
+    let ids = |base: u16| (base + a, base + b);
+    let master = u16::from(NodeId::MASTER.get());
+    let drive_hb = 1000.0 / f32::from(DRIVE_HEARTBEAT_MS);
+    let master_hb = 1000.0 / f32::from(MASTER_HEARTBEAT_MS);
+    let position_hz = control_hz / f32::from(TPDO2_EVERY_SYNCS);
+    let common = [
+        share("SYNC", (0x080, 0x080), 0, control_hz, true),
+        share(
+            "RPDO1 controlword, target torque",
+            ids(0x200),
+            map_len(&RPDO1),
+            2.0 * control_hz,
+            true,
+        ),
+        share(
+            "TPDO1 statusword, torque, velocity",
+            ids(0x180),
+            map_len(&TPDO1),
+            2.0 * control_hz,
+            true,
+        ),
+        share(
+            "TPDO2 position",
+            ids(0x280),
+            map_len(&TPDO2),
+            2.0 * position_hz,
+            false,
+        ),
+        share("EMCY, <= 10 Hz", ids(0x080), 8, 20.0, false),
+        share("drive heartbeat", ids(0x700), 1, 2.0 * drive_hb, false),
+        share(
+            "controller heartbeat",
+            (0x700 + master, 0x700 + master),
+            1,
+            master_hb,
+            false,
+        ),
+        share(
+            "NMT (host stop, master), <= 10 Hz",
+            (0x000, 0x000),
+            2,
+            10.0,
+            false,
+        ),
+        share(
+            "SDO request + response, host, <= 10 Hz",
+            ids(0x580),
+            8,
+            20.0,
+            false,
+        ),
+    ];
+    // the pose sensor and the host's native frames (can_protocol's IDs under 0x080) on FDCAN1
+    let native: &[(&'static str, u16, usize, f32)] = match bus {
+        Bus::Fdcan1 => &[
+            ("Pose", 0x030, 8, 100.0),
+            ("YawRate", 0x031, 4, 100.0),
+            ("MissionCommand, <= 10 Hz", 0x050, 3, 10.0),
+            ("ControllerStatus", 0x060, 8, 10.0),
+            ("SensorStatus", 0x074, 2, 10.0),
+        ],
+        Bus::Fdcan2 => &[],
+    };
+    common.into_iter().chain(
+        native
+            .iter()
+            .map(|&(name, id, len, hz)| share(name, (id, id), len, hz, false)),
+    )
+}
+
+/// Worst-case load of `bus` at `control_hz` on `bitrate`, as a fraction.
+pub fn load(bus: Bus, control_hz: f32, bitrate: f32) -> f32 {
+    schedule(bus, control_hz)
+        .map(|s| s.bits_per_s())
+        .sum::<f32>()
+        / bitrate
+}
+
+/// The README's CiA 402 load section: each bus's flows at 1 kHz on 1 Mbit/s, its load, and the
+/// one-bus layout it replaces.
+pub fn write_report(w: &mut impl fmt::Write) -> fmt::Result {
+    for bus in Bus::ALL {
+        let [a, b] = bus.drives();
+        writeln!(
+            w,
+            "{} ({} node {}, {} node {}), 1 Mbit/s, 1 kHz:",
+            bus.name(),
+            a.name(),
+            drive_node(a).get(),
+            b.name(),
+            drive_node(b).get()
+        )?;
+        writeln!(w)?;
+        writeln!(
+            w,
+            "| COB-IDs | flow | bytes | worst-case bits/frame | frames/s | kbit/s |"
+        )?;
+        writeln!(w, "| --- | --- | ---: | ---: | ---: | ---: |")?;
+        for s in schedule(bus, CONTROL_HZ) {
+            let ids = IdRange(s.ids);
+            writeln!(
+                w,
+                "| {ids} | {} | {} | {} | {:.0} | {:.1} |",
+                s.name,
+                s.len,
+                s.bits,
+                s.frames_per_s,
+                s.bits_per_s() / 1000.0
+            )?;
+        }
+        writeln!(w)?;
+        writeln!(
+            w,
+            "- worst-case load {:.1} % (budget {:.0} %)",
+            100.0 * load(bus, CONTROL_HZ, 1e6),
+            100.0 * crate::bus_load::MAX_LOAD
+        )?;
+        writeln!(w)?;
+    }
+    let one_bus =
+        worst_case_bits(0, false) + 4 * (worst_case_bits(4, false) + worst_case_bits(8, false));
+    writeln!(
+        w,
+        "All four drives on one bus would take {one_bus} bits a cycle for SYNC and PDOs alone: {:.1} % at 1 kHz on 1 Mbit/s.",
+        one_bus as f32 * CONTROL_HZ / 1e4
+    )
+}
