@@ -60,7 +60,6 @@ const fn kp(
     }
 }
 
-
 /// Every numeric key of a scenario with its range.
 #[rustfmt::skip]
 pub const KEYS: &[KeyRange] = &[
@@ -240,10 +239,7 @@ pub fn markdown() -> String {
         let _ = writeln!(
             s,
             "| `{}` | {} | {} | {plant} | {} |",
-            r.key,
-            r.range,
-            r.unit,
-            r.why
+            r.key, r.range, r.unit, r.why
         );
     }
     s
@@ -322,7 +318,9 @@ mod tests {
 
     #[test]
     fn a_key_out_of_its_range_is_named_with_its_range_and_unit() {
-        let t: toml::Table = "perturbation = -1\n[trajectory]\nradius = 1e6\n".parse().unwrap();
+        let t: toml::Table = "perturbation = -1\n[trajectory]\nradius = 1e6\n"
+            .parse()
+            .unwrap();
         let e = check(&t).unwrap_err().to_string();
         assert_eq!(e, "perturbation = -1: must be in (-1, 10] (plant = (1 + p) x the model; -1 would be a massless plant)");
         assert_eq!(range_of("seed").unwrap().range.to_string(), ">= 0");
