@@ -86,6 +86,8 @@ enum Command {
     /// The range of every numeric scenario key, as a Markdown table (the one in
     /// hil-sim/scenarios/README.md).
     Keys,
+    /// Print the EDS file (CiA 306) of the emulated CiA 402 drive (hil-sim/cia402-drive.eds).
+    Eds,
     /// Every fault scenario of a folder on the in-process bus, on the paper circle and the
     /// line: the outcome and how the robot stopped (faults.md and faults.json).
     Faults {
@@ -284,6 +286,7 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             write_table(&out, "table", &markdown(&rows), &rows)?;
         }
         Command::Keys => say(hil_sim::bounds::markdown().trim_end())?,
+        Command::Eds => say(hil_sim::nodes::cia402::dictionary::eds().trim_end())?,
         Command::Faults { scenarios, out } => {
             check_out(&out)?;
             let rows = fault_table::run_faults(&scenarios, |what| eprintln!("running {what}"))?;

@@ -235,3 +235,123 @@ pub fn write_report(w: &mut impl fmt::Write) -> fmt::Result {
         one_bus as f32 * CONTROL_HZ / 1e4
     )
 }
+
+/// What the master checks in a value it reads while configuring a drive.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Expect {
+    /// 0x1000: device profile 402 in bits 0-15.
+    Profile402,
+    /// 0x6076: the rated torque, mN m, > 0 (the per-mille conversion needs it).
+    RatedTorque,
+    /// Logged, not checked (vendor ID, product code).
+    Any,
+}
+
+/// One step of configuring a drive by SDO.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ConfigStep {
+    /// Read an entry and check it.
+    Read {
+        /// The entry.
+        index: u16,
+        /// Its sub-index.
+        sub: u8,
+        /// What it must be.
+        expect: Expect,
+    },
+    /// Write an entry.
+    Write(super::SdoRequest),
+}
+
+/// The PDOs of `drive`, as the master sets them up: RPDO1 synchronous with the RPDO deadline,
+/// TPDO1 on every SYNC, TPDO2 every [`TPDO2_EVERY_SYNCS`].
+pub fn pdo_configs(drive: Drive) -> [super::pdo::PdoConfig; 3] {
+    use super::pdo::PdoConfig;
+    use super::{Function, PdoNumber};
+    let node = drive_node(drive);
+    let map = |e: &[super::pdo::MapEntry]| PdoMap::new(e).unwrap_or_default();
+    [
+        PdoConfig {
+            pdo: Function::Rpdo(PdoNumber::P1, node),
+            map: map(&RPDO1),
+            transmission: super::objects::EVERY_SYNC,
+            event_timer_ms: RPDO_DEADLINE_MS,
+        },
+        PdoConfig {
+            pdo: Function::Tpdo(PdoNumber::P1, node),
+            map: map(&TPDO1),
+            transmission: super::objects::EVERY_SYNC,
+            event_timer_ms: 0,
+        },
+        PdoConfig {
+            pdo: Function::Tpdo(PdoNumber::P2, node),
+            map: map(&TPDO2),
+            transmission: TPDO2_EVERY_SYNCS,
+            event_timer_ms: 0,
+        },
+    ]
+}
+
+/// Steps [`config_step`] has at most.
+pub const MAX_CONFIG_STEPS: usize = 4 + 3 * super::pdo::PdoConfig::MAX_WRITES + 7;
+
+/// The `k`-th step of configuring `drive` (`None` past the last), `max_torque_per_mille` the
+/// 0x6072 limit (the firmware's torque limit over the rated torque it read in step 3):
+/// identify it (0x1000, 0x1018, 0x6076), map its PDOs, cyclic synchronous torque, the torque
+/// limit, the quick stop by ramp, the quick stop on a lost connection, Stopped on a
+/// communication error, the controller's heartbeat consumed, its own heartbeat produced.
+pub fn config_step(drive: Drive, k: usize, max_torque_per_mille: u16) -> Option<ConfigStep> {
+    use super::objects as o;
+    use super::sdo::SdoValue;
+    use super::SdoRequest;
+    let read = |index, sub, expect| Some(ConfigStep::Read { index, sub, expect });
+    let write = |index, sub, value| {
+        Some(ConfigStep::Write(SdoRequest::Download {
+            index,
+            sub,
+            value,
+        }))
+    };
+    let pdo_writes: [usize; 3] = pdo_configs(drive).map(|c| {
+        (0..super::pdo::PdoConfig::MAX_WRITES)
+            .take_while(|&j| c.write(j).is_some())
+            .count()
+    });
+    let pdo_total: usize = pdo_writes.iter().sum();
+    match k {
+        0 => read(o::DEVICE_TYPE, 0, Expect::Profile402),
+        1 => read(o::IDENTITY, 1, Expect::Any),
+        2 => read(o::IDENTITY, 2, Expect::Any),
+        3 => read(o::RATED_TORQUE, 0, Expect::RatedTorque),
+        k if k < 4 + pdo_total => {
+            let mut j = k - 4;
+            for (c, n) in pdo_configs(drive).iter().zip(pdo_writes) {
+                if j < n {
+                    return c.write(j).map(ConfigStep::Write);
+                }
+                j -= n;
+            }
+            None
+        }
+        k => {
+            let consumer =
+                u32::from(NodeId::MASTER.get()) << 16 | u32::from(MASTER_HEARTBEAT_TIMEOUT_MS);
+            match k - 4 - pdo_total {
+                0 => write(o::MODES_OF_OPERATION, 0, SdoValue::u8(o::MODE_CST as u8)),
+                1 => write(o::MAX_TORQUE, 0, SdoValue::u16(max_torque_per_mille)),
+                2 => write(o::QUICK_STOP_OPTION, 0, SdoValue::u16(2)),
+                3 => write(
+                    o::ABORT_CONNECTION,
+                    0,
+                    SdoValue::u16(o::ABORT_QUICK_STOP as u16),
+                ),
+                4 => write(o::ERROR_BEHAVIOUR, 1, SdoValue::u8(o::ERROR_TO_STOPPED)),
+                5 => write(o::HEARTBEAT_CONSUMER, 1, SdoValue::u32(consumer)),
+                6 => write(o::HEARTBEAT_PRODUCER, 0, SdoValue::u16(DRIVE_HEARTBEAT_MS)),
+                _ => None,
+            }
+        }
+    }
+}

@@ -11,7 +11,7 @@ use super::{Function, PdoData};
 use core::fmt;
 
 /// One mapped entry.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct MapEntry {
     /// The object's index.
@@ -90,19 +90,13 @@ impl fmt::Display for PdoError {
 
 impl core::error::Error for PdoError {}
 
-/// A PDO's mapping: up to 8 entries, at most 8 bytes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+/// A PDO's mapping: up to 8 entries, at most 8 bytes (the default maps nothing).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct PdoMap {
     entries: [MapEntry; 8],
     count: u8,
 }
-
-const NONE: MapEntry = MapEntry {
-    index: 0,
-    sub: 0,
-    bits: 0,
-};
 
 impl PdoMap {
     /// The mapping of `entries`, or why it cannot be one.
@@ -112,7 +106,7 @@ impl PdoMap {
                 count: entries.len(),
             });
         }
-        let mut map = [NONE; 8];
+        let mut map = [MapEntry::default(); 8];
         let mut bits = 0u32;
         for (slot, &e) in map.iter_mut().zip(entries) {
             if !matches!(e.bits, 8 | 16 | 32) {

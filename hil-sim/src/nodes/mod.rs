@@ -4,6 +4,7 @@
 //! receives it, as on the robot.
 
 pub mod babbler;
+pub mod cia402;
 pub mod drive;
 pub mod host;
 pub mod pose;
