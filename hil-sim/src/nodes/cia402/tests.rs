@@ -33,7 +33,7 @@ impl Bench {
         }
     }
 
-    fn to_drive(&mut self, m: Message) {
+    fn send_drive(&mut self, m: Message) {
         let f: CanFrame = encode(&m).unwrap();
         self.d.on_frame(&f, self.t);
     }
@@ -56,7 +56,7 @@ impl Bench {
     fn sdo(&mut self, r: SdoRequest) -> Result<SdoDone, can_protocol::canopen::sdo::SdoError> {
         let mut c = SdoClient::new(self.d.node);
         let m = c.request(r).unwrap();
-        self.to_drive(m);
+        self.send_drive(m);
         self.period();
         let answer = self
             .take()
@@ -85,8 +85,8 @@ impl Bench {
 
     /// A period of the control cycle: the master's heartbeat (every 20 ms), RPDO, SYNC.
     fn cycle(&mut self, controlword: u16, target_per_mille: i16) {
-        if (self.t * 1000.0).round() as u64 % 20 == 0 {
-            self.to_drive(Message::Heartbeat(MASTER, NmtState::Operational));
+        if ((self.t * 1000.0).round() as u64).is_multiple_of(20) {
+            self.send_drive(Message::Heartbeat(MASTER, NmtState::Operational));
         }
         let data = PdoData::new(&[
             controlword.to_le_bytes()[0],
@@ -95,8 +95,8 @@ impl Bench {
             target_per_mille.to_le_bytes()[1],
         ])
         .unwrap();
-        self.to_drive(Message::Rpdo(PdoNumber::P1, self.d.node, data));
-        self.to_drive(Message::Sync);
+        self.send_drive(Message::Rpdo(PdoNumber::P1, self.d.node, data));
+        self.send_drive(Message::Sync);
         self.period();
     }
 
@@ -105,7 +105,7 @@ impl Bench {
         let mut b = Self::new();
         b.period();
         b.configure();
-        b.to_drive(Message::Nmt {
+        b.send_drive(Message::Nmt {
             command: NmtCommand::Start,
             node: None,
         });
@@ -145,11 +145,11 @@ fn it_boots_answers_sdo_and_maps_its_pdos_as_the_master_wrote_them() {
     b.configure();
     assert_eq!(b.d.dictionary.map(obj::TPDO_MAPPING).len(), 8);
     assert_eq!(b.d.dictionary.map(obj::RPDO_MAPPING).len(), 4);
-    b.to_drive(Message::Nmt {
+    b.send_drive(Message::Nmt {
         command: NmtCommand::Start,
         node: Some(b.d.node),
     });
-    b.to_drive(Message::Sync);
+    b.send_drive(Message::Sync);
     b.period();
     let got = b.take();
     let tpdo = got.iter().find_map(|m| match m {
@@ -273,9 +273,9 @@ fn a_missing_rpdo_quick_stops_it_with_an_emcy_then_it_holds_zero_torque() {
     let mut braking = 0;
     for k in 0..2000 {
         if k % 20 == 0 {
-            b.to_drive(Message::Heartbeat(MASTER, NmtState::Operational));
+            b.send_drive(Message::Heartbeat(MASTER, NmtState::Operational));
         }
-        b.to_drive(Message::Sync);
+        b.send_drive(Message::Sync);
         b.period();
         if k == 6 {
             assert_eq!(
@@ -301,7 +301,7 @@ fn a_silent_controller_trips_the_heartbeat_consumer_to_stopped() {
     let mut b = Bench::enabled();
     let mut stopped_at = None;
     for k in 0..200 {
-        b.to_drive(Message::Sync);
+        b.send_drive(Message::Sync);
         b.period();
         if stopped_at.is_none() && b.d.nmt == Some(NmtState::Stopped) {
             stopped_at = Some(k);
@@ -325,7 +325,7 @@ fn a_silent_controller_trips_the_heartbeat_consumer_to_stopped() {
 fn nmt_stop_all_quick_stops_it_without_the_controller() {
     let mut b = Bench::enabled();
     b.cycle(Command::EnableOperation.word(), 300);
-    b.to_drive(Message::Nmt {
+    b.send_drive(Message::Nmt {
         command: NmtCommand::Stop,
         node: None,
     });
@@ -373,7 +373,7 @@ fn a_reboot_sends_boot_up_and_forgets_its_mapping() {
 fn late_boot_says_nothing_before_its_time() {
     let mut b = Bench::new();
     b.d.boot_at_s = 2.0;
-    b.to_drive(Message::Sync);
+    b.send_drive(Message::Sync);
     for _ in 0..2000 {
         b.period();
     }
