@@ -23,7 +23,9 @@ use controller_core::{ConfigError, Controller, ControllerConfig, Measurement, Pa
 use embedded_can::{Frame, Id};
 
 use crate::brake::{brake_speeds, Brake, BrakeConfig, StopCategories, StopCategory};
+use crate::cia402::{Ask, Cia402Config, Cia402Master, ConfigFailure, Seen};
 use crate::estimator::Estimator;
+use can_protocol::canopen::layout::Bus;
 
 /// Timing and safety parameters of the node.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -48,6 +50,17 @@ pub struct AppConfig {
     /// Frames of one ID that may go missing between two accepted ones; at least the feedback
     /// time-out, so that a gap the time-out rides through is not then rejected as stale.
     pub max_lost_frames: u8,
+    /// What the drives speak.
+    pub drives: DriveProfile,
+}
+
+/// The drives' protocol.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum DriveProfile {
+    /// can-protocol's own messages, all four drives on FDCAN1.
+    Native,
+    /// CANopen CiA 402, cyclic synchronous torque, two drives on each of FDCAN1 and FDCAN2.
+    Cia402(Cia402Config),
 }
 
 impl AppConfig {
@@ -63,6 +76,7 @@ impl AppConfig {
             brake: BrakeConfig::DEFAULT,
             stop_categories: StopCategories::DEFAULT,
             max_lost_frames: 3,
+            drives: DriveProfile::Native,
         }
     }
 
@@ -139,6 +153,16 @@ pub enum StopCause {
     ControllerError,
     /// The configuration cannot run.
     Config(ConfigError),
+    /// A CiA 402 drive sent an EMCY with this error code.
+    DriveEmcy {
+        drive: Drive,
+        code: u16,
+    },
+    /// A CiA 402 drive sent its boot-up message after it was started: it rebooted and lost
+    /// its configuration.
+    DriveRebooted(Drive),
+    /// A CiA 402 drive's configuration failed: the object and the abort code.
+    DriveConfig(ConfigFailure),
 }
 
 impl StopCause {
@@ -154,27 +178,37 @@ impl StopCause {
             StopCause::DriveFault(_) => c.drive_fault,
             StopCause::MeasurementOutOfRange(_) => c.measurement_out_of_range,
             StopCause::ControllerError => c.controller_error,
-            StopCause::Config(_) => StopCategory::Cat0,
+            StopCause::DriveEmcy { .. } | StopCause::DriveRebooted(_) => c.drive_fault,
+            StopCause::Config(_) | StopCause::DriveConfig(_) => StopCategory::Cat0,
         }
     }
 }
 
-/// Frames one tick sends, in priority order.
+/// Frames one tick sends, each with its bus, in the order they go out.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Outbox {
-    frames: [Option<CanFrame>; 6],
+    frames: [Option<(Bus, CanFrame)>; 20],
 }
 
 impl Outbox {
-    fn push(&mut self, frame: CanFrame) {
+    fn push(&mut self, bus: Bus, frame: CanFrame) {
         if let Some(slot) = self.frames.iter_mut().find(|f| f.is_none()) {
-            *slot = Some(frame);
+            *slot = Some((bus, frame));
         }
     }
 
-    /// The frames to send.
+    /// The frames to send, on every bus.
     pub fn frames(&self) -> impl Iterator<Item = &CanFrame> {
-        self.frames.iter().flatten()
+        self.frames.iter().flatten().map(|(_, f)| f)
+    }
+
+    /// The frames to send on `bus`.
+    pub fn on(&self, bus: Bus) -> impl Iterator<Item = &CanFrame> {
+        self.frames
+            .iter()
+            .flatten()
+            .filter(move |(b, _)| *b == bus)
+            .map(|(_, f)| f)
     }
 }
 
@@ -225,6 +259,8 @@ pub struct App {
     stop_requested: bool,
     overruns: u16,
     last_errors: (f32, f32),
+    /// The CiA 402 master, when the drives speak CiA 402.
+    master: Option<Cia402Master>,
 }
 
 impl App {
@@ -261,6 +297,10 @@ impl App {
             stop_requested: false,
             overruns: 0,
             last_errors: (0.0, 0.0),
+            master: match config.drives {
+                DriveProfile::Native => None,
+                DriveProfile::Cia402(c) => Some(Cia402Master::new(c)),
+            },
         }
     }
 
@@ -310,10 +350,32 @@ impl App {
         if matches!(frame.id(), Id::Standard(s) if s.as_raw() == id::EMERGENCY_STOP) {
             self.emergency_stop = true;
         }
+        let now = self.ticks;
+        // CANopen's connections are 0x080 and up; can-protocol's own IDs are under it.
+        let canopen = matches!(frame.id(), Id::Standard(s) if s.as_raw() >= 0x080);
+        if let (Some(master), true) = (self.master.as_mut(), canopen) {
+            match master.on_frame(frame) {
+                Some(Seen::Feedback {
+                    drive,
+                    state,
+                    speed_radps,
+                }) => {
+                    let d = drive_mut(&mut self.drives, drive);
+                    d.feedback_at = Some(now);
+                    d.state = Some(state);
+                    d.speed_radps = speed_radps;
+                    d.trusted_at = Some(now);
+                }
+                Some(Seen::Alive(drive)) => {
+                    drive_mut(&mut self.drives, drive).status_at = Some(now)
+                }
+                None => {}
+            }
+            return;
+        }
         let Ok(received) = self.rx.receive(frame) else {
             return;
         };
-        let now = self.ticks;
         match received.message {
             Message::EmergencyStop(_) => self.emergency_stop = true,
             Message::DriveFeedback(f) => {
@@ -376,11 +438,21 @@ impl App {
         }
         let mut out = Outbox::default();
         let torques = self.torques();
-        self.send(
-            &mut out,
-            Message::TorqueCommand(TorqueCommand { torque_nm: torques }),
-        );
-        self.drive_controls(&mut out);
+        if let Some(master) = self.master.as_mut() {
+            let ask = match self.state {
+                State::Enabling => Ask::Enable,
+                State::Ready | State::Tracking | State::Stopping => Ask::Torque(torques),
+                State::SafeStop if self.cause == Some(StopCause::EmergencyStop) => Ask::QuickStop,
+                _ => Ask::Disable,
+            };
+            master.tick(ask, |bus, f| out.push(bus, f));
+        } else {
+            self.send(
+                &mut out,
+                Message::TorqueCommand(TorqueCommand { torque_nm: torques }),
+            );
+            self.drive_controls(&mut out);
+        }
         if self.ticks.is_multiple_of(self.limits.ten_hz) {
             // The tracking errors of this tick's step, or of the last one.
             if let Some(([x_d, y_d, theta_d], [x, y, theta])) = self.last_poses {
@@ -420,6 +492,10 @@ impl App {
         if matches!(self.state, SafeStop | Fault) {
             return self.state;
         }
+        if let Some(f) = self.master.as_ref().and_then(Cia402Master::config_failure) {
+            self.cause = Some(StopCause::DriveConfig(f));
+            return Fault;
+        }
         if let Some(cause) = self.safety_violation() {
             return self.stop(cause);
         }
@@ -429,7 +505,8 @@ impl App {
             .iter()
             .all(|d| self.age(d.status_at) <= l.heartbeat)
             && self.age(self.sensor_at) <= l.heartbeat
-            && self.age(self.pose_at) <= l.pose;
+            && self.age(self.pose_at) <= l.pose
+            && self.master.as_ref().is_none_or(Cia402Master::all_started);
         let all_enabled = self
             .drives
             .iter()
@@ -466,7 +543,10 @@ impl App {
         }
         let first = self.cause.unwrap_or(cause);
         let enabled = matches!(self.state, State::Ready | State::Tracking | State::Stopping);
-        let cat1 = first.category(&self.config.stop_categories) == StopCategory::Cat1;
+        // CiA 402 drives stop themselves on an emergency stop (each by its quick stop ramp).
+        let drives_stop = self.master.is_some() && first == StopCause::EmergencyStop;
+        let cat1 =
+            first.category(&self.config.stop_categories) == StopCategory::Cat1 && !drives_stop;
         match self.brake_speeds() {
             Some(_) if braking && self.stopped() => State::SafeStop,
             Some(speeds) if enabled && cat1 => {
@@ -497,6 +577,9 @@ impl App {
         let running = matches!(self.state, Enabling | Ready | Tracking | Stopping);
         if !running {
             return None;
+        }
+        if let Some(cause) = self.master.as_ref().and_then(Cia402Master::violation) {
+            return Some(cause);
         }
         let l = self.limits;
         for (d, view) in Drive::ALL.iter().zip(&self.drives) {
@@ -609,7 +692,7 @@ impl App {
         // message that still fails to encode is not sent, and the drives' command watchdogs
         // then zero their torque.
         if let Ok(frame) = self.tx.encode(&message) {
-            out.push(frame);
+            out.push(Bus::Fdcan1, frame);
         }
     }
 }

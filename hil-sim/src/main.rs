@@ -3,6 +3,7 @@
 use clap::{Parser, Subcommand};
 use controller_core::ControllerKind;
 use hil_sim::fault_table;
+use hil_sim::nodes::DriveProfileKind;
 use hil_sim::output::{write_summary_and_plots, Staging, RUN_FILES};
 use hil_sim::record::Keep;
 use hil_sim::report::{BusSummary, Pacing};
@@ -49,6 +50,10 @@ enum Command {
         /// The plant model [default: the scenario's, full].
         #[arg(long, value_enum)]
         plant: Option<PlantModel>,
+        /// What the drives speak [default: the scenario's, native]: cia402 puts two CANopen
+        /// drives on each of two buses (in-process only so far).
+        #[arg(long, value_enum)]
+        drive_profile: Option<DriveProfileKind>,
         /// Seed of the measurement noise, 0 to 2^63 - 1 (what a TOML file holds).
         #[arg(long, allow_negative_numbers = true,
               value_parser = clap::value_parser!(u64).range(0..=i64::MAX as u64))]
@@ -157,6 +162,7 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             perturbation,
             duration,
             plant,
+            drive_profile,
             seed,
             out,
             max_plant_steps,
@@ -180,6 +186,9 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             }
             if let Some(p) = plant {
                 sc.plant.model = p;
+            }
+            if let Some(p) = drive_profile {
+                sc.drive_profile = p;
             }
             if let Some(s) = seed {
                 sc.seed = s;

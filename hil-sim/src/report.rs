@@ -165,3 +165,19 @@ pub struct BusCounts {
     /// Frames replaced in their mailbox by a newer one before they could go out.
     pub overwritten: u64,
 }
+
+impl std::ops::Add for BusCounts {
+    type Output = Self;
+
+    /// Two buses' counts together.
+    fn add(self, o: Self) -> Self {
+        Self {
+            sent: self.sent + o.sent,
+            dropped: self.dropped + o.dropped,
+            corrupted: self.corrupted + o.corrupted,
+            babbled: self.babbled + o.babbled,
+            delayed: self.delayed + o.delayed,
+            overwritten: self.overwritten + o.overwritten,
+        }
+    }
+}

@@ -14,7 +14,7 @@ use firmware::AppConfig;
 use crate::error::ScenarioError;
 use crate::log::Row;
 use crate::nodes::babbler::Babbler;
-use crate::nodes::{DriveNode, HostNode, PoseSensorNode, PoseSensorParams};
+use crate::nodes::{HostNode, PoseSensorNode, PoseSensorParams, SimDrive};
 use crate::record::{Keep, Recorder};
 use crate::report::{
     BusCounts, BusReport, BusRun, Event, Injected, NodeFrames, Pacing, UnaskedStop, What,
@@ -23,6 +23,7 @@ use crate::rng::Rng;
 use crate::scenario::{Scenario, STARTUP_LIMIT_S};
 use crate::world::plant::Plant;
 use crate::world::{divergence, integrate, plant_at, Divergence, Physics};
+use can_protocol::canopen::layout::Bus;
 use firmware::StopCause;
 
 /// How the controller's side ended, for [`Rig::finish`].
@@ -63,7 +64,7 @@ pub struct Rig<'s> {
     pub plant: Plant,
     physics: Physics,
     rng: Rng,
-    pub drives: [DriveNode; 4],
+    pub drives: [SimDrive; 4],
     pose_sensor: PoseSensorNode,
     pub host: HostNode,
     babbler: Option<Babbler>,
@@ -90,8 +91,8 @@ impl<'s> Rig<'s> {
         let f = &sc.faults;
         let period = 1.0 / sc.control_rate_hz;
         let drives = [Drive::Fl, Drive::Rl, Drive::Fr, Drive::Rr]
-            .map(|d| DriveNode::new(d, sc.bus.drive_watchdog_s, sc.drive));
-        let mut host = HostNode::new();
+            .map(|d| SimDrive::new(sc.drive_profile, d, sc.bus.drive_watchdog_s, sc.drive));
+        let mut host = HostNode::new(sc.drive_profile);
         host.emergency_stop_at_s = f.emergency_stop.map(|e| e.at_s);
         let babbler = f.babbler;
         let mut scheduled: Vec<(f64, Injected)> = vec![];
@@ -125,7 +126,7 @@ impl<'s> Rig<'s> {
             plant: plant_at(&physics, sc.initial.pose()),
             physics,
             rng: Rng::new(sc.seed),
-            drive_states: drives.each_ref().map(|d| (d.state, d.fault)),
+            drive_states: drives.each_ref().map(SimDrive::status),
             drives,
             pose_sensor: PoseSensorNode::new(PoseSensorParams {
                 rate_hz: sc.bus.pose_rate_hz,
@@ -217,8 +218,8 @@ impl<'s> Rig<'s> {
         })
     }
 
-    /// The simulated nodes' frames for this period.
-    pub fn send(&mut self) -> Vec<CanFrame> {
+    /// The simulated nodes' frames for this period, each with its bus.
+    pub fn send(&mut self) -> Vec<(Bus, CanFrame)> {
         let (t_sim, t) = (self.t_sim(), self.tracking_t());
         if let Some(tt) = t {
             for k in 0..self.scheduled.len() {
@@ -236,17 +237,20 @@ impl<'s> Rig<'s> {
         let s = self.plant.state;
         let mut out = vec![];
         for ((node, phi), slot) in self.drives.iter_mut().zip(s.phi).zip([1, 3, 5, 7]) {
-            out.extend(node.tick(t_sim, self.period, phi, status(slot)));
+            let bus = node.bus();
+            let frames = node.tick(t_sim, self.period, phi, status(slot));
+            out.extend(frames.into_iter().map(|f| (bus, f)));
         }
-        out.extend(self.pose_sensor.tick(t_sim, &s, &mut self.rng, status(9)));
+        let pose = self.pose_sensor.tick(t_sim, &s, &mut self.rng, status(9));
+        out.extend(pose.into_iter().map(|f| (Bus::Fdcan1, f)));
         out.extend(self.host.tick(&self.seen, t));
         self.seen.clear();
         out
     }
 
-    /// A frame seen on the bus this period. An emergency-stop frame from any node (the host,
+    /// A frame seen on `bus` this period. An emergency-stop frame from any node (the host,
     /// or `cansend` on a real bus) starts the stop that the report measures.
-    pub fn receive(&mut self, frame: &CanFrame) {
+    pub fn receive(&mut self, bus: Bus, frame: &CanFrame) {
         let t = self.t_sim();
         let estop = matches!(frame.id(), Id::Standard(s) if s.as_raw() == id::EMERGENCY_STOP);
         if let (true, Some(tt)) = (estop, self.tracking_t()) {
@@ -255,10 +259,12 @@ impl<'s> Rig<'s> {
                 self.event(Some(tt), What::EmergencyStopFrame);
             }
         }
-        for node in self.drives.iter_mut() {
+        for node in self.drives.iter_mut().filter(|n| n.bus() == bus) {
             node.on_frame(frame, t);
         }
-        self.seen.push(*frame);
+        if bus == Bus::Fdcan1 {
+            self.seen.push(*frame);
+        }
     }
 
     /// What the controller did this period: state changes, the tracking start (which arms the
@@ -285,19 +291,20 @@ impl<'s> Rig<'s> {
         let t = self.tracking_t();
         for k in 0..self.drives.len() {
             let (node, before) = (&self.drives[k], self.drive_states[k]);
-            if (node.state, node.fault) != before {
+            let (state, fault) = node.status();
+            if (state, fault) != before {
                 let what = What::Drive {
-                    drive: node.drive,
+                    drive: node.drive(),
                     from: before.0,
-                    to: node.state,
-                    fault: node.fault,
+                    to: state,
+                    fault,
                 };
-                self.drive_states[k] = (node.state, node.fault);
+                self.drive_states[k] = (state, fault);
                 self.event(t, what);
             }
         }
         if let (Some(f0), Some(tt)) = (self.first_fault, t) {
-            if self.zero_at.is_none() && self.drives.iter().all(|n| n.torque.setpoint_nm == 0.0) {
+            if self.zero_at.is_none() && self.drives.iter().all(|n| n.torque().setpoint_nm == 0.0) {
                 self.zero_at = Some(tt);
                 self.event(
                     t,
@@ -317,7 +324,7 @@ impl<'s> Rig<'s> {
     fn row(&self, tt: f64, c: &ControllerView) -> Row {
         let s = self.plant.state;
         let r = reference(&self.sc.trajectory, self.sc.vehicle.d, tt as f32);
-        let omega_m = self.drives.each_ref().map(|n| n.last_speed_radps);
+        let omega_m = self.drives.each_ref().map(SimDrive::last_speed_radps);
         let mut row = Row::of(tt, &s, &r, self.last_command, omega_m);
         row.step_ok =
             !c.steps_visible && c.state == ControllerState::Tracking && c.commanded.is_some();
@@ -334,10 +341,10 @@ impl<'s> Rig<'s> {
     fn arm_faults(&mut self, t0: f64) {
         let f = &self.sc.faults;
         if let Some(d) = f.drive_silent {
-            self.drives[d.drive as usize].silent_from_s = Some(t0 + d.at_s);
+            self.drives[d.drive as usize].silence_from(t0 + d.at_s);
         }
         if let Some(d) = f.drive_fault {
-            self.drives[d.drive as usize].fault_at = Some((t0 + d.at_s, DriveFault::OverCurrent));
+            self.drives[d.drive as usize].over_current_at(t0 + d.at_s);
         }
         if let Some(w) = f.pose_dropout {
             self.pose_sensor.dropout = Some((t0 + w.start_s, t0 + w.end_s));
@@ -346,11 +353,11 @@ impl<'s> Rig<'s> {
 
     /// The plant advances one period with what the drives apply.
     pub fn advance(&mut self) {
-        let mut torque = self.drives.each_ref().map(|n| n.torque);
+        let mut torque = self.drives.each_ref().map(SimDrive::torque);
         let t = self.t_sim();
         integrate(&self.physics, &mut self.plant, &mut torque, t, self.h);
         for (node, tq) in self.drives.iter_mut().zip(torque) {
-            node.torque = tq;
+            node.set_torque(tq);
         }
         self.k += 1;
         self.diverged = divergence(&self.physics, &self.plant.state, self.tracking_t());
@@ -373,7 +380,7 @@ impl<'s> Rig<'s> {
         frames.extend(
             self.drives
                 .iter()
-                .map(|n| row(format!("drive {}", n.drive.name()), n.rx_stats())),
+                .map(|n| row(format!("drive {}", n.drive().name()), n.rx_stats())),
         );
         frames.push(row("host".into(), self.host.rx_stats()));
         let unasked_stop = (end.state != ControllerState::Tracking && self.first_fault.is_none())
@@ -390,7 +397,7 @@ impl<'s> Rig<'s> {
             stop_cause: end.cause,
             time_to_zero_torque_s: self.first_fault.zip(self.zero_at).map(|(a, b)| b - a),
             stop: recording.stop,
-            speed_clamped_frames: self.drives.iter().map(|n| n.clamped_speeds).sum(),
+            speed_clamped_frames: self.drives.iter().map(SimDrive::clamped_speeds).sum(),
             events: self.events,
             frames,
             bus: end.bus,

@@ -33,6 +33,8 @@ pub struct Scenario {
     /// Seed of the measurement noise.
     pub seed: u64,
     pub plant: PlantSection,
+    /// What the drives speak: `native` (can-protocol) or `cia402` (CANopen, two buses).
+    pub drive_profile: crate::nodes::DriveProfileKind,
     /// The controller's nominal vehicle model; the plant is this, perturbed.
     pub vehicle: VehicleParams,
     pub drive: DriveParams,
@@ -343,6 +345,7 @@ impl Scenario {
                 model: PlantModel::Full,
                 tyre: TyreParams::DEFAULT,
             },
+            drive_profile: crate::nodes::DriveProfileKind::Native,
             vehicle: paper.vehicle,
             drive: DriveParams::DEFAULT,
             tuning: Tuning::PAPER,

@@ -1,9 +1,15 @@
-//! The host node: starts the mission, and sends an emergency stop when the scenario says so.
+//! The host node: starts the mission, and sends an emergency stop when the scenario says so:
+//! can-protocol's EmergencyStop on FDCAN1 with native drives; with CiA 402 drives NMT stop-all
+//! (000#0200) on both buses, which the drives obey without the controller.
 
+use can_protocol::canopen::layout::Bus;
+use can_protocol::canopen::NmtCommand;
 use can_protocol::{
     CanFrame, ControllerState, EmergencyStop, Message, MissionCommand, Node, Receiver, RxStats,
     Transmitter,
 };
+
+use super::DriveProfileKind;
 
 /// The host: starts tracking once the controller reports Ready; sends an emergency stop when
 /// the scenario says so.
@@ -13,11 +19,13 @@ pub struct HostNode {
     started: bool,
     pub emergency_stop_at_s: Option<f64>,
     stopped: bool,
+    profile: DriveProfileKind,
 }
 
 impl HostNode {
-    pub fn new() -> Self {
+    pub fn new(profile: DriveProfileKind) -> Self {
         Self {
+            profile,
             tx: Transmitter::default(),
             rx: Receiver::new(2),
             started: false,
@@ -35,10 +43,16 @@ impl HostNode {
         self.started
     }
 
-    /// Frames for this period, given the frames it saw.
-    pub fn tick(&mut self, seen: &[CanFrame], tracking_t: Option<f64>) -> Vec<CanFrame> {
+    /// Frames for this period, each with its bus, given the frames it saw on FDCAN1 (with CiA
+    /// 402 drives its acceptance filter takes can-protocol's IDs 0x001-0x07F only, not
+    /// CANopen's NMT and 0x080 and up).
+    pub fn tick(&mut self, seen: &[CanFrame], tracking_t: Option<f64>) -> Vec<(Bus, CanFrame)> {
         let mut out = vec![];
-        for f in seen {
+        let native = self.profile == DriveProfileKind::Native;
+        for f in seen
+            .iter()
+            .filter(|f| native || (1..0x080).contains(&f.raw_id()))
+        {
             if let Ok(r) = self.rx.receive(f) {
                 if let Message::ControllerStatus(s) = r.message {
                     if s.state == ControllerState::Ready && !self.started {
@@ -46,7 +60,8 @@ impl HostNode {
                         out.extend(
                             self.tx
                                 .encode::<CanFrame>(&Message::MissionCommand(MissionCommand::Start))
-                                .ok(),
+                                .ok()
+                                .map(|f| (Bus::Fdcan1, f)),
                         );
                     }
                 }
@@ -55,12 +70,20 @@ impl HostNode {
         if let (Some(at), Some(t)) = (self.emergency_stop_at_s, tracking_t) {
             if t >= at && !self.stopped {
                 self.stopped = true;
-                let stop = EmergencyStop { source: Node::Host };
-                out.extend(
-                    self.tx
-                        .encode::<CanFrame>(&Message::EmergencyStop(stop))
-                        .ok(),
-                );
+                if native {
+                    let stop = EmergencyStop { source: Node::Host };
+                    let f = self.tx.encode::<CanFrame>(&Message::EmergencyStop(stop));
+                    out.extend(f.ok().map(|f| (Bus::Fdcan1, f)));
+                } else {
+                    let stop_all = can_protocol::canopen::Message::Nmt {
+                        command: NmtCommand::Stop,
+                        node: None,
+                    };
+                    for bus in Bus::ALL {
+                        let f = can_protocol::canopen::encode::<CanFrame>(&stop_all);
+                        out.extend(f.ok().map(|f| (bus, f)));
+                    }
+                }
             }
         }
         out
@@ -69,6 +92,6 @@ impl HostNode {
 
 impl Default for HostNode {
     fn default() -> Self {
-        Self::new()
+        Self::new(DriveProfileKind::Native)
     }
 }

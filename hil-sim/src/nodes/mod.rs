@@ -12,3 +12,167 @@ pub mod pose;
 pub use drive::DriveNode;
 pub use host::HostNode;
 pub use pose::{PoseSensorNode, PoseSensorParams};
+
+use can_protocol::canopen::cia402::State as State402;
+use can_protocol::canopen::layout::{self, Bus};
+use can_protocol::canopen::Emcy;
+use can_protocol::{CanFrame, Drive, DriveFault, DriveState, RxStats};
+use cia402::Cia402DriveNode;
+
+use crate::world::drive::{self as phys, DriveParams};
+
+/// The drives' protocol in a scenario: can-protocol's own, or CANopen CiA 402.
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    clap::ValueEnum,
+)]
+#[serde(rename_all = "kebab-case")]
+pub enum DriveProfileKind {
+    /// can-protocol's messages, four drives on one bus.
+    #[default]
+    Native,
+    /// CANopen CiA 402 in cyclic synchronous torque, two drives on each of two buses.
+    Cia402,
+}
+
+/// One emulated drive of either profile.
+pub enum SimDrive {
+    Native(DriveNode),
+    Cia402(Cia402DriveNode),
+}
+
+impl SimDrive {
+    /// The drive of `drive` in `profile`, with the physics `params` and, natively, a command
+    /// watchdog of `watchdog_s` (a CiA 402 drive has the RPDO deadline its master writes).
+    pub fn new(
+        profile: DriveProfileKind,
+        drive: Drive,
+        watchdog_s: f64,
+        params: DriveParams,
+    ) -> Self {
+        match profile {
+            DriveProfileKind::Native => Self::Native(DriveNode::new(drive, watchdog_s, params)),
+            DriveProfileKind::Cia402 => Self::Cia402(Cia402DriveNode::new(
+                drive,
+                layout::drive_node(drive),
+                params,
+                0.0,
+            )),
+        }
+    }
+
+    pub fn drive(&self) -> Drive {
+        match self {
+            Self::Native(n) => n.drive,
+            Self::Cia402(n) => n.drive,
+        }
+    }
+
+    /// The bus it is on.
+    pub fn bus(&self) -> Bus {
+        match self {
+            Self::Native(_) => Bus::Fdcan1,
+            Self::Cia402(n) => Bus::of(n.drive),
+        }
+    }
+
+    pub fn on_frame(&mut self, frame: &CanFrame, t: f64) {
+        match self {
+            Self::Native(n) => n.on_frame(frame, t),
+            Self::Cia402(n) => n.on_frame(frame, t),
+        }
+    }
+
+    /// Its frames for the period starting at `t` (`status`: a native drive's 10 Hz status is
+    /// due).
+    pub fn tick(&mut self, t: f64, period_s: f64, phi_rad: f64, status: bool) -> Vec<CanFrame> {
+        match self {
+            Self::Native(n) => n.tick(t, period_s, phi_rad, status),
+            Self::Cia402(n) => n.tick(t, period_s, phi_rad),
+        }
+    }
+
+    /// The torque loop.
+    pub fn torque(&self) -> phys::Drive {
+        match self {
+            Self::Native(n) => n.torque,
+            Self::Cia402(n) => n.torque,
+        }
+    }
+
+    pub fn set_torque(&mut self, t: phys::Drive) {
+        match self {
+            Self::Native(n) => n.torque = t,
+            Self::Cia402(n) => n.torque = t,
+        }
+    }
+
+    /// Its state and fault, as the report names them: a CiA 402 drive is Enabled in
+    /// Operation Enabled, Fault in Fault or Fault Reaction Active, else Disabled; its fault is
+    /// its last EMCY's (over-current, or a lost command for an RPDO or heartbeat time-out).
+    pub fn status(&self) -> (DriveState, DriveFault) {
+        match self {
+            Self::Native(n) => (n.state, n.fault),
+            Self::Cia402(n) => {
+                let state = match n.state {
+                    State402::OperationEnabled => DriveState::Enabled,
+                    State402::Fault | State402::FaultReactionActive => DriveState::Fault,
+                    _ => DriveState::Disabled,
+                };
+                let fault = match n.last_emcy.map(|e| e.code) {
+                    Some(Emcy::OVER_CURRENT) => DriveFault::OverCurrent,
+                    Some(Emcy::RPDO_TIMEOUT | Emcy::HEARTBEAT) => DriveFault::CommandTimeout,
+                    _ => DriveFault::None,
+                };
+                (state, fault)
+            }
+        }
+    }
+
+    /// The encoder speed of its last feedback, rad/s.
+    pub fn last_speed_radps(&self) -> f64 {
+        match self {
+            Self::Native(n) => n.last_speed_radps,
+            Self::Cia402(n) => n.last_speed_radps,
+        }
+    }
+
+    /// From `t` on it sends nothing.
+    pub fn silence_from(&mut self, t: f64) {
+        match self {
+            Self::Native(n) => n.silent_from_s = Some(t),
+            Self::Cia402(n) => n.silent_from_s = Some(t),
+        }
+    }
+
+    /// At `t` its power stage reports an over-current.
+    pub fn over_current_at(&mut self, t: f64) {
+        match self {
+            Self::Native(n) => n.fault_at = Some((t, DriveFault::OverCurrent)),
+            Self::Cia402(n) => n.fault_at_s = Some(t),
+        }
+    }
+
+    /// Its receiver's counts.
+    pub fn rx_stats(&self) -> RxStats {
+        match self {
+            Self::Native(n) => n.rx_stats(),
+            Self::Cia402(n) => n.rx,
+        }
+    }
+
+    /// Feedback frames sent with a clamped speed (native only).
+    pub fn clamped_speeds(&self) -> u64 {
+        match self {
+            Self::Native(n) => n.clamped_speeds,
+            Self::Cia402(_) => 0,
+        }
+    }
+}

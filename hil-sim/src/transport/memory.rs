@@ -13,14 +13,17 @@ use can_protocol::CanFrame;
 use embedded_can::{Frame, Id};
 
 use crate::nodes::babbler::Babbler;
+use crate::nodes::cia402::NM_PER_MILLE;
+use crate::nodes::DriveProfileKind;
 use crate::record::Keep;
 use crate::report::{BusCounts, BusRun, Pacing};
 use crate::rig::{ControllerView, Ending, Rig};
 use crate::rng::Rng;
 use crate::scenario::{Scenario, ScenarioError};
 use crate::transport::link::{flip_bit, LinkFaults};
+use can_protocol::canopen::layout::Bus;
 use can_protocol::{decode, Decoded, Message};
-use firmware::{App, AppConfig};
+use firmware::{App, AppConfig, Cia402Config, DriveProfile};
 
 /// Who put a frame on the bus; a node does not receive its own frames.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -179,8 +182,38 @@ fn raw_id(f: &CanFrame) -> u32 {
     }
 }
 
-/// The interface name in the bus log.
-pub const IFACE: &str = "sim0";
+/// The interface names in the bus log: FDCAN1's bus, and FDCAN2's (CiA 402 drives only).
+pub const IFACES: [&str; 2] = ["sim0", "sim1"];
+
+/// The interface name of the native profile's one bus.
+pub const IFACE: &str = IFACES[0];
+
+/// The index of a bus in [`IFACES`].
+fn index(bus: Bus) -> usize {
+    match bus {
+        Bus::Fdcan1 => 0,
+        Bus::Fdcan2 => 1,
+    }
+}
+
+/// The wheel torques of a period's RPDOs (target torque, bytes 2-3, per mille of the
+/// emulated drive's rated torque), once all four came.
+fn rpdo_torques(frames: &[CanFrame]) -> Option<[f32; 4]> {
+    use can_protocol::canopen::{decode, Message};
+    let mut tau = [None; 4];
+    for f in frames {
+        if let Ok(Message::Rpdo(_, node, data)) = decode(f) {
+            let drive = can_protocol::Drive::ALL
+                .iter()
+                .position(|d| can_protocol::canopen::layout::drive_node(*d) == node)?;
+            let b = data.as_slice();
+            let per_mille = i16::from_le_bytes([*b.get(2)?, *b.get(3)?]);
+            tau[drive] = Some((f64::from(per_mille) * NM_PER_MILLE) as f32);
+        }
+    }
+    let [a, b, c, d] = tau;
+    Some([a?, b?, c?, d?])
+}
 
 /// Runs the scenario through the firmware application on the in-memory bus, every row and
 /// frame kept in memory; `on_tick` is called every control period with the number of tracking
@@ -206,18 +239,35 @@ pub fn simulate_bus_with(
     let mut overruns = 0u64;
     let mut app_config = AppConfig::paper();
     app_config.controller = sc.controller_config()?;
+    let buses_used = match sc.drive_profile {
+        DriveProfileKind::Native => 1,
+        DriveProfileKind::Cia402 => {
+            app_config.drives = DriveProfile::Cia402(Cia402Config {
+                tau_max_nm: sc.drive.tau_max_nm as f32,
+                ..Cia402Config::DEFAULT
+            });
+            2
+        }
+    };
     let mut app = App::new(app_config);
     let link = LinkFaults::of(&sc.faults);
-    let mut bus = MemoryBus::new(sc.bus.bitrate_bps, link, sc.seed);
+    // the first bus keeps the seed of the native runs; the second has its own
+    let mut buses: Vec<MemoryBus> = (0..buses_used)
+        .map(|k| MemoryBus::new(sc.bus.bitrate_bps, link, sc.seed ^ (k as u64) << 32))
+        .collect();
     let mut babbling = false;
     while !rig.done()? {
         let t_sim = rig.t_sim();
-        for fr in rig.send() {
-            bus.send(t_sim, Origin::Simulator, fr);
+        for (b, fr) in rig.send() {
+            if let Some(bus) = buses.get_mut(index(b)) {
+                bus.send(t_sim, Origin::Simulator, fr);
+            }
         }
         // The nodes' frames reach the controller.
-        bus.start_period(t_sim, rig.period());
-        deliver(&mut bus, &mut rig, &mut app, t_sim);
+        for bus in &mut buses {
+            bus.start_period(t_sim, rig.period());
+        }
+        deliver(&mut buses, &mut rig, &mut app, t_sim);
         // The controller decides; its frames reach the drives in the same period (unless it
         // is dead).
         let out = app.tick();
@@ -227,19 +277,28 @@ pub fn simulate_bus_with(
             .zip(rig.tracking_t())
             .is_some_and(|(c, t)| t >= c.at_s);
         let mut commanded = None;
-        for fr in out.frames().filter(|_| !dead) {
-            if let Ok(Decoded {
-                message: Message::TorqueCommand(c),
-                ..
-            }) = decode(fr)
-            {
-                commanded = Some(c.torque_nm);
+        let mut sent = vec![];
+        for b in Bus::ALL.into_iter().take(buses_used) {
+            for fr in out.on(b).filter(|_| !dead) {
+                if let Ok(Decoded {
+                    message: Message::TorqueCommand(c),
+                    ..
+                }) = decode(fr)
+                {
+                    commanded = Some(c.torque_nm);
+                }
+                sent.push(*fr);
+                if let Some(bus) = buses.get_mut(index(b)) {
+                    bus.send(t_sim, Origin::Controller, *fr);
+                }
             }
-            bus.send(t_sim, Origin::Controller, *fr);
+        }
+        if sc.drive_profile == DriveProfileKind::Cia402 {
+            commanded = rpdo_torques(&sent);
         }
         // (Late node frames go out now too: the controller has them for its next tick.)
         let t_cmd = t_sim + rig.period() / 2.0;
-        deliver(&mut bus, &mut rig, &mut app, t_cmd);
+        deliver(&mut buses, &mut rig, &mut app, t_cmd);
         let step = app.last_step().map(|(m, d)| {
             let e_a_int = app
                 .controller_state()
@@ -254,7 +313,7 @@ pub fn simulate_bus_with(
             steps_visible: true,
         };
         rig.observe(&view, &mut on_tick);
-        if let (false, Some(b)) = (babbling, rig.babbler()) {
+        if let (false, Some(b), Some(bus)) = (babbling, rig.babbler(), buses.first_mut()) {
             bus.set_babbler(b);
             babbling = true;
         }
@@ -265,25 +324,31 @@ pub fn simulate_bus_with(
             app.record_overruns(late.missed);
         }
     }
+    let counts = buses
+        .iter()
+        .map(|b| b.counts)
+        .fold(BusCounts::default(), |a, b| a + b);
     rig.finish(Ending {
         controller: Some(app.rx_stats()),
         state: app.state(),
         cause: app.cause(),
-        bus: bus.counts,
+        bus: counts,
         clock: pacing,
         overruns,
     })
 }
 
-/// The frames on the wire up to `until`: to the bus log, to the application (not its own), to
-/// the rig.
-fn deliver(bus: &mut MemoryBus, rig: &mut Rig, app: &mut App, until: f64) {
+/// The frames on the wire of every bus up to `until`: to the bus log, to the application (not
+/// its own), to the rig.
+fn deliver(buses: &mut [MemoryBus], rig: &mut Rig, app: &mut App, until: f64) {
     let us = (until * 1e6).round() as u64;
-    for (origin, fr) in bus.transmit(until) {
-        rig.log_frame(us, IFACE, &fr);
-        if origin != Origin::Controller {
-            app.on_frame(&fr);
+    for (bus, (b, iface)) in buses.iter_mut().zip(Bus::ALL.into_iter().zip(IFACES)) {
+        for (origin, fr) in bus.transmit(until) {
+            rig.log_frame(us, iface, &fr);
+            if origin != Origin::Controller {
+                app.on_frame(&fr);
+            }
+            rig.receive(b, &fr);
         }
-        rig.receive(&fr);
     }
 }

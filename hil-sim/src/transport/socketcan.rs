@@ -14,12 +14,14 @@ use can_protocol::{decode, CanFrame, ControllerState, Decoded, Message};
 use firmware_linux::clock::Clock;
 use socketcan::{EmbeddedFrame, Socket};
 
+use crate::nodes::DriveProfileKind;
 use crate::record::Keep;
 use crate::report::{BusCounts, BusRun, Pacing};
 use crate::rig::{ControllerView, Ending, Rig};
 use crate::rng::Rng;
 use crate::scenario::{Scenario, ScenarioError};
 use crate::transport::link::flip_bit;
+use can_protocol::canopen::layout::Bus;
 
 /// How long a lockstep period waits for the controller's command.
 const LOCKSTEP_TIMEOUT: Duration = Duration::from_millis(100);
@@ -46,6 +48,11 @@ pub fn simulate_socket(
     keep: &Keep,
     mut on_tick: impl FnMut(u64),
 ) -> Result<BusRun, ScenarioError> {
+    if sc.drive_profile != DriveProfileKind::Native {
+        return Err(ScenarioError(
+            "drive_profile = cia402 runs in-process only so far (two buses: FDCAN1 and FDCAN2); over SocketCAN use native".into(),
+        ));
+    }
     let socket = firmware_linux::socket::open(iface)
         .map_err(|e| ScenarioError(format!("{e}; or run in-process without --can")))?;
     if sc.faults.controller_dead.is_some() {
@@ -71,10 +78,10 @@ pub fn simulate_socket(
             let due = babble_due.get_or_insert(b.start_s);
             let frames = b.frames(due, t_sim + rig.period(), &mut rng);
             counts.babbled += frames.len() as u64;
-            outgoing.extend(frames.into_iter().map(|(_, f)| f));
+            outgoing.extend(frames.into_iter().map(|(_, f)| (Bus::Fdcan1, f)));
         }
         let stamp = |t0: Instant| t0.elapsed().as_micros() as u64;
-        for f in outgoing {
+        for (_, f) in outgoing {
             if rng.uniform() < faults.drop_rate {
                 counts.dropped += 1;
                 continue;
@@ -103,7 +110,7 @@ pub fn simulate_socket(
                         f = flip_bit(&f, &mut rng);
                         counts.corrupted += 1;
                     }
-                    rig.receive(&f);
+                    rig.receive(Bus::Fdcan1, &f);
                     match decode(&f) {
                         Ok(Decoded {
                             message: Message::TorqueCommand(c),

@@ -74,6 +74,9 @@ pub struct Cia402DriveNode {
     pub last_speed_radps: f64,
     pub last_emcy: Option<EmcySent>,
     outbox: Vec<CanFrame>,
+    /// Frames taken, and frames dropped by reason; IDs outside the predefined connection set
+    /// are not counted (a drive's acceptance filter never lets them in).
+    pub rx: can_protocol::RxStats,
 }
 
 /// Time since power-up that rounds like a control period's, s.
@@ -108,6 +111,7 @@ impl Cia402DriveNode {
             last_speed_radps: 0.0,
             last_emcy: None,
             outbox: vec![],
+            rx: can_protocol::RxStats::default(),
         }
     }
 
@@ -199,7 +203,21 @@ impl Cia402DriveNode {
     /// TPDOs of a SYNC) go out with the next [`Cia402DriveNode::tick`].
     pub fn on_frame(&mut self, frame: &CanFrame, t: f64) {
         let Some(nmt) = self.nmt else { return };
-        let Ok(m) = decode(frame) else { return };
+        let m = match decode(frame) {
+            Ok(m) => m,
+            Err(e) => {
+                use can_protocol::canopen::CanOpenError as E;
+                let r = &mut self.rx;
+                match e {
+                    E::UnknownCobId { .. } | E::ExtendedId { .. } => {}
+                    E::RemoteFrame { .. } => r.remote += 1,
+                    E::Length { .. } => r.bad_length += 1,
+                    _ => r.out_of_range += 1,
+                }
+                return;
+            }
+        };
+        self.rx.accepted += 1;
         match m {
             Message::Nmt { command, node } if node.is_none() || node == Some(self.node) => {
                 match command {

@@ -1,0 +1,410 @@
+//! The CiA 402 drive profile: the controller as CANopen master of four off-the-shelf torque
+//! servo drives, two on each of FDCAN1 and FDCAN2 (`can_protocol::canopen::layout`).
+//!
+//! Start: NMT reset communication to every node, then each drive on its own: its boot-up
+//! message, the configuration of `layout::config_step` by SDO (one request at a time, each
+//! answer checked; a refusal, a failed check or no answer within `sdo_timeout_periods` is a
+//! Fault naming the object), NMT start. Each period, in this order on each bus: the RPDO of
+//! each started drive (controlword and target torque for the next SYNC), then SYNC; the
+//! drives' TPDOs answer the SYNC and are read before the next period's compute. The
+//! controller's heartbeat goes out every `layout::MASTER_HEARTBEAT_MS`.
+//!
+//! What stops the robot, besides the application's rules on feedback and heartbeats: an EMCY
+//! with an error code, a statusword in Fault, a boot-up message from a drive once it was
+//! started (it lost its mapping), a configuration failure, a torque the drive's per-mille range
+//! cannot carry.
+
+use can_protocol::canopen::cia402::{Command, State as State402};
+use can_protocol::canopen::layout::{self, config_step, Bus, ConfigStep, Expect};
+use can_protocol::canopen::pdo::{sign_extend, PdoMap, TPDO1};
+use can_protocol::canopen::sdo::{SdoClient, SdoDone, SdoError};
+use can_protocol::canopen::{
+    decode, encode, Message, NmtCommand, NmtState, NodeId, PdoData, PdoNumber, SdoAbort,
+    SdoRequest, SdoResponse,
+};
+use can_protocol::{CanFrame, Drive, DriveState};
+
+/// The CiA 402 profile's settings: what the firmware must know of its drives.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Cia402Config {
+    /// Motor turns per wheel turn.
+    pub gear_ratio: f32,
+    /// 0x606C (velocity actual) units per rad/s at the motor: 1000 for milli-rad/s.
+    pub velocity_units_per_radps: f32,
+    /// An SDO request may wait this many control periods for its answer.
+    pub sdo_timeout_periods: u32,
+    /// The wheel torque limit the drives are configured to (0x6072), N m.
+    pub tau_max_nm: f32,
+}
+
+impl Cia402Config {
+    /// Drives set up like hil-sim's emulated ones: 50:1, milli-rad/s, 150 N m at the wheel;
+    /// 50 ms for an SDO answer.
+    pub const DEFAULT: Self = Self {
+        gear_ratio: 50.0,
+        velocity_units_per_radps: 1000.0,
+        sdo_timeout_periods: 50,
+        tau_max_nm: controller_core::presets::TAU_MAX_NM,
+    };
+}
+
+/// Why a drive could not be configured: the object, and the abort code (the drive's;
+/// `DeviceIncompatible` for a value that failed its check; `Timeout` for no answer).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct ConfigFailure {
+    pub drive: Drive,
+    pub index: u16,
+    pub sub: u8,
+    pub abort: u32,
+}
+
+/// Where one drive is in its start-up.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Phase {
+    /// Waiting for its boot-up message.
+    Booting,
+    /// At configuration step `step`.
+    Configuring { step: u16 },
+    /// Configured, NMT start sent: its PDOs flow.
+    Started,
+    /// Its configuration failed.
+    Failed(ConfigFailure),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Link {
+    drive: Drive,
+    phase: Phase,
+    sdo: SdoClient,
+    /// Periods the outstanding SDO request has waited.
+    waited: u32,
+    /// 0x6076, mN m at the motor, once read.
+    rated_torque_mnm: u32,
+    /// The last statusword's state.
+    state: Option<State402>,
+    /// The first EMCY with an error code.
+    emcy: Option<u16>,
+    /// A boot-up came after it was started.
+    rebooted: bool,
+}
+
+/// What a frame told of a drive, for the application's view of it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Seen {
+    /// TPDO1: the drive's state and wheel speed, rad/s.
+    Feedback {
+        drive: Drive,
+        state: DriveState,
+        speed_radps: f32,
+    },
+    /// A heartbeat or boot-up: the drive is alive.
+    Alive(Drive),
+}
+
+/// What the application asks of every drive this period.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Ask {
+    /// Walk each drive to Operation Enabled, no torque.
+    Enable,
+    /// Operation Enabled with these wheel torques [fl, rl, fr, rr], N m.
+    Torque([f32; 4]),
+    /// Quick stop, each by its own ramp.
+    QuickStop,
+    /// Power stage off.
+    Disable,
+}
+
+/// The master of the four drives.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Cia402Master {
+    config: Cia402Config,
+    links: [Link; 4],
+    ticks: u32,
+    /// A torque the per-mille range could not carry was asked for.
+    torque_out_of_range: bool,
+}
+
+fn drive_of(node: NodeId) -> Option<Drive> {
+    Drive::ALL
+        .iter()
+        .copied()
+        .find(|d| layout::drive_node(*d) == node)
+}
+
+/// The application's drive state of a CiA 402 state.
+fn drive_state(s: State402) -> DriveState {
+    match s {
+        State402::OperationEnabled => DriveState::Enabled,
+        State402::Fault | State402::FaultReactionActive => DriveState::Fault,
+        _ => DriveState::Disabled,
+    }
+}
+
+/// The statusword and velocity of a TPDO1 as `pdo::TPDO1` maps it.
+fn tpdo1(data: &PdoData) -> Option<(u16, i32)> {
+    let [status, _torque, velocity, ..] = PdoMap::new(&TPDO1).ok()?.unpack(data).ok()?;
+    Some((status as u16, sign_extend(velocity, 32)))
+}
+
+impl Cia402Master {
+    pub fn new(config: Cia402Config) -> Self {
+        let link = |drive: Drive| Link {
+            drive,
+            phase: Phase::Booting,
+            sdo: SdoClient::new(layout::drive_node(drive)),
+            waited: 0,
+            rated_torque_mnm: 0,
+            state: None,
+            emcy: None,
+            rebooted: false,
+        };
+        Self {
+            config,
+            links: [Drive::Fl, Drive::Rl, Drive::Fr, Drive::Rr].map(link),
+            ticks: 0,
+            torque_out_of_range: false,
+        }
+    }
+
+    /// Every drive configured and started.
+    pub fn all_started(&self) -> bool {
+        self.links.iter().all(|l| l.phase == Phase::Started)
+    }
+
+    /// The first drive fault that stops the robot: a reboot, an EMCY.
+    pub fn violation(&self) -> Option<crate::StopCause> {
+        use crate::StopCause;
+        if self.torque_out_of_range {
+            return Some(StopCause::ControllerError);
+        }
+        self.links.iter().find_map(|l| match (l.rebooted, l.emcy) {
+            (true, _) => Some(StopCause::DriveRebooted(l.drive)),
+            (false, Some(code)) => Some(StopCause::DriveEmcy {
+                drive: l.drive,
+                code,
+            }),
+            _ => None,
+        })
+    }
+
+    /// A drive's failed configuration.
+    pub fn config_failure(&self) -> Option<ConfigFailure> {
+        self.links.iter().find_map(|l| match l.phase {
+            Phase::Failed(f) => Some(f),
+            _ => None,
+        })
+    }
+
+    /// A received frame; what it tells of a drive.
+    pub fn on_frame(&mut self, frame: &impl embedded_can::Frame) -> Option<Seen> {
+        let speed_per_radps = self.config.velocity_units_per_radps * self.config.gear_ratio;
+        let m = decode(frame).ok()?;
+        let (drive, l) = match m {
+            Message::Heartbeat(node, _)
+            | Message::Emcy(node, _)
+            | Message::SdoResponse(node, _)
+            | Message::Tpdo(_, node, _) => {
+                let d = drive_of(node)?;
+                (d, self.links.get_mut(d as usize)?)
+            }
+            _ => return None,
+        };
+        match m {
+            Message::Heartbeat(_, NmtState::BootUp) => {
+                match l.phase {
+                    Phase::Booting => l.phase = Phase::Configuring { step: 0 },
+                    Phase::Started => l.rebooted = true,
+                    _ => {}
+                }
+                Some(Seen::Alive(drive))
+            }
+            Message::Heartbeat(..) => Some(Seen::Alive(drive)),
+            Message::Emcy(_, e) if e.is_error() => {
+                l.emcy.get_or_insert(e.code);
+                None
+            }
+            Message::SdoResponse(_, r) => {
+                on_sdo(l, r);
+                None
+            }
+            Message::Tpdo(PdoNumber::P1, _, data) => {
+                let (status, velocity) = tpdo1(&data)?;
+                let state = State402::of_statusword(status).ok()?;
+                l.state = Some(state);
+                Some(Seen::Feedback {
+                    drive,
+                    state: drive_state(state),
+                    speed_radps: velocity as f32 / speed_per_radps,
+                })
+            }
+            _ => None,
+        }
+    }
+
+    /// The 0x6072 limit of a drive whose rated torque is `rated_mnm`, per mille.
+    fn max_torque_per_mille(&self, rated_mnm: u32) -> u16 {
+        let per_mille = self.config.tau_max_nm / self.config.gear_ratio / rated_mnm as f32 * 1e6;
+        if per_mille.is_finite() && (1.0..=32767.0).contains(&per_mille) {
+            per_mille as u16
+        } else {
+            0
+        }
+    }
+
+    /// A wheel torque in per mille of the drive's rated torque; `None` outside what its
+    /// 0x6072 limit carries (never clamped).
+    fn per_mille(&self, l: &Link, tau_nm: f32) -> Option<i16> {
+        let rated = l.rated_torque_mnm as f32;
+        let p = tau_nm / self.config.gear_ratio / rated * 1e6;
+        let max = f32::from(self.max_torque_per_mille(l.rated_torque_mnm));
+        (p.is_finite() && p.abs() <= max + 0.5).then(|| (p + 0.5 * p.signum()) as i16)
+    }
+
+    /// This period's frames, `push(bus, frame)` in the order they go out on each bus.
+    pub fn tick(&mut self, ask: Ask, mut push: impl FnMut(Bus, CanFrame)) {
+        let mut send = |bus: Bus, m: Message| {
+            if let Ok(f) = encode::<CanFrame>(&m) {
+                push(bus, f);
+            }
+        };
+        if self.ticks == 0 {
+            // Every node from the start, whatever it did before: a boot-up before this one
+            // does not count, the one after it starts the drive's configuration.
+            for bus in Bus::ALL {
+                let reset = Message::Nmt {
+                    command: NmtCommand::ResetCommunication,
+                    node: None,
+                };
+                send(bus, reset);
+            }
+            for l in &mut self.links {
+                l.phase = Phase::Booting;
+            }
+        }
+        for k in 0..self.links.len() {
+            let Some(l) = self.links.get(k).copied() else {
+                continue;
+            };
+            let bus = Bus::of(l.drive);
+            let node = layout::drive_node(l.drive);
+            match l.phase {
+                Phase::Configuring { step } => {
+                    if let Some(m) = self.configure(k, step) {
+                        send(bus, m);
+                    }
+                }
+                Phase::Started => {
+                    let (command, tau) = match ask {
+                        Ask::Enable => (l.state.and_then(State402::toward_enabled), None),
+                        Ask::Torque(t) => (Some(Command::EnableOperation), t.get(k).copied()),
+                        Ask::QuickStop => (Some(Command::QuickStop), None),
+                        Ask::Disable => (Some(Command::DisableVoltage), None),
+                    };
+                    let target = match tau {
+                        Some(t) => self.per_mille(&l, t).unwrap_or_else(|| {
+                            self.torque_out_of_range = true;
+                            0
+                        }),
+                        None => 0,
+                    };
+                    let word = command.map_or(Command::DisableVoltage.word(), Command::word);
+                    let [c0, c1] = word.to_le_bytes();
+                    let [t0, t1] = target.to_le_bytes();
+                    if let Some(data) = PdoData::new(&[c0, c1, t0, t1]) {
+                        send(bus, Message::Rpdo(PdoNumber::P1, node, data));
+                    }
+                }
+                Phase::Booting | Phase::Failed(_) => {}
+            }
+        }
+        let beat = self
+            .ticks
+            .is_multiple_of(u32::from(layout::MASTER_HEARTBEAT_MS));
+        for bus in Bus::ALL {
+            send(bus, Message::Sync);
+            if beat {
+                send(
+                    bus,
+                    Message::Heartbeat(NodeId::MASTER, NmtState::Operational),
+                );
+            }
+        }
+        self.ticks = self.ticks.wrapping_add(1);
+    }
+
+    /// The frame that moves drive `k`'s configuration on: the next SDO request, NMT start after
+    /// the last, an abort on a time-out (the drive then failed).
+    fn configure(&mut self, k: usize, step: u16) -> Option<Message> {
+        let timeout = self.config.sdo_timeout_periods;
+        let l = *self.links.get(k)?;
+        let max = self.max_torque_per_mille(l.rated_torque_mnm);
+        let link = self.links.get_mut(k)?;
+        if link.sdo.busy() {
+            link.waited += 1;
+            if link.waited <= timeout {
+                return None;
+            }
+            let (e, abort) = link.sdo.time_out()?;
+            if let SdoError::Timeout { index, sub, .. } = e {
+                link.phase = Phase::Failed(ConfigFailure {
+                    drive: link.drive,
+                    index,
+                    sub,
+                    abort: SdoAbort::Timeout.code(),
+                });
+            }
+            return Some(abort);
+        }
+        link.waited = 0;
+        let request = match config_step(link.drive, usize::from(step), max) {
+            Some(ConfigStep::Read { index, sub, .. }) => SdoRequest::Upload { index, sub },
+            Some(ConfigStep::Write(r)) => r,
+            None => {
+                link.phase = Phase::Started;
+                return Some(Message::Nmt {
+                    command: NmtCommand::Start,
+                    node: Some(layout::drive_node(link.drive)),
+                });
+            }
+        };
+        link.sdo.request(request).ok()
+    }
+}
+
+/// An SDO answer during configuration: the next step, or the failure naming the object.
+fn on_sdo(l: &mut Link, r: SdoResponse) {
+    let Phase::Configuring { step } = l.phase else {
+        return;
+    };
+    let fail = |index, sub, abort: SdoAbort| ConfigFailure {
+        drive: l.drive,
+        index,
+        sub,
+        abort: abort.code(),
+    };
+    let (index, sub) = r.entry();
+    let outcome = match (l.sdo.answer(r), config_step(l.drive, usize::from(step), 0)) {
+        (Ok(SdoDone::Uploaded(v)), Some(ConfigStep::Read { expect, .. })) => {
+            let value = v.as_u32();
+            let ok = match expect {
+                Expect::Profile402 => value & 0xFFFF == 402,
+                Expect::RatedTorque => value > 0,
+                Expect::Any => true,
+            };
+            if expect == Expect::RatedTorque {
+                l.rated_torque_mnm = value;
+            }
+            ok.then_some(())
+                .ok_or(fail(index, sub, SdoAbort::DeviceIncompatible))
+        }
+        (Ok(SdoDone::Downloaded), Some(ConfigStep::Write(_))) => Ok(()),
+        (Err(SdoError::Abort { code, .. }), _) => Err(fail(index, sub, code)),
+        _ => Err(fail(index, sub, SdoAbort::UnknownCommand)),
+    };
+    l.phase = match outcome {
+        Ok(()) => Phase::Configuring { step: step + 1 },
+        Err(f) => Phase::Failed(f),
+    };
+}
