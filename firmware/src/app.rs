@@ -184,31 +184,35 @@ impl StopCause {
     }
 }
 
-/// Frames one tick sends, each with its bus, in the order they go out.
+/// Frames one tick sends, each with its bus, in the order they go out: room for the CiA 402
+/// profile's busiest period (an NMT reset, SDO, RPDO, SYNC and heartbeat on two buses). Reused
+/// from tick to tick by [`App::tick_into`], so a period does not clear and copy all of it.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Outbox {
     frames: [Option<(Bus, CanFrame)>; 20],
+    len: usize,
 }
 
 impl Outbox {
     fn push(&mut self, bus: Bus, frame: CanFrame) {
-        if let Some(slot) = self.frames.iter_mut().find(|f| f.is_none()) {
+        if let Some(slot) = self.frames.get_mut(self.len) {
             *slot = Some((bus, frame));
+            self.len += 1;
         }
+    }
+
+    fn sent(&self) -> impl Iterator<Item = &(Bus, CanFrame)> {
+        self.frames.iter().take(self.len).flatten()
     }
 
     /// The frames to send, on every bus.
     pub fn frames(&self) -> impl Iterator<Item = &CanFrame> {
-        self.frames.iter().flatten().map(|(_, f)| f)
+        self.sent().map(|(_, f)| f)
     }
 
     /// The frames to send on `bus`.
     pub fn on(&self, bus: Bus) -> impl Iterator<Item = &CanFrame> {
-        self.frames
-            .iter()
-            .flatten()
-            .filter(move |(b, _)| *b == bus)
-            .map(|(_, f)| f)
+        self.sent().filter(move |(b, _)| *b == bus).map(|(_, f)| f)
     }
 }
 
@@ -299,7 +303,7 @@ impl App {
             last_errors: (0.0, 0.0),
             master: match config.drives {
                 DriveProfile::Native => None,
-                DriveProfile::Cia402(c) => Some(Cia402Master::new(c)),
+                DriveProfile::Cia402(c) => Some(Cia402Master::new(c, config.controller.dt)),
             },
         }
     }
@@ -313,9 +317,14 @@ impl App {
         self.cause
     }
 
-    /// Frames accepted and dropped (by reason) so far.
+    /// Frames accepted and dropped (by reason) so far; CiA 402 TPDOs dropped as implausible
+    /// count as out of range.
     pub fn rx_stats(&self) -> RxStats {
-        self.rx.stats()
+        let mut s = self.rx.stats();
+        // CiA 402 TPDOs dropped as implausible (CANopen has no CRC of its own to fail)
+        let dropped = self.master.as_ref().map_or(0, Cia402Master::rejected);
+        s.out_of_range = s.out_of_range.saturating_add(dropped);
+        s
     }
 
     /// The last tracking step's measurement and controller diagnostics (for a simulator's log;
@@ -415,8 +424,17 @@ impl App {
         }
     }
 
-    /// One control period: check the rules, move the state machine, compute and send.
+    /// One control period: check the rules, move the state machine, compute; the frames to
+    /// send.
     pub fn tick(&mut self) -> Outbox {
+        let mut out = Outbox::default();
+        self.tick_into(&mut out);
+        out
+    }
+
+    /// [`App::tick`] into an outbox the caller keeps (what it held before is dropped).
+    pub fn tick_into(&mut self, out: &mut Outbox) {
+        out.len = 0;
         self.last_poses = None;
         #[cfg(feature = "sim-diagnostics")]
         {
@@ -436,7 +454,6 @@ impl App {
                 self.controller = Controller::new(config).ok();
             }
         }
-        let mut out = Outbox::default();
         let torques = self.torques();
         if let Some(master) = self.master.as_mut() {
             let ask = match self.state {
@@ -448,10 +465,10 @@ impl App {
             master.tick(ask, |bus, f| out.push(bus, f));
         } else {
             self.send(
-                &mut out,
+                out,
                 Message::TorqueCommand(TorqueCommand { torque_nm: torques }),
             );
-            self.drive_controls(&mut out);
+            self.drive_controls(out);
         }
         if self.ticks.is_multiple_of(self.limits.ten_hz) {
             // The tracking errors of this tick's step, or of the last one.
@@ -469,10 +486,9 @@ impl App {
                 heading_err_rad: heading.min(core::f32::consts::PI),
                 deadline_overruns: self.overruns,
             };
-            self.send(&mut out, Message::ControllerStatus(status));
+            self.send(out, Message::ControllerStatus(status));
         }
         self.ticks = self.ticks.wrapping_add(1);
-        out
     }
 
     fn age(&self, stamp: Option<u32>) -> u32 {

@@ -3,8 +3,8 @@
 //!
 //! Start: NMT reset communication to every node, then each drive on its own: its boot-up
 //! message, the configuration of `layout::config_step` by SDO (one request at a time, each
-//! answer checked; a refusal, a failed check or no answer within `sdo_timeout_periods` is a
-//! Fault naming the object), NMT start. Each period, in this order on each bus: the RPDO of
+//! answer checked; a refusal, a failed check or no answer within `sdo_timeout_periods` after
+//! `sdo_retries` repeats is a Fault naming the object), NMT start. Each period, in this order on each bus: the RPDO of
 //! each started drive (controlword and target torque for the next SYNC), then SYNC; the
 //! drives' TPDOs answer the SYNC and are read before the next period's compute. The
 //! controller's heartbeat goes out every `layout::MASTER_HEARTBEAT_MS`.
@@ -33,8 +33,15 @@ pub struct Cia402Config {
     pub velocity_units_per_radps: f32,
     /// An SDO request may wait this many control periods for its answer.
     pub sdo_timeout_periods: u32,
+    /// A request that timed out is sent again this many times before the drive has failed (a
+    /// lost frame is no fault).
+    pub sdo_retries: u8,
     /// The wheel torque limit the drives are configured to (0x6072), N m.
     pub tau_max_nm: f32,
+    /// A TPDO's wheel speed past this, rad/s, is not plausible and is dropped.
+    pub max_wheel_speed_radps: f32,
+    /// Nor is a wheel speed that changed faster than this since the last one taken, rad/s^2.
+    pub max_wheel_accel_radps2: f32,
 }
 
 impl Cia402Config {
@@ -44,7 +51,12 @@ impl Cia402Config {
         gear_ratio: 50.0,
         velocity_units_per_radps: 1000.0,
         sdo_timeout_periods: 50,
+        sdo_retries: 3,
         tau_max_nm: controller_core::presets::TAU_MAX_NM,
+        // the drives' no-load speed is 30 rad/s at the wheel; 150 N m on a free wheel of the
+        // paper's 0.1 kg m^2 inertia... and the robot's quarter mass is ~400 rad/s^2: 2000
+        max_wheel_speed_radps: 45.0,
+        max_wheel_accel_radps2: 2000.0,
     };
 }
 
@@ -80,6 +92,8 @@ struct Link {
     sdo: SdoClient,
     /// Periods the outstanding SDO request has waited.
     waited: u32,
+    /// Times the current step's request timed out.
+    retried: u8,
     /// 0x6076, mN m at the motor, once read.
     rated_torque_mnm: u32,
     /// The last statusword's state.
@@ -88,6 +102,12 @@ struct Link {
     emcy: Option<u16>,
     /// A boot-up came after it was started.
     rebooted: bool,
+    /// The last wheel speed taken, rad/s, and the tick it came.
+    speed: Option<(f32, u32)>,
+    /// The last TPDO's statusword said Fault, not yet confirmed by a second one or an EMCY.
+    fault_pending: bool,
+    /// TPDOs in a row out of Operation Enabled while torque was asked.
+    dropped_out: u8,
 }
 
 /// What a frame told of a drive, for the application's view of it.
@@ -124,6 +144,12 @@ pub struct Cia402Master {
     ticks: u32,
     /// A torque the per-mille range could not carry was asked for.
     torque_out_of_range: bool,
+    /// TPDOs dropped: a statusword of no state, a speed past its bounds.
+    rejected: u32,
+    /// Torque was asked last period.
+    asked_torque: bool,
+    /// The control period, s.
+    dt: f32,
 }
 
 fn drive_of(node: NodeId) -> Option<Drive> {
@@ -149,22 +175,30 @@ fn tpdo1(data: &PdoData) -> Option<(u16, i32)> {
 }
 
 impl Cia402Master {
-    pub fn new(config: Cia402Config) -> Self {
+    /// The master of drives set up by `config`, ticked every `dt` seconds.
+    pub fn new(config: Cia402Config, dt: f32) -> Self {
         let link = |drive: Drive| Link {
             drive,
             phase: Phase::Booting,
             sdo: SdoClient::new(layout::drive_node(drive)),
             waited: 0,
+            retried: 0,
             rated_torque_mnm: 0,
             state: None,
             emcy: None,
             rebooted: false,
+            speed: None,
+            fault_pending: false,
+            dropped_out: 0,
         };
         Self {
             config,
             links: [Drive::Fl, Drive::Rl, Drive::Fr, Drive::Rr].map(link),
             ticks: 0,
             torque_out_of_range: false,
+            rejected: 0,
+            asked_torque: false,
+            dt,
         }
     }
 
@@ -185,6 +219,9 @@ impl Cia402Master {
                 drive: l.drive,
                 code,
             }),
+            // out of Operation Enabled for two TPDOs while it should follow its torque: no
+            // torque comes from it any more
+            _ if l.dropped_out >= 2 => Some(StopCause::DriveFault(l.drive)),
             _ => None,
         })
     }
@@ -197,9 +234,18 @@ impl Cia402Master {
         })
     }
 
-    /// A received frame; what it tells of a drive.
+    /// TPDOs dropped as implausible.
+    pub fn rejected(&self) -> u32 {
+        self.rejected
+    }
+
+    /// A received frame; what it tells of a drive. CANopen has no end-to-end check, so a TPDO
+    /// is taken only when it is plausible: a statusword of a CiA 402 state, a wheel speed within
+    /// its bound and within what the wheel can gain since the last one; a statusword in Fault
+    /// counts when a second TPDO or an EMCY confirms it (a drive's fault sends both).
     pub fn on_frame(&mut self, frame: &impl embedded_can::Frame) -> Option<Seen> {
-        let speed_per_radps = self.config.velocity_units_per_radps * self.config.gear_ratio;
+        let (c, dt) = (self.config, self.dt);
+        let now = self.ticks;
         let m = decode(frame).ok()?;
         let (drive, l) = match m {
             Message::Heartbeat(node, _)
@@ -230,13 +276,39 @@ impl Cia402Master {
                 None
             }
             Message::Tpdo(PdoNumber::P1, _, data) => {
-                let (status, velocity) = tpdo1(&data)?;
-                let state = State402::of_statusword(status).ok()?;
+                let plausible = tpdo1(&data).and_then(|(status, velocity)| {
+                    let state = State402::of_statusword(status).ok()?;
+                    let speed = velocity as f32 / (c.velocity_units_per_radps * c.gear_ratio);
+                    let gain = l.speed.map_or(f32::INFINITY, |(s, at)| {
+                        (speed - s).abs() / (now.wrapping_sub(at).max(1) as f32)
+                    });
+                    let ok = speed.abs() <= c.max_wheel_speed_radps
+                        && (gain.is_infinite() || gain <= c.max_wheel_accel_radps2 * dt);
+                    ok.then_some((state, speed))
+                });
+                let Some((state, speed)) = plausible else {
+                    self.rejected = self.rejected.saturating_add(1);
+                    return None;
+                };
+                let faulty = drive_state(state) == DriveState::Fault;
+                let confirmed = !faulty || l.fault_pending || l.emcy.is_some();
+                l.fault_pending = faulty && !confirmed;
+                let state = match (confirmed, l.state) {
+                    (false, Some(before)) => before,
+                    _ => state,
+                };
                 l.state = Some(state);
+                l.speed = Some((speed, now));
+                let out = self.asked_torque && state != State402::OperationEnabled;
+                l.dropped_out = if out {
+                    l.dropped_out.saturating_add(1)
+                } else {
+                    0
+                };
                 Some(Seen::Feedback {
                     drive,
                     state: drive_state(state),
-                    speed_radps: velocity as f32 / speed_per_radps,
+                    speed_radps: speed,
                 })
             }
             _ => None,
@@ -264,6 +336,7 @@ impl Cia402Master {
 
     /// This period's frames, `push(bus, frame)` in the order they go out on each bus.
     pub fn tick(&mut self, ask: Ask, mut push: impl FnMut(Bus, CanFrame)) {
+        self.asked_torque = matches!(ask, Ask::Torque(_));
         let mut send = |bus: Bus, m: Message| {
             if let Ok(f) = encode::<CanFrame>(&m) {
                 push(bus, f);
@@ -347,6 +420,12 @@ impl Cia402Master {
                 return None;
             }
             let (e, abort) = link.sdo.time_out()?;
+            link.waited = 0;
+            if link.retried < self.config.sdo_retries {
+                // the abort now, the same step again next period
+                link.retried += 1;
+                return Some(abort);
+            }
             if let SdoError::Timeout { index, sub, .. } = e {
                 link.phase = Phase::Failed(ConfigFailure {
                     drive: link.drive,
@@ -357,7 +436,6 @@ impl Cia402Master {
             }
             return Some(abort);
         }
-        link.waited = 0;
         let request = match config_step(link.drive, usize::from(step), max) {
             Some(ConfigStep::Read { index, sub, .. }) => SdoRequest::Upload { index, sub },
             Some(ConfigStep::Write(r)) => r,
@@ -403,6 +481,7 @@ fn on_sdo(l: &mut Link, r: SdoResponse) {
         (Err(SdoError::Abort { code, .. }), _) => Err(fail(index, sub, code)),
         _ => Err(fail(index, sub, SdoAbort::UnknownCommand)),
     };
+    l.retried = 0;
     l.phase = match outcome {
         Ok(()) => Phase::Configuring { step: step + 1 },
         Err(f) => Phase::Failed(f),

@@ -31,7 +31,7 @@ mod mcu {
     use embassy_sync::channel::Channel;
     use embassy_time::{Duration, Instant, Ticker};
     use embedded_can::Frame as _;
-    use firmware::{App, AppConfig};
+    use firmware::{App, AppConfig, Outbox};
     use static_cell::StaticCell;
 
     bind_interrupts!(struct Irqs {
@@ -124,6 +124,7 @@ mod mcu {
     #[embassy_executor::task]
     async fn control(mut tx: CanTx<'static>, mut watchdog: IndependentWatchdog<'static, IWDG>) {
         let mut app = App::new(AppConfig::paper());
+        let mut out = Outbox::default();
         let mut ticker = Ticker::every(PERIOD);
         let mut state = app.state();
         loop {
@@ -132,7 +133,7 @@ mod mcu {
             while let Ok(frame) = RX_QUEUE.try_receive() {
                 app.on_frame(&frame);
             }
-            let out = app.tick();
+            app.tick_into(&mut out);
             for f in out.frames() {
                 if let Some(frame) = embedded_can::Frame::new(f.id(), f.data()) {
                     // A lower-priority frame pushed out of the mailboxes is dropped.

@@ -55,7 +55,8 @@ impl HostNode {
         {
             if let Ok(r) = self.rx.receive(f) {
                 if let Message::ControllerStatus(s) = r.message {
-                    if s.state == ControllerState::Ready && !self.started {
+                    // again at each Ready status (10 Hz) until tracking: a start may be lost
+                    if s.state == ControllerState::Ready {
                         self.started = true;
                         out.extend(
                             self.tx

@@ -57,6 +57,8 @@ pub struct MemoryBus {
     seq: u64,
     rng: Rng,
     pub counts: BusCounts,
+    /// It carries CANopen frames (CiA 402 drives).
+    pub canopen: bool,
 }
 
 impl MemoryBus {
@@ -71,6 +73,7 @@ impl MemoryBus {
             seq: 0,
             rng: Rng::new(seed ^ 0xB05),
             counts: BusCounts::default(),
+            canopen: false,
         }
     }
 
@@ -163,6 +166,13 @@ impl MemoryBus {
             if self.rng.uniform() < self.faults.corrupt_rate {
                 frame = flip_bit(&frame, &mut self.rng);
                 self.counts.corrupted += 1;
+                // A flipped bit stands for one that CAN's own CRC-15 missed, which can-protocol's
+                // end-to-end CRC catches. CANopen frames (NMT on 0x000, 0x080 and up) have no
+                // such CRC: for them the model is what CAN does, the frame destroyed by an error
+                // frame (a loss here; the protocols ride through a lost frame).
+                if self.canopen && (frame.raw_id() == 0 || frame.raw_id() >= 0x080) {
+                    continue;
+                }
             }
             self.counts.sent += 1;
             out.push((q.origin, frame));
@@ -253,7 +263,10 @@ pub fn simulate_bus_with(
     let link = LinkFaults::of(&sc.faults);
     // the first bus keeps the seed of the native runs; the second has its own
     let mut buses: Vec<MemoryBus> = (0..buses_used)
-        .map(|k| MemoryBus::new(sc.bus.bitrate_bps, link, sc.seed ^ (k as u64) << 32))
+        .map(|k| MemoryBus {
+            canopen: sc.drive_profile == DriveProfileKind::Cia402,
+            ..MemoryBus::new(sc.bus.bitrate_bps, link, sc.seed ^ (k as u64) << 32)
+        })
         .collect();
     let mut babbling = false;
     while !rig.done()? {

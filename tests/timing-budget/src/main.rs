@@ -162,6 +162,8 @@ fn main() -> ! {
         fail("sqrt or sin_cos on the FPU differ from their reference values");
     }
     let mut started = false;
+    // the board keeps one outbox for every period (firmware/src/main.rs), as here
+    let mut out = Outbox::default();
     let mut measured = 0;
     for k in 0..(WARM_UP + CYCLES + 1000) {
         // The inputs: a quarter each of large errors (saturating), the near-singular field
@@ -218,7 +220,7 @@ fn main() -> ! {
         for f in &frames {
             app.on_frame(f);
         }
-        let out = app.tick();
+        app.tick_into(&mut out);
         let t1 = timer();
         nodes.obey(&out);
         if tracking && app.state() == State::Tracking {
