@@ -51,13 +51,36 @@ pub enum What {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Injected {
-    DriveSilent { drive: Drive },
-    DriveOverCurrent { drive: Drive },
+    DriveSilent {
+        drive: Drive,
+    },
+    DriveOverCurrent {
+        drive: Drive,
+    },
     PoseDropoutStarts,
     PoseDropoutEnds,
     EmergencyStop,
     ControllerDies,
-    Babbler { id: u16 },
+    Babbler {
+        id: u16,
+    },
+    DriveReboots {
+        drive: Drive,
+    },
+    DriveHeartbeatLost {
+        drive: Drive,
+    },
+    /// From power-up: the drive boots late.
+    DriveBootsLate {
+        drive: Drive,
+        boot_at_s: f64,
+    },
+    /// From power-up: the drive refuses writes to this object.
+    SdoRefused {
+        drive: Drive,
+        index: u16,
+        sub: u8,
+    },
 }
 
 /// The run left Tracking although nothing asked for it: the state, and the cause when known.

@@ -73,6 +73,9 @@ pub struct Rig<'s> {
     k: u64,
     tracking_start: Option<u64>,
     first_fault: Option<f64>,
+    /// A fault injected from power-up (a drive that boots late, refuses an SDO write): a stop
+    /// before tracking is then no surprise.
+    startup_fault: bool,
     zero_at: Option<f64>,
     last_state: ControllerState,
     last_cause: Option<StopCause>,
@@ -117,7 +120,33 @@ impl<'s> Rig<'s> {
         }
         let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
         let physics = sc.physics();
-        Ok(Self {
+        let mut drives = drives;
+        if let Some(b) = f.drive_late_boot {
+            if let Some(d) = drives[b.drive as usize].cia402_mut() {
+                d.boot_at_s = b.boot_at_s;
+            }
+        }
+        if let Some(r) = f.sdo_refused {
+            if let Some(d) = drives[r.drive as usize].cia402_mut() {
+                d.refuse = Some((r.index, r.sub));
+            }
+        }
+        if let Some(d) = f.drive_reboot {
+            scheduled.push((d.at_s, Injected::DriveReboots { drive: d.drive }));
+        }
+        if let Some(d) = f.drive_heartbeat_lost {
+            scheduled.push((d.at_s, Injected::DriveHeartbeatLost { drive: d.drive }));
+        }
+        let mut startup = vec![];
+        if let Some(b) = f.drive_late_boot {
+            let (drive, boot_at_s) = (b.drive, b.boot_at_s);
+            startup.push(Injected::DriveBootsLate { drive, boot_at_s });
+        }
+        if let Some(r) = f.sdo_refused {
+            let (drive, index, sub) = (r.drive, r.index, r.sub);
+            startup.push(Injected::SdoRefused { drive, index, sub });
+        }
+        let mut rig = Self {
             sc,
             period,
             h: period / sc.plant_steps_per_tick as f64,
@@ -139,6 +168,7 @@ impl<'s> Rig<'s> {
             k: 0,
             tracking_start: None,
             first_fault: None,
+            startup_fault: !startup.is_empty(),
             zero_at: None,
             last_state: ControllerState::Boot,
             last_cause: None,
@@ -147,7 +177,11 @@ impl<'s> Rig<'s> {
             record: Recorder::new(sc, ticks, true, keep)?,
             diverged: None,
             last_command: [0.0; 4],
-        })
+        };
+        for fault in startup {
+            rig.event(None, What::Injected { fault });
+        }
+        Ok(rig)
     }
 
     /// Time since power-up, s.
@@ -172,6 +206,11 @@ impl<'s> Rig<'s> {
             return Err(e);
         }
         if self.diverged.is_some() {
+            return Ok(true);
+        }
+        // a configuration that failed (a drive's, or the controller's own): the report says
+        // which, there is nothing to track
+        if self.tracking_start.is_none() && self.last_state == ControllerState::Fault {
             return Ok(true);
         }
         if self.tracking_start.is_none() && self.t_sim() > STARTUP_LIMIT_S {
@@ -349,6 +388,16 @@ impl<'s> Rig<'s> {
         if let Some(w) = f.pose_dropout {
             self.pose_sensor.dropout = Some((t0 + w.start_s, t0 + w.end_s));
         }
+        if let Some(d) = f.drive_reboot {
+            if let Some(n) = self.drives[d.drive as usize].cia402_mut() {
+                n.reboot_at_s = Some(t0 + d.at_s);
+            }
+        }
+        if let Some(d) = f.drive_heartbeat_lost {
+            if let Some(n) = self.drives[d.drive as usize].cia402_mut() {
+                n.heartbeat_lost_from_s = Some(t0 + d.at_s);
+            }
+        }
     }
 
     /// The plant advances one period with what the drives apply.
@@ -383,7 +432,9 @@ impl<'s> Rig<'s> {
                 .map(|n| row(format!("drive {}", n.drive().name()), n.rx_stats())),
         );
         frames.push(row("host".into(), self.host.rx_stats()));
-        let unasked_stop = (end.state != ControllerState::Tracking && self.first_fault.is_none())
+        let unasked_stop = (end.state != ControllerState::Tracking
+            && self.first_fault.is_none()
+            && !self.startup_fault)
             .then_some(UnaskedStop {
                 state: end.state,
                 cause: end.cause,

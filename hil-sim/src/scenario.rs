@@ -104,6 +104,39 @@ pub struct FaultSection {
     /// A patch of ground where every friction coefficient is `mu_scale` times the plant's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub patch: Option<Patch>,
+    /// CiA 402 drives: this drive reboots at `at_s` (boot-up message, configuration lost).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drive_reboot: Option<DriveAt>,
+    /// CiA 402 drives: this drive sends no heartbeat from `at_s` on (its PDOs go on).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drive_heartbeat_lost: Option<DriveAt>,
+    /// CiA 402 drives: this drive boots (its boot-up message) at `boot_at_s` after power-up.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drive_late_boot: Option<LateBoot>,
+    /// CiA 402 drives: this drive refuses SDO writes to `index` sub `sub` (abort 0x08000021,
+    /// local control).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sdo_refused: Option<SdoRefused>,
+}
+
+/// A drive that boots late, s after power-up.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LateBoot {
+    /// FL, RL, FR or RR.
+    pub drive: can_protocol::Drive,
+    pub boot_at_s: f64,
+}
+
+/// A drive that refuses writes to one object.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SdoRefused {
+    /// FL, RL, FR or RR.
+    pub drive: can_protocol::Drive,
+    /// The object's index and sub-index.
+    pub index: u16,
+    pub sub: u8,
 }
 
 /// A fault of one drive at a time.
@@ -228,6 +261,23 @@ fn optional_tables() -> Vec<(&'static str, toml::Table)> {
         ("faults.controller_dead", example(at)),
         ("faults.babbler", example(babbler)),
         ("faults.patch", example(patch)),
+        ("faults.drive_reboot", example(drive_at)),
+        ("faults.drive_heartbeat_lost", example(drive_at)),
+        (
+            "faults.drive_late_boot",
+            example(LateBoot {
+                drive: can_protocol::Drive::Fl,
+                boot_at_s: 0.0,
+            }),
+        ),
+        (
+            "faults.sdo_refused",
+            example(SdoRefused {
+                drive: can_protocol::Drive::Fl,
+                index: 0,
+                sub: 0,
+            }),
+        ),
     ]
 }
 
@@ -484,6 +534,28 @@ impl Scenario {
 
     /// The checks that involve more than one key.
     fn cross_check(&self) -> Result<(), ScenarioError> {
+        let f = &self.faults;
+        let cia402_only = [
+            ("faults.drive_reboot", f.drive_reboot.is_some()),
+            (
+                "faults.drive_heartbeat_lost",
+                f.drive_heartbeat_lost.is_some(),
+            ),
+            ("faults.drive_late_boot", f.drive_late_boot.is_some()),
+            ("faults.sdo_refused", f.sdo_refused.is_some()),
+        ];
+        let native = self.drive_profile == crate::nodes::DriveProfileKind::Native;
+        if let Some((key, _)) = cia402_only.iter().find(|(_, set)| *set && native) {
+            return err(format!(
+                "{key}: a fault of CiA 402 drives; set drive_profile = \"cia402\" (or --drive-profile cia402)"
+            ));
+        }
+        if let Some(b) = f.drive_late_boot.filter(|b| b.boot_at_s >= STARTUP_LIMIT_S) {
+            return err(format!(
+                "faults.drive_late_boot.boot_at_s = {}: must be under the {STARTUP_LIMIT_S} s the controller has to start tracking",
+                b.boot_at_s
+            ));
+        }
         let v = &self.vehicle;
         if f64::from(self.tuning.velocity.tau_max) > self.drive.tau_max_nm {
             return err(format!(
@@ -574,6 +646,11 @@ impl Scenario {
             (
                 "faults.controller_dead.at_s",
                 f.controller_dead.map(|a| a.at_s),
+            ),
+            ("faults.drive_reboot.at_s", f.drive_reboot.map(|d| d.at_s)),
+            (
+                "faults.drive_heartbeat_lost.at_s",
+                f.drive_heartbeat_lost.map(|d| d.at_s),
             ),
         ];
         for (key, at) in times {

@@ -230,3 +230,124 @@ fn a_lossy_bus_is_ridden_through_on_cia402_drives() {
         r.report.bus
     );
 }
+
+fn paper_cia402(duration_s: f64) -> Scenario {
+    let mut sc = cia402(None, "paper-circle", 0.875);
+    sc.duration_s = duration_s;
+    sc
+}
+
+#[test]
+fn a_rebooted_drive_stops_the_robot_in_its_boot_up_messages_period_naming_it() {
+    use hil_sim::scenario::DriveAt;
+    let mut sc = paper_cia402(8.0);
+    sc.faults.drive_reboot = Some(DriveAt {
+        drive: Drive::Fr,
+        at_s: 5.0,
+    });
+    let r = run(&sc);
+    assert_eq!(
+        r.report.stop_cause,
+        Some(firmware::StopCause::DriveRebooted(Drive::Fr))
+    );
+    let began = r.report.stop_decided_after_s().expect("a stop decided");
+    assert!(began <= PERIOD_S + 1e-9, "{began} s after the reboot");
+    assert!(r
+        .report
+        .stop
+        .as_ref()
+        .and_then(|s| s.time_to_standstill_s)
+        .is_some());
+}
+
+#[test]
+fn a_lost_drive_heartbeat_stops_the_robot_within_its_limit() {
+    use hil_sim::scenario::DriveAt;
+    let mut sc = paper_cia402(8.0);
+    sc.faults.drive_heartbeat_lost = Some(DriveAt {
+        drive: Drive::Rl,
+        at_s: 5.0,
+    });
+    let r = run(&sc);
+    assert_eq!(
+        r.report.stop_cause,
+        Some(firmware::StopCause::HeartbeatTimeout(
+            can_protocol::Node::DriveRl
+        ))
+    );
+    // the application's 0.5 s heartbeat limit, counted from the last heartbeat (one 100 ms
+    // producer period at most before the fault), plus a period
+    let limit = firmware::AppConfig::paper().heartbeat_timeout_s as f64;
+    let began = r.report.stop_decided_after_s().expect("a stop decided");
+    assert!(
+        began <= limit + PERIOD_S + 1e-9 && began >= limit - 0.1 - 1e-9,
+        "{began} s"
+    );
+}
+
+#[test]
+fn a_drive_that_boots_two_seconds_late_is_configured_and_enabled_when_it_appears() {
+    use hil_sim::scenario::LateBoot;
+    let mut sc = paper_cia402(5.0);
+    sc.faults.drive_late_boot = Some(LateBoot {
+        drive: Drive::Rr,
+        boot_at_s: 2.0,
+    });
+    let r = run(&sc);
+    assert_eq!(
+        r.report.final_state,
+        ControllerState::Tracking,
+        "{:?}",
+        r.report.stop_cause
+    );
+    assert!(
+        r.report.startup_s >= 2.0 && r.report.startup_s < 2.5,
+        "{}",
+        r.report.startup_s
+    );
+    // RR's boot-up only at 2 s, its NMT start after its configuration
+    let boot = r
+        .candump
+        .lines()
+        .find(|l| l.contains(" sim1 704#00"))
+        .expect("a boot-up");
+    let start = r
+        .candump
+        .lines()
+        .find(|l| l.contains(" sim1 000#0104"))
+        .expect("NMT start of RR");
+    let time = |l: &str| l[1..18].parse::<f64>().unwrap();
+    assert!(
+        time(boot) >= 2.0 - 1e-6 && time(start) > time(boot),
+        "{boot} / {start}"
+    );
+}
+
+#[test]
+fn a_refused_sdo_write_is_a_fault_naming_the_object_and_the_abort_code() {
+    use hil_sim::scenario::SdoRefused;
+    let mut sc = paper_cia402(5.0);
+    sc.faults.sdo_refused = Some(SdoRefused {
+        drive: Drive::Fl,
+        index: 0x6060,
+        sub: 0,
+    });
+    let r = run(&sc);
+    assert_eq!(r.report.final_state, ControllerState::Fault);
+    let want = firmware::ConfigFailure {
+        drive: Drive::Fl,
+        index: 0x6060,
+        sub: 0,
+        abort: 0x0800_0021,
+    };
+    assert_eq!(
+        r.report.stop_cause,
+        Some(firmware::StopCause::DriveConfig(want))
+    );
+    assert!(r.report.unasked_stop.is_none(), "the refusal was injected");
+    // no torque ever reached a drive: nothing was started
+    assert!(
+        !r.candump.lines().any(|l| l.contains("000#0101")),
+        "FL was started"
+    );
+}

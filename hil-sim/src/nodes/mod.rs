@@ -160,6 +160,15 @@ impl SimDrive {
         }
     }
 
+    /// The CiA 402 faults of a scenario (`None` for a native drive, which has none of them:
+    /// the scenario's check refuses them there): the drive itself, to set them on.
+    pub fn cia402_mut(&mut self) -> Option<&mut Cia402DriveNode> {
+        match self {
+            Self::Native(_) => None,
+            Self::Cia402(n) => Some(n),
+        }
+    }
+
     /// Its receiver's counts.
     pub fn rx_stats(&self) -> RxStats {
         match self {

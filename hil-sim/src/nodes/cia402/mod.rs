@@ -56,6 +56,8 @@ pub struct Cia402DriveNode {
     pub reboot_at_s: Option<f64>,
     /// From this time on the node sends nothing (it still listens).
     pub silent_from_s: Option<f64>,
+    /// From this time on it sends no heartbeat (everything else goes on).
+    pub heartbeat_lost_from_s: Option<f64>,
     /// At this time the drive's power stage reports an over-current.
     pub fault_at_s: Option<f64>,
     /// A write to this entry is refused with this abort code (a drive in local control).
@@ -96,6 +98,7 @@ impl Cia402DriveNode {
             boot_at_s,
             reboot_at_s: None,
             silent_from_s: None,
+            heartbeat_lost_from_s: None,
             fault_at_s: None,
             refuse: None,
             pending_rpdo: None,
@@ -410,7 +413,10 @@ impl Cia402DriveNode {
             self.next_heartbeat_s = t;
         }
         if t + EPS >= self.next_heartbeat_s {
-            if let Some(state) = self.nmt {
+            let lost = self
+                .heartbeat_lost_from_s
+                .is_some_and(|from| t + EPS >= from);
+            if let (Some(state), false) = (self.nmt, lost) {
                 self.send(Message::Heartbeat(self.node, state));
             }
             self.next_heartbeat_s = t + f64::from(producer_ms) / 1000.0;
