@@ -13,6 +13,14 @@ pub struct CanFrame {
 }
 
 impl CanFrame {
+    /// A data frame on ID 0 with no data: a placeholder for fixed-size frame buffers.
+    pub const EMPTY: Self = Self {
+        id: Id::Standard(StandardId::ZERO),
+        remote: false,
+        dlc: 0,
+        data: [0; 8],
+    };
+
     /// The raw ID value (11 or 29 bits).
     pub fn raw_id(&self) -> u32 {
         raw_id(self.id)

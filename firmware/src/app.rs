@@ -187,22 +187,33 @@ impl StopCause {
 /// Frames one tick sends, each with its bus, in the order they go out: room for the CiA 402
 /// profile's busiest period (an NMT reset, SDO, RPDO, SYNC and heartbeat on two buses). Reused
 /// from tick to tick by [`App::tick_into`], so a period does not clear and copy all of it.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Outbox {
-    frames: [Option<(Bus, CanFrame)>; 20],
+    frames: [CanFrame; 20],
+    buses: [Bus; 20],
     len: usize,
+}
+
+impl Default for Outbox {
+    fn default() -> Self {
+        Self {
+            frames: [CanFrame::EMPTY; 20],
+            buses: [Bus::Fdcan1; 20],
+            len: 0,
+        }
+    }
 }
 
 impl Outbox {
     fn push(&mut self, bus: Bus, frame: CanFrame) {
-        if let Some(slot) = self.frames.get_mut(self.len) {
-            *slot = Some((bus, frame));
+        if let (Some(f), Some(b)) = (self.frames.get_mut(self.len), self.buses.get_mut(self.len)) {
+            (*f, *b) = (frame, bus);
             self.len += 1;
         }
     }
 
-    fn sent(&self) -> impl Iterator<Item = &(Bus, CanFrame)> {
-        self.frames.iter().take(self.len).flatten()
+    fn sent(&self) -> impl Iterator<Item = (&Bus, &CanFrame)> {
+        self.buses.iter().zip(&self.frames).take(self.len)
     }
 
     /// The frames to send, on every bus.
@@ -212,7 +223,7 @@ impl Outbox {
 
     /// The frames to send on `bus`.
     pub fn on(&self, bus: Bus) -> impl Iterator<Item = &CanFrame> {
-        self.sent().filter(move |(b, _)| *b == bus).map(|(_, f)| f)
+        self.sent().filter(move |(b, _)| **b == bus).map(|(_, f)| f)
     }
 }
 

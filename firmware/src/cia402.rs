@@ -16,7 +16,6 @@
 
 use can_protocol::canopen::cia402::{Command, State as State402};
 use can_protocol::canopen::layout::{self, config_step, Bus, ConfigStep, Expect};
-use can_protocol::canopen::pdo::{sign_extend, PdoMap, TPDO1};
 use can_protocol::canopen::sdo::{SdoClient, SdoDone, SdoError};
 use can_protocol::canopen::{
     decode, encode, Message, NmtCommand, NmtState, NodeId, PdoData, PdoNumber, SdoAbort,
@@ -168,10 +167,15 @@ fn drive_state(s: State402) -> DriveState {
     }
 }
 
-/// The statusword and velocity of a TPDO1 as `pdo::TPDO1` maps it.
+/// The statusword and velocity of a TPDO1 as `pdo::TPDO1` maps it: bytes 0-1, 4-7 of 8.
 fn tpdo1(data: &PdoData) -> Option<(u16, i32)> {
-    let [status, _torque, velocity, ..] = PdoMap::new(&TPDO1).ok()?.unpack(data).ok()?;
-    Some((status as u16, sign_extend(velocity, 32)))
+    let &[s0, s1, _, _, v0, v1, v2, v3] = data.as_slice() else {
+        return None;
+    };
+    Some((
+        u16::from_le_bytes([s0, s1]),
+        i32::from_le_bytes([v0, v1, v2, v3]),
+    ))
 }
 
 impl Cia402Master {
@@ -325,13 +329,11 @@ impl Cia402Master {
         }
     }
 
-    /// A wheel torque in per mille of the drive's rated torque; `None` outside what its
-    /// 0x6072 limit carries (never clamped).
-    fn per_mille(&self, l: &Link, tau_nm: f32) -> Option<i16> {
-        let rated = l.rated_torque_mnm as f32;
-        let p = tau_nm / self.config.gear_ratio / rated * 1e6;
-        let max = f32::from(self.max_torque_per_mille(l.rated_torque_mnm));
-        (p.is_finite() && p.abs() <= max + 0.5).then(|| (p + 0.5 * p.signum()) as i16)
+    /// A wheel torque in per mille of a drive's rated torque `rated_mnm`; `None` outside what
+    /// its 0x6072 limit `max` carries (never clamped).
+    fn per_mille(&self, rated_mnm: u32, max: u16, tau_nm: f32) -> Option<i16> {
+        let p = tau_nm / self.config.gear_ratio / rated_mnm as f32 * 1e6;
+        (p.is_finite() && p.abs() <= f32::from(max) + 0.5).then(|| (p + 0.5 * p.signum()) as i16)
     }
 
     /// This period's frames, `push(bus, frame)` in the order they go out on each bus.
@@ -357,12 +359,19 @@ impl Cia402Master {
             }
         }
         for k in 0..self.links.len() {
-            let Some(l) = self.links.get(k).copied() else {
+            let Some(&Link {
+                drive,
+                phase,
+                state,
+                rated_torque_mnm,
+                ..
+            }) = self.links.get(k)
+            else {
                 continue;
             };
-            let bus = Bus::of(l.drive);
-            let node = layout::drive_node(l.drive);
-            match l.phase {
+            let bus = Bus::of(drive);
+            let node = layout::drive_node(drive);
+            match phase {
                 Phase::Configuring { step } => {
                     if let Some(m) = self.configure(k, step) {
                         send(bus, m);
@@ -370,13 +379,14 @@ impl Cia402Master {
                 }
                 Phase::Started => {
                     let (command, tau) = match ask {
-                        Ask::Enable => (l.state.and_then(State402::toward_enabled), None),
+                        Ask::Enable => (state.and_then(State402::toward_enabled), None),
                         Ask::Torque(t) => (Some(Command::EnableOperation), t.get(k).copied()),
                         Ask::QuickStop => (Some(Command::QuickStop), None),
                         Ask::Disable => (Some(Command::DisableVoltage), None),
                     };
+                    let max = self.max_torque_per_mille(rated_torque_mnm);
                     let target = match tau {
-                        Some(t) => self.per_mille(&l, t).unwrap_or_else(|| {
+                        Some(t) => self.per_mille(rated_torque_mnm, max, t).unwrap_or_else(|| {
                             self.torque_out_of_range = true;
                             0
                         }),

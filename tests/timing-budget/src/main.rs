@@ -6,12 +6,15 @@
 #![no_std]
 #![no_main]
 
+#[cfg_attr(feature = "cia402", allow(unused_imports))] // the native drives' messages
 use can_protocol::{
     CanFrame, ControllerState as State, Drive, DriveCommand, DriveFault, DriveFeedback, DriveState,
     DriveStatus, Message, MissionCommand, Pose, SensorState, SensorStatus, Transmitter, YawRate,
 };
 use core::f32::consts::PI;
 
+#[cfg(feature = "cia402")]
+use can_protocol::canopen;
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
 use embedded_can::Frame;
@@ -62,6 +65,114 @@ impl Rng {
 struct Nodes {
     tx: Transmitter,
     drives: [DriveState; 4],
+    /// CiA 402 drives: each one's state, and the SDO answers and boot-ups due.
+    #[cfg(feature = "cia402")]
+    cia402: Cia402Drives,
+}
+
+/// Four CiA 402 drives as far as the master sees them: boot-up, an answer to every SDO
+/// request (the objects it reads have their emulated drive's values), the state machine on
+/// the controlword, TPDO1 with the wheel speed.
+#[cfg(feature = "cia402")]
+struct Cia402Drives {
+    state: [canopen::cia402::State; 4],
+    word: [u16; 4],
+    answers: [Option<CanFrame>; 8],
+    booted: bool,
+}
+
+#[cfg(feature = "cia402")]
+impl Cia402Drives {
+    fn node(k: usize) -> canopen::NodeId {
+        canopen::layout::drive_node(Drive::ALL[k])
+    }
+
+    fn frame(m: &canopen::Message) -> CanFrame {
+        match canopen::encode(m) {
+            Ok(f) => f,
+            Err(_) => fail("a CANopen test frame did not encode"),
+        }
+    }
+
+    /// What the drives send before this cycle: boot-ups once, the SDO answers due.
+    fn pending(&mut self) -> impl Iterator<Item = CanFrame> + '_ {
+        let boots = (!core::mem::replace(&mut self.booted, true)).then(|| {
+            (0..4).map(|k| {
+                Self::frame(&canopen::Message::Heartbeat(
+                    Self::node(k),
+                    canopen::NmtState::BootUp,
+                ))
+            })
+        });
+        boots
+            .into_iter()
+            .flatten()
+            .chain(self.answers.iter_mut().filter_map(Option::take))
+    }
+
+    fn obey(&mut self, f: &CanFrame) {
+        use canopen::sdo::{SdoRequest, SdoResponse, SdoValue};
+        let Ok(m) = canopen::decode(f) else { return };
+        match m {
+            canopen::Message::SdoRequest(node, r) => {
+                let answer = match r {
+                    SdoRequest::Upload { index, sub } => {
+                        let v = match index {
+                            0x1000 => 0x0002_0192,
+                            0x6076 => 1000,
+                            _ => 1,
+                        };
+                        SdoResponse::Uploaded {
+                            index,
+                            sub,
+                            value: SdoValue::u32(v),
+                        }
+                    }
+                    SdoRequest::Download { index, sub, .. } => {
+                        SdoResponse::Downloaded { index, sub }
+                    }
+                    SdoRequest::Abort { .. } => return,
+                };
+                if let Some(slot) = self.answers.iter_mut().find(|a| a.is_none()) {
+                    *slot = Some(Self::frame(&canopen::Message::SdoResponse(node, answer)));
+                }
+            }
+            // a reset: they boot again
+            canopen::Message::Nmt {
+                command: canopen::NmtCommand::ResetCommunication,
+                ..
+            } => {
+                self.booted = false;
+            }
+            canopen::Message::Rpdo(_, node, data) => {
+                let Some(k) = (0..4).find(|k| Self::node(*k) == node) else {
+                    return;
+                };
+                let b = data.as_slice();
+                let word = u16::from_le_bytes([b[0], b[1]]);
+                self.state[k] = canopen::cia402::next_state(self.state[k], word, self.word[k]);
+                self.word[k] = word;
+            }
+            _ => {}
+        }
+    }
+
+    /// TPDO1 of drive `k` at wheel speed `speed` (rad/s): statusword, torque, velocity in
+    /// milli-rad/s at the 50:1 motor.
+    fn tpdo(&self, k: usize, speed: f32) -> CanFrame {
+        let status = self.state[k].statusword();
+        let velocity = (speed * 50_000.0) as i32;
+        let map = match canopen::pdo::PdoMap::new(&canopen::pdo::TPDO1) {
+            Ok(m) => m,
+            Err(_) => fail("TPDO1's map"),
+        };
+        let data = map.pack(&[u32::from(status), 200, velocity as u32]);
+        Self::frame(&canopen::Message::Tpdo(
+            canopen::PdoNumber::P1,
+            Self::node(k),
+            data,
+        ))
+    }
 }
 
 impl Nodes {
@@ -74,6 +185,8 @@ impl Nodes {
 
     fn obey(&mut self, out: &Outbox) {
         for f in out.frames() {
+            #[cfg(feature = "cia402")]
+            self.cia402.obey(f);
             if let Ok(d) = can_protocol::decode(f) {
                 if let Message::DriveControl(c) = d.message {
                     if c.command == DriveCommand::Enable {
@@ -84,8 +197,11 @@ impl Nodes {
         }
     }
 
-    /// One cycle's frames: four feedbacks, pose and yaw rate, and at 10 Hz the heartbeats.
+    /// One cycle's frames: four feedbacks (TPDO1s of CiA 402 drives), pose and yaw rate.
     fn cycle(&mut self, pose: Pose, speeds: [f32; 4], w: f32) -> [CanFrame; 6] {
+        #[cfg(feature = "cia402")]
+        let fb = |n: &mut Self, i: usize| n.cia402.tpdo(i, speeds[i]);
+        #[cfg(not(feature = "cia402"))]
         let fb = |n: &mut Self, i: usize| {
             let (drive, state) = (Drive::ALL[i], n.drives[i]);
             n.encode(Message::DriveFeedback(DriveFeedback {
@@ -108,6 +224,13 @@ impl Nodes {
 
     /// The heartbeats, at 10 Hz.
     fn heartbeats(&mut self) -> [CanFrame; 5] {
+        #[cfg(feature = "cia402")]
+        let hb = |_: &mut Self, i: usize| {
+            let beat =
+                canopen::Message::Heartbeat(Cia402Drives::node(i), canopen::NmtState::Operational);
+            Cia402Drives::frame(&beat)
+        };
+        #[cfg(not(feature = "cia402"))]
         let hb = |n: &mut Self, i: usize| {
             let (drive, state) = (Drive::ALL[i], n.drives[i]);
             n.encode(Message::DriveStatus(DriveStatus {
@@ -140,13 +263,30 @@ fn fail(why: &str) -> ! {
 #[entry]
 fn main() -> ! {
     timer_start();
-    let mut app = App::new(AppConfig::paper());
+    #[cfg(not(feature = "cia402"))]
+    let config = AppConfig::paper();
+    #[cfg(feature = "cia402")]
+    let config = AppConfig {
+        drives: firmware::DriveProfile::Cia402(firmware::Cia402Config::DEFAULT),
+        ..AppConfig::paper()
+    };
+    let mut app = App::new(config);
     let mut rng = Rng(0x2026_1212);
     let mut nodes = Nodes {
         tx: Transmitter::default(),
         drives: [DriveState::Disabled; 4],
+        #[cfg(feature = "cia402")]
+        cia402: Cia402Drives {
+            state: [canopen::cia402::State::SwitchOnDisabled; 4],
+            word: [0; 4],
+            answers: [None; 8],
+            // until the master's reset
+            booted: true,
+        },
     };
     let mut counts = [0u32; CYCLES];
+    // (on_frame of the cycle's frames, tick) of each measured cycle
+    let mut split = [(0u32, 0u32); CYCLES];
     let overhead = {
         let t0 = timer();
         let t1 = timer();
@@ -165,6 +305,8 @@ fn main() -> ! {
     // the board keeps one outbox for every period (firmware/src/main.rs), as here
     let mut out = Outbox::default();
     let mut measured = 0;
+    #[cfg(feature = "cia402")]
+    let mut walk = [0.0f32; 4];
     for k in 0..(WARM_UP + CYCLES + 1000) {
         // The inputs: a quarter each of large errors (saturating), the near-singular field
         // (robot ahead of its reference, h* ~ 0), moderate errors, and errors with a bad frame.
@@ -189,12 +331,22 @@ fn main() -> ! {
                 theta_rad: rng.range(-PI, PI),
             },
         };
+        #[cfg(not(feature = "cia402"))]
         let speeds = [
             rng.range(-15.0, 15.0),
             rng.range(-15.0, 15.0),
             rng.range(-15.0, 15.0),
             rng.range(-15.0, 15.0),
         ];
+        // CiA 402 TPDOs are taken only when the wheel could have got there (2 rad/s a period
+        // at most): a random walk, so that every one goes the whole way through the checks
+        #[cfg(feature = "cia402")]
+        let speeds = {
+            for w in walk.iter_mut() {
+                *w = (*w + rng.range(-1.5, 1.5)).clamp(-15.0, 15.0);
+            }
+            walk
+        };
         let mut frames = nodes.cycle(pose, speeds, rng.range(-3.0, 3.0));
         if class == 3 {
             // Corrupt one frame (CRC no longer matches): dropped and counted, not used.
@@ -210,6 +362,10 @@ fn main() -> ! {
                 app.on_frame(f);
             }
         }
+        #[cfg(feature = "cia402")]
+        for f in nodes.cia402.pending() {
+            app.on_frame(&f);
+        }
         if app.state() == State::Ready && !started {
             let start = nodes.encode(Message::MissionCommand(MissionCommand::Start));
             app.on_frame(&start);
@@ -220,8 +376,14 @@ fn main() -> ! {
         for f in &frames {
             app.on_frame(f);
         }
+        let tm = timer();
         app.tick_into(&mut out);
         let t1 = timer();
+        if tracking && (WARM_UP..WARM_UP + CYCLES).contains(&measured) {
+            // the two halves, for the profile line
+            let (frames_in, tick) = (t0.wrapping_sub(tm), tm.wrapping_sub(t1));
+            split[measured - WARM_UP] = (instructions(frames_in), instructions(tick));
+        }
         nodes.obey(&out);
         if tracking && app.state() == State::Tracking {
             if (WARM_UP..WARM_UP + CYCLES).contains(&measured) {
@@ -239,15 +401,32 @@ fn main() -> ! {
         }
     }
     if measured < WARM_UP + CYCLES {
+        hprintln!("state {:?}, cause {:?}", app.state(), app.cause());
         fail("the node did not reach Tracking");
     }
+    let mut frames_in: [u32; CYCLES] = core::array::from_fn(|i| split[i].0);
+    let mut ticks: [u32; CYCLES] = core::array::from_fn(|i| split[i].1);
+    frames_in.sort_unstable();
+    ticks.sort_unstable();
+    hprintln!(
+        "profile: on_frame (the cycle's frames) median {} max {}; tick median {} max {}",
+        frames_in[CYCLES / 2],
+        frames_in[CYCLES - 1],
+        ticks[CYCLES / 2],
+        ticks[CYCLES - 1]
+    );
     counts.sort_unstable();
     hprintln!(
-        "build: {}",
+        "build: {}{}",
         if cfg!(feature = "sim-diagnostics") {
             "the simulator's App (with sim-diagnostics: the per-tick diagnostics for its log)"
         } else {
             "the board's App (without the simulator's diagnostics)"
+        },
+        if cfg!(feature = "cia402") {
+            ", CiA 402 drives (four TPDO1s in, four RPDO1s and two SYNCs out)"
+        } else {
+            ", native drives"
         }
     );
     hprintln!(
