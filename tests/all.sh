@@ -49,6 +49,7 @@ cargo build --release -p controller-core -p can-protocol --target thumbv7em-none
 if ! $quick; then
     step "the STM32G474 binary: lints, build and size budget"
     cargo clippy --release -p firmware --target thumbv7em-none-eabihf -- -D warnings
+    cargo clippy --release -p firmware --target thumbv7em-none-eabihf --features cia402 -- -D warnings
     keep size bash tests/firmware-size.sh
 
     step "timing budget: the control step on a Cortex-M4F under QEMU"

@@ -1,6 +1,7 @@
 //! The controller node on the NUCLEO-G474RE (STM32G474RE, Cortex-M4F at 170 MHz).
 //!
-//! - FDCAN1 at 1 Mbit/s (PA11 RX, PA12 TX) to a CAN transceiver.
+//! - FDCAN1 at 1 Mbit/s (PA11 RX, PA12 TX) to a CAN transceiver; with the `cia402` feature
+//!   (CiA 402 drives, two on each bus) FDCAN2 too (PB12 RX, PB13 TX), to a second one.
 //! - The control loop: a task on an interrupt executor at the highest priority, woken every
 //!   1 ms by embassy-time's hardware timer (TIM2). Each tick drains the receive queue into
 //!   `App::on_frame`, runs `App::tick`, queues its frames for transmission, counts a deadline
@@ -22,6 +23,8 @@ mod mcu {
     use embassy_executor::{Executor, InterruptExecutor, Spawner};
     use embassy_stm32::can::{self, CanRx, CanTx, Frame};
     use embassy_stm32::interrupt::{self, InterruptExt, Priority};
+    #[cfg(feature = "cia402")]
+    use embassy_stm32::peripherals::FDCAN2;
     use embassy_stm32::peripherals::{FDCAN1, IWDG};
     use embassy_stm32::rcc::{self, mux};
     use embassy_stm32::time::Hertz;
@@ -31,6 +34,7 @@ mod mcu {
     use embassy_sync::channel::Channel;
     use embassy_time::{Duration, Instant, Ticker};
     use embedded_can::Frame as _;
+    use can_protocol::canopen::layout::Bus;
     use firmware::{App, AppConfig, Outbox};
     use static_cell::StaticCell;
 
@@ -38,6 +42,31 @@ mod mcu {
         FDCAN1_IT0 => can::IT0InterruptHandler<FDCAN1>;
         FDCAN1_IT1 => can::IT1InterruptHandler<FDCAN1>;
     });
+
+    #[cfg(feature = "cia402")]
+    bind_interrupts!(struct Irqs2 {
+        FDCAN2_IT0 => can::IT0InterruptHandler<FDCAN2>;
+        FDCAN2_IT1 => can::IT1InterruptHandler<FDCAN2>;
+    });
+
+    /// The node's configuration: native drives, or with the `cia402` feature CiA 402 drives
+    /// set up as `firmware::Cia402Config::DEFAULT` says (gear ratio, units, torque limit).
+    fn config() -> AppConfig {
+        let config = AppConfig::paper();
+        #[cfg(feature = "cia402")]
+        let config = AppConfig {
+            drives: firmware::DriveProfile::Cia402(firmware::Cia402Config::DEFAULT),
+            ..config
+        };
+        config
+    }
+
+    /// The buses' transmit halves: FDCAN1, and FDCAN2 with CiA 402 drives.
+    struct Transmit {
+        fdcan1: CanTx<'static>,
+        #[cfg(feature = "cia402")]
+        fdcan2: CanTx<'static>,
+    }
 
     /// Control period.
     const PERIOD: Duration = Duration::from_micros(1000);
@@ -86,26 +115,46 @@ mod mcu {
         let mut can = can::CanConfigurator::new(p.FDCAN1, p.PA11, p.PA12, Irqs);
         can.set_bitrate(1_000_000);
         let (tx, rx, _) = can.start(can::OperatingMode::NormalOperationMode).split();
+        #[cfg(feature = "cia402")]
+        let (tx2, rx2) = {
+            let mut can2 = can::CanConfigurator::new(p.FDCAN2, p.PB12, p.PB13, Irqs2);
+            can2.set_bitrate(1_000_000);
+            let (tx2, rx2, _) = can2.start(can::OperatingMode::NormalOperationMode).split();
+            (tx2, rx2)
+        };
+        let transmit = Transmit {
+            fdcan1: tx,
+            #[cfg(feature = "cia402")]
+            fdcan2: tx2,
+        };
 
         let mut watchdog = IndependentWatchdog::new(p.IWDG, 20_000);
         watchdog.unleash();
 
         interrupt::UART4.set_priority(Priority::P0);
         let control_spawner = CONTROL_EXECUTOR.start(interrupt::UART4);
-        match control(tx, watchdog) {
+        match control(transmit, watchdog) {
             Ok(token) => control_spawner.spawn(token),
             Err(_) => defmt::panic!("control task already running"),
         }
         THREAD_EXECUTOR
             .init(Executor::new())
-            .run(|spawner: Spawner| match receive(rx) {
-                Ok(token) => spawner.spawn(token),
-                Err(_) => defmt::panic!("receive task already running"),
+            .run(|spawner: Spawner| {
+                match receive(rx) {
+                    Ok(token) => spawner.spawn(token),
+                    Err(_) => defmt::panic!("receive task already running"),
+                }
+                #[cfg(feature = "cia402")]
+                match receive(rx2) {
+                    Ok(token) => spawner.spawn(token),
+                    Err(_) => defmt::panic!("FDCAN2's receive task already running"),
+                }
             })
     }
 
-    /// Frames from the FDCAN RX FIFO into the queue.
-    #[embassy_executor::task]
+    /// Frames from an FDCAN RX FIFO into the queue (one task per bus; the application does not
+    /// need to know which bus a frame came on: node IDs tell the drives apart).
+    #[embassy_executor::task(pool_size = 2)]
     async fn receive(mut rx: CanRx<'static>) {
         loop {
             match rx.read().await {
@@ -122,8 +171,8 @@ mod mcu {
     /// The fixed-rate control loop: measure (drain the queue), decide (`App::tick`), act
     /// (send its frames).
     #[embassy_executor::task]
-    async fn control(mut tx: CanTx<'static>, mut watchdog: IndependentWatchdog<'static, IWDG>) {
-        let mut app = App::new(AppConfig::paper());
+    async fn control(mut tx: Transmit, mut watchdog: IndependentWatchdog<'static, IWDG>) {
+        let mut app = App::new(config());
         let mut out = Outbox::default();
         let mut ticker = Ticker::every(PERIOD);
         let mut state = app.state();
@@ -134,10 +183,16 @@ mod mcu {
                 app.on_frame(&frame);
             }
             app.tick_into(&mut out);
-            for f in out.frames() {
+            for f in out.on(Bus::Fdcan1) {
                 if let Some(frame) = embedded_can::Frame::new(f.id(), f.data()) {
                     // A lower-priority frame pushed out of the mailboxes is dropped.
-                    let _ = tx.write(&frame).await;
+                    let _ = tx.fdcan1.write(&frame).await;
+                }
+            }
+            #[cfg(feature = "cia402")]
+            for f in out.on(Bus::Fdcan2) {
+                if let Some(frame) = embedded_can::Frame::new(f.id(), f.data()) {
+                    let _ = tx.fdcan2.write(&frame).await;
                 }
             }
             if Instant::now() > deadline {
