@@ -19,6 +19,7 @@
 mod mcu {
     use core::sync::atomic::{AtomicU32, Ordering};
 
+    use can_protocol::canopen::layout::Bus;
     use defmt_rtt as _;
     use embassy_executor::{Executor, InterruptExecutor, Spawner};
     use embassy_stm32::can::{self, CanRx, CanTx, Frame};
@@ -34,7 +35,6 @@ mod mcu {
     use embassy_sync::channel::Channel;
     use embassy_time::{Duration, Instant, Ticker};
     use embedded_can::Frame as _;
-    use can_protocol::canopen::layout::Bus;
     use firmware::{App, AppConfig, Outbox};
     use static_cell::StaticCell;
 

@@ -26,6 +26,12 @@ fn cia402(file: Option<&str>, preset: &str, p: f64) -> Scenario {
     sc
 }
 
+fn paper_cia402(duration_s: f64) -> Scenario {
+    let mut sc = cia402(None, "paper-circle", 0.875);
+    sc.duration_s = duration_s;
+    sc
+}
+
 fn run(sc: &Scenario) -> BusRun {
     simulate_bus(sc, Pacing::Lockstep, |_| {}).unwrap()
 }
@@ -40,8 +46,7 @@ fn count(r: &BusRun, iface: &str, prefix: &str) -> usize {
 
 #[test]
 fn the_paper_scenario_tracks_on_cia402_drives_and_its_bus_log_shows_canopen() {
-    let mut sc = cia402(None, "paper-circle", 0.875);
-    sc.duration_s = 20.0;
+    let sc = paper_cia402(20.0);
     let r = run(&sc);
     assert_eq!(
         r.report.final_state,
@@ -215,7 +220,7 @@ fn cia402_faults_stop_the_robot_within_their_mechanisms_time() {
 #[test]
 fn a_lossy_bus_is_ridden_through_on_cia402_drives() {
     let mut sc = cia402(Some("lossy-bus"), "paper-circle", 0.875);
-    sc.duration_s = 20.0;
+    sc.duration_s = 20.0; // half the file's 40 s: about 4,000 frames lost or corrupted
     let r = run(&sc);
     assert_eq!(
         r.report.final_state,
@@ -229,12 +234,6 @@ fn a_lossy_bus_is_ridden_through_on_cia402_drives() {
         "{:?}",
         r.report.bus
     );
-}
-
-fn paper_cia402(duration_s: f64) -> Scenario {
-    let mut sc = cia402(None, "paper-circle", 0.875);
-    sc.duration_s = duration_s;
-    sc
 }
 
 #[test]
