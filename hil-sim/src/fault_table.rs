@@ -3,6 +3,7 @@
 //! stopped, measured from the plant's true motion.
 
 use crate::metrics::Summary;
+use crate::nodes::DriveProfileKind;
 use crate::record::Keep;
 use crate::report::{BusReport, Pacing};
 use crate::scenario::{Scenario, ScenarioError};
@@ -35,8 +36,13 @@ pub fn scenario_files(dir: &Path) -> Result<Vec<std::path::PathBuf>, ScenarioErr
     Ok(files)
 }
 
-/// Runs every file of `dir` on every preset; `progress` gets each row's label when it starts.
-pub fn run_faults(dir: &Path, progress: impl Fn(&str)) -> Result<Vec<FaultRow>, ScenarioError> {
+/// Runs every file of `dir` on every preset, on `profile`'s drives when given (else the
+/// file's); `progress` gets each row's label when it starts.
+pub fn run_faults(
+    dir: &Path,
+    profile: Option<DriveProfileKind>,
+    progress: impl Fn(&str),
+) -> Result<Vec<FaultRow>, ScenarioError> {
     let mut rows = vec![];
     for file in scenario_files(dir)? {
         let name = file
@@ -44,7 +50,10 @@ pub fn run_faults(dir: &Path, progress: impl Fn(&str)) -> Result<Vec<FaultRow>, 
             .map_or(String::new(), |s| s.to_string_lossy().into_owned());
         for preset in PRESETS {
             progress(&format!("{name} on {preset}"));
-            let sc = Scenario::from_file(&file, preset)?;
+            let mut sc = Scenario::from_file(&file, preset)?;
+            if let Some(p) = profile {
+                sc.drive_profile = p;
+            }
             let run = simulate_bus_with(&sc, Pacing::Lockstep, &Keep::default(), |_| {})?;
             rows.push(FaultRow {
                 scenario: name.clone(),

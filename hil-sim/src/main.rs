@@ -100,6 +100,9 @@ enum Command {
         scenarios: PathBuf,
         #[arg(long, default_value = "out/faults")]
         out: PathBuf,
+        /// The drives every scenario runs on [default: each file's, native].
+        #[arg(long, value_enum)]
+        drive_profile: Option<DriveProfileKind>,
     },
 }
 
@@ -296,9 +299,14 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
         }
         Command::Keys => say(hil_sim::bounds::markdown().trim_end())?,
         Command::Eds => say(hil_sim::nodes::cia402::dictionary::eds().trim_end())?,
-        Command::Faults { scenarios, out } => {
+        Command::Faults {
+            scenarios,
+            out,
+            drive_profile,
+        } => {
             check_out(&out)?;
-            let rows = fault_table::run_faults(&scenarios, |what| eprintln!("running {what}"))?;
+            let progress = |what: &str| eprintln!("running {what}");
+            let rows = fault_table::run_faults(&scenarios, drive_profile, progress)?;
             write_table(&out, "faults", &fault_table::markdown(&rows), &rows)?;
         }
     }
