@@ -199,6 +199,7 @@ bus_enum! {
         Stop = "Stop",
         Start = "Start",
         Select = "Select",
+        Reset = "Reset",
     }
 }
 

@@ -282,6 +282,9 @@ pub enum MissionCommand {
     Start,
     /// Select the trajectory to track next.
     Select(Trajectory),
+    /// From SafeStop only: clear the stop and start over (the drives' faults reset, CiA 402
+    /// drives reconfigured); ignored in every other state.
+    Reset,
 }
 
 impl Payload for MissionCommand {
@@ -291,6 +294,7 @@ impl Payload for MissionCommand {
             Self::Stop => (MissionAction::Stop, 0),
             Self::Start => (MissionAction::Start, 0),
             Self::Select(t) => (MissionAction::Select, t.raw()),
+            Self::Reset => (MissionAction::Reset, 0),
         };
         s.raw(&spec::MISSION_ACTION, i32::from(action.raw()))?;
         s.raw(&spec::MISSION_TRAJECTORY, i32::from(trajectory))
@@ -301,8 +305,9 @@ impl Payload for MissionCommand {
             MissionAction::Select => return Ok(Self::Select(trajectory)),
             MissionAction::Stop => Self::Stop,
             MissionAction::Start => Self::Start,
+            MissionAction::Reset => Self::Reset,
         };
-        // Stop and Start carry no trajectory: anything but 0 is not a frame we sent.
+        // Stop, Start and Reset carry no trajectory: anything but 0 is not a frame we sent.
         match f.raw(&spec::MISSION_TRAJECTORY)? {
             0 => Ok(command),
             raw => Err(DecodeError::OutOfRange {

@@ -147,7 +147,14 @@ fn enumerated_messages_round_trip_every_value() {
             .iter()
             .map(|&state| Message::SensorStatus(SensorStatus { state })),
     );
-    messages.extend([MissionCommand::Stop, MissionCommand::Start].map(Message::MissionCommand));
+    messages.extend(
+        [
+            MissionCommand::Stop,
+            MissionCommand::Start,
+            MissionCommand::Reset,
+        ]
+        .map(Message::MissionCommand),
+    );
     messages.extend(
         Trajectory::ALL
             .iter()

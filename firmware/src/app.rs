@@ -272,6 +272,8 @@ pub struct App {
     emergency_stop: bool,
     start_requested: bool,
     stop_requested: bool,
+    /// The host asked for a reset while in SafeStop.
+    reset_requested: bool,
     overruns: u16,
     last_errors: (f32, f32),
     /// The CiA 402 master, when the drives speak CiA 402.
@@ -310,6 +312,7 @@ impl App {
             emergency_stop: false,
             start_requested: false,
             stop_requested: false,
+            reset_requested: false,
             overruns: 0,
             last_errors: (0.0, 0.0),
             master: match config.drives {
@@ -426,6 +429,8 @@ impl App {
                 MissionCommand::Select(t) => self.trajectory = Some(t),
                 MissionCommand::Start => self.start_requested = true,
                 MissionCommand::Stop => self.stop_requested = true,
+                // only a stopped robot starts over; anywhere else it means nothing
+                MissionCommand::Reset => self.reset_requested = self.state == State::SafeStop,
             },
             // Our own messages, seen on a bus that echoes them: nothing to do.
             Message::TorqueCommand(_) | Message::DriveControl(_) | Message::ControllerStatus(_) => {
@@ -516,6 +521,9 @@ impl App {
         if self.controller.is_none() {
             return Fault;
         }
+        if self.state == SafeStop && core::mem::take(&mut self.reset_requested) {
+            return self.reset();
+        }
         if matches!(self.state, SafeStop | Fault) {
             return self.state;
         }
@@ -538,9 +546,14 @@ impl App {
             .drives
             .iter()
             .all(|d| d.state == Some(DriveState::Enabled));
+        // after a reset, a drive still in Fault has its fault cleared first (native drives)
+        let none_faulted = self
+            .drives
+            .iter()
+            .all(|d| d.state != Some(DriveState::Fault));
         match self.state {
             Boot => WaitForNodes,
-            WaitForNodes if all_alive => Enabling,
+            WaitForNodes if all_alive && none_faulted => Enabling,
             Enabling if all_enabled => Ready,
             Enabling if self.in_state() > l.enable => {
                 self.cause = Some(StopCause::EnableTimeout);
@@ -557,6 +570,22 @@ impl App {
             Stopping if self.stopped() => SafeStop,
             s => s,
         }
+    }
+
+    /// The host's reset from SafeStop: the stop forgotten, every drive to report again (native
+    /// ones get their faults cleared while the node waits for them, CiA 402 ones are reset by
+    /// NMT and configured again), then the start-up as at power-up.
+    fn reset(&mut self) -> State {
+        self.cause = None;
+        self.emergency_stop = false;
+        self.start_requested = false;
+        self.stop_requested = false;
+        self.brake = Brake::default();
+        self.drives = [DriveView::default(); 4];
+        if let Some(m) = self.master.as_mut() {
+            m.restart();
+        }
+        State::Boot
     }
 
     /// The state a stop for `cause` goes to: Stopping (braking) for a category-1 cause while
@@ -697,6 +726,15 @@ impl App {
     fn drive_controls(&mut self, out: &mut Outbox) {
         let (command, wanted) = match self.state {
             State::Enabling => (DriveCommand::Enable, DriveState::Enabled),
+            // after a reset: a faulted drive's fault cleared (the others are left alone)
+            State::WaitForNodes
+                if self
+                    .drives
+                    .iter()
+                    .any(|d| d.state == Some(DriveState::Fault)) =>
+            {
+                (DriveCommand::ClearFault, DriveState::Disabled)
+            }
             State::SafeStop | State::Fault => (DriveCommand::Disable, DriveState::Disabled),
             _ => return,
         };

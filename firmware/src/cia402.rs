@@ -147,6 +147,9 @@ pub struct Cia402Master {
     rejected: u32,
     /// Torque was asked last period.
     asked_torque: bool,
+    /// The NMT command every node gets at the start: reset communication at power-up, reset
+    /// node (the drives' faults too) after the host's reset.
+    start_with: NmtCommand,
     /// The control period, s.
     dt: f32,
 }
@@ -202,8 +205,18 @@ impl Cia402Master {
             torque_out_of_range: false,
             rejected: 0,
             asked_torque: false,
+            start_with: NmtCommand::ResetCommunication,
             dt,
         }
+    }
+
+    /// Starts over, for the host's reset from SafeStop: every drive reset by NMT (reset node:
+    /// its faults cleared, its configuration lost), then booted and configured as at power-up.
+    pub fn restart(&mut self) {
+        *self = Self {
+            start_with: NmtCommand::ResetNode,
+            ..Self::new(self.config, self.dt)
+        };
     }
 
     /// Every drive configured and started.
@@ -349,7 +362,7 @@ impl Cia402Master {
             // does not count, the one after it starts the drive's configuration.
             for bus in Bus::ALL {
                 let reset = Message::Nmt {
-                    command: NmtCommand::ResetCommunication,
+                    command: self.start_with,
                     node: None,
                 };
                 send(bus, reset);

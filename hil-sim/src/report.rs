@@ -64,6 +64,8 @@ pub enum Injected {
     Babbler {
         id: u16,
     },
+    /// The host's reset (a recovery, not a fault).
+    HostReset,
     DriveReboots {
         drive: Drive,
     },

@@ -97,6 +97,7 @@ impl<'s> Rig<'s> {
             .map(|d| SimDrive::new(sc.drive_profile, d, sc.bus.drive_watchdog_s, sc.drive));
         let mut host = HostNode::new(sc.drive_profile);
         host.emergency_stop_at_s = f.emergency_stop.map(|e| e.at_s);
+        host.reset_at_s = f.host_reset.map(|r| r.at_s);
         let babbler = f.babbler;
         let mut scheduled: Vec<(f64, Injected)> = vec![];
         if let Some(d) = f.drive_silent {
@@ -133,6 +134,9 @@ impl<'s> Rig<'s> {
         }
         if let Some(d) = f.drive_reboot {
             scheduled.push((d.at_s, Injected::DriveReboots { drive: d.drive }));
+        }
+        if let Some(r) = f.host_reset {
+            scheduled.push((r.at_s, Injected::HostReset));
         }
         if let Some(d) = f.drive_heartbeat_lost {
             scheduled.push((d.at_s, Injected::DriveHeartbeatLost { drive: d.drive }));
@@ -265,7 +269,10 @@ impl<'s> Rig<'s> {
                 let (at, fault) = self.scheduled[k];
                 if (tt - at).abs() < self.period / 2.0 {
                     self.event(Some(at), What::Injected { fault });
-                    self.fault_at(at);
+                    // a reset is the way out of a stop, not the start of one
+                    if fault != Injected::HostReset {
+                        self.fault_at(at);
+                    }
                 }
             }
         }

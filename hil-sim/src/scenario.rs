@@ -104,6 +104,10 @@ pub struct FaultSection {
     /// A patch of ground where every friction coefficient is `mu_scale` times the plant's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub patch: Option<Patch>,
+    /// Not a fault, the recovery from one: the host sends MissionCommand::Reset at `at_s`
+    /// (the controller takes it in SafeStop only) and Start again once the controller is Ready.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host_reset: Option<At>,
     /// CiA 402 drives: this drive reboots at `at_s` (boot-up message, configuration lost).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub drive_reboot: Option<DriveAt>,
@@ -261,6 +265,7 @@ fn optional_tables() -> Vec<(&'static str, toml::Table)> {
         ("faults.controller_dead", example(at)),
         ("faults.babbler", example(babbler)),
         ("faults.patch", example(patch)),
+        ("faults.host_reset", example(at)),
         ("faults.drive_reboot", example(drive_at)),
         ("faults.drive_heartbeat_lost", example(drive_at)),
         (
@@ -647,6 +652,7 @@ impl Scenario {
                 "faults.controller_dead.at_s",
                 f.controller_dead.map(|a| a.at_s),
             ),
+            ("faults.host_reset.at_s", f.host_reset.map(|a| a.at_s)),
             ("faults.drive_reboot.at_s", f.drive_reboot.map(|d| d.at_s)),
             (
                 "faults.drive_heartbeat_lost.at_s",

@@ -350,3 +350,68 @@ fn a_refused_sdo_write_is_a_fault_naming_the_object_and_the_abort_code() {
         "FL was started"
     );
 }
+
+#[test]
+fn a_host_reset_from_safe_stop_starts_over_and_is_ignored_while_tracking_on_either_profile() {
+    use hil_sim::scenario::{At, DriveAt};
+    let states = |r: &BusRun| -> Vec<ControllerState> {
+        r.report
+            .events
+            .iter()
+            .filter_map(|e| match e.what {
+                What::Controller { to, .. } => Some(to),
+                _ => None,
+            })
+            .collect()
+    };
+    for profile in [DriveProfileKind::Native, DriveProfileKind::Cia402] {
+        // a rebooted CiA 402 drive (it lost its configuration) or a native drive's fault: the
+        // robot stops; the host's reset in SafeStop reconfigures or clears it, and the robot
+        // tracks again
+        let mut sc = paper_cia402(12.0);
+        sc.drive_profile = profile;
+        let at = DriveAt {
+            drive: Drive::Fr,
+            at_s: 3.0,
+        };
+        match profile {
+            DriveProfileKind::Cia402 => sc.faults.drive_reboot = Some(at),
+            _ => sc.faults.drive_fault = Some(at),
+        }
+        sc.faults.host_reset = Some(At { at_s: 6.0 });
+        let r = run(&sc);
+        let s = states(&r);
+        let safe = s.iter().position(|x| *x == ControllerState::SafeStop);
+        let boot = s.iter().position(|x| *x == ControllerState::Boot);
+        assert!(
+            matches!((safe, boot), (Some(a), Some(b)) if a < b),
+            "{profile:?}: {s:?}"
+        );
+        assert_eq!(
+            s.last(),
+            Some(&ControllerState::Tracking),
+            "{profile:?}: {s:?}"
+        );
+        assert_eq!(r.report.final_state, ControllerState::Tracking);
+        if profile == DriveProfileKind::Cia402 {
+            // FR configured and started twice: at power-up and after the reset (NMT reset node)
+            assert_eq!(count(&r, "sim1", "000#0103"), 2);
+            assert_eq!(count(&r, "sim1", "000#8100"), 1);
+        }
+        // while tracking, a reset means nothing
+        let mut sc = paper_cia402(6.0);
+        sc.drive_profile = profile;
+        sc.faults.host_reset = Some(At { at_s: 2.0 });
+        let r = run(&sc);
+        assert_eq!(
+            states(&r).last(),
+            Some(&ControllerState::Tracking),
+            "{profile:?}"
+        );
+        assert!(
+            !states(&r).contains(&ControllerState::Boot),
+            "{profile:?}: {:?}",
+            states(&r)
+        );
+    }
+}

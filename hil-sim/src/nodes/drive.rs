@@ -128,8 +128,10 @@ impl DriveNode {
     pub fn tick(&mut self, t: f64, period_s: f64, phi_rad: f64, status: bool) -> Vec<CanFrame> {
         let params = self.params;
         let p = &params;
-        if let Some((at, fault)) = self.fault_at {
-            if t >= at && self.state != DriveState::Fault {
+        // an injected fault happens once: a fault cleared afterwards stays cleared
+        if let Some((_, fault)) = self.fault_at.filter(|(at, _)| t >= *at) {
+            self.fault_at = None;
+            if self.state != DriveState::Fault {
                 self.trip(fault);
             }
         }

@@ -19,6 +19,8 @@ pub struct HostNode {
     started: bool,
     pub emergency_stop_at_s: Option<f64>,
     stopped: bool,
+    /// It sends a reset at this tracking time.
+    pub reset_at_s: Option<f64>,
     profile: DriveProfileKind,
 }
 
@@ -31,6 +33,7 @@ impl HostNode {
             started: false,
             emergency_stop_at_s: None,
             stopped: false,
+            reset_at_s: None,
         }
     }
 
@@ -66,6 +69,15 @@ impl HostNode {
                         );
                     }
                 }
+            }
+        }
+        if let (Some(at), Some(t)) = (self.reset_at_s, tracking_t) {
+            if t >= at {
+                self.reset_at_s = None;
+                let f = self
+                    .tx
+                    .encode::<CanFrame>(&Message::MissionCommand(MissionCommand::Reset));
+                out.extend(f.ok().map(|f| (Bus::Fdcan1, f)));
             }
         }
         if let (Some(at), Some(t)) = (self.emergency_stop_at_s, tracking_t) {
