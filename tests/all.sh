@@ -60,7 +60,7 @@ step "unit, closed-loop and command-line tests"
 keep cargo cargo test --workspace
 
 if ! $quick; then
-    step "DBC cross-check: Rust encoder -> candump log -> python-can + cantools"
+    step "DBC cross-check: Rust encoder -> candump log -> python-can + cantools; the EDS through canopen"
     keep dbc bash tests/dbc-cross-check.sh
 
     step "fuzzing the can-protocol receiver (cargo-fuzz, 60 s)"
@@ -75,9 +75,9 @@ step "summary"
 awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
      END { printf "tests: %d passed, %d failed\n", p, f }' "$steps/cargo"
 if ! $quick; then
-    last size
-    last timing 3
-    last dbc
+    last size 2
+    grep -E "^(build|timing)" "$steps/timing"
+    last dbc 2
     last fuzz
     grep '^module order:' "$steps/vcan"
     last vcan
