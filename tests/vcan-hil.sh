@@ -20,6 +20,7 @@ work="$target/vcan-hil"
 mkdir -p "$work"
 need_packages qemu-system-x86_64:qemu-system-x86 busybox:busybox-static candump:can-utils \
     cpio:cpio xz:xz-utils
+[ -x /usr/bin/python3.11 ] || { as_root apt-get update -q; as_root apt-get install -y -q python3.11; }
 python=$(pyenv)
 
 # fail MESSAGE: the closing lines of a run that could not check anything.
@@ -76,6 +77,23 @@ for lib in $(ldd "$(command -v candump)" | awk '/=> \// { print $3 } /^[ \t]*\//
 done
 cp "$bin/hil-sim" "$bin/firmware-host" "$root/bin/"
 cp tests/vcan-hil/*.toml "$root/scen/"
+# Python in the guest, for the live exchange with a CANopen master we did not write: Debian's
+# interpreter with the libraries ldd names for it and its extension modules, its standard
+# library without what no test imports, and canopen with python-can and what they need, as
+# pip put them in target/pyenv (pure Python, but wrapt's extension module).
+pyroot="$root/usr/lib/python3.11"
+mkdir -p "$root/usr/bin" "$root/usr/lib" "$root/pylib"
+cp /usr/bin/python3.11 "$root/usr/bin/python3"
+cp -r /usr/lib/python3.11 "$root/usr/lib/"
+rm -rf "$pyroot"/{test,idlelib,tkinter,ensurepip,lib2to3,turtledemo,config-3.11-*,site-packages,dist-packages}
+find "$pyroot" -name __pycache__ -prune -exec rm -rf {} +
+for lib in $( (ldd /usr/bin/python3.11; for so in "$pyroot"/lib-dynload/*.so; do ldd "$so"; done) 2>/dev/null |
+    awk '/=> \// { print $3 } /^[ \t]*\// { print $1 }' | sort -u); do
+    cp --parents -L "$lib" "$root/" 2>/dev/null || true
+done
+site=$("$python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
+for pkg in canopen can packaging wrapt typing_extensions.py; do cp -r "$site/$pkg" "$root/pylib/"; done
+cp tests/vcan-hil/canopen_master.py hil-sim/cia402-drive.eds "$root/scen/"
 cp tests/vcan-hil/guest.sh "$root/guest.sh"
 cat > "$root/init" <<INIT
 #!/bin/busybox sh

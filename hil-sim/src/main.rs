@@ -93,6 +93,18 @@ enum Command {
     Keys,
     /// Print the EDS file (CiA 306) of the emulated CiA 402 drive (hil-sim/cia402-drive.eds).
     Eds,
+    /// One emulated CiA 402 drive on a SocketCAN interface, at rest, for a CANopen master of
+    /// any make to configure and drive (tests/vcan-hil.sh's canopen case); prints what it saw.
+    Drive {
+        #[arg(long)]
+        can: String,
+        /// Its node ID, 1 to 127.
+        #[arg(long, value_parser = clap::value_parser!(u8).range(1..=127))]
+        node: u8,
+        /// Wall-clock seconds to serve.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+    },
     /// Every fault scenario of a folder on the in-process bus, on the paper circle and the
     /// line: the outcome and how the robot stopped (faults.md and faults.json).
     Faults {
@@ -299,6 +311,15 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
         }
         Command::Keys => say(hil_sim::bounds::markdown().trim_end())?,
         Command::Eds => say(hil_sim::nodes::cia402::dictionary::eds().trim_end())?,
+        Command::Drive { can, node, seconds } => {
+            firmware_linux::socket::check_name(&can).map_err(|e| format!("--can {e}"))?;
+            if !(seconds.is_finite() && seconds > 0.0 && seconds <= 3600.0) {
+                return Err(format!("--seconds {seconds}: must be in (0, 3600]").into());
+            }
+            let node = can_protocol::canopen::NodeId::new(node).ok_or("--node: 1 to 127")?;
+            let served = hil_sim::transport::socketcan::serve_drive(&can, node, seconds)?;
+            say(&serde_json::to_string(&served)?)?;
+        }
         Command::Faults {
             scenarios,
             out,

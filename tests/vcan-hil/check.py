@@ -102,6 +102,21 @@ def main(out, dbc_path):
     check("candump of a whole run matches the DBC", decoded > 10000 and not bad,
           f"{decoded} frames decoded with CRCs checked, {len(bad)} bad {bad[:3]}")
 
+    # The Python canopen package against our emulated CiA 402 drive, live on vcan0.
+    seen = load(out, "canopen", "master.json", {}) or {}
+    served = load(out, "canopen", "drive.json", {}) or {}
+    drive_frames = frames(out, "canopen")
+    tpdos = sum(1 for m in drive_frames if m.arbitration_id == 0x181)
+    syncs = sum(1 for m in drive_frames if m.arbitration_id == 0x080)
+    check("canopen 2.4.1 masters our CiA 402 drive: EDS, SDO reads, TPDO mapped, TPDOs on SYNC",
+          "error" not in seen and seen.get("eds_objects", 0) > 20 and seen.get("device_type") == "92010200"
+          and seen.get("vendor_id") == "524d5353" and seen.get("statusword", 0) & 0x4F == 0x40
+          and seen.get("tpdo1_length") in (6, 48) and seen.get("tpdos", 0) >= 50 and tpdos >= 50
+          and syncs >= 50 and served.get("nmt") == "Operational",
+          f"{seen.get('steps')}, EDS {seen.get('eds_objects')} objects, 0x1000 {seen.get('device_type')}, "
+          f"0x6041 {seen.get('statusword')}, {seen.get('tpdos')} TPDOs to the master ({tpdos} TPDO1 "
+          f"and {syncs} SYNC frames in candump), drive {served}, error {str(seen.get('error'))[-300:]}")
+
     passed = sum(results)
     print(f"vcan HIL: {passed} passed, {len(results) - passed} failed")
     return 0 if passed == len(results) else 1

@@ -81,6 +81,25 @@ case_run estop estop "after_tracking 2000 && exec cansend vcan0 000#06"
 # tracking on.
 case_run garbage garbage "after_tracking 2000 && exec cangen vcan0 -e -g 2 -I r -L r -D r"
 
+# The Python canopen package as the master of our emulated CiA 402 drive (node 1): it loads the
+# drive's EDS, reads by SDO, maps a TPDO, starts the node and counts the TPDOs on its SYNCs.
+mkdir -p /out/canopen
+echo "vcan HIL: running canopen"
+candump -L vcan0 > /out/canopen/candump.log &
+dump=$!
+PYTHONHOME=/usr PYTHONPATH=/pylib python3 /scen/canopen_master.py /scen/cia402-drive.eds \
+    /out/canopen/master.json /tmp/master-ready > /out/canopen/master.log 2>&1 &
+master=$!
+# the drive boots once the master listens (Python starts slowly in this guest), 60 s at most
+for i in $(seq 600); do [ -f /tmp/master-ready ] && break; sleep 0.1; done
+hil-sim drive --can vcan0 --node 1 --seconds 12 > /out/canopen/drive.json 2> /out/canopen/drive.log
+echo $? > /out/canopen/drive.rc
+wait $master
+sleep 0.2
+kill -INT $dump
+wait $dump
+echo "vcan HIL: canopen: drive exit $(cat /out/canopen/drive.rc), master $(head -c 300 /out/canopen/master.json 2>/dev/null)"
+
 for i in 1 2 3 4 5 6 7 8 9 10; do [ -b /dev/vda ] && break; sleep 0.2; done
 if [ -b /dev/vda ]; then
     cd /out && tar cf /dev/vda .

@@ -10,7 +10,8 @@
 use std::io::ErrorKind;
 use std::time::{Duration, Instant};
 
-use can_protocol::{decode, CanFrame, ControllerState, Decoded, Message};
+use can_protocol::canopen::NodeId;
+use can_protocol::{decode, CanFrame, ControllerState, Decoded, Drive, Message};
 use firmware_linux::clock::Clock;
 use socketcan::{EmbeddedFrame, Socket};
 
@@ -38,6 +39,56 @@ fn from_socket(f: &socketcan::CanFrame) -> Option<CanFrame> {
 
 fn to_socket(f: &CanFrame) -> Option<socketcan::CanFrame> {
     socketcan::CanFrame::new(f.id(), f.data())
+}
+
+/// What [`serve_drive`] saw.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct DriveServed {
+    pub frames_in: u64,
+    pub frames_out: u64,
+    /// Its NMT state and CiA 402 state at the end, by name.
+    pub nmt: &'static str,
+    pub state: &'static str,
+}
+
+/// One emulated CiA 402 drive (node `node`, as `drive`'s wheel, at rest) on `iface` for
+/// `seconds` of wall clock at 1 kHz: whatever master is on the bus configures and drives it.
+/// For checking our drive against a CANopen master we did not write.
+pub fn serve_drive(iface: &str, node: NodeId, seconds: f64) -> Result<DriveServed, ScenarioError> {
+    use crate::nodes::cia402::Cia402DriveNode;
+    let socket = firmware_linux::socket::open(iface).map_err(ScenarioError)?;
+    let period = 1e-3;
+    let mut d = Cia402DriveNode::new(Drive::Fl, node, crate::world::drive::DriveParams::DEFAULT, 0.0);
+    let mut clock = Clock::start(Duration::from_secs_f64(period));
+    let start = Instant::now();
+    let mut served = DriveServed::default();
+    while start.elapsed().as_secs_f64() < seconds {
+        let t = start.elapsed().as_secs_f64();
+        while let Ok(frame) = socket.read_frame() {
+            if let Some(f) = from_socket(&frame) {
+                served.frames_in += 1;
+                d.on_frame(&f, t);
+            }
+        }
+        for f in d.tick(t, period, 0.0) {
+            if to_socket(&f).is_some_and(|frame| socket.write_frame(&frame).is_ok()) {
+                served.frames_out += 1;
+            }
+        }
+        clock.wait();
+    }
+    served.nmt = match d.nmt {
+        Some(s) if s == can_protocol::canopen::NmtState::Operational => "Operational",
+        Some(s) if s == can_protocol::canopen::NmtState::Stopped => "Stopped",
+        Some(_) => "PreOperational",
+        None => "NotBooted",
+    };
+    served.state = match d.state {
+        can_protocol::canopen::cia402::State::OperationEnabled => "OperationEnabled",
+        can_protocol::canopen::cia402::State::Fault => "Fault",
+        _ => "NotEnabled",
+    };
+    Ok(served)
 }
 
 /// Runs the scenario against the controller node on `iface`.

@@ -359,6 +359,9 @@ impl Cia402DriveNode {
         if self.nmt.is_some() {
             self.timers(t);
         }
+        // the statusword as an SDO read finds it between SYNCs
+        let word = u32::from(self.state.statusword());
+        self.dictionary.set(obj::STATUSWORD, 0, word);
         if let Some(q) = self.quick_stop.as_mut() {
             let tau = q.torque(&p, self.last_speed_radps, period_s);
             self.torque.command(&p, tau.unwrap_or(0.0));
