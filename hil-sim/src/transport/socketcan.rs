@@ -58,7 +58,12 @@ pub fn serve_drive(iface: &str, node: NodeId, seconds: f64) -> Result<DriveServe
     use crate::nodes::cia402::Cia402DriveNode;
     let socket = firmware_linux::socket::open(iface).map_err(ScenarioError)?;
     let period = 1e-3;
-    let mut d = Cia402DriveNode::new(Drive::Fl, node, crate::world::drive::DriveParams::DEFAULT, 0.0);
+    let mut d = Cia402DriveNode::new(
+        Drive::Fl,
+        node,
+        crate::world::drive::DriveParams::DEFAULT,
+        0.0,
+    );
     let mut clock = Clock::start(Duration::from_secs_f64(period));
     let start = Instant::now();
     let mut served = DriveServed::default();
