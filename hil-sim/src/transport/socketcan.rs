@@ -83,8 +83,8 @@ pub fn serve_drive(iface: &str, node: NodeId, seconds: f64) -> Result<DriveServe
         clock.wait();
     }
     served.nmt = match d.nmt {
-        Some(s) if s == can_protocol::canopen::NmtState::Operational => "Operational",
-        Some(s) if s == can_protocol::canopen::NmtState::Stopped => "Stopped",
+        Some(can_protocol::canopen::NmtState::Operational) => "Operational",
+        Some(can_protocol::canopen::NmtState::Stopped) => "Stopped",
         Some(_) => "PreOperational",
         None => "NotBooted",
     };
