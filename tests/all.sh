@@ -75,7 +75,7 @@ step "summary"
 awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
      END { printf "tests: %d passed, %d failed\n", p, f }' "$steps/cargo"
 if ! $quick; then
-    last size 2
+    grep "^firmware size" "$steps/size"
     grep -E "^(build|timing)" "$steps/timing"
     last dbc 2
     last fuzz
