@@ -154,22 +154,6 @@ pub struct Cia402Master {
     dt: f32,
 }
 
-fn drive_of(node: NodeId) -> Option<Drive> {
-    Drive::ALL
-        .iter()
-        .copied()
-        .find(|d| layout::drive_node(*d) == node)
-}
-
-/// The application's drive state of a CiA 402 state.
-fn drive_state(s: State402) -> DriveState {
-    match s {
-        State402::OperationEnabled => DriveState::Enabled,
-        State402::Fault | State402::FaultReactionActive => DriveState::Fault,
-        _ => DriveState::Disabled,
-    }
-}
-
 /// The statusword and velocity of a TPDO1 as `pdo::TPDO1` maps it: bytes 0-1, 4-7 of 8.
 fn tpdo1(data: &PdoData) -> Option<(u16, i32)> {
     let &[s0, s1, _, _, v0, v1, v2, v3] = data.as_slice() else {
@@ -269,7 +253,7 @@ impl Cia402Master {
             | Message::Emcy(node, _)
             | Message::SdoResponse(node, _)
             | Message::Tpdo(_, node, _) => {
-                let d = drive_of(node)?;
+                let d = layout::drive_at(node)?;
                 (d, self.links.get_mut(d as usize)?)
             }
             _ => return None,
@@ -307,7 +291,7 @@ impl Cia402Master {
                     self.rejected = self.rejected.saturating_add(1);
                     return None;
                 };
-                let faulty = drive_state(state) == DriveState::Fault;
+                let faulty = state.drive_state() == DriveState::Fault;
                 let confirmed = !faulty || l.fault_pending || l.emcy.is_some();
                 l.fault_pending = faulty && !confirmed;
                 let state = match (confirmed, l.state) {
@@ -324,7 +308,7 @@ impl Cia402Master {
                 };
                 Some(Seen::Feedback {
                     drive,
-                    state: drive_state(state),
+                    state: state.drive_state(),
                     speed_radps: speed,
                 })
             }

@@ -141,6 +141,16 @@ impl State {
         self.pattern().1 | voltage
     }
 
+    /// The native protocol's drive state this one reports as: Enabled in Operation Enabled,
+    /// Fault in Fault and Fault Reaction Active, Disabled otherwise.
+    pub const fn drive_state(self) -> crate::DriveState {
+        match self {
+            Self::OperationEnabled => crate::DriveState::Enabled,
+            Self::Fault | Self::FaultReactionActive => crate::DriveState::Fault,
+            _ => crate::DriveState::Disabled,
+        }
+    }
+
     /// Whether the drive may put torque on its motor in this state (it follows its target in
     /// Operation Enabled, brakes in the two reactions).
     pub const fn power_on(self) -> bool {

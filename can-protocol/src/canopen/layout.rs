@@ -65,6 +65,11 @@ pub const fn drive_node(drive: Drive) -> NodeId {
     })
 }
 
+/// The drive at node `node`, if one of ours is (the inverse of [`drive_node`]).
+pub fn drive_at(node: NodeId) -> Option<Drive> {
+    Drive::ALL.iter().copied().find(|d| drive_node(*d) == node)
+}
+
 impl NodeId {
     /// The controller's own node ID on both buses: its heartbeat is 0x705.
     pub const MASTER: NodeId = NodeId(5);

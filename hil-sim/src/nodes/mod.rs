@@ -13,7 +13,6 @@ pub use drive::DriveNode;
 pub use host::HostNode;
 pub use pose::{PoseSensorNode, PoseSensorParams};
 
-use can_protocol::canopen::cia402::State as State402;
 use can_protocol::canopen::layout::{self, Bus};
 use can_protocol::canopen::Emcy;
 use can_protocol::{CanFrame, Drive, DriveFault, DriveState, RxStats};
@@ -121,11 +120,7 @@ impl SimDrive {
         match self {
             Self::Native(n) => (n.state, n.fault),
             Self::Cia402(n) => {
-                let state = match n.state {
-                    State402::OperationEnabled => DriveState::Enabled,
-                    State402::Fault | State402::FaultReactionActive => DriveState::Fault,
-                    _ => DriveState::Disabled,
-                };
+                let state = n.state.drive_state();
                 let fault = match n.last_emcy.map(|e| e.code) {
                     Some(Emcy::OVER_CURRENT) => DriveFault::OverCurrent,
                     Some(Emcy::RPDO_TIMEOUT | Emcy::HEARTBEAT) => DriveFault::CommandTimeout,

@@ -213,9 +213,7 @@ fn rpdo_torques(frames: &[CanFrame]) -> Option<[f32; 4]> {
     let mut tau = [None; 4];
     for f in frames {
         if let Ok(Message::Rpdo(_, node, data)) = decode(f) {
-            let drive = can_protocol::Drive::ALL
-                .iter()
-                .position(|d| can_protocol::canopen::layout::drive_node(*d) == node)?;
+            let drive = can_protocol::canopen::layout::drive_at(node)? as usize;
             let b = data.as_slice();
             let per_mille = i16::from_le_bytes([*b.get(2)?, *b.get(3)?]);
             tau[drive] = Some((f64::from(per_mille) * NM_PER_MILLE) as f32);
