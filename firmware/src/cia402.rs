@@ -95,6 +95,8 @@ struct Link {
     retried: u8,
     /// 0x6076, mN m at the motor, once read.
     rated_torque_mnm: u32,
+    /// The 0x6072 limit, per mille of it: set with the rated torque.
+    max_per_mille: u16,
     /// The last statusword's state.
     state: Option<State402>,
     /// The first EMCY with an error code.
@@ -175,6 +177,7 @@ impl Cia402Master {
             waited: 0,
             retried: 0,
             rated_torque_mnm: 0,
+            max_per_mille: 0,
             state: None,
             emcy: None,
             rebooted: false,
@@ -273,7 +276,7 @@ impl Cia402Master {
                 None
             }
             Message::SdoResponse(_, r) => {
-                on_sdo(l, r);
+                on_sdo(l, r, &c);
                 None
             }
             Message::Tpdo(PdoNumber::P1, _, data) => {
@@ -316,16 +319,6 @@ impl Cia402Master {
         }
     }
 
-    /// The 0x6072 limit of a drive whose rated torque is `rated_mnm`, per mille.
-    fn max_torque_per_mille(&self, rated_mnm: u32) -> u16 {
-        let per_mille = self.config.tau_max_nm / self.config.gear_ratio / rated_mnm as f32 * 1e6;
-        if per_mille.is_finite() && (1.0..=32767.0).contains(&per_mille) {
-            per_mille as u16
-        } else {
-            0
-        }
-    }
-
     /// A wheel torque in per mille of a drive's rated torque `rated_mnm`; `None` outside what
     /// its 0x6072 limit `max` carries (never clamped).
     fn per_mille(&self, rated_mnm: u32, max: u16, tau_nm: f32) -> Option<i16> {
@@ -361,6 +354,7 @@ impl Cia402Master {
                 phase,
                 state,
                 rated_torque_mnm,
+                max_per_mille,
                 ..
             }) = self.links.get(k)
             else {
@@ -381,12 +375,13 @@ impl Cia402Master {
                         Ask::QuickStop => (Some(Command::QuickStop), None),
                         Ask::Disable => (Some(Command::DisableVoltage), None),
                     };
-                    let max = self.max_torque_per_mille(rated_torque_mnm);
                     let target = match tau {
-                        Some(t) => self.per_mille(rated_torque_mnm, max, t).unwrap_or_else(|| {
-                            self.torque_out_of_range = true;
-                            0
-                        }),
+                        Some(t) => self
+                            .per_mille(rated_torque_mnm, max_per_mille, t)
+                            .unwrap_or_else(|| {
+                                self.torque_out_of_range = true;
+                                0
+                            }),
                         None => 0,
                     };
                     let word = command.map_or(Command::DisableVoltage.word(), Command::word);
@@ -417,9 +412,7 @@ impl Cia402Master {
     /// The frame that moves drive `k`'s configuration on: the next SDO request, NMT start after
     /// the last, an abort on a time-out (the drive then failed).
     fn configure(&mut self, k: usize, step: u16) -> Option<Message> {
-        let timeout = self.config.sdo_timeout_periods;
-        let l = *self.links.get(k)?;
-        let max = self.max_torque_per_mille(l.rated_torque_mnm);
+        let (timeout, retries) = (self.config.sdo_timeout_periods, self.config.sdo_retries);
         let link = self.links.get_mut(k)?;
         if link.sdo.busy() {
             link.waited += 1;
@@ -428,7 +421,7 @@ impl Cia402Master {
             }
             let (e, abort) = link.sdo.time_out()?;
             link.waited = 0;
-            if link.retried < self.config.sdo_retries {
+            if link.retried < retries {
                 // the abort now, the same step again next period
                 link.retried += 1;
                 return Some(abort);
@@ -443,7 +436,7 @@ impl Cia402Master {
             }
             return Some(abort);
         }
-        let request = match config_step(link.drive, usize::from(step), max) {
+        let request = match config_step(link.drive, usize::from(step), link.max_per_mille) {
             Some(ConfigStep::Read { index, sub, .. }) => SdoRequest::Upload { index, sub },
             Some(ConfigStep::Write(r)) => r,
             None => {
@@ -458,8 +451,19 @@ impl Cia402Master {
     }
 }
 
+/// The 0x6072 limit, per mille of a rated torque `rated_mnm`, that `c.tau_max_nm` at the
+/// wheel is (0 when it does not fit the object).
+fn max_torque_per_mille(c: &Cia402Config, rated_mnm: u32) -> u16 {
+    let per_mille = c.tau_max_nm / c.gear_ratio / rated_mnm as f32 * 1e6;
+    if per_mille.is_finite() && (1.0..=32767.0).contains(&per_mille) {
+        per_mille as u16
+    } else {
+        0
+    }
+}
+
 /// An SDO answer during configuration: the next step, or the failure naming the object.
-fn on_sdo(l: &mut Link, r: SdoResponse) {
+fn on_sdo(l: &mut Link, r: SdoResponse, c: &Cia402Config) {
     let Phase::Configuring { step } = l.phase else {
         return;
     };
@@ -480,6 +484,7 @@ fn on_sdo(l: &mut Link, r: SdoResponse) {
             };
             if expect == Expect::RatedTorque {
                 l.rated_torque_mnm = value;
+                l.max_per_mille = max_torque_per_mille(c, value);
             }
             ok.then_some(())
                 .ok_or(fail(index, sub, SdoAbort::DeviceIncompatible))

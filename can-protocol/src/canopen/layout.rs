@@ -319,12 +319,8 @@ pub fn config_step(drive: Drive, k: usize, max_torque_per_mille: u16) -> Option<
             value,
         }))
     };
-    let pdo_writes: [usize; 3] = pdo_configs(drive).map(|c| {
-        (0..super::pdo::PdoConfig::MAX_WRITES)
-            .take_while(|&j| c.write(j).is_some())
-            .count()
-    });
-    let pdo_total: usize = pdo_writes.iter().sum();
+    let pdos = pdo_configs(drive);
+    let pdo_total: usize = pdos.iter().map(|c| c.writes()).sum();
     match k {
         0 => read(o::DEVICE_TYPE, 0, Expect::Profile402),
         1 => read(o::IDENTITY, 1, Expect::Any),
@@ -332,11 +328,11 @@ pub fn config_step(drive: Drive, k: usize, max_torque_per_mille: u16) -> Option<
         3 => read(o::RATED_TORQUE, 0, Expect::RatedTorque),
         k if k < 4 + pdo_total => {
             let mut j = k - 4;
-            for (c, n) in pdo_configs(drive).iter().zip(pdo_writes) {
-                if j < n {
+            for c in &pdos {
+                if j < c.writes() {
                     return c.write(j).map(ConfigStep::Write);
                 }
-                j -= n;
+                j -= c.writes();
             }
             None
         }

@@ -224,6 +224,12 @@ impl PdoConfig {
     /// transmission type, event timer, COB-ID on.
     pub const MAX_WRITES: usize = 14;
 
+    /// Writes [`PdoConfig::write`] gives for this PDO: the six around its entries, and one per
+    /// entry.
+    pub fn writes(&self) -> usize {
+        6 + self.map.entries().len()
+    }
+
     /// The `k`-th SDO write of CiA 301's procedure to set this PDO up (`None` past the last):
     /// the PDO invalid, its mapping emptied, each entry, the count, the transmission type and
     /// event timer, then the PDO valid on its COB-ID. `None` for a function that is no PDO.
