@@ -240,6 +240,18 @@ struct DriveView {
     trusted_at: Option<u32>,
 }
 
+impl DriveView {
+    /// A feedback at tick `now`: the drive's state, and its speed unless it came flagged.
+    fn feedback(&mut self, now: u32, state: DriveState, speed_radps: Option<f32>) {
+        self.feedback_at = Some(now);
+        self.state = Some(state);
+        if let Some(speed) = speed_radps {
+            self.speed_radps = speed;
+            self.trusted_at = Some(now);
+        }
+    }
+}
+
 /// The controller node.
 #[derive(Clone, Debug)]
 pub struct App {
@@ -382,13 +394,7 @@ impl App {
                     drive,
                     state,
                     speed_radps,
-                }) => {
-                    let d = drive_mut(&mut self.drives, drive);
-                    d.feedback_at = Some(now);
-                    d.state = Some(state);
-                    d.speed_radps = speed_radps;
-                    d.trusted_at = Some(now);
-                }
+                }) => drive_mut(&mut self.drives, drive).feedback(now, state, Some(speed_radps)),
                 Some(Seen::Alive(drive)) => {
                     drive_mut(&mut self.drives, drive).status_at = Some(now)
                 }
@@ -402,13 +408,8 @@ impl App {
         match received.message {
             Message::EmergencyStop(_) => self.emergency_stop = true,
             Message::DriveFeedback(f) => {
-                let d = drive_mut(&mut self.drives, f.drive);
-                d.feedback_at = Some(now);
-                d.state = Some(f.state);
-                if !f.speed_clamped {
-                    d.speed_radps = f.speed_radps;
-                    d.trusted_at = Some(now);
-                }
+                let speed = (!f.speed_clamped).then_some(f.speed_radps);
+                drive_mut(&mut self.drives, f.drive).feedback(now, f.state, speed);
             }
             Message::DriveStatus(s) => {
                 let d = drive_mut(&mut self.drives, s.drive);
