@@ -93,12 +93,13 @@ impl<'s> Rig<'s> {
         sc.validate()?;
         let f = &sc.faults;
         let period = 1.0 / sc.control_rate_hz;
-        let drives = [Drive::Fl, Drive::Rl, Drive::Fr, Drive::Rr]
+        let mut drives = [Drive::Fl, Drive::Rl, Drive::Fr, Drive::Rr]
             .map(|d| SimDrive::new(sc.drive_profile, d, sc.bus.drive_watchdog_s, sc.drive));
         let mut host = HostNode::new(sc.drive_profile);
         host.emergency_stop_at_s = f.emergency_stop.map(|e| e.at_s);
         host.reset_at_s = f.host_reset.map(|r| r.at_s);
         let babbler = f.babbler;
+        // faults in tracking time, announced when their time comes
         let mut scheduled: Vec<(f64, Injected)> = vec![];
         if let Some(d) = f.drive_silent {
             scheduled.push((d.at_s, Injected::DriveSilent { drive: d.drive }));
@@ -119,19 +120,6 @@ impl<'s> Rig<'s> {
         if let Some(b) = babbler {
             scheduled.push((b.start_s, Injected::Babbler { id: b.id }));
         }
-        let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
-        let physics = sc.physics();
-        let mut drives = drives;
-        if let Some(b) = f.drive_late_boot {
-            if let Some(d) = drives[b.drive as usize].cia402_mut() {
-                d.boot_at_s = b.boot_at_s;
-            }
-        }
-        if let Some(r) = f.sdo_refused {
-            if let Some(d) = drives[r.drive as usize].cia402_mut() {
-                d.refuse = Some((r.index, r.sub));
-            }
-        }
         if let Some(d) = f.drive_reboot {
             scheduled.push((d.at_s, Injected::DriveReboots { drive: d.drive }));
         }
@@ -141,15 +129,24 @@ impl<'s> Rig<'s> {
         if let Some(d) = f.drive_heartbeat_lost {
             scheduled.push((d.at_s, Injected::DriveHeartbeatLost { drive: d.drive }));
         }
+        // faults from power-up: set on their drive now, announced at once
         let mut startup = vec![];
         if let Some(b) = f.drive_late_boot {
+            if let Some(d) = drives[b.drive as usize].cia402_mut() {
+                d.boot_at_s = b.boot_at_s;
+            }
             let (drive, boot_at_s) = (b.drive, b.boot_at_s);
             startup.push(Injected::DriveBootsLate { drive, boot_at_s });
         }
         if let Some(r) = f.sdo_refused {
+            if let Some(d) = drives[r.drive as usize].cia402_mut() {
+                d.refuse = Some((r.index, r.sub));
+            }
             let (drive, index, sub) = (r.drive, r.index, r.sub);
             startup.push(Injected::SdoRefused { drive, index, sub });
         }
+        let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
+        let physics = sc.physics();
         let mut rig = Self {
             sc,
             period,

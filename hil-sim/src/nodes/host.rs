@@ -17,8 +17,8 @@ pub struct HostNode {
     tx: Transmitter,
     rx: Receiver,
     started: bool,
+    /// It sends an emergency stop at this tracking time (once: `None` after).
     pub emergency_stop_at_s: Option<f64>,
-    stopped: bool,
     /// It sends a reset at this tracking time.
     pub reset_at_s: Option<f64>,
     profile: DriveProfileKind,
@@ -32,7 +32,6 @@ impl HostNode {
             rx: Receiver::new(2),
             started: false,
             emergency_stop_at_s: None,
-            stopped: false,
             reset_at_s: None,
         }
     }
@@ -81,8 +80,8 @@ impl HostNode {
             }
         }
         if let (Some(at), Some(t)) = (self.emergency_stop_at_s, tracking_t) {
-            if t >= at && !self.stopped {
-                self.stopped = true;
+            if t >= at {
+                self.emergency_stop_at_s = None;
                 if native {
                     let stop = EmergencyStop { source: Node::Host };
                     let f = self.tx.encode::<CanFrame>(&Message::EmergencyStop(stop));

@@ -208,11 +208,12 @@ fn index(bus: Bus) -> usize {
 
 /// The wheel torques of a period's RPDOs (target torque, bytes 2-3, per mille of the
 /// emulated drive's rated torque), once all four came.
-fn rpdo_torques(frames: &[CanFrame]) -> Option<[f32; 4]> {
-    use can_protocol::canopen::{decode, Message};
+fn rpdo_torques<'a>(frames: impl Iterator<Item = &'a CanFrame>) -> Option<[f32; 4]> {
     let mut tau = [None; 4];
     for f in frames {
-        if let Ok(Message::Rpdo(_, node, data)) = decode(f) {
+        if let Ok(can_protocol::canopen::Message::Rpdo(_, node, data)) =
+            can_protocol::canopen::decode(f)
+        {
             let drive = can_protocol::canopen::layout::drive_at(node)? as usize;
             let b = data.as_slice();
             let per_mille = i16::from_le_bytes([*b.get(2)?, *b.get(3)?]);
@@ -288,7 +289,6 @@ pub fn simulate_bus_with(
             .zip(rig.tracking_t())
             .is_some_and(|(c, t)| t >= c.at_s);
         let mut commanded = None;
-        let mut sent = vec![];
         for b in Bus::ALL.into_iter().take(buses_used) {
             for fr in out.on(b).filter(|_| !dead) {
                 if let Ok(Decoded {
@@ -298,14 +298,13 @@ pub fn simulate_bus_with(
                 {
                     commanded = Some(c.torque_nm);
                 }
-                sent.push(*fr);
                 if let Some(bus) = buses.get_mut(index(b)) {
                     bus.send(t_sim, Origin::Controller, *fr);
                 }
             }
         }
         if sc.drive_profile == DriveProfileKind::Cia402 {
-            commanded = rpdo_torques(&sent);
+            commanded = rpdo_torques(out.frames().filter(|_| !dead));
         }
         // (Late node frames go out now too: the controller has them for its next tick.)
         let t_cmd = t_sim + rig.period() / 2.0;

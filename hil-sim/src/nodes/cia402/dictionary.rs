@@ -231,11 +231,16 @@ impl Dictionary {
 
     /// The mapping at `mapping` (0x1600 + n, 0x1A00 + n), as its sub 0 says.
     pub fn map(&self, mapping: u16) -> PdoMap {
-        let n = self.get(mapping, 0) as u8;
-        let entries: Vec<MapEntry> = (1..=n)
-            .map(|s| MapEntry::of_raw(self.get(mapping, s)))
-            .collect();
-        PdoMap::new(&entries).unwrap_or_default()
+        let n = usize::from(self.get(mapping, 0) as u8);
+        if n > 8 {
+            // no map has more (the SDO server refuses such a count)
+            return PdoMap::default();
+        }
+        let mut entries = [MapEntry::default(); 8];
+        for (s, e) in (1..).zip(entries.iter_mut().take(n)) {
+            *e = MapEntry::of_raw(self.get(mapping, s));
+        }
+        PdoMap::new(entries.get(..n).unwrap_or(&[])).unwrap_or_default()
     }
 
     /// The SDO server: the response to a request. A write is checked for the entry, its access,

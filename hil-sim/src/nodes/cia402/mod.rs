@@ -22,7 +22,8 @@ use can_protocol::canopen::cia402::{next_state, State};
 use can_protocol::canopen::objects as obj;
 use can_protocol::canopen::pdo::sign_extend;
 use can_protocol::canopen::{
-    decode, encode, Emcy, Message, NmtCommand, NmtState, NodeId, PdoData, PdoNumber,
+    decode, encode, Emcy, Message, NmtCommand, NmtState, NodeId, PdoData, PdoNumber, SdoAbort,
+    SdoRequest, SdoResponse,
 };
 use can_protocol::{CanFrame, Drive};
 
@@ -152,7 +153,15 @@ impl Cia402DriveNode {
         self.consumer_timed_out = false;
         self.syncs = 0;
         self.next_heartbeat_s = f64::INFINITY;
+        self.publish_statusword();
         self.send(Message::Heartbeat(self.node, NmtState::BootUp));
+    }
+
+    /// The statusword of the drive's state into the dictionary, before anything reads it (an
+    /// SDO upload, a TPDO).
+    fn publish_statusword(&mut self) {
+        let word = u32::from(self.state.statusword());
+        self.dictionary.set(obj::STATUSWORD, 0, word);
     }
 
     fn cut_torque(&mut self) {
@@ -233,15 +242,18 @@ impl Cia402DriveNode {
             }
             Message::SdoRequest(to, request) if to == self.node && nmt != NmtState::Stopped => {
                 let refused = self.refuse.filter(|r| {
-                    matches!(request, can_protocol::canopen::SdoRequest::Download { index, sub, .. } if (index, sub) == *r)
+                    matches!(request, SdoRequest::Download { index, sub, .. } if (index, sub) == *r)
                 });
                 let response = match (refused, request) {
-                    (Some((index, sub)), _) => Some(can_protocol::canopen::SdoResponse::Abort {
+                    (Some((index, sub)), _) => Some(SdoResponse::Abort {
                         index,
                         sub,
-                        code: can_protocol::canopen::SdoAbort::LocalControl,
+                        code: SdoAbort::LocalControl,
                     }),
-                    (None, r) => self.dictionary.serve(&r),
+                    (None, r) => {
+                        self.publish_statusword();
+                        self.dictionary.serve(&r)
+                    }
                 };
                 if let Some(r) = response {
                     self.send(Message::SdoResponse(self.node, r));
@@ -314,11 +326,10 @@ impl Cia402DriveNode {
                 && self.syncs.is_multiple_of(every);
             if due {
                 let map = self.dictionary.map(obj::TPDO_MAPPING + k);
-                let values: Vec<u32> = map
-                    .entries()
-                    .iter()
-                    .map(|e| self.dictionary.get(e.index, e.sub))
-                    .collect();
+                let mut values = [0u32; 8];
+                for (v, e) in values.iter_mut().zip(map.entries()) {
+                    *v = self.dictionary.get(e.index, e.sub);
+                }
                 self.send(Message::Tpdo(p, self.node, map.pack(&values)));
             }
         }
@@ -327,8 +338,8 @@ impl Cia402DriveNode {
     /// The statusword and the actual values, into the dictionary (what a TPDO or an SDO read
     /// gives).
     fn publish_actuals(&mut self) {
+        self.publish_statusword();
         let d = &mut self.dictionary;
-        d.set(obj::STATUSWORD, 0, u32::from(self.state.statusword()));
         let torque = (self.torque.applied_nm / NM_PER_MILLE).round() as i16;
         d.set(obj::TORQUE_ACTUAL, 0, u32::from(torque as u16));
         // velocity actual: milli-rad/s at the motor
@@ -359,9 +370,6 @@ impl Cia402DriveNode {
         if self.nmt.is_some() {
             self.timers(t);
         }
-        // the statusword as an SDO read finds it between SYNCs
-        let word = u32::from(self.state.statusword());
-        self.dictionary.set(obj::STATUSWORD, 0, word);
         if let Some(q) = self.quick_stop.as_mut() {
             let tau = q.torque(&p, self.last_speed_radps, period_s);
             self.torque.command(&p, tau.unwrap_or(0.0));
