@@ -183,18 +183,9 @@ mod mcu {
                 app.on_frame(&frame);
             }
             app.tick_into(&mut out);
-            for f in out.on(Bus::Fdcan1) {
-                if let Some(frame) = embedded_can::Frame::new(f.id(), f.data()) {
-                    // A lower-priority frame pushed out of the mailboxes is dropped.
-                    let _ = tx.fdcan1.write(&frame).await;
-                }
-            }
+            send(&mut tx.fdcan1, &out, Bus::Fdcan1).await;
             #[cfg(feature = "cia402")]
-            for f in out.on(Bus::Fdcan2) {
-                if let Some(frame) = embedded_can::Frame::new(f.id(), f.data()) {
-                    let _ = tx.fdcan2.write(&frame).await;
-                }
-            }
+            send(&mut tx.fdcan2, &out, Bus::Fdcan2).await;
             if Instant::now() > deadline {
                 app.record_overruns(1);
             }
@@ -208,6 +199,16 @@ mod mcu {
                 );
             }
             watchdog.pet();
+        }
+    }
+
+    /// The outbox's frames for `bus`, in order, to its transmit half.
+    async fn send(tx: &mut CanTx<'static>, out: &Outbox, bus: Bus) {
+        for f in out.on(bus) {
+            if let Some(frame) = embedded_can::Frame::new(f.id(), f.data()) {
+                // A lower-priority frame pushed out of the mailboxes is dropped.
+                let _ = tx.write(&frame).await;
+            }
         }
     }
 
