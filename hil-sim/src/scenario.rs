@@ -215,16 +215,22 @@ fn moved(full: &str, value: &toml::Value) -> Option<ScenarioError> {
             .iter()
             .find_map(|(k, v)| moved(&crate::bounds::join_key(full, k), v));
     }
-    let now = MOVED_KEYS.iter().find_map(|(old, new)| {
-        if old.ends_with(['.', '_']) {
-            full.strip_prefix(old).map(|rest| format!("{new}{rest}"))
-        } else {
-            (full == *old).then(|| new.to_string())
-        }
-    })?;
+    let now = renamed(&MOVED_KEYS, full)?;
     Some(ScenarioError(format!(
         "`{full}` = {value}: this key is `{now}` now (see hil-sim/scenarios/README.md)"
     )))
+}
+
+/// `key` under the first pair of `table` that names it (`(from, to)`): an entry ending in `.`
+/// or `_` renames every key it begins, any other the key itself.
+fn renamed(table: &[(&str, &str)], key: &str) -> Option<String> {
+    table.iter().find_map(|(from, to)| {
+        if from.ends_with(['.', '_']) {
+            key.strip_prefix(from).map(|rest| format!("{to}{rest}"))
+        } else {
+            (key == *from).then(|| to.to_string())
+        }
+    })
 }
 
 /// `v` as a TOML table.
@@ -760,8 +766,9 @@ impl Scenario {
 }
 
 /// controller-core's names of what it checks (`ConfigError::field`, paths in
-/// `ControllerConfig`), by prefix, and the scenario keys they come from; a field of another
-/// prefix (`vehicle.`, `traction.`) has the scenario key of its own name.
+/// `ControllerConfig`), by prefix (`dt` itself), and the scenario keys they come from (see
+/// [`renamed`]); a field of another prefix (`vehicle.`, `traction.`) has the scenario key of
+/// its own name.
 const CONTROLLER_KEYS: [(&str, &str); 5] = [
     ("dt", "control_rate_hz"),
     ("velocity.", "tuning.velocity."),
@@ -775,10 +782,7 @@ const CONTROLLER_KEYS: [(&str, &str); 5] = [
 
 /// The scenario key of a controller-core configuration field.
 fn scenario_key(field: &str) -> String {
-    CONTROLLER_KEYS
-        .iter()
-        .find_map(|(core, key)| field.strip_prefix(core).map(|rest| format!("{key}{rest}")))
-        .unwrap_or_else(|| field.to_string())
+    renamed(&CONTROLLER_KEYS, field).unwrap_or_else(|| field.to_string())
 }
 
 /// Overlays `user` onto `base`, naming the first key that `base` does not have or whose type
