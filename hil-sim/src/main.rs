@@ -51,7 +51,7 @@ enum Command {
         #[arg(long, value_enum)]
         plant: Option<PlantModel>,
         /// What the drives speak [default: the scenario's, native]: cia402 puts two CANopen
-        /// drives on each of two buses (in-process only so far).
+        /// drives on each of two buses (over SocketCAN: `--can` and `--can2`).
         #[arg(long, value_enum)]
         drive_profile: Option<DriveProfileKind>,
         /// Seed of the measurement noise, 0 to 2^63 - 1 (what a TOML file holds).
@@ -73,6 +73,10 @@ enum Command {
         /// or firmware-host) instead of in-process.
         #[arg(long)]
         can: Option<String>,
+        /// With `--drive-profile cia402` and `--can`: FDCAN2's interface (the drives FR and RR;
+        /// `--can` is FDCAN1's: FL, RL, the pose sensor and the host).
+        #[arg(long, requires = "can")]
+        can2: Option<String>,
         #[arg(long, value_enum, default_value_t = Pacing::Lockstep)]
         clock: Pacing,
     },
@@ -184,6 +188,7 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             no_plots,
             transport,
             can,
+            can2,
             clock,
         } => {
             let mut sc = match &scenario {
@@ -214,8 +219,14 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             if can.is_some() && transport == Transport::Direct {
                 return Err("--can needs the bus: drop --transport direct".into());
             }
-            if let Some(iface) = &can {
-                firmware_linux::socket::check_name(iface).map_err(|e| format!("--can {e}"))?;
+            for (flag, iface) in [("--can", &can), ("--can2", &can2)] {
+                if let Some(iface) = iface {
+                    firmware_linux::socket::check_name(iface).map_err(|e| format!("{flag} {e}"))?;
+                }
+            }
+            let ifaces: Vec<&str> = can.iter().chain(&can2).map(String::as_str).collect();
+            if !ifaces.is_empty() {
+                hil_sim::transport::socketcan::check_ifaces(sc.drive_profile, &ifaces)?;
             }
             check_out(&out)?;
             let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
@@ -245,9 +256,10 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                 }
                 (json, run.summary.diverged)
             } else {
-                let run = match &can {
-                    Some(iface) => simulate_socket(&sc, iface, clock, &keep, progress)?,
-                    None => simulate_bus_with(&sc, clock, &keep, progress)?,
+                let run = if ifaces.is_empty() {
+                    simulate_bus_with(&sc, clock, &keep, progress)?
+                } else {
+                    simulate_socket(&sc, &ifaces, clock, &keep, progress)?
                 };
                 let summary = BusSummary {
                     tracking: &run.summary,

@@ -3,16 +3,18 @@
 //! `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)`, optionally under SCHED_FIFO, and reports
 //! deadline overruns and period jitter.
 //!
-//! `firmware-host --can vcan0 [--rate 1000] [--fifo 80] [--duration 60]`
+//! `firmware-host --can vcan0 [--rate 1000] [--fifo 80] [--duration 60]`, or with CiA 402
+//! drives on two buses `firmware-host --drive-profile cia402 --can vcan0 --can2 vcan1`.
 
 use std::io::ErrorKind;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use can_protocol::{decode, Decoded, Message};
+use can_protocol::canopen::{self, layout, PdoNumber};
+use can_protocol::{decode, Decoded, Drive, Message};
 use clap::Parser;
-use firmware::{App, AppConfig};
+use firmware::{App, AppConfig, Cia402Config, DriveProfile};
 use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Socket};
 
 use firmware_linux::clock::{self, Clock, Jitter};
@@ -21,9 +23,17 @@ use firmware_linux::clock::{self, Clock, Jitter};
 #[derive(Parser, Debug)]
 #[command(version, about)]
 struct Args {
-    /// CAN interface, e.g. vcan0 or can0.
+    /// CAN interface, e.g. vcan0 or can0: FDCAN1's bus (every native drive; with CiA 402
+    /// drives FL and RL, with the pose sensor and the host).
     #[arg(long)]
     can: String,
+    /// What the drives speak: native (can-protocol, four drives on --can) or cia402 (CANopen
+    /// CiA 402, FL and RL on --can, FR and RR on --can2).
+    #[arg(long, default_value = "native", value_parser = ["native", "cia402"])]
+    drive_profile: String,
+    /// With --drive-profile cia402: FDCAN2's interface, e.g. vcan1.
+    #[arg(long)]
+    can2: Option<String>,
     /// Control rate, Hz (the controller's step follows it).
     #[arg(long, allow_negative_numbers = true, default_value_t = 1000.0)]
     rate: f64,
@@ -37,8 +47,10 @@ struct Args {
     #[arg(long, allow_negative_numbers = true, default_value_t = 1.0)]
     report_every: f64,
     /// realtime: tick on the wall clock (default); lockstep: tick when the period's feedback
-    /// of all four drives has arrived, or 20 ms after the first of it (a drive may be silent),
-    /// for a simulator slower than real time (`hil-sim --can IFACE --clock lockstep`).
+    /// of all four drives has arrived (a native feedback frame, a CiA 402 TPDO1), or 20 ms
+    /// after the period's first frame (a drive may be silent); after a period without all
+    /// four (CiA 402 drives before their start, or stopped, send none), 2 ms after the last
+    /// frame. For a simulator slower than real time (`hil-sim --can IFACE --clock lockstep`).
     #[arg(long, default_value = "realtime", value_parser = ["realtime", "lockstep"])]
     clock: String,
     /// Also write the final counts as JSON to this file.
@@ -51,54 +63,89 @@ const LOCKSTEP_WINDOW: Duration = Duration::from_millis(20);
 /// In lockstep, the longest wait for any feedback before ticking anyway (the safety rules
 /// then count the missing periods).
 const LOCKSTEP_IDLE: Duration = Duration::from_millis(200);
+/// In lockstep, after a period without every drive's feedback: the quiet that ends a period
+/// (the simulator's frames of a period come together).
+const LOCKSTEP_QUIET: Duration = Duration::from_millis(2);
 
-/// Waits for one lockstep period's frames, giving each to the application.
+/// The drive whose period feedback `frame` is: a native feedback frame, a CiA 402 TPDO1.
+fn feedback_of(frame: &CanFrame) -> Option<Drive> {
+    if let Ok(Decoded {
+        message: Message::DriveFeedback(f),
+        ..
+    }) = decode(frame)
+    {
+        return Some(f.drive);
+    }
+    match canopen::decode(frame) {
+        Ok(canopen::Message::Tpdo(PdoNumber::P1, node, _)) => layout::drive_at(node),
+        _ => None,
+    }
+}
+
+/// Waits for one lockstep period's frames on every socket, giving each to the application.
+/// `expect_all`: the last period had every drive's feedback, so this one waits for it too;
+/// else the period ends at a quiet of [`LOCKSTEP_QUIET`]. Returns whether every drive's
+/// feedback came.
 fn lockstep_period(
-    socket: &CanSocket,
+    sockets: &[CanSocket],
     app: &mut App,
     error_frames: &mut u64,
-) -> std::io::Result<()> {
+    expect_all: bool,
+) -> std::io::Result<bool> {
     let begin = Instant::now();
     let mut first: Option<Instant> = None;
+    let mut last = begin;
     let mut seen = [false; 4];
     loop {
-        match socket.read_frame() {
-            Ok(CanFrame::Error(_)) => *error_frames += 1,
-            Ok(frame) => {
-                app.on_frame(&frame);
-                if let Ok(Decoded {
-                    message: Message::DriveFeedback(f),
-                    ..
-                }) = decode(&frame)
-                {
-                    seen[f.drive as usize] = true;
-                    first.get_or_insert_with(Instant::now);
+        let mut read_any = false;
+        for socket in sockets {
+            match socket.read_frame() {
+                Ok(CanFrame::Error(_)) => *error_frames += 1,
+                Ok(frame) => {
+                    read_any = true;
+                    app.on_frame(&frame);
+                    last = Instant::now();
+                    first.get_or_insert(last);
+                    if let Some(d) = feedback_of(&frame) {
+                        seen[d as usize] = true;
+                    }
                 }
+                Err(e) if e.kind() == ErrorKind::WouldBlock => {}
+                Err(e) => return Err(e),
             }
-            Err(e) if e.kind() == ErrorKind::WouldBlock => {
-                let now = Instant::now();
-                let window = first.is_some_and(|t| now - t > LOCKSTEP_WINDOW);
-                if seen.iter().all(|s| *s) || window || now - begin > LOCKSTEP_IDLE {
-                    // Whatever else is already queued belongs to this period too.
-                    return drain(socket, app, error_frames);
-                }
-                std::thread::sleep(Duration::from_micros(20));
+        }
+        if !read_any {
+            let now = Instant::now();
+            let all = seen.iter().all(|s| *s);
+            let done = if expect_all {
+                all || first.is_some_and(|t| now - t > LOCKSTEP_WINDOW)
+                    || now - begin > LOCKSTEP_IDLE
+            } else {
+                all || now - last > LOCKSTEP_QUIET
+            };
+            if done {
+                // Whatever else is already queued belongs to this period too.
+                drain(sockets, app, error_frames)?;
+                return Ok(all);
             }
-            Err(e) => return Err(e),
+            std::thread::sleep(Duration::from_micros(20));
         }
     }
 }
 
-/// Gives every frame already received to the application.
-fn drain(socket: &CanSocket, app: &mut App, error_frames: &mut u64) -> std::io::Result<()> {
-    loop {
-        match socket.read_frame() {
-            Ok(CanFrame::Error(_)) => *error_frames += 1,
-            Ok(frame) => app.on_frame(&frame),
-            Err(e) if e.kind() == ErrorKind::WouldBlock => return Ok(()),
-            Err(e) => return Err(e),
+/// Gives every frame already received on every socket to the application.
+fn drain(sockets: &[CanSocket], app: &mut App, error_frames: &mut u64) -> std::io::Result<()> {
+    for socket in sockets {
+        loop {
+            match socket.read_frame() {
+                Ok(CanFrame::Error(_)) => *error_frames += 1,
+                Ok(frame) => app.on_frame(&frame),
+                Err(e) if e.kind() == ErrorKind::WouldBlock => break,
+                Err(e) => return Err(e),
+            }
         }
     }
+    Ok(())
 }
 
 static STOP: AtomicBool = AtomicBool::new(false);
@@ -145,8 +192,29 @@ fn run(args: &Args) -> Result<(), String> {
             ));
         }
     }
-    firmware_linux::socket::check_name(&args.can).map_err(|e| format!("--can {e}"))?;
-    let socket = firmware_linux::socket::open(&args.can)?;
+    let cia402 = args.drive_profile == "cia402";
+    let ifaces: Vec<&str> = match (&args.can2, cia402) {
+        (Some(can2), true) => vec![&args.can, can2],
+        (None, false) => vec![&args.can],
+        (None, true) => {
+            return Err(
+                "--drive-profile cia402 has two buses: give FDCAN2's (FR and RR) with --can2, for example vcan1"
+                    .into(),
+            )
+        }
+        (Some(can2), false) => {
+            return Err(format!(
+                "--can2 {can2}: native drives are all on --can; --can2 is for --drive-profile cia402"
+            ))
+        }
+    };
+    for (flag, iface) in ["--can", "--can2"].iter().zip(&ifaces) {
+        firmware_linux::socket::check_name(iface).map_err(|e| format!("{flag} {e}"))?;
+    }
+    let sockets = ifaces
+        .iter()
+        .map(|iface| firmware_linux::socket::open(iface))
+        .collect::<Result<Vec<_>, _>>()?;
     if let Some(priority) = args.fifo {
         clock::set_fifo(priority).map_err(|e| format!("--fifo {priority}: {e}"))?;
     }
@@ -157,6 +225,9 @@ fn run(args: &Args) -> Result<(), String> {
     let period = Duration::from_secs_f64(1.0 / args.rate);
     let mut config = AppConfig::paper();
     config.controller.dt = period.as_secs_f32();
+    if cia402 {
+        config.drives = DriveProfile::Cia402(Cia402Config::DEFAULT);
+    }
     let mut app = App::new(config);
     let mut clock = Clock::start(period);
     let mut jitter = Jitter::default();
@@ -164,33 +235,39 @@ fn run(args: &Args) -> Result<(), String> {
     let total_ticks = args.duration.map(|d| (d * args.rate).round() as u64);
     let report_ticks = ((args.report_every * args.rate).round() as u64).max(1);
     eprintln!(
-        "firmware-host: {} at {} Hz, {} clock{}",
-        args.can,
+        "firmware-host: {} drives on {} at {} Hz, {} clock{}",
+        args.drive_profile,
+        ifaces.join(" and "),
         args.rate,
         args.clock,
         args.fifo
             .map_or(String::new(), |p| format!(", SCHED_FIFO {p}"))
     );
     let lockstep = args.clock == "lockstep";
+    let mut expect_all = false;
     while !STOP.load(Ordering::Relaxed) && total_ticks.is_none_or(|n| ticks < n) {
         // Measure: every frame of the period.
         let read = if lockstep {
-            lockstep_period(&socket, &mut app, &mut error_frames)
+            lockstep_period(&sockets, &mut app, &mut error_frames, expect_all)
+                .map(|all| expect_all = all)
         } else {
             let late = clock.wait();
             jitter.add(late.lateness);
             app.record_overruns(late.missed);
-            drain(&socket, &mut app, &mut error_frames)
+            drain(&sockets, &mut app, &mut error_frames)
         };
-        read.map_err(|e| format!("reading {}: {e}", args.can))?;
+        read.map_err(|e| format!("reading {}: {e}", ifaces.join(" or ")))?;
         // Decide and act.
-        for f in app.tick().frames() {
-            let frame = CanFrame::new(f.id(), f.data())
-                .ok_or_else(|| format!("frame {:?} does not fit a CAN frame", f))?;
-            match socket.write_frame(&frame) {
-                Ok(()) => sent += 1,
-                // A full transmit queue drops the frame: the drives' watchdogs see the gap.
-                Err(_) => send_errors += 1,
+        let out = app.tick();
+        for (socket, bus) in sockets.iter().zip(layout::Bus::ALL) {
+            for f in out.on(bus) {
+                let frame = CanFrame::new(f.id(), f.data())
+                    .ok_or_else(|| format!("frame {:?} does not fit a CAN frame", f))?;
+                match socket.write_frame(&frame) {
+                    Ok(()) => sent += 1,
+                    // A full transmit queue drops the frame: the drives' watchdogs see the gap.
+                    Err(_) => send_errors += 1,
+                }
             }
         }
         ticks += 1;
@@ -212,8 +289,8 @@ fn run(args: &Args) -> Result<(), String> {
     }
     // Frames that arrived before the stop count too: a summary that left them unread would
     // miss the last ones another client sent.
-    drain(&socket, &mut app, &mut error_frames)
-        .map_err(|e| format!("reading {}: {e}", args.can))?;
+    drain(&sockets, &mut app, &mut error_frames)
+        .map_err(|e| format!("reading {}: {e}", ifaces.join(" or ")))?;
     let rx = app.rx_stats();
     println!(
         "firmware-host: {ticks} ticks, final state {} ({:?}), deadline overruns {}, period jitter mean {:.1} us max {:.1} us p99 {:.1} us, frames accepted {} rejected {} ({:?}), error frames {error_frames}, sent {sent}, send errors {send_errors}",

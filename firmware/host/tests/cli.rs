@@ -94,3 +94,33 @@ fn bad_rates_and_durations_are_named() {
         assert!(stderr.contains(needle), "{args:?}: {stderr}");
     }
 }
+
+#[test]
+fn the_bus_count_must_match_the_drive_profile() {
+    for (args, needle) in [
+        (
+            &["--drive-profile", "cia402", "--can", "vcan0"][..],
+            "give FDCAN2's (FR and RR) with --can2",
+        ),
+        (
+            &["--can", "vcan0", "--can2", "vcan1"][..],
+            "--can2 vcan1: native drives are all on --can",
+        ),
+        (
+            &[
+                "--drive-profile",
+                "cia402",
+                "--can",
+                "vcan0",
+                "--can2",
+                "a b",
+            ][..],
+            "--can2 `a b`",
+        ),
+        (&["--drive-profile", "ssmr", "--can", "vcan0"][..], "ssmr"),
+    ] {
+        let (code, stderr) = run(args);
+        assert!(matches!(code, Some(1) | Some(2)), "{args:?}: {stderr}");
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
+    }
+}

@@ -13,7 +13,6 @@ use can_protocol::CanFrame;
 use embedded_can::{Frame, Id};
 
 use crate::nodes::babbler::Babbler;
-use crate::nodes::cia402::NM_PER_MILLE;
 use crate::nodes::DriveProfileKind;
 use crate::record::Keep;
 use crate::report::{BusCounts, BusRun, Pacing};
@@ -206,24 +205,6 @@ fn index(bus: Bus) -> usize {
     }
 }
 
-/// The wheel torques of a period's RPDOs (target torque, bytes 2-3, per mille of the
-/// emulated drive's rated torque), once all four came.
-fn rpdo_torques<'a>(frames: impl Iterator<Item = &'a CanFrame>) -> Option<[f32; 4]> {
-    let mut tau = [None; 4];
-    for f in frames {
-        if let Ok(can_protocol::canopen::Message::Rpdo(_, node, data)) =
-            can_protocol::canopen::decode(f)
-        {
-            let drive = can_protocol::canopen::layout::drive_at(node)? as usize;
-            let b = data.as_slice();
-            let per_mille = i16::from_le_bytes([*b.get(2)?, *b.get(3)?]);
-            tau[drive] = Some((f64::from(per_mille) * NM_PER_MILLE) as f32);
-        }
-    }
-    let [a, b, c, d] = tau;
-    Some([a?, b?, c?, d?])
-}
-
 /// Runs the scenario through the firmware application on the in-memory bus, every row and
 /// frame kept in memory; `on_tick` is called every control period with the number of tracking
 /// ticks done.
@@ -304,7 +285,7 @@ pub fn simulate_bus_with(
             }
         }
         if sc.drive_profile == DriveProfileKind::Cia402 {
-            commanded = rpdo_torques(out.frames().filter(|_| !dead));
+            commanded = crate::nodes::cia402::rpdo_torques(out.frames().filter(|_| !dead));
         }
         // (Late node frames go out now too: the controller has them for its next tick.)
         let t_cmd = t_sim + rig.period() / 2.0;

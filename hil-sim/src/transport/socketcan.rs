@@ -10,11 +10,12 @@
 use std::io::ErrorKind;
 use std::time::{Duration, Instant};
 
-use can_protocol::canopen::NodeId;
+use can_protocol::canopen::{self, NodeId};
 use can_protocol::{decode, CanFrame, ControllerState, Decoded, Drive, Message};
 use firmware_linux::clock::Clock;
 use socketcan::{EmbeddedFrame, Socket};
 
+use crate::nodes::cia402::rpdo_torques;
 use crate::nodes::DriveProfileKind;
 use crate::record::Keep;
 use crate::report::{BusCounts, BusRun, Pacing};
@@ -96,21 +97,77 @@ pub fn serve_drive(iface: &str, node: NodeId, seconds: f64) -> Result<DriveServe
     Ok(served)
 }
 
-/// Runs the scenario against the controller node on `iface`.
+/// The buses a drive profile uses, in [`Bus::ALL`]'s order: the native drives' one, the CiA
+/// 402 drives' FDCAN1 and FDCAN2.
+pub fn buses_of(profile: DriveProfileKind) -> &'static [Bus] {
+    match profile {
+        DriveProfileKind::Native => &Bus::ALL[..1],
+        DriveProfileKind::Cia402 => &Bus::ALL,
+    }
+}
+
+/// That `ifaces` are one interface per bus of `profile`; the error names the flag to add or
+/// drop.
+pub fn check_ifaces(profile: DriveProfileKind, ifaces: &[&str]) -> Result<(), String> {
+    let buses = buses_of(profile);
+    if ifaces.len() == buses.len() {
+        return Ok(());
+    }
+    let (name, fix) = match profile {
+        DriveProfileKind::Native => ("native", "drop --can2"),
+        DriveProfileKind::Cia402 => (
+            "cia402",
+            "give FDCAN2's bus (FR and RR) with --can2, for example vcan1",
+        ),
+    };
+    Err(format!(
+        "drive_profile = {name} has {} bus(es) but {} interface(s) were given ({}): {fix}",
+        buses.len(),
+        ifaces.len(),
+        ifaces.join(", "),
+    ))
+}
+
+/// The controller's frames of one period, as the simulator reads them.
+#[derive(Default)]
+struct Period {
+    /// The native torque command, or the four drives' RPDO1 torques.
+    commanded: Option<[f32; 4]>,
+    /// The CiA 402 master's RPDOs of the period.
+    rpdos: Vec<CanFrame>,
+    /// A SYNC seen on each bus (the CiA 402 master sends it last, after the RPDOs).
+    synced: [bool; 2],
+}
+
+impl Period {
+    /// Whether the controller's period is complete: the native torque command, or a SYNC on
+    /// every bus.
+    fn done(&self, buses: &[Bus]) -> bool {
+        match buses.len() {
+            1 => self.commanded.is_some(),
+            _ => buses.iter().all(|b| self.synced[*b as usize]),
+        }
+    }
+}
+
+/// Runs the scenario against the controller node on `ifaces`, one SocketCAN interface per bus
+/// of the drive profile ([`buses_of`]): the native drives' one, or FDCAN1's and FDCAN2's.
 pub fn simulate_socket(
     sc: &Scenario,
-    iface: &str,
+    ifaces: &[&str],
     pacing: Pacing,
     keep: &Keep,
     mut on_tick: impl FnMut(u64),
 ) -> Result<BusRun, ScenarioError> {
-    if sc.drive_profile != DriveProfileKind::Native {
-        return Err(ScenarioError(
-            "drive_profile = cia402 runs in-process only so far (two buses: FDCAN1 and FDCAN2); over SocketCAN use native".into(),
-        ));
-    }
-    let socket = firmware_linux::socket::open(iface)
-        .map_err(|e| ScenarioError(format!("{e}; or run in-process without --can")))?;
+    check_ifaces(sc.drive_profile, ifaces).map_err(ScenarioError)?;
+    let buses = buses_of(sc.drive_profile);
+    let sockets = ifaces
+        .iter()
+        .map(|iface| {
+            firmware_linux::socket::open(iface)
+                .map_err(|e| ScenarioError(format!("{e}; or run in-process without --can")))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
     if sc.faults.controller_dead.is_some() {
         return Err(ScenarioError(
             "faults.controller_dead: only in-process; on a real bus, stop the controller node"
@@ -137,75 +194,102 @@ pub fn simulate_socket(
             outgoing.extend(frames.into_iter().map(|(_, f)| (Bus::Fdcan1, f)));
         }
         let stamp = |t0: Instant| t0.elapsed().as_micros() as u64;
-        for (_, f) in outgoing {
+        for (bus, f) in outgoing {
             if rng.uniform() < faults.drop_rate {
                 counts.dropped += 1;
                 continue;
             }
-            if let Some(frame) = to_socket(&f) {
-                if socket.write_frame(&frame).is_ok() {
-                    counts.sent += 1;
-                    rig.log_frame(stamp(start), iface, &f);
-                }
+            let k = bus as usize;
+            let (Some(socket), Some(frame)) = (sockets.get(k), to_socket(&f)) else {
+                continue;
+            };
+            if socket.write_frame(&frame).is_ok() {
+                counts.sent += 1;
+                rig.log_frame(stamp(start), ifaces[k], &f);
             }
         }
         // What the controller sends this period.
-        let mut commanded = None;
+        let mut period = Period::default();
         let deadline = Instant::now() + LOCKSTEP_TIMEOUT;
         if pacing == Pacing::Realtime {
             overruns += u64::from(clock.wait().missed);
         }
         loop {
-            match socket.read_frame() {
-                Ok(frame) => {
-                    let Some(mut f) = from_socket(&frame) else {
-                        continue;
-                    };
-                    rig.log_frame(stamp(start), iface, &f);
-                    if rng.uniform() < faults.corrupt_rate {
-                        f = flip_bit(&f, &mut rng);
-                        counts.corrupted += 1;
-                    }
-                    rig.receive(Bus::Fdcan1, &f);
-                    match decode(&f) {
-                        Ok(Decoded {
-                            message: Message::TorqueCommand(c),
-                            ..
-                        }) => commanded = Some(c.torque_nm),
-                        // The 10 Hz status lags; once tracking is seen, Ready is stale.
-                        Ok(Decoded {
-                            message: Message::ControllerStatus(s),
-                            ..
-                        }) if !(state == ControllerState::Tracking
-                            && s.state == ControllerState::Ready) =>
-                        {
-                            state = s.state;
-                        }
+            let mut read_any = false;
+            for (k, (socket, iface)) in sockets.iter().zip(ifaces).enumerate() {
+                let bus = buses[k];
+                let frame = match socket.read_frame() {
+                    Ok(frame) => frame,
+                    Err(e) if e.kind() == ErrorKind::WouldBlock => continue,
+                    Err(e) => return Err(ScenarioError(format!("reading {iface}: {e}"))),
+                };
+                read_any = true;
+                let Some(mut f) = from_socket(&frame) else {
+                    continue;
+                };
+                rig.log_frame(stamp(start), iface, &f);
+                if rng.uniform() < faults.corrupt_rate {
+                    f = flip_bit(&f, &mut rng);
+                    counts.corrupted += 1;
+                }
+                rig.receive(bus, &f);
+                if sc.drive_profile == DriveProfileKind::Cia402 {
+                    match canopen::decode(&f) {
+                        Ok(canopen::Message::Sync) => period.synced[k] = true,
+                        Ok(canopen::Message::Rpdo(..)) => period.rpdos.push(f),
                         _ => {}
                     }
                 }
-                Err(e) if e.kind() == ErrorKind::WouldBlock => {
-                    let lockstep_wait = pacing == Pacing::Lockstep && commanded.is_none();
-                    if !lockstep_wait || Instant::now() > deadline {
-                        break;
+                match decode(&f) {
+                    Ok(Decoded {
+                        message: Message::TorqueCommand(c),
+                        ..
+                    }) if bus == Bus::Fdcan1 => period.commanded = Some(c.torque_nm),
+                    // The 10 Hz status lags; once tracking is seen, Ready is stale.
+                    Ok(Decoded {
+                        message: Message::ControllerStatus(s),
+                        ..
+                    }) if !(state == ControllerState::Tracking
+                        && s.state == ControllerState::Ready) =>
+                    {
+                        state = s.state;
                     }
-                    std::thread::sleep(Duration::from_micros(50));
+                    _ => {}
                 }
-                Err(e) => return Err(ScenarioError(format!("reading {iface}: {e}"))),
+            }
+            if !read_any {
+                let lockstep_wait = pacing == Pacing::Lockstep && !period.done(buses);
+                if !lockstep_wait || Instant::now() > deadline {
+                    break;
+                }
+                std::thread::sleep(Duration::from_micros(50));
             }
         }
-        silent_periods = if commanded.is_some() {
+        if sc.drive_profile == DriveProfileKind::Cia402 {
+            period.commanded = rpdo_torques(period.rpdos.iter());
+        }
+        silent_periods = if period.done(buses) {
             0
         } else {
             silent_periods + 1
         };
         if pacing == Pacing::Lockstep && silent_periods >= LOCKSTEP_GIVE_UP {
             return Err(ScenarioError(format!(
-                "no torque command on {iface} for {LOCKSTEP_GIVE_UP} periods of {} ms: is the \
-                 controller node (the board or firmware-host) running?",
-                LOCKSTEP_TIMEOUT.as_millis()
+                "no {} on {} for {LOCKSTEP_GIVE_UP} periods of {} ms: is the controller node \
+                 (the board or firmware-host{}) running?",
+                match sc.drive_profile {
+                    DriveProfileKind::Native => "torque command",
+                    DriveProfileKind::Cia402 => "SYNC",
+                },
+                ifaces.join(" and "),
+                LOCKSTEP_TIMEOUT.as_millis(),
+                match sc.drive_profile {
+                    DriveProfileKind::Native => "",
+                    DriveProfileKind::Cia402 => " --drive-profile cia402",
+                },
             )));
         }
+        let commanded = period.commanded;
         // Tracking starts with the first torque command after the host's start: the status
         // would tell only up to 100 ms later.
         let first_command = commanded.is_some_and(|tau| tau.iter().any(|t| *t != 0.0));

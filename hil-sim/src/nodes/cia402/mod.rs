@@ -33,6 +33,24 @@ use dictionary::{Dictionary, GEAR_RATIO, RATED_TORQUE_MNM};
 /// Wheel torque of 1 per mille of the rated motor torque, N m.
 pub const NM_PER_MILLE: f64 = RATED_TORQUE_MNM as f64 / 1e6 * GEAR_RATIO;
 
+/// The wheel torques of a period's RPDOs (target torque, bytes 2-3, per mille of the
+/// emulated drive's rated torque), once all four came.
+pub fn rpdo_torques<'a>(frames: impl Iterator<Item = &'a CanFrame>) -> Option<[f32; 4]> {
+    let mut tau = [None; 4];
+    for f in frames {
+        if let Ok(can_protocol::canopen::Message::Rpdo(_, node, data)) =
+            can_protocol::canopen::decode(f)
+        {
+            let drive = can_protocol::canopen::layout::drive_at(node)? as usize;
+            let b = data.as_slice();
+            let per_mille = i16::from_le_bytes([*b.get(2)?, *b.get(3)?]);
+            tau[drive] = Some((f64::from(per_mille) * NM_PER_MILLE) as f32);
+        }
+    }
+    let [a, b, c, d] = tau;
+    Some([a?, b?, c?, d?])
+}
+
 /// What the drive's last EMCY said, and when.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EmcySent {
