@@ -117,6 +117,52 @@ def main(out, dbc_path):
           f"0x6041 {seen.get('statusword')}, {seen.get('tpdos')} TPDOs to the master ({tpdos} TPDO1 "
           f"and {syncs} SYNC frames in candump), drive {served}, error {str(seen.get('error'))[-300:]}")
 
+    # CiA 402 drives on two buses: our master (firmware-host) and our emulated drives (hil-sim)
+    # over vcan0 (FL node 1, RL node 2) and vcan1 (FR node 3, RR node 4).
+    pos, head, text = steady("cia402")
+    fw = load(out, "cia402", "fw.json", {})
+    ticks = fw.get("ticks", 0)
+    msgs = frames(out, "cia402")
+    problems = []
+    for bus, nodes in [("vcan0", (1, 2)), ("vcan1", (3, 4))]:
+        on = [m for m in msgs if m.channel == bus and not m.is_extended_id]
+
+        def n_of(cob, data=None):
+            return sum(1 for m in on if m.arbitration_id == cob
+                       and (data is None or bytes(m.data) == data))
+
+        # SYNC every period from power-up; the controller's heartbeat every 20 ms
+        if not ticks or not 0.95 * ticks <= n_of(0x080) <= ticks + 1:
+            problems.append(f"{bus}: {n_of(0x080)} SYNCs in {ticks} periods")
+        if n_of(0x705, b"\x05") < ticks // 20 - 1:
+            problems.append(f"{bus}: {n_of(0x705)} controller heartbeats")
+        for n in nodes:
+            requests, answers = n_of(0x600 + n), n_of(0x580 + n)
+            counts = {"NMT start": n_of(0x000, bytes([1, n])), "SDO requests": requests,
+                      "TPDO1": n_of(0x180 + n), "RPDO1": n_of(0x200 + n),
+                      "heartbeats": n_of(0x700 + n)}
+            if (counts["NMT start"] != 1 or requests < 15 or answers != requests
+                    or counts["TPDO1"] < 0.9 * ticks or counts["RPDO1"] < 0.9 * ticks
+                    or counts["heartbeats"] < 5):
+                problems.append(f"{bus} node {n}: {counts}, {answers} SDO answers")
+    check("cia402 drives on vcan0 + vcan1: circle converges at p = 0.875; NMT start, SDO "
+          "configuration, SYNC every period, RPDO1/TPDO1 and heartbeats on both buses",
+          ran("cia402") and pos <= 0.02 and head <= 0.02 and fw.get("state") == "Tracking"
+          and not problems,
+          f"{text}, firmware {fw.get('state')} {fw.get('cause')} after {ticks} periods, "
+          f"{len(msgs)} frames, {problems[:3]}")
+
+    # NMT stop-all typed with cansend on both buses: the drives quick-stop on their own (0x6007)
+    # and the firmware, which hears a frame on 0x000, stops as for any emergency stop.
+    fw = load(out, "cia402-nmt-stop", "fw.json", {})
+    ok, text = stopped("cia402-nmt-stop", 1.0, 0.2)
+    stops = sum(1 for m in frames(out, "cia402-nmt-stop")
+                if m.arbitration_id == 0 and bytes(m.data) == b"\x02\x00")
+    check("cansend NMT stop-all on both buses -> the cia402 drives brake to standstill",
+          ran("cia402-nmt-stop") and ok and stops == 2 and fw.get("cause") == "EmergencyStop"
+          and fw.get("state") == "SafeStop",
+          f"{stops} NMT stop-all frames, {text}, firmware {fw.get('state')} {fw.get('cause')}")
+
     passed = sum(results)
     print(f"vcan HIL: {passed} passed, {len(results) - passed} failed")
     return 0 if passed == len(results) else 1

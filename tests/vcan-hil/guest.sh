@@ -18,30 +18,40 @@ while read -r m; do
 done < "$order"
 # Without its modules no case can run: the host reports the lines above.
 [ $failed = 0 ] || poweroff -f
-ip link add dev vcan0 type vcan && ip link set up vcan0
+# vcan0: FDCAN1's bus (every native drive; CiA 402 drives FL and RL); vcan1: FDCAN2's (CiA 402
+# drives FR and RR)
+for i in vcan0 vcan1; do ip link add dev $i type vcan && ip link set up $i; done
 
-# after_tracking PERIODS: returns once the controller's status reports Tracking and PERIODS
-# torque commands (control periods) have followed it: the same point of the run however fast
-# this guest is. ControllerStatus is 0x060, its state the high nibble of byte 1 (Tracking = 4);
-# the torque command is 0x010.
+# after_tracking PERIODS [PERIOD_ID]: returns once the controller's status reports Tracking and
+# PERIODS control periods have followed it, counted by the frame the controller sends once a
+# period on vcan0 (the torque command 0x010; the SYNC 0x080 with CiA 402 drives): the same point
+# of the run however fast this guest is. ControllerStatus is 0x060, its state the high nibble
+# of byte 1 (Tracking = 4).
 after_tracking() {
-    candump -L vcan0,060:7FF,010:7FF | awk -v n="$1" '
+    id=${2:-010}
+    candump -L vcan0,060:7FF,$id:7FF | awk -v n="$1" -v id="$id" '
         { split($3, f, "#") }
         f[1] == "060" && substr(f[2], 3, 1) == "4" { tracking = 1 }
-        tracking && f[1] == "010" && ++seen >= n { exit }'
+        tracking && f[1] == id && ++seen >= n { exit }'
 }
 
-# case NAME SCENARIO [EXTRA]: firmware-host, candump and hil-sim on vcan0; EXTRA is a shell
+# case NAME SCENARIO [EXTRA] [PROFILE]: firmware-host, candump and hil-sim on vcan0 (and vcan1
+# with PROFILE cia402, which the scenario's drive_profile must say too); EXTRA is a shell
 # command run alongside (a third-party client).
 case_run() {
-    name=$1 scenario=$2 extra=${3:-}
+    name=$1 scenario=$2 extra=${3:-} profile=${4:-native}
     out=/out/$name
     mkdir -p "$out"
     echo "vcan HIL: running $name"
-    candump -L vcan0 > "$out/candump.log" &
+    began=$(date +%s)
+    buses="--can vcan0" dumped=vcan0
+    [ "$profile" = cia402 ] && buses="--can vcan0 --can2 vcan1" dumped="vcan0 vcan1"
+    # shellcheck disable=SC2086 # one interface name a word
+    candump -L $dumped > "$out/candump.log" &
     dump=$!
     if [ "${BREAK:-}" != no-firmware ]; then
-        firmware-host --can vcan0 --clock lockstep --summary "$out/fw.json" > "$out/fw.log" 2>&1 &
+        # shellcheck disable=SC2086
+        firmware-host --drive-profile "$profile" $buses --clock lockstep --summary "$out/fw.json" > "$out/fw.log" 2>&1 &
         fw=$!
     fi
     if [ -n "$extra" ]; then
@@ -50,7 +60,8 @@ case_run() {
         (eval "$extra") > "$out/extra.log" 2>&1 &
         ex=$!
     fi
-    hil-sim run --can vcan0 --clock lockstep --scenario "/scen/$scenario.toml" --no-plots --out "$out" > "$out/sim.log" 2>&1
+    # shellcheck disable=SC2086
+    hil-sim run $buses --clock lockstep --scenario "/scen/$scenario.toml" --no-plots --out "$out" > "$out/sim.log" 2>&1
     echo $? > "$out/sim.rc"
     # The third client stops first, for good, so that every frame it sent is queued at the
     # firmware (which drains its socket before its summary) and in candump.
@@ -68,7 +79,7 @@ case_run() {
     wait $dump
     # What an EXTRA left waiting (a case that never reached tracking) ends with its case.
     killall -q candump cangen 2>/dev/null
-    echo "vcan HIL: $name: simulator exit $(cat "$out/sim.rc"), firmware exit $(cat "$out/fw.rc" 2>/dev/null)"
+    echo "vcan HIL: $name: simulator exit $(cat "$out/sim.rc"), firmware exit $(cat "$out/fw.rc" 2>/dev/null) ($(( $(date +%s) - began )) s)"
     [ "$(cat "$out/sim.rc")" = 0 ] || tail -n 3 "$out/sim.log"
 }
 
@@ -80,6 +91,12 @@ case_run estop estop "after_tracking 2000 && exec cansend vcan0 000#06"
 # Garbage at 500 frames/s (wall clock): random extended IDs, lengths and data, from 2 s of
 # tracking on.
 case_run garbage garbage "after_tracking 2000 && exec cangen vcan0 -e -g 2 -I r -L r -D r"
+# CiA 402 drives on two buses: the paper circle at p = 0.875 (the master configures the
+# emulated drives by SDO, starts them and drives them by SYNC and PDOs), and NMT stop-all typed
+# with can-utils on both buses 2 s into tracking, which stops the drives without the controller.
+case_run cia402 cia402 "" cia402
+case_run cia402-nmt-stop cia402-nmt-stop \
+    "after_tracking 2000 080 && cansend vcan0 000#0200 && exec cansend vcan1 000#0200" cia402
 
 # The Python canopen package as the master of our emulated CiA 402 drive (node 1): it loads the
 # drive's EDS, reads by SDO, maps a TPDO, starts the node and counts the TPDOs on its SYNCs.
