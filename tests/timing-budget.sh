@@ -3,7 +3,8 @@
 # on_frame for one cycle's frames plus its tick, over 1,200 varied cycles) built for
 # thumbv7em-none-eabihf and run on QEMU's mps2-an386 with exact instruction counting.
 # Fails when max > 8500 (the ceiling: 10 % of the 1 ms period of the 170 MHz STM32G474 at 2
-# cycles per instruction), max/min > 1.25 (near-constant time), or max is more than 5 % away from
+# cycles per instruction; 4000 for the CiA 402 step, which issue 13 asks for), max/min > 1.25
+# (near-constant time), or max is more than 5 % away from
 # the committed baseline (a change that moves the cost must commit the new figure: the
 # regression guard): baseline-max with native drives, baseline-max-cia402 with CiA 402 drives. Installs qemu-system-arm (apt-get) if missing.
 set -euo pipefail
@@ -15,8 +16,8 @@ rustup target add thumbv7em-none-eabihf >/dev/null 2>&1
 
 # the board's App with native drives, then with CiA 402 drives (--features cia402), each against
 # its own committed baseline
-measure() { # FEATURES BASELINE-FILE
-    local features=$1 baseline_file=$2 status=0 out line min median max baseline
+measure() { # FEATURES BASELINE-FILE CEILING
+    local features=$1 baseline_file=$2 ceiling=$3 status=0 out line min median max baseline
     cargo build --release --quiet $features
     out=$(timeout 300 cargo run --release --quiet $features 2>&1) || status=$?
     echo "$out"
@@ -27,9 +28,8 @@ measure() { # FEATURES BASELINE-FILE
     line=$(grep '^control_step instructions:' <<<"$out") || { echo "timing budget: FAILED (no result line)"; return 1; }
     read -r min median max < <(sed -E 's/.*min=([0-9]+) median=([0-9]+) max=([0-9]+).*/\1 \2 \3/' <<<"$line")
     baseline=$(tr -dc 0-9 < "$baseline_file")
-    awk -v min="$min" -v max="$max" -v base="$baseline" -v file="$baseline_file" 'BEGIN {
+    awk -v min="$min" -v max="$max" -v base="$baseline" -v file="$baseline_file" -v ceiling="$ceiling" 'BEGIN {
         ratio = max / min
-        ceiling = 8500
         fits = max <= ceiling && ratio <= 1.25
         drift = max > base * 1.05 ? "over" : (max < base * 0.95 ? "under" : "")
         printf "timing budget: max %d <= %d and max/min %.3f <= 1.25: %s\n", max, ceiling, ratio, fits ? "ok" : "FAILED"
@@ -41,6 +41,6 @@ measure() { # FEATURES BASELINE-FILE
     }'
 }
 status=0
-measure "" baseline-max || status=1
-measure "--features cia402" baseline-max-cia402 || status=1
+measure "" baseline-max 8500 || status=1
+measure "--features cia402" baseline-max-cia402 4000 || status=1
 exit $status

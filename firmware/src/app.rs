@@ -382,12 +382,16 @@ impl App {
     /// One received frame. A frame that fails decoding or the counter check is dropped and
     /// counted; any frame on the emergency-stop ID stops the robot, decoded or not.
     pub fn on_frame(&mut self, frame: &impl Frame) {
-        if matches!(frame.id(), Id::Standard(s) if s.as_raw() == id::EMERGENCY_STOP) {
+        let raw = match frame.id() {
+            Id::Standard(s) => Some(s.as_raw()),
+            Id::Extended(_) => None,
+        };
+        if raw == Some(id::EMERGENCY_STOP) {
             self.emergency_stop = true;
         }
         let now = self.ticks;
         // CANopen's connections are 0x080 and up; can-protocol's own IDs are under it.
-        let canopen = matches!(frame.id(), Id::Standard(s) if s.as_raw() >= 0x080);
+        let canopen = raw.is_some_and(|r| r >= 0x080);
         if let (Some(master), true) = (self.master.as_mut(), canopen) {
             match master.on_frame(frame) {
                 Some(Seen::Feedback {

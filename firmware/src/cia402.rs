@@ -18,10 +18,11 @@ use can_protocol::canopen::cia402::{Command, State as State402};
 use can_protocol::canopen::layout::{self, config_step, Bus, ConfigStep, Expect};
 use can_protocol::canopen::sdo::{SdoClient, SdoDone, SdoError};
 use can_protocol::canopen::{
-    decode, encode, Message, NmtCommand, NmtState, NodeId, PdoData, PdoNumber, SdoAbort,
+    decode, encode, Function, Message, NmtCommand, NmtState, NodeId, PdoNumber, SdoAbort,
     SdoRequest, SdoResponse,
 };
 use can_protocol::{CanFrame, Drive, DriveState};
+use embedded_can::{Frame, Id, StandardId};
 
 /// The CiA 402 profile's settings: what the firmware must know of its drives.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -87,15 +88,19 @@ enum Phase {
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Link {
     drive: Drive,
+    /// Its bus, and its RPDO1's identifier.
+    bus: Bus,
+    rpdo1: Option<StandardId>,
     phase: Phase,
     sdo: SdoClient,
     /// Periods the outstanding SDO request has waited.
     waited: u32,
     /// Times the current step's request timed out.
     retried: u8,
-    /// 0x6076, mN m at the motor, once read.
-    rated_torque_mnm: u32,
-    /// The 0x6072 limit, per mille of it: set with the rated torque.
+    /// Per mille of 0x6076 (the rated torque at the motor) per N m at the wheel, once 0x6076
+    /// is read.
+    per_mille_per_nm: f32,
+    /// The 0x6072 limit, per mille of the rated torque: set with it.
     max_per_mille: u16,
     /// The last statusword's state.
     state: Option<State402>,
@@ -154,11 +159,13 @@ pub struct Cia402Master {
     start_with: NmtCommand,
     /// The control period, s.
     dt: f32,
+    /// The SYNC frame, sent every period on each bus.
+    sync: Option<CanFrame>,
 }
 
 /// The statusword and velocity of a TPDO1 as `pdo::TPDO1` maps it: bytes 0-1, 4-7 of 8.
-fn tpdo1(data: &PdoData) -> Option<(u16, i32)> {
-    let &[s0, s1, _, _, v0, v1, v2, v3] = data.as_slice() else {
+fn tpdo1(data: &[u8]) -> Option<(u16, i32)> {
+    let &[s0, s1, _, _, v0, v1, v2, v3] = data else {
         return None;
     };
     Some((
@@ -172,11 +179,15 @@ impl Cia402Master {
     pub fn new(config: Cia402Config, dt: f32) -> Self {
         let link = |drive: Drive| Link {
             drive,
+            bus: Bus::of(drive),
+            rpdo1: StandardId::new(
+                Function::Rpdo(PdoNumber::P1, layout::drive_node(drive)).cob_id(),
+            ),
             phase: Phase::Booting,
             sdo: SdoClient::new(layout::drive_node(drive)),
             waited: 0,
             retried: 0,
-            rated_torque_mnm: 0,
+            per_mille_per_nm: 0.0,
             max_per_mille: 0,
             state: None,
             emcy: None,
@@ -194,6 +205,7 @@ impl Cia402Master {
             asked_torque: false,
             start_with: NmtCommand::ResetCommunication,
             dt,
+            sync: encode(&Message::Sync).ok(),
         }
     }
 
@@ -247,15 +259,22 @@ impl Cia402Master {
     /// is taken only when it is plausible: a statusword of a CiA 402 state, a wheel speed within
     /// its bound and within what the wheel can gain since the last one; a statusword in Fault
     /// counts when a second TPDO or an EMCY confirms it (a drive's fault sends both).
-    pub fn on_frame(&mut self, frame: &impl embedded_can::Frame) -> Option<Seen> {
-        let (c, dt) = (self.config, self.dt);
-        let now = self.ticks;
+    pub fn on_frame(&mut self, frame: &impl Frame) -> Option<Seen> {
+        // TPDO1, four in every period, straight from the frame's bytes
+        let Id::Standard(id) = frame.id() else {
+            return None;
+        };
+        if let Some(Function::Tpdo(PdoNumber::P1, node)) = Function::of_cob_id(id.as_raw()) {
+            return (!frame.is_remote_frame())
+                .then(|| self.on_tpdo1(node, frame.data()))
+                .flatten();
+        }
+        let c = self.config;
         let m = decode(frame).ok()?;
         let (drive, l) = match m {
             Message::Heartbeat(node, _)
             | Message::Emcy(node, _)
-            | Message::SdoResponse(node, _)
-            | Message::Tpdo(_, node, _) => {
+            | Message::SdoResponse(node, _) => {
                 let d = layout::drive_at(node)?;
                 (d, self.links.get_mut(d as usize)?)
             }
@@ -279,61 +298,69 @@ impl Cia402Master {
                 on_sdo(l, r, &c);
                 None
             }
-            Message::Tpdo(PdoNumber::P1, _, data) => {
-                let plausible = tpdo1(&data).and_then(|(status, velocity)| {
-                    let state = State402::of_statusword(status).ok()?;
-                    let speed = velocity as f32 / (c.velocity_units_per_radps * c.gear_ratio);
-                    let gain = l.speed.map_or(f32::INFINITY, |(s, at)| {
-                        (speed - s).abs() / (now.wrapping_sub(at).max(1) as f32)
-                    });
-                    let ok = speed.abs() <= c.max_wheel_speed_radps
-                        && (gain.is_infinite() || gain <= c.max_wheel_accel_radps2 * dt);
-                    ok.then_some((state, speed))
-                });
-                let Some((state, speed)) = plausible else {
-                    self.rejected = self.rejected.saturating_add(1);
-                    return None;
-                };
-                let faulty = state.drive_state() == DriveState::Fault;
-                let confirmed = !faulty || l.fault_pending || l.emcy.is_some();
-                l.fault_pending = faulty && !confirmed;
-                let state = match (confirmed, l.state) {
-                    (false, Some(before)) => before,
-                    _ => state,
-                };
-                l.state = Some(state);
-                l.speed = Some((speed, now));
-                let out = self.asked_torque && state != State402::OperationEnabled;
-                l.dropped_out = if out {
-                    l.dropped_out.saturating_add(1)
-                } else {
-                    0
-                };
-                Some(Seen::Feedback {
-                    drive,
-                    state: state.drive_state(),
-                    speed_radps: speed,
-                })
-            }
             _ => None,
         }
     }
 
-    /// A wheel torque in per mille of a drive's rated torque `rated_mnm`; `None` outside what
-    /// its 0x6072 limit `max` carries (never clamped).
-    fn per_mille(&self, rated_mnm: u32, max: u16, tau_nm: f32) -> Option<i16> {
-        let p = tau_nm / self.config.gear_ratio / rated_mnm as f32 * 1e6;
-        (p.is_finite() && p.abs() <= f32::from(max) + 0.5).then(|| (p + 0.5 * p.signum()) as i16)
+    /// A TPDO1 of `node` with the bytes `data`, taken when plausible.
+    fn on_tpdo1(&mut self, node: NodeId, data: &[u8]) -> Option<Seen> {
+        let (c, dt, now) = (self.config, self.dt, self.ticks);
+        let drive = layout::drive_at(node)?;
+        let l = self.links.get_mut(drive as usize)?;
+        let plausible = tpdo1(data).and_then(|(status, velocity)| {
+            let state = State402::of_statusword(status).ok()?;
+            let speed = velocity as f32 / (c.velocity_units_per_radps * c.gear_ratio);
+            let gain = l.speed.map_or(f32::INFINITY, |(s, at)| {
+                (speed - s).abs() / (now.wrapping_sub(at).max(1) as f32)
+            });
+            let ok = speed.abs() <= c.max_wheel_speed_radps
+                && (gain.is_infinite() || gain <= c.max_wheel_accel_radps2 * dt);
+            ok.then_some((state, speed))
+        });
+        let Some((state, speed)) = plausible else {
+            self.rejected = self.rejected.saturating_add(1);
+            return None;
+        };
+        let faulty = state.drive_state() == DriveState::Fault;
+        let confirmed = !faulty || l.fault_pending || l.emcy.is_some();
+        l.fault_pending = faulty && !confirmed;
+        let state = match (confirmed, l.state) {
+            (false, Some(before)) => before,
+            _ => state,
+        };
+        l.state = Some(state);
+        l.speed = Some((speed, now));
+        let out = self.asked_torque && state != State402::OperationEnabled;
+        l.dropped_out = if out {
+            l.dropped_out.saturating_add(1)
+        } else {
+            0
+        };
+        Some(Seen::Feedback {
+            drive,
+            state: state.drive_state(),
+            speed_radps: speed,
+        })
+    }
+
+    /// A wheel torque in per mille of a drive's rated torque, `per_nm` per mille per N m;
+    /// `None` outside what its 0x6072 limit `max` carries (never clamped).
+    fn per_mille(per_nm: f32, max: u16, tau_nm: f32) -> Option<i16> {
+        let p = tau_nm * per_nm;
+        // to the nearest (`as i32` is one saturating conversion; NaN fails the range check)
+        let rounded = if p < 0.0 { p - 0.5 } else { p + 0.5 } as i32;
+        let fits = p.abs() <= f32::from(max) + 0.5;
+        fits.then(|| i16::try_from(rounded).ok()).flatten()
     }
 
     /// This period's frames, `push(bus, frame)` in the order they go out on each bus.
     pub fn tick(&mut self, ask: Ask, mut push: impl FnMut(Bus, CanFrame)) {
         self.asked_torque = matches!(ask, Ask::Torque(_));
-        let mut send = |bus: Bus, m: Message| {
+        fn send(push: &mut impl FnMut(Bus, CanFrame), bus: Bus, m: Message) {
             if let Ok(f) = encode::<CanFrame>(&m) {
                 push(bus, f);
             }
-        };
+        }
         if self.ticks == 0 {
             // Every node from the start, whatever it did before: a boot-up before this one
             // does not count, the one after it starts the drive's configuration.
@@ -342,7 +369,7 @@ impl Cia402Master {
                     command: self.start_with,
                     node: None,
                 };
-                send(bus, reset);
+                send(&mut push, bus, reset);
             }
             for l in &mut self.links {
                 l.phase = Phase::Booting;
@@ -350,22 +377,21 @@ impl Cia402Master {
         }
         for k in 0..self.links.len() {
             let Some(&Link {
-                drive,
+                bus,
+                rpdo1,
                 phase,
                 state,
-                rated_torque_mnm,
+                per_mille_per_nm,
                 max_per_mille,
                 ..
             }) = self.links.get(k)
             else {
                 continue;
             };
-            let bus = Bus::of(drive);
-            let node = layout::drive_node(drive);
             match phase {
                 Phase::Configuring { step } => {
                     if let Some(m) = self.configure(k, step) {
-                        send(bus, m);
+                        send(&mut push, bus, m);
                     }
                 }
                 Phase::Started => {
@@ -376,8 +402,7 @@ impl Cia402Master {
                         Ask::Disable => (Some(Command::DisableVoltage), None),
                     };
                     let target = match tau {
-                        Some(t) => self
-                            .per_mille(rated_torque_mnm, max_per_mille, t)
+                        Some(t) => Self::per_mille(per_mille_per_nm, max_per_mille, t)
                             .unwrap_or_else(|| {
                                 self.torque_out_of_range = true;
                                 0
@@ -387,8 +412,9 @@ impl Cia402Master {
                     let word = command.map_or(Command::DisableVoltage.word(), Command::word);
                     let [c0, c1] = word.to_le_bytes();
                     let [t0, t1] = target.to_le_bytes();
-                    if let Some(data) = PdoData::new(&[c0, c1, t0, t1]) {
-                        send(bus, Message::Rpdo(PdoNumber::P1, node, data));
+                    // RPDO1 as `pdo::RPDO1` maps it: controlword, target torque
+                    if let Some(f) = rpdo1.and_then(|id| CanFrame::new(id, &[c0, c1, t0, t1])) {
+                        push(bus, f);
                     }
                 }
                 Phase::Booting | Phase::Failed(_) => {}
@@ -398,9 +424,12 @@ impl Cia402Master {
             .ticks
             .is_multiple_of(u32::from(layout::MASTER_HEARTBEAT_MS));
         for bus in Bus::ALL {
-            send(bus, Message::Sync);
+            if let Some(f) = self.sync {
+                push(bus, f);
+            }
             if beat {
                 send(
+                    &mut push,
                     bus,
                     Message::Heartbeat(NodeId::MASTER, NmtState::Operational),
                 );
@@ -483,7 +512,7 @@ fn on_sdo(l: &mut Link, r: SdoResponse, c: &Cia402Config) {
                 Expect::Any => true,
             };
             if expect == Expect::RatedTorque {
-                l.rated_torque_mnm = value;
+                l.per_mille_per_nm = 1e6 / (c.gear_ratio * value as f32);
                 l.max_per_mille = max_torque_per_mille(c, value);
             }
             ok.then_some(())
@@ -498,4 +527,35 @@ fn on_sdo(l: &mut Link, r: SdoResponse, c: &Cia402Config) {
         Ok(()) => Phase::Configuring { step: step + 1 },
         Err(f) => Phase::Failed(f),
     };
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Cia402Master as M;
+
+    #[test]
+    fn a_torque_goes_to_the_nearest_per_mille_within_the_limit_and_is_never_clamped() {
+        // 50:1 and a 500 mN m rated motor: 1 N m at the wheel is 40 per mille
+        let per_nm = 1e6 / (50.0 * 500.0);
+        for (tau, max, want) in [
+            (1.0, 3000, Some(40)),
+            (-1.0, 3000, Some(-40)),
+            (0.0124, 3000, Some(0)),
+            (0.0126, 3000, Some(1)),
+            (-0.0126, 3000, Some(-1)),
+            (75.0, 3000, Some(3000)),
+            // 3004 per mille: past the drive's 0x6072 limit, refused rather than clamped
+            (75.1, 3000, None),
+            (-75.1, 3000, None),
+            (819.18, 32767, Some(32767)),
+            // 32767.5 rounds to 32768, which INTEGER16 cannot carry
+            (819.1875, 32767, None),
+            (1e6, 32767, None),
+            (f32::NAN, 32767, None),
+            (f32::INFINITY, 32767, None),
+            (f32::NEG_INFINITY, 32767, None),
+        ] {
+            assert_eq!(M::per_mille(per_nm, max, tau), want, "{tau} N m, max {max}");
+        }
+    }
 }
