@@ -15,7 +15,7 @@
 //! cannot carry.
 
 use can_protocol::canopen::cia402::{Command, State as State402};
-use can_protocol::canopen::layout::{self, config_step, Bus, ConfigStep, Expect};
+use can_protocol::canopen::layout::{self, config_step, Bus, ConfigStep, Expect, LostController};
 use can_protocol::canopen::sdo::{SdoClient, SdoDone, SdoError};
 use can_protocol::canopen::{
     decode, encode, Function, Message, NmtCommand, NmtState, NodeId, PdoNumber, SdoAbort,
@@ -42,6 +42,8 @@ pub struct Cia402Config {
     pub max_wheel_speed_radps: f32,
     /// Nor is a wheel speed that changed faster than this since the last one taken, rad/s^2.
     pub max_wheel_accel_radps2: f32,
+    /// What each drive does by itself when it loses the controller (0x6007).
+    pub lost_controller: LostController,
 }
 
 impl Cia402Config {
@@ -57,6 +59,7 @@ impl Cia402Config {
         // paper's 0.1 kg m^2 inertia... and the robot's quarter mass is ~400 rad/s^2: 2000
         max_wheel_speed_radps: 45.0,
         max_wheel_accel_radps2: 2000.0,
+        lost_controller: LostController::QuickStop,
     };
 }
 
@@ -465,7 +468,8 @@ impl Cia402Master {
             }
             return Some(abort);
         }
-        let request = match config_step(link.drive, usize::from(step), link.max_per_mille) {
+        let lost = self.config.lost_controller;
+        let request = match config_step(link.drive, usize::from(step), link.max_per_mille, lost) {
             Some(ConfigStep::Read { index, sub, .. }) => SdoRequest::Upload { index, sub },
             Some(ConfigStep::Write(r)) => r,
             None => {
@@ -503,7 +507,10 @@ fn on_sdo(l: &mut Link, r: SdoResponse, c: &Cia402Config) {
         abort: abort.code(),
     };
     let (index, sub) = r.entry();
-    let outcome = match (l.sdo.answer(r), config_step(l.drive, usize::from(step), 0)) {
+    let outcome = match (
+        l.sdo.answer(r),
+        config_step(l.drive, usize::from(step), 0, c.lost_controller),
+    ) {
         (Ok(SdoDone::Uploaded(v)), Some(ConfigStep::Read { expect, .. })) => {
             let value = v.as_u32();
             let ok = match expect {

@@ -35,6 +35,10 @@ pub struct Scenario {
     pub plant: PlantSection,
     /// What the drives speak: `native` (can-protocol) or `cia402` (CANopen, two buses).
     pub drive_profile: crate::nodes::DriveProfileKind,
+    /// What CiA 402 drives do by themselves when they lose the controller (0x6007, which the
+    /// master writes): `quick-stop` (brake to standstill on their own ramp, then disable) or
+    /// `torque-off` (disable at once: the robot coasts).
+    pub on_lost_controller: can_protocol::canopen::layout::LostController,
     /// The controller's nominal vehicle model; the plant is this, perturbed.
     pub vehicle: VehicleParams,
     pub drive: DriveParams,
@@ -407,6 +411,7 @@ impl Scenario {
                 tyre: TyreParams::DEFAULT,
             },
             drive_profile: crate::nodes::DriveProfileKind::Native,
+            on_lost_controller: Default::default(),
             vehicle: paper.vehicle,
             drive: DriveParams::DEFAULT,
             tuning: Tuning::PAPER,
@@ -546,7 +551,10 @@ impl Scenario {
     /// The checks that involve more than one key.
     fn cross_check(&self) -> Result<(), ScenarioError> {
         let f = &self.faults;
+        let torque_off =
+            self.on_lost_controller == can_protocol::canopen::layout::LostController::TorqueOff;
         let cia402_only = [
+            ("on_lost_controller = \"torque-off\"", torque_off),
             ("faults.drive_reboot", f.drive_reboot.is_some()),
             (
                 "faults.drive_heartbeat_lost",
@@ -558,7 +566,7 @@ impl Scenario {
         let native = self.drive_profile == crate::nodes::DriveProfileKind::Native;
         if let Some((key, _)) = cia402_only.iter().find(|(_, set)| *set && native) {
             return err(format!(
-                "{key}: a fault of CiA 402 drives; set drive_profile = \"cia402\" (or --drive-profile cia402)"
+                "{key}: for CiA 402 drives only; set drive_profile = \"cia402\" (or --drive-profile cia402)"
             ));
         }
         if let Some(b) = f.drive_late_boot.filter(|b| b.boot_at_s >= STARTUP_LIMIT_S) {

@@ -4,7 +4,7 @@
 //! the time their mechanism allows.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
-use can_protocol::canopen::layout::{self, MASTER_HEARTBEAT_MS};
+use can_protocol::canopen::layout::{self, LostController, MASTER_HEARTBEAT_MS};
 use can_protocol::{ControllerState, Drive, DriveFault, DriveState};
 use hil_sim::nodes::DriveProfileKind;
 use hil_sim::report::{BusRun, Pacing, What};
@@ -413,5 +413,45 @@ fn a_host_reset_from_safe_stop_starts_over_and_is_ignored_while_tracking_on_eith
             "{profile:?}: {:?}",
             states(&r)
         );
+    }
+}
+
+#[test]
+fn torque_off_on_a_lost_controller_cuts_every_drive_within_its_rpdo_deadline_and_the_quick_stop_stops_shorter(
+) {
+    for preset in ["paper-circle", "line"] {
+        for p in [0.0, 0.875] {
+            for file in ["controller-dead", "emergency-stop"] {
+                let what = format!("{file} on {preset} at p = {p}");
+                let mut sc = cia402(Some(file), preset, p);
+                let braked = run(&sc);
+                sc.on_lost_controller = LostController::TorqueOff;
+                let r = run(&sc);
+                // the RPDO deadline (5 ms) and the period in which the drive notices it; an NMT
+                // stop acts in its own period
+                let deadline = 0.005 + PERIOD_S + 1e-9;
+                let zero = r.report.time_to_zero_torque_s;
+                assert!(zero.is_some_and(|z| z <= deadline), "{what}: {zero:?}");
+                let disabled = drive_events_after(&r, 5.0, DriveState::Disabled);
+                assert_eq!(disabled.len(), 4, "{what}: {:?}", r.report.events);
+                assert!(
+                    disabled.iter().all(|(_, dt, _)| *dt <= deadline),
+                    "{what}: {disabled:?}"
+                );
+                // the braking drives (the default) hold torque until the wheels stand still,
+                // and stop the robot in less distance than the coasting ones
+                let (coast, brake) = (r.report.stop.unwrap(), braked.report.stop.unwrap());
+                assert!(
+                    braked.report.time_to_zero_torque_s.unwrap_or(f64::INFINITY) > deadline,
+                    "{what}: {:?}",
+                    braked.report.time_to_zero_torque_s
+                );
+                assert!(brake.time_to_standstill_s.is_some(), "{what}: {brake:?}");
+                assert!(
+                    brake.distance_m < coast.distance_m,
+                    "{what}: braked {brake:?}, coasting {coast:?}"
+                );
+            }
+        }
     }
 }

@@ -15,6 +15,36 @@ use crate::bus_load::{worst_case_bits, IdRange, Share};
 use crate::Drive;
 use core::fmt;
 
+/// What a drive does by itself when it loses the controller: its RPDO deadline passes, the
+/// controller's heartbeat stops, or an NMT stop takes it out of Operational (0x6007, the abort
+/// connection option code, which the master writes).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "kebab-case")
+)]
+pub enum LostController {
+    /// Quick stop (0x6007 = 3): the drive brakes its wheel down its own quick-stop ramp
+    /// (0x605A = 2) to standstill, then disables. The robot stops within a bounded distance
+    /// without any help.
+    #[default]
+    QuickStop,
+    /// Disable voltage (0x6007 = 2): torque off at once and Switch On Disabled. The wheels
+    /// coast: for a robot whose holding brakes close when its drives disable.
+    TorqueOff,
+}
+
+impl LostController {
+    /// Its 0x6007 value.
+    pub const fn abort_connection(self) -> i16 {
+        match self {
+            Self::QuickStop => super::objects::ABORT_QUICK_STOP,
+            Self::TorqueOff => super::objects::ABORT_DISABLE_VOLTAGE,
+        }
+    }
+}
+
 /// One of the board's CAN buses that the drives are on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -303,11 +333,17 @@ pub fn pdo_configs(drive: Drive) -> [super::pdo::PdoConfig; 3] {
 pub const MAX_CONFIG_STEPS: usize = 4 + 3 * super::pdo::PdoConfig::MAX_WRITES + 7;
 
 /// The `k`-th step of configuring `drive` (`None` past the last), `max_torque_per_mille` the
-/// 0x6072 limit (the firmware's torque limit over the rated torque it read in step 3):
-/// identify it (0x1000, 0x1018, 0x6076), map its PDOs, cyclic synchronous torque, the torque
-/// limit, the quick stop by ramp, the quick stop on a lost connection, Stopped on a
-/// communication error, the controller's heartbeat consumed, its own heartbeat produced.
-pub fn config_step(drive: Drive, k: usize, max_torque_per_mille: u16) -> Option<ConfigStep> {
+/// 0x6072 limit (the firmware's torque limit over the rated torque it read in step 3), `lost`
+/// what it does without the controller: identify it (0x1000, 0x1018, 0x6076), map its PDOs,
+/// cyclic synchronous torque, the torque limit, the quick stop by ramp, `lost` on a lost
+/// connection, Stopped on a communication error, the controller's heartbeat consumed, its own
+/// heartbeat produced.
+pub fn config_step(
+    drive: Drive,
+    k: usize,
+    max_torque_per_mille: u16,
+    lost: LostController,
+) -> Option<ConfigStep> {
     use super::objects as o;
     use super::sdo::SdoValue;
     use super::SdoRequest;
@@ -346,7 +382,7 @@ pub fn config_step(drive: Drive, k: usize, max_torque_per_mille: u16) -> Option<
                 3 => write(
                     o::ABORT_CONNECTION,
                     0,
-                    SdoValue::u16(o::ABORT_QUICK_STOP as u16),
+                    SdoValue::u16(lost.abort_connection() as u16),
                 ),
                 4 => write(o::ERROR_BEHAVIOUR, 1, SdoValue::u8(o::ERROR_TO_STOPPED)),
                 5 => write(o::HEARTBEAT_CONSUMER, 1, SdoValue::u32(consumer)),

@@ -25,7 +25,7 @@ pub const RPDO_MAPPING: u16 = 0x1600;
 pub const TPDO_COMMUNICATION: u16 = 0x1800;
 /// 0x1A00 + n TPDO mapping (sub 0 count, 1-8 entries).
 pub const TPDO_MAPPING: u16 = 0x1A00;
-/// 0x6007 abort connection option code (INTEGER16; 3 = quick stop).
+/// 0x6007 abort connection option code (INTEGER16; 2 = disable voltage, 3 = quick stop).
 pub const ABORT_CONNECTION: u16 = 0x6007;
 /// 0x603F error code (UNSIGNED16): the drive's last error.
 pub const ERROR_CODE: u16 = 0x603F;
@@ -58,6 +58,9 @@ pub const TORQUE_OFFSET: u16 = 0x60B2;
 pub const MODE_CST: i8 = 10;
 /// 0x6007 value: quick stop on a lost connection.
 pub const ABORT_QUICK_STOP: i16 = 3;
+/// 0x6007 value: disable voltage on a lost connection (torque off at once, Switch On
+/// Disabled).
+pub const ABORT_DISABLE_VOLTAGE: i16 = 2;
 /// 0x1029 sub 1 value: a communication error takes the node to Stopped.
 pub const ERROR_TO_STOPPED: u8 = 2;
 /// Transmission type: synchronous, on every SYNC.

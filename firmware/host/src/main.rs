@@ -11,6 +11,7 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use can_protocol::canopen::layout::LostController;
 use can_protocol::canopen::{self, layout, PdoNumber};
 use can_protocol::{decode, Decoded, Drive, Message};
 use clap::Parser;
@@ -34,6 +35,10 @@ struct Args {
     /// With --drive-profile cia402: FDCAN2's interface, e.g. vcan1.
     #[arg(long)]
     can2: Option<String>,
+    /// With --drive-profile cia402: what each drive does by itself when it loses this node
+    /// (0x6007): quick-stop (brake to standstill, then disable) or torque-off (disable at once).
+    #[arg(long, default_value = "quick-stop", value_parser = ["quick-stop", "torque-off"])]
+    on_lost_controller: String,
     /// Control rate, Hz (the controller's step follows it).
     #[arg(long, allow_negative_numbers = true, default_value_t = 1000.0)]
     rate: f64,
@@ -208,6 +213,12 @@ fn run(args: &Args) -> Result<(), String> {
             ))
         }
     };
+    if !cia402 && args.on_lost_controller != "quick-stop" {
+        return Err(format!(
+            "--on-lost-controller {}: for --drive-profile cia402 only (native drives quick-stop on their own watchdog)",
+            args.on_lost_controller
+        ));
+    }
     for (flag, iface) in ["--can", "--can2"].iter().zip(&ifaces) {
         firmware_linux::socket::check_name(iface).map_err(|e| format!("{flag} {e}"))?;
     }
@@ -226,7 +237,13 @@ fn run(args: &Args) -> Result<(), String> {
     let mut config = AppConfig::paper();
     config.controller.dt = period.as_secs_f32();
     if cia402 {
-        config.drives = DriveProfile::Cia402(Cia402Config::DEFAULT);
+        config.drives = DriveProfile::Cia402(Cia402Config {
+            lost_controller: match args.on_lost_controller.as_str() {
+                "torque-off" => LostController::TorqueOff,
+                _ => LostController::QuickStop,
+            },
+            ..Cia402Config::DEFAULT
+        });
     }
     let mut app = App::new(config);
     let mut clock = Clock::start(period);

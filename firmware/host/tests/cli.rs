@@ -118,6 +118,23 @@ fn the_bus_count_must_match_the_drive_profile() {
             "--can2 `a b`",
         ),
         (&["--drive-profile", "ssmr", "--can", "vcan0"][..], "ssmr"),
+        (
+            &["--can", "vcan0", "--on-lost-controller", "torque-off"][..],
+            "for --drive-profile cia402 only",
+        ),
+        (
+            &[
+                "--drive-profile",
+                "cia402",
+                "--can",
+                "vcan0",
+                "--can2",
+                "vcan1",
+                "--on-lost-controller",
+                "coast",
+            ][..],
+            "coast",
+        ),
     ] {
         let (code, stderr) = run(args);
         assert!(matches!(code, Some(1) | Some(2)), "{args:?}: {stderr}");

@@ -234,6 +234,7 @@ pub fn simulate_bus_with(
         DriveProfileKind::Cia402 => {
             app_config.drives = DriveProfile::Cia402(Cia402Config {
                 tau_max_nm: sc.drive.tau_max_nm as f32,
+                lost_controller: sc.on_lost_controller,
                 ..Cia402Config::DEFAULT
             });
             2

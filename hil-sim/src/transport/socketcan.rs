@@ -168,6 +168,13 @@ pub fn simulate_socket(
                 .map_err(|e| ScenarioError(format!("{e}; or run in-process without --can")))
         })
         .collect::<Result<Vec<_>, _>>()?;
+    if sc.on_lost_controller != Default::default() {
+        return Err(ScenarioError(
+            "on_lost_controller: the controller node's master writes it to the drives; on a real \
+             bus give it there (firmware-host --on-lost-controller torque-off)"
+                .into(),
+        ));
+    }
     if sc.faults.controller_dead.is_some() {
         return Err(ScenarioError(
             "faults.controller_dead: only in-process; on a real bus, stop the controller node"

@@ -4,7 +4,7 @@
 
 use super::*;
 use can_protocol::canopen::cia402::Command;
-use can_protocol::canopen::layout::{self, config_step, ConfigStep};
+use can_protocol::canopen::layout::{self, config_step, ConfigStep, LostController};
 use can_protocol::canopen::sdo::{SdoClient, SdoDone, SdoValue};
 use can_protocol::canopen::{SdoAbort, SdoRequest};
 
@@ -72,7 +72,7 @@ impl Bench {
     /// Every configuration step of the master, each answered.
     fn configure(&mut self) {
         for k in 0..layout::MAX_CONFIG_STEPS {
-            let Some(step) = config_step(Drive::Fl, k, 3000) else {
+            let Some(step) = config_step(Drive::Fl, k, 3000, LostController::QuickStop) else {
                 break;
             };
             let r = match step {
