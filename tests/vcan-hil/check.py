@@ -44,9 +44,9 @@ def main(out, dbc_path):
         pos, head = s["steady_rms_pos_err_m"], s["steady_rms_heading_err_rad"]
         return pos, head, f"steady RMS {pos:.4f} m, {head:.4f} rad"
 
-    for case in ["nominal", "perturbed"]:
-        pos, head, text = steady(case)
-        check(f"{case} circle converges", ran(case) and pos <= 0.02 and head <= 0.02, text)
+    # (the circle at p = 0.875 is the cia402 case's, below)
+    pos, head, text = steady("nominal")
+    check("nominal circle converges", ran("nominal") and pos <= 0.02 and head <= 0.02, text)
 
     def stopped(case, k, max_turn):
         """The simulator's stop report (from the plant's true motion, from the stop's first

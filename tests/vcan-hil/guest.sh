@@ -84,7 +84,6 @@ case_run() {
 }
 
 case_run nominal nominal
-case_run perturbed perturbed
 case_run drive-silent drive-silent
 # A stop typed with can-utils, 2 s of tracking into the run.
 case_run estop estop "after_tracking 2000 && exec cansend vcan0 000#06"
