@@ -163,6 +163,32 @@ def main(out, dbc_path):
           and fw.get("state") == "SafeStop",
           f"{stops} NMT stop-all frames, {text}, firmware {fw.get('state')} {fw.get('cause')}")
 
+    # Our master against canopen's LocalNode: what each node holds once configured, as our
+    # master must write it (firmware/README.md, "Setting up a real drive"), and the RPDO1s that
+    # canopen decodes with the mapping our master wrote.
+    drives = load(out, "canopen-drives", "drives.json", {}) or {}
+    fw = load(out, "canopen-drives", "fw.json", {}) or {}
+    want = {"6060:0": 10, "605A:0": 2, "6007:0": 3, "1029:1": 2, "1016:1": 5 << 16 | 60,
+            "1017:0": 100, "1400:2": 1, "1400:5": 5, "1600:0": 2, "1600:1": 0x60400010,
+            "1600:2": 0x60710010, "1800:2": 1, "1A00:0": 3, "1A00:1": 0x60410010,
+            "1A00:2": 0x60770010, "1A00:3": 0x606C0020, "1801:2": 100, "1A01:0": 1,
+            "1A01:1": 0x60640020}
+    problems = []
+    for n in (1, 2, 3, 4):
+        got = (drives.get("nodes") or {}).get(str(n), {})
+        objects = dict(got.get("objects", {}))
+        node_want = dict(want, **{"1400:1": 0x200 + n, "1800:1": 0x180 + n, "1801:1": 0x280 + n})
+        wrong = {k: (objects.get(k), v) for k, v in node_want.items() if objects.get(k) != v}
+        if wrong or not objects.get("6072:0") or got.get("rpdos", 0) < 50 \
+                or got.get("rpdo1_cob_id") != 0x200 + n or got.get("rpdo_values") != [[0, 0]]:
+            problems.append(f"node {n}: wrong (got, want) {wrong}, 0x6072 {objects.get('6072:0')}, "
+                            f"{got.get('rpdos')} RPDO1s {got.get('rpdo_values')}")
+    check("our master configures and starts canopen 2.4.1's LocalNode drives on vcan0 + vcan1",
+          "error" not in drives and drives.get("operational") == [1, 2, 3, 4] and not problems
+          and load(out, "canopen-drives", "fw.rc") == "0" and "DriveConfig" not in str(fw.get("cause")),
+          f"Operational {drives.get('operational')}, firmware {fw.get('state')} {fw.get('cause')}, "
+          f"{problems[:2]}, error {str(drives.get('error'))[-300:]}")
+
     passed = sum(results)
     print(f"vcan HIL: {passed} passed, {len(results) - passed} failed")
     return 0 if passed == len(results) else 1

@@ -116,6 +116,29 @@ kill -INT $dump
 wait $dump
 echo "vcan HIL: canopen: drive exit $(cat /out/canopen/drive.rc), master $(head -c 300 /out/canopen/master.json 2>/dev/null)"
 
+# The other way round: our firmware master (firmware-host, at 100 Hz: Python in this guest is
+# slow) configures and starts four CiA 402 drives that canopen's LocalNode emulates, nodes 1, 2
+# on vcan0 and 3, 4 on vcan1, from our EDS.
+mkdir -p /out/canopen-drives
+echo "vcan HIL: running canopen-drives"
+candump -L vcan0 vcan1 > /out/canopen-drives/candump.log &
+dump=$!
+PYTHONHOME=/usr PYTHONPATH=/pylib python3 /scen/canopen_drives.py /scen/cia402-drive.eds \
+    /out/canopen-drives/drives.json /tmp/drives-ready 60 > /out/canopen-drives/drives.log 2>&1 &
+drives=$!
+for i in $(seq 600); do [ -f /tmp/drives-ready ] && break; sleep 0.1; done
+firmware-host --drive-profile cia402 --can vcan0 --can2 vcan1 --rate 100 --duration 90 \
+    --summary /out/canopen-drives/fw.json > /out/canopen-drives/fw.log 2>&1 &
+fw=$!
+wait $drives
+kill -INT $fw
+wait $fw
+echo $? > /out/canopen-drives/fw.rc
+sleep 0.2
+kill -INT $dump
+wait $dump
+echo "vcan HIL: canopen-drives: firmware exit $(cat /out/canopen-drives/fw.rc), drives $(head -c 300 /out/canopen-drives/drives.json 2>/dev/null)"
+
 for i in 1 2 3 4 5 6 7 8 9 10; do [ -b /dev/vda ] && break; sleep 0.2; done
 if [ -b /dev/vda ]; then
     cd /out && tar cf /dev/vda .
