@@ -484,10 +484,10 @@ impl Cia402Master {
     }
 }
 
-/// The 0x6072 limit, per mille of a rated torque `rated_mnm`, that `c.tau_max_nm` at the
-/// wheel is (0 when it does not fit the object).
-fn max_torque_per_mille(c: &Cia402Config, rated_mnm: u32) -> u16 {
-    let per_mille = c.tau_max_nm / c.gear_ratio / rated_mnm as f32 * 1e6;
+/// The 0x6072 limit that `c.tau_max_nm` at the wheel is, `per_nm` per mille of the rated
+/// torque per N m (0 when it does not fit the object).
+fn max_torque_per_mille(c: &Cia402Config, per_nm: f32) -> u16 {
+    let per_mille = c.tau_max_nm * per_nm;
     if per_mille.is_finite() && (1.0..=32767.0).contains(&per_mille) {
         per_mille as u16
     } else {
@@ -520,7 +520,7 @@ fn on_sdo(l: &mut Link, r: SdoResponse, c: &Cia402Config) {
             };
             if expect == Expect::RatedTorque {
                 l.per_mille_per_nm = 1e6 / (c.gear_ratio * value as f32);
-                l.max_per_mille = max_torque_per_mille(c, value);
+                l.max_per_mille = max_torque_per_mille(c, l.per_mille_per_nm);
             }
             ok.then_some(())
                 .ok_or(fail(index, sub, SdoAbort::DeviceIncompatible))

@@ -197,8 +197,9 @@ pub const IFACES: [&str; 2] = ["sim0", "sim1"];
 /// The interface name of the native profile's one bus.
 pub const IFACE: &str = IFACES[0];
 
-/// The index of a bus in [`IFACES`].
-fn index(bus: Bus) -> usize {
+/// The index of a bus in [`IFACES`], and of its socket in [`super::socketcan`]: FDCAN1's 0,
+/// FDCAN2's 1.
+pub(crate) fn index(bus: Bus) -> usize {
     match bus {
         Bus::Fdcan1 => 0,
         Bus::Fdcan2 => 1,

@@ -23,6 +23,7 @@ use crate::rig::{ControllerView, Ending, Rig};
 use crate::rng::Rng;
 use crate::scenario::{Scenario, ScenarioError};
 use crate::transport::link::flip_bit;
+use crate::transport::memory::index;
 use can_protocol::canopen::layout::Bus;
 
 /// How long a lockstep period waits for the controller's command.
@@ -145,7 +146,7 @@ impl Period {
     fn done(&self, buses: &[Bus]) -> bool {
         match buses.len() {
             1 => self.commanded.is_some(),
-            _ => buses.iter().all(|b| self.synced[*b as usize]),
+            _ => buses.iter().all(|b| self.synced[index(*b)]),
         }
     }
 }
@@ -206,7 +207,7 @@ pub fn simulate_socket(
                 counts.dropped += 1;
                 continue;
             }
-            let k = bus as usize;
+            let k = index(bus);
             let (Some(socket), Some(frame)) = (sockets.get(k), to_socket(&f)) else {
                 continue;
             };
