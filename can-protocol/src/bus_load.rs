@@ -41,23 +41,21 @@ pub fn frame_bits(frame: &impl Frame) -> u32 {
     }
     wire.push_bits(frame.dlc() as u32, 4);
     for &byte in frame.data() {
-        wire.push_bits(u32::from(byte), 8);
+        wire.push_byte(byte);
     }
     let crc = wire.crc;
-    wire.crc_done = true;
     wire.push_bits(u32::from(crc), 15);
     wire.bits + wire.stuffed + 13
 }
 
 /// The stuffed part of a frame, bit by bit.
-#[derive(Default)]
+#[derive(Clone, Copy, Default)]
 struct Wire {
     bits: u32,
     stuffed: u32,
     run_bit: bool,
     run: u32,
     crc: u16,
-    crc_done: bool,
 }
 
 impl Wire {
@@ -67,33 +65,172 @@ impl Wire {
         }
     }
 
+    /// The low `len` bits of `value`, MSB first: the odd bits one by one, then whole bytes
+    /// from the tables (a run is always started: the SOF starts it).
     fn push_bits(&mut self, value: u32, len: u32) {
+        let bytes = if self.run > 0 { len / 8 } else { 0 };
+        for k in (8 * bytes..len).rev() {
+            self.bit(value >> k & 1 == 1);
+        }
+        for k in (0..bytes).rev() {
+            self.push_byte((value >> (8 * k)) as u8);
+        }
+    }
+
+    /// The bits one by one: what the tables must match.
+    #[cfg(test)]
+    fn serial_bits(&mut self, value: u32, len: u32) {
         for k in (0..len).rev() {
             self.bit(value >> k & 1 == 1);
         }
     }
 
+    /// Eight bits at once, MSB first, from the two tables: what eight `bit` calls do, for a
+    /// run already started (the SOF starts it). The CRC register goes on after the CRC field
+    /// too, unread.
+    fn push_byte(&mut self, byte: u8) {
+        let hi = usize::from((self.crc >> 7) as u8 ^ byte);
+        let crc = CRC15_OF_BYTE.get(hi).copied().unwrap_or(0);
+        self.crc = ((self.crc << 8) & 0x7FFF) ^ crc;
+        let (run_bit, run, stuffed) = STUFF_OF_BYTE
+            .get(run_state(self.run_bit, self.run))
+            .and_then(|row| row.get(usize::from(byte)))
+            .copied()
+            .unwrap_or((false, 1, 0));
+        self.bits += 8;
+        self.stuffed += u32::from(stuffed);
+        self.run_bit = run_bit;
+        self.run = u32::from(run);
+    }
+
     fn bit(&mut self, bit: bool) {
-        if !self.crc_done {
-            // CRC-15/CAN, polynomial 0x4599.
-            let feedback = bit ^ (self.crc >> 14 & 1 == 1);
-            self.crc = (self.crc << 1) & 0x7FFF;
-            if feedback {
-                self.crc ^= 0x4599;
+        self.crc = crc15_bit(self.crc, bit);
+        self.bits += 1;
+        (self.run_bit, self.run, self.stuffed) =
+            stuff_bit(self.run_bit, self.run, bit, self.stuffed);
+    }
+}
+
+/// CRC-15/CAN (polynomial 0x4599) after one more bit.
+const fn crc15_bit(crc: u16, bit: bool) -> u16 {
+    let feedback = bit ^ (crc >> 14 & 1 == 1);
+    let shifted = (crc << 1) & 0x7FFF;
+    if feedback {
+        shifted ^ 0x4599
+    } else {
+        shifted
+    }
+}
+
+/// The run (its level and length) and the stuff-bit count after one more bit.
+const fn stuff_bit(run_bit: bool, run: u32, bit: bool, stuffed: u32) -> (bool, u32, u32) {
+    let run = if run > 0 && bit == run_bit {
+        run + 1
+    } else {
+        1
+    };
+    if run == 5 {
+        // The stuff bit is the opposite level and starts the next run.
+        (!bit, 1, stuffed + 1)
+    } else {
+        (bit, run, stuffed)
+    }
+}
+
+/// Index of a started run (length 1 to 4) in [`STUFF_OF_BYTE`].
+const fn run_state(run_bit: bool, run: u32) -> usize {
+    run_bit as usize * 4 + (run as usize - 1)
+}
+
+/// The CRC contribution of a byte fed to a register whose top eight bits xor to its index.
+// Indexing in a const block: out of bounds is a compile error, not a panic.
+#[allow(clippy::indexing_slicing)]
+const CRC15_OF_BYTE: [u16; 256] = {
+    let mut table = [0; 256];
+    let mut i = 0;
+    while i < 256 {
+        let mut crc = (i as u16) << 7;
+        let mut k = 0;
+        while k < 8 {
+            crc = crc15_bit(crc, false);
+            k += 1;
+        }
+        table[i] = crc;
+        i += 1;
+    }
+    table
+};
+
+/// For each started run ([`run_state`]) and byte: the run after the byte's eight bits and the
+/// stuff bits they take.
+// Indexing in a const block: out of bounds is a compile error, not a panic.
+#[allow(clippy::indexing_slicing)]
+const STUFF_OF_BYTE: [[(bool, u8, u8); 256]; 8] = {
+    let mut table = [[(false, 0, 0); 256]; 8];
+    let mut state = 0;
+    while state < 8 {
+        let mut byte = 0;
+        while byte < 256 {
+            let (mut run_bit, mut run, mut stuffed) = (state >= 4, (state % 4 + 1) as u32, 0);
+            let mut k = 8;
+            while k > 0 {
+                k -= 1;
+                (run_bit, run, stuffed) = stuff_bit(run_bit, run, byte >> k & 1 == 1, stuffed);
+            }
+            table[state][byte] = (run_bit, run as u8, stuffed as u8);
+            byte += 1;
+        }
+        state += 1;
+    }
+    table
+};
+
+#[cfg(test)]
+mod tests {
+    use super::Wire;
+
+    #[test]
+    fn a_byte_from_the_tables_is_eight_bits_one_by_one() {
+        // every byte after every prefix of up to 11 bits (every run and many CRC states)
+        for prefix_len in 1..=11u32 {
+            for prefix in 0..(1u32 << prefix_len) {
+                for byte in 0..=255u8 {
+                    let mut a = Wire::default();
+                    a.serial_bits(prefix, prefix_len);
+                    let mut b = a;
+                    a.serial_bits(u32::from(byte), 8);
+                    b.push_byte(byte);
+                    assert_eq!(
+                        (a.bits, a.stuffed, a.run_bit, a.run, a.crc),
+                        (b.bits, b.stuffed, b.run_bit, b.run, b.crc),
+                        "byte {byte:#04x} after {prefix_len} bits {prefix:#x}"
+                    );
+                }
             }
         }
-        self.bits += 1;
-        if self.run > 0 && bit == self.run_bit {
-            self.run += 1;
-        } else {
-            self.run_bit = bit;
-            self.run = 1;
-        }
-        if self.run == 5 {
-            // The stuff bit is the opposite level and starts the next run.
-            self.stuffed += 1;
-            self.run_bit = !bit;
-            self.run = 1;
+    }
+
+    #[test]
+    fn any_field_pushed_with_the_tables_is_its_bits_one_by_one() {
+        let mut x: u32 = 0x1234_5678;
+        for len in 1..=29u32 {
+            for _ in 0..2000 {
+                // xorshift32: many fields of every length after the SOF
+                x ^= x << 13;
+                x ^= x >> 17;
+                x ^= x << 5;
+                let value = x & ((1u64 << len) - 1) as u32;
+                let mut a = Wire::default();
+                a.bit(x >> 31 == 1);
+                let mut b = a;
+                a.serial_bits(value, len);
+                b.push_bits(value, len);
+                assert_eq!(
+                    (a.bits, a.stuffed, a.run_bit, a.run, a.crc),
+                    (b.bits, b.stuffed, b.run_bit, b.run, b.crc),
+                    "{len} bits {value:#x}"
+                );
+            }
         }
     }
 }

@@ -22,22 +22,31 @@ pub fn write_line(
         time_us / 1_000_000,
         time_us % 1_000_000
     )?;
-    if frame.is_extended() {
-        write!(w, "{:08X}#", raw_id(frame.id()))?;
-    } else {
-        write!(w, "{:03X}#", raw_id(frame.id()))?;
+    // hex digits one char at a time: bus.log has one line per frame, and `{:02X}` per byte
+    // through the formatting machinery was a tenth of hil-sim's run time
+    let digits = if frame.is_extended() { 8 } else { 3 };
+    let id = raw_id(frame.id());
+    for k in (0..digits).rev() {
+        w.write_char(hex(id >> (4 * k)))?;
     }
+    w.write_char('#')?;
     if frame.is_remote_frame() {
         w.write_char('R')?;
         if frame.dlc() > 0 {
-            write!(w, "{:X}", frame.dlc())?;
+            w.write_char(hex(frame.dlc() as u32))?;
         }
     } else {
-        for byte in frame.data() {
-            write!(w, "{byte:02X}")?;
+        for &byte in frame.data() {
+            w.write_char(hex(u32::from(byte >> 4)))?;
+            w.write_char(hex(u32::from(byte)))?;
         }
     }
     w.write_char('\n')
+}
+
+/// The upper-case hex digit of the low 4 bits of `v`.
+fn hex(v: u32) -> char {
+    char::from_digit(v & 0xF, 16).map_or('0', |c| c.to_ascii_uppercase())
 }
 
 /// One line of a log.
