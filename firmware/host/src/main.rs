@@ -68,8 +68,15 @@ const LOCKSTEP_WINDOW: Duration = Duration::from_millis(20);
 /// In lockstep, the longest wait for any feedback before ticking anyway (the safety rules
 /// then count the missing periods).
 const LOCKSTEP_IDLE: Duration = Duration::from_millis(200);
-/// In lockstep, after a period without every drive's feedback: the quiet that ends a period
-/// (the simulator's frames of a period come together).
+/// In lockstep, once this many periods in a row lacked a drive's feedback (a drive is silent
+/// for good), the periods end at a quiet of [`LOCKSTEP_QUIET`] instead of the window. One
+/// period alone does not: a simulator starved of its CPU for a window (a loaded VM) would
+/// otherwise put the next periods on the 2 ms quiet, lose feedback in each, and stop the robot
+/// on a feedback timeout that only the host's load made (seen once, at 2x the VM's usual run
+/// time).
+const LOCKSTEP_MISSES: u32 = 3;
+/// In lockstep, after [`LOCKSTEP_MISSES`] periods without every drive's feedback: the quiet
+/// that ends a period (the simulator's frames of a period come together).
 const LOCKSTEP_QUIET: Duration = Duration::from_millis(2);
 
 /// The drive whose period feedback `frame` is: a native feedback frame, a CiA 402 TPDO1.
@@ -88,7 +95,7 @@ fn feedback_of(frame: &CanFrame) -> Option<Drive> {
 }
 
 /// Waits for one lockstep period's frames on every socket, giving each to the application.
-/// `expect_all`: the last period had every drive's feedback, so this one waits for it too;
+/// `expect_all`: a recent period had every drive's feedback, so this one waits for it too;
 /// else the period ends at a quiet of [`LOCKSTEP_QUIET`]. Returns whether every drive's
 /// feedback came.
 fn lockstep_period(
@@ -261,12 +268,24 @@ fn run(args: &Args) -> Result<(), String> {
             .map_or(String::new(), |p| format!(", SCHED_FIFO {p}"))
     );
     let lockstep = args.clock == "lockstep";
-    let mut expect_all = false;
+    // periods in a row without every drive's feedback (none yet: wait for the drives' first)
+    let mut misses = LOCKSTEP_MISSES;
     while !STOP.load(Ordering::Relaxed) && total_ticks.is_none_or(|n| ticks < n) {
         // Measure: every frame of the period.
         let read = if lockstep {
-            lockstep_period(&sockets, &mut app, &mut error_frames, expect_all)
-                .map(|all| expect_all = all)
+            lockstep_period(
+                &sockets,
+                &mut app,
+                &mut error_frames,
+                misses < LOCKSTEP_MISSES,
+            )
+            .map(|all| {
+                misses = if all {
+                    0
+                } else {
+                    (misses + 1).min(LOCKSTEP_MISSES)
+                }
+            })
         } else {
             let late = clock.wait();
             jitter.add(late.lateness);
