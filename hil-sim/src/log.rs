@@ -5,7 +5,6 @@ use controller_core::kinematic::{KinematicOutput, RobotState};
 use controller_core::trajectory::Reference;
 use controller_core::velocity::VelocityOutput;
 use controller_core::Diagnostics;
-use std::fmt;
 
 /// One log.csv cell.
 enum Cell {
@@ -14,12 +13,14 @@ enum Cell {
     Flag(bool),
 }
 
-impl fmt::Display for Cell {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+impl Cell {
+    /// Appends the cell: a float in its shortest round-trip form (zmij: `1.0`, `1e-7`,
+    /// `NaN`), a flag as 0 or 1.
+    fn write(&self, floats: &mut zmij::Buffer, out: &mut String) {
         match self {
-            Cell::F64(x) => write!(f, "{x}"),
-            Cell::F32(x) => write!(f, "{x}"),
-            Cell::Flag(b) => write!(f, "{}", u8::from(*b)),
+            Cell::F64(x) => out.push_str(floats.format(*x)),
+            Cell::F32(x) => out.push_str(floats.format(*x)),
+            Cell::Flag(b) => out.push(if *b { '1' } else { '0' }),
         }
     }
 }
@@ -174,10 +175,12 @@ impl Row {
 
     /// Appends the CSV line of this row to `out`, without a newline.
     pub fn write_csv(&self, d: f64, out: &mut String) {
-        use std::fmt::Write as _;
+        let mut floats = zmij::Buffer::new();
         for (k, (_, cell)) in self.cells(d).iter().enumerate() {
-            let comma = if k == 0 { "" } else { "," };
-            let _ = write!(out, "{comma}{cell}");
+            if k > 0 {
+                out.push(',');
+            }
+            cell.write(&mut floats, out);
         }
     }
 }

@@ -63,7 +63,11 @@ impl Sink {
 
     fn line(&mut self, text: &str) {
         if self.error.is_none() {
-            if let Err(e) = writeln!(self.w, "{text}") {
+            let written = self
+                .w
+                .write_all(text.as_bytes())
+                .and_then(|()| self.w.write_all(b"\n"));
+            if let Err(e) = written {
                 self.error = Some(format!("cannot write {}: {e}", self.path.display()));
             }
         }

@@ -30,9 +30,13 @@ const OVER_FLOOR_RAD: f64 = 0.01;
 /// Yaw ripple on the line, rad/s.
 const RIPPLE_RADPS: f64 = 0.02;
 /// Wheel slip, m/s: the traction control's torque is gone at 0.4 m/s of slip
-/// (TractionParams::DEFAULT); a quarter more covers the speed a wheel gains in the period
-/// between its measurement and the cut.
-const SLIP_MPS: f64 = 0.5;
+/// (TractionParams::DEFAULT); past it a wheel gains at most what one control period of full
+/// torque adds before the cut reaches it, against the front tyre's peak force at p = 0:
+/// r (tau_max - r mu_peak N_front) T / i_w = 0.2 (150 - 0.2 x 0.9 x 441) 1e-3 / 0.1 = 0.14.
+/// The peak is a start transient of a switching controller: over integrators and plant steps
+/// it scatters by 0.05 m/s (0.47 to 0.52 on the line turned around); without the traction
+/// control it is 3.5 m/s.
+const SLIP_MPS: f64 = 0.54;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Transport {

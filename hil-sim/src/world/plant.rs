@@ -1,6 +1,7 @@
 //! The simulated vehicle. `full`: a planar rigid body with four spinning wheels and tyre forces
 //! (the default). `reduced`: the paper's Eq. 20 with the plant's true parameters.
-//! Both integrate with RK4 at a fixed step, in f64.
+//! Both integrate at a fixed step, in f64: the full plant with ROS2, a Rosenbrock-W method
+//! that takes the wheels' stiff spin implicitly, the reduced one with RK4.
 
 use controller_core::math::Sign;
 use controller_core::model;
@@ -128,54 +129,128 @@ fn unpack(v: &[f64; N]) -> PlantState {
     }
 }
 
-/// The state derivative of the `full` plant under wheel torques `tau` (N m).
+/// tanh from one `exp`, 1 - 2 / (e^2x + 1): within 2 ulp of 1 of the true value over all of
+/// f64 (NaN stays NaN), about half the cost of libm's `tanh`, and none past |x| = 19.1, where
+/// the formula rounds to +-1 exactly (the rolling resistance's tanh(r omega / 0.01 m/s) is
+/// there whenever the wheel turns). Its relative error near 0 is larger, but every force here
+/// is mu N tanh(.), so what counts is the absolute error: under 5e-16 of mu N.
+fn tanh(x: f64) -> f64 {
+    if x.abs() > 19.1 {
+        return x.signum();
+    }
+    1.0 - 2.0 / ((2.0 * x).exp() + 1.0)
+}
+
+/// What the `full` plant's derivative needs of its parameters, computed once per step: per
+/// wheel its position, load and the reciprocals that turn its divisions into products.
+#[derive(Clone, Copy, Debug)]
+pub struct FullConstants {
+    inv_m: f64,
+    inv_iz: f64,
+    r: f64,
+    inv_iw: f64,
+    mu_x: f64,
+    mu_y: f64,
+    mu_peak: f64,
+    inv_v_slip_x: f64,
+    inv_v_roll: f64,
+    /// Wheel positions (x, y) from the COM, m.
+    pos: [(f64, f64); 4],
+    loads: [f64; 4],
+    /// 1 / (v_slip_y N_i / N_mean): the lateral slip's scale per wheel, s/m.
+    inv_v_slip_y: [f64; 4],
+}
+
+impl FullConstants {
+    pub fn of(p: &PlantParams) -> Self {
+        let v = &p.vehicle;
+        let t = &p.tyre;
+        let m = v.m as f64;
+        let (n_front, n_rear) = v.normal_loads();
+        let loads = [n_front, n_rear, n_front, n_rear].map(|n| n as f64);
+        let n_mean = m * v.g as f64 / 4.0;
+        let pos = v.wheel_positions().map(|q| (q[0] as f64, q[1] as f64));
+        Self {
+            inv_m: 1.0 / m,
+            inv_iz: 1.0 / v.i as f64,
+            r: v.r as f64,
+            inv_iw: 1.0 / v.i_w as f64,
+            mu_x: v.mu_x as f64,
+            mu_y: v.mu_y as f64,
+            mu_peak: t.mu_peak,
+            inv_v_slip_x: 1.0 / t.v_slip_x_mps,
+            inv_v_roll: 1.0 / t.v_roll_mps,
+            pos,
+            loads,
+            inv_v_slip_y: loads.map(|n| n_mean / (t.v_slip_y_mps * n)),
+        }
+    }
+}
+
+/// (fx, fy) scaled onto the friction circle of radius `limit`. Out of line and cold, so
+/// that the compiler keeps the branch instead of computing the sqrt and the division for
+/// every tyre (it did: a fifth of the derivative's time).
+#[cold]
+#[inline(never)]
+fn onto_circle(fx: f64, fy: f64, limit: f64, total_sq: f64) -> (f64, f64) {
+    let k = limit / total_sq.sqrt();
+    (fx * k, fy * k)
+}
+
+/// The state derivative of the `full` plant under wheel torques `tau` (N m), and each wheel's
+/// spin stiffness d(omega_dot_i)/d(omega_i), 1/s (negative: the tyre's longitudinal slope and
+/// the rolling resistance's, the friction circle left out), which [`Plant::step`] treats
+/// implicitly.
 pub fn full_derivative(
-    p: &PlantParams,
+    c: &FullConstants,
     s: &PlantState,
     tau: &[f64; 4],
     dist: &Disturbance,
-) -> PlantState {
-    let v = &p.vehicle;
-    let t = &p.tyre;
-    let (m, iz, r, i_w) = (v.m as f64, v.i as f64, v.r as f64, v.i_w as f64);
-    let (mu_x, mu_y) = (v.mu_x as f64, v.mu_y as f64);
-    let (n_front, n_rear) = v.normal_loads();
-    let loads = [n_front, n_rear, n_front, n_rear].map(|n| n as f64);
-    let n_mean = m * v.g as f64 / 4.0;
-    let pos = v.wheel_positions();
+) -> (PlantState, [f64; 4]) {
+    let r = c.r;
     let (mut fx_sum, mut fy_sum, mut mz) = (dist[0], dist[1], dist[2]);
     let mut omega_dot = [0.0; 4];
+    let mut spin = [0.0; 4];
     for i in 0..4 {
-        let (xi, yi) = (pos[i][0] as f64, pos[i][1] as f64);
-        let n = loads[i];
+        let (xi, yi) = c.pos[i];
+        let n = c.loads[i];
         let v_ix = s.vx - s.w * yi;
         let v_iy = s.vy + s.w * xi;
         let slip = r * s.omega[i] - v_ix;
-        let mut fx = t.mu_peak * n * (slip / t.v_slip_x_mps).tanh();
-        let mut fy = -mu_y * n * (v_iy / (t.v_slip_y_mps * n / n_mean)).tanh();
-        let total = fx.hypot(fy);
-        let limit = t.mu_peak * n;
-        if total > limit {
-            fx *= limit / total;
-            fy *= limit / total;
+        let tx = tanh(slip * c.inv_v_slip_x);
+        let limit = c.mu_peak * n;
+        let mut fx = limit * tx;
+        let mut fy = -c.mu_y * n * tanh(v_iy * c.inv_v_slip_y[i]);
+        // the friction circle, compared squared (|fx|, |fy| <= a few kN: the squares neither
+        // overflow nor underflow to matter): the sqrt and the division only where it binds
+        let total_sq = fx * fx + fy * fy;
+        if total_sq > limit * limit {
+            (fx, fy) = onto_circle(fx, fy, limit, total_sq);
         }
-        let tau_roll = -mu_x * n * r * (r * s.omega[i] / t.v_roll_mps).tanh();
-        omega_dot[i] = (tau[i] + tau_roll - r * fx) / i_w;
+        let tr = tanh(r * s.omega[i] * c.inv_v_roll);
+        let tau_roll = -c.mu_x * n * r * tr;
+        omega_dot[i] = (tau[i] + tau_roll - r * fx) * c.inv_iw;
+        // d/d(omega) of -r fx and of tau_roll, over i_w (tanh' = 1 - tanh^2)
+        spin[i] = -(r * r * c.inv_iw)
+            * n
+            * (c.mu_peak * (1.0 - tx * tx) * c.inv_v_slip_x
+                + c.mu_x * (1.0 - tr * tr) * c.inv_v_roll);
         fx_sum += fx;
         fy_sum += fy;
         mz += xi * fy - yi * fx;
     }
     let (sn, cs) = s.theta.sin_cos();
-    PlantState {
+    let d = PlantState {
         x: s.vx * cs - s.vy * sn,
         y: s.vx * sn + s.vy * cs,
         theta: s.w,
-        vx: fx_sum / m + s.vy * s.w,
-        vy: fy_sum / m - s.vx * s.w,
-        w: mz / iz,
+        vx: fx_sum * c.inv_m + s.vy * s.w,
+        vy: fy_sum * c.inv_m - s.vx * s.w,
+        w: mz * c.inv_iz,
         omega: omega_dot,
         phi: s.omega,
-    }
+    };
+    (d, spin)
 }
 
 /// The state derivative of the `reduced` plant: Eq. 20 with the true parameters, the ICR
@@ -242,13 +317,58 @@ impl Plant {
 
     fn derivative(&self, s: &PlantState, tau: &[f64; 4], dist: &Disturbance) -> [f64; N] {
         pack(&match self.model {
-            PlantModel::Full => full_derivative(&self.params, s, tau, dist),
+            PlantModel::Full => full_derivative(&FullConstants::of(&self.params), s, tau, dist).0,
             PlantModel::Reduced => reduced_derivative(&self.params, s, tau, dist),
         })
     }
 
-    /// One RK4 step of `h` seconds with the wheel torques and disturbance held.
+    /// One step of `h` seconds with the wheel torques and disturbance held: ROS2 for the
+    /// `full` plant, RK4 for the `reduced` one.
     pub fn step(&mut self, tau: &[f64; 4], dist: &Disturbance, h: f64) {
+        match self.model {
+            PlantModel::Full => self.ros2_step(tau, dist, h),
+            PlantModel::Reduced => self.rk4_step(tau, dist, h),
+        }
+    }
+
+    /// ROS2 (Verwer, Spee, Blom and Hundsdorfer, SIAM J. Sci. Comput. 20, 1999), a 2-stage
+    /// Rosenbrock-W method, with W = I - gamma h J and J the wheels' spin stiffness alone
+    /// (diagonal):
+    ///   W k1 = f(y),  W k2 = f(y + h k1) - 2 k1,  y+ = y + h (3/2 k1 + 1/2 k2),
+    /// gamma = 1 + 1/sqrt(2). A W-method is second order whatever J is; with J on the stiff
+    /// part it is L-stable there. That part is the tyre's longitudinal slope against the wheel
+    /// inertia, r^2 mu_peak N / (v_slip_x i_w): 2,600 1/s on the paper's robot, 33,000 at
+    /// p = 1.5 with 0.03 m/s slip, 260,000 at p = 10, where RK4 needs h under 2.8 / that.
+    /// What J leaves out (the body's share of the slip mode, 4 i_w / (m r^2) = 7 % of it,
+    /// and the friction circle) keeps |R| under 0.06 for any step (the amplification of
+    /// y' = (1 + e) J y with e = 0.07). Two derivatives per step, against RK4's four.
+    fn ros2_step(&mut self, tau: &[f64; 4], dist: &Disturbance, h: f64) {
+        const GAMMA: f64 = 1.0 + std::f64::consts::FRAC_1_SQRT_2;
+        let y0 = pack(&self.state);
+        let c = FullConstants::of(&self.params);
+        let (f0, spin) = full_derivative(&c, &self.state, tau, dist);
+        let f0 = pack(&f0);
+        // W^-1 is 1 but on the four wheel speeds (pack's 6..10)
+        let mut w_inv = [1.0; N];
+        for (w, j) in w_inv[6..10].iter_mut().zip(spin) {
+            *w = 1.0 / (1.0 - GAMMA * h * j);
+        }
+        let k1: [f64; N] = std::array::from_fn(|i| w_inv[i] * f0[i]);
+        let mut y1 = y0;
+        for (yi, ki) in y1.iter_mut().zip(&k1) {
+            *yi += h * ki;
+        }
+        let f1 = pack(&full_derivative(&c, &unpack(&y1), tau, dist).0);
+        let mut y = y0;
+        for i in 0..N {
+            let k2 = w_inv[i] * (f1[i] - 2.0 * k1[i]);
+            y[i] += h * (1.5 * k1[i] + 0.5 * k2);
+        }
+        self.state = unpack(&y);
+    }
+
+    /// One RK4 step.
+    fn rk4_step(&mut self, tau: &[f64; 4], dist: &Disturbance, h: f64) {
         let y0 = pack(&self.state);
         let at = |k: &[f64; N], c: f64| -> PlantState {
             let mut y = y0;
@@ -282,6 +402,73 @@ mod tests {
 
     fn params(p: f64) -> PlantParams {
         PlantParams::perturbed(&VehicleParams::PAPER, &TyreParams::DEFAULT, p)
+    }
+
+    #[test]
+    fn the_one_exp_tanh_is_within_a_few_ulp_of_libm_in_absolute_terms() {
+        let mut worst: f64 = 0.0;
+        for k in -40_000..=40_000 {
+            let x = k as f64 * 1e-3;
+            worst = worst.max((tanh(x) - x.tanh()).abs());
+        }
+        assert!(worst < 5e-16, "worst absolute error {worst}");
+        assert_eq!([tanh(1e3), tanh(-1e3), tanh(0.0)], [1.0, -1.0, 0.0]);
+        // the shortcut past 19.1 gives what the formula gives
+        for x in [19.1000001, 19.5, 25.0, 400.0] {
+            let formula = |x: f64| 1.0 - 2.0 / ((2.0 * x).exp() + 1.0);
+            assert_eq!((tanh(x), tanh(-x)), (formula(x), formula(-x)), "{x}");
+        }
+        assert!(tanh(f64::NAN).is_nan());
+    }
+
+    /// `steps` steps over 0.2 s from rest: full torque (a hard turn) for 0.1 s, then a little.
+    fn hard_start(p: PlantParams, ros2: bool, steps: u32) -> PlantState {
+        let mut plant = Plant::new(PlantModel::Full, p, 0.0, 0.0, 0.0);
+        let h = 0.2 / steps as f64;
+        for k in 0..steps {
+            let tau = if k < steps / 2 {
+                [150.0, 150.0, 60.0, 60.0]
+            } else {
+                [20.0; 4]
+            };
+            if ros2 {
+                plant.ros2_step(&tau, &[0.0; 3], h);
+            } else {
+                plant.rk4_step(&tau, &[0.0; 3], h);
+            }
+        }
+        plant.state
+    }
+
+    fn worst_difference(a: &PlantState, b: &PlantState) -> f64 {
+        pack(a)
+            .iter()
+            .zip(pack(b))
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn ros2_converges_to_rk4s_fine_solution_at_second_order() {
+        // p = 1.5 on a stiff tyre: the slip mode is 33,000 1/s
+        let mut p = params(1.5);
+        p.tyre.v_slip_x_mps = 0.03;
+        let truth = hard_start(p, false, 200_000);
+        let e = [2_000, 20_000, 200_000].map(|n| worst_difference(&hard_start(p, true, n), &truth));
+        // worst state error (rad/s of a wheel): 0.18 at 100 us, 0.009 at 10 us, 1.6e-4 at 1 us
+        assert!(e[2] < 1e-3, "{e:?}");
+        assert!(e[1] / e[2] > 30.0 && e[0] / e[1] > 10.0, "{e:?}");
+    }
+
+    #[test]
+    fn at_p_10_ros2_at_the_default_step_stays_near_the_fine_solution_where_rk4_does_not() {
+        // the slip mode is 260,000 1/s: RK4 at 100 us is far outside its stability region
+        let p = params(10.0);
+        let truth = hard_start(p, false, 400_000);
+        let ros2 = worst_difference(&hard_start(p, true, 2_000), &truth);
+        let rk4 = worst_difference(&hard_start(p, false, 2_000), &truth);
+        eprintln!("p = 10: ROS2 {ros2}, RK4 {rk4}");
+        assert!(ros2 < 0.1 * rk4.min(1e9), "ROS2 {ros2} RK4 {rk4}");
     }
 
     #[test]
