@@ -63,6 +63,9 @@ if ! $quick; then
     step "DBC cross-check: Rust encoder -> candump log -> python-can + cantools; the EDS through canopen"
     keep dbc bash tests/dbc-cross-check.sh
 
+    step "campaign: the 200 runs of examples/sweep/, unsharded and as 4 Slurm shards merged (same bytes)"
+    keep sweep bash tests/sweep-check.sh
+
     step "fuzzing the can-protocol receiver (cargo-fuzz, 60 s)"
     keep fuzz bash tests/fuzz-smoke.sh 60
 
@@ -78,6 +81,7 @@ if ! $quick; then
     grep "^firmware size" "$steps/size"
     grep -E "^(build|timing)" "$steps/timing"
     last dbc 2
+    grep '^sweep-check:' "$steps/sweep"
     last fuzz
     grep '^module order:' "$steps/vcan"
     last vcan

@@ -92,6 +92,38 @@ enum Command {
         #[arg(long, allow_negative_numbers = true, default_value_t = MAX_PLANT_STEPS)]
         max_plant_steps: u64,
     },
+    /// Many runs of sampled scenarios from a spec (examples/sweep/spec.toml): runs.csv, one
+    /// row per run; summary.md and summary.json, quantiles per controller; cdf.png and
+    /// error-vs-KEY.png. `sweep merge` joins the shards' folders.
+    #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+    Sweep {
+        #[command(subcommand)]
+        merge: Option<SweepCommand>,
+        /// The spec (TOML): base scenario, controllers, samples, seed and the sampled keys.
+        #[arg(long, required = true)]
+        spec: Option<PathBuf>,
+        #[arg(long, default_value = "out/sweep")]
+        out: PathBuf,
+        /// Worker threads [default: every core].
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Run only the runs whose index is I modulo N (`--shard $SLURM_ARRAY_TASK_ID/N`).
+        #[arg(long)]
+        shard: Option<hil_sim::sweep::Shard>,
+        /// Refuse a run of more plant steps than this (the run is a row with that cause).
+        #[arg(long, allow_negative_numbers = true, default_value_t = MAX_PLANT_STEPS)]
+        max_plant_steps: u64,
+        /// Skip the PNG plots.
+        #[arg(long)]
+        no_plots: bool,
+    },
+    /// Simulated seconds per wall second of the main job (the paper circle at p = 0.875,
+    /// 40 s): with full logs in-process, and summary only in-process and direct. Median of
+    /// `--repeat` runs on one thread.
+    Bench {
+        #[arg(long, default_value_t = 3)]
+        repeat: u32,
+    },
     /// The range of every numeric scenario key, as a Markdown table (the one in
     /// hil-sim/scenarios/README.md).
     Keys,
@@ -119,6 +151,20 @@ enum Command {
         /// The drives every scenario runs on [default: each file's, native].
         #[arg(long, value_enum)]
         drive_profile: Option<DriveProfileKind>,
+    },
+}
+
+#[derive(Subcommand)]
+enum SweepCommand {
+    /// Joins shards' folders into one sweep (the same runs.csv as an unsharded run).
+    Merge {
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+        /// Skip the PNG plots.
+        #[arg(long)]
+        no_plots: bool,
     },
 }
 
@@ -321,6 +367,61 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             bar.finish_and_clear();
             write_table(&out, "table", &markdown(&rows), &rows)?;
         }
+        Command::Sweep {
+            merge:
+                Some(SweepCommand::Merge {
+                    dirs,
+                    out,
+                    no_plots,
+                }),
+            ..
+        } => {
+            check_out(&out)?;
+            let dirs: Vec<&Path> = dirs.iter().map(PathBuf::as_path).collect();
+            let (info, rows) = hil_sim::sweep::merge(&dirs)?;
+            write_sweep(&out, &info, &rows, !no_plots)?;
+        }
+        Command::Sweep {
+            merge: None,
+            spec,
+            out,
+            jobs,
+            shard,
+            max_plant_steps,
+            no_plots,
+        } => {
+            let spec = spec.ok_or("--spec FILE is required")?;
+            let plan = hil_sim::sweep::spec::Plan::read(&spec)?;
+            check_out(&out)?;
+            let indices = hil_sim::sweep::indices(&plan, shard);
+            let jobs = match jobs {
+                Some(0) => return Err("--jobs 0: at least one worker thread".into()),
+                Some(n) => n,
+                None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            };
+            let what = match shard {
+                Some(s) => format!("shard {}/{} of {} runs", s.index, s.count, plan.runs()),
+                None => format!("{} runs", plan.runs()),
+            };
+            let bar = progress_bar(indices.len() as u64, &what);
+            let rows =
+                hil_sim::sweep::run_all(&plan, &indices, jobs, max_plant_steps, &|| bar.inc(1))?;
+            bar.finish_and_clear();
+            let info = hil_sim::sweep::SweepInfo {
+                spec: plan.text.clone(),
+                shard,
+                runs_total: plan.runs(),
+                runs_here: rows.len() as u64,
+                keys: plan.spec.vary.iter().map(|v| v.key.clone()).collect(),
+            };
+            write_sweep(&out, &info, &rows, !no_plots)?;
+        }
+        Command::Bench { repeat } => {
+            if repeat == 0 {
+                return Err("--repeat 0: at least one run".into());
+            }
+            say(&bench(repeat)?)?;
+        }
         Command::Keys => say(hil_sim::bounds::markdown().trim_end())?,
         Command::Eds => say(hil_sim::nodes::cia402::dictionary::eds().trim_end())?,
         Command::Drive { can, node, seconds } => {
@@ -361,6 +462,85 @@ fn write_table(
     staging.commit(&[])?;
     say(&format!("{md}wrote {}", out.display()))?;
     Ok(())
+}
+
+/// Writes a sweep's folder, all or nothing, and prints its summary.
+fn write_sweep(
+    out: &Path,
+    info: &hil_sim::sweep::SweepInfo,
+    rows: &[hil_sim::sweep::runs::RunRow],
+    plots: bool,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let staging = Staging::new(out)?;
+    let (md, _) = hil_sim::sweep::write(staging.dir(), info, rows, plots)?;
+    staging.commit(&hil_sim::sweep::SWEEP_FILES)?;
+    let failed = rows.iter().filter(|r| !r.status.ran_to_the_end()).count();
+    say(&format!(
+        "{md}{failed} of {} runs did not run to their end (runs.csv has each cause)\nwrote {}",
+        rows.len(),
+        out.display()
+    ))?;
+    Ok(())
+}
+
+/// The benchmark's three modes of the main job, median simulated seconds per wall second.
+fn bench(repeat: u32) -> Result<String, Box<dyn std::error::Error>> {
+    let mut sc = Scenario::preset("paper-circle")?;
+    sc.perturbation = 0.875;
+    let simulated = sc.duration_s;
+    let dir = tempfile_dir()?;
+    let full = Keep {
+        all_in_memory: false,
+        dir: Some(dir.clone()),
+        plots: false,
+    };
+    let summary_only = Keep::default();
+    type Mode<'a> = (
+        &'a str,
+        Box<dyn Fn() -> Result<(), hil_sim::scenario::ScenarioError> + 'a>,
+    );
+    let modes: [Mode; 3] = [
+        (
+            "in-process, full logs (log.csv, bus.log)",
+            Box::new(|| simulate_bus_with(&sc, Pacing::Lockstep, &full, |_| {}).map(|_| ())),
+        ),
+        (
+            "in-process, summary only (sweep mode)",
+            Box::new(|| {
+                simulate_bus_with(&sc, Pacing::Lockstep, &summary_only, |_| {}).map(|_| ())
+            }),
+        ),
+        (
+            "direct, summary only (sweep mode)",
+            Box::new(|| simulate_with(&sc, &summary_only, |_| {}).map(|_| ())),
+        ),
+    ];
+    let mut text = format!(
+        "main job: paper-circle, vfo-pid-smc, p = 0.875, {simulated} s simulated; median of {repeat}, one thread\n"
+    );
+    for (name, run) in &modes {
+        let mut walls = vec![];
+        for _ in 0..repeat {
+            let t0 = std::time::Instant::now();
+            run()?;
+            walls.push(t0.elapsed().as_secs_f64());
+        }
+        walls.sort_by(f64::total_cmp);
+        let wall = walls[walls.len() / 2];
+        text += &format!(
+            "{name}: {wall:.3} s wall, {:.0}x real time\n",
+            simulated / wall
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(text.trim_end().to_string())
+}
+
+/// A fresh folder for the benchmark's log files.
+fn tempfile_dir() -> Result<PathBuf, String> {
+    let dir = std::env::temp_dir().join(format!("hil-sim-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    Ok(dir)
 }
 
 /// Refuses more than `cap` plant steps, saying how to raise the cap.

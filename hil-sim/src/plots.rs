@@ -20,7 +20,7 @@ const COMMAND: RGBColor = RGBColor(220, 120, 0);
 const ACTUAL: RGBColor = RGBColor(0, 90, 200);
 const RIGHT: RGBColor = RGBColor(200, 30, 30);
 
-fn register_font() {
+pub(crate) fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // The embedded font is a valid TrueType file; failure would only mean no text.

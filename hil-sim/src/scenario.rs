@@ -442,6 +442,11 @@ impl Scenario {
         let user: toml::Table = text
             .parse()
             .map_err(|e: toml::de::Error| ScenarioError(format!("scenario file: {e}")))?;
+        Self::from_table(&user, default_preset)
+    }
+
+    /// [`Scenario::from_toml`] of a parsed TOML table.
+    pub fn from_table(user: &toml::Table, default_preset: &str) -> Result<Self, ScenarioError> {
         let preset = match user.get("preset") {
             None => default_preset,
             Some(toml::Value::String(s)) => s.as_str(),
@@ -454,7 +459,7 @@ impl Scenario {
         };
         let base = Self::preset(preset)?;
         let mut merged = toml::Table::try_from(&base).map_err(|e| ScenarioError(e.to_string()))?;
-        merge(&mut merged, &user, "")?;
+        merge(&mut merged, user, "")?;
         crate::bounds::check(&merged)?;
         // the path of the field that fails, which toml's own error does not give
         let sc: Scenario = serde_path_to_error::deserialize(toml::Value::Table(merged))

@@ -2,11 +2,11 @@
 //! the line) at perturbations 0, 0.3, 0.875 and 1.5, with the full plant.
 
 use crate::metrics::Summary;
-use crate::parallel::par_map;
 use crate::record::Keep;
 use crate::scenario::{Scenario, ScenarioError, PRESETS};
 use crate::transport::direct::simulate_with;
 use controller_core::ControllerKind;
+use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 /// The paper's 0, 0.3 and 0.875, and 1.5 beyond it.
@@ -40,16 +40,23 @@ pub fn run_table(
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<Vec<Summary>, ScenarioError> {
     let ticks = AtomicU64::new(0);
-    par_map(scenarios, threads, |sc| {
-        simulate_with(sc, &Keep::default(), |k| {
-            if k % 1000 == 999 {
-                progress(ticks.fetch_add(1000, Ordering::Relaxed) + 1000);
-            }
-        })
-        .map(|run| run.summary)
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .build()
+        .map_err(|e| ScenarioError(format!("cannot start {threads} worker threads: {e}")))?;
+    pool.install(|| {
+        scenarios
+            .par_iter()
+            .map(|sc| {
+                simulate_with(sc, &Keep::default(), |k| {
+                    if k % 1000 == 999 {
+                        progress(ticks.fetch_add(1000, Ordering::Relaxed) + 1000);
+                    }
+                })
+                .map(|run| run.summary)
+            })
+            .collect()
     })
-    .into_iter()
-    .collect()
 }
 
 fn opt(x: Option<f64>) -> String {

@@ -12,12 +12,12 @@
 use can_protocol::ControllerState;
 use controller_core::trajectory::reference;
 use hil_sim::metrics::Summary;
-use hil_sim::parallel::par_map;
 use hil_sim::report::Pacing;
 use hil_sim::scenario::Scenario;
 use hil_sim::table::PERTURBATIONS;
 use hil_sim::transport::direct::simulate;
 use hil_sim::transport::memory::simulate_bus;
+use rayon::prelude::*;
 use std::f64::consts::{FRAC_PI_2, PI};
 
 /// Settled within this long of the start, s.
@@ -105,7 +105,10 @@ fn run_all(cases: Vec<Case>) {
     let jobs: Vec<(usize, Transport)> = (0..cases.len())
         .flat_map(|i| [(i, Transport::Direct), (i, Transport::Bus)])
         .collect();
-    let results = par_map(&jobs, 2, |&(i, transport)| check(&cases[i], transport));
+    let results: Vec<_> = jobs
+        .par_iter()
+        .map(|&(i, transport)| check(&cases[i], transport))
+        .collect();
     let mut failures = Vec::new();
     for (&(i, transport), (s, why)) in jobs.iter().zip(results) {
         let case = &cases[i];

@@ -1,0 +1,164 @@
+//! A sweep's plots: the CDF of the steady position error per controller (cdf.png), and the
+//! error against each numeric sampled key (error-vs-KEY.png), on a log scale.
+
+use super::runs::{RunRow, METRICS};
+use crate::plots::register_font;
+use plotters::prelude::*;
+use std::path::Path;
+
+/// Smallest error drawn, m: the log axis needs a floor (a perfect run draws here).
+const FLOOR_M: f64 = 1e-5;
+
+const COLORS: [RGBColor; 6] = [
+    RGBColor(0, 90, 200),
+    RGBColor(220, 120, 0),
+    RGBColor(30, 150, 60),
+    RGBColor(200, 30, 30),
+    RGBColor(120, 60, 170),
+    RGBColor(100, 100, 100),
+];
+
+/// A run on the plots: its drawn values and its steady error (m, at least [`FLOOR_M`]).
+type Point<'a> = (&'a [String], f64);
+
+/// A controller's points.
+type Series<'a> = (String, Vec<Point<'a>>);
+
+/// Each controller's runs that went to the end.
+fn by_controller(rows: &[RunRow]) -> Vec<Series<'_>> {
+    let err_col = METRICS
+        .iter()
+        .position(|m| *m == "steady_rms_pos_err_m")
+        .unwrap_or(0);
+    let mut out: Vec<Series> = vec![];
+    for r in rows.iter().filter(|r| r.status.ran_to_the_end()) {
+        let e = r.metrics[err_col];
+        if !e.is_finite() {
+            continue;
+        }
+        let point = (r.values.as_slice(), e.max(FLOOR_M));
+        match out.iter_mut().find(|(c, _)| *c == r.controller) {
+            Some((_, v)) => v.push(point),
+            None => out.push((r.controller.clone(), vec![point])),
+        }
+    }
+    out
+}
+
+fn error_range(series: &[Series]) -> (f64, f64) {
+    let (lo, hi) = series
+        .iter()
+        .flat_map(|(_, v)| v.iter().map(|p| p.1))
+        .fold((f64::MAX, f64::MIN), |(lo, hi), e| (lo.min(e), hi.max(e)));
+    if lo > hi {
+        (FLOOR_M, 1.0)
+    } else {
+        (lo / 1.5, hi * 1.5)
+    }
+}
+
+/// Writes cdf.png and one error-vs-KEY.png per numeric key of `keys` into `dir`; gives the
+/// names written.
+pub fn plot_sweep(
+    dir: &Path,
+    keys: &[String],
+    rows: &[RunRow],
+) -> Result<Vec<String>, Box<dyn std::error::Error>> {
+    register_font();
+    let series = by_controller(rows);
+    let (lo, hi) = error_range(&series);
+    let mut written = vec!["cdf.png".to_string()];
+    {
+        let path = dir.join("cdf.png");
+        let root = BitMapBackend::new(&path, (900, 600)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                "Steady RMS position error over the sweep",
+                ("sans-serif", 22),
+            )
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(60)
+            .build_cartesian_2d((lo..hi).log_scale(), 0.0..1.0)?;
+        chart
+            .configure_mesh()
+            .x_desc("steady RMS position error [m]")
+            .y_desc("share of runs at or under")
+            .draw()?;
+        for (k, (name, points)) in series.iter().enumerate() {
+            let mut es: Vec<f64> = points.iter().map(|p| p.1).collect();
+            es.sort_by(f64::total_cmp);
+            let n = es.len() as f64;
+            let c = COLORS[k % COLORS.len()];
+            chart
+                .draw_series(LineSeries::new(
+                    es.iter().enumerate().map(|(i, e)| (*e, (i + 1) as f64 / n)),
+                    c.stroke_width(2),
+                ))?
+                .label(format!("{name} ({} runs)", es.len()))
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()?;
+        root.present()?;
+    }
+    for (j, key) in keys.iter().enumerate() {
+        let value = |p: &Point| p.0.get(j).and_then(|v| v.parse::<f64>().ok());
+        let xs: Vec<f64> = series
+            .iter()
+            .flat_map(|(_, v)| v.iter().filter_map(value))
+            .collect();
+        if xs.is_empty() || xs.len() < series.iter().map(|s| s.1.len()).sum() {
+            continue; // not numeric (a choice of presets)
+        }
+        let (x_lo, x_hi) = xs
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(*x), b.max(*x)));
+        let pad = ((x_hi - x_lo) * 0.05).max(1e-6);
+        let name = format!("error-vs-{}.png", key.replace('.', "-"));
+        let path = dir.join(&name);
+        let root = BitMapBackend::new(&path, (900, 600)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                format!("Steady RMS position error against {key}"),
+                ("sans-serif", 22),
+            )
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(60)
+            .build_cartesian_2d(x_lo - pad..x_hi + pad, (lo..hi).log_scale())?;
+        chart
+            .configure_mesh()
+            .x_desc(key.as_str())
+            .y_desc("steady RMS position error [m]")
+            .draw()?;
+        for (k, (controller, points)) in series.iter().enumerate() {
+            let c = COLORS[k % COLORS.len()];
+            chart
+                .draw_series(
+                    points
+                        .iter()
+                        .filter_map(|p| value(p).map(|x| Circle::new((x, p.1), 3, c.filled()))),
+                )?
+                .label(controller.as_str())
+                .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()?;
+        root.present()?;
+        written.push(name);
+    }
+    Ok(written)
+}

@@ -1,0 +1,468 @@
+//! A sweep's spec (a TOML file): the base scenario, the controllers, the parameters to sample
+//! and how. Run `i`'s scenario follows from (spec, seed, i) alone, so a shard on another
+//! machine builds the same one.
+
+use crate::rng::Rng;
+use crate::scenario::{Scenario, ScenarioError};
+use controller_core::ControllerKind;
+use serde::Deserialize;
+use std::path::Path;
+
+/// Largest number of runs a spec may ask for (samples x grid points x controllers).
+pub const MAX_RUNS: u64 = 10_000_000;
+
+/// Tries at drawing a bounded normal inside its bounds before the spec is refused.
+const NORMAL_TRIES: u32 = 1000;
+
+/// The spec file, as written.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Spec {
+    /// The preset every run starts from (`paper-circle` when neither this nor `scenario`)...
+    pub preset: Option<String>,
+    /// ...or a scenario file, relative to the spec's folder.
+    pub scenario: Option<String>,
+    /// The controllers; every sample runs with each.
+    pub controllers: Vec<ControllerKind>,
+    /// Random draws per grid point.
+    pub samples: u64,
+    /// Seed of the draws; sample `s` draws from its own generator, seeded from (seed, s).
+    pub seed: u64,
+    /// `in-process` (the firmware application and the simulated drives on the in-memory bus)
+    /// or `direct` (controller-core alone).
+    #[serde(default)]
+    pub transport: SweepTransport,
+    /// Scenario keys every run gets, as in a scenario file.
+    #[serde(default)]
+    pub set: toml::Table,
+    /// The sampled keys, in the order they are drawn.
+    #[serde(default)]
+    pub vary: Vec<Vary>,
+}
+
+/// How the runs reach the controller.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SweepTransport {
+    #[default]
+    InProcess,
+    Direct,
+}
+
+/// One sampled key: exactly one of `uniform`, `normal`, `choice`, `grid`.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Vary {
+    /// A dotted scenario key (`perturbation`, `initial.theta_rad`, `noise.position_m`, ...).
+    pub key: String,
+    /// Uniform in [min, max].
+    pub uniform: Option<[f64; 2]>,
+    /// Normal, redrawn until inside [min, max].
+    pub normal: Option<Normal>,
+    /// One of these values, each equally likely.
+    pub choice: Option<Vec<toml::Value>>,
+    /// Every one of these values: the samples repeat for each (a grid over all grid keys).
+    pub grid: Option<Vec<toml::Value>>,
+}
+
+/// A normal distribution bounded to [min, max].
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Normal {
+    pub mean: f64,
+    pub std: f64,
+    pub min: f64,
+    pub max: f64,
+}
+
+/// A spec checked and ready to give any run's scenario.
+#[derive(Clone, Debug)]
+pub struct Plan {
+    pub spec: Spec,
+    /// The spec's text, which shards compare before they are merged.
+    pub text: String,
+    /// The scenario file's keys (empty for a preset), under `set`.
+    base: toml::Table,
+    /// The grid's points, each a value per grid key (one empty point without a grid).
+    grid: Vec<Vec<toml::Value>>,
+}
+
+fn err<T>(msg: String) -> Result<T, ScenarioError> {
+    Err(ScenarioError(msg))
+}
+
+/// A value as runs.csv writes it (and as a plot reads it, when numeric).
+pub fn show(v: &toml::Value) -> String {
+    match v {
+        toml::Value::String(s) => s.clone(),
+        toml::Value::Float(x) => zmij::Buffer::new().format(*x).to_string(),
+        other => other.to_string(),
+    }
+}
+
+impl Vary {
+    fn check(&self) -> Result<(), ScenarioError> {
+        let k = &self.key;
+        let set = [
+            self.uniform.is_some(),
+            self.normal.is_some(),
+            self.choice.is_some(),
+            self.grid.is_some(),
+        ];
+        if set.iter().filter(|s| **s).count() != 1 {
+            return err(format!(
+                "vary `{k}`: give exactly one of uniform, normal, choice, grid"
+            ));
+        }
+        if k.is_empty() || k.split('.').any(str::is_empty) {
+            return err(format!("vary `{k}`: not a dotted scenario key"));
+        }
+        if let Some([lo, hi]) = self.uniform {
+            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                return err(format!(
+                    "vary `{k}`: uniform = [{lo}, {hi}] needs finite min <= max"
+                ));
+            }
+        }
+        if let Some(n) = self.normal {
+            if !([n.mean, n.std, n.min, n.max].iter().all(|x| x.is_finite())
+                && n.std >= 0.0
+                && n.min <= n.max)
+            {
+                return err(format!(
+                    "vary `{k}`: normal = {n:?} needs finite values, std >= 0 and min <= max"
+                ));
+            }
+        }
+        for (name, list) in [("choice", &self.choice), ("grid", &self.grid)] {
+            let Some(list) = list else { continue };
+            if list.is_empty() {
+                return err(format!("vary `{k}`: {name} is empty"));
+            }
+            for v in list {
+                let text = show(v);
+                if v.is_table() || v.is_array() || text.contains([',', '"', '\n', '\r']) {
+                    return err(format!(
+                        "vary `{k}`: {name} value {v} must be a number, a boolean or a string without commas, quotes or line breaks (it is a runs.csv cell)"
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// A value the key takes in the middle of its distribution (the first listed one).
+    fn typical(&self) -> toml::Value {
+        if let Some([lo, hi]) = self.uniform {
+            return toml::Value::Float(0.5 * (lo + hi));
+        }
+        if let Some(n) = self.normal {
+            return toml::Value::Float(n.mean.clamp(n.min, n.max));
+        }
+        let list = self.choice.as_ref().or(self.grid.as_ref());
+        list.and_then(|l| l.first().cloned())
+            .unwrap_or(toml::Value::Boolean(false))
+    }
+
+    /// This key's value in a sample, drawn from `rng` (grid keys take `grid_value`).
+    fn draw(
+        &self,
+        rng: &mut Rng,
+        grid_value: Option<&toml::Value>,
+    ) -> Result<toml::Value, ScenarioError> {
+        if let Some(v) = grid_value {
+            return Ok(v.clone());
+        }
+        if let Some([lo, hi]) = self.uniform {
+            return Ok(toml::Value::Float(lo + (hi - lo) * (1.0 - rng.uniform())));
+        }
+        if let Some(n) = self.normal {
+            for _ in 0..NORMAL_TRIES {
+                let x = n.mean + rng.normal(n.std);
+                if (n.min..=n.max).contains(&x) {
+                    return Ok(toml::Value::Float(x));
+                }
+            }
+            return err(format!(
+                "vary `{}`: no draw of {NORMAL_TRIES} fell inside [{}, {}]; widen the bounds",
+                self.key, n.min, n.max
+            ));
+        }
+        let list = self.choice.as_deref().unwrap_or_default();
+        let i = ((1.0 - rng.uniform()) * list.len() as f64) as usize;
+        Ok(list[i.min(list.len() - 1)].clone())
+    }
+}
+
+/// SplitMix64's finaliser of (seed, sample): a different stream per sample.
+fn mix(seed: u64, sample: u64) -> u64 {
+    let mut z = seed ^ sample.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Sets the dotted `key` of `table` to `value`, creating the tables on the way.
+fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), ScenarioError> {
+    let mut parts = key.split('.').peekable();
+    let mut at = table;
+    while let Some(part) = parts.next() {
+        if parts.peek().is_none() {
+            at.insert(part.to_string(), value);
+            return Ok(());
+        }
+        let next = at
+            .entry(part.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        let toml::Value::Table(t) = next else {
+            return err(format!("vary `{key}`: `{part}` is a value, not a table"));
+        };
+        at = t;
+    }
+    Ok(())
+}
+
+/// `over` merged into `base`, table by table.
+fn overlay(base: &mut toml::Table, over: &toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => overlay(b, o),
+            _ => {
+                base.insert(k.clone(), v.clone());
+            }
+        }
+    }
+}
+
+impl Plan {
+    /// Reads and checks a spec file.
+    pub fn read(path: &Path) -> Result<Self, ScenarioError> {
+        let shown = path.display();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ScenarioError(format!("cannot read the spec {shown}: {e}")))?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        Self::parse(&text, dir).map_err(|e| ScenarioError(format!("{shown}: {e}")))
+    }
+
+    /// Checks a spec's text; a scenario file it names is read from `dir`.
+    pub fn parse(text: &str, dir: &Path) -> Result<Self, ScenarioError> {
+        let spec: Spec = toml::from_str(text).map_err(|e| ScenarioError(e.to_string()))?;
+        if spec.controllers.is_empty() {
+            return err("controllers is empty: name at least one".into());
+        }
+        if spec.preset.is_some() && spec.scenario.is_some() {
+            return err("give preset or scenario, not both".into());
+        }
+        for v in &spec.vary {
+            v.check()?;
+            if spec.vary.iter().filter(|w| w.key == v.key).count() > 1 {
+                return err(format!("vary `{}` appears twice", v.key));
+            }
+        }
+        let base = match &spec.scenario {
+            None => toml::Table::new(),
+            Some(file) => {
+                let path = dir.join(file);
+                let text = std::fs::read_to_string(&path).map_err(|e| {
+                    ScenarioError(format!(
+                        "scenario = {file}: cannot read {}: {e}",
+                        path.display()
+                    ))
+                })?;
+                text.parse().map_err(|e: toml::de::Error| {
+                    ScenarioError(format!("scenario = {file}: {e}"))
+                })?
+            }
+        };
+        let mut grid: Vec<Vec<toml::Value>> = vec![vec![]];
+        for list in spec.vary.iter().filter_map(|v| v.grid.as_ref()) {
+            grid = grid
+                .into_iter()
+                .flat_map(|point| {
+                    list.iter().map(move |v| {
+                        let mut p = point.clone();
+                        p.push(v.clone());
+                        p
+                    })
+                })
+                .collect();
+        }
+        let plan = Self {
+            text: text.to_string(),
+            spec,
+            base,
+            grid,
+        };
+        let runs = plan.runs();
+        if runs == 0 || runs > MAX_RUNS {
+            return err(format!(
+                "samples = {} gives {runs} runs ({} grid points x {} controllers): must be 1 to {MAX_RUNS}",
+                plan.spec.samples,
+                plan.grid.len(),
+                plan.spec.controllers.len()
+            ));
+        }
+        // the keys and the values every run shares are checked once, before any run: a
+        // typo fails the spec, a bad draw only its run
+        let typical: Vec<toml::Value> = plan.spec.vary.iter().map(Vary::typical).collect();
+        plan.scenario_with(typical, plan.spec.controllers[0], 0)
+            .map_err(|e| {
+                ScenarioError(format!("with every sampled key at its typical value: {e}"))
+            })?;
+        Ok(plan)
+    }
+
+    /// Samples (draws x grid points).
+    pub fn samples(&self) -> u64 {
+        self.spec.samples.saturating_mul(self.grid.len() as u64)
+    }
+
+    /// Runs: every sample with every controller; run `i` is sample `i / controllers`.
+    pub fn runs(&self) -> u64 {
+        self.samples()
+            .saturating_mul(self.spec.controllers.len() as u64)
+    }
+
+    /// Sample and controller of run `i`.
+    pub fn run_of(&self, i: u64) -> (u64, ControllerKind) {
+        let n = self.spec.controllers.len() as u64;
+        (i / n, self.spec.controllers[(i % n) as usize])
+    }
+
+    /// The values drawn for sample `s`, one per `vary` key in spec order.
+    pub fn values_of(&self, s: u64) -> Result<Vec<toml::Value>, ScenarioError> {
+        let draws = self.spec.samples.max(1);
+        let point = &self.grid[((s / draws) as usize).min(self.grid.len() - 1)];
+        let mut rng = Rng::new(mix(self.spec.seed, s));
+        let mut grid_values = point.iter();
+        self.spec
+            .vary
+            .iter()
+            .map(|v| v.draw(&mut rng, v.grid.as_ref().and_then(|_| grid_values.next())))
+            .collect()
+    }
+
+    /// Run `i`'s scenario: the base, `set`, the sample's values, its controller, and a noise
+    /// seed from (seed, sample) unless the spec sets or varies `seed`.
+    pub fn scenario_of(&self, i: u64) -> Result<Scenario, ScenarioError> {
+        let (s, kind) = self.run_of(i);
+        self.scenario_with(self.values_of(s)?, kind, s)
+    }
+
+    fn scenario_with(
+        &self,
+        values: Vec<toml::Value>,
+        kind: ControllerKind,
+        s: u64,
+    ) -> Result<Scenario, ScenarioError> {
+        let mut user = self.base.clone();
+        overlay(&mut user, &self.spec.set);
+        if let Some(p) = &self.spec.preset {
+            user.insert("preset".into(), toml::Value::String(p.clone()));
+        }
+        let seeded = user.contains_key("seed") || self.spec.vary.iter().any(|v| v.key == "seed");
+        if !seeded {
+            // within the i64 of a TOML integer
+            let seed = (mix(self.spec.seed, s) >> 1) as i64;
+            user.insert("seed".into(), toml::Value::Integer(seed));
+        }
+        for (v, value) in self.spec.vary.iter().zip(values) {
+            set_dotted(&mut user, &v.key, value)?;
+        }
+        let mut sc = Scenario::from_table(&user, "paper-circle")?;
+        sc.controller = kind;
+        sc.validate()?;
+        Ok(sc)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SPEC: &str = r#"
+        preset = "line"
+        controllers = ["vfo-pid-smc", "vfo-ctm"]
+        samples = 5
+        seed = 3
+        [set]
+        duration_s = 5.0
+        [[vary]]
+        key = "perturbation"
+        uniform = [0.0, 1.5]
+        [[vary]]
+        key = "initial.theta_rad"
+        normal = { mean = 0.0, std = 0.3, min = -0.5, max = 0.5 }
+        [[vary]]
+        key = "plant.model"
+        grid = ["full", "reduced"]
+    "#;
+
+    fn plan(text: &str) -> Result<Plan, ScenarioError> {
+        Plan::parse(text, Path::new("."))
+    }
+
+    #[test]
+    fn runs_are_samples_times_grid_times_controllers_and_repeat_from_the_index() {
+        let p = plan(SPEC).unwrap();
+        assert_eq!((p.samples(), p.runs()), (10, 20));
+        let a = p.scenario_of(7).unwrap();
+        let b = plan(SPEC).unwrap().scenario_of(7).unwrap();
+        assert_eq!(a, b);
+        assert_eq!(a.controller, ControllerKind::VfoCtm);
+        // runs 6 and 7 are one sample with both controllers: the same plant and noise
+        let c = p.scenario_of(6).unwrap();
+        assert_eq!((c.perturbation, c.seed), (a.perturbation, a.seed));
+        assert!((0.0..=1.5).contains(&a.perturbation) && a.initial.theta_rad.abs() <= 0.5);
+        // the grid: samples 0-4 on the full plant, 5-9 on the reduced one
+        assert_eq!(p.scenario_of(0).unwrap().plant.model.name(), "full");
+        assert_eq!(p.scenario_of(19).unwrap().plant.model.name(), "reduced");
+        let draws: Vec<f64> = (0..5)
+            .map(|s| p.scenario_of(2 * s).unwrap().perturbation)
+            .collect();
+        assert!(draws.windows(2).all(|w| w[0] != w[1]), "{draws:?}");
+    }
+
+    #[test]
+    fn bad_specs_name_what_is_wrong() {
+        let cases = [
+            (
+                SPEC.replace("uniform = [0.0, 1.5]", "uniform = [2.0, 1.5]"),
+                "min <= max",
+            ),
+            (SPEC.replace("samples = 5", "samples = 0"), "must be 1 to"),
+            (
+                SPEC.replace("\"vfo-pid-smc\", \"vfo-ctm\"", ""),
+                "controllers is empty",
+            ),
+            (
+                SPEC.replace("key = \"perturbation\"", "key = \"perturbaton\""),
+                "perturbaton",
+            ),
+            (
+                SPEC.replace("uniform = [0.0, 1.5]", "uniform = [0.0, 1.5]\ngrid = [1]"),
+                "exactly one",
+            ),
+            (
+                SPEC.replace("grid = [\"full\", \"reduced\"]", "grid = [\"a,b\"]"),
+                "commas",
+            ),
+            (
+                SPEC.replace("duration_s = 5.0", "duration_s = -5.0"),
+                "duration_s",
+            ),
+        ];
+        for (text, want) in cases {
+            let e = plan(&text).unwrap_err().to_string();
+            assert!(e.contains(want), "{want}: {e}");
+        }
+    }
+
+    #[test]
+    fn a_sampled_value_out_of_its_range_fails_that_run_only() {
+        let text = SPEC.replace("uniform = [0.0, 1.5]", "uniform = [-3.0, 1.5]");
+        let p = plan(&text).unwrap();
+        let bad = (0..p.runs()).filter(|&i| p.scenario_of(i).is_err()).count();
+        assert!(bad > 0 && bad < p.runs() as usize, "{bad} of {}", p.runs());
+    }
+}
