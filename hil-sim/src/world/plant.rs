@@ -1,7 +1,7 @@
 //! The simulated vehicle. `full`: a planar rigid body with four spinning wheels and tyre forces
 //! (the default). `reduced`: the paper's Eq. 20 with the plant's true parameters.
-//! Both integrate at a fixed step, in f64: the full plant with ROS2, a Rosenbrock-W method
-//! that takes the wheels' stiff spin implicitly, the reduced one with RK4.
+//! Both integrate at a fixed step, in f64, with RK4; the full plant, where its wheels' spin is
+//! too stiff for RK4 at that step, with ROS2, a Rosenbrock-W method that takes it implicitly.
 
 use controller_core::math::Sign;
 use controller_core::model;
@@ -315,39 +315,49 @@ impl Plant {
         }
     }
 
-    fn derivative(&self, s: &PlantState, tau: &[f64; 4], dist: &Disturbance) -> [f64; N] {
-        pack(&match self.model {
-            PlantModel::Full => full_derivative(&FullConstants::of(&self.params), s, tau, dist).0,
-            PlantModel::Reduced => reduced_derivative(&self.params, s, tau, dist),
-        })
-    }
-
-    /// One step of `h` seconds with the wheel torques and disturbance held: ROS2 for the
-    /// `full` plant, RK4 for the `reduced` one.
+    /// One step of `h` seconds with the wheel torques and disturbance held. The `full` plant:
+    /// RK4 where it is stable, ROS2 where the wheels' spin is too stiff for it at this step
+    /// ([`RK4_STIFFNESS_LIMIT`]); the `reduced` plant: RK4.
     pub fn step(&mut self, tau: &[f64; 4], dist: &Disturbance, h: f64) {
         match self.model {
-            PlantModel::Full => self.ros2_step(tau, dist, h),
-            PlantModel::Reduced => self.rk4_step(tau, dist, h),
+            PlantModel::Full => {
+                let c = FullConstants::of(&self.params);
+                let (f0, spin) = full_derivative(&c, &self.state, tau, dist);
+                let stiffest = spin.iter().fold(0.0, |m: f64, j| m.max(-j));
+                let f = |s: &PlantState| pack(&full_derivative(&c, s, tau, dist).0);
+                if stiffest * h > RK4_STIFFNESS_LIMIT {
+                    self.ros2(pack(&f0), spin, f, h);
+                } else {
+                    self.rk4(pack(&f0), f, h);
+                }
+            }
+            PlantModel::Reduced => {
+                let params = self.params;
+                let f = |s: &PlantState| pack(&reduced_derivative(&params, s, tau, dist));
+                let k1 = f(&self.state);
+                self.rk4(k1, f, h);
+                // the constraint holds exactly, and the wheels roll without slip
+                let next = &mut self.state;
+                next.vy = self.params.vehicle.d as f64 * next.w;
+                let eta = nalgebra::Vector2::new(next.vx as f32, next.w as f32);
+                next.omega = model::wheel_rates(&self.params.vehicle, &eta).map(|w| w as f64);
+            }
         }
     }
 
     /// ROS2 (Verwer, Spee, Blom and Hundsdorfer, SIAM J. Sci. Comput. 20, 1999), a 2-stage
-    /// Rosenbrock-W method, with W = I - gamma h J and J the wheels' spin stiffness alone
-    /// (diagonal):
+    /// Rosenbrock-W method, from `f0` = f(y), with W = I - gamma h J and J the wheels' spin
+    /// stiffness `spin` alone (diagonal):
     ///   W k1 = f(y),  W k2 = f(y + h k1) - 2 k1,  y+ = y + h (3/2 k1 + 1/2 k2),
     /// gamma = 1 + 1/sqrt(2). A W-method is second order whatever J is; with J on the stiff
-    /// part it is L-stable there. That part is the tyre's longitudinal slope against the wheel
-    /// inertia, r^2 mu_peak N / (v_slip_x i_w): 2,600 1/s on the paper's robot, 33,000 at
-    /// p = 1.5 with 0.03 m/s slip, 260,000 at p = 10, where RK4 needs h under 2.8 / that.
-    /// What J leaves out (the body's share of the slip mode, 4 i_w / (m r^2) = 7 % of it,
-    /// and the friction circle) keeps |R| under 0.06 for any step (the amplification of
-    /// y' = (1 + e) J y with e = 0.07). Two derivatives per step, against RK4's four.
-    fn ros2_step(&mut self, tau: &[f64; 4], dist: &Disturbance, h: f64) {
+    /// part it is L-stable there. What J leaves out (the body's share of the slip mode,
+    /// 4 i_w / (m r^2) = 7 % of it, and the friction circle) keeps |R| under 0.06 for any
+    /// step (the amplification of y' = (1 + e) J y with e = 0.07). Less accurate than RK4 at
+    /// the same step (its error constant is large here), so it takes over only where RK4
+    /// would not be stable.
+    fn ros2(&mut self, f0: [f64; N], spin: [f64; 4], f: impl Fn(&PlantState) -> [f64; N], h: f64) {
         const GAMMA: f64 = 1.0 + std::f64::consts::FRAC_1_SQRT_2;
         let y0 = pack(&self.state);
-        let c = FullConstants::of(&self.params);
-        let (f0, spin) = full_derivative(&c, &self.state, tau, dist);
-        let f0 = pack(&f0);
         // W^-1 is 1 but on the four wheel speeds (pack's 6..10)
         let mut w_inv = [1.0; N];
         for (w, j) in w_inv[6..10].iter_mut().zip(spin) {
@@ -358,7 +368,7 @@ impl Plant {
         for (yi, ki) in y1.iter_mut().zip(&k1) {
             *yi += h * ki;
         }
-        let f1 = pack(&full_derivative(&c, &unpack(&y1), tau, dist).0);
+        let f1 = f(&unpack(&y1));
         let mut y = y0;
         for i in 0..N {
             let k2 = w_inv[i] * (f1[i] - 2.0 * k1[i]);
@@ -367,8 +377,8 @@ impl Plant {
         self.state = unpack(&y);
     }
 
-    /// One RK4 step.
-    fn rk4_step(&mut self, tau: &[f64; 4], dist: &Disturbance, h: f64) {
+    /// One RK4 step from `k1` = f(y).
+    fn rk4(&mut self, k1: [f64; N], f: impl Fn(&PlantState) -> [f64; N], h: f64) {
         let y0 = pack(&self.state);
         let at = |k: &[f64; N], c: f64| -> PlantState {
             let mut y = y0;
@@ -377,24 +387,24 @@ impl Plant {
             }
             unpack(&y)
         };
-        let k1 = self.derivative(&self.state, tau, dist);
-        let k2 = self.derivative(&at(&k1, h / 2.0), tau, dist);
-        let k3 = self.derivative(&at(&k2, h / 2.0), tau, dist);
-        let k4 = self.derivative(&at(&k3, h), tau, dist);
+        let k2 = f(&at(&k1, h / 2.0));
+        let k3 = f(&at(&k2, h / 2.0));
+        let k4 = f(&at(&k3, h));
         let mut y = y0;
         for i in 0..N {
             y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
         }
-        let mut next = unpack(&y);
-        if self.model == PlantModel::Reduced {
-            // the constraint holds exactly, and the wheels roll without slip
-            next.vy = self.params.vehicle.d as f64 * next.w;
-            let eta = nalgebra::Vector2::new(next.vx as f32, next.w as f32);
-            next.omega = model::wheel_rates(&self.params.vehicle, &eta).map(|w| w as f64);
-        }
-        self.state = next;
+        self.state = unpack(&y);
     }
 }
+
+/// Largest h |d(omega_dot)/d(omega)| of a step that RK4 takes: its stability interval on the
+/// negative real axis ends at 2.785, and what the spin stiffness leaves out of the slip mode
+/// (the body's share, up to 7 %) must fit under it. The stiff part is the tyre's longitudinal
+/// slope against the wheel inertia, r^2 mu_peak N / (v_slip_x i_w): 2,600 1/s on the paper's
+/// robot, 20,000 on its front tyres at p = 1.5 (h |J| = 2.0 at the default 100 us: RK4), 33,000
+/// there with a 0.03 m/s tyre and 260,000 at p = 10 (ROS2), both of which a sweep reaches.
+pub const RK4_STIFFNESS_LIMIT: f64 = 2.5;
 
 #[cfg(test)]
 mod tests {
@@ -431,10 +441,13 @@ mod tests {
             } else {
                 [20.0; 4]
             };
+            let c = FullConstants::of(&p);
+            let (f0, spin) = full_derivative(&c, &plant.state, &tau, &[0.0; 3]);
+            let f = |s: &PlantState| pack(&full_derivative(&c, s, &tau, &[0.0; 3]).0);
             if ros2 {
-                plant.ros2_step(&tau, &[0.0; 3], h);
+                plant.ros2(pack(&f0), spin, f, h);
             } else {
-                plant.rk4_step(&tau, &[0.0; 3], h);
+                plant.rk4(pack(&f0), f, h);
             }
         }
         plant.state
@@ -483,7 +496,13 @@ mod tests {
     #[test]
     fn at_rest_without_torque_the_full_plant_stays_at_rest() {
         let plant = Plant::new(PlantModel::Full, params(0.0), 1.0, 2.0, 0.3);
-        let d = plant.derivative(&plant.state, &[0.0; 4], &[0.0; 3]);
+        let (d, _) = full_derivative(
+            &FullConstants::of(&plant.params),
+            &plant.state,
+            &[0.0; 4],
+            &[0.0; 3],
+        );
+        let d = pack(&d);
         assert!(d.iter().all(|x| x.abs() < 1e-12), "{d:?}");
     }
 
