@@ -66,6 +66,9 @@ if ! $quick; then
     step "campaign: the 200 runs of examples/sweep/, unsharded and as 4 Slurm shards merged (same bytes)"
     keep sweep bash tests/sweep-check.sh
 
+    step "run.mcap for Foxglove: the main job's, read back by the mcap package and checked against log.csv and bus.log"
+    keep mcap bash tests/mcap-check.sh
+
     step "fuzzing the can-protocol receiver (cargo-fuzz, 60 s)"
     keep fuzz bash tests/fuzz-smoke.sh 60
 
@@ -82,6 +85,7 @@ if ! $quick; then
     grep -E "^(build|timing)" "$steps/timing"
     last dbc 2
     grep '^sweep-check:' "$steps/sweep"
+    grep '^mcap-check:' "$steps/mcap"
     last fuzz
     grep '^module order:' "$steps/vcan"
     last vcan

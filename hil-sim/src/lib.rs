@@ -3,6 +3,7 @@
 pub mod bounds;
 pub mod error;
 pub mod fault_table;
+pub mod foxglove;
 pub mod log;
 pub mod metrics;
 pub mod nodes;

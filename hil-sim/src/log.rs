@@ -152,6 +152,21 @@ impl Row {
         ]
     }
 
+    /// Every log.csv column's name and value (flags as 0 or 1), for run.mcap's signals.
+    pub fn values(&self, d: f64) -> Vec<(&'static str, f64)> {
+        self.cells(d)
+            .into_iter()
+            .map(|(name, cell)| {
+                let x = match cell {
+                    Cell::F64(x) => x,
+                    Cell::F32(x) => f64::from(x),
+                    Cell::Flag(b) => f64::from(u8::from(b)),
+                };
+                (name, x)
+            })
+            .collect()
+    }
+
     /// log.csv's header line.
     pub fn header() -> String {
         Row::of(

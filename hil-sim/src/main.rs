@@ -67,6 +67,10 @@ enum Command {
         /// Skip the PNG plots.
         #[arg(long)]
         no_plots: bool,
+        /// Also write run.mcap for Foxglove: the poses and frame tree, every log.csv signal,
+        /// every CAN frame decoded on its message's channel, the events.
+        #[arg(long)]
+        mcap: bool,
         #[arg(long, value_enum, default_value_t = Transport::InProcess)]
         transport: Transport,
         /// Run against a controller node on this SocketCAN interface (vcan0, can0: the board
@@ -232,6 +236,7 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             out,
             max_plant_steps,
             no_plots,
+            mcap,
             transport,
             can,
             can2,
@@ -289,6 +294,7 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                 all_in_memory: false,
                 dir: Some(staging.dir().to_path_buf()),
                 plots: !no_plots,
+                mcap,
             };
             let (summary, diverged) = if transport == Transport::Direct {
                 let run = simulate_with(&sc, &keep, progress)?;
@@ -493,6 +499,7 @@ fn bench(repeat: u32) -> Result<String, Box<dyn std::error::Error>> {
         all_in_memory: false,
         dir: Some(dir.clone()),
         plots: false,
+        mcap: false,
     };
     let summary_only = Keep::default();
     type Mode<'a> = (

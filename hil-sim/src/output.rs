@@ -11,8 +11,9 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 /// The files `hil-sim run` writes; those of an earlier run it does not write again are removed.
-pub const RUN_FILES: [&str; 9] = [
+pub const RUN_FILES: [&str; 10] = [
     "log.csv",
+    "run.mcap",
     "summary.json",
     "scenario.toml",
     "bus.log",

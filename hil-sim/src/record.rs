@@ -4,6 +4,7 @@
 //! are asked for.
 
 use crate::error::ScenarioError;
+use crate::foxglove::McapLog;
 use crate::log::Row;
 use crate::metrics::{Summary, Tally};
 use crate::scenario::Scenario;
@@ -30,6 +31,8 @@ pub struct Keep {
     pub dir: Option<PathBuf>,
     /// The rows the plots need.
     pub plots: bool,
+    /// run.mcap in `dir` (Foxglove).
+    pub mcap: bool,
 }
 
 impl Keep {
@@ -103,6 +106,7 @@ pub struct Recorder {
     /// One line of log.csv or bus.log, reused.
     line: String,
     plots: Option<(u64, PlotRows, VecDeque<Row>)>,
+    mcap: Option<McapLog>,
     n: u64,
 }
 
@@ -137,6 +141,10 @@ impl Recorder {
             None
         };
         let stride = (expected / PLOT_POINTS).max(1);
+        let mcap = match (&keep.dir, keep.mcap) {
+            (Some(dir), true) => Some(McapLog::create(dir)?),
+            _ => None,
+        };
         Ok(Self {
             tally: Tally::new(sc.setup(), expected),
             stop: None,
@@ -150,6 +158,7 @@ impl Recorder {
             plots: keep
                 .plots
                 .then(|| (stride, PlotRows::default(), VecDeque::new())),
+            mcap,
             n: 0,
         })
     }
@@ -191,6 +200,9 @@ impl Recorder {
                 }
             }
         }
+        if let Some(mcap) = &mut self.mcap {
+            mcap.row(&r, self.tally.setup().vehicle.d as f64);
+        }
         if let Some(rows) = &mut self.rows {
             rows.push(r);
         }
@@ -202,8 +214,18 @@ impl Recorder {
         self.n
     }
 
+    /// Tracking's t = 0 is `power_up_s` after power-up (run.mcap's clock is power-up time).
+    pub fn tracking_starts(&mut self, power_up_s: f64) {
+        if let Some(mcap) = &mut self.mcap {
+            mcap.tracking_starts(power_up_s);
+        }
+    }
+
     /// A frame on the bus at `us` since power-up.
     pub fn frame(&mut self, us: u64, iface: &str, frame: &CanFrame) {
+        if let Some(mcap) = &mut self.mcap {
+            mcap.frame(us, iface, frame);
+        }
         if let Some(text) = &mut self.candump_memory {
             let _ = candump::write_line(text, us, iface, frame);
         }
@@ -220,13 +242,18 @@ impl Recorder {
             .into_iter()
             .flatten()
             .find_map(|s| s.error.clone())
+            .or_else(|| self.mcap.as_ref().and_then(McapLog::error))
             .map(ScenarioError)
     }
 
-    /// Flushes the files to disk and gives what was recorded.
-    pub fn finish(self) -> Result<Recording, ScenarioError> {
+    /// Flushes the files to disk (run.mcap with the run's `events`) and gives what was
+    /// recorded.
+    pub fn finish(self, events: &[crate::report::Event]) -> Result<Recording, ScenarioError> {
         for sink in [self.csv, self.candump_file].into_iter().flatten() {
             sink.finish()?;
+        }
+        if let Some(mcap) = self.mcap {
+            mcap.finish(events)?;
         }
         Ok(Recording {
             summary: self.tally.finish(),

@@ -321,6 +321,7 @@ impl<'s> Rig<'s> {
         if c.state != self.last_state {
             if c.state == ControllerState::Tracking && self.tracking_start.is_none() {
                 self.tracking_start = Some(self.k);
+                self.record.tracking_starts(self.t_sim());
                 self.arm_faults(t_sim);
             }
             let what = What::Controller {
@@ -418,7 +419,7 @@ impl<'s> Rig<'s> {
 
     /// The finished run: the report from what the rig saw and how the controller ended.
     pub fn finish(self, end: Ending) -> Result<BusRun, ScenarioError> {
-        let mut recording = self.record.finish()?;
+        let mut recording = self.record.finish(&self.events)?;
         recording.summary.diverged = self.diverged;
         let mut frames = vec![];
         let row = |node: String, s: RxStats| NodeFrames {

@@ -92,7 +92,7 @@ pub fn simulate_with(
             break;
         }
     }
-    let mut out = record.finish()?;
+    let mut out = record.finish(&[])?;
     out.summary.diverged = diverged;
     Ok(Run {
         rows: out.rows,
