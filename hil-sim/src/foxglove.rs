@@ -238,14 +238,11 @@ impl McapLog {
         self.put(channel, us * 1000, &message);
     }
 
-    /// The run's events, then the summary and index; the first write error, naming the file.
-    pub fn finish(mut self, events: &[crate::report::Event]) -> Result<(), ScenarioError> {
-        for e in events {
-            let ns = (e.power_up_s * 1e9).round() as u64;
-            match serde_json::to_value(e) {
-                Ok(v) => self.put(self.events, ns, &v),
-                Err(err) => self.error = Some(format!("cannot write {}: {err}", self.path)),
-            }
+    /// The run's events (each at its time since power-up, s), then the summary and index;
+    /// the first write error, naming the file.
+    pub fn finish(mut self, events: &[(f64, Value)]) -> Result<(), ScenarioError> {
+        for (power_up_s, e) in events {
+            self.put(self.events, (power_up_s * 1e9).round() as u64, e);
         }
         if let Some(e) = self.error {
             return Err(ScenarioError(e));

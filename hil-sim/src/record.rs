@@ -246,9 +246,9 @@ impl Recorder {
             .map(ScenarioError)
     }
 
-    /// Flushes the files to disk (run.mcap with the run's `events`) and gives what was
-    /// recorded.
-    pub fn finish(self, events: &[crate::report::Event]) -> Result<Recording, ScenarioError> {
+    /// Flushes the files to disk (run.mcap with the run's `events`, each at its time since
+    /// power-up, s) and gives what was recorded.
+    pub fn finish(self, events: &[(f64, serde_json::Value)]) -> Result<Recording, ScenarioError> {
         for sink in [self.csv, self.candump_file].into_iter().flatten() {
             sink.finish()?;
         }

@@ -419,7 +419,15 @@ impl<'s> Rig<'s> {
 
     /// The finished run: the report from what the rig saw and how the controller ended.
     pub fn finish(self, end: Ending) -> Result<BusRun, ScenarioError> {
-        let mut recording = self.record.finish(&self.events)?;
+        let events: Vec<(f64, serde_json::Value)> = self
+            .events
+            .iter()
+            .map(|e| {
+                let json = serde_json::to_value(e).map_err(|e| ScenarioError(e.to_string()))?;
+                Ok((e.power_up_s, json))
+            })
+            .collect::<Result<_, ScenarioError>>()?;
+        let mut recording = self.record.finish(&events)?;
         recording.summary.diverged = self.diverged;
         let mut frames = vec![];
         let row = |node: String, s: RxStats| NodeFrames {
