@@ -63,7 +63,9 @@ $order_ok || fail "the module load order is wrong (see the module order lines ab
 
 # Static binaries.
 rustup target add x86_64-unknown-linux-musl >/dev/null 2>&1
-cargo build --release --quiet --target x86_64-unknown-linux-musl -p hil-sim -p firmware-host
+cargo build --release --quiet --target x86_64-unknown-linux-musl -p firmware-host
+# without zstd (C) for run.mcap: there is no musl C compiler, and the VM writes no run.mcap
+cargo build --release --quiet --target x86_64-unknown-linux-musl -p hil-sim --no-default-features
 bin="$target/x86_64-unknown-linux-musl/release"
 
 # The initramfs.

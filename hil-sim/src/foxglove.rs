@@ -1,5 +1,5 @@
 //! run.mcap (`hil-sim run --mcap`): the run for Foxglove, JSON messages with their JSON
-//! schemas, zstd chunks, on one clock (time since power-up; a direct run powers up when it
+//! schemas, zstd chunks (the `zstd` feature, on by default), on one clock (time since power-up; a direct run powers up when it
 //! starts tracking):
 //!
 //! - `/tf` (`foxglove.FrameTransforms`): world -> robot (the true COM pose) and world ->
@@ -21,6 +21,12 @@ use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
+
+/// zstd chunks, or none in a build without the `zstd` feature (the VM's static musl build).
+#[cfg(feature = "zstd")]
+const COMPRESSION: Option<mcap::Compression> = Some(mcap::Compression::Zstd);
+#[cfg(not(feature = "zstd"))]
+const COMPRESSION: Option<mcap::Compression> = None;
 
 /// A JSON schema that names the fields Foxglove reads (it knows its own schemas by name).
 fn schema(properties: Value) -> Vec<u8> {
@@ -80,7 +86,7 @@ impl McapLog {
         let fail = |e: &dyn std::fmt::Display| ScenarioError(format!("cannot write {shown}: {e}"));
         let file = File::create(&path).map_err(|e| fail(&e))?;
         let mut w = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Zstd))
+            .compression(COMPRESSION)
             .profile("")
             .create(BufWriter::new(file))
             .map_err(|e| fail(&e))?;
