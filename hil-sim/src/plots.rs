@@ -4,7 +4,6 @@
 
 use crate::log::Row;
 use crate::stopping::StopReport;
-use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -12,8 +11,6 @@ use std::sync::Once;
 
 type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
 type PlotResult = Result<(), Box<dyn std::error::Error>>;
-type Chart<'a, 'b> =
-    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 const REFERENCE: RGBColor = RGBColor(120, 120, 120);
 const COMMAND: RGBColor = RGBColor(220, 120, 0);
@@ -46,12 +43,18 @@ fn range(series: &[Series]) -> (f64, f64) {
 }
 
 /// A legend entry: a short line in the series' colour and width.
-fn legend_line(color: RGBColor, width: u32) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+pub(crate) fn legend_line(
+    color: RGBColor,
+    width: u32,
+) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
     move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(width))
 }
 
-/// The chart's legend box, at `position`.
-fn draw_legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, position: SeriesLabelPosition) -> PlotResult {
+/// The chart's legend box, at `position` (any coordinates: linear or log).
+pub(crate) fn draw_legend<'a, 'b: 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, BitMapBackend<'b>, CT>,
+    position: SeriesLabelPosition,
+) -> PlotResult {
     chart
         .configure_series_labels()
         .position(position)

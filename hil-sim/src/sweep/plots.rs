@@ -2,7 +2,7 @@
 //! error against each numeric sampled key (error-vs-KEY.png), on a log scale.
 
 use super::runs::{RunRow, METRICS};
-use crate::plots::register_font;
+use crate::plots::{draw_legend, legend_line, register_font};
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -97,16 +97,9 @@ pub fn plot_sweep(
                     c.stroke_width(2),
                 ))?
                 .label(format!("{name} ({} runs)", es.len()))
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-                });
+                .legend(legend_line(c, 2));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()?;
+        draw_legend(&mut chart, SeriesLabelPosition::LowerRight)?;
         root.present()?;
     }
     for (j, key) in keys.iter().enumerate() {
@@ -151,12 +144,7 @@ pub fn plot_sweep(
                 .label(controller.as_str())
                 .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         root.present()?;
         written.push(name);
     }
