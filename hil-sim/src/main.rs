@@ -478,7 +478,7 @@ fn write_sweep(
     plots: bool,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let staging = Staging::new(out)?;
-    let (md, _) = hil_sim::sweep::write(staging.dir(), info, rows, plots)?;
+    let md = hil_sim::sweep::write(&staging, info, rows, plots)?;
     staging.commit(&hil_sim::sweep::SWEEP_FILES)?;
     let failed = rows.iter().filter(|r| !r.status.ran_to_the_end()).count();
     say(&format!(

@@ -9,6 +9,7 @@ pub mod runs;
 pub mod spec;
 pub mod summary;
 
+use crate::output::Staging;
 use crate::scenario::ScenarioError;
 use rayon::prelude::*;
 use runs::{header, run_one, RunRow};
@@ -96,39 +97,29 @@ pub fn run_all(
 }
 
 /// The folder's files: runs.csv, sweep.json, summary.md and summary.json, and the plots
-/// (`plots`), into `dir`; gives summary.md's text and the names written.
+/// (`plots`), into the staging folder; gives summary.md's text.
 pub fn write(
-    dir: &Path,
+    staging: &Staging,
     info: &SweepInfo,
     rows: &[RunRow],
     plots: bool,
-) -> Result<(String, Vec<String>), Box<dyn std::error::Error>> {
+) -> Result<String, Box<dyn std::error::Error>> {
     let mut csv = header(&info.keys) + "\n";
     for r in rows {
         csv += &r.line();
         csv.push('\n');
     }
-    let write = |name: &str, text: &str| {
-        let path = dir.join(name);
-        std::fs::write(&path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))
-    };
-    write("runs.csv", &csv)?;
-    write("sweep.json", &(serde_json::to_string_pretty(info)? + "\n"))?;
+    staging.write("runs.csv", csv)?;
+    staging.write("sweep.json", serde_json::to_string_pretty(info)? + "\n")?;
     let per_controller = summary::summarise(rows);
     let md = summary::markdown(&per_controller);
-    write("summary.md", &md)?;
+    staging.write("summary.md", &md)?;
     let json = serde_json::json!({ "runs": rows.len(), "controllers": per_controller });
-    write(
-        "summary.json",
-        &(serde_json::to_string_pretty(&json)? + "\n"),
-    )?;
-    let mut names: Vec<String> = ["runs.csv", "sweep.json", "summary.md", "summary.json"]
-        .map(String::from)
-        .into();
+    staging.write("summary.json", serde_json::to_string_pretty(&json)? + "\n")?;
     if plots {
-        names.extend(plots::plot_sweep(dir, &info.keys, rows)?);
+        plots::plot_sweep(staging.dir(), &info.keys, rows)?;
     }
-    Ok((md, names))
+    Ok(md)
 }
 
 /// Reads a sweep folder's sweep.json and runs.csv.

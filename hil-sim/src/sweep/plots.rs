@@ -57,17 +57,15 @@ fn error_range(series: &[Series]) -> (f64, f64) {
     }
 }
 
-/// Writes cdf.png and one error-vs-KEY.png per numeric key of `keys` into `dir`; gives the
-/// names written.
+/// Writes cdf.png and one error-vs-KEY.png per numeric key of `keys` into `dir`.
 pub fn plot_sweep(
     dir: &Path,
     keys: &[String],
     rows: &[RunRow],
-) -> Result<Vec<String>, Box<dyn std::error::Error>> {
+) -> Result<(), Box<dyn std::error::Error>> {
     register_font();
     let series = by_controller(rows);
     let (lo, hi) = error_range(&series);
-    let mut written = vec!["cdf.png".to_string()];
     {
         let path = dir.join("cdf.png");
         let root = BitMapBackend::new(&path, (900, 600)).into_drawing_area();
@@ -146,7 +144,6 @@ pub fn plot_sweep(
         }
         draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         root.present()?;
-        written.push(name);
     }
-    Ok(written)
+    Ok(())
 }
