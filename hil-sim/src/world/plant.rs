@@ -320,17 +320,7 @@ impl Plant {
     /// ([`RK4_STIFFNESS_LIMIT`]); the `reduced` plant: RK4.
     pub fn step(&mut self, tau: &[f64; 4], dist: &Disturbance, h: f64) {
         match self.model {
-            PlantModel::Full => {
-                let c = FullConstants::of(&self.params);
-                let (f0, spin) = full_derivative(&c, &self.state, tau, dist);
-                let stiffest = spin.iter().fold(0.0, |m: f64, j| m.max(-j));
-                let f = |s: &PlantState| pack(&full_derivative(&c, s, tau, dist).0);
-                if stiffest * h > RK4_STIFFNESS_LIMIT {
-                    self.ros2(pack(&f0), spin, f, h);
-                } else {
-                    self.rk4(pack(&f0), f, h);
-                }
-            }
+            PlantModel::Full => self.full_step(tau, dist, h, |hj| hj > RK4_STIFFNESS_LIMIT),
             PlantModel::Reduced => {
                 let params = self.params;
                 let f = |s: &PlantState| pack(&reduced_derivative(&params, s, tau, dist));
@@ -342,6 +332,26 @@ impl Plant {
                 let eta = nalgebra::Vector2::new(next.vx as f32, next.w as f32);
                 next.omega = model::wheel_rates(&self.params.vehicle, &eta).map(|w| w as f64);
             }
+        }
+    }
+
+    /// One step of the `full` plant: ROS2 where `use_ros2` says so of the step's largest
+    /// h |d(omega_dot)/d(omega)|, else RK4.
+    fn full_step(
+        &mut self,
+        tau: &[f64; 4],
+        dist: &Disturbance,
+        h: f64,
+        use_ros2: impl Fn(f64) -> bool,
+    ) {
+        let c = FullConstants::of(&self.params);
+        let (f0, spin) = full_derivative(&c, &self.state, tau, dist);
+        let stiffest = spin.iter().fold(0.0, |m: f64, j| m.max(-j));
+        let f = |s: &PlantState| pack(&full_derivative(&c, s, tau, dist).0);
+        if use_ros2(stiffest * h) {
+            self.ros2(pack(&f0), spin, f, h);
+        } else {
+            self.rk4(pack(&f0), f, h);
         }
     }
 
@@ -441,14 +451,7 @@ mod tests {
             } else {
                 [20.0; 4]
             };
-            let c = FullConstants::of(&p);
-            let (f0, spin) = full_derivative(&c, &plant.state, &tau, &[0.0; 3]);
-            let f = |s: &PlantState| pack(&full_derivative(&c, s, &tau, &[0.0; 3]).0);
-            if ros2 {
-                plant.ros2(pack(&f0), spin, f, h);
-            } else {
-                plant.rk4(pack(&f0), f, h);
-            }
+            plant.full_step(&tau, &[0.0; 3], h, |_| ros2);
         }
         plant.state
     }
@@ -480,7 +483,6 @@ mod tests {
         let truth = hard_start(p, false, 400_000);
         let ros2 = worst_difference(&hard_start(p, true, 2_000), &truth);
         let rk4 = worst_difference(&hard_start(p, false, 2_000), &truth);
-        eprintln!("p = 10: ROS2 {ros2}, RK4 {rk4}");
         assert!(ros2 < 0.1 * rk4.min(1e9), "ROS2 {ros2} RK4 {rk4}");
     }
 
