@@ -439,6 +439,22 @@ impl ControllerConfig {
                 Range::POSITIVE.check(limit, sh.limit)?;
             }
         }
+        if let VelocityLaw::Sta(s) = self.velocity_law {
+            for (field, value) in [
+                ("velocity_law.v.k1", s.v.k1),
+                ("velocity_law.v.k2", s.v.k2),
+                ("velocity_law.w.k1", s.w.k1),
+                ("velocity_law.w.k2", s.w.k2),
+            ] {
+                Range::NON_NEGATIVE.check(field, value)?;
+            }
+            Range::POSITIVE.check("velocity_law.v.delta", s.v.delta)?;
+            Range::POSITIVE.check("velocity_law.w.delta", s.w.delta)?;
+        }
+        if let VelocityLaw::Eso(e) = self.velocity_law {
+            Range::POSITIVE.check("velocity_law.omega_v_radps", e.omega_v_radps)?;
+            Range::POSITIVE.check("velocity_law.omega_w_radps", e.omega_w_radps)?;
+        }
         Ok(())
     }
 }

@@ -9,6 +9,7 @@ pub mod model;
 pub mod params;
 pub mod presets;
 pub mod range;
+pub mod robust;
 pub mod traction;
 pub mod trajectory;
 pub mod velocity;

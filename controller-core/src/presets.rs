@@ -5,6 +5,7 @@ use crate::controller::{ControllerConfig, InputLimits};
 use crate::kinematic::{CommandLimits, FlGains, KinematicLaw, OrientingLaw, VfoGains};
 use crate::math::Sign;
 use crate::params::VehicleParams;
+use crate::robust::{EsoParams, StaChannel, StaParams};
 use crate::traction::TractionParams;
 use crate::trajectory::Path;
 use crate::velocity::{Shaping, SmcParams, VelocityLaw, VelocityParams};
@@ -27,11 +28,24 @@ pub enum ControllerKind {
     VfoSmc,
     /// VFO with the multi-parameter orienting law (Eq. 30) + CTM + SMC.
     VfoPidSmc,
+    /// VFO with the multi-parameter orienting law + CTM + super-twisting with a linear core
+    /// (beyond the paper: `robust::sta_step`).
+    VfoSta,
+    /// VFO with the multi-parameter orienting law + CTM + an extended-state observer's
+    /// disturbance cancelled (beyond the paper: `robust::eso_step`).
+    VfoEso,
 }
 
 impl ControllerKind {
     /// Every kind, in the order of the paper's comparison.
-    pub const ALL: [ControllerKind; 4] = [Self::FlCtm, Self::VfoCtm, Self::VfoSmc, Self::VfoPidSmc];
+    pub const ALL: [ControllerKind; 6] = [
+        Self::FlCtm,
+        Self::VfoCtm,
+        Self::VfoSmc,
+        Self::VfoPidSmc,
+        Self::VfoSta,
+        Self::VfoEso,
+    ];
 
     /// The name used on the command line and in logs.
     pub fn name(self) -> &'static str {
@@ -40,6 +54,8 @@ impl ControllerKind {
             Self::VfoCtm => "vfo-ctm",
             Self::VfoSmc => "vfo-smc",
             Self::VfoPidSmc => "vfo-pid-smc",
+            Self::VfoSta => "vfo-sta",
+            Self::VfoEso => "vfo-eso",
         }
     }
 
@@ -108,6 +124,36 @@ pub const PAPER_SMC: SmcParams = SmcParams {
     },
 };
 
+/// Bounds on the rates of change of the unmodelled accelerations, m/s^3 and rad/s^3, from
+/// which the robust laws' gains follow (README, "Beyond the paper: continuous robust laws").
+pub const DISTURBANCE_RATE: [f32; 2] = [65.0, 250.0];
+
+/// Natural frequency of the super-twisting law's linear core and the observer's bandwidth,
+/// rad/s: tens of rad/s, well inside the 5 ms force low-pass and the 1 ms drive.
+pub const ROBUST_BANDWIDTH_RADPS: f32 = 50.0;
+
+/// Super-twisting with k1 = 1.5 L^(1/2), k2 = 1.1 L for L = [`DISTURBANCE_RATE`], and a core
+/// of natural frequency [`ROBUST_BANDWIDTH_RADPS`]: `StaChannel::from_bound(L, 30)` (a test
+/// checks the digits).
+pub const STA: StaParams = StaParams {
+    v: StaChannel {
+        k1: 12.09,
+        k2: 71.5,
+        delta: 0.028_6,
+    },
+    w: StaChannel {
+        k1: 23.72,
+        k2: 275.0,
+        delta: 0.11,
+    },
+};
+
+/// The observer's double pole at [`ROBUST_BANDWIDTH_RADPS`] on both channels.
+pub const ESO: EsoParams = EsoParams {
+    omega_v_radps: ROBUST_BANDWIDTH_RADPS,
+    omega_w_radps: ROBUST_BANDWIDTH_RADPS,
+};
+
 /// The gains of every law, so that one set tunes each [`ControllerKind`]: the kind picks the
 /// ones it runs ([`ControllerConfig::tuned`]), so a comparison of kinds shares them.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -125,6 +171,10 @@ pub struct Tuning {
     pub velocity: VelocityParams,
     /// The sliding-mode term of the SMC kinds.
     pub smc: SmcParams,
+    /// The super-twisting term of vfo-sta.
+    pub sta: StaParams,
+    /// The observer of vfo-eso.
+    pub eso: EsoParams,
 }
 
 impl Tuning {
@@ -146,6 +196,8 @@ impl Tuning {
             tau_max: TAU_MAX_NM,
         },
         smc: PAPER_SMC,
+        sta: STA,
+        eso: ESO,
     };
 }
 
@@ -164,14 +216,18 @@ impl ControllerConfig {
                 gains: tuning.vfo,
                 law: OrientingLaw::Original,
             },
-            ControllerKind::VfoPidSmc => KinematicLaw::Vfo {
+            ControllerKind::VfoPidSmc | ControllerKind::VfoSta | ControllerKind::VfoEso => {
+                KinematicLaw::Vfo {
                 gains: tuning.vfo,
-                law: OrientingLaw::MultiParameter,
-            },
+                    law: OrientingLaw::MultiParameter,
+                }
+            }
         };
         let velocity_law = match kind {
             ControllerKind::FlCtm | ControllerKind::VfoCtm => VelocityLaw::Ctm,
             ControllerKind::VfoSmc | ControllerKind::VfoPidSmc => VelocityLaw::Smc(tuning.smc),
+            ControllerKind::VfoSta => VelocityLaw::Sta(tuning.sta),
+            ControllerKind::VfoEso => VelocityLaw::Eso(tuning.eso),
         };
         Self {
             vehicle: VehicleParams::PAPER,

@@ -5,6 +5,7 @@
 use crate::math::{sat, Sign};
 use crate::model::{b_bar, b_bar_inv, c_bar, d_matrix, m_bar, r_bar, wheel_rates};
 use crate::params::VehicleParams;
+use crate::robust::{eso_step, sta_step, EsoParams, EsoState, StaParams};
 use nalgebra::Vector2;
 
 /// Low-pass filter, then rate limiter, then saturation, on one signal.
@@ -68,7 +69,8 @@ pub struct SmcParams {
     pub sigma_w: Shaping,
 }
 
-/// CTM alone (sigma = 0) or CTM + SMC.
+/// CTM alone (sigma = 0), or CTM plus a robust term sigma in u of Eq. 34: the paper's
+/// sliding mode, or one of the continuous laws of [`crate::robust`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[non_exhaustive]
 pub enum VelocityLaw {
@@ -76,6 +78,10 @@ pub enum VelocityLaw {
     Ctm,
     /// CTM plus the shaped sliding-mode term.
     Smc(SmcParams),
+    /// CTM plus super-twisting with a linear core, s = the filtered eta_c - eta.
+    Sta(StaParams),
+    /// CTM plus the cancellation of the disturbance an extended-state observer estimates.
+    Eso(EsoParams),
 }
 
 /// The computed torque part of the velocity level (Eqs. 31-34), which every [`VelocityLaw`]
@@ -106,6 +112,13 @@ pub struct VelocityState {
     pub eta_c_filtered: [f32; 2],
     /// The shaped sliding-mode terms [sigma_v, sigma_w].
     pub sigma: [ShapedState; 2],
+    /// The super-twisting integrals [v_v, v_w].
+    pub sta_v: [f32; 2],
+    /// The observers of the v and w channels.
+    pub eso: [EsoState; 2],
+    /// Whether the last step had a side force or a torque at its limit (the super-twisting
+    /// integral then holds).
+    pub saturated: bool,
     /// The shaped side forces [F_L, F_R].
     pub force: [ShapedState; 2],
     /// Whether a step has run (the first one starts the filters at their input).
@@ -119,7 +132,8 @@ pub struct VelocityOutput {
     pub eta_c_dot: [f32; 2],
     /// Velocity error e_eta = eta_c - eta (Eq. 35).
     pub e_eta: [f32; 2],
-    /// Shaped sliding term sigma_eta (Eq. 39).
+    /// The robust term added to u: the shaped sliding term sigma_eta (Eq. 39), the
+    /// super-twisting a, or the observer's -d_hat.
     pub sigma: [f32; 2],
     /// Commanded acceleration u (Eq. 34).
     pub u: [f32; 2],
@@ -150,17 +164,48 @@ pub fn velocity_step(
     ];
     let eta_c_dot = [(filt[0] - prev[0]) / dt, (filt[1] - prev[1]) / dt];
     let e_eta = [eta_c[0] - eta[0], eta_c[1] - eta[1]]; // Eq. 35
+    let mut next = VelocityState {
+        eta_c_filtered: filt,
+        started: true,
+        ..*st
+    };
     let sigma = match *law {
-        VelocityLaw::Ctm => st.sigma,
-        VelocityLaw::Smc(s) => [
-            shape(&s.sigma_v, &st.sigma[0], s.rho_v * s.sign.of(e_eta[0]), dt), // Eq. 39
-            shape(&s.sigma_w, &st.sigma[1], s.rho_w * s.sign.of(e_eta[1]), dt),
-        ],
+        VelocityLaw::Ctm => [0.0; 2],
+        VelocityLaw::Smc(s) => {
+            next.sigma = [
+                shape(&s.sigma_v, &st.sigma[0], s.rho_v * s.sign.of(e_eta[0]), dt), // Eq. 39
+                shape(&s.sigma_w, &st.sigma[1], s.rho_w * s.sign.of(e_eta[1]), dt),
+            ];
+            [next.sigma[0].out, next.sigma[1].out]
+        }
+        VelocityLaw::Sta(p) => {
+            // s against the filtered eta_c, whose derivative is the feed-forward
+            let (a_v, v_v) = sta_step(&p.v, st.sta_v[0], filt[0] - eta[0], st.saturated, dt);
+            let (a_w, v_w) = sta_step(&p.w, st.sta_v[1], filt[1] - eta[1], st.saturated, dt);
+            next.sta_v = [v_v, v_w];
+            [a_v, a_w]
+        }
+        VelocityLaw::Eso(p) => {
+            let start = |y: f32| EsoState {
+                eta_hat: y,
+                ..Default::default()
+            };
+            let before = if st.started {
+                st.eso
+            } else {
+                [start(eta[0]), start(eta[1])]
+            };
+            next.eso = [
+                eso_step(p.omega_v_radps, &before[0], eta[0], dt),
+                eso_step(p.omega_w_radps, &before[1], eta[1], dt),
+            ];
+            [-next.eso[0].d_hat, -next.eso[1].d_hat]
+        }
     };
     // Eq. 34
     let u = Vector2::new(
-        eta_c_dot[0] + vp.k_eta[0] * e_eta[0] + sigma[0].out,
-        eta_c_dot[1] + vp.k_eta[1] * e_eta[1] + sigma[1].out,
+        eta_c_dot[0] + vp.k_eta[0] * e_eta[0] + sigma[0],
+        eta_c_dot[1] + vp.k_eta[1] * e_eta[1] + sigma[1],
     );
     let eta_v = Vector2::new(eta[0], eta[1]);
     // Eq. 33: F = Bbar^-1 (Mbar u + Cbar eta + Rbar)
@@ -197,20 +242,19 @@ pub fn velocity_step(
     let saturated = at_limit(f.x, vp.force.limit)
         || at_limit(f.y, vp.force.limit)
         || tau.iter().any(|t| at_limit(*t, vp.tau_max));
+    // the observers predict the next period with what the shaped forces make of u
+    next.eso[0].u_applied = u_f.x;
+    next.eso[1].u_applied = u_f.y;
+    next.saturated = saturated;
+    next.force = force;
     let out = VelocityOutput {
         eta_c_dot,
         e_eta,
-        sigma: [sigma[0].out, sigma[1].out],
+        sigma,
         u: [u.x, u.y],
         force: [f.x, f.y],
         tau,
         saturated,
-    };
-    let next = VelocityState {
-        eta_c_filtered: filt,
-        sigma,
-        force,
-        started: true,
     };
     (out, next)
 }
