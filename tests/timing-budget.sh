@@ -2,6 +2,8 @@
 # The control step's instruction count on a Cortex-M4F: tests/timing-budget (the node's
 # on_frame for one cycle's frames plus its tick, over 1,200 varied cycles) built for
 # thumbv7em-none-eabihf and run on QEMU's mps2-an386 with exact instruction counting.
+# Then each velocity law's controller-core step alone: the continuous laws (vfo-sta, vfo-eso)
+# fail past 4000 instructions or max/min 1.25.
 # Fails when max > 8500 (the ceiling: 10 % of the 1 ms period of the 170 MHz STM32G474 at 2
 # cycles per instruction; 4000 for the CiA 402 step, which issue 13 asks for), max/min > 1.25
 # (near-constant time), or max is more than 5 % away from
@@ -21,6 +23,7 @@ measure() { # FEATURES BASELINE-FILE CEILING
     cargo build --release --quiet $features
     out=$(timeout 300 cargo run --release --quiet $features 2>&1) || status=$?
     echo "$out"
+    LAST_OUT=$out
     if [ "$status" != 0 ]; then
         echo "timing budget: FAILED (the measurement program exited with $status)"
         return 1
@@ -40,7 +43,26 @@ measure() { # FEATURES BASELINE-FILE CEILING
         exit (fits && drift == "") ? 0 : 1
     }'
 }
+# each velocity law's controller-core step alone (the native build prints them): the
+# continuous laws of issue 14 within 4000 instructions and near-constant time, next to the
+# paper's vfo-pid-smc
+laws() { # OUTPUT
+    local status=0 name min median max
+    while read -r name min median max; do
+        awk -v name="$name" -v min="$min" -v median="$median" -v max="$max" 'BEGIN {
+            ratio = max / min
+            checked = name != "vfo-pid-smc"
+            fits = max <= 4000 && ratio <= 1.25
+            printf "law %s: median %d, max %d, max/min %.3f%s\n", name, median, max, ratio,
+                checked ? (fits ? " (<= 4000 and <= 1.25: ok)" : " (<= 4000 and <= 1.25: FAILED)") : " (the paper'"'"'s, for comparison)"
+            exit (checked && !fits) ? 1 : 0
+        }' || status=1
+    done < <(sed -nE 's/^law ([a-z-]+) instructions: min=([0-9]+) median=([0-9]+) max=([0-9]+).*/\1 \2 \3 \4/p' <<<"$1")
+    [ "$(grep -c '^law ' <<<"$1")" = 3 ] || { echo "timing budget: FAILED (expected 3 law lines)"; status=1; }
+    return $status
+}
 status=0
 measure "" baseline-max 8500 || status=1
+laws "$LAST_OUT" || status=1
 measure "--features cia402" baseline-max-cia402 4000 || status=1
 exit $status

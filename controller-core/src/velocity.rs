@@ -147,6 +147,9 @@ pub struct VelocityOutput {
 
 /// One step of the velocity level under `law`: eta_c (command), eta (measured) to wheel
 /// torques.
+// Inlined into its one caller: called, its 76-byte state went through memcpy three times a
+// step, 350 instructions on the Cortex-M4F (tests/timing-budget, profiled under QEMU).
+#[inline(always)]
 pub fn velocity_step(
     vp: &VelocityParams,
     law: &VelocityLaw,
@@ -164,26 +167,21 @@ pub fn velocity_step(
     ];
     let eta_c_dot = [(filt[0] - prev[0]) / dt, (filt[1] - prev[1]) / dt];
     let e_eta = [eta_c[0] - eta[0], eta_c[1] - eta[1]]; // Eq. 35
-    let mut next = VelocityState {
-        eta_c_filtered: filt,
-        started: true,
-        ..*st
-    };
-    let sigma = match *law {
-        VelocityLaw::Ctm => [0.0; 2],
+                                                        // the robust term, and the law's own state after this step
+    let (sigma, sigma_state, sta_v, eso) = match *law {
+        VelocityLaw::Ctm => ([0.0; 2], st.sigma, st.sta_v, st.eso),
         VelocityLaw::Smc(s) => {
-            next.sigma = [
+            let shaped = [
                 shape(&s.sigma_v, &st.sigma[0], s.rho_v * s.sign.of(e_eta[0]), dt), // Eq. 39
                 shape(&s.sigma_w, &st.sigma[1], s.rho_w * s.sign.of(e_eta[1]), dt),
             ];
-            [next.sigma[0].out, next.sigma[1].out]
+            ([shaped[0].out, shaped[1].out], shaped, st.sta_v, st.eso)
         }
         VelocityLaw::Sta(p) => {
             // s against the filtered eta_c, whose derivative is the feed-forward
             let (a_v, v_v) = sta_step(&p.v, st.sta_v[0], filt[0] - eta[0], st.saturated, dt);
             let (a_w, v_w) = sta_step(&p.w, st.sta_v[1], filt[1] - eta[1], st.saturated, dt);
-            next.sta_v = [v_v, v_w];
-            [a_v, a_w]
+            ([a_v, a_w], st.sigma, [v_v, v_w], st.eso)
         }
         VelocityLaw::Eso(p) => {
             let start = |y: f32| EsoState {
@@ -195,11 +193,11 @@ pub fn velocity_step(
             } else {
                 [start(eta[0]), start(eta[1])]
             };
-            next.eso = [
+            let eso = [
                 eso_step(p.omega_v_radps, &before[0], eta[0], dt),
                 eso_step(p.omega_w_radps, &before[1], eta[1], dt),
             ];
-            [-next.eso[0].d_hat, -next.eso[1].d_hat]
+            ([-eso[0].d_hat, -eso[1].d_hat], st.sigma, st.sta_v, eso)
         }
     };
     // Eq. 34
@@ -242,11 +240,6 @@ pub fn velocity_step(
     let saturated = at_limit(f.x, vp.force.limit)
         || at_limit(f.y, vp.force.limit)
         || tau.iter().any(|t| at_limit(*t, vp.tau_max));
-    // the observers predict the next period with what the shaped forces make of u
-    next.eso[0].u_applied = u_f.x;
-    next.eso[1].u_applied = u_f.y;
-    next.saturated = saturated;
-    next.force = force;
     let out = VelocityOutput {
         eta_c_dot,
         e_eta,
@@ -255,6 +248,25 @@ pub fn velocity_step(
         force: [f.x, f.y],
         tau,
         saturated,
+    };
+    let next = VelocityState {
+        eta_c_filtered: filt,
+        sigma: sigma_state,
+        sta_v,
+        // the observers predict the next period with what the shaped forces make of u
+        eso: [
+            EsoState {
+                u_applied: u_f.x,
+                ..eso[0]
+            },
+            EsoState {
+                u_applied: u_f.y,
+                ..eso[1]
+            },
+        ],
+        saturated,
+        force,
+        started: true,
     };
     (out, next)
 }

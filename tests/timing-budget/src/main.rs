@@ -435,9 +435,76 @@ fn main() -> ! {
         counts[CYCLES / 2],
         counts[CYCLES - 1]
     );
+    #[cfg(not(feature = "cia402"))]
+    laws(overhead);
     debug::exit(debug::EXIT_SUCCESS);
     loop {
         core::hint::spin_loop();
+    }
+}
+
+/// Each velocity law's `Controller::step` alone (controller-core, the paper's circle), over
+/// 1,200 measurements on, near and far from the path with random speeds, after 200 of warm-up:
+/// one line per law for tests/timing-budget.sh.
+#[cfg(not(feature = "cia402"))]
+fn laws(overhead: u32) {
+    use controller_core::{Controller, ControllerConfig, ControllerKind, Measurement, RobotState};
+    for kind in [
+        ControllerKind::VfoPidSmc,
+        ControllerKind::VfoSta,
+        ControllerKind::VfoEso,
+    ] {
+        let Ok(mut c) = Controller::new(ControllerConfig::paper(kind)) else {
+            fail("a law's paper configuration was refused")
+        };
+        let mut rng = Rng(0x2026_1214);
+        let mut counts = [0u32; CYCLES];
+        for k in 0..(WARM_UP + CYCLES) {
+            let t = k as f32 * 1e-3;
+            let (s, c_) = (libm::sinf(0.2 * t), libm::cosf(0.2 * t));
+            let (x, y, theta) = match k % 4 {
+                0 => (
+                    rng.range(-20.0, 20.0),
+                    rng.range(-20.0, 20.0),
+                    rng.range(-PI, PI),
+                ),
+                1 => (2.5 * c_ - 0.1 * s, 2.5 * s + 0.1 * c_, 0.2 * t % 3.0),
+                _ => (
+                    2.5 * c_ + rng.range(-0.5, 0.5),
+                    2.5 * s + rng.range(-0.5, 0.5),
+                    rng.range(-PI, PI),
+                ),
+            };
+            let m = Measurement {
+                t,
+                state: RobotState {
+                    x,
+                    y,
+                    theta,
+                    v_x: rng.range(-1.0, 1.0),
+                    w: rng.range(-2.0, 2.0),
+                    v_y: rng.range(-0.05, 0.05),
+                },
+                omega: [0; 4].map(|_| rng.range(-15.0, 15.0)),
+            };
+            let t0 = timer();
+            let step = c.step(&m);
+            let t1 = timer();
+            if core::hint::black_box(step).outcome.is_err() {
+                fail("a law's step refused its measurement");
+            }
+            if k >= WARM_UP {
+                counts[k - WARM_UP] = instructions(t0.wrapping_sub(t1).wrapping_sub(overhead));
+            }
+        }
+        counts.sort_unstable();
+        hprintln!(
+            "law {} instructions: min={} median={} max={}",
+            kind.name(),
+            counts[0],
+            counts[CYCLES / 2],
+            counts[CYCLES - 1]
+        );
     }
 }
 
