@@ -18,7 +18,15 @@ esac
 
 steps=$(mktemp -d)
 trap 'rm -rf "$steps"' EXIT
-step() { printf '\n== %s\n' "$*"; }
+# step TITLE: closes the last step with its wall time (to $steps/times) and opens this one.
+step() {
+    if [ -n "${step_title:-}" ]; then
+        printf '%4d s  %s\n' $((SECONDS - step_start)) "$step_title" >> "$steps/times"
+    fi
+    step_title=$*
+    step_start=$SECONDS
+    printf '\n== %s\n' "$*"
+}
 # keep NAME CMD...: runs CMD with its output to stdout and to $steps/NAME.
 keep() { local name=$1; shift; "$@" 2>&1 | tee "$steps/$name"; }
 last() { tail -n "${2:-1}" "$steps/$1"; }
@@ -90,3 +98,5 @@ if ! $quick; then
     grep '^module order:' "$steps/vcan"
     last vcan
 fi
+echo "wall time per step (total $SECONDS s):"
+cat "$steps/times"
