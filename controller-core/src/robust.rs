@@ -6,8 +6,8 @@
 //! - [`eso_step`]: a 2-state extended-state observer (Han; Gao) of the lumped disturbance in
 //!   eta-dot = u + d, in current-estimator form; the term is a = -d_hat.
 //!
-//! How the gains follow from bounds on the unmodelled accelerations and on their rates is in
-//! `presets` ([`crate::presets::STA`], [`crate::presets::ESO`]).
+//! How the gains follow from bounds on the unmodelled accelerations and on their rates is
+//! written with the gains themselves, in the presets module (STA, ESO).
 
 use crate::math::sqrt;
 
@@ -174,8 +174,8 @@ mod tests {
         // a = k1 phi(s+) + v+ and s+ = s - dt a: so s - dt a is s+, and plugging it in
         let s_next = s - DT * a;
         let (phi, g) = p.phi_g(s_next);
-        s_next + DT * p.k1 * phi + DT * DT * p.k2 * g - (s - DT * v)
-            + (v_next - v - DT * p.k2 * g) // and v+ is v + dt k2 g(s+)
+        s_next + DT * p.k1 * phi + DT * DT * p.k2 * g - (s - DT * v) + (v_next - v - DT * p.k2 * g)
+        // and v+ is v + dt k2 g(s+)
     }
 
     #[test]
@@ -244,7 +244,7 @@ mod tests {
         };
         let (a, _) = sta_step(&fast, 0.0, 1e-4, false, DT);
         let s_next = 1e-4 - DT * a;
-        assert!(s_next >= 0.0 && s_next < 1e-4, "{s_next}");
+        assert!((0.0..1e-4).contains(&s_next), "{s_next}");
     }
 
     #[test]

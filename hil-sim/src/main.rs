@@ -188,12 +188,15 @@ struct Kind(ControllerKind);
 
 impl clap::ValueEnum for Kind {
     fn value_variants<'a>() -> &'a [Self] {
-        const ALL: [Kind; 4] = [
-            Kind(ControllerKind::FlCtm),
-            Kind(ControllerKind::VfoCtm),
-            Kind(ControllerKind::VfoSmc),
-            Kind(ControllerKind::VfoPidSmc),
-        ];
+        const ALL: [Kind; ControllerKind::ALL.len()] = {
+            let mut out = [Kind(ControllerKind::FlCtm); ControllerKind::ALL.len()];
+            let mut i = 0;
+            while i < out.len() {
+                out[i] = Kind(ControllerKind::ALL[i]);
+                i += 1;
+            }
+            out
+        };
         &ALL
     }
 

@@ -13,6 +13,9 @@ use std::collections::{BTreeMap, VecDeque};
 /// Position error under which a run counts as settled, m.
 pub const SETTLED_M: f64 = 0.05;
 
+/// Position error under which a run has recovered from a disturbance step, m (issue 14).
+pub const RECOVERED_M: f64 = 0.005;
+
 /// Time constant of the low-pass whose residual defines the chattering index, s.
 pub const CHATTER_TAU_S: f32 = 0.05;
 
@@ -45,6 +48,14 @@ pub struct Summary {
     pub steady_mean_cog_lateral_speed_mps: f64,
     /// Standard deviation of w - w_d over the steady window, rad/s: the yaw ripple.
     pub steady_yaw_ripple_radps: f64,
+    /// Standard deviation of v_x - v_d over the steady window, m/s: the speed ripple, which
+    /// the chattering index misses when it is slower than its 50 ms low-pass.
+    pub steady_v_ripple_mps: f64,
+    /// Runs with a disturbance step: the time from the step until the position error stays
+    /// under [`RECOVERED_M`], s; null (with the reason) if it never does, or was not under it
+    /// before the step.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recovery_s: Option<f64>,
     /// The crab-angle floor, rad: RMS over the steady window of the 1 s moving average of the
     /// true COG's drift angle atan2(v_y - d w, v_x). Where the COG slides sideways the heading
     /// must differ from the path's tangent by that angle, whatever the controller does; the
@@ -79,6 +90,50 @@ pub struct RunInfo {
     pub plant: PlantModel,
     pub duration_s: f64,
     pub control_rate_hz: f64,
+    /// What besides the perturbation the run has: measurement noise, a disturbance step.
+    #[serde(default, skip_serializing_if = "Case::is_nominal")]
+    pub case: Case,
+}
+
+/// What a run has besides its perturbation, named in the results table.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Case {
+    /// Neither noise nor a disturbance.
+    #[default]
+    Nominal,
+    /// Measurement noise.
+    Noise,
+    /// A disturbance force or moment from some time on.
+    Step,
+    /// Both.
+    NoiseAndStep,
+}
+
+impl Case {
+    /// The case of a run with or without noise and a disturbance.
+    pub fn of(noisy: bool, disturbed: bool) -> Self {
+        match (noisy, disturbed) {
+            (false, false) => Case::Nominal,
+            (true, false) => Case::Noise,
+            (false, true) => Case::Step,
+            (true, true) => Case::NoiseAndStep,
+        }
+    }
+
+    pub fn is_nominal(&self) -> bool {
+        *self == Case::Nominal
+    }
+
+    /// Its name in the table.
+    pub fn name(self) -> &'static str {
+        match self {
+            Case::Nominal => "nominal",
+            Case::Noise => "noise",
+            Case::Step => "step",
+            Case::NoiseAndStep => "noise+step",
+        }
+    }
 }
 
 /// What the summary needs to know of a run (`Scenario::setup`).
@@ -92,16 +147,19 @@ pub struct RunSetup {
     pub force_limit_n: f32,
     /// The drives' torque limit, N m.
     pub tau_max_nm: f32,
+    /// When a disturbance step starts, s of tracking time.
+    pub disturbance_start_s: Option<f64>,
 }
 
 /// The metrics over the steady window: NaN (null in summary.json) when the run did not reach
 /// the end of it, with the reason in `null_reasons`.
-pub const STEADY_METRICS: [&str; 6] = [
+pub const STEADY_METRICS: [&str; 7] = [
     "steady_rms_pos_err_m",
     "steady_rms_heading_err_rad",
     "chattering_index",
     "steady_mean_cog_lateral_speed_mps",
     "steady_yaw_ripple_radps",
+    "steady_v_ripple_mps",
     "steady_crab_floor_rad",
 ];
 
@@ -156,6 +214,11 @@ pub struct Tally {
     saturated: u64,
     lateral_sum: f64,
     ripple: Welford,
+    v_ripple: Welford,
+    /// The position error just before the disturbance step, and the last time after it that
+    /// the error was at or over [`RECOVERED_M`].
+    before_step: f64,
+    over_after_step: Option<f64>,
     crab_window: VecDeque<f64>,
     crab_len: usize,
     crab_sum: f64,
@@ -188,6 +251,9 @@ impl Tally {
             saturated: 0,
             lateral_sum: 0.0,
             ripple: Welford::default(),
+            v_ripple: Welford::default(),
+            before_step: f64::NAN,
+            over_after_step: None,
             crab_window: VecDeque::with_capacity(crab_len + 1),
             crab_len,
             crab_sum: 0.0,
@@ -216,6 +282,13 @@ impl Tally {
         }
         self.max_pos = self.max_pos.max(pos);
         self.last_pos = pos;
+        if let Some(start) = self.setup.disturbance_start_s {
+            if r.t < start {
+                self.before_step = pos;
+            } else if pos >= RECOVERED_M {
+                self.over_after_step = Some(r.t);
+            }
+        }
         self.max_tau = r
             .tau
             .iter()
@@ -250,6 +323,7 @@ impl Tally {
             self.hp_sum += hp;
             self.lateral_sum += lateral;
             self.ripple.push(r.truth.w - r.reference.w_d as f64);
+            self.v_ripple.push(r.truth.vx - r.reference.v_d as f64);
             if moving {
                 let avg = self.crab_sum / self.crab_window.len() as f64;
                 self.crab_sq += avg * avg;
@@ -262,6 +336,30 @@ impl Tally {
         self.step_errors += u64::from(!r.step_ok);
         self.last_t = r.t;
         self.n += 1;
+    }
+
+    /// The time from the disturbance step until the error stays under [`RECOVERED_M`], or
+    /// None with the reason in `why`.
+    fn recovery(&self, why: &mut BTreeMap<String, String>) -> Option<f64> {
+        let start = self.setup.disturbance_start_s?;
+        let mm = RECOVERED_M * 1e3;
+        let reason = if self.last_t < start || self.before_step.is_nan() {
+            format!("the run ended before the disturbance step at {start} s")
+        } else if self.before_step >= RECOVERED_M {
+            format!(
+                "the position error was {:.1} mm when the step came, not under {mm} mm",
+                self.before_step * 1e3
+            )
+        } else if self.last_pos >= RECOVERED_M {
+            format!("the position error was not back under {mm} mm at the end")
+        } else {
+            return Some(
+                self.over_after_step
+                    .map_or(0.0, |t| t - start + self.dt as f64),
+            );
+        };
+        why.insert("recovery_s".to_string(), reason);
+        None
     }
 
     /// The summary of the rows pushed.
@@ -289,6 +387,7 @@ impl Tally {
                 format!("the COM moved slower than {CRAB_MIN_SPEED_MPS} m/s over the whole steady window: no drift angle"),
             );
         }
+        let recovery_s = self.recovery(&mut null_reasons);
         if self.n == 0 {
             for key in [
                 "max_pos_err_m",
@@ -316,6 +415,8 @@ impl Tally {
             frac_time_saturated: any(self.saturated as f64 / self.n as f64),
             steady_mean_cog_lateral_speed_mps: steady(self.lateral_sum / n_steady),
             steady_yaw_ripple_radps: steady(self.ripple.std_dev()),
+            steady_v_ripple_mps: steady(self.v_ripple.std_dev()),
+            recovery_s,
             steady_crab_floor_rad: if self.crab_n > 0 {
                 steady((self.crab_sq / self.crab_n as f64).sqrt())
             } else {

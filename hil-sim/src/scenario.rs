@@ -3,7 +3,7 @@
 //! key. Unknown keys, wrong types and bad values are errors that name the key.
 
 pub use crate::error::ScenarioError;
-use crate::metrics::{RunInfo, RunSetup};
+use crate::metrics::{Case, RunInfo, RunSetup};
 use crate::nodes::babbler::Babbler;
 use crate::world::drive::DriveParams;
 use crate::world::plant::{PlantModel, TyreParams};
@@ -21,7 +21,7 @@ use std::f64::consts::FRAC_PI_4;
 pub struct Scenario {
     /// The preset this scenario started from.
     pub preset: String,
-    /// fl-ctm, vfo-ctm, vfo-smc or vfo-pid-smc.
+    /// fl-ctm, vfo-ctm, vfo-smc, vfo-pid-smc (the paper's), vfo-sta or vfo-eso (beyond it).
     pub controller: ControllerKind,
     /// The plant's mass, yaw inertia and friction coefficients are (1 + perturbation) times
     /// the controller's nominal values.
@@ -338,6 +338,15 @@ pub struct Noise {
     pub w_radps: f64,
 }
 
+impl Noise {
+    /// Whether any measurement is noisy.
+    pub fn is_set(&self) -> bool {
+        [self.position_m, self.theta_rad, self.v_x_mps, self.w_radps]
+            .iter()
+            .any(|s| *s != 0.0)
+    }
+}
+
 fn err<T>(msg: impl Into<String>) -> Result<T, ScenarioError> {
     Err(ScenarioError(msg.into()))
 }
@@ -511,10 +520,15 @@ impl Scenario {
                 plant: self.plant.model,
                 duration_s: self.duration_s,
                 control_rate_hz: self.control_rate_hz,
+                case: Case::of(self.noise.is_set(), self.disturbance.is_set()),
             },
             vehicle: self.vehicle,
             force_limit_n: self.tuning.velocity.force.limit,
             tau_max_nm: self.tuning.velocity.tau_max,
+            disturbance_start_s: self
+                .disturbance
+                .is_set()
+                .then_some(self.disturbance.start_s),
         }
     }
 

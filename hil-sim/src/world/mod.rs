@@ -22,6 +22,16 @@ pub struct DisturbanceSection {
     pub end_s: f64,
 }
 
+impl DisturbanceSection {
+    /// Whether a force or moment acts over a window that is not empty.
+    pub fn is_set(&self) -> bool {
+        self.end_s > self.start_s
+            && [self.force_x_n, self.force_y_n, self.moment_nm]
+                .iter()
+                .any(|f| *f != 0.0)
+    }
+}
+
 /// A patch of ground, [x_min, x_max] x [y_min, y_max] in m, where every friction coefficient
 /// (mu_x, mu_y, mu_peak) is `mu_scale` times the plant's while the COM is on it. An empty
 /// rectangle is no patch.
