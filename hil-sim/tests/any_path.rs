@@ -30,13 +30,19 @@ const OVER_FLOOR_RAD: f64 = 0.01;
 /// Yaw ripple on the line, rad/s.
 const RIPPLE_RADPS: f64 = 0.02;
 /// Wheel slip, m/s: the traction control's torque is gone at 0.4 m/s of slip
-/// (TractionParams::DEFAULT); past it a wheel gains at most what one control period of full
-/// torque adds before the cut reaches it, against the front tyre's peak force at p = 0:
-/// r (tau_max - r mu_peak N_front) T / i_w = 0.2 (150 - 0.2 x 0.9 x 441) 1e-3 / 0.1 = 0.14.
-/// The peak is a start transient of a switching controller: over integrators and plant steps
-/// it scatters by 0.05 m/s (0.47 to 0.52 on the line turned around); without the traction
-/// control it is 3.5 m/s.
-const SLIP_MPS: f64 = 0.54;
+/// (TractionParams::DEFAULT); past it a wheel gains at most what full torque adds against the
+/// front tyre's peak force at p = 0 over the time the cut takes to reach the tyre, each
+/// millisecond r (tau_max - r mu_peak N_front) T / i_w = 0.2 (150 - 0.2 x 0.9 x 441) 1e-3 / 0.1
+/// = 0.14 m/s: one control period before the controller sees the slip, and the drive's 1 ms
+/// first-order torque lag after it (the decaying torque adds time constant x torque), so
+/// 0.4 + 2 x 0.14. Measured: 0.47-0.52 for vfo-pid-smc, 0.55 for vfo-sta and vfo-eso on the bus
+/// from 1 m off the circle and the line (their integral and observer push harder at the start);
+/// without the traction control 3.5 m/s.
+const SLIP_MPS: f64 = 0.68;
+
+/// The paper's law and the continuous ones of issue 14, run on every case below; the table's
+/// test adds vfo-smc on every preset.
+const LAWS: [&str; 3] = ["vfo-pid-smc", "vfo-sta", "vfo-eso"];
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Transport {
@@ -166,7 +172,7 @@ fn start_off(case: &mut Case, ahead_m: f64, left_m: f64, turn_rad: f64) {
 fn every_preset_at_every_perturbation_on_both_transports() {
     let mut cases = Vec::new();
     for preset in hil_sim::scenario::PRESETS {
-        for controller in ["vfo-pid-smc", "vfo-smc"] {
+        for controller in ["vfo-smc"].into_iter().chain(LAWS) {
             for p in PERTURBATIONS {
                 cases.push(case(preset, controller, p));
             }
@@ -178,20 +184,20 @@ fn every_preset_at_every_perturbation_on_both_transports() {
 #[test]
 fn circles_down_to_one_and_a_half_metres_and_the_line_at_one_metre_per_second() {
     let mut cases = Vec::new();
-    for p in [0.0, 0.875] {
-        let mut c = case("line", "vfo-pid-smc", p);
+    for (law, p) in LAWS.into_iter().flat_map(|l| [(l, 0.0), (l, 0.875)]) {
+        let mut c = case("line", law, p);
         c.sc.trajectory = controller_core::Path::Line {
             start: [0.0, 0.0],
             heading: 0.0,
             speed: 1.0,
         };
-        c.name = format!("line at 1 m/s p={p}");
+        c.name = format!("line at 1 m/s {law} p={p}");
         start_off(&mut c, 0.0, 0.5, 0.0);
         cases.push(c);
     }
     for radius in [1.5f32, 3.0] {
-        for p in [0.0, 0.875] {
-            let mut c = case("paper-circle", "vfo-pid-smc", p);
+        for (law, p) in LAWS.into_iter().flat_map(|l| [(l, 0.0), (l, 0.875)]) {
+            let mut c = case("paper-circle", law, p);
             c.sc.trajectory = controller_core::Path::Circle {
                 center: [0.0, 0.0],
                 radius,
@@ -199,7 +205,7 @@ fn circles_down_to_one_and_a_half_metres_and_the_line_at_one_metre_per_second() 
                 speed: 1.0,
             };
             c.sc.duration_s = 30.0;
-            c.name = format!("circle r={radius} m at 1 m/s p={p}");
+            c.name = format!("circle r={radius} m at 1 m/s {law} p={p}");
             start_off(&mut c, 0.0, 0.5, 0.0);
             cases.push(c);
         }
@@ -224,8 +230,9 @@ fn starts_off_the_path_converge() {
                 (1.0, 0.0, 0.0),
                 (-1.0, 0.0, 0.0),
             ];
-            for (ahead, left, turn) in offsets {
-                let mut c = case(preset, "vfo-pid-smc", p);
+            for ((ahead, left, turn), law) in offsets.into_iter().flat_map(|o| LAWS.map(|l| (o, l)))
+            {
+                let mut c = case(preset, law, p);
                 c.sc.duration_s = 30.0;
                 start_off(&mut c, ahead, left, turn);
                 cases.push(c);
@@ -238,8 +245,11 @@ fn starts_off_the_path_converge() {
 #[test]
 fn half_the_friction_still_converges_on_every_preset() {
     let mut cases = Vec::new();
-    for preset in hil_sim::scenario::PRESETS {
-        let mut c = case(preset, "vfo-pid-smc", 0.0);
+    for (preset, law) in hil_sim::scenario::PRESETS
+        .into_iter()
+        .flat_map(|p| LAWS.map(|l| (p, l)))
+    {
+        let mut c = case(preset, law, 0.0);
         // every friction coefficient of the plant (mu_x, mu_y, mu_peak) halved everywhere
         let f = &mut c.sc.faults;
         f.patch = Some(hil_sim::world::Patch {
