@@ -124,17 +124,35 @@ pub const PAPER_SMC: SmcParams = SmcParams {
     },
 };
 
-/// Bounds on the rates of change of the unmodelled accelerations, m/s^3 and rad/s^3, from
-/// which the robust laws' gains follow (README, "Beyond the paper: continuous robust laws").
+/// Bounds L on the rates of change of the unmodelled accelerations [v, w], m/s^3 and rad/s^3,
+/// from which the continuous laws' gains follow.
+///
+/// The accelerations themselves, as the robust term must supply them in u: at p = 0.875 the
+/// reduced model's friction moment is 1.875^2 times the nominal 221.5 N m, so
+/// |n_w| = (1.875^2 - 1) x 221.5 / 30.4 = 18.3 rad/s^2, and |n_v| about 2 m/s^2; at p = 1.5,
+/// (2.5^2 - 1) x 221.5 / 30.4 = 38.3 rad/s^2 and about 4.2 m/s^2 (the same ratio). On the full
+/// plant an observer at 100 rad/s sees at most 27.8 rad/s^2 and 3.4 m/s^2 at p = 1.5.
+///
+/// Their rates, from that observer's estimate differenced over 10 ms on every preset at
+/// p = 1.5: at most 232 rad/s^3 and 63 m/s^3, in the first second (the start from rest, where
+/// the tyres go from sticking to sliding and the traction control cuts in); after 3 s at most
+/// 11 rad/s^3 and 0.9 m/s^3 on the figure-eight (its changing curvature), 1.4 and 0.05 on the
+/// circle, 2.1 and 0.02 on the line. L covers the start: 65 m/s^3 and 250 rad/s^3.
 pub const DISTURBANCE_RATE: [f32; 2] = [65.0, 250.0];
 
 /// Natural frequency of the super-twisting law's linear core and the observer's bandwidth,
-/// rad/s: tens of rad/s, well inside the 5 ms force low-pass and the 1 ms drive.
+/// rad/s. Tens of rad/s, inside the loop's lags: at 50 rad/s the 5 ms force low-pass and the
+/// 1 ms drive lag take 14 and 3 degrees of phase (at 150 rad/s, 37 and 9), and the observer's
+/// estimate lags a disturbance ramp of rate L by 2 L / omega_o, 0.44 rad/s^2 on the
+/// figure-eight after the start.
 pub const ROBUST_BANDWIDTH_RADPS: f32 = 50.0;
 
-/// Super-twisting with k1 = 1.5 L^(1/2), k2 = 1.1 L for L = [`DISTURBANCE_RATE`], and a core
-/// of natural frequency [`ROBUST_BANDWIDTH_RADPS`]: `StaChannel::from_bound(L, 30)` (a test
-/// checks the digits).
+/// Super-twisting with Levant's k1 = 1.5 L^(1/2), k2 = 1.1 L for L = [`DISTURBANCE_RATE`], and
+/// the linear core that makes it, for |s| < delta = k2 / omega^2 with omega =
+/// [`ROBUST_BANDWIDTH_RADPS`], the PI s^2 + 71.5 s + 2500 (damping 0.72, 0.82 with K_eta):
+/// `StaChannel::from_bound(L, 50)`, whose digits a test checks. Outside the core (the start,
+/// the first metre off the path) it is the super-twisting law proper, which converges in
+/// finite time for a disturbance whose rate stays under L.
 pub const STA: StaParams = StaParams {
     v: StaChannel {
         k1: 12.09,
@@ -148,7 +166,8 @@ pub const STA: StaParams = StaParams {
     },
 };
 
-/// The observer's double pole at [`ROBUST_BANDWIDTH_RADPS`] on both channels.
+/// The observer's double pole at [`ROBUST_BANDWIDTH_RADPS`] on both channels: l1 = 0.093,
+/// l2 = 2.27 / s at 1 kHz (`robust::eso_gains`).
 pub const ESO: EsoParams = EsoParams {
     omega_v_radps: ROBUST_BANDWIDTH_RADPS,
     omega_w_radps: ROBUST_BANDWIDTH_RADPS,
@@ -218,7 +237,7 @@ impl ControllerConfig {
             },
             ControllerKind::VfoPidSmc | ControllerKind::VfoSta | ControllerKind::VfoEso => {
                 KinematicLaw::Vfo {
-                gains: tuning.vfo,
+                    gains: tuning.vfo,
                     law: OrientingLaw::MultiParameter,
                 }
             }
@@ -240,5 +259,28 @@ impl ControllerConfig {
             commands: CommandLimits::for_vehicle(&VehicleParams::PAPER, WHEEL_SPEED_MAX_RADPS),
             traction: TractionParams::DEFAULT,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_super_twisting_gains_are_those_of_the_stated_bounds() {
+        for (ch, l) in [(STA.v, DISTURBANCE_RATE[0]), (STA.w, DISTURBANCE_RATE[1])] {
+            let want = StaChannel::from_bound(l, ROBUST_BANDWIDTH_RADPS);
+            for (got, want) in [(ch.k1, want.k1), (ch.k2, want.k2), (ch.delta, want.delta)] {
+                assert!((got - want).abs() <= 1e-3 * want, "{ch:?} against {want}");
+            }
+        }
+    }
+
+    #[test]
+    fn every_kind_reads_back_from_its_name() {
+        for kind in ControllerKind::ALL {
+            assert_eq!(ControllerKind::from_name(kind.name()), Some(kind));
+        }
+        assert_eq!(ControllerKind::from_name("vfo-sta"), Some(ControllerKind::VfoSta));
     }
 }
