@@ -281,6 +281,9 @@ mod tests {
         for kind in ControllerKind::ALL {
             assert_eq!(ControllerKind::from_name(kind.name()), Some(kind));
         }
-        assert_eq!(ControllerKind::from_name("vfo-sta"), Some(ControllerKind::VfoSta));
+        assert_eq!(
+            ControllerKind::from_name("vfo-sta"),
+            Some(ControllerKind::VfoSta)
+        );
     }
 }
