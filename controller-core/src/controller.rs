@@ -681,6 +681,24 @@ mod tests {
     }
 
     #[test]
+    fn bad_gains_of_the_continuous_laws_are_named() {
+        let mut cfg = ControllerConfig::paper(ControllerKind::VfoSta);
+        if let VelocityLaw::Sta(s) = &mut cfg.velocity_law {
+            s.w.delta = 0.0;
+        }
+        let e = Controller::new(cfg).unwrap_err();
+        assert_eq!(e.field, "velocity_law.w.delta", "{e}");
+        let mut cfg = ControllerConfig::paper(ControllerKind::VfoEso);
+        if let VelocityLaw::Eso(o) = &mut cfg.velocity_law {
+            o.omega_v_radps = f32::NAN;
+        }
+        assert_eq!(
+            Controller::new(cfg).unwrap_err().field,
+            "velocity_law.omega_v_radps"
+        );
+    }
+
+    #[test]
     fn torques_stay_finite_and_bounded_over_a_sweep_of_extreme_states() {
         // large errors, the near-singular convergence field and saturation, for every law
         for kind in ControllerKind::ALL {

@@ -473,4 +473,58 @@ mod tests {
         assert!(o.tau.iter().all(|t| t.abs() <= 150.0), "{:?}", o.tau);
         assert!(o.saturated);
     }
+
+    #[test]
+    fn the_observer_is_fed_the_saturated_acceleration_not_the_one_asked_for() {
+        // a large speed error asks for ~1.6 kN a side; the force saturates at 100 N
+        let mut vp = params();
+        vp.force.limit = 100.0;
+        let law = VelocityLaw::Eso(crate::presets::ESO);
+        let (eta, eta_c) = ([0.3, 0.2], [2.0, 0.2]);
+        let (o, next) = velocity_step(&vp, &law, &P, eta_c, eta, &VelocityState::default(), 1e-3);
+        assert_eq!(o.force, [100.0, 100.0]);
+        // what the shaped forces do in the model: u_f = Mbar^-1 (Bbar F - Cbar eta - Rbar)
+        let (e, c) = (
+            Vector2::new(eta[0], eta[1]),
+            Vector2::new(eta_c[0], eta_c[1]),
+        );
+        let m_inv = m_bar(&P).try_inverse().unwrap();
+        let f = Vector2::new(o.force[0], o.force[1]);
+        let u_f = m_inv
+            * (crate::model::b_bar(&P) * f - c_bar(&P, eta[1]) * e - r_bar(&P, &c, Sign::Hard));
+        assert!(
+            (next.eso[0].u_applied - u_f.x).abs() < 1e-3,
+            "{next:?} {u_f:?}"
+        );
+        assert!(
+            (next.eso[1].u_applied - u_f.y).abs() < 1e-3,
+            "{next:?} {u_f:?}"
+        );
+        assert!(o.u[0] > 10.0 * next.eso[0].u_applied, "asked {:?}", o.u);
+        // so the next period predicts the speed that saturated push gives, not the one asked
+        let (_, after) = velocity_step(&vp, &law, &P, eta_c, eta, &next, 1e-3);
+        assert!((after.eso[0].eta_hat - eta[0]).abs() < 1e-3 * u_f.x.abs() + 1e-4);
+    }
+
+    #[test]
+    fn the_super_twisting_integral_holds_after_a_saturated_step() {
+        let mut vp = params();
+        vp.force.limit = 100.0;
+        let law = VelocityLaw::Sta(crate::presets::STA);
+        let (eta, eta_c) = ([0.3, 0.2], [2.0, 0.2]);
+        let st = VelocityState {
+            eta_c_filtered: eta_c,
+            started: true,
+            ..Default::default()
+        };
+        let (o, first) = velocity_step(&vp, &law, &P, eta_c, eta, &st, 1e-3);
+        assert!(o.saturated && first.saturated);
+        assert!(first.sta_v[0] > 0.0, "unsaturated before: it integrated");
+        let (_, second) = velocity_step(&vp, &law, &P, eta_c, eta, &first, 1e-3);
+        assert_eq!(second.sta_v, first.sta_v, "held while saturated");
+        // without the limit it integrates on
+        let (_, free) = velocity_step(&params(), &law, &P, eta_c, eta, &st, 1e-3);
+        let (_, free2) = velocity_step(&params(), &law, &P, eta_c, eta, &free, 1e-3);
+        assert!(free2.sta_v[0] > free.sta_v[0]);
+    }
 }
