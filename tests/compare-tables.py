@@ -31,12 +31,17 @@ def floor(key):
 
 
 def key_of(row):
-    return (row["preset"], row["controller"], row["perturbation"], row["plant"])
+    # `case` is absent from nominal rows (and from tables older than the noise and step rows)
+    return (row["preset"], row["controller"], row["perturbation"], row["plant"], row.get("case", "nominal"))
 
 
 def main(old_path, new_path):
-    old = {key_of(r): r for r in json.load(open(old_path))["rows"]}
-    new = {key_of(r): r for r in json.load(open(new_path))["rows"]}
+    old_rows, new_rows = json.load(open(old_path))["rows"], json.load(open(new_path))["rows"]
+    old = {key_of(r): r for r in old_rows}
+    new = {key_of(r): r for r in new_rows}
+    if len(old) != len(old_rows) or len(new) != len(new_rows):
+        print("two rows share a key (preset, controller, perturbation, plant, case)")
+        return 1
     if old.keys() != new.keys():
         print(f"rows differ: only old {sorted(old.keys() - new.keys())}, only new {sorted(new.keys() - old.keys())}")
         return 1
