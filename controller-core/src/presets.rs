@@ -140,37 +140,47 @@ pub const PAPER_SMC: SmcParams = SmcParams {
 /// circle, 2.1 and 0.02 on the line. L covers the start: 65 m/s^3 and 250 rad/s^3.
 pub const DISTURBANCE_RATE: [f32; 2] = [65.0, 250.0];
 
-/// Natural frequency of the super-twisting law's linear core and the observer's bandwidth,
-/// rad/s. Tens of rad/s, inside the loop's lags: at 50 rad/s the 5 ms force low-pass and the
-/// 1 ms drive lag take 14 and 3 degrees of phase (at 150 rad/s, 37 and 9), and the observer's
-/// estimate lags a disturbance ramp of rate L by 2 L / omega_o, 0.44 rad/s^2 on the
-/// figure-eight after the start.
-pub const ROBUST_BANDWIDTH_RADPS: f32 = 50.0;
+/// Natural frequency of the super-twisting law's linear core, rad/s, from the loop's lag
+/// budget. Inside the core the law is a PI whose proportional gain 1.43 omega (plus K_eta)
+/// sets the velocity loop's crossover, and the loop carries up to 17 ms of lag: the pose
+/// sensor's latency (to 10 ms, the range hil-sim's campaigns sample), the 5 ms force low-pass,
+/// the 1 ms drive and the 1 ms period. At 20 rad/s the crossover is about 39 rad/s, where the
+/// lags take 38 degrees and the PI's integral 15, leaving 37 degrees of margin. At 50 rad/s
+/// (crossover 82 rad/s) the margin is gone past about 6 ms of latency: measured on the bus at
+/// p = 0, a yaw-rate limit cycle of 0.09-0.17 rad/s and 240-360 N of chattering at 6-10 ms.
+pub const STA_CORE_RADPS: f32 = 20.0;
+
+/// The observer's bandwidth, rad/s: tens of rad/s, inside the 5 ms force low-pass and the
+/// 1 ms drive lag (14 and 3 degrees of phase at 50 rad/s); its estimate lags a disturbance ramp
+/// of rate L by 2 L / omega_o, 0.44 rad/s^2 on the figure-eight after the start. The loop it
+/// closes keeps the computed torque's K_eta as its proportional gain, so the pose latency that
+/// undoes a fast core leaves it alone (3.1 N of chattering at 0 to 10 ms on the bus, p = 0).
+pub const ESO_BANDWIDTH_RADPS: f32 = 50.0;
 
 /// Super-twisting with Levant's k1 = 1.5 L^(1/2), k2 = 1.1 L for L = [`DISTURBANCE_RATE`], and
 /// the linear core that makes it, for |s| < delta = k2 / omega^2 with omega =
-/// [`ROBUST_BANDWIDTH_RADPS`], the PI s^2 + 71.5 s + 2500 (damping 0.72, 0.82 with K_eta):
-/// `StaChannel::from_bound(L, 50)`, whose digits a test checks. Outside the core (the start,
+/// [`STA_CORE_RADPS`], the PI s^2 + 28.6 s + 400 (damping 0.72, 0.97 with K_eta):
+/// `StaChannel::from_bound(L, 20)`, whose digits a test checks. Outside the core (the start,
 /// the first metre off the path) it is the super-twisting law proper, which converges in
 /// finite time for a disturbance whose rate stays under L.
 pub const STA: StaParams = StaParams {
     v: StaChannel {
         k1: 12.09,
         k2: 71.5,
-        delta: 0.028_6,
+        delta: 0.178_75,
     },
     w: StaChannel {
         k1: 23.72,
         k2: 275.0,
-        delta: 0.11,
+        delta: 0.687_5,
     },
 };
 
-/// The observer's double pole at [`ROBUST_BANDWIDTH_RADPS`] on both channels: l1 = 0.093,
+/// The observer's double pole at [`ESO_BANDWIDTH_RADPS`] on both channels: l1 = 0.093,
 /// l2 = 2.27 / s at 1 kHz (`robust::eso_gains`).
 pub const ESO: EsoParams = EsoParams {
-    omega_v_radps: ROBUST_BANDWIDTH_RADPS,
-    omega_w_radps: ROBUST_BANDWIDTH_RADPS,
+    omega_v_radps: ESO_BANDWIDTH_RADPS,
+    omega_w_radps: ESO_BANDWIDTH_RADPS,
 };
 
 /// The gains of every law, so that one set tunes each [`ControllerKind`]: the kind picks the
@@ -269,7 +279,7 @@ mod tests {
     #[test]
     fn the_super_twisting_gains_are_those_of_the_stated_bounds() {
         for (ch, l) in [(STA.v, DISTURBANCE_RATE[0]), (STA.w, DISTURBANCE_RATE[1])] {
-            let want = StaChannel::from_bound(l, ROBUST_BANDWIDTH_RADPS);
+            let want = StaChannel::from_bound(l, STA_CORE_RADPS);
             for (got, want) in [(ch.k1, want.k1), (ch.k2, want.k2), (ch.delta, want.delta)] {
                 assert!((got - want).abs() <= 1e-3 * want, "{ch:?} against {want}");
             }

@@ -2,11 +2,14 @@
 
 use controller_core::ControllerKind;
 use hil_sim::metrics::{Case, Summary};
+use hil_sim::report::Pacing;
 use hil_sim::scenario::Scenario;
 use hil_sim::scenario::PRESETS;
 use hil_sim::table::{run_table, table_scenarios, PERTURBATIONS};
 use hil_sim::transport::direct::simulate;
+use hil_sim::transport::memory::simulate_bus;
 use hil_sim::world::plant::PlantModel;
+use rayon::prelude::*;
 
 fn circle(controller: &str, p: f64, duration_s: f64) -> Scenario {
     let mut sc = Scenario::preset("paper-circle").unwrap();
@@ -69,15 +72,17 @@ fn the_table_covers_every_preset_and_smc_is_robust_where_ctm_is_not() {
     );
     // issue 14: the continuous laws against the paper's SMC, in the same table. Both miss the
     // heading bound on the figure-eight at 1.5, where the force limit caps the loops' yaw rate
-    // and vfo-pid-smc's slower yaw response happens to follow the path's tangent more closely
-    // (0.0623 and 0.0645 rad against 0.0606 + 0.001); vfo-eso turns the reduced plant's
-    // stiction on the line into a stick-slip cycle (README). Nothing else may miss.
+    // and vfo-pid-smc's slower yaw response happens to follow the path's tangent more closely;
+    // both turn the reduced plant's stiction on the line into a stick-slip cycle; vfo-sta, whose
+    // core is slow enough for 10 ms of pose latency, is 5.4 % behind on the figure-eight's
+    // position at 0.875 (README). Nothing else may miss.
+    let both = ["figure-eight p=1.5 nominal: heading", "line reduced:"];
     for (law, known) in [
-        ("vfo-sta", &["figure-eight p=1.5 nominal: heading"][..]),
         (
-            "vfo-eso",
-            &["figure-eight p=1.5 nominal: heading", "line reduced:"][..],
+            "vfo-sta",
+            &[both[0], both[1], "figure-eight p=0.875 nominal: position"][..],
         ),
+        ("vfo-eso", &both[..]),
     ] {
         let other: Vec<_> = robust_law_misses(&rows, law)
             .into_iter()
@@ -85,6 +90,45 @@ fn the_table_covers_every_preset_and_smc_is_robust_where_ctm_is_not() {
             .collect();
         assert!(other.is_empty(), "{law}:\n{}", other.join("\n"));
     }
+}
+
+#[test]
+fn the_continuous_laws_hold_the_circle_with_ten_milliseconds_of_pose_latency() {
+    // On the bus (the firmware App and the emulated sensor) with the longest pose latency the
+    // campaigns sample: no limit cycle (std of w - w_d under 5 mrad/s and of v_x - v_d under
+    // 3 mm/s, issue 14's floors) and less chattering than vfo-pid-smc in the same run. A
+    // super-twisting core at 50 rad/s failed this with 0.17 rad/s and 364 N at p = 0.
+    let cases: Vec<(&str, f64)> = ["vfo-pid-smc", "vfo-sta", "vfo-eso"]
+        .into_iter()
+        .flat_map(|c| [(c, 0.0), (c, 0.875)])
+        .collect();
+    let runs: Vec<_> = cases
+        .par_iter()
+        .map(|&(c, p)| {
+            let mut sc = circle(c, p, 20.0);
+            sc.bus.pose_latency_s = 0.01;
+            simulate_bus(&sc, Pacing::Lockstep, |_| {}).unwrap().summary
+        })
+        .collect();
+    let mut miss = Vec::new();
+    for p in [0.0, 0.875] {
+        let of = |c: &str| &runs[cases.iter().position(|k| *k == (c, p)).unwrap()];
+        let smc = of("vfo-pid-smc");
+        for law in ["vfo-sta", "vfo-eso"] {
+            let s = of(law);
+            println!(
+                "{law} p={p}: w ripple {:.4} rad/s, v ripple {:.4} m/s, chattering {:.1} N (vfo-pid-smc {:.1}), position {:.4} m",
+                s.steady_yaw_ripple_radps, s.steady_v_ripple_mps, s.chattering_index, smc.chattering_index, s.steady_rms_pos_err_m
+            );
+            if !(s.steady_yaw_ripple_radps < 0.005
+                && s.steady_v_ripple_mps < 0.003
+                && s.chattering_index < smc.chattering_index)
+            {
+                miss.push(format!("{law} p={p}: {s:?}"));
+            }
+        }
+    }
+    assert!(miss.is_empty(), "{}", miss.join("\n"));
 }
 
 /// The row of (preset, controller) at (perturbation, case, plant).
