@@ -152,9 +152,11 @@ pub const STA_CORE_RADPS: f32 = 20.0;
 
 /// The observer's bandwidth, rad/s: tens of rad/s, inside the 5 ms force low-pass and the
 /// 1 ms drive lag (14 and 3 degrees of phase at 50 rad/s); its estimate lags a disturbance ramp
-/// of rate L by 2 L / omega_o, 0.44 rad/s^2 on the figure-eight after the start. The loop it
-/// closes keeps the computed torque's K_eta as its proportional gain, so the pose latency that
-/// undoes a fast core leaves it alone (3.1 N of chattering at 0 to 10 ms on the bus, p = 0).
+/// of rate L by 2 L / omega_o, 0.44 rad/s^2 on the figure-eight after the start. With the
+/// estimate cancelled the controller is K_eta + omega_o^2 (s + K_eta) / (s (s + 2 omega_o)), a
+/// PI behind a filter (continuous-time view): the loop crosses over at about 33 rad/s, where
+/// the 17 ms of lag of [`STA_CORE_RADPS`] leave 32 degrees (measured on the bus at p = 0: 3.1 N
+/// of chattering at 0 to 10 ms of pose latency).
 pub const ESO_BANDWIDTH_RADPS: f32 = 50.0;
 
 /// Super-twisting with Levant's k1 = 1.5 L^(1/2), k2 = 1.1 L for L = [`DISTURBANCE_RATE`], and
