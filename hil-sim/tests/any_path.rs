@@ -40,8 +40,8 @@ const RIPPLE_RADPS: f64 = 0.02;
 /// without the traction control 3.5 m/s.
 const SLIP_MPS: f64 = 0.68;
 
-/// The paper's law and the continuous ones of issue 14, run on every case below; the table's
-/// test adds vfo-smc on every preset.
+/// The paper's law and the continuous ones of issue 14, run on every case below; the first
+/// test adds vfo-smc on every preset at every perturbation.
 const LAWS: [&str; 3] = ["vfo-pid-smc", "vfo-sta", "vfo-eso"];
 
 #[derive(Clone, Copy, Debug, PartialEq)]
