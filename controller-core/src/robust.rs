@@ -44,7 +44,9 @@ impl StaChannel {
         }
     }
 
-    /// phi(s) and g(s), linear inside the core.
+    /// phi(s) and g(s), linear inside the core: their definition, against which the tests check
+    /// the closed forms of [`sta_step`].
+    #[cfg(test)]
     fn phi_g(&self, s: f32) -> (f32, f32) {
         let sgn = if s < 0.0 { -1.0 } else { 1.0 };
         if s.abs() < self.delta {
@@ -87,19 +89,20 @@ pub fn sta_step(p: &StaChannel, v: f32, s: f32, frozen: bool, dt: f32) -> (f32, 
     let z = s - dt * v;
     let root = sqrt(p.delta);
     let edge = p.delta + tk1 * root + c2;
-    let s_next = if z.abs() <= edge {
-        z / (1.0 + tk1 / root + c2 / p.delta)
+    // phi(s+) and g(s+) come with s+: linear in the core, |s+|^(1/2) and sgn outside it
+    let (phi, g) = if z.abs() <= edge {
+        let s_next = z / (1.0 + tk1 / root + c2 / p.delta);
+        (s_next / root, s_next / p.delta)
     } else {
         // x = |s+|^(1/2) solves x^2 + dt k1 x + c2 - |z| = 0; the form without cancellation
         let q = z.abs() - c2;
         let x = 2.0 * q / (sqrt(tk1 * tk1 + 4.0 * q) + tk1);
         if z < 0.0 {
-            -x * x
+            (-x, -1.0)
         } else {
-            x * x
+            (x, 1.0)
         }
     };
-    let (phi, g) = p.phi_g(s_next);
     let v_next = if frozen { v } else { v + dt * p.k2 * g };
     (p.k1 * phi + v_next, v_next)
 }
