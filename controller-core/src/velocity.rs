@@ -306,6 +306,23 @@ mod tests {
         })
     }
 
+    /// A speed error that asks for about 1.6 kN a side, with the side force saturated at
+    /// 100 N: the parameters, eta and eta_c.
+    fn saturating() -> (VelocityParams, [f32; 2], [f32; 2]) {
+        let mut vp = params();
+        vp.force.limit = 100.0;
+        (vp, [0.3, 0.2], [2.0, 0.2])
+    }
+
+    /// What the side forces `f` make the body do in the model (Eq. 20 without the wheels):
+    /// u_f = Mbar^-1 (Bbar F - Cbar eta - Rbar), Rbar at the command as the controller takes it.
+    fn model_acceleration(f: [f32; 2], eta: [f32; 2], eta_c: [f32; 2]) -> Vector2<f32> {
+        let (f, eta, eta_c) = (Vector2::from(f), Vector2::from(eta), Vector2::from(eta_c));
+        let m_inv = m_bar(&P).try_inverse().unwrap();
+        m_inv
+            * (crate::model::b_bar(&P) * f - c_bar(&P, eta.y) * eta - r_bar(&P, &eta_c, Sign::Hard))
+    }
+
     #[test]
     fn shaping_filters_limits_the_rate_and_saturates() {
         let p = Shaping {
@@ -429,25 +446,16 @@ mod tests {
 
     #[test]
     fn the_wheel_inertia_term_follows_the_shaped_forces_not_the_raw_demand() {
-        // A large speed error asks for about 1.6 kN a side; the force saturates at 100 N.
-        let (mut vp, law) = (params(), VelocityLaw::Ctm);
-        vp.force.limit = 100.0;
+        let ((vp, eta, eta_c), law) = (saturating(), VelocityLaw::Ctm);
         let st = VelocityState {
             started: true,
             ..Default::default()
         };
-        let (eta, eta_c) = (Vector2::new(0.3, 0.2), Vector2::new(2.0, 0.2));
-        let (o, _) = velocity_step(&vp, &law, &P, [eta_c.x, eta_c.y], [eta.x, eta.y], &st, 1e-3);
+        let (o, _) = velocity_step(&vp, &law, &P, eta_c, eta, &st, 1e-3);
         assert_eq!(o.force, [100.0, 100.0]);
-        // What the shaped F makes the body do, from the model (Eq. 20 without the wheels):
-        // u_f = Mbar^-1 (Bbar F - Cbar eta - Rbar), Rbar at the command as the controller
-        // takes it, and the wheels turn with it.
+        // what the shaped F makes the body do, and the wheels turn with it
         let f = Vector2::new(o.force[0], o.force[1]);
-        let m_inv = m_bar(&P).try_inverse().unwrap();
-        let u_f = m_inv
-            * (crate::model::b_bar(&P) * f
-                - c_bar(&P, eta.y) * eta
-                - r_bar(&P, &eta_c, Sign::Hard));
+        let u_f = model_acceleration(o.force, eta, eta_c);
         let acc = wheel_rates(&P, &u_f);
         let tau_f = d_matrix(&P) * f;
         for (k, tau) in o.tau.iter().enumerate() {
@@ -476,22 +484,10 @@ mod tests {
 
     #[test]
     fn the_observer_is_fed_the_saturated_acceleration_not_the_one_asked_for() {
-        // a large speed error asks for ~1.6 kN a side; the force saturates at 100 N
-        let mut vp = params();
-        vp.force.limit = 100.0;
-        let law = VelocityLaw::Eso(crate::presets::ESO);
-        let (eta, eta_c) = ([0.3, 0.2], [2.0, 0.2]);
+        let ((vp, eta, eta_c), law) = (saturating(), VelocityLaw::Eso(crate::presets::ESO));
         let (o, next) = velocity_step(&vp, &law, &P, eta_c, eta, &VelocityState::default(), 1e-3);
         assert_eq!(o.force, [100.0, 100.0]);
-        // what the shaped forces do in the model: u_f = Mbar^-1 (Bbar F - Cbar eta - Rbar)
-        let (e, c) = (
-            Vector2::new(eta[0], eta[1]),
-            Vector2::new(eta_c[0], eta_c[1]),
-        );
-        let m_inv = m_bar(&P).try_inverse().unwrap();
-        let f = Vector2::new(o.force[0], o.force[1]);
-        let u_f = m_inv
-            * (crate::model::b_bar(&P) * f - c_bar(&P, eta[1]) * e - r_bar(&P, &c, Sign::Hard));
+        let u_f = model_acceleration(o.force, eta, eta_c);
         assert!(
             (next.eso[0].u_applied - u_f.x).abs() < 1e-3,
             "{next:?} {u_f:?}"
@@ -508,10 +504,7 @@ mod tests {
 
     #[test]
     fn the_super_twisting_integral_holds_after_a_saturated_step() {
-        let mut vp = params();
-        vp.force.limit = 100.0;
-        let law = VelocityLaw::Sta(crate::presets::STA);
-        let (eta, eta_c) = ([0.3, 0.2], [2.0, 0.2]);
+        let ((vp, eta, eta_c), law) = (saturating(), VelocityLaw::Sta(crate::presets::STA));
         let st = VelocityState {
             eta_c_filtered: eta_c,
             started: true,
