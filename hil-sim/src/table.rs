@@ -62,25 +62,18 @@ pub fn table_scenarios(duration_s: Option<f64>) -> Result<Vec<Scenario>, Scenari
             }
         }
     }
-    for preset in PRESETS {
-        for kind in ControllerKind::ALL {
-            let mut sc = run(preset, kind, CASE_PERTURBATION)?;
-            sc.noise = TABLE_NOISE;
-            out.push(sc);
-        }
-    }
-    for preset in PRESETS {
-        for kind in ControllerKind::ALL {
-            let mut sc = run(preset, kind, CASE_PERTURBATION)?;
-            sc.disturbance = table_step(sc.duration_s);
-            out.push(sc);
-        }
-    }
-    for preset in PRESETS {
-        for kind in ControllerKind::ALL {
-            let mut sc = run(preset, kind, CASE_PERTURBATION)?;
-            sc.plant.model = PlantModel::Reduced;
-            out.push(sc);
+    let cases: [fn(&mut Scenario); 3] = [
+        |sc| sc.noise = TABLE_NOISE,
+        |sc| sc.disturbance = table_step(sc.duration_s),
+        |sc| sc.plant.model = PlantModel::Reduced,
+    ];
+    for case in cases {
+        for preset in PRESETS {
+            for kind in ControllerKind::ALL {
+                let mut sc = run(preset, kind, CASE_PERTURBATION)?;
+                case(&mut sc);
+                out.push(sc);
+            }
         }
     }
     Ok(out)
