@@ -161,6 +161,11 @@ fn row<'a>(
 /// included), not a ripple.
 fn robust_law_misses(rows: &[Summary], law: &str) -> Vec<String> {
     let mut miss = Vec::new();
+    let mut check = |ok: bool, what: String| {
+        if !ok {
+            miss.push(what);
+        }
+    };
     let full = PlantModel::Full;
     for preset in PRESETS {
         let eight = preset == "figure-eight";
@@ -168,11 +173,8 @@ fn robust_law_misses(rows: &[Summary], law: &str) -> Vec<String> {
             let r = row(rows, preset, law, (p, Case::Nominal, full));
             let smc = row(rows, preset, "vfo-pid-smc", (p, Case::Nominal, full));
             let ctm = row(rows, preset, "vfo-ctm", (p, Case::Nominal, full));
-            let mut check = |ok: bool, what: String| {
-                if !ok {
-                    miss.push(format!("{preset} p={p} nominal: {what}"));
-                }
-            };
+            let mut check =
+                |ok: bool, what: String| check(ok, format!("{preset} p={p} nominal: {what}"));
             let pos_bound = smc.steady_rms_pos_err_m * if eight { 1.05 } else { 1.0 };
             check(
                 r.steady_rms_pos_err_m <= pos_bound,
@@ -233,27 +235,36 @@ fn robust_law_misses(rows: &[Summary], law: &str) -> Vec<String> {
         let smc = row(rows, preset, "vfo-pid-smc", (p, Case::Noise, full));
         let ctm = row(rows, preset, "vfo-ctm", (p, Case::Noise, full));
         let chatter = (smc.chattering_index / 2.0).max(ctm.chattering_index + 10.0);
-        if r.chattering_index > chatter {
-            miss.push(format!(
+        check(
+            r.chattering_index <= chatter,
+            format!(
                 "{preset} noise: chattering {:.1} N > {chatter:.1}",
                 r.chattering_index
-            ));
-        }
-        if r.steady_rms_pos_err_m > 1.2 * smc.steady_rms_pos_err_m {
-            miss.push(format!(
+            ),
+        );
+        check(
+            r.steady_rms_pos_err_m <= 1.2 * smc.steady_rms_pos_err_m,
+            format!(
                 "{preset} noise: position {:.4} m > 1.2 x {:.4}",
                 r.steady_rms_pos_err_m, smc.steady_rms_pos_err_m
-            ));
-        }
+            ),
+        );
         // after the disturbance step: back under 5 mm no later than vfo-pid-smc (where it was
         // under 5 mm before the step: not on the figure-eight, whose error is ~10 mm)
         let r = row(rows, preset, law, (p, Case::Step, full));
         let smc = row(rows, preset, "vfo-pid-smc", (p, Case::Step, full));
-        match (r.recovery_s, smc.recovery_s) {
-            (Some(a), Some(b)) if a <= b => {}
-            (None, None) if eight => {}
-            (a, b) => miss.push(format!("{preset} step: recovery {a:?} s against {b:?}")),
-        }
+        let recovered = match (r.recovery_s, smc.recovery_s) {
+            (Some(a), Some(b)) => a <= b,
+            (None, None) => eight,
+            _ => false,
+        };
+        check(
+            recovered,
+            format!(
+                "{preset} step: recovery {:?} s against {:?}",
+                r.recovery_s, smc.recovery_s
+            ),
+        );
         // on the reduced plant: 1 mm on the circle, and no worse than vfo-pid-smc elsewhere
         let r = row(rows, preset, law, (p, Case::Nominal, PlantModel::Reduced));
         let smc = row(
@@ -267,12 +278,13 @@ fn robust_law_misses(rows: &[Summary], law: &str) -> Vec<String> {
         } else {
             smc.steady_rms_pos_err_m
         };
-        if r.steady_rms_pos_err_m > bound {
-            miss.push(format!(
+        check(
+            r.steady_rms_pos_err_m <= bound,
+            format!(
                 "{preset} reduced: position {:.4} m > {bound}",
                 r.steady_rms_pos_err_m
-            ));
-        }
+            ),
+        );
     }
     miss
 }
