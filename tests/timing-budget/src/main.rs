@@ -252,6 +252,30 @@ impl Nodes {
     }
 }
 
+/// The pose of a cycle of `class` 0 (anywhere within 20 m, any heading), 1 (0.1 m inside the
+/// paper's circle at time `t`, heading on) or else (within 0.5 m of it, any heading).
+fn varied_pose(rng: &mut Rng, class: usize, t: f32) -> Pose {
+    let (s, c) = (libm::sinf(0.2 * t), libm::cosf(0.2 * t));
+    let on_path = [2.5 * c, 2.5 * s];
+    match class {
+        0 => Pose {
+            x_m: rng.range(-20.0, 20.0),
+            y_m: rng.range(-20.0, 20.0),
+            theta_rad: rng.range(-PI, PI),
+        },
+        1 => Pose {
+            x_m: on_path[0] - 0.1 * s,
+            y_m: on_path[1] + 0.1 * c,
+            theta_rad: 0.2 * t % 3.0,
+        },
+        _ => Pose {
+            x_m: on_path[0] + rng.range(-0.5, 0.5),
+            y_m: on_path[1] + rng.range(-0.5, 0.5),
+            theta_rad: rng.range(-PI, PI),
+        },
+    }
+}
+
 fn fail(why: &str) -> ! {
     hprintln!("timing-budget: {}", why);
     debug::exit(debug::EXIT_FAILURE);
@@ -312,25 +336,7 @@ fn main() -> ! {
         // (robot ahead of its reference, h* ~ 0), moderate errors, and errors with a bad frame.
         let class = k % 4;
         let t = k as f32 * 1e-3;
-        let (s, c) = (libm::sinf(0.2 * t), libm::cosf(0.2 * t));
-        let on_path = [2.5 * c, 2.5 * s];
-        let pose = match class {
-            0 => Pose {
-                x_m: rng.range(-20.0, 20.0),
-                y_m: rng.range(-20.0, 20.0),
-                theta_rad: rng.range(-PI, PI),
-            },
-            1 => Pose {
-                x_m: on_path[0] - 0.1 * s,
-                y_m: on_path[1] + 0.1 * c,
-                theta_rad: 0.2 * t % 3.0,
-            },
-            _ => Pose {
-                x_m: on_path[0] + rng.range(-0.5, 0.5),
-                y_m: on_path[1] + rng.range(-0.5, 0.5),
-                theta_rad: rng.range(-PI, PI),
-            },
-        };
+        let pose = varied_pose(&mut rng, class, t);
         #[cfg(not(feature = "cia402"))]
         let speeds = [
             rng.range(-15.0, 15.0),
@@ -461,26 +467,13 @@ fn laws(overhead: u32) {
         let mut counts = [0u32; CYCLES];
         for k in 0..(WARM_UP + CYCLES) {
             let t = k as f32 * 1e-3;
-            let (s, c_) = (libm::sinf(0.2 * t), libm::cosf(0.2 * t));
-            let (x, y, theta) = match k % 4 {
-                0 => (
-                    rng.range(-20.0, 20.0),
-                    rng.range(-20.0, 20.0),
-                    rng.range(-PI, PI),
-                ),
-                1 => (2.5 * c_ - 0.1 * s, 2.5 * s + 0.1 * c_, 0.2 * t % 3.0),
-                _ => (
-                    2.5 * c_ + rng.range(-0.5, 0.5),
-                    2.5 * s + rng.range(-0.5, 0.5),
-                    rng.range(-PI, PI),
-                ),
-            };
+            let pose = varied_pose(&mut rng, k % 4, t);
             let m = Measurement {
                 t,
                 state: RobotState {
-                    x,
-                    y,
-                    theta,
+                    x: pose.x_m,
+                    y: pose.y_m,
+                    theta: pose.theta_rad,
                     v_x: rng.range(-1.0, 1.0),
                     w: rng.range(-2.0, 2.0),
                     v_y: rng.range(-0.05, 0.05),
