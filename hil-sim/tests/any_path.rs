@@ -35,9 +35,9 @@ const RIPPLE_RADPS: f64 = 0.02;
 /// millisecond r (tau_max - r mu_peak N_front) T / i_w = 0.2 (150 - 0.2 x 0.9 x 441) 1e-3 / 0.1
 /// = 0.14 m/s: one control period before the controller sees the slip, and the drive's 1 ms
 /// first-order torque lag after it (the decaying torque adds time constant x torque), so
-/// 0.4 + 2 x 0.14. Measured: 0.47-0.52 for vfo-pid-smc, 0.53 and 0.55 for vfo-sta and vfo-eso on the bus
-/// from 1 m off the circle and the line (their integral and observer push harder at the start);
-/// without the traction control 3.5 m/s.
+/// 0.4 + 2 x 0.14. Measured: 0.47-0.52 for vfo-pid-smc, 0.53 and 0.55 for vfo-sta and vfo-eso
+/// on the bus from 1 m off the circle and the line (their integral and observer push harder at
+/// the start); without the traction control 3.5 m/s.
 const SLIP_MPS: f64 = 0.68;
 
 /// The paper's law and the continuous ones of issue 14, run on every case below; the first
