@@ -1,6 +1,6 @@
 //! run.mcap (`hil-sim run --mcap`): the run for Foxglove, JSON messages with their JSON
-//! schemas, zstd chunks (the `zstd` feature, on by default), on one clock (time since power-up; a direct run powers up when it
-//! starts tracking):
+//! schemas, zstd chunks (the `zstd` feature, on by default), on one clock (time since
+//! power-up; a direct run powers up when it starts tracking):
 //!
 //! - `/tf` (`foxglove.FrameTransforms`): world -> robot (the true COM pose) and world ->
 //!   reference (the reference pose), every tick: Foxglove's 3D panel draws the frame tree;
