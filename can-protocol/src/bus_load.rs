@@ -21,93 +21,81 @@ pub const fn worst_case_bits(data_len: usize, extended: bool) -> u32 {
 }
 
 /// Bits of this frame on the wire, with its actual stuff bits (CRC-15 computed), interframe
-/// space included.
+/// space included. The fields before the data go as one number; the CRC takes whole bytes
+/// from a table, the stuffing chunks of up to eight bits from another.
 pub fn frame_bits(frame: &impl Frame) -> u32 {
-    let mut wire = Wire::default();
-    wire.push(false, 1); // SOF
-    match frame.id() {
-        Id::Standard(id) => {
-            wire.push_bits(u32::from(id.as_raw()), 11);
-            wire.push(frame.is_remote_frame(), 1); // RTR
-            wire.push(false, 2); // IDE, r0
-        }
+    let rtr = u64::from(frame.is_remote_frame());
+    let dlc = frame.dlc() as u64 & 0xF;
+    // SOF = 0 and the fields up to the data, as (value, bits)
+    let (head, head_len) = match frame.id() {
+        // SOF, ID, RTR, IDE = 0, r0 = 0, DLC
+        Id::Standard(id) => (u64::from(id.as_raw()) << 7 | rtr << 6 | dlc, 19u32),
         Id::Extended(id) => {
-            wire.push_bits(id.as_raw() >> 18, 11);
-            wire.push(true, 2); // SRR, IDE
-            wire.push_bits(id.as_raw() & 0x3FFFF, 18);
-            wire.push(frame.is_remote_frame(), 1); // RTR
-            wire.push(false, 2); // r1, r0
+            // SOF, base ID, SRR = 1, IDE = 1, ID extension, RTR, r1 = 0, r0 = 0, DLC
+            let raw = u64::from(id.as_raw());
+            let (base, ext) = (raw >> 18, raw & 0x3FFFF);
+            (base << 27 | 0b11 << 25 | ext << 7 | rtr << 6 | dlc, 39)
         }
+    };
+    let data = frame.data();
+    // The CRC register starts at zero, so leading zero bits leave it there: the head goes in
+    // as whole bytes, zero-padded in front.
+    let head_crc = (0..head_len.div_ceil(8))
+        .rev()
+        .fold(0, |crc, k| crc15_byte(crc, (head >> (8 * k)) as u8));
+    let crc = data.iter().fold(head_crc, |crc, &b| crc15_byte(crc, b));
+    let mut run = Run::IDLE;
+    run.push(head, head_len);
+    for &b in data {
+        run.chunk(u64::from(b), 8);
     }
-    wire.push_bits(frame.dlc() as u32, 4);
-    for &byte in frame.data() {
-        wire.push_byte(byte);
-    }
-    let crc = wire.crc;
-    wire.push_bits(u32::from(crc), 15);
-    wire.bits + wire.stuffed + 13
+    run.push(u64::from(crc), 15);
+    head_len + 8 * data.len() as u32 + 15 + run.stuffed + 13
 }
 
-/// The stuffed part of a frame, bit by bit.
-#[derive(Clone, Copy, Default)]
-struct Wire {
-    bits: u32,
+/// CRC-15/CAN after eight more bits, MSB first, from [`CRC15_OF_BYTE`].
+fn crc15_byte(crc: u16, byte: u8) -> u16 {
+    let hi = usize::from((crc >> 7) as u8 ^ byte);
+    ((crc << 8) & 0x7FFF) ^ CRC15_OF_BYTE.get(hi).copied().unwrap_or(0)
+}
+
+/// The run of equal bits on the wire and the stuff bits so far.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Run {
+    /// Its level (true: recessive) and length, 1 to 4.
+    bit: bool,
+    len: u32,
     stuffed: u32,
-    run_bit: bool,
-    run: u32,
-    crc: u16,
 }
 
-impl Wire {
-    fn push(&mut self, bit: bool, count: u32) {
-        for _ in 0..count {
-            self.bit(bit);
+impl Run {
+    /// Before the SOF: the idle bus is recessive, so the dominant SOF starts a new run, as it
+    /// does on the wire.
+    const IDLE: Self = Self {
+        bit: true,
+        len: 1,
+        stuffed: 0,
+    };
+
+    /// The low `len` bits of `value`, MSB first: the odd bits as one chunk, then whole bytes.
+    fn push(&mut self, value: u64, len: u32) {
+        let odd = len % 8;
+        if odd > 0 {
+            self.chunk(value >> (len - odd), odd);
+        }
+        for k in (0..len / 8).rev() {
+            self.chunk(value >> (8 * k), 8);
         }
     }
 
-    /// The low `len` bits of `value`, MSB first: the odd bits one by one, then whole bytes
-    /// from the tables (a run is always started: the SOF starts it).
-    fn push_bits(&mut self, value: u32, len: u32) {
-        let bytes = if self.run > 0 { len / 8 } else { 0 };
-        for k in (8 * bytes..len).rev() {
-            self.bit(value >> k & 1 == 1);
-        }
-        for k in (0..bytes).rev() {
-            self.push_byte((value >> (8 * k)) as u8);
-        }
-    }
-
-    /// The bits one by one: what the tables must match.
-    #[cfg(test)]
-    fn serial_bits(&mut self, value: u32, len: u32) {
-        for k in (0..len).rev() {
-            self.bit(value >> k & 1 == 1);
-        }
-    }
-
-    /// Eight bits at once, MSB first, from the two tables: what eight `bit` calls do, for a
-    /// run already started (the SOF starts it). The CRC register goes on after the CRC field
-    /// too, unread.
-    fn push_byte(&mut self, byte: u8) {
-        let hi = usize::from((self.crc >> 7) as u8 ^ byte);
-        let crc = CRC15_OF_BYTE.get(hi).copied().unwrap_or(0);
-        self.crc = ((self.crc << 8) & 0x7FFF) ^ crc;
-        let (run_bit, run, stuffed) = STUFF_OF_BYTE
-            .get(run_state(self.run_bit, self.run))
-            .and_then(|row| row.get(usize::from(byte)))
-            .copied()
-            .unwrap_or((false, 1, 0));
-        self.bits += 8;
-        self.stuffed += u32::from(stuffed);
-        self.run_bit = run_bit;
-        self.run = u32::from(run);
-    }
-
-    fn bit(&mut self, bit: bool) {
-        self.crc = crc15_bit(self.crc, bit);
-        self.bits += 1;
-        (self.run_bit, self.run, self.stuffed) =
-            stuff_bit(self.run_bit, self.run, bit, self.stuffed);
+    /// The low `k` (1 to 8) bits of `value`, from [`STUFF_OF_CHUNK`].
+    fn chunk(&mut self, value: u64, k: u32) {
+        let bits = (value & ((1 << k) - 1)) as usize;
+        let index = chunk_index(k as usize, run_state(self.bit, self.len), bits);
+        let packed = STUFF_OF_CHUNK.get(index).copied().unwrap_or(0);
+        self.bit = packed & 1 == 1;
+        self.len = u32::from(packed >> 1 & 0b111);
+        self.stuffed += u32::from(packed >> 4);
     }
 }
 
@@ -137,9 +125,15 @@ const fn stuff_bit(run_bit: bool, run: u32, bit: bool, stuffed: u32) -> (bool, u
     }
 }
 
-/// Index of a started run (length 1 to 4) in [`STUFF_OF_BYTE`].
+/// Index of a run (length 1 to 4) in a chunk length's part of [`STUFF_OF_CHUNK`].
 const fn run_state(run_bit: bool, run: u32) -> usize {
-    run_bit as usize * 4 + (run as usize - 1)
+    run_bit as usize * 4 + (run as usize).saturating_sub(1)
+}
+
+/// Where (chunk length `k`, run state, chunk bits) sits in [`STUFF_OF_CHUNK`]: the parts for
+/// k = 1, 2, ... follow each other, 8 run states x 2^k entries each.
+const fn chunk_index(k: usize, state: usize, bits: usize) -> usize {
+    8 * ((1 << k) - 2) + state * (1 << k) + bits
 }
 
 /// The CRC contribution of a byte fed to a register whose top eight bits xor to its index.
@@ -161,75 +155,151 @@ const CRC15_OF_BYTE: [u16; 256] = {
     table
 };
 
-/// For each started run ([`run_state`]) and byte: the run after the byte's eight bits and the
-/// stuff bits they take.
+/// For each chunk length k (1 to 8), run state ([`run_state`]) and k bits: the run after
+/// them and the stuff bits they take, packed as level (bit 0), length (bits 1-3) and stuff
+/// bits (bits 4-5; eight bits take at most two).
 // Indexing in a const block: out of bounds is a compile error, not a panic.
 #[allow(clippy::indexing_slicing)]
-const STUFF_OF_BYTE: [[(bool, u8, u8); 256]; 8] = {
-    let mut table = [[(false, 0, 0); 256]; 8];
-    let mut state = 0;
-    while state < 8 {
-        let mut byte = 0;
-        while byte < 256 {
-            let (mut run_bit, mut run, mut stuffed) = (state >= 4, (state % 4 + 1) as u32, 0);
-            let mut k = 8;
-            while k > 0 {
-                k -= 1;
-                (run_bit, run, stuffed) = stuff_bit(run_bit, run, byte >> k & 1 == 1, stuffed);
+const STUFF_OF_CHUNK: [u8; chunk_index(9, 0, 0)] = {
+    let mut table = [0; chunk_index(9, 0, 0)];
+    let mut k = 1;
+    while k <= 8 {
+        let mut state = 0;
+        while state < 8 {
+            let mut bits = 0;
+            while bits < 1 << k {
+                let (mut run_bit, mut run, mut stuffed) = (state >= 4, (state % 4 + 1) as u32, 0);
+                let mut j = k;
+                while j > 0 {
+                    j -= 1;
+                    (run_bit, run, stuffed) = stuff_bit(run_bit, run, bits >> j & 1 == 1, stuffed);
+                }
+                table[chunk_index(k, state, bits)] =
+                    run_bit as u8 | (run as u8) << 1 | (stuffed as u8) << 4;
+                bits += 1;
             }
-            table[state][byte] = (run_bit, run as u8, stuffed as u8);
-            byte += 1;
+            state += 1;
         }
-        state += 1;
+        k += 1;
     }
     table
 };
 
 #[cfg(test)]
 mod tests {
-    use super::Wire;
+    use super::{crc15_bit, frame_bits, stuff_bit, Run};
+    use crate::CanFrame;
+    use embedded_can::{ExtendedId, Frame, Id, StandardId};
+
+    /// The stuffed part of a frame bit by bit: the reference the tables must match.
+    #[derive(Clone, Copy, Default)]
+    struct Serial {
+        bits: u32,
+        stuffed: u32,
+        run_bit: bool,
+        run: u32,
+        crc: u16,
+    }
+
+    impl Serial {
+        /// The low `len` bits of `value`, MSB first.
+        fn push(&mut self, value: u32, len: u32) {
+            for k in (0..len).rev() {
+                let bit = value >> k & 1 == 1;
+                self.crc = crc15_bit(self.crc, bit);
+                self.bits += 1;
+                (self.run_bit, self.run, self.stuffed) =
+                    stuff_bit(self.run_bit, self.run, bit, self.stuffed);
+            }
+        }
+    }
+
+    /// A frame's length field by field and bit by bit, as ISO 11898-1 lists the fields.
+    fn serial_frame_bits(f: &CanFrame) -> u32 {
+        let mut w = Serial::default();
+        let rtr = u32::from(f.is_remote_frame());
+        w.push(0, 1); // SOF
+        match f.id() {
+            Id::Standard(id) => {
+                w.push(u32::from(id.as_raw()), 11);
+                w.push(rtr, 1);
+                w.push(0, 2); // IDE, r0
+            }
+            Id::Extended(id) => {
+                w.push(id.as_raw() >> 18, 11);
+                w.push(0b11, 2); // SRR, IDE
+                w.push(id.as_raw() & 0x3FFFF, 18);
+                w.push(rtr, 1);
+                w.push(0, 2); // r1, r0
+            }
+        }
+        w.push(f.dlc() as u32, 4);
+        for &b in f.data() {
+            w.push(u32::from(b), 8);
+        }
+        let crc = w.crc;
+        w.push(u32::from(crc), 15);
+        w.bits + w.stuffed + 13
+    }
 
     #[test]
-    fn a_byte_from_the_tables_is_eight_bits_one_by_one() {
-        // every byte after every prefix of up to 11 bits (every run and many CRC states)
-        for prefix_len in 1..=11u32 {
-            for prefix in 0..(1u32 << prefix_len) {
-                for byte in 0..=255u8 {
-                    let mut a = Wire::default();
-                    a.serial_bits(prefix, prefix_len);
-                    let mut b = a;
-                    a.serial_bits(u32::from(byte), 8);
-                    b.push_byte(byte);
-                    assert_eq!(
-                        (a.bits, a.stuffed, a.run_bit, a.run, a.crc),
-                        (b.bits, b.stuffed, b.run_bit, b.run, b.crc),
-                        "byte {byte:#04x} after {prefix_len} bits {prefix:#x}"
-                    );
+    fn a_chunk_from_the_table_is_its_bits_one_by_one() {
+        // every chunk of 1 to 8 bits after every prefix of up to 11 bits (every run); the
+        // bits above the chunk's are ignored
+        for k in 1..=8u32 {
+            for prefix_len in 1..=11u32 {
+                for prefix in 0..(1u32 << prefix_len) {
+                    for bits in 0..(1u32 << k) {
+                        let mut a = Serial::default();
+                        a.push(prefix, prefix_len);
+                        let mut b = Run {
+                            bit: a.run_bit,
+                            len: a.run,
+                            stuffed: a.stuffed,
+                        };
+                        b.chunk(u64::from(bits) | 0xF00, k);
+                        a.push(bits, k);
+                        assert_eq!(
+                            (a.run_bit, a.run, a.stuffed),
+                            (b.bit, b.len, b.stuffed),
+                            "{k} bits {bits:#x} after {prefix_len} bits {prefix:#x}"
+                        );
+                    }
                 }
             }
         }
     }
 
     #[test]
-    fn any_field_pushed_with_the_tables_is_its_bits_one_by_one() {
-        let mut x: u32 = 0x1234_5678;
-        for len in 1..=29u32 {
-            for _ in 0..2000 {
-                // xorshift32: many fields of every length after the SOF
-                x ^= x << 13;
-                x ^= x >> 17;
-                x ^= x << 5;
-                let value = x & ((1u64 << len) - 1) as u32;
-                let mut a = Wire::default();
-                a.bit(x >> 31 == 1);
-                let mut b = a;
-                a.serial_bits(value, len);
-                b.push_bits(value, len);
-                assert_eq!(
-                    (a.bits, a.stuffed, a.run_bit, a.run, a.crc),
-                    (b.bits, b.stuffed, b.run_bit, b.run, b.crc),
-                    "{len} bits {value:#x}"
-                );
+    fn frame_bits_is_the_frame_bit_by_bit() {
+        let mut x: u32 = 0x9E37_79B9;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            x
+        };
+        for k in 0..20_000u32 {
+            let raw = next();
+            let id: Id = if k % 2 == 0 {
+                StandardId::new((raw & 0x7FF) as u16).unwrap().into()
+            } else {
+                ExtendedId::new(raw & 0x1FFF_FFFF).unwrap().into()
+            };
+            let len = (next() % 9) as usize;
+            let data: [u8; 8] = core::array::from_fn(|_| next() as u8);
+            let f = if k % 5 == 0 {
+                CanFrame::new_remote(id, len).unwrap()
+            } else {
+                CanFrame::new(id, &data[..len]).unwrap()
+            };
+            assert_eq!(frame_bits(&f), serial_frame_bits(&f), "{f:?}");
+        }
+        // long runs: all-zero and all-one payloads, where every fifth bit is stuffed
+        for byte in [0x00, 0xFF] {
+            for id in [0x000, 0x7FF] {
+                let f = CanFrame::new(StandardId::new(id).unwrap(), &[byte; 8]).unwrap();
+                assert_eq!(frame_bits(&f), serial_frame_bits(&f), "{f:?}");
             }
         }
     }
