@@ -6,6 +6,9 @@ use can_protocol::{
     Receiver, RxStats, Transmitter,
 };
 
+use can_protocol::spec::id;
+use embedded_can::{Frame, Id};
+
 use crate::world::drive::{self, DriveParams, QuickStop};
 
 /// A torque servo drive: its state machine, command watchdog and feedback.
@@ -81,10 +84,23 @@ impl DriveNode {
         self.torque.command(p, 0.0);
     }
 
-    /// A frame seen on the bus at time `t`, s.
+    /// The IDs it acts on, which its CAN controller's acceptance filter passes (as a real
+    /// drive's does): emergency stop, torque command, and its own drive control.
+    pub fn accepted_ids(&self) -> [u16; 3] {
+        let own = id::DRIVE_CONTROL + u16::from(self.drive.raw());
+        [id::EMERGENCY_STOP, id::TORQUE_COMMAND, own]
+    }
+
+    /// A frame seen on the bus at time `t`, s: past the acceptance filter
+    /// ([`DriveNode::accepted_ids`]), its receiver checks and counts it.
     pub fn on_frame(&mut self, frame: &CanFrame, t: f64) {
         let params = self.params;
         let p = &params;
+        let passes =
+            matches!(frame.id(), Id::Standard(s) if self.accepted_ids().contains(&s.as_raw()));
+        if !passes {
+            return;
+        }
         let Ok(r) = self.rx.receive(frame) else {
             return;
         };
