@@ -28,7 +28,9 @@ pub struct Scenario {
     pub perturbation: f64,
     pub duration_s: f64,
     pub control_rate_hz: f64,
-    /// Plant integration steps per control period (10 at 1 kHz: the plant runs at 10 kHz).
+    /// Plant integration steps per control period (2 at 1 kHz: ROS34PW2 steps of 0.5 ms, each
+    /// halved where its error estimate asks; the reduced plant takes RK4 substeps of 100 us at
+    /// most).
     pub plant_steps_per_tick: u32,
     /// Seed of the measurement noise.
     pub seed: u64,
@@ -359,9 +361,10 @@ pub const MIN_DURATION_S: f64 = crate::bounds::MIN_DURATION_S;
 /// Longest start-up (power-up to tracking) before a bus run is declared failed, s.
 pub const STARTUP_LIMIT_S: f64 = 5.0;
 
-/// Most plant steps one command runs unless told otherwise (`--max-plant-steps`): about an
-/// hour of CPU here. An hour simulated at 1 kHz x 10 is 3.6e7.
-pub const MAX_PLANT_STEPS: u64 = 400_000_000;
+/// Most plant steps one command runs unless told otherwise (`--max-plant-steps`): 5.5 hours
+/// simulated at 1 kHz and two steps per tick (an hour is 7.2e6), about five minutes of CPU
+/// here on the in-process bus with its logs.
+pub const MAX_PLANT_STEPS: u64 = 40_000_000;
 
 /// Largest scenario file read, bytes: a scenario is a few kB; a larger file is refused before
 /// it is parsed (issue 16: a 48 MB file took 2.4 GB to report an unknown key).
@@ -413,7 +416,7 @@ impl Scenario {
             perturbation: 0.0,
             duration_s,
             control_rate_hz: (1.0 / paper.dt as f64).round(),
-            plant_steps_per_tick: 10,
+            plant_steps_per_tick: 2,
             seed: 1,
             plant: PlantSection {
                 model: PlantModel::Full,

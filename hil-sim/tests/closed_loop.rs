@@ -307,7 +307,9 @@ fn halving_the_plant_step_barely_changes_the_run() {
     // 1 mm over 10 s of a 0.5 m/s run with a switching controller
     assert!(
         worst < 1e-3,
-        "paths differ by {worst} m between 10 kHz and 20 kHz"
+        "paths differ by {worst} m between {} and {} plant steps per tick",
+        coarse.plant_steps_per_tick,
+        fine.plant_steps_per_tick
     );
     let da = a.summary.steady_rms_pos_err_m - b.summary.steady_rms_pos_err_m;
     assert!(da.abs() < 2e-4, "steady error moves by {da} m");

@@ -123,16 +123,23 @@ impl Drive {
         self.setpoint_nm = (limited / p.torque_step_nm).round() * p.torque_step_nm;
     }
 
-    /// Advances the torque response by `h` seconds (exact for a held set point) at wheel speed
-    /// `omega` (rad/s): the torque-speed curve caps a driving torque at
-    /// tau_max (1 - |omega| / omega_0).
-    pub fn advance(&mut self, p: &DriveParams, h: f64, omega: f64) {
-        let k = 1.0 - (-h / p.time_constant_s).exp();
-        self.applied_nm += k * (self.setpoint_nm - self.applied_nm);
-        if self.applied_nm * omega > 0.0 {
+    /// The torque `t` seconds on from `applied_nm` (exact for the held set point), given as
+    /// `decay` = e^(-t / time_constant_s), at wheel speed `omega` (rad/s): the torque-speed
+    /// curve caps a driving torque at tau_max (1 - |omega| / omega_0). What the plant's
+    /// integrator takes at each of its stages.
+    pub fn applied_after(&self, p: &DriveParams, decay: f64, omega: f64) -> f64 {
+        let tau = self.setpoint_nm + decay * (self.applied_nm - self.setpoint_nm);
+        if tau * omega > 0.0 {
             let cap = p.tau_max_nm * (1.0 - omega.abs() / p.no_load_speed_radps).max(0.0);
-            self.applied_nm = self.applied_nm.clamp(-cap, cap);
+            tau.clamp(-cap, cap)
+        } else {
+            tau
         }
+    }
+
+    /// Advances the torque response by `h` seconds to wheel speed `omega` (rad/s).
+    pub fn advance(&mut self, p: &DriveParams, h: f64, omega: f64) {
+        self.applied_nm = self.applied_after(p, (-h / p.time_constant_s).exp(), omega);
     }
 }
 

@@ -142,8 +142,12 @@ pub fn integrate(ph: &Physics, plant: &mut Plant, drives: &mut [Drive; 4], t: f6
     }
     plant.params = params;
     for _ in 0..ph.steps_per_tick {
-        let applied = drives.map(|dr| dr.applied_nm);
-        plant.step(&applied, &dist, h);
+        let start = *drives;
+        let tau = |t: f64, omega: &[f64; 4]| {
+            let decay = (-t / ph.drive.time_constant_s).exp();
+            std::array::from_fn(|i| start[i].applied_after(&ph.drive, decay, omega[i]))
+        };
+        plant.step(tau, &dist, h);
         for (drive, omega) in drives.iter_mut().zip(plant.state.omega) {
             drive.advance(&ph.drive, h, omega);
         }

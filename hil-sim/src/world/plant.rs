@@ -1,7 +1,9 @@
 //! The simulated vehicle. `full`: a planar rigid body with four spinning wheels and tyre forces
 //! (the default). `reduced`: the paper's Eq. 20 with the plant's true parameters.
-//! Both integrate at a fixed step, in f64, with RK4; the full plant, where its wheels' spin is
-//! too stiff for RK4 at that step, with ROS2, a Rosenbrock-W method that takes it implicitly.
+//! Both integrate in f64 under the drives' torque response, taken at each stage's time. The
+//! full plant: ROS34PW2, a Rosenbrock-W method that takes the wheels' stiff spin implicitly,
+//! at the scenario's step unless its embedded error estimate halves it; the reduced plant:
+//! RK4 at 100 us.
 
 use controller_core::math::Sign;
 use controller_core::model;
@@ -129,16 +131,54 @@ fn unpack(v: &[f64; N]) -> PlantState {
     }
 }
 
-/// tanh from one `exp`, 1 - 2 / (e^2x + 1): within 2 ulp of 1 of the true value over all of
-/// f64 (NaN stays NaN), about half the cost of libm's `tanh`, and none past |x| = 19.1, where
-/// the formula rounds to +-1 exactly (the rolling resistance's tanh(r omega / 0.01 m/s) is
+/// tanh of every element, each from one exponential, 1 - 2 / (e^2x + 1), written without
+/// branches so that the compiler runs the elements two at a time (SSE2): within a few ulp of
+/// 1 of the true value, NaN stays NaN, and exactly +-1 past |x| = 19.1 (clamped there, where
+/// the formula already rounds to +-1; the rolling resistance's tanh(r omega / 0.01 m/s) is
 /// there whenever the wheel turns). Its relative error near 0 is larger, but every force here
 /// is mu N tanh(.), so what counts is the absolute error: under 5e-16 of mu N.
-fn tanh(x: f64) -> f64 {
-    if x.abs() > 19.1 {
-        return x.signum();
+fn tanh_all<const K: usize>(x: [f64; K]) -> [f64; K] {
+    let mut out = [0.0; K];
+    for (o, &x) in out.iter_mut().zip(&x) {
+        // clamp passes NaN through
+        *o = 1.0 - 2.0 / (exp_near(2.0 * x.clamp(-19.1, 19.1)) + 1.0);
     }
-    1.0 - 2.0 / ((2.0 * x).exp() + 1.0)
+    out
+}
+
+/// e^y for |y| <= 708 (here |y| <= 38.2), within a few ulp: y = k ln 2 + r with
+/// |r| <= ln 2 / 2, e^r from its Taylor series to degree 13 (the remainder r^14 / 14! is
+/// under 5e-18), and 2^k put into the exponent bits. Branch-free; NaN gives NaN.
+#[inline(always)]
+fn exp_near(y: f64) -> f64 {
+    // 1.5 * 2^52: adding it rounds to an integer, which then sits in the low mantissa bits
+    const SHIFTER: f64 = 6_755_399_441_055_744.0;
+    // ln 2 in two parts, the first with its low bits zero, so that k ln2_hi is exact
+    const LN2_HI: f64 = 6.931_471_803_691_238e-1;
+    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+    // 1 / n! for n = 0..=13
+    const TAYLOR: [f64; 14] = [
+        1.0,
+        1.0,
+        0.5,
+        0.166_666_666_666_666_66,
+        0.041_666_666_666_666_664,
+        0.008_333_333_333_333_333,
+        0.001_388_888_888_888_889,
+        0.000_198_412_698_412_698_4,
+        2.480_158_730_158_73e-5,
+        2.755_731_922_398_589_3e-6,
+        2.755_731_922_398_589e-7,
+        2.505_210_838_544_172e-8,
+        2.087_675_698_786_81e-9,
+        1.605_904_383_682_161_3e-10,
+    ];
+    let t = y * std::f64::consts::LOG2_E + SHIFTER;
+    let k = t - SHIFTER;
+    let r = (y - k * LN2_HI) - k * LN2_LO;
+    let e_r = TAYLOR.iter().rev().fold(0.0, |p, c| p * r + c);
+    let ki = t.to_bits().wrapping_sub(SHIFTER.to_bits()) as i64;
+    e_r * f64::from_bits(((ki + 1023) as u64) << 52)
 }
 
 /// What the `full` plant's derivative needs of its parameters, computed once per step: per
@@ -159,6 +199,8 @@ pub struct FullConstants {
     loads: [f64; 4],
     /// 1 / (v_slip_y N_i / N_mean): the lateral slip's scale per wheel, s/m.
     inv_v_slip_y: [f64; 4],
+    /// The farthest wheel from the COM, m.
+    reach: f64,
 }
 
 impl FullConstants {
@@ -183,6 +225,9 @@ impl FullConstants {
             pos,
             loads,
             inv_v_slip_y: loads.map(|n| n_mean / (t.v_slip_y_mps * n)),
+            reach: pos
+                .iter()
+                .fold(0.0, |m: f64, (x, y)| m.max((x * x + y * y).sqrt())),
         }
     }
 }
@@ -197,37 +242,45 @@ fn onto_circle(fx: f64, fy: f64, limit: f64, total_sq: f64) -> (f64, f64) {
     (fx * k, fy * k)
 }
 
-/// The state derivative of the `full` plant under wheel torques `tau` (N m), and each wheel's
-/// spin stiffness d(omega_dot_i)/d(omega_i), 1/s (negative: the tyre's longitudinal slope and
-/// the rolling resistance's, the friction circle left out), which [`Plant::step`] treats
-/// implicitly.
+/// The state derivative of the `full` plant under wheel torques `tau` (N m), with `rot` the
+/// (sin, cos) of the state's heading, and each wheel's spin stiffness
+/// d(omega_dot_i)/d(omega_i), 1/s (negative: the tyre's longitudinal slope and the rolling
+/// resistance's, the friction circle left out), which [`Plant::step`] treats implicitly.
 pub fn full_derivative(
     c: &FullConstants,
     s: &PlantState,
+    rot: (f64, f64),
     tau: &[f64; 4],
     dist: &Disturbance,
 ) -> (PlantState, [f64; 4]) {
     let r = c.r;
+    // per wheel: the tanh arguments of traction, side force and rolling resistance
+    let mut args = [0.0; 12];
+    for i in 0..4 {
+        let (xi, yi) = c.pos[i];
+        let v_ix = s.vx - s.w * yi;
+        let v_iy = s.vy + s.w * xi;
+        args[i] = (r * s.omega[i] - v_ix) * c.inv_v_slip_x;
+        args[4 + i] = v_iy * c.inv_v_slip_y[i];
+        args[8 + i] = r * s.omega[i] * c.inv_v_roll;
+    }
+    let th = tanh_all(args);
     let (mut fx_sum, mut fy_sum, mut mz) = (dist[0], dist[1], dist[2]);
     let mut omega_dot = [0.0; 4];
     let mut spin = [0.0; 4];
     for i in 0..4 {
         let (xi, yi) = c.pos[i];
         let n = c.loads[i];
-        let v_ix = s.vx - s.w * yi;
-        let v_iy = s.vy + s.w * xi;
-        let slip = r * s.omega[i] - v_ix;
-        let tx = tanh(slip * c.inv_v_slip_x);
+        let (tx, ty, tr) = (th[i], th[4 + i], th[8 + i]);
         let limit = c.mu_peak * n;
         let mut fx = limit * tx;
-        let mut fy = -c.mu_y * n * tanh(v_iy * c.inv_v_slip_y[i]);
+        let mut fy = -c.mu_y * n * ty;
         // the friction circle, compared squared (|fx|, |fy| <= a few kN: the squares neither
         // overflow nor underflow to matter): the sqrt and the division only where it binds
         let total_sq = fx * fx + fy * fy;
         if total_sq > limit * limit {
             (fx, fy) = onto_circle(fx, fy, limit, total_sq);
         }
-        let tr = tanh(r * s.omega[i] * c.inv_v_roll);
         let tau_roll = -c.mu_x * n * r * tr;
         omega_dot[i] = (tau[i] + tau_roll - r * fx) * c.inv_iw;
         // d/d(omega) of -r fx and of tau_roll, over i_w (tanh' = 1 - tanh^2)
@@ -239,7 +292,7 @@ pub fn full_derivative(
         fy_sum += fy;
         mz += xi * fy - yi * fx;
     }
-    let (sn, cs) = s.theta.sin_cos();
+    let (sn, cs) = rot;
     let d = PlantState {
         x: s.vx * cs - s.vy * sn,
         y: s.vx * sn + s.vy * cs,
@@ -251,6 +304,21 @@ pub fn full_derivative(
         phi: s.omega,
     };
     (d, spin)
+}
+
+/// (sin, cos) of theta_0 + delta from those of theta_0: for |delta| under 0.02 rad (a
+/// stage's turn within a plant step, under 40 rad/s x 0.5 ms) by the angle sum with the
+/// Taylor series of delta to degree 8 (the remainder delta^9 / 9! is under 2e-21), else
+/// from `sin_cos`.
+fn turned(theta_0: f64, (sn, cs): (f64, f64), delta: f64) -> (f64, f64) {
+    if delta.abs() >= 0.02 {
+        return (theta_0 + delta).sin_cos();
+    }
+    let d2 = delta * delta;
+    let sin_d =
+        delta * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0))));
+    let cos_d = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)));
+    (sn * cos_d + cs * sin_d, cs * cos_d - sn * sin_d)
 }
 
 /// The state derivative of the `reduced` plant: Eq. 20 with the true parameters, the ICR
@@ -315,80 +383,47 @@ impl Plant {
         }
     }
 
-    /// One step of `h` seconds with the wheel torques and disturbance held. The `full` plant:
-    /// RK4 where it is stable, ROS2 where the wheels' spin is too stiff for it at this step
-    /// ([`RK4_STIFFNESS_LIMIT`]); the `reduced` plant: RK4.
-    pub fn step(&mut self, tau: &[f64; 4], dist: &Disturbance, h: f64) {
+    /// One step of `h` seconds under the disturbance `dist` and the wheel torques
+    /// `tau(t, omega)` (N m) at `t` seconds into the step and wheel speeds `omega` (the drives'
+    /// response to their held set points). The `full` plant: one ROS34PW2 step; the
+    /// `reduced` plant: RK4 in substeps of at most [`REDUCED_MAX_STEP_S`].
+    pub fn step(&mut self, tau: impl Fn(f64, &[f64; 4]) -> [f64; 4], dist: &Disturbance, h: f64) {
         match self.model {
-            PlantModel::Full => self.full_step(tau, dist, h, |hj| hj > RK4_STIFFNESS_LIMIT),
+            PlantModel::Full => self.full_step(&tau, dist, h),
             PlantModel::Reduced => {
                 let params = self.params;
-                let f = |s: &PlantState| pack(&reduced_derivative(&params, s, tau, dist));
-                let k1 = f(&self.state);
-                self.rk4(k1, f, h);
-                // the constraint holds exactly, and the wheels roll without slip
-                let next = &mut self.state;
-                next.vy = self.params.vehicle.d as f64 * next.w;
-                let eta = nalgebra::Vector2::new(next.vx as f32, next.w as f32);
-                next.omega = model::wheel_rates(&self.params.vehicle, &eta).map(|w| w as f64);
+                let n = (h / REDUCED_MAX_STEP_S).ceil().max(1.0);
+                let hs = h / n;
+                for i in 0..n as u32 {
+                    let t0 = i as f64 * hs;
+                    let f = |t: f64, s: &PlantState| {
+                        pack(&reduced_derivative(
+                            &params,
+                            s,
+                            &tau(t0 + t, &s.omega),
+                            dist,
+                        ))
+                    };
+                    self.rk4(f, hs);
+                    // the constraint holds exactly, and the wheels roll without slip
+                    let next = &mut self.state;
+                    next.vy = params.vehicle.d as f64 * next.w;
+                    let eta = nalgebra::Vector2::new(next.vx as f32, next.w as f32);
+                    next.omega = model::wheel_rates(&params.vehicle, &eta).map(|w| w as f64);
+                }
             }
         }
     }
 
-    /// One step of the `full` plant: ROS2 where `use_ros2` says so of the step's largest
-    /// h |d(omega_dot)/d(omega)|, else RK4.
-    fn full_step(
-        &mut self,
-        tau: &[f64; 4],
-        dist: &Disturbance,
-        h: f64,
-        use_ros2: impl Fn(f64) -> bool,
-    ) {
+    /// One step of the `full` plant: ROS34PW2 ([`ros34pw2`]), halved where it asks.
+    fn full_step(&mut self, tau: &impl Fn(f64, &[f64; 4]) -> [f64; 4], dist: &Disturbance, h: f64) {
         let c = FullConstants::of(&self.params);
-        let (f0, spin) = full_derivative(&c, &self.state, tau, dist);
-        let stiffest = spin.iter().fold(0.0, |m: f64, j| m.max(-j));
-        let f = |s: &PlantState| pack(&full_derivative(&c, s, tau, dist).0);
-        if use_ros2(stiffest * h) {
-            self.ros2(pack(&f0), spin, f, h);
-        } else {
-            self.rk4(pack(&f0), f, h);
-        }
+        let forcing = Forcing { c: &c, tau, dist };
+        self.state = ros34pw2_halving(&forcing, &self.state, h, MAX_HALVINGS);
     }
 
-    /// ROS2 (Verwer, Spee, Blom and Hundsdorfer, SIAM J. Sci. Comput. 20, 1999), a 2-stage
-    /// Rosenbrock-W method, from `f0` = f(y), with W = I - gamma h J and J the wheels' spin
-    /// stiffness `spin` alone (diagonal):
-    ///   W k1 = f(y),  W k2 = f(y + h k1) - 2 k1,  y+ = y + h (3/2 k1 + 1/2 k2),
-    /// gamma = 1 + 1/sqrt(2). A W-method is second order whatever J is; with J on the stiff
-    /// part it is L-stable there. What J leaves out (the body's share of the slip mode,
-    /// 4 i_w / (m r^2) = 7 % of it, and the friction circle) keeps |R| under 0.06 for any
-    /// step (the amplification of y' = (1 + e) J y with e = 0.07). Less accurate than RK4 at
-    /// the same step (its error constant is large here), so it takes over only where RK4
-    /// would not be stable.
-    fn ros2(&mut self, f0: [f64; N], spin: [f64; 4], f: impl Fn(&PlantState) -> [f64; N], h: f64) {
-        const GAMMA: f64 = 1.0 + std::f64::consts::FRAC_1_SQRT_2;
-        let y0 = pack(&self.state);
-        // W^-1 is 1 but on the four wheel speeds (pack's 6..10)
-        let mut w_inv = [1.0; N];
-        for (w, j) in w_inv[6..10].iter_mut().zip(spin) {
-            *w = 1.0 / (1.0 - GAMMA * h * j);
-        }
-        let k1: [f64; N] = std::array::from_fn(|i| w_inv[i] * f0[i]);
-        let mut y1 = y0;
-        for (yi, ki) in y1.iter_mut().zip(&k1) {
-            *yi += h * ki;
-        }
-        let f1 = f(&unpack(&y1));
-        let mut y = y0;
-        for i in 0..N {
-            let k2 = w_inv[i] * (f1[i] - 2.0 * k1[i]);
-            y[i] += h * (1.5 * k1[i] + 0.5 * k2);
-        }
-        self.state = unpack(&y);
-    }
-
-    /// One RK4 step from `k1` = f(y).
-    fn rk4(&mut self, k1: [f64; N], f: impl Fn(&PlantState) -> [f64; N], h: f64) {
+    /// One RK4 step of `f(t, y)`, `t` in seconds into the step.
+    fn rk4(&mut self, f: impl Fn(f64, &PlantState) -> [f64; N], h: f64) {
         let y0 = pack(&self.state);
         let at = |k: &[f64; N], c: f64| -> PlantState {
             let mut y = y0;
@@ -397,9 +432,10 @@ impl Plant {
             }
             unpack(&y)
         };
-        let k2 = f(&at(&k1, h / 2.0));
-        let k3 = f(&at(&k2, h / 2.0));
-        let k4 = f(&at(&k3, h));
+        let k1 = f(0.0, &self.state);
+        let k2 = f(h / 2.0, &at(&k1, h / 2.0));
+        let k3 = f(h / 2.0, &at(&k2, h / 2.0));
+        let k4 = f(h, &at(&k3, h));
         let mut y = y0;
         for i in 0..N {
             y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
@@ -408,13 +444,151 @@ impl Plant {
     }
 }
 
-/// Largest h |d(omega_dot)/d(omega)| of a step that RK4 takes: its stability interval on the
-/// negative real axis ends at 2.785, and what the spin stiffness leaves out of the slip mode
-/// (the body's share, up to 7 %) must fit under it. The stiff part is the tyre's longitudinal
-/// slope against the wheel inertia, r^2 mu_peak N / (v_slip_x i_w): 2,600 1/s on the paper's
-/// robot, 20,000 on its front tyres at p = 1.5 (h |J| = 2.0 at the default 100 us: RK4), 33,000
-/// there with a 0.03 m/s tyre and 260,000 at p = 10 (ROS2), both of which a sweep reaches.
-pub const RK4_STIFFNESS_LIMIT: f64 = 2.5;
+/// What drives the `full` plant through a step: its constants, the wheel torques
+/// `tau(t, omega)` at `t` seconds into the step, and the disturbance.
+struct Forcing<'a> {
+    c: &'a FullConstants,
+    tau: &'a dyn Fn(f64, &[f64; 4]) -> [f64; 4],
+    dist: &'a Disturbance,
+}
+
+/// One ROS34PW2 step of `h` from `s`; where its embedded second-order solution says the
+/// step was too long ([`HALVING_TOLERANCE_MPS`]), two half steps instead, down to `depth`
+/// halvings.
+fn ros34pw2_halving(f: &Forcing, s: &PlantState, h: f64, depth: u32) -> PlantState {
+    let (next, err) = ros34pw2(f, s, h);
+    if err <= HALVING_TOLERANCE_MPS || depth == 0 {
+        return next;
+    }
+    let half = h / 2.0;
+    let mid = ros34pw2_halving(f, s, half, depth - 1);
+    let later = Forcing {
+        tau: &|t, w| (f.tau)(half + t, w),
+        ..*f
+    };
+    ros34pw2_halving(&later, &mid, half, depth - 1)
+}
+
+/// One ROS34PW2 step of the `full` plant from `s` (Rang and Angermann, BIT 45, 2005): a
+/// 4-stage Rosenbrock-W method, third order whatever its Jacobian J, L-stable and stiffly
+/// accurate. J is the wheels' spin stiffness alone (diagonal, from the step's start), so that
+/// W = I - gamma h J is inverted per component:
+///   W k_i = h f(t + c_i h, y + sum_j a_ij k_j) + h J sum_j g_ij k_j,  y+ = y + sum_i b_i k_i.
+/// The torques depend on time (the drives' lag), taken at each stage's c_i with no df/dt
+/// term: a W-method keeps its order with any J, here one without the time column. What J
+/// leaves out of the slip mode (the body's share, up to 7 %, and the friction circle) keeps
+/// |R(z)| under 0.13 for every step (the scalar test y' = 1.07 J y); with J = 0 (the body's
+/// own tyre modes, under 700 1/s) the method is stable to h |z| = 2. A J from the step's
+/// start misses a tyre that leaves or enters its linear range within the step: the embedded
+/// estimate flags that step, and [`ros34pw2_halving`] takes it in halves.
+/// Returns the next state and the largest difference between it and the embedded
+/// second-order solution, as a speed (m/s): of a wheel's rim, of the COM, or of the body at
+/// a wheel's distance.
+fn ros34pw2(forcing: &Forcing, s: &PlantState, h: f64) -> (PlantState, f64) {
+    let Forcing { c, tau, dist } = *forcing;
+    // the heading's sin and cos once a step; each stage turns them by its own increment
+    let rot_0 = s.theta.sin_cos();
+    let f = |t: f64, s: &PlantState, rot| full_derivative(c, s, rot, &tau(t, &s.omega), dist);
+    let y0 = pack(s);
+    let (f0, spin) = f(0.0, s, rot_0);
+    // h J and W^-1: J is zero but on the four wheel speeds (pack's 6..10)
+    let mut hj = [0.0; N];
+    let mut w_inv = [1.0; N];
+    for i in 0..4 {
+        hj[6 + i] = h * spin[i];
+        w_inv[6 + i] = 1.0 / (1.0 - ROS34PW2_GAMMA * hj[6 + i]);
+    }
+    let mut k = [[0.0; N]; 4];
+    let mut fi = pack(&f0);
+    for i in 0..4 {
+        if i > 0 {
+            let mut y = y0;
+            for (j, kj) in k.iter().enumerate().take(i) {
+                for (yn, kn) in y.iter_mut().zip(kj) {
+                    *yn += ROS34PW2_A[i][j] * kn;
+                }
+            }
+            let turn: f64 = (0..i).map(|j| ROS34PW2_A[i][j] * k[j][2]).sum();
+            let rot = turned(s.theta, rot_0, turn);
+            fi = pack(&f(ROS34PW2_C[i] * h, &unpack(&y), rot).0);
+        }
+        for n in 0..N {
+            let g: f64 = (0..i).map(|j| ROS34PW2_G[i][j] * k[j][n]).sum();
+            k[i][n] = w_inv[n] * (h * fi[n] + hj[n] * g);
+        }
+    }
+    let mut y = y0;
+    let mut e = [0.0; N];
+    for i in 0..4 {
+        for n in 0..N {
+            y[n] += ROS34PW2_B[i] * k[i][n];
+            e[n] += (ROS34PW2_B[i] - ROS34PW2_B_EMBEDDED[i]) * k[i][n];
+        }
+    }
+    let reach = c.reach;
+    let err = e[6..10]
+        .iter()
+        .map(|w| c.r * w.abs())
+        .chain([e[3].abs(), e[4].abs(), reach * e[5].abs()])
+        .fold(0.0, f64::max);
+    (unpack(&y), err)
+}
+
+/// Largest difference between a ROS34PW2 step and its embedded second-order solution, as a
+/// speed, before the step is taken as two halves, m/s.
+pub const HALVING_TOLERANCE_MPS: f64 = 1e-3;
+/// Most halvings of a plant step (1 ms / 2^6 = 16 us).
+const MAX_HALVINGS: u32 = 6;
+
+/// Longest RK4 substep of the `reduced` plant, s: its Coulomb sign, smoothed over 1 mm/s,
+/// is a slope of about 6,000 1/s (mu g / width), which RK4 (stable to h |z| = 2.785) takes
+/// with margin at 100 us.
+pub const REDUCED_MAX_STEP_S: f64 = 1e-4;
+
+/// ROS34PW2's coefficients (Rang and Angermann 2005, Table 4.1 in the a / g form of Hairer
+/// and Wanner): gamma, the stage coupling a_ij and g_ij (strictly lower), the stage times
+/// c_i = sum_j a_ij and the weights b_i.
+const ROS34PW2_GAMMA: f64 = 4.358_665_215_084_59e-1;
+const ROS34PW2_A: [[f64; 4]; 4] = [
+    [0.0; 4],
+    [8.717_330_430_169_18e-1, 0.0, 0.0, 0.0],
+    [
+        8.445_706_001_536_942e-1,
+        -1.129_906_423_648_418_5e-1,
+        0.0,
+        0.0,
+    ],
+    [0.0, 0.0, 1.0, 0.0],
+];
+const ROS34PW2_G: [[f64; 4]; 4] = [
+    [0.0; 4],
+    [-8.717_330_430_169_18e-1, 0.0, 0.0, 0.0],
+    [
+        -9.033_805_701_304_408e-1,
+        5.418_067_238_809_532_6e-2,
+        0.0,
+        0.0,
+    ],
+    [
+        2.421_238_070_609_534_6e-1,
+        -1.223_250_583_904_514_7,
+        5.452_602_553_351_021e-1,
+        0.0,
+    ],
+];
+const ROS34PW2_C: [f64; 4] = [0.0, 8.717_330_430_169_18e-1, 7.315_799_577_888_524e-1, 1.0];
+const ROS34PW2_B_EMBEDDED: [f64; 4] = [
+    3.781_090_314_581_937e-1,
+    -9.604_229_221_242_318e-2,
+    0.5,
+    2.179_332_607_542_295e-1,
+];
+const ROS34PW2_B: [f64; 4] = [
+    2.421_238_070_609_534_6e-1,
+    -1.223_250_583_904_514_7,
+    1.545_260_255_335_102,
+    ROS34PW2_GAMMA,
+];
 
 #[cfg(test)]
 mod tests {
@@ -426,6 +600,7 @@ mod tests {
 
     #[test]
     fn the_one_exp_tanh_is_within_a_few_ulp_of_libm_in_absolute_terms() {
+        let tanh = |x: f64| tanh_all([x])[0];
         let mut worst: f64 = 0.0;
         for k in -40_000..=40_000 {
             let x = k as f64 * 1e-3;
@@ -433,25 +608,85 @@ mod tests {
         }
         assert!(worst < 5e-16, "worst absolute error {worst}");
         assert_eq!([tanh(1e3), tanh(-1e3), tanh(0.0)], [1.0, -1.0, 0.0]);
-        // the shortcut past 19.1 gives what the formula gives
-        for x in [19.1000001, 19.5, 25.0, 400.0] {
-            let formula = |x: f64| 1.0 - 2.0 / ((2.0 * x).exp() + 1.0);
-            assert_eq!((tanh(x), tanh(-x)), (formula(x), formula(-x)), "{x}");
+        // past 19.1 exactly what the formula gives there: +-1
+        for x in [19.1000001, 19.5, 25.0, 400.0, f64::INFINITY] {
+            assert_eq!((tanh(x), tanh(-x)), (1.0, -1.0), "{x}");
         }
         assert!(tanh(f64::NAN).is_nan());
+        // the exponential on the range it is used on, in ulp of libm's
+        let mut worst_ulp: f64 = 0.0;
+        for k in -38_200..=38_200 {
+            let y = k as f64 * 1e-3 + 1e-7;
+            let (mine, libm) = (exp_near(y), y.exp());
+            worst_ulp = worst_ulp.max((mine - libm).abs() / (libm * f64::EPSILON));
+        }
+        assert!(worst_ulp <= 4.0, "{worst_ulp} ulp");
     }
 
-    /// `steps` steps over 0.2 s from rest: full torque (a hard turn) for 0.1 s, then a little.
-    fn hard_start(p: PlantParams, ros2: bool, steps: u32) -> PlantState {
+    #[test]
+    fn a_turned_heading_is_sin_cos_of_the_sum() {
+        for theta_0 in [0.0, 0.7, -2.9, 63.0, 1e4] {
+            for delta in [0.0, 1e-9, -3e-4, 0.0125, -0.0199, 0.02, 0.5] {
+                let (s, c) = turned(theta_0, f64::sin_cos(theta_0), delta);
+                let (s_ref, c_ref) = (theta_0 + delta).sin_cos();
+                // a few ulp, and what rounding theta_0 + delta itself loses at 1e4 rad
+                let tol = 4.0 * f64::EPSILON * (1.0 + theta_0.abs() / 8.0);
+                assert!(
+                    (s - s_ref).abs() < tol && (c - c_ref).abs() < tol,
+                    "{theta_0} {delta}: {s} {c} against {s_ref} {c_ref}"
+                );
+            }
+        }
+    }
+
+    /// The torques of `hard_start` at `t` s: full torque (a hard turn) for 0.1 s, then a
+    /// little, through the drives' 1 ms lag from rest.
+    fn hard_torque(t: f64) -> [f64; 4] {
+        let lag = |t: f64| 1.0 - (-t / 1e-3).exp();
+        let a = [150.0, 150.0, 60.0, 60.0];
+        if t < 0.1 {
+            a.map(|x| x * lag(t))
+        } else {
+            a.map(|x| 20.0 + (x * lag(0.1) - 20.0) * (1.0 - lag(t - 0.1)))
+        }
+    }
+
+    /// How [`hard_start`] integrates: RK4, or ROS34PW2 with up to this many halvings.
+    #[derive(Clone, Copy)]
+    enum Method {
+        Rk4,
+        Ros34pw2 { halvings: u32 },
+    }
+    const ROS: Method = Method::Ros34pw2 {
+        halvings: MAX_HALVINGS,
+    };
+
+    /// `steps` steps over 0.2 s from rest under [`hard_torque`].
+    fn hard_start(p: PlantParams, method: Method, steps: u32) -> PlantState {
+        let c = FullConstants::of(&p);
         let mut plant = Plant::new(PlantModel::Full, p, 0.0, 0.0, 0.0);
         let h = 0.2 / steps as f64;
         for k in 0..steps {
-            let tau = if k < steps / 2 {
-                [150.0, 150.0, 60.0, 60.0]
-            } else {
-                [20.0; 4]
-            };
-            plant.full_step(&tau, &[0.0; 3], h, |_| ros2);
+            let t0 = k as f64 * h;
+            let tau = |t: f64, _: &[f64; 4]| hard_torque(t0 + t);
+            let s = plant.state;
+            match method {
+                Method::Ros34pw2 { halvings } => {
+                    let forcing = Forcing {
+                        c: &c,
+                        tau: &tau,
+                        dist: &[0.0; 3],
+                    };
+                    plant.state = ros34pw2_halving(&forcing, &s, h, halvings);
+                }
+                Method::Rk4 => {
+                    let f = |t: f64, s: &PlantState| {
+                        let rot = s.theta.sin_cos();
+                        pack(&full_derivative(&c, s, rot, &tau(t, &s.omega), &[0.0; 3]).0)
+                    };
+                    plant.rk4(f, h);
+                }
+            }
         }
         plant.state
     }
@@ -465,25 +700,36 @@ mod tests {
     }
 
     #[test]
-    fn ros2_converges_to_rk4s_fine_solution_at_second_order() {
+    fn ros34pw2_converges_to_rk4s_fine_solution_at_third_order() {
         // p = 1.5 on a stiff tyre: the slip mode is 33,000 1/s
         let mut p = params(1.5);
         p.tyre.v_slip_x_mps = 0.03;
-        let truth = hard_start(p, false, 200_000);
-        let e = [2_000, 20_000, 200_000].map(|n| worst_difference(&hard_start(p, true, n), &truth));
-        // worst state error (rad/s of a wheel): 0.18 at 100 us, 0.009 at 10 us, 1.6e-4 at 1 us
-        assert!(e[2] < 1e-3, "{e:?}");
-        assert!(e[1] / e[2] > 30.0 && e[0] / e[1] > 10.0, "{e:?}");
+        let truth = hard_start(p, Method::Rk4, 200_000);
+        let e = [200, 2_000, 20_000].map(|n| worst_difference(&hard_start(p, ROS, n), &truth));
+        // worst state error (rad/s of a wheel): 0.14 at 1 ms, 0.0014 at 100 us, 3.5e-7 at
+        // 10 us (third order: 1,000 per decade)
+        assert!(e[0] < 0.25 && e[2] < 1e-5, "{e:?}");
+        assert!(e[1] / e[2] > 300.0, "{e:?}");
     }
 
     #[test]
-    fn at_p_10_ros2_at_the_default_step_stays_near_the_fine_solution_where_rk4_does_not() {
-        // the slip mode is 260,000 1/s: RK4 at 100 us is far outside its stability region
+    fn at_p_10_ros34pw2_at_1_ms_stays_near_the_fine_solution_with_its_halvings() {
+        // the slip mode is 260,000 1/s: RK4 at 1 ms is far outside its stability region; one
+        // linearly implicit step whose J, taken at its start, misses the tyre leaving its
+        // linear range sets the wheel spinning at +-30 rad/s; the halvings catch those steps
         let p = params(10.0);
-        let truth = hard_start(p, false, 400_000);
-        let ros2 = worst_difference(&hard_start(p, true, 2_000), &truth);
-        let rk4 = worst_difference(&hard_start(p, false, 2_000), &truth);
-        assert!(ros2 < 0.1 * rk4.min(1e9), "ROS2 {ros2} RK4 {rk4}");
+        let truth = hard_start(p, Method::Rk4, 400_000);
+        let worst = |m| worst_difference(&hard_start(p, m, 200), &truth);
+        let (ros, single, rk4) = (
+            worst(ROS),
+            worst(Method::Ros34pw2 { halvings: 0 }),
+            worst(Method::Rk4),
+        );
+        // rad/s of a wheel: 0.07 (14 mm/s at its rim) against 30 and 48
+        assert!(
+            ros < 0.1 && single > 10.0 * ros && rk4 > 10.0 * ros,
+            "{ros} {single} {rk4}"
+        );
     }
 
     #[test]
@@ -501,6 +747,7 @@ mod tests {
         let (d, _) = full_derivative(
             &FullConstants::of(&plant.params),
             &plant.state,
+            plant.state.theta.sin_cos(),
             &[0.0; 4],
             &[0.0; 3],
         );
@@ -512,7 +759,7 @@ mod tests {
     fn equal_torques_drive_the_full_plant_straight_ahead() {
         let mut plant = Plant::new(PlantModel::Full, params(0.0), 0.0, 0.0, 0.0);
         for _ in 0..20_000 {
-            plant.step(&[2.0; 4], &[0.0; 3], 1e-4);
+            plant.step(|_, _| [2.0; 4], &[0.0; 3], 1e-4);
         }
         let s = plant.state;
         // 8 N m over r = 0.2 m is 40 N; rolling resistance mu_x m g = 4.4 N: it speeds up
@@ -526,7 +773,7 @@ mod tests {
     fn opposite_torques_turn_the_full_plant_on_the_spot_with_skidding() {
         let mut plant = Plant::new(PlantModel::Full, params(0.0), 0.0, 0.0, 0.0);
         for _ in 0..5_000 {
-            plant.step(&[-40.0, -40.0, 40.0, 40.0], &[0.0; 3], 1e-4);
+            plant.step(|_, _| [-40.0, -40.0, 40.0, 40.0], &[0.0; 3], 1e-4);
         }
         let s = plant.state;
         assert!(s.w > 0.5 && s.theta > 0.2, "turns left: {s:?}");
