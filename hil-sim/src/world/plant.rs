@@ -513,8 +513,12 @@ fn ros34pw2(forcing: &Forcing, s: &PlantState, h: f64) -> (PlantState, f64) {
             fi = pack(&f(ROS34PW2_C[i] * h, &unpack(&y), rot).0);
         }
         for n in 0..N {
+            k[i][n] = h * fi[n];
+        }
+        // J and W^-1 act on the wheel speeds only
+        for n in 6..10 {
             let g: f64 = (0..i).map(|j| ROS34PW2_G[i][j] * k[j][n]).sum();
-            k[i][n] = w_inv[n] * (h * fi[n] + hj[n] * g);
+            k[i][n] = w_inv[n] * (k[i][n] + hj[n] * g);
         }
     }
     let mut y = y0;
