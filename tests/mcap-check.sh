@@ -5,9 +5,10 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 source tests/lib.sh
 python=$(pyenv)
-cargo build --release -q -p hil-sim
+bin=$(hil_sim_bin)
+[ -x "$bin" ] || { echo "mcap-check: no hil-sim binary (the build failed)" >&2; exit 1; }
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
-"$(target_dir)/release/hil-sim" run --preset paper-circle --controller vfo-pid-smc --perturbation 0.875 --duration 40 --no-plots --mcap --out "$out" > /dev/null
+"$bin" run --preset paper-circle --controller vfo-pid-smc --perturbation 0.875 --duration 40 --no-plots --mcap --out "$out" > /dev/null
 "$python" tests/mcap-check.py "$out"
 echo "mcap-check: run.mcap of the 40 s main job: $(( $(stat -c %s "$out/run.mcap") / 1000000 )) MB (log.csv $(( $(stat -c %s "$out/log.csv") / 1000000 )) MB, bus.log $(( $(stat -c %s "$out/bus.log") / 1000000 )) MB)"

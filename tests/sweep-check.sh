@@ -15,8 +15,8 @@ python=$(pyenv)
 shellcheck examples/sweep/slurm.sh
 shards=$("$python" tests/sweep-check.py examples/sweep/slurm.sh examples/sweep/k8s-job.yaml)
 
-cargo build --release -q -p hil-sim
-bin=$(target_dir)/release
+bin=$(dirname "$(hil_sim_bin)")
+[ -x "$bin/hil-sim" ] || { echo "sweep-check: no hil-sim binary (the build failed)" >&2; exit 1; }
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 ln -s "$here/examples" "$work/examples"
