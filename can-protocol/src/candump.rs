@@ -9,44 +9,93 @@ use embedded_can::Frame;
 
 use crate::frame::{id_from_raw, raw_id, CanFrame};
 
-/// Writes one log line (with its newline).
+/// Writes one log line (with its newline): the parts before and after the interface name
+/// put together in two small buffers and written as two strings (bus.log has one line per
+/// frame; `{:010}` and `{:02X}` through the formatting machinery were a tenth of hil-sim's
+/// run time).
 pub fn write_line(
     w: &mut impl fmt::Write,
     time_us: u64,
     iface: &str,
     frame: &impl Frame,
 ) -> fmt::Result {
-    write!(
-        w,
-        "({:010}.{:06}) {iface} ",
-        time_us / 1_000_000,
-        time_us % 1_000_000
-    )?;
-    // hex digits one char at a time: bus.log has one line per frame, and `{:02X}` per byte
-    // through the formatting machinery was a tenth of hil-sim's run time
+    let mut head = Ascii::default();
+    head.push(b'(');
+    head.decimal(time_us / 1_000_000, 10);
+    head.push(b'.');
+    head.decimal(time_us % 1_000_000, 6);
+    head.push(b')');
+    head.push(b' ');
+    w.write_str(head.as_str()?)?;
+    w.write_str(iface)?;
+    let mut tail = Ascii::default();
+    tail.push(b' ');
     let digits = if frame.is_extended() { 8 } else { 3 };
     let id = raw_id(frame.id());
     for k in (0..digits).rev() {
-        w.write_char(hex(id >> (4 * k)))?;
+        tail.push(hex(id >> (4 * k)));
     }
-    w.write_char('#')?;
+    tail.push(b'#');
     if frame.is_remote_frame() {
-        w.write_char('R')?;
+        tail.push(b'R');
         if frame.dlc() > 0 {
-            w.write_char(hex(frame.dlc() as u32))?;
+            tail.push(hex(frame.dlc() as u32));
         }
     } else {
         for &byte in frame.data() {
-            w.write_char(hex(u32::from(byte >> 4)))?;
-            w.write_char(hex(u32::from(byte)))?;
+            tail.push(hex(u32::from(byte >> 4)));
+            tail.push(hex(u32::from(byte)));
         }
     }
-    w.write_char('\n')
+    tail.push(b'\n');
+    w.write_str(tail.as_str()?)
 }
 
-/// The upper-case hex digit of the low 4 bits of `v`.
-fn hex(v: u32) -> char {
-    char::from_digit(v & 0xF, 16).map_or('0', |c| c.to_ascii_uppercase())
+/// The upper-case hex digit of the low 4 bits of `v`, as ASCII.
+fn hex(v: u32) -> u8 {
+    b"0123456789ABCDEF"
+        .get((v & 0xF) as usize)
+        .copied()
+        .unwrap_or(b'0')
+}
+
+/// A line's part in ASCII, long enough for the longest: `(` + 20 digits of seconds + `.` +
+/// 6 + `) ` is 30; ` ` + 8 ID digits + `#` + 16 data digits + newline is 27.
+#[derive(Default)]
+struct Ascii {
+    bytes: [u8; 32],
+    len: usize,
+}
+
+impl Ascii {
+    fn push(&mut self, b: u8) {
+        if let Some(slot) = self.bytes.get_mut(self.len) {
+            *slot = b;
+            self.len += 1;
+        }
+    }
+
+    /// `v` in decimal, zero-padded to at least `width` digits.
+    fn decimal(&mut self, v: u64, width: usize) {
+        let mut digits = [0u8; 20];
+        let mut n = 0;
+        let mut rest = v;
+        while n < digits.len() && (rest > 0 || n < width) {
+            if let Some(d) = digits.get_mut(n) {
+                *d = b'0' + (rest % 10) as u8;
+            }
+            rest /= 10;
+            n += 1;
+        }
+        for &d in digits.iter().take(n).rev() {
+            self.push(d);
+        }
+    }
+
+    fn as_str(&self) -> Result<&str, fmt::Error> {
+        let bytes = self.bytes.get(..self.len).ok_or(fmt::Error)?;
+        core::str::from_utf8(bytes).map_err(|_| fmt::Error)
+    }
 }
 
 /// One line of a log.
