@@ -51,6 +51,9 @@ pub struct MemoryBus {
     babbler: Option<Babbler>,
     babble_due: f64,
     queue: Vec<Queued>,
+    /// Scratch of `transmit`: the frames ready, and those it puts on the wire.
+    ready: Vec<Queued>,
+    out: Vec<(Origin, CanFrame)>,
     /// Bits left in the current control period.
     budget_bits: f64,
     seq: u64,
@@ -68,6 +71,8 @@ impl MemoryBus {
             babbler: None,
             babble_due: 0.0,
             queue: vec![],
+            ready: vec![],
+            out: vec![],
             budget_bits: 0.0,
             seq: 0,
             rng: Rng::new(seed ^ 0xB05),
@@ -139,21 +144,32 @@ impl MemoryBus {
 
     /// The frames that go on the wire up to time `until`, in order: those ready by then, by ID
     /// (lowest first, then first come), while the period's bits last. The rest wait for the
-    /// next period. Each frame on the wire may still be lost or corrupted on its way.
-    pub fn transmit(&mut self, until: f64) -> Vec<(Origin, CanFrame)> {
-        let (mut ready, mut waiting): (Vec<Queued>, Vec<Queued>) = self
-            .queue
-            .drain(..)
-            .partition(|q| q.ready_s <= until + 1e-12);
+    /// next period. Each frame on the wire may still be lost or corrupted on its way. (The
+    /// queues are the bus's own, reused from call to call: two calls a control period.)
+    pub fn transmit(&mut self, until: f64) -> &[(Origin, CanFrame)] {
+        let mut ready = std::mem::take(&mut self.ready);
+        ready.clear();
+        let mut i = 0;
+        while i < self.queue.len() {
+            if self
+                .queue
+                .get(i)
+                .is_some_and(|q| q.ready_s <= until + 1e-12)
+            {
+                ready.push(self.queue.swap_remove(i));
+            } else {
+                i += 1;
+            }
+        }
         ready.sort_by_key(|q| (raw_id(&q.frame), q.seq));
-        let mut out = vec![];
-        for q in ready {
+        self.out.clear();
+        for q in ready.drain(..) {
             let bits = f64::from(frame_bits(&q.frame));
             if bits > self.budget_bits {
                 self.counts.delayed += 1;
                 // Arbitration is lost for the rest of the period: nothing smaller jumps ahead.
                 self.budget_bits = 0.0;
-                waiting.push(Queued { blocked: true, ..q });
+                self.queue.push(Queued { blocked: true, ..q });
                 continue;
             }
             self.budget_bits -= bits;
@@ -174,12 +190,13 @@ impl MemoryBus {
                 }
             }
             self.counts.sent += 1;
-            out.push((q.origin, frame));
+            self.out.push((q.origin, frame));
         }
-        waiting.sort_by_key(|q| q.seq);
-        waiting.retain(|q| q.origin != Origin::Babbler || q.ready_s > until);
-        self.queue = waiting;
-        out
+        self.ready = ready;
+        self.queue.sort_by_key(|q| q.seq);
+        self.queue
+            .retain(|q| q.origin != Origin::Babbler || q.ready_s > until);
+        &self.out
     }
 }
 
@@ -336,7 +353,7 @@ pub fn simulate_bus_with(
 fn deliver(buses: &mut [MemoryBus], rig: &mut Rig, app: &mut App, until: f64) {
     let us = (until * 1e6).round() as u64;
     for (bus, (b, iface)) in buses.iter_mut().zip(Bus::ALL.into_iter().zip(IFACES)) {
-        for (origin, fr) in bus.transmit(until) {
+        for &(origin, fr) in bus.transmit(until) {
             rig.log_frame(us, iface, &fr);
             if origin != Origin::Controller {
                 app.on_frame(&fr);
