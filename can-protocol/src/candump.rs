@@ -75,21 +75,25 @@ impl Ascii {
         }
     }
 
-    /// `v` in decimal, zero-padded to at least `width` digits.
+    /// `v` in decimal, zero-padded to at least `width` digits: its digits written in place,
+    /// last first, two at a time.
     fn decimal(&mut self, v: u64, width: usize) {
-        let mut digits = [0u8; 20];
-        let mut n = 0;
+        let digits = (v.checked_ilog10().unwrap_or(0) as usize + 1).max(width);
+        let start = self.len;
+        let Some(out) = self.bytes.get_mut(start..start + digits) else {
+            return;
+        };
         let mut rest = v;
-        while n < digits.len() && (rest > 0 || n < width) {
-            if let Some(d) = digits.get_mut(n) {
-                *d = b'0' + (rest % 10) as u8;
+        for pair in out.rchunks_mut(2) {
+            let two = (rest % 100) as u8;
+            rest /= 100;
+            if let [tens, ones] = pair {
+                (*tens, *ones) = (b'0' + two / 10, b'0' + two % 10);
+            } else if let [ones] = pair {
+                *ones = b'0' + two % 10;
             }
-            rest /= 10;
-            n += 1;
         }
-        for &d in digits.iter().take(n).rev() {
-            self.push(d);
-        }
+        self.len += digits;
     }
 
     fn as_str(&self) -> Result<&str, fmt::Error> {
