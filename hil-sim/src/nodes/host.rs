@@ -1,13 +1,17 @@
-//! The host node: starts the mission, and sends an emergency stop when the scenario says so:
+//! The host node: starts the mission (its acceptance filter passes the controller's status
+//! alone), and sends an emergency stop when the scenario says so:
 //! can-protocol's EmergencyStop on FDCAN1 with native drives; with CiA 402 drives NMT stop-all
 //! (000#0200) on both buses, which the drives obey without the controller.
 
 use can_protocol::canopen::layout::Bus;
 use can_protocol::canopen::NmtCommand;
+use can_protocol::spec::id;
 use can_protocol::{
     CanFrame, ControllerState, EmergencyStop, Message, MissionCommand, Node, Receiver, RxStats,
     Transmitter,
 };
+
+use embedded_can::{Frame, Id};
 
 use super::DriveProfileKind;
 
@@ -51,9 +55,10 @@ impl HostNode {
     pub fn tick(&mut self, seen: &[CanFrame], tracking_t: Option<f64>) -> Vec<(Bus, CanFrame)> {
         let mut out = vec![];
         let native = self.profile == DriveProfileKind::Native;
+        // its acceptance filter: the controller's status is all it acts on
         for f in seen
             .iter()
-            .filter(|f| native || (1..0x080).contains(&f.raw_id()))
+            .filter(|f| matches!(f.id(), Id::Standard(s) if s.as_raw() == id::CONTROLLER_STATUS))
         {
             if let Ok(r) = self.rx.receive(f) {
                 if let Message::ControllerStatus(s) = r.message {
