@@ -385,8 +385,9 @@ impl Plant {
 
     /// One step of `h` seconds under the disturbance `dist` and the wheel torques
     /// `tau(t, omega)` (N m) at `t` seconds into the step and wheel speeds `omega` (the drives'
-    /// response to their held set points). The `full` plant: one ROS34PW2 step; the
-    /// `reduced` plant: RK4 in substeps of at most [`REDUCED_MAX_STEP_S`].
+    /// response to their held set points). The `full` plant: one ROS34PW2 step, halved where
+    /// its error estimate asks; the `reduced` plant: RK4 in substeps of at most
+    /// [`REDUCED_MAX_STEP_S`].
     pub fn step(&mut self, tau: impl Fn(f64, &[f64; 4]) -> [f64; 4], dist: &Disturbance, h: f64) {
         match self.model {
             PlantModel::Full => self.full_step(&tau, dist, h),
@@ -491,13 +492,9 @@ fn ros34pw2(forcing: &Forcing, s: &PlantState, h: f64) -> (PlantState, f64) {
     let f = |t: f64, s: &PlantState, rot| full_derivative(c, s, rot, &tau(t, &s.omega), dist);
     let y0 = pack(s);
     let (f0, spin) = f(0.0, s, rot_0);
-    // h J and W^-1: J is zero but on the four wheel speeds (pack's 6..10)
-    let mut hj = [0.0; N];
-    let mut w_inv = [1.0; N];
-    for i in 0..4 {
-        hj[6 + i] = h * spin[i];
-        w_inv[6 + i] = 1.0 / (1.0 - ROS34PW2_GAMMA * hj[6 + i]);
-    }
+    // h J and W^-1 per wheel: J is zero but on the four wheel speeds (pack's 6..10)
+    let hj = spin.map(|j| h * j);
+    let w_inv = hj.map(|hj| 1.0 / (1.0 - ROS34PW2_GAMMA * hj));
     let mut k = [[0.0; N]; 4];
     let mut fi = pack(&f0);
     for i in 0..4 {
@@ -516,9 +513,10 @@ fn ros34pw2(forcing: &Forcing, s: &PlantState, h: f64) -> (PlantState, f64) {
             k[i][n] = h * fi[n];
         }
         // J and W^-1 act on the wheel speeds only
-        for n in 6..10 {
+        for w in 0..4 {
+            let n = 6 + w;
             let g: f64 = (0..i).map(|j| ROS34PW2_G[i][j] * k[j][n]).sum();
-            k[i][n] = w_inv[n] * (k[i][n] + hj[n] * g);
+            k[i][n] = w_inv[w] * (k[i][n] + hj[w] * g);
         }
     }
     let mut y = y0;
@@ -529,11 +527,10 @@ fn ros34pw2(forcing: &Forcing, s: &PlantState, h: f64) -> (PlantState, f64) {
             e[n] += (ROS34PW2_B[i] - ROS34PW2_B_EMBEDDED[i]) * k[i][n];
         }
     }
-    let reach = c.reach;
     let err = e[6..10]
         .iter()
         .map(|w| c.r * w.abs())
-        .chain([e[3].abs(), e[4].abs(), reach * e[5].abs()])
+        .chain([e[3].abs(), e[4].abs(), c.reach * e[5].abs()])
         .fold(0.0, f64::max);
     (unpack(&y), err)
 }
@@ -541,7 +538,7 @@ fn ros34pw2(forcing: &Forcing, s: &PlantState, h: f64) -> (PlantState, f64) {
 /// Largest difference between a ROS34PW2 step and its embedded second-order solution, as a
 /// speed, before the step is taken as two halves, m/s.
 pub const HALVING_TOLERANCE_MPS: f64 = 1e-3;
-/// Most halvings of a plant step (1 ms / 2^6 = 16 us).
+/// Most halvings of a plant step (to 1/64 of it: 8 us of the default 0.5 ms).
 const MAX_HALVINGS: u32 = 6;
 
 /// Longest RK4 substep of the `reduced` plant, s: its Coulomb sign, smoothed over 1 mm/s,
