@@ -149,18 +149,7 @@ impl MemoryBus {
     pub fn transmit(&mut self, until: f64) -> &[(Origin, CanFrame)] {
         let mut ready = std::mem::take(&mut self.ready);
         ready.clear();
-        let mut i = 0;
-        while i < self.queue.len() {
-            if self
-                .queue
-                .get(i)
-                .is_some_and(|q| q.ready_s <= until + 1e-12)
-            {
-                ready.push(self.queue.swap_remove(i));
-            } else {
-                i += 1;
-            }
-        }
+        ready.extend(self.queue.extract_if(.., |q| q.ready_s <= until + 1e-12));
         ready.sort_by_key(|q| (raw_id(&q.frame), q.seq));
         self.out.clear();
         for q in ready.drain(..) {
