@@ -76,13 +76,15 @@ impl Sink {
         }
     }
 
+    /// Flushes the buffer; a write error (a full disk) is reported. The file is not synced
+    /// to the disk: an fsync of the main job's 31 MB took a quarter of the run's wall time,
+    /// and a run's files follow again from its scenario.toml.
     fn finish(mut self) -> Result<(), ScenarioError> {
         if let Some(e) = self.error {
             return Err(ScenarioError(e));
         }
         self.w
             .flush()
-            .and_then(|()| self.w.get_ref().sync_all())
             .map_err(|e| ScenarioError(format!("cannot write {}: {e}", self.path.display())))
     }
 }
@@ -246,7 +248,7 @@ impl Recorder {
             .map(ScenarioError)
     }
 
-    /// Flushes the files to disk (run.mcap with the run's `events`, each at its time since
+    /// Flushes the files (run.mcap with the run's `events`, each at its time since
     /// power-up, s) and gives what was recorded.
     pub fn finish(self, events: &[(f64, serde_json::Value)]) -> Result<Recording, ScenarioError> {
         for sink in [self.csv, self.candump_file].into_iter().flatten() {

@@ -8,7 +8,7 @@
 //! the bus delivers what wins arbitration -> the firmware application takes its frames and
 //! ticks -> its frames go on the bus -> the drives take theirs -> the plant integrates.
 
-use can_protocol::bus_load::frame_bits;
+use can_protocol::bus_load::{frame_bits, worst_case_bits};
 use can_protocol::CanFrame;
 use embedded_can::{Frame, Id};
 
@@ -54,8 +54,14 @@ pub struct MemoryBus {
     /// Scratch of `transmit`: the frames ready, and those it puts on the wire.
     ready: Vec<Queued>,
     out: Vec<(Origin, CanFrame)>,
-    /// Bits left in the current control period.
+    /// Bits left in the current control period, before the frames of `unsettled`.
     budget_bits: f64,
+    /// Frames on the wire this period whose exact length is not known yet: while their worst
+    /// case fits, nothing asks it (and `frame_bits`, a tenth of an in-process run, is not
+    /// called); when a frame might not fit, they are settled first.
+    unsettled: Vec<CanFrame>,
+    /// The worst-case bits of `unsettled`.
+    unsettled_worst_bits: f64,
     seq: u64,
     rng: Rng,
     pub counts: BusCounts,
@@ -74,6 +80,8 @@ impl MemoryBus {
             ready: vec![],
             out: vec![],
             budget_bits: 0.0,
+            unsettled: vec![],
+            unsettled_worst_bits: 0.0,
             seq: 0,
             rng: Rng::new(seed ^ 0xB05),
             counts: BusCounts::default(),
@@ -139,6 +147,8 @@ impl MemoryBus {
     /// the babbler queues its frames for the period.
     pub fn start_period(&mut self, t: f64, period: f64) {
         self.budget_bits = self.bitrate * period;
+        self.unsettled.clear();
+        self.unsettled_worst_bits = 0.0;
         self.babble(t, period);
     }
 
@@ -153,15 +163,23 @@ impl MemoryBus {
         ready.sort_by_key(|q| (raw_id(&q.frame), q.seq));
         self.out.clear();
         for q in ready.drain(..) {
-            let bits = f64::from(frame_bits(&q.frame));
-            if bits > self.budget_bits {
-                self.counts.delayed += 1;
-                // Arbitration is lost for the rest of the period: nothing smaller jumps ahead.
-                self.budget_bits = 0.0;
-                self.queue.push(Queued { blocked: true, ..q });
-                continue;
+            let worst = f64::from(worst_case_bits(q.frame.data().len(), q.frame.is_extended()));
+            if worst <= self.budget_bits - self.unsettled_worst_bits {
+                self.unsettled.push(q.frame);
+                self.unsettled_worst_bits += worst;
+            } else {
+                self.settle();
+                let bits = f64::from(frame_bits(&q.frame));
+                if bits > self.budget_bits {
+                    self.counts.delayed += 1;
+                    // Arbitration is lost for the rest of the period: nothing smaller jumps
+                    // ahead.
+                    self.budget_bits = 0.0;
+                    self.queue.push(Queued { blocked: true, ..q });
+                    continue;
+                }
+                self.budget_bits -= bits;
             }
-            self.budget_bits -= bits;
             if self.rng.uniform() < self.faults.drop_rate {
                 self.counts.dropped += 1;
                 continue;
@@ -186,6 +204,14 @@ impl MemoryBus {
         self.queue
             .retain(|q| q.origin != Origin::Babbler || q.ready_s > until);
         &self.out
+    }
+
+    /// Takes the exact bits of the unsettled frames off the period's budget.
+    fn settle(&mut self) {
+        for f in self.unsettled.drain(..) {
+            self.budget_bits -= f64::from(frame_bits(&f));
+        }
+        self.unsettled_worst_bits = 0.0;
     }
 }
 
