@@ -81,6 +81,8 @@ pub struct Rig<'s> {
     last_cause: Option<StopCause>,
     drive_states: [(can_protocol::DriveState, DriveFault); 4],
     seen: Vec<CanFrame>,
+    /// Scratch of `send`: one node's frames.
+    frames: Vec<CanFrame>,
     events: Vec<Event>,
     record: Recorder,
     diverged: Option<Divergence>,
@@ -174,6 +176,7 @@ impl<'s> Rig<'s> {
             last_state: ControllerState::Boot,
             last_cause: None,
             seen: vec![],
+            frames: vec![],
             events: vec![],
             record: Recorder::new(sc, ticks, true, keep)?,
             diverged: None,
@@ -258,8 +261,10 @@ impl<'s> Rig<'s> {
         })
     }
 
-    /// The simulated nodes' frames for this period, each with its bus.
-    pub fn send(&mut self) -> Vec<(Bus, CanFrame)> {
+    /// The simulated nodes' frames for this period, each with its bus, in `out` (its earlier
+    /// contents cleared; the caller keeps it from period to period).
+    pub fn send(&mut self, out: &mut Vec<(Bus, CanFrame)>) {
+        out.clear();
         let (t_sim, t) = (self.t_sim(), self.tracking_t());
         if let Some(tt) = t {
             for k in 0..self.scheduled.len() {
@@ -278,17 +283,17 @@ impl<'s> Rig<'s> {
         let (k, every) = (self.k, self.status_every);
         let status = |slot: u64| (k + every - slot * every / 10).is_multiple_of(every);
         let s = self.plant.state;
-        let mut out = vec![];
+        let frames = &mut self.frames;
         for ((node, phi), slot) in self.drives.iter_mut().zip(s.phi).zip([1, 3, 5, 7]) {
             let bus = node.bus();
-            let frames = node.tick(t_sim, self.period, phi, status(slot));
-            out.extend(frames.into_iter().map(|f| (bus, f)));
+            node.tick(t_sim, self.period, phi, status(slot), frames);
+            out.extend(frames.drain(..).map(|f| (bus, f)));
         }
-        let pose = self.pose_sensor.tick(t_sim, &s, &mut self.rng, status(9));
-        out.extend(pose.into_iter().map(|f| (Bus::Fdcan1, f)));
-        out.extend(self.host.tick(&self.seen, t));
+        let pose = &mut self.pose_sensor;
+        pose.tick(t_sim, &s, &mut self.rng, status(9), frames);
+        out.extend(frames.drain(..).map(|f| (Bus::Fdcan1, f)));
+        self.host.tick(&self.seen, t, out);
         self.seen.clear();
-        out
     }
 
     /// A frame seen on `bus` this period. An emergency-stop frame from any node (the host,

@@ -139,9 +139,16 @@ impl DriveNode {
         }
     }
 
-    /// The drive's frames for the period starting at `t`: feedback every period, status at
-    /// 10 Hz (when `status` is set); and its watchdog and injected faults.
-    pub fn tick(&mut self, t: f64, period_s: f64, phi_rad: f64, status: bool) -> Vec<CanFrame> {
+    /// The drive's frames for the period starting at `t`, appended to `out`: feedback every
+    /// period, status at 10 Hz (when `status` is set); and its watchdog and injected faults.
+    pub fn tick(
+        &mut self,
+        t: f64,
+        period_s: f64,
+        phi_rad: f64,
+        status: bool,
+        out: &mut Vec<CanFrame>,
+    ) {
         let params = self.params;
         let p = &params;
         // an injected fault happens once: a fault cleared afterwards stays cleared
@@ -173,10 +180,9 @@ impl DriveNode {
             }
         }
         if self.silent_from_s.is_some_and(|s| t >= s) {
-            return vec![];
+            return;
         }
         let drive = self.drive;
-        let mut out = vec![];
         // A speed beyond the signal's range goes out at the range's end, flagged: the drive
         // never falls silent because of what it measures.
         let range = &can_protocol::spec::FEEDBACK_SPEED;
@@ -205,7 +211,6 @@ impl DriveNode {
             };
             out.extend(self.tx.encode::<CanFrame>(&Message::DriveStatus(s)).ok());
         }
-        out
     }
 }
 
@@ -251,7 +256,7 @@ mod tests {
         let mut t = 0.0;
         let mut braked = false;
         for _ in 0..2000 {
-            d.tick(t, PERIOD, phi, false);
+            d.tick(t, PERIOD, phi, false, &mut vec![]);
             if d.state == DriveState::Fault && d.quick_stop.is_some() {
                 braked = true;
                 assert!(d.torque.setpoint_nm <= 0.0, "brakes against the motion");
@@ -266,7 +271,7 @@ mod tests {
         assert_eq!(d.torque.setpoint_nm, 0.0);
         // Commands that come back later do not drive a faulted wheel.
         d.on_frame(&command(&mut tx, 40.0), t);
-        d.tick(t, PERIOD, phi, false);
+        d.tick(t, PERIOD, phi, false, &mut vec![]);
         assert_eq!(d.torque.setpoint_nm, 0.0);
     }
 
@@ -278,7 +283,8 @@ mod tests {
         let mut phi = 0.0;
         for k in 0..5 {
             // 45 rad/s: past the 40.95 rad/s of the signal.
-            let frames = d.tick(k as f64 * PERIOD, PERIOD, phi, false);
+            let mut frames = vec![];
+            d.tick(k as f64 * PERIOD, PERIOD, phi, false, &mut frames);
             phi += 45.0 * PERIOD;
             let fb = frames
                 .iter()
@@ -303,14 +309,14 @@ mod tests {
         let mut t = 0.0;
         while t < P.estop_sto_delay_s - 0.01 {
             d.on_frame(&command(&mut tx, -20.0), t);
-            d.tick(t, PERIOD, 0.0, false);
+            d.tick(t, PERIOD, 0.0, false, &mut vec![]);
             assert_eq!(d.state, DriveState::Enabled, "at {t} s");
             assert_eq!(d.torque.setpoint_nm, -20.0);
             t += PERIOD;
         }
         for _ in 0..20 {
             d.on_frame(&command(&mut tx, -20.0), t);
-            d.tick(t, PERIOD, 0.0, false);
+            d.tick(t, PERIOD, 0.0, false, &mut vec![]);
             t += PERIOD;
         }
         assert_eq!(

@@ -49,11 +49,15 @@ impl HostNode {
         self.started
     }
 
-    /// Frames for this period, each with its bus, given the frames it saw on FDCAN1 (with CiA
-    /// 402 drives its acceptance filter takes can-protocol's IDs 0x001-0x07F only, not
-    /// CANopen's NMT and 0x080 and up).
-    pub fn tick(&mut self, seen: &[CanFrame], tracking_t: Option<f64>) -> Vec<(Bus, CanFrame)> {
-        let mut out = vec![];
+    /// Frames for this period, each with its bus, appended to `out`, given the frames it saw
+    /// on FDCAN1 (with CiA 402 drives its acceptance filter takes can-protocol's IDs
+    /// 0x001-0x07F only, not CANopen's NMT and 0x080 and up).
+    pub fn tick(
+        &mut self,
+        seen: &[CanFrame],
+        tracking_t: Option<f64>,
+        out: &mut Vec<(Bus, CanFrame)>,
+    ) {
         let native = self.profile == DriveProfileKind::Native;
         // its acceptance filter: the controller's status is all it acts on
         for f in seen
@@ -103,7 +107,6 @@ impl HostNode {
                 }
             }
         }
-        out
     }
 }
 

@@ -89,12 +89,19 @@ impl SimDrive {
         }
     }
 
-    /// Its frames for the period starting at `t` (`status`: a native drive's 10 Hz status is
-    /// due).
-    pub fn tick(&mut self, t: f64, period_s: f64, phi_rad: f64, status: bool) -> Vec<CanFrame> {
+    /// Its frames for the period starting at `t`, appended to `out` (`status`: a native
+    /// drive's 10 Hz status is due).
+    pub fn tick(
+        &mut self,
+        t: f64,
+        period_s: f64,
+        phi_rad: f64,
+        status: bool,
+        out: &mut Vec<CanFrame>,
+    ) {
         match self {
-            Self::Native(n) => n.tick(t, period_s, phi_rad, status),
-            Self::Cia402(n) => n.tick(t, period_s, phi_rad),
+            Self::Native(n) => n.tick(t, period_s, phi_rad, status, out),
+            Self::Cia402(n) => n.tick(t, period_s, phi_rad, out),
         }
     }
 

@@ -38,9 +38,16 @@ impl PoseSensorNode {
         }
     }
 
-    /// Frames for the period starting at `t`: samples due, sent once their latency has passed,
-    /// and the heartbeat at 10 Hz.
-    pub fn tick(&mut self, t: f64, s: &PlantState, rng: &mut Rng, status: bool) -> Vec<CanFrame> {
+    /// Frames for the period starting at `t`, appended to `out`: samples due, sent once their
+    /// latency has passed, and the heartbeat at 10 Hz.
+    pub fn tick(
+        &mut self,
+        t: f64,
+        s: &PlantState,
+        rng: &mut Rng,
+        status: bool,
+        out: &mut Vec<CanFrame>,
+    ) {
         let eps = 1e-9;
         if t + eps >= self.next_sample_s {
             self.next_sample_s += 1.0 / self.params.rate_hz;
@@ -60,11 +67,7 @@ impl PoseSensorNode {
                     .push((due, [Message::Pose(pose), Message::YawRate(yaw)]));
             }
         }
-        let mut out = vec![];
-        let (due, later): (Vec<_>, Vec<_>) =
-            self.pending.drain(..).partition(|(at, _)| *at <= t + eps);
-        self.pending = later;
-        for (_, messages) in due {
+        for (_, messages) in self.pending.extract_if(.., |(at, _)| *at <= t + eps) {
             for m in messages {
                 out.extend(self.tx.encode::<CanFrame>(&m).ok());
             }
@@ -75,6 +78,5 @@ impl PoseSensorNode {
             };
             out.extend(self.tx.encode::<CanFrame>(&Message::SensorStatus(s)).ok());
         }
-        out
     }
 }

@@ -283,9 +283,11 @@ pub fn simulate_bus_with(
         })
         .collect();
     let mut babbling = false;
+    let mut sent = vec![];
     while !rig.done()? {
         let t_sim = rig.t_sim();
-        for (b, fr) in rig.send() {
+        rig.send(&mut sent);
+        for &(b, fr) in &sent {
             if let Some(bus) = buses.get_mut(index(b)) {
                 bus.send(t_sim, Origin::Simulator, fr);
             }

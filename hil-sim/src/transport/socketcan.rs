@@ -69,6 +69,7 @@ pub fn serve_drive(iface: &str, node: NodeId, seconds: f64) -> Result<DriveServe
     let mut clock = Clock::start(Duration::from_secs_f64(period));
     let start = Instant::now();
     let mut served = DriveServed::default();
+    let mut out = vec![];
     while start.elapsed().as_secs_f64() < seconds {
         let t = start.elapsed().as_secs_f64();
         while let Ok(frame) = socket.read_frame() {
@@ -77,7 +78,8 @@ pub fn serve_drive(iface: &str, node: NodeId, seconds: f64) -> Result<DriveServe
                 d.on_frame(&f, t);
             }
         }
-        for f in d.tick(t, period, 0.0) {
+        d.tick(t, period, 0.0, &mut out);
+        for f in out.drain(..) {
             if to_socket(&f).is_some_and(|frame| socket.write_frame(&frame).is_ok()) {
                 served.frames_out += 1;
             }
@@ -192,9 +194,10 @@ pub fn simulate_socket(
     let mut babble_due = None;
     let mut overruns = 0u64;
     let mut silent_periods = 0u32;
+    let mut outgoing = vec![];
     while !rig.done()? {
         let t_sim = rig.t_sim();
-        let mut outgoing = rig.send();
+        rig.send(&mut outgoing);
         if let Some(b) = rig.babbler() {
             let due = babble_due.get_or_insert(b.start_s);
             let frames = b.frames(due, t_sim + rig.period(), &mut rng);
@@ -202,7 +205,7 @@ pub fn simulate_socket(
             outgoing.extend(frames.into_iter().map(|(_, f)| (Bus::Fdcan1, f)));
         }
         let stamp = |t0: Instant| t0.elapsed().as_micros() as u64;
-        for (bus, f) in outgoing {
+        for (bus, f) in outgoing.drain(..) {
             if rng.uniform() < faults.drop_rate {
                 counts.dropped += 1;
                 continue;

@@ -372,8 +372,8 @@ impl Cia402DriveNode {
     }
 
     /// The drive's period starting at `t`: its timers, faults and quick stop, and the frames
-    /// it sends (answers to what it received, heartbeats, EMCY).
-    pub fn tick(&mut self, t: f64, period_s: f64, phi_rad: f64) -> Vec<CanFrame> {
+    /// it sends (answers to what it received, heartbeats, EMCY), appended to `out`.
+    pub fn tick(&mut self, t: f64, period_s: f64, phi_rad: f64, out: &mut Vec<CanFrame>) {
         let p = self.params;
         let counts = drive::encoder_counts(&p, phi_rad);
         let before = self.counts_before.replace(counts).unwrap_or(counts);
@@ -398,11 +398,11 @@ impl Cia402DriveNode {
                 }
             }
         }
-        let out = std::mem::take(&mut self.outbox);
         if self.silent_from_s.is_some_and(|s| t >= s) {
-            return vec![];
+            self.outbox.clear();
+        } else {
+            out.append(&mut self.outbox);
         }
-        out
     }
 
     fn timers(&mut self, t: f64) {

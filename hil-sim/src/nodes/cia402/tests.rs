@@ -41,7 +41,8 @@ impl Bench {
     /// One period: the drive's tick (its frames kept), then the wheel moves (1.6 kg m^2 of
     /// a quarter robot).
     fn period(&mut self) {
-        let frames = self.d.tick(self.t, PERIOD, self.phi);
+        let mut frames = vec![];
+        self.d.tick(self.t, PERIOD, self.phi, &mut frames);
         self.got.extend(frames.iter().map(|f| decode(f).unwrap()));
         self.omega += self.d.torque.setpoint_nm / 1.6 * PERIOD;
         self.phi += self.omega * PERIOD;
