@@ -19,36 +19,63 @@ pub fn write_line(
     iface: &str,
     frame: &impl Frame,
 ) -> fmt::Result {
-    let mut head = Ascii::default();
-    head.push(b'(');
-    head.decimal(time_us / 1_000_000, 10);
-    head.push(b'.');
-    head.decimal(time_us % 1_000_000, 6);
-    head.push(b')');
-    head.push(b' ');
-    w.write_str(head.as_str()?)?;
-    w.write_str(iface)?;
-    let mut tail = Ascii::default();
-    tail.push(b' ');
-    let digits = if frame.is_extended() { 8 } else { 3 };
-    let id = raw_id(frame.id());
-    for k in (0..digits).rev() {
-        tail.push(hex(id >> (4 * k)));
-    }
-    tail.push(b'#');
-    if frame.is_remote_frame() {
-        tail.push(b'R');
-        if frame.dlc() > 0 {
-            tail.push(hex(frame.dlc() as u32));
+    LineWriter::default().write(w, time_us, iface, frame)
+}
+
+/// [`write_line`] for a whole log: it keeps the text of the last timestamp, which the frames
+/// of one bus period share (hil-sim's bus.log: about three lines in four).
+#[derive(Default)]
+pub struct LineWriter {
+    /// The timestamp `head` shows, microseconds.
+    time_us: Option<u64>,
+    /// `(seconds.micros) `.
+    head: Ascii,
+}
+
+impl LineWriter {
+    /// Writes one log line, with its newline.
+    pub fn write(
+        &mut self,
+        w: &mut impl fmt::Write,
+        time_us: u64,
+        iface: &str,
+        frame: &impl Frame,
+    ) -> fmt::Result {
+        if self.time_us != Some(time_us) {
+            let head = &mut self.head;
+            head.len = 0;
+            head.push(b'(');
+            head.decimal(time_us / 1_000_000, 10);
+            head.push(b'.');
+            head.decimal(time_us % 1_000_000, 6);
+            head.push(b')');
+            head.push(b' ');
+            self.time_us = Some(time_us);
         }
-    } else {
-        for &byte in frame.data() {
-            tail.push(hex(u32::from(byte >> 4)));
-            tail.push(hex(u32::from(byte)));
+        w.write_str(self.head.as_str()?)?;
+        w.write_str(iface)?;
+        let mut tail = Ascii::default();
+        tail.push(b' ');
+        let digits = if frame.is_extended() { 8 } else { 3 };
+        let id = raw_id(frame.id());
+        for k in (0..digits).rev() {
+            tail.push(hex(id >> (4 * k)));
         }
+        tail.push(b'#');
+        if frame.is_remote_frame() {
+            tail.push(b'R');
+            if frame.dlc() > 0 {
+                tail.push(hex(frame.dlc() as u32));
+            }
+        } else {
+            for &byte in frame.data() {
+                tail.push(hex(u32::from(byte >> 4)));
+                tail.push(hex(u32::from(byte)));
+            }
+        }
+        tail.push(b'\n');
+        w.write_str(tail.as_str()?)
     }
-    tail.push(b'\n');
-    w.write_str(tail.as_str()?)
 }
 
 /// The upper-case hex digit of the low 4 bits of `v`, as ASCII.

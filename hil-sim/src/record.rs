@@ -64,13 +64,16 @@ impl Sink {
         })
     }
 
+    /// Writes `text` and a newline.
     fn line(&mut self, text: &str) {
+        self.write(text);
+        self.write("\n");
+    }
+
+    /// Writes `text` as it is.
+    fn write(&mut self, text: &str) {
         if self.error.is_none() {
-            let written = self
-                .w
-                .write_all(text.as_bytes())
-                .and_then(|()| self.w.write_all(b"\n"));
-            if let Err(e) = written {
+            if let Err(e) = self.w.write_all(text.as_bytes()) {
                 self.error = Some(format!("cannot write {}: {e}", self.path.display()));
             }
         }
@@ -107,6 +110,8 @@ pub struct Recorder {
     candump_file: Option<Sink>,
     /// One line of log.csv or bus.log, reused.
     line: String,
+    /// Writes bus.log's lines (in memory, in the file), keeping the last timestamp's text.
+    candump_lines: candump::LineWriter,
     plots: Option<(u64, PlotRows, VecDeque<Row>)>,
     mcap: Option<McapLog>,
     n: u64,
@@ -157,6 +162,7 @@ impl Recorder {
             candump_memory: (bus && keep.all_in_memory).then(String::new),
             candump_file,
             line: String::new(),
+            candump_lines: candump::LineWriter::default(),
             plots: keep
                 .plots
                 .then(|| (stride, PlotRows::default(), VecDeque::new())),
@@ -181,7 +187,8 @@ impl Recorder {
         if let Some(csv) = &mut self.csv {
             self.line.clear();
             r.write_csv(self.tally.setup().vehicle.d as f64, &mut self.line);
-            csv.line(&self.line);
+            self.line.push('\n');
+            csv.write(&self.line);
         }
         if let Some((stride, plots, before)) = &mut self.plots {
             if self.n.is_multiple_of(*stride) {
@@ -229,12 +236,12 @@ impl Recorder {
             mcap.frame(us, iface, frame);
         }
         if let Some(text) = &mut self.candump_memory {
-            let _ = candump::write_line(text, us, iface, frame);
+            let _ = self.candump_lines.write(text, us, iface, frame);
         }
         if let Some(sink) = &mut self.candump_file {
             self.line.clear();
-            let _ = candump::write_line(&mut self.line, us, iface, frame);
-            sink.line(self.line.trim_end());
+            let _ = self.candump_lines.write(&mut self.line, us, iface, frame);
+            sink.write(&self.line);
         }
     }
 
