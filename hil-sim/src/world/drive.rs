@@ -137,9 +137,10 @@ impl Drive {
         }
     }
 
-    /// Advances the torque response by `h` seconds to wheel speed `omega` (rad/s).
-    pub fn advance(&mut self, p: &DriveParams, h: f64, omega: f64) {
-        self.applied_nm = self.applied_after(p, (-h / p.time_constant_s).exp(), omega);
+    /// Advances the torque response by a step whose `decay` is e^(-h / time_constant_s), to
+    /// wheel speed `omega` (rad/s).
+    pub fn advance(&mut self, p: &DriveParams, decay: f64, omega: f64) {
+        self.applied_nm = self.applied_after(p, decay, omega);
     }
 }
 
@@ -166,7 +167,7 @@ mod tests {
             d.command(&p, tau);
             // 20 time constants: the set point is reached to 2e-9.
             for _ in 0..200 {
-                d.advance(&p, 1e-4, omega);
+                d.advance(&p, (-0.1f64).exp(), omega);
             }
             d.applied_nm
         };
@@ -191,7 +192,7 @@ mod tests {
         assert_eq!(d.setpoint_nm, 150.0);
         d.command(&p, 12.3456);
         assert!((d.setpoint_nm - 12.35).abs() < 1e-9);
-        d.advance(&p, 1e-3, 0.0);
+        d.advance(&p, (-1.0f64).exp(), 0.0);
         assert!(
             (d.applied_nm - 12.35 * (1.0 - (-1.0f64).exp())).abs() < 1e-9,
             "one time constant"

@@ -141,15 +141,23 @@ pub fn integrate(ph: &Physics, plant: &mut Plant, drives: &mut [Drive; 4], t: f6
         params.tyre.mu_peak *= k;
     }
     plant.params = params;
+    // the drives' lag e^(-t / T) at the times a whole plant step asks the torques at, and at
+    // its end: computed once a period (a halved step's other times get their own)
+    let lag = |t: f64| (-t / ph.drive.time_constant_s).exp();
+    let stages = plant::stage_times(h).map(|t| (t, lag(t)));
+    let decay_h = lag(h);
     for _ in 0..ph.steps_per_tick {
         let start = *drives;
         let tau = |t: f64, omega: &[f64; 4]| {
-            let decay = (-t / ph.drive.time_constant_s).exp();
+            let decay = stages
+                .iter()
+                .find(|(at, _)| *at == t)
+                .map_or_else(|| lag(t), |(_, d)| *d);
             std::array::from_fn(|i| start[i].applied_after(&ph.drive, decay, omega[i]))
         };
         plant.step(tau, &dist, h);
         for (drive, omega) in drives.iter_mut().zip(plant.state.omega) {
-            drive.advance(&ph.drive, h, omega);
+            drive.advance(&ph.drive, decay_h, omega);
         }
     }
 }

@@ -141,10 +141,13 @@ fn tanh_all<const K: usize>(x: [f64; K]) -> [f64; K] {
     let mut out = [0.0; K];
     for (o, &x) in out.iter_mut().zip(&x) {
         // clamp passes NaN through
-        *o = 1.0 - 2.0 / (exp_near(2.0 * x.clamp(-19.1, 19.1)) + 1.0);
+        *o = 1.0 - 2.0 / (exp_near(2.0 * x.clamp(-TANH_SATURATED, TANH_SATURATED)) + 1.0);
     }
     out
 }
+
+/// Past this |x|, [`tanh_all`] gives exactly +-1.
+const TANH_SATURATED: f64 = 19.1;
 
 /// e^y for |y| <= 708 (here |y| <= 38.2), within a few ulp: y = k ln 2 + r with
 /// |r| <= ln 2 / 2, e^r from its Taylor series to degree 13 (the remainder r^14 / 14! is
@@ -254,24 +257,32 @@ pub fn full_derivative(
     dist: &Disturbance,
 ) -> (PlantState, [f64; 4]) {
     let r = c.r;
-    // per wheel: the tanh arguments of traction, side force and rolling resistance
-    let mut args = [0.0; 12];
+    // per wheel: the tanh arguments of traction and side force, and of rolling resistance
+    let mut args = [0.0; 8];
+    let mut roll = [0.0; 4];
     for i in 0..4 {
         let (xi, yi) = c.pos[i];
         let v_ix = s.vx - s.w * yi;
         let v_iy = s.vy + s.w * xi;
         args[i] = (r * s.omega[i] - v_ix) * c.inv_v_slip_x;
         args[4 + i] = v_iy * c.inv_v_slip_y[i];
-        args[8 + i] = r * s.omega[i] * c.inv_v_roll;
+        roll[i] = r * s.omega[i] * c.inv_v_roll;
     }
-    let th = tanh_all(args);
+    let slip = tanh_all(args);
+    // the rolling resistance is saturated whenever the wheel turns (past 0.19 m/s at the
+    // rim): there tanh_all gives exactly +-1 (NaN is not past, and goes through tanh_all)
+    let roll = if roll.iter().all(|x| x.abs() >= TANH_SATURATED) {
+        roll.map(f64::signum)
+    } else {
+        tanh_all(roll)
+    };
     let (mut fx_sum, mut fy_sum, mut mz) = (dist[0], dist[1], dist[2]);
     let mut omega_dot = [0.0; 4];
     let mut spin = [0.0; 4];
     for i in 0..4 {
         let (xi, yi) = c.pos[i];
         let n = c.loads[i];
-        let (tx, ty, tr) = (th[i], th[4 + i], th[8 + i]);
+        let (tx, ty, tr) = (slip[i], slip[4 + i], roll[i]);
         let limit = c.mu_peak * n;
         let mut fx = limit * tx;
         let mut fy = -c.mu_y * n * ty;
@@ -470,6 +481,12 @@ fn ros34pw2_halving(f: &Forcing, s: &PlantState, h: f64, depth: u32) -> PlantSta
     ros34pw2_halving(&later, &mid, half, depth - 1)
 }
 
+/// The times into a plant step of `h` at which its `full` integrator asks the torques, s
+/// (the `reduced` plant's RK4 asks at other times).
+pub fn stage_times(h: f64) -> [f64; 4] {
+    ROS34PW2_C.map(|c| c * h)
+}
+
 /// One ROS34PW2 step of the `full` plant from `s` (Rang and Angermann, BIT 45, 2005): a
 /// 4-stage Rosenbrock-W method, third order whatever its Jacobian J, L-stable and stiffly
 /// accurate. J is the wheels' spin stiffness alone (diagonal, from the step's start), so that
@@ -507,7 +524,7 @@ fn ros34pw2(forcing: &Forcing, s: &PlantState, h: f64) -> (PlantState, f64) {
             }
             let turn: f64 = (0..i).map(|j| ROS34PW2_A[i][j] * k[j][2]).sum();
             let rot = turned(s.theta, rot_0, turn);
-            fi = pack(&f(ROS34PW2_C[i] * h, &unpack(&y), rot).0);
+            fi = pack(&f(stage_times(h)[i], &unpack(&y), rot).0);
         }
         for n in 0..N {
             k[i][n] = h * fi[n];
@@ -609,8 +626,9 @@ mod tests {
         }
         assert!(worst < 5e-16, "worst absolute error {worst}");
         assert_eq!([tanh(1e3), tanh(-1e3), tanh(0.0)], [1.0, -1.0, 0.0]);
-        // past 19.1 exactly what the formula gives there: +-1
-        for x in [19.1000001, 19.5, 25.0, 400.0, f64::INFINITY] {
+        // from TANH_SATURATED on exactly what the formula gives there: +-1 (what
+        // full_derivative takes for a turning wheel's rolling resistance without tanh_all)
+        for x in [TANH_SATURATED, 19.1000001, 19.5, 25.0, 400.0, f64::INFINITY] {
             assert_eq!((tanh(x), tanh(-x)), (1.0, -1.0), "{x}");
         }
         assert!(tanh(f64::NAN).is_nan());
