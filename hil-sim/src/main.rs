@@ -497,43 +497,33 @@ fn bench(repeat: u32) -> Result<String, Box<dyn std::error::Error>> {
     let mut sc = Scenario::preset("paper-circle")?;
     sc.perturbation = 0.875;
     let simulated = sc.duration_s;
-    let dir = tempfile_dir()?;
-    let full = Keep {
-        all_in_memory: false,
-        dir: Some(dir.clone()),
-        plots: false,
-        mcap: false,
-    };
-    let summary_only = Keep::default();
-    type Mode<'a> = (
-        &'a str,
-        Box<dyn Fn() -> Result<(), hil_sim::scenario::ScenarioError> + 'a>,
-    );
-    let modes: [Mode; 3] = [
-        (
-            "in-process, full logs (log.csv, bus.log)",
-            Box::new(|| simulate_bus_with(&sc, Pacing::Lockstep, &full, |_| {}).map(|_| ())),
-        ),
-        (
-            "in-process, summary only (sweep mode)",
-            Box::new(|| {
-                simulate_bus_with(&sc, Pacing::Lockstep, &summary_only, |_| {}).map(|_| ())
-            }),
-        ),
-        (
-            "direct, summary only (sweep mode)",
-            Box::new(|| simulate_with(&sc, &summary_only, |_| {}).map(|_| ())),
-        ),
+    type Run<'a> = Box<dyn Fn(&Keep) -> Result<(), hil_sim::scenario::ScenarioError> + 'a>;
+    let bus: Run = Box::new(|k| simulate_bus_with(&sc, Pacing::Lockstep, k, |_| {}).map(|_| ()));
+    let direct: Run = Box::new(|k| simulate_with(&sc, k, |_| {}).map(|_| ()));
+    let modes = [
+        ("in-process, full logs (log.csv, bus.log)", true, &bus),
+        ("in-process, summary only (sweep mode)", false, &bus),
+        ("direct, summary only (sweep mode)", false, &direct),
     ];
     let mut text = format!(
         "main job: paper-circle, vfo-pid-smc, p = 0.875, {simulated} s simulated; median of {repeat}, one thread\n"
     );
-    for (name, run) in &modes {
+    for (name, logs, run) in modes {
         let mut walls = vec![];
-        for _ in 0..repeat {
+        for k in 0..repeat {
+            // each run logs into a new empty folder, removed after its timing: what is timed
+            // is the run, not the removal of an earlier run's 31 MB
+            let dir = logs.then(|| bench_dir(k)).transpose()?;
+            let keep = Keep {
+                dir: dir.clone(),
+                ..Keep::default()
+            };
             let t0 = std::time::Instant::now();
-            run()?;
+            run(&keep)?;
             walls.push(t0.elapsed().as_secs_f64());
+            if let Some(dir) = dir {
+                let _ = std::fs::remove_dir_all(dir);
+            }
         }
         walls.sort_by(f64::total_cmp);
         let wall = walls[walls.len() / 2];
@@ -542,13 +532,13 @@ fn bench(repeat: u32) -> Result<String, Box<dyn std::error::Error>> {
             simulated / wall
         );
     }
-    let _ = std::fs::remove_dir_all(&dir);
     Ok(text.trim_end().to_string())
 }
 
-/// A fresh folder for the benchmark's log files.
-fn tempfile_dir() -> Result<PathBuf, String> {
-    let dir = std::env::temp_dir().join(format!("hil-sim-bench-{}", std::process::id()));
+/// A new empty folder for the log files of the benchmark's `k`-th run.
+fn bench_dir(k: u32) -> Result<PathBuf, String> {
+    let dir = std::env::temp_dir().join(format!("hil-sim-bench-{}-{k}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     Ok(dir)
 }

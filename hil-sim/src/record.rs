@@ -58,7 +58,8 @@ impl Sink {
         let file = File::create(&path)
             .map_err(|e| ScenarioError(format!("cannot create {}: {e}", path.display())))?;
         Ok(Self {
-            w: BufWriter::new(file),
+            // 256 KiB a write: the main job's 31 MB in 120 writes, not 3,900
+            w: BufWriter::with_capacity(1 << 18, file),
             path,
             error: None,
         })
