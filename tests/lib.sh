@@ -45,13 +45,14 @@ pyenv() {
     echo "$venv/bin/python"
 }
 
-# The hil-sim binary that `cargo test --workspace` builds for its command-line tests (the test
-# profile: optimised, debug assertions on), built here if missing or stale; prints its path.
-# The campaign and MCAP checks run it rather than a release build of every crate again.
-hil_sim_bin() {
+# The executable of the workspace's binary NAME (hil-sim, firmware-host) that `cargo test
+# --workspace` builds for its command-line tests (the test profile: optimised, debug
+# assertions on), built here if missing or stale; prints its path. The campaign, MCAP and VM
+# checks run these rather than a release build of every crate again.
+workspace_bin() {
     local here
     here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
     (cd "$here" && cargo test --workspace --no-run --message-format=json 2>/dev/null) |
-        grep '"kind":\["bin"\],"crate_types":\["bin"\],"name":"hil-sim"' |
+        grep "\"kind\":\[\"bin\"\],\"crate_types\":\[\"bin\"\],\"name\":\"$1\"" |
         grep '"test":false' | sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -n 1
 }

@@ -5,7 +5,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 source tests/lib.sh
 python=$(pyenv)
-bin=$(hil_sim_bin)
+bin=$(workspace_bin hil-sim)
 [ -x "$bin" ] || { echo "mcap-check: no hil-sim binary (the build failed)" >&2; exit 1; }
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT

@@ -15,7 +15,7 @@ python=$(pyenv)
 shellcheck examples/sweep/slurm.sh
 shards=$("$python" tests/sweep-check.py examples/sweep/slurm.sh examples/sweep/k8s-job.yaml)
 
-bin=$(dirname "$(hil_sim_bin)")
+bin=$(dirname "$(workspace_bin hil-sim)")
 [ -x "$bin/hil-sim" ] || { echo "sweep-check: no hil-sim binary (the build failed)" >&2; exit 1; }
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Hardware-in-the-loop on a real virtual CAN bus. This machine's kernel has no CAN, so a small
 # QEMU VM (TCG) boots Debian's own kernel with an initramfs: busybox, the CAN modules, can-utils
-# and static builds of hil-sim and firmware-host. In it, vcan0 is real, and the simulator and
+# and the hil-sim and firmware-host that `cargo test --workspace` built (with the libraries ldd
+# names for them). In it, vcan0 is real, and the simulator and
 # the firmware twin run as separate processes, both in lockstep (the guest runs ~5x slower
 # than real time). The results come back on a raw disk image and are checked here
 # (tests/vcan-hil/check.py). Ends with `vcan HIL: N passed, N failed`; exits non-zero on a
@@ -19,7 +20,7 @@ target=$(target_dir)
 work="$target/vcan-hil"
 mkdir -p "$work"
 need_packages qemu-system-x86_64:qemu-system-x86 busybox:busybox-static candump:can-utils \
-    cpio:cpio xz:xz-utils
+    cpio:cpio xz:xz-utils strip:binutils
 [ -x /usr/bin/python3.11 ] || { as_root apt-get update -q; as_root apt-get install -y -q python3.11; }
 python=$(pyenv)
 
@@ -61,12 +62,11 @@ for source in tests/vcan-hil/modules-6.1.0-58.txt "$mods"; do
 done
 $order_ok || fail "the module load order is wrong (see the module order lines above)"
 
-# Static binaries.
-rustup target add x86_64-unknown-linux-musl >/dev/null 2>&1
-cargo build --release --quiet --target x86_64-unknown-linux-musl -p firmware-host
-# without zstd (C) for run.mcap: there is no musl C compiler, and the VM writes no run.mcap
-cargo build --release --quiet --target x86_64-unknown-linux-musl -p hil-sim --no-default-features
-bin="$target/x86_64-unknown-linux-musl/release"
+# The binaries the cargo tests built (the test profile: no build of every crate again for a
+# static target), without their debug information.
+hil_sim=$(workspace_bin hil-sim)
+firmware_host=$(workspace_bin firmware-host)
+[ -x "$hil_sim" ] && [ -x "$firmware_host" ] || fail "cargo test --workspace built no hil-sim or firmware-host"
 
 # The initramfs.
 root="$work/root"
@@ -74,10 +74,11 @@ rm -rf "$root" && mkdir -p "$root"/{bin,proc,sys,dev,tmp,out,mods,scen,lib64,lib
 cp "$(command -v busybox)" "$root/bin/"
 "$python" tests/vcan-hil/modules.py install "$mods" "$root/mods" || fail "cannot collect the kernel modules"
 for t in candump cansend cangen; do cp "$(command -v $t)" "$root/bin/"; done
-for lib in $(ldd "$(command -v candump)" | awk '/=> \// { print $3 } /^[ \t]*\// { print $1 }'); do
+for b in "$hil_sim" "$firmware_host"; do strip --strip-debug -o "$root/bin/$(basename "$b")" "$b"; done
+for lib in $( (for b in "$(command -v candump)" "$hil_sim" "$firmware_host"; do ldd "$b"; done) |
+    awk '/=> \// { print $3 } /^[ \t]*\// { print $1 }' | sort -u); do
     cp --parents "$lib" "$root/" 2>/dev/null || cp "$lib" "$root/lib64/"
 done
-cp "$bin/hil-sim" "$bin/firmware-host" "$root/bin/"
 cp tests/vcan-hil/*.toml "$root/scen/"
 # Python in the guest, for the live exchange with a CANopen master we did not write: Debian's
 # interpreter with the libraries ldd names for it and its extension modules, its standard
