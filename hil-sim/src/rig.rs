@@ -14,7 +14,7 @@ use firmware::AppConfig;
 use crate::error::ScenarioError;
 use crate::log::Row;
 use crate::nodes::babbler::Babbler;
-use crate::nodes::{HostNode, PoseSensorNode, PoseSensorParams, SimDrive};
+use crate::nodes::{HostNode, Period, PoseSensorNode, PoseSensorParams, SimDrive};
 use crate::record::{Keep, Recorder};
 use crate::report::{
     BusCounts, BusReport, BusRun, Event, Injected, NodeFrames, Pacing, UnaskedStop, What,
@@ -286,11 +286,21 @@ impl<'s> Rig<'s> {
         let frames = &mut self.frames;
         for ((node, phi), slot) in self.drives.iter_mut().zip(s.phi).zip([1, 3, 5, 7]) {
             let bus = node.bus();
-            node.tick(t_sim, self.period, phi, status(slot), frames);
+            let period = Period {
+                t_s: t_sim,
+                len_s: self.period,
+                status: status(slot),
+            };
+            node.tick(period, phi, frames);
             out.extend(frames.drain(..).map(|f| (bus, f)));
         }
         let pose = &mut self.pose_sensor;
-        pose.tick(t_sim, &s, &mut self.rng, status(9), frames);
+        let period = Period {
+            t_s: t_sim,
+            len_s: self.period,
+            status: status(9),
+        };
+        pose.tick(period, &s, &mut self.rng, frames);
         out.extend(frames.drain(..).map(|f| (Bus::Fdcan1, f)));
         self.host.tick(&self.seen, t, out);
         self.seen.clear();

@@ -9,6 +9,7 @@ use can_protocol::{
 use can_protocol::spec::id;
 use embedded_can::{Frame, Id};
 
+use super::Period;
 use crate::world::drive::{self, DriveParams, QuickStop};
 
 /// A torque servo drive: its state machine, command watchdog and feedback.
@@ -139,16 +140,15 @@ impl DriveNode {
         }
     }
 
-    /// The drive's frames for the period starting at `t`, appended to `out`: feedback every
-    /// period, status at 10 Hz (when `status` is set); and its watchdog and injected faults.
-    pub fn tick(
-        &mut self,
-        t: f64,
-        period_s: f64,
-        phi_rad: f64,
-        status: bool,
-        out: &mut Vec<CanFrame>,
-    ) {
+    /// The drive's frames for `period`, appended to `out`, at wheel angle `phi_rad`: feedback
+    /// every period, status at 10 Hz (when the period says it is due); and its watchdog and
+    /// injected faults.
+    pub fn tick(&mut self, period: Period, phi_rad: f64, out: &mut Vec<CanFrame>) {
+        let Period {
+            t_s: t,
+            len_s: period_s,
+            status,
+        } = period;
         let params = self.params;
         let p = &params;
         // an injected fault happens once: a fault cleared afterwards stays cleared
@@ -222,6 +222,15 @@ mod tests {
     const P: DriveParams = DriveParams::DEFAULT;
     const PERIOD: f64 = 1e-3;
 
+    /// The period starting at `t`, without the status frame.
+    fn period(t: f64) -> Period {
+        Period {
+            t_s: t,
+            len_s: PERIOD,
+            status: false,
+        }
+    }
+
     fn frame(tx: &mut Transmitter, m: Message) -> CanFrame {
         tx.encode(&m).unwrap()
     }
@@ -256,7 +265,7 @@ mod tests {
         let mut t = 0.0;
         let mut braked = false;
         for _ in 0..2000 {
-            d.tick(t, PERIOD, phi, false, &mut vec![]);
+            d.tick(period(t), phi, &mut vec![]);
             if d.state == DriveState::Fault && d.quick_stop.is_some() {
                 braked = true;
                 assert!(d.torque.setpoint_nm <= 0.0, "brakes against the motion");
@@ -271,7 +280,7 @@ mod tests {
         assert_eq!(d.torque.setpoint_nm, 0.0);
         // Commands that come back later do not drive a faulted wheel.
         d.on_frame(&command(&mut tx, 40.0), t);
-        d.tick(t, PERIOD, phi, false, &mut vec![]);
+        d.tick(period(t), phi, &mut vec![]);
         assert_eq!(d.torque.setpoint_nm, 0.0);
     }
 
@@ -284,7 +293,7 @@ mod tests {
         for k in 0..5 {
             // 45 rad/s: past the 40.95 rad/s of the signal.
             let mut frames = vec![];
-            d.tick(k as f64 * PERIOD, PERIOD, phi, false, &mut frames);
+            d.tick(period(k as f64 * PERIOD), phi, &mut frames);
             phi += 45.0 * PERIOD;
             let fb = frames
                 .iter()
@@ -309,14 +318,14 @@ mod tests {
         let mut t = 0.0;
         while t < P.estop_sto_delay_s - 0.01 {
             d.on_frame(&command(&mut tx, -20.0), t);
-            d.tick(t, PERIOD, 0.0, false, &mut vec![]);
+            d.tick(period(t), 0.0, &mut vec![]);
             assert_eq!(d.state, DriveState::Enabled, "at {t} s");
             assert_eq!(d.torque.setpoint_nm, -20.0);
             t += PERIOD;
         }
         for _ in 0..20 {
             d.on_frame(&command(&mut tx, -20.0), t);
-            d.tick(t, PERIOD, 0.0, false, &mut vec![]);
+            d.tick(period(t), 0.0, &mut vec![]);
             t += PERIOD;
         }
         assert_eq!(

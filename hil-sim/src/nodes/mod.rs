@@ -20,6 +20,17 @@ use cia402::Cia402DriveNode;
 
 use crate::world::drive::{self as phys, DriveParams};
 
+/// One control period as a node's `tick` sees it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Period {
+    /// Its start, s.
+    pub t_s: f64,
+    /// Its length, s.
+    pub len_s: f64,
+    /// The node's 10 Hz status frame is due in it (native drives and the pose sensor).
+    pub status: bool,
+}
+
 /// The drives' protocol in a scenario: can-protocol's own, or CANopen CiA 402.
 #[derive(
     Clone,
@@ -89,19 +100,11 @@ impl SimDrive {
         }
     }
 
-    /// Its frames for the period starting at `t`, appended to `out` (`status`: a native
-    /// drive's 10 Hz status is due).
-    pub fn tick(
-        &mut self,
-        t: f64,
-        period_s: f64,
-        phi_rad: f64,
-        status: bool,
-        out: &mut Vec<CanFrame>,
-    ) {
+    /// Its frames for `period`, appended to `out`, at wheel angle `phi_rad`.
+    pub fn tick(&mut self, period: Period, phi_rad: f64, out: &mut Vec<CanFrame>) {
         match self {
-            Self::Native(n) => n.tick(t, period_s, phi_rad, status, out),
-            Self::Cia402(n) => n.tick(t, period_s, phi_rad, out),
+            Self::Native(n) => n.tick(period, phi_rad, out),
+            Self::Cia402(n) => n.tick(period.t_s, period.len_s, phi_rad, out),
         }
     }
 

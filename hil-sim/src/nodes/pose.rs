@@ -2,6 +2,7 @@
 
 use can_protocol::{CanFrame, Message, Pose, SensorState, SensorStatus, Transmitter, YawRate};
 
+use super::Period;
 use crate::rng::Rng;
 use crate::world::plant::PlantState;
 
@@ -38,16 +39,10 @@ impl PoseSensorNode {
         }
     }
 
-    /// Frames for the period starting at `t`, appended to `out`: samples due, sent once their
-    /// latency has passed, and the heartbeat at 10 Hz.
-    pub fn tick(
-        &mut self,
-        t: f64,
-        s: &PlantState,
-        rng: &mut Rng,
-        status: bool,
-        out: &mut Vec<CanFrame>,
-    ) {
+    /// Frames for `period`, appended to `out`, of the true state `s`: samples due, sent once
+    /// their latency has passed, and the heartbeat at 10 Hz.
+    pub fn tick(&mut self, period: Period, s: &PlantState, rng: &mut Rng, out: &mut Vec<CanFrame>) {
+        let (t, status) = (period.t_s, period.status);
         let eps = 1e-9;
         if t + eps >= self.next_sample_s {
             self.next_sample_s += 1.0 / self.params.rate_hz;
