@@ -379,3 +379,80 @@ fn deliver(buses: &mut [MemoryBus], rig: &mut Rig, app: &mut App, until: f64) {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use embedded_can::StandardId;
+
+    /// Frames of random IDs (each once a period) and payloads, `count` of them.
+    fn frames(rng: &mut Rng, count: usize) -> Vec<CanFrame> {
+        let mut ids: Vec<u16> = (0x10..0x7F).collect();
+        (0..count)
+            .map(|_| {
+                let id = ids.swap_remove((rng.uniform() * ids.len() as f64) as usize);
+                let len = (rng.uniform() * 9.0) as usize;
+                let data: Vec<u8> = (0..len).map(|_| (rng.uniform() * 256.0) as u8).collect();
+                CanFrame::new(StandardId::new(id).unwrap(), &data).unwrap()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_period_carries_by_exact_length_what_fits_and_delays_the_first_that_does_not() {
+        // 1,000 bits a 1 ms period, twelve frames of 47-135 bits offered
+        let (period, bitrate) = (1e-3, 1e6);
+        let no_faults = LinkFaults {
+            drop_rate: 0.0,
+            corrupt_rate: 0.0,
+            latency_s: 0.0,
+            jitter_s: 0.0,
+        };
+        let mut bus = MemoryBus::new(bitrate, no_faults, 7);
+        let mut rng = Rng::new(11);
+        let (mut full, mut settled_and_fitted) = (0, 0);
+        for k in 0..2000 {
+            let t = k as f64 * period;
+            bus.start_period(t, period);
+            let (early, late) = (frames(&mut rng, 6), frames(&mut rng, 6));
+            for f in &early {
+                bus.send(t, Origin::Simulator, *f);
+            }
+            let mut sent: Vec<CanFrame> = bus.transmit(t).iter().map(|(_, f)| *f).collect();
+            for f in &late {
+                bus.send(t, Origin::Controller, *f);
+            }
+            sent.extend(bus.transmit(t + period / 2.0).iter().map(|(_, f)| *f));
+            let used: u32 = sent.iter().map(frame_bits).sum();
+            assert!(
+                f64::from(used) <= bitrate * period,
+                "period {k}: {used} bits"
+            );
+            // the frame that lost arbitration first (the lowest ID of the first call's losers,
+            // else of the second's) would not have fitted by its exact length
+            let lost = |batch: &[CanFrame]| -> Option<CanFrame> {
+                let mut l: Vec<&CanFrame> = batch.iter().filter(|f| !sent.contains(f)).collect();
+                l.sort_by_key(|f| raw_id(f));
+                l.first().map(|f| **f)
+            };
+            if let Some(first) = lost(&early).or_else(|| lost(&late)) {
+                full += 1;
+                assert!(
+                    f64::from(used + frame_bits(&first)) > bitrate * period,
+                    "period {k}: {first:?} was delayed with {used} bits used"
+                );
+            } else if bus.budget_bits < bitrate * period {
+                // a frame's worst case did not fit, its exact length did
+                settled_and_fitted += 1;
+            }
+            // the next period starts empty
+            bus.queue.clear();
+        }
+        // full periods, and periods that only their exact lengths fitted, both happened
+        assert!(full > 100 && full < 1900, "{full} full periods of 2000");
+        assert!(
+            settled_and_fitted > 50,
+            "{settled_and_fitted} settled periods"
+        );
+    }
+}
