@@ -282,25 +282,20 @@ impl<'s> Rig<'s> {
         // drives at 10, 30, 50, 70 ms, the pose sensor at 90 ms of every 100 ms.
         let (k, every) = (self.k, self.status_every);
         let status = |slot: u64| (k + every - slot * every / 10).is_multiple_of(every);
+        let len_s = self.period;
+        let period = |slot: u64| Period {
+            t_s: t_sim,
+            len_s,
+            status: status(slot),
+        };
         let s = self.plant.state;
         let frames = &mut self.frames;
         for ((node, phi), slot) in self.drives.iter_mut().zip(s.phi).zip([1, 3, 5, 7]) {
             let bus = node.bus();
-            let period = Period {
-                t_s: t_sim,
-                len_s: self.period,
-                status: status(slot),
-            };
-            node.tick(period, phi, frames);
+            node.tick(period(slot), phi, frames);
             out.extend(frames.drain(..).map(|f| (bus, f)));
         }
-        let pose = &mut self.pose_sensor;
-        let period = Period {
-            t_s: t_sim,
-            len_s: self.period,
-            status: status(9),
-        };
-        pose.tick(period, &s, &mut self.rng, frames);
+        self.pose_sensor.tick(period(9), &s, &mut self.rng, frames);
         out.extend(frames.drain(..).map(|f| (Bus::Fdcan1, f)));
         self.host.tick(&self.seen, t, out);
         self.seen.clear();

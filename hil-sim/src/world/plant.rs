@@ -512,6 +512,7 @@ fn ros34pw2(forcing: &Forcing, s: &PlantState, h: f64) -> (PlantState, f64) {
     // h J and W^-1 per wheel: J is zero but on the four wheel speeds (pack's 6..10)
     let hj = spin.map(|j| h * j);
     let w_inv = hj.map(|hj| 1.0 / (1.0 - ROS34PW2_GAMMA * hj));
+    let times = stage_times(h);
     let mut k = [[0.0; N]; 4];
     let mut fi = pack(&f0);
     for i in 0..4 {
@@ -524,7 +525,7 @@ fn ros34pw2(forcing: &Forcing, s: &PlantState, h: f64) -> (PlantState, f64) {
             }
             let turn: f64 = (0..i).map(|j| ROS34PW2_A[i][j] * k[j][2]).sum();
             let rot = turned(s.theta, rot_0, turn);
-            fi = pack(&f(stage_times(h)[i], &unpack(&y), rot).0);
+            fi = pack(&f(times[i], &unpack(&y), rot).0);
         }
         for n in 0..N {
             k[i][n] = h * fi[n];
