@@ -45,14 +45,18 @@ pyenv() {
     echo "$venv/bin/python"
 }
 
-# The executable of the workspace's binary NAME (hil-sim, firmware-host) that `cargo test
+# The executables of the workspace's binaries NAME... (hil-sim, firmware-host) that `cargo test
 # --workspace` builds for its command-line tests (the test profile: optimised, debug
-# assertions on), built here if missing or stale; prints its path. The campaign, MCAP and VM
-# checks run these rather than a release build of every crate again.
+# assertions on), built here if missing or stale; prints their paths, one a line, in the
+# order asked (a line is empty for a name it did not build). The campaign, MCAP and VM checks
+# run these rather than a release build of every crate again.
 workspace_bin() {
-    local here
+    local here artifacts name
     here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-    (cd "$here" && cargo test --workspace --no-run --message-format=json 2>/dev/null) |
-        grep "\"kind\":\[\"bin\"\],\"crate_types\":\[\"bin\"\],\"name\":\"$1\"" |
-        grep '"test":false' | sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -n 1
+    artifacts=$(cd "$here" && cargo test --workspace --no-run --message-format=json 2>/dev/null |
+        grep '"kind":\["bin"\],"crate_types":\["bin"\]' | grep '"test":false') || true
+    for name in "$@"; do
+        grep "\"name\":\"$name\"" <<<"$artifacts" |
+            sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -n 1 | grep . || echo
+    done
 }

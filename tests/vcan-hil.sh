@@ -64,8 +64,7 @@ $order_ok || fail "the module load order is wrong (see the module order lines ab
 
 # The binaries the cargo tests built (the test profile: no build of every crate again for a
 # static target), without their debug information.
-hil_sim=$(workspace_bin hil-sim)
-firmware_host=$(workspace_bin firmware-host)
+{ read -r hil_sim || true; read -r firmware_host || true; } < <(workspace_bin hil-sim firmware-host)
 [ -x "$hil_sim" ] && [ -x "$firmware_host" ] || fail "cargo test --workspace built no hil-sim or firmware-host"
 
 # The initramfs.
