@@ -23,7 +23,8 @@ pub fn write_line(
 }
 
 /// [`write_line`] for a whole log: it keeps the text of the last timestamp, which the frames
-/// of one bus period share (hil-sim's bus.log: about three lines in four).
+/// of one bus period share (hil-sim's bus.log: about three lines in four), and of its
+/// seconds, which the periods of one second share.
 #[derive(Default)]
 pub struct LineWriter {
     /// The timestamp `head` shows, microseconds.
@@ -31,6 +32,9 @@ pub struct LineWriter {
     /// `(seconds.micros) `.
     head: Ascii,
 }
+
+/// Bytes at the end of a line's head from its microseconds on: 6 digits, `)` and ` `.
+const MICROS_FROM_END: usize = 8;
 
 impl LineWriter {
     /// Writes one log line, with its newline.
@@ -41,19 +45,47 @@ impl LineWriter {
         iface: &str,
         frame: &impl Frame,
     ) -> fmt::Result {
-        if self.time_us != Some(time_us) {
-            let head = &mut self.head;
-            head.len = 0;
-            head.push(b'(');
-            head.decimal(time_us / 1_000_000, 10);
-            head.push(b'.');
-            head.decimal(time_us % 1_000_000, 6);
-            head.push(b')');
-            head.push(b' ');
-            self.time_us = Some(time_us);
+        let mut result = Ok(());
+        self.write_bytes(time_us, iface, frame, |part| {
+            if result.is_ok() {
+                result = core::str::from_utf8(part)
+                    .map_err(|_| fmt::Error)
+                    .and_then(|text| w.write_str(text));
+            }
+        });
+        result
+    }
+
+    /// Hands one log line, with its newline, to `out` in three ASCII parts (before the
+    /// interface name, the name, after it): for a byte sink, with no UTF-8 check of text
+    /// that is ASCII by construction.
+    pub fn write_bytes(
+        &mut self,
+        time_us: u64,
+        iface: &str,
+        frame: &impl Frame,
+        mut out: impl FnMut(&[u8]),
+    ) {
+        let (secs, micros) = (time_us / 1_000_000, time_us % 1_000_000);
+        match self.time_us {
+            Some(t) if t == time_us => {}
+            Some(t) if t / 1_000_000 == secs => {
+                // the same second: only the microseconds change
+                self.head.len = self.head.len.saturating_sub(MICROS_FROM_END);
+                self.head.micros_tail(micros);
+            }
+            _ => {
+                let head = &mut self.head;
+                head.len = 0;
+                head.push(b'(');
+                head.decimal(secs, 10);
+                head.push(b'.');
+                head.micros_tail(micros);
+            }
         }
-        w.write_str(self.head.as_str()?)?;
-        w.write_str(iface)?;
+        self.time_us = Some(time_us);
+        out(self.head.as_bytes());
+        out(iface.as_bytes());
         let mut tail = Ascii::default();
         tail.push(b' ');
         let digits = if frame.is_extended() { 8 } else { 3 };
@@ -74,7 +106,7 @@ impl LineWriter {
             }
         }
         tail.push(b'\n');
-        w.write_str(tail.as_str()?)
+        out(tail.as_bytes());
     }
 }
 
@@ -123,9 +155,15 @@ impl Ascii {
         self.len += digits;
     }
 
-    fn as_str(&self) -> Result<&str, fmt::Error> {
-        let bytes = self.bytes.get(..self.len).ok_or(fmt::Error)?;
-        core::str::from_utf8(bytes).map_err(|_| fmt::Error)
+    /// The head's last [`MICROS_FROM_END`] bytes: `micros` in 6 digits, `)` and ` `.
+    fn micros_tail(&mut self, micros: u64) {
+        self.decimal(micros, 6);
+        self.push(b')');
+        self.push(b' ');
+    }
+
+    fn as_bytes(&self) -> &[u8] {
+        self.bytes.get(..self.len).unwrap_or(&[])
     }
 }
 
@@ -271,6 +309,27 @@ mod tests {
         assert_eq!(line(0, &x), "(0000000000.000000) vcan0 01ABCDEF#\n");
         let r = CanFrame::new_remote(id, 3).unwrap();
         assert_eq!(line(1, &r), "(0000000000.000001) vcan0 010#R3\n");
+    }
+
+    #[test]
+    fn a_line_writer_keeps_its_timestamp_text_only_while_it_holds() {
+        let f = CanFrame::new(StandardId::new(0x7FF).unwrap(), &[0xA5; 8]).unwrap();
+        let mut w = LineWriter::default();
+        // the same tick, the same second, the next second, back in time, past 10^10 s
+        for t in [
+            12_001_000,
+            12_001_000,
+            12_999_999,
+            13_000_000,
+            13_000_001,
+            999_999,
+            12_345_678_901_234_567,
+            12_345_678_901_000_001,
+        ] {
+            let mut s = String::new();
+            w.write(&mut s, t, "vcan0", &f).unwrap();
+            assert_eq!(s, line(t, &f), "at {t} us");
+        }
     }
 
     #[test]

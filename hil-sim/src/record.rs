@@ -73,8 +73,13 @@ impl Sink {
 
     /// Writes `text` as it is.
     fn write(&mut self, text: &str) {
+        self.write_bytes(text.as_bytes());
+    }
+
+    /// Writes `bytes` as they are.
+    fn write_bytes(&mut self, bytes: &[u8]) {
         if self.error.is_none() {
-            if let Err(e) = self.w.write_all(text.as_bytes()) {
+            if let Err(e) = self.w.write_all(bytes) {
                 self.error = Some(format!("cannot write {}: {e}", self.path.display()));
             }
         }
@@ -109,7 +114,7 @@ pub struct Recorder {
     csv: Option<Sink>,
     candump_memory: Option<String>,
     candump_file: Option<Sink>,
-    /// One line of log.csv or bus.log, reused.
+    /// One line of log.csv, reused.
     line: String,
     /// Writes bus.log's lines (in memory, in the file), keeping the last timestamp's text.
     candump_lines: candump::LineWriter,
@@ -240,9 +245,8 @@ impl Recorder {
             let _ = self.candump_lines.write(text, us, iface, frame);
         }
         if let Some(sink) = &mut self.candump_file {
-            self.line.clear();
-            let _ = self.candump_lines.write(&mut self.line, us, iface, frame);
-            sink.write(&self.line);
+            self.candump_lines
+                .write_bytes(us, iface, frame, |part| sink.write_bytes(part));
         }
     }
 
