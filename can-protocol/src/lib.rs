@@ -21,7 +21,7 @@ pub use enums::{
 };
 pub use error::{DecodeError, EncodeError, RxError, SequenceError};
 pub use frame::CanFrame;
-pub use link::{Received, Receiver, RxStats, Transmitter};
+pub use link::{DecodedFrame, Received, Receiver, RxStats, Transmitter};
 pub use message::{
     decode, encode, ControllerStatus, Decoded, DriveControl, DriveFeedback, DriveStatus,
     EmergencyStop, Message, MissionCommand, Pose, SensorStatus, TorqueCommand, YawRate,

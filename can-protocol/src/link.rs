@@ -5,8 +5,8 @@ use embedded_can::Frame;
 
 use crate::e2e::{RxCounter, TxCounter};
 use crate::error::{DecodeError, EncodeError, RxError, SequenceError};
-use crate::message::{decode_located, Message};
-use crate::spec::{MessageSpec, SLOTS};
+use crate::message::{decode_located, Decoded, Message};
+use crate::spec::{Location, MessageSpec, SLOTS};
 
 /// Encodes messages with a per-ID rolling counter.
 #[derive(Clone, Debug, Default)]
@@ -96,6 +96,19 @@ pub struct Received {
     pub lost: u8,
 }
 
+/// A frame decoded once for every receiver that takes it (on a bus, several nodes read the
+/// same frame; each checks the counter against its own state in
+/// [`Receiver::receive_decoded`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DecodedFrame(Result<(Decoded, Location), DecodeError>);
+
+impl DecodedFrame {
+    /// Decodes `frame` ([`crate::decode`]).
+    pub fn of(frame: &impl Frame) -> Self {
+        Self(decode_located(frame))
+    }
+}
+
 /// Decodes frames, checks each ID's counter and counts what it drops.
 #[derive(Clone, Debug)]
 pub struct Receiver {
@@ -118,6 +131,11 @@ impl Receiver {
     /// Decodes and checks one frame; a dropped frame changes nothing but the counts (and a
     /// stale one becomes its ID's counter reference, see [`RxCounter::check`]).
     pub fn receive(&mut self, frame: &impl Frame) -> Result<Received, RxError> {
+        self.receive_decoded(&DecodedFrame::of(frame))
+    }
+
+    /// [`Receiver::receive`] of a frame already decoded.
+    pub fn receive_decoded(&mut self, frame: &DecodedFrame) -> Result<Received, RxError> {
         let result = self.check(frame);
         match &result {
             Ok(r) => {
@@ -129,8 +147,8 @@ impl Receiver {
         result
     }
 
-    fn check(&mut self, frame: &impl Frame) -> Result<Received, RxError> {
-        let (decoded, location) = decode_located(frame)?;
+    fn check(&mut self, frame: &DecodedFrame) -> Result<Received, RxError> {
+        let (decoded, location) = frame.0?;
         let lost = match (decoded.counter, self.counters.get_mut(location.slot)) {
             (Some(counter), Some(rx)) => {
                 rx.check(location.spec.id + location.instance, counter, self.max_lost)?

@@ -337,6 +337,52 @@ fn feedback(speed: f32) -> Message {
 }
 
 #[test]
+fn one_decode_shared_by_two_receivers_leaves_each_its_own_counters_and_counts() {
+    let mut tx = Transmitter::default();
+    let frames: Vec<CanFrame> = (0..3)
+        .map(|k| tx.encode(&feedback(k as f32)).unwrap())
+        .collect();
+    let mut corrupt = frames[2].data().to_vec();
+    corrupt[3] ^= 0x10;
+    let corrupt = CanFrame::new(frames[2].id(), &corrupt).unwrap();
+    // `early` sees frame 0 and the corrupted copy of 2; `late` joins at frame 1; both see 2
+    let (mut early, mut late) = (Receiver::new(2), Receiver::new(2));
+    let shared = |f: &CanFrame, to: &mut [&mut Receiver]| -> Vec<Result<Received, RxError>> {
+        let decoded = DecodedFrame::of(f);
+        to.iter_mut()
+            .map(|rx| rx.receive_decoded(&decoded))
+            .collect()
+    };
+    assert!(shared(&frames[0], &mut [&mut early])[0].is_ok());
+    let both = shared(&frames[1], &mut [&mut early, &mut late]);
+    assert_eq!((both[0].unwrap().lost, both[1].unwrap().lost), (0, 0));
+    assert!(matches!(
+        shared(&corrupt, &mut [&mut early])[0],
+        Err(RxError::Decode(DecodeError::BadCrc { .. }))
+    ));
+    let again = shared(&frames[1], &mut [&mut early, &mut late]);
+    assert!(again
+        .iter()
+        .all(|r| matches!(r, Err(RxError::Sequence(SequenceError::Repeated { .. })))));
+    let both = shared(&frames[2], &mut [&mut early, &mut late]);
+    assert_eq!(both[0].unwrap().message, feedback(2.0));
+    // each receiver's counts are what `receive` of the same frames would give it
+    let mut alone = Receiver::new(2);
+    for f in [&frames[0], &frames[1], &corrupt, &frames[1], &frames[2]] {
+        let _ = alone.receive(f);
+    }
+    assert_eq!(early.stats(), alone.stats());
+    assert_eq!(
+        late.stats(),
+        RxStats {
+            accepted: 2,
+            repeated: 1,
+            ..RxStats::default()
+        }
+    );
+}
+
+#[test]
 fn receiver_drops_and_counts_repeated_stale_and_corrupted_frames() {
     let mut tx = Transmitter::default();
     let mut rx = Receiver::new(2);

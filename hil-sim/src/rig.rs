@@ -312,8 +312,10 @@ impl<'s> Rig<'s> {
                 self.event(Some(tt), What::EmergencyStopFrame);
             }
         }
+        // decoded once for the drives that take it (the torque command: all four)
+        let mut decoded = None;
         for node in self.drives.iter_mut().filter(|n| n.bus() == bus) {
-            node.on_frame(frame, t);
+            node.on_frame(frame, &mut decoded, t);
         }
         if bus == Bus::Fdcan1 {
             self.seen.push(*frame);

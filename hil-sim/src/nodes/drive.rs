@@ -2,8 +2,8 @@
 //! feedback, over the drive physics of `world::drive`.
 
 use can_protocol::{
-    CanFrame, Drive, DriveCommand, DriveFault, DriveFeedback, DriveState, DriveStatus, Message,
-    Receiver, RxStats, Transmitter,
+    CanFrame, DecodedFrame, Drive, DriveCommand, DriveFault, DriveFeedback, DriveState,
+    DriveStatus, Message, Receiver, RxStats, Transmitter,
 };
 
 use can_protocol::spec::id;
@@ -93,8 +93,9 @@ impl DriveNode {
     }
 
     /// A frame seen on the bus at time `t`, s: past the acceptance filter
-    /// ([`DriveNode::accepted_ids`]), its receiver checks and counts it.
-    pub fn on_frame(&mut self, frame: &CanFrame, t: f64) {
+    /// ([`DriveNode::accepted_ids`]), its receiver checks and counts it. `decoded` is the
+    /// frame's decode when another node made it (else this one makes it there).
+    pub fn on_frame(&mut self, frame: &CanFrame, decoded: &mut Option<DecodedFrame>, t: f64) {
         let params = self.params;
         let p = &params;
         let passes =
@@ -102,7 +103,8 @@ impl DriveNode {
         if !passes {
             return;
         }
-        let Ok(r) = self.rx.receive(frame) else {
+        let decoded = decoded.get_or_insert_with(|| DecodedFrame::of(frame));
+        let Ok(r) = self.rx.receive_decoded(decoded) else {
             return;
         };
         match r.message {
@@ -242,7 +244,7 @@ mod tests {
             drive: Drive::Fl,
             command: DriveCommand::Enable,
         };
-        d.on_frame(&frame(tx, Message::DriveControl(enable)), 0.0);
+        d.on_frame(&frame(tx, Message::DriveControl(enable)), &mut None, 0.0);
         assert_eq!(d.state, DriveState::Enabled);
         d
     }
@@ -279,7 +281,7 @@ mod tests {
         assert!(omega.abs() < 0.05, "{omega} rad/s");
         assert_eq!(d.torque.setpoint_nm, 0.0);
         // Commands that come back later do not drive a faulted wheel.
-        d.on_frame(&command(&mut tx, 40.0), t);
+        d.on_frame(&command(&mut tx, 40.0), &mut None, t);
         d.tick(period(t), phi, &mut vec![]);
         assert_eq!(d.torque.setpoint_nm, 0.0);
     }
@@ -314,17 +316,21 @@ mod tests {
         let mut tx = Transmitter::default();
         let mut d = enabled(&mut tx);
         let stop = EmergencyStop { source: Node::Host };
-        d.on_frame(&frame(&mut tx, Message::EmergencyStop(stop)), 0.0);
+        d.on_frame(
+            &frame(&mut tx, Message::EmergencyStop(stop)),
+            &mut None,
+            0.0,
+        );
         let mut t = 0.0;
         while t < P.estop_sto_delay_s - 0.01 {
-            d.on_frame(&command(&mut tx, -20.0), t);
+            d.on_frame(&command(&mut tx, -20.0), &mut None, t);
             d.tick(period(t), 0.0, &mut vec![]);
             assert_eq!(d.state, DriveState::Enabled, "at {t} s");
             assert_eq!(d.torque.setpoint_nm, -20.0);
             t += PERIOD;
         }
         for _ in 0..20 {
-            d.on_frame(&command(&mut tx, -20.0), t);
+            d.on_frame(&command(&mut tx, -20.0), &mut None, t);
             d.tick(period(t), 0.0, &mut vec![]);
             t += PERIOD;
         }

@@ -15,7 +15,7 @@ pub use pose::{PoseSensorNode, PoseSensorParams};
 
 use can_protocol::canopen::layout::{self, Bus};
 use can_protocol::canopen::Emcy;
-use can_protocol::{CanFrame, Drive, DriveFault, DriveState, RxStats};
+use can_protocol::{CanFrame, DecodedFrame, Drive, DriveFault, DriveState, RxStats};
 use cia402::Cia402DriveNode;
 
 use crate::world::drive::{self as phys, DriveParams};
@@ -93,9 +93,11 @@ impl SimDrive {
         }
     }
 
-    pub fn on_frame(&mut self, frame: &CanFrame, t: f64) {
+    /// A frame seen on its bus at time `t`, s. `decoded` is the frame's native decode,
+    /// shared by the drives that take it: the first to need it fills it.
+    pub fn on_frame(&mut self, frame: &CanFrame, decoded: &mut Option<DecodedFrame>, t: f64) {
         match self {
-            Self::Native(n) => n.on_frame(frame, t),
+            Self::Native(n) => n.on_frame(frame, decoded, t),
             Self::Cia402(n) => n.on_frame(frame, t),
         }
     }
