@@ -514,29 +514,17 @@ fn ros34pw2(forcing: &Forcing, s: &PlantState, h: f64) -> (PlantState, f64) {
     let w_inv = hj.map(|hj| 1.0 / (1.0 - ROS34PW2_GAMMA * hj));
     let times = stage_times(h);
     let mut k = [[0.0; N]; 4];
-    let mut fi = pack(&f0);
-    for i in 0..4 {
-        if i > 0 {
-            let mut y = y0;
-            for (j, kj) in k.iter().enumerate().take(i) {
-                for (yn, kn) in y.iter_mut().zip(kj) {
-                    *yn += ROS34PW2_A[i][j] * kn;
-                }
-            }
-            let turn: f64 = (0..i).map(|j| ROS34PW2_A[i][j] * k[j][2]).sum();
-            let rot = turned(s.theta, rot_0, turn);
-            fi = pack(&f(times[i], &unpack(&y), rot).0);
-        }
-        for n in 0..N {
-            k[i][n] = h * fi[n];
-        }
-        // J and W^-1 act on the wheel speeds only
-        for w in 0..4 {
-            let n = 6 + w;
-            let g: f64 = (0..i).map(|j| ROS34PW2_G[i][j] * k[j][n]).sum();
-            k[i][n] = w_inv[w] * (k[i][n] + hj[w] * g);
-        }
-    }
+    stage_k::<0>(&mut k, &pack(&f0), h, &hj, &w_inv);
+    // f at stage i's time, state and heading
+    let f_at = |i: usize, (y, turn): ([f64; N], f64)| {
+        pack(&f(times[i], &unpack(&y), turned(s.theta, rot_0, turn)).0)
+    };
+    let f1 = f_at(1, stage_input::<1>(&y0, &k));
+    stage_k::<1>(&mut k, &f1, h, &hj, &w_inv);
+    let f2 = f_at(2, stage_input::<2>(&y0, &k));
+    stage_k::<2>(&mut k, &f2, h, &hj, &w_inv);
+    let f3 = f_at(3, stage_input::<3>(&y0, &k));
+    stage_k::<3>(&mut k, &f3, h, &hj, &w_inv);
     let mut y = y0;
     let mut e = [0.0; N];
     for i in 0..4 {
@@ -551,6 +539,38 @@ fn ros34pw2(forcing: &Forcing, s: &PlantState, h: f64) -> (PlantState, f64) {
         .chain([e[3].abs(), e[4].abs(), c.reach * e[5].abs()])
         .fold(0.0, f64::max);
     (unpack(&y), err)
+}
+
+/// Stage `I`'s state y0 + sum_j a_Ij k_j and its heading increment (the same sums, of theta).
+/// The stage index is a constant, so that the sums unroll.
+fn stage_input<const I: usize>(y0: &[f64; N], k: &[[f64; N]; 4]) -> ([f64; N], f64) {
+    let mut y = *y0;
+    for (j, kj) in k.iter().enumerate().take(I) {
+        for (yn, kn) in y.iter_mut().zip(kj) {
+            *yn += ROS34PW2_A[I][j] * kn;
+        }
+    }
+    let turn: f64 = (0..I).map(|j| ROS34PW2_A[I][j] * k[j][2]).sum();
+    (y, turn)
+}
+
+/// Stage `I`'s k_I = h f_I, then W^-1 (k_I + h J sum_j g_Ij k_j) on the wheel speeds.
+fn stage_k<const I: usize>(
+    k: &mut [[f64; N]; 4],
+    fi: &[f64; N],
+    h: f64,
+    hj: &[f64; 4],
+    w_inv: &[f64; 4],
+) {
+    for n in 0..N {
+        k[I][n] = h * fi[n];
+    }
+    // J and W^-1 act on the wheel speeds only
+    for w in 0..4 {
+        let n = 6 + w;
+        let g: f64 = (0..I).map(|j| ROS34PW2_G[I][j] * k[j][n]).sum();
+        k[I][n] = w_inv[w] * (k[I][n] + hj[w] * g);
+    }
 }
 
 /// Largest difference between a ROS34PW2 step and its embedded second-order solution, as a
