@@ -128,6 +128,31 @@ proptest! {
 }
 
 #[test]
+fn every_standard_id_is_located_where_the_plan_puts_it() {
+    // the definition: the messages in plan order, each owning `instances` IDs from its own,
+    // the slots numbered across them in that order
+    let mut want = vec![None; 0x800];
+    let mut slot = 0;
+    for spec in MESSAGES {
+        for instance in 0..spec.instances() {
+            want[usize::from(spec.id + instance)] = Some((spec.id, instance, slot));
+            slot += 1;
+        }
+    }
+    assert_eq!(slot, spec::SLOTS);
+    for id in 0..0x800u16 {
+        let got = MessageSpec::locate(id).map(|l| (l.spec.id, l.instance, l.slot));
+        assert_eq!(got, want[usize::from(id)], "ID {id:#05x}");
+        if let Some(l) = MessageSpec::locate(id) {
+            assert_eq!(Some(l.used_bits), l.spec.used_bits(), "ID {id:#05x}");
+        }
+    }
+    for id in [0x800, 0x7FFF, u16::MAX] {
+        assert!(MessageSpec::locate(id).is_none(), "ID {id:#x}");
+    }
+}
+
+#[test]
 fn enumerated_messages_round_trip_every_value() {
     let mut messages = vec![];
     messages.extend(
