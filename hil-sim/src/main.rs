@@ -497,10 +497,10 @@ fn bench(repeat: u32) -> Result<String, Box<dyn std::error::Error>> {
     let mut sc = Scenario::preset("paper-circle")?;
     sc.perturbation = 0.875;
     let simulated = sc.duration_s;
-    type Run<'a> = Box<dyn Fn(&Keep) -> Result<(), hil_sim::scenario::ScenarioError> + 'a>;
-    let bus: Run = Box::new(|k| simulate_bus_with(&sc, Pacing::Lockstep, k, |_| {}).map(|_| ()));
-    let direct: Run = Box::new(|k| simulate_with(&sc, k, |_| {}).map(|_| ()));
-    let modes = [
+    type Run<'a> = &'a dyn Fn(&Keep) -> Result<(), hil_sim::scenario::ScenarioError>;
+    let bus = |k: &Keep| simulate_bus_with(&sc, Pacing::Lockstep, k, |_| {}).map(|_| ());
+    let direct = |k: &Keep| simulate_with(&sc, k, |_| {}).map(|_| ());
+    let modes: [(&str, bool, Run); 3] = [
         ("in-process, full logs (log.csv, bus.log)", true, &bus),
         ("in-process, summary only (sweep mode)", false, &bus),
         ("direct, summary only (sweep mode)", false, &direct),
