@@ -85,19 +85,12 @@ fn the_table_covers_every_preset_and_smc_is_robust_where_ctm_is_not() {
         ("vfo-eso", &both[..]),
     ] {
         let misses = robust_law_misses(&rows, law);
-        let other: Vec<_> = misses
+        let other: Vec<&str> = misses
             .iter()
+            .map(String::as_str)
             .filter(|m| !known.iter().any(|k| m.starts_with(k)))
             .collect();
-        assert!(
-            other.is_empty(),
-            "{law}:\n{}",
-            other
-                .iter()
-                .map(|m| m.as_str())
-                .collect::<Vec<_>>()
-                .join("\n")
-        );
+        assert!(other.is_empty(), "{law}:\n{}", other.join("\n"));
         // and each miss the README reports is still one: a law that gets better says so
         for k in known {
             assert!(
