@@ -454,6 +454,8 @@ impl ControllerConfig {
         if let VelocityLaw::Eso(e) = self.velocity_law {
             Range::POSITIVE.check("velocity_law.omega_v_radps", e.omega_v_radps)?;
             Range::POSITIVE.check("velocity_law.omega_w_radps", e.omega_w_radps)?;
+            Range::NON_NEGATIVE.check("velocity_law.k_i_v_per_s2", e.k_i_v_per_s2)?;
+            Range::NON_NEGATIVE.check("velocity_law.k_i_w_per_s2", e.k_i_w_per_s2)?;
         }
         Ok(())
     }
@@ -695,6 +697,14 @@ mod tests {
         assert_eq!(
             Controller::new(cfg).unwrap_err().field,
             "velocity_law.omega_v_radps"
+        );
+        let mut cfg = ControllerConfig::paper(ControllerKind::VfoEso);
+        if let VelocityLaw::Eso(o) = &mut cfg.velocity_law {
+            o.k_i_w_per_s2 = -1.0;
+        }
+        assert_eq!(
+            Controller::new(cfg).unwrap_err().field,
+            "velocity_law.k_i_w_per_s2"
         );
     }
 

@@ -4,7 +4,8 @@
 //! - [`sta_step`]: the super-twisting algorithm (Levant) with a linear core, discretised by
 //!   implicit Euler (Acary and Brogliato): a = k1 phi(s) + v, v-dot = k2 g(s).
 //! - [`eso_step`]: a 2-state extended-state observer (Han; Gao) of the lumped disturbance in
-//!   eta-dot = u + d, in current-estimator form; the term is a = -d_hat.
+//!   eta-dot = u + d, in current-estimator form; the term ([`eso_term`]) is
+//!   a = -d_hat + k_i int(e_eta), the estimate cancelled and the error's integral added.
 //!
 //! How the gains follow from bounds on the unmodelled accelerations and on their rates is
 //! written with the gains themselves, in the presets module (STA, ESO).
@@ -107,7 +108,7 @@ pub fn sta_step(p: &StaChannel, v: f32, s: f32, frozen: bool, dt: f32) -> (f32, 
     (p.k1 * phi + v_next, v_next)
 }
 
-/// The extended-state observer's bandwidth per channel.
+/// The extended-state observer's bandwidth and the integral gain, per channel.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(
     feature = "serde",
@@ -119,6 +120,10 @@ pub struct EsoParams {
     pub omega_v_radps: f32,
     /// omega_o of the w channel, rad/s.
     pub omega_w_radps: f32,
+    /// k_i of the v channel, 1/s^2: the gain on the integral of e_eta (m) in a (m/s^2).
+    pub k_i_v_per_s2: f32,
+    /// k_i of the w channel, 1/s^2 (the integral in rad, a in rad/s^2).
+    pub k_i_w_per_s2: f32,
 }
 
 /// The observer of one channel.
@@ -131,6 +136,9 @@ pub struct EsoState {
     /// The acceleration applied in the last period, as the nominal model makes it of the
     /// shaped and saturated side forces (u_f of `velocity_step`), m/s^2 or rad/s^2.
     pub u_applied: f32,
+    /// The integral of e_eta over the periods with no side force or torque at its limit, m or
+    /// rad.
+    pub e_int: f32,
 }
 
 /// The observer gains (l1, l2) of a double pole at z = beta = 1 / (1 + omega_o dt), the
@@ -157,8 +165,26 @@ pub fn eso_step(omega_o: f32, st: &EsoState, y: f32, dt: f32) -> EsoState {
     EsoState {
         eta_hat: predicted + l1 * r,
         d_hat: st.d_hat + l2 * r,
-        u_applied: st.u_applied,
+        ..*st
     }
+}
+
+/// The observer law's term a of one channel and its state after this period: the estimate
+/// cancelled and the velocity error's integral added, a = -d_hat + k_i e_int, with
+/// e_int += e_eta dt unless a side force or a torque was at its limit in the last period
+/// (`held`: anti-windup, as the super-twisting integral).
+///
+/// Why the integral: the observer lags a disturbance ramp of rate L by 2 L / omega_o, which
+/// K_eta alone turns into a steady velocity error 2 L / (omega_o K_eta) (0.012 rad/s for the
+/// figure-eight's 3 rad/s^3 at its loops); with k_i the error obeys
+/// e'' + K_eta e' + k_i e = -(the lag's rate), so a constant lag leaves none.
+pub fn eso_term(k_i: f32, st: &EsoState, e_eta: f32, held: bool, dt: f32) -> (f32, EsoState) {
+    let e_int = if held {
+        st.e_int
+    } else {
+        st.e_int + e_eta * dt
+    };
+    (-st.d_hat + k_i * e_int, EsoState { e_int, ..*st })
 }
 
 #[cfg(test)]
@@ -274,13 +300,68 @@ mod tests {
             eta_hat: 0.5,
             d_hat: 1.0,
             u_applied: 2.0,
+            e_int: 0.25,
         };
         let (l1, l2) = eso_gains(30.0, DT);
         let next = eso_step(30.0, &st, 0.51, DT);
         let r = 0.51 - (0.5 + DT * 3.0);
         assert!((next.eta_hat - (0.503 + l1 * r)).abs() < 1e-6);
         assert!((next.d_hat - (1.0 + l2 * r)).abs() < 1e-5);
-        assert_eq!(next.u_applied, 2.0);
+        assert_eq!((next.u_applied, next.e_int), (2.0, 0.25));
+    }
+
+    #[test]
+    fn the_term_cancels_the_estimate_adds_the_integral_and_holds_it_at_a_limit() {
+        let st = EsoState {
+            d_hat: 3.0,
+            e_int: 0.02,
+            ..Default::default()
+        };
+        // e_int = 0.02 + 0.5 * 0.001 = 0.0205; a = -3 + 25 * 0.0205 = -2.4875
+        let (a, next) = eso_term(25.0, &st, 0.5, false, DT);
+        assert!((next.e_int - 0.0205).abs() < 1e-7, "{next:?}");
+        assert!((a + 2.4875).abs() < 1e-5, "{a}");
+        assert_eq!((next.d_hat, next.eta_hat), (st.d_hat, st.eta_hat));
+        // too slow (e_eta > 0) pushes forward, as sigma = rho sgn(e_eta) does
+        let (pushed, _) = eso_term(25.0, &next, 0.5, false, DT);
+        assert!(pushed > a);
+        // held at a limit: the integral does not move
+        let (a_held, held) = eso_term(25.0, &st, 0.5, true, DT);
+        assert_eq!(held.e_int, st.e_int);
+        assert!((a_held - (-3.0 + 25.0 * 0.02)).abs() < 1e-6);
+    }
+
+    /// The steady velocity error of eta-dot = u + d under a disturbance ramp d = rate t, with
+    /// u = k (1 - eta) + a from the observer law (k_i = `k_i`), after 4 s.
+    fn ramp_error(k_i: f32, rate: f32) -> f32 {
+        let (k, omega_o, mut eta) = (10.0f32, 50.0, 1.0f32);
+        let mut st = EsoState {
+            eta_hat: eta,
+            ..Default::default()
+        };
+        for n in 0..4000 {
+            st = eso_step(omega_o, &st, eta, DT);
+            let (a, next) = eso_term(k_i, &st, 1.0 - eta, false, DT);
+            let u = k * (1.0 - eta) + a;
+            st = EsoState {
+                u_applied: u,
+                ..next
+            };
+            eta += DT * (u + rate * n as f32 * DT);
+        }
+        1.0 - eta
+    }
+
+    #[test]
+    fn the_integral_removes_the_observers_lag_behind_a_ramp() {
+        // 3 rad/s^3, the figure-eight's loops: 2 L / (omega_o k) = 0.012 rad/s without it
+        let without = ramp_error(0.0, 3.0);
+        assert!((without + 0.012).abs() < 0.002, "{without}");
+        let with = ramp_error(25.0, 3.0);
+        assert!(
+            with.abs() < 0.05 * without.abs(),
+            "{with} against {without}"
+        );
     }
 
     #[test]

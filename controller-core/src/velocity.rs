@@ -5,7 +5,7 @@
 use crate::math::{sat, Sign};
 use crate::model::{b_bar, b_bar_inv, c_bar, d_matrix, m_bar, r_bar, wheel_rates};
 use crate::params::VehicleParams;
-use crate::robust::{eso_step, sta_step, EsoParams, EsoState, StaParams};
+use crate::robust::{eso_step, eso_term, sta_step, EsoParams, EsoState, StaParams};
 use nalgebra::Vector2;
 
 /// Low-pass filter, then rate limiter, then saturation, on one signal.
@@ -80,7 +80,8 @@ pub enum VelocityLaw {
     Smc(SmcParams),
     /// CTM plus super-twisting with a linear core, s = the filtered eta_c - eta.
     Sta(StaParams),
-    /// CTM plus the cancellation of the disturbance an extended-state observer estimates.
+    /// CTM plus the cancellation of the disturbance an extended-state observer estimates, and
+    /// the integral of e_eta.
     Eso(EsoParams),
 }
 
@@ -117,7 +118,7 @@ pub struct VelocityState {
     /// The observers of the v and w channels.
     pub eso: [EsoState; 2],
     /// Whether the last step had a side force or a torque at its limit (the super-twisting
-    /// integral then holds).
+    /// and the observer law's integrals then hold).
     pub saturated: bool,
     /// The shaped side forces [F_L, F_R].
     pub force: [ShapedState; 2],
@@ -193,11 +194,21 @@ pub fn velocity_step(
             } else {
                 [start(eta[0]), start(eta[1])]
             };
-            let eso = [
-                eso_step(p.omega_v_radps, &before[0], eta[0], dt),
-                eso_step(p.omega_w_radps, &before[1], eta[1], dt),
-            ];
-            ([-eso[0].d_hat, -eso[1].d_hat], st.sigma, st.sta_v, eso)
+            let (a_v, eso_v) = eso_term(
+                p.k_i_v_per_s2,
+                &eso_step(p.omega_v_radps, &before[0], eta[0], dt),
+                e_eta[0],
+                st.saturated,
+                dt,
+            );
+            let (a_w, eso_w) = eso_term(
+                p.k_i_w_per_s2,
+                &eso_step(p.omega_w_radps, &before[1], eta[1], dt),
+                e_eta[1],
+                st.saturated,
+                dt,
+            );
+            ([a_v, a_w], st.sigma, st.sta_v, [eso_v, eso_w])
         }
     };
     // Eq. 34
@@ -503,21 +514,36 @@ mod tests {
     }
 
     #[test]
-    fn the_super_twisting_integral_holds_after_a_saturated_step() {
-        let ((vp, eta, eta_c), law) = (saturating(), VelocityLaw::Sta(crate::presets::STA));
-        let st = VelocityState {
-            eta_c_filtered: eta_c,
-            started: true,
-            ..Default::default()
-        };
-        let (o, first) = velocity_step(&vp, &law, &P, eta_c, eta, &st, 1e-3);
-        assert!(o.saturated && first.saturated);
-        assert!(first.sta_v[0] > 0.0, "unsaturated before: it integrated");
-        let (_, second) = velocity_step(&vp, &law, &P, eta_c, eta, &first, 1e-3);
-        assert_eq!(second.sta_v, first.sta_v, "held while saturated");
-        // without the limit it integrates on
-        let (_, free) = velocity_step(&params(), &law, &P, eta_c, eta, &st, 1e-3);
-        let (_, free2) = velocity_step(&params(), &law, &P, eta_c, eta, &free, 1e-3);
-        assert!(free2.sta_v[0] > free.sta_v[0]);
+    fn the_integrals_of_the_continuous_laws_hold_after_a_saturated_step() {
+        let (vp, eta, eta_c) = saturating();
+        // each law's integral state of the v channel
+        type Integral = fn(&VelocityState) -> f32;
+        let laws: [(VelocityLaw, Integral); 2] = [
+            (VelocityLaw::Sta(crate::presets::STA), |s| s.sta_v[0]),
+            (VelocityLaw::Eso(crate::presets::ESO), |s| s.eso[0].e_int),
+        ];
+        for (law, integral) in laws {
+            let st = VelocityState {
+                eta_c_filtered: eta_c,
+                started: true,
+                ..Default::default()
+            };
+            let (o, first) = velocity_step(&vp, &law, &P, eta_c, eta, &st, 1e-3);
+            assert!(o.saturated && first.saturated, "{law:?}");
+            assert!(
+                integral(&first) > 0.0,
+                "{law:?}: unsaturated before, it integrated"
+            );
+            let (_, second) = velocity_step(&vp, &law, &P, eta_c, eta, &first, 1e-3);
+            assert_eq!(
+                integral(&second),
+                integral(&first),
+                "{law:?}: held while saturated"
+            );
+            // without the limit it integrates on
+            let (_, free) = velocity_step(&params(), &law, &P, eta_c, eta, &st, 1e-3);
+            let (_, free2) = velocity_step(&params(), &law, &P, eta_c, eta, &free, 1e-3);
+            assert!(integral(&free2) > integral(&free), "{law:?}");
+        }
     }
 }

@@ -140,6 +140,8 @@ pub const KEYS: &[KeyRange] = &[
     k("tuning.sta.w.delta", Ex(0.0), In(10.0), "rad/s", "half-width of the super-twisting linear core"),
     k("tuning.eso.omega_v_radps", Ex(0.0), In(1000.0), "rad/s", "observer bandwidth; past 1000 its pole at 1/(1 + omega dt) leaves little of a 1 kHz period"),
     k("tuning.eso.omega_w_radps", Ex(0.0), In(1000.0), "rad/s", "observer bandwidth; past 1000 its pole at 1/(1 + omega dt) leaves little of a 1 kHz period"),
+    k("tuning.eso.k_i_v_per_s2", In(0.0), In(1e6), "1/s^2", "integral gain; past 1e6 its pair's natural frequency sqrt(k_i) passes 1000 rad/s, beyond a 1 kHz loop"),
+    k("tuning.eso.k_i_w_per_s2", In(0.0), In(1e6), "1/s^2", "integral gain; past 1e6 its pair's natural frequency sqrt(k_i) passes 1000 rad/s, beyond a 1 kHz loop"),
     k("traction.slip_mps", In(0.0), In(1000.0), "m/s", "slip past which the torque backs off; 1e3: off"),
     k("traction.band_mps", Ex(0.0), In(5.0), "m/s", "band over which it falls to zero"),
     k("trajectory.center", In(-1000.0), In(1000.0), "m", "the controller's 1 km site"),

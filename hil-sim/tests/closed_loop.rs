@@ -70,19 +70,25 @@ fn the_table_covers_every_preset_and_smc_is_robust_where_ctm_is_not() {
         ctm.steady_rms_pos_err_m > 3.0 * orig.steady_rms_pos_err_m,
         "{ctm:?} vs {orig:?}"
     );
-    // issue 14: the continuous laws against the paper's SMC, in the same table. Both miss the
-    // heading bound on the figure-eight at 1.5, where the force limit caps the loops' yaw rate
-    // and vfo-pid-smc's slower yaw response happens to follow the path's tangent more closely;
-    // both turn the reduced plant's stiction on the line into a stick-slip cycle; vfo-sta, whose
-    // core is slow enough for 10 ms of pose latency, is 5.4 % behind on the figure-eight's
-    // position at 0.875 (README). Nothing else may miss.
-    let both = ["figure-eight p=1.5 nominal: heading", "line reduced:"];
+    // issue 14: the continuous laws against the paper's SMC, in the same table. vfo-eso, the
+    // better law, misses one bound: it turns the reduced plant's stiction on the line into a
+    // stick-slip cycle, as vfo-sta does. vfo-sta also misses the heading bound on the
+    // figure-eight at 1.5, where the force limit caps the loops' yaw rate, and is 2-6 % behind
+    // on the figure-eight's position at p <= 0.875: without an integral of the velocity error
+    // its core lags the loops' growing disturbance (README). Nothing else may miss.
+    let stick_slip = "line reduced:";
     for (law, known) in [
         (
             "vfo-sta",
-            &[both[0], both[1], "figure-eight p=0.875 nominal: position"][..],
+            &[
+                stick_slip,
+                "figure-eight p=1.5 nominal: heading",
+                "figure-eight p=0 nominal: position",
+                "figure-eight p=0.3 nominal: position",
+                "figure-eight p=0.875 nominal: position",
+            ][..],
         ),
-        ("vfo-eso", &both[..]),
+        ("vfo-eso", &[stick_slip][..]),
     ] {
         let misses = robust_law_misses(&rows, law);
         let other: Vec<&str> = misses
@@ -160,11 +166,9 @@ fn row<'a>(
 
 /// Where `law` misses issue 14's bounds against vfo-pid-smc in the same table, one line each.
 ///
-/// Two bounds carry a floor that the issue's numbers do not: on the figure-eight, where the
-/// error is the kinematic level's (every VFO velocity law lands within 5 % of the others), the
-/// position error may be 5 % over vfo-pid-smc's; and the chattering index may reach vfo-ctm's
-/// in the same row, the force content above 3 Hz that the path itself asks for (the friction
-/// flips and the force limit at 0.875 and 1.5). The yaw-rate bounds (no limit cycle at p = 0,
+/// One bound carries a floor that the issue's numbers do not: the chattering index may reach
+/// vfo-ctm's in the same row, the force content above 3 Hz that the path itself asks for (the
+/// friction flips and the force limit at 0.875 and 1.5). The yaw-rate bounds (no limit cycle at p = 0,
 /// w ripple) apply on the circle and the line: on the figure-eight, w - w_d is the crab
 /// angle's rate that the VFO commands, about 0.05 rad/s for every controller (fl-ctm
 /// included), not a ripple.
@@ -184,7 +188,7 @@ fn robust_law_misses(rows: &[Summary], law: &str) -> Vec<String> {
             let ctm = row(rows, preset, "vfo-ctm", (p, Case::Nominal, full));
             let mut check =
                 |ok: bool, what: String| check(ok, format!("{preset} p={p} nominal: {what}"));
-            let pos_bound = smc.steady_rms_pos_err_m * if eight { 1.05 } else { 1.0 };
+            let pos_bound = smc.steady_rms_pos_err_m;
             check(
                 r.steady_rms_pos_err_m <= pos_bound,
                 format!("position {:.5} m > {pos_bound:.5}", r.steady_rms_pos_err_m),
