@@ -167,8 +167,9 @@ fn row<'a>(
 /// Where `law` misses issue 14's bounds against vfo-pid-smc in the same table, one line each.
 ///
 /// One bound carries a floor that the issue's numbers do not: the chattering index may reach
-/// vfo-ctm's in the same row, the force content above 3 Hz that the path itself asks for (the
-/// friction flips and the force limit at 0.875 and 1.5). The yaw-rate bounds (no limit cycle at p = 0,
+/// vfo-ctm's in the same row. The index is what a first-order 50 ms high-pass leaves of the
+/// side forces, 0.05 s x dF/dt of a force that merely ramps: on the figure-eight the path's
+/// own force ramps give computed torque alone 6.5 and 12.1 N at 0.875 and 1.5 (README). The yaw-rate bounds (no limit cycle at p = 0,
 /// w ripple) apply on the circle and the line: on the figure-eight, w - w_d is the crab
 /// angle's rate that the VFO commands, about 0.05 rad/s for every controller (fl-ctm
 /// included), not a ripple.
