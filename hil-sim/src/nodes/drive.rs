@@ -96,8 +96,8 @@ impl DriveNode {
     /// ([`DriveNode::accepted_ids`]), its receiver checks and counts it. `decoded` is the
     /// frame's decode when another node made it (else this one makes it there).
     pub fn on_frame(&mut self, frame: &CanFrame, decoded: &mut Option<DecodedFrame>, t: f64) {
-        let params = self.params;
-        let p = &params;
+        // borrowed, not copied: a copy of the 13 numbers was 50 instructions a frame
+        let p = &self.params;
         let passes =
             matches!(frame.id(), Id::Standard(s) if self.accepted_ids().contains(&s.as_raw()));
         if !passes {
