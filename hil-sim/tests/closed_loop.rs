@@ -74,8 +74,7 @@ fn the_table_covers_every_preset_and_smc_is_robust_where_ctm_is_not() {
     // better law, misses one bound: it turns the reduced plant's stiction on the line into a
     // stick-slip cycle, as vfo-sta does. vfo-sta also misses the heading bound on the
     // figure-eight at 1.5, where the force limit caps the loops' yaw rate, and is 2-6 % behind
-    // on the figure-eight's position at p <= 0.875: without an integral of the velocity error
-    // its core lags the loops' growing disturbance (README). Nothing else may miss.
+    // on the figure-eight's position at p <= 0.875 (README). Nothing else may miss.
     let stick_slip = "line reduced:";
     for (law, known) in [
         (
@@ -169,10 +168,10 @@ fn row<'a>(
 /// One bound carries a floor that the numbers do not: the chattering index may reach
 /// vfo-ctm's in the same row. The index is what a first-order 50 ms high-pass leaves of the
 /// side forces, 0.05 s x dF/dt of a force that merely ramps: on the figure-eight the path's
-/// own force ramps give computed torque alone 6.5 and 12.1 N at 0.875 and 1.5 (README). The yaw-rate bounds (no limit cycle at p = 0,
-/// w ripple) apply on the circle and the line: on the figure-eight, w - w_d is the crab
-/// angle's rate that the VFO commands, about 0.05 rad/s for every controller (fl-ctm
-/// included), not a ripple.
+/// own force ramps give computed torque alone 6.5 and 12.1 N at 0.875 and 1.5 (README).
+/// The yaw-rate bounds (no limit cycle at p = 0, w ripple) apply on the circle and the line:
+/// on the figure-eight, w - w_d is the crab angle's rate that the VFO commands, about
+/// 0.05 rad/s for every controller (fl-ctm included), not a ripple.
 fn robust_law_misses(rows: &[Summary], law: &str) -> Vec<String> {
     let mut miss = Vec::new();
     let mut check = |ok: bool, what: String| {
