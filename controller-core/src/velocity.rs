@@ -194,13 +194,24 @@ pub fn velocity_step(
             } else {
                 [start(eta[0]), start(eta[1])]
             };
-            // channel k: observe, then cancel the estimate and add the integral
-            let channel = |k: usize, omega_o: f32, k_i: f32| {
-                let observed = eso_step(omega_o, &before[k], eta[k], dt);
-                eso_term(k_i, &observed, e_eta[k], st.saturated, dt)
+            // one channel: observe y, then cancel the estimate and add the integral of e
+            let channel = |before: &EsoState, y: f32, e: f32, omega_o: f32, k_i: f32| {
+                eso_term(k_i, &eso_step(omega_o, before, y, dt), e, st.saturated, dt)
             };
-            let (a_v, eso_v) = channel(0, p.omega_v_radps, p.k_i_v_per_s2);
-            let (a_w, eso_w) = channel(1, p.omega_w_radps, p.k_i_w_per_s2);
+            let (a_v, eso_v) = channel(
+                &before[0],
+                eta[0],
+                e_eta[0],
+                p.omega_v_radps,
+                p.k_i_v_per_s2,
+            );
+            let (a_w, eso_w) = channel(
+                &before[1],
+                eta[1],
+                e_eta[1],
+                p.omega_w_radps,
+                p.k_i_w_per_s2,
+            );
             ([a_v, a_w], st.sigma, st.sta_v, [eso_v, eso_w])
         }
     };
