@@ -178,15 +178,18 @@ pub const STA: StaParams = StaParams {
     },
 };
 
-/// The integral gain of the observer law, 1/s^2, both channels: k_i = (K_eta / 2)^2 with the
-/// paper's K_eta = 10, so that the error's own dynamics e'' + K_eta e' + k_i e (the integral
+/// K_eta of Eq. 34 on both channels, 1/s: the paper's diag(10, 10).
+pub const K_ETA: f32 = 10.0;
+
+/// The integral gain of the observer law, 1/s^2, both channels: k_i = (K_eta / 2)^2 = 25 with
+/// [`K_ETA`], so that the error's own dynamics e'' + K_eta e' + k_i e (the integral
 /// with the proportional term) are critically damped, a double pole at K_eta / 2 = 5 rad/s:
 /// the observer's lag behind a ramp (the figure-eight's loops) goes in a fifth of a second
 /// and leaves no steady error, without overshoot. Its zero at k_i / K_eta = 2.5 rad/s sits
 /// far under the 33 rad/s crossover of [`ESO_BANDWIDTH_RADPS`]: 1.4 of the 32 degrees of
 /// margin behind 17 ms of lag (2 at 30 ms). Measured, direct, figure-eight at p = 0.875:
 /// w_c - w averaged over 0.5 s, 0.013 rad/s RMS without it, 0.005 with it.
-pub const ESO_INTEGRAL_PER_S2: f32 = 25.0;
+pub const ESO_INTEGRAL_PER_S2: f32 = (K_ETA / 2.0) * (K_ETA / 2.0);
 
 /// The observer's double pole at [`ESO_BANDWIDTH_RADPS`] on both channels: l1 = 0.093,
 /// l2 = 2.27 / s at 1 kHz (`robust::eso_gains`); k_i = [`ESO_INTEGRAL_PER_S2`].
@@ -226,7 +229,7 @@ impl Tuning {
         vfo: VFO_GAINS,
         fl: FlGains::DEFAULT,
         velocity: VelocityParams {
-            k_eta: [10.0, 10.0],
+            k_eta: [K_ETA, K_ETA],
             force: Shaping {
                 tau_s: 0.005,
                 max_rate: 50_000.0,
