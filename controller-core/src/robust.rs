@@ -172,14 +172,14 @@ pub fn eso_step(omega_o: f32, st: &EsoState, y: f32, dt: f32) -> EsoState {
 /// The observer law's term a of one channel and its state after this period: the estimate
 /// cancelled and the velocity error's integral added, a = -d_hat + k_i e_int, with
 /// e_int += e_eta dt unless a side force or a torque was at its limit in the last period
-/// (`held`: anti-windup, as the super-twisting integral).
+/// (`frozen`: anti-windup, as in [`sta_step`]).
 ///
 /// Why the integral: the observer lags a disturbance ramp of rate L by 2 L / omega_o, which
 /// K_eta alone turns into a steady velocity error 2 L / (omega_o K_eta) (0.012 rad/s for the
 /// figure-eight's 3 rad/s^3 at its loops); with k_i the error obeys
 /// e'' + K_eta e' + k_i e = -(the lag's rate), so a constant lag leaves none.
-pub fn eso_term(k_i: f32, st: &EsoState, e_eta: f32, held: bool, dt: f32) -> (f32, EsoState) {
-    let e_int = if held {
+pub fn eso_term(k_i: f32, st: &EsoState, e_eta: f32, frozen: bool, dt: f32) -> (f32, EsoState) {
+    let e_int = if frozen {
         st.e_int
     } else {
         st.e_int + e_eta * dt
