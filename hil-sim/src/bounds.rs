@@ -82,7 +82,7 @@ pub const KEYS: &[KeyRange] = &[
     k("perturbation", Ex(-1.0), In(10.0), "-", "plant = (1 + p) x the model; -1 would be a massless plant"),
     k("duration_s", In(MIN_DURATION_S), In(86_400.0), "s", "at least the crab floor's 1 s average; at most a day"),
     k("control_rate_hz", In(50.0), In(20_000.0), "Hz", "the paper's 1 kHz within a factor 20 up, 20 down"),
-    k("plant_steps_per_tick", In(1.0), In(1000.0), "-", "2 by default: ROS34PW2 steps of 0.5 ms at 1 kHz, halved where their error estimate asks"),
+    k("plant_steps_per_tick", In(1.0), In(1000.0), "-", "1 by default: a ROS34PW2 step of 1 ms at 1 kHz, halved where its error estimate asks"),
     k_from("seed", In(0.0), "-", "a TOML integer (at most 2^63 - 1): the range a written scenario.toml reloads"),
     kp("plant.tyre.mu_peak", Ex(0.0), In(3.0), "-", "peak tyre friction: ice 0.1, dry asphalt 0.9, racing rubber 2"),
     k("plant.tyre.v_slip_x_mps", Ex(0.0), In(1.0), "m/s", "slip speed at the longitudinal peak"),

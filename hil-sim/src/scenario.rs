@@ -28,7 +28,7 @@ pub struct Scenario {
     pub perturbation: f64,
     pub duration_s: f64,
     pub control_rate_hz: f64,
-    /// Plant integration steps per control period (2 at 1 kHz: ROS34PW2 steps of 0.5 ms, each
+    /// Plant integration steps per control period (1 at 1 kHz: a ROS34PW2 step of 1 ms,
     /// halved where its error estimate asks; the reduced plant takes RK4 substeps of 100 us at
     /// most).
     pub plant_steps_per_tick: u32,
@@ -416,7 +416,7 @@ impl Scenario {
             perturbation: 0.0,
             duration_s,
             control_rate_hz: (1.0 / paper.dt as f64).round(),
-            plant_steps_per_tick: 2,
+            plant_steps_per_tick: 1,
             seed: 1,
             plant: PlantSection {
                 model: PlantModel::Full,

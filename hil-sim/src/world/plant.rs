@@ -1,7 +1,7 @@
 //! The simulated vehicle. `full`: a planar rigid body with four spinning wheels and tyre forces
 //! (the default). `reduced`: the paper's Eq. 20 with the plant's true parameters.
 //! Both integrate in f64 under the drives' torque response, taken at each stage's time. The
-//! full plant: ROS34PW2, a Rosenbrock-W method that takes the wheels' stiff spin implicitly,
+//! full plant: ROS34PW2, a Rosenbrock-W method that takes the tyres' stiff modes implicitly,
 //! at the scenario's step unless its embedded error estimate halves it; the reduced plant:
 //! RK4 at 100 us.
 
@@ -245,17 +245,29 @@ fn onto_circle(fx: f64, fy: f64, limit: f64, total_sq: f64) -> (f64, f64) {
     (fx * k, fy * k)
 }
 
+/// The slopes of the `full` plant's tyres at a state, the friction circle left out: what
+/// [`WSolve`] builds the velocities' Jacobian from.
+#[derive(Clone, Copy, Debug)]
+pub struct Slopes {
+    /// d(F_x,i) / d(r omega_i - v_x,i): the traction's slope per wheel, N s/m.
+    kx: [f64; 4],
+    /// -d(F_y,i) / d(v_y,i): the side force's slope per wheel, N s/m.
+    ky: [f64; 4],
+    /// d(omega_dot_i) / d(omega_i): each wheel's spin stiffness, 1/s (negative: the
+    /// traction's slope and the rolling resistance's).
+    spin: [f64; 4],
+}
+
 /// The state derivative of the `full` plant under wheel torques `tau` (N m), with `rot` the
-/// (sin, cos) of the state's heading, and each wheel's spin stiffness
-/// d(omega_dot_i)/d(omega_i), 1/s (negative: the tyre's longitudinal slope and the rolling
-/// resistance's, the friction circle left out), which [`Plant::step`] treats implicitly.
+/// (sin, cos) of the state's heading, and its tyres' slopes, which [`Plant::step`] takes
+/// implicitly.
 pub fn full_derivative(
     c: &FullConstants,
     s: &PlantState,
     rot: (f64, f64),
     tau: &[f64; 4],
     dist: &Disturbance,
-) -> (PlantState, [f64; 4]) {
+) -> (PlantState, Slopes) {
     let r = c.r;
     // per wheel: the tanh arguments of traction and side force, and of rolling resistance
     let mut args = [0.0; 8];
@@ -278,7 +290,11 @@ pub fn full_derivative(
     };
     let (mut fx_sum, mut fy_sum, mut mz) = (dist[0], dist[1], dist[2]);
     let mut omega_dot = [0.0; 4];
-    let mut spin = [0.0; 4];
+    let mut slopes = Slopes {
+        kx: [0.0; 4],
+        ky: [0.0; 4],
+        spin: [0.0; 4],
+    };
     for i in 0..4 {
         let (xi, yi) = c.pos[i];
         let n = c.loads[i];
@@ -294,11 +310,11 @@ pub fn full_derivative(
         }
         let tau_roll = -c.mu_x * n * r * tr;
         omega_dot[i] = (tau[i] + tau_roll - r * fx) * c.inv_iw;
-        // d/d(omega) of -r fx and of tau_roll, over i_w (tanh' = 1 - tanh^2)
-        spin[i] = -(r * r * c.inv_iw)
-            * n
-            * (c.mu_peak * (1.0 - tx * tx) * c.inv_v_slip_x
-                + c.mu_x * (1.0 - tr * tr) * c.inv_v_roll);
+        // tanh' = 1 - tanh^2; the spin: d/d(omega) of -r fx and of tau_roll, over i_w
+        let kx = limit * (1.0 - tx * tx) * c.inv_v_slip_x;
+        slopes.kx[i] = kx;
+        slopes.ky[i] = c.mu_y * n * (1.0 - ty * ty) * c.inv_v_slip_y[i];
+        slopes.spin[i] = -r * c.inv_iw * (r * kx + c.mu_x * n * r * (1.0 - tr * tr) * c.inv_v_roll);
         fx_sum += fx;
         fy_sum += fy;
         mz += xi * fy - yi * fx;
@@ -314,11 +330,11 @@ pub fn full_derivative(
         omega: omega_dot,
         phi: s.omega,
     };
-    (d, spin)
+    (d, slopes)
 }
 
 /// (sin, cos) of theta_0 + delta from those of theta_0: for |delta| under 0.02 rad (a
-/// stage's turn within a plant step, under 40 rad/s x 0.5 ms) by the angle sum with the
+/// stage's turn within a plant step, under 20 rad/s x 1 ms) by the angle sum with the
 /// Taylor series of delta to degree 8 (the remainder delta^9 / 9! is under 2e-21), else
 /// from `sin_cos`.
 fn turned(theta_0: f64, (sn, cs): (f64, f64), delta: f64) -> (f64, f64) {
@@ -487,18 +503,151 @@ pub fn stage_times(h: f64) -> [f64; 4] {
     ROS34PW2_C.map(|c| c * h)
 }
 
+/// The `full` plant's velocities, as they sit in [`pack`]'s vector: v_x, v_y, w and the four
+/// wheel speeds.
+const VEL: std::ops::Range<usize> = 3..10;
+
+/// W = I - gamma h J, with J the Jacobian of the `full` plant's velocity derivatives by its
+/// velocities ([`VEL`]; zero elsewhere, where W is the identity) at the step's start, the
+/// friction circle and the drives' response to the wheel speeds left out. In blocks, body
+/// [v_x, v_y, w] and wheels [omega_i]: J = [[A, B], [C, D]]. Traction F_x,i has slope k_x,i in
+/// the rim's slip r omega_i - v_x + w y_i, side force F_y,i slope -k_y,i in v_y + w x_i; so A
+/// is the body's sliding (and its Coriolis terms), B and C couple each wheel to the body
+/// through its rim's slip only (r k_x,i: B's rows v_x and w, C's columns v_x and w), and D,
+/// the wheels' spin stiffness, is diagonal. W is solved by the Schur complement of its wheel
+/// block: with E = (I - gamma h D)^-1, the body's S = I - gamma h A - (gamma h)^2 B E C, a
+/// 3 x 3 inverted once a step.
+struct WSolve {
+    /// h A.
+    ha: [[f64; 3]; 3],
+    /// h r k_x,i / m and h r k_x,i y_i / I_z: B's rows v_x and -w, times h.
+    hb_v: [f64; 4],
+    hb_w: [f64; 4],
+    /// h r k_x,i / i_w: C's column v_x times h (its column w is -y_i times it).
+    hc: [f64; 4],
+    /// The wheels' y_i, m.
+    y: [f64; 4],
+    /// h D.
+    hd: [f64; 4],
+    e: [f64; 4],
+    s_inv: nalgebra::Matrix3<f64>,
+}
+
+impl WSolve {
+    /// At state `s`, from its tyres' `slopes`, for a step of `h`.
+    fn new(c: &FullConstants, s: &PlantState, slopes: &Slopes, h: f64) -> Self {
+        let Slopes { kx, ky, spin } = *slopes;
+        let y = c.pos.map(|(_, y)| y);
+        let (mut sum_kx, mut sum_ky, mut sum_kx_y, mut sum_ky_x, mut sum_k_rr) =
+            (0.0, 0.0, 0.0, 0.0, 0.0);
+        for (i, &(xi, yi)) in c.pos.iter().enumerate() {
+            sum_kx += kx[i];
+            sum_ky += ky[i];
+            sum_kx_y += kx[i] * yi;
+            sum_ky_x += ky[i] * xi;
+            sum_k_rr += kx[i] * yi * yi + ky[i] * xi * xi;
+        }
+        let (m, iz) = (h * c.inv_m, h * c.inv_iz);
+        let ha = [
+            [-sum_kx * m, h * s.w, sum_kx_y * m + h * s.vy],
+            [-h * s.w, -sum_ky * m, -sum_ky_x * m - h * s.vx],
+            [sum_kx_y * iz, -sum_ky_x * iz, -sum_k_rr * iz],
+        ];
+        let rkx = kx.map(|k| c.r * k);
+        let hb_v = rkx.map(|k| k * m);
+        let hb_w: [f64; 4] = std::array::from_fn(|i| rkx[i] * y[i] * iz);
+        let hc = rkx.map(|k| h * k * c.inv_iw);
+        let hd = spin.map(|d| h * d);
+        let g = ROS34PW2_GAMMA;
+        let e = hd.map(|hd| 1.0 / (1.0 - g * hd));
+        // (h B) E (h C): nonzero in the rows and columns v_x and w only
+        let (mut m00, mut m02, mut m20, mut m22) = (0.0, 0.0, 0.0, 0.0);
+        for i in 0..4 {
+            let ec = e[i] * hc[i];
+            m00 += hb_v[i] * ec;
+            m02 -= hb_v[i] * ec * y[i];
+            m20 -= hb_w[i] * ec;
+            m22 += hb_w[i] * ec * y[i];
+        }
+        let bec = [[m00, 0.0, m02], [0.0; 3], [m20, 0.0, m22]];
+        let s_mat = nalgebra::Matrix3::from_fn(|r, col| {
+            f64::from(u8::from(r == col)) - g * ha[r][col] - g * g * bec[r][col]
+        });
+        // S is I plus terms of order gamma h |J| whose eigenvalues have negative real parts
+        // (the tyres dissipate): singular only for a state already NaN, which then goes on
+        // as NaN to the divergence check
+        let s_inv = s_mat
+            .try_inverse()
+            .unwrap_or_else(|| nalgebra::Matrix3::from_element(f64::NAN));
+        Self {
+            ha,
+            hb_v,
+            hb_w,
+            hc,
+            y,
+            hd,
+            e,
+            s_inv,
+        }
+    }
+
+    /// h J v.
+    fn hj_times(&self, v: &[f64; 7]) -> [f64; 7] {
+        let [vx, vy, w, wheels @ ..] = *v;
+        let body = [vx, vy, w];
+        let [a0, a1, a2] = self.ha.map(|row| dot(&row, &body));
+        let mut out = [
+            a0 + dot(&self.hb_v, &wheels),
+            a1,
+            a2 - dot(&self.hb_w, &wheels),
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        ];
+        for i in 0..4 {
+            out[3 + i] = self.hc[i] * (vx - self.y[i] * w) + self.hd[i] * wheels[i];
+        }
+        out
+    }
+
+    /// W^-1 r.
+    fn solve(&self, r: &[f64; 7]) -> [f64; 7] {
+        let g = ROS34PW2_GAMMA;
+        let [r0, r1, r2, r_w @ ..] = *r;
+        // E r_w, then the body's S x_b = r_b + gamma h B E r_w
+        let q: [f64; 4] = std::array::from_fn(|i| self.e[i] * r_w[i]);
+        let rhs = nalgebra::Vector3::new(
+            r0 + g * dot(&self.hb_v, &q),
+            r1,
+            r2 - g * dot(&self.hb_w, &q),
+        );
+        let x_b = self.s_inv * rhs;
+        let (vx, vy, w) = (x_b.x, x_b.y, x_b.z);
+        let mut x = [vx, vy, w, 0.0, 0.0, 0.0, 0.0];
+        for i in 0..4 {
+            // x_w = E (r_w + gamma h C x_b)
+            x[3 + i] = q[i] + self.e[i] * g * self.hc[i] * (vx - self.y[i] * w);
+        }
+        x
+    }
+}
+
+fn dot<const K: usize>(a: &[f64; K], b: &[f64; K]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
 /// One ROS34PW2 step of the `full` plant from `s` (Rang and Angermann, BIT 45, 2005): a
 /// 4-stage Rosenbrock-W method, third order whatever its Jacobian J, L-stable and stiffly
-/// accurate. J is the wheels' spin stiffness alone (diagonal, from the step's start), so that
-/// W = I - gamma h J is inverted per component:
+/// accurate. J is the velocities' [`Jacobian`] at the step's start, so that
+/// W = I - gamma h J is the linearised step of the tyres' stiff modes, the wheels' spin and
+/// the body's sliding alike:
 ///   W k_i = h f(t + c_i h, y + sum_j a_ij k_j) + h J sum_j g_ij k_j,  y+ = y + sum_i b_i k_i.
 /// The torques depend on time (the drives' lag), taken at each stage's c_i with no df/dt
-/// term: a W-method keeps its order with any J, here one without the time column. What J
-/// leaves out of the slip mode (the body's share, up to 7 %, and the friction circle) keeps
-/// |R(z)| under 0.13 for every step (the scalar test y' = 1.07 J y); with J = 0 (the body's
-/// own tyre modes, under 700 1/s) the method is stable to h |z| = 2. A J from the step's
-/// start misses a tyre that leaves or enters its linear range within the step: the embedded
-/// estimate flags that step, and [`ros34pw2_halving`] takes it in halves.
+/// term: a W-method keeps its order with any J, here one without the time column, the
+/// friction circle and the drives' speed response. A J from the step's start misses a tyre
+/// that leaves or enters its linear range within the step: the embedded estimate flags that
+/// step, and [`ros34pw2_halving`] takes it in halves.
 /// Returns the next state and the largest difference between it and the embedded
 /// second-order solution, as a speed (m/s): of a wheel's rim, of the COM, or of the body at
 /// a wheel's distance.
@@ -508,23 +657,21 @@ fn ros34pw2(forcing: &Forcing, s: &PlantState, h: f64) -> (PlantState, f64) {
     let rot_0 = s.theta.sin_cos();
     let f = |t: f64, s: &PlantState, rot| full_derivative(c, s, rot, &tau(t, &s.omega), dist);
     let y0 = pack(s);
-    let (f0, spin) = f(0.0, s, rot_0);
-    // h J and W^-1 per wheel: J is zero but on the four wheel speeds (pack's 6..10)
-    let hj = spin.map(|j| h * j);
-    let w_inv = hj.map(|hj| 1.0 / (1.0 - ROS34PW2_GAMMA * hj));
+    let (f0, slopes) = f(0.0, s, rot_0);
+    let w = WSolve::new(c, s, &slopes, h);
     let times = stage_times(h);
     let mut k = [[0.0; N]; 4];
-    stage_k::<0>(&mut k, &pack(&f0), h, &hj, &w_inv);
+    stage_k::<0>(&mut k, &pack(&f0), h, &w);
     // f at stage i's time, state and heading
     let f_at = |i: usize, (y, turn): ([f64; N], f64)| {
         pack(&f(times[i], &unpack(&y), turned(s.theta, rot_0, turn)).0)
     };
     let f1 = f_at(1, stage_input::<1>(&y0, &k));
-    stage_k::<1>(&mut k, &f1, h, &hj, &w_inv);
+    stage_k::<1>(&mut k, &f1, h, &w);
     let f2 = f_at(2, stage_input::<2>(&y0, &k));
-    stage_k::<2>(&mut k, &f2, h, &hj, &w_inv);
+    stage_k::<2>(&mut k, &f2, h, &w);
     let f3 = f_at(3, stage_input::<3>(&y0, &k));
-    stage_k::<3>(&mut k, &f3, h, &hj, &w_inv);
+    stage_k::<3>(&mut k, &f3, h, &w);
     let mut y = y0;
     let mut e = [0.0; N];
     for i in 0..4 {
@@ -554,29 +701,26 @@ fn stage_input<const I: usize>(y0: &[f64; N], k: &[[f64; N]; 4]) -> ([f64; N], f
     (y, turn)
 }
 
-/// Stage `I`'s k_I = h f_I, then W^-1 (k_I + h J sum_j g_Ij k_j) on the wheel speeds.
-fn stage_k<const I: usize>(
-    k: &mut [[f64; N]; 4],
-    fi: &[f64; N],
-    h: f64,
-    hj: &[f64; 4],
-    w_inv: &[f64; 4],
-) {
+/// Stage `I`'s k_I = h f_I, then W^-1 (k_I + h J sum_j g_Ij k_j) on the velocities.
+fn stage_k<const I: usize>(k: &mut [[f64; N]; 4], fi: &[f64; N], h: f64, w: &WSolve) {
     for n in 0..N {
         k[I][n] = h * fi[n];
     }
-    // J and W^-1 act on the wheel speeds only
-    for w in 0..4 {
-        let n = 6 + w;
-        let g: f64 = (0..I).map(|j| ROS34PW2_G[I][j] * k[j][n]).sum();
-        k[I][n] = w_inv[w] * (k[I][n] + hj[w] * g);
+    let mut r: [f64; 7] = std::array::from_fn(|v| k[I][VEL.start + v]);
+    if I > 0 {
+        let g: [f64; 7] =
+            std::array::from_fn(|v| (0..I).map(|j| ROS34PW2_G[I][j] * k[j][VEL.start + v]).sum());
+        for (r, hjg) in r.iter_mut().zip(w.hj_times(&g)) {
+            *r += hjg;
+        }
     }
+    k[I][VEL].copy_from_slice(&w.solve(&r));
 }
 
 /// Largest difference between a ROS34PW2 step and its embedded second-order solution, as a
 /// speed, before the step is taken as two halves, m/s.
 pub const HALVING_TOLERANCE_MPS: f64 = 1e-3;
-/// Most halvings of a plant step (to 1/64 of it: 8 us of the default 0.5 ms).
+/// Most halvings of a plant step (to 1/64 of it: 16 us of the default 1 ms).
 const MAX_HALVINGS: u32 = 6;
 
 /// Longest RK4 substep of the `reduced` plant, s: its Coulomb sign, smoothed over 1 mm/s,
@@ -746,30 +890,37 @@ mod tests {
         p.tyre.v_slip_x_mps = 0.03;
         let truth = hard_start(p, Method::Rk4, 200_000);
         let e = [200, 2_000, 20_000].map(|n| worst_difference(&hard_start(p, ROS, n), &truth));
-        // worst state error (rad/s of a wheel): 0.14 at 1 ms, 0.0014 at 100 us, 3.5e-7 at
-        // 10 us (third order: 1,000 per decade)
-        assert!(e[0] < 0.25 && e[2] < 1e-5, "{e:?}");
+        // worst state error (rad/s of a wheel): 5.3e-5 at 1 ms, 1.7e-7 at 100 us, 2.4e-10 at
+        // 10 us (third order: 1,000 per decade, the coarse step short of it)
+        assert!(e[0] < 1e-3 && e[2] < 1e-5, "{e:?}");
         assert!(e[1] / e[2] > 300.0, "{e:?}");
     }
 
     #[test]
-    fn at_p_10_ros34pw2_at_1_ms_stays_near_the_fine_solution_with_its_halvings() {
-        // the slip mode is 260,000 1/s: RK4 at 1 ms is far outside its stability region; one
-        // linearly implicit step whose J, taken at its start, misses the tyre leaving its
-        // linear range sets the wheel spinning at +-30 rad/s; the halvings catch those steps
+    fn at_p_10_ros34pw2_at_1_ms_stays_near_the_fine_solution() {
+        // the slip mode is 260,000 1/s: RK4 at 1 ms is far outside its stability region; the
+        // linearly implicit step, whose J holds the body's sliding as well as the wheels' spin,
+        // is not (a J of the spin alone set the wheels spinning at +-30 rad/s here, unless the
+        // step was halved)
         let p = params(10.0);
         let truth = hard_start(p, Method::Rk4, 400_000);
         let worst = |m| worst_difference(&hard_start(p, m, 200), &truth);
-        let (ros, single, rk4) = (
-            worst(ROS),
-            worst(Method::Ros34pw2 { halvings: 0 }),
-            worst(Method::Rk4),
-        );
-        // rad/s of a wheel: 0.07 (14 mm/s at its rim) against 30 and 48
-        assert!(
-            ros < 0.1 && single > 10.0 * ros && rk4 > 10.0 * ros,
-            "{ros} {single} {rk4}"
-        );
+        let (ros, rk4) = (worst(ROS), worst(Method::Rk4));
+        // rad/s of a wheel: 2e-6 against 48
+        assert!(ros < 1e-4 && rk4 > 10.0, "{ros} {rk4}");
+    }
+
+    #[test]
+    fn where_the_wheels_spin_past_the_tyres_peak_the_halvings_catch_the_steps_j_misses() {
+        // p = 0: 150 N m at the wheel against some 33 N m of grip: the tyres leave their
+        // linear range within a step, which the J from the step's start does not see; the
+        // embedded estimate flags those steps
+        let p = params(0.0);
+        let truth = hard_start(p, Method::Rk4, 400_000);
+        let worst = |m| worst_difference(&hard_start(p, m, 200), &truth);
+        let (ros, single) = (worst(ROS), worst(Method::Ros34pw2 { halvings: 0 }));
+        // rad/s of a wheel: 0.0048 (0.5 mm/s at its rim) against 0.033
+        assert!(ros < 0.01 && single > 4.0 * ros, "{ros} {single}");
     }
 
     #[test]
