@@ -246,7 +246,7 @@ fn onto_circle(fx: f64, fy: f64, limit: f64, total_sq: f64) -> (f64, f64) {
 }
 
 /// The slopes of the `full` plant's tyres at a state, the friction circle left out: what
-/// [`WSolve`] builds the velocities' Jacobian from.
+/// the integrator builds the velocities' Jacobian from.
 #[derive(Clone, Copy, Debug)]
 pub struct Slopes {
     /// d(F_x,i) / d(r omega_i - v_x,i): the traction's slope per wheel, N s/m.
