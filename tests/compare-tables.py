@@ -2,8 +2,8 @@
 """Compares two `hil-sim table` outputs (table.json) number by number, for a change of the
 simulator that should not change results: a number passes when it is within 2 % of the old one,
 or within the absolute floor of its unit (0.2 mm for metres, 0.001 rad, 0.001 rad/s or m/s,
-0.1 N or N m, 0.01 s, 0.5 % of the time saturated). Prints every row that moved more, and exits
-1 when any did.
+0.1 N or N m, 0.01 s, 0.5 % of the time saturated, and any change of a count of cycles). Prints
+every row that moved more, and exits 1 when any did.
 
     python3 tests/compare-tables.py OLD/table.json NEW/table.json
 """
@@ -20,6 +20,7 @@ FLOORS = [  # (suffix or name, absolute floor)
     ("chattering_index", 0.1),
     ("_s", 0.01),
     ("frac_time_saturated", 0.005),
+    ("_cycles", 0),
 ]
 
 

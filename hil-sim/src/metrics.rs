@@ -51,6 +51,12 @@ pub struct Summary {
     /// Standard deviation of v_x - v_d over the steady window, m/s: the speed ripple, which
     /// the chattering index misses when it is slower than its 50 ms low-pass.
     pub steady_v_ripple_mps: f64,
+    /// Stick-slip cycles in the steady window: the yaw rate held under [`STUCK_RADPS`] for
+    /// [`STICK_S`] or longer (friction holds the body), then past [`SLIP_RADPS`] (it lets go).
+    /// A law that reads the friction holding the robot as a disturbance builds its command up
+    /// against it until it breaks loose; the yaw ripple shows the bursts only as a larger
+    /// std. Null when the run ended before its steady window did.
+    pub steady_stick_slip_cycles: Option<u64>,
     /// Runs with a disturbance step: the time from the step until the position error stays
     /// under [`RECOVERED_M`], s; null (with the reason) if it never does, or was not under it
     /// before the step.
@@ -76,6 +82,19 @@ pub struct Summary {
 
 /// Window of the moving average in the crab-angle floor, s.
 pub const CRAB_AVERAGE_S: f64 = 1.0;
+
+/// A yaw rate under this is stuck, rad/s: the reduced plant's Coulomb sign is smoothed over
+/// 1 mm/s, and at the wheels' 0.45 m from the centre line 1 mrad/s is half of that.
+pub const STUCK_RADPS: f64 = 0.001;
+
+/// How long the yaw rate stays under [`STUCK_RADPS`] before it counts as a stick, s: a
+/// hundred ticks, not the instant of a zero crossing (a ripple of 5 mrad/s at 2 Hz is under
+/// it for 0.03 ms of each half period).
+pub const STICK_S: f64 = 0.1;
+
+/// A yaw rate past this after a stick is a slip, rad/s: twice issue 14's 5 mrad/s bound on
+/// the yaw ripple.
+pub const SLIP_RADPS: f64 = 0.01;
 
 /// Slowest forward speed at which a row's drift angle atan2(v_y - d w, v_x) counts, m/s: a
 /// standing robot's angle is the angle of its noise (3 rad seen after an emergency stop).
@@ -153,7 +172,7 @@ pub struct RunSetup {
 
 /// The metrics over the steady window: NaN (null in summary.json) when the run did not reach
 /// the end of it, with the reason in `null_reasons`.
-pub const STEADY_METRICS: [&str; 7] = [
+pub const STEADY_METRICS: [&str; 8] = [
     "steady_rms_pos_err_m",
     "steady_rms_heading_err_rad",
     "chattering_index",
@@ -161,7 +180,46 @@ pub const STEADY_METRICS: [&str; 7] = [
     "steady_yaw_ripple_radps",
     "steady_v_ripple_mps",
     "steady_crab_floor_rad",
+    "steady_stick_slip_cycles",
 ];
+
+/// The stick-slip count of [`Summary::steady_stick_slip_cycles`], a tick at a time.
+#[derive(Clone, Copy, Debug)]
+struct StickSlip {
+    /// Ticks in a row the yaw rate has been under [`STUCK_RADPS`], and the ticks that make
+    /// [`STICK_S`].
+    stuck_ticks: u64,
+    stick_ticks: u64,
+    /// A stick came since the last slip.
+    stuck: bool,
+    cycles: u64,
+}
+
+impl StickSlip {
+    fn new(control_rate_hz: f64) -> Self {
+        Self {
+            stuck_ticks: 0,
+            stick_ticks: ((STICK_S * control_rate_hz).round() as u64).max(1),
+            stuck: false,
+            cycles: 0,
+        }
+    }
+
+    /// One tick at yaw rate `w`, rad/s.
+    fn push(&mut self, w: f64) {
+        let w = w.abs();
+        if w < STUCK_RADPS {
+            self.stuck_ticks += 1;
+            self.stuck |= self.stuck_ticks >= self.stick_ticks;
+        } else {
+            self.stuck_ticks = 0;
+            if self.stuck && w > SLIP_RADPS {
+                self.cycles += 1;
+                self.stuck = false;
+            }
+        }
+    }
+}
 
 /// The summary of logged rows, all in memory (see [`Tally`] for a run's rows as they come).
 pub fn summarize(setup: &RunSetup, rows: &[Row]) -> Summary {
@@ -225,6 +283,7 @@ pub struct Tally {
     crab_sq: f64,
     crab_n: u64,
     max_slip: f64,
+    stick_slip: StickSlip,
     step_errors: u64,
     last_t: f64,
 }
@@ -233,6 +292,7 @@ impl Tally {
     /// For a run of `expected` rows (ticks).
     pub fn new(setup: RunSetup, expected: u64) -> Self {
         let crab_len = ((CRAB_AVERAGE_S * setup.info.control_rate_hz).round() as usize).max(1);
+        let stick_slip = StickSlip::new(setup.info.control_rate_hz);
         Self {
             dt: (1.0 / setup.info.control_rate_hz) as f32,
             setup,
@@ -260,6 +320,7 @@ impl Tally {
             crab_sq: 0.0,
             crab_n: 0,
             max_slip: 0.0,
+            stick_slip,
             step_errors: 0,
             last_t: f64::NAN,
         }
@@ -323,6 +384,7 @@ impl Tally {
             self.hp_sum += hp;
             self.lateral_sum += lateral;
             self.ripple.push(r.truth.w - r.reference.w_d as f64);
+            self.stick_slip.push(r.truth.w);
             self.v_ripple.push(r.truth.vx - r.reference.v_d as f64);
             if moving {
                 let avg = self.crab_sum / self.crab_window.len() as f64;
@@ -416,6 +478,7 @@ impl Tally {
             steady_mean_cog_lateral_speed_mps: steady(self.lateral_sum / n_steady),
             steady_yaw_ripple_radps: steady(self.ripple.std_dev()),
             steady_v_ripple_mps: steady(self.v_ripple.std_dev()),
+            steady_stick_slip_cycles: complete.then_some(self.stick_slip.cycles),
             recovery_s,
             steady_crab_floor_rad: if self.crab_n > 0 {
                 steady((self.crab_sq / self.crab_n as f64).sqrt())
@@ -470,6 +533,50 @@ mod tests {
         // without the wobble's average it would be the RMS of the angle, about 0.15
         let still = summarize(&sc.setup(), &rows(wobble, |_| 0.0));
         assert!(still.steady_crab_floor_rad < 1e-3, "{still:?}");
+    }
+
+    #[test]
+    fn stick_slip_counts_a_yaw_rate_that_sticks_then_breaks_loose_and_not_a_ripple() {
+        let sc = Scenario::preset("line").unwrap();
+        let cycles = |w: &dyn Fn(usize) -> f64| {
+            summarize(&sc.setup(), &rows(|_| 0.0, w)).steady_stick_slip_cycles
+        };
+        // stuck for 0.5 s, then a 0.3 s burst to 0.3 rad/s, every 0.8 s: the steady window
+        // (the last 2.5 s, rows 7,500-9,999) holds bursts starting at rows 7,700, 8,500 and
+        // 9,300
+        let stick_slip = |k: usize| {
+            let phase = k % 800;
+            if phase < 500 {
+                0.0
+            } else {
+                0.3 * (std::f64::consts::PI * (phase - 500) as f64 / 300.0).sin()
+            }
+        };
+        assert_eq!(cycles(&stick_slip), Some(3));
+        // a stick as short as 50 ms before each burst is a zero crossing, not a stick
+        let brief = |k: usize| match k % 800 {
+            0..50 => 0.0,
+            phase @ 50..350 => 0.3 * (std::f64::consts::PI * (phase - 50) as f64 / 300.0).sin(),
+            _ => 0.05,
+        };
+        assert_eq!(cycles(&brief), Some(0));
+        // a 5 mrad/s ripple at 2 Hz crosses zero, never sticks; a robot that never turns
+        // never slips
+        let ripple = |k: usize| 0.005 * (4.0 * std::f64::consts::PI * k as f64 / 1000.0).sin();
+        assert_eq!(cycles(&ripple), Some(0));
+        assert_eq!(cycles(&|_| 0.0), Some(0));
+        // a run that ends before its steady window does has no count, and says why
+        let mut short = rows(|_| 0.0, stick_slip);
+        short.truncate(5_000);
+        let mut setup = sc.setup();
+        setup.info.duration_s = 10.0;
+        let mut tally = Tally::new(setup, 10_000);
+        for r in &short {
+            tally.push(r);
+        }
+        let s = tally.finish();
+        assert_eq!(s.steady_stick_slip_cycles, None);
+        assert!(s.null_reasons.contains_key("steady_stick_slip_cycles"));
     }
 
     #[test]

@@ -70,6 +70,30 @@ fn the_table_covers_every_preset_and_smc_is_robust_where_ctm_is_not() {
         ctm.steady_rms_pos_err_m > 3.0 * orig.steady_rms_pos_err_m,
         "{ctm:?} vs {orig:?}"
     );
+    // issue 14 asks the table to say so where an observer turns stiction into stick-slip:
+    // the reduced plant's line counts the continuous laws' cycles (w held at 0, then bursts)
+    // and none of vfo-pid-smc's, which holds w at 0; the full plant's tyres creep instead of
+    // sticking, and no row of it counts one
+    let reduced_line = |c: &str| {
+        row(
+            &rows,
+            "line",
+            c,
+            (0.875, Case::Nominal, PlantModel::Reduced),
+        )
+        .steady_stick_slip_cycles
+    };
+    for law in ["vfo-sta", "vfo-eso"] {
+        assert!(
+            reduced_line(law) >= Some(1),
+            "{law}: {:?}",
+            reduced_line(law)
+        );
+    }
+    assert_eq!(reduced_line("vfo-pid-smc"), Some(0));
+    for r in rows.iter().filter(|r| r.run.plant == PlantModel::Full) {
+        assert_eq!(r.steady_stick_slip_cycles, Some(0), "{r:?}");
+    }
     // issue 14: the continuous laws against the paper's SMC, in the same table. vfo-eso, the
     // better law, misses one bound: it turns the reduced plant's stiction on the line into a
     // stick-slip cycle, as vfo-sta does. vfo-sta also misses the heading bound on the
