@@ -93,6 +93,7 @@ impl<'s> Rig<'s> {
     /// The rig of a scenario; its rows and frames are kept as `keep` says.
     pub fn new(sc: &'s Scenario, keep: &Keep) -> Result<Self, ScenarioError> {
         sc.validate()?;
+        sc.check_schedule_fits_the_bus()?;
         let f = &sc.faults;
         let period = 1.0 / sc.control_rate_hz;
         let mut drives = [Drive::Fl, Drive::Rl, Drive::Fr, Drive::Rr]

@@ -499,6 +499,61 @@ impl Scenario {
         Self::from_toml(&text, default_preset).map_err(|e| ScenarioError(format!("{shown}: {e}")))
     }
 
+    /// For a run on a bus (in-process or SocketCAN; `direct` has none): the drive profile's
+    /// frame schedule at `control_rate_hz` must fit `bus.bitrate_bps` in the worst case (every
+    /// frame at its longest, bit-stuffed; can-protocol's load tables). Over it, frames wait
+    /// every period and the run cannot start or stops: at 500 kbit/s and 1 kHz the native
+    /// controller never leaves WaitForNodes and CiA 402's drives stop with a heartbeat EMCY.
+    /// The bits a second it needs are the load at 1 bit/s.
+    pub fn check_schedule_fits_the_bus(&self) -> Result<(), ScenarioError> {
+        use can_protocol::bus_load;
+        use can_protocol::canopen::layout::{self, Bus};
+        let (rate, bitrate) = (self.control_rate_hz as f32, self.bus.bitrate_bps as f32);
+        let (schedule, needed_bps, hint) = match self.drive_profile {
+            crate::nodes::DriveProfileKind::Native => (
+                "the native schedule",
+                bus_load::load(rate, 1.0),
+                format!(
+                    "lower control_rate_hz to at most {:.0}",
+                    bus_load::max_control_rate(bitrate, 1.0).floor()
+                ),
+            ),
+            crate::nodes::DriveProfileKind::Cia402 => {
+                let (bus, bps) = Bus::ALL
+                    .map(|b| (b, layout::load(b, rate, 1.0)))
+                    .into_iter()
+                    .fold((Bus::Fdcan1, 0.0), |m, b| if b.1 > m.1 { b } else { m });
+                (
+                    match bus {
+                        Bus::Fdcan1 => "the CiA 402 schedule on FDCAN1",
+                        Bus::Fdcan2 => "the CiA 402 schedule on FDCAN2",
+                    },
+                    bps,
+                    "lower control_rate_hz".to_string(),
+                )
+            }
+        };
+        if needed_bps <= bitrate {
+            return Ok(());
+        }
+        // classic CAN, as bounds.rs has it
+        let remedy = if needed_bps <= 1e6 {
+            format!(
+                "raise bus.bitrate_bps to at least {:.0}, or {hint}",
+                needed_bps.ceil()
+            )
+        } else {
+            format!("more than classic CAN's 1 Mbit/s carries; {hint}")
+        };
+        err(format!(
+            "bus.bitrate_bps = {}: {schedule} at control_rate_hz = {} needs {:.0} bit/s in the worst case ({:.0} % of it): {remedy}",
+            self.bus.bitrate_bps,
+            self.control_rate_hz,
+            needed_bps,
+            100.0 * needed_bps / bitrate,
+        ))
+    }
+
     /// The simulated world of this scenario.
     pub fn physics(&self) -> Physics {
         Physics {
@@ -999,5 +1054,34 @@ mod tests {
                 "`{text}` gave `{e}`, which does not name `{needle}`"
             );
         }
+    }
+
+    #[test]
+    fn a_bus_run_needs_its_schedule_to_fit_the_bus_and_a_direct_run_does_not() {
+        let sc = |text: &str| Scenario::from_toml(text, "paper-circle").unwrap();
+        // the paper's 1 kHz on 1 Mbit/s fits both profiles (59 % and 55 % worst case)
+        assert!(sc("").check_schedule_fits_the_bus().is_ok());
+        assert!(sc("drive_profile = \"cia402\"\n")
+            .check_schedule_fits_the_bus()
+            .is_ok());
+        let refused = |text: &str| {
+            let s = sc(text);
+            s.check_schedule_fits_the_bus().unwrap_err().to_string()
+        };
+        let e = refused("[bus]\nbitrate_bps = 500000\n");
+        assert!(
+            e.contains("bus.bitrate_bps = 500000: the native schedule")
+                && e.contains("(118 % of it)")
+                && e.contains("control_rate_hz to at most 840"),
+            "{e}"
+        );
+        let e = refused("drive_profile = \"cia402\"\n[bus]\nbitrate_bps = 500000\n");
+        assert!(e.contains("the CiA 402 schedule on FDCAN1"), "{e}");
+        let e = refused("control_rate_hz = 2000\n");
+        assert!(e.contains("more than classic CAN's 1 Mbit/s"), "{e}");
+        // the direct transport has no bus: 2 kHz runs there
+        let fast = sc("control_rate_hz = 2000\nduration_s = 1\n");
+        let run = crate::transport::direct::simulate(&fast, |_| {}).unwrap();
+        assert_eq!(run.rows.len(), 2000);
     }
 }

@@ -74,6 +74,8 @@ const CASES: &[Case] = &[
     ("[bus]\ndrive_watchdog_s = 1e-9\n", RUN, "bus.drive_watchdog_s"),
     ("control_rate_hz = 100\n", RUN, "bus.drive_watchdog_s"),
     ("[bus]\nbitrate_bps = 100000\n", RUN, "bus.bitrate_bps"),
+    ("[bus]\nbitrate_bps = 500000\n", RUN, "bus.bitrate_bps = 500000: the native schedule"),
+    ("drive_profile = \"cia402\"\n[bus]\nbitrate_bps = 500000\n", RUN, "the CiA 402 schedule on FDCAN1"),
     ("[bus]\npose_rate_hz = 2000\n", RUN, "bus.pose_rate_hz"),
     ("[faults.babbler]\nid = 1\nrate_hz = 1e6\nstart_s = 1\nend_s = 2\n", RUN, "faults.babbler.rate_hz"),
     ("[faults.babbler]\nid = 1\nrate_hz = 100\nstart_s = 5\nend_s = 2\n", RUN, "faults.babbler.start_s"),
