@@ -76,6 +76,8 @@ const CASES: &[Case] = &[
     ("[bus]\nbitrate_bps = 100000\n", RUN, "bus.bitrate_bps"),
     ("[bus]\nbitrate_bps = 500000\n", RUN, "bus.bitrate_bps = 500000: the native schedule"),
     ("drive_profile = \"cia402\"\n[bus]\nbitrate_bps = 500000\n", RUN, "the CiA 402 schedule on FDCAN1"),
+    // fits on average, not in the periods where the 10 and 100 Hz frames join: never starts
+    ("[bus]\nbitrate_bps = 600000\n", RUN, "the bus was full at bus.bitrate_bps = 600000"),
     ("[bus]\npose_rate_hz = 2000\n", RUN, "bus.pose_rate_hz"),
     ("[faults.babbler]\nid = 1\nrate_hz = 1e6\nstart_s = 1\nend_s = 2\n", RUN, "faults.babbler.rate_hz"),
     ("[faults.babbler]\nid = 1\nrate_hz = 100\nstart_s = 5\nend_s = 2\n", RUN, "faults.babbler.start_s"),

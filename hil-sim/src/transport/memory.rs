@@ -284,7 +284,10 @@ pub fn simulate_bus_with(
         .collect();
     let mut babbling = false;
     let mut sent = vec![];
-    while !rig.done()? {
+    while !rig
+        .done()
+        .map_err(|e| full_bus_said(e, &buses, sc.bus.bitrate_bps))?
+    {
         let t_sim = rig.t_sim();
         rig.send(&mut sent);
         for &(b, fr) in &sent {
@@ -363,6 +366,20 @@ pub fn simulate_bus_with(
         clock: pacing,
         overruns,
     })
+}
+
+/// A run that ends in an error (tracking never started) on a bus that was full at times says
+/// so: frames that waited a period are the likely cause (a bit rate the schedule fits on
+/// average but not in the periods where the 10 and 100 Hz frames join the cyclic ones).
+fn full_bus_said(e: ScenarioError, buses: &[MemoryBus], bitrate_bps: f64) -> ScenarioError {
+    let delayed: u64 = buses.iter().map(|b| b.counts.delayed).sum();
+    if delayed == 0 {
+        return e;
+    }
+    ScenarioError(format!(
+        "{}; the bus was full at bus.bitrate_bps = {bitrate_bps}: {delayed} frames waited a control period",
+        e.0
+    ))
 }
 
 /// The frames on the wire of every bus up to `until`: to the bus log, to the application (not
