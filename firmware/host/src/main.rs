@@ -52,10 +52,11 @@ struct Args {
     #[arg(long, allow_negative_numbers = true, default_value_t = 1.0)]
     report_every: f64,
     /// realtime: tick on the wall clock (default); lockstep: tick when the period's feedback
-    /// of all four drives has arrived (a native feedback frame, a CiA 402 TPDO1), or 20 ms
-    /// after the period's first frame (a drive may be silent); after a period without all
-    /// four (CiA 402 drives before their start, or stopped, send none), 2 ms after the last
-    /// frame. For a simulator slower than real time (`hil-sim --can IFACE --clock lockstep`).
+    /// of every drive heard in the last three periods has arrived (a native feedback frame, a
+    /// CiA 402 TPDO1), or 20 ms after the period's first frame (a drive may have gone
+    /// silent); while no drive is heard (CiA 402 drives before their start, or stopped, send
+    /// none), 2 ms after the last frame. For a simulator slower than real time (`hil-sim
+    /// --can IFACE --clock lockstep`).
     #[arg(long, default_value = "realtime", value_parser = ["realtime", "lockstep"])]
     clock: String,
     /// Also write the final counts as JSON to this file.
@@ -68,15 +69,16 @@ const LOCKSTEP_WINDOW: Duration = Duration::from_millis(20);
 /// In lockstep, the longest wait for any feedback before ticking anyway (the safety rules
 /// then count the missing periods).
 const LOCKSTEP_IDLE: Duration = Duration::from_millis(200);
-/// In lockstep, once this many periods in a row lacked a drive's feedback (a drive is silent
-/// for good), the periods end at a quiet of [`LOCKSTEP_QUIET`] instead of the window. One
-/// period alone does not: a simulator starved of its CPU for a window (a loaded VM) would
-/// otherwise put the next periods on the 2 ms quiet, lose feedback in each, and stop the robot
-/// on a feedback timeout that only the host's load made (seen once, at 2x the VM's usual run
-/// time).
+/// In lockstep, a drive whose feedback this many periods in a row lacked (silent for good) is
+/// no longer waited for; the others still are. Waiting for none of them once one is silent
+/// (the 2 ms quiet instead of the window, as before) ended a period 2 ms into any silence, so
+/// a simulator starved of its CPU for some 6 ms (a loaded VM) made the firmware tick three
+/// empty periods, past its feedback timeout: in the silent-drive case that cut off the right
+/// side's last drive while braking, and the robot coasted at 0.4 m/s (seen with a build running
+/// beside the VM). One period alone does not: a late frame is not a silent drive.
 const LOCKSTEP_MISSES: u32 = 3;
-/// In lockstep, after [`LOCKSTEP_MISSES`] periods without every drive's feedback: the quiet
-/// that ends a period (the simulator's frames of a period come together).
+/// In lockstep, while no drive's feedback is expected: the quiet that ends a period (the
+/// simulator's frames of a period come together).
 const LOCKSTEP_QUIET: Duration = Duration::from_millis(2);
 
 /// The drive whose period feedback `frame` is: a native feedback frame, a CiA 402 TPDO1.
@@ -95,15 +97,15 @@ fn feedback_of(frame: &CanFrame) -> Option<Drive> {
 }
 
 /// Waits for one lockstep period's frames on every socket, giving each to the application.
-/// `expect_all`: a recent period had every drive's feedback, so this one waits for it too;
-/// else the period ends at a quiet of [`LOCKSTEP_QUIET`]. Returns whether every drive's
-/// feedback came.
+/// `expected`: the drives heard recently, whose feedback this period waits for (up to the
+/// window); with none expected the period ends at a quiet of [`LOCKSTEP_QUIET`]. Returns the
+/// drives whose feedback came.
 fn lockstep_period(
     sockets: &[CanSocket],
     app: &mut App,
     error_frames: &mut u64,
-    expect_all: bool,
-) -> std::io::Result<bool> {
+    expected: [bool; 4],
+) -> std::io::Result<[bool; 4]> {
     let begin = Instant::now();
     let mut first: Option<Instant> = None;
     let mut last = begin;
@@ -129,8 +131,10 @@ fn lockstep_period(
         if !read_any {
             let now = Instant::now();
             let all = seen.iter().all(|s| *s);
-            let done = if expect_all {
-                all || first.is_some_and(|t| now - t > LOCKSTEP_WINDOW)
+            let waited_for = expected.iter().zip(seen).all(|(e, s)| !e || s);
+            let done = if expected.iter().any(|e| *e) {
+                all || waited_for
+                    || first.is_some_and(|t| now - t > LOCKSTEP_WINDOW)
                     || now - begin > LOCKSTEP_IDLE
             } else {
                 all || now - last > LOCKSTEP_QUIET
@@ -138,7 +142,7 @@ fn lockstep_period(
             if done {
                 // Whatever else is already queued belongs to this period too.
                 drain(sockets, app, error_frames)?;
-                return Ok(all);
+                return Ok(seen);
             }
             std::thread::sleep(Duration::from_micros(20));
         }
@@ -268,8 +272,8 @@ fn run(args: &Args) -> Result<(), String> {
             .map_or(String::new(), |p| format!(", SCHED_FIFO {p}"))
     );
     let lockstep = args.clock == "lockstep";
-    // periods in a row without every drive's feedback (none yet: wait for the drives' first)
-    let mut misses = LOCKSTEP_MISSES;
+    // per drive, periods in a row without its feedback (none heard yet: wait for the first)
+    let mut misses = [LOCKSTEP_MISSES; 4];
     while !STOP.load(Ordering::Relaxed) && total_ticks.is_none_or(|n| ticks < n) {
         // Measure: every frame of the period.
         let read = if lockstep {
@@ -277,13 +281,11 @@ fn run(args: &Args) -> Result<(), String> {
                 &sockets,
                 &mut app,
                 &mut error_frames,
-                misses < LOCKSTEP_MISSES,
+                misses.map(|m| m < LOCKSTEP_MISSES),
             )
-            .map(|all| {
-                misses = if all {
-                    0
-                } else {
-                    (misses + 1).min(LOCKSTEP_MISSES)
+            .map(|seen| {
+                for (m, s) in misses.iter_mut().zip(seen) {
+                    *m = if s { 0 } else { (*m + 1).min(LOCKSTEP_MISSES) };
                 }
             })
         } else {
