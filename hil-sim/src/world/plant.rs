@@ -245,21 +245,17 @@ fn onto_circle(fx: f64, fy: f64, limit: f64, total_sq: f64) -> (f64, f64) {
     (fx * k, fy * k)
 }
 
-/// The slopes of the `full` plant's tyres at a state, the friction circle left out: what
-/// the integrator builds the velocities' Jacobian from.
+/// The `full` plant's tyres at a state: the tanh of each wheel's traction and side-force
+/// arguments ([fl, rl, fr, rr] traction, then side force) and of its rolling resistance, what
+/// the integrator builds the velocities' Jacobian from at a step's start.
 #[derive(Clone, Copy, Debug)]
-pub struct Slopes {
-    /// d(F_x,i) / d(r omega_i - v_x,i): the traction's slope per wheel, N s/m.
-    kx: [f64; 4],
-    /// -d(F_y,i) / d(v_y,i): the side force's slope per wheel, N s/m.
-    ky: [f64; 4],
-    /// d(omega_dot_i) / d(omega_i): each wheel's spin stiffness, 1/s (negative: the
-    /// traction's slope and the rolling resistance's).
-    spin: [f64; 4],
+pub struct Tyres {
+    slip: [f64; 8],
+    roll: [f64; 4],
 }
 
 /// The state derivative of the `full` plant under wheel torques `tau` (N m), with `rot` the
-/// (sin, cos) of the state's heading, and its tyres' slopes, which [`Plant::step`] takes
+/// (sin, cos) of the state's heading, and its tyres, whose slopes [`Plant::step`] takes
 /// implicitly.
 pub fn full_derivative(
     c: &FullConstants,
@@ -267,7 +263,7 @@ pub fn full_derivative(
     rot: (f64, f64),
     tau: &[f64; 4],
     dist: &Disturbance,
-) -> (PlantState, Slopes) {
+) -> (PlantState, Tyres) {
     let r = c.r;
     // per wheel: the tanh arguments of traction and side force, and of rolling resistance
     let mut args = [0.0; 8];
@@ -290,11 +286,6 @@ pub fn full_derivative(
     };
     let (mut fx_sum, mut fy_sum, mut mz) = (dist[0], dist[1], dist[2]);
     let mut omega_dot = [0.0; 4];
-    let mut slopes = Slopes {
-        kx: [0.0; 4],
-        ky: [0.0; 4],
-        spin: [0.0; 4],
-    };
     for i in 0..4 {
         let (xi, yi) = c.pos[i];
         let n = c.loads[i];
@@ -310,11 +301,6 @@ pub fn full_derivative(
         }
         let tau_roll = -c.mu_x * n * r * tr;
         omega_dot[i] = (tau[i] + tau_roll - r * fx) * c.inv_iw;
-        // tanh' = 1 - tanh^2; the spin: d/d(omega) of -r fx and of tau_roll, over i_w
-        let kx = limit * (1.0 - tx * tx) * c.inv_v_slip_x;
-        slopes.kx[i] = kx;
-        slopes.ky[i] = c.mu_y * n * (1.0 - ty * ty) * c.inv_v_slip_y[i];
-        slopes.spin[i] = -r * c.inv_iw * (r * kx + c.mu_x * n * r * (1.0 - tr * tr) * c.inv_v_roll);
         fx_sum += fx;
         fy_sum += fy;
         mz += xi * fy - yi * fx;
@@ -330,7 +316,7 @@ pub fn full_derivative(
         omega: omega_dot,
         phi: s.omega,
     };
-    (d, slopes)
+    (d, Tyres { slip, roll })
 }
 
 /// (sin, cos) of theta_0 + delta from those of theta_0: for |delta| under 0.02 rad (a
@@ -534,9 +520,22 @@ struct WSolve {
 }
 
 impl WSolve {
-    /// At state `s`, from its tyres' `slopes`, for a step of `h`.
-    fn new(c: &FullConstants, s: &PlantState, slopes: &Slopes, h: f64) -> Self {
-        let Slopes { kx, ky, spin } = *slopes;
+    /// At state `s` with its `tyres`, for a step of `h`.
+    fn new(c: &FullConstants, s: &PlantState, tyres: &Tyres, h: f64) -> Self {
+        let Tyres { slip, roll } = *tyres;
+        // tanh' = 1 - tanh^2: per wheel the traction's slope d(F_x) / d(r omega - v_x), the
+        // side force's -d(F_y) / d(v_y) (N s/m), and the spin stiffness d(omega_dot) /
+        // d(omega) (1/s: of -r F_x and of the rolling resistance, over i_w)
+        let kx: [f64; 4] = std::array::from_fn(|i| {
+            c.mu_peak * c.loads[i] * (1.0 - slip[i] * slip[i]) * c.inv_v_slip_x
+        });
+        let ky: [f64; 4] = std::array::from_fn(|i| {
+            c.mu_y * c.loads[i] * (1.0 - slip[4 + i] * slip[4 + i]) * c.inv_v_slip_y[i]
+        });
+        let spin: [f64; 4] = std::array::from_fn(|i| {
+            let (r, n, tr) = (c.r, c.loads[i], roll[i]);
+            -r * c.inv_iw * (r * kx[i] + c.mu_x * n * r * (1.0 - tr * tr) * c.inv_v_roll)
+        });
         let y = c.pos.map(|(_, y)| y);
         let (mut sum_kx, mut sum_ky, mut sum_kx_y, mut sum_ky_x, mut sum_k_rr) =
             (0.0, 0.0, 0.0, 0.0, 0.0);
@@ -570,8 +569,9 @@ impl WSolve {
             m22 += hb_w[i] * ec * y[i];
         }
         let bec = [[m00, 0.0, m02], [0.0; 3], [m20, 0.0, m22]];
+        let eye = nalgebra::Matrix3::<f64>::identity();
         let s_mat = nalgebra::Matrix3::from_fn(|r, col| {
-            f64::from(u8::from(r == col)) - g * ha[r][col] - g * g * bec[r][col]
+            eye[(r, col)] - g * ha[r][col] - g * g * bec[r][col]
         });
         // S is I plus terms of order gamma h |J| whose eigenvalues have negative real parts
         // (the tyres dissipate): singular only for a state already NaN, which then goes on
@@ -639,7 +639,7 @@ fn dot<const K: usize>(a: &[f64; K], b: &[f64; K]) -> f64 {
 
 /// One ROS34PW2 step of the `full` plant from `s` (Rang and Angermann, BIT 45, 2005): a
 /// 4-stage Rosenbrock-W method, third order whatever its Jacobian J, L-stable and stiffly
-/// accurate. J is the velocities' [`Jacobian`] at the step's start, so that
+/// accurate. J is the velocities' Jacobian at the step's start ([`WSolve`]), so that
 /// W = I - gamma h J is the linearised step of the tyres' stiff modes, the wheels' spin and
 /// the body's sliding alike:
 ///   W k_i = h f(t + c_i h, y + sum_j a_ij k_j) + h J sum_j g_ij k_j,  y+ = y + sum_i b_i k_i.
@@ -657,8 +657,8 @@ fn ros34pw2(forcing: &Forcing, s: &PlantState, h: f64) -> (PlantState, f64) {
     let rot_0 = s.theta.sin_cos();
     let f = |t: f64, s: &PlantState, rot| full_derivative(c, s, rot, &tau(t, &s.omega), dist);
     let y0 = pack(s);
-    let (f0, slopes) = f(0.0, s, rot_0);
-    let w = WSolve::new(c, s, &slopes, h);
+    let (f0, tyres) = f(0.0, s, rot_0);
+    let w = WSolve::new(c, s, &tyres, h);
     let times = stage_times(h);
     let mut k = [[0.0; N]; 4];
     stage_k::<0>(&mut k, &pack(&f0), h, &w);
