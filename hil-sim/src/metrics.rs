@@ -88,8 +88,8 @@ pub const CRAB_AVERAGE_S: f64 = 1.0;
 pub const STUCK_RADPS: f64 = 0.001;
 
 /// How long the yaw rate stays under [`STUCK_RADPS`] before it counts as a stick, s: a
-/// hundred ticks, not the instant of a zero crossing (a ripple of 5 mrad/s at 2 Hz is under
-/// it for 0.03 ms of each half period).
+/// hundred ticks, longer than a zero crossing (a ripple of 5 mrad/s at 2 Hz is under it for
+/// 32 ms at each crossing).
 pub const STICK_S: f64 = 0.1;
 
 /// A yaw rate past this after a stick is a slip, rad/s: twice issue 14's 5 mrad/s bound on

@@ -511,7 +511,7 @@ impl Scenario {
         let (rate, bitrate) = (self.control_rate_hz as f32, self.bus.bitrate_bps as f32);
         let (schedule, needed_bps, hint) = match self.drive_profile {
             crate::nodes::DriveProfileKind::Native => (
-                "the native schedule",
+                "the native schedule".to_string(),
                 bus_load::load(rate, 1.0),
                 format!(
                     "lower control_rate_hz to at most {:.0}",
@@ -522,12 +522,10 @@ impl Scenario {
                 let (bus, bps) = Bus::ALL
                     .map(|b| (b, layout::load(b, rate, 1.0)))
                     .into_iter()
-                    .fold((Bus::Fdcan1, 0.0), |m, b| if b.1 > m.1 { b } else { m });
+                    .max_by(|a, b| a.1.total_cmp(&b.1))
+                    .unwrap_or((Bus::Fdcan1, 0.0));
                 (
-                    match bus {
-                        Bus::Fdcan1 => "the CiA 402 schedule on FDCAN1",
-                        Bus::Fdcan2 => "the CiA 402 schedule on FDCAN2",
-                    },
+                    format!("the CiA 402 schedule on {}", bus.name()),
                     bps,
                     "lower control_rate_hz".to_string(),
                 )
@@ -536,8 +534,10 @@ impl Scenario {
         if needed_bps <= bitrate {
             return Ok(());
         }
-        // classic CAN, as bounds.rs has it
-        let remedy = if needed_bps <= 1e6 {
+        // within the key's range (classic CAN)?
+        let settable = crate::bounds::range_of("bus.bitrate_bps")
+            .is_some_and(|k| k.range.contains(f64::from(needed_bps)));
+        let remedy = if settable {
             format!(
                 "raise bus.bitrate_bps to at least {:.0}, or {hint}",
                 needed_bps.ceil()

@@ -133,7 +133,7 @@ fn lockstep_period(
             let all = seen.iter().all(|s| *s);
             let waited_for = expected.iter().zip(seen).all(|(e, s)| !e || s);
             let done = if expected.iter().any(|e| *e) {
-                all || waited_for
+                waited_for
                     || first.is_some_and(|t| now - t > LOCKSTEP_WINDOW)
                     || now - begin > LOCKSTEP_IDLE
             } else {
