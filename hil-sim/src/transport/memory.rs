@@ -34,11 +34,14 @@ pub enum Origin {
     Babbler,
 }
 
+#[derive(Clone, Copy)]
 struct Queued {
     /// Earliest delivery time, s.
     ready_s: f64,
     /// It lost arbitration for a whole period already (the bus was full).
     blocked: bool,
+    /// It went on the wire in the last `transmit` (and was not lost there).
+    sent: bool,
     seq: u64,
     origin: Origin,
     frame: CanFrame,
@@ -51,9 +54,8 @@ pub struct MemoryBus {
     babbler: Option<Babbler>,
     babble_due: f64,
     queue: Vec<Queued>,
-    /// Scratch of `transmit`: the frames ready, and those it puts on the wire.
+    /// The frames ready in the last `transmit`: those marked sent went on the wire.
     ready: Vec<Queued>,
-    out: Vec<(Origin, CanFrame)>,
     /// Bits left in the current control period, before the frames of `unsettled`.
     budget_bits: f64,
     /// Frames on the wire this period whose exact length is not known yet: while their worst
@@ -78,7 +80,6 @@ impl MemoryBus {
             babble_due: 0.0,
             queue: vec![],
             ready: vec![],
-            out: vec![],
             budget_bits: 0.0,
             unsettled: vec![],
             unsettled_worst_bits: 0.0,
@@ -109,6 +110,7 @@ impl MemoryBus {
         let q = Queued {
             ready_s: t + f.latency_s + jitter,
             blocked: false,
+            sent: false,
             seq: self.seq,
             origin,
             frame,
@@ -135,6 +137,7 @@ impl MemoryBus {
             self.queue.push(Queued {
                 ready_s,
                 blocked,
+                sent: false,
                 seq,
                 origin,
                 frame,
@@ -155,14 +158,24 @@ impl MemoryBus {
     /// The frames that go on the wire up to time `until`, in order: those ready by then, by ID
     /// (lowest first, then first come), while the period's bits last. The rest wait for the
     /// next period. Each frame on the wire may still be lost or corrupted on its way. (The
-    /// queues are the bus's own, reused from call to call: two calls a control period.)
-    pub fn transmit(&mut self, until: f64) -> &[(Origin, CanFrame)] {
+    /// queues are the bus's own, reused from call to call: two calls a control period. The
+    /// frames are read where they lie in `ready`: copied once more into a list of their own,
+    /// the copies stalled on the stores that had just written them.)
+    pub fn transmit(&mut self, until: f64) -> impl Iterator<Item = (Origin, &CanFrame)> {
         let mut ready = std::mem::take(&mut self.ready);
         ready.clear();
-        ready.extend(self.queue.extract_if(.., |q| q.ready_s <= until + 1e-12));
-        ready.sort_by_key(|q| (raw_id(&q.frame), q.seq));
-        self.out.clear();
-        for q in ready.drain(..) {
+        // (copied element by element: moved out through `extract_if`'s Option, they stalled
+        // the same way, a fifth of `deliver`'s time)
+        self.queue.retain(|q| {
+            let due = q.ready_s <= until + 1e-12;
+            if due {
+                ready.push(*q);
+            }
+            !due
+        });
+        // (an ID with its sequence number is unique: an unstable sort gives the one order)
+        ready.sort_unstable_by_key(|q| (raw_id(&q.frame), q.seq));
+        for q in &mut ready {
             let worst = f64::from(worst_case_bits(q.frame.data().len(), q.frame.is_extended()));
             if worst <= self.budget_bits - self.unsettled_worst_bits {
                 self.unsettled.push(q.frame);
@@ -175,7 +188,10 @@ impl MemoryBus {
                     // Arbitration is lost for the rest of the period: nothing smaller jumps
                     // ahead.
                     self.budget_bits = 0.0;
-                    self.queue.push(Queued { blocked: true, ..q });
+                    self.queue.push(Queued {
+                        blocked: true,
+                        ..*q
+                    });
                     continue;
                 }
                 self.budget_bits -= bits;
@@ -184,26 +200,30 @@ impl MemoryBus {
                 self.counts.dropped += 1;
                 continue;
             }
-            let mut frame = q.frame;
             if self.rng.uniform() < self.faults.corrupt_rate {
-                frame = flip_bit(&frame, &mut self.rng);
+                q.frame = flip_bit(&q.frame, &mut self.rng);
                 self.counts.corrupted += 1;
                 // A flipped bit stands for one that CAN's own CRC-15 missed, which can-protocol's
                 // end-to-end CRC catches. CANopen frames (NMT on 0x000, 0x080 and up) have no
                 // such CRC: for them the model is what CAN does, the frame destroyed by an error
                 // frame (a loss here; the protocols ride through a lost frame).
-                if self.canopen && (frame.raw_id() == 0 || frame.raw_id() >= 0x080) {
+                if self.canopen && (q.frame.raw_id() == 0 || q.frame.raw_id() >= 0x080) {
                     continue;
                 }
             }
+            q.sent = true;
             self.counts.sent += 1;
-            self.out.push((q.origin, frame));
         }
         self.ready = ready;
         self.queue.sort_by_key(|q| q.seq);
-        self.queue
-            .retain(|q| q.origin != Origin::Babbler || q.ready_s > until);
-        &self.out
+        if self.babbler.is_some() {
+            self.queue
+                .retain(|q| q.origin != Origin::Babbler || q.ready_s > until);
+        }
+        self.ready
+            .iter()
+            .filter(|q| q.sent)
+            .map(|q| (q.origin, &q.frame))
     }
 
     /// Takes the exact bits of the unsettled frames off the period's budget.
@@ -387,12 +407,12 @@ fn full_bus_said(e: ScenarioError, buses: &[MemoryBus], bitrate_bps: f64) -> Sce
 fn deliver(buses: &mut [MemoryBus], rig: &mut Rig, app: &mut App, until: f64) {
     let us = (until * 1e6).round() as u64;
     for (bus, (b, iface)) in buses.iter_mut().zip(Bus::ALL.into_iter().zip(IFACES)) {
-        for &(origin, fr) in bus.transmit(until) {
-            rig.log_frame(us, iface, &fr);
+        for (origin, fr) in bus.transmit(until) {
+            rig.log_frame(us, iface, fr);
             if origin != Origin::Controller {
-                app.on_frame(&fr);
+                app.on_frame(fr);
             }
-            rig.receive(b, &fr);
+            rig.receive(b, fr);
         }
     }
 }
@@ -435,11 +455,11 @@ mod tests {
             for f in &early {
                 bus.send(t, Origin::Simulator, *f);
             }
-            let mut sent: Vec<CanFrame> = bus.transmit(t).iter().map(|(_, f)| *f).collect();
+            let mut sent: Vec<CanFrame> = bus.transmit(t).map(|(_, f)| *f).collect();
             for f in &late {
                 bus.send(t, Origin::Controller, *f);
             }
-            sent.extend(bus.transmit(t + period / 2.0).iter().map(|(_, f)| *f));
+            sent.extend(bus.transmit(t + period / 2.0).map(|(_, f)| *f));
             let used: u32 = sent.iter().map(frame_bits).sum();
             assert!(
                 f64::from(used) <= bitrate * period,
