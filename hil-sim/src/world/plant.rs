@@ -131,58 +131,42 @@ fn unpack(v: &[f64; N]) -> PlantState {
     }
 }
 
-/// tanh of every element, each from one exponential, 1 - 2 / (e^2x + 1), written without
-/// branches so that the compiler runs the elements two at a time (SSE2): within a few ulp of
-/// 1 of the true value, NaN stays NaN, and exactly +-1 past |x| = 19.1 (clamped there, where
-/// the formula already rounds to +-1; the rolling resistance's tanh(r omega / 0.01 m/s) is
-/// there whenever the wheel turns). Its relative error near 0 is larger, but every force here
-/// is mu N tanh(.), so what counts is the absolute error: under 5e-16 of mu N.
+/// tanh of every element, each from e^2x = 2^k P(r) / P(-r): y = 2x = k ln 2 + r with
+/// |r| <= ln 2 / 2, and P the [6/6] Padé approximant of e^r (its error there is under 2e-19),
+/// split into its even and odd parts P = E + O. With a = 2^k put into the exponent bits,
+/// tanh x = ((a - 1) E + (a + 1) O) / ((a + 1) E + (a - 1) O): one division and a chain of
+/// five products (the derivative waits on the chain's length; a Taylor series of e^r to the
+/// same accuracy is 13 dependent steps), without branches, so that the compiler runs the
+/// elements two at a time (SSE2). Within a few ulp of libm's tanh, relative near 0 (there a = 1 and it is O / E)
+/// and absolute elsewhere; NaN stays NaN; exactly +-1 past |x| = 19.1, clamped there (a - 1
+/// and a + 1 round to a: the rolling resistance's tanh(r omega / 0.01 m/s) is there whenever
+/// the wheel turns).
 fn tanh_all<const K: usize>(x: [f64; K]) -> [f64; K] {
+    // 1.5 * 2^52: adding it rounds to an integer, which then sits in the low mantissa bits
+    const SHIFTER: f64 = 6_755_399_441_055_744.0;
+    // ln 2 in two parts, the first with its low bits zero, so that k ln2_hi is exact
+    const LN2_HI: f64 = 6.931_471_803_691_238e-1;
+    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
     let mut out = [0.0; K];
     for (o, &x) in out.iter_mut().zip(&x) {
         // clamp passes NaN through
-        *o = 1.0 - 2.0 / (exp_near(2.0 * x.clamp(-TANH_SATURATED, TANH_SATURATED)) + 1.0);
+        let y = 2.0 * x.clamp(-TANH_SATURATED, TANH_SATURATED);
+        let t = y * std::f64::consts::LOG2_E + SHIFTER;
+        let k = t - SHIFTER;
+        let r = (y - k * LN2_HI) - k * LN2_LO;
+        let s = r * r;
+        // P(r) = 1 + r/2 + 5r^2/44 + r^3/66 + r^4/792 + r^5/15840 + r^6/665280
+        let even = 1.0 + s * (5.0 / 44.0 + s * (1.0 / 792.0 + s * (1.0 / 665_280.0)));
+        let odd = r * (0.5 + s * (1.0 / 66.0 + s * (1.0 / 15_840.0)));
+        let ki = t.to_bits().wrapping_sub(SHIFTER.to_bits()) as i64;
+        let a = f64::from_bits(((ki + 1023) as u64) << 52);
+        *o = ((a - 1.0) * even + (a + 1.0) * odd) / ((a + 1.0) * even + (a - 1.0) * odd);
     }
     out
 }
 
 /// Past this |x|, [`tanh_all`] gives exactly +-1.
 const TANH_SATURATED: f64 = 19.1;
-
-/// e^y for |y| <= 708 (here |y| <= 38.2), within a few ulp: y = k ln 2 + r with
-/// |r| <= ln 2 / 2, e^r from its Taylor series to degree 13 (the remainder r^14 / 14! is
-/// under 5e-18), and 2^k put into the exponent bits. Branch-free; NaN gives NaN.
-#[inline(always)]
-fn exp_near(y: f64) -> f64 {
-    // 1.5 * 2^52: adding it rounds to an integer, which then sits in the low mantissa bits
-    const SHIFTER: f64 = 6_755_399_441_055_744.0;
-    // ln 2 in two parts, the first with its low bits zero, so that k ln2_hi is exact
-    const LN2_HI: f64 = 6.931_471_803_691_238e-1;
-    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
-    // 1 / n! for n = 0..=13
-    const TAYLOR: [f64; 14] = [
-        1.0,
-        1.0,
-        0.5,
-        0.166_666_666_666_666_66,
-        0.041_666_666_666_666_664,
-        0.008_333_333_333_333_333,
-        0.001_388_888_888_888_889,
-        0.000_198_412_698_412_698_4,
-        2.480_158_730_158_73e-5,
-        2.755_731_922_398_589_3e-6,
-        2.755_731_922_398_589e-7,
-        2.505_210_838_544_172e-8,
-        2.087_675_698_786_81e-9,
-        1.605_904_383_682_161_3e-10,
-    ];
-    let t = y * std::f64::consts::LOG2_E + SHIFTER;
-    let k = t - SHIFTER;
-    let r = (y - k * LN2_HI) - k * LN2_LO;
-    let e_r = TAYLOR.iter().rev().fold(0.0, |p, c| p * r + c);
-    let ki = t.to_bits().wrapping_sub(SHIFTER.to_bits()) as i64;
-    e_r * f64::from_bits(((ki + 1023) as u64) << 52)
-}
 
 /// What the `full` plant's derivative needs of its parameters, computed once per step: per
 /// wheel its position, load and the reciprocals that turn its divisions into products.
@@ -782,7 +766,7 @@ mod tests {
     }
 
     #[test]
-    fn the_one_exp_tanh_is_within_a_few_ulp_of_libm_in_absolute_terms() {
+    fn the_pade_tanh_is_within_a_few_ulp_of_libm() {
         let tanh = |x: f64| tanh_all([x])[0];
         let mut worst: f64 = 0.0;
         for k in -40_000..=40_000 {
@@ -797,12 +781,14 @@ mod tests {
             assert_eq!((tanh(x), tanh(-x)), (1.0, -1.0), "{x}");
         }
         assert!(tanh(f64::NAN).is_nan());
-        // the exponential on the range it is used on, in ulp of libm's
+        // relative near 0, where a slip of a few um/s is a force of a few mN: in ulp of libm's
         let mut worst_ulp: f64 = 0.0;
-        for k in -38_200..=38_200 {
-            let y = k as f64 * 1e-3 + 1e-7;
-            let (mine, libm) = (exp_near(y), y.exp());
-            worst_ulp = worst_ulp.max((mine - libm).abs() / (libm * f64::EPSILON));
+        for k in 1..=17_000 {
+            let x = k as f64 * 1e-5 + 1e-9;
+            for x in [x, -x, x * 1e-6] {
+                let (mine, libm) = (tanh(x), x.tanh());
+                worst_ulp = worst_ulp.max((mine - libm).abs() / (libm.abs() * f64::EPSILON));
+            }
         }
         assert!(worst_ulp <= 4.0, "{worst_ulp} ulp");
     }
