@@ -82,7 +82,10 @@ impl Row {
         let (xc, yc) = (s.x - d * s.theta.cos(), s.y - d * s.theta.sin());
         let [x_d, y_d, theta_d] = self.reference.q_d.map(f64::from);
         let (xcd, ycd) = (x_d - d * theta_d.cos(), y_d - d * theta_d.sin());
-        (xcd - xc).hypot(ycd - yc)
+        // (errors of metres or less: their squares neither overflow nor underflow to matter,
+        // and libm's hypot, which guards against both, was 2 % of an in-process run's time)
+        let (ex, ey) = (xcd - xc, ycd - yc);
+        (ex * ex + ey * ey).sqrt()
     }
 
     /// Every column of log.csv: its name and this row's value (`d`, the COM offset, m, for
