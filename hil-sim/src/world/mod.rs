@@ -140,7 +140,7 @@ pub fn integrate(ph: &Physics, plant: &mut Plant, drives: &mut [Drive; 4], t: f6
         params.vehicle.mu_y *= k as f32;
         params.tyre.mu_peak *= k;
     }
-    plant.params = params;
+    plant.set_params(params);
     // the drives' lag e^(-t / T) at the times a whole plant step asks the torques at, and at
     // its end: computed once a period (a halved step's other times get their own)
     let lag = |t: f64| (-t / ph.drive.time_constant_s).exp();

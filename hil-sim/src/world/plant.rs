@@ -361,7 +361,10 @@ pub fn reduced_derivative(
 #[derive(Clone, Debug)]
 pub struct Plant {
     pub model: PlantModel,
-    pub params: PlantParams,
+    params: PlantParams,
+    /// What the `full` plant's derivative needs of `params`, computed when they change (its
+    /// divisions and square roots, every step, were a sixth of the steps' own work).
+    constants: FullConstants,
     pub state: PlantState,
 }
 
@@ -371,12 +374,26 @@ impl Plant {
         Self {
             model,
             params,
+            constants: FullConstants::of(&params),
             state: PlantState {
                 x,
                 y,
                 theta,
                 ..Default::default()
             },
+        }
+    }
+
+    /// The true parameters.
+    pub fn params(&self) -> &PlantParams {
+        &self.params
+    }
+
+    /// New true parameters (the friction patch's, from one period to the next).
+    pub fn set_params(&mut self, params: PlantParams) {
+        if params != self.params {
+            self.params = params;
+            self.constants = FullConstants::of(&params);
         }
     }
 
@@ -415,8 +432,11 @@ impl Plant {
 
     /// One step of the `full` plant: ROS34PW2 ([`ros34pw2`]), halved where it asks.
     fn full_step(&mut self, tau: &impl Fn(f64, &[f64; 4]) -> [f64; 4], dist: &Disturbance, h: f64) {
-        let c = FullConstants::of(&self.params);
-        let forcing = Forcing { c: &c, tau, dist };
+        let forcing = Forcing {
+            c: &self.constants,
+            tau,
+            dist,
+        };
         self.state = ros34pw2_halving(&forcing, &self.state, h, MAX_HALVINGS);
     }
 
@@ -922,7 +942,7 @@ mod tests {
     fn at_rest_without_torque_the_full_plant_stays_at_rest() {
         let plant = Plant::new(PlantModel::Full, params(0.0), 1.0, 2.0, 0.3);
         let (d, _) = full_derivative(
-            &FullConstants::of(&plant.params),
+            &FullConstants::of(plant.params()),
             &plant.state,
             plant.state.theta.sin_cos(),
             &[0.0; 4],
