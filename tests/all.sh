@@ -74,6 +74,9 @@ if ! $quick; then
     step "campaign: the 200 runs of examples/sweep/, unsharded and as 4 Slurm shards merged (same bytes)"
     keep sweep bash tests/sweep-check.sh
 
+    step "simulator speed: hil-sim bench on the release build (printed against its targets: wall time on a shared machine is a measurement, not a pass or fail)"
+    keep bench cargo run --release -q -p hil-sim -- bench --repeat 5
+
     step "run.mcap for Foxglove: the main job's, read back by the mcap package and checked against log.csv and bus.log"
     keep mcap bash tests/mcap-check.sh
 
@@ -94,6 +97,7 @@ if ! $quick; then
     last dbc 2
     grep '^sweep-check:' "$steps/sweep"
     grep '^mcap-check:' "$steps/mcap"
+    grep 'x real time' "$steps/bench"
     last fuzz
     grep '^module order:' "$steps/vcan"
     last vcan

@@ -492,7 +492,8 @@ fn write_sweep(
     Ok(())
 }
 
-/// The benchmark's three modes of the main job, median simulated seconds per wall second.
+/// The benchmark's three modes of the main job, median simulated seconds per wall second,
+/// each against its target (issue 15: 200x with full logs, 500x in sweep mode).
 fn bench(repeat: u32) -> Result<String, Box<dyn std::error::Error>> {
     let mut sc = Scenario::preset("paper-circle")?;
     sc.perturbation = 0.875;
@@ -500,15 +501,20 @@ fn bench(repeat: u32) -> Result<String, Box<dyn std::error::Error>> {
     type Run<'a> = &'a dyn Fn(&Keep) -> Result<(), hil_sim::scenario::ScenarioError>;
     let bus = |k: &Keep| simulate_bus_with(&sc, Pacing::Lockstep, k, |_| {}).map(|_| ());
     let direct = |k: &Keep| simulate_with(&sc, k, |_| {}).map(|_| ());
-    let modes: [(&str, bool, Run); 3] = [
-        ("in-process, full logs (log.csv, bus.log)", true, &bus),
-        ("in-process, summary only (sweep mode)", false, &bus),
-        ("direct, summary only (sweep mode)", false, &direct),
+    let modes: [(&str, bool, Run, f64); 3] = [
+        (
+            "in-process, full logs (log.csv, bus.log)",
+            true,
+            &bus,
+            200.0,
+        ),
+        ("in-process, summary only (sweep mode)", false, &bus, 500.0),
+        ("direct, summary only (sweep mode)", false, &direct, 500.0),
     ];
     let mut text = format!(
         "main job: paper-circle, vfo-pid-smc, p = 0.875, {simulated} s simulated; median of {repeat}, one thread\n"
     );
-    for (name, logs, run) in modes {
+    for (name, logs, run, target) in modes {
         let mut walls = vec![];
         for k in 0..repeat {
             // each run logs into a new empty folder, removed after its timing: what is timed
@@ -527,10 +533,10 @@ fn bench(repeat: u32) -> Result<String, Box<dyn std::error::Error>> {
         }
         walls.sort_by(f64::total_cmp);
         let wall = walls[walls.len() / 2];
-        text += &format!(
-            "{name}: {wall:.3} s wall, {:.0}x real time\n",
-            simulated / wall
-        );
+        let ratio = simulated / wall;
+        let met = if ratio >= target { "met" } else { "NOT met" };
+        text +=
+            &format!("{name}: {wall:.3} s wall, {ratio:.0}x real time (target {target}x: {met})\n");
     }
     Ok(text.trim_end().to_string())
 }

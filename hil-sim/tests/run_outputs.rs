@@ -398,3 +398,43 @@ fn a_plant_that_diverges_ends_the_run_keeps_its_log_and_names_the_divergence() {
         assert!(summary["max_pos_err_m"].as_f64().unwrap() > 0.1);
     }
 }
+
+#[test]
+fn the_benchmark_prints_each_mode_against_its_target_and_leaves_no_logs_behind() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = Command::new(BIN)
+        .args(["bench", "--repeat", "1"])
+        .env("TMPDIR", tmp.path())
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    // "<mode>: 0.051 s wall, 791x real time (target 500x: met)", one line a mode
+    let modes: Vec<(f64, f64, bool)> = out
+        .lines()
+        .filter_map(|l| {
+            let (_, rest) = l.split_once(" s wall, ")?;
+            let (ratio, rest) = rest.split_once("x real time (target ")?;
+            let (target, verdict) = rest.split_once("x: ")?;
+            Some((ratio.parse().ok()?, target.parse().ok()?, verdict == "met)"))
+        })
+        .collect();
+    let targets: Vec<f64> = modes.iter().map(|m| m.1).collect();
+    assert_eq!(targets, [200.0, 500.0, 500.0], "{out}");
+    for (ratio, target, met) in modes {
+        assert!(ratio > 0.0 && met == (ratio >= target), "{out}");
+    }
+    // each full-log run's folder is removed after its timing
+    let left: Vec<_> = std::fs::read_dir(tmp.path()).unwrap().collect();
+    assert!(left.is_empty(), "{left:?}");
+    let o = hil_sim(&["bench", "--repeat", "0"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.code() == Some(1) && err.contains("--repeat 0"),
+        "{err}"
+    );
+}
