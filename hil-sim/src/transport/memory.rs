@@ -22,7 +22,7 @@ use crate::scenario::{Scenario, ScenarioError};
 use crate::transport::link::{flip_bit, LinkFaults};
 use can_protocol::canopen::layout::Bus;
 use can_protocol::{decode, Decoded, Message};
-use firmware::{App, AppConfig, Cia402Config, DriveProfile};
+use firmware::{App, AppConfig, Cia402Config, DriveProfile, Outbox};
 
 /// Who put a frame on the bus; a node does not receive its own frames.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -304,6 +304,9 @@ pub fn simulate_bus_with(
         .collect();
     let mut babbling = false;
     let mut sent = vec![];
+    // the application's frames of a period, kept from tick to tick (`App::tick` returns a new
+    // outbox of 20 frames, copied out every period)
+    let mut out = Outbox::default();
     while !rig
         .done()
         .map_err(|e| full_bus_said(e, &buses, sc.bus.bitrate_bps))?
@@ -322,7 +325,7 @@ pub fn simulate_bus_with(
         deliver(&mut buses, &mut rig, &mut app, t_sim);
         // The controller decides; its frames reach the drives in the same period (unless it
         // is dead).
-        let out = app.tick();
+        app.tick_into(&mut out);
         let f = &sc.faults;
         let dead = f
             .controller_dead
