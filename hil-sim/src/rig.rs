@@ -58,7 +58,6 @@ pub struct ControllerView<'a> {
 pub struct Rig<'s> {
     sc: &'s Scenario,
     period: f64,
-    h: f64,
     status_every: u64,
     ticks: u64,
     pub plant: Plant,
@@ -153,7 +152,6 @@ impl<'s> Rig<'s> {
         let mut rig = Self {
             sc,
             period,
-            h: period / sc.plant_steps_per_tick as f64,
             status_every: ((0.1 / period).round() as u64).max(1),
             ticks,
             plant: plant_at(&physics, sc.initial.pose()),
@@ -422,7 +420,7 @@ impl<'s> Rig<'s> {
     pub fn advance(&mut self) {
         let mut torque = self.drives.each_ref().map(SimDrive::torque);
         let t = self.t_sim();
-        integrate(&self.physics, &mut self.plant, &mut torque, t, self.h);
+        integrate(&self.physics, &mut self.plant, &mut torque, t);
         for (node, tq) in self.drives.iter_mut().zip(torque) {
             node.set_torque(tq);
         }

@@ -7,7 +7,7 @@ use crate::metrics::{Case, RunInfo, RunSetup};
 use crate::nodes::babbler::Babbler;
 use crate::world::drive::DriveParams;
 use crate::world::plant::{PlantModel, TyreParams};
-use crate::world::{DisturbanceSection, Patch, Physics};
+use crate::world::{DisturbanceSection, DriveLag, Patch, Physics};
 use controller_core::kinematic::CommandLimits;
 use controller_core::presets::Tuning;
 use controller_core::traction::TractionParams;
@@ -556,7 +556,10 @@ impl Scenario {
 
     /// The simulated world of this scenario.
     pub fn physics(&self) -> Physics {
+        let h_s = 1.0 / self.control_rate_hz / self.plant_steps_per_tick as f64;
         Physics {
+            h_s,
+            lag: DriveLag::new(&self.drive, h_s),
             vehicle: self.vehicle,
             tyre: self.plant.tyre,
             perturbation: self.perturbation,

@@ -41,7 +41,6 @@ pub fn simulate_with(
     let mut drives = [Drive::default(); 4];
     let mut rng = Rng::new(sc.seed);
     let period = 1.0 / sc.control_rate_hz;
-    let h = period / sc.plant_steps_per_tick as f64;
     let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
     let d = sc.vehicle.d;
     let mut counts_before = plant.state.phi.map(|p| encoder_counts(&sc.drive, p));
@@ -74,7 +73,7 @@ pub fn simulate_with(
         for (drive, tau) in drives.iter_mut().zip(step.torques) {
             drive.command(&sc.drive, tau as f64);
         }
-        integrate(&physics, &mut plant, &mut drives, t, h);
+        integrate(&physics, &mut plant, &mut drives, t);
         let r = reference(&sc.trajectory, d, t as f32);
         let st = controller.state();
         let mut row = Row::of(t, &s, &r, step.torques, omega_m);

@@ -69,6 +69,40 @@ pub struct Physics {
     pub patch: Option<Patch>,
     /// Plant integration steps per control period.
     pub steps_per_tick: u32,
+    /// One plant step, s: the control period over `steps_per_tick`.
+    pub h_s: f64,
+    /// The drives' lag over a plant step of `h_s`.
+    pub lag: DriveLag,
+}
+
+/// The drives' lag e^(-t / T) at the times a whole plant step of `h` asks the torques at
+/// (its stages) and at its end: computed once a run (a halved step's other times get their
+/// own).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DriveLag {
+    time_constant_s: f64,
+    stages: [(f64, f64); 4],
+    end: f64,
+}
+
+impl DriveLag {
+    pub fn new(drive: &DriveParams, h: f64) -> Self {
+        let time_constant_s = drive.time_constant_s;
+        let lag = |t: f64| (-t / time_constant_s).exp();
+        Self {
+            time_constant_s,
+            stages: plant::stage_times(h).map(|t| (t, lag(t))),
+            end: lag(h),
+        }
+    }
+
+    /// e^(-t / T) at `t` s into a step.
+    fn at(&self, t: f64) -> f64 {
+        self.stages
+            .iter()
+            .find(|(at, _)| *at == t)
+            .map_or_else(|| (-t / self.time_constant_s).exp(), |(_, d)| *d)
+    }
 }
 
 /// The plant left its physical bounds: the run ends, and its log up to then is kept.
@@ -130,8 +164,9 @@ fn disturbance_at(ph: &Physics, t: f64) -> [f64; 3] {
 }
 
 /// Integrates the plant and the drives' torque response over one control period starting at
-/// `t`, in steps of `h`; on the scenario's friction patch the friction coefficients are scaled.
-pub fn integrate(ph: &Physics, plant: &mut Plant, drives: &mut [Drive; 4], t: f64, h: f64) {
+/// `t`, in steps of `ph.h_s`; on the scenario's friction patch the friction coefficients are
+/// scaled.
+pub fn integrate(ph: &Physics, plant: &mut Plant, drives: &mut [Drive; 4], t: f64) {
     let dist = disturbance_at(ph, t);
     let mut params = PlantParams::perturbed(&ph.vehicle, &ph.tyre, ph.perturbation);
     if let Some(patch) = ph.patch.filter(|p| p.on(plant.state.x, plant.state.y)) {
@@ -141,23 +176,16 @@ pub fn integrate(ph: &Physics, plant: &mut Plant, drives: &mut [Drive; 4], t: f6
         params.tyre.mu_peak *= k;
     }
     plant.set_params(params);
-    // the drives' lag e^(-t / T) at the times a whole plant step asks the torques at, and at
-    // its end: computed once a period (a halved step's other times get their own)
-    let lag = |t: f64| (-t / ph.drive.time_constant_s).exp();
-    let stages = plant::stage_times(h).map(|t| (t, lag(t)));
-    let decay_h = lag(h);
+    let (h, lag) = (ph.h_s, &ph.lag);
     for _ in 0..ph.steps_per_tick {
         let start = *drives;
         let tau = |t: f64, omega: &[f64; 4]| {
-            let decay = stages
-                .iter()
-                .find(|(at, _)| *at == t)
-                .map_or_else(|| lag(t), |(_, d)| *d);
+            let decay = lag.at(t);
             std::array::from_fn(|i| start[i].applied_after(&ph.drive, decay, omega[i]))
         };
         plant.step(tau, &dist, h);
         for (drive, omega) in drives.iter_mut().zip(plant.state.omega) {
-            drive.advance(&ph.drive, decay_h, omega);
+            drive.advance(&ph.drive, lag.end, omega);
         }
     }
 }
