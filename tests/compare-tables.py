@@ -18,6 +18,7 @@ FLOORS = [  # (suffix or name, absolute floor)
     ("_mps", 1e-3),
     ("_nm", 0.1),
     ("chattering_index", 0.1),
+    ("chattering_centred_n", 0.1),
     ("_s", 0.01),
     ("frac_time_saturated", 0.005),
     ("_cycles", 0),

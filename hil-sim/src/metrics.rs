@@ -40,6 +40,11 @@ pub struct Summary {
     /// is what the wheel torques exert, (tau_front + tau_rear) / r per side, wheel-inertia
     /// term included.
     pub chattering_index: f64,
+    /// RMS over the steady window, averaged over both sides, of the applied side force minus
+    /// its centred mean over [`CHATTER_CENTRED_S`], N: like the chattering index, the content
+    /// above about 3 Hz, but a force that ramps passes a centred mean exactly, where the 50 ms
+    /// low-pass lags it by 0.05 s x dF/dt (the figure-eight's forces ramp with its curvature).
+    pub chattering_centred_n: f64,
     /// Share of control ticks with an applied side force at the force saturation or a wheel
     /// torque at the drive limit.
     pub frac_time_saturated: f64,
@@ -51,6 +56,12 @@ pub struct Summary {
     /// Standard deviation of v_x - v_d over the steady window, m/s: the speed ripple, which
     /// the chattering index misses when it is slower than its 50 ms low-pass.
     pub steady_v_ripple_mps: f64,
+    /// Standard deviation over the steady window of w - w_d minus its centred mean over
+    /// [`FAST_RIPPLE_WINDOW_S`], rad/s: the yaw ripple faster than about 1 Hz (a third of it
+    /// at 1 Hz, half at 1.3 Hz, all of it from 2 Hz), without what varies with the path. On
+    /// the figure-eight w - w_d is mostly the crab angle's rate as the curvature changes
+    /// (its std about 0.05 rad/s for every controller), which this leaves out.
+    pub steady_yaw_ripple_fast_radps: f64,
     /// Stick-slip cycles in the steady window: the yaw rate held under [`STUCK_RADPS`] for
     /// [`STICK_S`] or longer (friction holds the body), then past [`SLIP_RADPS`] (it lets go).
     /// A law that reads the friction holding the robot as a disturbance builds its command up
@@ -82,6 +93,16 @@ pub struct Summary {
 
 /// Window of the moving average in the crab-angle floor, s.
 pub const CRAB_AVERAGE_S: f64 = 1.0;
+
+/// Window of the centred mean that [`Summary::steady_yaw_ripple_fast_radps`] takes off, s: its
+/// high-pass 1 - sinc(pi f W) passes a third at 1 Hz and all from 2 Hz, the limit cycles
+/// seen (1.3-2.5 Hz), and 0.1 % of the figure-eight's 0.05 Hz.
+pub const FAST_RIPPLE_WINDOW_S: f64 = 0.5;
+
+/// Window of the centred mean that [`Summary::chattering_centred_n`] takes off, s: its
+/// high-pass passes half the power at 3.2 Hz, where the chattering index's 50 ms low-pass
+/// does (1 - sinc(pi f W) = 1 / sqrt 2 at f W = 0.74).
+pub const CHATTER_CENTRED_S: f64 = 0.233;
 
 /// A yaw rate under this is stuck, rad/s: the reduced plant's Coulomb sign is smoothed over
 /// 1 mm/s, and at the wheels' 0.45 m from the centre line 1 mrad/s is half of that.
@@ -172,12 +193,14 @@ pub struct RunSetup {
 
 /// The metrics over the steady window: NaN (null in summary.json) when the run did not reach
 /// the end of it, with the reason in `null_reasons`.
-pub const STEADY_METRICS: [&str; 8] = [
+pub const STEADY_METRICS: [&str; 10] = [
     "steady_rms_pos_err_m",
     "steady_rms_heading_err_rad",
     "chattering_index",
+    "chattering_centred_n",
     "steady_mean_cog_lateral_speed_mps",
     "steady_yaw_ripple_radps",
+    "steady_yaw_ripple_fast_radps",
     "steady_v_ripple_mps",
     "steady_crab_floor_rad",
     "steady_stick_slip_cycles",
@@ -251,6 +274,54 @@ impl Welford {
     }
 }
 
+/// A signal minus its centred mean over an odd number of samples, a sample at a time: each
+/// sample's residual once the window around it is full (the window's first and last halves
+/// have none), summed as their spread and their mean square. A ring of the window is all it
+/// keeps.
+struct Centred {
+    ring: VecDeque<f64>,
+    len: usize,
+    sum: f64,
+    residual: Welford,
+    sq: f64,
+}
+
+impl Centred {
+    /// For a window of `window_s` s at `rate_hz` (rounded to an odd count of samples).
+    fn new(window_s: f64, rate_hz: f64) -> Self {
+        let len = 2 * ((window_s * rate_hz / 2.0).round() as usize) + 1;
+        Self {
+            ring: VecDeque::with_capacity(len + 1),
+            len,
+            sum: 0.0,
+            residual: Welford::default(),
+            sq: 0.0,
+        }
+    }
+
+    fn push(&mut self, x: f64) {
+        self.ring.push_back(x);
+        self.sum += x;
+        if self.ring.len() == self.len {
+            let centre = self.ring.get(self.len / 2).copied().unwrap_or(f64::NAN);
+            let r = centre - self.sum / self.len as f64;
+            self.residual.push(r);
+            self.sq += r * r;
+            self.sum -= self.ring.pop_front().unwrap_or(0.0);
+        }
+    }
+
+    /// The residuals' standard deviation (NaN when none).
+    fn std_dev(&self) -> f64 {
+        self.residual.std_dev()
+    }
+
+    /// The residuals' mean square (NaN when none).
+    fn mean_square(&self) -> f64 {
+        self.sq / self.residual.n as f64
+    }
+}
+
 /// Running sums of a [`Summary`], fed one row at a time: memory stays the same whatever the
 /// run's length (a ring over the crab floor's 1 s window is all it keeps). "Steady" is the last
 /// 25 % of the `expected` rows.
@@ -272,7 +343,10 @@ pub struct Tally {
     saturated: u64,
     lateral_sum: f64,
     ripple: Welford,
+    ripple_fast: Centred,
     v_ripple: Welford,
+    /// The side forces against their centred mean, left and right.
+    chatter_centred: [Centred; 2],
     /// The position error just before the disturbance step, and the last time after it that
     /// the error was at or over [`RECOVERED_M`].
     before_step: f64,
@@ -293,6 +367,7 @@ impl Tally {
     pub fn new(setup: RunSetup, expected: u64) -> Self {
         let crab_len = ((CRAB_AVERAGE_S * setup.info.control_rate_hz).round() as usize).max(1);
         let stick_slip = StickSlip::new(setup.info.control_rate_hz);
+        let rate = setup.info.control_rate_hz;
         Self {
             dt: (1.0 / setup.info.control_rate_hz) as f32,
             setup,
@@ -311,7 +386,9 @@ impl Tally {
             saturated: 0,
             lateral_sum: 0.0,
             ripple: Welford::default(),
+            ripple_fast: Centred::new(FAST_RIPPLE_WINDOW_S, rate),
             v_ripple: Welford::default(),
+            chatter_centred: [0; 2].map(|_| Centred::new(CHATTER_CENTRED_S, rate)),
             before_step: f64::NAN,
             over_after_step: None,
             crab_window: VecDeque::with_capacity(crab_len + 1),
@@ -382,8 +459,12 @@ impl Tally {
             let heading = wrap_angle(r.reference.q_d[2] - r.truth.theta as f32) as f64;
             self.heading_sq += heading * heading;
             self.hp_sum += hp;
+            for (c, f) in self.chatter_centred.iter_mut().zip(f) {
+                c.push(f as f64);
+            }
             self.lateral_sum += lateral;
             self.ripple.push(r.truth.w - r.reference.w_d as f64);
+            self.ripple_fast.push(r.truth.w - r.reference.w_d as f64);
             self.stick_slip.push(r.truth.w);
             self.v_ripple.push(r.truth.vx - r.reference.v_d as f64);
             if moving {
@@ -474,10 +555,16 @@ impl Tally {
             },
             max_abs_wheel_torque_nm: any(self.max_tau),
             chattering_index: steady((self.hp_sum / n_steady).sqrt()),
+            chattering_centred_n: steady(
+                ((self.chatter_centred[0].mean_square() + self.chatter_centred[1].mean_square())
+                    / 2.0)
+                    .sqrt(),
+            ),
             frac_time_saturated: any(self.saturated as f64 / self.n as f64),
             steady_mean_cog_lateral_speed_mps: steady(self.lateral_sum / n_steady),
             steady_yaw_ripple_radps: steady(self.ripple.std_dev()),
             steady_v_ripple_mps: steady(self.v_ripple.std_dev()),
+            steady_yaw_ripple_fast_radps: steady(self.ripple_fast.std_dev()),
             steady_stick_slip_cycles: complete.then_some(self.stick_slip.cycles),
             recovery_s,
             steady_crab_floor_rad: if self.crab_n > 0 {
@@ -595,6 +682,58 @@ mod tests {
         assert!(
             (moving.steady_crab_floor_rad - 0.5).abs() < 1e-9,
             "{moving:?}"
+        );
+    }
+
+    #[test]
+    fn the_fast_yaw_ripple_keeps_a_2_hz_cycle_and_leaves_out_a_path_rate() {
+        let sc = Scenario::preset("line").unwrap();
+        let tau = std::f64::consts::TAU;
+        // the crab angle's rate on a changing curvature: 0.05 rad/s at 0.05 Hz
+        let path = |k: usize| 0.05 * (tau * 0.05 * k as f64 * 1e-3).sin();
+        let cycle = |k: usize| 0.01 * (tau * 2.0 * k as f64 * 1e-3).sin();
+        let slow = summarize(&sc.setup(), &rows(|_| 0.0, path));
+        assert!(slow.steady_yaw_ripple_radps > 0.005, "{slow:?}");
+        assert!(slow.steady_yaw_ripple_fast_radps < 1e-4, "{slow:?}");
+        // a 2 Hz limit cycle on top: the window holds a whole number of its periods
+        let both = summarize(&sc.setup(), &rows(|_| 0.0, |k| path(k) + cycle(k)));
+        let rms = 0.01 / 2f64.sqrt();
+        assert!(
+            (both.steady_yaw_ripple_fast_radps - rms).abs() < 0.02 * rms,
+            "{both:?}"
+        );
+    }
+
+    #[test]
+    fn the_centred_chattering_leaves_out_a_ramp_that_the_chattering_index_counts() {
+        let sc = Scenario::preset("line").unwrap();
+        let r = sc.vehicle.r;
+        // both sides' force F(k) N, half on each wheel
+        let forces = |f: &dyn Fn(usize) -> f32| -> Vec<Row> {
+            rows(|_| 0.0, |_| 0.0)
+                .into_iter()
+                .enumerate()
+                .map(|(k, mut row)| {
+                    row.tau = [f(k) * r / 2.0; 4];
+                    row
+                })
+                .collect()
+        };
+        // 200 N/s: the first-order 50 ms low-pass lags it by 10 N
+        let ramp = summarize(&sc.setup(), &forces(&|k| 200.0 * k as f32 * 1e-3));
+        assert!((ramp.chattering_index - 10.0).abs() < 0.1, "{ramp:?}");
+        assert!(ramp.chattering_centred_n < 0.01, "{ramp:?}");
+        // 20 N at two periods a window (8.5 Hz) is all chattering, RMS 20 / sqrt 2
+        let window = 2.0 * (CHATTER_CENTRED_S * 1e3 / 2.0).round() + 1.0;
+        let hz = 2.0 / (window * 1e-3);
+        let shake = summarize(
+            &sc.setup(),
+            &forces(&|k| 20.0 * (std::f64::consts::TAU * hz * k as f64 * 1e-3).sin() as f32),
+        );
+        let rms = 20.0 / 2f64.sqrt();
+        assert!(
+            (shake.chattering_centred_n - rms).abs() < 0.01 * rms,
+            "{shake:?}"
         );
     }
 

@@ -113,7 +113,7 @@ fn opt(x: Option<f64>) -> String {
 /// The table as Markdown.
 pub fn markdown(rows: &[Summary]) -> String {
     let mut s = String::from(
-        "| preset | controller | p | plant | case | steady RMS pos [m] | steady RMS heading [rad] | crab floor [rad] | yaw ripple [rad/s] | v ripple [m/s] | stick-slip [cycles] | max pos [m] | settling [s] | recovery [s] | max torque [N m] | chattering [N] | saturated | COG lateral [m/s] |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| preset | controller | p | plant | case | steady RMS pos [m] | steady RMS heading [rad] | crab floor [rad] | yaw ripple [rad/s] | yaw ripple > 1 Hz [rad/s] | v ripple [m/s] | stick-slip [cycles] | max pos [m] | settling [s] | recovery [s] | max torque [N m] | chattering [N] | chattering, centred [N] | saturated | COG lateral [m/s] |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         let recovery = match (r.run.case, r.recovery_s) {
@@ -121,7 +121,7 @@ pub fn markdown(rows: &[Summary]) -> String {
             _ => "-".to_string(),
         };
         s += &format!(
-            "| {} | {} | {} | {} | {} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} | {} | {:.3} | {} | {} | {:.1} | {:.1} | {:.1} % | {:.4} |\n",
+            "| {} | {} | {} | {} | {} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} | {} | {:.3} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} % | {:.4} |\n",
             r.run.preset,
             r.run.controller.name(),
             r.run.perturbation,
@@ -131,6 +131,7 @@ pub fn markdown(rows: &[Summary]) -> String {
             r.steady_rms_heading_err_rad,
             r.steady_crab_floor_rad,
             r.steady_yaw_ripple_radps,
+            r.steady_yaw_ripple_fast_radps,
             r.steady_v_ripple_mps,
             r.steady_stick_slip_cycles
                 .map_or("-".to_string(), |n| n.to_string()),
@@ -139,6 +140,7 @@ pub fn markdown(rows: &[Summary]) -> String {
             recovery,
             r.max_abs_wheel_torque_nm,
             r.chattering_index,
+            r.chattering_centred_n,
             100.0 * r.frac_time_saturated,
             r.steady_mean_cog_lateral_speed_mps,
         );

@@ -196,6 +196,10 @@ fn row<'a>(
 /// The yaw-rate bounds (no limit cycle at p = 0, w ripple) apply on the circle and the line:
 /// on the figure-eight, w - w_d is the crab angle's rate that the VFO commands, about
 /// 0.05 rad/s for every controller (fl-ctm included), not a ripple.
+///
+/// So on every preset the same bounds also hold, without floor, in the two metrics that leave
+/// the path out (README, Results): the yaw ripple above 1 Hz (w ripple, and no limit cycle at
+/// p = 0) and the chattering against a centred mean, which a ramp passes.
 fn robust_law_misses(rows: &[Summary], law: &str) -> Vec<String> {
     let mut miss = Vec::new();
     let mut check = |ok: bool, what: String| {
@@ -247,6 +251,31 @@ fn robust_law_misses(rows: &[Summary], law: &str) -> Vec<String> {
                     ),
                 );
             }
+            let w_fast = (smc.steady_yaw_ripple_fast_radps / 5.0).max(0.005);
+            check(
+                r.steady_yaw_ripple_fast_radps <= w_fast,
+                format!(
+                    "w ripple > 1 Hz {:.4} rad/s > {w_fast:.4}",
+                    r.steady_yaw_ripple_fast_radps
+                ),
+            );
+            if p == 0.0 {
+                check(
+                    r.steady_yaw_ripple_fast_radps < 0.005,
+                    format!(
+                        "limit cycle: w ripple > 1 Hz {:.4}",
+                        r.steady_yaw_ripple_fast_radps
+                    ),
+                );
+            }
+            let chatter_centred = (smc.chattering_centred_n / 5.0).max(5.0);
+            check(
+                r.chattering_centred_n <= chatter_centred,
+                format!(
+                    "centred chattering {:.1} N > {chatter_centred:.1}",
+                    r.chattering_centred_n
+                ),
+            );
             if preset == "line" {
                 check(
                     r.steady_yaw_ripple_radps <= 0.01,
