@@ -58,9 +58,9 @@ pub struct Summary {
     pub steady_v_ripple_mps: f64,
     /// Standard deviation over the steady window of w - w_d minus its centred mean over
     /// [`FAST_RIPPLE_WINDOW_S`], rad/s: the yaw ripple faster than about 1 Hz (a third of it
-    /// at 1 Hz, half at 1.3 Hz, all of it from 2 Hz), without what varies with the path. On
-    /// the figure-eight w - w_d is mostly the crab angle's rate as the curvature changes
-    /// (its std about 0.05 rad/s for every controller), which this leaves out.
+    /// at 1 Hz, half at 1.3 Hz, all at 2 Hz, 0.8-1.2 of it above), without what varies with
+    /// the path. On the figure-eight w - w_d is mostly the crab angle's rate as the curvature
+    /// changes (its std about 0.05 rad/s for every controller), which this leaves out.
     pub steady_yaw_ripple_fast_radps: f64,
     /// Stick-slip cycles in the steady window: the yaw rate held under [`STUCK_RADPS`] for
     /// [`STICK_S`] or longer (friction holds the body), then past [`SLIP_RADPS`] (it lets go).
@@ -95,8 +95,8 @@ pub struct Summary {
 pub const CRAB_AVERAGE_S: f64 = 1.0;
 
 /// Window of the centred mean that [`Summary::steady_yaw_ripple_fast_radps`] takes off, s: its
-/// high-pass 1 - sinc(pi f W) passes a third at 1 Hz and all from 2 Hz, the limit cycles
-/// seen (1.3-2.5 Hz), and 0.1 % of the figure-eight's 0.05 Hz.
+/// high-pass 1 - sinc(pi f W) passes a third at 1 Hz, all at 2 Hz and 0.8-1.2 above: the
+/// limit cycles seen (1.3-2.5 Hz), and 0.1 % of the figure-eight's 0.05 Hz.
 pub const FAST_RIPPLE_WINDOW_S: f64 = 0.5;
 
 /// Window of the centred mean that [`Summary::chattering_centred_n`] takes off, s: its
