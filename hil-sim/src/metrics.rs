@@ -276,14 +276,12 @@ impl Welford {
 
 /// A signal minus its centred mean over an odd number of samples, a sample at a time: each
 /// sample's residual once the window around it is full (the window's first and last halves
-/// have none), summed as their spread and their mean square. A ring of the window is all it
-/// keeps.
+/// have none), summed for their mean and spread. A ring of the window is all it keeps.
 struct Centred {
     ring: VecDeque<f64>,
     len: usize,
     sum: f64,
     residual: Welford,
-    sq: f64,
 }
 
 impl Centred {
@@ -295,7 +293,6 @@ impl Centred {
             len,
             sum: 0.0,
             residual: Welford::default(),
-            sq: 0.0,
         }
     }
 
@@ -306,7 +303,6 @@ impl Centred {
             let centre = self.ring.get(self.len / 2).copied().unwrap_or(f64::NAN);
             let r = centre - self.sum / self.len as f64;
             self.residual.push(r);
-            self.sq += r * r;
             self.sum -= self.ring.pop_front().unwrap_or(0.0);
         }
     }
@@ -316,9 +312,9 @@ impl Centred {
         self.residual.std_dev()
     }
 
-    /// The residuals' mean square (NaN when none).
+    /// The residuals' mean square: their variance and their mean squared (NaN when none).
     fn mean_square(&self) -> f64 {
-        self.sq / self.residual.n as f64
+        self.std_dev().powi(2) + self.residual.mean.powi(2)
     }
 }
 
@@ -463,8 +459,9 @@ impl Tally {
                 c.push(f as f64);
             }
             self.lateral_sum += lateral;
-            self.ripple.push(r.truth.w - r.reference.w_d as f64);
-            self.ripple_fast.push(r.truth.w - r.reference.w_d as f64);
+            let w_err = r.truth.w - r.reference.w_d as f64;
+            self.ripple.push(w_err);
+            self.ripple_fast.push(w_err);
             self.stick_slip.push(r.truth.w);
             self.v_ripple.push(r.truth.vx - r.reference.v_d as f64);
             if moving {
