@@ -88,21 +88,25 @@ pub struct DriveLag {
 impl DriveLag {
     pub fn new(drive: &DriveParams, h: f64) -> Self {
         let time_constant_s = drive.time_constant_s;
-        let lag = |t: f64| (-t / time_constant_s).exp();
         Self {
             time_constant_s,
-            stages: plant::stage_times(h).map(|t| (t, lag(t))),
-            end: lag(h),
+            stages: plant::stage_times(h).map(|t| (t, decay(time_constant_s, t))),
+            end: decay(time_constant_s, h),
         }
     }
 
-    /// e^(-t / T) at `t` s into a step.
+    /// e^(-t / T) at `t` s into a step: from the table at a whole step's times.
     fn at(&self, t: f64) -> f64 {
         self.stages
             .iter()
             .find(|(at, _)| *at == t)
-            .map_or_else(|| (-t / self.time_constant_s).exp(), |(_, d)| *d)
+            .map_or_else(|| decay(self.time_constant_s, t), |(_, d)| *d)
     }
+}
+
+/// A first-order lag's e^(-t / T).
+fn decay(time_constant_s: f64, t: f64) -> f64 {
+    (-t / time_constant_s).exp()
 }
 
 /// The plant left its physical bounds: the run ends, and its log up to then is kept.

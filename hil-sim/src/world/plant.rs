@@ -137,10 +137,10 @@ fn unpack(v: &[f64; N]) -> PlantState {
 /// tanh x = ((a - 1) E + (a + 1) O) / ((a + 1) E + (a - 1) O): one division and a chain of
 /// five products (the derivative waits on the chain's length; a Taylor series of e^r to the
 /// same accuracy is 13 dependent steps), without branches, so that the compiler runs the
-/// elements two at a time (SSE2). Within a few ulp of libm's tanh, relative near 0 (there a = 1 and it is O / E)
-/// and absolute elsewhere; NaN stays NaN; exactly +-1 past |x| = 19.1, clamped there (a - 1
-/// and a + 1 round to a: the rolling resistance's tanh(r omega / 0.01 m/s) is there whenever
-/// the wheel turns).
+/// elements two at a time (SSE2). Within a few ulp of libm's tanh, relative near 0 (there
+/// a = 1 and it is O / E) and absolute elsewhere; NaN stays NaN; exactly +-1 past
+/// |x| = 19.1, clamped there (a - 1 and a + 1 round to a: the rolling resistance's
+/// tanh(r omega / 0.01 m/s) is there whenever the wheel turns).
 fn tanh_all<const K: usize>(x: [f64; K]) -> [f64; K] {
     // 1.5 * 2^52: adding it rounds to an integer, which then sits in the low mantissa bits
     const SHIFTER: f64 = 6_755_399_441_055_744.0;
@@ -168,8 +168,9 @@ fn tanh_all<const K: usize>(x: [f64; K]) -> [f64; K] {
 /// Past this |x|, [`tanh_all`] gives exactly +-1.
 const TANH_SATURATED: f64 = 19.1;
 
-/// What the `full` plant's derivative needs of its parameters, computed once per step: per
-/// wheel its position, load and the reciprocals that turn its divisions into products.
+/// What the `full` plant's derivative needs of its parameters, computed when they change
+/// ([`Plant::set_params`]): per wheel its position, load and the reciprocals that turn its
+/// divisions into products.
 #[derive(Clone, Copy, Debug)]
 pub struct FullConstants {
     inv_m: f64,
