@@ -512,7 +512,8 @@ fn bench(repeat: u32) -> Result<String, Box<dyn std::error::Error>> {
         ("direct, summary only (sweep mode)", false, &direct, 500.0),
     ];
     let mut text = format!(
-        "main job: paper-circle, vfo-pid-smc, p = 0.875, {simulated} s simulated; median of {repeat}, one thread\n"
+        "main job: paper-circle, vfo-pid-smc, p = 0.875, {simulated} s simulated; median of {repeat}, one thread, on {}\n",
+        machine()
     );
     for (name, logs, run, target) in modes {
         let mut walls = vec![];
@@ -534,11 +535,29 @@ fn bench(repeat: u32) -> Result<String, Box<dyn std::error::Error>> {
         walls.sort_by(f64::total_cmp);
         let wall = walls[walls.len() / 2];
         let ratio = simulated / wall;
+        // the spread says how much of the margin this machine's hour takes
+        let (slowest, fastest) = (simulated / walls[walls.len() - 1], simulated / walls[0]);
         let met = if ratio >= target { "met" } else { "NOT met" };
-        text +=
-            &format!("{name}: {wall:.3} s wall, {ratio:.0}x real time (target {target}x: {met})\n");
+        text += &format!(
+            "{name}: {wall:.3} s wall, {ratio:.0}x real time, {slowest:.0}-{fastest:.0}x over the {repeat} runs (target {target}x: {met})\n"
+        );
     }
     Ok(text.trim_end().to_string())
+}
+
+/// The CPU the benchmark ran on and the cores it saw, as /proc/cpuinfo names it: ratios
+/// from two machines (or two hours of one shared machine) differ by up to half.
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|info| {
+            info.lines()
+                .find_map(|l| l.strip_prefix("model name")?.split_once(':'))
+                .map(|(_, name)| name.trim().to_string())
+        })
+        .unwrap_or_else(|| "an unnamed CPU".into());
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    format!("{cpu}, {cores} cores")
 }
 
 /// A new empty folder for the log files of the benchmark's `k`-th run.

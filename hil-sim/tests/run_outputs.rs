@@ -403,7 +403,7 @@ fn a_plant_that_diverges_ends_the_run_keeps_its_log_and_names_the_divergence() {
 fn the_benchmark_prints_each_mode_against_its_target_and_leaves_no_logs_behind() {
     let tmp = tempfile::tempdir().unwrap();
     let o = Command::new(BIN)
-        .args(["bench", "--repeat", "1"])
+        .args(["bench", "--repeat", "2"])
         .env("TMPDIR", tmp.path())
         .output()
         .unwrap();
@@ -413,20 +413,43 @@ fn the_benchmark_prints_each_mode_against_its_target_and_leaves_no_logs_behind()
         "{out}{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    // "<mode>: 0.051 s wall, 791x real time (target 500x: met)", one line a mode
-    let modes: Vec<(f64, f64, bool)> = out
+    // the machine it ran on, by the name /proc/cpuinfo gives it
+    let cpu = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let model = cpu
+        .lines()
+        .find_map(|l| l.strip_prefix("model name")?.split_once(':'))
+        .map_or("an unnamed CPU", |(_, name)| name.trim());
+    let header = out.lines().next().unwrap_or_default();
+    assert!(
+        header.contains(&format!("one thread, on {model}, ")) && header.ends_with(" cores"),
+        "{out}"
+    );
+    // "<mode>: 0.051 s wall, 791x real time, 760-805x over the 2 runs (target 500x: met)", one
+    // line a mode
+    let modes: Vec<(f64, f64, f64, f64, bool)> = out
         .lines()
         .filter_map(|l| {
             let (_, rest) = l.split_once(" s wall, ")?;
-            let (ratio, rest) = rest.split_once("x real time (target ")?;
+            let (ratio, rest) = rest.split_once("x real time, ")?;
+            let (slowest, rest) = rest.split_once('-')?;
+            let (fastest, rest) = rest.split_once("x over the 2 runs (target ")?;
             let (target, verdict) = rest.split_once("x: ")?;
-            Some((ratio.parse().ok()?, target.parse().ok()?, verdict == "met)"))
+            let num = |x: &str| x.parse::<f64>().ok();
+            Some((
+                num(ratio)?,
+                num(slowest)?,
+                num(fastest)?,
+                num(target)?,
+                verdict == "met)",
+            ))
         })
         .collect();
-    let targets: Vec<f64> = modes.iter().map(|m| m.1).collect();
+    let targets: Vec<f64> = modes.iter().map(|m| m.3).collect();
     assert_eq!(targets, [200.0, 500.0, 500.0], "{out}");
-    for (ratio, target, met) in modes {
+    for (ratio, slowest, fastest, target, met) in modes {
         assert!(ratio > 0.0 && met == (ratio >= target), "{out}");
+        // the median lies within the runs' spread (each printed to the nearest 1x)
+        assert!(slowest - 0.5 <= ratio && ratio <= fastest + 0.5, "{out}");
     }
     // each full-log run's folder is removed after its timing
     let left: Vec<_> = std::fs::read_dir(tmp.path()).unwrap().collect();
