@@ -130,31 +130,49 @@ pub const DIVERGED_WHEEL_X_NO_LOAD: f64 = 10.0;
 /// Why the plant state at tracking time `t` (if tracking) is past its physical bounds (non-finite, or
 /// faster than anything the robot can do), or `None`.
 pub fn divergence(ph: &Physics, s: &PlantState, t: Option<f64>) -> Option<Divergence> {
-    let wheel = DIVERGED_WHEEL_X_NO_LOAD * ph.drive.no_load_speed_radps;
-    let checks = [
-        ("x_m", s.x, f64::INFINITY),
-        ("y_m", s.y, f64::INFINITY),
-        ("theta_rad", s.theta, f64::INFINITY),
-        ("vx_mps", s.vx, DIVERGED_MPS),
-        ("vy_mps", s.vy, DIVERGED_MPS),
-        ("w_radps", s.w, DIVERGED_RADPS),
+    const KEYS: [&str; 10] = [
+        "x_m",
+        "y_m",
+        "theta_rad",
+        "vx_mps",
+        "vy_mps",
+        "w_radps",
+        "omega_fl",
+        "omega_rl",
+        "omega_fr",
+        "omega_rr",
     ];
-    let wheels = ["omega_fl", "omega_rl", "omega_fr", "omega_rr"]
-        .into_iter()
-        .zip(s.omega)
-        .map(|(k, w)| (k, w, wheel));
-    checks
-        .into_iter()
-        .chain(wheels)
-        .find(|(_, value, bound)| !(value.is_finite() && value.abs() <= *bound))
-        .map(|(key, value, bound)| Divergence {
-            t_s: t,
-            what: if value.is_finite() {
-                format!("the plant's {key} = {value} passed {bound}")
-            } else {
-                format!("the plant's {key} = {value}")
-            },
-        })
+    let [o_fl, o_rl, o_fr, o_rr] = s.omega;
+    let values = [s.x, s.y, s.theta, s.vx, s.vy, s.w, o_fl, o_rl, o_fr, o_rr];
+    let wheel = DIVERGED_WHEEL_X_NO_LOAD * ph.drive.no_load_speed_radps;
+    let inf = f64::INFINITY;
+    let bounds = [
+        inf,
+        inf,
+        inf,
+        DIVERGED_MPS,
+        DIVERGED_MPS,
+        DIVERGED_RADPS,
+        wheel,
+        wheel,
+        wheel,
+        wheel,
+    ];
+    // (the names are looked up only for the state that passed its bound: checked every tick,
+    // the ten (name, value, bound) triples were a percent of an in-process run)
+    let k = values
+        .iter()
+        .zip(bounds)
+        .position(|(value, bound)| !(value.is_finite() && value.abs() <= bound))?;
+    let (key, value, bound) = (KEYS[k], values[k], bounds[k]);
+    Some(Divergence {
+        t_s: t,
+        what: if value.is_finite() {
+            format!("the plant's {key} = {value} passed {bound}")
+        } else {
+            format!("the plant's {key} = {value}")
+        },
+    })
 }
 
 /// The external disturbance [F_x, F_y, M] acting at time `t`, N and N m.
