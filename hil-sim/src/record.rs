@@ -236,6 +236,11 @@ impl Recorder {
         }
     }
 
+    /// Whether `frame` keeps anything: a bus log or run.mcap.
+    pub fn keeps_frames(&self) -> bool {
+        self.mcap.is_some() || self.candump_memory.is_some() || self.candump_file.is_some()
+    }
+
     /// A frame on the bus at `us` since power-up.
     pub fn frame(&mut self, us: u64, iface: &str, frame: &CanFrame) {
         if let Some(mcap) = &mut self.mcap {

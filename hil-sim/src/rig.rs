@@ -235,6 +235,11 @@ impl<'s> Rig<'s> {
         });
     }
 
+    /// Whether `log_frame` keeps anything (a bus log or run.mcap is written).
+    pub fn logs_frames(&self) -> bool {
+        self.record.keeps_frames()
+    }
+
     /// A frame on the bus, to the bus log: `us` since power-up.
     pub fn log_frame(&mut self, us: u64, iface: &str, frame: &CanFrame) {
         self.record.frame(us, iface, frame);

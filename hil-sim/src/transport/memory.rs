@@ -408,10 +408,13 @@ fn full_bus_said(e: ScenarioError, buses: &[MemoryBus], bitrate_bps: f64) -> Sce
 /// The frames on the wire of every bus up to `until`: to the bus log, to the application (not
 /// its own), to the rig.
 fn deliver(buses: &mut [MemoryBus], rig: &mut Rig, app: &mut App, until: f64) {
-    let us = (until * 1e6).round() as u64;
+    // (libm's round, twice a tick, was a percent of a run that logs no frames)
+    let us = rig.logs_frames().then(|| (until * 1e6).round() as u64);
     for (bus, (b, iface)) in buses.iter_mut().zip(Bus::ALL.into_iter().zip(IFACES)) {
         for (origin, fr) in bus.transmit(until) {
-            rig.log_frame(us, iface, fr);
+            if let Some(us) = us {
+                rig.log_frame(us, iface, fr);
+            }
             if origin != Origin::Controller {
                 app.on_frame(fr);
             }
