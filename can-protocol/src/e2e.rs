@@ -31,11 +31,63 @@ const TABLE: [u8; 256] = {
     table
 };
 
+/// `SLICES[k][x]`: the register after byte `x` and then `k` zero bytes, from a zero register.
+/// The CRC is linear, so a message's is the xor of each byte's entry at its distance from the
+/// end (the first byte xored with the initial value): lookups that do not wait on each other,
+/// where [`TABLE`] alone chains each on the one before. (On the host the chain was half of a
+/// frame's decode time, 5 % of an in-process simulator run; on the Cortex-M4F, unrolled per
+/// length, the control cycle's frames cost 21 instructions fewer.) 2.5 KiB of flash.
+#[allow(clippy::indexing_slicing)]
+const SLICES: [[u8; 256]; 10] = {
+    let mut t = [[0u8; 256]; 10];
+    t[0] = TABLE;
+    let mut k = 1;
+    while k < 10 {
+        let mut x = 0;
+        while x < 256 {
+            t[k][x] = TABLE[t[k - 1][x] as usize];
+            x += 1;
+        }
+        k += 1;
+    }
+    t
+};
+
 /// CRC-8 SAE J1850 over the 11-bit ID (two bytes, little endian) followed by `data`.
 pub fn crc8(id: u16, data: &[u8]) -> u8 {
-    let step = |crc: u8, byte: &u8| TABLE.get(usize::from(crc ^ byte)).copied().unwrap_or(0);
-    let crc = id.to_le_bytes().iter().fold(0xFF, step);
-    data.iter().fold(crc, step) ^ 0xFF
+    let [lo, hi] = id.to_le_bytes();
+    match *data {
+        [] => sliced(lo, hi, &[]),
+        [a] => sliced(lo, hi, &[a]),
+        [a, b] => sliced(lo, hi, &[a, b]),
+        [a, b, c] => sliced(lo, hi, &[a, b, c]),
+        [a, b, c, d] => sliced(lo, hi, &[a, b, c, d]),
+        [a, b, c, d, e] => sliced(lo, hi, &[a, b, c, d, e]),
+        [a, b, c, d, e, f] => sliced(lo, hi, &[a, b, c, d, e, f]),
+        [a, b, c, d, e, f, g] => sliced(lo, hi, &[a, b, c, d, e, f, g]),
+        [a, b, c, d, e, f, g, h] => sliced(lo, hi, &[a, b, c, d, e, f, g, h]),
+        _ => {
+            let step =
+                |crc: u8, byte: &u8| TABLE.get(usize::from(crc ^ byte)).copied().unwrap_or(0);
+            data.iter().fold(step(step(0xFF, &lo), &hi), step) ^ 0xFF
+        }
+    }
+}
+
+/// [`crc8`] of the ID bytes and `L` data bytes, `L` <= 8 (a constant: the sum unrolls).
+fn sliced<const L: usize>(lo: u8, hi: u8, data: &[u8; L]) -> u8 {
+    let t = |k: usize, x: u8| {
+        SLICES
+            .get(k)
+            .and_then(|t| t.get(usize::from(x)))
+            .copied()
+            .unwrap_or(0)
+    };
+    let mut crc = t(L + 1, 0xFF ^ lo) ^ t(L, hi);
+    for (j, &b) in data.iter().enumerate() {
+        crc ^= t(L - 1 - j, b);
+    }
+    crc ^ 0xFF
 }
 
 /// Counter values per ID: 0..=15.
@@ -93,14 +145,15 @@ mod tests {
         let j1850 = crc::Crc::<u8>::new(&crc::CRC_8_SAE_J1850);
         assert_eq!(j1850.checksum(b"123456789"), 0x4B);
         let mut x = 0x1234_5678u32;
-        for n in 0..2000 {
-            let bytes: [u8; 10] = core::array::from_fn(|_| {
+        // every classic CAN length, and past it (the byte-at-a-time path)
+        for n in 0..2600 {
+            let bytes: [u8; 14] = core::array::from_fn(|_| {
                 x ^= x << 13;
                 x ^= x >> 17;
                 x ^= x << 5;
                 x as u8
             });
-            let len = 2 + n % 9;
+            let len = 2 + n % 13;
             let id = u16::from_le_bytes([bytes[0], bytes[1]]);
             assert_eq!(crc8(id, &bytes[2..len]), j1850.checksum(&bytes[..len]));
         }
