@@ -8,7 +8,7 @@ use crate::error::SequenceError;
 /// 0xFF, not reflected.
 const POLY: u8 = 0x1D;
 
-/// The CRC of each byte value, computed at compile time: one table lookup per byte (an index
+/// The CRC of each byte value, computed at compile time: the first of [`SLICES`] (an index
 /// out of bounds here is a compile error, not a panic).
 #[allow(clippy::indexing_slicing)]
 const TABLE: [u8; 256] = {
@@ -66,9 +66,9 @@ pub fn crc8(id: u16, data: &[u8]) -> u8 {
         [a, b, c, d, e, f] => sliced(lo, hi, &[a, b, c, d, e, f]),
         [a, b, c, d, e, f, g] => sliced(lo, hi, &[a, b, c, d, e, f, g]),
         [a, b, c, d, e, f, g, h] => sliced(lo, hi, &[a, b, c, d, e, f, g, h]),
+        // past classic CAN's 8 bytes: one byte at a time
         _ => {
-            let step =
-                |crc: u8, byte: &u8| TABLE.get(usize::from(crc ^ byte)).copied().unwrap_or(0);
+            let step = |crc: u8, &byte: &u8| slice(0, crc ^ byte);
             data.iter().fold(step(step(0xFF, &lo), &hi), step) ^ 0xFF
         }
     }
@@ -76,18 +76,20 @@ pub fn crc8(id: u16, data: &[u8]) -> u8 {
 
 /// [`crc8`] of the ID bytes and `L` data bytes, `L` <= 8 (a constant: the sum unrolls).
 fn sliced<const L: usize>(lo: u8, hi: u8, data: &[u8; L]) -> u8 {
-    let t = |k: usize, x: u8| {
-        SLICES
-            .get(k)
-            .and_then(|t| t.get(usize::from(x)))
-            .copied()
-            .unwrap_or(0)
-    };
-    let mut crc = t(L + 1, 0xFF ^ lo) ^ t(L, hi);
+    let mut crc = slice(L + 1, 0xFF ^ lo) ^ slice(L, hi);
     for (j, &b) in data.iter().enumerate() {
-        crc ^= t(L - 1 - j, b);
+        crc ^= slice(L - 1 - j, b);
     }
     crc ^ 0xFF
+}
+
+/// `SLICES[k][x]` (0 for a `k` past the tables, which no caller asks).
+fn slice(k: usize, x: u8) -> u8 {
+    SLICES
+        .get(k)
+        .and_then(|t| t.get(usize::from(x)))
+        .copied()
+        .unwrap_or(0)
 }
 
 /// Counter values per ID: 0..=15.
