@@ -87,6 +87,40 @@ macro_rules! bus_enum {
 }
 
 bus_enum! {
+    /// A CAN controller's error state (ISO 11898-1 fault confinement).
+    #[derive(Default)]
+    BusState {
+        /// Error counters below 128: the node takes part normally.
+        #[default]
+        ErrorActive = "ErrorActive",
+        /// A counter at 128 or more: it still sends, with passive error flags.
+        ErrorPassive = "ErrorPassive",
+        /// The transmit counter passed 255: off the bus until it recovers (128 x 11
+        /// recessive bits).
+        BusOff = "BusOff",
+    }
+}
+
+bus_enum! {
+    /// Why the controller node last started, as the MCU's reset flags tell (RCC_CSR on the
+    /// STM32G4); a Linux process starts as from power-on.
+    #[derive(Default)]
+    ResetCause {
+        /// Power-on or brown-out.
+        #[default]
+        PowerOn = "PowerOn",
+        /// The NRST pin (the reset button, a debugger).
+        Pin = "Pin",
+        /// The independent watchdog: the control loop stalled past its 20 ms.
+        Watchdog = "Watchdog",
+        /// A software reset: a panic, or a requested restart.
+        Software = "Software",
+        /// Any other flag (window watchdog, low-power, option-byte load).
+        Other = "Other",
+    }
+}
+
+bus_enum! {
     /// A node on the bus. The raw value is the node ID used in the per-node CAN IDs.
     Node {
         DriveFl = "DriveFL",

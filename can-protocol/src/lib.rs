@@ -16,14 +16,15 @@ pub mod signal;
 pub mod spec;
 
 pub use enums::{
-    ControllerState, Drive, DriveCommand, DriveFault, DriveState, MissionAction, Node, SensorState,
-    Trajectory,
+    BusState, ControllerState, Drive, DriveCommand, DriveFault, DriveState, MissionAction, Node,
+    ResetCause, SensorState, Trajectory,
 };
 pub use error::{DecodeError, EncodeError, RxError, SequenceError};
 pub use frame::CanFrame;
 pub use link::{DecodedFrame, Received, Receiver, RxStats, Transmitter};
 pub use message::{
-    decode, encode, ControllerStatus, Decoded, DriveControl, DriveFeedback, DriveStatus,
-    EmergencyStop, Message, MissionCommand, Pose, SensorStatus, TorqueCommand, YawRate,
+    decode, encode, ControllerHealth, ControllerStatus, Decoded, DriveControl, DriveFeedback,
+    DriveStatus, EmergencyStop, Message, MissionCommand, Pose, SensorStatus, TorqueCommand,
+    YawRate,
 };
 pub use spec::MessageSpec;

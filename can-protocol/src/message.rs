@@ -7,8 +7,8 @@ use embedded_can::{Frame, Id, StandardId};
 
 use crate::e2e::crc8;
 use crate::enums::{
-    ControllerState, Drive, DriveCommand, DriveFault, DriveState, MissionAction, Node, SensorState,
-    Trajectory,
+    BusState, ControllerState, Drive, DriveCommand, DriveFault, DriveState, MissionAction, Node,
+    ResetCause, SensorState, Trajectory,
 };
 use crate::error::{DecodeError, EncodeError};
 use crate::signal::Signal;
@@ -349,6 +349,55 @@ impl Payload for ControllerStatus {
     }
 }
 
+/// The controller's link health to the host, 1 Hz: why it started, its buses' error states,
+/// and every frame it lost since (each count saturates at its field's top).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ControllerHealth {
+    /// Why the node last started.
+    pub reset_cause: ResetCause,
+    /// FDCAN1's and FDCAN2's error states.
+    pub buses: [BusState; 2],
+    /// Times a bus went off, both buses, [0, 63].
+    pub bus_off_events: u8,
+    /// Frames refused by the transmitters, [0, 2047].
+    pub tx_refused: u16,
+    /// Frames pushed out of a mailbox, [0, 1023].
+    pub tx_pushed_out: u16,
+    /// Frames an outbox had no room for, [0, 255].
+    pub outbox_overflows: u8,
+    /// Frames the receive queue had no room for, [0, 1023].
+    pub rx_overflows: u16,
+}
+
+impl Payload for ControllerHealth {
+    const SPEC: &'static MessageSpec = &spec::CONTROLLER_HEALTH;
+    fn put<S: Sink>(&self, s: &mut S) -> Result<(), EncodeError> {
+        let [b1, b2] = self.buses;
+        s.raw(&spec::HEALTH_RESET, i32::from(self.reset_cause.raw()))?;
+        s.raw(&spec::HEALTH_BUS1, i32::from(b1.raw()))?;
+        s.raw(&spec::HEALTH_BUS2, i32::from(b2.raw()))?;
+        s.raw(&spec::HEALTH_BUS_OFF, i32::from(self.bus_off_events))?;
+        s.raw(&spec::HEALTH_TX_REFUSED, i32::from(self.tx_refused))?;
+        s.raw(&spec::HEALTH_TX_PUSHED_OUT, i32::from(self.tx_pushed_out))?;
+        s.raw(&spec::HEALTH_OUTBOX, i32::from(self.outbox_overflows))?;
+        s.raw(&spec::HEALTH_RX_OVERFLOWS, i32::from(self.rx_overflows))
+    }
+    fn get(f: &Fields, _: u16) -> Result<Self, DecodeError> {
+        Ok(Self {
+            reset_cause: f.named(&spec::HEALTH_RESET, ResetCause::from_raw)?,
+            buses: [
+                f.named(&spec::HEALTH_BUS1, BusState::from_raw)?,
+                f.named(&spec::HEALTH_BUS2, BusState::from_raw)?,
+            ],
+            bus_off_events: f.raw(&spec::HEALTH_BUS_OFF)? as u8,
+            tx_refused: f.raw(&spec::HEALTH_TX_REFUSED)? as u16,
+            tx_pushed_out: f.raw(&spec::HEALTH_TX_PUSHED_OUT)? as u16,
+            outbox_overflows: f.raw(&spec::HEALTH_OUTBOX)? as u8,
+            rx_overflows: f.raw(&spec::HEALTH_RX_OVERFLOWS)? as u16,
+        })
+    }
+}
+
 /// Any message of the plan.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[non_exhaustive]
@@ -369,6 +418,8 @@ pub enum Message {
     MissionCommand(MissionCommand),
     /// ID 0x060, the controller: its state and tracking errors at 10 Hz.
     ControllerStatus(ControllerStatus),
+    /// ID 0x061, the controller: its link health at 1 Hz.
+    ControllerHealth(ControllerHealth),
     /// IDs 0x070-0x073, each drive: its heartbeat at 10 Hz.
     DriveStatus(DriveStatus),
     /// ID 0x074, the pose sensor: its heartbeat at 10 Hz.
@@ -387,6 +438,7 @@ macro_rules! with_payload {
             Message::DriveControl($m) => $body,
             Message::MissionCommand($m) => $body,
             Message::ControllerStatus($m) => $body,
+            Message::ControllerHealth($m) => $body,
             Message::DriveStatus($m) => $body,
             Message::SensorStatus($m) => $body,
         }
@@ -561,6 +613,7 @@ pub(crate) fn decode_located(frame: &impl Frame) -> Result<(Decoded, Location), 
         id::DRIVE_CONTROL => Message::DriveControl(DriveControl::get(&f, instance)?),
         id::MISSION_COMMAND => Message::MissionCommand(MissionCommand::get(&f, instance)?),
         id::CONTROLLER_STATUS => Message::ControllerStatus(ControllerStatus::get(&f, instance)?),
+        id::CONTROLLER_HEALTH => Message::ControllerHealth(ControllerHealth::get(&f, instance)?),
         id::DRIVE_STATUS => Message::DriveStatus(DriveStatus::get(&f, instance)?),
         id::SENSOR_STATUS => Message::SensorStatus(SensorStatus::get(&f, instance)?),
         _ => {

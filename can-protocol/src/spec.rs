@@ -2,8 +2,8 @@
 //! bus-load budget are all read from.
 
 use crate::enums::{
-    ControllerState, Drive, DriveCommand, DriveFault, DriveState, MissionAction, Node, SensorState,
-    Trajectory,
+    BusState, ControllerState, Drive, DriveCommand, DriveFault, DriveState, MissionAction, Node,
+    ResetCause, SensorState, Trajectory,
 };
 use crate::signal::{union_mask, Signal};
 
@@ -26,6 +26,8 @@ pub mod id {
     pub const MISSION_COMMAND: u16 = 0x050;
     /// The controller's status.
     pub const CONTROLLER_STATUS: u16 = 0x060;
+    /// The controller's link health: what it could not send or receive.
+    pub const CONTROLLER_HEALTH: u16 = 0x061;
     /// The drives' heartbeats, FL (+1 RL, +2 FR, +3 RR).
     pub const DRIVE_STATUS: u16 = 0x070;
     /// The pose sensor's heartbeat.
@@ -281,8 +283,78 @@ pub const OVERRUNS: Signal = Signal::unsigned(
     "control deadlines missed since boot (saturates at 65535)",
 );
 
+/// The link health's reset cause.
+pub const HEALTH_RESET: Signal = Signal::enumerated(
+    "ResetCause",
+    12,
+    3,
+    ResetCause::NAMES,
+    "why the node last started",
+);
+/// The link health's FDCAN1 error state.
+pub const HEALTH_BUS1: Signal = Signal::enumerated(
+    "Fdcan1State",
+    15,
+    2,
+    BusState::NAMES,
+    "FDCAN1's error state",
+);
+/// The link health's FDCAN2 error state.
+pub const HEALTH_BUS2: Signal = Signal::enumerated(
+    "Fdcan2State",
+    17,
+    2,
+    BusState::NAMES,
+    "FDCAN2's error state (CiA 402 drives; error-active when unused)",
+);
+/// The link health's bus-off count.
+pub const HEALTH_BUS_OFF: Signal = Signal::unsigned(
+    "BusOffEvents",
+    19,
+    6,
+    1.0,
+    "",
+    "times a bus went off since boot, both buses (saturates at 63)",
+);
+/// The link health's refused frames.
+pub const HEALTH_TX_REFUSED: Signal = Signal::unsigned(
+    "TxRefused",
+    25,
+    11,
+    1.0,
+    "",
+    "frames the transmitters refused since boot (saturates at 2047)",
+);
+/// The link health's pushed-out frames.
+pub const HEALTH_TX_PUSHED_OUT: Signal = Signal::unsigned(
+    "TxPushedOut",
+    36,
+    10,
+    1.0,
+    "",
+    "frames pushed out of a mailbox by a higher-priority one since boot (saturates at 1023)",
+);
+/// The link health's outbox overflows.
+pub const HEALTH_OUTBOX: Signal = Signal::unsigned(
+    "OutboxOverflows",
+    46,
+    8,
+    1.0,
+    "",
+    "frames a period's outbox had no room for since boot (saturates at 255)",
+);
+/// The link health's receive-queue overflows.
+pub const HEALTH_RX_OVERFLOWS: Signal = Signal::unsigned(
+    "RxOverflows",
+    54,
+    10,
+    1.0,
+    "",
+    "frames the receive queue had no room for since boot (saturates at 1023)",
+);
+
 /// Every message of the plan, in ID (priority) order.
-pub const MESSAGES: [&MessageSpec; 10] = [
+pub const MESSAGES: [&MessageSpec; 11] = [
     &EMERGENCY_STOP,
     &TORQUE_COMMAND,
     &DRIVE_FEEDBACK,
@@ -291,6 +363,7 @@ pub const MESSAGES: [&MessageSpec; 10] = [
     &DRIVE_CONTROL,
     &MISSION_COMMAND,
     &CONTROLLER_STATUS,
+    &CONTROLLER_HEALTH,
     &DRIVE_STATUS,
     &SENSOR_STATUS,
 ];
@@ -404,6 +477,28 @@ pub const CONTROLLER_STATUS: MessageSpec = MessageSpec {
     rate: Rate::Periodic(10.0),
     signals: &[CONTROLLER_STATE, POS_ERROR, HEADING_ERROR, OVERRUNS],
     comment: "controller state, tracking error and deadline overruns",
+};
+/// The controller's link health.
+pub const CONTROLLER_HEALTH: MessageSpec = MessageSpec {
+    name: "ControllerHealth",
+    id: id::CONTROLLER_HEALTH,
+    per_drive: false,
+    len: 8,
+    e2e: true,
+    sender: Sender::Node(Node::Controller),
+    receivers: &[Node::Host],
+    rate: Rate::Periodic(1.0),
+    signals: &[
+        HEALTH_RESET,
+        HEALTH_BUS1,
+        HEALTH_BUS2,
+        HEALTH_BUS_OFF,
+        HEALTH_TX_REFUSED,
+        HEALTH_TX_PUSHED_OUT,
+        HEALTH_OUTBOX,
+        HEALTH_RX_OVERFLOWS,
+    ],
+    comment: "why the node started, its buses' error states, and every frame it lost",
 };
 /// The drive heartbeat (per drive).
 pub const DRIVE_STATUS: MessageSpec = MessageSpec {

@@ -48,8 +48,6 @@ pub struct InputLimits {
     pub w_radps: f32,
     /// |omega| bound of each wheel speed, rad/s.
     pub wheel_radps: f32,
-    /// Largest time, s.
-    pub t_s: f32,
 }
 
 impl InputLimits {
@@ -60,14 +58,15 @@ impl InputLimits {
         v_x_mps: 5.0,
         w_radps: 10.0,
         wheel_radps: 100.0,
-        t_s: 1.0e6,
     };
 }
 
 /// One measurement: pose and body velocities of the COM at time `t`, and the wheel speeds.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Measurement {
-    /// Time since the start of the trajectory, s.
+    /// Time since the start of the trajectory, s, or of its current period for a path that
+    /// repeats (`trajectory::PathClock`: a run of any length keeps sub-tick steps). Any
+    /// finite t >= 0 is taken; no run is too long.
     pub t: f32,
     /// Pose and body velocities of the COM.
     pub state: RobotState,
@@ -145,6 +144,11 @@ pub enum StepError {
         /// The bound on its magnitude.
         limit: f32,
     },
+    /// The time is before the path's start.
+    NegativeTime {
+        /// Its value, s.
+        value: f32,
+    },
     /// The computation produced a non-finite torque (never seen; guarded all the same).
     NonFiniteOutput,
 }
@@ -165,6 +169,9 @@ impl fmt::Display for StepError {
                     "measurement {} = {value} is outside +-{limit}",
                     field.name()
                 )
+            }
+            StepError::NegativeTime { value } => {
+                write!(f, "measurement t = {value} s is before the path's start")
             }
             StepError::NonFiniteOutput => write!(f, "the control law produced a non-finite torque"),
         }
@@ -316,7 +323,6 @@ impl Controller {
 fn validate(m: &Measurement, l: &InputLimits) -> Result<(), StepError> {
     let q = &m.state;
     let checks = [
-        (Field::T, m.t, l.t_s),
         (Field::X, q.x, l.position_m),
         (Field::Y, q.y, l.position_m),
         (Field::Theta, q.theta, l.theta_rad),
@@ -343,12 +349,15 @@ fn validate(m: &Measurement, l: &InputLimits) -> Result<(), StepError> {
             });
         }
     }
-    if m.t < 0.0 {
-        return Err(StepError::OutOfRange {
+    // no upper bound: a run may last for years (the time is reduced by the path's period)
+    if !m.t.is_finite() {
+        return Err(StepError::NonFinite {
             field: Field::T,
             value: m.t,
-            limit: l.t_s,
         });
+    }
+    if m.t < 0.0 {
+        return Err(StepError::NegativeTime { value: m.t });
     }
     Ok(())
 }
@@ -619,6 +628,7 @@ mod tests {
                     | StepError::OutOfRange { field: f, .. } => {
                         assert_eq!(f, field, "{e}")
                     }
+                    StepError::NegativeTime { .. } => assert_eq!(field, Field::T, "{e}"),
                     StepError::NonFiniteOutput => panic!("{e}"),
                 }
                 assert_eq!(

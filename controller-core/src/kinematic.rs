@@ -148,7 +148,7 @@ pub enum KinematicLaw {
 /// State carried by the kinematic level between steps.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct KinematicState {
-    /// Continuous (unwrapped) auxiliary angle theta_a of the last step, rad.
+    /// Auxiliary angle theta_a of the last step, rad, in [-pi, pi).
     pub theta_a: f32,
     /// Integral of e_a, rad s (Eq. 30).
     pub e_a_int: f32,
@@ -284,11 +284,12 @@ pub fn vfo(
     ];
     let h2 = h[0] * h[0] + h[1] * h[1];
     let defined = h2 > H_STAR_MIN * H_STAR_MIN;
-    let previous = if st.started { st.theta_a } else { q.theta };
-    let theta_a = if defined {
-        previous + wrap_angle(math::atan2(h[1], h[0]) - previous) // Eq. 28, unwrapped
-    } else {
-        previous
+    // Eq. 28, kept in [-pi, pi): only the wrapped e_a and the analytic theta_a-dot use it, and
+    // an unwrapped f32 angle coarsens as the turns add up (0.5 mrad steps after 900 laps)
+    let theta_a = match (defined, st.started) {
+        (true, _) => math::atan2(h[1], h[0]),
+        (false, true) => st.theta_a,
+        (false, false) => wrap_angle(q.theta),
     };
     let e_a = wrap_angle(theta_a - q.theta); // Eq. 27
 
@@ -597,7 +598,7 @@ mod tests {
     }
 
     #[test]
-    fn theta_a_is_continuous_across_the_branch_cut_and_held_at_the_singularity() {
+    fn e_a_is_continuous_across_the_branch_cut_and_theta_a_held_at_the_singularity() {
         let q = RobotState {
             theta: 3.1,
             ..Default::default()
@@ -618,7 +619,13 @@ mod tests {
             &st,
             1e-3,
         );
-        assert!(o.theta_a > 3.1 && o.theta_a < 3.2, "theta_a {}", o.theta_a);
+        // theta_a wraps to just past -pi, and e_a (Eq. 27) does not jump with it
+        assert!(
+            o.theta_a < -3.1 && o.theta_a >= -core::f32::consts::PI,
+            "{}",
+            o.theta_a
+        );
+        assert!(o.e_a > 0.0 && o.e_a < 0.1, "e_a {}", o.e_a);
         // h* = 0 (robot COG on the reference, v_d = 0): theta_a held, no NaN
         let r0 = reference_at(0.0, 0.0, 0.0, 0.0, 0.0);
         let (z, _) = vfo(

@@ -74,6 +74,83 @@ impl Path {
     };
 }
 
+impl Path {
+    /// The time after which the path repeats itself, s: one lap of the circle, one loop of the
+    /// figure-eight; `None` for the line, which does not repeat. In f64, from the f32 fields,
+    /// so that every clock of a run ([`PathClock`]) agrees on it to the nanosecond.
+    pub fn period_s(&self) -> Option<f64> {
+        match *self {
+            Path::Circle { radius, speed, .. } => {
+                Some(core::f64::consts::TAU * f64::from(radius) / f64::from(speed))
+            }
+            Path::FigureEight { period, .. } => Some(f64::from(period)),
+            Path::Line { .. } => None,
+        }
+    }
+}
+
+/// Time along a path, counted in whole control periods: exact however long the run, and
+/// reduced by the path's period (its value at `t` and at `t + period` are the same), so that
+/// the f32 seconds the reference is evaluated at keep sub-microsecond steps after days, where
+/// `ticks as f32 * dt` loses whole periods past 2^24 ticks (4.66 h at 1 kHz).
+///
+/// One step is `dt` rounded to the nanosecond; the path's period too. A path whose period is
+/// not longer than one step (or not finite) is counted as not repeating.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PathClock {
+    /// Nanoseconds since the start of the path's current period.
+    in_period_ns: u64,
+    step_ns: u64,
+    /// `u64::MAX` for a path that does not repeat (584 years).
+    period_ns: u64,
+}
+
+impl PathClock {
+    /// At the start of `path`, stepped by `dt` (s) each period.
+    pub fn new(path: &Path, dt: f32) -> Self {
+        // `as` saturates: a negative or NaN time gives 0, a huge one u64::MAX.
+        let ns = |s: f64| (s * 1e9 + 0.5) as u64;
+        let step_ns = ns(f64::from(dt));
+        let period_ns = path
+            .period_s()
+            .map(ns)
+            .filter(|p| *p > step_ns)
+            .unwrap_or(u64::MAX);
+        Self {
+            in_period_ns: 0,
+            step_ns,
+            period_ns,
+        }
+    }
+
+    /// `ticks` periods after the start of `path`: the same as `ticks` calls of
+    /// [`PathClock::advance`] (a division, for a simulator's bookkeeping rather than a control
+    /// period).
+    pub fn at(path: &Path, dt: f32, ticks: u64) -> Self {
+        let mut c = Self::new(path, dt);
+        // (ticks * step) mod period, without overflow: each factor reduced first
+        let wide = u128::from(ticks) * u128::from(c.step_ns) % u128::from(c.period_ns);
+        c.in_period_ns = wide as u64;
+        c
+    }
+
+    /// One control period on.
+    pub fn advance(&mut self) {
+        self.in_period_ns += self.step_ns;
+        if self.in_period_ns >= self.period_ns {
+            self.in_period_ns -= self.period_ns;
+        }
+    }
+
+    /// Seconds since the start of the path's current period.
+    pub fn t(&self) -> f32 {
+        // u64 -> f32 in two u32 halves: the FPU converts 32-bit integers, a u64 is a libcall.
+        let ns = self.in_period_ns;
+        let (hi, lo) = ((ns >> 32) as u32, ns as u32);
+        (hi as f32 * 4_294_967_296.0 + lo as f32) * 1e-9
+    }
+}
+
 /// The reference at one instant.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Reference {
@@ -205,6 +282,92 @@ mod tests {
             heading: 0.3,
             speed: 0.4,
         });
+    }
+
+    /// Ticks at 1 kHz where f32 seconds fail: 2^24 ticks (the tick count's last bit), 2^13 s
+    /// and 2^14 s (steps of 0.98 and 1.95 ms), the old 1e6 s limit (11.6 days), a year.
+    const LONG: [u64; 6] = [
+        0,
+        8_192_000,
+        16_384_000,
+        1 << 24,
+        1_000_000_000,
+        31_536_000_000,
+    ];
+
+    const PATHS: [Path; 3] = [Path::PAPER_CIRCLE, Path::FIGURE_EIGHT, Path::LINE];
+
+    #[test]
+    fn the_clock_advances_by_exactly_one_period_each_tick_for_a_year() {
+        let dt = 1e-3;
+        for path in PATHS {
+            for start in LONG {
+                let mut c = PathClock::at(&path, dt, start);
+                for k in 1..=3000u64 {
+                    let t0 = c.t();
+                    c.advance();
+                    // the integer count: stepping and jumping agree to the nanosecond
+                    assert_eq!(
+                        c,
+                        PathClock::at(&path, dt, start + k),
+                        "{path:?} {start}+{k}"
+                    );
+                    if path.period_s().is_some() {
+                        let step = c.t() - t0;
+                        let wrapped = step + path.period_s().unwrap() as f32;
+                        // within two f32 steps of a time under 64 s (3.8 us each)
+                        let one = |s: f32| (s - dt).abs() < 8e-6;
+                        assert!(one(step) || one(wrapped), "{path:?} at {start}+{k}: {step}");
+                    }
+                }
+            }
+        }
+        // the line does not repeat: its time stays sub-tick up to 2,000 s, where at 0.5 m/s it
+        // leaves the 1 km site of `InputLimits::DEFAULT`
+        let c = PathClock::at(&Path::LINE, dt, 2_000_000);
+        assert!((c.t() - 2000.0).abs() < 1.3e-4);
+    }
+
+    #[test]
+    fn the_reference_after_days_is_where_the_exact_time_puts_it() {
+        let dt = 1e-3;
+        let Path::Circle {
+            center,
+            radius,
+            phase,
+            speed,
+        } = Path::PAPER_CIRCLE
+        else {
+            unreachable!()
+        };
+        for start in LONG {
+            for k in [0, 1, 2, 777] {
+                let n = start + k;
+                let r = reference(
+                    &Path::PAPER_CIRCLE,
+                    0.0,
+                    PathClock::at(&Path::PAPER_CIRCLE, dt, n).t(),
+                );
+                // the closed form in f64 at n ms reduced by the period to the nanosecond in
+                // integers: that rounding (0.1 ns a lap) is the clock's only departure from
+                // the exact time, 0.1 ms a year, shared by the node and the simulator
+                let c = PathClock::at(&Path::PAPER_CIRCLE, dt, n);
+                let rounding =
+                    (c.period_ns as f64 * 1e-9 - Path::PAPER_CIRCLE.period_s().unwrap()).abs();
+                assert!(rounding < 0.5e-9);
+                let t = (u128::from(n) * 1_000_000 % u128::from(c.period_ns)) as f64 * 1e-9;
+                let phi = f64::from(phase) + f64::from(speed) / f64::from(radius) * t;
+                let x = f64::from(center[0]) + f64::from(radius) * phi.cos();
+                let y = f64::from(center[1]) + f64::from(radius) * phi.sin();
+                let e = ((f64::from(r.q_cd[0]) - x).hypot(f64::from(r.q_cd[1]) - y)) as f32;
+                // 10 um: the f32 evaluation's own error; `n as f32 * dt` was off by up to
+                // 0.5 mm past 2^24 ticks and by 30 cm at 11.6 days
+                assert!(e < 1e-5, "{e} m off at tick {n}");
+                let theta = (phi + core::f64::consts::FRAC_PI_2) % core::f64::consts::TAU;
+                let heading = wrap_angle(r.q_d[2] - theta as f32);
+                assert!(heading.abs() < 1e-5, "{heading} rad off at tick {n}");
+            }
+        }
     }
 
     #[test]

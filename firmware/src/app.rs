@@ -12,11 +12,12 @@
 
 use can_protocol::spec::id;
 use can_protocol::{
-    CanFrame, ControllerState as State, ControllerStatus, Drive, DriveCommand, DriveControl,
-    DriveState, Message, MissionCommand, Node, Receiver, RxStats, SensorState, TorqueCommand,
-    Trajectory, Transmitter,
+    BusState, CanFrame, ControllerHealth, ControllerState as State, ControllerStatus, Drive,
+    DriveCommand, DriveControl, DriveState, Message, MissionCommand, Node, Receiver, ResetCause,
+    RxStats, SensorState, TorqueCommand, Trajectory, Transmitter,
 };
 use controller_core::range::Edge;
+use controller_core::trajectory::PathClock;
 #[cfg(feature = "sim-diagnostics")]
 use controller_core::Diagnostics;
 use controller_core::{ConfigError, Controller, ControllerConfig, Measurement, Path, Range};
@@ -25,6 +26,7 @@ use embedded_can::{Frame, Id};
 use crate::brake::{brake_speeds, Brake, BrakeConfig, StopCategories, StopCategory};
 use crate::cia402::{Ask, Cia402Config, Cia402Master, ConfigFailure, Seen};
 use crate::estimator::Estimator;
+use crate::link::{LinkCounts, TrySend};
 use can_protocol::canopen::layout::Bus;
 
 /// Timing and safety parameters of the node.
@@ -83,18 +85,26 @@ impl AppConfig {
     /// A time limit in whole control periods, to the nearest one: 0.5 s at 1 kHz is 500
     /// periods, where truncating `0.5 / 1e-3 = 499.99997` would give 499. `validate` keeps
     /// both positive and finite, so adding one half and truncating rounds.
-    fn periods(&self, seconds: f32) -> u32 {
-        (seconds / self.controller.dt + 0.5) as u32
+    fn periods(&self, seconds: f32) -> u64 {
+        (seconds / self.controller.dt + 0.5) as u64
+    }
+
+    /// Periods between 10 Hz messages (a u32: the schedule's phase is counted in u32, whose
+    /// division the Cortex-M4F does in hardware, where a u64's is a libcall).
+    fn ten_hz(&self) -> u32 {
+        u32::try_from(self.periods(0.1))
+            .unwrap_or(u32::MAX / 10)
+            .max(1)
     }
 
     fn limits(&self) -> Limits {
         Limits {
-            feedback: self.feedback_timeout_periods,
+            feedback: u64::from(self.feedback_timeout_periods),
             pose: self.periods(self.pose_timeout_s),
             heartbeat: self.periods(self.heartbeat_timeout_s),
             enable: self.periods(self.enable_timeout_s),
             stop: self.periods(self.stop_timeout_s),
-            ten_hz: self.periods(0.1).max(1),
+            ten_hz: self.ten_hz(),
         }
     }
 
@@ -121,12 +131,12 @@ impl AppConfig {
 /// The time limits in control periods.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Limits {
-    feedback: u32,
-    pose: u32,
-    heartbeat: u32,
-    enable: u32,
-    stop: u32,
-    /// Periods between 10 Hz messages.
+    feedback: u64,
+    pose: u64,
+    heartbeat: u64,
+    enable: u64,
+    stop: u64,
+    /// Periods between 10 Hz messages; the 1 Hz ones come every tenth.
     ten_hz: u32,
 }
 
@@ -163,6 +173,9 @@ pub enum StopCause {
     DriveRebooted(Drive),
     /// A CiA 402 drive's configuration failed: the object and the abort code.
     DriveConfig(ConfigFailure),
+    /// The node's CAN controller went off this bus: nothing it sends arrives (the drives'
+    /// own command watchdogs stop the wheels), so there is no braking to command.
+    BusOff(Bus),
 }
 
 impl StopCause {
@@ -179,7 +192,9 @@ impl StopCause {
             StopCause::MeasurementOutOfRange(_) => c.measurement_out_of_range,
             StopCause::ControllerError => c.controller_error,
             StopCause::DriveEmcy { .. } | StopCause::DriveRebooted(_) => c.drive_fault,
-            StopCause::Config(_) | StopCause::DriveConfig(_) => StopCategory::Cat0,
+            StopCause::Config(_) | StopCause::DriveConfig(_) | StopCause::BusOff(_) => {
+                StopCategory::Cat0
+            }
         }
     }
 }
@@ -192,6 +207,8 @@ pub struct Outbox {
     frames: [CanFrame; 20],
     buses: [Bus; 20],
     len: usize,
+    /// Frames of this period it had no room for.
+    overflowed: u32,
 }
 
 impl Default for Outbox {
@@ -200,6 +217,7 @@ impl Default for Outbox {
             frames: [CanFrame::EMPTY; 20],
             buses: [Bus::Fdcan1; 20],
             len: 0,
+            overflowed: 0,
         }
     }
 }
@@ -209,6 +227,8 @@ impl Outbox {
         if let (Some(f), Some(b)) = (self.frames.get_mut(self.len), self.buses.get_mut(self.len)) {
             (*f, *b) = (frame, bus);
             self.len += 1;
+        } else {
+            self.overflowed = self.overflowed.saturating_add(1);
         }
     }
 
@@ -231,18 +251,18 @@ impl Outbox {
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct DriveView {
     /// Tick stamp of the last feedback and of the last status (heartbeat).
-    feedback_at: Option<u32>,
-    status_at: Option<u32>,
+    feedback_at: Option<u64>,
+    status_at: Option<u64>,
     state: Option<DriveState>,
     /// The last trusted speed: a flagged (clamped) one is not taken.
     speed_radps: f32,
     /// Tick stamp of the last feedback whose speed was in range.
-    trusted_at: Option<u32>,
+    trusted_at: Option<u64>,
 }
 
 impl DriveView {
     /// A feedback at tick `now`: the drive's state, and its speed unless it came flagged.
-    fn feedback(&mut self, now: u32, state: DriveState, speed_radps: Option<f32>) {
+    fn feedback(&mut self, now: u64, state: DriveState, speed_radps: Option<f32>) {
         self.feedback_at = Some(now);
         self.state = Some(state);
         if let Some(speed) = speed_radps {
@@ -258,17 +278,22 @@ pub struct App {
     config: AppConfig,
     limits: Limits,
     controller: Option<Controller>,
+    /// Time along the tracked path, from whole periods (restarted with each tracking).
+    clock: PathClock,
     state: State,
     cause: Option<StopCause>,
     rx: Receiver,
     tx: Transmitter,
-    /// Ticks done; frames received before tick n are stamped n.
-    ticks: u32,
+    /// Ticks modulo ten 10 Hz periods: the phase of the 10 and 1 Hz messages.
+    cycle: u32,
+    /// Ticks done; frames received before tick n are stamped n. A u64: it does not wrap in
+    /// 584 million years at 1 kHz.
+    ticks: u64,
     /// Tick at which the current state was entered.
-    entered_at: u32,
+    entered_at: u64,
     drives: [DriveView; 4],
-    pose_at: Option<u32>,
-    sensor_at: Option<u32>,
+    pose_at: Option<u64>,
+    sensor_at: Option<u64>,
     estimator: Estimator,
     /// The braking of a category-1 stop, while Stopping.
     brake: Brake,
@@ -290,6 +315,8 @@ pub struct App {
     last_errors: (f32, f32),
     /// The CiA 402 master, when the drives speak CiA 402.
     master: Option<Cia402Master>,
+    /// What did not reach a bus or came too many, and the buses' error states.
+    link: LinkCounts,
 }
 
 impl App {
@@ -306,11 +333,13 @@ impl App {
             config,
             limits: config.limits(),
             controller,
+            clock: PathClock::new(&config.controller.path, config.controller.dt),
             state: State::Boot,
             cause,
             rx: Receiver::new(config.max_lost_frames),
             tx: Transmitter::default(),
             ticks: 0,
+            cycle: 0,
             entered_at: 0,
             drives: [DriveView::default(); 4],
             pose_at: None,
@@ -331,6 +360,7 @@ impl App {
                 DriveProfile::Native => None,
                 DriveProfile::Cia402(c) => Some(Cia402Master::new(c, config.controller.dt)),
             },
+            link: LinkCounts::default(),
         }
     }
 
@@ -377,6 +407,34 @@ impl App {
     pub fn record_overruns(&mut self, n: u32) {
         let n = u16::try_from(n).unwrap_or(u16::MAX);
         self.overruns = self.overruns.saturating_add(n);
+    }
+
+    /// The frames of `out` for `bus`, handed to `tx` in the order the period made them (the
+    /// torque command or the RPDOs first), never waiting: what `tx` refuses or pushes out is
+    /// dropped and counted by message.
+    pub fn transmit(&mut self, out: &Outbox, bus: Bus, tx: &mut impl TrySend) {
+        self.link.transmit(out.on(bus), tx);
+    }
+
+    /// The CAN controller of `bus` is in `state` this period (the platform reads it once a
+    /// period). Off the bus, a running node stops: [`StopCause::BusOff`].
+    pub fn on_bus_state(&mut self, bus: Bus, state: BusState) {
+        self.link.bus_mut(bus).report(state);
+    }
+
+    /// The platform's receive queue had no room for `n` frames.
+    pub fn record_rx_overflows(&mut self, n: u32) {
+        self.link.rx_overflows = self.link.rx_overflows.saturating_add(n);
+    }
+
+    /// Why the node started (the MCU's reset flags), for ControllerHealth.
+    pub fn set_reset_cause(&mut self, cause: ResetCause) {
+        self.link.reset_cause = cause;
+    }
+
+    /// What the node lost so far, and its buses' states.
+    pub fn link(&self) -> &LinkCounts {
+        &self.link
     }
 
     /// One received frame. A frame that fails decoding or the counter check is dropped and
@@ -456,6 +514,7 @@ impl App {
     /// [`App::tick`] into an outbox the caller keeps (what it held before is dropped).
     pub fn tick_into(&mut self, out: &mut Outbox) {
         out.len = 0;
+        out.overflowed = 0;
         self.last_poses = None;
         #[cfg(feature = "sim-diagnostics")]
         {
@@ -473,6 +532,7 @@ impl App {
                     ..self.config.controller
                 };
                 self.controller = Controller::new(config).ok();
+                self.clock = PathClock::new(&path, config.dt);
             }
         }
         let torques = self.torques();
@@ -491,7 +551,7 @@ impl App {
             );
             self.drive_controls(out);
         }
-        if self.ticks.is_multiple_of(self.limits.ten_hz) {
+        if self.cycle.is_multiple_of(self.limits.ten_hz) {
             // The tracking errors of this tick's step, or of the last one.
             if let Some(([x_d, y_d, theta_d], [x, y, theta])) = self.last_poses {
                 let (ex, ey) = (x_d - x, y_d - y);
@@ -509,14 +569,38 @@ impl App {
             };
             self.send(out, Message::ControllerStatus(status));
         }
-        self.ticks = self.ticks.wrapping_add(1);
+        self.link.outbox_overflows = self.link.outbox_overflows.saturating_add(out.overflowed);
+        self.ticks += 1;
+        self.cycle += 1;
+        if self.cycle >= 10 * self.limits.ten_hz {
+            self.cycle = 0;
+        }
     }
 
-    fn age(&self, stamp: Option<u32>) -> u32 {
-        stamp.map_or(u32::MAX, |s| self.ticks.wrapping_sub(s))
+    /// The link counts as ControllerHealth carries them, each saturated at its field's top.
+    pub fn health(&self) -> ControllerHealth {
+        let l = &self.link;
+        let sat = |n: u32, top: u16| n.min(u32::from(top)) as u16;
+        let bus_off = l
+            .buses
+            .iter()
+            .fold(0u32, |a, b| a.saturating_add(b.bus_off_events));
+        ControllerHealth {
+            reset_cause: l.reset_cause,
+            buses: l.buses.map(|b| b.state),
+            bus_off_events: sat(bus_off, 63) as u8,
+            tx_refused: sat(l.tx.refused_total(), 2047),
+            tx_pushed_out: sat(l.tx.pushed_out_total(), 1023),
+            outbox_overflows: sat(l.outbox_overflows, 255) as u8,
+            rx_overflows: sat(l.rx_overflows, 1023),
+        }
     }
 
-    fn in_state(&self) -> u32 {
+    fn age(&self, stamp: Option<u64>) -> u64 {
+        stamp.map_or(u64::MAX, |s| self.ticks.wrapping_sub(s))
+    }
+
+    fn in_state(&self) -> u64 {
         self.ticks.wrapping_sub(self.entered_at)
     }
 
@@ -639,6 +723,9 @@ impl App {
         if !running {
             return None;
         }
+        if let Some(bus) = self.link.off_bus() {
+            return Some(StopCause::BusOff(bus));
+        }
         if let Some(cause) = self.master.as_ref().and_then(Cia402Master::violation) {
             return Some(cause);
         }
@@ -685,7 +772,8 @@ impl App {
         self.estimator.predict(dt);
         match self.state {
             State::Tracking => {
-                let t = self.in_state() as f32 * dt;
+                let t = self.clock.t();
+                self.clock.advance();
                 let (Some(controller), Some(state)) = (self.controller.as_mut(), measured) else {
                     return [0.0; 4];
                 };
@@ -743,7 +831,8 @@ impl App {
             State::SafeStop | State::Fault => (DriveCommand::Disable, DriveState::Disabled),
             _ => return,
         };
-        if !self.in_state().is_multiple_of(self.limits.ten_hz) {
+        // (the phase in u32: past 49.7 days in one state one interval is short, harmlessly)
+        if !(self.in_state() as u32).is_multiple_of(self.limits.ten_hz) {
             return;
         }
         for (drive, view) in Drive::ALL.iter().zip(self.drives) {

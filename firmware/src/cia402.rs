@@ -112,7 +112,7 @@ struct Link {
     /// A boot-up came after it was started.
     rebooted: bool,
     /// The last wheel speed taken, rad/s, and the tick it came.
-    speed: Option<(f32, u32)>,
+    speed: Option<(f32, u64)>,
     /// The last TPDO's statusword said Fault, not yet confirmed by a second one or an EMCY.
     fault_pending: bool,
     /// TPDOs in a row out of Operation Enabled while torque was asked.
@@ -150,7 +150,8 @@ pub enum Ask {
 pub struct Cia402Master {
     config: Cia402Config,
     links: [Link; 4],
-    ticks: u32,
+    /// Periods since the start (u64: never wraps, so the start's NMT reset comes once).
+    ticks: u64,
     /// A torque the per-mille range could not carry was asked for.
     torque_out_of_range: bool,
     /// TPDOs dropped: a statusword of no state, a speed past its bounds.
@@ -314,7 +315,7 @@ impl Cia402Master {
             let state = State402::of_statusword(status).ok()?;
             let speed = velocity as f32 / (c.velocity_units_per_radps * c.gear_ratio);
             let gain = l.speed.map_or(f32::INFINITY, |(s, at)| {
-                (speed - s).abs() / (now.wrapping_sub(at).max(1) as f32)
+                (speed - s).abs() / ((now - at).max(1) as f32)
             });
             let ok = speed.abs() <= c.max_wheel_speed_radps
                 && (gain.is_infinite() || gain <= c.max_wheel_accel_radps2 * dt);
@@ -423,9 +424,9 @@ impl Cia402Master {
                 Phase::Booting | Phase::Failed(_) => {}
             }
         }
-        let beat = self
-            .ticks
-            .is_multiple_of(u32::from(layout::MASTER_HEARTBEAT_MS));
+        // (the low 32 bits: a u64 division is a libcall on the Cortex-M4F; at the wrap, every
+        // 49.7 days, one beat comes early)
+        let beat = (self.ticks as u32).is_multiple_of(u32::from(layout::MASTER_HEARTBEAT_MS));
         for bus in Bus::ALL {
             if let Some(f) = self.sync {
                 push(bus, f);
@@ -438,7 +439,7 @@ impl Cia402Master {
                 );
             }
         }
-        self.ticks = self.ticks.wrapping_add(1);
+        self.ticks += 1;
     }
 
     /// The frame that moves drive `k`'s configuration on: the next SDO request, NMT start after

@@ -46,9 +46,8 @@ pub struct Estimator {
 }
 
 impl Estimator {
-    /// A new pose from the sensor, `since_last_s` after the previous one. The heading is kept
-    /// continuous (the sensor's is in [-pi, pi]) by taking the measured heading nearest the
-    /// current estimate.
+    /// A new pose from the sensor, `since_last_s` after the previous one. The heading is the
+    /// sensor's, in [-pi, pi].
     pub fn on_pose(&mut self, pose: &Pose, since_last_s: Option<f32>) {
         if let (true, Some(dt)) = (self.has_pose, since_last_s.filter(|dt| *dt > 0.0)) {
             let (sin, cos) = controller_core::math::sin_cos(pose.theta_rad);
@@ -65,11 +64,7 @@ impl Estimator {
         }
         self.pose_xy = [pose.x_m, pose.y_m];
         let s = &mut self.state;
-        s.theta = if self.has_pose {
-            s.theta + wrap_angle(pose.theta_rad - s.theta)
-        } else {
-            pose.theta_rad
-        };
+        s.theta = pose.theta_rad;
         s.x = pose.x_m;
         s.y = pose.y_m;
         self.has_pose = true;
@@ -110,7 +105,9 @@ impl Estimator {
         let (sin, cos) = controller_core::math::sin_cos(s.theta);
         s.x += (s.v_x * cos - s.v_y * sin) * dt;
         s.y += (s.v_x * sin + s.v_y * cos) * dt;
-        s.theta += s.w * dt;
+        // wrapped, not continuous: an f32 heading of 5,760 rad (8 h on the circle) steps in
+        // 0.5 mrad, more than the 0.2 mrad a period turns
+        s.theta = wrap_angle(s.theta + s.w * dt);
     }
 
     /// The current estimate, once a pose has arrived.
@@ -137,26 +134,29 @@ mod tests {
     use core::f32::consts::PI;
 
     #[test]
-    fn heading_stays_continuous_across_the_sensor_wrap() {
+    fn heading_stays_wrapped_and_keeps_a_periods_turn_across_the_wrap() {
         let mut e = Estimator::default();
-        e.on_pose(
-            &Pose {
-                x_m: 1.0,
-                y_m: 2.0,
-                theta_rad: 3.1,
-            },
-            None,
-        );
-        e.on_pose(
-            &Pose {
-                x_m: 1.0,
-                y_m: 2.0,
-                theta_rad: -3.1,
-            },
-            None,
-        );
-        let theta = e.state().unwrap().theta;
-        assert!((theta - (2.0 * PI - 3.1)).abs() < 1e-5, "{theta}");
+        let pose = |theta_rad| Pose {
+            x_m: 1.0,
+            y_m: 2.0,
+            theta_rad,
+        };
+        e.on_pose(&pose(3.1), None);
+        e.on_yaw_rate(&YawRate { w_radps: 0.2 });
+        // 0.2 rad/s for 1 ms: 0.2 mrad a period, each one kept (a heading unwrapped to 5,760
+        // rad, 8 h of the circle, moved in 0.49 mrad steps or not at all)
+        let dt = 1e-3;
+        for _ in 0..300 {
+            let before = e.state().unwrap().theta;
+            e.predict(dt);
+            let theta = e.state().unwrap().theta;
+            assert!((-PI..PI).contains(&theta), "{theta}");
+            // each period's 0.2 mrad, to within one f32 step at pi (2.4e-7 rad)
+            let step = wrap_angle(theta - before);
+            assert!((step - 2e-4).abs() < 3e-7, "{step} from {before}");
+        }
+        e.on_pose(&pose(-3.1), None);
+        assert_eq!(e.state().unwrap().theta, -3.1);
     }
 
     #[test]

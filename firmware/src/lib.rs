@@ -5,7 +5,9 @@ pub mod app;
 pub mod brake;
 pub mod cia402;
 pub mod estimator;
+pub mod link;
 
 pub use app::{path_of, App, AppConfig, DriveProfile, Outbox, StopCause};
 pub use brake::{BrakeConfig, StopCategories, StopCategory};
 pub use cia402::{Cia402Config, ConfigFailure};
+pub use link::{LinkCounts, Outgoing, Sent, TrySend};

@@ -4,8 +4,11 @@
 //!   (CiA 402 drives, two on each bus) FDCAN2 too (PB12 RX, PB13 TX), to a second one.
 //! - The control loop: a task on an interrupt executor at the highest priority, woken every
 //!   1 ms by embassy-time's hardware timer (TIM2). Each tick drains the receive queue into
-//!   `App::on_frame`, runs `App::tick`, queues its frames for transmission, counts a deadline
-//!   overrun when the tick ends after its period, and pets the independent watchdog.
+//!   `App::on_frame`, tells the App each FDCAN's error state and the receive queue's
+//!   overflows, runs `App::tick`, hands its frames to the mailboxes without waiting
+//!   (`App::transmit`: a frame no mailbox takes is dropped and counted, as is one pushed out),
+//!   counts a deadline overrun when the tick ends after its period, and pets the watchdog.
+//! - At boot the reset flags (RCC_CSR) say why the MCU started; ControllerHealth reports it.
 //! - Reception: the FDCAN RX-FIFO interrupt wakes a thread-mode task that moves frames into a
 //!   fixed-capacity queue (no heap); a full queue drops the frame and counts it.
 //! - A panic logs over defmt/RTT and resets the MCU; the drives' command watchdogs zero their
@@ -20,9 +23,13 @@ mod mcu {
     use core::sync::atomic::{AtomicU32, Ordering};
 
     use can_protocol::canopen::layout::Bus;
+    use core::task::Poll;
     use defmt_rtt as _;
     use embassy_executor::{Executor, InterruptExecutor, Spawner};
-    use embassy_stm32::can::{self, CanRx, CanTx, Frame};
+
+    use can_protocol::{BusState, ResetCause};
+    use embassy_stm32::can::enums::BusErrorMode;
+    use embassy_stm32::can::{self, CanRx, CanTx, Frame, Properties};
     use embassy_stm32::interrupt::{self, InterruptExt, Priority};
     #[cfg(feature = "cia402")]
     use embassy_stm32::peripherals::FDCAN2;
@@ -35,7 +42,7 @@ mod mcu {
     use embassy_sync::channel::Channel;
     use embassy_time::{Duration, Instant, Ticker};
     use embedded_can::Frame as _;
-    use firmware::{App, AppConfig, Outbox};
+    use firmware::{App, AppConfig, Outbox, Sent, TrySend};
     use static_cell::StaticCell;
 
     bind_interrupts!(struct Irqs {
@@ -61,11 +68,73 @@ mod mcu {
         config
     }
 
-    /// The buses' transmit halves: FDCAN1, and FDCAN2 with CiA 402 drives.
+    /// One FDCAN's transmit half and its status registers.
+    struct Fdcan {
+        tx: CanTx<'static>,
+        properties: Properties,
+    }
+
+    impl TrySend for Fdcan {
+        /// One poll of embassy's write: ready when a mailbox took the frame (maybe pushing a
+        /// lower-priority one out), pending when none could; the pending future is dropped
+        /// with nothing queued, so the control task never waits on the bus.
+        fn try_send(&mut self, f: &can_protocol::CanFrame) -> Sent {
+            let Some(frame) = <Frame as embedded_can::Frame>::new(f.id(), f.data()) else {
+                return Sent::Refused;
+            };
+            match embassy_futures::poll_once(self.tx.write(&frame)) {
+                Poll::Ready(None) => Sent::Queued,
+                Poll::Ready(Some(out)) => Sent::PushedOut(match out.id() {
+                    embedded_can::Id::Standard(s) => s.as_raw(),
+                    embedded_can::Id::Extended(_) => u16::MAX,
+                }),
+                Poll::Pending => Sent::Refused,
+            }
+        }
+    }
+
+    impl Fdcan {
+        fn state(&self) -> BusState {
+            match self.properties.bus_error_mode() {
+                BusErrorMode::ErrorActive => BusState::ErrorActive,
+                BusErrorMode::ErrorPassive => BusState::ErrorPassive,
+                BusErrorMode::BusOff => BusState::BusOff,
+            }
+        }
+    }
+
+    /// The buses: FDCAN1, and FDCAN2 with CiA 402 drives.
     struct Transmit {
-        fdcan1: CanTx<'static>,
+        fdcan1: Fdcan,
         #[cfg(feature = "cia402")]
-        fdcan2: CanTx<'static>,
+        fdcan2: Fdcan,
+    }
+
+    /// Why the MCU started, from RCC_CSR's reset flags (then cleared, so the next reset's
+    /// flags stand alone). The watchdog first: a stalled loop is what this must tell.
+    fn reset_cause() -> ResetCause {
+        // RCC_CSR (RM0440 7.4.29): RCC at 0x4002_1000, CSR at +0x94; embassy-stm32 keeps its
+        // PAC private, so the one register is read and written here.
+        const RCC_CSR: *mut u32 = 0x4002_1094 as *mut u32;
+        const RMVF: u32 = 1 << 23;
+        let flag = |csr: u32, bit: u32| csr & (1 << bit) != 0;
+        // SAFETY: an aligned device register of this chip, read once at boot before any
+        // driver touches RCC; writing RMVF clears the reset flags and nothing else.
+        let csr = unsafe { core::ptr::read_volatile(RCC_CSR) };
+        let cause = if flag(csr, 29) {
+            ResetCause::Watchdog // IWDGRSTF
+        } else if flag(csr, 28) {
+            ResetCause::Software // SFTRSTF
+        } else if flag(csr, 27) {
+            ResetCause::PowerOn // BORRSTF: power-on and brown-out
+        } else if flag(csr, 26) {
+            ResetCause::Pin // PINRSTF
+        } else {
+            ResetCause::Other
+        };
+        // SAFETY: as above.
+        unsafe { core::ptr::write_volatile(RCC_CSR, csr | RMVF) };
+        cause
     }
 
     /// Control period.
@@ -109,21 +178,29 @@ mod mcu {
 
     #[cortex_m_rt::entry]
     fn main() -> ! {
+        let cause = reset_cause();
         let p = embassy_stm32::init(clocks());
-        defmt::info!("controller node: booting");
+        defmt::info!("controller node: booting after {}", cause);
 
         let mut can = can::CanConfigurator::new(p.FDCAN1, p.PA11, p.PA12, Irqs);
         can.set_bitrate(1_000_000);
-        let (tx, rx, _) = can.start(can::OperatingMode::NormalOperationMode).split();
+        let (tx, rx, properties) = can.start(can::OperatingMode::NormalOperationMode).split();
         #[cfg(feature = "cia402")]
         let (tx2, rx2) = {
             let mut can2 = can::CanConfigurator::new(p.FDCAN2, p.PB12, p.PB13, Irqs2);
             can2.set_bitrate(1_000_000);
-            let (tx2, rx2, _) = can2.start(can::OperatingMode::NormalOperationMode).split();
-            (tx2, rx2)
+            let (tx2, rx2, properties2) =
+                can2.start(can::OperatingMode::NormalOperationMode).split();
+            (
+                Fdcan {
+                    tx: tx2,
+                    properties: properties2,
+                },
+                rx2,
+            )
         };
         let transmit = Transmit {
-            fdcan1: tx,
+            fdcan1: Fdcan { tx, properties },
             #[cfg(feature = "cia402")]
             fdcan2: tx2,
         };
@@ -133,7 +210,7 @@ mod mcu {
 
         interrupt::UART4.set_priority(Priority::P0);
         let control_spawner = CONTROL_EXECUTOR.start(interrupt::UART4);
-        match control(transmit, watchdog) {
+        match control(transmit, watchdog, cause) {
             Ok(token) => control_spawner.spawn(token),
             Err(_) => defmt::panic!("control task already running"),
         }
@@ -171,8 +248,13 @@ mod mcu {
     /// The fixed-rate control loop: measure (drain the queue), decide (`App::tick`), act
     /// (send its frames).
     #[embassy_executor::task]
-    async fn control(mut tx: Transmit, mut watchdog: IndependentWatchdog<'static, IWDG>) {
+    async fn control(
+        mut tx: Transmit,
+        mut watchdog: IndependentWatchdog<'static, IWDG>,
+        cause: ResetCause,
+    ) {
         let mut app = App::new(config());
+        app.set_reset_cause(cause);
         let mut out = Outbox::default();
         let mut ticker = Ticker::every(PERIOD);
         let mut state = app.state();
@@ -182,33 +264,28 @@ mod mcu {
             while let Ok(frame) = RX_QUEUE.try_receive() {
                 app.on_frame(&frame);
             }
-            app.tick_into(&mut out);
-            send(&mut tx.fdcan1, &out, Bus::Fdcan1).await;
+            app.record_rx_overflows(RX_OVERFLOWS.swap(0, Ordering::Relaxed));
+            app.on_bus_state(Bus::Fdcan1, tx.fdcan1.state());
             #[cfg(feature = "cia402")]
-            send(&mut tx.fdcan2, &out, Bus::Fdcan2).await;
+            app.on_bus_state(Bus::Fdcan2, tx.fdcan2.state());
+            app.tick_into(&mut out);
+            app.transmit(&out, Bus::Fdcan1, &mut tx.fdcan1);
+            #[cfg(feature = "cia402")]
+            app.transmit(&out, Bus::Fdcan2, &mut tx.fdcan2);
             if Instant::now() > deadline {
                 app.record_overruns(1);
             }
             if app.state() != state {
                 state = app.state();
                 defmt::info!(
-                    "state {} (cause {}), rx overflows {}",
+                    "state {} (cause {}), rx overflows {}, tx refused {}",
                     state.name(),
                     app.cause(),
-                    RX_OVERFLOWS.load(Ordering::Relaxed)
+                    app.link().rx_overflows,
+                    app.link().tx.refused_total()
                 );
             }
             watchdog.pet();
-        }
-    }
-
-    /// The outbox's frames for `bus`, in order, to its transmit half.
-    async fn send(tx: &mut CanTx<'static>, out: &Outbox, bus: Bus) {
-        for f in out.on(bus) {
-            if let Some(frame) = embedded_can::Frame::new(f.id(), f.data()) {
-                // A lower-priority frame pushed out of the mailboxes is dropped.
-                let _ = tx.write(&frame).await;
-            }
         }
     }
 

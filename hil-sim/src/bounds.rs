@@ -176,6 +176,8 @@ pub const KEYS: &[KeyRange] = &[
     k("faults.drive_fault.at_s", In(0.0), In(86_400.0), "s", "inside the run"),
     k("faults.pose_dropout.start_s", In(0.0), In(86_400.0), "s", "inside the run, before the end"),
     k("faults.pose_dropout.end_s", In(0.0), In(86_400.0), "s", "inside the run"),
+    k("faults.controller_tx_refused.start_s", In(0.0), In(86_400.0), "s", "inside the run, before the end"),
+    k("faults.controller_tx_refused.end_s", In(0.0), In(86_400.0), "s", "inside the run"),
     k("faults.emergency_stop.at_s", In(0.0), In(86_400.0), "s", "inside the run"),
     k("faults.controller_dead.at_s", In(0.0), In(86_400.0), "s", "inside the run"),
     k("faults.babbler.id", In(0.0), In(2047.0), "-", "an 11-bit ID"),
@@ -319,6 +321,7 @@ mod tests {
             start_s: 1.0,
             end_s: 2.0,
         });
+        f.controller_tx_refused = f.pose_dropout;
         f.babbler = Some(crate::nodes::babbler::Babbler {
             id: 1,
             rate_hz: 100.0,

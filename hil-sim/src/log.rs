@@ -88,6 +88,13 @@ impl Row {
         (ex * ex + ey * ey).sqrt()
     }
 
+    /// Heading error theta_d - theta of the true state, rad, wrapped into [-pi, pi): in f64,
+    /// since the plant's heading is continuous and an f32 of 5,760 rad (8 h of the circle)
+    /// keeps only 0.5 mrad.
+    pub fn heading_err(&self) -> f64 {
+        crate::world::wrap_angle(f64::from(self.reference.q_d[2]) - self.truth.theta)
+    }
+
     /// Every column of log.csv: its name and this row's value (`d`, the COM offset, m, for
     /// the derived columns). The one list the header and the lines come from.
     fn cells(&self, d: f64) -> [(&'static str, Cell); 47] {

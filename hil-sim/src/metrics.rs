@@ -4,7 +4,6 @@ use crate::log::Row;
 use crate::stopping::wheel_slips;
 use crate::world::plant::PlantModel;
 use crate::world::Divergence;
-use controller_core::math::wrap_angle;
 use controller_core::velocity::low_pass;
 use controller_core::{ControllerKind, VehicleParams};
 use serde::{Deserialize, Serialize};
@@ -452,7 +451,7 @@ impl Tally {
         }
         if steady {
             self.pos_sq += pos * pos;
-            let heading = wrap_angle(r.reference.q_d[2] - r.truth.theta as f32) as f64;
+            let heading = r.heading_err();
             self.heading_sq += heading * heading;
             self.hp_sum += hp;
             for (c, f) in self.chatter_centred.iter_mut().zip(f) {

@@ -221,9 +221,7 @@ pub fn plot_run(dir: &Path, rows: &[Row], d: f64, title: &str) -> PlotResult {
             "[m]",
             &e,
         )?;
-        let h = [series(rows, "theta_d - theta", ACTUAL, |r| {
-            controller_core::math::wrap_angle(r.reference.q_d[2] - r.truth.theta as f32) as f64
-        })];
+        let h = [series(rows, "theta_d - theta", ACTUAL, Row::heading_err)];
         panel(&parts[1], "heading error", "[rad]", &h)?;
         root.present()?;
     }

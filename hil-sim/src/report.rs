@@ -4,6 +4,7 @@
 use can_protocol::{ControllerState, Drive, DriveFault, DriveState};
 use firmware::StopCause;
 use serde::Serialize;
+use std::collections::BTreeMap;
 
 use crate::log::Row;
 use crate::metrics::Summary;
@@ -61,6 +62,9 @@ pub enum Injected {
     PoseDropoutEnds,
     EmergencyStop,
     ControllerDies,
+    /// The controller's transmitters start refusing every frame, and stop.
+    ControllerTxRefusedStarts,
+    ControllerTxRefusedEnds,
     Babbler {
         id: u16,
     },
@@ -126,6 +130,53 @@ pub struct BusReport {
     pub clock: Pacing,
     /// Realtime only: periods that ended after their deadline.
     pub overruns: u64,
+    /// In-process: what the controller node could not send or receive, and its buses.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub controller_link: Option<LinkReport>,
+}
+
+/// The controller node's [`firmware::LinkCounts`], by name.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LinkReport {
+    /// Frames refused by a transmitter, and pushed out of a mailbox, per message.
+    pub tx_refused: BTreeMap<&'static str, u32>,
+    pub tx_pushed_out: BTreeMap<&'static str, u32>,
+    pub outbox_overflows: u32,
+    pub rx_overflows: u32,
+    /// FDCAN1's and FDCAN2's error states and their history.
+    pub buses: [firmware::link::BusHealth; 2],
+    pub reset_cause: can_protocol::ResetCause,
+}
+
+impl LinkReport {
+    pub fn of(l: &firmware::LinkCounts) -> Self {
+        let by_name = |counts: &[u32; 10]| {
+            firmware::Outgoing::ALL
+                .iter()
+                .zip(counts)
+                .map(|(m, n)| (m.name(), *n))
+                .collect()
+        };
+        Self {
+            tx_refused: by_name(&l.tx.refused),
+            tx_pushed_out: by_name(&l.tx.pushed_out),
+            outbox_overflows: l.outbox_overflows,
+            rx_overflows: l.rx_overflows,
+            buses: l.buses,
+            reset_cause: l.reset_cause,
+        }
+    }
+
+    /// Every count added up: zero when the node lost nothing.
+    pub fn total(&self) -> u64 {
+        let sum = |m: &BTreeMap<&str, u32>| m.values().map(|n| u64::from(*n)).sum::<u64>();
+        let bus_off: u64 = self.buses.iter().map(|b| u64::from(b.bus_off_events)).sum();
+        sum(&self.tx_refused)
+            + sum(&self.tx_pushed_out)
+            + u64::from(self.outbox_overflows)
+            + u64::from(self.rx_overflows)
+            + bus_off
+    }
 }
 
 impl BusReport {

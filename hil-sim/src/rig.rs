@@ -6,7 +6,7 @@
 
 use can_protocol::spec::id;
 use can_protocol::{CanFrame, ControllerState, Drive, DriveFault, RxStats};
-use controller_core::trajectory::reference;
+use controller_core::trajectory::{reference, PathClock};
 use controller_core::{Diagnostics, Measurement};
 use embedded_can::{Frame, Id};
 use firmware::AppConfig;
@@ -35,6 +35,8 @@ pub struct Ending {
     pub bus: BusCounts,
     pub clock: Pacing,
     pub overruns: u64,
+    /// The controller's link counts, when they are known (in-process).
+    pub link: Option<crate::report::LinkReport>,
 }
 
 /// What the controller did in a period, as far as the simulator can see it.
@@ -118,6 +120,10 @@ impl<'s> Rig<'s> {
         }
         if let Some(c) = f.controller_dead {
             scheduled.push((c.at_s, Injected::ControllerDies));
+        }
+        if let Some(w) = f.controller_tx_refused {
+            scheduled.push((w.start_s, Injected::ControllerTxRefusedStarts));
+            scheduled.push((w.end_s, Injected::ControllerTxRefusedEnds));
         }
         if let Some(b) = babbler {
             scheduled.push((b.start_s, Injected::Babbler { id: b.id }));
@@ -383,7 +389,10 @@ impl<'s> Rig<'s> {
 
     fn row(&self, tt: f64, c: &ControllerView) -> Row {
         let s = self.plant.state;
-        let r = reference(&self.sc.trajectory, self.sc.vehicle.d, tt as f32);
+        // the node's time along the path, from the ticks since tracking started
+        let ticks = self.tracking_start.map_or(0, |s| self.k - s);
+        let t_path = PathClock::at(&self.sc.trajectory, self.period as f32, ticks).t();
+        let r = reference(&self.sc.trajectory, self.sc.vehicle.d, t_path);
         let omega_m = self.drives.each_ref().map(SimDrive::last_speed_radps);
         let mut row = Row::of(tt, &s, &r, self.last_command, omega_m);
         row.step_ok =
@@ -483,6 +492,7 @@ impl<'s> Rig<'s> {
             bus: end.bus,
             clock: end.clock,
             overruns: end.overruns,
+            controller_link: end.link,
         };
         Ok(BusRun {
             rows: recording.rows,

@@ -104,6 +104,11 @@ pub struct FaultSection {
     /// the node).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub controller_dead: Option<At>,
+    /// The controller's transmitters refuse every frame in [start_s, end_s) (full mailboxes,
+    /// as with no node to acknowledge them): the node drops and counts each one and never
+    /// waits. In-process only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller_tx_refused: Option<Window>,
     /// A node floods `id` with random frames at `rate_hz` in [start_s, end_s).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub babbler: Option<Babbler>,
@@ -275,6 +280,7 @@ fn optional_tables() -> Vec<(&'static str, toml::Table)> {
         ("faults.pose_dropout", example(window)),
         ("faults.emergency_stop", example(at)),
         ("faults.controller_dead", example(at)),
+        ("faults.controller_tx_refused", example(window)),
         ("faults.babbler", example(babbler)),
         ("faults.patch", example(patch)),
         ("faults.host_reset", example(at)),
@@ -723,6 +729,11 @@ impl Scenario {
                 f.pose_dropout.map(|w| (w.start_s, w.end_s)),
             ),
             (
+                "faults.controller_tx_refused.start_s",
+                "faults.controller_tx_refused.end_s",
+                f.controller_tx_refused.map(|w| (w.start_s, w.end_s)),
+            ),
+            (
                 "faults.babbler.start_s",
                 "faults.babbler.end_s",
                 f.babbler.map(|b| (b.start_s, b.end_s)),
@@ -1075,7 +1086,7 @@ mod tests {
         assert!(
             e.contains("bus.bitrate_bps = 500000: the native schedule")
                 && e.contains("(118 % of it)")
-                && e.contains("control_rate_hz to at most 840"),
+                && e.contains("control_rate_hz to at most 839"),
             "{e}"
         );
         let e = refused("drive_profile = \"cia402\"\n[bus]\nbitrate_bps = 500000\n");

@@ -50,6 +50,9 @@ fn the_default_run_tracks_through_firmware_protocol_and_drives() {
     );
     assert_eq!(r.report.final_state, ControllerState::Tracking);
     assert_eq!(r.rows.len(), 40_000);
+    // nothing lost: no frame refused or pushed out, no overflow, no bus off
+    let link = r.report.controller_link.as_ref().unwrap();
+    assert_eq!(link.total(), 0, "{link:?}");
     // Every frame went through the codec: the controller accepted thousands and rejected none;
     // the log has the command and the four feedbacks of every period.
     let controller = &r.report.frames[0];
@@ -327,4 +330,60 @@ fn pose_noise_on_the_bus_stays_out_of_the_speed_estimate() {
         bus.chattering_index,
         direct.chattering_index
     );
+}
+
+/// The controller's transmitters refuse every frame for 100 ms (full mailboxes, as with no node
+/// to acknowledge): the node never waits, counts every refused frame by message, and ends in
+/// the stop the fault table gives a silent controller on its profile (native drives trip their
+/// command watchdog and fault; CiA 402 drives get no SYNC and send no TPDO); a reset once frames
+/// flow again brings it back to tracking.
+#[test]
+fn a_transmitter_that_refuses_everything_for_100_ms_is_counted_and_recovered_from_by_a_reset() {
+    use firmware::StopCause;
+    use hil_sim::nodes::DriveProfileKind;
+    use hil_sim::scenario::{At, Window};
+    for profile in [DriveProfileKind::Native, DriveProfileKind::Cia402] {
+        let mut sc = paper(9.0);
+        sc.drive_profile = profile;
+        sc.faults.controller_tx_refused = Some(Window {
+            start_s: 3.0,
+            end_s: 3.1,
+        });
+        sc.faults.host_reset = Some(At { at_s: 5.0 });
+        let r = run(&sc);
+        let link = r.report.controller_link.as_ref().unwrap();
+        // the period's torque frames, each of the 100 periods: one command, or four RPDOs
+        let (message, per_period) = match profile {
+            DriveProfileKind::Native => ("torque_command", 1),
+            DriveProfileKind::Cia402 => ("rpdo", 4),
+        };
+        assert_eq!(
+            link.tx_refused[message],
+            100 * per_period,
+            "{profile:?}: {link:?}"
+        );
+        assert_eq!(link.tx_pushed_out.values().sum::<u32>(), 0);
+        let stop = r.report.events.iter().find_map(|e| match e.what {
+            What::Controller {
+                from: ControllerState::Tracking,
+                cause,
+                ..
+            } => Some(cause),
+            _ => None,
+        });
+        let expected = matches!(
+            (profile, stop.flatten()),
+            (DriveProfileKind::Native, Some(StopCause::DriveFault(_)))
+                | (
+                    DriveProfileKind::Cia402,
+                    Some(StopCause::FeedbackTimeout(_))
+                )
+        );
+        assert!(expected, "{profile:?}: the stop was {stop:?}");
+        assert_eq!(
+            r.report.final_state,
+            ControllerState::Tracking,
+            "{profile:?}"
+        );
+    }
 }

@@ -48,6 +48,7 @@ impl LostController {
 /// One of the board's CAN buses that the drives are on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub enum Bus {
     /// FDCAN1: FL and RL, the pose sensor, the host.
     Fdcan1,
@@ -202,6 +203,7 @@ pub fn schedule(bus: Bus, control_hz: f32) -> impl Iterator<Item = Share> {
             ("YawRate", 0x031, 4, 100.0),
             ("MissionCommand, <= 10 Hz", 0x050, 3, 10.0),
             ("ControllerStatus", 0x060, 8, 10.0),
+            ("ControllerHealth", 0x061, 8, 1.0),
             ("SensorStatus", 0x074, 2, 10.0),
         ],
         Bus::Fdcan2 => &[],

@@ -15,7 +15,7 @@ use can_protocol::canopen::layout::LostController;
 use can_protocol::canopen::{self, layout, PdoNumber};
 use can_protocol::{decode, Decoded, Drive, Message};
 use clap::Parser;
-use firmware::{App, AppConfig, Cia402Config, DriveProfile};
+use firmware::{App, AppConfig, Cia402Config, DriveProfile, Sent, TrySend};
 use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Socket};
 
 use firmware_linux::clock::{self, Clock, Jitter};
@@ -164,6 +164,62 @@ fn drain(sockets: &[CanSocket], app: &mut App, error_frames: &mut u64) -> std::i
     Ok(())
 }
 
+/// A non-blocking SocketCAN socket as the node's transmitter: a full queue (ENOBUFS, EAGAIN)
+/// or any other write error refuses the frame, which the application counts; never a wait,
+/// never an exit.
+struct SocketTx<'a> {
+    socket: &'a CanSocket,
+    sent: &'a mut u64,
+}
+
+impl TrySend for SocketTx<'_> {
+    fn try_send(&mut self, f: &can_protocol::CanFrame) -> Sent {
+        let written = CanFrame::new(f.id(), f.data()).map(|frame| self.socket.write_frame(&frame));
+        match written {
+            Some(Ok(())) => {
+                *self.sent += 1;
+                Sent::Queued
+            }
+            _ => Sent::Refused,
+        }
+    }
+}
+
+/// The node's link counts as JSON: refused and pushed-out frames by message, the overflows,
+/// and each bus's error history.
+fn link_json(l: &firmware::LinkCounts) -> String {
+    let by_message = |counts: &[u32; 10]| {
+        let fields: Vec<String> = firmware::Outgoing::ALL
+            .iter()
+            .zip(counts)
+            .map(|(m, n)| format!("\"{}\": {n}", m.name()))
+            .collect();
+        format!("{{{}}}", fields.join(", "))
+    };
+    let buses: Vec<String> = l
+        .buses
+        .iter()
+        .map(|b| {
+            format!(
+                "{{\"state\": \"{}\", \"error_passive_events\": {}, \"bus_off_events\": {}, \"bus_off_periods\": {}}}",
+                b.state.name(),
+                b.error_passive_events,
+                b.bus_off_events,
+                b.bus_off_periods
+            )
+        })
+        .collect();
+    format!(
+        "{{\"tx_refused\": {}, \"tx_pushed_out\": {}, \"outbox_overflows\": {}, \"rx_overflows\": {}, \"buses\": [{}], \"reset_cause\": \"{}\"}}",
+        by_message(&l.tx.refused),
+        by_message(&l.tx.pushed_out),
+        l.outbox_overflows,
+        l.rx_overflows,
+        buses.join(", "),
+        l.reset_cause.name()
+    )
+}
+
 static STOP: AtomicBool = AtomicBool::new(false);
 
 extern "C" fn on_sigint(_: libc::c_int) {
@@ -259,7 +315,7 @@ fn run(args: &Args) -> Result<(), String> {
     let mut app = App::new(config);
     let mut clock = Clock::start(period);
     let mut jitter = Jitter::default();
-    let (mut ticks, mut sent, mut send_errors, mut error_frames) = (0u64, 0u64, 0u64, 0u64);
+    let (mut ticks, mut sent, mut error_frames) = (0u64, 0u64, 0u64);
     let total_ticks = args.duration.map(|d| (d * args.rate).round() as u64);
     let report_ticks = ((args.report_every * args.rate).round() as u64).max(1);
     eprintln!(
@@ -298,21 +354,17 @@ fn run(args: &Args) -> Result<(), String> {
         // Decide and act.
         let out = app.tick();
         for (socket, bus) in sockets.iter().zip(layout::Bus::ALL) {
-            for f in out.on(bus) {
-                let frame = CanFrame::new(f.id(), f.data())
-                    .ok_or_else(|| format!("frame {:?} does not fit a CAN frame", f))?;
-                match socket.write_frame(&frame) {
-                    Ok(()) => sent += 1,
-                    // A full transmit queue drops the frame: the drives' watchdogs see the gap.
-                    Err(_) => send_errors += 1,
-                }
-            }
+            let mut tx = SocketTx {
+                socket,
+                sent: &mut sent,
+            };
+            app.transmit(&out, bus, &mut tx);
         }
         ticks += 1;
         if ticks % report_ticks == 0 {
             let rx = app.rx_stats();
             eprintln!(
-                "t={:.1} s state={} overruns={} jitter(max {:.0} us, p99 {:.0} us) rx ok={} rejected={} tx={} tx_errors={}",
+                "t={:.1} s state={} overruns={} jitter(max {:.0} us, p99 {:.0} us) rx ok={} rejected={} tx={} tx_refused={}",
                 ticks as f64 / args.rate,
                 app.state().name(),
                 app.overruns(),
@@ -321,7 +373,7 @@ fn run(args: &Args) -> Result<(), String> {
                 rx.accepted,
                 rx.rejected(),
                 sent,
-                send_errors
+                app.link().tx.refused_total()
             );
         }
     }
@@ -331,7 +383,7 @@ fn run(args: &Args) -> Result<(), String> {
         .map_err(|e| format!("reading {}: {e}", ifaces.join(" or ")))?;
     let rx = app.rx_stats();
     println!(
-        "firmware-host: {ticks} ticks, final state {} ({:?}), deadline overruns {}, period jitter mean {:.1} us max {:.1} us p99 {:.1} us, frames accepted {} rejected {} ({:?}), error frames {error_frames}, sent {sent}, send errors {send_errors}",
+        "firmware-host: {ticks} ticks, final state {} ({:?}), deadline overruns {}, period jitter mean {:.1} us max {:.1} us p99 {:.1} us, frames accepted {} rejected {} ({:?}), error frames {error_frames}, sent {sent}, refused {}",
         app.state().name(),
         app.cause(),
         app.overruns(),
@@ -341,13 +393,14 @@ fn run(args: &Args) -> Result<(), String> {
         rx.accepted,
         rx.rejected(),
         rx,
+        app.link().tx.refused_total(),
     );
     if let Some(path) = &args.summary {
         let cause = app
             .cause()
             .map_or("null".to_string(), |c| format!("\"{c:?}\""));
         let json = format!(
-            "{{\"ticks\": {ticks}, \"state\": \"{}\", \"cause\": {cause}, \"overruns\": {}, \"accepted\": {}, \"rejected\": {}, \"lost\": {}, \"unknown_id\": {}, \"remote\": {}, \"bad_length\": {}, \"bad_crc\": {}, \"reserved_bits\": {}, \"out_of_range\": {}, \"repeated\": {}, \"stale\": {}, \"error_frames\": {error_frames}, \"sent\": {sent}, \"send_errors\": {send_errors}}}\n",
+            "{{\"ticks\": {ticks}, \"state\": \"{}\", \"cause\": {cause}, \"overruns\": {}, \"accepted\": {}, \"rejected\": {}, \"lost\": {}, \"unknown_id\": {}, \"remote\": {}, \"bad_length\": {}, \"bad_crc\": {}, \"reserved_bits\": {}, \"out_of_range\": {}, \"repeated\": {}, \"stale\": {}, \"error_frames\": {error_frames}, \"sent\": {sent}, \"link\": {}}}\n",
             app.state().name(),
             app.overruns(),
             rx.accepted,
@@ -361,6 +414,7 @@ fn run(args: &Args) -> Result<(), String> {
             rx.out_of_range,
             rx.repeated,
             rx.stale,
+            link_json(app.link()),
         );
         std::fs::write(path, json).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }

@@ -52,7 +52,7 @@ impl PoseSensorNode {
                 let pose = Pose {
                     x_m: (s.x + rng.normal(self.params.noise.position_m)) as f32,
                     y_m: (s.y + rng.normal(self.params.noise.position_m)) as f32,
-                    theta_rad: controller_core::math::wrap_angle(theta as f32),
+                    theta_rad: crate::world::wrap_angle(theta) as f32,
                 };
                 let yaw = YawRate {
                     w_radps: (s.w + rng.normal(self.params.noise.w_radps)) as f32,

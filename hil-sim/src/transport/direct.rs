@@ -8,9 +8,9 @@ use crate::record::{Keep, PlotRows, Recorder};
 use crate::rng::Rng;
 use crate::scenario::Scenario;
 use crate::world::drive::{encoder_counts, encoder_speed, Drive};
-use crate::world::{divergence, integrate, plant_at};
+use crate::world::{divergence, integrate, plant_at, wrap_angle};
 use controller_core::kinematic::RobotState;
-use controller_core::trajectory::reference;
+use controller_core::trajectory::{reference, PathClock};
 use controller_core::{Controller, Measurement};
 
 /// A finished run.
@@ -43,6 +43,8 @@ pub fn simulate_with(
     let period = 1.0 / sc.control_rate_hz;
     let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
     let d = sc.vehicle.d;
+    // the reference's time, as the node keeps it: whole periods, reduced by the path's period
+    let mut clock = PathClock::new(&sc.trajectory, period as f32);
     let mut counts_before = plant.state.phi.map(|p| encoder_counts(&sc.drive, p));
     let mut record = Recorder::new(sc, ticks, false, keep)?;
     let mut diverged = None;
@@ -56,11 +58,11 @@ pub fn simulate_with(
             [0, 1, 2, 3].map(|i| encoder_speed(&sc.drive, counts[i], counts_before[i], period));
         counts_before = counts;
         let meas = Measurement {
-            t: t as f32,
+            t: clock.t(),
             state: RobotState {
                 x: (s.x + rng.normal(n.position_m)) as f32,
                 y: (s.y + rng.normal(n.position_m)) as f32,
-                theta: (s.theta + rng.normal(n.theta_rad)) as f32,
+                theta: wrap_angle(s.theta + rng.normal(n.theta_rad)) as f32,
                 v_x: (s.vx + rng.normal(n.v_x_mps)) as f32,
                 w: (s.w + rng.normal(n.w_radps)) as f32,
                 v_y: (s.vy + rng.normal(n.v_x_mps)) as f32,
@@ -74,7 +76,8 @@ pub fn simulate_with(
             drive.command(&sc.drive, tau as f64);
         }
         integrate(&physics, &mut plant, &mut drives, t);
-        let r = reference(&sc.trajectory, d, t as f32);
+        let r = reference(&sc.trajectory, d, meas.t);
+        clock.advance();
         let st = controller.state();
         let mut row = Row::of(t, &s, &r, step.torques, omega_m);
         row.measured = meas.state;

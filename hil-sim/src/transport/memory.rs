@@ -22,7 +22,7 @@ use crate::scenario::{Scenario, ScenarioError};
 use crate::transport::link::{flip_bit, LinkFaults};
 use can_protocol::canopen::layout::Bus;
 use can_protocol::{decode, Decoded, Message};
-use firmware::{App, AppConfig, Cia402Config, DriveProfile, Outbox};
+use firmware::{App, AppConfig, Cia402Config, DriveProfile, Outbox, Sent, TrySend};
 
 /// Who put a frame on the bus; a node does not receive its own frames.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -327,28 +327,40 @@ pub fn simulate_bus_with(
         // is dead).
         app.tick_into(&mut out);
         let f = &sc.faults;
-        let dead = f
-            .controller_dead
-            .zip(rig.tracking_t())
-            .is_some_and(|(c, t)| t >= c.at_s);
-        let mut commanded = None;
+        let tt = rig.tracking_t();
+        let dead = f.controller_dead.zip(tt).is_some_and(|(c, t)| t >= c.at_s);
+        let refused = f
+            .controller_tx_refused
+            .zip(tt)
+            .is_some_and(|(w, t)| t >= w.start_s && t < w.end_s);
+        let through = !dead && !refused;
         for b in Bus::ALL.into_iter().take(buses_used) {
-            for fr in out.on(b).filter(|_| !dead) {
-                if let Ok(Decoded {
-                    message: Message::TorqueCommand(c),
-                    ..
-                }) = decode(fr)
-                {
-                    commanded = Some(c.torque_nm);
-                }
-                if let Some(bus) = buses.get_mut(index(b)) {
-                    bus.send(t_sim, Origin::Controller, *fr);
-                }
+            // a dead node sends nothing and counts nothing
+            if let (false, Some(bus)) = (dead, buses.get_mut(index(b))) {
+                let mut tx = ControllerTx {
+                    bus,
+                    t: t_sim,
+                    refuse: refused,
+                };
+                app.transmit(&out, b, &mut tx);
             }
         }
-        if sc.drive_profile == DriveProfileKind::Cia402 {
-            commanded = crate::nodes::cia402::rpdo_torques(out.frames().filter(|_| !dead));
-        }
+        let commanded = match sc.drive_profile {
+            DriveProfileKind::Cia402 => {
+                crate::nodes::cia402::rpdo_torques(out.frames().filter(|_| through))
+            }
+            DriveProfileKind::Native => {
+                out.frames()
+                    .filter(|_| through)
+                    .find_map(|fr| match decode(fr) {
+                        Ok(Decoded {
+                            message: Message::TorqueCommand(c),
+                            ..
+                        }) => Some(c.torque_nm),
+                        _ => None,
+                    })
+            }
+        };
         // (Late node frames go out now too: the controller has them for its next tick.)
         let t_cmd = t_sim + rig.period() / 2.0;
         deliver(&mut buses, &mut rig, &mut app, t_cmd);
@@ -388,7 +400,26 @@ pub fn simulate_bus_with(
         bus: counts,
         clock: pacing,
         overruns,
+        link: Some(crate::report::LinkReport::of(app.link())),
     })
+}
+
+/// The controller's transmit side on the in-memory bus: every frame queued, or every frame
+/// refused while the scenario's `controller_tx_refused` window is open.
+struct ControllerTx<'a> {
+    bus: &'a mut MemoryBus,
+    t: f64,
+    refuse: bool,
+}
+
+impl TrySend for ControllerTx<'_> {
+    fn try_send(&mut self, frame: &CanFrame) -> Sent {
+        if self.refuse {
+            return Sent::Refused;
+        }
+        self.bus.send(self.t, Origin::Controller, *frame);
+        Sent::Queued
+    }
 }
 
 /// A run that ends in an error (tracking never started) on a bus that was full at times says

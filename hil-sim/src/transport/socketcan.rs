@@ -178,6 +178,12 @@ pub fn simulate_socket(
                 .into(),
         ));
     }
+    if sc.faults.controller_tx_refused.is_some() {
+        return Err(ScenarioError(
+            "faults.controller_tx_refused: only in-process; on a real bus, shrink the node's transmit queue (ip link set IFACE txqueuelen 1) or take the other nodes off it"
+                .into(),
+        ));
+    }
     if sc.faults.controller_dead.is_some() {
         return Err(ScenarioError(
             "faults.controller_dead: only in-process; on a real bus, stop the controller node"
@@ -324,5 +330,6 @@ pub fn simulate_socket(
         bus: counts,
         clock: pacing,
         overruns,
+        link: None,
     })
 }

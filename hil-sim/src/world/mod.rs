@@ -10,6 +10,13 @@ use drive::{Drive, DriveParams};
 use plant::{Plant, PlantModel, PlantParams, PlantState, TyreParams};
 use serde::{Deserialize, Serialize};
 
+/// An angle (rad) wrapped into [-pi, pi), in f64: the plant's heading is continuous, and
+/// wrapped before it becomes an f32 it keeps its precision after any number of turns.
+pub fn wrap_angle(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    (a + PI).rem_euclid(TAU) - PI
+}
+
 /// A constant external force and moment on the body (body frame, at the COM) between
 /// `start_s` and `end_s`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

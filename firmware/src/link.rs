@@ -1,0 +1,275 @@
+//! The node's side of its buses, hardware independent: a period's frames go to each bus's
+//! transmitter without waiting, and everything that does not reach the bus is counted, by
+//! message: frames the transmitter refused, frames pushed out of a mailbox by a
+//! higher-priority one, the outbox's own overflow, the receive queue's overflow, each bus's
+//! error state (error-passive and bus-off, with how long), and why the MCU last reset.
+//!
+//! The board's FDCAN (`src/main.rs`), the Linux twin's SocketCAN socket and the simulator's
+//! in-memory bus each implement [`TrySend`]; [`crate::App::transmit`] is the one policy.
+
+use can_protocol::canopen::layout::Bus;
+use can_protocol::{BusState, CanFrame, ResetCause};
+use embedded_can::{Frame, Id};
+
+/// What a transmitter did with a frame, at once (it never waits).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Sent {
+    /// Queued for the bus.
+    Queued,
+    /// Queued in the place of a lower-priority frame, which it pushed out of the mailboxes:
+    /// that frame (its 11-bit ID) is dropped.
+    PushedOut(u16),
+    /// Not queued (every mailbox holds a frame of higher priority, the socket's queue is
+    /// full, the controller is off the bus): the frame is dropped.
+    Refused,
+}
+
+/// A bus's transmit side that answers at once.
+pub trait TrySend {
+    /// Queues `frame` or refuses it, without waiting.
+    fn try_send(&mut self, frame: &CanFrame) -> Sent;
+}
+
+/// The messages the node sends, for the per-message drop counts. On the native profile the
+/// node's own messages (IDs below 0x080), on CiA 402 the CANopen master's.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+pub enum Outgoing {
+    TorqueCommand,
+    DriveControl,
+    ControllerStatus,
+    ControllerHealth,
+    /// CiA 402: NMT (ID 0x000).
+    Nmt,
+    /// CiA 402: SYNC (0x080).
+    Sync,
+    /// CiA 402: the RPDOs (0x200-0x5FF).
+    Rpdo,
+    /// CiA 402: SDO requests (0x600-0x67F).
+    SdoRequest,
+    /// CiA 402: the master's heartbeat (0x700-0x77F).
+    Heartbeat,
+    /// Any other ID.
+    Other,
+}
+
+impl Outgoing {
+    /// Every one, in the order of [`TxDrops`]'s arrays.
+    pub const ALL: [Outgoing; 10] = [
+        Outgoing::TorqueCommand,
+        Outgoing::DriveControl,
+        Outgoing::ControllerStatus,
+        Outgoing::ControllerHealth,
+        Outgoing::Nmt,
+        Outgoing::Sync,
+        Outgoing::Rpdo,
+        Outgoing::SdoRequest,
+        Outgoing::Heartbeat,
+        Outgoing::Other,
+    ];
+
+    /// The message a frame the node sends on `raw` (11-bit ID) is.
+    pub fn of(raw: u16) -> Self {
+        use can_protocol::spec::id;
+        match raw {
+            0x000 => Outgoing::Nmt,
+            id::TORQUE_COMMAND => Outgoing::TorqueCommand,
+            r if (id::DRIVE_CONTROL..id::DRIVE_CONTROL + 4).contains(&r) => Outgoing::DriveControl,
+            id::CONTROLLER_STATUS => Outgoing::ControllerStatus,
+            id::CONTROLLER_HEALTH => Outgoing::ControllerHealth,
+            0x080 => Outgoing::Sync,
+            0x200..=0x5FF => Outgoing::Rpdo,
+            0x600..=0x67F => Outgoing::SdoRequest,
+            0x700..=0x77F => Outgoing::Heartbeat,
+            _ => Outgoing::Other,
+        }
+    }
+
+    /// Its name in reports (`torque_command`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Outgoing::TorqueCommand => "torque_command",
+            Outgoing::DriveControl => "drive_control",
+            Outgoing::ControllerStatus => "controller_status",
+            Outgoing::ControllerHealth => "controller_health",
+            Outgoing::Nmt => "nmt",
+            Outgoing::Sync => "sync",
+            Outgoing::Rpdo => "rpdo",
+            Outgoing::SdoRequest => "sdo_request",
+            Outgoing::Heartbeat => "heartbeat",
+            Outgoing::Other => "other",
+        }
+    }
+}
+
+/// Frames that did not reach the bus, per message ([`Outgoing::ALL`]'s order); each count
+/// saturates.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TxDrops {
+    /// Refused by the transmitter.
+    pub refused: [u32; 10],
+    /// Queued, then pushed out of a mailbox by a higher-priority frame.
+    pub pushed_out: [u32; 10],
+}
+
+impl TxDrops {
+    fn add(counts: &mut [u32; 10], raw: u16) {
+        let k = Outgoing::of(raw) as usize;
+        if let Some(c) = counts.get_mut(k) {
+            *c = c.saturating_add(1);
+        }
+    }
+
+    /// All refused frames.
+    pub fn refused_total(&self) -> u32 {
+        self.refused.iter().fold(0, |a, b| a.saturating_add(*b))
+    }
+
+    /// All pushed-out frames.
+    pub fn pushed_out_total(&self) -> u32 {
+        self.pushed_out.iter().fold(0, |a, b| a.saturating_add(*b))
+    }
+}
+
+/// One bus's error history, from the platform's reports ([`crate::App::on_bus_state`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+pub struct BusHealth {
+    /// The state last reported.
+    pub state: BusState,
+    /// Times it entered error-passive, and bus-off.
+    pub error_passive_events: u32,
+    pub bus_off_events: u32,
+    /// Control periods spent off the bus, in all.
+    pub bus_off_periods: u64,
+}
+
+impl BusHealth {
+    /// The state reported this period.
+    pub(crate) fn report(&mut self, state: BusState) {
+        if state != self.state {
+            match state {
+                BusState::ErrorPassive => {
+                    self.error_passive_events = self.error_passive_events.saturating_add(1)
+                }
+                BusState::BusOff => self.bus_off_events = self.bus_off_events.saturating_add(1),
+                BusState::ErrorActive => {}
+            }
+            self.state = state;
+        }
+        if state == BusState::BusOff {
+            self.bus_off_periods = self.bus_off_periods.saturating_add(1);
+        }
+    }
+}
+
+/// Every count of what the node lost, and its buses' states: what ControllerHealth carries.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LinkCounts {
+    pub tx: TxDrops,
+    /// Frames an outbox had no room for (none should: it holds the busiest period's).
+    pub outbox_overflows: u32,
+    /// Frames the platform's receive queue had no room for.
+    pub rx_overflows: u32,
+    /// FDCAN1's and FDCAN2's error states.
+    pub buses: [BusHealth; 2],
+    pub reset_cause: ResetCause,
+}
+
+impl LinkCounts {
+    /// The frames of `frames` (each with its bus) for `bus`, to `tx` in order, counting what
+    /// did not reach the bus.
+    pub(crate) fn transmit<'a>(
+        &mut self,
+        frames: impl Iterator<Item = &'a CanFrame>,
+        tx: &mut impl TrySend,
+    ) {
+        for f in frames {
+            match tx.try_send(f) {
+                Sent::Queued => {}
+                Sent::PushedOut(raw) => TxDrops::add(&mut self.tx.pushed_out, raw),
+                Sent::Refused => TxDrops::add(&mut self.tx.refused, raw_id(f)),
+            }
+        }
+    }
+
+    /// The health of `bus`.
+    pub fn bus(&self, bus: Bus) -> &BusHealth {
+        let [a, b] = &self.buses;
+        match bus {
+            Bus::Fdcan1 => a,
+            Bus::Fdcan2 => b,
+        }
+    }
+
+    pub(crate) fn bus_mut(&mut self, bus: Bus) -> &mut BusHealth {
+        let [a, b] = &mut self.buses;
+        match bus {
+            Bus::Fdcan1 => a,
+            Bus::Fdcan2 => b,
+        }
+    }
+
+    /// The first bus that is off, if any.
+    pub fn off_bus(&self) -> Option<Bus> {
+        Bus::ALL
+            .into_iter()
+            .find(|b| self.bus(*b).state == BusState::BusOff)
+    }
+}
+
+fn raw_id(f: &CanFrame) -> u16 {
+    match f.id() {
+        Id::Standard(s) => s.as_raw(),
+        Id::Extended(_) => u16::MAX,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_message_the_node_sends_has_its_own_count() {
+        use can_protocol::spec::id;
+        let cases = [
+            (id::TORQUE_COMMAND, Outgoing::TorqueCommand),
+            (id::DRIVE_CONTROL + 3, Outgoing::DriveControl),
+            (id::CONTROLLER_STATUS, Outgoing::ControllerStatus),
+            (id::CONTROLLER_HEALTH, Outgoing::ControllerHealth),
+            (0x000, Outgoing::Nmt),
+            (0x080, Outgoing::Sync),
+            (0x201, Outgoing::Rpdo),
+            (0x604, Outgoing::SdoRequest),
+            (0x701, Outgoing::Heartbeat),
+            (0x7FF, Outgoing::Other),
+        ];
+        for (raw, kind) in cases {
+            assert_eq!(Outgoing::of(raw), kind, "{raw:#x}");
+            assert_eq!(Outgoing::ALL[kind as usize], kind);
+        }
+    }
+
+    #[test]
+    fn bus_states_count_each_entry_and_the_periods_off() {
+        let mut h = BusHealth::default();
+        use BusState::*;
+        for s in [
+            ErrorActive,
+            ErrorPassive,
+            ErrorPassive,
+            BusOff,
+            BusOff,
+            BusOff,
+            ErrorActive,
+            BusOff,
+        ] {
+            h.report(s);
+        }
+        assert_eq!(
+            (h.error_passive_events, h.bus_off_events, h.bus_off_periods),
+            (1, 2, 4)
+        );
+        assert_eq!(h.state, BusOff);
+    }
+}
