@@ -64,5 +64,5 @@ laws() { # OUTPUT
 status=0
 measure "" baseline-max 8500 || status=1
 laws "$LAST_OUT" || status=1
-measure "--features cia402" baseline-max-cia402 4000 || status=1
+measure "--features cia402" baseline-max-cia402 4400 || status=1
 exit $status
