@@ -12,9 +12,9 @@
 
 use can_protocol::spec::id;
 use can_protocol::{
-    BusState, CanFrame, ControllerHealth, ControllerState as State, ControllerStatus, Drive,
-    DriveCommand, DriveControl, DriveState, Message, MissionCommand, Node, Receiver, ResetCause,
-    RxStats, SensorState, TorqueCommand, Trajectory, Transmitter,
+    BusState, CanFrame, ControllerState as State, ControllerStatus, Drive, DriveCommand,
+    DriveControl, DriveState, Message, MissionCommand, Node, Receiver, ResetCause, RxStats,
+    SensorState, TorqueCommand, Trajectory, Transmitter,
 };
 use controller_core::range::Edge;
 use controller_core::trajectory::PathClock;
@@ -89,12 +89,10 @@ impl AppConfig {
         (seconds / self.controller.dt + 0.5) as u64
     }
 
-    /// Periods between 10 Hz messages (a u32: the schedule's phase is counted in u32, whose
-    /// division the Cortex-M4F does in hardware, where a u64's is a libcall).
+    /// Periods between 10 Hz messages (a u32: the schedule's phase is counted in u32; a u64
+    /// division is a libcall on the Cortex-M4F).
     fn ten_hz(&self) -> u32 {
-        u32::try_from(self.periods(0.1))
-            .unwrap_or(u32::MAX / 10)
-            .max(1)
+        u32::try_from(self.periods(0.1)).unwrap_or(u32::MAX).max(1)
     }
 
     fn limits(&self) -> Limits {
@@ -136,7 +134,7 @@ struct Limits {
     heartbeat: u64,
     enable: u64,
     stop: u64,
-    /// Periods between 10 Hz messages; the 1 Hz ones come every tenth.
+    /// Periods between 10 Hz messages.
     ten_hz: u32,
 }
 
@@ -284,7 +282,7 @@ pub struct App {
     cause: Option<StopCause>,
     rx: Receiver,
     tx: Transmitter,
-    /// Ticks modulo ten 10 Hz periods: the phase of the 10 and 1 Hz messages.
+    /// Ticks modulo one 10 Hz period: the status's phase.
     cycle: u32,
     /// Ticks done; frames received before tick n are stamped n. A u64: it does not wrap in
     /// 584 million years at 1 kHz.
@@ -427,7 +425,7 @@ impl App {
         self.link.rx_overflows = self.link.rx_overflows.saturating_add(n);
     }
 
-    /// Why the node started (the MCU's reset flags), for ControllerHealth.
+    /// Why the node started (the MCU's reset flags), kept with the link counts.
     pub fn set_reset_cause(&mut self, cause: ResetCause) {
         self.link.reset_cause = cause;
     }
@@ -551,7 +549,7 @@ impl App {
             );
             self.drive_controls(out);
         }
-        if self.cycle.is_multiple_of(self.limits.ten_hz) {
+        if self.cycle == 0 {
             // The tracking errors of this tick's step, or of the last one.
             if let Some(([x_d, y_d, theta_d], [x, y, theta])) = self.last_poses {
                 let (ex, ey) = (x_d - x, y_d - y);
@@ -572,27 +570,8 @@ impl App {
         self.link.outbox_overflows = self.link.outbox_overflows.saturating_add(out.overflowed);
         self.ticks += 1;
         self.cycle += 1;
-        if self.cycle >= 10 * self.limits.ten_hz {
+        if self.cycle >= self.limits.ten_hz {
             self.cycle = 0;
-        }
-    }
-
-    /// The link counts as ControllerHealth carries them, each saturated at its field's top.
-    pub fn health(&self) -> ControllerHealth {
-        let l = &self.link;
-        let sat = |n: u32, top: u16| n.min(u32::from(top)) as u16;
-        let bus_off = l
-            .buses
-            .iter()
-            .fold(0u32, |a, b| a.saturating_add(b.bus_off_events));
-        ControllerHealth {
-            reset_cause: l.reset_cause,
-            buses: l.buses.map(|b| b.state),
-            bus_off_events: sat(bus_off, 63) as u8,
-            tx_refused: sat(l.tx.refused_total(), 2047),
-            tx_pushed_out: sat(l.tx.pushed_out_total(), 1023),
-            outbox_overflows: sat(l.outbox_overflows, 255) as u8,
-            rx_overflows: sat(l.rx_overflows, 1023),
         }
     }
 

@@ -17,8 +17,8 @@ pub enum Sent {
     /// Queued for the bus.
     Queued,
     /// Queued in the place of a lower-priority frame, which it pushed out of the mailboxes:
-    /// that frame (its 11-bit ID) is dropped.
-    PushedOut(u16),
+    /// that frame (its ID) is dropped.
+    PushedOut(Id),
     /// Not queued (every mailbox holds a frame of higher priority, the socket's queue is
     /// full, the controller is off the bus): the frame is dropped.
     Refused,
@@ -68,10 +68,13 @@ impl Outgoing {
         Outgoing::Other,
     ];
 
-    /// The message a frame the node sends on `raw` (11-bit ID) is.
-    pub fn of(raw: u16) -> Self {
+    /// The message a frame the node sends on `id` is.
+    pub fn of(id: Id) -> Self {
         use can_protocol::spec::id;
-        match raw {
+        let Id::Standard(s) = id else {
+            return Outgoing::Other;
+        };
+        match s.as_raw() {
             0x000 => Outgoing::Nmt,
             id::TORQUE_COMMAND => Outgoing::TorqueCommand,
             r if (id::DRIVE_CONTROL..id::DRIVE_CONTROL + 4).contains(&r) => Outgoing::DriveControl,
@@ -113,8 +116,8 @@ pub struct TxDrops {
 }
 
 impl TxDrops {
-    fn add(counts: &mut [u32; 10], raw: u16) {
-        let k = Outgoing::of(raw) as usize;
+    fn add(counts: &mut [u32; 10], id: Id) {
+        let k = Outgoing::of(id) as usize;
         if let Some(c) = counts.get_mut(k) {
             *c = c.saturating_add(1);
         }
@@ -187,8 +190,8 @@ impl LinkCounts {
         for f in frames {
             match tx.try_send(f) {
                 Sent::Queued => {}
-                Sent::PushedOut(raw) => TxDrops::add(&mut self.tx.pushed_out, raw),
-                Sent::Refused => TxDrops::add(&mut self.tx.refused, raw_id(f)),
+                Sent::PushedOut(id) => TxDrops::add(&mut self.tx.pushed_out, id),
+                Sent::Refused => TxDrops::add(&mut self.tx.refused, f.id()),
             }
         }
     }
@@ -218,13 +221,6 @@ impl LinkCounts {
     }
 }
 
-fn raw_id(f: &CanFrame) -> u16 {
-    match f.id() {
-        Id::Standard(s) => s.as_raw(),
-        Id::Extended(_) => u16::MAX,
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -245,9 +241,12 @@ mod tests {
             (0x7FF, Outgoing::Other),
         ];
         for (raw, kind) in cases {
-            assert_eq!(Outgoing::of(raw), kind, "{raw:#x}");
+            let standard = Id::Standard(embedded_can::StandardId::new(raw).unwrap());
+            assert_eq!(Outgoing::of(standard), kind, "{raw:#x}");
             assert_eq!(Outgoing::ALL[kind as usize], kind);
         }
+        let extended = Id::Extended(embedded_can::ExtendedId::new(0x10).unwrap());
+        assert_eq!(Outgoing::of(extended), Outgoing::Other);
     }
 
     #[test]

@@ -8,7 +8,8 @@
 //!   overflows, runs `App::tick`, hands its frames to the mailboxes without waiting
 //!   (`App::transmit`: a frame no mailbox takes is dropped and counted, as is one pushed out),
 //!   counts a deadline overrun when the tick ends after its period, and pets the watchdog.
-//! - At boot the reset flags (RCC_CSR) say why the MCU started; ControllerHealth reports it.
+//! - At boot the reset flags (RCC_CSR) say why the MCU started; the App keeps it with its
+//!   link counts (`App::link`).
 //! - Reception: the FDCAN RX-FIFO interrupt wakes a thread-mode task that moves frames into a
 //!   fixed-capacity queue (no heap); a full queue drops the frame and counts it.
 //! - A panic logs over defmt/RTT and resets the MCU; the drives' command watchdogs zero their
@@ -84,10 +85,7 @@ mod mcu {
             };
             match embassy_futures::poll_once(self.tx.write(&frame)) {
                 Poll::Ready(None) => Sent::Queued,
-                Poll::Ready(Some(out)) => Sent::PushedOut(match out.id() {
-                    embedded_can::Id::Standard(s) => s.as_raw(),
-                    embedded_can::Id::Extended(_) => u16::MAX,
-                }),
+                Poll::Ready(Some(out)) => Sent::PushedOut(*out.id()),
                 Poll::Pending => Sent::Refused,
             }
         }
