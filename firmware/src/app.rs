@@ -478,7 +478,9 @@ impl App {
             }
             Message::Pose(p) => {
                 let dt = self.config.controller.dt;
-                let since = self.pose_at.map(|at| now.wrapping_sub(at) as f32 * dt);
+                let since = self
+                    .pose_at
+                    .map(|at| periods_f32(now.wrapping_sub(at)) * dt);
                 self.estimator.on_pose(&p, since);
                 self.pose_at = Some(now);
             }
@@ -833,6 +835,13 @@ impl App {
             out.push(Bus::Fdcan1, frame);
         }
     }
+}
+
+/// A count of periods as an f32, through a saturating u32: the FPU converts 32-bit integers,
+/// a u64's conversion is a libcall (about 40 instructions on the Cortex-M4F, four times a
+/// CiA 402 cycle). The gaps this measures are far under 2^32 periods (49.7 days at 1 kHz).
+pub(crate) fn periods_f32(n: u64) -> f32 {
+    u32::try_from(n).unwrap_or(u32::MAX) as f32
 }
 
 fn drive_mut(drives: &mut [DriveView; 4], drive: Drive) -> &mut DriveView {

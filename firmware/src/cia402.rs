@@ -315,7 +315,7 @@ impl Cia402Master {
             let state = State402::of_statusword(status).ok()?;
             let speed = velocity as f32 / (c.velocity_units_per_radps * c.gear_ratio);
             let gain = l.speed.map_or(f32::INFINITY, |(s, at)| {
-                (speed - s).abs() / ((now - at).max(1) as f32)
+                (speed - s).abs() / crate::app::periods_f32((now - at).max(1))
             });
             let ok = speed.abs() <= c.max_wheel_speed_radps
                 && (gain.is_infinite() || gain <= c.max_wheel_accel_radps2 * dt);
