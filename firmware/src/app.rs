@@ -862,3 +862,23 @@ pub fn path_of(t: Trajectory) -> Path {
         Trajectory::Line => Path::LINE,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_outbox_counts_the_frames_it_has_no_room_for() {
+        let mut out = Outbox::default();
+        for _ in 0..25 {
+            out.push(Bus::Fdcan1, CanFrame::EMPTY);
+        }
+        assert_eq!((out.frames().count(), out.overflowed), (20, 5));
+        // a tick starts it afresh, and the App keeps the sum (none in a normal period)
+        let mut app = App::new(AppConfig::paper());
+        app.link.outbox_overflows = 5;
+        app.tick_into(&mut out);
+        assert_eq!(out.overflowed, 0);
+        assert_eq!(app.link().outbox_overflows, 5);
+    }
+}

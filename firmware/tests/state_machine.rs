@@ -551,3 +551,95 @@ fn a_stop_sent_before_the_start_does_not_end_the_run() {
     }
     assert_eq!(rig.app.state(), State::Tracking);
 }
+
+#[test]
+fn a_bus_off_stops_a_tracking_node_at_once_and_its_periods_are_counted() {
+    use can_protocol::canopen::layout::Bus;
+    use can_protocol::BusState;
+    let mut rig = Rig::tracking();
+    // error-passive: the node still sends, and tracks on
+    rig.app.on_bus_state(Bus::Fdcan1, BusState::ErrorPassive);
+    assert_ne!(torques(&rig.step()), [0.0; 4]);
+    assert_eq!(rig.app.state(), State::Tracking);
+    // off the bus: nothing it sends arrives, so no braking to command (category 0)
+    for _ in 0..5 {
+        rig.app.on_bus_state(Bus::Fdcan1, BusState::BusOff);
+        assert!(zero_and_disabling(&rig.step()) || rig.app.state() == State::SafeStop);
+    }
+    assert_eq!(rig.app.state(), State::SafeStop);
+    assert_eq!(rig.app.cause(), Some(StopCause::BusOff(Bus::Fdcan1)));
+    let h = rig.app.link().bus(Bus::Fdcan1);
+    assert_eq!(
+        (h.error_passive_events, h.bus_off_events, h.bus_off_periods),
+        (1, 1, 5)
+    );
+    assert_eq!(rig.app.link().bus(Bus::Fdcan2).bus_off_events, 0);
+    // back on the bus it waits for the host, as after a feedback loss; a reset starts over
+    rig.app.on_bus_state(Bus::Fdcan1, BusState::ErrorActive);
+    for _ in 0..50 {
+        rig.step();
+    }
+    assert_eq!(rig.app.state(), State::SafeStop);
+    rig.mission(MissionCommand::Reset);
+    rig.run_until(State::Ready, 600);
+}
+
+#[test]
+fn every_frame_a_transmitter_refuses_or_pushes_out_is_counted_by_its_message() {
+    use can_protocol::canopen::layout::Bus;
+    use can_protocol::spec::id;
+    use embedded_can::Id;
+    use firmware::{Outgoing, Sent, TrySend};
+    /// Refuses everything while `refuse`, else queues, pushing out one DriveControl frame
+    /// for each ControllerStatus it takes.
+    struct Scripted {
+        refuse: bool,
+        queued: u32,
+    }
+    impl TrySend for Scripted {
+        fn try_send(&mut self, f: &CanFrame) -> Sent {
+            if self.refuse {
+                return Sent::Refused;
+            }
+            self.queued += 1;
+            match f.id() {
+                Id::Standard(s) if s.as_raw() == id::CONTROLLER_STATUS => {
+                    Sent::PushedOut(StandardId::new(id::DRIVE_CONTROL).unwrap().into())
+                }
+                _ => Sent::Queued,
+            }
+        }
+    }
+    let mut rig = Rig::tracking();
+    let mut tx = Scripted {
+        refuse: true,
+        queued: 0,
+    };
+    let mut statuses = 0;
+    for period in 0..2000 {
+        tx.refuse = period < 1000;
+        let out = rig.step();
+        let status = messages(&out)
+            .iter()
+            .any(|m| matches!(m, Message::ControllerStatus(_)));
+        if status && tx.refuse {
+            statuses += 1;
+        }
+        rig.app.transmit(&out, Bus::Fdcan1, &mut tx);
+    }
+    let drops = rig.app.link().tx;
+    let of = |m: Outgoing| m as usize;
+    assert_eq!(drops.refused[of(Outgoing::TorqueCommand)], 1000);
+    assert_eq!(drops.refused[of(Outgoing::ControllerStatus)], statuses);
+    assert_eq!(statuses, 10, "a status every 100 ms");
+    assert_eq!(drops.refused_total(), 1010);
+    // the second 1000 periods: every frame queued, one pushed out per status taken
+    assert_eq!(tx.queued, 1010);
+    assert_eq!(drops.pushed_out[of(Outgoing::DriveControl)], 10);
+    assert_eq!(drops.pushed_out_total(), 10);
+    // the receive queue's overflows, as the platform reports them, saturating
+    rig.app.record_rx_overflows(7);
+    assert_eq!(rig.app.link().rx_overflows, 7);
+    rig.app.record_rx_overflows(u32::MAX);
+    assert_eq!(rig.app.link().rx_overflows, u32::MAX);
+}
