@@ -55,13 +55,13 @@ step "controller-core and can-protocol for the Cortex-M4F (no_std, no heap)"
 cargo build --release -p controller-core -p can-protocol --target thumbv7em-none-eabihf
 
 if ! $quick; then
-    step "the STM32G474 binary: lints, build and size budget"
+    step "timing budget: the control step on a Cortex-M4F under QEMU (and its stack, for the size budget)"
+    keep timing bash tests/timing-budget.sh
+
+    step "the STM32G474 binary: lints, build and size budget (statics and the measured stack)"
     cargo clippy --release -p firmware --target thumbv7em-none-eabihf -- -D warnings
     cargo clippy --release -p firmware --target thumbv7em-none-eabihf --features cia402 -- -D warnings
     keep size bash tests/firmware-size.sh
-
-    step "timing budget: the control step on a Cortex-M4F under QEMU"
-    keep timing bash tests/timing-budget.sh
 fi
 
 step "unit, closed-loop and command-line tests"

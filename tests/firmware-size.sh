@@ -1,8 +1,14 @@
 #!/usr/bin/env bash
 # The STM32G474 binary, with native and with CiA 402 drives: builds for thumbv7em-none-eabihf
 # and fits its budget of 128 KiB flash
-# (vector table, code, read-only data and the initial values of .data) and 32 KiB of static
-# RAM (.data, .bss, .uninit; the stack comes on top). Uses llvm-size from rustup's llvm-tools.
+# (vector table, code, read-only data and the initial values of .data) and 32 KiB of RAM: the
+# statics (.data, .bss, .uninit) and the stack. The stack is the control period's, measured by
+# stack painting under QEMU (tests/timing-budget.sh, which runs first and leaves it in the
+# target directory), plus 2 KiB for what is not measured there: the thread-mode executor's
+# receive tasks and embassy's FDCAN interrupt handlers, each entry with its 104-byte FPU
+# exception frame. The budget is a quarter of the STM32G474RE's 512 KiB flash and a third of
+# its 96 KiB SRAM (the 32 KiB CCM SRAM is unused): the rest is kept for the parameter store's
+# pages and the path buffers. Uses llvm-size from rustup's llvm-tools.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source tests/lib.sh
@@ -11,17 +17,22 @@ rustup target add thumbv7em-none-eabihf >/dev/null 2>&1
 rustup component add llvm-tools >/dev/null 2>&1
 size_tool="$(rustc --print sysroot)/lib/rustlib/$(rustc -vV | sed -n 's/^host: //p')/bin/llvm-size"
 status=0
+unmeasured=2048
 # the native build, then the CiA 402 one (FDCAN1 and FDCAN2)
 for features in "" "--features cia402"; do
+    stack_file="$(target_dir)/stack-$([ -z "$features" ] && echo native || echo cia402)"
+    [ -s "$stack_file" ] || { echo "firmware size: no measured stack in $stack_file: run tests/timing-budget.sh first" >&2; exit 1; }
+    stack=$(tr -dc 0-9 < "$stack_file")
     cargo build --release -p firmware --target thumbv7em-none-eabihf $features
-    "$size_tool" -A "$(target_dir)/thumbv7em-none-eabihf/release/firmware" | awk -v build="${features:-native drives}" '
+    "$size_tool" -A "$(target_dir)/thumbv7em-none-eabihf/release/firmware" | awk -v build="${features:-native drives}" -v stack="$stack" -v unmeasured="$unmeasured" '
         $1 == ".vector_table" || $1 == ".text" || $1 == ".rodata" { flash += $2 }
         $1 == ".data" { flash += $2; ram += $2 }
         $1 == ".bss" || $1 == ".uninit" { ram += $2 }
         END {
-            ok = flash <= 131072 && ram <= 32768
-            printf "firmware size (%s): flash %d bytes (%.1f KiB of 128), static RAM %d bytes (%.1f KiB of 32): %s\n",
-                build, flash, flash / 1024, ram, ram / 1024, ok ? "ok" : "FAILED"
+            total = ram + stack + unmeasured
+            ok = flash <= 131072 && total <= 32768
+            printf "firmware size (%s): flash %d bytes (%.1f KiB of 128), RAM %d bytes (%.1f KiB of 32: statics %d, control stack %d measured, %d for the interrupt handlers and thread mode): %s\n",
+                build, flash, flash / 1024, total, total / 1024, ram, stack, unmeasured, ok ? "ok" : "FAILED"
             exit ok ? 0 : 1
         }' || status=1
 done

@@ -18,8 +18,10 @@ rustup target add thumbv7em-none-eabihf >/dev/null 2>&1
 
 # the board's App with native drives, then with CiA 402 drives (--features cia402), each against
 # its own committed baseline
-measure() { # FEATURES BASELINE-FILE CEILING
-    local features=$1 baseline_file=$2 ceiling=$3 status=0 out line min median max baseline
+# the measured stack of a control period, per build, for tests/firmware-size.sh's RAM budget
+stack_dir=$(cd ../.. && target_dir)
+measure() { # FEATURES BASELINE-FILE CEILING STACK-FILE
+    local features=$1 baseline_file=$2 ceiling=$3 stack_file=$4 status=0 out line min median max baseline
     cargo build --release --quiet $features
     out=$(timeout 300 cargo run --release --quiet $features 2>&1) || status=$?
     echo "$out"
@@ -29,6 +31,8 @@ measure() { # FEATURES BASELINE-FILE CEILING
         return 1
     fi
     line=$(grep '^control_step instructions:' <<<"$out") || { echo "timing budget: FAILED (no result line)"; return 1; }
+    sed -nE 's/^stack: control period ([0-9]+) bytes.*/\1/p' <<<"$out" > "$stack_dir/$stack_file"
+    [ -s "$stack_dir/$stack_file" ] || { echo "timing budget: FAILED (no stack line)"; return 1; }
     read -r min median max < <(sed -E 's/.*min=([0-9]+) median=([0-9]+) max=([0-9]+).*/\1 \2 \3/' <<<"$line")
     baseline=$(tr -dc 0-9 < "$baseline_file")
     awk -v min="$min" -v max="$max" -v base="$baseline" -v file="$baseline_file" -v ceiling="$ceiling" 'BEGIN {
@@ -62,7 +66,7 @@ laws() { # OUTPUT
     return $status
 }
 status=0
-measure "" baseline-max 8500 || status=1
+measure "" baseline-max 8500 stack-native || status=1
 laws "$LAST_OUT" || status=1
-measure "--features cia402" baseline-max-cia402 4400 || status=1
+measure "--features cia402" baseline-max-cia402 4400 stack-cia402 || status=1
 exit $status

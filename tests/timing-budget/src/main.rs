@@ -45,6 +45,55 @@ fn instructions(ticks: u32) -> u32 {
     (ticks as u64 * 40 / 1024) as u32
 }
 
+/// Stack painting: the free RAM below the stack pointer is filled with a pattern, and the
+/// deepest word that periods overwrote is their stack's depth ([`one_period`]: on the board the
+/// control task's poll holds the App's inlined frames the same way).
+mod stack {
+    extern "C" {
+        /// cortex-m-rt's link.x: the first address past .bss and .data.
+        static __sheap: u32;
+    }
+    const PAINT: u32 = 0x5AFE_C0DE;
+    /// The painting's own call stays within this below the stack pointer.
+    const GAP: usize = 128;
+
+    fn sp() -> usize {
+        let sp: usize;
+        // SAFETY: reads the stack pointer into a register; no memory is touched.
+        unsafe { core::arch::asm!("mov {}, sp", out(reg) sp) };
+        sp
+    }
+
+    fn bottom() -> usize {
+        // only the symbol's address is taken
+        core::ptr::addr_of!(__sheap) as usize
+    }
+
+    /// Paints [the end of static RAM, the stack pointer - GAP); returns the stack pointer.
+    #[inline(never)]
+    pub fn paint() -> usize {
+        let top = sp();
+        let mut p = bottom();
+        while p < top - GAP {
+            // SAFETY: free RAM between the statics and the stack, which nothing uses yet.
+            unsafe { (p as *mut u32).write_volatile(PAINT) };
+            p += 4;
+        }
+        top
+    }
+
+    /// Bytes of stack used below `top` since [`paint`].
+    #[inline(never)]
+    pub fn used_below(top: usize) -> usize {
+        let mut p = bottom();
+        // SAFETY: as in `paint`; reading the pattern back.
+        while p < top && unsafe { (p as *const u32).read_volatile() } == PAINT {
+            p += 4;
+        }
+        top - p
+    }
+}
+
 /// xorshift32: the varied inputs, the same on every run.
 struct Rng(u32);
 
@@ -410,6 +459,21 @@ fn main() -> ! {
         hprintln!("state {:?}, cause {:?}", app.state(), app.cause());
         fail("the node did not reach Tracking");
     }
+    // the stack of 1,000 more tracking periods, each one call (the measured loop above inlines
+    // the App into main's frame, where painting cannot see it)
+    let stack_top = stack::paint();
+    for k in 0..1000 {
+        let t = k as f32 * 1e-3;
+        let pose = varied_pose(&mut rng, k % 4, t);
+        let frames = nodes.cycle(pose, [2.0; 4], rng.range(-3.0, 3.0));
+        one_period(&mut app, &frames, &mut out);
+        nodes.obey(&out);
+    }
+    let stack_bytes = stack::used_below(stack_top);
+    hprintln!(
+        "stack: control period {} bytes (on_frame of a period's frames, tick_into)",
+        stack_bytes
+    );
     let mut frames_in: [u32; CYCLES] = core::array::from_fn(|i| split[i].0);
     let mut ticks: [u32; CYCLES] = core::array::from_fn(|i| split[i].1);
     frames_in.sort_unstable();
@@ -447,6 +511,15 @@ fn main() -> ! {
     loop {
         core::hint::spin_loop();
     }
+}
+
+/// One control period as the board's control task runs it: the period's frames, then the tick.
+#[inline(never)]
+fn one_period(app: &mut App, frames: &[CanFrame], out: &mut Outbox) {
+    for f in frames {
+        app.on_frame(f);
+    }
+    app.tick_into(out);
 }
 
 /// Each velocity law's `Controller::step` alone (controller-core, the paper's circle), over
