@@ -74,6 +74,9 @@ if ! $quick; then
     step "campaign: the 200 runs of examples/sweep/, unsharded and as 4 Slurm shards merged (same bytes)"
     keep sweep bash tests/sweep-check.sh
 
+    step "long runs: 8 simulated hours as exact as 10 minutes (circle; figure-eight with the crab adaptation off), in-process"
+    keep long bash tests/long-runs.sh
+
     step "simulator speed: hil-sim bench on the release build (printed against its targets: wall time on a shared machine is a measurement, not a pass or fail)"
     keep bench cargo run --release -q -p hil-sim -- bench --repeat 5
 
@@ -96,6 +99,7 @@ if ! $quick; then
     grep -E "^(build|timing)" "$steps/timing"
     last dbc 2
     grep '^sweep-check:' "$steps/sweep"
+    tail -n 2 "$steps/long"
     grep '^mcap-check:' "$steps/mcap"
     grep 'x real time' "$steps/bench"
     last fuzz
