@@ -54,6 +54,11 @@ cargo run -q -p can-protocol --example decode
 step "controller-core and can-protocol for the Cortex-M4F (no_std, no heap)"
 cargo build --release -p controller-core -p can-protocol --target thumbv7em-none-eabihf
 
+step "the declared MSRV: the library crates checked with Cargo.toml's rust-version"
+msrv=$(sed -n 's/^rust-version = "\(.*\)"$/\1/p' Cargo.toml)
+rustup toolchain install "$msrv" --profile minimal
+CARGO_TARGET_DIR=target/msrv cargo "+$msrv" check -p controller-core -p can-protocol -p firmware --no-default-features --lib
+
 if ! $quick; then
     step "timing budget: the control step on a Cortex-M4F under QEMU (and its stack, for the size budget)"
     keep timing bash tests/timing-budget.sh
