@@ -20,7 +20,7 @@ target=$(target_dir)
 work="$target/vcan-hil"
 mkdir -p "$work"
 need_packages qemu-system-x86_64:qemu-system-x86 busybox:busybox-static candump:can-utils \
-    cpio:cpio xz:xz-utils strip:binutils
+    cpio:cpio xz:xz-utils strip:binutils tc:iproute2
 [ -x /usr/bin/python3.11 ] || { as_root apt-get update -q; as_root apt-get install -y -q python3.11; }
 python=$(pyenv)
 
@@ -73,10 +73,15 @@ rm -rf "$root" && mkdir -p "$root"/{bin,proc,sys,dev,tmp,out,mods,scen,lib64,lib
 cp "$(command -v busybox)" "$root/bin/"
 "$python" tests/vcan-hil/modules.py install "$mods" "$root/mods" || fail "cannot collect the kernel modules"
 for t in candump cansend cangen; do cp "$(command -v $t)" "$root/bin/"; done
+# iproute2's tc (busybox's has no pfifo), at its own path: the tx-refused case's qdisc
+mkdir -p "$root/usr/sbin" && cp "$(command -v tc)" "$root/usr/sbin/tc"
 for b in "$hil_sim" "$firmware_host"; do strip --strip-debug -o "$root/bin/$(basename "$b")" "$b"; done
 for lib in $( (for b in "$(command -v candump)" "$hil_sim" "$firmware_host"; do ldd "$b"; done) |
     awk '/=> \// { print $3 } /^[ \t]*\// { print $1 }' | sort -u); do
     cp --parents "$lib" "$root/" 2>/dev/null || cp "$lib" "$root/lib64/"
+done
+for lib in $(ldd "$(command -v tc)" | awk '/=> \// { print $3 } /^[ \t]*\// { print $1 }'); do
+    cp --parents -L "$lib" "$root/" 2>/dev/null || true
 done
 cp tests/vcan-hil/*.toml "$root/scen/"
 # Python in the guest, for the live exchange with a CANopen master we did not write: Debian's

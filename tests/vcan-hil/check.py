@@ -84,6 +84,20 @@ def main(out, dbc_path):
           and fw.get("accepted", 0) > 10000,
           f"{garbage} garbage frames on the bus, {rejected} rejected by the firmware, {text}")
 
+    # 1 s of a transmit queue that refuses every frame (ENOBUFS), firmware-host alone at 1 kHz on
+    # the realtime clock: no exit, every period stepped, each refused torque command counted (one a
+    # period: about 1,000), and the frames flow again after it.
+    fw = load(out, "tx-refused", "fw.json", {}) or {}
+    link = fw.get("link", {})
+    refused = link.get("tx_refused", {})
+    torque = refused.get("torque_command", 0)
+    ticks, overruns, sent = fw.get("ticks", 0), fw.get("overruns", 0), fw.get("sent", 0)
+    check("a transmit queue refusing every frame for 1 s: counted, no stall, no exit",
+          load(out, "tx-refused", "fw.rc") == "0" and ticks == 4000 and 800 <= torque <= 1100
+          and refused.get("controller_status", 0) >= 8 and sent >= 2500 and overruns <= ticks // 50,
+          f"{ticks} periods, {overruns} deadline overruns, refused {refused}, {sent} sent, "
+          f"tc {load(out, 'tx-refused', 'tc.log', '')!r}")
+
     msgs = frames(out, "nominal")
     bad, decoded = [], 0
     for m in msgs:

@@ -97,6 +97,24 @@ case_run cia402 cia402 "" cia402
 case_run cia402-nmt-stop cia402-nmt-stop \
     "after_tracking 2000 080 && cansend vcan0 000#0200 && exec cansend vcan1 000#0200" cia402
 
+# The node's transmit queue refuses every frame for 1 s: a pfifo with no room as vcan0's root
+# qdisc, so that each write gets ENOBUFS. firmware-host alone, on the realtime clock (lockstep
+# would not tick without frames): it must neither stall nor exit, and count every frame refused.
+mkdir -p /out/tx-refused
+echo "vcan HIL: running tx-refused"
+began=$(date +%s)
+fw=
+[ "${BREAK:-}" != no-firmware ] && {
+    firmware-host --can vcan0 --duration 4 --summary /out/tx-refused/fw.json > /out/tx-refused/fw.log 2>&1 &
+    fw=$!
+}
+sleep 1.5
+/usr/sbin/tc qdisc add dev vcan0 root pfifo limit 0 > /out/tx-refused/tc.log 2>&1
+sleep 1
+/usr/sbin/tc qdisc del dev vcan0 root >> /out/tx-refused/tc.log 2>&1
+[ -n "$fw" ] && { wait $fw; echo $? > /out/tx-refused/fw.rc; }
+echo "vcan HIL: tx-refused: firmware exit $(cat /out/tx-refused/fw.rc) ($(( $(date +%s) - began )) s), $(head -c 300 /out/tx-refused/fw.json 2>/dev/null) $(cat /out/tx-refused/tc.log)"
+
 # The Python canopen package as the master of our emulated CiA 402 drive (node 1): it loads the
 # drive's EDS, reads by SDO, maps a TPDO, starts the node and counts the TPDOs on its SYNCs.
 mkdir -p /out/canopen
