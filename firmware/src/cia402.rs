@@ -2,7 +2,7 @@
 //! servo drives, two on each of FDCAN1 and FDCAN2 (`can_protocol::canopen::layout`).
 //!
 //! Start: NMT reset communication to every node, then each drive on its own: its boot-up
-//! message, the configuration of `layout::config_step` by SDO (one request at a time, each
+//! message (none within `boot_timeout_periods`: that drive is reset again, alone), the configuration of `layout::config_step` by SDO (one request at a time, each
 //! answer checked; a refusal, a failed check or no answer within `sdo_timeout_periods` after
 //! `sdo_retries` repeats is a Fault naming the object), NMT start. Each period, in this order on each bus: the RPDO of
 //! each started drive (controlword and target torque for the next SYNC), then SYNC; the
@@ -36,6 +36,11 @@ pub struct Cia402Config {
     /// A request that timed out is sent again this many times before the drive has failed (a
     /// lost frame is no fault).
     pub sdo_retries: u8,
+    /// A drive not booted this many control periods after its NMT reset is reset again (reset
+    /// communication, to that node alone): the reset or the boot-up may have been lost, a
+    /// frame refused by the transmitter or lost on the bus, and a drive that is not there yet
+    /// boots whenever it comes.
+    pub boot_timeout_periods: u32,
     /// The wheel torque limit the drives are configured to (0x6072), N m.
     pub tau_max_nm: f32,
     /// A TPDO's wheel speed past this, rad/s, is not plausible and is dropped.
@@ -54,6 +59,7 @@ impl Cia402Config {
         velocity_units_per_radps: 1000.0,
         sdo_timeout_periods: 50,
         sdo_retries: 3,
+        boot_timeout_periods: 1000,
         tau_max_nm: controller_core::presets::TAU_MAX_NM,
         // the drives' no-load speed is 30 rad/s at the wheel; 150 N m on a free wheel of the
         // paper's 0.1 kg m^2 inertia... and the robot's quarter mass is ~400 rad/s^2: 2000
@@ -287,7 +293,10 @@ impl Cia402Master {
         match m {
             Message::Heartbeat(_, NmtState::BootUp) => {
                 match l.phase {
-                    Phase::Booting => l.phase = Phase::Configuring { step: 0 },
+                    Phase::Booting => {
+                        l.phase = Phase::Configuring { step: 0 };
+                        l.waited = 0;
+                    }
                     Phase::Started => l.rebooted = true,
                     _ => {}
                 }
@@ -421,7 +430,12 @@ impl Cia402Master {
                         push(bus, f);
                     }
                 }
-                Phase::Booting | Phase::Failed(_) => {}
+                Phase::Booting => {
+                    if let Some(m) = self.boot_wait(k) {
+                        send(&mut push, bus, m);
+                    }
+                }
+                Phase::Failed(_) => {}
             }
         }
         // (the low 32 bits: a u64 division is a libcall on the Cortex-M4F; at the wrap, every
@@ -440,6 +454,22 @@ impl Cia402Master {
             }
         }
         self.ticks += 1;
+    }
+
+    /// One more period without drive `k`'s boot-up: past the boot time-out, its NMT reset
+    /// again.
+    fn boot_wait(&mut self, k: usize) -> Option<Message> {
+        let timeout = self.config.boot_timeout_periods;
+        let link = self.links.get_mut(k)?;
+        link.waited += 1;
+        if link.waited < timeout {
+            return None;
+        }
+        link.waited = 0;
+        Some(Message::Nmt {
+            command: NmtCommand::ResetCommunication,
+            node: Some(layout::drive_node(link.drive)),
+        })
     }
 
     /// The frame that moves drive `k`'s configuration on: the next SDO request, NMT start after
@@ -565,5 +595,58 @@ mod tests {
         ] {
             assert_eq!(M::per_mille(per_nm, max, tau), want, "{tau} N m, max {max}");
         }
+    }
+
+    /// The start's NMT reset (or a drive's boot-up) lost: each drive not booted within the
+    /// boot time-out is reset again, alone, and its boot-up then starts its configuration.
+    #[test]
+    fn a_drive_whose_boot_up_never_came_is_reset_again_and_then_configured() {
+        use super::*;
+        let config = Cia402Config::DEFAULT;
+        let mut m = M::new(config, 1e-3);
+        let mut sent = std::vec::Vec::new();
+        let period = |m: &mut M| {
+            let mut out = std::vec::Vec::new();
+            m.tick(Ask::Disable, |bus, f| out.push((bus, f)));
+            out.into_iter()
+                .filter_map(|(bus, f)| Some((bus, decode(&f).ok()?)))
+                .collect::<std::vec::Vec<_>>()
+        };
+        let nmt = |out: &[(Bus, Message)]| {
+            out.iter()
+                .filter_map(|(bus, m)| match m {
+                    Message::Nmt { command, node } => Some((*bus, *command, *node)),
+                    _ => None,
+                })
+                .collect::<std::vec::Vec<_>>()
+        };
+        // the start: reset communication to every node on both buses, then silence
+        assert_eq!(nmt(&period(&mut m)).len(), 2);
+        // (the start's period is the first of the time-out)
+        for _ in 2..config.boot_timeout_periods {
+            sent.extend(nmt(&period(&mut m)));
+        }
+        assert!(sent.is_empty(), "{sent:?}");
+        // the time-out's last period: each drive reset again, alone, on its own bus
+        let again = nmt(&period(&mut m));
+        let want: std::vec::Vec<_> = [Drive::Fl, Drive::Rl, Drive::Fr, Drive::Rr]
+            .map(|d| {
+                (
+                    Bus::of(d),
+                    NmtCommand::ResetCommunication,
+                    Some(layout::drive_node(d)),
+                )
+            })
+            .into();
+        assert_eq!(again, want);
+        // FL's boot-up now: its configuration starts with an SDO request next period
+        let boot = encode::<CanFrame>(&Message::Heartbeat(
+            layout::drive_node(Drive::Fl),
+            NmtState::BootUp,
+        ))
+        .unwrap();
+        m.on_frame(&boot);
+        let out = period(&mut m);
+        assert!(out.iter().any(|(_, m)| matches!(m, Message::SdoRequest(n, _) if *n == layout::drive_node(Drive::Fl))), "{out:?}");
     }
 }
