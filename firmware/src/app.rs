@@ -27,7 +27,9 @@ use crate::brake::{brake_speeds, Brake, BrakeConfig, StopCategories, StopCategor
 use crate::cia402::{Ask, Cia402Config, Cia402Master, ConfigFailure, Seen};
 use crate::estimator::Estimator;
 use crate::link::{LinkCounts, TrySend};
+use crate::params::{NodeParams, ProfileKind};
 use can_protocol::canopen::layout::Bus;
+use controller_core::kinematic::CommandLimits;
 
 /// Timing and safety parameters of the node.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -54,6 +56,9 @@ pub struct AppConfig {
     pub max_lost_frames: u8,
     /// What the drives speak.
     pub drives: DriveProfile,
+    /// The parameter set the fields above were built from ([`AppConfig::from_params`]): what
+    /// the object dictionary reads and a new set starts from.
+    pub params: NodeParams,
 }
 
 /// The drives' protocol.
@@ -66,19 +71,36 @@ pub enum DriveProfile {
 }
 
 impl AppConfig {
-    /// The paper's controller (VFO + multi-parameter law + SMC) at 1 kHz with the bus's rates.
+    /// The paper's controller (VFO + multi-parameter law + SMC) at 1 kHz with the bus's rates:
+    /// the compiled-in parameter set.
     pub fn paper() -> Self {
+        Self::from_params(&NodeParams::DEFAULT)
+    }
+
+    /// The node built from a parameter set (checked by [`NodeParams::validate`]), with the
+    /// default stop categories.
+    pub fn from_params(p: &NodeParams) -> Self {
+        let mut controller = ControllerConfig::tuned(p.controller, &p.tuning);
+        controller.vehicle = p.vehicle;
+        controller.traction = p.traction;
+        controller.commands = CommandLimits::for_vehicle(&p.vehicle, p.wheel_speed_max_radps);
+        controller.dt = p.dt;
+        let t = &p.timeouts;
         Self {
-            controller: ControllerConfig::paper(controller_core::ControllerKind::VfoPidSmc),
-            feedback_timeout_periods: 3,
-            pose_timeout_s: 0.05,
-            heartbeat_timeout_s: 0.5,
-            enable_timeout_s: 1.0,
-            stop_timeout_s: 3.0,
-            brake: BrakeConfig::DEFAULT,
+            controller,
+            feedback_timeout_periods: t.feedback_periods,
+            pose_timeout_s: t.pose_s,
+            heartbeat_timeout_s: t.heartbeat_s,
+            enable_timeout_s: t.enable_s,
+            stop_timeout_s: t.stop_s,
+            brake: p.brake,
             stop_categories: StopCategories::DEFAULT,
-            max_lost_frames: 3,
-            drives: DriveProfile::Native,
+            max_lost_frames: t.max_lost_frames,
+            drives: match p.profile {
+                ProfileKind::Native => DriveProfile::Native,
+                ProfileKind::Cia402 => DriveProfile::Cia402(p.cia402),
+            },
+            params: *p,
         }
     }
 

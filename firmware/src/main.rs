@@ -60,13 +60,14 @@ mod mcu {
     /// The node's configuration: native drives, or with the `cia402` feature CiA 402 drives
     /// set up as `firmware::Cia402Config::DEFAULT` says (gear ratio, units, torque limit).
     fn config() -> AppConfig {
-        let config = AppConfig::paper();
         #[cfg(feature = "cia402")]
-        let config = AppConfig {
-            drives: firmware::DriveProfile::Cia402(firmware::Cia402Config::DEFAULT),
-            ..config
-        };
-        config
+        let profile = firmware::params::ProfileKind::Cia402;
+        #[cfg(not(feature = "cia402"))]
+        let profile = firmware::params::ProfileKind::Native;
+        AppConfig::from_params(&firmware::params::NodeParams {
+            profile,
+            ..firmware::params::NodeParams::DEFAULT
+        })
     }
 
     /// One FDCAN's transmit half and its status registers.

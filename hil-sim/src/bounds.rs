@@ -1,7 +1,11 @@
-//! The allowed range of every numeric scenario key, in one table: [`check`] validates a
-//! scenario against it before anything is allocated or simulated, and the scenario README
-//! lists it (`hil-sim keys` prints the same Markdown). A key without a row here is refused, so
-//! a new key cannot arrive without its range.
+//! The allowed range of every numeric scenario key: [`check`] validates a scenario against it
+//! before anything is allocated or simulated, and the scenario README lists it (`hil-sim keys`
+//! prints the same Markdown). A key without a row is refused, so a new key cannot arrive
+//! without its range.
+//!
+//! The controller node's keys (the vehicle model, the tuning, traction, the drives' limits)
+//! come from the node's own table, `firmware::params::TABLE`, which the node checks a set
+//! against; [`KEYS`] adds only the simulator's own (the plant, the run, noise, faults).
 //!
 //! Ranges apply to the value as written. The keys marked `x (1 + p)` are the controller's
 //! nominal values; the plant gets them times (1 + perturbation), p in (-1, 10].
@@ -76,7 +80,7 @@ const fn kp(
     }
 }
 
-/// Every numeric key of a scenario with its range.
+/// The simulator's own numeric keys with their ranges; [`keys`] adds the node's.
 #[rustfmt::skip]
 pub const KEYS: &[KeyRange] = &[
     k("perturbation", Ex(-1.0), In(10.0), "-", "plant = (1 + p) x the model; -1 would be a massless plant"),
@@ -88,62 +92,14 @@ pub const KEYS: &[KeyRange] = &[
     k("plant.tyre.v_slip_x_mps", Ex(0.0), In(1.0), "m/s", "slip speed at the longitudinal peak"),
     k("plant.tyre.v_slip_y_mps", Ex(0.0), In(1.0), "m/s", "slip speed at the lateral peak"),
     k("plant.tyre.v_roll_mps", Ex(0.0), In(1.0), "m/s", "width of the rolling resistance's sign"),
-    kp("vehicle.m", In(10.0), In(2000.0), "kg", "a mobile robot: 10 kg to 2 t (the paper: 150)"),
-    kp("vehicle.i", In(0.1), In(2000.0), "kg m^2", "yaw inertia of such a robot (the paper: 30)"),
-    kp("vehicle.mu_x", In(0.0), In(3.0), "-", "friction coefficient (the paper's rolling: 0.003)"),
-    kp("vehicle.mu_y", In(0.0), In(3.0), "-", "friction coefficient (the paper's lateral: 0.6)"),
-    k("vehicle.r", In(0.02), In(1.0), "m", "wheel radius"),
-    k("vehicle.a", In(0.02), In(2.0), "m", "COM to front axle"),
-    k("vehicle.b", In(0.02), In(2.0), "m", "COM to rear axle"),
-    k("vehicle.c", In(0.05), In(2.0), "m", "half track"),
-    k("vehicle.d", In(0.0), Ex(2.0), "m", "COM ahead of the COG; also under (a + b) / 2: inside the wheelbase"),
-    k("vehicle.i_w", Ex(0.0), In(10.0), "kg m^2", "one wheel with its gearbox reflected; the full plant divides by it"),
-    k("vehicle.g", In(9.76), In(9.84), "m/s^2", "gravity on the Earth's surface, 9.78 to 9.83"),
-    k("drive.tau_max_nm", Ex(0.0), In(1000.0), "N m", "torque at the wheel"),
     k("drive.time_constant_s", Ex(0.0), In(0.1), "s", "current loop; slower than 0.1 s is no torque drive"),
     k("drive.torque_step_nm", Ex(0.0), In(10.0), "N m", "command resolution"),
     k("drive.encoder_counts_per_rev", In(16.0), In(16_777_216.0), "-", "4 to 24 bits"),
-    k("drive.no_load_speed_radps", Ex(0.0), In(500.0), "rad/s", "at the wheel"),
     k("drive.quick_stop_decel_radps2", Ex(0.0), In(1000.0), "rad/s^2", "the drive's own fault ramp"),
     k("drive.quick_stop_gain_nm_per_radps", Ex(0.0), In(1000.0), "N m s/rad", "its speed loop"),
     k("drive.quick_stop_torque_nm", Ex(0.0), In(1000.0), "N m", "its torque"),
     k("drive.estop_sto_delay_s", Ex(0.0), In(60.0), "s", "SS1-t: braking before the torque is cut"),
-    k("tuning.vfo.k_c", In(0.0), In(100.0), "1/s", "Eq. 26 (the paper: 1)"),
-    k("tuning.vfo.k_1", In(0.0), In(100.0), "1/s", "Eq. 30 (the paper: 5)"),
-    k("tuning.vfo.k_2", In(0.0), In(100.0), "-", "Eq. 30 (the paper: 1)"),
-    k("tuning.vfo.k_3", In(0.0), In(100.0), "1/s^2", "Eq. 30 (the paper: 1)"),
-    k("tuning.vfo.gamma_crab", In(0.0), In(10.0), "-", "the crab feedforward's learning rate (0: the paper)"),
-    k("tuning.fl.k_1", In(0.0), In(1000.0), "1/s", "Fierro-Lewis"),
-    k("tuning.fl.k_2", In(0.0), In(1000.0), "1/m^2", "Fierro-Lewis"),
-    k("tuning.fl.k_3", In(0.0), In(1000.0), "1/s", "Fierro-Lewis"),
     k("tuning.velocity.k_eta", In(0.0), In(1000.0), "1/s", "K_eta = diag(k_v, k_w) (Eq. 34)"),
-    k("tuning.velocity.eta_c_dot_tau_s", In(0.0), In(1.0), "s", "filtered differentiation of eta_c"),
-    k("tuning.velocity.friction_sign.width", In(0.0), In(1.0), "m/s", "friction signs in Rbar; 0 is sgn"),
-    k("tuning.velocity.tau_max", Ex(0.0), In(1000.0), "N m", "the controller's torque limit, at most drive.tau_max_nm"),
-    k("tuning.velocity.force.tau_s", In(0.0), In(1.0), "s", "low-pass of the side forces"),
-    k("tuning.velocity.force.max_rate", Ex(0.0), In(1e12), "N/s", "rate limit of the side forces; 1e9: none"),
-    k("tuning.velocity.force.limit", Ex(0.0), In(1e5), "N", "saturation of the side forces"),
-    k("tuning.smc.rho_v", In(0.0), In(10_000.0), "m/s^2", "sliding-mode gain (Eq. 39)"),
-    k("tuning.smc.rho_w", In(0.0), In(10_000.0), "rad/s^2", "sliding-mode gain (Eq. 39)"),
-    k("tuning.smc.sign.width", In(0.0), In(10.0), "m/s, rad/s", "boundary layer of sgn(e_eta); 0 is the paper's sgn"),
-    k("tuning.smc.sigma_v.tau_s", In(0.0), In(1.0), "s", "low-pass of the sgn term"),
-    k("tuning.smc.sigma_v.max_rate", Ex(0.0), In(1e12), "m/s^3", "rate limit of the sgn term; 1e9: none"),
-    k("tuning.smc.sigma_v.limit", Ex(0.0), In(1e4), "m/s^2", "saturation of the sgn term"),
-    k("tuning.smc.sigma_w.tau_s", In(0.0), In(1.0), "s", "low-pass of the sgn term"),
-    k("tuning.smc.sigma_w.max_rate", Ex(0.0), In(1e12), "rad/s^3", "rate limit of the sgn term; 1e9: none"),
-    k("tuning.smc.sigma_w.limit", Ex(0.0), In(1e4), "rad/s^2", "saturation of the sgn term"),
-    k("tuning.sta.v.k1", In(0.0), In(1e4), "(m/s)^(1/2)/s", "super-twisting gain of |s|^(1/2) sgn(s)"),
-    k("tuning.sta.v.k2", In(0.0), In(1e6), "m/s^3", "super-twisting integral gain"),
-    k("tuning.sta.v.delta", Ex(0.0), In(10.0), "m/s", "half-width of the super-twisting linear core"),
-    k("tuning.sta.w.k1", In(0.0), In(1e4), "(rad/s)^(1/2)/s", "super-twisting gain of |s|^(1/2) sgn(s)"),
-    k("tuning.sta.w.k2", In(0.0), In(1e6), "rad/s^3", "super-twisting integral gain"),
-    k("tuning.sta.w.delta", Ex(0.0), In(10.0), "rad/s", "half-width of the super-twisting linear core"),
-    k("tuning.eso.omega_v_radps", Ex(0.0), In(1000.0), "rad/s", "observer bandwidth; past 1000 its pole at 1/(1 + omega dt) leaves little of a 1 kHz period"),
-    k("tuning.eso.omega_w_radps", Ex(0.0), In(1000.0), "rad/s", "observer bandwidth; past 1000 its pole at 1/(1 + omega dt) leaves little of a 1 kHz period"),
-    k("tuning.eso.k_i_v_per_s2", In(0.0), In(1e6), "1/s^2", "integral gain; past 1e6 its pair's natural frequency sqrt(k_i) passes 1000 rad/s, beyond a 1 kHz loop"),
-    k("tuning.eso.k_i_w_per_s2", In(0.0), In(1e6), "1/s^2", "integral gain; past 1e6 its pair's natural frequency sqrt(k_i) passes 1000 rad/s, beyond a 1 kHz loop"),
-    k("traction.slip_mps", In(0.0), In(1000.0), "m/s", "slip past which the torque backs off; 1e3: off"),
-    k("traction.band_mps", Ex(0.0), In(5.0), "m/s", "band over which it falls to zero"),
     k("trajectory.center", In(-1000.0), In(1000.0), "m", "the controller's 1 km site"),
     k("trajectory.start", In(-1000.0), In(1000.0), "m", "the controller's 1 km site"),
     k("trajectory.radius", In(0.05), In(500.0), "m", "circle"),
@@ -197,8 +153,34 @@ pub const KEYS: &[KeyRange] = &[
     k("faults.sdo_refused.sub", In(0.0), In(255.0), "-", "an 8-bit sub-index"),
 ];
 
+/// The node's keys that are scenario keys: every number of `firmware::params::TABLE` but the
+/// node's own (`node.`, `brake.`, `cia402.`) and the law (a name in a scenario).
+fn node_keys() -> impl Iterator<Item = KeyRange> {
+    firmware::params::TABLE
+        .iter()
+        .filter(|p| !p.node_only() && p.choices.is_empty())
+        .map(|p| KeyRange {
+            key: p.key,
+            range: p.range,
+            unit: p.unit,
+            why: p.why,
+            perturbed: PERTURBED.contains(&p.key),
+        })
+}
+
+/// The node's keys of which the plant takes (1 + p) times the value.
+const PERTURBED: [&str; 4] = ["vehicle.m", "vehicle.i", "vehicle.mu_x", "vehicle.mu_y"];
+
+static ALL: std::sync::LazyLock<Vec<KeyRange>> =
+    std::sync::LazyLock::new(|| KEYS.iter().copied().chain(node_keys()).collect());
+
+/// Every numeric key of a scenario with its range: the simulator's, then the node's.
+pub fn keys() -> &'static [KeyRange] {
+    &ALL
+}
+
 pub fn range_of(key: &str) -> Option<&'static KeyRange> {
-    KEYS.iter().find(|r| r.key == key)
+    keys().iter().find(|r| r.key == key)
 }
 
 /// Checks every number in a scenario's TOML form (the file's values over its preset's, as
@@ -223,7 +205,14 @@ fn check_under(table: &toml::Table, path: &str) -> Result<(), ScenarioError> {
             toml::Value::Table(t) => check_under(t, &full)?,
             toml::Value::Array(items) => {
                 for (i, item) in items.iter().enumerate() {
-                    check_number(&full, &format!("{full}[{i}]"), item)?;
+                    // an element's own row (`tuning.velocity.k_eta[0]`), else the array's
+                    let element = format!("{full}[{i}]");
+                    let key = if range_of(&element).is_some() {
+                        &element
+                    } else {
+                        &full
+                    };
+                    check_number(key, &element, item)?;
                 }
             }
             other => check_number(&full, &full, other)?,
@@ -240,7 +229,7 @@ fn check_number(key: &str, shown: &str, value: &toml::Value) -> Result<(), Scena
     };
     let Some(range) = range_of(key) else {
         return Err(ScenarioError(format!(
-            "{shown} = {value}: hil-sim has no range for this key (a bug: add it to bounds::KEYS)"
+            "{shown} = {value}: hil-sim has no range for this key (a bug: add it to bounds::KEYS or firmware::params::TABLE)"
         )));
     };
     if range.range.contains(x) {
@@ -257,11 +246,11 @@ fn check_number(key: &str, shown: &str, value: &toml::Value) -> Result<(), Scena
     )))
 }
 
-/// The table of [`KEYS`] in Markdown, as the scenario README has it.
+/// The table of [`keys`] in Markdown, as the scenario README has it.
 pub fn markdown() -> String {
     let mut s =
         String::from("| key | range | unit | plant value | bounds |\n|---|---|---|---|---|\n");
-    for r in KEYS {
+    for r in keys() {
         let plant = if r.perturbed {
             "x (1 + p)"
         } else {
@@ -287,9 +276,11 @@ mod tests {
             let full = join_key(path, key);
             match value {
                 toml::Value::Table(t) => numeric_keys(t, &full, out),
-                toml::Value::Float(_) | toml::Value::Integer(_) | toml::Value::Array(_) => {
+                toml::Value::Array(items) => {
+                    out.extend((0..items.len()).map(|i| format!("{full}[{i}]")));
                     out.push(full)
                 }
+                toml::Value::Float(_) | toml::Value::Integer(_) => out.push(full),
                 _ => {}
             }
         }
@@ -350,7 +341,7 @@ mod tests {
                 numeric_keys(&t, "", &mut seen);
             }
         }
-        for r in KEYS {
+        for r in keys() {
             assert!(
                 seen.iter().any(|k| k == r.key),
                 "{} is no scenario key",

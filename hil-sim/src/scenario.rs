@@ -8,10 +8,10 @@ use crate::nodes::babbler::Babbler;
 use crate::world::drive::DriveParams;
 use crate::world::plant::{PlantModel, TyreParams};
 use crate::world::{DisturbanceSection, DriveLag, Patch, Physics};
-use controller_core::kinematic::CommandLimits;
 use controller_core::presets::Tuning;
 use controller_core::traction::TractionParams;
 use controller_core::{ControllerConfig, ControllerKind, Path, VehicleParams};
+use firmware::params::{NodeParams, ProfileKind};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::FRAC_PI_4;
 
@@ -607,29 +607,57 @@ impl Scenario {
             * self.plant_steps_per_tick as f64
     }
 
+    /// The controller node's parameter set of this scenario: what a commissioning tool writes
+    /// to the node (`firmware::params`), checked by [`Scenario::validate`].
+    pub fn node_params(&self) -> NodeParams {
+        NodeParams {
+            controller: self.controller,
+            vehicle: self.vehicle,
+            tuning: self.tuning,
+            traction: self.traction,
+            wheel_speed_max_radps: self.drive.no_load_speed_radps as f32,
+            dt: (1.0 / self.control_rate_hz) as f32,
+            profile: match self.drive_profile {
+                crate::nodes::DriveProfileKind::Native => ProfileKind::Native,
+                crate::nodes::DriveProfileKind::Cia402 => ProfileKind::Cia402,
+            },
+            cia402: firmware::Cia402Config {
+                tau_max_nm: self.drive.tau_max_nm as f32,
+                lost_controller: self.on_lost_controller,
+                ..firmware::Cia402Config::DEFAULT
+            },
+            ..NodeParams::DEFAULT
+        }
+    }
+
+    /// The controller node this scenario runs, on its path.
+    pub fn app_config(&self) -> firmware::AppConfig {
+        let mut c = firmware::AppConfig::from_params(&self.node_params());
+        c.controller.path = self.trajectory;
+        c
+    }
+
     /// The controller this scenario runs (checked by [`Scenario::validate`] and
     /// [`controller_core::Controller::new`]).
     pub fn controller_config(&self) -> Result<ControllerConfig, ScenarioError> {
-        let mut c = ControllerConfig::tuned(self.controller, &self.tuning);
-        c.vehicle = self.vehicle;
-        c.traction = self.traction;
-        c.commands =
-            CommandLimits::for_vehicle(&self.vehicle, self.drive.no_load_speed_radps as f32);
-        c.path = self.trajectory;
-        c.dt = (1.0 / self.control_rate_hz) as f32;
-        Ok(c)
+        Ok(self.app_config().controller)
     }
 
     /// Every value the simulator relies on: each key within its range ([`crate::bounds`]),
-    /// then the checks across keys; the controller's own by [`ControllerConfig::validate`].
+    /// the node's set as the node checks it (`NodeParams::validate`, with the checks across
+    /// its values), then the simulator's checks across keys. controller-core's own check
+    /// follows; a set the node takes always passes it (firmware's tests), so a refusal there
+    /// names controller-core's field.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         let table = toml::Table::try_from(self).map_err(|e| ScenarioError(e.to_string()))?;
         crate::bounds::check(&table)?;
+        self.node_params()
+            .validate()
+            .map_err(|e| ScenarioError(e.to_string()))?;
         self.cross_check()?;
         self.controller_config()?.validate().map_err(|e| {
             ScenarioError(format!(
-                "{}: controller-core refuses {e}",
-                scenario_key(e.field)
+                "controller-core refuses {e} (a bug: the node's table allows it)"
             ))
         })
     }
@@ -659,20 +687,6 @@ impl Scenario {
             return err(format!(
                 "faults.drive_late_boot.boot_at_s = {}: must be under the {STARTUP_LIMIT_S} s the controller has to start tracking",
                 b.boot_at_s
-            ));
-        }
-        let v = &self.vehicle;
-        if f64::from(self.tuning.velocity.tau_max) > self.drive.tau_max_nm {
-            return err(format!(
-                "tuning.velocity.tau_max = {}: must be <= drive.tau_max_nm = {} N m (the controller would command torque the drives cut without telling it)",
-                self.tuning.velocity.tau_max, self.drive.tau_max_nm
-            ));
-        }
-        if v.d >= (v.a + v.b) / 2.0 {
-            return err(format!(
-                "vehicle.d = {}: must be under (vehicle.a + vehicle.b) / 2 = {} m (the COM inside the wheelbase)",
-                v.d,
-                (v.a + v.b) / 2.0
             ));
         }
         let period_s = 1.0 / self.control_rate_hz;
@@ -788,7 +802,7 @@ impl Scenario {
     /// friction circle (the lower of mu_peak and mu_y, times g).
     fn check_path_is_drivable(&self) -> Result<(), ScenarioError> {
         let veh = &self.vehicle;
-        let limits = CommandLimits::for_vehicle(veh, self.drive.no_load_speed_radps as f32);
+        let limits = self.app_config().controller.commands;
         let loop_s = match self.trajectory {
             Path::FigureEight { period, .. } => period.min(self.duration_s as f32),
             _ => 1.0,
@@ -862,26 +876,6 @@ impl Scenario {
             .map(|s| s.lines().collect::<Vec<_>>().join(", "))
             .unwrap_or_default()
     }
-}
-
-/// controller-core's names of what it checks (`ConfigError::field`, paths in
-/// `ControllerConfig`), by prefix (`dt` itself), and the scenario keys they come from (see
-/// [`renamed`]); a field of another prefix (`vehicle.`, `traction.`) has the scenario key of
-/// its own name.
-const CONTROLLER_KEYS: [(&str, &str); 5] = [
-    ("dt", "control_rate_hz"),
-    ("velocity.", "tuning.velocity."),
-    ("velocity_law.", "tuning.smc."),
-    ("kinematic.gains.", "tuning.vfo."),
-    (
-        "commands.",
-        "drive.no_load_speed_radps and vehicle, through commands.",
-    ),
-];
-
-/// The scenario key of a controller-core configuration field.
-fn scenario_key(field: &str) -> String {
-    renamed(&CONTROLLER_KEYS, field).unwrap_or_else(|| field.to_string())
 }
 
 /// Overlays `user` onto `base`, naming the first key that `base` does not have or whose type
@@ -986,26 +980,6 @@ mod tests {
         );
         let eight = Scenario::from_toml("[trajectory]\nkind = \"figure-eight\"\ncenter = [0, 0]\nhalf_width = 2.0\nperiod = 30\n", "paper-circle").unwrap();
         assert!(matches!(eight.trajectory, Path::FigureEight { period, .. } if period == 30.0));
-    }
-
-    #[test]
-    fn controller_core_fields_map_to_their_scenario_keys() {
-        for (field, key) in [
-            ("dt", "control_rate_hz"),
-            ("velocity.force.limit", "tuning.velocity.force.limit"),
-            (
-                "velocity_law.sigma_w.max_rate",
-                "tuning.smc.sigma_w.max_rate",
-            ),
-            ("velocity_law.rho_v", "tuning.smc.rho_v"),
-            ("kinematic.gains.k_1", "tuning.vfo.k_1"),
-            ("velocity.k_eta[1]", "tuning.velocity.k_eta[1]"),
-            ("vehicle.m", "vehicle.m"),
-            ("traction.band_mps", "traction.band_mps"),
-        ] {
-            assert_eq!(scenario_key(field), key);
-        }
-        assert!(scenario_key("commands.v_mps").starts_with("drive.no_load_speed_radps"));
     }
 
     #[test]

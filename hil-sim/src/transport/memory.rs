@@ -22,7 +22,7 @@ use crate::scenario::{Scenario, ScenarioError};
 use crate::transport::link::{flip_bit, LinkFaults};
 use can_protocol::canopen::layout::Bus;
 use can_protocol::{decode, Decoded, Message};
-use firmware::{App, AppConfig, Cia402Config, DriveProfile, Outbox, Sent, TrySend};
+use firmware::{App, Outbox, Sent, TrySend};
 
 /// Who put a frame on the bus; a node does not receive its own frames.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -280,20 +280,11 @@ pub fn simulate_bus_with(
     let mut clock =
         firmware_linux::clock::Clock::start(std::time::Duration::from_secs_f64(rig.period()));
     let mut overruns = 0u64;
-    let mut app_config = AppConfig::paper();
-    app_config.controller = sc.controller_config()?;
     let buses_used = match sc.drive_profile {
         DriveProfileKind::Native => 1,
-        DriveProfileKind::Cia402 => {
-            app_config.drives = DriveProfile::Cia402(Cia402Config {
-                tau_max_nm: sc.drive.tau_max_nm as f32,
-                lost_controller: sc.on_lost_controller,
-                ..Cia402Config::DEFAULT
-            });
-            2
-        }
+        DriveProfileKind::Cia402 => 2,
     };
-    let mut app = App::new(app_config);
+    let mut app = App::new(sc.app_config());
     let link = LinkFaults::of(&sc.faults);
     // the first bus keeps the seed of the native runs; the second has its own
     let mut buses: Vec<MemoryBus> = (0..buses_used)

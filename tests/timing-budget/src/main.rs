@@ -339,10 +339,10 @@ fn main() -> ! {
     #[cfg(not(feature = "cia402"))]
     let config = AppConfig::paper();
     #[cfg(feature = "cia402")]
-    let config = AppConfig {
-        drives: firmware::DriveProfile::Cia402(firmware::Cia402Config::DEFAULT),
-        ..AppConfig::paper()
-    };
+    let config = AppConfig::from_params(&firmware::params::NodeParams {
+        profile: firmware::params::ProfileKind::Cia402,
+        ..firmware::params::NodeParams::DEFAULT
+    });
     let mut app = App::new(config);
     let mut rng = Rng(0x2026_1212);
     let mut nodes = Nodes {
