@@ -1,6 +1,7 @@
 //! The parameter table: every row's default in its range, objects and keys unique, every bound
 //! enforced on both sides and told apart, a record that round-trips and is never taken when
 //! damaged, and every set the table allows one that controller-core takes.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use controller_core::range::Edge;
 use firmware::params::{self, Access, NodeParams, RecordError, Ty, Why, RECORD_MAX, TABLE};

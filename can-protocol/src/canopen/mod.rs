@@ -7,6 +7,7 @@
 //! - [`emcy`]: emergency messages;
 //! - [`sdo`]: expedited SDO requests and responses, abort codes, and a client that checks
 //!   each answer against its request;
+//! - [`sdo_server`]: an SDO server, expedited and segmented, over a node's own dictionary;
 //! - [`pdo`]: mapping entries, the PDO maps of our drives, packing and unpacking;
 //! - [`cia402`]: controlword commands, the statusword's state, the state machine both ways;
 //! - [`objects`]: the object dictionary indexes used here;
@@ -23,6 +24,7 @@ pub mod nmt;
 pub mod objects;
 pub mod pdo;
 pub mod sdo;
+pub mod sdo_server;
 
 use core::fmt;
 use embedded_can::{Frame, Id, StandardId};
