@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use can_protocol::canopen::sdo::SdoAbort;
-use can_protocol::canopen::sdo_server::{Dictionary, SdoServer, Written};
+use can_protocol::canopen::sdo_server::{Dictionary, Read, SdoServer, Written};
 use proptest::prelude::*;
 
 /// 0x2000:1 a u32 (rw), 0x2000:2 a u32 (ro), 0x2100:0 a domain of up to 200 bytes, 0x1010:1
@@ -17,8 +17,9 @@ struct Od {
 }
 
 impl Dictionary for Od {
-    fn read(&mut self, index: u16, sub: u8, buf: &mut [u8]) -> Result<usize, SdoAbort> {
+    fn read(&mut self, index: u16, sub: u8, buf: &mut [u8]) -> Result<Read, SdoAbort> {
         let data = match (index, sub) {
+            (0x2200, 0) => return Ok(Read::Later),
             (0x2000, 1 | 2) => self.value.to_le_bytes().to_vec(),
             (0x2100, 0) => self.domain.clone(),
             (0x2000 | 0x2100, _) => return Err(SdoAbort::NoSubIndex),
@@ -26,7 +27,7 @@ impl Dictionary for Od {
         };
         let to = buf.get_mut(..data.len()).ok_or(SdoAbort::OutOfMemory)?;
         to.copy_from_slice(&data);
-        Ok(data.len())
+        Ok(Read::Now(data.len()))
     }
 
     fn may_write(&mut self, index: u16, sub: u8, size: Option<usize>) -> Result<(), SdoAbort> {
@@ -281,6 +282,31 @@ fn a_write_the_node_answers_later_holds_the_channel_until_it_does() {
     assert_eq!(abort_code(r), Some(0x0800_0020));
 }
 
+#[test]
+fn a_read_the_node_answers_later_holds_the_channel_until_it_does() {
+    let (mut s, mut od) = (Server::new(10), Od::default());
+    let read = req(0x40, 0x2200, 0, [0; 4]);
+    assert_eq!(s.on_request(&read, &mut od), None);
+    assert!(s.deferred());
+    let r = s.on_request(&req(0x40, 0x2000, 1, [0; 4]), &mut od);
+    assert_eq!(r.and_then(abort_code), Some(0x0504_0001));
+    // a long value: then a segmented upload of it
+    let r = s.finish_read(Ok(&[7; 12])).unwrap();
+    assert_eq!(r, req(0x41, 0x2200, 0, 12u32.to_le_bytes()));
+    let r = s.on_request(&[0x60, 0, 0, 0, 0, 0, 0, 0], &mut od).unwrap();
+    assert_eq!(r, [0x00, 7, 7, 7, 7, 7, 7, 7]);
+    let r = s.on_request(&[0x70, 0, 0, 0, 0, 0, 0, 0], &mut od).unwrap();
+    assert_eq!(r, [0x10 | 2 << 1 | 1, 7, 7, 7, 7, 7, 0, 0]);
+    s.on_request(&read, &mut od);
+    assert_eq!(
+        s.finish_read(Ok(&[1, 2])),
+        Some(req(0x4B, 0x2200, 0, [1, 2, 0, 0]))
+    );
+    s.on_request(&read, &mut od);
+    let r = s.finish_read(Err(SdoAbort::DeviceState)).unwrap();
+    assert_eq!(abort_code(r), Some(0x0800_0022));
+}
+
 proptest! {
     /// Any sequence of frames: the server never panics, answers each with at most one frame,
     /// and ends idle or in a transfer that a time-out ends.
@@ -295,6 +321,7 @@ proptest! {
         // a transfer left open ends within its time-out; one the node answers later ends
         // with the node's answer
         s.finish(Ok(()));
+        s.finish_read(Ok(&[1]));
         for _ in 0..5 {
             s.tick();
         }

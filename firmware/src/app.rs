@@ -27,7 +27,13 @@ use crate::brake::{brake_speeds, Brake, BrakeConfig, StopCategories, StopCategor
 use crate::cia402::{Ask, Cia402Config, Cia402Master, ConfigFailure, Seen};
 use crate::estimator::Estimator;
 use crate::link::{LinkCounts, TrySend};
-use crate::params::{NodeParams, ProfileKind};
+use crate::od::{self, Done, Job, Od, ParamState, SdoChannel, Source};
+use crate::params::{NodeParams, ProfileKind, RecordError};
+use can_protocol::canopen::sdo::SdoAbort;
+
+/// The node's SDO channel (CiA 301's default server channel of node `NodeId::MASTER`).
+const SDO_REQUEST_ID: u16 = 0x600 + can_protocol::canopen::NodeId::MASTER.get() as u16;
+const SDO_ANSWER_ID: u16 = 0x580 + can_protocol::canopen::NodeId::MASTER.get() as u16;
 use can_protocol::canopen::layout::Bus;
 use controller_core::kinematic::CommandLimits;
 
@@ -199,6 +205,26 @@ pub enum StopCause {
 }
 
 impl StopCause {
+    /// Its number in the object dictionary (0x2200:2; 0 is none), in declaration order from 1.
+    pub fn code(self) -> u8 {
+        match self {
+            StopCause::Requested => 1,
+            StopCause::EmergencyStop => 2,
+            StopCause::FeedbackTimeout(_) => 3,
+            StopCause::PoseTimeout => 4,
+            StopCause::HeartbeatTimeout(_) => 5,
+            StopCause::EnableTimeout => 6,
+            StopCause::DriveFault(_) => 7,
+            StopCause::MeasurementOutOfRange(_) => 8,
+            StopCause::ControllerError => 9,
+            StopCause::Config(_) => 10,
+            StopCause::DriveEmcy { .. } => 11,
+            StopCause::DriveRebooted(_) => 12,
+            StopCause::DriveConfig(_) => 13,
+            StopCause::BusOff(_) => 14,
+        }
+    }
+
     /// Its stop category in `c`.
     pub fn category(self, c: &StopCategories) -> StopCategory {
         match self {
@@ -337,6 +363,12 @@ pub struct App {
     master: Option<Cia402Master>,
     /// What did not reach a bus or came too many, and the buses' error states.
     link: LinkCounts,
+    /// The pending parameter set, where the running one came from, the job in progress.
+    params: ParamState,
+    /// The SDO server of the node's object dictionary, paced.
+    sdo: SdoChannel,
+    /// 0x1009, the hardware version: the platform's name.
+    hardware: &'static str,
 }
 
 impl App {
@@ -381,7 +413,126 @@ impl App {
                 DriveProfile::Cia402(c) => Some(Cia402Master::new(c, config.controller.dt)),
             },
             link: LinkCounts::default(),
+            params: ParamState::new(config.params, Source::Defaults),
+            sdo: SdoChannel::new(
+                config.periods(1.0 / od::ANSWERS_PER_S),
+                u32::try_from(config.periods(od::TRANSFER_TIMEOUT_S)).unwrap_or(u32::MAX),
+            ),
+            hardware: "unknown",
         }
+    }
+
+    /// Where the set the node was built from came from (the platform loads the store).
+    pub fn set_params_source(&mut self, source: Source) {
+        self.params.source = source;
+    }
+
+    /// The platform's name, for 0x1009.
+    pub fn set_hardware(&mut self, name: &'static str) {
+        self.hardware = name;
+    }
+
+    /// The parameter side: the pending set, its origin, the store's counts.
+    pub fn params(&self) -> &ParamState {
+        &self.params
+    }
+
+    /// The set the node runs.
+    pub fn running_params(&self) -> &NodeParams {
+        &self.config.params
+    }
+
+    /// The job waiting for a lower-priority task, handed out once (see [`Job`]).
+    pub fn take_job(&mut self) -> Option<Job> {
+        if self.params.working {
+            return None;
+        }
+        let job = self.params.job.take();
+        self.params.working = job.is_some();
+        job
+    }
+
+    /// A job's result: the pending set, the answer to the SDO request that asked for it
+    /// (sent in the next period).
+    pub fn job_done(&mut self, done: Done) {
+        self.params.working = false;
+        let answer = match &done {
+            Done::Decoded(Ok(set)) => {
+                self.params.pending = *set;
+                Ok(None)
+            }
+            Done::Decoded(Err(RecordError::Corrupt)) => Err(SdoAbort::InvalidValue),
+            Done::Decoded(Err(RecordError::OtherLayout { .. })) => Err(SdoAbort::Incompatible),
+            Done::Decoded(Err(RecordError::Refused(e))) => Err(od::refused(e.why)),
+            Done::Encoded(bytes) => Ok(Some(bytes.as_slice())),
+            Done::Stored(Ok(())) => {
+                self.params.store_writes = self.params.store_writes.saturating_add(1);
+                Ok(None)
+            }
+            Done::Stored(Err(_)) => {
+                self.params.store_failures = self.params.store_failures.saturating_add(1);
+                Err(SdoAbort::Hardware)
+            }
+        };
+        self.sdo.finish(answer);
+    }
+
+    /// 0x2200's counters and state.
+    fn status(&self) -> od::Status {
+        let l = &self.link;
+        od::Status {
+            state: self.state.raw(),
+            cause: self.cause.map_or(0, StopCause::code),
+            overruns: u32::from(self.overruns),
+            tx_refused: l.tx.refused_total(),
+            tx_pushed_out: l.tx.pushed_out_total(),
+            rx_overflows: l.rx_overflows,
+            outbox_overflows: l.outbox_overflows,
+            bus_offs: l
+                .buses
+                .iter()
+                .fold(0, |a, b| a.saturating_add(b.bus_off_events)),
+            reset_cause: l.reset_cause.raw(),
+            sdo_aborts: self.sdo.aborts,
+            sdo_dropped: self.sdo.dropped,
+        }
+    }
+
+    /// This period's SDO answer, if any (at most one: [`SdoChannel::serve`]).
+    fn serve_sdo(&mut self, out: &mut Outbox) {
+        if !self.sdo.due(self.ticks) {
+            return;
+        }
+        let status = self.status();
+        let mut od = Od {
+            params: &mut self.params,
+            running: &self.config.params,
+            moving: matches!(self.state, State::Tracking | State::Stopping),
+            may_store: matches!(self.state, State::Ready | State::SafeStop),
+            error_register: u8::from(matches!(self.state, State::SafeStop | State::Fault)),
+            status,
+            hardware: self.hardware,
+        };
+        let answer = self.sdo.serve(self.ticks, &mut od);
+        let id = embedded_can::StandardId::new(SDO_ANSWER_ID);
+        if let Some(frame) = answer.zip(id).and_then(|(a, id)| CanFrame::new(id, &a)) {
+            out.push(Bus::Fdcan1, frame);
+        }
+    }
+
+    /// At a start of tracking: the pending set, if it differs (its boot rows wait for a boot).
+    fn take_pending_set(&mut self) {
+        if self.params.pending == self.config.params {
+            return;
+        }
+        let set = self.params.pending.for_tracking(&self.config.params);
+        let old = self.config;
+        let mut new = AppConfig::from_params(&set);
+        new.stop_categories = old.stop_categories;
+        new.controller.path = old.controller.path;
+        new.controller.limits = old.controller.limits;
+        self.config = new;
+        self.limits = new.limits();
     }
 
     pub fn state(&self) -> State {
@@ -467,6 +618,10 @@ impl App {
         if raw == Some(id::EMERGENCY_STOP) {
             self.emergency_stop = true;
         }
+        if raw == Some(SDO_REQUEST_ID) {
+            self.sdo.on_request(frame.data());
+            return;
+        }
         let now = self.ticks;
         // CANopen's connections are 0x080 and up; can-protocol's own IDs are under it.
         let canopen = raw.is_some_and(|r| r >= 0x080);
@@ -547,6 +702,7 @@ impl App {
             self.state = next;
             self.entered_at = self.ticks;
             if next == State::Tracking {
+                self.take_pending_set();
                 // A fresh controller on the chosen path: its state starts from rest.
                 let path = self.trajectory.map_or(self.config.controller.path, path_of);
                 let config = ControllerConfig {
@@ -591,6 +747,7 @@ impl App {
             };
             self.send(out, Message::ControllerStatus(status));
         }
+        self.serve_sdo(out);
         self.link.outbox_overflows = self.link.outbox_overflows.saturating_add(out.overflowed);
         self.ticks += 1;
         self.cycle += 1;

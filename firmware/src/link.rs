@@ -43,8 +43,10 @@ pub enum Outgoing {
     Nmt,
     /// CiA 402: SYNC (0x080).
     Sync,
-    /// CiA 402: the RPDOs (0x200-0x5FF).
+    /// CiA 402: the RPDOs (0x200-0x57F).
     Rpdo,
+    /// The node's own SDO server's answers (0x580-0x5FF).
+    SdoResponse,
     /// CiA 402: SDO requests (0x600-0x67F).
     SdoRequest,
     /// CiA 402: the master's heartbeat (0x700-0x77F).
@@ -55,7 +57,7 @@ pub enum Outgoing {
 
 impl Outgoing {
     /// Every one, in the order of [`TxDrops`]'s arrays.
-    pub const ALL: [Outgoing; 10] = [
+    pub const ALL: [Outgoing; 11] = [
         Outgoing::TorqueCommand,
         Outgoing::DriveControl,
         Outgoing::ControllerStatus,
@@ -63,6 +65,7 @@ impl Outgoing {
         Outgoing::Nmt,
         Outgoing::Sync,
         Outgoing::Rpdo,
+        Outgoing::SdoResponse,
         Outgoing::SdoRequest,
         Outgoing::Heartbeat,
         Outgoing::Other,
@@ -81,7 +84,8 @@ impl Outgoing {
             id::CONTROLLER_STATUS => Outgoing::ControllerStatus,
             id::CONTROLLER_HEALTH => Outgoing::ControllerHealth,
             0x080 => Outgoing::Sync,
-            0x200..=0x5FF => Outgoing::Rpdo,
+            0x200..=0x57F => Outgoing::Rpdo,
+            0x580..=0x5FF => Outgoing::SdoResponse,
             0x600..=0x67F => Outgoing::SdoRequest,
             0x700..=0x77F => Outgoing::Heartbeat,
             _ => Outgoing::Other,
@@ -98,6 +102,7 @@ impl Outgoing {
             Outgoing::Nmt => "nmt",
             Outgoing::Sync => "sync",
             Outgoing::Rpdo => "rpdo",
+            Outgoing::SdoResponse => "sdo_response",
             Outgoing::SdoRequest => "sdo_request",
             Outgoing::Heartbeat => "heartbeat",
             Outgoing::Other => "other",
@@ -105,18 +110,21 @@ impl Outgoing {
     }
 }
 
+/// A count per message, in [`Outgoing::ALL`]'s order.
+pub type PerMessage = [u32; Outgoing::ALL.len()];
+
 /// Frames that did not reach the bus, per message ([`Outgoing::ALL`]'s order); each count
 /// saturates.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct TxDrops {
     /// Refused by the transmitter.
-    pub refused: [u32; 10],
+    pub refused: PerMessage,
     /// Queued, then pushed out of a mailbox by a higher-priority frame.
-    pub pushed_out: [u32; 10],
+    pub pushed_out: PerMessage,
 }
 
 impl TxDrops {
-    fn add(counts: &mut [u32; 10], id: Id) {
+    fn add(counts: &mut PerMessage, id: Id) {
         let k = Outgoing::of(id) as usize;
         if let Some(c) = counts.get_mut(k) {
             *c = c.saturating_add(1);
@@ -236,6 +244,7 @@ mod tests {
             (0x000, Outgoing::Nmt),
             (0x080, Outgoing::Sync),
             (0x201, Outgoing::Rpdo),
+            (0x585, Outgoing::SdoResponse),
             (0x604, Outgoing::SdoRequest),
             (0x701, Outgoing::Heartbeat),
             (0x7FF, Outgoing::Other),

@@ -183,8 +183,11 @@ pub struct Param {
     /// Unit, `-` for a dimensionless number.
     pub unit: &'static str,
     /// Allowed values (of the value as written; an f32 is checked against the bounds rounded
-    /// to f32, so that a bound written as 0.02 is itself allowed).
+    /// to f32, [`Param::range32`], so that a bound written as 0.02 is itself allowed).
     pub range: Range<f64>,
+    /// `range` rounded to f32, at compile time: the node's check compares in f32 (an f64
+    /// compare is a libcall on the Cortex-M4F).
+    pub range32: Range<f32>,
     /// Its data type on the bus.
     pub ty: Ty,
     /// Its object: index and sub-index.
@@ -223,14 +226,7 @@ impl Param {
 
     /// `Err` unless `x` is allowed, on its own.
     pub fn check(&self, x: f32) -> Result<(), ParamError> {
-        let bound = |e: Edge<f64>| match e {
-            In(b) => In(b as f32),
-            Ex(b) => Ex(b as f32),
-        };
-        let r = Range {
-            min: self.range.min.map(bound),
-            max: self.range.max.map(bound),
-        };
+        let r = self.range32;
         let integral = self.ty == Ty::Real32 || x == libm::truncf(x);
         if r.contains(x) && integral {
             return Ok(());
@@ -357,6 +353,7 @@ macro_rules! real {
             key: $key,
             unit: $unit,
             range: $range,
+            range32: narrow($range),
             ty: Ty::Real32,
             index: $index,
             sub: $sub,
@@ -376,6 +373,7 @@ macro_rules! int {
             key: $key,
             unit: $unit,
             range: $range,
+            range32: narrow($range),
             ty: Ty::$ty,
             index: $index,
             sub: $sub,
@@ -406,6 +404,21 @@ fn sign(width: f32) -> Sign {
 
 const fn r(min: Edge<f64>, max: Edge<f64>) -> Range<f64> {
     Range::new(min, max)
+}
+
+/// A range rounded to f32.
+const fn narrow(r: Range<f64>) -> Range<f32> {
+    const fn edge(e: Option<Edge<f64>>) -> Option<Edge<f32>> {
+        match e {
+            Some(In(b)) => Some(In(b as f32)),
+            Some(Ex(b)) => Some(Ex(b as f32)),
+            None => None,
+        }
+    }
+    Range {
+        min: edge(r.min),
+        max: edge(r.max),
+    }
 }
 
 /// The node's identity and the layout of its parameter objects (CiA 301 manufacturer
@@ -451,14 +464,14 @@ const KINDS: [&str; 6] = [
 #[rustfmt::skip]
 pub const TABLE: &[Param] = &[
     Param {
-        key: "controller", unit: "-", range: r(In(0.0), In(5.0)), ty: Ty::U8, index: NODE, sub: 1,
+        key: "controller", unit: "-", range: r(In(0.0), In(5.0)), range32: narrow(r(In(0.0), In(5.0))), ty: Ty::U8, index: NODE, sub: 1,
         access: Access::Still, why: "the control law", choices: &KINDS,
         get: |p| kind_number(p.controller),
         set: |p, x| p.controller = ControllerKind::ALL.get(x as usize).copied().unwrap_or(p.controller),
     },
     real!(NODE, 2, "node.control_period_s", "s", r(In(5e-5), In(0.02)), ReadOnly, "the control period: fixed by the build (the drives' heartbeat consumers and watchdogs depend on it)", dt),
     Param {
-        key: "node.drive_profile", unit: "-", range: r(In(0.0), In(1.0)), ty: Ty::U8, index: NODE, sub: 3,
+        key: "node.drive_profile", unit: "-", range: r(In(0.0), In(1.0)), range32: narrow(r(In(0.0), In(1.0))), ty: Ty::U8, index: NODE, sub: 3,
         access: Access::ReadOnly, why: "the drives: fixed by the build (feature cia402) or firmware-host's --drive-profile", choices: &["native", "cia402"],
         get: |p| match p.profile { ProfileKind::Native => 0.0, ProfileKind::Cia402 => 1.0 },
         set: |_, _| {},
@@ -496,7 +509,7 @@ pub const TABLE: &[Param] = &[
     real!(VELOCITY, 2, "tuning.velocity.k_eta[1]", "1/s", r(In(0.0), In(1000.0)), Moving, "K_eta = diag(k_v, k_w) (Eq. 34): k_w", tuning.velocity.k_eta[1]),
     real!(VELOCITY, 3, "tuning.velocity.eta_c_dot_tau_s", "s", r(In(0.0), In(1.0)), Moving, "filtered differentiation of eta_c", tuning.velocity.eta_c_dot_tau_s),
     Param {
-        key: "tuning.velocity.friction_sign.width", unit: "m/s", range: r(In(0.0), In(1.0)), ty: Ty::Real32, index: VELOCITY, sub: 4,
+        key: "tuning.velocity.friction_sign.width", unit: "m/s", range: r(In(0.0), In(1.0)), range32: narrow(r(In(0.0), In(1.0))), ty: Ty::Real32, index: VELOCITY, sub: 4,
         access: Access::Moving, why: "friction signs in Rbar; 0 is sgn", choices: &[],
         get: |p| width(p.tuning.velocity.friction_sign),
         set: |p, x| p.tuning.velocity.friction_sign = sign(x),
@@ -509,7 +522,7 @@ pub const TABLE: &[Param] = &[
     real!(SMC, 1, "tuning.smc.rho_v", "m/s^2", r(In(0.0), In(10_000.0)), Moving, "sliding-mode gain (Eq. 39)", tuning.smc.rho_v),
     real!(SMC, 2, "tuning.smc.rho_w", "rad/s^2", r(In(0.0), In(10_000.0)), Moving, "sliding-mode gain (Eq. 39)", tuning.smc.rho_w),
     Param {
-        key: "tuning.smc.sign.width", unit: "m/s, rad/s", range: r(In(0.0), In(10.0)), ty: Ty::Real32, index: SMC, sub: 3,
+        key: "tuning.smc.sign.width", unit: "m/s, rad/s", range: r(In(0.0), In(10.0)), range32: narrow(r(In(0.0), In(10.0))), ty: Ty::Real32, index: SMC, sub: 3,
         access: Access::Moving, why: "boundary layer of sgn(e_eta); 0 is the paper's sgn", choices: &[],
         get: |p| width(p.tuning.smc.sign),
         set: |p, x| p.tuning.smc.sign = sign(x),
@@ -552,7 +565,7 @@ pub const TABLE: &[Param] = &[
     real!(CIA402, 6, "cia402.max_wheel_speed_radps", "rad/s", r(Ex(0.0), In(1000.0)), Boot, "a TPDO's wheel speed past this is not plausible and is dropped", cia402.max_wheel_speed_radps),
     real!(CIA402, 7, "cia402.max_wheel_accel_radps2", "rad/s^2", r(Ex(0.0), In(1e6)), Boot, "nor is one that changed faster than this", cia402.max_wheel_accel_radps2),
     Param {
-        key: "cia402.on_lost_controller", unit: "-", range: r(In(0.0), In(1.0)), ty: Ty::U8, index: CIA402, sub: 8,
+        key: "cia402.on_lost_controller", unit: "-", range: r(In(0.0), In(1.0)), range32: narrow(r(In(0.0), In(1.0))), ty: Ty::U8, index: CIA402, sub: 8,
         access: Access::Boot, why: "what each drive does by itself when it loses the controller (0x6007)", choices: &["quick-stop", "torque-off"],
         get: |p| match p.cia402.lost_controller { LostController::QuickStop => 0.0, LostController::TorqueOff => 1.0 },
         set: |p, x| p.cia402.lost_controller = if x == 1.0 { LostController::TorqueOff } else { LostController::QuickStop },
@@ -574,9 +587,32 @@ pub fn param(key: &str) -> Option<&'static Param> {
     TABLE.iter().find(|p| p.key == key)
 }
 
-/// The row at an object.
+/// Parameter sections: 0x2000 to 0x2000 + SECTIONS - 1.
+const SECTIONS: usize = 11;
+
+/// Where each section's sub 1 is in [`TABLE`] (rows are in object order: a test).
+const STARTS: [u16; SECTIONS] = starts();
+
+// const evaluation: an index out of range is a build error, not a panic
+#[allow(clippy::indexing_slicing)]
+const fn starts() -> [u16; SECTIONS] {
+    let mut out = [u16::MAX; SECTIONS];
+    let mut k = 0;
+    while k < TABLE.len() {
+        let p = &TABLE[k];
+        if p.sub == 1 {
+            out[(p.index - index::NODE) as usize] = k as u16;
+        }
+        k += 1;
+    }
+    out
+}
+
+/// The row at an object, in constant time (the node looks one up for each SDO request).
 pub fn at(index: u16, sub: u8) -> Option<&'static Param> {
-    TABLE.iter().find(|p| p.index == index && p.sub == sub)
+    let start = *STARTS.get(usize::from(index.checked_sub(index::NODE)?))?;
+    let p = TABLE.get(usize::from(start) + usize::from(sub.checked_sub(1)?))?;
+    (p.index == index && p.sub == sub).then_some(p)
 }
 
 /// The rows a stored set carries: every one that can be written.
@@ -590,6 +626,12 @@ impl NodeParams {
         for p in TABLE {
             p.check((p.get)(self))?;
         }
+        self.check_across()
+    }
+
+    /// The checks across values alone: a set whose rows are each in range, changed in one,
+    /// needs only its row's check and these.
+    pub fn check_across(&self) -> Result<(), ParamError> {
         let v = &self.vehicle;
         let cross = [
             (

@@ -34,6 +34,20 @@ fn keys_and_objects_are_unique_and_a_set_fits_its_capacity() {
         assert!(a.choices.is_empty() || a.ty == Ty::U8, "{a:?}");
     }
     assert!(params::stored().count() <= params::MAX_PARAMS);
+    // rows in object order, subs from 1 without a gap: what `at` relies on
+    for w in TABLE.windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        assert!(
+            (b.index == a.index && b.sub == a.sub + 1) || (b.index == a.index + 1 && b.sub == 1),
+            "{a:?} then {b:?}"
+        );
+    }
+    for p in TABLE {
+        assert_eq!(params::at(p.index, p.sub).map(|q| q.key), Some(p.key));
+        assert!(params::at(p.index, p.sub + 1).is_none_or(|q| q.index == p.index));
+        assert!(params::at(p.index, 0).is_none());
+    }
+    assert!(params::at(0x1fff, 1).is_none() && params::at(0x200B, 1).is_none());
 }
 
 /// Just outside `edge`: the bound itself when it is excluded, else one step beyond.

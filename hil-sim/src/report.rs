@@ -150,7 +150,7 @@ pub struct LinkReport {
 
 impl LinkReport {
     pub fn of(l: &firmware::LinkCounts) -> Self {
-        let by_name = |counts: &[u32; 10]| {
+        let by_name = |counts: &firmware::link::PerMessage| {
             firmware::Outgoing::ALL
                 .iter()
                 .zip(counts)

@@ -15,14 +15,24 @@ use super::sdo::SdoAbort;
 /// The node's objects, as the server reads and writes them.
 pub trait Dictionary {
     /// The value of an object into `buf`: its length, or why not (an object larger than
-    /// `buf` is [`SdoAbort::OutOfMemory`]).
-    fn read(&mut self, index: u16, sub: u8, buf: &mut [u8]) -> Result<usize, SdoAbort>;
+    /// `buf` is [`SdoAbort::OutOfMemory`]). `Ok(Read::Later)` when the node has it later
+    /// ([`SdoServer::finish_read`]), as a value it must first encode outside the control step.
+    fn read(&mut self, index: u16, sub: u8, buf: &mut [u8]) -> Result<Read, SdoAbort>;
     /// Whether a download of `size` bytes (if the client says) may start: the object exists,
     /// may be written now, and takes that size.
     fn may_write(&mut self, index: u16, sub: u8, size: Option<usize>) -> Result<(), SdoAbort>;
     /// Writes a whole value: `Ok(Written::Later)` when the node answers later
     /// ([`SdoServer::finish`]), as a save to flash does.
     fn write(&mut self, index: u16, sub: u8, data: &[u8]) -> Result<Written, SdoAbort>;
+}
+
+/// What a read did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Read {
+    /// This many bytes are in the buffer.
+    Now(usize),
+    /// The node gives them later, with [`SdoServer::finish_read`].
+    Later,
 }
 
 /// What a write did.
@@ -54,6 +64,11 @@ enum Transfer {
     },
     /// A write the node finishes later.
     Deferred {
+        index: u16,
+        sub: u8,
+    },
+    /// A read the node finishes later.
+    DeferredRead {
         index: u16,
         sub: u8,
     },
@@ -109,15 +124,20 @@ impl<const N: usize> SdoServer<N> {
         !matches!(self.transfer, Transfer::Idle)
     }
 
-    /// Whether a write waits for the node ([`Written::Later`]).
+    /// Whether a read or a write waits for the node ([`Read::Later`], [`Written::Later`]).
     pub const fn deferred(&self) -> bool {
-        matches!(self.transfer, Transfer::Deferred { .. })
+        matches!(
+            self.transfer,
+            Transfer::Deferred { .. } | Transfer::DeferredRead { .. }
+        )
     }
 
     /// One period: the abort of a transfer that has waited too long for its next frame.
     pub fn tick(&mut self) -> Option<Response> {
         let (index, sub) = match self.transfer {
-            Transfer::Idle | Transfer::Deferred { .. } => return None,
+            Transfer::Idle | Transfer::Deferred { .. } | Transfer::DeferredRead { .. } => {
+                return None
+            }
             Transfer::Download { index, sub, .. } | Transfer::Upload { index, sub, .. } => {
                 (index, sub)
             }
@@ -142,6 +162,25 @@ impl<const N: usize> SdoServer<N> {
         })
     }
 
+    /// The node's answer to a read it took as [`Read::Later`]: the value, or why not.
+    pub fn finish_read(&mut self, value: Result<&[u8], SdoAbort>) -> Option<Response> {
+        let Transfer::DeferredRead { index, sub } = self.transfer else {
+            return None;
+        };
+        self.transfer = Transfer::Idle;
+        let len = match value {
+            Ok(data) => match self.buf.get_mut(..data.len()) {
+                Some(to) => {
+                    to.copy_from_slice(data);
+                    data.len()
+                }
+                None => return Some(abort(index, sub, SdoAbort::OutOfMemory)),
+            },
+            Err(code) => return Some(abort(index, sub, code)),
+        };
+        Some(self.upload_initiated(index, sub, len))
+    }
+
     /// A request frame's data: the response, if any (none to an abort, or to a write the node
     /// answers later).
     pub fn on_request(&mut self, data: &[u8], od: &mut impl Dictionary) -> Option<Response> {
@@ -160,14 +199,17 @@ impl<const N: usize> SdoServer<N> {
                 self.transfer = Transfer::Idle;
                 None
             }
-            (_, Transfer::Deferred { index, sub }) => {
+            (_, Transfer::Deferred { index, sub } | Transfer::DeferredRead { index, sub }) => {
                 // one request at a time: the node has not answered the last one
                 Some(abort(index, sub, SdoAbort::UnknownCommand))
             }
             (CCS_INITIATE_DOWNLOAD, Transfer::Idle) => {
                 self.initiate_download(command, index, sub, payload, od)
             }
-            (CCS_INITIATE_UPLOAD, Transfer::Idle) => Some(self.initiate_upload(index, sub, od)),
+            (CCS_INITIATE_UPLOAD, Transfer::Idle) => {
+                let r = self.initiate_upload(index, sub, od);
+                (!self.deferred()).then_some(r)
+            }
             (CCS_SEGMENT_DOWNLOAD, Transfer::Download { .. }) => {
                 self.download_segment(command, segment, od)
             }
@@ -184,7 +226,8 @@ impl<const N: usize> SdoServer<N> {
         let r = match self.transfer {
             Transfer::Download { index, sub, .. }
             | Transfer::Upload { index, sub, .. }
-            | Transfer::Deferred { index, sub } => Some(abort(index, sub, code)),
+            | Transfer::Deferred { index, sub }
+            | Transfer::DeferredRead { index, sub } => Some(abort(index, sub, code)),
             Transfer::Idle => None,
         };
         self.transfer = Transfer::Idle;
@@ -295,10 +338,20 @@ impl<const N: usize> SdoServer<N> {
     }
 
     fn initiate_upload(&mut self, index: u16, sub: u8, od: &mut impl Dictionary) -> Response {
-        let len = match od.read(index, sub, &mut self.buf) {
-            Ok(len) => len.min(N),
-            Err(code) => return abort(index, sub, code),
-        };
+        match od.read(index, sub, &mut self.buf) {
+            Ok(Read::Now(len)) => self.upload_initiated(index, sub, len.min(N)),
+            Ok(Read::Later) => {
+                self.transfer = Transfer::DeferredRead { index, sub };
+                // no response yet: the node's, when it has the value
+                [0; 8]
+            }
+            Err(code) => abort(index, sub, code),
+        }
+    }
+
+    /// The answer to an upload of `len` bytes now in the buffer: expedited up to 4, else the
+    /// first of a segmented transfer.
+    fn upload_initiated(&mut self, index: u16, sub: u8, len: usize) -> Response {
         if len <= 4 {
             let mut data = [0; 4];
             for (to, from) in data.iter_mut().zip(self.buf.iter().take(len)) {

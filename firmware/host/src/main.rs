@@ -188,7 +188,7 @@ impl TrySend for SocketTx<'_> {
 /// The node's link counts as JSON: refused and pushed-out frames by message, the overflows,
 /// and each bus's error history.
 fn link_json(l: &firmware::LinkCounts) -> String {
-    let by_message = |counts: &[u32; 10]| {
+    let by_message = |counts: &firmware::link::PerMessage| {
         let fields: Vec<String> = firmware::Outgoing::ALL
             .iter()
             .zip(counts)

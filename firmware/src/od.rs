@@ -1,0 +1,468 @@
+//! The controller node's object dictionary (CiA 301), served by can-protocol's SDO server on
+//! the node's own ID (`NodeId::MASTER`, requests on 0x605, answers on 0x585, FDCAN1):
+//! - 0x1000 device type, 0x1001 error register, 0x1008 name, 0x1009 / 0x100A hardware and
+//!   software versions, 0x1017 heartbeat time and 0x1018 identity: read-only;
+//! - 0x1010 / 0x1011 store and restore, sub 1, with the signatures "save" and "load";
+//! - every parameter of [`crate::params::TABLE`] at its object (0x2000 on), sub 0 the highest
+//!   sub-index of its section;
+//! - 0x2100 the whole set as one DOMAIN: the record of [`crate::params::Record`];
+//! - 0x2101 the set's origin and its store, 0x2200 the node's state and counters: read-only.
+//!
+//! Writes go to the pending set, each checked with the whole set; the node takes the pending
+//! set at its next start of tracking.
+
+use crate::params::{self, Access, NodeParams, RecordError, Why, RECORD_MAX, TABLE};
+use can_protocol::canopen::layout::MASTER_HEARTBEAT_MS;
+use can_protocol::canopen::sdo::SdoAbort;
+use can_protocol::canopen::sdo_server::{Dictionary, Read, Response, SdoServer, Written};
+
+/// Device type: no CiA device profile.
+const DEVICE_TYPE: u32 = 0;
+/// The node's name (0x1008).
+pub const DEVICE_NAME: &str = "4WD SSMR controller";
+/// Product code (0x1018:2): "SSMR" in ASCII.
+pub const PRODUCT_CODE: u32 = u32::from_be_bytes(*b"SSMR");
+/// Revision (0x1018:3): the crate's major and minor version.
+pub const REVISION: u32 = 0x0001_0000;
+/// 0x1010 / 0x1011 sub 1, written: "save" and "load" as UNSIGNED32 (CiA 301 Sec. 7.5.2.13).
+pub const SAVE: u32 = 0x6576_6173;
+pub const LOAD: u32 = 0x6461_6F6C;
+/// The store and restore objects.
+pub const STORE: u16 = 0x1010;
+pub const RESTORE: u16 = 0x1011;
+/// The whole set, one DOMAIN.
+pub const SET: u16 = 0x2100;
+/// Where the running set came from, and the store's counts.
+pub const SET_STATUS: u16 = 0x2101;
+/// The node's state and counters.
+pub const STATUS: u16 = 0x2200;
+
+/// Why the node runs the compiled-in set.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+pub enum Source {
+    /// The compiled-in defaults: nothing was stored (or the store was restored).
+    Defaults,
+    /// A set from the store.
+    Stored,
+    /// The compiled-in defaults: the store could not be read.
+    Unreadable,
+    /// The compiled-in defaults: the stored record is corrupt.
+    Corrupt,
+    /// The compiled-in defaults: the stored record is of another build's table.
+    OtherLayout,
+    /// The compiled-in defaults: a stored value is refused.
+    Refused,
+}
+
+impl Source {
+    /// Its number in 0x2101:1.
+    pub const fn code(self) -> u8 {
+        self as u8
+    }
+
+    /// The source of a record that was not taken.
+    pub const fn of(e: &RecordError) -> Self {
+        match e {
+            RecordError::Corrupt => Source::Corrupt,
+            RecordError::OtherLayout { .. } => Source::OtherLayout,
+            RecordError::Refused(_) => Source::Refused,
+        }
+    }
+}
+
+/// A record's bytes.
+pub type RecordBytes = heapless::Vec<u8, RECORD_MAX>;
+
+/// Work the node leaves to a lower-priority task: each costs thousands of instructions
+/// (postcard, a CRC over the record, every row's check) or waits on flash, and the control
+/// step does neither. [`crate::App::take_job`] hands it out, [`crate::App::job_done`] takes
+/// its result.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Job {
+    /// Decode and check a record written to 0x2100: [`Done::Decoded`].
+    Decode(RecordBytes),
+    /// Encode this set for a read of 0x2100: [`Done::Encoded`].
+    Encode(NodeParams),
+    /// Store this set's record: [`Done::Stored`].
+    Save(NodeParams),
+    /// Erase the stored set, so that the next boot runs the compiled-in defaults:
+    /// [`Done::Stored`].
+    Restore,
+}
+
+/// A job's result.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Done {
+    /// The set of a record (over the running set's read-only rows), or why not.
+    Decoded(Result<NodeParams, RecordError>),
+    /// A set's record.
+    Encoded(RecordBytes),
+    /// The store did it, or failed.
+    Stored(Result<(), StoreFault>),
+}
+
+/// The store could not do it (the flash refused, or is full of what it cannot erase).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StoreFault;
+
+impl Job {
+    /// Its result where it needs no store (`None` for a save or restore).
+    pub fn compute(&self, running: &NodeParams) -> Option<Done> {
+        match self {
+            Job::Decode(bytes) => Some(Done::Decoded(NodeParams::from_record(bytes, running))),
+            Job::Encode(set) => {
+                let mut buf = [0; RECORD_MAX];
+                let bytes = set.to_record(&mut buf);
+                Some(Done::Encoded(
+                    RecordBytes::from_slice(bytes).unwrap_or_default(),
+                ))
+            }
+            Job::Save(_) | Job::Restore => None,
+        }
+    }
+}
+
+/// The node's counters and state, as 0x2200 reads them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Status {
+    pub state: u8,
+    pub cause: u8,
+    pub overruns: u32,
+    pub tx_refused: u32,
+    pub tx_pushed_out: u32,
+    pub rx_overflows: u32,
+    pub outbox_overflows: u32,
+    pub bus_offs: u32,
+    pub reset_cause: u8,
+    pub sdo_aborts: u32,
+    pub sdo_dropped: u32,
+}
+
+/// The parameter side of the node: the pending set, where the running one came from, and the
+/// job in progress.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParamState {
+    /// The set writes go to; taken at the next start of tracking.
+    pub pending: NodeParams,
+    /// Where the set the node booted with came from.
+    pub source: Source,
+    /// Saves and restores done since boot.
+    pub store_writes: u32,
+    /// Saves and restores that failed since boot.
+    pub store_failures: u32,
+    /// The job asked for, not yet handed out.
+    pub job: Option<Job>,
+    /// A job handed out and not yet done.
+    pub working: bool,
+}
+
+impl ParamState {
+    /// Pending = running, booted from `source`.
+    pub const fn new(running: NodeParams, source: Source) -> Self {
+        Self {
+            pending: running,
+            source,
+            store_writes: 0,
+            store_failures: 0,
+            job: None,
+            working: false,
+        }
+    }
+}
+
+/// The dictionary as one request sees it.
+pub struct Od<'a> {
+    pub params: &'a mut ParamState,
+    /// The set the node runs.
+    pub running: &'a NodeParams,
+    /// The robot may move (Tracking or Stopping): only [`Access::Moving`] rows may be written.
+    pub moving: bool,
+    /// A save or restore may start (Ready or SafeStop).
+    pub may_store: bool,
+    /// 0x1001: bit 0, generic error (the node is in SafeStop or Fault).
+    pub error_register: u8,
+    pub status: Status,
+    /// 0x1009.
+    pub hardware: &'static str,
+}
+
+/// The highest sub-index of a parameter section, if `index` is one.
+fn highest_sub(index: u16) -> Option<u8> {
+    TABLE
+        .iter()
+        .filter(|p| p.index == index)
+        .map(|p| p.sub)
+        .max()
+}
+
+fn put(buf: &mut [u8], data: &[u8]) -> Result<usize, SdoAbort> {
+    let to = buf.get_mut(..data.len()).ok_or(SdoAbort::OutOfMemory)?;
+    to.copy_from_slice(data);
+    Ok(data.len())
+}
+
+/// The abort of a refused value.
+pub fn refused(why: Why) -> SdoAbort {
+    match why {
+        Why::TooLow => SdoAbort::ValueTooLow,
+        Why::TooHigh => SdoAbort::ValueTooHigh,
+        Why::Invalid => SdoAbort::InvalidValue,
+    }
+}
+
+impl Od<'_> {
+    /// Every object but the whole set: a few bytes each, read in the period.
+    fn read_now(&self, index: u16, sub: u8, buf: &mut [u8]) -> Result<usize, SdoAbort> {
+        let u32_ = |buf: &mut [u8], v: u32| put(buf, &v.to_le_bytes());
+        match (index, sub) {
+            (0x1000, 0) => u32_(buf, DEVICE_TYPE),
+            (0x1001, 0) => put(buf, &[self.error_register]),
+            (0x1008, 0) => put(buf, DEVICE_NAME.as_bytes()),
+            (0x1009, 0) => put(buf, self.hardware.as_bytes()),
+            (0x100A, 0) => put(buf, env!("CARGO_PKG_VERSION").as_bytes()),
+            (0x1017, 0) => put(buf, &MASTER_HEARTBEAT_MS.to_le_bytes()),
+            (0x1018, 0) => put(buf, &[4]),
+            (0x1018, 1) => u32_(buf, 0),
+            (0x1018, 2) => u32_(buf, PRODUCT_CODE),
+            (0x1018, 3) => u32_(buf, REVISION),
+            (0x1018, 4) => u32_(buf, 0),
+            (STORE | RESTORE, 0) => put(buf, &[1]),
+            // bit 0: saves (restores) on command
+            (STORE | RESTORE, 1) => u32_(buf, 1),
+            (SET_STATUS, 0) => put(buf, &[5]),
+            (SET_STATUS, 1) => put(buf, &[self.params.source.code()]),
+            (SET_STATUS, 2) => put(buf, &[u8::from(self.params.pending != *self.running)]),
+            (SET_STATUS, 3) => u32_(buf, self.params.store_writes),
+            (SET_STATUS, 4) => u32_(buf, self.params.store_failures),
+            (SET_STATUS, 5) => u32_(buf, params::LAYOUT),
+            (STATUS, 0) => put(buf, &[STATUS_SUBS]),
+            (STATUS, s) => match self.status_field(s) {
+                Some(v) if status_is_u8(s) => put(buf, &[v as u8]),
+                Some(v) => u32_(buf, v),
+                None => Err(SdoAbort::NoSubIndex),
+            },
+            (i, 0) if highest_sub(i).is_some() => put(buf, &[highest_sub(i).unwrap_or(0)]),
+            (i, s) => match params::at(i, s) {
+                Some(p) => {
+                    let bytes = p.ty.encode((p.get)(&self.params.pending));
+                    put(buf, bytes.get(..usize::from(p.ty.size())).unwrap_or(&[]))
+                }
+                None if highest_sub(i).is_some() => Err(SdoAbort::NoSubIndex),
+                None if matches!(i, 0x1000..=0x1018) => Err(SdoAbort::NoSubIndex),
+                None => Err(SdoAbort::NoObject),
+            },
+        }
+    }
+
+    fn status_field(&self, sub: u8) -> Option<u32> {
+        let s = &self.status;
+        Some(match sub {
+            1 => u32::from(s.state),
+            2 => u32::from(s.cause),
+            3 => s.overruns,
+            4 => s.tx_refused,
+            5 => s.tx_pushed_out,
+            6 => s.rx_overflows,
+            7 => s.outbox_overflows,
+            8 => s.bus_offs,
+            9 => u32::from(s.reset_cause),
+            10 => s.sdo_aborts,
+            11 => s.sdo_dropped,
+            _ => return None,
+        })
+    }
+}
+
+/// Sub-indexes of 0x2200 ([`Od::status_field`]), and whether each is one byte.
+const STATUS_SUBS: u8 = 11;
+const fn status_is_u8(sub: u8) -> bool {
+    matches!(sub, 1 | 2 | 9)
+}
+
+impl Dictionary for Od<'_> {
+    fn read(&mut self, index: u16, sub: u8, buf: &mut [u8]) -> Result<Read, SdoAbort> {
+        if (index, sub) == (SET, 0) {
+            self.params.job = Some(Job::Encode(self.params.pending));
+            return Ok(Read::Later);
+        }
+        self.read_now(index, sub, buf).map(Read::Now)
+    }
+
+    fn may_write(&mut self, index: u16, sub: u8, size: Option<usize>) -> Result<(), SdoAbort> {
+        let exact = |want: usize| match size {
+            Some(s) if s != want => Err(SdoAbort::LengthMismatch),
+            _ => Ok(()),
+        };
+        match (index, sub) {
+            (STORE | RESTORE, 1) => exact(4),
+            (SET, 0) if self.moving => Err(SdoAbort::DeviceState),
+            (SET, 0) if size.is_some_and(|s| s > RECORD_MAX) => Err(SdoAbort::TooLong),
+            (SET, 0) => Ok(()),
+            (i, s) => match params::at(i, s) {
+                Some(p) if p.access == Access::ReadOnly => Err(SdoAbort::ReadOnly),
+                Some(p) if self.moving && p.access != Access::Moving => Err(SdoAbort::DeviceState),
+                Some(p) => exact(usize::from(p.ty.size())),
+                None => {
+                    // an object that exists is read-only; else it is not there
+                    let mut probe = [0; 32];
+                    self.read_now(i, s, &mut probe).and(Err(SdoAbort::ReadOnly))
+                }
+            },
+        }
+    }
+
+    fn write(&mut self, index: u16, sub: u8, data: &[u8]) -> Result<Written, SdoAbort> {
+        match (index, sub) {
+            (STORE | RESTORE, 1) => {
+                let word = <[u8; 4]>::try_from(data)
+                    .map(u32::from_le_bytes)
+                    .map_err(|_| SdoAbort::LengthMismatch)?;
+                #[derive(PartialEq)]
+                enum StoreRequest {
+                    Save,
+                    Restore,
+                }
+                let (want, request) = match index {
+                    STORE => (SAVE, StoreRequest::Save),
+                    _ => (LOAD, StoreRequest::Restore),
+                };
+                if word != want {
+                    return Err(SdoAbort::CannotStore);
+                }
+                if !self.may_store {
+                    return Err(SdoAbort::DeviceState);
+                }
+                self.params.job = Some(match request {
+                    StoreRequest::Save => Job::Save(self.params.pending),
+                    StoreRequest::Restore => {
+                        let mut set = NodeParams::DEFAULT;
+                        for row in TABLE.iter().filter(|r| r.access == Access::ReadOnly) {
+                            (row.set)(&mut set, (row.get)(self.running));
+                        }
+                        self.params.pending = set;
+                        Job::Restore
+                    }
+                });
+                Ok(Written::Later)
+            }
+            (SET, 0) => {
+                let bytes = RecordBytes::from_slice(data).map_err(|_| SdoAbort::TooLong)?;
+                self.params.job = Some(Job::Decode(bytes));
+                Ok(Written::Later)
+            }
+            (i, s) => {
+                // the pending set is valid: one row changed needs its own check and the
+                // checks across values, not all of them
+                let p = params::at(i, s).ok_or(SdoAbort::NoObject)?;
+                let x = p.ty.decode(data).ok_or(SdoAbort::LengthMismatch)?;
+                p.check(x).map_err(|e| refused(e.why))?;
+                let pending = &mut self.params.pending;
+                let was = (p.get)(pending);
+                (p.set)(pending, x);
+                if let Err(e) = pending.check_across() {
+                    (p.set)(pending, was);
+                    return Err(refused(e.why));
+                }
+                Ok(Written::Now)
+            }
+        }
+    }
+}
+
+/// Requests held for the next periods: a client that waits for each answer needs one; the
+/// rest absorbs a burst. One more is dropped and counted.
+const INBOX: usize = 4;
+
+/// The node's SDO channel: its server, the requests not yet served, and the pacing.
+#[derive(Clone, Debug)]
+pub struct SdoChannel {
+    server: SdoServer<RECORD_MAX>,
+    inbox: heapless::Deque<([u8; 8], u8), INBOX>,
+    /// Periods between two answers at least.
+    interval: u64,
+    /// The first tick of the next answer.
+    next_at: u64,
+    /// An answer a job finished, for the next period.
+    answer: Option<Response>,
+    /// Aborts sent.
+    pub aborts: u32,
+    /// Requests dropped, the inbox full.
+    pub dropped: u32,
+}
+
+/// The SDO server's answers per second at most (one period apart at least): 30 request and
+/// answer pairs of 135 bits are 8.1 kbit/s, 0.81 % of the 1 Mbit/s bus.
+pub const ANSWERS_PER_S: f32 = 30.0;
+/// A transfer with no frame for this long is aborted, s (python canopen's client waits 0.3 s
+/// for each answer, and tries once more).
+pub const TRANSFER_TIMEOUT_S: f32 = 1.0;
+
+impl SdoChannel {
+    /// A channel answering every `interval` periods at most, whose transfers time out after
+    /// `timeout` periods.
+    pub fn new(interval: u64, timeout: u32) -> Self {
+        Self {
+            server: SdoServer::new(timeout),
+            inbox: heapless::Deque::new(),
+            interval: interval.max(1),
+            next_at: 0,
+            answer: None,
+            aborts: 0,
+            dropped: 0,
+        }
+    }
+
+    /// A request frame's data, held for [`SdoChannel::serve`].
+    pub fn on_request(&mut self, data: &[u8]) {
+        let mut bytes = [0; 8];
+        for (to, from) in bytes.iter_mut().zip(data) {
+            *to = *from;
+        }
+        let len = data.len().min(8) as u8;
+        if self.inbox.push_back((bytes, len)).is_err() {
+            self.dropped = self.dropped.saturating_add(1);
+        }
+    }
+
+    /// Whether this period has work: an answer to send or a request to serve.
+    pub fn due(&self, now: u64) -> bool {
+        self.answer.is_some()
+            || self.server.busy()
+            || (now >= self.next_at && !self.inbox.is_empty())
+    }
+
+    /// One period's answer, at most: a job's, a time-out's abort, or the next request's.
+    pub fn serve(&mut self, now: u64, od: &mut Od<'_>) -> Option<Response> {
+        let r = self
+            .answer
+            .take()
+            .or_else(|| self.server.tick())
+            .or_else(|| {
+                if now < self.next_at || self.server.deferred() {
+                    return None;
+                }
+                let (data, len) = self.inbox.pop_front()?;
+                self.next_at = now + self.interval;
+                self.server
+                    .on_request(data.get(..usize::from(len)).unwrap_or(&[]), od)
+            });
+        if r.is_some_and(|r| r.first() == Some(&0x80)) {
+            self.aborts = self.aborts.saturating_add(1);
+        }
+        r
+    }
+
+    /// A job's result, answered in the next period: its write confirmed or aborted, its read
+    /// sent.
+    pub fn finish(&mut self, done: Result<Option<&[u8]>, SdoAbort>) {
+        self.answer = match done {
+            Ok(Some(value)) => self.server.finish_read(Ok(value)),
+            Ok(None) => self.server.finish(Ok(())),
+            Err(code) => self
+                .server
+                .finish(Err(code))
+                .or_else(|| self.server.finish_read(Err(code))),
+        };
+    }
+}
