@@ -33,7 +33,16 @@ use can_protocol::canopen::sdo::SdoAbort;
 
 /// The node's SDO channel (CiA 301's default server channel of node `NodeId::MASTER`).
 const SDO_REQUEST_ID: u16 = 0x600 + can_protocol::canopen::NodeId::MASTER.get() as u16;
-const SDO_ANSWER_ID: u16 = 0x580 + can_protocol::canopen::NodeId::MASTER.get() as u16;
+const SDO_ANSWER_ID: embedded_can::StandardId =
+    match embedded_can::StandardId::new(0x580 + can_protocol::canopen::NodeId::MASTER.get() as u16)
+    {
+        Some(id) => id,
+        None => embedded_can::StandardId::ZERO,
+    };
+/// Frames of an ordinary period: the torque command (native); four RPDOs and a SYNC on each
+/// bus (CiA 402).
+const NATIVE_CYCLIC_FRAMES: usize = 1;
+const CIA402_CYCLIC_FRAMES: usize = 6;
 use can_protocol::canopen::layout::Bus;
 use controller_core::kinematic::CommandLimits;
 
@@ -416,7 +425,7 @@ impl App {
             params: ParamState::new(config.params, Source::Defaults),
             sdo: SdoChannel::new(
                 config.periods(1.0 / od::ANSWERS_PER_S),
-                u32::try_from(config.periods(od::TRANSFER_TIMEOUT_S)).unwrap_or(u32::MAX),
+                config.periods(od::TRANSFER_TIMEOUT_S),
             ),
             hardware: "unknown",
         }
@@ -477,45 +486,60 @@ impl App {
         self.sdo.finish(answer);
     }
 
-    /// 0x2200's counters and state.
-    fn status(&self) -> od::Status {
-        let l = &self.link;
-        od::Status {
-            state: self.state.raw(),
-            cause: self.cause.map_or(0, StopCause::code),
-            overruns: u32::from(self.overruns),
-            tx_refused: l.tx.refused_total(),
-            tx_pushed_out: l.tx.pushed_out_total(),
-            rx_overflows: l.rx_overflows,
-            outbox_overflows: l.outbox_overflows,
-            bus_offs: l
+    /// A request on the node's SDO channel, held for a later period (out of line: the
+    /// period's other frames do not pay for it).
+    #[cold]
+    #[inline(never)]
+    fn sdo_request(&mut self, data: &[u8]) {
+        self.sdo.on_request(self.ticks, data);
+    }
+
+    /// This period's SDO answer, if any (at most one: [`SdoChannel::serve`]), and only in a
+    /// period that sends no more than its cyclic frames: not with the 10 Hz status, a drive
+    /// command or the CiA 402 master's heartbeat, whose encoding makes those periods the
+    /// costliest. A request waits a period or two for it.
+    fn serve_sdo(&mut self, out: &mut Outbox) {
+        let cyclic = match self.master {
+            Some(_) => CIA402_CYCLIC_FRAMES,
+            None => NATIVE_CYCLIC_FRAMES,
+        };
+        if self.cycle == 0 || out.len > cyclic || !self.sdo.due(self.ticks) {
+            return;
+        }
+        self.serve_sdo_now(out);
+    }
+
+    #[inline(never)]
+    fn serve_sdo_now(&mut self, out: &mut Outbox) {
+        let (link, state, cause, overruns) = (&self.link, self.state, self.cause, self.overruns);
+        let (aborts, dropped) = (self.sdo.aborts, self.sdo.dropped);
+        let status = || od::Status {
+            state: state.raw(),
+            cause: cause.map_or(0, StopCause::code),
+            overruns: u32::from(overruns),
+            tx_refused: link.tx.refused_total(),
+            tx_pushed_out: link.tx.pushed_out_total(),
+            rx_overflows: link.rx_overflows,
+            outbox_overflows: link.outbox_overflows,
+            bus_offs: link
                 .buses
                 .iter()
                 .fold(0, |a, b| a.saturating_add(b.bus_off_events)),
-            reset_cause: l.reset_cause.raw(),
-            sdo_aborts: self.sdo.aborts,
-            sdo_dropped: self.sdo.dropped,
-        }
-    }
-
-    /// This period's SDO answer, if any (at most one: [`SdoChannel::serve`]).
-    fn serve_sdo(&mut self, out: &mut Outbox) {
-        if !self.sdo.due(self.ticks) {
-            return;
-        }
-        let status = self.status();
+            reset_cause: link.reset_cause.raw(),
+            sdo_aborts: aborts,
+            sdo_dropped: dropped,
+        };
         let mut od = Od {
             params: &mut self.params,
             running: &self.config.params,
-            moving: matches!(self.state, State::Tracking | State::Stopping),
-            may_store: matches!(self.state, State::Ready | State::SafeStop),
-            error_register: u8::from(matches!(self.state, State::SafeStop | State::Fault)),
-            status,
+            moving: matches!(state, State::Tracking | State::Stopping),
+            may_store: matches!(state, State::Ready | State::SafeStop),
+            error_register: u8::from(matches!(state, State::SafeStop | State::Fault)),
+            status: &status,
             hardware: self.hardware,
         };
         let answer = self.sdo.serve(self.ticks, &mut od);
-        let id = embedded_can::StandardId::new(SDO_ANSWER_ID);
-        if let Some(frame) = answer.zip(id).and_then(|(a, id)| CanFrame::new(id, &a)) {
+        if let Some(frame) = answer.and_then(|a| CanFrame::new(SDO_ANSWER_ID, &a)) {
             out.push(Bus::Fdcan1, frame);
         }
     }
@@ -618,26 +642,29 @@ impl App {
         if raw == Some(id::EMERGENCY_STOP) {
             self.emergency_stop = true;
         }
-        if raw == Some(SDO_REQUEST_ID) {
-            self.sdo.on_request(frame.data());
-            return;
-        }
         let now = self.ticks;
         // CANopen's connections are 0x080 and up; can-protocol's own IDs are under it.
-        let canopen = raw.is_some_and(|r| r >= 0x080);
-        if let (Some(master), true) = (self.master.as_mut(), canopen) {
-            match master.on_frame(frame) {
-                Some(Seen::Feedback {
-                    drive,
-                    state,
-                    speed_radps,
-                }) => drive_mut(&mut self.drives, drive).feedback(now, state, Some(speed_radps)),
-                Some(Seen::Alive(drive)) => {
-                    drive_mut(&mut self.drives, drive).status_at = Some(now)
-                }
-                None => {}
+        if let Some(r) = raw.filter(|&r| r >= 0x080) {
+            if r == SDO_REQUEST_ID {
+                self.sdo_request(frame.data());
+                return;
             }
-            return;
+            if let Some(master) = self.master.as_mut() {
+                match master.on_frame(frame) {
+                    Some(Seen::Feedback {
+                        drive,
+                        state,
+                        speed_radps,
+                    }) => {
+                        drive_mut(&mut self.drives, drive).feedback(now, state, Some(speed_radps))
+                    }
+                    Some(Seen::Alive(drive)) => {
+                        drive_mut(&mut self.drives, drive).status_at = Some(now)
+                    }
+                    None => {}
+                }
+                return;
+            }
         }
         let Ok(received) = self.rx.receive(frame) else {
             return;

@@ -182,7 +182,8 @@ pub struct Od<'a> {
     pub may_store: bool,
     /// 0x1001: bit 0, generic error (the node is in SafeStop or Fault).
     pub error_register: u8,
-    pub status: Status,
+    /// 0x2200, computed only for a read of it.
+    pub status: &'a dyn Fn() -> Status,
     /// 0x1009.
     pub hardware: &'static str,
 }
@@ -256,7 +257,7 @@ impl Od<'_> {
     }
 
     fn status_field(&self, sub: u8) -> Option<u32> {
-        let s = &self.status;
+        let s = &(self.status)();
         Some(match sub {
             1 => u32::from(s.state),
             2 => u32::from(s.cause),
@@ -385,6 +386,9 @@ pub struct SdoChannel {
     next_at: u64,
     /// An answer a job finished, for the next period.
     answer: Option<Response>,
+    /// The tick of the last request, and how long a transfer may wait for its next one.
+    last_at: u64,
+    timeout: u64,
     /// Aborts sent.
     pub aborts: u32,
     /// Requests dropped, the inbox full.
@@ -401,9 +405,13 @@ pub const TRANSFER_TIMEOUT_S: f32 = 1.0;
 impl SdoChannel {
     /// A channel answering every `interval` periods at most, whose transfers time out after
     /// `timeout` periods.
-    pub fn new(interval: u64, timeout: u32) -> Self {
+    pub fn new(interval: u64, timeout: u64) -> Self {
         Self {
-            server: SdoServer::new(timeout),
+            // the channel keeps the time-out in ticks (`serve`), the server's own count is
+            // not used
+            server: SdoServer::new(u32::MAX),
+            last_at: 0,
+            timeout,
             inbox: heapless::Deque::new(),
             interval: interval.max(1),
             next_at: 0,
@@ -414,7 +422,8 @@ impl SdoChannel {
     }
 
     /// A request frame's data, held for [`SdoChannel::serve`].
-    pub fn on_request(&mut self, data: &[u8]) {
+    pub fn on_request(&mut self, now: u64, data: &[u8]) {
+        self.last_at = now;
         let mut bytes = [0; 8];
         for (to, from) in bytes.iter_mut().zip(data) {
             *to = *from;
@@ -428,25 +437,27 @@ impl SdoChannel {
     /// Whether this period has work: an answer to send or a request to serve.
     pub fn due(&self, now: u64) -> bool {
         self.answer.is_some()
-            || self.server.busy()
+            || self.server.in_transfer()
             || (now >= self.next_at && !self.inbox.is_empty())
     }
 
     /// One period's answer, at most: a job's, a time-out's abort, or the next request's.
     pub fn serve(&mut self, now: u64, od: &mut Od<'_>) -> Option<Response> {
-        let r = self
-            .answer
-            .take()
-            .or_else(|| self.server.tick())
-            .or_else(|| {
-                if now < self.next_at || self.server.deferred() {
-                    return None;
-                }
-                let (data, len) = self.inbox.pop_front()?;
+        // a transfer whose next frame is overdue ends (the time-out is in ticks: the channel
+        // is not served every period)
+        let overdue = now.saturating_sub(self.last_at) >= self.timeout && self.inbox.is_empty();
+        let mut r = self.answer.take();
+        if r.is_none() && overdue {
+            r = self.server.time_out();
+        }
+        if r.is_none() && now >= self.next_at && !self.server.deferred() {
+            if let Some((data, len)) = self.inbox.pop_front() {
                 self.next_at = now + self.interval;
-                self.server
-                    .on_request(data.get(..usize::from(len)).unwrap_or(&[]), od)
-            });
+                r = self
+                    .server
+                    .on_request(data.get(..usize::from(len)).unwrap_or(&[]), od);
+            }
+        }
         if r.is_some_and(|r| r.first() == Some(&0x80)) {
             self.aborts = self.aborts.saturating_add(1);
         }

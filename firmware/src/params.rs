@@ -632,63 +632,64 @@ impl NodeParams {
     /// The checks across values alone: a set whose rows are each in range, changed in one,
     /// needs only its row's check and these.
     pub fn check_across(&self) -> Result<(), ParamError> {
-        let v = &self.vehicle;
-        let cross = [
-            (
+        // compared first, the error built only for a refusal (an SDO write runs this in a
+        // control period)
+        let (v, t) = (&self.vehicle, &self.timeouts);
+        let fail = |key, value, must| {
+            Err(ParamError {
+                key,
+                value,
+                why: Why::Invalid,
+                must,
+            })
+        };
+        let tau = self.tuning.velocity.tau_max;
+        if tau > self.cia402.tau_max_nm {
+            return fail(
                 "tuning.velocity.tau_max",
-                self.tuning.velocity.tau_max,
+                tau,
                 Must::Under {
                     what: "drive.tau_max_nm",
                     bound: self.cia402.tau_max_nm,
                     inclusive: true,
                     reason: "the controller would command torque the drives cut without telling it",
                 },
-            ),
-            (
+            );
+        }
+        let half_base = (v.a + v.b) / 2.0;
+        if v.d >= half_base {
+            return fail(
                 "vehicle.d",
                 v.d,
                 Must::Under {
                     what: "(vehicle.a + vehicle.b) / 2",
-                    bound: (v.a + v.b) / 2.0,
+                    bound: half_base,
                     inclusive: false,
                     reason: "the COM inside the wheelbase",
                 },
-            ),
-            (
+            );
+        }
+        if u32::from(t.max_lost_frames) < t.feedback_periods {
+            return fail(
                 "node.max_lost_frames",
-                f32::from(self.timeouts.max_lost_frames),
+                f32::from(t.max_lost_frames),
                 Must::AtLeast {
                     what: "node.feedback_timeout_periods",
-                    bound: self.timeouts.feedback_periods as f32,
+                    bound: t.feedback_periods as f32,
                     reason: "a gap the feedback time-out rides through must not then be refused as stale",
                 },
-            ),
-            (
+            );
+        }
+        if t.pose_s < self.dt {
+            return fail(
                 "node.pose_timeout_s",
-                self.timeouts.pose_s,
+                t.pose_s,
                 Must::AtLeast {
                     what: "node.control_period_s",
                     bound: self.dt,
                     reason: "one pose a period at most",
                 },
-            ),
-        ];
-        for (key, value, must) in cross {
-            let ok = match must {
-                Must::Under {
-                    bound, inclusive, ..
-                } => value < bound || (inclusive && value == bound),
-                Must::AtLeast { bound, .. } => value >= bound,
-                Must::Range(_) => true,
-            };
-            if !ok {
-                return Err(ParamError {
-                    key,
-                    value,
-                    why: Why::Invalid,
-                    must,
-                });
-            }
+            );
         }
         Ok(())
     }

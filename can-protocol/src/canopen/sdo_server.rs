@@ -134,20 +134,31 @@ impl<const N: usize> SdoServer<N> {
 
     /// One period: the abort of a transfer that has waited too long for its next frame.
     pub fn tick(&mut self) -> Option<Response> {
-        let (index, sub) = match self.transfer {
-            Transfer::Idle | Transfer::Deferred { .. } | Transfer::DeferredRead { .. } => {
-                return None
-            }
-            Transfer::Download { index, sub, .. } | Transfer::Upload { index, sub, .. } => {
-                (index, sub)
-            }
-        };
+        if !self.in_transfer() {
+            return None;
+        }
         self.quiet = self.quiet.saturating_add(1);
         if self.quiet < self.timeout_periods {
             return None;
         }
-        self.transfer = Transfer::Idle;
-        Some(abort(index, sub, SdoAbort::Timeout))
+        self.time_out()
+    }
+
+    /// Whether segments of a transfer are awaited (not a write or read the node finishes).
+    pub const fn in_transfer(&self) -> bool {
+        matches!(
+            self.transfer,
+            Transfer::Download { .. } | Transfer::Upload { .. }
+        )
+    }
+
+    /// Ends the transfer in progress as timed out (0x05040000), for a node that keeps time
+    /// itself rather than calling [`SdoServer::tick`] each period.
+    pub fn time_out(&mut self) -> Option<Response> {
+        if !self.in_transfer() {
+            return None;
+        }
+        self.end(SdoAbort::Timeout)
     }
 
     /// The node's answer to a write it took as [`Written::Later`].

@@ -378,6 +378,7 @@ fn main() -> ! {
     // the board keeps one outbox for every period (firmware/src/main.rs), as here
     let mut out = Outbox::default();
     let mut measured = 0;
+    let (mut sdo_periods, mut sdo_max) = (0u32, 0u32);
     #[cfg(feature = "cia402")]
     let mut walk = [0.0f32; 4];
     for k in 0..(WARM_UP + CYCLES + 1000) {
@@ -427,8 +428,15 @@ fn main() -> ! {
             started = true;
         }
         let tracking = app.state() == State::Tracking;
+        // a host's SDO request every 37 periods (past the node's 33-period pacing, so each is
+        // answered in the period it arrives), while tracking: the period that serves it
+        // is measured with the others
+        let sdo = (tracking && k % 37 == 0).then(|| sdo_request(k / 37));
         let t0 = timer();
         for f in &frames {
+            app.on_frame(f);
+        }
+        if let Some(f) = &sdo {
             app.on_frame(f);
         }
         let tm = timer();
@@ -442,8 +450,14 @@ fn main() -> ! {
         nodes.obey(&out);
         if tracking && app.state() == State::Tracking {
             if (WARM_UP..WARM_UP + CYCLES).contains(&measured) {
-                counts[measured - WARM_UP] =
-                    instructions(t0.wrapping_sub(t1).wrapping_sub(overhead));
+                let n = instructions(t0.wrapping_sub(t1).wrapping_sub(overhead));
+                counts[measured - WARM_UP] = n;
+                // a period that answered (the node may hold a request for a quieter one)
+                let answered = out.frames().any(|f| f.id() == sdo_answer_id());
+                if answered {
+                    sdo_periods += 1;
+                    sdo_max = sdo_max.max(n);
+                }
             }
             measured += 1;
         }
@@ -466,12 +480,16 @@ fn main() -> ! {
         let t = k as f32 * 1e-3;
         let pose = varied_pose(&mut rng, k % 4, t);
         let frames = nodes.cycle(pose, [2.0; 4], rng.range(-3.0, 3.0));
+        // with the host's SDO session as above
+        if k % 37 == 0 {
+            app.on_frame(&sdo_request(k / 37));
+        }
         one_period(&mut app, &frames, &mut out);
         nodes.obey(&out);
     }
     let stack_bytes = stack::used_below(stack_top);
     hprintln!(
-        "stack: control period {} bytes (on_frame of a period's frames, tick_into)",
+        "stack: control period {} bytes (on_frame of a period's frames, tick_into, SDO answers)",
         stack_bytes
     );
     let mut frames_in: [u32; CYCLES] = core::array::from_fn(|i| split[i].0);
@@ -500,6 +518,11 @@ fn main() -> ! {
         }
     );
     hprintln!(
+        "sdo: {} measured periods answered a request (a gain written and read, a counter, a refusal, a segmented upload), max {}",
+        sdo_periods,
+        sdo_max
+    );
+    hprintln!(
         "control_step instructions: min={} median={} max={}",
         counts[0],
         counts[CYCLES / 2],
@@ -511,6 +534,38 @@ fn main() -> ! {
     loop {
         core::hint::spin_loop();
     }
+}
+
+/// The ID of the node's SDO answers.
+fn sdo_answer_id() -> embedded_can::Id {
+    embedded_can::Id::Standard(
+        embedded_can::StandardId::new(0x585).unwrap_or(embedded_can::StandardId::ZERO),
+    )
+}
+
+/// The `n`-th request of a host's session with the node's SDO server, in turn: a gain
+/// written (a row moving allows, checked with the whole set's checks across values), read
+/// back, a counter read, a value out of range refused, and the node's name uploaded in
+/// segments (initiate, then three segments).
+fn sdo_request(n: usize) -> CanFrame {
+    let rho_w = firmware::params::param("tuning.smc.rho_w");
+    let (index, sub) = rho_w.map_or((0, 0), |p| (p.index, p.sub));
+    let [i0, i1] = index.to_le_bytes();
+    let value = if n % 16 < 8 { 1.0f32 } else { 1.5 };
+    let [v0, v1, v2, v3] = value.to_le_bytes();
+    let [h0, h1, h2, h3] = 1e6f32.to_le_bytes();
+    let bytes: [u8; 8] = match n % 8 {
+        0 => [0x23, i0, i1, sub, v0, v1, v2, v3],
+        1 => [0x40, i0, i1, sub, 0, 0, 0, 0],
+        2 => [0x40, 0x00, 0x22, 3, 0, 0, 0, 0],
+        3 => [0x23, i0, i1, sub, h0, h1, h2, h3],
+        4 => [0x40, 0x08, 0x10, 0, 0, 0, 0, 0],
+        5 => [0x60, 0, 0, 0, 0, 0, 0, 0],
+        6 => [0x70, 0, 0, 0, 0, 0, 0, 0],
+        _ => [0x60, 0, 0, 0, 0, 0, 0, 0],
+    };
+    let id = embedded_can::StandardId::new(0x605).unwrap_or(embedded_can::StandardId::ZERO);
+    CanFrame::new(id, &bytes).unwrap_or_else(|| fail("an SDO request frame"))
 }
 
 /// One control period as the board's control task runs it: the period's frames, then the tick.
