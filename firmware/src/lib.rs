@@ -8,6 +8,7 @@ pub mod estimator;
 pub mod link;
 pub mod od;
 pub mod params;
+pub mod store;
 
 pub use app::{path_of, App, AppConfig, DriveProfile, Outbox, StopCause};
 pub use brake::{BrakeConfig, StopCategories, StopCategory};
