@@ -15,7 +15,12 @@ use can_protocol::canopen::layout::LostController;
 use can_protocol::canopen::{self, layout, PdoNumber};
 use can_protocol::{decode, Decoded, Drive, Message};
 use clap::Parser;
-use firmware::{App, AppConfig, Cia402Config, DriveProfile, Sent, TrySend};
+use embassy_futures::block_on;
+use firmware::od::Source;
+use firmware::params::{NodeParams, ProfileKind};
+use firmware::store::{self, SetStore};
+use firmware::{App, AppConfig, Cia402Config, Sent, TrySend};
+use firmware_linux::flash::{self, ImageFlash};
 use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Socket};
 
 use firmware_linux::clock::{self, Clock, Jitter};
@@ -62,7 +67,15 @@ struct Args {
     /// Also write the final counts as JSON to this file.
     #[arg(long)]
     summary: Option<std::path::PathBuf>,
+    /// The parameter store: a file holding the node's flash pages (two of 2 KiB, as on the
+    /// board), created when missing. The node boots with the set saved there (0x1010), or
+    /// with the compiled-in defaults when there is none or it is not whole; a restart keeps it.
+    #[arg(long, default_value = "firmware-host.store")]
+    store: std::path::PathBuf,
 }
+
+/// Pages of the parameter store.
+const STORE_PAGES: usize = 2;
 
 /// In lockstep, how long a period waits for the rest of the drives' feedback after the first.
 const LOCKSTEP_WINDOW: Duration = Duration::from_millis(20);
@@ -185,6 +198,14 @@ impl TrySend for SocketTx<'_> {
     }
 }
 
+/// Where the node's parameters came from and what its store did, as JSON.
+fn params_json(p: &firmware::od::ParamState) -> String {
+    format!(
+        "{{\"source\": \"{:?}\", \"store_writes\": {}, \"store_failures\": {}}}",
+        p.source, p.store_writes, p.store_failures
+    )
+}
+
 /// The node's link counts as JSON: refused and pushed-out frames by message, the overflows,
 /// and each bus's error history.
 fn link_json(l: &firmware::LinkCounts) -> String {
@@ -301,18 +322,44 @@ fn run(args: &Args) -> Result<(), String> {
     unsafe { libc::signal(libc::SIGINT, handler as libc::sighandler_t) };
 
     let period = Duration::from_secs_f64(1.0 / args.rate);
-    let mut config = AppConfig::paper();
-    config.controller.dt = period.as_secs_f32();
-    if cia402 {
-        config.drives = DriveProfile::Cia402(Cia402Config {
+    // the flags give the read-only rows (period, drives) and the defaults; a stored set
+    // overrides every row it may
+    let base = NodeParams {
+        dt: period.as_secs_f32(),
+        profile: if cia402 {
+            ProfileKind::Cia402
+        } else {
+            ProfileKind::Native
+        },
+        cia402: Cia402Config {
             lost_controller: match args.on_lost_controller.as_str() {
                 "torque-off" => LostController::TorqueOff,
                 _ => LostController::QuickStop,
             },
             ..Cia402Config::DEFAULT
-        });
-    }
-    let mut app = App::new(config);
+        },
+        ..NodeParams::DEFAULT
+    };
+    let flash = ImageFlash::in_file(args.store.clone(), STORE_PAGES)
+        .map_err(|e| format!("--store {}: {e}", args.store.display()))?;
+    let mut store = SetStore::new(flash, 0..(STORE_PAGES * flash::PAGE) as u32)
+        .ok_or("the parameter store's flash range is not whole pages")?;
+    let (set, source) = block_on(store::boot_set(&mut store, &base));
+    eprintln!(
+        "firmware-host: parameters {} ({})",
+        match source {
+            Source::Stored => "as stored",
+            Source::Defaults => "compiled in: nothing stored",
+            Source::Unreadable => "compiled in: the store cannot be read",
+            Source::Corrupt => "compiled in: the stored set is corrupt",
+            Source::OtherLayout => "compiled in: the stored set is of another build's table",
+            Source::Refused => "compiled in: a stored value is refused",
+        },
+        args.store.display()
+    );
+    let mut app = App::new(AppConfig::from_params(&set));
+    app.set_params_source(source);
+    app.set_hardware("firmware-host (Linux)");
     let mut clock = Clock::start(period);
     let mut jitter = Jitter::default();
     let (mut ticks, mut sent, mut error_frames) = (0u64, 0u64, 0u64);
@@ -360,6 +407,11 @@ fn run(args: &Args) -> Result<(), String> {
             };
             app.transmit(&out, bus, &mut tx);
         }
+        // Outside the step: the job the node left (decoding a set, the store's work).
+        if let Some(job) = app.take_job() {
+            let done = block_on(store::serve(job, app.running_params(), &mut store));
+            app.job_done(done);
+        }
         ticks += 1;
         if ticks % report_ticks == 0 {
             let rx = app.rx_stats();
@@ -400,7 +452,7 @@ fn run(args: &Args) -> Result<(), String> {
             .cause()
             .map_or("null".to_string(), |c| format!("\"{c:?}\""));
         let json = format!(
-            "{{\"ticks\": {ticks}, \"state\": \"{}\", \"cause\": {cause}, \"overruns\": {}, \"accepted\": {}, \"rejected\": {}, \"lost\": {}, \"unknown_id\": {}, \"remote\": {}, \"bad_length\": {}, \"bad_crc\": {}, \"reserved_bits\": {}, \"out_of_range\": {}, \"repeated\": {}, \"stale\": {}, \"error_frames\": {error_frames}, \"sent\": {sent}, \"link\": {}}}\n",
+            "{{\"ticks\": {ticks}, \"state\": \"{}\", \"cause\": {cause}, \"overruns\": {}, \"accepted\": {}, \"rejected\": {}, \"lost\": {}, \"unknown_id\": {}, \"remote\": {}, \"bad_length\": {}, \"bad_crc\": {}, \"reserved_bits\": {}, \"out_of_range\": {}, \"repeated\": {}, \"stale\": {}, \"error_frames\": {error_frames}, \"sent\": {sent}, \"params\": {}, \"link\": {}}}\n",
             app.state().name(),
             app.overruns(),
             rx.accepted,
@@ -414,6 +466,7 @@ fn run(args: &Args) -> Result<(), String> {
             rx.out_of_range,
             rx.repeated,
             rx.stale,
+            params_json(app.params()),
             link_json(app.link()),
         );
         std::fs::write(path, json).map_err(|e| format!("cannot write {}: {e}", path.display()))?;

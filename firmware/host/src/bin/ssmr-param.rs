@@ -1,0 +1,277 @@
+//! ssmr-param: the controller node's parameters by name over SocketCAN, for the robot's
+//! computer. Lists, gets, sets, saves and restores them through the node's SDO server; prints
+//! units and ranges, and a refusal as its abort text with the offending value.
+//!
+//! `ssmr-param --can can0 list`, `get tuning.smc.rho_v`, `set tuning.smc.rho_v 0.8`, `save`,
+//! `restore`, `info`, `read-set FILE`, `write-set FILE`; `ssmr-param eds` needs no bus.
+
+use std::process::ExitCode;
+use std::time::Duration;
+
+use clap::{Parser, Subcommand};
+use firmware::od;
+use firmware::params::{self, Param, Ty, TABLE};
+use firmware_host::sdo_client::{SdoClient, SdoFail};
+
+/// The controller node's parameters over SocketCAN.
+#[derive(Parser, Debug)]
+#[command(version, about)]
+struct Args {
+    /// CAN interface of the node's FDCAN1 (where the host is), e.g. can0 or vcan0.
+    #[arg(long, default_value = "can0")]
+    can: String,
+    /// The node's CANopen node ID.
+    #[arg(long, default_value_t = 5)]
+    node: u8,
+    /// Seconds to wait for each answer.
+    #[arg(long, default_value_t = 1.0)]
+    timeout: f64,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// The node's identity, software version, where its parameters came from and its state.
+    Info,
+    /// Every parameter: its value on the node, unit, range and when it may be written.
+    List,
+    /// One parameter's value.
+    Get { key: String },
+    /// Writes one parameter (taken at the node's next start of tracking; `save` keeps it).
+    Set { key: String, value: String },
+    /// Stores the node's parameters in its flash (0x1010): kept across restarts.
+    Save,
+    /// Restores the compiled-in defaults (0x1011), now and at the next boot.
+    Restore,
+    /// Reads the whole set (the 0x2100 record) into a file.
+    ReadSet { file: std::path::PathBuf },
+    /// Writes a whole set from a file (as `read-set` wrote it), checked by the node as one.
+    WriteSet { file: std::path::PathBuf },
+    /// Prints the node's EDS file (CiA 306), from its parameter table.
+    Eds,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("ssmr-param: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn client(args: &Args) -> Result<SdoClient, String> {
+    if !(args.timeout > 0.0 && args.timeout <= 60.0) {
+        return Err(format!("--timeout {} s must be in (0, 60]", args.timeout));
+    }
+    firmware_linux::socket::check_name(&args.can).map_err(|e| format!("--can {e}"))?;
+    let socket = firmware_linux::socket::open(&args.can)?;
+    Ok(SdoClient::new(
+        socket,
+        args.node,
+        Duration::from_secs_f64(args.timeout),
+    ))
+}
+
+fn key(name: &str) -> Result<&'static Param, String> {
+    params::param(name).ok_or_else(|| {
+        let near: Vec<&str> = TABLE
+            .iter()
+            .map(|p| p.key)
+            .filter(|k| k.contains(name.rsplit('.').next().unwrap_or(name)))
+            .take(5)
+            .collect();
+        format!(
+            "{name}: no such parameter (`ssmr-param list` shows them all){}",
+            if near.is_empty() {
+                String::new()
+            } else {
+                format!("; did you mean {}?", near.join(", "))
+            }
+        )
+    })
+}
+
+/// A value as the table shows it: its number, its choice's name, its unit.
+fn shown(p: &Param, x: f32) -> String {
+    let choice = p
+        .choices
+        .get(x as usize)
+        .filter(|_| p.ty != Ty::Real32)
+        .map_or(String::new(), |c| format!(" ({c})"));
+    let unit = if p.unit == "-" {
+        String::new()
+    } else {
+        format!(" {}", p.unit)
+    };
+    format!("{x}{unit}{choice}")
+}
+
+fn parse(p: &Param, text: &str) -> Result<f32, String> {
+    if let Some(k) = p.choices.iter().position(|c| *c == text) {
+        return Ok(k as f32);
+    }
+    text.parse::<f32>().map_err(|_| {
+        let choices = if p.choices.is_empty() {
+            String::new()
+        } else {
+            format!(" or one of {}", p.choices.join(", "))
+        };
+        format!("{} = {text}: not a number{choices}", p.key)
+    })
+}
+
+fn read(c: &SdoClient, p: &Param) -> Result<f32, String> {
+    let bytes = c
+        .upload(p.index, p.sub)
+        .map_err(|e| format!("{}: {e}", p.key))?;
+    p.ty.decode(&bytes)
+        .ok_or_else(|| format!("{}: {} bytes, not a {:?}", p.key, bytes.len(), p.ty))
+}
+
+fn run(args: &Args) -> Result<(), String> {
+    match &args.command {
+        Command::Eds => {
+            print!("{}", firmware_host::eds::eds());
+            Ok(())
+        }
+        Command::Info => {
+            let c = client(args)?;
+            let text = |i| {
+                c.upload(i, 0)
+                    .map(|b| String::from_utf8_lossy(&b).into_owned())
+                    .map_err(|e| format!("{i:#06x}: {e}"))
+            };
+            let word = |i, s| {
+                c.upload(i, s)
+                    .map_err(|e| format!("{i:#06x}:{s}: {e}"))
+                    .map(|b| b.iter().rev().fold(0u32, |a, x| a << 8 | u32::from(*x)))
+            };
+            println!("name     {}", text(0x1008)?);
+            println!("hardware {}", text(0x1009)?);
+            println!("software {}", text(0x100A)?);
+            println!(
+                "product  {:#010x}, revision {:#010x}",
+                word(0x1018, 2)?,
+                word(0x1018, 3)?
+            );
+            let source = match word(od::SET_STATUS, 1)? {
+                0 => "compiled-in defaults (nothing stored)",
+                1 => "the stored set",
+                2 => "compiled-in defaults: the store cannot be read",
+                3 => "compiled-in defaults: the stored set is corrupt",
+                4 => "compiled-in defaults: the stored set is of another build",
+                5 => "compiled-in defaults: a stored value is refused",
+                _ => "?",
+            };
+            println!("booted   with {source}");
+            println!(
+                "pending  {}",
+                if word(od::SET_STATUS, 2)? == 1 {
+                    "a written set, taken at the next start of tracking"
+                } else {
+                    "none"
+                }
+            );
+            println!(
+                "state    {}, stop cause {}, SDO aborts {}",
+                word(od::STATUS, 1)?,
+                word(od::STATUS, 2)?,
+                word(od::STATUS, 10)?
+            );
+            Ok(())
+        }
+        Command::List => {
+            let c = client(args)?;
+            for p in TABLE {
+                let x = read(&c, p)?;
+                let when = match p.access {
+                    params::Access::Moving => "any time",
+                    params::Access::Still => "still",
+                    params::Access::Boot => "still, at boot",
+                    params::Access::ReadOnly => "read-only",
+                };
+                println!("{:<40} {:>14}  {} [{when}]", p.key, shown(p, x), p.range);
+            }
+            Ok(())
+        }
+        Command::Get { key: k } => {
+            let p = key(k)?;
+            let c = client(args)?;
+            println!(
+                "{} = {}  ({}; {})",
+                p.key,
+                shown(p, read(&c, p)?),
+                p.range,
+                p.why
+            );
+            Ok(())
+        }
+        Command::Set { key: k, value } => {
+            let p = key(k)?;
+            let x = parse(p, value)?;
+            let c = client(args)?;
+            let bytes = p.ty.encode(x);
+            match c.download(
+                p.index,
+                p.sub,
+                bytes.get(..usize::from(p.ty.size())).unwrap_or(&[]),
+            ) {
+                Ok(()) => {
+                    println!(
+                        "{} = {} (taken at the next start of tracking; `ssmr-param save` keeps it)",
+                        p.key,
+                        shown(p, x)
+                    );
+                    Ok(())
+                }
+                Err(SdoFail::Abort(a)) => Err(format!(
+                    "{} = {}: refused, {a}; it must be {} ({}), written {}",
+                    p.key,
+                    shown(p, x),
+                    p.range,
+                    p.why,
+                    match p.access {
+                        params::Access::Moving => "at any time",
+                        params::Access::ReadOnly => "never",
+                        _ => "only while the robot does not move",
+                    }
+                )),
+                Err(e) => Err(format!("{}: {e}", p.key)),
+            }
+        }
+        Command::Save | Command::Restore => {
+            let (index, word, what) = match args.command {
+                Command::Save => (od::STORE, od::SAVE, "saved"),
+                _ => (
+                    od::RESTORE,
+                    od::LOAD,
+                    "restored to the compiled-in defaults",
+                ),
+            };
+            let c = client(args)?;
+            c.download(index, 1, &word.to_le_bytes())
+                .map_err(|e| format!("{index:#06x}: {e}"))?;
+            println!("parameters {what}");
+            Ok(())
+        }
+        Command::ReadSet { file } => {
+            let c = client(args)?;
+            let bytes = c.upload(od::SET, 0).map_err(|e| format!("0x2100: {e}"))?;
+            std::fs::write(file, &bytes).map_err(|e| format!("{}: {e}", file.display()))?;
+            println!("{} bytes to {}", bytes.len(), file.display());
+            Ok(())
+        }
+        Command::WriteSet { file } => {
+            let bytes = std::fs::read(file).map_err(|e| format!("{}: {e}", file.display()))?;
+            let c = client(args)?;
+            c.download(od::SET, 0, &bytes)
+                .map_err(|e| format!("{}: the node refused the set, {e}", file.display()))?;
+            println!("{} bytes written as the whole set", bytes.len());
+            Ok(())
+        }
+    }
+}

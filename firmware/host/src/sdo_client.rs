@@ -1,0 +1,173 @@
+//! A blocking SDO client for the controller node's channel (requests on 0x605, answers on
+//! 0x585) over a SocketCAN socket: expedited and segmented, both directions, one request at a
+//! time, each answer awaited up to a time-out.
+
+use can_protocol::canopen::sdo::SdoAbort;
+use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Frame as _, Socket, StandardId};
+use std::io::ErrorKind;
+use std::time::{Duration, Instant};
+
+/// Why a transfer did not complete.
+#[derive(Debug)]
+pub enum SdoFail {
+    /// The node refused: its abort code.
+    Abort(SdoAbort),
+    /// No answer within the time-out.
+    Timeout,
+    /// An answer that does not fit the request.
+    Protocol(String),
+    /// The socket failed.
+    Io(std::io::Error),
+}
+
+impl std::fmt::Display for SdoFail {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SdoFail::Abort(a) => write!(f, "{a}"),
+            SdoFail::Timeout => write!(
+                f,
+                "no answer from the node (is firmware-host or the board on this bus?)"
+            ),
+            SdoFail::Protocol(s) => write!(f, "protocol error: {s}"),
+            SdoFail::Io(e) => write!(f, "socket: {e}"),
+        }
+    }
+}
+
+/// A client of node `node`'s SDO server.
+pub struct SdoClient {
+    socket: CanSocket,
+    node: u8,
+    timeout: Duration,
+}
+
+fn req(command: u8, index: u16, sub: u8, data: [u8; 4]) -> [u8; 8] {
+    let [a, b] = index.to_le_bytes();
+    [command, a, b, sub, data[0], data[1], data[2], data[3]]
+}
+
+impl SdoClient {
+    /// A client on `socket` (non-blocking) for `node`.
+    pub fn new(socket: CanSocket, node: u8, timeout: Duration) -> Self {
+        Self {
+            socket,
+            node,
+            timeout,
+        }
+    }
+
+    /// Sends one request and waits for its answer; an abort is an error.
+    fn exchange(&self, request: [u8; 8]) -> Result<[u8; 8], SdoFail> {
+        let id = StandardId::new(0x600 + u16::from(self.node))
+            .ok_or_else(|| SdoFail::Protocol("node ID".into()))?;
+        let frame = CanFrame::new(id, &request).ok_or_else(|| SdoFail::Protocol("frame".into()))?;
+        self.socket.write_frame(&frame).map_err(SdoFail::Io)?;
+        let answer_id = 0x580 + u32::from(self.node);
+        let start = Instant::now();
+        loop {
+            match self.socket.read_frame() {
+                Ok(f) if f.raw_id() == answer_id && f.data().len() == 8 => {
+                    let mut r = [0; 8];
+                    r.copy_from_slice(f.data());
+                    if r[0] == 0x80 {
+                        let code = u32::from_le_bytes([r[4], r[5], r[6], r[7]]);
+                        return Err(SdoFail::Abort(SdoAbort::of_code(code)));
+                    }
+                    return Ok(r);
+                }
+                Ok(_) => {}
+                Err(e) if e.kind() == ErrorKind::WouldBlock => {
+                    if start.elapsed() > self.timeout {
+                        // the node's server times the transfer out itself; say so too
+                        let _ = self.abort(request, SdoAbort::Timeout);
+                        return Err(SdoFail::Timeout);
+                    }
+                    std::thread::sleep(Duration::from_micros(200));
+                }
+                Err(e) => return Err(SdoFail::Io(e)),
+            }
+        }
+    }
+
+    fn abort(&self, request: [u8; 8], code: SdoAbort) -> std::io::Result<()> {
+        let index = u16::from_le_bytes([request[1], request[2]]);
+        let r = req(0x80, index, request[3], code.code().to_le_bytes());
+        let id = StandardId::new(0x600 + u16::from(self.node)).unwrap_or(StandardId::ZERO);
+        match CanFrame::new(id, &r) {
+            Some(f) => self.socket.write_frame(&f),
+            None => Ok(()),
+        }
+    }
+
+    /// The value of an object.
+    pub fn upload(&self, index: u16, sub: u8) -> Result<Vec<u8>, SdoFail> {
+        let r = self.exchange(req(0x40, index, sub, [0; 4]))?;
+        if r[0] & 0xE0 != 0x40 {
+            return Err(SdoFail::Protocol(format!(
+                "answer {:#04x} to an upload",
+                r[0]
+            )));
+        }
+        if r[0] & 0x02 != 0 {
+            let n = if r[0] & 0x01 != 0 {
+                usize::from(r[0] >> 2 & 3)
+            } else {
+                0
+            };
+            return Ok(r[4..8 - n].to_vec());
+        }
+        let size = u32::from_le_bytes([r[4], r[5], r[6], r[7]]) as usize;
+        let mut got = Vec::with_capacity(size);
+        for k in 0.. {
+            let t = (k as u8 & 1) << 4;
+            let r = self.exchange([0x60 | t, 0, 0, 0, 0, 0, 0, 0])?;
+            if r[0] & 0xF0 != t {
+                return Err(SdoFail::Protocol(format!("segment {k}: toggle bit")));
+            }
+            let n = usize::from(r[0] >> 1 & 7);
+            got.extend_from_slice(&r[1..8 - n]);
+            if r[0] & 1 == 1 {
+                break;
+            }
+        }
+        if got.len() != size {
+            return Err(SdoFail::Protocol(format!("{} bytes of {size}", got.len())));
+        }
+        Ok(got)
+    }
+
+    /// Writes an object: expedited up to 4 bytes, else segmented.
+    pub fn download(&self, index: u16, sub: u8, data: &[u8]) -> Result<(), SdoFail> {
+        if (1..=4).contains(&data.len()) {
+            let mut d = [0; 4];
+            d[..data.len()].copy_from_slice(data);
+            let n = (4 - data.len()) as u8;
+            self.exchange(req(0x23 | n << 2, index, sub, d))?;
+            return Ok(());
+        }
+        self.exchange(req(0x21, index, sub, (data.len() as u32).to_le_bytes()))?;
+        for (k, chunk) in data.chunks(7).enumerate() {
+            let t = (k as u8 & 1) << 4;
+            let last = u8::from((k + 1) * 7 >= data.len());
+            let mut f = [
+                t | ((7 - chunk.len()) as u8) << 1 | last,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+            ];
+            f[1..1 + chunk.len()].copy_from_slice(chunk);
+            let r = self.exchange(f)?;
+            if r[0] != 0x20 | t {
+                return Err(SdoFail::Protocol(format!(
+                    "segment {k}: answer {:#04x}",
+                    r[0]
+                )));
+            }
+        }
+        Ok(())
+    }
+}
