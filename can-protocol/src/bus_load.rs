@@ -329,9 +329,10 @@ impl Share {
     }
 }
 
-/// Every message's worst-case share at a control rate, sporadic ones at their maximum rate.
+/// Every message's worst-case share at a control rate, sporadic ones at their maximum rate,
+/// then the controller node's SDO server at its paced rate.
 pub fn schedule(control_hz: f32) -> impl Iterator<Item = Share> {
-    MESSAGES.iter().map(move |spec| {
+    let messages = MESSAGES.iter().map(move |spec| {
         let (rate, per_cycle) = match spec.rate {
             Rate::EveryCycle => (control_hz, true),
             Rate::Periodic(hz) | Rate::Sporadic(hz) => (hz, false),
@@ -344,7 +345,8 @@ pub fn schedule(control_hz: f32) -> impl Iterator<Item = Share> {
             frames_per_s: rate * f32::from(spec.instances()),
             per_cycle,
         }
-    })
+    });
+    messages.chain([crate::canopen::layout::node_sdo_share()])
 }
 
 /// Worst-case bus load of the schedule, as a fraction of the bit rate.
@@ -373,18 +375,29 @@ pub fn write_report(w: &mut impl fmt::Write) -> fmt::Result {
         "| IDs | message | sender | rate | bytes | worst-case bits/frame | frames/s at 1 kHz | kbit/s |"
     )?;
     writeln!(w, "| --- | --- | --- | --- | ---: | ---: | ---: | ---: |")?;
-    for (s, spec) in schedule(CONTROL_HZ).zip(MESSAGES) {
-        let sender = match spec.sender {
-            Sender::Node(node) => node.name(),
-            Sender::EachDrive => "each drive",
-            Sender::Any => "any node",
+    for (k, s) in schedule(CONTROL_HZ).enumerate() {
+        let (sender, rate) = match MESSAGES.get(k) {
+            Some(spec) => (
+                match spec.sender {
+                    Sender::Node(node) => node.name(),
+                    Sender::EachDrive => "each drive",
+                    Sender::Any => "any node",
+                },
+                RateText(spec.rate),
+            ),
+            // the controller node's SDO server: requests and answers, each at its rate
+            None => (
+                "host, controller",
+                RateText(Rate::Sporadic(
+                    crate::canopen::layout::NODE_SDO_ANSWERS_PER_S,
+                )),
+            ),
         };
         writeln!(
             w,
-            "| {} | {} | {sender} | {} | {} | {} | {:.0} | {:.1} |",
+            "| {} | {} | {sender} | {rate} | {} | {} | {:.0} | {:.1} |",
             IdRange(s.ids),
             s.name,
-            RateText(spec.rate),
             s.len,
             s.bits,
             s.frames_per_s,

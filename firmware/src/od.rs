@@ -397,7 +397,7 @@ pub struct SdoChannel {
 
 /// The SDO server's answers per second at most (one period apart at least): 30 request and
 /// answer pairs of 135 bits are 8.1 kbit/s, 0.81 % of the 1 Mbit/s bus.
-pub const ANSWERS_PER_S: f32 = 30.0;
+pub const ANSWERS_PER_S: f32 = can_protocol::canopen::layout::NODE_SDO_ANSWERS_PER_S;
 /// A transfer with no frame for this long is aborted, s (python canopen's client waits 0.3 s
 /// for each answer, and tries once more).
 pub const TRANSFER_TIMEOUT_S: f32 = 1.0;

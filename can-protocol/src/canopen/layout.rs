@@ -106,6 +106,24 @@ impl NodeId {
     pub const MASTER: NodeId = NodeId(5);
 }
 
+/// The controller node's own SDO server (requests 0x600 + its node ID, answers 0x580 + it, on
+/// FDCAN1): it answers at most this many requests a second, one a period at most, whatever
+/// the client sends. Its share of each bus-load table is one request and one answer at this
+/// rate: 30 pairs of 8-byte frames.
+pub const NODE_SDO_ANSWERS_PER_S: f32 = 30.0;
+
+/// The controller node's SDO server's share of FDCAN1 ([`NODE_SDO_ANSWERS_PER_S`]).
+pub fn node_sdo_share() -> Share {
+    let master = u16::from(NodeId::MASTER.get());
+    share(
+        "SDO of the controller node's server, <= 30 request/answer pairs/s",
+        (0x580 + master, 0x600 + master),
+        8,
+        2.0 * NODE_SDO_ANSWERS_PER_S,
+        false,
+    )
+}
+
 /// The controller's heartbeat period, ms (its producer time, 0x1017 on the board).
 pub const MASTER_HEARTBEAT_MS: u16 = 20;
 /// The drives' heartbeat consumer time for the controller, ms (0x1016 sub 1): three missed
@@ -208,11 +226,18 @@ pub fn schedule(bus: Bus, control_hz: f32) -> impl Iterator<Item = Share> {
         ],
         Bus::Fdcan2 => &[],
     };
-    common.into_iter().chain(
-        native
-            .iter()
-            .map(|&(name, id, len, hz)| share(name, (id, id), len, hz, false)),
-    )
+    let node_sdo = match bus {
+        Bus::Fdcan1 => Some(node_sdo_share()),
+        Bus::Fdcan2 => None,
+    };
+    common
+        .into_iter()
+        .chain(
+            native
+                .iter()
+                .map(|&(name, id, len, hz)| share(name, (id, id), len, hz, false)),
+        )
+        .chain(node_sdo)
 }
 
 /// Worst-case load of `bus` at `control_hz` on `bitrate`, as a fraction.
