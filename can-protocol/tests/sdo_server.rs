@@ -33,7 +33,7 @@ impl Dictionary for Od {
     fn may_write(&mut self, index: u16, sub: u8, size: Option<usize>) -> Result<(), SdoAbort> {
         match (index, sub, size) {
             (0x2000, 2, _) => Err(SdoAbort::ReadOnly),
-            (0x2000 | 0x1010, 1, Some(4) | None) | (0x2100, 0, _) => Ok(()),
+            (0x2000 | 0x1010, 1, Some(4) | None) | (0x2100, 0 | 1, _) => Ok(()),
             (0x2000 | 0x1010, 1, Some(_)) => Err(SdoAbort::LengthMismatch),
             _ => Err(SdoAbort::NoObject),
         }
@@ -53,6 +53,10 @@ impl Dictionary for Od {
                 }
             }
             0x1010 => Ok(Written::Later),
+            0x2100 if _sub == 1 => {
+                self.domain = data.to_vec();
+                Ok(Written::Later)
+            }
             _ => {
                 self.domain = data.to_vec();
                 Ok(Written::Now)
@@ -280,6 +284,40 @@ fn a_write_the_node_answers_later_holds_the_channel_until_it_does() {
     s.on_request(&save, &mut od);
     let r = s.finish(Err(SdoAbort::CannotStore)).unwrap();
     assert_eq!(abort_code(r), Some(0x0800_0020));
+    // a segmented download the node finishes later is confirmed as its last segment is
+    // (0x20 | toggle), not as the initiate was (0x60): python canopen checks
+    for len in [9usize, 14, 20] {
+        let data = vec![3u8; len];
+        s.on_request(&req(0x21, 0x2100, 1, (len as u32).to_le_bytes()), &mut od);
+        let segments = len.div_ceil(7);
+        for k in 0..segments {
+            let t = (k as u8 & 1) << 4;
+            let chunk = &data[k * 7..(k * 7 + 7).min(len)];
+            let last = u8::from(k + 1 == segments);
+            let mut f = [
+                t | ((7 - chunk.len()) as u8) << 1 | last,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+            ];
+            f[1..1 + chunk.len()].copy_from_slice(chunk);
+            let r = s.on_request(&f, &mut od);
+            if last == 0 {
+                assert_eq!(r.map(|r| r[0]), Some(0x20 | t));
+            } else {
+                assert_eq!(r, None);
+                assert_eq!(
+                    s.finish(Ok(())).map(|r| r[0]),
+                    Some(0x20 | t),
+                    "{len} bytes"
+                );
+            }
+        }
+    }
 }
 
 #[test]

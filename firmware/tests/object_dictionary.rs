@@ -136,6 +136,7 @@ impl Bench {
         let size = (data.len() as u32).to_le_bytes();
         let r = self.send(&req(0x21, index, sub, size)).unwrap();
         abort_code(r).map_or(Ok(()), Err)?;
+        assert_eq!(r[0], 0x60, "the initiate's confirmation");
         for (k, chunk) in data.chunks(7).enumerate() {
             let t = (k as u8 & 1) << 4;
             let last = u8::from((k + 1) * 7 >= data.len());
@@ -152,6 +153,7 @@ impl Bench {
             f[1..1 + chunk.len()].copy_from_slice(chunk);
             let r = self.send(&f).expect("an answer to each segment");
             abort_code(r).map_or(Ok(()), Err)?;
+            assert_eq!(r[0], 0x20 | t, "segment {k}: its confirmation");
         }
         Ok(())
     }

@@ -62,10 +62,12 @@ enum Transfer {
         toggle: bool,
         sent: usize,
     },
-    /// A write the node finishes later.
+    /// A write the node finishes later, and the confirmation to send then: the initiate's
+    /// (an expedited write) or the last segment's (a segmented one).
     Deferred {
         index: u16,
         sub: u8,
+        ack: Response,
     },
     /// A read the node finishes later.
     DeferredRead {
@@ -163,12 +165,12 @@ impl<const N: usize> SdoServer<N> {
 
     /// The node's answer to a write it took as [`Written::Later`].
     pub fn finish(&mut self, result: Result<(), SdoAbort>) -> Option<Response> {
-        let Transfer::Deferred { index, sub } = self.transfer else {
+        let Transfer::Deferred { index, sub, ack } = self.transfer else {
             return None;
         };
         self.transfer = Transfer::Idle;
         Some(match result {
-            Ok(()) => bytes(3 << 5, index, sub, [0; 4]),
+            Ok(()) => ack,
             Err(code) => abort(index, sub, code),
         })
     }
@@ -210,7 +212,7 @@ impl<const N: usize> SdoServer<N> {
                 self.transfer = Transfer::Idle;
                 None
             }
-            (_, Transfer::Deferred { index, sub } | Transfer::DeferredRead { index, sub }) => {
+            (_, Transfer::Deferred { index, sub, .. } | Transfer::DeferredRead { index, sub }) => {
                 // one request at a time: the node has not answered the last one
                 Some(abort(index, sub, SdoAbort::UnknownCommand))
             }
@@ -237,7 +239,7 @@ impl<const N: usize> SdoServer<N> {
         let r = match self.transfer {
             Transfer::Download { index, sub, .. }
             | Transfer::Upload { index, sub, .. }
-            | Transfer::Deferred { index, sub }
+            | Transfer::Deferred { index, sub, .. }
             | Transfer::DeferredRead { index, sub } => Some(abort(index, sub, code)),
             Transfer::Idle => None,
         };
@@ -269,7 +271,8 @@ impl<const N: usize> SdoServer<N> {
                 Ok(Written::Now) => Some(bytes(3 << 5, index, sub, [0; 4])),
                 Ok(Written::Later) => {
                     // no response yet: the node's, when it has done it
-                    self.transfer = Transfer::Deferred { index, sub };
+                    let ack = bytes(3 << 5, index, sub, [0; 4]);
+                    self.transfer = Transfer::Deferred { index, sub, ack };
                     None
                 }
                 Err(code) => Some(abort(index, sub, code)),
@@ -341,7 +344,7 @@ impl<const N: usize> SdoServer<N> {
                 Some(ack)
             }
             Ok(Written::Later) => {
-                self.transfer = Transfer::Deferred { index, sub };
+                self.transfer = Transfer::Deferred { index, sub, ack };
                 None
             }
             Err(code) => self.end(code),
