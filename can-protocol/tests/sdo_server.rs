@@ -1,9 +1,15 @@
 //! The SDO server against a small dictionary, frame by frame as CiA 301 lays them out: both
 //! directions, expedited and segmented; every broken transfer ends in its abort code with the
 //! object unchanged and the server ready for the next one.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::panic
+)]
 
 use can_protocol::canopen::sdo::SdoAbort;
+use can_protocol::canopen::sdo_segments as seg;
 use can_protocol::canopen::sdo_server::{Dictionary, Read, SdoServer, Written};
 use proptest::prelude::*;
 
@@ -82,44 +88,28 @@ fn download(s: &mut Server, od: &mut Od, data: &[u8]) -> Result<(), u32> {
     let r = s.on_request(&req(0x21, 0x2100, 0, size), od).unwrap();
     abort_code(r).map_or(Ok(()), Err)?;
     assert_eq!(r[0], 0x60);
-    for (k, chunk) in data.chunks(7).enumerate() {
-        let t = (k as u8 & 1) << 4;
-        let last = u8::from((k + 1) * 7 >= data.len());
-        let mut f = [
-            t | ((7 - chunk.len()) as u8) << 1 | last,
-            0,
-            0,
-            0,
-            0,
-            0,
-            0,
-            0,
-        ];
-        f[1..1 + chunk.len()].copy_from_slice(chunk);
+    for (k, f) in seg::download_segments(data).enumerate() {
         let r = s.on_request(&f, od).unwrap();
         abort_code(r).map_or(Ok(()), Err)?;
-        assert_eq!(r[0], 0x20 | t, "segment {k}");
+        assert_eq!(r[0], seg::segment_confirmed(k), "segment {k}");
     }
     Ok(())
 }
 
 /// A whole upload of 0x2100: its bytes.
 fn upload(s: &mut Server, od: &mut Od) -> Vec<u8> {
-    let r = s.on_request(&req(0x40, 0x2100, 0, [0; 4]), od).unwrap();
-    if r[0] & 0x02 != 0 {
-        let n = usize::from(r[0] >> 2 & 3);
-        return r[4..8 - n].to_vec();
-    }
-    assert_eq!(r[0], 0x41);
-    let size = u32::from_le_bytes([r[4], r[5], r[6], r[7]]) as usize;
+    let r = s.on_request(&seg::initiate_upload(0x2100, 0), od).unwrap();
+    let size = match seg::upload_answer(&r).unwrap() {
+        seg::Upload::Value(v) => return v.to_vec(),
+        seg::Upload::Segmented(size) => size,
+    };
     let mut got = vec![];
     for k in 0.. {
-        let t = (k as u8 & 1) << 4;
-        let r = s.on_request(&[0x60 | t, 0, 0, 0, 0, 0, 0, 0], od).unwrap();
-        assert_eq!(r[0] & 0xF0, t, "segment {k}: {r:x?}");
-        let n = usize::from(r[0] >> 1 & 7);
-        got.extend_from_slice(&r[1..8 - n]);
-        if r[0] & 1 == 1 {
+        let r = s.on_request(&seg::upload_segment(k), od).unwrap();
+        let (data, last) =
+            seg::upload_segment_data(&r, k).unwrap_or_else(|| panic!("segment {k}: {r:x?}"));
+        got.extend_from_slice(data);
+        if last {
             break;
         }
     }

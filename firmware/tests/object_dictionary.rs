@@ -13,6 +13,7 @@
 
 mod common;
 
+use can_protocol::canopen::sdo_segments as seg;
 use can_protocol::{CanFrame, ControllerState as State};
 use common::*;
 use embedded_can::{Frame, Id, StandardId};
@@ -137,44 +138,33 @@ impl Bench {
         let r = self.send(&req(0x21, index, sub, size)).unwrap();
         abort_code(r).map_or(Ok(()), Err)?;
         assert_eq!(r[0], 0x60, "the initiate's confirmation");
-        for (k, chunk) in data.chunks(7).enumerate() {
-            let t = (k as u8 & 1) << 4;
-            let last = u8::from((k + 1) * 7 >= data.len());
-            let mut f = [
-                t | ((7 - chunk.len()) as u8) << 1 | last,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-            ];
-            f[1..1 + chunk.len()].copy_from_slice(chunk);
+        for (k, f) in seg::download_segments(data).enumerate() {
             let r = self.send(&f).expect("an answer to each segment");
             abort_code(r).map_or(Ok(()), Err)?;
-            assert_eq!(r[0], 0x20 | t, "segment {k}: its confirmation");
+            assert_eq!(
+                r[0],
+                seg::segment_confirmed(k),
+                "segment {k}: its confirmation"
+            );
         }
         Ok(())
     }
 
     /// A whole upload: the bytes, or the abort code.
     fn upload(&mut self, index: u16, sub: u8) -> Result<Vec<u8>, u32> {
-        let r = self.send(&req(0x40, index, sub, [0; 4])).unwrap();
+        let r = self.send(&seg::initiate_upload(index, sub)).unwrap();
         abort_code(r).map_or(Ok(()), Err)?;
-        if r[0] & 0x02 != 0 {
-            let n = usize::from(r[0] >> 2 & 3);
-            return Ok(r[4..8 - n].to_vec());
-        }
-        let size = u32::from_le_bytes([r[4], r[5], r[6], r[7]]) as usize;
+        let size = match seg::upload_answer(&r).expect("an upload's answer") {
+            seg::Upload::Value(v) => return Ok(v.to_vec()),
+            seg::Upload::Segmented(size) => size,
+        };
         let mut got = vec![];
         for k in 0.. {
-            let t = (k as u8 & 1) << 4;
-            let r = self.send(&[0x60 | t, 0, 0, 0, 0, 0, 0, 0]).unwrap();
+            let r = self.send(&seg::upload_segment(k)).unwrap();
             abort_code(r).map_or(Ok(()), Err)?;
-            let n = usize::from(r[0] >> 1 & 7);
-            got.extend_from_slice(&r[1..8 - n]);
-            if r[0] & 1 == 1 {
+            let (data, last) = seg::upload_segment_data(&r, k).expect("segment k's answer");
+            got.extend_from_slice(data);
+            if last {
                 break;
             }
         }

@@ -8,6 +8,7 @@
 //! - [`sdo`]: expedited SDO requests and responses, abort codes, and a client that checks
 //!   each answer against its request;
 //! - [`sdo_server`]: an SDO server, expedited and segmented, over a node's own dictionary;
+//!   [`sdo_segments`]: a client's frames of the same transfers;
 //! - [`pdo`]: mapping entries, the PDO maps of our drives, packing and unpacking;
 //! - [`cia402`]: controlword commands, the statusword's state, the state machine both ways;
 //! - [`objects`]: the object dictionary indexes used here;
@@ -24,6 +25,7 @@ pub mod nmt;
 pub mod objects;
 pub mod pdo;
 pub mod sdo;
+pub mod sdo_segments;
 pub mod sdo_server;
 
 use core::fmt;

@@ -3,6 +3,7 @@
 //! time, each answer awaited up to a time-out.
 
 use can_protocol::canopen::sdo::SdoAbort;
+use can_protocol::canopen::sdo_segments as seg;
 use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Frame as _, Socket, StandardId};
 use std::io::ErrorKind;
 use std::time::{Duration, Instant};
@@ -101,32 +102,24 @@ impl SdoClient {
 
     /// The value of an object.
     pub fn upload(&self, index: u16, sub: u8) -> Result<Vec<u8>, SdoFail> {
-        let r = self.exchange(req(0x40, index, sub, [0; 4]))?;
-        if r[0] & 0xE0 != 0x40 {
-            return Err(SdoFail::Protocol(format!(
-                "answer {:#04x} to an upload",
-                r[0]
-            )));
-        }
-        if r[0] & 0x02 != 0 {
-            let n = if r[0] & 0x01 != 0 {
-                usize::from(r[0] >> 2 & 3)
-            } else {
-                0
-            };
-            return Ok(r[4..8 - n].to_vec());
-        }
-        let size = u32::from_le_bytes([r[4], r[5], r[6], r[7]]) as usize;
+        let r = self.exchange(seg::initiate_upload(index, sub))?;
+        let size = match seg::upload_answer(&r) {
+            Some(seg::Upload::Value(v)) => return Ok(v.to_vec()),
+            Some(seg::Upload::Segmented(size)) => size,
+            None => {
+                return Err(SdoFail::Protocol(format!(
+                    "answer {:#04x} to an upload",
+                    r[0]
+                )))
+            }
+        };
         let mut got = Vec::with_capacity(size);
         for k in 0.. {
-            let t = (k as u8 & 1) << 4;
-            let r = self.exchange([0x60 | t, 0, 0, 0, 0, 0, 0, 0])?;
-            if r[0] & 0xF0 != t {
-                return Err(SdoFail::Protocol(format!("segment {k}: toggle bit")));
-            }
-            let n = usize::from(r[0] >> 1 & 7);
-            got.extend_from_slice(&r[1..8 - n]);
-            if r[0] & 1 == 1 {
+            let r = self.exchange(seg::upload_segment(k))?;
+            let (data, last) = seg::upload_segment_data(&r, k)
+                .ok_or_else(|| SdoFail::Protocol(format!("segment {k}: answer {:#04x}", r[0])))?;
+            got.extend_from_slice(data);
+            if last {
                 break;
             }
         }
@@ -138,30 +131,13 @@ impl SdoClient {
 
     /// Writes an object: expedited up to 4 bytes, else segmented.
     pub fn download(&self, index: u16, sub: u8, data: &[u8]) -> Result<(), SdoFail> {
+        self.exchange(seg::initiate_download(index, sub, data))?;
         if (1..=4).contains(&data.len()) {
-            let mut d = [0; 4];
-            d[..data.len()].copy_from_slice(data);
-            let n = (4 - data.len()) as u8;
-            self.exchange(req(0x23 | n << 2, index, sub, d))?;
             return Ok(());
         }
-        self.exchange(req(0x21, index, sub, (data.len() as u32).to_le_bytes()))?;
-        for (k, chunk) in data.chunks(7).enumerate() {
-            let t = (k as u8 & 1) << 4;
-            let last = u8::from((k + 1) * 7 >= data.len());
-            let mut f = [
-                t | ((7 - chunk.len()) as u8) << 1 | last,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-            ];
-            f[1..1 + chunk.len()].copy_from_slice(chunk);
+        for (k, f) in seg::download_segments(data).enumerate() {
             let r = self.exchange(f)?;
-            if r[0] != 0x20 | t {
+            if r[0] != seg::segment_confirmed(k) {
                 return Err(SdoFail::Protocol(format!(
                     "segment {k}: answer {:#04x}",
                     r[0]
