@@ -10,24 +10,31 @@ import sys
 import canopen
 
 
-def main(path):
+def variables(path, od, problems):
+    """Every variable section of the EDS at `path` (an object, or a record's sub-index), with
+    its keys as the file has them and canopen's object for it; a section canopen lacks is a
+    problem."""
     raw = configparser.ConfigParser(interpolation=None)
     raw.optionxform = str
     raw.read(path)
+    for section in raw.sections():
+        m = re.fullmatch(r"([0-9A-F]{4})(?:sub([0-9A-F]+))?", section)
+        if not m or raw[section].get("ObjectType") != "0x7":
+            continue
+        index, sub = int(m[1], 16), int(m[2], 16) if m[2] else None
+        try:
+            obj = od[index] if sub is None else od[index][sub]
+        except KeyError:
+            problems.append(f"{section}: not in canopen's dictionary")
+            continue
+        yield section, raw[section], obj
+
+
+def main(path):
     problems, checked = [], 0
     for node in (1, 2, 3, 4):
         od = canopen.import_od(path, node_id=node)
-        for section in raw.sections():
-            m = re.fullmatch(r"([0-9A-F]{4})(?:sub([0-9A-F]+))?", section)
-            if not m or raw[section].get("ObjectType") != "0x7":
-                continue
-            index, sub = int(m[1], 16), int(m[2], 16) if m[2] else None
-            s = raw[section]
-            try:
-                obj = od[index] if sub is None else od[index][sub]
-            except KeyError:
-                problems.append(f"{section}: not in canopen's dictionary")
-                continue
+        for section, s, obj in variables(path, od, problems):
             # "0x181", or "$NODEID+0x180" with the node ID put in
             terms = s["DefaultValue"].replace("$NODEID", str(node)).split("+")
             want = sum(int(t, 0) for t in terms)

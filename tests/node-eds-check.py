@@ -6,12 +6,19 @@ whole set's DOMAIN must be there too. canopen 2.4.1 parses LowLimit and HighLimi
 only (eds.py, build_variable): a REAL32 parameter's limits, written as decimals as CiA 306 has
 them, come out as None, and are checked here as the file gives them. Usage: node-eds-check.py EDS. Prints one line; exits 1 on
 a difference."""
-import configparser
+import importlib.util
 import math
-import re
+import os
 import sys
 
 import canopen
+
+# the section walk of the drive's EDS check (a file name with a dash: loaded by path)
+_spec = importlib.util.spec_from_file_location(
+    "eds_check", os.path.join(os.path.dirname(__file__), "eds-check.py"))
+_eds_check = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_eds_check)
+variables = _eds_check.variables
 
 REAL32, DOMAIN = 0x0008, 0x000F
 
@@ -27,23 +34,10 @@ def same(a, b):
 
 
 def main(path):
-    raw = configparser.ConfigParser(interpolation=None)
-    raw.optionxform = str
-    raw.read(path)
     od = canopen.import_od(path, node_id=5)
     problems, params, checked = [], 0, 0
     real_limits = [0]
-    for section in raw.sections():
-        m = re.fullmatch(r"([0-9A-F]{4})(?:sub([0-9A-F]+))?", section)
-        if not m or raw[section].get("ObjectType") != "0x7":
-            continue
-        index, sub = int(m[1], 16), int(m[2], 16) if m[2] else None
-        s = raw[section]
-        try:
-            obj = od[index] if sub is None else od[index][sub]
-        except KeyError:
-            problems.append(f"{section}: not in canopen's dictionary")
-            continue
+    for section, s, obj in variables(path, od, problems):
         data_type = int(s["DataType"], 16)
         want = [("data type", obj.data_type, data_type), ("access", obj.access_type, s["AccessType"])]
         if data_type not in (DOMAIN, 0x0009):
