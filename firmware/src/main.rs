@@ -254,6 +254,7 @@ mod mcu {
     ) {
         let mut app = App::new(config());
         app.set_reset_cause(cause);
+        app.set_hardware("NUCLEO-G474RE");
         let mut out = Outbox::default();
         let mut ticker = Ticker::every(PERIOD);
         let mut state = app.state();
@@ -271,6 +272,16 @@ mod mcu {
             app.transmit(&out, Bus::Fdcan1, &mut tx.fdcan1);
             #[cfg(feature = "cia402")]
             app.transmit(&out, Bus::Fdcan2, &mut tx.fdcan2);
+            // The node's job, after the period's frames are out: a set to decode or encode
+            // (some 7,000 instructions, once per transfer of 0x2100) is done here; the
+            // board has no store yet (its dual-bank flash layout is to come), so a save or a
+            // restore fails and the client gets 0x06060000.
+            if let Some(job) = app.take_job() {
+                let done = job
+                    .compute(app.running_params())
+                    .unwrap_or(firmware::od::Done::Stored(Err(firmware::od::StoreFault)));
+                app.job_done(done);
+            }
             if Instant::now() > deadline {
                 app.record_overruns(1);
             }

@@ -1,5 +1,6 @@
 """Checks, on the host, what tests/vcan-hil/guest.sh left in the VM's /out: one line per
 check and a closing `vcan HIL: N passed, N failed`. Usage: check.py OUT_DIR DBC"""
+import csv
 import json
 import os
 import sys
@@ -92,11 +93,17 @@ def main(out, dbc_path):
     refused = link.get("tx_refused", {})
     torque = refused.get("torque_command", 0)
     ticks, overruns, sent = fw.get("ticks", 0), fw.get("overruns", 0), fw.get("sent", 0)
+    # one torque command a period at 1 kHz is refused while the qdisc is there: between the
+    # window's least and most (measured in the guest around the two tc runs), the periods the
+    # loop missed in it (its overruns) taken off the least
+    window = load(out, "tx-refused", "window.json", {}) or {}
+    least, most = window.get("least_s", 0.0), window.get("most_s", 0.0)
     check("a transmit queue refusing every frame for 1 s: counted, no stall, no exit",
-          load(out, "tx-refused", "fw.rc") == "0" and ticks == 4000 and 800 <= torque <= 1100
+          load(out, "tx-refused", "fw.rc") == "0" and ticks == 4000
+          and least >= 0.9 and 1000 * least - overruns - 20 <= torque <= 1000 * most + 20
           and refused.get("controller_status", 0) >= 8 and sent >= 2500 and overruns <= ticks // 50,
-          f"{ticks} periods, {overruns} deadline overruns, refused {refused}, {sent} sent, "
-          f"tc {load(out, 'tx-refused', 'tc.log', '')!r}")
+          f"{ticks} periods, {overruns} deadline overruns, refused {refused} in a window of "
+          f"{least:.2f} to {most:.2f} s, {sent} sent, tc {load(out, 'tx-refused', 'tc.log', '')!r}")
 
     msgs = frames(out, "nominal")
     bad, decoded = [], 0
@@ -202,6 +209,43 @@ def main(out, dbc_path):
           and load(out, "canopen-drives", "fw.rc") == "0" and "DriveConfig" not in str(fw.get("cause")),
           f"Operational {drives.get('operational')}, firmware {fw.get('state')} {fw.get('cause')}, "
           f"{problems[:2]}, error {str(drives.get('error'))[-300:]}")
+
+    # Commissioning over SDO with python canopen as the client. The prediction, before the
+    # runs: tuning.velocity.tau_max (the controller's torque limit, N m) halved from 150 to 75
+    # caps every torque command in log.csv at 75 N m, where the default's run on the circle
+    # goes past 75 on the right wheels (86.7 N m in-process, its start off the path).
+    def tau_peak(run):
+        path = os.path.join(out, "commission", run, "log.csv")
+        if not os.path.exists(path):
+            return None
+        with open(path) as f:
+            rows = list(csv.DictReader(f))
+        values = [abs(float(r[c])) for r in rows for c in ("tau_fl", "tau_rl", "tau_fr", "tau_rr")
+                  if r.get(c) not in (None, "", "nan")]
+        return max(values) if values else None
+
+    tracking = load(out, "commission", "tracking.json", {}) or {}
+    setting = load(out, "commission", "set.json", {}) or {}
+    reading = load(out, "commission", "read.json", {}) or {}
+    before, after = tau_peak("before"), tau_peak("after")
+    fw2 = load(out, "commission", "fw2.json", {}) or {}
+    runs_ok = all(load(out, "commission", f) == "0" for f in ("before.rc", "after.rc", "fw1.rc", "fw2.rc"))
+    check("python canopen commissions the node over SDO: identity, refusals while tracking "
+          "(0x06090032 out of range, 0x06010002 read-only, 0x08000022 while moving), the whole set "
+          "as a segmented DOMAIN, saved, kept over a restart",
+          runs_ok and not any("error" in p for p in (tracking, setting, reading))
+          and tracking.get("product_code") == 0x53534D52 and tracking.get("name") == "4WD SSMR controller"
+          and tracking.get("state") == 4 and tracking.get("out_of_range") == 0x06090032
+          and tracking.get("read_only") == 0x06010002 and tracking.get("while_tracking") == 0x08000022
+          and tracking.get("mass_after") == 150.0
+          and setting.get("old") == 150.0 and setting.get("readback") == 75.0
+          and setting.get("store_writes") == 1 and reading.get("value") == 75.0
+          and reading.get("source") == 1 and (fw2.get("params") or {}).get("source") == "Stored",
+          f"tracking {tracking}, set {setting}, after the restart {reading}, firmware 2 {fw2.get('params')}")
+    check("the saved torque limit shows in log.csv as predicted: a torque past 75 N m before, "
+          "none after",
+          before is not None and after is not None and before > 75.0 and after <= 75.0 + 1e-3,
+          f"max |tau| {before} N m before, {after} N m after")
 
     passed = sum(results)
     print(f"vcan HIL: {passed} passed, {len(results) - passed} failed")

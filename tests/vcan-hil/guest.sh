@@ -109,11 +109,52 @@ fw=
     fw=$!
 }
 sleep 1.5
+# the window's bounds, from the guest's uptime (10 ms steps): the qdisc refuses from some time
+# in the first tc's run to some time in the second's, and each takes a while in this guest
+up() { cut -d' ' -f1 /proc/uptime; }
+a0=$(up)
 /usr/sbin/tc qdisc add dev vcan0 root pfifo limit 0 > /out/tx-refused/tc.log 2>&1
+a1=$(up)
 sleep 1
+d0=$(up)
 /usr/sbin/tc qdisc del dev vcan0 root >> /out/tx-refused/tc.log 2>&1
+d1=$(up)
+echo "{\"least_s\": $(echo "$d0 $a1" | awk '{ print $1 - $2 }'), \"most_s\": $(echo "$d1 $a0" | awk '{ print $1 - $2 + 0.01 }')}" > /out/tx-refused/window.json
 [ -n "$fw" ] && { wait $fw; echo $? > /out/tx-refused/fw.rc; }
 echo "vcan HIL: tx-refused: firmware exit $(cat /out/tx-refused/fw.rc) ($(( $(date +%s) - began )) s), $(head -c 300 /out/tx-refused/fw.json 2>/dev/null) $(cat /out/tx-refused/tc.log)"
+
+# Commissioning: python canopen as the client of the controller node's SDO server, from the
+# node's EDS. Run 1 (the circle, 10 s): while tracking, the identity, the name and three
+# refusals; once the node has stopped, the whole set read, tuning.velocity.tau_max halved in
+# it, written back as one segmented DOMAIN and saved (0x1010). firmware-host restarts on the
+# same store; the value reads back, and run 2 tracks with it.
+mkdir -p /out/commission
+echo "vcan HIL: running commission"
+began=$(date +%s)
+py() { PYTHONHOME=/usr PYTHONPATH=/pylib python3 /scen/commission.py "$1" /scen/controller.eds "/out/commission/$1.json"; }
+candump -L vcan0 > /out/commission/candump.log &
+dump=$!
+firmware-host --can vcan0 --clock lockstep --store /tmp/node.store --summary /out/commission/fw1.json > /out/commission/fw1.log 2>&1 &
+fw=$!
+PYTHONHOME=/usr PYTHONPATH=/pylib python3 /scen/commission.py tracking /scen/controller.eds \
+    /out/commission/tracking.json /tmp/commission-ready > /out/commission/tracking.log 2>&1 &
+client=$!
+for i in $(seq 600); do [ -f /tmp/commission-ready ] && break; sleep 0.1; done
+hil-sim run --can vcan0 --clock lockstep --scenario /scen/nominal.toml --no-plots --out /out/commission/before > /out/commission/before.log 2>&1
+echo $? > /out/commission/before.rc
+wait $client
+py set > /out/commission/set.log 2>&1
+kill -INT $fw; wait $fw; echo $? > /out/commission/fw1.rc
+firmware-host --can vcan0 --clock lockstep --store /tmp/node.store --summary /out/commission/fw2.json > /out/commission/fw2.log 2>&1 &
+fw=$!
+py read > /out/commission/read.log 2>&1
+hil-sim run --can vcan0 --clock lockstep --scenario /scen/nominal.toml --no-plots --out /out/commission/after > /out/commission/after.log 2>&1
+echo $? > /out/commission/after.rc
+kill -INT $fw; wait $fw; echo $? > /out/commission/fw2.rc
+sleep 0.2
+kill -INT $dump
+wait $dump
+echo "vcan HIL: commission: runs exit $(cat /out/commission/before.rc) $(cat /out/commission/after.rc), firmware $(cat /out/commission/fw1.rc) $(cat /out/commission/fw2.rc) ($(( $(date +%s) - began )) s), set $(head -c 300 /out/commission/set.json 2>/dev/null)"
 
 # The Python canopen package as the master of our emulated CiA 402 drive (node 1): it loads the
 # drive's EDS, reads by SDO, maps a TPDO, starts the node and counts the TPDOs on its SYNCs.
