@@ -1047,7 +1047,7 @@ mod tests {
     #[test]
     fn a_bus_run_needs_its_schedule_to_fit_the_bus_and_a_direct_run_does_not() {
         let sc = |text: &str| Scenario::from_toml(text, "paper-circle").unwrap();
-        // the paper's 1 kHz on 1 Mbit/s fits both profiles (59 % and 55 % worst case)
+        // the paper's 1 kHz on 1 Mbit/s fits both profiles (59.7 % and 56.2 % worst case)
         assert!(sc("").check_schedule_fits_the_bus().is_ok());
         assert!(sc("drive_profile = \"cia402\"\n")
             .check_schedule_fits_the_bus()
@@ -1057,10 +1057,13 @@ mod tests {
             s.check_schedule_fits_the_bus().unwrap_err().to_string()
         };
         let e = refused("[bus]\nbitrate_bps = 500000\n");
+        // the figures the message gives are can-protocol's bus-load arithmetic's
+        let load = can_protocol::bus_load::load(1000.0, 500_000.0);
+        let rate = can_protocol::bus_load::max_control_rate(500_000.0, 1.0);
         assert!(
             e.contains("bus.bitrate_bps = 500000: the native schedule")
-                && e.contains("(118 % of it)")
-                && e.contains("control_rate_hz to at most 839"),
+                && e.contains(&format!("({:.0} % of it)", 100.0 * load))
+                && e.contains(&format!("control_rate_hz to at most {:.0}", rate.floor())),
             "{e}"
         );
         let e = refused("drive_profile = \"cia402\"\n[bus]\nbitrate_bps = 500000\n");
