@@ -5,8 +5,9 @@
 # statics (.data, .bss, .uninit) and the stack. The stack is the control period's, measured by
 # stack painting under QEMU (tests/timing-budget.sh, which runs first and leaves it in the
 # target directory), plus 2 KiB for what is not measured there: the thread-mode executor's
-# receive tasks and embassy's FDCAN interrupt handlers, each entry with its 104-byte FPU
-# exception frame. The budget is a quarter of the STM32G474RE's 512 KiB flash and a third of
+# receive tasks and store task (its buffers are statics, counted; its call stack through
+# sequential-storage and postcard is not measured) and embassy's FDCAN interrupt handlers,
+# each entry with its 104-byte FPU exception frame. The budget is a quarter of the STM32G474RE's 512 KiB flash and a third of
 # its 96 KiB SRAM (the 32 KiB CCM SRAM is unused): the rest is kept for the parameter store's
 # pages and the path buffers. Uses llvm-size from rustup's llvm-tools.
 set -euo pipefail

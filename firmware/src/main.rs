@@ -12,6 +12,9 @@
 //!   link counts (`App::link`).
 //! - Reception: the FDCAN RX-FIFO interrupt wakes a thread-mode task that moves frames into a
 //!   fixed-capacity queue (no heap); a full queue drops the frame and counts it.
+//! - The node's parameters: at boot the set stored in bank 2 (or the compiled-in one); the
+//!   node's jobs (decoding, encoding, saving a set) run in a thread-mode task below the control
+//!   task, which hands them over and takes their results without waiting.
 //! - A panic logs over defmt/RTT and resets the MCU; the drives' command watchdogs zero their
 //!   torques meanwhile. A stalled loop is reset by the watchdog after 20 ms.
 //!
@@ -31,6 +34,7 @@ mod mcu {
     use can_protocol::{BusState, ResetCause};
     use embassy_stm32::can::enums::BusErrorMode;
     use embassy_stm32::can::{self, CanRx, CanTx, Frame, Properties};
+    use embassy_stm32::flash::{Blocking, Flash};
     use embassy_stm32::interrupt::{self, InterruptExt, Priority};
     #[cfg(feature = "cia402")]
     use embassy_stm32::peripherals::FDCAN2;
@@ -41,8 +45,12 @@ mod mcu {
     use embassy_stm32::{bind_interrupts, Config};
     use embassy_sync::blocking_mutex::raw::CriticalSectionRawMutex;
     use embassy_sync::channel::Channel;
+    use embassy_sync::signal::Signal;
     use embassy_time::{Duration, Instant, Ticker};
     use embedded_can::Frame as _;
+    use firmware::od::{Done, Job, Source, StoreFault};
+    use firmware::params::NodeParams;
+    use firmware::store::SetStore;
     use firmware::{App, AppConfig, Outbox, Sent, TrySend};
     use static_cell::StaticCell;
 
@@ -144,6 +152,48 @@ mod mcu {
     static RX_OVERFLOWS: AtomicU32 = AtomicU32::new(0);
     static CONTROL_EXECUTOR: InterruptExecutor = InterruptExecutor::new();
     static THREAD_EXECUTOR: StaticCell<Executor> = StaticCell::new();
+    /// The node's job for the store task, and its result: one at a time (`App::take_job`).
+    static JOBS: Channel<CriticalSectionRawMutex, Job, 1> = Channel::new();
+    static DONE: Signal<CriticalSectionRawMutex, Done> = Signal::new();
+
+    /// The parameter store's two 2 KiB pages at the start of bank 2 (0x0804_0000). The code
+    /// runs from bank 1 (memory.x, dual-bank mode): a page erase in bank 2 does not stall bank
+    /// 1's instruction fetches (read-while-write), and embassy's whole-flash blocking calls
+    /// take no critical section (its region types do, for each page erase: some 20 ms with
+    /// every interrupt off), so the control task preempts the store task throughout.
+    struct Bank2 {
+        flash: Flash<'static, Blocking>,
+    }
+
+    /// Bank 2, as an offset from the flash's start, and the store's size.
+    const STORE_AT: u32 = 0x4_0000;
+    const STORE_PAGES: u32 = 2;
+    const PAGE: u32 = 2048;
+
+    impl embedded_storage_async::nor_flash::ErrorType for Bank2 {
+        type Error = embassy_stm32::flash::Error;
+    }
+
+    impl embedded_storage_async::nor_flash::ReadNorFlash for Bank2 {
+        const READ_SIZE: usize = 1;
+        async fn read(&mut self, offset: u32, bytes: &mut [u8]) -> Result<(), Self::Error> {
+            self.flash.blocking_read(STORE_AT + offset, bytes)
+        }
+        fn capacity(&self) -> usize {
+            (STORE_PAGES * PAGE) as usize
+        }
+    }
+
+    impl embedded_storage_async::nor_flash::NorFlash for Bank2 {
+        const WRITE_SIZE: usize = 8;
+        const ERASE_SIZE: usize = PAGE as usize;
+        async fn erase(&mut self, from: u32, to: u32) -> Result<(), Self::Error> {
+            self.flash.blocking_erase(STORE_AT + from, STORE_AT + to)
+        }
+        async fn write(&mut self, offset: u32, bytes: &[u8]) -> Result<(), Self::Error> {
+            self.flash.blocking_write(STORE_AT + offset, bytes)
+        }
+    }
 
     /// The control executor runs in this (otherwise unused) interrupt's handler; the vector
     /// table finds it by name, as bind_interrupts! does for the FDCAN handlers.
@@ -204,18 +254,37 @@ mod mcu {
             fdcan2: tx2,
         };
 
+        // The parameter set, before the watchdog runs: the stored one if it is whole, of this
+        // build's table and valid, else the compiled-in defaults.
+        let base = config().params;
+        let mut store = match SetStore::new(
+            Bank2 {
+                flash: Flash::new_blocking(p.FLASH),
+            },
+            0..STORE_PAGES * PAGE,
+        ) {
+            Some(store) => store,
+            None => defmt::panic!("the parameter store's range is not whole pages"),
+        };
+        let (set, source) = embassy_futures::block_on(firmware::store::boot_set(&mut store, &base));
+        defmt::info!("parameters: {}", defmt::Debug2Format(&source));
+
         let mut watchdog = IndependentWatchdog::new(p.IWDG, 20_000);
         watchdog.unleash();
 
         interrupt::UART4.set_priority(Priority::P0);
         let control_spawner = CONTROL_EXECUTOR.start(interrupt::UART4);
-        match control(transmit, watchdog, cause) {
+        match control(transmit, watchdog, cause, set, source) {
             Ok(token) => control_spawner.spawn(token),
             Err(_) => defmt::panic!("control task already running"),
         }
         THREAD_EXECUTOR
             .init(Executor::new())
             .run(|spawner: Spawner| {
+                match store_task(store, base) {
+                    Ok(token) => spawner.spawn(token),
+                    Err(_) => defmt::panic!("store task already running"),
+                }
                 match receive(rx) {
                     Ok(token) => spawner.spawn(token),
                     Err(_) => defmt::panic!("receive task already running"),
@@ -244,6 +313,16 @@ mod mcu {
         }
     }
 
+    /// The node's jobs, in thread mode below the control task: decoding and encoding a set,
+    /// saving and restoring it in bank 2. `base`: the read-only rows of a set decoded.
+    #[embassy_executor::task]
+    async fn store_task(mut store: SetStore<Bank2>, base: NodeParams) {
+        loop {
+            let job = JOBS.receive().await;
+            DONE.signal(firmware::store::serve(job, &base, &mut store).await);
+        }
+    }
+
     /// The fixed-rate control loop: measure (drain the queue), decide (`App::tick`), act
     /// (send its frames).
     #[embassy_executor::task]
@@ -251,8 +330,11 @@ mod mcu {
         mut tx: Transmit,
         mut watchdog: IndependentWatchdog<'static, IWDG>,
         cause: ResetCause,
+        set: NodeParams,
+        source: Source,
     ) {
-        let mut app = App::new(config());
+        let mut app = App::new(AppConfig::from_params(&set));
+        app.set_params_source(source);
         app.set_reset_cause(cause);
         app.set_hardware("NUCLEO-G474RE");
         let mut out = Outbox::default();
@@ -272,15 +354,15 @@ mod mcu {
             app.transmit(&out, Bus::Fdcan1, &mut tx.fdcan1);
             #[cfg(feature = "cia402")]
             app.transmit(&out, Bus::Fdcan2, &mut tx.fdcan2);
-            // The node's job, after the period's frames are out: a set to decode or encode
-            // (some 7,000 instructions, once per transfer of 0x2100) is done here; the
-            // board has no store yet (its dual-bank flash layout is to come), so a save or a
-            // restore fails and the client gets 0x06060000.
-            if let Some(job) = app.take_job() {
-                let done = job
-                    .compute(app.running_params())
-                    .unwrap_or(firmware::od::Done::Stored(Err(firmware::od::StoreFault)));
+            // The node's job goes to the store task, whose result comes back in a later
+            // period; none of it runs here.
+            if let Some(done) = DONE.try_take() {
                 app.job_done(done);
+            }
+            if let Some(job) = app.take_job() {
+                if JOBS.try_send(job).is_err() {
+                    app.job_done(Done::Stored(Err(StoreFault)));
+                }
             }
             if Instant::now() > deadline {
                 app.record_overruns(1);

@@ -195,7 +195,7 @@ pub struct Param {
     pub sub: u8,
     /// When it may be written.
     pub access: Access,
-    /// What it is, and where its bounds come from.
+    /// What it is, and where its bounds come from (empty on the board, where no message prints it).
     pub why: &'static str,
     /// For an enumerated value, the name of each value from 0.
     pub choices: &'static [&'static str],
@@ -346,6 +346,18 @@ impl fmt::Display for ParamError {
 
 impl core::error::Error for ParamError {}
 
+/// A row's `why`: its text on the host (the README, the EDS, hil-sim's messages); on the
+/// board, which prints none of it, empty, so that the texts take no flash there.
+macro_rules! why {
+    ($text:literal) => {
+        if cfg!(target_os = "none") {
+            ""
+        } else {
+            $text
+        }
+    };
+}
+
 /// A REAL32 parameter at `$place` of a set.
 macro_rules! real {
     ($index:expr, $sub:expr, $key:literal, $unit:literal, $range:expr, $access:ident, $why:literal, $($place:tt)+) => {
@@ -358,7 +370,7 @@ macro_rules! real {
             index: $index,
             sub: $sub,
             access: Access::$access,
-            why: $why,
+            why: why!($why),
             choices: &[],
             get: |p| p.$($place)+,
             set: |p, x| p.$($place)+ = x,
@@ -378,7 +390,7 @@ macro_rules! int {
             index: $index,
             sub: $sub,
             access: Access::$access,
-            why: $why,
+            why: why!($why),
             choices: &[],
             get: |p| p.$($place)+ as f32,
             set: |p, x| p.$($place)+ = x as _,
@@ -465,14 +477,14 @@ const KINDS: [&str; 6] = [
 pub const TABLE: &[Param] = &[
     Param {
         key: "controller", unit: "-", range: r(In(0.0), In(5.0)), range32: narrow(r(In(0.0), In(5.0))), ty: Ty::U8, index: NODE, sub: 1,
-        access: Access::Still, why: "the control law", choices: &KINDS,
+        access: Access::Still, why: why!("the control law"), choices: &KINDS,
         get: |p| kind_number(p.controller),
         set: |p, x| p.controller = ControllerKind::ALL.get(x as usize).copied().unwrap_or(p.controller),
     },
     real!(NODE, 2, "node.control_period_s", "s", r(In(5e-5), In(0.02)), ReadOnly, "the control period: fixed by the build (the drives' heartbeat consumers and watchdogs depend on it)", dt),
     Param {
         key: "node.drive_profile", unit: "-", range: r(In(0.0), In(1.0)), range32: narrow(r(In(0.0), In(1.0))), ty: Ty::U8, index: NODE, sub: 3,
-        access: Access::ReadOnly, why: "the drives: fixed by the build (feature cia402) or firmware-host's --drive-profile", choices: &["native", "cia402"],
+        access: Access::ReadOnly, why: why!("the drives: fixed by the build (feature cia402) or firmware-host's --drive-profile"), choices: &["native", "cia402"],
         get: |p| match p.profile { ProfileKind::Native => 0.0, ProfileKind::Cia402 => 1.0 },
         set: |_, _| {},
     },
@@ -510,7 +522,7 @@ pub const TABLE: &[Param] = &[
     real!(VELOCITY, 3, "tuning.velocity.eta_c_dot_tau_s", "s", r(In(0.0), In(1.0)), Moving, "filtered differentiation of eta_c", tuning.velocity.eta_c_dot_tau_s),
     Param {
         key: "tuning.velocity.friction_sign.width", unit: "m/s", range: r(In(0.0), In(1.0)), range32: narrow(r(In(0.0), In(1.0))), ty: Ty::Real32, index: VELOCITY, sub: 4,
-        access: Access::Moving, why: "friction signs in Rbar; 0 is sgn", choices: &[],
+        access: Access::Moving, why: why!("friction signs in Rbar; 0 is sgn"), choices: &[],
         get: |p| width(p.tuning.velocity.friction_sign),
         set: |p, x| p.tuning.velocity.friction_sign = sign(x),
     },
@@ -523,7 +535,7 @@ pub const TABLE: &[Param] = &[
     real!(SMC, 2, "tuning.smc.rho_w", "rad/s^2", r(In(0.0), In(10_000.0)), Moving, "sliding-mode gain (Eq. 39)", tuning.smc.rho_w),
     Param {
         key: "tuning.smc.sign.width", unit: "m/s, rad/s", range: r(In(0.0), In(10.0)), range32: narrow(r(In(0.0), In(10.0))), ty: Ty::Real32, index: SMC, sub: 3,
-        access: Access::Moving, why: "boundary layer of sgn(e_eta); 0 is the paper's sgn", choices: &[],
+        access: Access::Moving, why: why!("boundary layer of sgn(e_eta); 0 is the paper's sgn"), choices: &[],
         get: |p| width(p.tuning.smc.sign),
         set: |p, x| p.tuning.smc.sign = sign(x),
     },
@@ -566,7 +578,7 @@ pub const TABLE: &[Param] = &[
     real!(CIA402, 7, "cia402.max_wheel_accel_radps2", "rad/s^2", r(Ex(0.0), In(1e6)), Boot, "nor is one that changed faster than this", cia402.max_wheel_accel_radps2),
     Param {
         key: "cia402.on_lost_controller", unit: "-", range: r(In(0.0), In(1.0)), range32: narrow(r(In(0.0), In(1.0))), ty: Ty::U8, index: CIA402, sub: 8,
-        access: Access::Boot, why: "what each drive does by itself when it loses the controller (0x6007)", choices: &["quick-stop", "torque-off"],
+        access: Access::Boot, why: why!("what each drive does by itself when it loses the controller (0x6007)"), choices: &["quick-stop", "torque-off"],
         get: |p| match p.cia402.lost_controller { LostController::QuickStop => 0.0, LostController::TorqueOff => 1.0 },
         set: |p, x| p.cia402.lost_controller = if x == 1.0 { LostController::TorqueOff } else { LostController::QuickStop },
     },
