@@ -226,11 +226,10 @@ impl Param {
 
     /// `Err` unless `x` is allowed, on its own.
     pub fn check(&self, x: f32) -> Result<(), ParamError> {
+        // in f32 throughout (`Range::contains` widens to f64 for its finiteness test: a
+        // libcall on the Cortex-M4F, and an SDO write checks in a control period)
         let r = self.range32;
         let integral = self.ty == Ty::Real32 || x == libm::truncf(x);
-        if r.contains(x) && integral {
-            return Ok(());
-        }
         let low = match r.min {
             Some(In(m)) => x < m,
             Some(Ex(m)) => x <= m,
@@ -241,6 +240,9 @@ impl Param {
             Some(Ex(m)) => x >= m,
             None => false,
         };
+        if x.is_finite() && integral && !low && !high {
+            return Ok(());
+        }
         let why = if !x.is_finite() || !integral {
             Why::Invalid
         } else if low {
