@@ -12,6 +12,7 @@ use can_protocol::canopen::sdo::SdoAbort;
 use can_protocol::canopen::sdo_segments as seg;
 use can_protocol::canopen::sdo_server::{Dictionary, Read, SdoServer, Written};
 use proptest::prelude::*;
+use seg::request as req;
 
 /// 0x2000:1 a u32 (rw), 0x2000:2 a u32 (ro), 0x2100:0 a domain of up to 200 bytes, 0x1010:1
 /// a write answered later.
@@ -75,11 +76,6 @@ type Server = SdoServer<200>;
 
 fn abort_code(r: [u8; 8]) -> Option<u32> {
     (r[0] == 0x80).then(|| u32::from_le_bytes([r[4], r[5], r[6], r[7]]))
-}
-
-fn req(command: u8, index: u16, sub: u8, data: [u8; 4]) -> [u8; 8] {
-    let [a, b] = index.to_le_bytes();
-    [command, a, b, sub, data[0], data[1], data[2], data[3]]
 }
 
 /// A whole segmented download of `data` to 0x2100, toggling as it should.

@@ -19,6 +19,7 @@ use common::*;
 use embedded_can::{Frame, Id, StandardId};
 use firmware::od::{self, Done, Job, Source};
 use firmware::params::{self, Access, NodeParams, Ty, RECORD_MAX, TABLE};
+use seg::request as req;
 
 /// What the store holds (a RAM store for these tests).
 #[derive(Default)]
@@ -33,11 +34,6 @@ struct Bench {
     store: Store,
     /// Periods from request to answer, the last one.
     waited: u32,
-}
-
-fn req(command: u8, index: u16, sub: u8, data: [u8; 4]) -> [u8; 8] {
-    let [a, b] = index.to_le_bytes();
-    [command, a, b, sub, data[0], data[1], data[2], data[3]]
 }
 
 fn abort_code(r: [u8; 8]) -> Option<u32> {

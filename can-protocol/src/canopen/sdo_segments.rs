@@ -8,7 +8,8 @@ pub const fn toggle(k: usize) -> u8 {
     ((k & 1) as u8) << 4
 }
 
-fn with(command: u8, index: u16, sub: u8, data: [u8; 4]) -> [u8; 8] {
+/// An 8-byte SDO frame: its command byte, the object and 4 bytes of data.
+pub const fn request(command: u8, index: u16, sub: u8, data: [u8; 4]) -> [u8; 8] {
     let [a, b] = index.to_le_bytes();
     let [d0, d1, d2, d3] = data;
     [command, a, b, sub, d0, d1, d2, d3]
@@ -23,9 +24,9 @@ pub fn initiate_download(index: u16, sub: u8, data: &[u8]) -> [u8; 8] {
             *to = *from;
         }
         let n = (4 - data.len()) as u8;
-        return with(0x23 | n << 2, index, sub, d);
+        return request(0x23 | n << 2, index, sub, d);
     }
-    with(0x21, index, sub, (data.len() as u32).to_le_bytes())
+    request(0x21, index, sub, (data.len() as u32).to_le_bytes())
 }
 
 /// The request that starts reading an object.

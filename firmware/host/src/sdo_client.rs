@@ -4,6 +4,7 @@
 
 use can_protocol::canopen::sdo::SdoAbort;
 use can_protocol::canopen::sdo_segments as seg;
+use seg::request as req;
 use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Frame as _, Socket, StandardId};
 use std::io::ErrorKind;
 use std::time::{Duration, Instant};
@@ -40,11 +41,6 @@ pub struct SdoClient {
     socket: CanSocket,
     node: u8,
     timeout: Duration,
-}
-
-fn req(command: u8, index: u16, sub: u8, data: [u8; 4]) -> [u8; 8] {
-    let [a, b] = index.to_le_bytes();
-    [command, a, b, sub, data[0], data[1], data[2], data[3]]
 }
 
 impl SdoClient {
