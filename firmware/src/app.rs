@@ -533,7 +533,9 @@ impl App {
             params: &mut self.params,
             running: &self.config.params,
             moving: matches!(state, State::Tracking | State::Stopping),
-            may_store: matches!(state, State::Ready | State::SafeStop),
+            // not while the drives are being enabled or the robot moves: a save on a bench
+            // with the drives off (WaitForNodes) is a commissioning tool's usual case
+            may_store: !matches!(state, State::Enabling | State::Tracking | State::Stopping),
             error_register: u8::from(matches!(state, State::SafeStop | State::Fault)),
             status: &status,
             hardware: self.hardware,

@@ -178,7 +178,7 @@ pub struct Od<'a> {
     pub running: &'a NodeParams,
     /// The robot may move (Tracking or Stopping): only [`Access::Moving`] rows may be written.
     pub moving: bool,
-    /// A save or restore may start (Ready or SafeStop).
+    /// A save or restore may start: not in Enabling, Tracking or Stopping.
     pub may_store: bool,
     /// 0x1001: bit 0, generic error (the node is in SafeStop or Fault).
     pub error_register: u8,

@@ -488,7 +488,7 @@ pub const TABLE: &[Param] = &[
         key: "node.drive_profile", unit: "-", range: r(In(0.0), In(1.0)), range32: narrow(r(In(0.0), In(1.0))), ty: Ty::U8, index: NODE, sub: 3,
         access: Access::ReadOnly, why: why!("the drives: fixed by the build (feature cia402) or firmware-host's --drive-profile"), choices: &["native", "cia402"],
         get: |p| match p.profile { ProfileKind::Native => 0.0, ProfileKind::Cia402 => 1.0 },
-        set: |_, _| {},
+        set: |p, x| p.profile = if x == 1.0 { ProfileKind::Cia402 } else { ProfileKind::Native },
     },
     int!(U32, NODE, 4, "node.feedback_timeout_periods", "periods", r(In(1.0), In(1000.0)), Still, "a drive's feedback may be missing this many periods; one more is SafeStop", timeouts.feedback_periods),
     real!(NODE, 5, "node.pose_timeout_s", "s", r(Ex(0.0), In(1.0)), Still, "age of the pose before SafeStop (the sensor sends at 100 Hz)", timeouts.pose_s),

@@ -218,3 +218,23 @@ fn the_readme_lists_the_table() {
         panic!("firmware/README.md does not have the current parameter table: paste {out}");
     }
 }
+
+/// Each row's `set` writes what its `get` reads, for every value it may take (at each end and
+/// the default): a set built row by row (a restore, the read-only rows a commissioning tool's
+/// node is given) is the set the rows describe.
+#[test]
+fn every_row_sets_what_it_reads() {
+    for p in TABLE {
+        let ends = [p.range32.min, p.range32.max]
+            .into_iter()
+            .flatten()
+            .map(|e| match e {
+                Edge::In(b) | Edge::Ex(b) => b,
+            });
+        for x in ends.chain([p.default()]).filter(|x| p.check(*x).is_ok()) {
+            let mut set = NodeParams::DEFAULT;
+            (p.set)(&mut set, x);
+            assert_eq!((p.get)(&set), x, "{}", p.key);
+        }
+    }
+}

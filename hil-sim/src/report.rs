@@ -133,6 +133,10 @@ pub struct BusReport {
     /// In-process: what the controller node could not send or receive, and its buses.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub controller_link: Option<LinkReport>,
+    /// In-process: the scenario's set written to the node over SDO, saved and booted with,
+    /// before the run (not part of `startup_s`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub commissioning: Option<crate::transport::commission::Commissioning>,
 }
 
 /// The controller node's [`firmware::LinkCounts`], by name.

@@ -493,6 +493,7 @@ impl<'s> Rig<'s> {
             clock: end.clock,
             overruns: end.overruns,
             controller_link: end.link,
+            commissioning: None,
         };
         Ok(BusRun {
             rows: recording.rows,

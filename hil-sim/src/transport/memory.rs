@@ -284,7 +284,12 @@ pub fn simulate_bus_with(
         DriveProfileKind::Native => 1,
         DriveProfileKind::Cia402 => 2,
     };
-    let mut app = App::new(sc.app_config());
+    // commissioned over SDO and restarted on its store, as on a bench before the run
+    let (set, commissioning) = super::commission::commission(&sc.node_params())?;
+    let mut config = firmware::AppConfig::from_params(&set);
+    config.controller.path = sc.trajectory;
+    let mut app = App::new(config);
+    app.set_params_source(firmware::od::Source::Stored);
     let link = LinkFaults::of(&sc.faults);
     // the first bus keeps the seed of the native runs; the second has its own
     let mut buses: Vec<MemoryBus> = (0..buses_used)
@@ -384,7 +389,7 @@ pub fn simulate_bus_with(
         .iter()
         .map(|b| b.counts)
         .fold(BusCounts::default(), |a, b| a + b);
-    rig.finish(Ending {
+    let mut run = rig.finish(Ending {
         controller: Some(app.rx_stats()),
         state: app.state(),
         cause: app.cause(),
@@ -392,7 +397,9 @@ pub fn simulate_bus_with(
         clock: pacing,
         overruns,
         link: Some(crate::report::LinkReport::of(app.link())),
-    })
+    })?;
+    run.report.commissioning = Some(commissioning);
+    Ok(run)
 }
 
 /// The controller's transmit side on the in-memory bus: every frame queued, or every frame

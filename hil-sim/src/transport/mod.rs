@@ -2,6 +2,7 @@
 //! `memory` (the firmware application on an in-memory bus, in lockstep), `socketcan` (a
 //! controller node on a real or virtual CAN interface). The bus transports share `crate::rig`.
 
+pub mod commission;
 pub mod direct;
 pub mod link;
 pub mod memory;
