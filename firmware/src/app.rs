@@ -513,21 +513,25 @@ impl App {
     fn serve_sdo_now(&mut self, out: &mut Outbox) {
         let (link, state, cause, overruns) = (&self.link, self.state, self.cause, self.overruns);
         let (aborts, dropped) = (self.sdo.aborts, self.sdo.dropped);
-        let status = || od::Status {
-            state: state.raw(),
-            cause: cause.map_or(0, StopCause::code),
-            overruns: u32::from(overruns),
-            tx_refused: link.tx.refused_total(),
-            tx_pushed_out: link.tx.pushed_out_total(),
-            rx_overflows: link.rx_overflows,
-            outbox_overflows: link.outbox_overflows,
-            bus_offs: link
-                .buses
-                .iter()
-                .fold(0, |a, b| a.saturating_add(b.bus_off_events)),
-            reset_cause: link.reset_cause.raw(),
-            sdo_aborts: aborts,
-            sdo_dropped: dropped,
+        let status = |sub| {
+            use od::status::*;
+            Some(match sub {
+                STATE => u32::from(state.raw()),
+                CAUSE => u32::from(cause.map_or(0, StopCause::code)),
+                OVERRUNS => u32::from(overruns),
+                TX_REFUSED => link.tx.refused_total(),
+                TX_PUSHED_OUT => link.tx.pushed_out_total(),
+                RX_OVERFLOWS => link.rx_overflows,
+                OUTBOX_OVERFLOWS => link.outbox_overflows,
+                BUS_OFFS => link
+                    .buses
+                    .iter()
+                    .fold(0u32, |a, b| a.saturating_add(b.bus_off_events)),
+                RESET_CAUSE => u32::from(link.reset_cause.raw()),
+                SDO_ABORTS => aborts,
+                SDO_DROPPED => dropped,
+                _ => return None,
+            })
         };
         let mut od = Od {
             params: &mut self.params,

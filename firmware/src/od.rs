@@ -123,20 +123,26 @@ impl Job {
     }
 }
 
-/// The node's counters and state, as 0x2200 reads them.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct Status {
-    pub state: u8,
-    pub cause: u8,
-    pub overruns: u32,
-    pub tx_refused: u32,
-    pub tx_pushed_out: u32,
-    pub rx_overflows: u32,
-    pub outbox_overflows: u32,
-    pub bus_offs: u32,
-    pub reset_cause: u8,
-    pub sdo_aborts: u32,
-    pub sdo_dropped: u32,
+/// 0x2200's sub-indexes: the node's state and counters (the App answers each,
+/// `App::status_field`).
+pub mod status {
+    pub const STATE: u8 = 1;
+    pub const CAUSE: u8 = 2;
+    pub const OVERRUNS: u8 = 3;
+    pub const TX_REFUSED: u8 = 4;
+    pub const TX_PUSHED_OUT: u8 = 5;
+    pub const RX_OVERFLOWS: u8 = 6;
+    pub const OUTBOX_OVERFLOWS: u8 = 7;
+    pub const BUS_OFFS: u8 = 8;
+    pub const RESET_CAUSE: u8 = 9;
+    pub const SDO_ABORTS: u8 = 10;
+    pub const SDO_DROPPED: u8 = 11;
+    /// The highest.
+    pub const LAST: u8 = 11;
+    /// Those of one byte.
+    pub const fn is_u8(sub: u8) -> bool {
+        matches!(sub, STATE | CAUSE | RESET_CAUSE)
+    }
 }
 
 /// The parameter side of the node: the pending set, where the running one came from, and the
@@ -182,8 +188,8 @@ pub struct Od<'a> {
     pub may_store: bool,
     /// 0x1001: bit 0, generic error (the node is in SafeStop or Fault).
     pub error_register: u8,
-    /// 0x2200, computed only for a read of it.
-    pub status: &'a dyn Fn() -> Status,
+    /// 0x2200's field of a sub-index, computed only for a read of it.
+    pub status: &'a dyn Fn(u8) -> Option<u32>,
     /// 0x1009.
     pub hardware: &'static str,
 }
@@ -237,9 +243,9 @@ impl Od<'_> {
             (SET_STATUS, 3) => u32_(buf, self.params.store_writes),
             (SET_STATUS, 4) => u32_(buf, self.params.store_failures),
             (SET_STATUS, 5) => u32_(buf, params::LAYOUT),
-            (STATUS, 0) => put(buf, &[STATUS_SUBS]),
+            (STATUS, 0) => put(buf, &[status::LAST]),
             (STATUS, s) => match self.status_field(s) {
-                Some(v) if status_is_u8(s) => put(buf, &[v as u8]),
+                Some(v) if status::is_u8(s) => put(buf, &[v as u8]),
                 Some(v) => u32_(buf, v),
                 None => Err(SdoAbort::NoSubIndex),
             },
@@ -257,28 +263,8 @@ impl Od<'_> {
     }
 
     fn status_field(&self, sub: u8) -> Option<u32> {
-        let s = &(self.status)();
-        Some(match sub {
-            1 => u32::from(s.state),
-            2 => u32::from(s.cause),
-            3 => s.overruns,
-            4 => s.tx_refused,
-            5 => s.tx_pushed_out,
-            6 => s.rx_overflows,
-            7 => s.outbox_overflows,
-            8 => s.bus_offs,
-            9 => u32::from(s.reset_cause),
-            10 => s.sdo_aborts,
-            11 => s.sdo_dropped,
-            _ => return None,
-        })
+        (self.status)(sub)
     }
-}
-
-/// Sub-indexes of 0x2200 ([`Od::status_field`]), and whether each is one byte.
-const STATUS_SUBS: u8 = 11;
-const fn status_is_u8(sub: u8) -> bool {
-    matches!(sub, 1 | 2 | 9)
 }
 
 impl Dictionary for Od<'_> {
@@ -424,10 +410,15 @@ impl SdoChannel {
     /// A request frame's data, held for [`SdoChannel::serve`].
     pub fn on_request(&mut self, now: u64, data: &[u8]) {
         self.last_at = now;
-        let mut bytes = [0; 8];
-        for (to, from) in bytes.iter_mut().zip(data) {
-            *to = *from;
-        }
+        // an SDO request is 8 bytes: one copy; anything shorter is kept as it came, for the
+        // server to refuse
+        let bytes = <[u8; 8]>::try_from(data).unwrap_or_else(|_| {
+            let mut b = [0; 8];
+            for (to, from) in b.iter_mut().zip(data) {
+                *to = *from;
+            }
+            b
+        });
         let len = data.len().min(8) as u8;
         if self.inbox.push_back((bytes, len)).is_err() {
             self.dropped = self.dropped.saturating_add(1);
