@@ -221,6 +221,11 @@ pub fn refused(why: Why) -> SdoAbort {
 impl Od<'_> {
     /// Every object but the whole set: a few bytes each, read in the period.
     fn read_now(&self, index: u16, sub: u8, buf: &mut [u8]) -> Result<usize, SdoAbort> {
+        // a parameter first, in constant time: the request a host sends most
+        if let Some(p) = params::at(index, sub) {
+            let bytes = p.ty.encode((p.get)(&self.params.pending));
+            return put(buf, bytes.get(..usize::from(p.ty.size())).unwrap_or(&[]));
+        }
         let u32_ = |buf: &mut [u8], v: u32| put(buf, &v.to_le_bytes());
         match (index, sub) {
             (0x1000, 0) => u32_(buf, DEVICE_TYPE),
@@ -250,15 +255,9 @@ impl Od<'_> {
                 None => Err(SdoAbort::NoSubIndex),
             },
             (i, 0) if highest_sub(i).is_some() => put(buf, &[highest_sub(i).unwrap_or(0)]),
-            (i, s) => match params::at(i, s) {
-                Some(p) => {
-                    let bytes = p.ty.encode((p.get)(&self.params.pending));
-                    put(buf, bytes.get(..usize::from(p.ty.size())).unwrap_or(&[]))
-                }
-                None if highest_sub(i).is_some() => Err(SdoAbort::NoSubIndex),
-                None if matches!(i, 0x1000..=0x1018) => Err(SdoAbort::NoSubIndex),
-                None => Err(SdoAbort::NoObject),
-            },
+            (i, _) if highest_sub(i).is_some() => Err(SdoAbort::NoSubIndex),
+            (0x1000..=0x1018, _) => Err(SdoAbort::NoSubIndex),
+            _ => Err(SdoAbort::NoObject),
         }
     }
 
