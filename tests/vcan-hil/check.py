@@ -95,13 +95,16 @@ def main(out, dbc_path):
     ticks, overruns, sent = fw.get("ticks", 0), fw.get("overruns", 0), fw.get("sent", 0)
     # one torque command a period at 1 kHz is refused while the qdisc is there: between the
     # window's least and most (measured in the guest around the two tc runs), the periods the
-    # loop missed in it (its overruns) taken off the least
+    # loop missed in it (its overruns) taken off the least. A loop that waited on the full
+    # queue would miss most of the window's 1,000 periods; this guest under TCG misses 1-2 %
+    # of its deadlines anyway (32 to 82 in 4,000 over the runs seen), so a quarter of the
+    # window is the bound
     window = load(out, "tx-refused", "window.json", {}) or {}
     least, most = window.get("least_s", 0.0), window.get("most_s", 0.0)
     check("a transmit queue refusing every frame for 1 s: counted, no stall, no exit",
           load(out, "tx-refused", "fw.rc") == "0" and ticks == 4000
           and least >= 0.9 and 1000 * least - overruns - 20 <= torque <= 1000 * most + 20
-          and refused.get("controller_status", 0) >= 8 and sent >= 2500 and overruns <= ticks // 50,
+          and refused.get("controller_status", 0) >= 8 and sent >= 2500 and overruns <= 250,
           f"{ticks} periods, {overruns} deadline overruns, refused {refused} in a window of "
           f"{least:.2f} to {most:.2f} s, {sent} sent, tc {load(out, 'tx-refused', 'tc.log', '')!r}")
 
