@@ -115,7 +115,7 @@ fn upload(s: &mut Server, od: &mut Od) -> Vec<u8> {
 
 #[test]
 fn expedited_reads_and_writes_and_their_refusals() {
-    let (mut s, mut od) = (Server::new(100), Od::default());
+    let (mut s, mut od) = (Server::new(), Od::default());
     let r = s.on_request(&req(0x23, 0x2000, 1, 42u32.to_le_bytes()), &mut od);
     assert_eq!(r, Some(req(0x60, 0x2000, 1, [0; 4])));
     let r = s.on_request(&req(0x40, 0x2000, 1, [0; 4]), &mut od);
@@ -141,7 +141,7 @@ fn expedited_reads_and_writes_and_their_refusals() {
 
 #[test]
 fn every_expedited_size_from_0_to_8_bytes_and_every_frame_length() {
-    let (mut s, mut od) = (Server::new(100), Od::default());
+    let (mut s, mut od) = (Server::new(), Od::default());
     for n in 0..=3u8 {
         // 4 - n bytes indicated for a 4-byte object
         let r = s
@@ -158,7 +158,7 @@ fn every_expedited_size_from_0_to_8_bytes_and_every_frame_length() {
 
 #[test]
 fn segmented_both_ways_round_trips_every_length() {
-    let (mut s, mut od) = (Server::new(100), Od::default());
+    let (mut s, mut od) = (Server::new(), Od::default());
     for len in [5, 7, 8, 13, 14, 15, 199, 200] {
         let data: Vec<u8> = (0..len).map(|k| (k * 7 + len) as u8).collect();
         download(&mut s, &mut od, &data).unwrap();
@@ -169,7 +169,7 @@ fn segmented_both_ways_round_trips_every_length() {
 
 #[test]
 fn a_toggle_error_aborts_and_changes_nothing() {
-    let (mut s, mut od) = (Server::new(100), Od::default());
+    let (mut s, mut od) = (Server::new(), Od::default());
     download(&mut s, &mut od, &[1; 20]).unwrap();
     let writes = od.writes;
     s.on_request(&req(0x21, 0x2100, 0, 20u32.to_le_bytes()), &mut od);
@@ -183,20 +183,17 @@ fn a_toggle_error_aborts_and_changes_nothing() {
 
 #[test]
 fn a_transfer_that_stops_halfway_times_out_and_changes_nothing() {
-    let (mut s, mut od) = (Server::new(10), Od::default());
+    let (mut s, mut od) = (Server::new(), Od::default());
     s.on_request(&req(0x21, 0x2100, 0, 20u32.to_le_bytes()), &mut od);
     s.on_request(&[0x00, 2, 2, 2, 2, 2, 2, 2], &mut od);
-    for _ in 0..9 {
-        assert_eq!(s.tick(), None);
-    }
-    assert_eq!(s.tick().and_then(abort_code), Some(0x0504_0000));
+    assert_eq!(s.time_out().and_then(abort_code), Some(0x0504_0000));
     assert!(!s.busy() && od.domain.is_empty());
     download(&mut s, &mut od, &[4; 8]).unwrap();
 }
 
 #[test]
 fn more_than_announced_or_than_the_buffer_is_too_long() {
-    let (mut s, mut od) = (Server::new(10), Od::default());
+    let (mut s, mut od) = (Server::new(), Od::default());
     let r = s
         .on_request(&req(0x21, 0x2100, 0, 201u32.to_le_bytes()), &mut od)
         .unwrap();
@@ -225,7 +222,7 @@ fn more_than_announced_or_than_the_buffer_is_too_long() {
 
 #[test]
 fn two_clients_interleaving_both_fail_and_nothing_changes() {
-    let (mut s, mut od) = (Server::new(10), Od::default());
+    let (mut s, mut od) = (Server::new(), Od::default());
     od.value = 1;
     s.on_request(&req(0x21, 0x2100, 0, 14u32.to_le_bytes()), &mut od);
     s.on_request(&[0x00, 1, 1, 1, 1, 1, 1, 1], &mut od);
@@ -246,7 +243,7 @@ fn two_clients_interleaving_both_fail_and_nothing_changes() {
 
 #[test]
 fn a_client_abort_ends_its_transfer_silently() {
-    let (mut s, mut od) = (Server::new(10), Od::default());
+    let (mut s, mut od) = (Server::new(), Od::default());
     s.on_request(&req(0x21, 0x2100, 0, 14u32.to_le_bytes()), &mut od);
     let r = s.on_request(&req(0x80, 0x2100, 0, 0x0504_0000u32.to_le_bytes()), &mut od);
     assert_eq!(r, None);
@@ -256,13 +253,11 @@ fn a_client_abort_ends_its_transfer_silently() {
 
 #[test]
 fn a_write_the_node_answers_later_holds_the_channel_until_it_does() {
-    let (mut s, mut od) = (Server::new(10), Od::default());
+    let (mut s, mut od) = (Server::new(), Od::default());
     let save = req(0x23, 0x1010, 1, *b"save");
     assert_eq!(s.on_request(&save, &mut od), None);
     assert!(s.deferred());
-    for _ in 0..50 {
-        assert_eq!(s.tick(), None, "a save is not timed out by the server");
-    }
+    assert_eq!(s.time_out(), None, "a save is not timed out by the server");
     let r = s.on_request(&req(0x40, 0x2000, 1, [0; 4]), &mut od);
     assert_eq!(r.and_then(abort_code), Some(0x0504_0001));
     assert_eq!(s.finish(Ok(())), Some(req(0x60, 0x1010, 1, [0; 4])));
@@ -308,7 +303,7 @@ fn a_write_the_node_answers_later_holds_the_channel_until_it_does() {
 
 #[test]
 fn a_read_the_node_answers_later_holds_the_channel_until_it_does() {
-    let (mut s, mut od) = (Server::new(10), Od::default());
+    let (mut s, mut od) = (Server::new(), Od::default());
     let read = req(0x40, 0x2200, 0, [0; 4]);
     assert_eq!(s.on_request(&read, &mut od), None);
     assert!(s.deferred());
@@ -338,17 +333,15 @@ proptest! {
     fn any_frames_leave_a_server_that_serves_the_next_transfer(
         frames in prop::collection::vec(prop::collection::vec(any::<u8>(), 0..9), 0..40)
     ) {
-        let (mut s, mut od) = (Server::new(5), Od::default());
+        let (mut s, mut od) = (Server::new(), Od::default());
         for f in &frames {
             s.on_request(f, &mut od);
         }
-        // a transfer left open ends within its time-out; one the node answers later ends
+        // a transfer left open ends at the node's time-out; one the node answers later ends
         // with the node's answer
         s.finish(Ok(()));
         s.finish_read(Ok(&[1]));
-        for _ in 0..5 {
-            s.tick();
-        }
+        s.time_out();
         prop_assert!(!s.busy());
         download(&mut s, &mut od, &[8; 12]).unwrap();
         prop_assert_eq!(upload(&mut s, &mut od), vec![8; 12]);

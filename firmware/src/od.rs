@@ -392,9 +392,7 @@ impl SdoChannel {
     /// `timeout` periods.
     pub fn new(interval: u64, timeout: u64) -> Self {
         Self {
-            // the channel keeps the time-out in ticks (`serve`), the server's own count is
-            // not used
-            server: SdoServer::new(u32::MAX),
+            server: SdoServer::new(),
             last_at: 0,
             timeout,
             inbox: heapless::Deque::new(),

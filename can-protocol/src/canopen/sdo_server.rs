@@ -6,8 +6,8 @@
 //! A transfer in progress ends with an abort, and the server is ready for the next one, on:
 //! a toggle bit that does not alternate (0x05030000), more data than the object or the buffer
 //! takes (0x06070012), a request that does not continue it, such as a second client's initiate
-//! (0x05040001), the client's own abort, or no frame for [`SdoServer::tick`]'s time-out
-//! (0x05040000). A segmented download is written to the dictionary only when its last segment
+//! (0x05040001), the client's own abort, or the node's time-out ([`SdoServer::time_out`],
+//! 0x05040000: the node keeps the time). A segmented download is written to the dictionary only when its last segment
 //! arrives, whole: a transfer that stops halfway changes nothing.
 
 use super::sdo::SdoAbort;
@@ -89,9 +89,6 @@ pub struct SdoServer<const N: usize> {
     transfer: Transfer,
     buf: [u8; N],
     len: usize,
-    /// Periods since the last frame of the transfer in progress.
-    quiet: u32,
-    timeout_periods: u32,
 }
 
 /// The response frame's 8 bytes.
@@ -108,16 +105,19 @@ pub fn abort(index: u16, sub: u8, code: SdoAbort) -> Response {
     bytes(CS_ABORT << 5, index, sub, code.code().to_le_bytes())
 }
 
+impl<const N: usize> Default for SdoServer<N> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 impl<const N: usize> SdoServer<N> {
-    /// An idle server whose transfers time out after `timeout_periods` calls of
-    /// [`SdoServer::tick`] without a frame.
-    pub const fn new(timeout_periods: u32) -> Self {
+    /// An idle server.
+    pub const fn new() -> Self {
         Self {
             transfer: Transfer::Idle,
             buf: [0; N],
             len: 0,
-            quiet: 0,
-            timeout_periods,
         }
     }
 
@@ -134,18 +134,6 @@ impl<const N: usize> SdoServer<N> {
         )
     }
 
-    /// One period: the abort of a transfer that has waited too long for its next frame.
-    pub fn tick(&mut self) -> Option<Response> {
-        if !self.in_transfer() {
-            return None;
-        }
-        self.quiet = self.quiet.saturating_add(1);
-        if self.quiet < self.timeout_periods {
-            return None;
-        }
-        self.time_out()
-    }
-
     /// Whether segments of a transfer are awaited (not a write or read the node finishes).
     pub const fn in_transfer(&self) -> bool {
         matches!(
@@ -154,8 +142,8 @@ impl<const N: usize> SdoServer<N> {
         )
     }
 
-    /// Ends the transfer in progress as timed out (0x05040000), for a node that keeps time
-    /// itself rather than calling [`SdoServer::tick`] each period.
+    /// Ends the transfer in progress as timed out (0x05040000): the node keeps the time since
+    /// the transfer's last frame and calls this when it is too long.
     pub fn time_out(&mut self) -> Option<Response> {
         if !self.in_transfer() {
             return None;
@@ -197,7 +185,6 @@ impl<const N: usize> SdoServer<N> {
     /// A request frame's data: the response, if any (none to an abort, or to a write the node
     /// answers later).
     pub fn on_request(&mut self, data: &[u8], od: &mut impl Dictionary) -> Option<Response> {
-        self.quiet = 0;
         let &[command, i0, i1, sub, d0, d1, d2, d3] = data else {
             // CiA 301 SDO frames are 8 bytes: anything else is no request (nothing to answer
             // to: its multiplexer is not known either)
