@@ -555,7 +555,10 @@ impl App {
         if self.params.pending == self.config.params {
             return;
         }
-        let set = self.params.pending.for_tracking(&self.config.params);
+        let set = self
+            .params
+            .pending
+            .with_rows_of(&self.config.params, crate::params::Access::Boot);
         let old = self.config;
         let mut new = AppConfig::from_params(&set);
         new.stop_categories = old.stop_categories;

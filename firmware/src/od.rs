@@ -123,8 +123,8 @@ impl Job {
     }
 }
 
-/// 0x2200's sub-indexes: the node's state and counters (the App answers each,
-/// `App::status_field`).
+/// 0x2200's sub-indexes: the node's state and counters (the App answers each, through
+/// [`Od::status`]).
 pub mod status {
     pub const STATE: u8 = 1;
     pub const CAUSE: u8 = 2;
@@ -249,20 +249,18 @@ impl Od<'_> {
             (SET_STATUS, 4) => u32_(buf, self.params.store_failures),
             (SET_STATUS, 5) => u32_(buf, params::LAYOUT),
             (STATUS, 0) => put(buf, &[status::LAST]),
-            (STATUS, s) => match self.status_field(s) {
+            (STATUS, s) => match (self.status)(s) {
                 Some(v) if status::is_u8(s) => put(buf, &[v as u8]),
                 Some(v) => u32_(buf, v),
                 None => Err(SdoAbort::NoSubIndex),
             },
-            (i, 0) if highest_sub(i).is_some() => put(buf, &[highest_sub(i).unwrap_or(0)]),
-            (i, _) if highest_sub(i).is_some() => Err(SdoAbort::NoSubIndex),
-            (0x1000..=0x1018, _) => Err(SdoAbort::NoSubIndex),
-            _ => Err(SdoAbort::NoObject),
+            (i, s) => match (highest_sub(i), s) {
+                (Some(highest), 0) => put(buf, &[highest]),
+                (Some(_), _) => Err(SdoAbort::NoSubIndex),
+                (None, _) if matches!(i, 0x1000..=0x1018) => Err(SdoAbort::NoSubIndex),
+                (None, _) => Err(SdoAbort::NoObject),
+            },
         }
-    }
-
-    fn status_field(&self, sub: u8) -> Option<u32> {
-        (self.status)(sub)
     }
 }
 
@@ -304,31 +302,19 @@ impl Dictionary for Od<'_> {
                 let word = <[u8; 4]>::try_from(data)
                     .map(u32::from_le_bytes)
                     .map_err(|_| SdoAbort::LengthMismatch)?;
-                #[derive(PartialEq)]
-                enum StoreRequest {
-                    Save,
-                    Restore,
-                }
-                let (want, request) = match index {
-                    STORE => (SAVE, StoreRequest::Save),
-                    _ => (LOAD, StoreRequest::Restore),
-                };
-                if word != want {
+                let save = index == STORE;
+                if word != if save { SAVE } else { LOAD } {
                     return Err(SdoAbort::CannotStore);
                 }
                 if !self.may_store {
                     return Err(SdoAbort::DeviceState);
                 }
-                self.params.job = Some(match request {
-                    StoreRequest::Save => Job::Save(self.params.pending),
-                    StoreRequest::Restore => {
-                        let mut set = NodeParams::DEFAULT;
-                        for row in TABLE.iter().filter(|r| r.access == Access::ReadOnly) {
-                            (row.set)(&mut set, (row.get)(self.running));
-                        }
-                        self.params.pending = set;
-                        Job::Restore
-                    }
+                self.params.job = Some(if save {
+                    Job::Save(self.params.pending)
+                } else {
+                    self.params.pending =
+                        NodeParams::DEFAULT.with_rows_of(self.running, Access::ReadOnly);
+                    Job::Restore
                 });
                 Ok(Written::Later)
             }

@@ -360,29 +360,9 @@ macro_rules! why {
     };
 }
 
-/// A REAL32 parameter at `$place` of a set.
-macro_rules! real {
-    ($index:expr, $sub:expr, $key:literal, $unit:literal, $range:expr, $access:ident, $why:literal, $($place:tt)+) => {
-        Param {
-            key: $key,
-            unit: $unit,
-            range: $range,
-            range32: narrow($range),
-            ty: Ty::Real32,
-            index: $index,
-            sub: $sub,
-            access: Access::$access,
-            why: why!($why),
-            choices: &[],
-            get: |p| p.$($place)+,
-            set: |p, x| p.$($place)+ = x,
-        }
-    };
-}
-
-/// An integer parameter (UNSIGNED8 or UNSIGNED32) at `$place` of a set.
-macro_rules! int {
-    ($ty:ident, $index:expr, $sub:expr, $key:literal, $unit:literal, $range:expr, $access:ident, $why:literal, $($place:tt)+) => {
+/// A row: its f32 range made from its range, its text from `why!`.
+macro_rules! row {
+    ($ty:ident, $index:expr, $sub:expr, $key:literal, $unit:literal, $range:expr, $access:ident, $why:literal, $choices:expr, $get:expr, $set:expr) => {
         Param {
             key: $key,
             unit: $unit,
@@ -393,10 +373,31 @@ macro_rules! int {
             sub: $sub,
             access: Access::$access,
             why: why!($why),
-            choices: &[],
-            get: |p| p.$($place)+ as f32,
-            set: |p, x| p.$($place)+ = x as _,
+            choices: $choices,
+            get: $get,
+            set: $set,
         }
+    };
+}
+
+/// A REAL32 parameter at `$place` of a set.
+macro_rules! real {
+    ($index:expr, $sub:expr, $key:literal, $unit:literal, $range:expr, $access:ident, $why:literal, $($place:tt)+) => {
+        row!(Real32, $index, $sub, $key, $unit, $range, $access, $why, &[], |p| p.$($place)+, |p, x| p.$($place)+ = x)
+    };
+}
+
+/// An integer parameter (UNSIGNED8 or UNSIGNED32) at `$place` of a set.
+macro_rules! int {
+    ($ty:ident, $index:expr, $sub:expr, $key:literal, $unit:literal, $range:expr, $access:ident, $why:literal, $($place:tt)+) => {
+        row!($ty, $index, $sub, $key, $unit, $range, $access, $why, &[], |p| p.$($place)+ as f32, |p, x| p.$($place)+ = x as _)
+    };
+}
+
+/// A sign's boundary width (0 the hard sign) at `$place` of a set, as a REAL32 parameter.
+macro_rules! width {
+    ($index:expr, $sub:expr, $key:literal, $unit:literal, $range:expr, $access:ident, $why:literal, $($place:tt)+) => {
+        row!(Real32, $index, $sub, $key, $unit, $range, $access, $why, &[], |p| width(p.$($place)+), |p, x| p.$($place)+ = sign(x))
     };
 }
 
@@ -477,19 +478,13 @@ const KINDS: [&str; 6] = [
 /// Every parameter of the node.
 #[rustfmt::skip]
 pub const TABLE: &[Param] = &[
-    Param {
-        key: "controller", unit: "-", range: r(In(0.0), In(5.0)), range32: narrow(r(In(0.0), In(5.0))), ty: Ty::U8, index: NODE, sub: 1,
-        access: Access::Still, why: why!("the control law"), choices: &KINDS,
-        get: |p| kind_number(p.controller),
-        set: |p, x| p.controller = ControllerKind::ALL.get(x as usize).copied().unwrap_or(p.controller),
-    },
+    row!(U8, NODE, 1, "controller", "-", r(In(0.0), In(5.0)), Still, "the control law", &KINDS,
+        |p| kind_number(p.controller),
+        |p, x| p.controller = ControllerKind::ALL.get(x as usize).copied().unwrap_or(p.controller)),
     real!(NODE, 2, "node.control_period_s", "s", r(In(5e-5), In(0.02)), ReadOnly, "the control period: fixed by the build (the drives' heartbeat consumers and watchdogs depend on it)", dt),
-    Param {
-        key: "node.drive_profile", unit: "-", range: r(In(0.0), In(1.0)), range32: narrow(r(In(0.0), In(1.0))), ty: Ty::U8, index: NODE, sub: 3,
-        access: Access::ReadOnly, why: why!("the drives: fixed by the build (feature cia402) or firmware-host's --drive-profile"), choices: &["native", "cia402"],
-        get: |p| match p.profile { ProfileKind::Native => 0.0, ProfileKind::Cia402 => 1.0 },
-        set: |p, x| p.profile = if x == 1.0 { ProfileKind::Cia402 } else { ProfileKind::Native },
-    },
+    row!(U8, NODE, 3, "node.drive_profile", "-", r(In(0.0), In(1.0)), ReadOnly, "the drives: fixed by the build (feature cia402) or firmware-host's --drive-profile", &["native", "cia402"],
+        |p| match p.profile { ProfileKind::Native => 0.0, ProfileKind::Cia402 => 1.0 },
+        |p, x| p.profile = if x == 1.0 { ProfileKind::Cia402 } else { ProfileKind::Native }),
     int!(U32, NODE, 4, "node.feedback_timeout_periods", "periods", r(In(1.0), In(1000.0)), Still, "a drive's feedback may be missing this many periods; one more is SafeStop", timeouts.feedback_periods),
     real!(NODE, 5, "node.pose_timeout_s", "s", r(Ex(0.0), In(1.0)), Still, "age of the pose before SafeStop (the sensor sends at 100 Hz)", timeouts.pose_s),
     real!(NODE, 6, "node.heartbeat_timeout_s", "s", r(Ex(0.0), In(10.0)), Still, "age of a node's 10 Hz heartbeat before SafeStop", timeouts.heartbeat_s),
@@ -522,12 +517,7 @@ pub const TABLE: &[Param] = &[
     real!(VELOCITY, 1, "tuning.velocity.k_eta[0]", "1/s", r(In(0.0), In(1000.0)), Moving, "K_eta = diag(k_v, k_w) (Eq. 34): k_v", tuning.velocity.k_eta[0]),
     real!(VELOCITY, 2, "tuning.velocity.k_eta[1]", "1/s", r(In(0.0), In(1000.0)), Moving, "K_eta = diag(k_v, k_w) (Eq. 34): k_w", tuning.velocity.k_eta[1]),
     real!(VELOCITY, 3, "tuning.velocity.eta_c_dot_tau_s", "s", r(In(0.0), In(1.0)), Moving, "filtered differentiation of eta_c", tuning.velocity.eta_c_dot_tau_s),
-    Param {
-        key: "tuning.velocity.friction_sign.width", unit: "m/s", range: r(In(0.0), In(1.0)), range32: narrow(r(In(0.0), In(1.0))), ty: Ty::Real32, index: VELOCITY, sub: 4,
-        access: Access::Moving, why: why!("friction signs in Rbar; 0 is sgn"), choices: &[],
-        get: |p| width(p.tuning.velocity.friction_sign),
-        set: |p, x| p.tuning.velocity.friction_sign = sign(x),
-    },
+    width!(VELOCITY, 4, "tuning.velocity.friction_sign.width", "m/s", r(In(0.0), In(1.0)), Moving, "friction signs in Rbar; 0 is sgn", tuning.velocity.friction_sign),
     real!(VELOCITY, 5, "tuning.velocity.tau_max", "N m", r(Ex(0.0), In(1000.0)), Still, "the controller's torque limit, at most drive.tau_max_nm", tuning.velocity.tau_max),
     real!(VELOCITY, 6, "tuning.velocity.force.tau_s", "s", r(In(0.0), In(1.0)), Moving, "low-pass of the side forces", tuning.velocity.force.tau_s),
     real!(VELOCITY, 7, "tuning.velocity.force.max_rate", "N/s", r(Ex(0.0), In(1e12)), Moving, "rate limit of the side forces; 1e9: none", tuning.velocity.force.max_rate),
@@ -535,12 +525,7 @@ pub const TABLE: &[Param] = &[
 
     real!(SMC, 1, "tuning.smc.rho_v", "m/s^2", r(In(0.0), In(10_000.0)), Moving, "sliding-mode gain (Eq. 39)", tuning.smc.rho_v),
     real!(SMC, 2, "tuning.smc.rho_w", "rad/s^2", r(In(0.0), In(10_000.0)), Moving, "sliding-mode gain (Eq. 39)", tuning.smc.rho_w),
-    Param {
-        key: "tuning.smc.sign.width", unit: "m/s, rad/s", range: r(In(0.0), In(10.0)), range32: narrow(r(In(0.0), In(10.0))), ty: Ty::Real32, index: SMC, sub: 3,
-        access: Access::Moving, why: why!("boundary layer of sgn(e_eta); 0 is the paper's sgn"), choices: &[],
-        get: |p| width(p.tuning.smc.sign),
-        set: |p, x| p.tuning.smc.sign = sign(x),
-    },
+    width!(SMC, 3, "tuning.smc.sign.width", "m/s, rad/s", r(In(0.0), In(10.0)), Moving, "boundary layer of sgn(e_eta); 0 is the paper's sgn", tuning.smc.sign),
     real!(SMC, 4, "tuning.smc.sigma_v.tau_s", "s", r(In(0.0), In(1.0)), Moving, "low-pass of the sgn term", tuning.smc.sigma_v.tau_s),
     real!(SMC, 5, "tuning.smc.sigma_v.max_rate", "m/s^3", r(Ex(0.0), In(1e12)), Moving, "rate limit of the sgn term; 1e9: none", tuning.smc.sigma_v.max_rate),
     real!(SMC, 6, "tuning.smc.sigma_v.limit", "m/s^2", r(Ex(0.0), In(1e4)), Moving, "saturation of the sgn term", tuning.smc.sigma_v.limit),
@@ -578,12 +563,9 @@ pub const TABLE: &[Param] = &[
     int!(U32, CIA402, 5, "cia402.boot_timeout_periods", "periods", r(In(1.0), In(1e6)), Boot, "a drive not booted this long after its NMT reset is reset again", cia402.boot_timeout_periods),
     real!(CIA402, 6, "cia402.max_wheel_speed_radps", "rad/s", r(Ex(0.0), In(1000.0)), Boot, "a TPDO's wheel speed past this is not plausible and is dropped", cia402.max_wheel_speed_radps),
     real!(CIA402, 7, "cia402.max_wheel_accel_radps2", "rad/s^2", r(Ex(0.0), In(1e6)), Boot, "nor is one that changed faster than this", cia402.max_wheel_accel_radps2),
-    Param {
-        key: "cia402.on_lost_controller", unit: "-", range: r(In(0.0), In(1.0)), range32: narrow(r(In(0.0), In(1.0))), ty: Ty::U8, index: CIA402, sub: 8,
-        access: Access::Boot, why: why!("what each drive does by itself when it loses the controller (0x6007)"), choices: &["quick-stop", "torque-off"],
-        get: |p| match p.cia402.lost_controller { LostController::QuickStop => 0.0, LostController::TorqueOff => 1.0 },
-        set: |p, x| p.cia402.lost_controller = if x == 1.0 { LostController::TorqueOff } else { LostController::QuickStop },
-    },
+    row!(U8, CIA402, 8, "cia402.on_lost_controller", "-", r(In(0.0), In(1.0)), Boot, "what each drive does by itself when it loses the controller (0x6007)", &["quick-stop", "torque-off"],
+        |p| match p.cia402.lost_controller { LostController::QuickStop => 0.0, LostController::TorqueOff => 1.0 },
+        |p, x| p.cia402.lost_controller = if x == 1.0 { LostController::TorqueOff } else { LostController::QuickStop }),
 ];
 
 /// Parameters a set carries (every row that is not read-only), at most.
@@ -708,12 +690,13 @@ impl NodeParams {
         Ok(())
     }
 
-    /// This set for a start of tracking while `running` runs: the values taken at boot stay
-    /// those of the running set.
-    pub fn for_tracking(&self, running: &NodeParams) -> NodeParams {
+    /// This set with the rows of `access` taken from `other`: for a start of tracking, the
+    /// running set's rows taken at boot ([`Access::Boot`]); for a set that replaces the
+    /// running one (a restore, a node built for commissioning), its read-only rows.
+    pub fn with_rows_of(&self, other: &NodeParams, access: Access) -> NodeParams {
         let mut p = *self;
-        for row in TABLE.iter().filter(|r| r.access == Access::Boot) {
-            (row.set)(&mut p, (row.get)(running));
+        for row in TABLE.iter().filter(|r| r.access == access) {
+            (row.set)(&mut p, (row.get)(other));
         }
         p
     }

@@ -38,13 +38,7 @@ const ANSWER_WITHIN: u64 = 2000;
 /// which the build gives), saves it, restarts the node on its store: the set it boots with,
 /// which must be `set`.
 pub fn commission(set: &NodeParams) -> Result<(NodeParams, Commissioning), ScenarioError> {
-    let mut base = NodeParams::DEFAULT;
-    for row in TABLE
-        .iter()
-        .filter(|r| r.access == firmware::params::Access::ReadOnly)
-    {
-        (row.set)(&mut base, (row.get)(set));
-    }
+    let base = NodeParams::DEFAULT.with_rows_of(set, firmware::params::Access::ReadOnly);
     let mut app = App::new(AppConfig::from_params(&base));
     let pages = 2;
     let mut store = SetStore::new(ImageFlash::erased(pages), 0..(pages * PAGE) as u32)
