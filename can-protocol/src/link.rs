@@ -128,6 +128,11 @@ impl Receiver {
         }
     }
 
+    /// Takes up to `max_lost` missing frames from now on (at most 14, as [`Receiver::new`]).
+    pub fn set_max_lost(&mut self, max_lost: u8) {
+        self.max_lost = max_lost.min(14);
+    }
+
     /// Decodes and checks one frame; a dropped frame changes nothing but the counts (and a
     /// stale one becomes its ID's counter reference, see [`RxCounter::check`]).
     pub fn receive(&mut self, frame: &impl Frame) -> Result<Received, RxError> {

@@ -566,6 +566,7 @@ impl App {
         new.controller.limits = old.controller.limits;
         self.config = new;
         self.limits = new.limits();
+        self.rx.set_max_lost(new.max_lost_frames);
     }
 
     pub fn state(&self) -> State {

@@ -490,7 +490,7 @@ pub const TABLE: &[Param] = &[
     real!(NODE, 6, "node.heartbeat_timeout_s", "s", r(Ex(0.0), In(10.0)), Still, "age of a node's 10 Hz heartbeat before SafeStop", timeouts.heartbeat_s),
     real!(NODE, 7, "node.enable_timeout_s", "s", r(Ex(0.0), In(60.0)), Still, "enabling the drives may take this long", timeouts.enable_s),
     real!(NODE, 8, "node.stop_timeout_s", "s", r(Ex(0.0), In(60.0)), Still, "braking to standstill may take this long before the drives are disabled", timeouts.stop_s),
-    int!(U8, NODE, 9, "node.max_lost_frames", "frames", r(In(1.0), In(255.0)), Still, "frames of one ID that may go missing between two taken; at least node.feedback_timeout_periods", timeouts.max_lost_frames),
+    int!(U8, NODE, 9, "node.max_lost_frames", "frames", r(In(1.0), In(14.0)), Still, "frames of one ID that may go missing between two taken; at least node.feedback_timeout_periods; at most 14, what a 4-bit counter tells from a stale frame", timeouts.max_lost_frames),
 
     real!(VEHICLE, 1, "vehicle.m", "kg", r(In(10.0), In(2000.0)), Still, "a mobile robot: 10 kg to 2 t (the paper: 150)", vehicle.m),
     real!(VEHICLE, 2, "vehicle.i", "kg m^2", r(In(0.1), In(2000.0)), Still, "yaw inertia of such a robot (the paper: 30)", vehicle.i),
