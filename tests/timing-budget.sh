@@ -4,8 +4,8 @@
 # thumbv7em-none-eabihf and run on QEMU's mps2-an386 with exact instruction counting.
 # Then each velocity law's controller-core step alone: the continuous laws (vfo-sta, vfo-eso)
 # fail past 4000 instructions or max/min 1.25.
-# Fails when max > 8500 (the ceiling: 10 % of the 1 ms period of the 170 MHz STM32G474 at 2
-# cycles per instruction; 4000 for the CiA 402 step, which issue 13 asks for), max/min > 1.25
+# Fails when max > 4400 on either drive profile (issue 32's ceiling, under the chip's 8500: 10 %
+# of the 1 ms period of the 170 MHz STM32G474 at 2 cycles per instruction), max/min > 1.25
 # (near-constant time), or max is more than 5 % away from
 # the committed baseline (a change that moves the cost must commit the new figure: the
 # regression guard): baseline-max with native drives, baseline-max-cia402 with CiA 402 drives. Installs qemu-system-arm (apt-get) if missing.
@@ -66,7 +66,7 @@ laws() { # OUTPUT
     return $status
 }
 status=0
-measure "" baseline-max 8500 stack-native || status=1
+measure "" baseline-max 4400 stack-native || status=1
 laws "$LAST_OUT" || status=1
 measure "--features cia402" baseline-max-cia402 4400 stack-cia402 || status=1
 exit $status

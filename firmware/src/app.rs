@@ -27,12 +27,12 @@ use crate::brake::{brake_speeds, Brake, BrakeConfig, StopCategories, StopCategor
 use crate::cia402::{Ask, Cia402Config, Cia402Master, ConfigFailure, Seen};
 use crate::estimator::Estimator;
 use crate::link::{LinkCounts, TrySend};
-use crate::od::{self, Done, Job, Od, ParamState, SdoChannel, Source};
-use crate::params::{NodeParams, ProfileKind, RecordError};
-use can_protocol::canopen::sdo::SdoAbort;
+use crate::od::View;
+use crate::params::{NodeParams, ProfileKind};
+use can_protocol::canopen::sdo_server::Response;
 
 /// The node's SDO channel (CiA 301's default server channel of node `NodeId::MASTER`).
-const SDO_REQUEST_ID: u16 = 0x600 + can_protocol::canopen::NodeId::MASTER.get() as u16;
+pub const SDO_REQUEST_ID: u16 = 0x600 + can_protocol::canopen::NodeId::MASTER.get() as u16;
 const SDO_ANSWER_ID: embedded_can::StandardId =
     match embedded_can::StandardId::new(0x580 + can_protocol::canopen::NodeId::MASTER.get() as u16)
     {
@@ -372,12 +372,13 @@ pub struct App {
     master: Option<Cia402Master>,
     /// What did not reach a bus or came too many, and the buses' error states.
     link: LinkCounts,
-    /// The pending parameter set, where the running one came from, the job in progress.
-    params: ParamState,
-    /// The SDO server of the node's object dictionary, paced.
-    sdo: SdoChannel,
-    /// 0x1009, the hardware version: the platform's name.
-    hardware: &'static str,
+    /// The dictionary's next answer ([`crate::od::Server`]), for the next quiet period.
+    answer: Option<Response>,
+    /// The dictionary's pending set, offered for a start of tracking ([`App::offer_set`]).
+    offered: Option<NodeParams>,
+    /// Sets taken at a start of tracking, and the state the last [`App::view`] told.
+    sets_taken: u32,
+    viewed: Option<State>,
 }
 
 impl App {
@@ -422,28 +423,11 @@ impl App {
                 DriveProfile::Cia402(c) => Some(Cia402Master::new(c, config.controller.dt)),
             },
             link: LinkCounts::default(),
-            params: ParamState::new(config.params, Source::Defaults),
-            sdo: SdoChannel::new(
-                config.periods(1.0 / od::ANSWERS_PER_S),
-                config.periods(od::TRANSFER_TIMEOUT_S),
-            ),
-            hardware: "unknown",
+            answer: None,
+            offered: None,
+            sets_taken: 0,
+            viewed: None,
         }
-    }
-
-    /// Where the set the node was built from came from (the platform loads the store).
-    pub fn set_params_source(&mut self, source: Source) {
-        self.params.source = source;
-    }
-
-    /// The platform's name, for 0x1009.
-    pub fn set_hardware(&mut self, name: &'static str) {
-        self.hardware = name;
-    }
-
-    /// The parameter side: the pending set, its origin, the store's counts.
-    pub fn params(&self) -> &ParamState {
-        &self.params
     }
 
     /// The set the node runs.
@@ -451,114 +435,96 @@ impl App {
         &self.config.params
     }
 
-    /// The job waiting for a lower-priority task, handed out once (see [`Job`]).
-    pub fn take_job(&mut self) -> Option<Job> {
-        if self.params.working {
-            return None;
-        }
-        let job = self.params.job.take();
-        self.params.working = job.is_some();
-        job
+    /// Periods ticked since boot: the dictionary's clock.
+    pub fn ticks(&self) -> u64 {
+        self.ticks
     }
 
-    /// A job's result: the pending set, the answer to the SDO request that asked for it
-    /// (sent in the next period).
-    pub fn job_done(&mut self, done: Done) {
-        self.params.working = false;
-        let answer = match &done {
-            Done::Decoded(Ok(set)) => {
-                self.params.pending = *set;
-                Ok(None)
-            }
-            Done::Decoded(Err(RecordError::Corrupt)) => Err(SdoAbort::InvalidValue),
-            Done::Decoded(Err(RecordError::OtherLayout { .. })) => Err(SdoAbort::Incompatible),
-            Done::Decoded(Err(RecordError::Refused(e))) => Err(od::refused(e.why)),
-            Done::Encoded(bytes) => Ok(Some(bytes.as_slice())),
-            Done::Stored(Ok(())) => {
-                self.params.store_writes = self.params.store_writes.saturating_add(1);
-                Ok(None)
-            }
-            Done::Stored(Err(_)) => {
-                self.params.store_failures = self.params.store_failures.saturating_add(1);
-                Err(SdoAbort::Hardware)
-            }
-        };
-        self.sdo.finish(answer);
+    /// Whether the slot for the dictionary's next answer is free ([`App::queue_answer`]).
+    pub fn answer_free(&self) -> bool {
+        self.answer.is_none()
     }
 
-    /// A request on the node's SDO channel, held for a later period (out of line: the
-    /// period's other frames do not pay for it).
-    #[cold]
-    #[inline(never)]
-    fn sdo_request(&mut self, data: &[u8]) {
-        self.sdo.on_request(self.ticks, data);
+    /// The dictionary's answer, sent in the next period that sends no more than its cyclic
+    /// frames: not with the 10 Hz status, a drive command or the CiA 402 master's heartbeat,
+    /// whose encoding makes those periods the costliest. One waits a period or two for it. An
+    /// answer into a full slot replaces the one there (a platform asks
+    /// [`App::answer_free`] first).
+    pub fn queue_answer(&mut self, answer: Response) {
+        self.answer = Some(answer);
     }
 
-    /// This period's SDO answer, if any (at most one: [`SdoChannel::serve`]), and only in a
-    /// period that sends no more than its cyclic frames: not with the 10 Hz status, a drive
-    /// command or the CiA 402 master's heartbeat, whose encoding makes those periods the
-    /// costliest. A request waits a period or two for it.
-    fn serve_sdo(&mut self, out: &mut Outbox) {
+    fn send_answer(&mut self, out: &mut Outbox) {
         let cyclic = match self.master {
             Some(_) => CIA402_CYCLIC_FRAMES,
             None => NATIVE_CYCLIC_FRAMES,
         };
-        if self.cycle == 0 || out.len > cyclic || !self.sdo.due(self.ticks) {
+        if self.cycle == 0 || out.len > cyclic {
             return;
         }
-        self.serve_sdo_now(out);
-    }
-
-    #[inline(never)]
-    fn serve_sdo_now(&mut self, out: &mut Outbox) {
-        let (link, state, cause, overruns) = (&self.link, self.state, self.cause, self.overruns);
-        let (aborts, dropped) = (self.sdo.aborts, self.sdo.dropped);
-        let status = |sub| {
-            use od::status::*;
-            Some(match sub {
-                STATE => u32::from(state.raw()),
-                CAUSE => u32::from(cause.map_or(0, StopCause::code)),
-                OVERRUNS => u32::from(overruns),
-                TX_REFUSED => link.tx.refused_total(),
-                TX_PUSHED_OUT => link.tx.pushed_out_total(),
-                RX_OVERFLOWS => link.rx_overflows,
-                OUTBOX_OVERFLOWS => link.outbox_overflows,
-                BUS_OFFS => link
-                    .buses
-                    .iter()
-                    .fold(0u32, |a, b| a.saturating_add(b.bus_off_events)),
-                RESET_CAUSE => u32::from(link.reset_cause.raw()),
-                SDO_ABORTS => aborts,
-                SDO_DROPPED => dropped,
-                _ => return None,
-            })
-        };
-        let mut od = Od {
-            params: &mut self.params,
-            running: &self.config.params,
-            moving: matches!(state, State::Tracking | State::Stopping),
-            // not while the drives are being enabled or the robot moves: a save on a bench
-            // with the drives off (WaitForNodes) is a commissioning tool's usual case
-            may_store: !matches!(state, State::Enabling | State::Tracking | State::Stopping),
-            error_register: u8::from(matches!(state, State::SafeStop | State::Fault)),
-            status: &status,
-            hardware: self.hardware,
-        };
-        let answer = self.sdo.serve(self.ticks, &mut od);
-        if let Some(frame) = answer.and_then(|a| CanFrame::new(SDO_ANSWER_ID, &a)) {
+        if let Some(frame) = self
+            .answer
+            .take()
+            .and_then(|a| CanFrame::new(SDO_ANSWER_ID, &a))
+        {
             out.push(Bus::Fdcan1, frame);
         }
     }
 
+    /// Whether this period may start tracking (a start is asked for in Ready): the platform
+    /// then offers the dictionary's pending set before the tick ([`App::offer_set`]).
+    pub fn wants_set(&self) -> bool {
+        self.state == State::Ready && self.start_requested
+    }
+
+    /// The dictionary's pending set, taken if this tick starts tracking (its boot rows wait
+    /// for a boot), dropped if it does not.
+    pub fn offer_set(&mut self, set: &NodeParams) {
+        self.offered = Some(*set);
+    }
+
+    /// The state and counters for the dictionary ([`crate::od::Server::observe`]), after a tick: at
+    /// 10 Hz, halfway between two statuses (away from the costliest period), and after each
+    /// change of state; `None` after the other ticks.
+    pub fn view(&mut self) -> Option<View> {
+        if self.cycle != self.limits.ten_hz / 2 && self.viewed == Some(self.state) {
+            return None;
+        }
+        self.viewed = Some(self.state);
+        let link = &self.link;
+        let bus_offs = link
+            .buses
+            .iter()
+            .fold(0u32, |a, b| a.saturating_add(b.bus_off_events));
+        // od::status::STATE to od::status::RESET_CAUSE, in order
+        let status = [
+            u32::from(self.state.raw()),
+            u32::from(self.cause.map_or(0, StopCause::code)),
+            u32::from(self.overruns),
+            link.tx.refused_total(),
+            link.tx.pushed_out_total(),
+            link.rx_overflows,
+            link.outbox_overflows,
+            bus_offs,
+            u32::from(link.reset_cause.raw()),
+        ];
+        Some(View {
+            state: self.state,
+            status,
+            sets_taken: self.sets_taken,
+        })
+    }
+
     /// At a start of tracking: the pending set, if it differs (its boot rows wait for a boot).
     fn take_pending_set(&mut self) {
-        if self.params.pending == self.config.params {
+        let Some(pending) = self.offered.take() else {
+            return;
+        };
+        self.sets_taken = self.sets_taken.wrapping_add(1);
+        if pending == self.config.params {
             return;
         }
-        let set = self
-            .params
-            .pending
-            .with_rows_of(&self.config.params, crate::params::Access::Boot);
+        let set = pending.with_rows_of(&self.config.params, crate::params::Access::Boot);
         let old = self.config;
         let mut new = AppConfig::from_params(&set);
         new.stop_categories = old.stop_categories;
@@ -656,7 +622,7 @@ impl App {
         // CANopen's connections are 0x080 and up; can-protocol's own IDs are under it.
         if let Some(r) = raw.filter(|&r| r >= 0x080) {
             if r == SDO_REQUEST_ID {
-                self.sdo_request(frame.data());
+                // the dictionary's ([`crate::od::Server::on_request`]): the platform routes it there
                 return;
             }
             if let Some(master) = self.master.as_mut() {
@@ -784,7 +750,8 @@ impl App {
             };
             self.send(out, Message::ControllerStatus(status));
         }
-        self.serve_sdo(out);
+        self.send_answer(out);
+        self.offered = None;
         self.link.outbox_overflows = self.link.outbox_overflows.saturating_add(out.overflowed);
         self.ticks += 1;
         self.cycle += 1;

@@ -12,9 +12,12 @@
 //!   link counts (`App::link`).
 //! - Reception: the FDCAN RX-FIFO interrupt wakes a thread-mode task that moves frames into a
 //!   fixed-capacity queue (no heap); a full queue drops the frame and counts it.
-//! - The node's parameters: at boot the set stored in bank 2 (or the compiled-in one); the
-//!   node's jobs (decoding, encoding, saving a set) run in a thread-mode task below the control
-//!   task, which hands them over and takes their results without waiting.
+//! - The node's object dictionary (`firmware::od::Server`): a thread-mode task below the
+//!   control task. The receive task routes the SDO requests (0x605) to it; it serves them,
+//!   runs its jobs (decoding, encoding, saving a set in bank 2) and queues each answer, which
+//!   the control task sends in a quiet period. The control task tells it its state and
+//!   counters (`App::view`) and copies its pending set only at a start of tracking: no SDO
+//!   work runs in the control step. At boot: the set stored in bank 2, or the compiled-in one.
 //! - A panic logs over defmt/RTT and resets the MCU; the drives' command watchdogs zero their
 //!   torques meanwhile. A stalled loop is reset by the watchdog after 20 ms.
 //!
@@ -31,7 +34,9 @@ mod mcu {
     use defmt_rtt as _;
     use embassy_executor::{Executor, InterruptExecutor, Spawner};
 
+    use can_protocol::canopen::sdo_server::Response;
     use can_protocol::{BusState, ResetCause};
+    use core::cell::Cell;
     use embassy_stm32::can::enums::BusErrorMode;
     use embassy_stm32::can::{self, CanRx, CanTx, Frame, Properties};
     use embassy_stm32::flash::{Blocking, Flash};
@@ -44,11 +49,12 @@ mod mcu {
     use embassy_stm32::wdg::IndependentWatchdog;
     use embassy_stm32::{bind_interrupts, Config};
     use embassy_sync::blocking_mutex::raw::CriticalSectionRawMutex;
+    use embassy_sync::blocking_mutex::Mutex;
     use embassy_sync::channel::Channel;
     use embassy_sync::signal::Signal;
     use embassy_time::{Duration, Instant, Ticker};
     use embedded_can::Frame as _;
-    use firmware::od::{Done, Job, Source, StoreFault};
+    use firmware::od::{Server, View};
     use firmware::params::NodeParams;
     use firmware::store::SetStore;
     use firmware::{App, AppConfig, Outbox, Sent, TrySend};
@@ -152,15 +158,23 @@ mod mcu {
     static RX_OVERFLOWS: AtomicU32 = AtomicU32::new(0);
     static CONTROL_EXECUTOR: InterruptExecutor = InterruptExecutor::new();
     static THREAD_EXECUTOR: StaticCell<Executor> = StaticCell::new();
-    /// The node's job for the store task, and its result: one at a time (`App::take_job`).
-    static JOBS: Channel<CriticalSectionRawMutex, Job, 1> = Channel::new();
-    static DONE: Signal<CriticalSectionRawMutex, Done> = Signal::new();
+    /// SDO requests (their data and length) from the receive tasks to the dictionary task,
+    /// and those a full queue dropped. A client waits for each answer; 4 absorb a burst.
+    static SDO_REQUESTS: Channel<CriticalSectionRawMutex, ([u8; 8], usize), 4> = Channel::new();
+    static SDO_DROPPED: AtomicU32 = AtomicU32::new(0);
+    /// The dictionary's next answer, for the control task to send.
+    static SDO_ANSWERS: Channel<CriticalSectionRawMutex, Response, 1> = Channel::new();
+    /// The App's state and counters, for the dictionary (`App::view`, 10 Hz and on changes).
+    static VIEW: Signal<CriticalSectionRawMutex, View> = Signal::new();
+    /// The dictionary's pending set, copied by the control task at a start of tracking.
+    static PENDING: Mutex<CriticalSectionRawMutex, Cell<NodeParams>> =
+        Mutex::new(Cell::new(NodeParams::DEFAULT));
 
     /// The parameter store's two 2 KiB pages at the start of bank 2 (0x0804_0000). The code
     /// runs from bank 1 (memory.x, dual-bank mode): a page erase in bank 2 does not stall bank
     /// 1's instruction fetches (read-while-write), and embassy's whole-flash blocking calls
     /// take no critical section (its region types do, for each page erase: some 20 ms with
-    /// every interrupt off), so the control task preempts the store task throughout.
+    /// every interrupt off), so the control task preempts the dictionary task throughout.
     struct Bank2 {
         flash: Flash<'static, Blocking>,
     }
@@ -269,21 +283,22 @@ mod mcu {
         let (set, source) = embassy_futures::block_on(firmware::store::boot_set(&mut store, &base));
         defmt::info!("parameters: {}", defmt::Debug2Format(&source));
 
+        PENDING.lock(|c| c.set(set));
         let mut watchdog = IndependentWatchdog::new(p.IWDG, 20_000);
         watchdog.unleash();
 
         interrupt::UART4.set_priority(Priority::P0);
         let control_spawner = CONTROL_EXECUTOR.start(interrupt::UART4);
-        match control(transmit, watchdog, cause, set, source) {
+        match control(transmit, watchdog, cause, set) {
             Ok(token) => control_spawner.spawn(token),
             Err(_) => defmt::panic!("control task already running"),
         }
         THREAD_EXECUTOR
             .init(Executor::new())
             .run(|spawner: Spawner| {
-                match store_task(store, base) {
+                match dictionary(Server::new(set, source, "NUCLEO-G474RE"), store) {
                     Ok(token) => spawner.spawn(token),
-                    Err(_) => defmt::panic!("store task already running"),
+                    Err(_) => defmt::panic!("dictionary task already running"),
                 }
                 match receive(rx) {
                     Ok(token) => spawner.spawn(token),
@@ -297,12 +312,25 @@ mod mcu {
             })
     }
 
-    /// Frames from an FDCAN RX FIFO into the queue (one task per bus; the application does not
-    /// need to know which bus a frame came on: node IDs tell the drives apart).
+    /// Frames from an FDCAN RX FIFO into the control task's queue, SDO requests into the
+    /// dictionary's (one task per bus; the application does not need to know which bus a
+    /// frame came on: node IDs tell the drives apart).
     #[embassy_executor::task(pool_size = 2)]
     async fn receive(mut rx: CanRx<'static>) {
+        let sdo = embedded_can::StandardId::new(firmware::app::SDO_REQUEST_ID)
+            .map(embedded_can::Id::Standard);
         loop {
             match rx.read().await {
+                Ok(envelope) if Some(envelope.frame.id()) == sdo.as_ref() => {
+                    let data = envelope.frame.data();
+                    let mut bytes = [0; 8];
+                    for (to, from) in bytes.iter_mut().zip(data) {
+                        *to = *from;
+                    }
+                    if SDO_REQUESTS.try_send((bytes, data.len().min(8))).is_err() {
+                        SDO_DROPPED.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
                 Ok(envelope) => {
                     if RX_QUEUE.try_send(envelope.frame).is_err() {
                         RX_OVERFLOWS.fetch_add(1, Ordering::Relaxed);
@@ -313,13 +341,43 @@ mod mcu {
         }
     }
 
-    /// The node's jobs, in thread mode below the control task: decoding and encoding a set,
-    /// saving and restoring it in bank 2. `base`: the read-only rows of a set decoded.
+    /// The object dictionary, in thread mode below the control task, once a period: the
+    /// requests, what the App now is, the next answer (held until the control task has taken
+    /// the last), the job it leaves (decoding, encoding, saving and restoring a set in bank 2:
+    /// a save waits here on the flash, preempted by the control task throughout), and its
+    /// pending set published when it changed. Its clock is the control period's.
     #[embassy_executor::task]
-    async fn store_task(mut store: SetStore<Bank2>, base: NodeParams) {
+    async fn dictionary(mut od: Server, mut store: SetStore<Bank2>) {
+        let mut ticker = Ticker::every(PERIOD);
+        let mut held: Option<Response> = None;
+        let mut published = *od.pending();
         loop {
-            let job = JOBS.receive().await;
-            DONE.signal(firmware::store::serve(job, &base, &mut store).await);
+            ticker.next().await;
+            let now = Instant::now().as_micros() / PERIOD.as_micros();
+            while let Ok((data, len)) = SDO_REQUESTS.try_receive() {
+                od.on_request(now, data.get(..len).unwrap_or(&[]));
+            }
+            od.count_dropped(SDO_DROPPED.swap(0, Ordering::Relaxed));
+            if let Some(view) = VIEW.try_take() {
+                od.observe(view);
+            }
+            if held.is_none() {
+                held = od.serve(now);
+            }
+            if let Some(answer) = held {
+                if SDO_ANSWERS.try_send(answer).is_ok() {
+                    held = None;
+                }
+            }
+            if let Some(job) = od.take_job() {
+                let running = *od.running();
+                let done = firmware::store::serve(job, &running, &mut store).await;
+                od.job_done(done);
+            }
+            if *od.pending() != published {
+                published = *od.pending();
+                PENDING.lock(|c| c.set(published));
+            }
         }
     }
 
@@ -331,12 +389,9 @@ mod mcu {
         mut watchdog: IndependentWatchdog<'static, IWDG>,
         cause: ResetCause,
         set: NodeParams,
-        source: Source,
     ) {
         let mut app = App::new(AppConfig::from_params(&set));
-        app.set_params_source(source);
         app.set_reset_cause(cause);
-        app.set_hardware("NUCLEO-G474RE");
         let mut out = Outbox::default();
         let mut ticker = Ticker::every(PERIOD);
         let mut state = app.state();
@@ -350,19 +405,20 @@ mod mcu {
             app.on_bus_state(Bus::Fdcan1, tx.fdcan1.state());
             #[cfg(feature = "cia402")]
             app.on_bus_state(Bus::Fdcan2, tx.fdcan2.state());
+            if app.wants_set() {
+                app.offer_set(&PENDING.lock(Cell::get));
+            }
+            if app.answer_free() {
+                if let Ok(answer) = SDO_ANSWERS.try_receive() {
+                    app.queue_answer(answer);
+                }
+            }
             app.tick_into(&mut out);
             app.transmit(&out, Bus::Fdcan1, &mut tx.fdcan1);
             #[cfg(feature = "cia402")]
             app.transmit(&out, Bus::Fdcan2, &mut tx.fdcan2);
-            // The node's job goes to the store task, whose result comes back in a later
-            // period; none of it runs here.
-            if let Some(done) = DONE.try_take() {
-                app.job_done(done);
-            }
-            if let Some(job) = app.take_job() {
-                if JOBS.try_send(job).is_err() {
-                    app.job_done(Done::Stored(Err(StoreFault)));
-                }
+            if let Some(view) = app.view() {
+                VIEW.signal(view);
             }
             if Instant::now() > deadline {
                 app.record_overruns(1);

@@ -76,7 +76,7 @@ pub type RecordBytes = heapless::Vec<u8, RECORD_MAX>;
 
 /// Work the node leaves to a lower-priority task: each costs thousands of instructions
 /// (postcard, a CRC over the record, every row's check) or waits on flash, and the control
-/// step does neither. [`crate::App::take_job`] hands it out, [`crate::App::job_done`] takes
+/// step does neither. [`Server::take_job`] hands it out, [`Server::job_done`] takes
 /// its result.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Job {
@@ -174,6 +174,160 @@ impl ParamState {
             job: None,
             working: false,
         }
+    }
+}
+
+/// What the dictionary knows of the control task's side: its state and counters, copied
+/// from [`crate::App::view`] at 10 Hz and at each change of state, so that a request costs
+/// the control task nothing.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct View {
+    /// The node's state.
+    pub state: can_protocol::ControllerState,
+    /// 0x2200's App-side fields: `status[s - 1]` is sub-index `s`, from [`status::STATE`] to
+    /// [`status::RESET_CAUSE`].
+    pub status: [u32; status::RESET_CAUSE as usize],
+    /// Sets the App has taken at a start of tracking (each the pending set of that moment).
+    pub sets_taken: u32,
+}
+
+impl View {
+    /// A node that has not run yet.
+    pub const BOOT: Self = Self {
+        state: can_protocol::ControllerState::Boot,
+        status: [0; status::RESET_CAUSE as usize],
+        sets_taken: 0,
+    };
+}
+
+/// The node's object dictionary as a task of its own, below the control task: the pending
+/// set, the SDO channel, and what it last saw of the App ([`View`]). The control task only
+/// forwards requests to it, sends the answers it queues ([`crate::App::queue_answer`]) and
+/// copies its pending set at a start of tracking ([`crate::App::offer_set`]);
+/// [`crate::node::Node`] wires the two on a host, one after the other.
+#[derive(Clone, Debug)]
+pub struct Server {
+    params: ParamState,
+    /// The set the App runs, as far as this side knows: the pending set of each start of
+    /// tracking, with the boot rows it booted with.
+    running: NodeParams,
+    sdo: SdoChannel,
+    view: View,
+    hardware: &'static str,
+}
+
+impl Server {
+    /// The dictionary of a node that booted with `running` (from `source`), on `hardware`
+    /// (0x1009).
+    pub fn new(running: NodeParams, source: Source, hardware: &'static str) -> Self {
+        let periods = |seconds: f32| (seconds / running.dt + 0.5) as u64;
+        Self {
+            params: ParamState::new(running, source),
+            running,
+            sdo: SdoChannel::new(periods(1.0 / ANSWERS_PER_S), periods(TRANSFER_TIMEOUT_S)),
+            view: View::BOOT,
+            hardware,
+        }
+    }
+
+    /// The pending set, its origin, the store's counts.
+    pub fn params(&self) -> &ParamState {
+        &self.params
+    }
+
+    /// The set writes go to: what the App takes at its next start of tracking.
+    pub fn pending(&self) -> &NodeParams {
+        &self.params.pending
+    }
+
+    /// The set the node runs, as this side knows it.
+    pub fn running(&self) -> &NodeParams {
+        &self.running
+    }
+
+    /// A request frame's data (ID 0x605), at tick `now`.
+    pub fn on_request(&mut self, now: u64, data: &[u8]) {
+        self.sdo.on_request(now, data);
+    }
+
+    /// Requests the platform dropped before they reached [`Server::on_request`] (a full queue
+    /// between two tasks), counted with those the inbox dropped (0x2200:11).
+    pub fn count_dropped(&mut self, n: u32) {
+        self.sdo.dropped = self.sdo.dropped.saturating_add(n);
+    }
+
+    /// The App's state and counters, as [`crate::App::view`] gives them.
+    pub fn observe(&mut self, view: View) {
+        if view.sets_taken != self.view.sets_taken {
+            self.running = self
+                .params
+                .pending
+                .with_rows_of(&self.running, Access::Boot);
+        }
+        self.view = view;
+    }
+
+    /// One answer at tick `now`, at most, paced: a job's, a time-out's abort, or the next
+    /// request's.
+    pub fn serve(&mut self, now: u64) -> Option<Response> {
+        if !self.sdo.due(now) {
+            return None;
+        }
+        let view = self.view;
+        let (aborts, dropped) = (self.sdo.aborts, self.sdo.dropped);
+        let status = |sub: u8| match sub {
+            status::SDO_ABORTS => Some(aborts),
+            status::SDO_DROPPED => Some(dropped),
+            s => view.status.get(usize::from(s).checked_sub(1)?).copied(),
+        };
+        use can_protocol::ControllerState as S;
+        let mut od = Od {
+            params: &mut self.params,
+            running: &self.running,
+            moving: matches!(view.state, S::Tracking | S::Stopping),
+            // not while the drives are being enabled or the robot moves: a save on a bench
+            // with the drives off (WaitForNodes) is a commissioning tool's usual case
+            may_store: !matches!(view.state, S::Enabling | S::Tracking | S::Stopping),
+            error_register: u8::from(matches!(view.state, S::SafeStop | S::Fault)),
+            status: &status,
+            hardware: self.hardware,
+        };
+        self.sdo.serve(now, &mut od)
+    }
+
+    /// The job waiting for a lower-priority task, handed out once (see [`Job`]).
+    pub fn take_job(&mut self) -> Option<Job> {
+        if self.params.working {
+            return None;
+        }
+        let job = self.params.job.take();
+        self.params.working = job.is_some();
+        job
+    }
+
+    /// A job's result: the pending set, the answer to the SDO request that asked for it
+    /// (served next).
+    pub fn job_done(&mut self, done: Done) {
+        self.params.working = false;
+        let answer = match &done {
+            Done::Decoded(Ok(set)) => {
+                self.params.pending = *set;
+                Ok(None)
+            }
+            Done::Decoded(Err(RecordError::Corrupt)) => Err(SdoAbort::InvalidValue),
+            Done::Decoded(Err(RecordError::OtherLayout { .. })) => Err(SdoAbort::Incompatible),
+            Done::Decoded(Err(RecordError::Refused(e))) => Err(refused(e.why)),
+            Done::Encoded(bytes) => Ok(Some(bytes.as_slice())),
+            Done::Stored(Ok(())) => {
+                self.params.store_writes = self.params.store_writes.saturating_add(1);
+                Ok(None)
+            }
+            Done::Stored(Err(StoreFault)) => {
+                self.params.store_failures = self.params.store_failures.saturating_add(1);
+                Err(SdoAbort::Hardware)
+            }
+        };
+        self.sdo.finish(answer);
     }
 }
 

@@ -62,21 +62,19 @@ impl Bench {
     /// One period, then the job the node left, if any.
     fn step(&mut self) -> Option<[u8; 8]> {
         let out = self.rig.step();
-        if let Some(job) = self.rig.app.take_job() {
-            let done = job
-                .compute(self.rig.app.running_params())
-                .unwrap_or_else(|| {
-                    match job {
-                        Job::Save(set) => {
-                            let mut buf = [0; RECORD_MAX];
-                            self.store.saved = Some(set.to_record(&mut buf).to_vec());
-                        }
-                        _ => self.store.saved = None,
+        if let Some(job) = self.rig.node.od.take_job() {
+            let done = job.compute(self.rig.node.od.running()).unwrap_or_else(|| {
+                match job {
+                    Job::Save(set) => {
+                        let mut buf = [0; RECORD_MAX];
+                        self.store.saved = Some(set.to_record(&mut buf).to_vec());
                     }
-                    self.store.saves += 1;
-                    Done::Stored(Ok(()))
-                });
-            self.rig.app.job_done(done);
+                    _ => self.store.saved = None,
+                }
+                self.store.saves += 1;
+                Done::Stored(Ok(()))
+            });
+            self.rig.node.od.job_done(done);
         }
         let answer = out
             .frames()
@@ -88,7 +86,7 @@ impl Bench {
     /// Sends raw request bytes (any length); the answer, waiting up to 100 periods.
     fn send(&mut self, data: &[u8]) -> Option<[u8; 8]> {
         let f = CanFrame::new(StandardId::new(0x605).unwrap(), data).unwrap();
-        self.rig.app.on_frame(&f);
+        self.rig.node.on_frame(&f);
         for k in 1..=100 {
             if let Some(r) = self.step() {
                 self.waited = k;
@@ -173,10 +171,10 @@ impl Bench {
             self.step();
         }
         assert_eq!(
-            self.rig.app.state(),
+            self.rig.node.app.state(),
             State::Tracking,
             "{:?}",
-            self.rig.app.cause()
+            self.rig.node.app.cause()
         );
     }
 }
@@ -215,7 +213,7 @@ fn every_parameter_reads_its_default_and_takes_a_value_in_its_range() {
     b.set_param("tuning.smc.rho_v", 1.25).unwrap();
     assert_eq!(b.param("tuning.smc.rho_v"), 1.25);
     // pending until the next start of tracking
-    assert_ne!(b.rig.app.running_params().tuning.smc.rho_v, 1.25);
+    assert_ne!(b.rig.node.app.running_params().tuning.smc.rho_v, 1.25);
     assert_eq!(b.read_u32(0x2101, 2), Ok(1));
 }
 
@@ -226,7 +224,7 @@ fn a_written_set_takes_effect_whole_at_the_next_start_of_tracking_not_before() {
     b.set_param("controller", 5.0).unwrap();
     b.rig.mission(can_protocol::MissionCommand::Start);
     b.rig.run_until(State::Tracking, 2);
-    let running = b.rig.app.running_params();
+    let running = b.rig.node.app.running_params();
     assert_eq!(running.tuning.smc.rho_v, 1.25);
     assert_eq!(running.controller, controller_core::ControllerKind::VfoEso);
     assert_eq!(b.read_u32(0x2101, 2), Ok(0));
@@ -238,7 +236,7 @@ fn a_written_set_takes_effect_whole_at_the_next_start_of_tracking_not_before() {
     b.rig.run_until(State::Ready, 2000);
     b.rig.mission(can_protocol::MissionCommand::Start);
     b.rig.run_until(State::Tracking, 2);
-    assert_eq!(b.rig.app.running_params().cia402.gear_ratio, 50.0);
+    assert_eq!(b.rig.node.app.running_params().cia402.gear_ratio, 50.0);
     assert_eq!(b.param("cia402.gear_ratio"), 25.0);
 }
 
@@ -284,7 +282,7 @@ fn answers_are_paced_and_a_burst_past_the_inbox_is_dropped_and_counted() {
     )
     .unwrap();
     for _ in 0..6 {
-        b.rig.app.on_frame(&f);
+        b.rig.node.on_frame(&f);
     }
     let mut at = vec![];
     for k in 0..400 {
@@ -301,6 +299,38 @@ fn answers_are_paced_and_a_burst_past_the_inbox_is_dropped_and_counted() {
         );
     }
     assert_eq!(b.read_u32(od::STATUS, 11), Ok(2));
+}
+
+/// The dictionary runs apart from the control task and sees its state and counters through
+/// `App::view`: a counter within a tenth of a second (the status's period), a new state in the
+/// period after it is entered (a write refused while moving is refused from the first
+/// tracking period).
+#[test]
+fn the_dictionary_sees_the_apps_counters_within_a_tenth_of_a_second_and_its_state_at_once() {
+    let mut b = Bench::ready();
+    b.rig.node.app.record_overruns(3);
+    for _ in 0..100 {
+        b.step();
+    }
+    assert_eq!(b.read_u32(od::STATUS, od::status::OVERRUNS), Ok(3));
+    b.rig.mission(can_protocol::MissionCommand::Start);
+    b.rig.run_until(State::Tracking, 2);
+    let still = TABLE.iter().find(|p| p.access == Access::Still).unwrap();
+    let bytes = still.ty.encode(still.default());
+    assert_eq!(
+        b.write(
+            still.index,
+            still.sub,
+            &bytes[..usize::from(still.ty.size())]
+        ),
+        Err(0x0800_0022),
+        "{} written in the first tracking period",
+        still.key
+    );
+    assert_eq!(
+        b.read_u32(od::STATUS, od::status::STATE),
+        Ok(u32::from(State::Tracking.raw()))
+    );
 }
 
 /// Just outside one end of a range: the bound itself when excluded, else one f32 step out

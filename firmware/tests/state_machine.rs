@@ -27,12 +27,12 @@ use firmware::{App, AppConfig, Outbox, StopCategory, StopCause};
 /// inertia) takes about 130 periods to bring under 0.05 rad/s; standstill is 50 more. SafeStop
 /// must come within 400, long before the 3 s braking time limit.
 fn assert_brakes_to_standstill(rig: &mut Rig, cause: StopCause) {
-    assert_eq!(rig.app.state(), State::Stopping);
-    assert_eq!(rig.app.cause(), Some(cause));
+    assert_eq!(rig.node.app.state(), State::Stopping);
+    assert_eq!(rig.node.app.cause(), Some(cause));
     rig.nodes.physical = true;
     for k in 0..400 {
         let out = rig.step();
-        if rig.app.state() == State::SafeStop {
+        if rig.node.app.state() == State::SafeStop {
             assert!(zero_and_disabling(&out));
             assert!(
                 rig.nodes.speeds.iter().all(|s| s.abs() < 0.05),
@@ -43,10 +43,10 @@ fn assert_brakes_to_standstill(rig: &mut Rig, cause: StopCause) {
                 k > 200,
                 "standstill after {k} periods: too soon for the ramp"
             );
-            assert_eq!(rig.app.cause(), Some(cause), "the first cause is kept");
+            assert_eq!(rig.node.app.cause(), Some(cause), "the first cause is kept");
             return;
         }
-        assert_eq!(rig.app.state(), State::Stopping);
+        assert_eq!(rig.node.app.state(), State::Stopping);
         let tau = torques(&out);
         let moving = rig.nodes.speeds.iter().any(|s| *s > 0.1);
         assert!(
@@ -69,7 +69,7 @@ fn zero_and_disabling(out: &Outbox) -> bool {
 #[test]
 fn starts_up_tracks_and_stops_on_request() {
     let mut rig = Rig::new();
-    assert_eq!(rig.app.state(), State::Boot);
+    assert_eq!(rig.node.app.state(), State::Boot);
     rig.run_until(State::WaitForNodes, 1);
     rig.run_until(State::Enabling, 200);
     rig.run_until(State::Ready, 200);
@@ -88,7 +88,7 @@ fn starts_up_tracks_and_stops_on_request() {
     // The scripted wheels keep turning, so stopping ends by its 3 s time-out.
     let out = rig.run_until(State::SafeStop, 3100);
     assert!(zero_and_disabling(&out));
-    assert_eq!(rig.app.cause(), Some(StopCause::Requested));
+    assert_eq!(rig.node.app.cause(), Some(StopCause::Requested));
     assert_eq!(rig.nodes.drives, [DriveState::Disabled; 4]);
 }
 
@@ -99,10 +99,10 @@ fn a_silent_drive_means_braking_three_periods_after_its_first_missing_frame() {
     // Periods 1, 2, 3 without FR's feedback: still tracking.
     for k in 1..=3 {
         rig.step();
-        assert_eq!(rig.app.state(), State::Tracking, "period {k}");
+        assert_eq!(rig.node.app.state(), State::Tracking, "period {k}");
     }
     let out = rig.step();
-    assert_eq!(rig.app.state(), State::Stopping);
+    assert_eq!(rig.node.app.state(), State::Stopping);
     // FR, which may still listen, gets the torque of its side partner RR.
     let tau = torques(&out);
     assert_eq!(tau[Drive::Fr as usize], tau[Drive::Rr as usize], "{tau:?}");
@@ -123,14 +123,14 @@ fn a_flagged_speed_is_not_trusted_and_when_it_persists_the_robot_brakes() {
     for _ in 0..10 {
         rig.step();
     }
-    assert_eq!(rig.app.state(), State::Tracking);
+    assert_eq!(rig.node.app.state(), State::Tracking);
     // Persisting: the drive answers, but its speed is out of range. Three periods of feedback
     // time-out, then braking, with RR given its partner FR's torque (its 40.95 rad/s would
     // otherwise ask for all the braking torque there is).
     rig.nodes.clamped[Drive::Rr as usize] = true;
     for k in 1..=3 {
         rig.step();
-        assert_eq!(rig.app.state(), State::Tracking, "period {k}");
+        assert_eq!(rig.node.app.state(), State::Tracking, "period {k}");
     }
     let out = rig.step();
     let tau = torques(&out);
@@ -145,7 +145,10 @@ fn with_both_drives_of_one_side_lost_braking_is_impossible_and_the_torque_goes_o
     rig.nodes.silent[Drive::Rl as usize] = true;
     let out = rig.run_until(State::SafeStop, 4);
     assert!(zero_and_disabling(&out));
-    assert_eq!(rig.app.cause(), Some(StopCause::FeedbackTimeout(Drive::Fl)));
+    assert_eq!(
+        rig.node.app.cause(),
+        Some(StopCause::FeedbackTimeout(Drive::Fl))
+    );
 }
 
 #[test]
@@ -153,10 +156,11 @@ fn a_cause_of_category_0_stops_with_the_torque_off_at_once() {
     let mut config = AppConfig::paper();
     config.stop_categories.emergency_stop = StopCategory::Cat0;
     let mut rig = Rig::tracking_with(config);
-    rig.app
+    rig.node
+        .app
         .on_frame(&CanFrame::new(StandardId::ZERO, &[0x06]).unwrap());
-    assert!(zero_and_disabling(&rig.app.tick()));
-    assert_eq!(rig.app.state(), State::SafeStop);
+    assert!(zero_and_disabling(&rig.node.app.tick()));
+    assert_eq!(rig.node.app.state(), State::SafeStop);
 }
 
 #[test]
@@ -186,7 +190,7 @@ fn a_lost_heartbeat_stops_when_it_is_one_period_older_than_its_limit() {
     for age in 1..=limit {
         rig.step();
         assert_eq!(
-            rig.app.state(),
+            rig.node.app.state(),
             State::Tracking,
             "heartbeat {age} periods old"
         );
@@ -201,7 +205,7 @@ fn an_emergency_stop_frame_brakes_from_the_next_tick() {
     for payload in [&[0x06u8][..], &[]] {
         let mut rig = Rig::tracking();
         let frame = CanFrame::new(StandardId::ZERO, payload).unwrap();
-        rig.app.on_frame(&frame);
+        rig.node.app.on_frame(&frame);
         rig.step();
         assert_brakes_to_standstill(&mut rig, StopCause::EmergencyStop);
     }
@@ -210,7 +214,7 @@ fn an_emergency_stop_frame_brakes_from_the_next_tick() {
 #[test]
 fn corrupted_replayed_and_stale_frames_are_dropped_counted_and_never_used() {
     let mut rig = Rig::tracking();
-    let before = rig.app.rx_stats();
+    let before = rig.node.app.rx_stats();
     // FR reports a fault, but the frame is corrupted on the way: the CRC no longer matches.
     let fault = DriveFeedback {
         drive: Drive::Fr,
@@ -222,29 +226,33 @@ fn corrupted_replayed_and_stale_frames_are_dropped_counted_and_never_used() {
     let good = rig.nodes.frame(Message::DriveFeedback(fault));
     let mut data = good.data().to_vec();
     data[2] ^= 0x01;
-    rig.app.on_frame(&CanFrame::new(good.id(), &data).unwrap());
+    rig.node
+        .app
+        .on_frame(&CanFrame::new(good.id(), &data).unwrap());
     // A replay of the last pose frame, and a pose with a counter that jumped back.
     let pose = rig.nodes.frame(Message::Pose(Pose {
         x_m: 9.0,
         y_m: 9.0,
         theta_rad: 0.0,
     }));
-    rig.app.on_frame(&pose);
-    rig.app.on_frame(&pose);
+    rig.node.app.on_frame(&pose);
+    rig.node.app.on_frame(&pose);
     let mut stale = pose.data().to_vec();
     stale[1] = (stale[1] & 0xF0) | ((stale[1].wrapping_sub(3)) & 0x0F);
     stale[0] = can_protocol::e2e::crc8(0x030, &stale[1..]);
-    rig.app.on_frame(&CanFrame::new(pose.id(), &stale).unwrap());
-    let after = rig.app.rx_stats();
+    rig.node
+        .app
+        .on_frame(&CanFrame::new(pose.id(), &stale).unwrap());
+    let after = rig.node.app.rx_stats();
     assert_eq!(after.bad_crc - before.bad_crc, 1);
     assert_eq!(after.repeated - before.repeated, 1);
     assert_eq!(after.stale - before.stale, 1);
     let out = rig.step();
     assert_eq!(
-        rig.app.state(),
+        rig.node.app.state(),
         State::Tracking,
         "the corrupted fault was used: {:?}",
-        rig.app.cause()
+        rig.node.app.cause()
     );
     assert_ne!(torques(&out), [0.0; 4]);
 }
@@ -265,9 +273,11 @@ fn a_drive_sending_only_corrupted_frames_is_a_silent_drive() {
         let f = rig.nodes.frame(Message::DriveFeedback(fb));
         let mut data = f.data().to_vec();
         data[4] ^= 0x80;
-        rig.app.on_frame(&CanFrame::new(f.id(), &data).unwrap());
+        rig.node
+            .app
+            .on_frame(&CanFrame::new(f.id(), &data).unwrap());
         rig.step();
-        if rig.app.state() != State::Tracking {
+        if rig.node.app.state() != State::Tracking {
             stopped_after = Some(k);
             break;
         }
@@ -289,13 +299,13 @@ fn a_drive_fault_stops_and_an_enable_that_never_comes_times_out() {
     rig.run_until(State::Enabling, 200);
     let out = rig.run_until(State::SafeStop, 1100);
     assert!(zero_and_disabling(&out));
-    assert_eq!(rig.app.cause(), Some(StopCause::EnableTimeout));
+    assert_eq!(rig.node.app.cause(), Some(StopCause::EnableTimeout));
 }
 
 #[test]
 fn deadline_overruns_are_reported_in_the_controller_status() {
     let mut rig = Rig::tracking();
-    rig.app.record_overruns(3);
+    rig.node.app.record_overruns(3);
     let status = (0..100)
         .flat_map(|_| messages(&rig.step()))
         .find_map(|m| match m {
@@ -320,7 +330,7 @@ fn nodes_that_never_appear_keep_it_waiting_with_zero_torque() {
     for _ in 0..1000 {
         assert_eq!(torques(&rig.step()), [0.0; 4]);
     }
-    assert_eq!(rig.app.state(), State::WaitForNodes);
+    assert_eq!(rig.node.app.state(), State::WaitForNodes);
 }
 
 #[test]
@@ -346,7 +356,7 @@ fn a_stop_sent_before_the_start_does_not_end_the_run() {
     for _ in 0..10 {
         rig.step();
     }
-    assert_eq!(rig.app.state(), State::Tracking);
+    assert_eq!(rig.node.app.state(), State::Tracking);
 }
 
 #[test]
@@ -355,28 +365,32 @@ fn a_bus_off_stops_a_tracking_node_at_once_and_its_periods_are_counted() {
     use can_protocol::BusState;
     let mut rig = Rig::tracking();
     // error-passive: the node still sends, and tracks on
-    rig.app.on_bus_state(Bus::Fdcan1, BusState::ErrorPassive);
+    rig.node
+        .app
+        .on_bus_state(Bus::Fdcan1, BusState::ErrorPassive);
     assert_ne!(torques(&rig.step()), [0.0; 4]);
-    assert_eq!(rig.app.state(), State::Tracking);
+    assert_eq!(rig.node.app.state(), State::Tracking);
     // off the bus: nothing it sends arrives, so no braking to command (category 0)
     for _ in 0..5 {
-        rig.app.on_bus_state(Bus::Fdcan1, BusState::BusOff);
-        assert!(zero_and_disabling(&rig.step()) || rig.app.state() == State::SafeStop);
+        rig.node.app.on_bus_state(Bus::Fdcan1, BusState::BusOff);
+        assert!(zero_and_disabling(&rig.step()) || rig.node.app.state() == State::SafeStop);
     }
-    assert_eq!(rig.app.state(), State::SafeStop);
-    assert_eq!(rig.app.cause(), Some(StopCause::BusOff(Bus::Fdcan1)));
-    let h = rig.app.link().bus(Bus::Fdcan1);
+    assert_eq!(rig.node.app.state(), State::SafeStop);
+    assert_eq!(rig.node.app.cause(), Some(StopCause::BusOff(Bus::Fdcan1)));
+    let h = rig.node.app.link().bus(Bus::Fdcan1);
     assert_eq!(
         (h.error_passive_events, h.bus_off_events, h.bus_off_periods),
         (1, 1, 5)
     );
-    assert_eq!(rig.app.link().bus(Bus::Fdcan2).bus_off_events, 0);
+    assert_eq!(rig.node.app.link().bus(Bus::Fdcan2).bus_off_events, 0);
     // back on the bus it waits for the host, as after a feedback loss; a reset starts over
-    rig.app.on_bus_state(Bus::Fdcan1, BusState::ErrorActive);
+    rig.node
+        .app
+        .on_bus_state(Bus::Fdcan1, BusState::ErrorActive);
     for _ in 0..50 {
         rig.step();
     }
-    assert_eq!(rig.app.state(), State::SafeStop);
+    assert_eq!(rig.node.app.state(), State::SafeStop);
     rig.mission(MissionCommand::Reset);
     rig.run_until(State::Ready, 600);
 }
@@ -422,9 +436,9 @@ fn every_frame_a_transmitter_refuses_or_pushes_out_is_counted_by_its_message() {
         if status && tx.refuse {
             statuses += 1;
         }
-        rig.app.transmit(&out, Bus::Fdcan1, &mut tx);
+        rig.node.app.transmit(&out, Bus::Fdcan1, &mut tx);
     }
-    let drops = rig.app.link().tx;
+    let drops = rig.node.app.link().tx;
     let of = |m: Outgoing| m as usize;
     assert_eq!(drops.refused[of(Outgoing::TorqueCommand)], 1000);
     assert_eq!(drops.refused[of(Outgoing::ControllerStatus)], statuses);
@@ -435,8 +449,8 @@ fn every_frame_a_transmitter_refuses_or_pushes_out_is_counted_by_its_message() {
     assert_eq!(drops.pushed_out[of(Outgoing::DriveControl)], 10);
     assert_eq!(drops.pushed_out_total(), 10);
     // the receive queue's overflows, as the platform reports them, saturating
-    rig.app.record_rx_overflows(7);
-    assert_eq!(rig.app.link().rx_overflows, 7);
-    rig.app.record_rx_overflows(u32::MAX);
-    assert_eq!(rig.app.link().rx_overflows, u32::MAX);
+    rig.node.app.record_rx_overflows(7);
+    assert_eq!(rig.node.app.link().rx_overflows, 7);
+    rig.node.app.record_rx_overflows(u32::MAX);
+    assert_eq!(rig.node.app.link().rx_overflows, u32::MAX);
 }

@@ -16,10 +16,11 @@ use can_protocol::canopen::{self, layout, PdoNumber};
 use can_protocol::{decode, Decoded, Drive, Message};
 use clap::Parser;
 use embassy_futures::block_on;
+use firmware::node::Node;
 use firmware::od::Source;
 use firmware::params::{NodeParams, ProfileKind};
 use firmware::store::{self, SetStore};
-use firmware::{App, AppConfig, Cia402Config, Sent, TrySend};
+use firmware::{AppConfig, Cia402Config, Sent, TrySend};
 use firmware_linux::flash::{self, ImageFlash};
 use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Socket};
 
@@ -115,7 +116,7 @@ fn feedback_of(frame: &CanFrame) -> Option<Drive> {
 /// drives whose feedback came.
 fn lockstep_period(
     sockets: &[CanSocket],
-    app: &mut App,
+    node: &mut Node,
     error_frames: &mut u64,
     expected: [bool; 4],
 ) -> std::io::Result<[bool; 4]> {
@@ -130,7 +131,7 @@ fn lockstep_period(
                 Ok(CanFrame::Error(_)) => *error_frames += 1,
                 Ok(frame) => {
                     read_any = true;
-                    app.on_frame(&frame);
+                    node.on_frame(&frame);
                     last = Instant::now();
                     first.get_or_insert(last);
                     if let Some(d) = feedback_of(&frame) {
@@ -154,7 +155,7 @@ fn lockstep_period(
             };
             if done {
                 // Whatever else is already queued belongs to this period too.
-                drain(sockets, app, error_frames)?;
+                drain(sockets, node, error_frames)?;
                 return Ok(seen);
             }
             std::thread::sleep(Duration::from_micros(20));
@@ -163,12 +164,12 @@ fn lockstep_period(
 }
 
 /// Gives every frame already received on every socket to the application.
-fn drain(sockets: &[CanSocket], app: &mut App, error_frames: &mut u64) -> std::io::Result<()> {
+fn drain(sockets: &[CanSocket], node: &mut Node, error_frames: &mut u64) -> std::io::Result<()> {
     for socket in sockets {
         loop {
             match socket.read_frame() {
                 Ok(CanFrame::Error(_)) => *error_frames += 1,
-                Ok(frame) => app.on_frame(&frame),
+                Ok(frame) => node.on_frame(&frame),
                 Err(e) if e.kind() == ErrorKind::WouldBlock => break,
                 Err(e) => return Err(e),
             }
@@ -357,9 +358,11 @@ fn run(args: &Args) -> Result<(), String> {
         },
         args.store.display()
     );
-    let mut app = App::new(AppConfig::from_params(&set));
-    app.set_params_source(source);
-    app.set_hardware("firmware-host (Linux)");
+    let mut node = Node::new(
+        AppConfig::from_params(&set),
+        source,
+        "firmware-host (Linux)",
+    );
     let mut clock = Clock::start(period);
     let mut jitter = Jitter::default();
     let (mut ticks, mut sent, mut error_frames) = (0u64, 0u64, 0u64);
@@ -382,7 +385,7 @@ fn run(args: &Args) -> Result<(), String> {
         let read = if lockstep {
             lockstep_period(
                 &sockets,
-                &mut app,
+                &mut node,
                 &mut error_frames,
                 misses.map(|m| m < LOCKSTEP_MISSES),
             )
@@ -394,12 +397,13 @@ fn run(args: &Args) -> Result<(), String> {
         } else {
             let late = clock.wait();
             jitter.add(late.lateness);
-            app.record_overruns(late.missed);
-            drain(&sockets, &mut app, &mut error_frames)
+            node.app.record_overruns(late.missed);
+            drain(&sockets, &mut node, &mut error_frames)
         };
         read.map_err(|e| format!("reading {}: {e}", ifaces.join(" or ")))?;
         // Decide and act.
-        let out = app.tick();
+        let out = node.tick();
+        let app = &mut node.app;
         for (socket, bus) in sockets.iter().zip(layout::Bus::ALL) {
             let mut tx = SocketTx {
                 socket,
@@ -407,10 +411,10 @@ fn run(args: &Args) -> Result<(), String> {
             };
             app.transmit(&out, bus, &mut tx);
         }
-        // Outside the step: the job the node left (decoding a set, the store's work).
-        if let Some(job) = app.take_job() {
-            let done = block_on(store::serve(job, app.running_params(), &mut store));
-            app.job_done(done);
+        // Outside the step: the job the dictionary left (decoding a set, the store's work).
+        if let Some(job) = node.od.take_job() {
+            let done = block_on(store::serve(job, node.od.running(), &mut store));
+            node.od.job_done(done);
         }
         ticks += 1;
         if ticks % report_ticks == 0 {
@@ -431,8 +435,9 @@ fn run(args: &Args) -> Result<(), String> {
     }
     // Frames that arrived before the stop count too: a summary that left them unread would
     // miss the last ones another client sent.
-    drain(&sockets, &mut app, &mut error_frames)
+    drain(&sockets, &mut node, &mut error_frames)
         .map_err(|e| format!("reading {}: {e}", ifaces.join(" or ")))?;
+    let app = &node.app;
     let rx = app.rx_stats();
     println!(
         "firmware-host: {ticks} ticks, final state {} ({:?}), deadline overruns {}, period jitter mean {:.1} us max {:.1} us p99 {:.1} us, frames accepted {} rejected {} ({:?}), error frames {error_frames}, sent {sent}, refused {}",
@@ -466,7 +471,7 @@ fn run(args: &Args) -> Result<(), String> {
             rx.out_of_range,
             rx.repeated,
             rx.stale,
-            params_json(app.params()),
+            params_json(node.od.params()),
             link_json(app.link()),
         );
         std::fs::write(path, json).map_err(|e| format!("cannot write {}: {e}", path.display()))?;

@@ -7,7 +7,9 @@ use can_protocol::{
     DriveState, DriveStatus, Message, MissionCommand, Pose, SensorState, SensorStatus, Trajectory,
     Transmitter, YawRate,
 };
-use firmware::{App, AppConfig, Outbox};
+use firmware::node::Node;
+use firmware::od::Source;
+use firmware::{AppConfig, Outbox};
 
 /// Four drives and a pose sensor that do what a healthy bus does, unless told otherwise.
 pub struct Nodes {
@@ -154,8 +156,9 @@ pub fn torques(out: &Outbox) -> [f32; 4] {
         .expect("a torque command every tick")
 }
 
+/// The node (App and dictionary, as a host runs them) and its drives and sensor.
 pub struct Rig {
-    pub app: App,
+    pub node: Node,
     pub nodes: Nodes,
     pub tick: u32,
 }
@@ -163,7 +166,7 @@ pub struct Rig {
 impl Rig {
     pub fn new() -> Self {
         Self {
-            app: App::new(AppConfig::paper()),
+            node: Node::new(AppConfig::paper(), Source::Defaults, "test rig"),
             nodes: Nodes::new(),
             tick: 0,
         }
@@ -172,9 +175,9 @@ impl Rig {
     /// One period: the nodes' frames, then the node's tick, then the drives obey.
     pub fn step(&mut self) -> Outbox {
         for f in self.nodes.frames(self.tick) {
-            self.app.on_frame(&f);
+            self.node.on_frame(&f);
         }
-        let out = self.app.tick();
+        let out = self.node.tick();
         self.nodes.obey(&out);
         self.tick += 1;
         out
@@ -183,20 +186,20 @@ impl Rig {
     pub fn run_until(&mut self, state: State, max_ticks: u32) -> Outbox {
         for _ in 0..max_ticks {
             let out = self.step();
-            if self.app.state() == state {
+            if self.node.app.state() == state {
                 return out;
             }
         }
         panic!(
             "not in {state:?} after {max_ticks} ticks, in {:?} ({:?})",
-            self.app.state(),
-            self.app.cause()
+            self.node.app.state(),
+            self.node.app.cause()
         );
     }
 
     pub fn mission(&mut self, m: MissionCommand) {
         let f = self.nodes.frame(Message::MissionCommand(m));
-        self.app.on_frame(&f);
+        self.node.on_frame(&f);
     }
 
     /// Through start-up into tracking the paper circle, past the first second.
@@ -206,7 +209,7 @@ impl Rig {
 
     pub fn tracking_with(config: AppConfig) -> Self {
         let mut rig = Self {
-            app: App::new(config),
+            node: Node::new(config, Source::Defaults, "test rig"),
             nodes: Nodes::new(),
             tick: 0,
         };
@@ -217,7 +220,12 @@ impl Rig {
         for _ in 0..1000 {
             assert_ne!(torques(&rig.step()), [0.0; 4]);
         }
-        assert_eq!(rig.app.state(), State::Tracking, "{:?}", rig.app.cause());
+        assert_eq!(
+            rig.node.app.state(),
+            State::Tracking,
+            "{:?}",
+            rig.node.app.cause()
+        );
         rig
     }
 }

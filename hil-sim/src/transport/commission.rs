@@ -11,10 +11,11 @@ use can_protocol::canopen::SdoAbort;
 use can_protocol::CanFrame;
 use embassy_futures::block_on;
 use embedded_can::{Frame, Id, StandardId};
+use firmware::node::Node;
 use firmware::od::{self, Source};
 use firmware::params::{NodeParams, RECORD_MAX, TABLE};
 use firmware::store::{self, SetStore};
-use firmware::{App, AppConfig, Outbox};
+use firmware::{AppConfig, Outbox};
 use firmware_linux::flash::{ImageFlash, PAGE};
 use serde::Serialize;
 
@@ -39,7 +40,7 @@ const ANSWER_WITHIN: u64 = 2000;
 /// which must be `set`.
 pub fn commission(set: &NodeParams) -> Result<(NodeParams, Commissioning), ScenarioError> {
     let base = NodeParams::DEFAULT.with_rows_of(set, firmware::params::Access::ReadOnly);
-    let mut app = App::new(AppConfig::from_params(&base));
+    let mut node = Node::new(AppConfig::from_params(&base), Source::Defaults, "hil-sim");
     let pages = 2;
     let mut store = SetStore::new(ImageFlash::erased(pages), 0..(pages * PAGE) as u32)
         .ok_or_else(|| ScenarioError("commissioning: the store's flash range".into()))?;
@@ -58,16 +59,16 @@ pub fn commission(set: &NodeParams) -> Result<(NodeParams, Commissioning), Scena
     for (k, request) in requests.iter().enumerate() {
         let frame = CanFrame::new(sdo_id(request_id)?, request)
             .ok_or_else(|| ScenarioError("commissioning: an SDO frame".into()))?;
-        app.on_frame(&frame);
+        node.on_frame(&frame);
         let mut waited = 0;
         let answer = loop {
-            app.tick_into(&mut out);
+            node.tick_into(&mut out);
             periods += 1;
-            // the node's job (decoding the set, saving it) between its periods, as the
-            // board's store task and firmware-host run it
-            if let Some(job) = app.take_job() {
-                let done = block_on(store::serve(job, app.running_params(), &mut store));
-                app.job_done(done);
+            // the dictionary's job (decoding the set, saving it) between its periods, as the
+            // board's dictionary task and firmware-host run it
+            if let Some(job) = node.od.take_job() {
+                let done = block_on(store::serve(job, node.od.running(), &mut store));
+                node.od.job_done(done);
             }
             if let Some(a) = out.frames().find(|f| f.id() == answer_id) {
                 break a.data().to_vec();

@@ -288,8 +288,8 @@ pub fn simulate_bus_with(
     let (set, commissioning) = super::commission::commission(&sc.node_params())?;
     let mut config = firmware::AppConfig::from_params(&set);
     config.controller.path = sc.trajectory;
+    // the node's dictionary is not run: nothing talks to it during the run
     let mut app = App::new(config);
-    app.set_params_source(firmware::od::Source::Stored);
     let link = LinkFaults::of(&sc.faults);
     // the first bus keeps the seed of the native runs; the second has its own
     let mut buses: Vec<MemoryBus> = (0..buses_used)

@@ -18,6 +18,8 @@ use can_protocol::canopen;
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
 use embedded_can::Frame;
+use can_protocol::canopen::sdo_server::Response;
+use firmware::od::{Server, Source};
 use firmware::{App, AppConfig, Outbox};
 
 /// CMSDK APB timer 0: counts down at 25 MHz.
@@ -344,6 +346,15 @@ fn main() -> ! {
         ..firmware::params::NodeParams::DEFAULT
     });
     let mut app = App::new(config);
+    // the node's dictionary, a thread-mode task on the board: its work is counted on its own
+    let mut od = Server::new(config.params, Source::Defaults, "QEMU mps2-an386");
+    let mut held: Option<Response> = None;
+    let mut serve_max = 0u32;
+    // a gain written before the start (request 8: 1.5, not the default), so that the start
+    // of tracking takes a set that differs: its period is measured on its own
+    od.on_request(0, sdo_request(8).data());
+    held = od.serve(0);
+    let mut start_period = 0u32;
     let mut rng = Rng(0x2026_1212);
     let mut nodes = Nodes {
         tx: Transmitter::default(),
@@ -428,20 +439,49 @@ fn main() -> ! {
             started = true;
         }
         let tracking = app.state() == State::Tracking;
+        let ready = app.state() == State::Ready;
         // a host's SDO request every 37 periods (past the node's 33-period pacing, so each is
         // answered in the period it arrives), while tracking: the period that serves it
         // is measured with the others
-        let sdo = (tracking && k % 37 == 0).then(|| sdo_request(k / 37));
+        // (the receive task routes it to the dictionary, not the control task)
+        if tracking && k % 37 == 0 {
+            od.on_request(app.ticks(), sdo_request(k / 37).data());
+        }
         let t0 = timer();
         for f in &frames {
             app.on_frame(f);
         }
-        if let Some(f) = &sdo {
-            app.on_frame(f);
+        // the board's control task: the pending set only at a start, the dictionary's answer
+        if app.wants_set() {
+            app.offer_set(od.pending());
+        }
+        if app.answer_free() {
+            if let Some(a) = held.take() {
+                app.queue_answer(a);
+            }
         }
         let tm = timer();
         app.tick_into(&mut out);
+        let view = app.view();
         let t1 = timer();
+        // the dictionary task's turn, after the control task's
+        let s0 = timer();
+        if let Some(v) = view {
+            od.observe(v);
+        }
+        if held.is_none() {
+            held = od.serve(app.ticks());
+        }
+        let s1 = timer();
+        if ready && app.state() == State::Tracking {
+            start_period = instructions(t0.wrapping_sub(t1).wrapping_sub(overhead));
+            if app.running_params() != od.pending() {
+                fail("the start of tracking did not take the pending set");
+            }
+        }
+        if tracking {
+            serve_max = serve_max.max(instructions(s0.wrapping_sub(s1).wrapping_sub(overhead)));
+        }
         if tracking && (WARM_UP..WARM_UP + CYCLES).contains(&measured) {
             // the two halves, for the profile line
             let (frames_in, tick) = (t0.wrapping_sub(tm), tm.wrapping_sub(t1));
@@ -482,9 +522,15 @@ fn main() -> ! {
         let frames = nodes.cycle(pose, [2.0; 4], rng.range(-3.0, 3.0));
         // with the host's SDO session as above
         if k % 37 == 0 {
-            app.on_frame(&sdo_request(k / 37));
+            od.on_request(app.ticks(), sdo_request(k / 37).data());
         }
-        one_period(&mut app, &frames, &mut out);
+        one_period(&mut app, &frames, &mut out, &mut held);
+        if let Some(v) = app.view() {
+            od.observe(v);
+        }
+        if held.is_none() {
+            held = od.serve(app.ticks());
+        }
         nodes.obey(&out);
     }
     let stack_bytes = stack::used_below(stack_top);
@@ -518,9 +564,14 @@ fn main() -> ! {
         }
     );
     hprintln!(
-        "sdo: {} measured periods answered a request (a gain written and read, a counter, a refusal, a segmented upload), max {}",
+        "sdo: {} measured periods sent an answer (a gain written and read, a counter, a refusal, a segmented upload), max {}; the dictionary task's turn (thread mode, outside the step) max {}",
         sdo_periods,
-        sdo_max
+        sdo_max,
+        serve_max
+    );
+    hprintln!(
+        "start of tracking: {} instructions (the period that takes a changed set: AppConfig::from_params, a new controller)",
+        start_period
     );
     hprintln!(
         "control_step instructions: min={} median={} max={}",
@@ -568,11 +619,17 @@ fn sdo_request(n: usize) -> CanFrame {
     CanFrame::new(id, &bytes).unwrap_or_else(|| fail("an SDO request frame"))
 }
 
-/// One control period as the board's control task runs it: the period's frames, then the tick.
+/// One control period as the board's control task runs it: the period's frames, the
+/// dictionary's answer, then the tick.
 #[inline(never)]
-fn one_period(app: &mut App, frames: &[CanFrame], out: &mut Outbox) {
+fn one_period(app: &mut App, frames: &[CanFrame], out: &mut Outbox, held: &mut Option<Response>) {
     for f in frames {
         app.on_frame(f);
+    }
+    if app.answer_free() {
+        if let Some(a) = held.take() {
+            app.queue_answer(a);
+        }
     }
     app.tick_into(out);
 }

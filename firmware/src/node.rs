@@ -1,0 +1,61 @@
+//! The node as a host runs it, in one thread: the App (the control task) and its object
+//! dictionary ([`Server`], a task below it on the board), one after the other in each period.
+//! The board wires the same calls across its two tasks (`main.rs`): the receive task routes
+//! the SDO requests to the dictionary, and the control task only sends the answers and copies
+//! the pending set at a start of tracking.
+
+use crate::app::SDO_REQUEST_ID;
+use crate::od::{Server, Source};
+use crate::{App, AppConfig, Outbox};
+use embedded_can::{Frame, Id};
+
+/// The App and its dictionary.
+pub struct Node {
+    pub app: App,
+    pub od: Server,
+}
+
+impl Node {
+    /// The node of a configuration, its set from `source`, on `hardware` (0x1009).
+    pub fn new(config: AppConfig, source: Source, hardware: &'static str) -> Self {
+        Self {
+            app: App::new(config),
+            od: Server::new(config.params, source, hardware),
+        }
+    }
+
+    /// A received frame, to the dictionary if it is an SDO request on the node's channel, else
+    /// to the App.
+    pub fn on_frame(&mut self, frame: &impl Frame) {
+        if matches!(frame.id(), Id::Standard(id) if id.as_raw() == SDO_REQUEST_ID) {
+            self.od.on_request(self.app.ticks(), frame.data());
+        } else {
+            self.app.on_frame(frame);
+        }
+    }
+
+    /// One period: the App's tick (with the pending set when it may start tracking), then the
+    /// dictionary's turn: what the App now is, and the next answer. A job the dictionary
+    /// leaves ([`Server::take_job`]) is the caller's, as the dictionary task's on the board.
+    pub fn tick_into(&mut self, out: &mut Outbox) {
+        if self.app.wants_set() {
+            self.app.offer_set(self.od.pending());
+        }
+        self.app.tick_into(out);
+        if let Some(view) = self.app.view() {
+            self.od.observe(view);
+        }
+        if self.app.answer_free() {
+            if let Some(answer) = self.od.serve(self.app.ticks()) {
+                self.app.queue_answer(answer);
+            }
+        }
+    }
+
+    /// [`Node::tick_into`] into a new outbox.
+    pub fn tick(&mut self) -> Outbox {
+        let mut out = Outbox::default();
+        self.tick_into(&mut out);
+        out
+    }
+}
