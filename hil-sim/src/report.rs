@@ -238,7 +238,11 @@ pub enum Pacing {
 pub struct BusCounts {
     pub sent: u64,
     pub dropped: u64,
+    /// Frames delivered with a bit flipped (can-protocol's frames, for their CRC to catch).
     pub corrupted: u64,
+    /// CANopen frames hit by a bit error, which CAN caught and sent again (an error frame and
+    /// the frame's bits once more).
+    pub retransmitted: u64,
     pub babbled: u64,
     /// Times a frame had to wait for the next period, the bus being full.
     pub delayed: u64,
@@ -255,6 +259,7 @@ impl std::ops::Add for BusCounts {
             sent: self.sent + o.sent,
             dropped: self.dropped + o.dropped,
             corrupted: self.corrupted + o.corrupted,
+            retransmitted: self.retransmitted + o.retransmitted,
             babbled: self.babbled + o.babbled,
             delayed: self.delayed + o.delayed,
             overwritten: self.overwritten + o.overwritten,

@@ -12,7 +12,10 @@ use crate::scenario::FaultSection;
 pub struct LinkFaults {
     /// Share of frames lost, [0, 1].
     pub drop_rate: f64,
-    /// Share of frames delivered with one data bit flipped, [0, 1].
+    /// Share of frames hit by a bit error, [0, 1]: delivered with one data bit flipped (one
+    /// that CAN's CRC-15 missed, for can-protocol's end-to-end CRC to catch), or, for a
+    /// CANopen frame, which has no such CRC, what CAN does with the error it catches: an error
+    /// frame and the frame sent again ([`caught_by_can`]).
     pub corrupt_rate: f64,
     /// Added delivery latency, s.
     pub latency_s: f64,
@@ -30,6 +33,15 @@ impl LinkFaults {
             jitter_s: f.jitter_s,
         }
     }
+}
+
+/// Whether a bit error in `f`, on a bus that carries CANopen (`canopen`), is modelled as CAN's
+/// own CRC-15 catching it (the frame retransmitted whole), not as a flip delivered: CANopen's
+/// frames (NMT on 0x000, 0x080 and up) carry no end-to-end check, and a flip delivered to
+/// them would model an error the bus does not let through. can-protocol's own frames keep the
+/// flip, which their CRC-8 must catch.
+pub fn caught_by_can(canopen: bool, f: &CanFrame) -> bool {
+    canopen && (f.raw_id() == 0 || f.raw_id() >= 0x080)
 }
 
 /// The frame with one random data bit flipped (a frame without data as it is).

@@ -19,10 +19,14 @@ use crate::report::{BusCounts, BusRun, Pacing};
 use crate::rig::{ControllerView, Ending, Rig};
 use crate::rng::Rng;
 use crate::scenario::{Scenario, ScenarioError};
-use crate::transport::link::{flip_bit, LinkFaults};
+use crate::transport::link::{caught_by_can, flip_bit, LinkFaults};
 use can_protocol::canopen::layout::Bus;
 use can_protocol::{decode, Decoded, Message};
 use firmware::{App, Outbox, Sent, TrySend};
+
+/// An error frame after a bit error: the flag (6 to 12 bits), its delimiter (8) and the
+/// intermission (3), at most.
+const ERROR_FRAME_BITS: f64 = 23.0;
 
 /// Who put a frame on the bus; a node does not receive its own frames.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -201,14 +205,15 @@ impl MemoryBus {
                 continue;
             }
             if self.rng.uniform() < self.faults.corrupt_rate {
-                q.frame = flip_bit(&q.frame, &mut self.rng);
-                self.counts.corrupted += 1;
-                // A flipped bit stands for one that CAN's own CRC-15 missed, which can-protocol's
-                // end-to-end CRC catches. CANopen frames (NMT on 0x000, 0x080 and up) have no
-                // such CRC: for them the model is what CAN does, the frame destroyed by an error
-                // frame (a loss here; the protocols ride through a lost frame).
-                if self.canopen && (q.frame.raw_id() == 0 || q.frame.raw_id() >= 0x080) {
-                    continue;
+                if caught_by_can(self.canopen, &q.frame) {
+                    // the broken copy (counted whole: an upper bound), the error frame, and
+                    // the copy that gets through
+                    self.settle();
+                    self.budget_bits -= f64::from(frame_bits(&q.frame)) + ERROR_FRAME_BITS;
+                    self.counts.retransmitted += 1;
+                } else {
+                    q.frame = flip_bit(&q.frame, &mut self.rng);
+                    self.counts.corrupted += 1;
                 }
             }
             q.sent = true;

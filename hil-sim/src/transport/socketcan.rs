@@ -22,7 +22,7 @@ use crate::report::{BusCounts, BusRun, Pacing};
 use crate::rig::{ControllerView, Ending, Rig};
 use crate::rng::Rng;
 use crate::scenario::{Scenario, ScenarioError};
-use crate::transport::link::flip_bit;
+use crate::transport::link::{caught_by_can, flip_bit};
 use crate::transport::memory::index;
 use can_protocol::canopen::layout::Bus;
 
@@ -246,8 +246,14 @@ pub fn simulate_socket(
                 };
                 rig.log_frame(stamp(start), iface, &f);
                 if rng.uniform() < faults.corrupt_rate {
-                    f = flip_bit(&f, &mut rng);
-                    counts.corrupted += 1;
+                    // (the frame CAN sends again is the one read here: no time on a real bus
+                    // to model)
+                    if caught_by_can(sc.drive_profile == DriveProfileKind::Cia402, &f) {
+                        counts.retransmitted += 1;
+                    } else {
+                        f = flip_bit(&f, &mut rng);
+                        counts.corrupted += 1;
+                    }
                 }
                 rig.receive(bus, &f);
                 if sc.drive_profile == DriveProfileKind::Cia402 {
