@@ -4,7 +4,8 @@
 //! Start: NMT reset communication to every node, then each drive on its own: its boot-up
 //! message (none within `boot_timeout_periods`: that drive is reset again, alone), the configuration of `layout::config_step` by SDO (one request at a time, each
 //! answer checked; a refusal, a failed check or no answer within `sdo_timeout_periods` after
-//! `sdo_retries` repeats is a Fault naming the object), NMT start. Each period, in this order on each bus: the RPDO of
+//! `sdo_retries` repeats is a Fault naming the object), NMT start (again after a heartbeat that
+//! says pre-operational before the drive's first TPDO: the start was lost). Each period, in this order on each bus: the RPDO of
 //! each started drive (controlword and target torque for the next SYNC), then SYNC; the
 //! drives' TPDOs answer the SYNC and are read before the next period's compute. The
 //! controller's heartbeat goes out every `layout::MASTER_HEARTBEAT_MS`.
@@ -117,6 +118,9 @@ struct Link {
     emcy: Option<u16>,
     /// A boot-up came after it was started.
     rebooted: bool,
+    /// Started, but its heartbeat says pre-operational and no TPDO came yet: the NMT start was
+    /// lost, and goes again in the next period.
+    start_again: bool,
     /// The last wheel speed taken, rad/s, and the tick it came.
     speed: Option<(f32, u64)>,
     /// The last TPDO's statusword said Fault, not yet confirmed by a second one or an EMCY.
@@ -202,6 +206,7 @@ impl Cia402Master {
             state: None,
             emcy: None,
             rebooted: false,
+            start_again: false,
             speed: None,
             fault_pending: false,
             dropped_out: 0,
@@ -300,6 +305,10 @@ impl Cia402Master {
                     Phase::Started => l.rebooted = true,
                     _ => {}
                 }
+                Some(Seen::Alive(drive))
+            }
+            Message::Heartbeat(_, NmtState::PreOperational) => {
+                l.start_again = l.phase == Phase::Started && l.state.is_none();
                 Some(Seen::Alive(drive))
             }
             Message::Heartbeat(..) => Some(Seen::Alive(drive)),
@@ -408,6 +417,14 @@ impl Cia402Master {
                     }
                 }
                 Phase::Started => {
+                    if let Some(l) = self.links.get_mut(k).filter(|l| l.start_again) {
+                        l.start_again = false;
+                        let start = Message::Nmt {
+                            command: NmtCommand::Start,
+                            node: Some(layout::drive_node(l.drive)),
+                        };
+                        send(&mut push, bus, start);
+                    }
                     let (command, tau) = match ask {
                         Ask::Enable => (state.and_then(State402::toward_enabled), None),
                         Ask::Torque(t) => (Some(Command::EnableOperation), t.get(k).copied()),
@@ -595,6 +612,80 @@ mod tests {
         ] {
             assert_eq!(M::per_mille(per_nm, max, tau), want, "{tau} N m, max {max}");
         }
+    }
+
+    /// The NMT start after a drive's configuration lost: its next heartbeat says
+    /// pre-operational, and the start goes again, to that drive alone; once the drive sent a
+    /// TPDO, a pre-operational heartbeat is no lost start and brings none.
+    #[test]
+    fn a_lost_nmt_start_is_sent_again_when_the_drive_says_it_is_pre_operational() {
+        use super::*;
+        use can_protocol::canopen::sdo::{SdoRequest, SdoResponse, SdoValue};
+        let mut m = M::new(Cia402Config::DEFAULT, 1e-3);
+        let fl = layout::drive_node(Drive::Fl);
+        let frame = |msg: &Message| encode::<CanFrame>(msg).unwrap();
+        // one period: the master's messages; every SDO request answered as a 402 drive would
+        let period = |m: &mut M| {
+            let mut out = std::vec::Vec::new();
+            m.tick(Ask::Disable, |_, f| out.push(decode(&f).unwrap()));
+            for msg in &out {
+                if let Message::SdoRequest(node, r) = msg {
+                    let answer = match *r {
+                        SdoRequest::Upload { index, sub } => SdoResponse::Uploaded {
+                            index,
+                            sub,
+                            value: SdoValue::u32(402),
+                        },
+                        SdoRequest::Download { index, sub, .. } => {
+                            SdoResponse::Downloaded { index, sub }
+                        }
+                        SdoRequest::Abort { .. } => continue,
+                    };
+                    m.on_frame(&frame(&Message::SdoResponse(*node, answer)));
+                }
+            }
+            out
+        };
+        let starts = |out: &[Message]| {
+            out.iter()
+                .filter(|msg| {
+                    matches!(msg, Message::Nmt { command: NmtCommand::Start, node } if *node == Some(fl))
+                })
+                .count()
+        };
+        period(&mut m);
+        m.on_frame(&frame(&Message::Heartbeat(fl, NmtState::BootUp)));
+        // configured: its start, which this bus loses
+        let mut started = false;
+        for _ in 0..200 {
+            if starts(&period(&mut m)) == 1 {
+                started = true;
+                break;
+            }
+        }
+        assert!(started, "no NMT start after the configuration");
+        assert_eq!(
+            starts(&period(&mut m)),
+            0,
+            "one start, until the drive tells"
+        );
+        let pre_op = frame(&Message::Heartbeat(fl, NmtState::PreOperational));
+        m.on_frame(&pre_op);
+        assert_eq!(starts(&period(&mut m)), 1, "the start again");
+        assert_eq!(starts(&period(&mut m)), 0, "once per heartbeat");
+        // its TPDO1 (statusword Switch on disabled, torque and speed 0): it is operational
+        let tpdo = CanFrame::new(
+            StandardId::new(0x180 + u16::from(fl.get())).unwrap(),
+            &[0x40, 0, 0, 0, 0, 0, 0, 0],
+        )
+        .unwrap();
+        m.on_frame(&tpdo);
+        m.on_frame(&pre_op);
+        assert_eq!(
+            starts(&period(&mut m)),
+            0,
+            "a drive heard from is not started again"
+        );
     }
 
     /// The start's NMT reset (or a drive's boot-up) lost: each drive not booted within the
