@@ -29,11 +29,10 @@ use crate::estimator::Estimator;
 use crate::link::{LinkCounts, TrySend};
 use crate::od::View;
 use crate::params::{NodeParams, ProfileKind};
-use can_protocol::canopen::sdo_server::Response;
 
 /// The node's SDO channel (CiA 301's default server channel of node `NodeId::MASTER`).
 pub const SDO_REQUEST_ID: u16 = 0x600 + can_protocol::canopen::NodeId::MASTER.get() as u16;
-const SDO_ANSWER_ID: embedded_can::StandardId =
+pub const SDO_ANSWER_ID: embedded_can::StandardId =
     match embedded_can::StandardId::new(0x580 + can_protocol::canopen::NodeId::MASTER.get() as u16)
     {
         Some(id) => id,
@@ -372,8 +371,8 @@ pub struct App {
     master: Option<Cia402Master>,
     /// What did not reach a bus or came too many, and the buses' error states.
     link: LinkCounts,
-    /// The dictionary's next answer ([`crate::od::Server`]), for the next quiet period.
-    answer: Option<Response>,
+    /// The dictionary's next frame ([`crate::od::Server::serve`]), for the next quiet period.
+    relayed: Option<CanFrame>,
     /// The dictionary's pending set, offered for a start of tracking ([`App::offer_set`]).
     offered: Option<NodeParams>,
     /// Sets taken at a start of tracking, and the state the last [`App::view`] told.
@@ -423,7 +422,7 @@ impl App {
                 DriveProfile::Cia402(c) => Some(Cia402Master::new(c, config.controller.dt)),
             },
             link: LinkCounts::default(),
-            answer: None,
+            relayed: None,
             offered: None,
             sets_taken: 0,
             viewed: None,
@@ -440,21 +439,21 @@ impl App {
         self.ticks
     }
 
-    /// Whether the slot for the dictionary's next answer is free ([`App::queue_answer`]).
-    pub fn answer_free(&self) -> bool {
-        self.answer.is_none()
+    /// Whether the slot for the dictionary's next frame is free ([`App::relay`]).
+    pub fn relay_free(&self) -> bool {
+        self.relayed.is_none()
     }
 
-    /// The dictionary's answer, sent in the next period that sends no more than its cyclic
-    /// frames: not with the 10 Hz status, a drive command or the CiA 402 master's heartbeat,
-    /// whose encoding makes those periods the costliest. One waits a period or two for it. An
-    /// answer into a full slot replaces the one there (a platform asks
-    /// [`App::answer_free`] first).
-    pub fn queue_answer(&mut self, answer: Response) {
-        self.answer = Some(answer);
+    /// A frame the dictionary encoded (an SDO answer, the link health), sent on FDCAN1 in the
+    /// next period that sends no more than its cyclic frames: not with the 10 Hz status, a
+    /// drive command or the CiA 402 master's heartbeat, whose encoding makes those periods the
+    /// costliest. One waits a period or two for it. A frame into a full slot replaces the one
+    /// there (a platform asks [`App::relay_free`] first).
+    pub fn relay(&mut self, frame: CanFrame) {
+        self.relayed = Some(frame);
     }
 
-    fn send_answer(&mut self, out: &mut Outbox) {
+    fn send_relayed(&mut self, out: &mut Outbox) {
         let cyclic = match self.master {
             Some(_) => CIA402_CYCLIC_FRAMES,
             None => NATIVE_CYCLIC_FRAMES,
@@ -462,11 +461,7 @@ impl App {
         if self.cycle == 0 || out.len > cyclic {
             return;
         }
-        if let Some(frame) = self
-            .answer
-            .take()
-            .and_then(|a| CanFrame::new(SDO_ANSWER_ID, &a))
-        {
+        if let Some(frame) = self.relayed.take() {
             out.push(Bus::Fdcan1, frame);
         }
     }
@@ -491,26 +486,11 @@ impl App {
             return None;
         }
         self.viewed = Some(self.state);
-        let link = &self.link;
-        let bus_offs = link
-            .buses
-            .iter()
-            .fold(0u32, |a, b| a.saturating_add(b.bus_off_events));
-        // od::status::STATE to od::status::RESET_CAUSE, in order
-        let status = [
-            u32::from(self.state.raw()),
-            u32::from(self.cause.map_or(0, StopCause::code)),
-            u32::from(self.overruns),
-            link.tx.refused_total(),
-            link.tx.pushed_out_total(),
-            link.rx_overflows,
-            link.outbox_overflows,
-            bus_offs,
-            u32::from(link.reset_cause.raw()),
-        ];
         Some(View {
             state: self.state,
-            status,
+            cause: self.cause.map_or(0, StopCause::code),
+            overruns: self.overruns,
+            link: self.link,
             sets_taken: self.sets_taken,
         })
     }
@@ -750,7 +730,7 @@ impl App {
             };
             self.send(out, Message::ControllerStatus(status));
         }
-        self.send_answer(out);
+        self.send_relayed(out);
         self.offered = None;
         self.link.outbox_overflows = self.link.outbox_overflows.saturating_add(out.overflowed);
         self.ticks += 1;

@@ -8,7 +8,9 @@
 //! in-memory bus each implement [`TrySend`]; [`crate::App::transmit`] is the one policy.
 
 use can_protocol::canopen::layout::Bus;
-use can_protocol::{BusState, CanFrame, ResetCause};
+use can_protocol::signal::Signal;
+use can_protocol::spec;
+use can_protocol::{BusState, CanFrame, ControllerHealth, ResetCause};
 use embedded_can::{Frame, Id};
 
 /// What a transmitter did with a frame, at once (it never waits).
@@ -156,6 +158,14 @@ pub struct BusHealth {
 }
 
 impl BusHealth {
+    /// Error-active, never off.
+    pub const NONE: Self = Self {
+        state: BusState::ErrorActive,
+        error_passive_events: 0,
+        bus_off_events: 0,
+        bus_off_periods: 0,
+    };
+
     /// The state reported this period.
     pub(crate) fn report(&mut self, state: BusState) {
         if state != self.state {
@@ -221,6 +231,41 @@ impl LinkCounts {
         }
     }
 
+    /// Nothing lost yet.
+    pub const NONE: Self = Self {
+        tx: TxDrops {
+            refused: [0; Outgoing::ALL.len()],
+            pushed_out: [0; Outgoing::ALL.len()],
+        },
+        outbox_overflows: 0,
+        rx_overflows: 0,
+        buses: [BusHealth::NONE; 2],
+        reset_cause: ResetCause::PowerOn,
+    };
+
+    /// Times a bus went off, both buses.
+    pub fn bus_offs(&self) -> u32 {
+        let [a, b] = &self.buses;
+        a.bus_off_events.saturating_add(b.bus_off_events)
+    }
+
+    /// The counts as ControllerHealth carries them, each held at its field's top (a count past
+    /// it reads as the top: "this many or more").
+    pub fn health(&self) -> ControllerHealth {
+        // (every health count's field is unsigned and at most 11 bits: its top fits a u16)
+        let top = |s: &Signal, n: u32| n.min(s.max_raw as u32) as u16;
+        let [b1, b2] = &self.buses;
+        ControllerHealth {
+            reset_cause: self.reset_cause,
+            buses: [b1.state, b2.state],
+            bus_off_events: top(&spec::HEALTH_BUS_OFF, self.bus_offs()) as u8,
+            tx_refused: top(&spec::HEALTH_TX_REFUSED, self.tx.refused_total()),
+            tx_pushed_out: top(&spec::HEALTH_TX_PUSHED_OUT, self.tx.pushed_out_total()),
+            outbox_overflows: top(&spec::HEALTH_OUTBOX, self.outbox_overflows) as u8,
+            rx_overflows: top(&spec::HEALTH_RX_OVERFLOWS, self.rx_overflows),
+        }
+    }
+
     /// The first bus that is off, if any.
     pub fn off_bus(&self) -> Option<Bus> {
         Bus::ALL
@@ -256,6 +301,32 @@ mod tests {
         }
         let extended = Id::Extended(embedded_can::ExtendedId::new(0x10).unwrap());
         assert_eq!(Outgoing::of(extended), Outgoing::Other);
+    }
+
+    #[test]
+    fn the_health_message_holds_each_count_at_its_fields_top() {
+        let mut c = LinkCounts::default();
+        c.tx.refused[0] = 5000;
+        c.tx.pushed_out[1] = 7;
+        c.outbox_overflows = 300;
+        c.rx_overflows = 1023;
+        c.buses[0].bus_off_events = 40;
+        c.buses[1].bus_off_events = 40;
+        c.buses[1].state = BusState::BusOff;
+        let h = c.health();
+        assert_eq!(
+            (
+                h.tx_refused,
+                h.tx_pushed_out,
+                h.outbox_overflows,
+                h.rx_overflows,
+                h.bus_off_events
+            ),
+            (2047, 7, 255, 1023, 63)
+        );
+        assert_eq!(h.buses, [BusState::ErrorActive, BusState::BusOff]);
+        // and each fits its field: the message encodes
+        assert!(can_protocol::encode::<_, CanFrame>(&h, 0).is_ok());
     }
 
     #[test]

@@ -14,10 +14,11 @@
 //!   fixed-capacity queue (no heap); a full queue drops the frame and counts it.
 //! - The node's object dictionary (`firmware::od::Server`): a thread-mode task below the
 //!   control task. The receive task routes the SDO requests (0x605) to it; it serves them,
-//!   runs its jobs (decoding, encoding, saving a set in bank 2) and queues each answer, which
-//!   the control task sends in a quiet period. The control task tells it its state and
-//!   counters (`App::view`) and copies its pending set only at a start of tracking: no SDO
-//!   work runs in the control step. At boot: the set stored in bank 2, or the compiled-in one.
+//!   runs its jobs (decoding, encoding, saving a set in bank 2), encodes the 1 Hz link health
+//!   (ControllerHealth) and queues each frame, which the control task sends in a quiet
+//!   period. The control task tells it its state and counters (`App::view`) and copies its
+//!   pending set only at a start of tracking: no SDO work and no health encoding in the
+//!   control step. At boot: the set stored in bank 2, or the compiled-in one.
 //! - A panic logs over defmt/RTT and resets the MCU; the drives' command watchdogs zero their
 //!   torques meanwhile. A stalled loop is reset by the watchdog after 20 ms.
 //!
@@ -34,7 +35,6 @@ mod mcu {
     use defmt_rtt as _;
     use embassy_executor::{Executor, InterruptExecutor, Spawner};
 
-    use can_protocol::canopen::sdo_server::Response;
     use can_protocol::{BusState, ResetCause};
     use core::cell::Cell;
     use embassy_stm32::can::enums::BusErrorMode;
@@ -162,8 +162,9 @@ mod mcu {
     /// and those a full queue dropped. A client waits for each answer; 4 absorb a burst.
     static SDO_REQUESTS: Channel<CriticalSectionRawMutex, ([u8; 8], usize), 4> = Channel::new();
     static SDO_DROPPED: AtomicU32 = AtomicU32::new(0);
-    /// The dictionary's next answer, for the control task to send.
-    static SDO_ANSWERS: Channel<CriticalSectionRawMutex, Response, 1> = Channel::new();
+    /// The dictionary's next frame (an SDO answer, the link health), for the control task to
+    /// send.
+    static RELAYED: Channel<CriticalSectionRawMutex, can_protocol::CanFrame, 1> = Channel::new();
     /// The App's state and counters, for the dictionary (`App::view`, 10 Hz and on changes).
     static VIEW: Signal<CriticalSectionRawMutex, View> = Signal::new();
     /// The dictionary's pending set, copied by the control task at a start of tracking.
@@ -342,14 +343,14 @@ mod mcu {
     }
 
     /// The object dictionary, in thread mode below the control task, once a period: the
-    /// requests, what the App now is, the next answer (held until the control task has taken
-    /// the last), the job it leaves (decoding, encoding, saving and restoring a set in bank 2:
+    /// requests, what the App now is, its next frame (the 1 Hz link health or an SDO answer,
+    /// held until the control task has taken the last), the job it leaves (decoding, encoding, saving and restoring a set in bank 2:
     /// a save waits here on the flash, preempted by the control task throughout), and its
     /// pending set published when it changed. Its clock is the control period's.
     #[embassy_executor::task]
     async fn dictionary(mut od: Server, mut store: SetStore<Bank2>) {
         let mut ticker = Ticker::every(PERIOD);
-        let mut held: Option<Response> = None;
+        let mut held: Option<can_protocol::CanFrame> = None;
         let mut published = *od.pending();
         loop {
             ticker.next().await;
@@ -364,8 +365,8 @@ mod mcu {
             if held.is_none() {
                 held = od.serve(now);
             }
-            if let Some(answer) = held {
-                if SDO_ANSWERS.try_send(answer).is_ok() {
+            if let Some(frame) = held {
+                if RELAYED.try_send(frame).is_ok() {
                     held = None;
                 }
             }
@@ -408,9 +409,9 @@ mod mcu {
             if app.wants_set() {
                 app.offer_set(&PENDING.lock(Cell::get));
             }
-            if app.answer_free() {
-                if let Ok(answer) = SDO_ANSWERS.try_receive() {
-                    app.queue_answer(answer);
+            if app.relay_free() {
+                if let Ok(frame) = RELAYED.try_receive() {
+                    app.relay(frame);
                 }
             }
             app.tick_into(&mut out);

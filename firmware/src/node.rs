@@ -35,7 +35,8 @@ impl Node {
     }
 
     /// One period: the App's tick (with the pending set when it may start tracking), then the
-    /// dictionary's turn: what the App now is, and the next answer. A job the dictionary
+    /// dictionary's turn: what the App now is, and its next frame (the link health, an SDO
+    /// answer). A job the dictionary
     /// leaves ([`Server::take_job`]) is the caller's, as the dictionary task's on the board.
     pub fn tick_into(&mut self, out: &mut Outbox) {
         if self.app.wants_set() {
@@ -45,9 +46,9 @@ impl Node {
         if let Some(view) = self.app.view() {
             self.od.observe(view);
         }
-        if self.app.answer_free() {
-            if let Some(answer) = self.od.serve(self.app.ticks()) {
-                self.app.queue_answer(answer);
+        if self.app.relay_free() {
+            if let Some(frame) = self.od.serve(self.app.ticks()) {
+                self.app.relay(frame);
             }
         }
     }

@@ -15,6 +15,9 @@ use crate::params::{self, Access, NodeParams, RecordError, Why, RECORD_MAX, TABL
 use can_protocol::canopen::layout::MASTER_HEARTBEAT_MS;
 use can_protocol::canopen::sdo::SdoAbort;
 use can_protocol::canopen::sdo_server::{Dictionary, Read, Response, SdoServer, Written};
+use can_protocol::{CanFrame, ControllerState, Message, Transmitter};
+
+use crate::link::LinkCounts;
 
 /// Device type: no CiA device profile.
 const DEVICE_TYPE: u32 = 0;
@@ -178,15 +181,16 @@ impl ParamState {
 }
 
 /// What the dictionary knows of the control task's side: its state and counters, copied
-/// from [`crate::App::view`] at 10 Hz and at each change of state, so that a request costs
-/// the control task nothing.
+/// from [`crate::App::view`] at 10 Hz and at each change of state, so that neither a request
+/// nor the link health costs the control task more than that copy.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct View {
-    /// The node's state.
-    pub state: can_protocol::ControllerState,
-    /// 0x2200's App-side fields: `status[s - 1]` is sub-index `s`, from [`status::STATE`] to
-    /// [`status::RESET_CAUSE`].
-    pub status: [u32; status::RESET_CAUSE as usize],
+    /// The node's state, its stop cause's code, its deadline overruns.
+    pub state: ControllerState,
+    pub cause: u8,
+    pub overruns: u16,
+    /// What the node lost, and its buses' states.
+    pub link: LinkCounts,
     /// Sets the App has taken at a start of tracking (each the pending set of that moment).
     pub sets_taken: u32,
 }
@@ -194,8 +198,10 @@ pub struct View {
 impl View {
     /// A node that has not run yet.
     pub const BOOT: Self = Self {
-        state: can_protocol::ControllerState::Boot,
-        status: [0; status::RESET_CAUSE as usize],
+        state: ControllerState::Boot,
+        cause: 0,
+        overruns: 0,
+        link: LinkCounts::NONE,
         sets_taken: 0,
     };
 }
@@ -214,6 +220,10 @@ pub struct Server {
     sdo: SdoChannel,
     view: View,
     hardware: &'static str,
+    /// The link health's counter sequence (its own message), its period and next tick.
+    health: Transmitter,
+    health_every: u64,
+    health_at: u64,
 }
 
 impl Server {
@@ -221,12 +231,16 @@ impl Server {
     /// (0x1009).
     pub fn new(running: NodeParams, source: Source, hardware: &'static str) -> Self {
         let periods = |seconds: f32| (seconds / running.dt + 0.5) as u64;
+        let health_every = periods(1.0 / HEALTH_HZ).max(1);
         Self {
             params: ParamState::new(running, source),
             running,
             sdo: SdoChannel::new(periods(1.0 / ANSWERS_PER_S), periods(TRANSFER_TIMEOUT_S)),
             view: View::BOOT,
             hardware,
+            health: Transmitter::default(),
+            health_every,
+            health_at: health_every,
         }
     }
 
@@ -267,20 +281,45 @@ impl Server {
         self.view = view;
     }
 
-    /// One answer at tick `now`, at most, paced: a job's, a time-out's abort, or the next
-    /// request's.
-    pub fn serve(&mut self, now: u64) -> Option<Response> {
+    /// The node's next frame of its own at tick `now`, at most one: the link health when it
+    /// is due (ControllerHealth, 1 Hz, its counts as of the last view), else the SDO
+    /// channel's next answer (paced: a job's, a time-out's abort, or the next request's).
+    pub fn serve(&mut self, now: u64) -> Option<CanFrame> {
+        if now >= self.health_at {
+            self.health_at = now + self.health_every;
+            let health = Message::ControllerHealth(self.view.link.health());
+            if let Ok(frame) = self.health.encode(&health) {
+                return Some(frame);
+            }
+        }
+        self.answer(now)
+            .and_then(|a| <CanFrame as embedded_can::Frame>::new(crate::app::SDO_ANSWER_ID, &a))
+    }
+
+    fn answer(&mut self, now: u64) -> Option<Response> {
         if !self.sdo.due(now) {
             return None;
         }
         let view = self.view;
         let (aborts, dropped) = (self.sdo.aborts, self.sdo.dropped);
-        let status = |sub: u8| match sub {
-            status::SDO_ABORTS => Some(aborts),
-            status::SDO_DROPPED => Some(dropped),
-            s => view.status.get(usize::from(s).checked_sub(1)?).copied(),
+        let link = &view.link;
+        let status = |sub: u8| {
+            Some(match sub {
+                status::STATE => u32::from(view.state.raw()),
+                status::CAUSE => u32::from(view.cause),
+                status::OVERRUNS => u32::from(view.overruns),
+                status::TX_REFUSED => link.tx.refused_total(),
+                status::TX_PUSHED_OUT => link.tx.pushed_out_total(),
+                status::RX_OVERFLOWS => link.rx_overflows,
+                status::OUTBOX_OVERFLOWS => link.outbox_overflows,
+                status::BUS_OFFS => link.bus_offs(),
+                status::RESET_CAUSE => u32::from(link.reset_cause.raw()),
+                status::SDO_ABORTS => aborts,
+                status::SDO_DROPPED => dropped,
+                _ => return None,
+            })
         };
-        use can_protocol::ControllerState as S;
+        use ControllerState as S;
         let mut od = Od {
             params: &mut self.params,
             running: &self.running,
@@ -523,6 +562,11 @@ pub struct SdoChannel {
 /// The SDO server's answers per second at most (one period apart at least): 30 request and
 /// answer pairs of 135 bits are 8.1 kbit/s, 0.81 % of the 1 Mbit/s bus.
 pub const ANSWERS_PER_S: f32 = can_protocol::canopen::layout::NODE_SDO_ANSWERS_PER_S;
+/// The link health's rate (ControllerHealth, as the bus spec has it), Hz.
+pub const HEALTH_HZ: f32 = match can_protocol::spec::CONTROLLER_HEALTH.rate {
+    can_protocol::spec::Rate::Periodic(hz) => hz,
+    _ => 1.0,
+};
 /// A transfer with no frame for this long is aborted, s (python canopen's client waits 0.3 s
 /// for each answer, and tries once more).
 pub const TRANSFER_TIMEOUT_S: f32 = 1.0;

@@ -426,15 +426,22 @@ fn every_frame_a_transmitter_refuses_or_pushes_out_is_counted_by_its_message() {
         refuse: true,
         queued: 0,
     };
-    let mut statuses = 0;
+    let (mut statuses, mut healths, mut last_health) = (0, 0, None);
     for period in 0..2000 {
         tx.refuse = period < 1000;
         let out = rig.step();
-        let status = messages(&out)
+        let sent = messages(&out);
+        let status = sent
             .iter()
             .any(|m| matches!(m, Message::ControllerStatus(_)));
         if status && tx.refuse {
             statuses += 1;
+        }
+        for m in &sent {
+            if let Message::ControllerHealth(h) = m {
+                healths += 1;
+                last_health = Some(*h);
+            }
         }
         rig.node.app.transmit(&out, Bus::Fdcan1, &mut tx);
     }
@@ -443,9 +450,13 @@ fn every_frame_a_transmitter_refuses_or_pushes_out_is_counted_by_its_message() {
     assert_eq!(drops.refused[of(Outgoing::TorqueCommand)], 1000);
     assert_eq!(drops.refused[of(Outgoing::ControllerStatus)], statuses);
     assert_eq!(statuses, 10, "a status every 100 ms");
-    assert_eq!(drops.refused_total(), 1010);
+    assert_eq!(healths, 2, "the link health every second");
+    assert_eq!(drops.refused[of(Outgoing::ControllerHealth)], 1);
+    assert_eq!(drops.refused_total(), 1011);
     // the second 1000 periods: every frame queued, one pushed out per status taken
-    assert_eq!(tx.queued, 1010);
+    assert_eq!(tx.queued, 1011);
+    // the second second's health, on the bus, tells the first second's refusals
+    assert_eq!(last_health.map(|h| h.tx_refused), Some(1011));
     assert_eq!(drops.pushed_out[of(Outgoing::DriveControl)], 10);
     assert_eq!(drops.pushed_out_total(), 10);
     // the receive queue's overflows, as the platform reports them, saturating

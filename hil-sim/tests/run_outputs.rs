@@ -234,8 +234,10 @@ fn bad_input_on_the_command_line_is_an_error_that_names_it() {
 fn a_run_that_stops_unasked_exits_2_and_says_why_and_an_asked_for_stop_exits_0() {
     let dir = tempfile::tempdir().unwrap();
     // 15 % of the frames lost: four lost feedbacks of one drive in a row (0.15^4 a period and
-    // drive, about two a second over four drives) stop the controller, though no fault asked
-    // for a stop. The seed is the preset's: the run is the same every time.
+    // drive, about two a second over four drives) stop the controller, or lost torque
+    // commands trip a drive's command watchdog (a DriveFault), though no fault asked for a
+    // stop. The seed is the preset's: the run is the same every time, but which of the two
+    // comes first moves with any change to the frames on the bus.
     let lossy = dir.path().join("lossy.toml");
     std::fs::write(&lossy, "duration_s = 2.0\n[faults]\ndrop_rate = 0.15\n").unwrap();
     let out = dir.path().join("lossy");
@@ -248,7 +250,7 @@ fn a_run_that_stops_unasked_exits_2_and_says_why_and_an_asked_for_stop_exits_0()
         .filter(|l| l.contains("stopped unasked"))
         .collect();
     assert!(
-        line.len() == 1 && line[0].contains("FeedbackTimeout"),
+        line.len() == 1 && (line[0].contains("FeedbackTimeout") || line[0].contains("DriveFault")),
         "{err}"
     );
     // The outputs are kept, and summary.json names the cause.
@@ -257,10 +259,21 @@ fn a_run_that_stops_unasked_exits_2_and_says_why_and_an_asked_for_stop_exits_0()
     // typed: the state, and the cause with its drive (which one depends on the seed)
     let unasked = &summary["bus"]["unasked_stop"];
     assert_eq!(unasked["state"], "SafeStop", "{summary}");
-    let drive = unasked["cause"]["FeedbackTimeout"]
+    let cause = &unasked["cause"];
+    let drive = cause["FeedbackTimeout"]
         .as_str()
+        .or(cause["DriveFault"].as_str())
         .unwrap_or_default();
     assert!(["FL", "RL", "FR", "RR"].contains(&drive), "{summary}");
+    let named = if cause["FeedbackTimeout"].is_null() {
+        "DriveFault"
+    } else {
+        "FeedbackTimeout"
+    };
+    assert!(
+        line[0].contains(named),
+        "the line and summary.json agree: {err} / {summary}"
+    );
     assert!(out.join("log.csv").exists() && out.join("bus.log").exists());
     // An emergency stop the scenario sends is asked for: exit 0, with the stop in the summary.
     let estop = dir.path().join("estop.toml");

@@ -18,7 +18,6 @@ use can_protocol::canopen;
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
 use embedded_can::Frame;
-use can_protocol::canopen::sdo_server::Response;
 use firmware::od::{Server, Source};
 use firmware::{App, AppConfig, Outbox};
 
@@ -348,12 +347,11 @@ fn main() -> ! {
     let mut app = App::new(config);
     // the node's dictionary, a thread-mode task on the board: its work is counted on its own
     let mut od = Server::new(config.params, Source::Defaults, "QEMU mps2-an386");
-    let mut held: Option<Response> = None;
     let mut serve_max = 0u32;
     // a gain written before the start (request 8: 1.5, not the default), so that the start
     // of tracking takes a set that differs: its period is measured on its own
     od.on_request(0, sdo_request(8).data());
-    held = od.serve(0);
+    let mut held: Option<CanFrame> = od.serve(0);
     let mut start_period = 0u32;
     let mut rng = Rng(0x2026_1212);
     let mut nodes = Nodes {
@@ -451,13 +449,13 @@ fn main() -> ! {
         for f in &frames {
             app.on_frame(f);
         }
-        // the board's control task: the pending set only at a start, the dictionary's answer
+        // the board's control task: the pending set only at a start, the dictionary's frame
         if app.wants_set() {
             app.offer_set(od.pending());
         }
-        if app.answer_free() {
-            if let Some(a) = held.take() {
-                app.queue_answer(a);
+        if app.relay_free() {
+            if let Some(f) = held.take() {
+                app.relay(f);
             }
         }
         let tm = timer();
@@ -622,13 +620,13 @@ fn sdo_request(n: usize) -> CanFrame {
 /// One control period as the board's control task runs it: the period's frames, the
 /// dictionary's answer, then the tick.
 #[inline(never)]
-fn one_period(app: &mut App, frames: &[CanFrame], out: &mut Outbox, held: &mut Option<Response>) {
+fn one_period(app: &mut App, frames: &[CanFrame], out: &mut Outbox, held: &mut Option<CanFrame>) {
     for f in frames {
         app.on_frame(f);
     }
-    if app.answer_free() {
-        if let Some(a) = held.take() {
-            app.queue_answer(a);
+    if app.relay_free() {
+        if let Some(f) = held.take() {
+            app.relay(f);
         }
     }
     app.tick_into(out);
