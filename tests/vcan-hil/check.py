@@ -93,18 +93,19 @@ def main(out, dbc_path):
     refused = link.get("tx_refused", {})
     torque = refused.get("torque_command", 0)
     ticks, overruns, sent = fw.get("ticks", 0), fw.get("overruns", 0), fw.get("sent", 0)
-    # one torque command a period at 1 kHz is refused while the qdisc is there: between the
-    # window's least and most (measured in the guest around the two tc runs), the periods the
-    # loop missed in it (its overruns) taken off the least. A loop that waited on the full
-    # queue would miss most of the window's 1,000 periods; this guest under TCG misses 1-2 %
-    # of its deadlines anyway (32 to 82 in 4,000 over the runs seen), so a quarter of the
-    # window is the bound
+    # one torque command a period at 1 kHz is refused while the qdisc is there, in each period
+    # the loop steps: at most the window's most (measured in the guest around the two tc runs).
+    # A loop that waited on the full queue would step almost none of the window's periods; this
+    # guest under TCG misses some of its deadlines anyway, spread over the run (32 to 287 in
+    # 4,000 over the runs seen, the most on a host busy with builds), so the loop must have
+    # stepped and counted three quarters of the window's least, and missed no more than a
+    # quarter of the whole run
     window = load(out, "tx-refused", "window.json", {}) or {}
     least, most = window.get("least_s", 0.0), window.get("most_s", 0.0)
     check("a transmit queue refusing every frame for 1 s: counted, no stall, no exit",
           load(out, "tx-refused", "fw.rc") == "0" and ticks == 4000
-          and least >= 0.9 and 1000 * least - overruns - 20 <= torque <= 1000 * most + 20
-          and refused.get("controller_status", 0) >= 8 and sent >= 2500 and overruns <= 250,
+          and least >= 0.9 and 0.75 * 1000 * least <= torque <= 1000 * most + 20
+          and refused.get("controller_status", 0) >= 8 and sent >= 2500 and overruns <= 1000,
           f"{ticks} periods, {overruns} deadline overruns, refused {refused} in a window of "
           f"{least:.2f} to {most:.2f} s, {sent} sent, tc {load(out, 'tx-refused', 'tc.log', '')!r}")
 
