@@ -1,7 +1,8 @@
 //! The in-process CAN bus: arbitration by ID within the bus's bit budget per control period
 //! (frames that do not fit wait for the next), the injected link faults (loss, corruption,
 //! latency, jitter, a babbling node). The frames it puts on the wire go to the run's bus log.
-//! `simulate_bus` runs the rig with the firmware application itself (`firmware::App`) on it,
+//! `simulate_bus` runs the rig with the firmware node itself on it (`firmware::node::Node`: the
+//! App and its dictionary, which sends the link health),
 //! in lockstep: the same scenario and seed give the same bytes.
 //!
 //! One period starting at t: the simulated nodes send (feedback, pose, heartbeats, host) ->
@@ -22,7 +23,8 @@ use crate::scenario::{Scenario, ScenarioError};
 use crate::transport::link::{caught_by_can, flip_bit, LinkFaults};
 use can_protocol::canopen::layout::Bus;
 use can_protocol::{decode, Decoded, Message};
-use firmware::{App, Outbox, Sent, TrySend};
+use firmware::node::Node;
+use firmware::{Outbox, Sent, TrySend};
 
 /// An error frame after a bit error: the flag (6 to 12 bits), its delimiter (8) and the
 /// intermission (3), at most.
@@ -293,8 +295,8 @@ pub fn simulate_bus_with(
     let (set, commissioning) = super::commission::commission(&sc.node_params())?;
     let mut config = firmware::AppConfig::from_params(&set);
     config.controller.path = sc.trajectory;
-    // the node's dictionary is not run: nothing talks to it during the run
-    let mut app = App::new(config);
+    // the node with its dictionary, which sends the link health (nothing else talks to it)
+    let mut node = Node::new(config, firmware::od::Source::Stored, "hil-sim in-process");
     let link = LinkFaults::of(&sc.faults);
     // the first bus keeps the seed of the native runs; the second has its own
     let mut buses: Vec<MemoryBus> = (0..buses_used)
@@ -323,10 +325,11 @@ pub fn simulate_bus_with(
         for bus in &mut buses {
             bus.start_period(t_sim, rig.period());
         }
-        deliver(&mut buses, &mut rig, &mut app, t_sim);
+        deliver(&mut buses, &mut rig, &mut node, t_sim);
         // The controller decides; its frames reach the drives in the same period (unless it
         // is dead).
-        app.tick_into(&mut out);
+        node.tick_into(&mut out);
+        let app = &mut node.app;
         let f = &sc.faults;
         let tt = rig.tracking_t();
         let dead = f.controller_dead.zip(tt).is_some_and(|(c, t)| t >= c.at_s);
@@ -364,7 +367,8 @@ pub fn simulate_bus_with(
         };
         // (Late node frames go out now too: the controller has them for its next tick.)
         let t_cmd = t_sim + rig.period() / 2.0;
-        deliver(&mut buses, &mut rig, &mut app, t_cmd);
+        deliver(&mut buses, &mut rig, &mut node, t_cmd);
+        let app = &mut node.app;
         let step = app.last_step().map(|(m, d)| {
             let e_a_int = app
                 .controller_state()
@@ -394,6 +398,7 @@ pub fn simulate_bus_with(
         .iter()
         .map(|b| b.counts)
         .fold(BusCounts::default(), |a, b| a + b);
+    let app = &node.app;
     let mut run = rig.finish(Ending {
         controller: Some(app.rx_stats()),
         state: app.state(),
@@ -441,7 +446,7 @@ fn full_bus_said(e: ScenarioError, buses: &[MemoryBus], bitrate_bps: f64) -> Sce
 
 /// The frames on the wire of every bus up to `until`: to the bus log, to the application (not
 /// its own), to the rig.
-fn deliver(buses: &mut [MemoryBus], rig: &mut Rig, app: &mut App, until: f64) {
+fn deliver(buses: &mut [MemoryBus], rig: &mut Rig, node: &mut Node, until: f64) {
     // (libm's round, twice a tick, was a percent of a run that logs no frames)
     let us = rig.logs_frames().then(|| (until * 1e6).round() as u64);
     for (bus, (b, iface)) in buses.iter_mut().zip(Bus::ALL.into_iter().zip(IFACES)) {
@@ -450,7 +455,7 @@ fn deliver(buses: &mut [MemoryBus], rig: &mut Rig, app: &mut App, until: f64) {
                 rig.log_frame(us, iface, fr);
             }
             if origin != Origin::Controller {
-                app.on_frame(fr);
+                node.on_frame(fr);
             }
             rig.receive(b, fr);
         }
