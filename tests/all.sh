@@ -79,7 +79,7 @@ if ! $quick; then
     step "campaign: the 200 runs of examples/sweep/, unsharded and as 4 Slurm shards merged (same bytes)"
     keep sweep bash tests/sweep-check.sh
 
-    step "long runs: 8 simulated hours as exact as 10 minutes (circle; figure-eight with the crab adaptation off), in-process"
+    step "long runs: 8 simulated hours as exact as 10 minutes (circle; figure-eight with the crab adaptation off), in-process, on the release build"
     keep long bash tests/long-runs.sh
 
     step "simulator speed: hil-sim bench on the release build (printed against its targets: wall time on a shared machine is a measurement, not a pass or fail)"
