@@ -208,7 +208,7 @@ impl View {
 
 /// The node's object dictionary as a task of its own, below the control task: the pending
 /// set, the SDO channel, and what it last saw of the App ([`View`]). The control task only
-/// forwards requests to it, sends the answers it queues ([`crate::App::queue_answer`]) and
+/// forwards requests to it, sends the frames it queues ([`crate::App::relay`]) and
 /// copies its pending set at a start of tracking ([`crate::App::offer_set`]);
 /// [`crate::node::Node`] wires the two on a host, one after the other.
 #[derive(Clone, Debug)]
