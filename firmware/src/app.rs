@@ -27,17 +27,9 @@ use crate::brake::{brake_speeds, Brake, BrakeConfig, StopCategories, StopCategor
 use crate::cia402::{Ask, Cia402Config, Cia402Master, ConfigFailure, Seen};
 use crate::estimator::Estimator;
 use crate::link::{LinkCounts, TrySend};
-use crate::od::View;
+use crate::od::{View, SDO_REQUEST_ID};
 use crate::params::{NodeParams, ProfileKind};
 
-/// The node's SDO channel (CiA 301's default server channel of node `NodeId::MASTER`).
-pub const SDO_REQUEST_ID: u16 = 0x600 + can_protocol::canopen::NodeId::MASTER.get() as u16;
-pub const SDO_ANSWER_ID: embedded_can::StandardId =
-    match embedded_can::StandardId::new(0x580 + can_protocol::canopen::NodeId::MASTER.get() as u16)
-    {
-        Some(id) => id,
-        None => embedded_can::StandardId::ZERO,
-    };
 /// Frames of an ordinary period: the torque command (native); four RPDOs and a SYNC on each
 /// bus (CiA 402).
 const NATIVE_CYCLIC_FRAMES: usize = 1;

@@ -318,7 +318,7 @@ mod mcu {
     /// frame came on: node IDs tell the drives apart).
     #[embassy_executor::task(pool_size = 2)]
     async fn receive(mut rx: CanRx<'static>) {
-        let sdo = embedded_can::StandardId::new(firmware::app::SDO_REQUEST_ID)
+        let sdo = embedded_can::StandardId::new(firmware::od::SDO_REQUEST_ID)
             .map(embedded_can::Id::Standard);
         loop {
             match rx.read().await {

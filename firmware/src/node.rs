@@ -4,8 +4,7 @@
 //! the SDO requests to the dictionary, and the control task only sends the answers and copies
 //! the pending set at a start of tracking.
 
-use crate::app::SDO_REQUEST_ID;
-use crate::od::{Server, Source};
+use crate::od::{Server, Source, SDO_REQUEST_ID};
 use crate::{App, AppConfig, Outbox};
 use embedded_can::{Frame, Id};
 

@@ -19,6 +19,15 @@ use can_protocol::{CanFrame, ControllerState, Message, Transmitter};
 
 use crate::link::LinkCounts;
 
+/// The node's SDO channel (CiA 301's default server channel of node `NodeId::MASTER`).
+pub const SDO_REQUEST_ID: u16 = 0x600 + can_protocol::canopen::NodeId::MASTER.get() as u16;
+pub const SDO_ANSWER_ID: embedded_can::StandardId =
+    match embedded_can::StandardId::new(0x580 + can_protocol::canopen::NodeId::MASTER.get() as u16)
+    {
+        Some(id) => id,
+        None => embedded_can::StandardId::ZERO,
+    };
+
 /// Device type: no CiA device profile.
 const DEVICE_TYPE: u32 = 0;
 /// The node's name (0x1008).
@@ -210,7 +219,7 @@ impl View {
 /// set, the SDO channel, and what it last saw of the App ([`View`]). The control task only
 /// forwards requests to it, sends the frames it queues ([`crate::App::relay`]) and
 /// copies its pending set at a start of tracking ([`crate::App::offer_set`]);
-/// [`crate::node::Node`] wires the two on a host, one after the other.
+/// `firmware::node::Node` wires the two on a host, one after the other.
 #[derive(Clone, Debug)]
 pub struct Server {
     params: ParamState,
@@ -293,7 +302,7 @@ impl Server {
             }
         }
         self.answer(now)
-            .and_then(|a| <CanFrame as embedded_can::Frame>::new(crate::app::SDO_ANSWER_ID, &a))
+            .and_then(|a| <CanFrame as embedded_can::Frame>::new(SDO_ANSWER_ID, &a))
     }
 
     fn answer(&mut self, now: u64) -> Option<Response> {
