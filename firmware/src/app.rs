@@ -27,7 +27,7 @@ use crate::brake::{brake_speeds, Brake, BrakeConfig, StopCategories, StopCategor
 use crate::cia402::{Ask, Cia402Config, Cia402Master, ConfigFailure, Seen};
 use crate::estimator::Estimator;
 use crate::link::{LinkCounts, TrySend};
-use crate::od::{View, SDO_REQUEST_ID};
+use crate::od::{Published, View, SDO_REQUEST_ID};
 use crate::params::{NodeParams, ProfileKind};
 
 /// Frames of an ordinary period: the torque command (native); four RPDOs and a SYNC on each
@@ -366,9 +366,10 @@ pub struct App {
     /// The dictionary's next frame ([`crate::od::Server::serve`]), for the next quiet period.
     relayed: Option<CanFrame>,
     /// The dictionary's pending set, offered for a start of tracking ([`App::offer_set`]).
-    offered: Option<NodeParams>,
-    /// Sets taken at a start of tracking, and the state the last [`App::view`] told.
-    sets_taken: u32,
+    offered: Option<Published>,
+    /// The generation of the set taken at the last start of tracking, and the state the last
+    /// [`App::view`] told.
+    taken: u32,
     viewed: Option<State>,
 }
 
@@ -416,7 +417,7 @@ impl App {
             link: LinkCounts::default(),
             relayed: None,
             offered: None,
-            sets_taken: 0,
+            taken: 0,
             viewed: None,
         }
     }
@@ -464,10 +465,11 @@ impl App {
         self.state == State::Ready && self.start_requested
     }
 
-    /// The dictionary's pending set, taken if this tick starts tracking (its boot rows wait
-    /// for a boot), dropped if it does not.
-    pub fn offer_set(&mut self, set: &NodeParams) {
-        self.offered = Some(*set);
+    /// The dictionary's pending set as it last published it, taken if this tick starts tracking
+    /// (its boot rows wait for a boot; its generation goes back in [`App::view`]), dropped if it
+    /// does not.
+    pub fn offer_set(&mut self, published: &Published) {
+        self.offered = Some(*published);
     }
 
     /// The state and counters for the dictionary ([`crate::od::Server::observe`]), after a tick: at
@@ -483,16 +485,20 @@ impl App {
             cause: self.cause.map_or(0, StopCause::code),
             overruns: self.overruns,
             link: self.link,
-            sets_taken: self.sets_taken,
+            taken: self.taken,
         })
     }
 
     /// At a start of tracking: the pending set, if it differs (its boot rows wait for a boot).
     fn take_pending_set(&mut self) {
-        let Some(pending) = self.offered.take() else {
+        let Some(Published {
+            set: pending,
+            generation,
+        }) = self.offered.take()
+        else {
             return;
         };
-        self.sets_taken = self.sets_taken.wrapping_add(1);
+        self.taken = generation;
         if pending == self.config.params {
             return;
         }

@@ -54,7 +54,7 @@ mod mcu {
     use embassy_sync::signal::Signal;
     use embassy_time::{Duration, Instant, Ticker};
     use embedded_can::Frame as _;
-    use firmware::od::{Server, View};
+    use firmware::od::{Published, Server, View};
     use firmware::params::NodeParams;
     use firmware::store::SetStore;
     use firmware::{App, AppConfig, Outbox, Sent, TrySend};
@@ -167,9 +167,13 @@ mod mcu {
     static RELAYED: Channel<CriticalSectionRawMutex, can_protocol::CanFrame, 1> = Channel::new();
     /// The App's state and counters, for the dictionary (`App::view`, 10 Hz and on changes).
     static VIEW: Signal<CriticalSectionRawMutex, View> = Signal::new();
-    /// The dictionary's pending set, copied by the control task at a start of tracking.
-    static PENDING: Mutex<CriticalSectionRawMutex, Cell<NodeParams>> =
-        Mutex::new(Cell::new(NodeParams::DEFAULT));
+    /// The dictionary's pending set, as it last published it, copied by the control task at a
+    /// start of tracking.
+    static PENDING: Mutex<CriticalSectionRawMutex, Cell<Published>> =
+        Mutex::new(Cell::new(Published {
+            set: NodeParams::DEFAULT,
+            generation: 0,
+        }));
 
     /// The parameter store's two 2 KiB pages at the start of bank 2 (0x0804_0000). The code
     /// runs from bank 1 (memory.x, dual-bank mode): a page erase in bank 2 does not stall bank
@@ -284,7 +288,7 @@ mod mcu {
         let (set, source) = embassy_futures::block_on(firmware::store::boot_set(&mut store, &base));
         defmt::info!("parameters: {}", defmt::Debug2Format(&source));
 
-        PENDING.lock(|c| c.set(set));
+        PENDING.lock(|c| c.set(Published { set, generation: 0 }));
         let mut watchdog = IndependentWatchdog::new(p.IWDG, 20_000);
         watchdog.unleash();
 
@@ -351,7 +355,6 @@ mod mcu {
     async fn dictionary(mut od: Server, mut store: SetStore<Bank2>) {
         let mut ticker = Ticker::every(PERIOD);
         let mut held: Option<can_protocol::CanFrame> = None;
-        let mut published = *od.pending();
         loop {
             ticker.next().await;
             let now = Instant::now().as_micros() / PERIOD.as_micros();
@@ -375,8 +378,7 @@ mod mcu {
                 let done = firmware::store::serve(job, &running, &mut store).await;
                 od.job_done(done);
             }
-            if *od.pending() != published {
-                published = *od.pending();
+            if let Some(published) = od.publish() {
                 PENDING.lock(|c| c.set(published));
             }
         }

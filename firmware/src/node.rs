@@ -39,7 +39,7 @@ impl Node {
     /// leaves ([`Server::take_job`]) is the caller's, as the dictionary task's on the board.
     pub fn tick_into(&mut self, out: &mut Outbox) {
         if self.app.wants_set() {
-            self.app.offer_set(self.od.pending());
+            self.app.offer_set(self.od.published());
         }
         self.app.tick_into(out);
         if let Some(view) = self.app.view() {
@@ -50,6 +50,7 @@ impl Node {
                 self.app.relay(frame);
             }
         }
+        self.od.publish();
     }
 
     /// [`Node::tick_into`] into a new outbox.

@@ -200,8 +200,9 @@ pub struct View {
     pub overruns: u16,
     /// What the node lost, and its buses' states.
     pub link: LinkCounts,
-    /// Sets the App has taken at a start of tracking (each the pending set of that moment).
-    pub sets_taken: u32,
+    /// The generation of the set the App took at its last start of tracking
+    /// ([`Published::generation`]; 0, the boot set, before any).
+    pub taken: u32,
 }
 
 impl View {
@@ -211,8 +212,18 @@ impl View {
         cause: 0,
         overruns: 0,
         link: LinkCounts::NONE,
-        sets_taken: 0,
+        taken: 0,
     };
+}
+
+/// The pending set as the dictionary publishes it to the control task, numbered: the App
+/// tells back which one it took ([`View::taken`]), so that the dictionary knows what runs even
+/// when a write lands between the App's copy and its next view.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Published {
+    pub set: NodeParams,
+    /// 0 for the boot set, one more at each change.
+    pub generation: u32,
 }
 
 /// The node's object dictionary as a task of its own, below the control task: the pending
@@ -223,9 +234,11 @@ impl View {
 #[derive(Clone, Debug)]
 pub struct Server {
     params: ParamState,
-    /// The set the App runs, as far as this side knows: the pending set of each start of
-    /// tracking, with the boot rows it booted with.
+    /// The set the App runs, as far as this side knows: the published set it took at its last
+    /// start of tracking, with the boot rows it booted with.
     running: NodeParams,
+    /// The last two sets published (the newest first): the App took one of them.
+    published: [Published; 2],
     sdo: SdoChannel,
     view: View,
     hardware: &'static str,
@@ -244,6 +257,10 @@ impl Server {
         Self {
             params: ParamState::new(running, source),
             running,
+            published: [Published {
+                set: running,
+                generation: 0,
+            }; 2],
             sdo: SdoChannel::new(periods(1.0 / ANSWERS_PER_S), periods(TRANSFER_TIMEOUT_S)),
             view: View::BOOT,
             hardware,
@@ -261,6 +278,28 @@ impl Server {
     /// The set writes go to: what the App takes at its next start of tracking.
     pub fn pending(&self) -> &NodeParams {
         &self.params.pending
+    }
+
+    /// The pending set, published with a new generation when it changed since the last call
+    /// (`None` when it did not): what the platform hands to the control task (on the board, a
+    /// cell the control task copies at a start of tracking).
+    pub fn publish(&mut self) -> Option<Published> {
+        let [newest, _] = self.published;
+        if self.params.pending == newest.set {
+            return None;
+        }
+        let next = Published {
+            set: self.params.pending,
+            generation: newest.generation.wrapping_add(1),
+        };
+        self.published = [next, newest];
+        Some(next)
+    }
+
+    /// The set last published.
+    pub fn published(&self) -> &Published {
+        let [newest, _] = &self.published;
+        newest
     }
 
     /// The set the node runs, as this side knows it.
@@ -281,11 +320,10 @@ impl Server {
 
     /// The App's state and counters, as [`crate::App::view`] gives them.
     pub fn observe(&mut self, view: View) {
-        if view.sets_taken != self.view.sets_taken {
-            self.running = self
-                .params
-                .pending
-                .with_rows_of(&self.running, Access::Boot);
+        if view.taken != self.view.taken {
+            if let Some(p) = self.published.iter().find(|p| p.generation == view.taken) {
+                self.running = p.set.with_rows_of(&self.running, Access::Boot);
+            }
         }
         self.view = view;
     }

@@ -333,6 +333,38 @@ fn the_dictionary_sees_the_apps_counters_within_a_tenth_of_a_second_and_its_stat
     );
 }
 
+/// On the board the control task copies the published set in its own time: a write the
+/// dictionary serves between that copy and the next view is not in the set that runs, and the
+/// dictionary, told which generation the App took, says so (0x2101:2, a set pending).
+#[test]
+fn the_dictionary_knows_which_published_set_the_app_took_with_a_write_between() {
+    let mut od = od::Server::new(NodeParams::DEFAULT, Source::Defaults, "test");
+    let p = params::param("tuning.smc.rho_v").unwrap();
+    // one request at tick `now`, its answer (within the pacing, before the first link health)
+    let ask = |od: &mut od::Server, now: u64, data: [u8; 8]| {
+        od.on_request(now, &data);
+        (now..now + 100)
+            .find_map(|t| od.serve(t))
+            .map(|f| <[u8; 8]>::try_from(f.data()).unwrap())
+            .unwrap()
+    };
+    let write = |v: f32| req(0x23, p.index, p.sub, v.to_le_bytes());
+    assert_eq!(abort_code(ask(&mut od, 0, write(1.25))), None);
+    let took = od.publish().expect("a new set published");
+    assert_eq!(took.generation, 1);
+    // the write between the App's copy and its view
+    assert_eq!(abort_code(ask(&mut od, 100, write(1.5))), None);
+    assert_eq!(od.publish().map(|p| p.generation), Some(2));
+    od.observe(od::View {
+        taken: took.generation,
+        ..od::View::BOOT
+    });
+    assert_eq!(od.running().tuning.smc.rho_v, 1.25);
+    assert_eq!(od.pending().tuning.smc.rho_v, 1.5);
+    let pending = ask(&mut od, 200, req(0x40, od::SET_STATUS, 2, [0; 4]));
+    assert_eq!(pending[4], 1, "a set pending: {pending:x?}");
+}
+
 /// Just outside one end of a range: the bound itself when excluded, else one f32 step out
 /// (one whole number for an integer).
 fn outside(p: &params::Param, low: bool) -> Option<f32> {

@@ -352,6 +352,7 @@ fn main() -> ! {
     // of tracking takes a set that differs: its period is measured on its own
     od.on_request(0, sdo_request(8).data());
     let mut held: Option<CanFrame> = od.serve(0);
+    od.publish();
     let mut start_period = 0u32;
     let mut rng = Rng(0x2026_1212);
     let mut nodes = Nodes {
@@ -451,7 +452,7 @@ fn main() -> ! {
         }
         // the board's control task: the pending set only at a start, the dictionary's frame
         if app.wants_set() {
-            app.offer_set(od.pending());
+            app.offer_set(od.published());
         }
         if app.relay_free() {
             if let Some(f) = held.take() {
@@ -470,6 +471,7 @@ fn main() -> ! {
         if held.is_none() {
             held = od.serve(app.ticks());
         }
+        od.publish();
         let s1 = timer();
         if ready && app.state() == State::Tracking {
             start_period = instructions(t0.wrapping_sub(t1).wrapping_sub(overhead));
@@ -529,6 +531,7 @@ fn main() -> ! {
         if held.is_none() {
             held = od.serve(app.ticks());
         }
+        od.publish();
         nodes.obey(&out);
     }
     let stack_bytes = stack::used_below(stack_top);
