@@ -24,7 +24,8 @@ pub struct FaultRow {
     pub bus: BusReport,
 }
 
-/// The scenario files of `dir`, by name.
+/// The scenario files of `dir`, by name; a folder with none is an error (an empty table is
+/// no answer).
 pub fn scenario_files(dir: &Path) -> Result<Vec<std::path::PathBuf>, ScenarioError> {
     let read = std::fs::read_dir(dir)
         .map_err(|e| ScenarioError(format!("cannot read {}: {e}", dir.display())))?;
@@ -32,6 +33,12 @@ pub fn scenario_files(dir: &Path) -> Result<Vec<std::path::PathBuf>, ScenarioErr
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "toml"))
         .collect();
+    if files.is_empty() {
+        return Err(ScenarioError(format!(
+            "{} holds no scenario file (*.toml): nothing to run",
+            dir.display()
+        )));
+    }
     files.sort();
     Ok(files)
 }

@@ -403,6 +403,17 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             let plan = hil_sim::sweep::spec::Plan::read(&spec)?;
             check_out(&out)?;
             let indices = hil_sim::sweep::indices(&plan, shard);
+            if let (Some(s), true) = (shard, indices.is_empty()) {
+                // an empty selection is an error, not an empty runs.csv
+                return Err(format!(
+                    "--shard {}/{} selects none of the spec's {} runs (shard I takes runs I, I + N, ...): use at most {} shards",
+                    s.index,
+                    s.count,
+                    plan.runs(),
+                    plan.runs()
+                )
+                .into());
+            }
             let jobs = match jobs {
                 Some(0) => return Err("--jobs 0: at least one worker thread".into()),
                 Some(n) => n,

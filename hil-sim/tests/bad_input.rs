@@ -9,8 +9,9 @@ use std::process::Command;
 
 const BIN: &str = env!("CARGO_BIN_EXE_hil-sim");
 
-/// (scenario file text, or "" for none; arguments, `OUT` standing for the output folder and
-/// `FILE` for a regular file; what the message must contain).
+/// (scenario file text, or "" for none; arguments, `OUT` standing for the output folder,
+/// `FILE` for a regular file, `NOSCEN` for a folder with no scenario in it (a text file only)
+/// and `SPEC` for a sweep spec of 2 runs; what the message must contain).
 type Case = (&'static str, &'static [&'static str], &'static str);
 
 const RUN: &[&str] = &["run", "--no-plots", "--out", "OUT"];
@@ -139,6 +140,12 @@ const CASES: &[Case] = &[
     ("", &["run", "--duration", "1", "--out", "FILE/sub"], "--out"),
     ("", &["table", "--duration", "0.5", "--out", "OUT"], "duration_s = 0.5"),
     ("", &["faults", "--scenarios", "/nonexistent", "--out", "OUT"], "/nonexistent"),
+    // an empty selection, of each kind the program has, is an error (a sweep spec that gives
+    // no run is refused by the spec's own checks, and `sweep merge` takes only shards, each
+    // with a run at least): no scenario in the folder, a shard past the runs
+    ("", &["faults", "--scenarios", "NOSCEN", "--out", "OUT"], "holds no scenario file"),
+    ("", &["sweep", "--spec", "SPEC", "--shard", "2/3", "--out", "OUT"], "selects none of the spec's 2 runs"),
+    ("", &["sweep", "--spec", "SPEC", "--shard", "7/8", "--out", "OUT"], "use at most 2 shards"),
 ];
 
 /// Every file under `dir` with its bytes.
@@ -157,6 +164,15 @@ fn run_case(dir: &Path, (text, args, needle): &Case, out_exists: bool) {
     let out = dir.join("out");
     let file = dir.join("a-file");
     std::fs::write(&file, "an earlier file\n").unwrap();
+    let no_scenario = dir.join("no-scenario");
+    std::fs::create_dir_all(&no_scenario).unwrap();
+    std::fs::write(no_scenario.join("notes.txt"), "not a scenario\n").unwrap();
+    let spec = dir.join("spec.toml");
+    std::fs::write(
+        &spec,
+        "preset = \"paper-circle\"\ncontrollers = [\"vfo-eso\"]\nsamples = 2\nseed = 7\n[set]\nduration_s = 1.0\n",
+    )
+    .unwrap();
     if out_exists {
         std::fs::create_dir_all(&out).unwrap();
         std::fs::write(out.join("log.csv"), "t,x\n0,1\n").unwrap();
@@ -169,6 +185,8 @@ fn run_case(dir: &Path, (text, args, needle): &Case, out_exists: bool) {
         .map(|a| {
             a.replace("OUT", out.to_str().unwrap())
                 .replace("FILE", file.to_str().unwrap())
+                .replace("NOSCEN", no_scenario.to_str().unwrap())
+                .replace("SPEC", spec.to_str().unwrap())
         })
         .collect();
     if !text.is_empty() {
