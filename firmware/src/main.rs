@@ -158,9 +158,9 @@ mod mcu {
     static RX_OVERFLOWS: AtomicU32 = AtomicU32::new(0);
     static CONTROL_EXECUTOR: InterruptExecutor = InterruptExecutor::new();
     static THREAD_EXECUTOR: StaticCell<Executor> = StaticCell::new();
-    /// SDO requests (their data and length) from the receive tasks to the dictionary task,
-    /// and those a full queue dropped. A client waits for each answer; 4 absorb a burst.
-    static SDO_REQUESTS: Channel<CriticalSectionRawMutex, ([u8; 8], usize), 4> = Channel::new();
+    /// SDO requests from the receive tasks to the dictionary task, and those a full queue
+    /// dropped. A client waits for each answer; 4 absorb a burst.
+    static SDO_REQUESTS: Channel<CriticalSectionRawMutex, Frame, 4> = Channel::new();
     static SDO_DROPPED: AtomicU32 = AtomicU32::new(0);
     /// The dictionary's next frame (an SDO answer, the link health), for the control task to
     /// send.
@@ -327,12 +327,7 @@ mod mcu {
         loop {
             match rx.read().await {
                 Ok(envelope) if Some(envelope.frame.id()) == sdo.as_ref() => {
-                    let data = envelope.frame.data();
-                    let mut bytes = [0; 8];
-                    for (to, from) in bytes.iter_mut().zip(data) {
-                        *to = *from;
-                    }
-                    if SDO_REQUESTS.try_send((bytes, data.len().min(8))).is_err() {
+                    if SDO_REQUESTS.try_send(envelope.frame).is_err() {
                         SDO_DROPPED.fetch_add(1, Ordering::Relaxed);
                     }
                 }
@@ -348,9 +343,10 @@ mod mcu {
 
     /// The object dictionary, in thread mode below the control task, once a period: the
     /// requests, what the App now is, its next frame (the 1 Hz link health or an SDO answer,
-    /// held until the control task has taken the last), the job it leaves (decoding, encoding, saving and restoring a set in bank 2:
-    /// a save waits here on the flash, preempted by the control task throughout), and its
-    /// pending set published when it changed. Its clock is the control period's.
+    /// held until the control task has taken the last), the job it leaves (decoding, encoding,
+    /// saving and restoring a set in bank 2: a save waits here on the flash, preempted by the
+    /// control task throughout), and its pending set published when it changed. Its clock is
+    /// the control period's.
     #[embassy_executor::task]
     async fn dictionary(mut od: Server, mut store: SetStore<Bank2>) {
         let mut ticker = Ticker::every(PERIOD);
@@ -358,8 +354,8 @@ mod mcu {
         loop {
             ticker.next().await;
             let now = Instant::now().as_micros() / PERIOD.as_micros();
-            while let Ok((data, len)) = SDO_REQUESTS.try_receive() {
-                od.on_request(now, data.get(..len).unwrap_or(&[]));
+            while let Ok(frame) = SDO_REQUESTS.try_receive() {
+                od.on_request(now, frame.data());
             }
             od.count_dropped(SDO_DROPPED.swap(0, Ordering::Relaxed));
             if let Some(view) = VIEW.try_take() {

@@ -1,7 +1,7 @@
 //! The node as a host runs it, in one thread: the App (the control task) and its object
 //! dictionary ([`Server`], a task below it on the board), one after the other in each period.
 //! The board wires the same calls across its two tasks (`main.rs`): the receive task routes
-//! the SDO requests to the dictionary, and the control task only sends the answers and copies
+//! the SDO requests to the dictionary, and the control task only sends its frames and copies
 //! the pending set at a start of tracking.
 
 use crate::od::{Server, Source, SDO_REQUEST_ID};
@@ -34,9 +34,9 @@ impl Node {
     }
 
     /// One period: the App's tick (with the pending set when it may start tracking), then the
-    /// dictionary's turn: what the App now is, and its next frame (the link health, an SDO
-    /// answer). A job the dictionary
-    /// leaves ([`Server::take_job`]) is the caller's, as the dictionary task's on the board.
+    /// dictionary's turn: what the App now is, its next frame (the link health, an SDO answer)
+    /// and its pending set published. A job the dictionary leaves ([`Server::take_job`]) is
+    /// the caller's, as the dictionary task's on the board.
     pub fn tick_into(&mut self, out: &mut Outbox) {
         if self.app.wants_set() {
             self.app.offer_set(self.od.published());

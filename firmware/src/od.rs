@@ -135,8 +135,8 @@ impl Job {
     }
 }
 
-/// 0x2200's sub-indexes: the node's state and counters (the App answers each, through
-/// [`Od::status`]).
+/// 0x2200's sub-indexes: the node's state and counters (as the last [`View`] has them, and
+/// the SDO channel's own counts).
 pub mod status {
     pub const STATE: u8 = 1;
     pub const CAUSE: u8 = 2;
@@ -347,35 +347,11 @@ impl Server {
         if !self.sdo.due(now) {
             return None;
         }
-        let view = self.view;
-        let (aborts, dropped) = (self.sdo.aborts, self.sdo.dropped);
-        let link = &view.link;
-        let status = |sub: u8| {
-            Some(match sub {
-                status::STATE => u32::from(view.state.raw()),
-                status::CAUSE => u32::from(view.cause),
-                status::OVERRUNS => u32::from(view.overruns),
-                status::TX_REFUSED => link.tx.refused_total(),
-                status::TX_PUSHED_OUT => link.tx.pushed_out_total(),
-                status::RX_OVERFLOWS => link.rx_overflows,
-                status::OUTBOX_OVERFLOWS => link.outbox_overflows,
-                status::BUS_OFFS => link.bus_offs(),
-                status::RESET_CAUSE => u32::from(link.reset_cause.raw()),
-                status::SDO_ABORTS => aborts,
-                status::SDO_DROPPED => dropped,
-                _ => return None,
-            })
-        };
-        use ControllerState as S;
         let mut od = Od {
             params: &mut self.params,
             running: &self.running,
-            moving: matches!(view.state, S::Tracking | S::Stopping),
-            // not while the drives are being enabled or the robot moves: a save on a bench
-            // with the drives off (WaitForNodes) is a commissioning tool's usual case
-            may_store: !matches!(view.state, S::Enabling | S::Tracking | S::Stopping),
-            error_register: u8::from(matches!(view.state, S::SafeStop | S::Fault)),
-            status: &status,
+            view: &self.view,
+            sdo: (self.sdo.aborts, self.sdo.dropped),
             hardware: self.hardware,
         };
         self.sdo.serve(now, &mut od)
@@ -418,20 +394,16 @@ impl Server {
 }
 
 /// The dictionary as one request sees it.
-pub struct Od<'a> {
-    pub params: &'a mut ParamState,
+struct Od<'a> {
+    params: &'a mut ParamState,
     /// The set the node runs.
-    pub running: &'a NodeParams,
-    /// The robot may move (Tracking or Stopping): only [`Access::Moving`] rows may be written.
-    pub moving: bool,
-    /// A save or restore may start: not in Enabling, Tracking or Stopping.
-    pub may_store: bool,
-    /// 0x1001: bit 0, generic error (the node is in SafeStop or Fault).
-    pub error_register: u8,
-    /// 0x2200's field of a sub-index, computed only for a read of it.
-    pub status: &'a dyn Fn(u8) -> Option<u32>,
+    running: &'a NodeParams,
+    /// What the dictionary last saw of the App.
+    view: &'a View,
+    /// The SDO channel's own counts: aborts sent, requests dropped.
+    sdo: (u32, u32),
     /// 0x1009.
-    pub hardware: &'static str,
+    hardware: &'static str,
 }
 
 /// The highest sub-index of a parameter section, if `index` is one.
@@ -459,6 +431,41 @@ pub fn refused(why: Why) -> SdoAbort {
 }
 
 impl Od<'_> {
+    /// The robot may move (Tracking or Stopping): only [`Access::Moving`] rows may be written.
+    fn moving(&self) -> bool {
+        matches!(
+            self.view.state,
+            ControllerState::Tracking | ControllerState::Stopping
+        )
+    }
+
+    /// A save or restore may start: not while the drives are being enabled or the robot moves
+    /// (a save on a bench with the drives off, WaitForNodes, is a commissioning tool's usual
+    /// case).
+    fn may_store(&self) -> bool {
+        use ControllerState as S;
+        !matches!(self.view.state, S::Enabling | S::Tracking | S::Stopping)
+    }
+
+    /// 0x2200's field of a sub-index.
+    fn status(&self, sub: u8) -> Option<u32> {
+        let (view, link) = (self.view, &self.view.link);
+        Some(match sub {
+            status::STATE => u32::from(view.state.raw()),
+            status::CAUSE => u32::from(view.cause),
+            status::OVERRUNS => u32::from(view.overruns),
+            status::TX_REFUSED => link.tx.refused_total(),
+            status::TX_PUSHED_OUT => link.tx.pushed_out_total(),
+            status::RX_OVERFLOWS => link.rx_overflows,
+            status::OUTBOX_OVERFLOWS => link.outbox_overflows,
+            status::BUS_OFFS => link.bus_offs(),
+            status::RESET_CAUSE => u32::from(link.reset_cause.raw()),
+            status::SDO_ABORTS => self.sdo.0,
+            status::SDO_DROPPED => self.sdo.1,
+            _ => return None,
+        })
+    }
+
     /// Every object but the whole set: a few bytes each, read in the period.
     fn read_now(&self, index: u16, sub: u8, buf: &mut [u8]) -> Result<usize, SdoAbort> {
         // a parameter first, in constant time: the request a host sends most
@@ -469,7 +476,14 @@ impl Od<'_> {
         let u32_ = |buf: &mut [u8], v: u32| put(buf, &v.to_le_bytes());
         match (index, sub) {
             (0x1000, 0) => u32_(buf, DEVICE_TYPE),
-            (0x1001, 0) => put(buf, &[self.error_register]),
+            // bit 0, generic error: the node is in SafeStop or Fault
+            (0x1001, 0) => put(
+                buf,
+                &[u8::from(matches!(
+                    self.view.state,
+                    ControllerState::SafeStop | ControllerState::Fault
+                ))],
+            ),
             (0x1008, 0) => put(buf, DEVICE_NAME.as_bytes()),
             (0x1009, 0) => put(buf, self.hardware.as_bytes()),
             (0x100A, 0) => put(buf, env!("CARGO_PKG_VERSION").as_bytes()),
@@ -489,7 +503,7 @@ impl Od<'_> {
             (SET_STATUS, 4) => u32_(buf, self.params.store_failures),
             (SET_STATUS, 5) => u32_(buf, params::LAYOUT),
             (STATUS, 0) => put(buf, &[status::LAST]),
-            (STATUS, s) => match (self.status)(s) {
+            (STATUS, s) => match self.status(s) {
                 Some(v) if status::is_u8(s) => put(buf, &[v as u8]),
                 Some(v) => u32_(buf, v),
                 None => Err(SdoAbort::NoSubIndex),
@@ -520,12 +534,14 @@ impl Dictionary for Od<'_> {
         };
         match (index, sub) {
             (STORE | RESTORE, 1) => exact(4),
-            (SET, 0) if self.moving => Err(SdoAbort::DeviceState),
+            (SET, 0) if self.moving() => Err(SdoAbort::DeviceState),
             (SET, 0) if size.is_some_and(|s| s > RECORD_MAX) => Err(SdoAbort::TooLong),
             (SET, 0) => Ok(()),
             (i, s) => match params::at(i, s) {
                 Some(p) if p.access == Access::ReadOnly => Err(SdoAbort::ReadOnly),
-                Some(p) if self.moving && p.access != Access::Moving => Err(SdoAbort::DeviceState),
+                Some(p) if self.moving() && p.access != Access::Moving => {
+                    Err(SdoAbort::DeviceState)
+                }
                 Some(p) => exact(usize::from(p.ty.size())),
                 None => {
                     // an object that exists is read-only; else it is not there
@@ -546,7 +562,7 @@ impl Dictionary for Od<'_> {
                 if word != if save { SAVE } else { LOAD } {
                     return Err(SdoAbort::CannotStore);
                 }
-                if !self.may_store {
+                if !self.may_store() {
                     return Err(SdoAbort::DeviceState);
                 }
                 self.params.job = Some(if save {
@@ -588,7 +604,7 @@ const INBOX: usize = 4;
 
 /// The node's SDO channel: its server, the requests not yet served, and the pacing.
 #[derive(Clone, Debug)]
-pub struct SdoChannel {
+struct SdoChannel {
     server: SdoServer<RECORD_MAX>,
     inbox: heapless::Deque<([u8; 8], u8), INBOX>,
     /// Periods between two answers at least.
@@ -638,15 +654,10 @@ impl SdoChannel {
     /// A request frame's data, held for [`SdoChannel::serve`].
     pub fn on_request(&mut self, now: u64, data: &[u8]) {
         self.last_at = now;
-        // an SDO request is 8 bytes: one copy; anything shorter is kept as it came, for the
-        // server to refuse
-        let bytes = <[u8; 8]>::try_from(data).unwrap_or_else(|_| {
-            let mut b = [0; 8];
-            for (to, from) in b.iter_mut().zip(data) {
-                *to = *from;
-            }
-            b
-        });
+        let mut bytes = [0; 8];
+        for (to, from) in bytes.iter_mut().zip(data) {
+            *to = *from;
+        }
         let len = data.len().min(8) as u8;
         if self.inbox.push_back((bytes, len)).is_err() {
             self.dropped = self.dropped.saturating_add(1);
