@@ -369,11 +369,7 @@ mod mcu {
                     held = None;
                 }
             }
-            if let Some(job) = od.take_job() {
-                let running = *od.running();
-                let done = firmware::store::serve(job, &running, &mut store).await;
-                od.job_done(done);
-            }
+            firmware::store::run_job(&mut od, &mut store).await;
             if let Some(published) = od.publish() {
                 PENDING.lock(|c| c.set(published));
             }

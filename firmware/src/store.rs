@@ -6,9 +6,9 @@
 //!
 //! Its operations are async (sequential-storage's flash traits are): the board runs them in a
 //! thread-mode task, firmware-host blocks on them between its periods, never inside
-//! `App::tick_into`. [`serve`] carries out one [`Job`] of the node.
+//! `App::tick_into`. [`run_job`] carries out the [`Job`] the dictionary leaves.
 
-use crate::od::{Done, Job, RecordBytes, Source, StoreFault};
+use crate::od::{Done, Job, RecordBytes, Server, Source, StoreFault};
 use crate::params::{NodeParams, RECORD_MAX};
 use embedded_storage_async::nor_flash::NorFlash;
 use sequential_storage::cache::Cache;
@@ -98,16 +98,21 @@ pub async fn boot_set<F: NorFlash>(
     }
 }
 
-/// Carries out one of the node's jobs.
-pub async fn serve<F: NorFlash>(job: Job, running: &NodeParams, store: &mut SetStore<F>) -> Done {
-    if let Some(done) = job.compute(running) {
-        return done;
-    }
-    match job {
-        Job::Save(set) => {
-            let mut buf = [0; RECORD_MAX];
-            Done::Stored(store.save(set.to_record(&mut buf)).await)
-        }
-        _ => Done::Stored(store.erase().await),
-    }
+/// Carries out the job the dictionary leaves, if any, and gives it the result (on the board in
+/// the dictionary task, on a host between two periods).
+pub async fn run_job<F: NorFlash>(od: &mut Server, store: &mut SetStore<F>) {
+    let Some(job) = od.take_job() else {
+        return;
+    };
+    let done = match job.compute(od.running()) {
+        Some(done) => done,
+        None => match job {
+            Job::Save(set) => {
+                let mut buf = [0; RECORD_MAX];
+                Done::Stored(store.save(set.to_record(&mut buf)).await)
+            }
+            _ => Done::Stored(store.erase().await),
+        },
+    };
+    od.job_done(done);
 }

@@ -412,10 +412,7 @@ fn run(args: &Args) -> Result<(), String> {
             app.transmit(&out, bus, &mut tx);
         }
         // Outside the step: the job the dictionary left (decoding a set, the store's work).
-        if let Some(job) = node.od.take_job() {
-            let done = block_on(store::serve(job, node.od.running(), &mut store));
-            node.od.job_done(done);
-        }
+        block_on(store::run_job(&mut node.od, &mut store));
         ticks += 1;
         if ticks % report_ticks == 0 {
             let rx = app.rx_stats();

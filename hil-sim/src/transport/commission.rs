@@ -66,10 +66,7 @@ pub fn commission(set: &NodeParams) -> Result<(NodeParams, Commissioning), Scena
             periods += 1;
             // the dictionary's job (decoding the set, saving it) between its periods, as the
             // board's dictionary task and firmware-host run it
-            if let Some(job) = node.od.take_job() {
-                let done = block_on(store::serve(job, node.od.running(), &mut store));
-                node.od.job_done(done);
-            }
+            block_on(store::run_job(&mut node.od, &mut store));
             if let Some(a) = out.frames().find(|f| f.id() == answer_id) {
                 break a.data().to_vec();
             }
