@@ -18,7 +18,7 @@ use can_protocol::canopen;
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
 use embedded_can::Frame;
-use firmware::od::{Server, Source};
+use firmware::od::{Server, Source, View};
 use firmware::{App, AppConfig, Outbox};
 
 /// CMSDK APB timer 0: counts down at 25 MHz.
@@ -465,13 +465,7 @@ fn main() -> ! {
         let t1 = timer();
         // the dictionary task's turn, after the control task's
         let s0 = timer();
-        if let Some(v) = view {
-            od.observe(v);
-        }
-        if held.is_none() {
-            held = od.serve(app.ticks());
-        }
-        od.publish();
+        dictionary_turn(&mut od, view, &mut held, app.ticks());
         let s1 = timer();
         if ready && app.state() == State::Tracking {
             start_period = instructions(t0.wrapping_sub(t1).wrapping_sub(overhead));
@@ -524,14 +518,8 @@ fn main() -> ! {
         if k % 37 == 0 {
             od.on_request(app.ticks(), sdo_request(k / 37).data());
         }
-        one_period(&mut app, &frames, &mut out, &mut held);
-        if let Some(v) = app.view() {
-            od.observe(v);
-        }
-        if held.is_none() {
-            held = od.serve(app.ticks());
-        }
-        od.publish();
+        let view = one_period(&mut app, &frames, &mut out, &mut held);
+        dictionary_turn(&mut od, view, &mut held, app.ticks());
         nodes.obey(&out);
     }
     let stack_bytes = stack::used_below(stack_top);
@@ -621,9 +609,14 @@ fn sdo_request(n: usize) -> CanFrame {
 }
 
 /// One control period as the board's control task runs it: the period's frames, the
-/// dictionary's answer, then the tick.
+/// dictionary's frame, the tick, and the view for the dictionary.
 #[inline(never)]
-fn one_period(app: &mut App, frames: &[CanFrame], out: &mut Outbox, held: &mut Option<CanFrame>) {
+fn one_period(
+    app: &mut App,
+    frames: &[CanFrame],
+    out: &mut Outbox,
+    held: &mut Option<CanFrame>,
+) -> Option<View> {
     for f in frames {
         app.on_frame(f);
     }
@@ -633,6 +626,19 @@ fn one_period(app: &mut App, frames: &[CanFrame], out: &mut Outbox, held: &mut O
         }
     }
     app.tick_into(out);
+    app.view()
+}
+
+/// The dictionary task's turn, as the board's runs it after a control period: what the App
+/// now is, its next frame (held until the control task takes it), its pending set published.
+fn dictionary_turn(od: &mut Server, view: Option<View>, held: &mut Option<CanFrame>, now: u64) {
+    if let Some(v) = view {
+        od.observe(v);
+    }
+    if held.is_none() {
+        *held = od.serve(now);
+    }
+    od.publish();
 }
 
 /// Each velocity law's `Controller::step` alone (controller-core, the paper's circle), over
