@@ -253,7 +253,14 @@ impl Controller {
     /// One control period: validate, reference, kinematic level, velocity level. On any error
     /// the torques are zero and the state is left as it was.
     pub fn step(&mut self, m: &Measurement) -> Step {
-        match self.compute(m) {
+        let r = reference(&self.config.path, self.config.vehicle.d, m.t);
+        self.step_to(m, &r)
+    }
+
+    /// [`Controller::step`] against the reference `r` instead of the configured path's at
+    /// `m.t`: a route's ([`crate::route::Cursor::reference`]).
+    pub fn step_to(&mut self, m: &Measurement, r: &Reference) -> Step {
+        match self.compute(m, r) {
             Ok((diag, next)) => {
                 self.state = next;
                 #[cfg(feature = "diagnostics")]
@@ -274,15 +281,18 @@ impl Controller {
         }
     }
 
-    fn compute(&self, m: &Measurement) -> Result<(Diagnostics, ControllerState), StepError> {
+    fn compute(
+        &self,
+        m: &Measurement,
+        r: &Reference,
+    ) -> Result<(Diagnostics, ControllerState), StepError> {
         let c = &self.config;
         validate(m, &c.limits)?;
         let q = &m.state;
-        let r = reference(&c.path, c.vehicle.d, m.t);
         let before = &self.state.kinematic;
         let (mut kin, mut kin_state) = match c.kinematic {
-            KinematicLaw::Vfo { gains, law } => vfo(&gains, law, c.vehicle.d, q, &r, before, c.dt),
-            KinematicLaw::FierroLewis(g) => (fierro_lewis(&g, c.vehicle.d, q, &r), *before),
+            KinematicLaw::Vfo { gains, law } => vfo(&gains, law, c.vehicle.d, q, r, before, c.dt),
+            KinematicLaw::FierroLewis(g) => (fierro_lewis(&g, c.vehicle.d, q, r), *before),
         };
         let last = before.eta_c.unwrap_or([q.v_x, q.w]);
         (kin.eta_c, kin.limited) = limit_command(&c.commands, [kin.v_c, kin.w_c], last, c.dt);
@@ -305,7 +315,7 @@ impl Controller {
             return Err(StepError::NonFiniteOutput);
         }
         let diag = Diagnostics {
-            reference: r,
+            reference: *r,
             kinematic: kin,
             velocity: vel,
             tau,

@@ -10,6 +10,7 @@ pub mod params;
 pub mod presets;
 pub mod range;
 pub mod robust;
+pub mod route;
 pub mod traction;
 pub mod trajectory;
 pub mod velocity;

@@ -144,11 +144,15 @@ impl PathClock {
 
     /// Seconds since the start of the path's current period.
     pub fn t(&self) -> f32 {
-        // u64 -> f32 in two u32 halves: the FPU converts 32-bit integers, a u64 is a libcall.
-        let ns = self.in_period_ns;
-        let (hi, lo) = ((ns >> 32) as u32, ns as u32);
-        (hi as f32 * 4_294_967_296.0 + lo as f32) * 1e-9
+        seconds(self.in_period_ns)
     }
+}
+
+/// `ns` nanoseconds in seconds, converted in two u32 halves: the FPU converts 32-bit integers,
+/// a u64 is a libcall.
+pub(crate) fn seconds(ns: u64) -> f32 {
+    let (hi, lo) = ((ns >> 32) as u32, ns as u32);
+    (hi as f32 * 4_294_967_296.0 + lo as f32) * 1e-9
 }
 
 /// The reference at one instant.
@@ -223,7 +227,7 @@ pub fn reference(path: &Path, d: f32, t: f32) -> Reference {
 /// Heading, speed, yaw rate and their derivatives of a unicycle following a planar curve with
 /// derivatives `d1`, `d2`, `d3`. The speed is floored at 1 mm/s only to keep this total; the
 /// paths above never come near it.
-fn unicycle_from_derivatives(
+pub(crate) fn unicycle_from_derivatives(
     d1: [f32; 2],
     d2: [f32; 2],
     d3: [f32; 2],
