@@ -412,12 +412,15 @@ impl Checker {
             let at_s = f32::from(k) * h;
             let [_, d1, d2, _] = q.at(at_s);
             let v = math::sqrt(sq(d1[0]) + sq(d1[1]));
-            // forward only: no velocity at more than 90 degrees to the one before (zero at a
-            // goal's end, which any direction passes)
-            if d1[0] * before[0] + d1[1] * before[1] < 0.0 {
-                return Err(refuse(Refusal::Reversing { at_s }));
+            // forward only: no velocity at more than 90 degrees to the last one checked that
+            // had a direction (below 1 mm/s it has none: the creep of a goal's last
+            // millimetre, whichever way, is the posture law's to correct)
+            if v > HEADING_SPEED_MPS {
+                if d1[0] * before[0] + d1[1] * before[1] < 0.0 {
+                    return Err(refuse(Refusal::Reversing { at_s }));
+                }
+                before = d1;
             }
-            before = d1;
             if v > limits.v_mps {
                 return Err(bound(Quantity::Speed, v, limits.v_mps, at_s));
             }
