@@ -257,7 +257,7 @@ pub enum Refusal {
         /// Where in the segment, s.
         at_s: f32,
     },
-    /// The route holds as many segments as it can.
+    /// The route holds as many segments as it can (its holder's refusal: the checks pass).
     Full {
         /// Its capacity, segments.
         capacity: u16,
@@ -457,13 +457,70 @@ impl Checker {
         Ok(())
     }
 
-    /// Checks `seg` and, if it passes, counts it as taken.
-    pub fn take(&mut self, seg: &Segment, limits: &RouteLimits) -> Result<(), SegmentError> {
+    /// Checks `seg` and, if it passes, counts it as taken: the checked segment, for a
+    /// [`Route`] to hold (its length computed here, so that holding it is a copy).
+    pub fn take(&mut self, seg: &Segment, limits: &RouteLimits) -> Result<Checked, SegmentError> {
         self.check(seg, limits)?;
         self.next += 1;
         self.last_end = Some(seg.end);
         self.at_goal = seg.end.at_rest_exactly();
-        Ok(())
+        Ok(Checked {
+            index: seg.index,
+            start: seg.start,
+            held: Held {
+                duration_s: seg.duration_s,
+                end: seg.end,
+                length_m: Quintic::new(&seg.start, &seg.end, seg.duration_s).length_m(),
+            },
+        })
+    }
+}
+
+impl Checker {
+    /// Checks `seg` and holds it in `route`, where the checker and the route are one owner's
+    /// (a host's, a test's): a full route refuses it first, so that a refusal changes
+    /// neither.
+    pub fn append<const N: usize>(
+        &mut self,
+        seg: &Segment,
+        limits: &RouteLimits,
+        route: &mut Route<N>,
+    ) -> Result<(), SegmentError> {
+        if route.free() == 0 {
+            return Err(SegmentError {
+                index: seg.index,
+                refusal: Refusal::Full {
+                    capacity: u16::try_from(N).unwrap_or(u16::MAX),
+                },
+            });
+        }
+        let c = self.take(seg, limits)?;
+        route.push(c).map_err(|Full| SegmentError {
+            index: seg.index,
+            refusal: Refusal::Full {
+                capacity: u16::try_from(N).unwrap_or(u16::MAX),
+            },
+        })
+    }
+}
+
+/// A segment a [`Checker`] took: the only thing a [`Route`] holds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Checked {
+    index: u32,
+    start: Knot,
+    held: Held,
+}
+
+impl Checked {
+    /// Its index.
+    pub fn index(&self) -> u32 {
+        self.index
+    }
+
+    /// Whether it ends at a goal.
+    pub fn is_goal(&self) -> bool {
+        self.held.end.at_rest_exactly()
     }
 }
 
@@ -487,8 +544,9 @@ struct Held {
 /// Bytes a [`Route`] holds per segment.
 pub const BYTES_PER_SEGMENT: usize = core::mem::size_of::<Held>();
 
-/// Up to `N` segments of a route, checked as they are appended, oldest first: the first one
-/// held is the one being driven. Appending while it is driven streams a route longer than `N`.
+/// Up to `N` segments of a route, oldest first: the first one held is the one being driven.
+/// Holds only what a [`Checker`] took, in its order; pushing while it is driven streams a route
+/// longer than `N`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Route<const N: usize> {
     /// The start of the oldest segment held.
@@ -496,7 +554,8 @@ pub struct Route<const N: usize> {
     ring: [Held; N],
     head: usize,
     len: usize,
-    checker: Checker,
+    /// The last segment pushed ends at a goal.
+    goal: bool,
     /// The length of the segments held, m.
     held_m: f32,
 }
@@ -506,6 +565,10 @@ impl<const N: usize> Default for Route<N> {
         Self::new()
     }
 }
+
+/// A route holds as many segments as it can.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Full;
 
 impl<const N: usize> Route<N> {
     /// Empty.
@@ -519,9 +582,14 @@ impl<const N: usize> Route<N> {
             }; N],
             head: 0,
             len: 0,
-            checker: Checker::new(),
+            goal: false,
             held_m: 0.0,
         }
+    }
+
+    /// Empty again (in constant time: nothing is erased).
+    pub fn clear(&mut self) {
+        (self.head, self.len, self.goal, self.held_m) = (0, 0, false, 0.0);
     }
 
     /// Segments held.
@@ -539,17 +607,12 @@ impl<const N: usize> Route<N> {
         N - self.len
     }
 
-    /// The index the next segment must carry: one past the last one taken.
-    pub fn next_index(&self) -> u32 {
-        self.checker.next_index()
-    }
-
-    /// Whether the last segment taken ends at a goal.
+    /// Whether the last segment pushed ends at a goal.
     pub fn ends_at_goal(&self) -> bool {
-        self.checker.at_goal()
+        self.goal
     }
 
-    /// The route's first knot still held (where its driving starts).
+    /// The first knot still held (where driving it starts).
     pub fn start(&self) -> Option<&Knot> {
         (self.len > 0).then_some(&self.start)
     }
@@ -559,30 +622,20 @@ impl<const N: usize> Route<N> {
         self.held_m
     }
 
-    /// Appends `seg` if the checks pass and there is room; else it changes nothing.
-    pub fn append(&mut self, seg: &Segment, limits: &RouteLimits) -> Result<(), SegmentError> {
+    /// Holds `c` after the segments held, if there is room; else it changes nothing. A copy.
+    pub fn push(&mut self, c: Checked) -> Result<(), Full> {
         if self.len == N {
-            return Err(SegmentError {
-                index: seg.index,
-                refusal: Refusal::Full {
-                    capacity: u16::try_from(N).unwrap_or(u16::MAX),
-                },
-            });
+            return Err(Full);
         }
-        self.checker.take(seg, limits)?;
         if self.len == 0 {
-            self.start = seg.start;
+            self.start = c.start;
         }
-        let held = Held {
-            duration_s: seg.duration_s,
-            end: seg.end,
-            length_m: Quintic::new(&seg.start, &seg.end, seg.duration_s).length_m(),
-        };
         if let Some(slot) = self.ring.get_mut((self.head + self.len) % N) {
-            *slot = held;
+            *slot = c.held;
         }
         self.len += 1;
-        self.held_m += held.length_m;
+        self.held_m += c.held.length_m;
+        self.goal = c.is_goal();
         Ok(())
     }
 
@@ -782,6 +835,20 @@ mod tests {
     use crate::trajectory::{reference, Path};
     use crate::VehicleParams;
 
+    /// A route and its checker, one owner's.
+    #[derive(Clone, Debug, PartialEq)]
+    struct Holder<const N: usize>(Checker, Route<N>);
+
+    impl<const N: usize> Holder<N> {
+        fn new() -> Self {
+            Self(Checker::new(), Route::new())
+        }
+
+        fn append(&mut self, seg: &Segment, l: &RouteLimits) -> Result<(), SegmentError> {
+            self.0.append(seg, l, &mut self.1)
+        }
+    }
+
     fn limits() -> RouteLimits {
         RouteLimits::within(&CommandLimits::for_vehicle(&VehicleParams::PAPER, 30.0))
     }
@@ -861,13 +928,13 @@ mod tests {
     #[test]
     fn a_route_through_a_small_buffer_gives_the_closed_forms_reference() {
         let (dt, d) = (1e-3, 0.05);
-        let mut route = Route::<8>::new();
+        let mut route = Holder::<8>::new();
         let mut next = 0;
-        while route.free() > 0 {
+        while route.1.free() > 0 {
             route.append(&circle_segment(next, 1.0), &limits()).unwrap();
             next += 1;
         }
-        let mut cursor = Cursor::start(&route, 0.5).unwrap();
+        let mut cursor = Cursor::start(&route.1, 0.5).unwrap();
         for tick in 0..94_000u32 {
             let t = tick as f32 * dt;
             let (r, exact) = (cursor.reference(d), reference(&Path::PAPER_CIRCLE, d, t));
@@ -880,9 +947,9 @@ mod tests {
             assert!((r.v_d - exact.v_d).abs() < 1e-4 && (r.w_d - exact.w_d).abs() < 1e-4);
             assert!(r.v_d_dot.abs() < 1e-3 && r.w_d_dot.abs() < 1e-3);
             assert_eq!(cursor.progress(), Progress::Driving, "at {t} s");
-            cursor.advance(&mut route, dt);
+            cursor.advance(&mut route.1, dt);
             // the host keeps the buffer full
-            if route.free() > 0 {
+            if route.1.free() > 0 {
                 route.append(&circle_segment(next, 1.0), &limits()).unwrap();
                 next += 1;
             }
@@ -895,12 +962,12 @@ mod tests {
     #[test]
     fn a_route_that_runs_dry_on_a_curve_stops_on_it_before_its_last_knot() {
         let (dt, a_stop) = (1e-3, 0.5);
-        let mut route = Route::<4>::new();
+        let mut route = Holder::<4>::new();
         for i in 0..4 {
             route.append(&circle_segment(i, 1.0), &limits()).unwrap();
         }
         let last = circle_knot(4.0);
-        let mut cursor = Cursor::start(&route, a_stop).unwrap();
+        let mut cursor = Cursor::start(&route.1, a_stop).unwrap();
         let (mut speed, mut slowing_at, mut travel) = (0.5f32, None, 0.0f32);
         for tick in 0..10_000 {
             let r = cursor.reference(0.0);
@@ -925,7 +992,7 @@ mod tests {
             if cursor.progress() == Progress::Ended {
                 break;
             }
-            cursor.advance(&mut route, dt);
+            cursor.advance(&mut route.1, dt);
         }
         assert_eq!(cursor.progress(), Progress::Ended);
         let stop = cursor.reference(0.0);
@@ -947,7 +1014,7 @@ mod tests {
     /// on the goal with the approach's heading, and no underrun is declared on the way.
     #[test]
     fn a_route_to_a_goal_ends_there_at_rest_without_an_underrun() {
-        let mut route = Route::<4>::new();
+        let mut route = Holder::<4>::new();
         // a long segment first: 30 s, where the time into it passes 2^32 ns
         route
             .append(&line(0, 0.0, 30.0, (0.5, 0.0), (0.5, 0.0)), &limits())
@@ -964,15 +1031,15 @@ mod tests {
             end: Knot::at_rest([15.5, 0.0]),
         };
         route.append(&approach, &limits()).unwrap();
-        assert!(route.ends_at_goal());
-        let mut cursor = Cursor::start(&route, 0.5).unwrap();
+        assert!(route.1.ends_at_goal());
+        let mut cursor = Cursor::start(&route.1, 0.5).unwrap();
         for tick in 0..33_000 {
             if tick == 20_000 {
                 let x = cursor.reference(0.0).q_cd[0];
                 assert!((x - 10.0).abs() < 1e-5, "{x} m at 20 s");
             }
             assert_ne!(cursor.progress(), Progress::Underrun);
-            cursor.advance(&mut route, 1e-3);
+            cursor.advance(&mut route.1, 1e-3);
         }
         assert_eq!(cursor.progress(), Progress::Ended);
         let r = cursor.reference(0.05);
@@ -985,7 +1052,7 @@ mod tests {
     #[test]
     fn each_refused_segment_is_named_with_its_bound_and_changes_nothing() {
         let l = limits();
-        let mut route = Route::<3>::new();
+        let mut route = Holder::<3>::new();
         route.append(&circle_segment(0, 1.0), &l).unwrap();
         let ok = circle_segment(1, 1.0);
         let with = |f: &dyn Fn(&mut Segment)| {
@@ -1067,7 +1134,7 @@ mod tests {
             ),
         ];
         for (name, seg, quantity) in motion {
-            let e = Route::<2>::new().append(&seg, &l).unwrap_err();
+            let e = Holder::<2>::new().append(&seg, &l).unwrap_err();
             assert!(bound(quantity)(e.refusal), "{name}: {e}");
         }
         // turning: 8 rad/s at 0.3 m/s (2.4 m/s^2 sideways), then 2 m/s on a 1 m radius
@@ -1087,16 +1154,18 @@ mod tests {
                 end: k(0.25),
             }
         };
-        let e = Route::<2>::new().append(&arc(0.3, 0.0375), &l).unwrap_err();
+        let e = Holder::<2>::new()
+            .append(&arc(0.3, 0.0375), &l)
+            .unwrap_err();
         assert!(bound(Quantity::YawRate)(e.refusal), "{e}");
-        let e = Route::<2>::new().append(&arc(2.0, 1.0), &l).unwrap_err();
+        let e = Holder::<2>::new().append(&arc(2.0, 1.0), &l).unwrap_err();
         assert!(bound(Quantity::LateralAcceleration)(e.refusal), "{e}");
         // full, then after a goal
         route.append(&ok, &l).unwrap();
         route.append(&circle_segment(2, 1.0), &l).unwrap();
         let e = route.append(&circle_segment(3, 1.0), &l).unwrap_err();
         assert_eq!(e.refusal, Refusal::Full { capacity: 3 });
-        let mut goal = Route::<4>::new();
+        let mut goal = Holder::<4>::new();
         goal.append(&line(0, 0.0, 2.0, (0.5, 0.0), (0.5, 0.0)), &l)
             .unwrap();
         let stop = Segment {
@@ -1120,7 +1189,7 @@ mod tests {
             end: Knot::at_rest([0.9, 0.0]),
             ..stop
         };
-        let mut fresh = Route::<4>::new();
+        let mut fresh = Holder::<4>::new();
         fresh
             .append(&line(0, 0.0, 2.0, (0.5, 0.0), (0.5, 0.0)), &l)
             .unwrap();

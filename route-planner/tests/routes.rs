@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use controller_core::kinematic::CommandLimits;
-use controller_core::route::{Cursor, Progress, Route, RouteLimits};
+use controller_core::route::{Checker, Cursor, Progress, Route, RouteLimits};
 use controller_core::VehicleParams;
 use route_planner::{plan, Options, PlanError, RouteFile, PLAN_MARGIN};
 
@@ -50,9 +50,9 @@ fn every_committed_route_plans_within_the_limits_and_ends_at_rest_on_its_last_wa
             "{name}: {s}"
         );
         // every segment in a ring of its own size, driven to the end
-        let mut route = Route::<256>::new();
+        let (mut checker, mut route) = (Checker::new(), Route::<256>::new());
         for seg in &plan.segments {
-            route.append(seg, &l).unwrap();
+            checker.append(seg, &l, &mut route).unwrap();
         }
         let mut cursor = Cursor::start(&route, 0.5).unwrap();
         let ticks = (s.duration_s * 1000.0).ceil() as usize + 2;
