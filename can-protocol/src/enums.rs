@@ -219,11 +219,13 @@ bus_enum! {
 }
 
 bus_enum! {
-    /// A trajectory the host can choose.
+    /// A trajectory the host can choose: a preset, or the route it uploaded (the node's
+    /// object dictionary, 0x2300-0x2302).
     Trajectory {
         PaperCircle = "PaperCircle",
         FigureEight = "FigureEight",
         Line = "Line",
+        Route = "Route",
     }
 }
 

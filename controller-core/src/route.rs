@@ -727,6 +727,11 @@ impl Cursor {
         seconds(self.tau_ns)
     }
 
+    /// Whether it slowed for an underrun (and, once ended, stopped short of the route's end).
+    pub fn ran_dry(&self) -> bool {
+        self.slowing.is_some()
+    }
+
     /// Where it is.
     pub fn progress(&self) -> Progress {
         match (self.ended, self.slowing) {

@@ -17,6 +17,7 @@ use can_protocol::{
     SensorState, TorqueCommand, Trajectory, Transmitter,
 };
 use controller_core::range::Edge;
+use controller_core::route::{Cursor, Progress};
 use controller_core::trajectory::PathClock;
 #[cfg(feature = "sim-diagnostics")]
 use controller_core::Diagnostics;
@@ -27,6 +28,7 @@ use crate::brake::{brake_speeds, Brake, BrakeConfig, StopCategories, StopCategor
 use crate::cia402::{Ask, Cia402Config, Cia402Master, ConfigFailure, Seen};
 use crate::estimator::Estimator;
 use crate::link::{LinkCounts, TrySend};
+use crate::mission::RouteAccess;
 use crate::od::{Published, View, SDO_REQUEST_ID};
 use crate::params::{NodeParams, ProfileKind};
 
@@ -202,6 +204,12 @@ pub enum StopCause {
     /// The node's CAN controller went off this bus: nothing it sends arrives (the drives'
     /// own command watchdogs stop the wheels), so there is no braking to command.
     BusOff(Bus),
+    /// The route ran dry: the host sent no more segments in time, and the robot slowed along
+    /// the route to a stop on it (`route::Cursor`).
+    RouteUnderrun,
+    /// The route ended at its goal, at rest: braked to standstill there (until the posture
+    /// law that is to hold it at the goal).
+    RouteEnded,
 }
 
 impl StopCause {
@@ -222,6 +230,8 @@ impl StopCause {
             StopCause::DriveRebooted(_) => 12,
             StopCause::DriveConfig(_) => 13,
             StopCause::BusOff(_) => 14,
+            StopCause::RouteUnderrun => 15,
+            StopCause::RouteEnded => 16,
         }
     }
 
@@ -237,6 +247,8 @@ impl StopCause {
             StopCause::DriveFault(_) => c.drive_fault,
             StopCause::MeasurementOutOfRange(_) => c.measurement_out_of_range,
             StopCause::ControllerError => c.controller_error,
+            // the route asked for the stop, as a host's Stop does
+            StopCause::RouteUnderrun | StopCause::RouteEnded => c.requested,
             StopCause::DriveEmcy { .. } | StopCause::DriveRebooted(_) => c.drive_fault,
             StopCause::Config(_) | StopCause::DriveConfig(_) | StopCause::BusOff(_) => {
                 StopCategory::Cat0
@@ -318,6 +330,29 @@ impl DriveView {
     }
 }
 
+/// Why a start on the uploaded route stays in Ready.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum RouteRefused {
+    /// No route is committed, or it holds no segment.
+    NoRoute,
+    /// Its first knot is further from the robot than [`START_ENVELOPE_M`].
+    TooFar,
+    /// The robot's pose is not known yet.
+    NoPose,
+}
+
+impl RouteRefused {
+    /// Its code (0x2301:11; 0 for a start that started).
+    pub fn code(self) -> u8 {
+        self as u8 + 1
+    }
+}
+
+/// A route starts from up to this far from its first knot, m, in any heading: the any-path
+/// envelope the controller is tested from.
+pub const START_ENVELOPE_M: f32 = 1.0;
+
 /// The controller node.
 #[derive(Clone, Debug)]
 pub struct App {
@@ -345,6 +380,10 @@ pub struct App {
     brake: Brake,
     /// The host's choice; without one, tracking follows the configured path.
     trajectory: Option<Trajectory>,
+    /// Where the robot is on the route it drives (`Trajectory::Route`).
+    route: Option<Cursor>,
+    /// Why the last start of a route did not start, if it did not.
+    route_refused: Option<RouteRefused>,
     /// The last tracking step's reference pose q_d and measured pose [x, y, theta], for the
     /// 10 Hz status's tracking errors.
     last_poses: Option<([f32; 3], [f32; 3])>,
@@ -401,6 +440,8 @@ impl App {
             estimator: Estimator::default(),
             brake: Brake::default(),
             trajectory: None,
+            route: None,
+            route_refused: None,
             last_poses: None,
             #[cfg(feature = "sim-diagnostics")]
             last_measurement: None,
@@ -486,6 +527,7 @@ impl App {
             overruns: self.overruns,
             link: self.link,
             taken: self.taken,
+            route_refused: self.route_refused.map_or(0, RouteRefused::code),
         })
     }
 
@@ -662,15 +704,16 @@ impl App {
     }
 
     /// One control period: check the rules, move the state machine, compute; the frames to
-    /// send.
-    pub fn tick(&mut self) -> Outbox {
+    /// send. `routes`: the node's route buffers (`crate::mission`), which a route is driven
+    /// from.
+    pub fn tick(&mut self, routes: &mut impl RouteAccess) -> Outbox {
         let mut out = Outbox::default();
-        self.tick_into(&mut out);
+        self.tick_into(&mut out, routes);
         out
     }
 
     /// [`App::tick`] into an outbox the caller keeps (what it held before is dropped).
-    pub fn tick_into(&mut self, out: &mut Outbox) {
+    pub fn tick_into(&mut self, out: &mut Outbox, routes: &mut impl RouteAccess) {
         out.len = 0;
         out.overflowed = 0;
         self.last_poses = None;
@@ -678,14 +721,24 @@ impl App {
         {
             self.last_measurement = None;
         }
-        let next = self.transition();
+        let mut next = self.transition();
+        if next == State::Tracking && self.state == State::Ready {
+            next = self.start_route(routes);
+        }
+        if self.state == State::Ready && next == State::Ready {
+            // a committed route becomes the one to drive only here, never under a moving robot
+            routes.with(|r| r.take_commit());
+        }
         if next != self.state {
             self.state = next;
             self.entered_at = self.ticks;
             if next == State::Tracking {
                 self.take_pending_set();
                 // A fresh controller on the chosen path: its state starts from rest.
-                let path = self.trajectory.map_or(self.config.controller.path, path_of);
+                let path = match self.trajectory {
+                    Some(t) => path_of(t).unwrap_or(self.config.controller.path),
+                    None => self.config.controller.path,
+                };
                 let config = ControllerConfig {
                     path,
                     ..self.config.controller
@@ -694,7 +747,7 @@ impl App {
                 self.clock = PathClock::new(&path, config.dt);
             }
         }
-        let torques = self.torques();
+        let torques = self.torques(routes);
         if let Some(master) = self.master.as_mut() {
             let ask = match self.state {
                 State::Enabling => Ask::Enable,
@@ -736,6 +789,56 @@ impl App {
         if self.cycle >= self.limits.ten_hz {
             self.cycle = 0;
         }
+    }
+
+    /// A start in Ready: Tracking, on a preset or on the committed route from its first knot
+    /// (a commit waiting is taken first), or Ready again when that route cannot start
+    /// ([`RouteRefused`], in the next [`App::view`]).
+    fn start_route(&mut self, routes: &mut impl RouteAccess) -> State {
+        self.route = None;
+        if self.trajectory != Some(Trajectory::Route) {
+            self.route_refused = None;
+            return State::Tracking;
+        }
+        let a_stop = self.route_decel();
+        let cursor = routes.with(|r| {
+            r.take_commit();
+            Cursor::start(r.active(), a_stop)
+        });
+        let d = self.config.controller.vehicle.d;
+        let refused = match (cursor, self.estimator.state()) {
+            (None, _) => Some(RouteRefused::NoRoute),
+            (Some(_), None) => Some(RouteRefused::NoPose),
+            (Some(c), Some(q)) => {
+                let r = c.reference(d);
+                let (ex, ey) = (r.q_d[0] - q.x, r.q_d[1] - q.y);
+                let far = controller_core::math::sqrt(ex * ex + ey * ey) > START_ENVELOPE_M;
+                far.then_some(RouteRefused::TooFar)
+            }
+        };
+        self.route_refused = refused;
+        if refused.is_some() {
+            self.viewed = None;
+            return State::Ready;
+        }
+        self.route = cursor;
+        State::Tracking
+    }
+
+    /// The deceleration along a route that runs dry, m/s^2: half the command limit's, which
+    /// leaves the tracker the other half.
+    fn route_decel(&self) -> f32 {
+        0.5 * self.config.controller.commands.a_mps2
+    }
+
+    /// Why the last start of a route did not start.
+    pub fn route_refused(&self) -> Option<RouteRefused> {
+        self.route_refused
+    }
+
+    /// Where the robot is on the route it drives.
+    pub fn route_progress(&self) -> Option<Progress> {
+        self.route.as_ref().map(Cursor::progress)
     }
 
     fn age(&self, stamp: Option<u64>) -> u64 {
@@ -905,7 +1008,7 @@ impl App {
 
     /// This tick's wheel torques: the controller while tracking, the brake while stopping,
     /// zero otherwise.
-    fn torques(&mut self) -> [f32; 4] {
+    fn torques(&mut self, routes: &mut impl RouteAccess) -> [f32; 4] {
         let dt = self.config.controller.dt;
         let speeds = self.drives.map(|d| d.speed_radps);
         self.estimator
@@ -924,11 +1027,34 @@ impl App {
                     state,
                     omega: speeds,
                 };
-                let step = controller.step(&measurement);
+                let step = match self.route.as_mut() {
+                    Some(cursor) => {
+                        let r = cursor.reference(self.config.controller.vehicle.d);
+                        routes.with(|rt| cursor.advance(rt.active(), dt));
+                        controller.step_to(&measurement, &r)
+                    }
+                    None => controller.step(&measurement),
+                };
                 match step.outcome {
                     Ok(()) => {
                         let q = &measurement.state;
                         self.last_poses = Some((step.q_d, [q.x, q.y, q.theta]));
+                        if let Some(c) = self
+                            .route
+                            .as_ref()
+                            .filter(|c| c.progress() == Progress::Ended)
+                        {
+                            // at rest on the route's end: braked there from the next tick
+                            let goal = !c.ran_dry() && routes.with(|r| r.active().ends_at_goal());
+                            let cause = if goal {
+                                StopCause::RouteEnded
+                            } else {
+                                StopCause::RouteUnderrun
+                            };
+                            self.route = None;
+                            self.state = self.stop(cause);
+                            self.entered_at = self.ticks;
+                        }
                         #[cfg(feature = "sim-diagnostics")]
                         {
                             self.last_measurement = Some(measurement);
@@ -1015,12 +1141,13 @@ fn drive_mut(drives: &mut [DriveView; 4], drive: Drive) -> &mut DriveView {
     }
 }
 
-/// The path of a trajectory the host can choose.
-pub fn path_of(t: Trajectory) -> Path {
+/// The path of a preset the host can choose (`None` for the uploaded route).
+pub fn path_of(t: Trajectory) -> Option<Path> {
     match t {
-        Trajectory::PaperCircle => Path::PAPER_CIRCLE,
-        Trajectory::FigureEight => Path::FIGURE_EIGHT,
-        Trajectory::Line => Path::LINE,
+        Trajectory::PaperCircle => Some(Path::PAPER_CIRCLE),
+        Trajectory::FigureEight => Some(Path::FIGURE_EIGHT),
+        Trajectory::Line => Some(Path::LINE),
+        Trajectory::Route => None,
     }
 }
 
@@ -1038,7 +1165,7 @@ mod tests {
         // a tick starts it afresh, and the App keeps the sum (none in a normal period)
         let mut app = App::new(AppConfig::paper());
         app.link.outbox_overflows = 5;
-        app.tick_into(&mut out);
+        app.tick_into(&mut out, &mut crate::mission::Routes::new());
         assert_eq!(out.overflowed, 0);
         assert_eq!(app.link().outbox_overflows, 5);
     }

@@ -6,6 +6,7 @@ pub mod brake;
 pub mod cia402;
 pub mod estimator;
 pub mod link;
+pub mod mission;
 pub mod node;
 pub mod od;
 pub mod params;

@@ -36,7 +36,7 @@ mod mcu {
     use embassy_executor::{Executor, InterruptExecutor, Spawner};
 
     use can_protocol::{BusState, ResetCause};
-    use core::cell::Cell;
+    use core::cell::{Cell, RefCell};
     use embassy_stm32::can::enums::BusErrorMode;
     use embassy_stm32::can::{self, CanRx, CanTx, Frame, Properties};
     use embassy_stm32::flash::{Blocking, Flash};
@@ -54,6 +54,7 @@ mod mcu {
     use embassy_sync::signal::Signal;
     use embassy_time::{Duration, Instant, Ticker};
     use embedded_can::Frame as _;
+    use firmware::mission::{RouteAccess, Routes};
     use firmware::od::{Published, Server, View};
     use firmware::params::NodeParams;
     use firmware::store::SetStore;
@@ -174,6 +175,20 @@ mod mcu {
             set: NodeParams::DEFAULT,
             generation: 0,
         }));
+    /// The route buffers (16 KiB), shared by the dictionary (which fills one) and the control
+    /// task (which drives the other): each call takes the critical section for a copy or an
+    /// index, never for a segment's checks (`firmware::mission`).
+    static ROUTES: Mutex<CriticalSectionRawMutex, RefCell<Routes>> =
+        Mutex::new(RefCell::new(Routes::new()));
+
+    /// [`ROUTES`], locked for each call.
+    struct BoardRoutes;
+
+    impl RouteAccess for BoardRoutes {
+        fn with<R>(&mut self, f: impl FnOnce(&mut Routes) -> R) -> R {
+            ROUTES.lock(|r| f(&mut r.borrow_mut()))
+        }
+    }
 
     /// The parameter store's two 2 KiB pages at the start of bank 2 (0x0804_0000). The code
     /// runs from bank 1 (memory.x, dual-bank mode): a page erase in bank 2 does not stall bank
@@ -362,7 +377,7 @@ mod mcu {
                 od.observe(view);
             }
             if held.is_none() {
-                held = od.serve(now);
+                held = od.serve(now, &mut BoardRoutes);
             }
             if let Some(frame) = held {
                 if RELAYED.try_send(frame).is_ok() {
@@ -408,7 +423,7 @@ mod mcu {
                     app.relay(frame);
                 }
             }
-            app.tick_into(&mut out);
+            app.tick_into(&mut out, &mut BoardRoutes);
             app.transmit(&out, Bus::Fdcan1, &mut tx.fdcan1);
             #[cfg(feature = "cia402")]
             app.transmit(&out, Bus::Fdcan2, &mut tx.fdcan2);

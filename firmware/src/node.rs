@@ -4,14 +4,16 @@
 //! the SDO requests to the dictionary, and the control task only sends its frames and copies
 //! the pending set at a start of tracking.
 
+use crate::mission::Routes;
 use crate::od::{Server, Source, SDO_REQUEST_ID};
 use crate::{App, AppConfig, Outbox};
 use embedded_can::{Frame, Id};
 
-/// The App and its dictionary.
+/// The App, its dictionary and the route buffers they share.
 pub struct Node {
     pub app: App,
     pub od: Server,
+    pub routes: Routes,
 }
 
 impl Node {
@@ -20,6 +22,7 @@ impl Node {
         Self {
             app: App::new(config),
             od: Server::new(config.params, source, hardware),
+            routes: Routes::new(),
         }
     }
 
@@ -41,12 +44,12 @@ impl Node {
         if self.app.wants_set() {
             self.app.offer_set(self.od.published());
         }
-        self.app.tick_into(out);
+        self.app.tick_into(out, &mut self.routes);
         if let Some(view) = self.app.view() {
             self.od.observe(view);
         }
         if self.app.relay_free() {
-            if let Some(frame) = self.od.serve(self.app.ticks()) {
+            if let Some(frame) = self.od.serve(self.app.ticks(), &mut self.routes) {
                 self.app.relay(frame);
             }
         }

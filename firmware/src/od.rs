@@ -6,7 +6,9 @@
 //! - every parameter of [`crate::params::TABLE`] at its object (0x2000 on), sub 0 the highest
 //!   sub-index of its section;
 //! - 0x2100 the whole set as one DOMAIN: the record of [`crate::params::Record`];
-//! - 0x2101 the set's origin and its store, 0x2200 the node's state and counters: read-only.
+//! - 0x2101 the set's origin and its store, 0x2200 the node's state and counters: read-only;
+//! - 0x2300 a route segment (DOMAIN, write-only: `crate::mission`'s record), 0x2301 the
+//!   upload's state and its last refusal (read-only), 0x2302 begin an upload or commit it.
 //!
 //! Writes go to the pending set, each checked with the whole set; the node takes the pending
 //! set at its next start of tracking.
@@ -18,6 +20,9 @@ use can_protocol::canopen::sdo_server::{Dictionary, Read, Response, SdoServer, W
 use can_protocol::{CanFrame, ControllerState, Message, Transmitter};
 
 use crate::link::LinkCounts;
+use crate::mission::{control, quantity_code, RouteAccess, Upload, UploadError, SEGMENT_BYTES};
+use controller_core::kinematic::CommandLimits;
+use controller_core::route::{Refusal, RouteLimits};
 
 /// The node's SDO channel (CiA 301's default server channel of node `NodeId::MASTER`).
 pub const SDO_REQUEST_ID: u16 = 0x600 + can_protocol::canopen::NodeId::MASTER.get() as u16;
@@ -48,6 +53,39 @@ pub const SET: u16 = 0x2100;
 pub const SET_STATUS: u16 = 0x2101;
 /// The node's state and counters.
 pub const STATUS: u16 = 0x2200;
+/// A route segment's record (DOMAIN, write-only).
+pub const ROUTE_SEGMENT: u16 = 0x2300;
+/// The route upload's state and its last refusal.
+pub const ROUTE_STATUS: u16 = 0x2301;
+/// Begin a route upload, or commit it ([`crate::mission::control`]).
+pub const ROUTE_CONTROL: u16 = 0x2302;
+
+/// 0x2301's sub-indexes.
+pub mod route_status {
+    /// Free segments in the buffer being filled (UNSIGNED16).
+    pub const FREE: u8 = 1;
+    /// The index the next segment must carry (UNSIGNED32).
+    pub const NEXT: u8 = 2;
+    /// Segments taken since the upload began (UNSIGNED32).
+    pub const TAKEN: u8 = 3;
+    /// The last refusal's code, 0 for none (`mission::UploadError::code`, UNSIGNED8).
+    pub const REFUSAL: u8 = 4;
+    /// The segment it refused, 0xFFFFFFFF for a refusal of no segment (UNSIGNED32).
+    pub const SEGMENT: u8 = 5;
+    /// The quantity of a bound it broke, 0 for none (`mission::quantity_code`, UNSIGNED8).
+    pub const QUANTITY: u8 = 6;
+    /// The quantity's value and its bound, and where in the segment, s (REAL32 each).
+    pub const VALUE: u8 = 7;
+    pub const BOUND: u8 = 8;
+    pub const AT_S: u8 = 9;
+    /// A commit waits for the App's next Ready period (UNSIGNED8).
+    pub const COMMIT_WAITS: u8 = 10;
+    /// Why the last start on the route stayed in Ready: 0 it started, 1 no route, 2 its first
+    /// knot too far, 3 no pose yet (UNSIGNED8).
+    pub const START_REFUSED: u8 = 11;
+    /// The highest.
+    pub const LAST: u8 = 11;
+}
 
 /// Why the node runs the compiled-in set.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -203,6 +241,9 @@ pub struct View {
     /// The generation of the set the App took at its last start of tracking
     /// ([`Published::generation`]; 0, the boot set, before any).
     pub taken: u32,
+    /// Why the last start on the uploaded route stayed in Ready (`crate::app::RouteRefused`'s
+    /// code; 0 for none).
+    pub route_refused: u8,
 }
 
 impl View {
@@ -213,6 +254,7 @@ impl View {
         overruns: 0,
         link: LinkCounts::NONE,
         taken: 0,
+        route_refused: 0,
     };
 }
 
@@ -242,6 +284,10 @@ pub struct Server {
     sdo: SdoChannel,
     view: View,
     hardware: &'static str,
+    /// The route upload, and the bounds its segments are checked against (the running set's
+    /// command limits).
+    upload: Upload,
+    route_limits: RouteLimits,
     /// The link health's counter sequence (its own message), its period and next tick.
     health: Transmitter,
     health_every: u64,
@@ -264,6 +310,8 @@ impl Server {
             sdo: SdoChannel::new(periods(1.0 / ANSWERS_PER_S), periods(TRANSFER_TIMEOUT_S)),
             view: View::BOOT,
             hardware,
+            upload: Upload::new(),
+            route_limits: route_limits(&running),
             health: Transmitter::default(),
             health_every,
             health_at: health_every,
@@ -323,15 +371,22 @@ impl Server {
         if view.taken != self.view.taken {
             if let Some(p) = self.published.iter().find(|p| p.generation == view.taken) {
                 self.running = p.set.with_rows_of(&self.running, Access::Boot);
+                self.route_limits = route_limits(&self.running);
             }
         }
         self.view = view;
     }
 
+    /// The route upload.
+    pub fn upload(&self) -> &Upload {
+        &self.upload
+    }
+
     /// The node's next frame of its own at tick `now`, at most one: the link health when it
     /// is due (ControllerHealth, 1 Hz, its counts as of the last view), else the SDO
-    /// channel's next answer (paced: a job's, a time-out's abort, or the next request's).
-    pub fn serve(&mut self, now: u64) -> Option<CanFrame> {
+    /// channel's next answer (paced: a job's, a time-out's abort, or the next request's), with
+    /// the node's route buffers for a route upload.
+    pub fn serve(&mut self, now: u64, routes: &mut impl RouteAccess) -> Option<CanFrame> {
         if now >= self.health_at {
             self.health_at = now + self.health_every;
             let health = Message::ControllerHealth(self.view.link.health());
@@ -339,11 +394,11 @@ impl Server {
                 return Some(frame);
             }
         }
-        self.answer(now)
+        self.answer(now, routes)
             .and_then(|a| <CanFrame as embedded_can::Frame>::new(SDO_ANSWER_ID, &a))
     }
 
-    fn answer(&mut self, now: u64) -> Option<Response> {
+    fn answer(&mut self, now: u64, routes: &mut impl RouteAccess) -> Option<Response> {
         if !self.sdo.due(now) {
             return None;
         }
@@ -353,6 +408,9 @@ impl Server {
             view: &self.view,
             sdo: (self.sdo.aborts, self.sdo.dropped),
             hardware: self.hardware,
+            upload: &mut self.upload,
+            routes,
+            route_limits: &self.route_limits,
         };
         self.sdo.serve(now, &mut od)
     }
@@ -393,8 +451,33 @@ impl Server {
     }
 }
 
+/// The bounds of a route for the node running `set`: its command limits.
+fn route_limits(set: &NodeParams) -> RouteLimits {
+    RouteLimits::within(&CommandLimits::for_vehicle(
+        &set.vehicle,
+        set.wheel_speed_max_radps,
+    ))
+}
+
+/// The abort of a refused route upload step.
+pub fn route_abort(e: &UploadError) -> SdoAbort {
+    match e {
+        UploadError::Corrupt(crate::mission::Corrupt::Length) => SdoAbort::LengthMismatch,
+        UploadError::Corrupt(crate::mission::Corrupt::Crc) => SdoAbort::InvalidValue,
+        UploadError::NotBegun | UploadError::State => SdoAbort::DeviceState,
+        UploadError::Empty => SdoAbort::CannotStore,
+        UploadError::Segment(e) => match e.refusal {
+            Refusal::Bound { value, bound, .. } if value < bound => SdoAbort::ValueTooLow,
+            Refusal::Bound { .. } => SdoAbort::ValueTooHigh,
+            Refusal::Full { .. } => SdoAbort::OutOfMemory,
+            Refusal::OutOfOrder { .. } | Refusal::AfterGoal => SdoAbort::Incompatible,
+            Refusal::NotFinite { .. } | Refusal::Reversing { .. } => SdoAbort::InvalidValue,
+        },
+    }
+}
+
 /// The dictionary as one request sees it.
-struct Od<'a> {
+struct Od<'a, A> {
     params: &'a mut ParamState,
     /// The set the node runs.
     running: &'a NodeParams,
@@ -404,6 +487,10 @@ struct Od<'a> {
     sdo: (u32, u32),
     /// 0x1009.
     hardware: &'static str,
+    /// The route upload, the node's route buffers and the bounds of a segment.
+    upload: &'a mut Upload,
+    routes: &'a mut A,
+    route_limits: &'a RouteLimits,
 }
 
 /// The highest sub-index of a parameter section, if `index` is one.
@@ -430,7 +517,7 @@ pub fn refused(why: Why) -> SdoAbort {
     }
 }
 
-impl Od<'_> {
+impl<A: RouteAccess> Od<'_, A> {
     /// The robot may move (Tracking or Stopping): only [`Access::Moving`] rows may be written.
     fn moving(&self) -> bool {
         matches!(
@@ -518,11 +605,65 @@ impl Od<'_> {
     }
 }
 
-impl Dictionary for Od<'_> {
+impl<A: RouteAccess> Od<'_, A> {
+    /// 0x2301's field of a sub-index, as its bytes.
+    fn route_status(&mut self, sub: u8, buf: &mut [u8]) -> Result<usize, SdoAbort> {
+        use route_status as r;
+        let last = self.upload.last_refusal();
+        let bound = match last {
+            Some(UploadError::Segment(e)) => match e.refusal {
+                Refusal::Bound {
+                    quantity,
+                    value,
+                    bound,
+                    at_s,
+                } => Some((quantity_code(quantity), value, bound, at_s)),
+                _ => None,
+            },
+            _ => None,
+        };
+        let (q, value, limit, at_s) = bound.unwrap_or((0, 0.0, 0.0, 0.0));
+        match sub {
+            0 => put(buf, &[r::LAST]),
+            r::FREE => {
+                let free = self.upload.free(self.routes) as u16;
+                put(buf, &free.to_le_bytes())
+            }
+            r::NEXT => put(buf, &self.upload.next_index().to_le_bytes()),
+            r::TAKEN => put(buf, &self.upload.taken().to_le_bytes()),
+            r::REFUSAL => put(buf, &[last.map_or(0, |e| e.code())]),
+            r::SEGMENT => {
+                let index = match last {
+                    Some(UploadError::Segment(e)) => e.index,
+                    _ => u32::MAX,
+                };
+                put(buf, &index.to_le_bytes())
+            }
+            r::QUANTITY => put(buf, &[q]),
+            r::VALUE => put(buf, &value.to_le_bytes()),
+            r::BOUND => put(buf, &limit.to_le_bytes()),
+            r::AT_S => put(buf, &at_s.to_le_bytes()),
+            r::COMMIT_WAITS => {
+                let waits = self.routes.with(|r| r.commit_waits());
+                put(buf, &[u8::from(waits)])
+            }
+            r::START_REFUSED => put(buf, &[self.view.route_refused]),
+            _ => Err(SdoAbort::NoSubIndex),
+        }
+    }
+}
+
+impl<A: RouteAccess> Dictionary for Od<'_, A> {
     fn read(&mut self, index: u16, sub: u8, buf: &mut [u8]) -> Result<Read, SdoAbort> {
         if (index, sub) == (SET, 0) {
             self.params.job = Some(Job::Encode(self.params.pending));
             return Ok(Read::Later);
+        }
+        match index {
+            ROUTE_SEGMENT | ROUTE_CONTROL if sub == 0 => return Err(SdoAbort::WriteOnly),
+            ROUTE_SEGMENT | ROUTE_CONTROL => return Err(SdoAbort::NoSubIndex),
+            ROUTE_STATUS => return self.route_status(sub, buf).map(Read::Now),
+            _ => {}
         }
         self.read_now(index, sub, buf).map(Read::Now)
     }
@@ -534,6 +675,11 @@ impl Dictionary for Od<'_> {
         };
         match (index, sub) {
             (STORE | RESTORE, 1) => exact(4),
+            (ROUTE_SEGMENT, 0) => exact(SEGMENT_BYTES),
+            (ROUTE_CONTROL, 0) => exact(1),
+            (ROUTE_SEGMENT | ROUTE_CONTROL, _) => Err(SdoAbort::NoSubIndex),
+            (ROUTE_STATUS, s) if s <= route_status::LAST => Err(SdoAbort::ReadOnly),
+            (ROUTE_STATUS, _) => Err(SdoAbort::NoSubIndex),
             (SET, 0) if self.moving() => Err(SdoAbort::DeviceState),
             (SET, 0) if size.is_some_and(|s| s > RECORD_MAX) => Err(SdoAbort::TooLong),
             (SET, 0) => Ok(()),
@@ -578,6 +724,22 @@ impl Dictionary for Od<'_> {
                 let bytes = RecordBytes::from_slice(data).map_err(|_| SdoAbort::TooLong)?;
                 self.params.job = Some(Job::Decode(bytes));
                 Ok(Written::Later)
+            }
+            (ROUTE_SEGMENT, 0) => self
+                .upload
+                .segment(self.routes, data, self.route_limits)
+                .map(|()| Written::Now)
+                .map_err(|e| route_abort(&e)),
+            (ROUTE_CONTROL, 0) => {
+                let done = match data {
+                    [control::BEGIN] => self.upload.begin(self.routes),
+                    [control::COMMIT] => {
+                        let ready = self.view.state == ControllerState::Ready;
+                        self.upload.commit(self.routes, ready)
+                    }
+                    _ => return Err(SdoAbort::InvalidValue),
+                };
+                done.map(|()| Written::Now).map_err(|e| route_abort(&e))
             }
             (i, s) => {
                 // the pending set is valid: one row changed needs its own check and the
@@ -672,7 +834,7 @@ impl SdoChannel {
     }
 
     /// One period's answer, at most: a job's, a time-out's abort, or the next request's.
-    pub fn serve(&mut self, now: u64, od: &mut Od<'_>) -> Option<Response> {
+    pub fn serve(&mut self, now: u64, od: &mut Od<'_, impl RouteAccess>) -> Option<Response> {
         // a transfer whose next frame is overdue ends (the time-out is in ticks: the channel
         // is not served every period)
         let overdue = now.saturating_sub(self.last_at) >= self.timeout && self.inbox.is_empty();

@@ -344,7 +344,7 @@ fn the_dictionary_knows_which_published_set_the_app_took_with_a_write_between() 
     let ask = |od: &mut od::Server, now: u64, data: [u8; 8]| {
         od.on_request(now, &data);
         (now..now + 100)
-            .find_map(|t| od.serve(t))
+            .find_map(|t| od.serve(t, &mut firmware::mission::Routes::new()))
             .map(|f| <[u8; 8]>::try_from(f.data()).unwrap())
             .unwrap()
     };
@@ -453,8 +453,8 @@ fn bad_writes_and_transfers_while_tracking_each_get_their_abort_and_change_nothi
     );
     assert_eq!(b.write(od::STATUS, 3, &[0; 4]), Err(0x0601_0002));
     // an unknown index and an unknown sub-index
-    assert_eq!(b.write(0x2300, 1, &[0; 4]), Err(0x0602_0000));
-    assert_eq!(b.read_u32(0x2300, 1), Err(0x0602_0000));
+    assert_eq!(b.write(0x2400, 1, &[0; 4]), Err(0x0602_0000));
+    assert_eq!(b.read_u32(0x2400, 1), Err(0x0602_0000));
     assert_eq!(b.write(rho.index, 99, &[0; 4]), Err(0x0609_0011));
     assert_eq!(b.read_u32(rho.index, 99), Err(0x0609_0011));
     cases += 10;

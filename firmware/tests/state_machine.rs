@@ -159,7 +159,7 @@ fn a_cause_of_category_0_stops_with_the_torque_off_at_once() {
     rig.node
         .app
         .on_frame(&CanFrame::new(StandardId::ZERO, &[0x06]).unwrap());
-    assert!(zero_and_disabling(&rig.node.app.tick()));
+    assert!(zero_and_disabling(&rig.node.tick()));
     assert_eq!(rig.node.app.state(), State::SafeStop);
 }
 
@@ -338,7 +338,9 @@ fn a_configuration_that_cannot_run_is_a_fault_naming_the_value() {
     let mut config = AppConfig::paper();
     config.pose_timeout_s = f32::NAN;
     let mut app = App::new(config);
-    assert!(zero_and_disabling(&app.tick()));
+    assert!(zero_and_disabling(
+        &app.tick(&mut firmware::mission::Routes::new())
+    ));
     assert_eq!(app.state(), State::Fault);
     match app.cause() {
         Some(StopCause::Config(e)) => assert_eq!(e.field, "pose_timeout_s"),

@@ -114,7 +114,14 @@ pub fn eds() -> String {
     let manufacturer: Vec<u16> = SECTIONS
         .iter()
         .map(|(i, _)| *i)
-        .chain([od::SET, od::SET_STATUS, od::STATUS])
+        .chain([
+            od::SET,
+            od::SET_STATUS,
+            od::STATUS,
+            od::ROUTE_SEGMENT,
+            od::ROUTE_STATUS,
+            od::ROUTE_CONTROL,
+        ])
         .collect();
     for (name, list) in [
         ("MandatoryObjects", &mandatory[..]),
@@ -279,5 +286,42 @@ pub fn eds() -> String {
             u32ro("SDO requests dropped (inbox full)"),
         ],
     );
+    let wo = |name, ty| Var {
+        name,
+        ty,
+        access: "wo",
+        default: String::new(),
+        limits: None,
+    };
+    var(
+        &mut s,
+        &format!("{:04X}", od::ROUTE_SEGMENT),
+        &wo(
+            "Route segment (60 bytes: index u32, duration, start and end knots as 13 f32, CRC-32C)",
+            0x000F,
+        ),
+    );
+    let real = |name| ro(name, 0x0008, "0".into());
+    record(
+        &mut s,
+        od::ROUTE_STATUS,
+        "Route upload status",
+        &[
+            ro("Free segments in the buffer being filled", 0x0006, "0".into()),
+            u32ro("Index the next segment must carry"),
+            u32ro("Segments taken since the upload began"),
+            u8ro("Last refusal (0 none, 1 length, 2 CRC, 3 not begun, 4 empty, 5 state, 6 order, 7 not finite, 8 bound, 9 full, 10 after goal, 11 reversing)"),
+            u32ro("Segment refused (0xFFFFFFFF: no segment)"),
+            u8ro("Quantity of the bound (0 none, 1 duration, 2-4 jump in position, velocity, acceleration, 5 speed, 6 yaw rate, 7 longitudinal, 8 lateral acceleration, 9 goal acceleration)"),
+            real("Its value"),
+            real("Its bound"),
+            real("Where in the segment, s"),
+            u8ro("A commit waits for Ready"),
+            u8ro("Last start on the route refused (0 no, 1 no route, 2 too far, 3 no pose)"),
+        ],
+    );
+    let mut control = wo("Route upload control (1 begin, 2 commit)", 0x0005);
+    control.default = "0".into();
+    var(&mut s, &format!("{:04X}", od::ROUTE_CONTROL), &control);
     s
 }

@@ -351,7 +351,9 @@ fn main() -> ! {
     // a gain written before the start (request 8: 1.5, not the default), so that the start
     // of tracking takes a set that differs: its period is measured on its own
     od.on_request(0, sdo_request(8).data());
-    let mut held: Option<CanFrame> = od.serve(0);
+    // the node's route buffers (a static on the board; unused by the preset run here)
+    let mut routes = firmware::mission::Routes::new();
+    let mut held: Option<CanFrame> = od.serve(0, &mut routes);
     od.publish();
     let mut start_period = 0u32;
     let mut rng = Rng(0x2026_1212);
@@ -460,12 +462,12 @@ fn main() -> ! {
             }
         }
         let tm = timer();
-        app.tick_into(&mut out);
+        app.tick_into(&mut out, &mut routes);
         let view = app.view();
         let t1 = timer();
         // the dictionary task's turn, after the control task's
         let s0 = timer();
-        dictionary_turn(&mut od, view, &mut held, app.ticks());
+        dictionary_turn(&mut od, view, &mut held, app.ticks(), &mut routes);
         let s1 = timer();
         if ready && app.state() == State::Tracking {
             start_period = instructions(t0.wrapping_sub(t1).wrapping_sub(overhead));
@@ -518,8 +520,8 @@ fn main() -> ! {
         if k % 37 == 0 {
             od.on_request(app.ticks(), sdo_request(k / 37).data());
         }
-        let view = one_period(&mut app, &frames, &mut out, &mut held);
-        dictionary_turn(&mut od, view, &mut held, app.ticks());
+        let view = one_period(&mut app, &frames, &mut out, &mut held, &mut routes);
+        dictionary_turn(&mut od, view, &mut held, app.ticks(), &mut routes);
         nodes.obey(&out);
     }
     let stack_bytes = stack::used_below(stack_top);
@@ -616,6 +618,7 @@ fn one_period(
     frames: &[CanFrame],
     out: &mut Outbox,
     held: &mut Option<CanFrame>,
+    routes: &mut firmware::mission::Routes,
 ) -> Option<View> {
     for f in frames {
         app.on_frame(f);
@@ -625,18 +628,24 @@ fn one_period(
             app.relay(f);
         }
     }
-    app.tick_into(out);
+    app.tick_into(out, routes);
     app.view()
 }
 
 /// The dictionary task's turn, as the board's runs it after a control period: what the App
 /// now is, its next frame (held until the control task takes it), its pending set published.
-fn dictionary_turn(od: &mut Server, view: Option<View>, held: &mut Option<CanFrame>, now: u64) {
+fn dictionary_turn(
+    od: &mut Server,
+    view: Option<View>,
+    held: &mut Option<CanFrame>,
+    now: u64,
+    routes: &mut firmware::mission::Routes,
+) {
     if let Some(v) = view {
         od.observe(v);
     }
     if held.is_none() {
-        *held = od.serve(now);
+        *held = od.serve(now, routes);
     }
     od.publish();
 }

@@ -1,0 +1,384 @@
+//! Routes on the node: the segment record a host uploads, the two route buffers the App and
+//! the dictionary share, and the upload's state on the dictionary's side.
+//!
+//! - **The record** (0x2300, one DOMAIN write per segment): postcard of [`Wire`], whose fields
+//!   are all fixed-size (a fixint u32 and f32), then a CRC-32C of those bytes, as the
+//!   parameter set's record has: 60 bytes, which Python writes with
+//!   `struct.pack("<If6f6f", index, duration, *start, *end)` and the CRC after it
+//!   (`"<I"`). A knot's six floats are x, y, x', y', x'', y''. A DOMAIN rather than a record
+//!   of 13 sub-indexes: one transfer (one initiate and nine segments) is one segment, checked
+//!   whole with its CRC, where 13 expedited writes would be 26 frames and a segment half
+//!   written between two of them.
+//! - **Two buffers** ([`Routes`]): the App drives the active one; an upload fills the other,
+//!   and its commit makes it the active one, which the App does itself at its next Ready
+//!   period or at the end of the route it drives (so that no commit lands under a moving
+//!   robot). Segments written after the commit go on filling that buffer while the App drives
+//!   it: a route longer than the buffer streams through it.
+//! - **The upload** ([`Upload`], the dictionary's): the checker of the buffer being filled and
+//!   the last refusal, which 0x2301 reads back with the segment, the quantity, its value and
+//!   its bound. Decoding and checking a segment happen outside any lock; holding it is a copy.
+
+use controller_core::route::{
+    Checker, Quantity, Refusal, Route, RouteLimits, Segment, SegmentError,
+};
+
+/// Segments a buffer holds: 256 of 32 bytes (`route::BYTES_PER_SEGMENT`), 8 KiB a buffer.
+pub const ROUTE_CAPACITY: usize = 256;
+/// A route buffer of the node.
+pub type NodeRoute = Route<ROUTE_CAPACITY>;
+
+/// A segment as the record carries it.
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    PartialEq,
+    serde::Serialize,
+    serde::Deserialize,
+    postcard::experimental::max_size::MaxSize,
+)]
+pub struct Wire {
+    /// The segment's index.
+    #[serde(with = "postcard::fixint::le")]
+    pub index: u32,
+    /// s.
+    pub duration_s: f32,
+    /// x, y, x', y', x'', y'' at its start and its end.
+    pub start: [f32; 6],
+    pub end: [f32; 6],
+}
+
+/// A segment record's bytes: 56 of fields (postcard's bound counts the fixint as a varint's
+/// five, one more) and the CRC-32C.
+pub const SEGMENT_BYTES: usize = 4 + 4 + 2 * 6 * 4 + 4;
+const _: () = assert!(
+    <Wire as postcard::experimental::max_size::MaxSize>::POSTCARD_MAX_SIZE + 4 == SEGMENT_BYTES + 1
+);
+
+const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISCSI);
+
+fn knot_fields(k: &controller_core::route::Knot) -> [f32; 6] {
+    [k.p[0], k.p[1], k.v[0], k.v[1], k.a[0], k.a[1]]
+}
+
+fn knot_of([x, y, vx, vy, ax, ay]: [f32; 6]) -> controller_core::route::Knot {
+    controller_core::route::Knot {
+        p: [x, y],
+        v: [vx, vy],
+        a: [ax, ay],
+    }
+}
+
+/// `seg`'s record, as a host sends it.
+pub fn encode(seg: &Segment) -> [u8; SEGMENT_BYTES] {
+    let wire = Wire {
+        index: seg.index,
+        duration_s: seg.duration_s,
+        start: knot_fields(&seg.start),
+        end: knot_fields(&seg.end),
+    };
+    let mut buf = [0; SEGMENT_BYTES + 1];
+    let mut out = [0; SEGMENT_BYTES];
+    if let Ok(bytes) = postcard::to_slice_crc32(&wire, &mut buf, CRC.digest()) {
+        for (o, b) in out.iter_mut().zip(bytes.iter()) {
+            *o = *b;
+        }
+    }
+    out
+}
+
+/// Why a record is not a segment.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Corrupt {
+    /// Not [`SEGMENT_BYTES`] long.
+    Length,
+    /// Its CRC is wrong.
+    Crc,
+}
+
+/// The segment of a record.
+pub fn decode(bytes: &[u8]) -> Result<Segment, Corrupt> {
+    if bytes.len() != SEGMENT_BYTES {
+        return Err(Corrupt::Length);
+    }
+    let w: Wire = postcard::from_bytes_crc32(bytes, CRC.digest()).map_err(|_| Corrupt::Crc)?;
+    Ok(Segment {
+        index: w.index,
+        duration_s: w.duration_s,
+        start: knot_of(w.start),
+        end: knot_of(w.end),
+    })
+}
+
+/// The node's two route buffers: the one the App drives, and the one an upload fills.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Routes {
+    bufs: [NodeRoute; 2],
+    /// The buffer the App drives.
+    active: usize,
+    /// A committed buffer the App has not yet made the active one.
+    commit: Option<usize>,
+}
+
+impl Default for Routes {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Routes {
+    /// Both empty.
+    pub const fn new() -> Self {
+        Self {
+            bufs: [NodeRoute::new(), NodeRoute::new()],
+            active: 0,
+            commit: None,
+        }
+    }
+
+    /// The route the App drives.
+    pub fn active(&mut self) -> &mut NodeRoute {
+        let [a, b] = &mut self.bufs;
+        if self.active == 0 {
+            a
+        } else {
+            b
+        }
+    }
+
+    fn buffer(&mut self, i: usize) -> &mut NodeRoute {
+        let [a, b] = &mut self.bufs;
+        if i == 0 {
+            a
+        } else {
+            b
+        }
+    }
+
+    /// The App's: the committed buffer becomes the active one, if there is one; whether it did.
+    pub fn take_commit(&mut self) -> bool {
+        match self.commit.take() {
+            Some(i) => {
+                self.active = i;
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Whether a commit waits for the App.
+    pub fn commit_waits(&self) -> bool {
+        self.commit.is_some()
+    }
+}
+
+/// Access to the node's [`Routes`] from either task: on a host the node owns them; on the
+/// board they are a static behind a critical section, taken for each call (a copy or an index,
+/// never a segment's checks).
+pub trait RouteAccess {
+    /// `f` on the routes.
+    fn with<R>(&mut self, f: impl FnOnce(&mut Routes) -> R) -> R;
+}
+
+impl RouteAccess for Routes {
+    fn with<R>(&mut self, f: impl FnOnce(&mut Routes) -> R) -> R {
+        f(self)
+    }
+}
+
+/// Why an upload step is refused, beyond a segment's own checks.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum UploadError {
+    /// The record does not decode.
+    Corrupt(Corrupt),
+    /// The segment is refused.
+    Segment(SegmentError),
+    /// No upload was begun (0x2302 = [`control::BEGIN`]).
+    NotBegun,
+    /// A commit with nothing uploaded.
+    Empty,
+    /// A commit while the robot drives another route, or a new upload while a commit waits.
+    State,
+}
+
+/// What 0x2301 reads of a refusal: its kind's code (sub 5), 0 for none.
+impl UploadError {
+    /// Its code.
+    pub fn code(&self) -> u8 {
+        match self {
+            UploadError::Corrupt(Corrupt::Length) => 1,
+            UploadError::Corrupt(Corrupt::Crc) => 2,
+            UploadError::NotBegun => 3,
+            UploadError::Empty => 4,
+            UploadError::State => 5,
+            UploadError::Segment(e) => match e.refusal {
+                Refusal::OutOfOrder { .. } => 6,
+                Refusal::NotFinite { .. } => 7,
+                Refusal::Bound { .. } => 8,
+                Refusal::Full { .. } => 9,
+                Refusal::AfterGoal => 10,
+                Refusal::Reversing { .. } => 11,
+            },
+        }
+    }
+}
+
+/// The quantity's code in 0x2301:6 (0 for none), in [`Quantity`]'s order from 1.
+pub fn quantity_code(q: Quantity) -> u8 {
+    match q {
+        Quantity::Duration => 1,
+        Quantity::PositionJump => 2,
+        Quantity::VelocityJump => 3,
+        Quantity::AccelerationJump => 4,
+        Quantity::Speed => 5,
+        Quantity::YawRate => 6,
+        Quantity::LongitudinalAcceleration => 7,
+        Quantity::LateralAcceleration => 8,
+        Quantity::GoalAcceleration => 9,
+    }
+}
+
+/// 0x2302's values.
+pub mod control {
+    /// Start a new upload into the buffer the App does not drive (emptied).
+    pub const BEGIN: u8 = 1;
+    /// Make the upload the route the App drives next.
+    pub const COMMIT: u8 = 2;
+}
+
+/// The dictionary's side of an upload.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Upload {
+    checker: Checker,
+    /// The buffer being filled, once an upload began.
+    target: Option<usize>,
+    /// Segments taken since the upload began.
+    taken: u32,
+    /// The last refusal, and the index of the segment it refused (if it was one).
+    last: Option<UploadError>,
+}
+
+impl Upload {
+    /// No upload yet.
+    pub const fn new() -> Self {
+        Self {
+            checker: Checker::new(),
+            target: None,
+            taken: 0,
+            last: None,
+        }
+    }
+
+    /// The last refusal.
+    pub fn last_refusal(&self) -> Option<UploadError> {
+        self.last
+    }
+
+    /// The index the next segment must carry.
+    pub fn next_index(&self) -> u32 {
+        self.checker.next_index()
+    }
+
+    /// Segments taken since the upload began.
+    pub fn taken(&self) -> u32 {
+        self.taken
+    }
+
+    fn refuse<T>(&mut self, e: UploadError) -> Result<T, UploadError> {
+        self.last = Some(e);
+        Err(e)
+    }
+
+    /// A new upload: into the buffer the App does not drive, emptied.
+    pub fn begin(&mut self, routes: &mut impl RouteAccess) -> Result<(), UploadError> {
+        let target = routes.with(|r| {
+            (!r.commit_waits()).then(|| {
+                let t = 1 - r.active;
+                r.buffer(t).clear();
+                t
+            })
+        });
+        let Some(target) = target else {
+            return self.refuse(UploadError::State);
+        };
+        *self = Self {
+            target: Some(target),
+            ..Self::new()
+        };
+        Ok(())
+    }
+
+    /// A segment record: decoded, checked and held, or refused with nothing changed.
+    pub fn segment(
+        &mut self,
+        routes: &mut impl RouteAccess,
+        record: &[u8],
+        limits: &RouteLimits,
+    ) -> Result<(), UploadError> {
+        let Some(target) = self.target else {
+            return self.refuse(UploadError::NotBegun);
+        };
+        let seg = match decode(record) {
+            Ok(s) => s,
+            Err(e) => return self.refuse(UploadError::Corrupt(e)),
+        };
+        let full = SegmentError {
+            index: seg.index,
+            refusal: Refusal::Full {
+                capacity: ROUTE_CAPACITY as u16,
+            },
+        };
+        // only this side pushes: room now is room after the checks
+        if routes.with(|r| r.buffer(target).free()) == 0 {
+            return self.refuse(UploadError::Segment(full));
+        }
+        let mut checker = self.checker;
+        let checked = match checker.take(&seg, limits) {
+            Ok(c) => c,
+            Err(e) => return self.refuse(UploadError::Segment(e)),
+        };
+        match routes.with(|r| r.buffer(target).push(checked)) {
+            Ok(()) => {
+                self.checker = checker;
+                self.taken += 1;
+                Ok(())
+            }
+            Err(_) => self.refuse(UploadError::Segment(full)),
+        }
+    }
+
+    /// The commit: the buffer filled becomes the App's next route. `ready`: the App is in
+    /// Ready, or the route it drove ended.
+    pub fn commit(
+        &mut self,
+        routes: &mut impl RouteAccess,
+        ready: bool,
+    ) -> Result<(), UploadError> {
+        let Some(target) = self.target else {
+            return self.refuse(UploadError::NotBegun);
+        };
+        if self.taken == 0 {
+            return self.refuse(UploadError::Empty);
+        }
+        let committed = routes.with(|r| {
+            let ok = ready && r.active != target && !r.commit_waits();
+            if ok {
+                r.commit = Some(target);
+            }
+            ok
+        });
+        if committed {
+            Ok(())
+        } else {
+            self.refuse(UploadError::State)
+        }
+    }
+
+    /// Free room in the buffer being filled (0 before an upload).
+    pub fn free(&self, routes: &mut impl RouteAccess) -> usize {
+        match self.target {
+            Some(t) => routes.with(|r| r.buffer(t).free()),
+            None => 0,
+        }
+    }
+}
