@@ -12,10 +12,11 @@ use crate::kinematic::CommandLimits;
 use crate::math;
 use crate::trajectory::{seconds, unicycle_from_derivatives, Reference};
 
-/// Shortest segment, s: a host streaming a route sends at most four segments a second, which
-/// keeps the upload within the SDO budget, and the cursor changes segment at most once a
-/// period (the control period is far shorter).
-pub const MIN_SEGMENT_S: f32 = 0.25;
+/// Shortest segment, s: a route streamed to the node needs at most two segments a second,
+/// which its SDO server's 30 answers a second carry with a third to spare (a segment is ten
+/// request and answer pairs: its initiate and nine segments of 7 bytes); the cursor changes
+/// segment at most once a period (the control period is far shorter).
+pub const MIN_SEGMENT_S: f32 = 0.5;
 /// Longest segment, s: a quintic in f32 seconds keeps its conditioning up to here.
 pub const MAX_SEGMENT_S: f32 = 60.0;
 /// Slowest speed a route may ask for, m/s, except on the approach to a goal (the segment that
@@ -741,14 +742,16 @@ impl Cursor {
         }
     }
 
-    /// The reference now, for a vehicle whose COM is `d` (m) ahead of its COG.
-    pub fn reference(&self, d: f32) -> Reference {
+    /// The reference now, for a vehicle whose COM is `d` (m) ahead of its COG; its heading is
+    /// kept for where the speed gives none.
+    pub fn reference(&mut self, d: f32) -> Reference {
         let [p, d1, d2, d3] = self.seg.at(self.tau());
         let (theta, v, w, v_dot, w_dot) = if sq(d1[0]) + sq(d1[1]) > sq(HEADING_SPEED_MPS) {
             unicycle_from_derivatives(d1, d2, d3)
         } else {
             (self.theta, 0.0, 0.0, 0.0, 0.0)
         };
+        self.theta = theta;
         // Slowing: the speed u along the route replaces v (the path, hence kappa = w / v, is
         // the same), and it falls at a_stop: w_d = u kappa, w_d' = u' kappa + u^2 kappa' / v,
         // with kappa' = dkappa/dtau = (w' v - w v') / v^2.
@@ -784,9 +787,6 @@ impl Cursor {
         }
         let [_, d1, _, _] = self.seg.at(self.tau());
         let v = math::sqrt(sq(d1[0]) + sq(d1[1]));
-        if v > HEADING_SPEED_MPS {
-            self.theta = math::atan2(d1[1], d1[0]);
-        }
         let ahead = route.held_m() - self.done_m;
         let u = self.slowing.unwrap_or(v);
         if self.slowing.is_none() && !route.ends_at_goal() {
@@ -1154,9 +1154,9 @@ mod tests {
             };
             Segment {
                 index: 0,
-                duration_s: 0.25,
+                duration_s: 0.5,
                 start: k(0.0),
-                end: k(0.25),
+                end: k(0.5),
             }
         };
         let e = Holder::<2>::new()

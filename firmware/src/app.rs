@@ -809,7 +809,7 @@ impl App {
         let refused = match (cursor, self.estimator.state()) {
             (None, _) => Some(RouteRefused::NoRoute),
             (Some(_), None) => Some(RouteRefused::NoPose),
-            (Some(c), Some(q)) => {
+            (Some(mut c), Some(q)) => {
                 let r = c.reference(d);
                 let (ex, ey) = (r.q_d[0] - q.x, r.q_d[1] - q.y);
                 let far = controller_core::math::sqrt(ex * ex + ey * ey) > START_ENVELOPE_M;

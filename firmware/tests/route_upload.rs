@@ -279,9 +279,9 @@ fn each_refused_segment_gets_its_abort_and_the_robot_keeps_driving_its_route() {
         };
         Segment {
             index: 0,
-            duration_s: 0.25,
+            duration_s: 0.5,
             start: k(0.0),
-            end: k(0.25),
+            end: k(0.5),
         }
     };
     let motion = [

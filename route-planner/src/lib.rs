@@ -561,7 +561,8 @@ fn sample(g: &Geometry, p: &Profile, t_end: f64, segment_s: f64) -> Vec<Segment>
     let t_goal = (slow as f64 * DT)
         .min(t_end - f64::from(MIN_SEGMENT_S))
         .max(0.0);
-    let n = ((t_goal / segment_s).round() as usize).max(1);
+    // whole segments of at least segment_s (the node takes none shorter than its minimum)
+    let n = ((t_goal / segment_s).floor() as usize).max(1);
     let mut times: Vec<f64> = (0..=n).map(|i| t_goal * i as f64 / n as f64).collect();
     times.push(t_end);
     if t_goal < f64::from(MIN_SEGMENT_S) {

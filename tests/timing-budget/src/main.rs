@@ -344,6 +344,82 @@ fn main() -> ! {
         profile: firmware::params::ProfileKind::Cia402,
         ..firmware::params::NodeParams::DEFAULT
     });
+    let overhead = {
+        let t0 = timer();
+        let t1 = timer();
+        t0.wrapping_sub(t1)
+    };
+    // The FPU paths that only exist on this target (vsqrt, the f32 trigonometry) give the
+    // values the host tests check.
+    let (s, c) = controller_core::math::sin_cos(2.0);
+    let root = controller_core::math::sqrt(2.0);
+    let close = |a: f32, b: f32| (a - b).abs() <= 3e-7;
+    if !(close(root, core::f32::consts::SQRT_2) && close(s, 0.909_297_4) && close(c, -0.416_146_84))
+    {
+        fail("sqrt or sin_cos on the FPU differ from their reference values");
+    }
+    hprintln!(
+        "build: {}{}",
+        if cfg!(feature = "sim-diagnostics") {
+            "the simulator's App (with sim-diagnostics: the per-tick diagnostics for its log)"
+        } else {
+            "the board's App (without the simulator's diagnostics)"
+        },
+        if cfg!(feature = "cia402") {
+            ", CiA 402 drives (four TPDO1s in, four RPDO1s and two SYNCs out)"
+        } else {
+            ", native drives"
+        }
+    );
+    // the preset (the paper circle in closed form), then the same circle as an uploaded route
+    // of half-second segments (three segment changes among the measured periods)
+    let mut all = [0u32; 2 * CYCLES];
+    let mut stack_bytes = 0;
+    for (k, route) in [false, true].into_iter().enumerate() {
+        let m = measure(config, route, overhead);
+        let name = if route { "route" } else { "preset" };
+        let mut counts = m.counts;
+        counts.sort_unstable();
+        hprintln!(
+            "{}: min={} median={} max={}",
+            name,
+            counts[0],
+            counts[CYCLES / 2],
+            counts[CYCLES - 1]
+        );
+        all[k * CYCLES..(k + 1) * CYCLES].copy_from_slice(&m.counts);
+        stack_bytes = stack_bytes.max(m.stack_bytes);
+    }
+    hprintln!(
+        "stack: control period {} bytes (on_frame of a period's frames, tick_into, SDO answers; the larger of the two runs)",
+        stack_bytes
+    );
+    all.sort_unstable();
+    hprintln!(
+        "control_step instructions: min={} median={} max={}",
+        all[0],
+        all[CYCLES],
+        all[2 * CYCLES - 1]
+    );
+    #[cfg(not(feature = "cia402"))]
+    laws(overhead);
+    debug::exit(debug::EXIT_SUCCESS);
+    loop {
+        core::hint::spin_loop();
+    }
+}
+
+/// One run's measured periods and the stack of a control period.
+struct Measured {
+    counts: [u32; CYCLES],
+    stack_bytes: u32,
+}
+
+/// The node from start-up into tracking the paper circle, as its preset or (`route`) as an
+/// uploaded route, measured over [`CYCLES`] tracking periods after [`WARM_UP`]; prints its
+/// profile, SDO and start-of-tracking lines.
+fn measure(config: AppConfig, route: bool, overhead: u32) -> Measured {
+    let name = if route { "route" } else { "preset" };
     let mut app = App::new(config);
     // the node's dictionary, a thread-mode task on the board: its work is counted on its own
     let mut od = Server::new(config.params, Source::Defaults, "QEMU mps2-an386");
@@ -351,8 +427,19 @@ fn main() -> ! {
     // a gain written before the start (request 8: 1.5, not the default), so that the start
     // of tracking takes a set that differs: its period is measured on its own
     od.on_request(0, sdo_request(8).data());
-    // the node's route buffers (a static on the board; unused by the preset run here)
+    // the node's route buffers (a static on the board): for the route run, the paper circle
+    // in 256 half-second segments, uploaded and committed by the dictionary's side (its work,
+    // not the control task's), and chosen by the host
     let mut routes = firmware::mission::Routes::new();
+    if route {
+        upload_circle(&mut routes, &config);
+        let select = MissionCommand::Select(can_protocol::Trajectory::Route);
+        let mut tx = Transmitter::default();
+        match tx.encode(&Message::MissionCommand(select)) {
+            Ok(f) => app.on_frame(&f),
+            Err(_) => fail("a test frame did not encode"),
+        }
+    }
     let mut held: Option<CanFrame> = od.serve(0, &mut routes);
     od.publish();
     let mut start_period = 0u32;
@@ -372,20 +459,6 @@ fn main() -> ! {
     let mut counts = [0u32; CYCLES];
     // (on_frame of the cycle's frames, tick) of each measured cycle
     let mut split = [(0u32, 0u32); CYCLES];
-    let overhead = {
-        let t0 = timer();
-        let t1 = timer();
-        t0.wrapping_sub(t1)
-    };
-    // The FPU paths that only exist on this target (vsqrt, the f32 trigonometry) give the
-    // values the host tests check.
-    let (s, c) = controller_core::math::sin_cos(2.0);
-    let root = controller_core::math::sqrt(2.0);
-    let close = |a: f32, b: f32| (a - b).abs() <= 3e-7;
-    if !(close(root, core::f32::consts::SQRT_2) && close(s, 0.909_297_4) && close(c, -0.416_146_84))
-    {
-        fail("sqrt or sin_cos on the FPU differ from their reference values");
-    }
     let mut started = false;
     // the board keeps one outbox for every period (firmware/src/main.rs), as here
     let mut out = Outbox::default();
@@ -434,7 +507,9 @@ fn main() -> ! {
         for f in nodes.cia402.pending() {
             app.on_frame(&f);
         }
-        if app.state() == State::Ready && !started {
+        // (again while Ready: a route starts only from within 1 m of its first knot, and a
+        // quarter of the poses are anywhere within 20 m)
+        if app.state() == State::Ready && (!started || route) {
             let start = nodes.encode(Message::MissionCommand(MissionCommand::Start));
             app.on_frame(&start);
             started = true;
@@ -525,56 +600,68 @@ fn main() -> ! {
         nodes.obey(&out);
     }
     let stack_bytes = stack::used_below(stack_top);
-    hprintln!(
-        "stack: control period {} bytes (on_frame of a period's frames, tick_into, SDO answers)",
-        stack_bytes
-    );
     let mut frames_in: [u32; CYCLES] = core::array::from_fn(|i| split[i].0);
     let mut ticks: [u32; CYCLES] = core::array::from_fn(|i| split[i].1);
     frames_in.sort_unstable();
     ticks.sort_unstable();
     hprintln!(
-        "profile: on_frame (the cycle's frames) median {} max {}; tick median {} max {}",
+        "{} profile: on_frame (the cycle's frames) median {} max {}; tick median {} max {}",
+        name,
         frames_in[CYCLES / 2],
         frames_in[CYCLES - 1],
         ticks[CYCLES / 2],
         ticks[CYCLES - 1]
     );
-    counts.sort_unstable();
     hprintln!(
-        "build: {}{}",
-        if cfg!(feature = "sim-diagnostics") {
-            "the simulator's App (with sim-diagnostics: the per-tick diagnostics for its log)"
-        } else {
-            "the board's App (without the simulator's diagnostics)"
-        },
-        if cfg!(feature = "cia402") {
-            ", CiA 402 drives (four TPDO1s in, four RPDO1s and two SYNCs out)"
-        } else {
-            ", native drives"
-        }
-    );
-    hprintln!(
-        "sdo: {} measured periods sent an answer (a gain written and read, a counter, a refusal, a segmented upload), max {}; the dictionary task's turn (thread mode, outside the step) max {}",
+        "{} sdo: {} measured periods sent an answer (a gain written and read, a counter, a refusal, a segmented upload), max {}; the dictionary task's turn (thread mode, outside the step) max {}",
+        name,
         sdo_periods,
         sdo_max,
         serve_max
     );
     hprintln!(
-        "start of tracking: {} instructions (the period that takes a changed set: AppConfig::from_params, a new controller)",
+        "{} start of tracking: {} instructions (the period that takes a changed set: AppConfig::from_params, a new controller)",
+        name,
         start_period
     );
-    hprintln!(
-        "control_step instructions: min={} median={} max={}",
-        counts[0],
-        counts[CYCLES / 2],
-        counts[CYCLES - 1]
-    );
-    #[cfg(not(feature = "cia402"))]
-    laws(overhead);
-    debug::exit(debug::EXIT_SUCCESS);
-    loop {
-        core::hint::spin_loop();
+    Measured {
+        counts,
+        stack_bytes,
+    }
+}
+
+/// The paper circle as 256 segments of 0.5 s into the buffer the App drives next, committed.
+fn upload_circle(routes: &mut firmware::mission::Routes, config: &AppConfig) {
+    use controller_core::route::{Knot, RouteLimits, Segment};
+    let knot = |t: f32| {
+        let (r, v) = (2.5f32, 0.5f32);
+        let (s, c) = controller_core::math::sin_cos(v * t / r);
+        Knot {
+            p: [r * c, r * s],
+            v: [-v * s, v * c],
+            a: [-v * v / r * c, -v * v / r * s],
+        }
+    };
+    let limits = RouteLimits::within(&config.controller.commands);
+    let mut upload = firmware::mission::Upload::new();
+    if upload.begin(routes).is_err() {
+        fail("a route upload did not begin");
+    }
+    for index in 0..firmware::mission::ROUTE_CAPACITY as u32 {
+        let t = index as f32 * 0.5;
+        let seg = Segment {
+            index,
+            duration_s: 0.5,
+            start: knot(t),
+            end: knot(t + 0.5),
+        };
+        let record = firmware::mission::encode(&seg);
+        if upload.segment(routes, &record, &limits).is_err() {
+            fail("a segment of the circle was refused");
+        }
+    }
+    if upload.commit(routes, true).is_err() {
+        fail("the circle's route was not committed");
     }
 }
 
