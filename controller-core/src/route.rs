@@ -472,6 +472,7 @@ impl Checker {
                 duration_s: seg.duration_s,
                 end: seg.end,
                 length_m: Quintic::new(&seg.start, &seg.end, seg.duration_s).length_m(),
+                duration_ns: ns(seg.duration_s),
             },
         })
     }
@@ -540,6 +541,9 @@ struct Held {
     duration_s: f32,
     end: Knot,
     length_m: f32,
+    /// The duration in whole nanoseconds, for the cursor's clock (computed when checked: in
+    /// f64, which the Cortex-M4F computes in software).
+    duration_ns: u64,
 }
 
 /// Bytes a [`Route`] holds per segment.
@@ -580,6 +584,7 @@ impl<const N: usize> Route<N> {
                 duration_s: 0.0,
                 end: Knot::at_rest([0.0; 2]),
                 length_m: 0.0,
+                duration_ns: 0,
             }; N],
             head: 0,
             len: 0,
@@ -640,9 +645,13 @@ impl<const N: usize> Route<N> {
         Ok(())
     }
 
-    fn front(&self) -> Option<(Quintic, f32)> {
+    fn front(&self) -> Option<(Quintic, u64, f32)> {
         let h = self.ring.get(self.head).filter(|_| self.len > 0)?;
-        Some((Quintic::new(&self.start, &h.end, h.duration_s), h.length_m))
+        Some((
+            Quintic::new(&self.start, &h.end, h.duration_s),
+            h.duration_ns,
+            h.length_m,
+        ))
     }
 
     fn pop(&mut self) {
@@ -692,34 +701,46 @@ pub struct Cursor {
     theta: f32,
     /// Path deceleration of an underrun, m/s^2.
     a_stop: f32,
+    /// The control period, s and ns.
+    dt: f32,
+    step_ns: u64,
 }
 
 impl Cursor {
-    /// At the start of `route`'s first held segment, slowing at `a_stop_mps2` (m/s^2, > 0) if
-    /// it runs dry; `None` if it holds none.
-    pub fn start<const N: usize>(route: &Route<N>, a_stop_mps2: f32) -> Option<Self> {
-        let (seg, seg_m) = route.front()?;
+    /// At the start of `route`'s first held segment, stepped by `dt` (s) each period and
+    /// slowing at `a_stop_mps2` (m/s^2, > 0) if it runs dry; `None` if it holds none.
+    pub fn start<const N: usize>(route: &Route<N>, a_stop_mps2: f32, dt: f32) -> Option<Self> {
+        let (seg, seg_ns, seg_m) = route.front()?;
         let [_, d1, d2, _] = seg.at(0.0);
         let theta = if sq(d1[0]) + sq(d1[1]) > sq(HEADING_SPEED_MPS) {
             math::atan2(d1[1], d1[0])
         } else {
             math::atan2(d2[1], d2[0])
         };
-        Some(Self::on(seg, seg_m, theta, a_stop_mps2))
-    }
-
-    /// At the start of `seg`, `seg_m` long.
-    fn on(seg: Quintic, seg_m: f32, theta: f32, a_stop: f32) -> Self {
-        Self {
+        Some(Self {
             seg,
-            seg_ns: ns(seg.duration_s),
+            seg_ns,
             tau_ns: 0,
             done_m: 0.0,
             seg_m,
             slowing: None,
             ended: false,
             theta,
-            a_stop,
+            a_stop: a_stop_mps2,
+            dt,
+            step_ns: ns(dt),
+        })
+    }
+
+    /// At the start of `seg` (`seg_ns` long in time, `seg_m` in length), as `was` otherwise.
+    fn on(seg: Quintic, seg_ns: u64, seg_m: f32, was: &Self) -> Self {
+        Self {
+            seg,
+            seg_ns,
+            tau_ns: 0,
+            done_m: 0.0,
+            seg_m,
+            ..*was
         }
     }
 
@@ -742,20 +763,23 @@ impl Cursor {
         }
     }
 
-    /// The reference now, for a vehicle whose COM is `d` (m) ahead of its COG; its heading is
-    /// kept for where the speed gives none.
-    pub fn reference(&mut self, d: f32) -> Reference {
+    /// The reference now, for a vehicle whose COM is `d` (m) ahead of its COG, and the route's
+    /// speed there (m/s).
+    fn evaluate(&self, d: f32) -> (Reference, f32) {
         let [p, d1, d2, d3] = self.seg.at(self.tau());
-        let (theta, v, w, v_dot, w_dot) = if sq(d1[0]) + sq(d1[1]) > sq(HEADING_SPEED_MPS) {
-            unicycle_from_derivatives(d1, d2, d3)
+        let v2 = sq(d1[0]) + sq(d1[1]);
+        // heading, its cosine and sine (the velocity's direction), and the unicycle's speeds
+        let (theta, c, s, v, w, v_dot, w_dot) = if v2 > sq(HEADING_SPEED_MPS) {
+            let (theta, v, w, v_dot, w_dot) = unicycle_from_derivatives(d1, d2, d3);
+            (theta, d1[0] / v, d1[1] / v, v, w, v_dot, w_dot)
         } else {
-            (self.theta, 0.0, 0.0, 0.0, 0.0)
+            let (s, c) = math::sin_cos(self.theta);
+            (self.theta, c, s, 0.0, 0.0, 0.0, 0.0)
         };
-        self.theta = theta;
         // Slowing: the speed u along the route replaces v (the path, hence kappa = w / v, is
         // the same), and it falls at a_stop: w_d = u kappa, w_d' = u' kappa + u^2 kappa' / v,
         // with kappa' = dkappa/dtau = (w' v - w v') / v^2.
-        let (v, w, v_dot, w_dot) = match self.slowing {
+        let (v_d, w_d, v_d_dot, w_d_dot) = match self.slowing {
             _ if self.ended => (0.0, 0.0, 0.0, 0.0),
             None => (v, w, v_dot, w_dot),
             Some(u) if v > HEADING_SPEED_MPS => {
@@ -766,27 +790,34 @@ impl Cursor {
             }
             Some(_) => (0.0, 0.0, 0.0, 0.0),
         };
-        let (s, c) = math::sin_cos(theta);
-        Reference {
+        let r = Reference {
             q_d: [p[0] + d * c, p[1] + d * s, theta],
             q_cd: p,
-            v_d: v,
-            w_d: w,
-            v_d_dot: v_dot,
-            w_d_dot: w_dot,
-        }
+            v_d,
+            w_d,
+            v_d_dot,
+            w_d_dot,
+        };
+        (r, v)
     }
 
-    /// One period of `dt` s on. Starts slowing when what `route` still holds ahead is no more
-    /// than the distance to stop from the speed now (plus one period's travel), and ends at
-    /// the route's last knot or where the slowing stops it. Changes segment at most once
-    /// (segments are at least [`MIN_SEGMENT_S`] long).
-    pub fn advance<const N: usize>(&mut self, route: &mut Route<N>, dt: f32) {
+    /// The reference now, for a vehicle whose COM is `d` (m) ahead of its COG.
+    pub fn reference(&self, d: f32) -> Reference {
+        self.evaluate(d).0
+    }
+
+    /// The reference now (as [`Cursor::reference`]), then one period on: the control
+    /// period's one evaluation of the segment. Starts slowing when what `route` still holds
+    /// ahead is no more than the distance to stop from the speed now plus one period's travel,
+    /// and ends at the route's last knot or where the slowing stops it. Changes segment at
+    /// most once (segments are at least [`MIN_SEGMENT_S`] long, far more than a period).
+    pub fn next<const N: usize>(&mut self, route: &mut Route<N>, d: f32) -> Reference {
+        let (r, v) = self.evaluate(d);
+        self.theta = r.q_d[2];
         if self.ended {
-            return;
+            return r;
         }
-        let [_, d1, _, _] = self.seg.at(self.tau());
-        let v = math::sqrt(sq(d1[0]) + sq(d1[1]));
+        let dt = self.dt;
         let ahead = route.held_m() - self.done_m;
         let u = self.slowing.unwrap_or(v);
         if self.slowing.is_none() && !route.ends_at_goal() {
@@ -797,15 +828,15 @@ impl Cursor {
         }
         // the route's time runs at u / v of the clock while slowing, u the speed at the end
         // of the period (so that the stop, u^2 / (2 a) less half a period's travel, fits)
-        let step = ns(dt);
         let (step_m, step_ns) = match self.slowing {
-            None => (v * dt, step),
+            None => (v * dt, self.step_ns),
             Some(u) => {
                 let next = (u - self.a_stop * dt).max(0.0);
                 self.slowing = Some(next);
                 self.ended = next == 0.0;
                 let scale = if v > HEADING_SPEED_MPS { next / v } else { 0.0 };
-                (next * dt, ns(scale * dt))
+                // (as saturates: a scale of 0 gives 0)
+                (next * dt, (scale * self.step_ns as f32) as u64)
             }
         };
         self.tau_ns += step_ns;
@@ -815,11 +846,11 @@ impl Cursor {
             let seg_m = self.seg_m;
             route.pop();
             match route.front() {
-                Some((seg, len)) => {
+                Some((seg, seg_ns, len)) => {
                     *self = Self {
                         tau_ns: over,
                         done_m: self.done_m - seg_m,
-                        ..Self::on(seg, len, self.theta, self.a_stop)
+                        ..Self::on(seg, seg_ns, len, self)
                     };
                 }
                 None => {
@@ -830,6 +861,7 @@ impl Cursor {
                 }
             }
         }
+        r
     }
 }
 
@@ -939,10 +971,13 @@ mod tests {
             route.append(&circle_segment(next, 1.0), &limits()).unwrap();
             next += 1;
         }
-        let mut cursor = Cursor::start(&route.1, 0.5).unwrap();
+        let mut cursor = Cursor::start(&route.1, 0.5, 1e-3).unwrap();
         for tick in 0..94_000u32 {
             let t = tick as f32 * dt;
-            let (r, exact) = (cursor.reference(d), reference(&Path::PAPER_CIRCLE, d, t));
+            let (r, exact) = (
+                cursor.next(&mut route.1, d),
+                reference(&Path::PAPER_CIRCLE, d, t),
+            );
             let e = (r.q_d[0] - exact.q_d[0]).hypot(r.q_d[1] - exact.q_d[1]);
             assert!(e < 2e-4, "{e} m off at {t} s");
             assert!(
@@ -952,7 +987,6 @@ mod tests {
             assert!((r.v_d - exact.v_d).abs() < 1e-4 && (r.w_d - exact.w_d).abs() < 1e-4);
             assert!(r.v_d_dot.abs() < 1e-3 && r.w_d_dot.abs() < 1e-3);
             assert_eq!(cursor.progress(), Progress::Driving, "at {t} s");
-            cursor.advance(&mut route.1, dt);
             // the host keeps the buffer full
             if route.1.free() > 0 {
                 route.append(&circle_segment(next, 1.0), &limits()).unwrap();
@@ -972,10 +1006,10 @@ mod tests {
             route.append(&circle_segment(i, 1.0), &limits()).unwrap();
         }
         let last = circle_knot(4.0);
-        let mut cursor = Cursor::start(&route.1, a_stop).unwrap();
+        let mut cursor = Cursor::start(&route.1, a_stop, dt).unwrap();
         let (mut speed, mut slowing_at, mut travel) = (0.5f32, None, 0.0f32);
         for tick in 0..10_000 {
-            let r = cursor.reference(0.0);
+            let r = cursor.next(&mut route.1, 0.0);
             let off_circle = (r.q_cd[0].hypot(r.q_cd[1]) - 2.5).abs();
             assert!(off_circle < 1e-4, "{off_circle} m off the circle");
             // the speed never rises and falls at no more than a_stop
@@ -997,7 +1031,6 @@ mod tests {
             if cursor.progress() == Progress::Ended {
                 break;
             }
-            cursor.advance(&mut route.1, dt);
         }
         assert_eq!(cursor.progress(), Progress::Ended);
         let stop = cursor.reference(0.0);
@@ -1037,14 +1070,13 @@ mod tests {
         };
         route.append(&approach, &limits()).unwrap();
         assert!(route.1.ends_at_goal());
-        let mut cursor = Cursor::start(&route.1, 0.5).unwrap();
+        let mut cursor = Cursor::start(&route.1, 0.5, 1e-3).unwrap();
         for tick in 0..33_000 {
+            let x = cursor.next(&mut route.1, 0.0).q_cd[0];
             if tick == 20_000 {
-                let x = cursor.reference(0.0).q_cd[0];
                 assert!((x - 10.0).abs() < 1e-5, "{x} m at 20 s");
             }
             assert_ne!(cursor.progress(), Progress::Underrun);
-            cursor.advance(&mut route.1, 1e-3);
         }
         assert_eq!(cursor.progress(), Progress::Ended);
         let r = cursor.reference(0.05);

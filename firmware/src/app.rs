@@ -398,6 +398,8 @@ pub struct App {
     reset_requested: bool,
     overruns: u16,
     last_errors: (f32, f32),
+    /// This period's 10 Hz status, for the next [`App::view_into`].
+    status: Option<ControllerStatus>,
     /// The CiA 402 master, when the drives speak CiA 402.
     master: Option<Cia402Master>,
     /// What did not reach a bus or came too many, and the buses' error states.
@@ -407,7 +409,7 @@ pub struct App {
     /// The dictionary's pending set, offered for a start of tracking ([`App::offer_set`]).
     offered: Option<Published>,
     /// The generation of the set taken at the last start of tracking, and the state the last
-    /// [`App::view`] told.
+    /// [`App::view_into`] told.
     taken: u32,
     viewed: Option<State>,
 }
@@ -451,6 +453,7 @@ impl App {
             reset_requested: false,
             overruns: 0,
             last_errors: (0.0, 0.0),
+            status: None,
             master: match config.drives {
                 DriveProfile::Native => None,
                 DriveProfile::Cia402(c) => Some(Cia402Master::new(c, config.controller.dt)),
@@ -478,8 +481,8 @@ impl App {
         self.relayed.is_none()
     }
 
-    /// A frame the dictionary encoded (an SDO answer, the link health), sent on FDCAN1 in the
-    /// next period that sends no more than its cyclic frames: not with the 10 Hz status, a
+    /// A frame the dictionary encoded (the 10 Hz status, an SDO answer, the link health), sent
+    /// on FDCAN1 in the next period that sends no more than its cyclic frames: not with a
     /// drive command or the CiA 402 master's heartbeat, whose encoding makes those periods the
     /// costliest. One waits a period or two for it. A frame into a full slot replaces the one
     /// there (a platform asks [`App::relay_free`] first).
@@ -492,7 +495,7 @@ impl App {
             Some(_) => CIA402_CYCLIC_FRAMES,
             None => NATIVE_CYCLIC_FRAMES,
         };
-        if self.cycle == 0 || out.len > cyclic {
+        if out.len > cyclic {
             return;
         }
         if let Some(frame) = self.relayed.take() {
@@ -507,28 +510,29 @@ impl App {
     }
 
     /// The dictionary's pending set as it last published it, taken if this tick starts tracking
-    /// (its boot rows wait for a boot; its generation goes back in [`App::view`]), dropped if it
+    /// (its boot rows wait for a boot; its generation goes back in [`App::view_into`]), dropped if it
     /// does not.
     pub fn offer_set(&mut self, published: &Published) {
         self.offered = Some(*published);
     }
 
-    /// The state and counters for the dictionary ([`crate::od::Server::observe`]), after a tick: at
-    /// 10 Hz, halfway between two statuses (away from the costliest period), and after each
-    /// change of state; `None` after the other ticks.
-    pub fn view(&mut self) -> Option<View> {
+    /// The state and counters for the dictionary ([`crate::od::Server::observe`]), written into
+    /// `view` after a tick, in place (the link counts' 152 bytes copied once, not through a
+    /// returned value: about 600 instructions that way): at 10 Hz, halfway between two
+    /// statuses, and after each change of state. Whether it wrote; `view` is left as it was
+    /// after the other ticks.
+    pub fn view_into(&mut self, view: &mut View) -> bool {
         if self.cycle != self.limits.ten_hz / 2 && self.viewed == Some(self.state) {
-            return None;
+            return false;
         }
         self.viewed = Some(self.state);
-        Some(View {
-            state: self.state,
-            cause: self.cause.map_or(0, StopCause::code),
-            overruns: self.overruns,
-            link: self.link,
-            taken: self.taken,
-            route_refused: self.route_refused.map_or(0, RouteRefused::code),
-        })
+        view.state = self.state;
+        view.cause = self.cause.map_or(0, StopCause::code);
+        view.overruns = self.overruns;
+        view.link = self.link;
+        view.taken = self.taken;
+        view.route_refused = self.route_refused.map_or(0, RouteRefused::code);
+        true
     }
 
     /// At a start of tracking: the pending set, if it differs (its boot rows wait for a boot).
@@ -773,13 +777,13 @@ impl App {
                 );
             }
             let (pos, heading) = self.last_errors;
-            let status = ControllerStatus {
+            // encoded by the dictionary (`App::status`), not in this period
+            self.status = Some(ControllerStatus {
                 state: self.state,
                 pos_err_m: pos.min(65.535),
                 heading_err_rad: heading.min(core::f32::consts::PI),
                 deadline_overruns: self.overruns,
-            };
-            self.send(out, Message::ControllerStatus(status));
+            });
         }
         self.send_relayed(out);
         self.offered = None;
@@ -793,23 +797,23 @@ impl App {
 
     /// A start in Ready: Tracking, on a preset or on the committed route from its first knot
     /// (a commit waiting is taken first), or Ready again when that route cannot start
-    /// ([`RouteRefused`], in the next [`App::view`]).
+    /// ([`RouteRefused`], in the next [`App::view_into`]).
     fn start_route(&mut self, routes: &mut impl RouteAccess) -> State {
         self.route = None;
         if self.trajectory != Some(Trajectory::Route) {
             self.route_refused = None;
             return State::Tracking;
         }
-        let a_stop = self.route_decel();
+        let (a_stop, dt) = (self.route_decel(), self.config.controller.dt);
         let cursor = routes.with(|r| {
             r.take_commit();
-            Cursor::start(r.active(), a_stop)
+            Cursor::start(r.active(), a_stop, dt)
         });
         let d = self.config.controller.vehicle.d;
         let refused = match (cursor, self.estimator.state()) {
             (None, _) => Some(RouteRefused::NoRoute),
             (Some(_), None) => Some(RouteRefused::NoPose),
-            (Some(mut c), Some(q)) => {
+            (Some(c), Some(q)) => {
                 let r = c.reference(d);
                 let (ex, ey) = (r.q_d[0] - q.x, r.q_d[1] - q.y);
                 let far = controller_core::math::sqrt(ex * ex + ey * ey) > START_ENVELOPE_M;
@@ -829,6 +833,13 @@ impl App {
     /// leaves the tracker the other half.
     fn route_decel(&self) -> f32 {
         0.5 * self.config.controller.commands.a_mps2
+    }
+
+    /// The 10 Hz ControllerStatus after the tick that made it, for the dictionary to encode
+    /// ([`crate::od::Server::send_status`]) and the App to relay: its encoding, about 250
+    /// instructions, out of the control step.
+    pub fn status(&mut self) -> Option<ControllerStatus> {
+        self.status.take()
     }
 
     /// Why the last start of a route did not start.
@@ -1029,8 +1040,8 @@ impl App {
                 };
                 let step = match self.route.as_mut() {
                     Some(cursor) => {
-                        let r = cursor.reference(self.config.controller.vehicle.d);
-                        routes.with(|rt| cursor.advance(rt.active(), dt));
+                        let d = self.config.controller.vehicle.d;
+                        let r = routes.with(|rt| cursor.next(rt.active(), d));
                         controller.step_to(&measurement, &r)
                     }
                     None => controller.step(&measurement),

@@ -16,7 +16,7 @@
 //!   control task. The receive task routes the SDO requests (0x605) to it; it serves them,
 //!   runs its jobs (decoding, encoding, saving a set in bank 2), encodes the 1 Hz link health
 //!   (ControllerHealth) and queues each frame, which the control task sends in a quiet
-//!   period. The control task tells it its state and counters (`App::view`) and copies its
+//!   period. The control task tells it its state and counters (`App::view_into`) and copies its
 //!   pending set only at a start of tracking: no SDO work and no health encoding in the
 //!   control step. At boot: the set stored in bank 2, or the compiled-in one.
 //! - A panic logs over defmt/RTT and resets the MCU; the drives' command watchdogs zero their
@@ -35,7 +35,7 @@ mod mcu {
     use defmt_rtt as _;
     use embassy_executor::{Executor, InterruptExecutor, Spawner};
 
-    use can_protocol::{BusState, ResetCause};
+    use can_protocol::{BusState, ControllerStatus, ResetCause};
     use core::cell::{Cell, RefCell};
     use embassy_stm32::can::enums::BusErrorMode;
     use embassy_stm32::can::{self, CanRx, CanTx, Frame, Properties};
@@ -166,8 +166,13 @@ mod mcu {
     /// The dictionary's next frame (an SDO answer, the link health), for the control task to
     /// send.
     static RELAYED: Channel<CriticalSectionRawMutex, can_protocol::CanFrame, 1> = Channel::new();
-    /// The App's state and counters, for the dictionary (`App::view`, 10 Hz and on changes).
-    static VIEW: Signal<CriticalSectionRawMutex, View> = Signal::new();
+    /// The App's state and counters, for the dictionary (`App::view_into`, 10 Hz and on
+    /// changes), written in place by the control task, and whether the dictionary has yet to
+    /// take them (a copy of 168 bytes under the critical section, in thread mode).
+    static VIEW: Mutex<CriticalSectionRawMutex, RefCell<(View, bool)>> =
+        Mutex::new(RefCell::new((View::BOOT, false)));
+    /// The App's 10 Hz status, for the dictionary to encode (`App::status`).
+    static STATUS: Signal<CriticalSectionRawMutex, ControllerStatus> = Signal::new();
     /// The dictionary's pending set, as it last published it, copied by the control task at a
     /// start of tracking.
     static PENDING: Mutex<CriticalSectionRawMutex, Cell<Published>> =
@@ -373,8 +378,15 @@ mod mcu {
                 od.on_request(now, frame.data());
             }
             od.count_dropped(SDO_DROPPED.swap(0, Ordering::Relaxed));
-            if let Some(view) = VIEW.try_take() {
-                od.observe(view);
+            let fresh = VIEW.lock(|v| {
+                let (view, fresh) = &mut *v.borrow_mut();
+                core::mem::take(fresh).then_some(*view)
+            });
+            if let Some(view) = fresh {
+                od.observe(&view);
+            }
+            if let Some(status) = STATUS.try_take() {
+                od.send_status(status);
             }
             if held.is_none() {
                 held = od.serve(now, &mut BoardRoutes);
@@ -427,8 +439,12 @@ mod mcu {
             app.transmit(&out, Bus::Fdcan1, &mut tx.fdcan1);
             #[cfg(feature = "cia402")]
             app.transmit(&out, Bus::Fdcan2, &mut tx.fdcan2);
-            if let Some(view) = app.view() {
-                VIEW.signal(view);
+            VIEW.lock(|v| {
+                let (view, fresh) = &mut *v.borrow_mut();
+                *fresh |= app.view_into(view);
+            });
+            if let Some(status) = app.status() {
+                STATUS.signal(status);
             }
             if Instant::now() > deadline {
                 app.record_overruns(1);

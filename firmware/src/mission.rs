@@ -55,7 +55,7 @@ const _: () = assert!(
     <Wire as postcard::experimental::max_size::MaxSize>::POSTCARD_MAX_SIZE + 4 == SEGMENT_BYTES + 1
 );
 
-const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISCSI);
+use crate::params::CRC;
 
 fn knot_fields(k: &controller_core::route::Knot) -> [f32; 6] {
     [k.p[0], k.p[1], k.v[0], k.v[1], k.a[0], k.a[1]]

@@ -5,7 +5,7 @@
 //! the pending set at a start of tracking.
 
 use crate::mission::Routes;
-use crate::od::{Server, Source, SDO_REQUEST_ID};
+use crate::od::{Server, Source, View, SDO_REQUEST_ID};
 use crate::{App, AppConfig, Outbox};
 use embedded_can::{Frame, Id};
 
@@ -14,6 +14,8 @@ pub struct Node {
     pub app: App,
     pub od: Server,
     pub routes: Routes,
+    /// The App's last view, where it writes the next.
+    view: View,
 }
 
 impl Node {
@@ -23,6 +25,7 @@ impl Node {
             app: App::new(config),
             od: Server::new(config.params, source, hardware),
             routes: Routes::new(),
+            view: View::BOOT,
         }
     }
 
@@ -37,16 +40,19 @@ impl Node {
     }
 
     /// One period: the App's tick (with the pending set when it may start tracking), then the
-    /// dictionary's turn: what the App now is, its next frame (the link health, an SDO answer)
-    /// and its pending set published. A job the dictionary leaves ([`Server::take_job`]) is
+    /// dictionary's turn: what the App now is, its next frame (the link health, the 10 Hz
+    /// status, an SDO answer) and its pending set published. A job the dictionary leaves ([`Server::take_job`]) is
     /// the caller's, as the dictionary task's on the board.
     pub fn tick_into(&mut self, out: &mut Outbox) {
         if self.app.wants_set() {
             self.app.offer_set(self.od.published());
         }
         self.app.tick_into(out, &mut self.routes);
-        if let Some(view) = self.app.view() {
-            self.od.observe(view);
+        if self.app.view_into(&mut self.view) {
+            self.od.observe(&self.view);
+        }
+        if let Some(status) = self.app.status() {
+            self.od.send_status(status);
         }
         if self.app.relay_free() {
             if let Some(frame) = self.od.serve(self.app.ticks(), &mut self.routes) {

@@ -17,7 +17,7 @@ use crate::params::{self, Access, NodeParams, RecordError, Why, RECORD_MAX, TABL
 use can_protocol::canopen::layout::MASTER_HEARTBEAT_MS;
 use can_protocol::canopen::sdo::SdoAbort;
 use can_protocol::canopen::sdo_server::{Dictionary, Read, Response, SdoServer, Written};
-use can_protocol::{CanFrame, ControllerState, Message, Transmitter};
+use can_protocol::{CanFrame, ControllerState, ControllerStatus, Message, Transmitter};
 
 use crate::link::LinkCounts;
 use crate::mission::{control, quantity_code, RouteAccess, Upload, UploadError, SEGMENT_BYTES};
@@ -228,7 +228,7 @@ impl ParamState {
 }
 
 /// What the dictionary knows of the control task's side: its state and counters, copied
-/// from [`crate::App::view`] at 10 Hz and at each change of state, so that neither a request
+/// from [`crate::App::view_into`] at 10 Hz and at each change of state, so that neither a request
 /// nor the link health costs the control task more than that copy.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct View {
@@ -241,8 +241,7 @@ pub struct View {
     /// The generation of the set the App took at its last start of tracking
     /// ([`Published::generation`]; 0, the boot set, before any).
     pub taken: u32,
-    /// Why the last start on the uploaded route stayed in Ready (`crate::app::RouteRefused`'s
-    /// code; 0 for none).
+    /// Why the last start on the uploaded route stayed in Ready (0x2301:11; 0 for none).
     pub route_refused: u8,
 }
 
@@ -288,10 +287,12 @@ pub struct Server {
     /// command limits).
     upload: Upload,
     route_limits: RouteLimits,
-    /// The link health's counter sequence (its own message), its period and next tick.
-    health: Transmitter,
+    /// The counter sequences of its own messages (the status, the link health); the link
+    /// health's period and next tick; the status the last view brought, to send.
+    tx: Transmitter,
     health_every: u64,
     health_at: u64,
+    status: Option<ControllerStatus>,
 }
 
 impl Server {
@@ -312,9 +313,10 @@ impl Server {
             hardware,
             upload: Upload::new(),
             route_limits: route_limits(&running),
-            health: Transmitter::default(),
+            tx: Transmitter::default(),
             health_every,
             health_at: health_every,
+            status: None,
         }
     }
 
@@ -366,15 +368,21 @@ impl Server {
         self.sdo.dropped = self.sdo.dropped.saturating_add(n);
     }
 
-    /// The App's state and counters, as [`crate::App::view`] gives them.
-    pub fn observe(&mut self, view: View) {
+    /// The App's state and counters, as [`crate::App::view_into`] gives them.
+    pub fn observe(&mut self, view: &View) {
         if view.taken != self.view.taken {
             if let Some(p) = self.published.iter().find(|p| p.generation == view.taken) {
                 self.running = p.set.with_rows_of(&self.running, Access::Boot);
                 self.route_limits = route_limits(&self.running);
             }
         }
-        self.view = view;
+        self.view = *view;
+    }
+
+    /// The App's 10 Hz status ([`crate::App::status`]), sent as the next frame but the link
+    /// health.
+    pub fn send_status(&mut self, status: ControllerStatus) {
+        self.status = Some(status);
     }
 
     /// The route upload.
@@ -383,14 +391,19 @@ impl Server {
     }
 
     /// The node's next frame of its own at tick `now`, at most one: the link health when it
-    /// is due (ControllerHealth, 1 Hz, its counts as of the last view), else the SDO
-    /// channel's next answer (paced: a job's, a time-out's abort, or the next request's), with
+    /// is due (ControllerHealth, 1 Hz, its counts as of the last view), else the 10 Hz status
+    /// the last view brought (ControllerStatus), else the SDO channel's next answer (paced: a job's, a time-out's abort, or the next request's), with
     /// the node's route buffers for a route upload.
     pub fn serve(&mut self, now: u64, routes: &mut impl RouteAccess) -> Option<CanFrame> {
         if now >= self.health_at {
             self.health_at = now + self.health_every;
             let health = Message::ControllerHealth(self.view.link.health());
-            if let Ok(frame) = self.health.encode(&health) {
+            if let Ok(frame) = self.tx.encode(&health) {
+                return Some(frame);
+            }
+        }
+        if let Some(status) = self.status.take() {
+            if let Ok(frame) = self.tx.encode(&Message::ControllerStatus(status)) {
                 return Some(frame);
             }
         }

@@ -477,7 +477,7 @@ const KINDS: [&str; 6] = [
 
 /// Every parameter of the node.
 #[rustfmt::skip]
-pub const TABLE: &[Param] = &[
+pub static TABLE: &[Param] = &[
     row!(U8, NODE, 1, "controller", "-", r(In(0.0), In(5.0)), Still, "the control law", &KINDS,
         |p| kind_number(p.controller),
         |p, x| p.controller = ControllerKind::ALL.get(x as usize).copied().unwrap_or(p.controller)),
@@ -771,7 +771,9 @@ impl fmt::Display for RecordError {
     }
 }
 
-const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISCSI);
+/// The CRC-32C of the node's records (the parameter set's, a route segment's): one table,
+/// a static, not a copy at each use.
+pub(crate) static CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISCSI);
 
 impl NodeParams {
     /// Its record in `buf`; the bytes written.

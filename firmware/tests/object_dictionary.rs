@@ -355,7 +355,7 @@ fn the_dictionary_knows_which_published_set_the_app_took_with_a_write_between() 
     // the write between the App's copy and its view
     assert_eq!(abort_code(ask(&mut od, 100, write(1.5))), None);
     assert_eq!(od.publish().map(|p| p.generation), Some(2));
-    od.observe(od::View {
+    od.observe(&od::View {
         taken: took.generation,
         ..od::View::BOOT
     });

@@ -54,17 +54,16 @@ fn every_committed_route_plans_within_the_limits_and_ends_at_rest_on_its_last_wa
         for seg in &plan.segments {
             checker.append(seg, &l, &mut route).unwrap();
         }
-        let mut cursor = Cursor::start(&route, 0.5).unwrap();
+        let mut cursor = Cursor::start(&route, 0.5, 1e-3).unwrap();
         let ticks = (s.duration_s * 1000.0).ceil() as usize + 2;
         let mut nearest = vec![f64::MAX; file.waypoints.len()];
         for _ in 0..ticks {
-            let r = cursor.reference(0.0);
+            let r = cursor.next(&mut route, 0.0);
             for (n, w) in nearest.iter_mut().zip(&file.waypoints) {
                 let d = (f64::from(r.q_cd[0]) - w.x).hypot(f64::from(r.q_cd[1]) - w.y);
                 *n = n.min(d);
             }
             assert_ne!(cursor.progress(), Progress::Underrun, "{name}");
-            cursor.advance(&mut route, 1e-3);
         }
         assert_eq!(cursor.progress(), Progress::Ended, "{name}");
         let end = cursor.reference(0.0);

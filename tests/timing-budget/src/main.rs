@@ -8,8 +8,9 @@
 
 #[cfg_attr(feature = "cia402", allow(unused_imports))] // the native drives' messages
 use can_protocol::{
-    CanFrame, ControllerState as State, Drive, DriveCommand, DriveFault, DriveFeedback, DriveState,
-    DriveStatus, Message, MissionCommand, Pose, SensorState, SensorStatus, Transmitter, YawRate,
+    CanFrame, ControllerState as State, ControllerStatus, Drive, DriveCommand, DriveFault,
+    DriveFeedback, DriveState, DriveStatus, Message, MissionCommand, Pose, SensorState,
+    SensorStatus, Transmitter, YawRate,
 };
 use core::f32::consts::PI;
 
@@ -372,37 +373,40 @@ fn main() -> ! {
         }
     );
     // the preset (the paper circle in closed form), then the same circle as an uploaded route
-    // of half-second segments (three segment changes among the measured periods)
-    let mut all = [0u32; 2 * CYCLES];
+    // of half-second segments (three segment changes among the measured periods): the
+    // preset's periods are the checked line, the route's are printed on their own line
     let mut stack_bytes = 0;
-    for (k, route) in [false, true].into_iter().enumerate() {
+    let mut preset = [0u32; CYCLES];
+    for route in [false, true] {
         let m = measure(config, route, overhead);
-        let name = if route { "route" } else { "preset" };
         let mut counts = m.counts;
         counts.sort_unstable();
-        hprintln!(
-            "{}: min={} median={} max={}",
-            name,
-            counts[0],
-            counts[CYCLES / 2],
-            counts[CYCLES - 1]
-        );
-        all[k * CYCLES..(k + 1) * CYCLES].copy_from_slice(&m.counts);
+        if route {
+            hprintln!(
+                "route periods: min={} median={} max={}",
+                counts[0],
+                counts[CYCLES / 2],
+                counts[CYCLES - 1]
+            );
+        } else {
+            preset = counts;
+        }
         stack_bytes = stack_bytes.max(m.stack_bytes);
     }
     hprintln!(
         "stack: control period {} bytes (on_frame of a period's frames, tick_into, SDO answers; the larger of the two runs)",
         stack_bytes
     );
-    all.sort_unstable();
     hprintln!(
         "control_step instructions: min={} median={} max={}",
-        all[0],
-        all[CYCLES],
-        all[2 * CYCLES - 1]
+        preset[0],
+        preset[CYCLES / 2],
+        preset[CYCLES - 1]
     );
     #[cfg(not(feature = "cia402"))]
     laws(overhead);
+    #[cfg(not(feature = "cia402"))]
+    cursor(overhead);
     debug::exit(debug::EXIT_SUCCESS);
     loop {
         core::hint::spin_loop();
@@ -412,7 +416,7 @@ fn main() -> ! {
 /// One run's measured periods and the stack of a control period.
 struct Measured {
     counts: [u32; CYCLES],
-    stack_bytes: u32,
+    stack_bytes: usize,
 }
 
 /// The node from start-up into tracking the paper circle, as its preset or (`route`) as an
@@ -435,12 +439,14 @@ fn measure(config: AppConfig, route: bool, overhead: u32) -> Measured {
         upload_circle(&mut routes, &config);
         let select = MissionCommand::Select(can_protocol::Trajectory::Route);
         let mut tx = Transmitter::default();
-        match tx.encode(&Message::MissionCommand(select)) {
+        match tx.encode::<CanFrame>(&Message::MissionCommand(select)) {
             Ok(f) => app.on_frame(&f),
             Err(_) => fail("a test frame did not encode"),
         }
     }
     let mut held: Option<CanFrame> = od.serve(0, &mut routes);
+    // where the App writes its view (a static on the board)
+    let mut view = View::BOOT;
     od.publish();
     let mut start_period = 0u32;
     let mut rng = Rng(0x2026_1212);
@@ -538,11 +544,19 @@ fn measure(config: AppConfig, route: bool, overhead: u32) -> Measured {
         }
         let tm = timer();
         app.tick_into(&mut out, &mut routes);
-        let view = app.view();
+        let viewed = app.view_into(&mut view);
+        let status = app.status();
         let t1 = timer();
         // the dictionary task's turn, after the control task's
         let s0 = timer();
-        dictionary_turn(&mut od, view, &mut held, app.ticks(), &mut routes);
+        dictionary_turn(
+            &mut od,
+            viewed.then_some(&view),
+            status,
+            &mut held,
+            app.ticks(),
+            &mut routes,
+        );
         let s1 = timer();
         if ready && app.state() == State::Tracking {
             start_period = instructions(t0.wrapping_sub(t1).wrapping_sub(overhead));
@@ -595,8 +609,22 @@ fn measure(config: AppConfig, route: bool, overhead: u32) -> Measured {
         if k % 37 == 0 {
             od.on_request(app.ticks(), sdo_request(k / 37).data());
         }
-        let view = one_period(&mut app, &frames, &mut out, &mut held, &mut routes);
-        dictionary_turn(&mut od, view, &mut held, app.ticks(), &mut routes);
+        let (viewed, status) = one_period(
+            &mut app,
+            &frames,
+            &mut out,
+            &mut held,
+            &mut routes,
+            &mut view,
+        );
+        dictionary_turn(
+            &mut od,
+            viewed.then_some(&view),
+            status,
+            &mut held,
+            app.ticks(),
+            &mut routes,
+        );
         nodes.obey(&out);
     }
     let stack_bytes = stack::used_below(stack_top);
@@ -706,7 +734,8 @@ fn one_period(
     out: &mut Outbox,
     held: &mut Option<CanFrame>,
     routes: &mut firmware::mission::Routes,
-) -> Option<View> {
+    view: &mut View,
+) -> (bool, Option<ControllerStatus>) {
     for f in frames {
         app.on_frame(f);
     }
@@ -716,20 +745,24 @@ fn one_period(
         }
     }
     app.tick_into(out, routes);
-    app.view()
+    (app.view_into(view), app.status())
 }
 
 /// The dictionary task's turn, as the board's runs it after a control period: what the App
 /// now is, its next frame (held until the control task takes it), its pending set published.
 fn dictionary_turn(
     od: &mut Server,
-    view: Option<View>,
+    view: Option<&View>,
+    status: Option<ControllerStatus>,
     held: &mut Option<CanFrame>,
     now: u64,
     routes: &mut firmware::mission::Routes,
 ) {
     if let Some(v) = view {
         od.observe(v);
+    }
+    if let Some(s) = status {
+        od.send_status(s);
     }
     if held.is_none() {
         *held = od.serve(now, routes);
@@ -787,6 +820,44 @@ fn laws(overhead: u32) {
             counts[CYCLES - 1]
         );
     }
+}
+
+/// The route's cursor alone (`Cursor::next`: the reference now and one period on) over the
+/// paper circle as half-second segments, 1,200 periods after 200 of warm-up (two segment
+/// changes among them), against `reference` of the closed form: one line for the profile.
+fn cursor(overhead: u32) {
+    use controller_core::route::Cursor;
+    use controller_core::trajectory::{reference, Path};
+    let config = AppConfig::paper();
+    let mut routes = firmware::mission::Routes::new();
+    upload_circle(&mut routes, &config);
+    routes.take_commit();
+    let Some(mut c) = Cursor::start(routes.active(), 1.0, 1e-3) else {
+        fail("the circle's route holds no segment")
+    };
+    let (mut route_counts, mut closed) = ([0u32; CYCLES], [0u32; CYCLES]);
+    for k in 0..(WARM_UP + CYCLES) {
+        let t0 = timer();
+        let r = c.next(routes.active(), 0.05);
+        let t1 = timer();
+        let e = reference(&Path::PAPER_CIRCLE, 0.05, k as f32 * 1e-3);
+        let t2 = timer();
+        core::hint::black_box((r, e));
+        if k >= WARM_UP {
+            route_counts[k - WARM_UP] = instructions(t0.wrapping_sub(t1).wrapping_sub(overhead));
+            closed[k - WARM_UP] = instructions(t1.wrapping_sub(t2).wrapping_sub(overhead));
+        }
+    }
+    route_counts.sort_unstable();
+    closed.sort_unstable();
+    hprintln!(
+        "reference: route cursor min={} median={} max={}; the closed-form circle median={} max={}",
+        route_counts[0],
+        route_counts[CYCLES / 2],
+        route_counts[CYCLES - 1],
+        closed[CYCLES / 2],
+        closed[CYCLES - 1]
+    );
 }
 
 #[panic_handler]
