@@ -60,8 +60,21 @@ rustup toolchain install "$msrv" --profile minimal
 CARGO_TARGET_DIR=target/msrv cargo "+$msrv" check -p controller-core -p can-protocol -p firmware --no-default-features --lib
 
 if ! $quick; then
+    # hil-sim's release build (fat LTO, one codegen unit: minutes, its last one on one core),
+    # for the long runs and the benchmark, meanwhile: the two steps after it build in target
+    # directories of their own (the QEMU harness's, cargo-fuzz's), so nothing waits on its lock
+    step "hil-sim's release build, in the background while the Cortex-M4F timing and the fuzzing run"
+    cargo build --release -q -p hil-sim > "$steps/release" 2>&1 &
+    release=$!
+
     step "timing budget: the control step on a Cortex-M4F under QEMU (and its stack, for the size budget)"
     keep timing bash tests/timing-budget.sh
+
+    step "fuzzing the can-protocol receiver (cargo-fuzz, 60 s; beside the release build, which halves its inputs)"
+    keep fuzz bash tests/fuzz-smoke.sh 60
+
+    step "hil-sim's release build, waited for"
+    wait "$release" || { cat "$steps/release"; echo "hil-sim's release build failed"; exit 1; }
 
     step "the STM32G474 binary: lints, build and size budget (statics and the measured stack)"
     cargo clippy --release -p firmware --target thumbv7em-none-eabihf -- -D warnings
@@ -87,9 +100,6 @@ if ! $quick; then
 
     step "run.mcap for Foxglove: the main job's, read back by the mcap package and checked against log.csv and bus.log"
     keep mcap bash tests/mcap-check.sh
-
-    step "fuzzing the can-protocol receiver (cargo-fuzz, 60 s)"
-    keep fuzz bash tests/fuzz-smoke.sh 60
 
     step "HIL on a real vcan bus in a QEMU VM: simulator and firmware twin as separate processes"
     keep vcan bash tests/vcan-hil.sh
