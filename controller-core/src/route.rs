@@ -191,6 +191,12 @@ impl RouteLimits {
     }
 }
 
+/// The deceleration along a route that runs dry, m/s^2: half the command limit's, which leaves
+/// the tracker the other half.
+pub fn underrun_decel(c: &CommandLimits) -> f32 {
+    0.5 * c.a_mps2
+}
+
 /// A quantity of a segment that a bound is on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]

@@ -804,7 +804,8 @@ impl App {
             self.route_refused = None;
             return State::Tracking;
         }
-        let (a_stop, dt) = (self.route_decel(), self.config.controller.dt);
+        let c = &self.config.controller;
+        let (a_stop, dt) = (controller_core::route::underrun_decel(&c.commands), c.dt);
         let cursor = routes.with(|r| {
             r.take_commit();
             Cursor::start(r.active(), a_stop, dt)
@@ -827,12 +828,6 @@ impl App {
         }
         self.route = cursor;
         State::Tracking
-    }
-
-    /// The deceleration along a route that runs dry, m/s^2: half the command limit's, which
-    /// leaves the tracker the other half.
-    fn route_decel(&self) -> f32 {
-        0.5 * self.config.controller.commands.a_mps2
     }
 
     /// The 10 Hz ControllerStatus after the tick that made it, for the dictionary to encode

@@ -1,6 +1,7 @@
 #![doc = include_str!("../README.md")]
 
 pub mod bounds;
+pub mod course;
 pub mod error;
 pub mod fault_table;
 pub mod foxglove;
@@ -13,6 +14,7 @@ pub mod record;
 pub mod report;
 pub mod rig;
 pub mod rng;
+pub mod route;
 pub mod scenario;
 pub mod stopping;
 pub mod sweep;

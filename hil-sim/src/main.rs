@@ -83,6 +83,13 @@ enum Command {
         can2: Option<String>,
         #[arg(long, value_enum, default_value_t = Pacing::Lockstep)]
         clock: Pacing,
+        /// Follow the route of this waypoint file (TOML or CSV, as `hil-sim/routes/` has them),
+        /// planned within the node's limits, instead of the preset's path: from its first knot
+        /// (unless --scenario sets the start), for its duration and 5 s more (unless
+        /// --duration). On `--transport direct`: uploading it to the node over the bus is not
+        /// built yet.
+        #[arg(long)]
+        route: Option<PathBuf>,
     },
     /// Every controller on every preset at p = 0, 0.3, 0.875 and 1.5: table.md and table.json.
     Table {
@@ -244,11 +251,26 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             can,
             can2,
             clock,
+            route,
         } => {
             let mut sc = match &scenario {
                 Some(path) => Scenario::from_file(path, &preset)?,
                 None => Scenario::preset(&preset)?,
             };
+            if let Some(file) = &route {
+                if transport != Transport::Direct || can.is_some() {
+                    return Err("--route runs on --transport direct: uploading a route to the node over the bus is not built yet".into());
+                }
+                let planned = hil_sim::route::PlannedRoute::read(file, &sc.route_limits()?)?;
+                eprintln!(
+                    "route {}: {} segments, {}",
+                    planned.file,
+                    planned.segments.len(),
+                    planned.summary
+                );
+                sc.follow(planned, scenario.is_none());
+                sc.duration_s += 5.0;
+            }
             if let Some(Kind(c)) = controller {
                 sc.controller = c;
             }

@@ -58,6 +58,10 @@ pub struct Scenario {
     pub bus: BusSection,
     /// Faults injected on the bus, in tracking time (t = 0 when tracking starts).
     pub faults: FaultSection,
+    /// A planned route to follow instead of `trajectory` (`hil-sim run --route FILE`; not a
+    /// key of the file).
+    #[serde(skip)]
+    pub route: Option<crate::route::PlannedRoute>,
 }
 
 /// The bus and the simulated nodes on it.
@@ -451,6 +455,7 @@ impl Scenario {
             },
             bus: BusSection::DEFAULT,
             faults: FaultSection::default(),
+            route: None,
         })
     }
 
@@ -641,6 +646,27 @@ impl Scenario {
     /// [`controller_core::Controller::new`]).
     pub fn controller_config(&self) -> Result<ControllerConfig, ScenarioError> {
         Ok(self.app_config().controller)
+    }
+
+    /// The bounds the node checks a route against: its command limits.
+    pub fn route_limits(&self) -> Result<controller_core::route::RouteLimits, ScenarioError> {
+        Ok(controller_core::route::RouteLimits::within(
+            &self.controller_config()?.commands,
+        ))
+    }
+
+    /// Follows `route`: for its duration, and from its first knot when `start_on_it`.
+    pub fn follow(&mut self, route: crate::route::PlannedRoute, start_on_it: bool) {
+        if start_on_it {
+            let [x_m, y_m, theta_rad] = route.start_pose(self.vehicle.d);
+            self.initial = Initial {
+                x_m,
+                y_m,
+                theta_rad,
+            };
+        }
+        self.duration_s = route.summary.duration_s;
+        self.route = Some(route);
     }
 
     /// Every value the simulator relies on: each key within its range ([`crate::bounds`]),

@@ -10,8 +10,9 @@ use std::process::Command;
 const BIN: &str = env!("CARGO_BIN_EXE_hil-sim");
 
 /// (scenario file text, or "" for none; arguments, `OUT` standing for the output folder,
-/// `FILE` for a regular file, `NOSCEN` for a folder with no scenario in it (a text file only)
-/// and `SPEC` for a sweep spec of 2 runs; what the message must contain).
+/// `FILE` for a regular file, `NOSCEN` for a folder with no scenario in it (a text file only),
+/// `SPEC` for a sweep spec of 2 runs and `WAYPOINTS` for a waypoint file with a corner too tight for
+/// its legs; what the message must contain).
 type Case = (&'static str, &'static [&'static str], &'static str);
 
 const RUN: &[&str] = &["run", "--no-plots", "--out", "OUT"];
@@ -146,6 +147,11 @@ const CASES: &[Case] = &[
     ("", &["faults", "--scenarios", "NOSCEN", "--out", "OUT"], "holds no scenario file"),
     ("", &["sweep", "--spec", "SPEC", "--shard", "2/3", "--out", "OUT"], "selects none of the spec's 2 runs"),
     ("", &["sweep", "--spec", "SPEC", "--shard", "7/8", "--out", "OUT"], "use at most 2 shards"),
+    // a route: on the bus (not built yet), a file that is no waypoint file, a corner that
+    // does not fit
+    ("", &["run", "--route", "routes/warehouse-loop.toml", "--out", "OUT"], "--route runs on --transport direct"),
+    ("", &["run", "--route", "FILE", "--transport", "direct", "--out", "OUT"], "a-file: TOML parse error"),
+    ("", &["run", "--route", "WAYPOINTS", "--transport", "direct", "--out", "OUT"], "the corner at waypoint 1 needs 0.500 m of a 0.300 m leg"),
 ];
 
 /// Every file under `dir` with its bytes.
@@ -167,6 +173,12 @@ fn run_case(dir: &Path, (text, args, needle): &Case, out_exists: bool) {
     let no_scenario = dir.join("no-scenario");
     std::fs::create_dir_all(&no_scenario).unwrap();
     std::fs::write(no_scenario.join("notes.txt"), "not a scenario\n").unwrap();
+    let route = dir.join("route.toml");
+    std::fs::write(
+        &route,
+        "[[waypoint]]\nx = 0\ny = 0\n[[waypoint]]\nx = 0.3\ny = 0\n[[waypoint]]\nx = 0.3\ny = 3\n",
+    )
+    .unwrap();
     let spec = dir.join("spec.toml");
     std::fs::write(
         &spec,
@@ -187,6 +199,7 @@ fn run_case(dir: &Path, (text, args, needle): &Case, out_exists: bool) {
                 .replace("FILE", file.to_str().unwrap())
                 .replace("NOSCEN", no_scenario.to_str().unwrap())
                 .replace("SPEC", spec.to_str().unwrap())
+                .replace("WAYPOINTS", route.to_str().unwrap())
         })
         .collect();
     if !text.is_empty() {

@@ -6,7 +6,9 @@
 //!    curvature at both ends: the path's curvature is continuous (an arc's would jump from 0
 //!    to 1/r), and its peak is above 1/r (about 1.5/r for a right angle; the summary gives it).
 //! 2. **Speed.** Along the path: the cruise speed, capped where it curves so that the lateral
-//!    acceleration and the yaw rate stay within [`PLAN_MARGIN`] of the node's limits; forward
+//!    acceleration stays within [`PLAN_MARGIN`] of the node's limit and the yaw rate within
+//!    [`Options::yaw_rate_radps`] (0.3 rad/s unless asked: a skid-steered robot tracks a slow
+//!    turn far better, and the paper's presets turn at 0.2-0.3 rad/s); forward
 //!    and backward passes at the acceleration asked for, from [`START_SPEED_MPS`] to rest at
 //!    the last waypoint (a trapezoidal profile); then a moving average over [`SMOOTHING_S`],
 //!    which makes it an S-curve (continuous acceleration, whose size the average cannot raise).
@@ -421,7 +423,17 @@ pub fn plan(file: &RouteFile, limits: &RouteLimits) -> Result<Plan, PlanError> {
     }
     let geometry = Geometry::new(w, o.corner_radius_m, &speeds)?;
     check_headings(w)?;
-    let (t_end, profile) = speed_profile(&geometry, limits, o.accel_mps2);
+    let w_top = PLAN_MARGIN * f64::from(limits.w_radps);
+    value(
+        "yaw_rate_radps",
+        o.yaw_rate_radps,
+        o.yaw_rate_radps > 0.0 && o.yaw_rate_radps <= w_top,
+        format!(
+            "> 0 and <= {w_top:.3} ({PLAN_MARGIN} of the node's {})",
+            limits.w_radps
+        ),
+    )?;
+    let (t_end, profile) = speed_profile(&geometry, limits, o.accel_mps2, o.yaw_rate_radps);
     let segments = sample(&geometry, &profile, t_end, o.segment_s);
     let mut checker = Checker::new();
     for s in &segments {
@@ -469,12 +481,11 @@ struct Profile {
     s: Vec<f64>,
 }
 
-fn speed_profile(g: &Geometry, limits: &RouteLimits, accel: f64) -> (f64, Profile) {
+fn speed_profile(g: &Geometry, limits: &RouteLimits, accel: f64, w_top: f64) -> (f64, Profile) {
     let len = g.length();
     let n = (len / DS).ceil() as usize;
     let ds = len / n as f64;
     let a_lat = PLAN_MARGIN * f64::from(limits.a_lat_mps2);
-    let w_top = PLAN_MARGIN * f64::from(limits.w_radps);
     // the cap at each step: the cruise speed, and the turns' at the curvature there
     let mut v: Vec<f64> = (0..=n)
         .map(|k| {

@@ -40,6 +40,10 @@ pub struct Options {
     pub accel_mps2: f64,
     /// Segment duration, s (the last segment, the approach to the goal, is set apart).
     pub segment_s: f64,
+    /// Yaw rate the speed is capped to in the corners, rad/s: a skid-steered robot turns by
+    /// dragging its tyres sideways, and tracks a slow turn far better than one at the node's
+    /// limit.
+    pub yaw_rate_radps: f64,
 }
 
 impl Default for Options {
@@ -49,6 +53,7 @@ impl Default for Options {
             speed_mps: 0.5,
             accel_mps2: 0.5,
             segment_s: 0.5,
+            yaw_rate_radps: 0.3,
         }
     }
 }

@@ -10,8 +10,9 @@ use crate::scenario::Scenario;
 use crate::world::drive::{encoder_counts, encoder_speed, Drive};
 use crate::world::{divergence, integrate, plant_at, wrap_angle};
 use controller_core::kinematic::RobotState;
-use controller_core::trajectory::{reference, PathClock};
 use controller_core::{Controller, Measurement};
+
+use crate::course::Course;
 
 /// A finished run.
 pub struct Run {
@@ -43,8 +44,9 @@ pub fn simulate_with(
     let period = 1.0 / sc.control_rate_hz;
     let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
     let d = sc.vehicle.d;
-    // the reference's time, as the node keeps it: whole periods, reduced by the path's period
-    let mut clock = PathClock::new(&sc.trajectory, period as f32);
+    // the reference and its time, as the node keeps them: a path on whole periods reduced by
+    // its period, or a route through the node's cursor
+    let mut course = Course::of(sc, period as f32)?;
     let mut counts_before = plant.state.phi.map(|p| encoder_counts(&sc.drive, p));
     let mut record = Recorder::new(sc, ticks, false, keep)?;
     let mut diverged = None;
@@ -57,8 +59,9 @@ pub fn simulate_with(
         let omega_m =
             [0, 1, 2, 3].map(|i| encoder_speed(&sc.drive, counts[i], counts_before[i], period));
         counts_before = counts;
+        let (t_ref, r) = course.next(d);
         let meas = Measurement {
-            t: clock.t(),
+            t: t_ref,
             state: RobotState {
                 x: (s.x + rng.normal(n.position_m)) as f32,
                 y: (s.y + rng.normal(n.position_m)) as f32,
@@ -70,14 +73,12 @@ pub fn simulate_with(
             omega: omega_m.map(|w| w as f32),
         };
         // decide
-        let step = controller.step(&meas);
+        let step = controller.step_to(&meas, &r);
         // act
         for (drive, tau) in drives.iter_mut().zip(step.torques) {
             drive.command(&sc.drive, tau as f64);
         }
         integrate(&physics, &mut plant, &mut drives, t);
-        let r = reference(&sc.trajectory, d, meas.t);
-        clock.advance();
         let st = controller.state();
         let mut row = Row::of(t, &s, &r, step.torques, omega_m);
         row.measured = meas.state;
