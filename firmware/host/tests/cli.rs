@@ -141,3 +141,47 @@ fn the_bus_count_must_match_the_drive_profile() {
         assert!(stderr.contains(needle), "{args:?}: {stderr}");
     }
 }
+
+/// `ssmr-param route FILE --dry-run`: the plan checked as the node checks it, no bus; a route
+/// the node would refuse is named with its waypoint, exit 1.
+#[test]
+fn a_route_is_planned_and_checked_without_a_bus_and_a_bad_one_is_named() {
+    let bin = env!("CARGO_BIN_EXE_ssmr-param");
+    let warehouse = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../hil-sim/routes/warehouse-loop.toml"
+    );
+    let out = Command::new(bin)
+        .args(["route", warehouse, "--dry-run"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0), "{stdout}");
+    // 27 m round a 10 x 4 m rectangle, in half-second segments or longer
+    let segments: usize = stdout
+        .split(" segments")
+        .next()
+        .and_then(|s| s.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap();
+    assert!((100..=200).contains(&segments), "{stdout}");
+    assert!(
+        stdout.contains("every segment passes the node's checks"),
+        "{stdout}"
+    );
+    let dir = std::env::temp_dir().join(format!("ssmr-route-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("tight.csv");
+    std::fs::write(&bad, "x,y\n0,0\n0.3,0\n0.3,3\n").unwrap();
+    let out = Command::new(bin)
+        .args(["route", bad.to_str().unwrap(), "--dry-run"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("the corner at waypoint 1 needs 0.500 m of a 0.300 m leg"),
+        "{stderr}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -3,7 +3,8 @@
 //! units and ranges, and a refusal as its abort text with the offending value.
 //!
 //! `ssmr-param --can can0 list`, `get tuning.smc.rho_v`, `set tuning.smc.rho_v 0.8`, `save`,
-//! `restore`, `info`, `read-set FILE`, `write-set FILE`; `ssmr-param eds` needs no bus.
+//! `restore`, `info`, `read-set FILE`, `write-set FILE`, `route FILE` (a waypoint file planned,
+//! uploaded and committed); `ssmr-param eds` and `route FILE --dry-run` need no bus.
 
 use std::process::ExitCode;
 use std::time::Duration;
@@ -50,6 +51,17 @@ enum Command {
     WriteSet { file: std::path::PathBuf },
     /// Prints the node's EDS file (CiA 306), from its parameter table.
     Eds,
+    /// Plans the route of a waypoint file (TOML or CSV) within the node's compiled-in limits
+    /// (the node checks each segment against its own), prints its duration and peaks, and
+    /// uploads it (0x2300-0x2302) and commits it, to be driven with MissionCommand
+    /// Select(Route) then Start. A route longer than the node's 256 segments streams: the
+    /// rest follows as the robot drives, as the node makes room.
+    Route {
+        file: std::path::PathBuf,
+        /// Plan and check it only, as the node would: no bus.
+        #[arg(long)]
+        dry_run: bool,
+    },
 }
 
 fn main() -> ExitCode {
@@ -265,6 +277,7 @@ fn run(args: &Args) -> Result<(), String> {
             println!("{} bytes to {}", bytes.len(), file.display());
             Ok(())
         }
+        Command::Route { file, dry_run } => route(args, file, *dry_run),
         Command::WriteSet { file } => {
             let bytes = std::fs::read(file).map_err(|e| format!("{}: {e}", file.display()))?;
             let c = client(args)?;
@@ -274,4 +287,85 @@ fn run(args: &Args) -> Result<(), String> {
             Ok(())
         }
     }
+}
+
+/// `ssmr-param route FILE [--dry-run]`.
+fn route(args: &Args, file: &std::path::Path, dry_run: bool) -> Result<(), String> {
+    use firmware::mission::{self, control};
+    let waypoints = route_planner::RouteFile::read(file, route_planner::Options::default())
+        .map_err(|e| e.to_string())?;
+    let set = params::NodeParams::DEFAULT;
+    let limits = controller_core::route::RouteLimits::within(
+        &controller_core::kinematic::CommandLimits::for_vehicle(
+            &set.vehicle,
+            set.wheel_speed_max_radps,
+        ),
+    );
+    let plan =
+        route_planner::plan(&waypoints, &limits).map_err(|e| format!("{}: {e}", file.display()))?;
+    println!(
+        "{}: {} segments, {}",
+        file.display(),
+        plan.segments.len(),
+        plan.summary
+    );
+    if dry_run {
+        println!("every segment passes the node's checks (its compiled-in limits)");
+        return Ok(());
+    }
+    let c = client(args)?;
+    let refused = |c: &SdoClient, e: SdoFail| {
+        // the node's account of the refusal (0x2301), when it gives one
+        let detail = |sub: u8| {
+            c.upload(od::ROUTE_STATUS, sub)
+                .ok()
+                .and_then(|b| b.get(..4).map(|b| [b[0], b[1], b[2], b[3]]))
+        };
+        let f32_of = |sub| detail(sub).map(f32::from_le_bytes);
+        match (
+            detail(od::route_status::SEGMENT).map(u32::from_le_bytes),
+            f32_of(od::route_status::VALUE),
+            f32_of(od::route_status::BOUND),
+        ) {
+            (Some(seg), Some(value), Some(bound)) if seg != u32::MAX => {
+                format!("segment {seg} refused: {e} (value {value}, bound {bound})")
+            }
+            _ => format!("refused: {e}"),
+        }
+    };
+    c.download(od::ROUTE_CONTROL, 0, &[control::BEGIN])
+        .map_err(|e| refused(&c, e))?;
+    let mut sent = 0;
+    for seg in plan.segments.iter().take(mission::ROUTE_CAPACITY) {
+        c.download(od::ROUTE_SEGMENT, 0, &mission::encode(seg))
+            .map_err(|e| refused(&c, e))?;
+        sent += 1;
+    }
+    c.download(od::ROUTE_CONTROL, 0, &[control::COMMIT])
+        .map_err(|e| refused(&c, e))?;
+    println!("{sent} segments uploaded and committed: select the route and start it");
+    // the rest as the node makes room (it reports its free segments, 0x2301:1)
+    let mut last_report = std::time::Instant::now();
+    while sent < plan.segments.len() {
+        let free = c
+            .upload(od::ROUTE_STATUS, od::route_status::FREE)
+            .map_err(|e| refused(&c, e))?;
+        let free = free
+            .get(..2)
+            .map_or(0, |b| u16::from_le_bytes([b[0], b[1]]));
+        if free == 0 {
+            std::thread::sleep(Duration::from_millis(250));
+        }
+        for seg in plan.segments.iter().skip(sent).take(usize::from(free)) {
+            c.download(od::ROUTE_SEGMENT, 0, &mission::encode(seg))
+                .map_err(|e| refused(&c, e))?;
+            sent += 1;
+        }
+        if last_report.elapsed() >= Duration::from_secs(5) {
+            println!("streamed {sent} of {} segments", plan.segments.len());
+            last_report = std::time::Instant::now();
+        }
+    }
+    println!("all {sent} segments sent");
+    Ok(())
 }
