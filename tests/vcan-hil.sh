@@ -64,8 +64,9 @@ $order_ok || fail "the module load order is wrong (see the module order lines ab
 
 # The binaries the cargo tests built (the test profile: no build of every crate again for a
 # static target), without their debug information.
-{ read -r hil_sim || true; read -r firmware_host || true; } < <(workspace_bin hil-sim firmware-host)
-[ -x "$hil_sim" ] && [ -x "$firmware_host" ] || fail "cargo test --workspace built no hil-sim or firmware-host"
+{ read -r hil_sim || true; read -r firmware_host || true; read -r ssmr_param || true; } < <(workspace_bin hil-sim firmware-host ssmr-param)
+[ -x "$hil_sim" ] && [ -x "$firmware_host" ] && [ -x "$ssmr_param" ] ||
+    fail "cargo test --workspace built no hil-sim, firmware-host or ssmr-param"
 
 # The initramfs.
 root="$work/root"
@@ -75,15 +76,15 @@ cp "$(command -v busybox)" "$root/bin/"
 for t in candump cansend cangen; do cp "$(command -v $t)" "$root/bin/"; done
 # iproute2's tc (busybox's has no pfifo), at its own path: the tx-refused case's qdisc
 mkdir -p "$root/usr/sbin" && cp "$(command -v tc)" "$root/usr/sbin/tc"
-for b in "$hil_sim" "$firmware_host"; do strip --strip-debug -o "$root/bin/$(basename "$b")" "$b"; done
-for lib in $( (for b in "$(command -v candump)" "$hil_sim" "$firmware_host"; do ldd "$b"; done) |
+for b in "$hil_sim" "$firmware_host" "$ssmr_param"; do strip --strip-debug -o "$root/bin/$(basename "$b")" "$b"; done
+for lib in $( (for b in "$(command -v candump)" "$hil_sim" "$firmware_host" "$ssmr_param"; do ldd "$b"; done) |
     awk '/=> \// { print $3 } /^[ \t]*\// { print $1 }' | sort -u); do
     cp --parents "$lib" "$root/" 2>/dev/null || cp "$lib" "$root/lib64/"
 done
 for lib in $(ldd "$(command -v tc)" | awk '/=> \// { print $3 } /^[ \t]*\// { print $1 }'); do
     cp --parents -L "$lib" "$root/" 2>/dev/null || true
 done
-cp tests/vcan-hil/*.toml "$root/scen/"
+cp tests/vcan-hil/*.toml hil-sim/routes/lane-change.toml "$root/scen/"
 # Python in the guest, for the live exchange with a CANopen master we did not write: Debian's
 # interpreter with the libraries ldd names for it and its extension modules, its standard
 # library without what no test imports, and canopen with python-can and what they need, as

@@ -10,9 +10,8 @@
 //!   whole with its CRC, where 13 expedited writes would be 26 frames and a segment half
 //!   written between two of them.
 //! - **Two buffers** ([`Routes`]): the App drives the active one; an upload fills the other,
-//!   and its commit makes it the active one, which the App does itself at its next Ready
-//!   period or at the end of the route it drives (so that no commit lands under a moving
-//!   robot). Segments written after the commit go on filling that buffer while the App drives
+//!   and its commit (while the robot does not move) makes it the active one, which the App
+//!   does itself at its next Ready period (so that no swap lands under a moving robot). Segments written after the commit go on filling that buffer while the App drives
 //!   it: a route longer than the buffer streams through it.
 //! - **The upload** ([`Upload`], the dictionary's): the checker of the buffer being filled and
 //!   the last refusal, which 0x2301 reads back with the segment, the quantity, its value and
@@ -197,7 +196,7 @@ pub enum UploadError {
     NotBegun,
     /// A commit with nothing uploaded.
     Empty,
-    /// A commit while the robot drives another route, or a new upload while a commit waits.
+    /// A commit while the robot moves, or a new upload while a commit waits.
     State,
 }
 
@@ -347,12 +346,12 @@ impl Upload {
         }
     }
 
-    /// The commit: the buffer filled becomes the App's next route. `ready`: the App is in
-    /// Ready, or the route it drove ended.
+    /// The commit: the buffer filled becomes the App's next route, which the App takes at its
+    /// next Ready period. `still`: the robot does not move (not Tracking or Stopping).
     pub fn commit(
         &mut self,
         routes: &mut impl RouteAccess,
-        ready: bool,
+        still: bool,
     ) -> Result<(), UploadError> {
         let Some(target) = self.target else {
             return self.refuse(UploadError::NotBegun);
@@ -361,7 +360,7 @@ impl Upload {
             return self.refuse(UploadError::Empty);
         }
         let committed = routes.with(|r| {
-            let ok = ready && r.active != target && !r.commit_waits();
+            let ok = still && r.active != target && !r.commit_waits();
             if ok {
                 r.commit = Some(target);
             }

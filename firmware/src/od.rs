@@ -746,10 +746,8 @@ impl<A: RouteAccess> Dictionary for Od<'_, A> {
             (ROUTE_CONTROL, 0) => {
                 let done = match data {
                     [control::BEGIN] => self.upload.begin(self.routes),
-                    [control::COMMIT] => {
-                        let ready = self.view.state == ControllerState::Ready;
-                        self.upload.commit(self.routes, ready)
-                    }
+                    // not under a moving robot; the App swaps at its next Ready period
+                    [control::COMMIT] => self.upload.commit(self.routes, !self.moving()),
                     _ => return Err(SdoAbort::InvalidValue),
                 };
                 done.map(|()| Written::Now).map_err(|e| route_abort(&e))

@@ -3,6 +3,7 @@ check and a closing `vcan HIL: N passed, N failed`. Usage: check.py OUT_DIR DBC"
 import csv
 import json
 import os
+import re
 import sys
 
 import can
@@ -108,6 +109,22 @@ def main(out, dbc_path):
           and refused.get("controller_status", 0) >= 8 and sent >= 2500 and overruns <= 1000,
           f"{ticks} periods, {overruns} deadline overruns, refused {refused} in a window of "
           f"{least:.2f} to {most:.2f} s, {sent} sent, tc {load(out, 'tx-refused', 'tc.log', '')!r}")
+
+    # A route uploaded by ssmr-param to firmware-host: its segments (the count it printed) and
+    # the commit, each request on 0x605 answered on 0x585 and none aborted: one begin, ten
+    # exchanges a segment (the initiate and nine segments of 7 bytes), one commit.
+    up = load(out, "route-upload", "upload.log", "") or ""
+    sent = re.search(r"(\d+) segments uploaded and committed", up)
+    n = int(sent.group(1)) if sent else 0
+    sdo = frames(out, "route-upload")
+    requests = [m for m in sdo if m.arbitration_id == 0x605]
+    answers = [m for m in sdo if m.arbitration_id == 0x585]
+    aborts = [m for m in answers if m.data[0] == 0x80]
+    check("a route uploaded by ssmr-param over SDO, segment by segment, and committed",
+          load(out, "route-upload", "upload.rc") == "0" and n >= 30
+          and len(requests) == 10 * n + 2 == len(answers) and not aborts,
+          f"{n} segments, {len(requests)} requests, {len(answers)} answers, {len(aborts)} aborts; "
+          f"ssmr-param said {up[-160:]!r}")
 
     msgs = frames(out, "nominal")
     bad, decoded = [], 0

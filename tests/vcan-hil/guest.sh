@@ -123,6 +123,26 @@ echo "{\"least_s\": $(echo "$d0 $a1" | awk '{ print $1 - $2 }'), \"most_s\": $(e
 [ -n "$fw" ] && { wait $fw; echo $? > /out/tx-refused/fw.rc; }
 echo "vcan HIL: tx-refused: firmware exit $(cat /out/tx-refused/fw.rc) ($(( $(date +%s) - began )) s), $(head -c 300 /out/tx-refused/fw.json 2>/dev/null) $(cat /out/tx-refused/tc.log)"
 
+# A route uploaded by ssmr-param, the host tool, to firmware-host on vcan0: firmware-host alone
+# on the realtime clock (it waits for drives that never come, which stops neither an upload nor
+# a commit: the App takes the route at its next Ready period). The lane change planned, each
+# segment a segmented SDO download of its 60-byte record, then the commit.
+mkdir -p /out/route-upload
+echo "vcan HIL: running route-upload"
+began=$(date +%s)
+candump -L vcan0 > /out/route-upload/candump.log &
+dump=$!
+firmware-host --can vcan0 --duration 90 --summary /out/route-upload/fw.json > /out/route-upload/fw.log 2>&1 &
+fw=$!
+sleep 0.5
+ssmr-param --can vcan0 --timeout 2 route /scen/lane-change.toml > /out/route-upload/upload.log 2>&1
+echo $? > /out/route-upload/upload.rc
+kill -INT $fw; wait $fw; echo $? > /out/route-upload/fw.rc
+sleep 0.2
+kill -INT $dump
+wait $dump
+echo "vcan HIL: route-upload: ssmr-param exit $(cat /out/route-upload/upload.rc), firmware $(cat /out/route-upload/fw.rc) ($(( $(date +%s) - began )) s): $(tail -c 200 /out/route-upload/upload.log)"
+
 # Commissioning: python canopen as the client of the controller node's SDO server, from the
 # node's EDS. Run 1 (the circle, 10 s): while tracking, the identity, the name and three
 # refusals; once the node has stopped, the whole set read, tuning.velocity.tau_max halved in
