@@ -431,7 +431,9 @@ impl Checker {
             if v > limits.v_mps {
                 return Err(bound(Quantity::Speed, v, limits.v_mps, at_s));
             }
-            if !goal && v < limits.v_min_mps {
+            // a goal's approach may slow below the minimum, but starts at it at least: the
+            // cursor hands over to the stop where it falls below (see `Cursor::next`)
+            if (!goal || k == 0) && v < limits.v_min_mps {
                 return Err(bound(Quantity::Speed, v, limits.v_min_mps, at_s));
             }
             // v' = (d1 . d2) / v, |w| = |d1 x d2| / v^2, the lateral v w = (d1 x d2) / v; at
@@ -823,6 +825,15 @@ impl Cursor {
         if self.ended {
             return r;
         }
+        // on a goal's approach, where the speed falls below the route's minimum, the tracking
+        // ends: the VFO needs v_d > 0 (Eq. 22), and below it its heading drifts (in the
+        // committed routes the robot is then 5-7 mm from the goal and within 0.013 rad of its
+        // heading, where it then turns by 0.05-0.13 rad in the last 0.3 s); the node brakes
+        // from there
+        if route.ends_at_goal() && route.len() == 1 && v < MIN_SPEED_MPS {
+            self.ended = true;
+            return r;
+        }
         let dt = self.dt;
         let ahead = route.held_m() - self.done_m;
         let u = self.slowing.unwrap_or(v);
@@ -1085,9 +1096,16 @@ mod tests {
             assert_ne!(cursor.progress(), Progress::Underrun);
         }
         assert_eq!(cursor.progress(), Progress::Ended);
+        // ended where the approach fell below the minimum speed: on the line, short of the
+        // goal by what the smoothstep braking covers below 0.05 m/s (7.2 mm: v0 T times the
+        // integral of 1 - 3 s^2 + 2 s^3 from s = 0.8), at rest
         let r = cursor.reference(0.05);
-        assert!((r.q_cd[0] - 15.5).abs() < 1e-5 && r.q_cd[1].abs() < 1e-6);
-        assert!(r.q_d[2].abs() < 1e-6 && (r.q_d[0] - 15.55).abs() < 1e-5);
+        let short = 15.5 - r.q_cd[0];
+        assert!(
+            short > 0.005 && short < 0.01 && r.q_cd[1].abs() < 1e-6,
+            "{short} m short"
+        );
+        assert!(r.q_d[2].abs() < 1e-6);
         assert_eq!([r.v_d, r.w_d], [0.0, 0.0]);
     }
 
@@ -1238,6 +1256,14 @@ mod tests {
             .unwrap();
         let e = fresh.append(&back, &l).unwrap_err();
         assert!(matches!(e.refusal, Refusal::Reversing { .. }), "{e}");
+        // a goal's approach that starts below the minimum speed: the cursor would end it at
+        // once, short of its goal
+        let crawl = line(0, 0.0, 1.0, (0.03, 0.0), (0.0, 0.0));
+        let e = Holder::<2>::new().append(&crawl, &l).unwrap_err();
+        assert!(
+            matches!(e.refusal, Refusal::Bound { quantity: Quantity::Speed, value, .. } if value < 0.05),
+            "{e}"
+        );
         // a message a person reads
         let msg = SegmentError {
             index: 7,

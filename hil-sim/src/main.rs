@@ -85,9 +85,9 @@ enum Command {
         clock: Pacing,
         /// Follow the route of this waypoint file (TOML or CSV, as `hil-sim/routes/` has them),
         /// planned within the node's limits, instead of the preset's path: from its first knot
-        /// (unless --scenario sets the start), for its duration and 5 s more (unless
-        /// --duration). On `--transport direct`: uploading it to the node over the bus is not
-        /// built yet.
+        /// (unless --scenario sets the start), for its duration (where the node brakes at its
+        /// goal). On `--transport direct`: uploading it to the node over the bus is not built
+        /// yet.
         #[arg(long)]
         route: Option<PathBuf>,
     },
@@ -269,7 +269,6 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                     planned.summary
                 );
                 sc.follow(planned, scenario.is_none());
-                sc.duration_s += 5.0;
             }
             if let Some(Kind(c)) = controller {
                 sc.controller = c;

@@ -1,8 +1,9 @@
 //! The committed routes (hil-sim/routes/) on the full plant, through the direct transport: the
 //! paper's controller follows each through the node's own cursor, within the 2 cm of
 //! steady RMS position error while the route moves, at p = 0 and 0.875, and from a start off
-//! the route. (The goal itself, where v_d falls to zero, is the posture law's, not built yet:
-//! these runs stop counting there.)
+//! the route; and where the tracking hands over to the node's stop on the goal's approach,
+//! within the arrival tolerance of the goal (the braking itself, and the hold, are the
+//! node's: not in the direct transport).
 
 use std::path::PathBuf;
 
@@ -25,10 +26,37 @@ fn route_scenario(file: &str, p: f64) -> Scenario {
 }
 
 /// RMS and max of the true COM's distance from the reference (m), over the rows from 10 s on
-/// whose reference moves at 0.1 m/s or more (settled, and not yet on the goal's approach).
+/// whose reference moves at 0.1 m/s or more (settled, and not yet on the goal's approach); and
+/// where the tracking hands over to the node's stop (the last row whose reference moves at the
+/// node's minimum speed): the distance to the goal, m, and the heading error, rad.
 fn moving_errors(sc: &Scenario) -> (f64, f64, usize) {
     let run = simulate(sc, |_| {}).unwrap();
     assert_eq!(run.summary.step_errors, 0, "{}", sc.preset);
+    let route = sc.route.as_ref().unwrap();
+    let goal = route.segments.last().unwrap().end.p.map(f64::from);
+    let handover = run
+        .rows
+        .iter()
+        .rfind(|r| r.reference.v_d >= controller_core::route::MIN_SPEED_MPS)
+        .unwrap();
+    let d = f64::from(sc.vehicle.d);
+    let theta = handover.truth.theta;
+    // the COG's distance to the goal (the route's knots are the COG's)
+    let cog = [
+        handover.truth.x - d * theta.cos(),
+        handover.truth.y - d * theta.sin(),
+    ];
+    let to_goal = (cog[0] - goal[0]).hypot(cog[1] - goal[1]);
+    let heading = (theta - f64::from(handover.reference.q_d[2]) + std::f64::consts::PI)
+        .rem_euclid(std::f64::consts::TAU)
+        - std::f64::consts::PI;
+    // the arrival: within 1 cm and 0.02 rad (braking from under 0.05 m/s adds well
+    // under a millimetre)
+    assert!(
+        to_goal <= 0.01 && heading.abs() <= 0.02,
+        "{}: at the handover {to_goal} m from the goal, heading off by {heading} rad",
+        route.file
+    );
     let e: Vec<f64> = run
         .rows
         .iter()

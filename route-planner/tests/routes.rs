@@ -66,10 +66,12 @@ fn every_committed_route_plans_within_the_limits_and_ends_at_rest_on_its_last_wa
             assert_ne!(cursor.progress(), Progress::Underrun, "{name}");
         }
         assert_eq!(cursor.progress(), Progress::Ended, "{name}");
+        // the cursor ends the approach where its speed falls below the node's minimum (the
+        // node brakes from there): within the 1 cm of the goal
         let end = cursor.reference(0.0);
         let last = file.waypoints.last().unwrap();
         let off = (f64::from(end.q_cd[0]) - last.x).hypot(f64::from(end.q_cd[1]) - last.y);
-        assert!(off < 1e-4, "{name}: ends {off} m from its last waypoint");
+        assert!(off < 0.01, "{name}: ends {off} m from its last waypoint");
         // a blend cuts a corner by at most r (1 - sin(phi / 2)) / cos(phi / 2): 0.41 r at 90
         // degrees, and a right angle is the sharpest turn here
         let r = file.options.corner_radius_m;
