@@ -21,10 +21,11 @@ use controller_core::route::{
     Checker, Quantity, Refusal, Route, RouteLimits, Segment, SegmentError,
 };
 
-/// Segments a buffer holds: 256 of 32 bytes (`route::BYTES_PER_SEGMENT`), 8 KiB a buffer.
+/// Segments a buffer holds: 256 of 40 bytes (`route::BYTES_PER_SEGMENT`), 10 KiB a buffer.
 pub const ROUTE_CAPACITY: usize = 256;
 /// A route buffer of the node.
 pub type NodeRoute = Route<ROUTE_CAPACITY>;
+const _: () = assert!(controller_core::route::BYTES_PER_SEGMENT * ROUTE_CAPACITY == 10 * 1024);
 
 /// A segment as the record carries it.
 #[derive(
