@@ -11,8 +11,9 @@
 //!   written between two of them.
 //! - **Two buffers** ([`Routes`]): the App drives the active one; an upload fills the other,
 //!   and its commit (while the robot does not move) makes it the active one, which the App
-//!   does itself at its next Ready period (so that no swap lands under a moving robot). Segments written after the commit go on filling that buffer while the App drives
-//!   it: a route longer than the buffer streams through it.
+//!   does itself at its next Ready period (so that no swap lands under a moving robot).
+//!   Segments written after the commit go on filling that buffer while the App drives it: a
+//!   route longer than the buffer streams through it.
 //! - **The upload** ([`Upload`], the dictionary's): the checker of the buffer being filled and
 //!   the last refusal, which 0x2301 reads back with the segment, the quantity, its value and
 //!   its bound. Decoding and checking a segment happen outside any lock; holding it is a copy.
