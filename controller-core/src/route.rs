@@ -54,10 +54,21 @@ impl Knot {
         }
     }
 
-    fn fields(&self) -> [f32; 6] {
+    /// x, y, x', y', x'', y'': the order of a segment's record and of
+    /// [`Refusal::NotFinite`]'s field numbers.
+    pub fn fields(&self) -> [f32; 6] {
         [
             self.p[0], self.p[1], self.v[0], self.v[1], self.a[0], self.a[1],
         ]
+    }
+
+    /// The knot of [`Knot::fields`].
+    pub const fn from_fields([x, y, vx, vy, ax, ay]: [f32; 6]) -> Self {
+        Self {
+            p: [x, y],
+            v: [vx, vy],
+            a: [ax, ay],
+        }
     }
 
     fn at_rest_exactly(&self) -> bool {
@@ -139,6 +150,17 @@ impl Quintic {
         [[x0, y0], [x1, y1], [x2, y2], [x3, y3]]
     }
 
+    /// The points the checks look at, [`CHECK_INTERVALS`] + 1 with both ends: each one's time
+    /// into the segment (s), velocity and what it asks of the robot.
+    pub fn checked_points(&self) -> impl Iterator<Item = (f32, [f32; 2], Motion)> + '_ {
+        let h = self.duration_s / f32::from(CHECK_INTERVALS);
+        (0..=CHECK_INTERVALS).map(move |k| {
+            let at_s = f32::from(k) * h;
+            let [_, d1, d2, _] = self.at(at_s);
+            (at_s, d1, Motion::of(d1, d2))
+        })
+    }
+
     /// Its length, m: Simpson's rule over [`CHECK_INTERVALS`] intervals of the speed.
     pub fn length_m(&self) -> f32 {
         let n = CHECK_INTERVALS;
@@ -156,6 +178,42 @@ impl Quintic {
             sum += w * math::sqrt(d1[0] * d1[0] + d1[1] * d1[1]);
         }
         sum * h / 3.0
+    }
+}
+
+/// What a point of a route asks of the robot.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Motion {
+    /// Speed, m/s.
+    pub v: f32,
+    /// v' = (d1 . d2) / v, m/s^2; at rest (a goal's last point) the whole acceleration.
+    pub a_long: f32,
+    /// w = (d1 x d2) / v^2, rad/s; 0 at rest.
+    pub w: f32,
+    /// v w = (d1 x d2) / v, m/s^2; 0 at rest.
+    pub a_lat: f32,
+}
+
+impl Motion {
+    /// At a point of velocity `d1` and acceleration `d2`.
+    pub fn of(d1: [f32; 2], d2: [f32; 2]) -> Self {
+        let v = math::sqrt(sq(d1[0]) + sq(d1[1]));
+        if v > HEADING_SPEED_MPS {
+            let cross = d1[0] * d2[1] - d1[1] * d2[0];
+            Self {
+                v,
+                a_long: (d1[0] * d2[0] + d1[1] * d2[1]) / v,
+                w: cross / (v * v),
+                a_lat: cross / v,
+            }
+        } else {
+            Self {
+                v,
+                a_long: math::sqrt(sq(d2[0]) + sq(d2[1])),
+                w: 0.0,
+                a_lat: 0.0,
+            }
+        }
     }
 }
 
@@ -290,6 +348,18 @@ pub struct SegmentError {
     pub refusal: Refusal,
 }
 
+impl SegmentError {
+    /// Segment `index` refused by a route of `capacity` segments that holds as many.
+    pub fn full(index: u32, capacity: usize) -> Self {
+        Self {
+            index,
+            refusal: Refusal::Full {
+                capacity: u16::try_from(capacity).unwrap_or(u16::MAX),
+            },
+        }
+    }
+}
+
 impl core::fmt::Display for SegmentError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         write!(f, "segment {}: ", self.index)?;
@@ -330,7 +400,6 @@ impl core::fmt::Display for SegmentError {
 pub struct Checker {
     next: u32,
     last_end: Option<Knot>,
-    at_goal: bool,
 }
 
 impl Checker {
@@ -339,18 +408,12 @@ impl Checker {
         Self {
             next: 0,
             last_end: None,
-            at_goal: false,
         }
     }
 
     /// The index the next segment must carry (the number checked so far).
     pub fn next_index(&self) -> u32 {
         self.next
-    }
-
-    /// Whether the last segment checked ends at a goal.
-    pub fn at_goal(&self) -> bool {
-        self.at_goal
     }
 
     /// `Ok` if `seg` may follow the segments taken so far; nothing changes either way. Bounded:
@@ -365,7 +428,7 @@ impl Checker {
                 expected: self.next,
             }));
         }
-        if self.at_goal {
+        if self.last_end.is_some_and(|k| k.at_rest_exactly()) {
             return Err(refuse(Refusal::AfterGoal));
         }
         let fields = [seg.duration_s]
@@ -413,49 +476,33 @@ impl Checker {
             }
         }
         let q = Quintic::new(&seg.start, &seg.end, d);
-        let h = d / f32::from(CHECK_INTERVALS);
         let mut before = [0.0; 2];
-        for k in 0..=CHECK_INTERVALS {
-            let at_s = f32::from(k) * h;
-            let [_, d1, d2, _] = q.at(at_s);
-            let v = math::sqrt(sq(d1[0]) + sq(d1[1]));
+        for (k, (at_s, d1, m)) in q.checked_points().enumerate() {
             // forward only: no velocity at more than 90 degrees to the last one checked that
             // had a direction (below 1 mm/s it has none: the creep of a goal's last
             // millimetre, whichever way, is the posture law's to correct)
-            if v > HEADING_SPEED_MPS {
+            if m.v > HEADING_SPEED_MPS {
                 if d1[0] * before[0] + d1[1] * before[1] < 0.0 {
                     return Err(refuse(Refusal::Reversing { at_s }));
                 }
                 before = d1;
             }
-            if v > limits.v_mps {
-                return Err(bound(Quantity::Speed, v, limits.v_mps, at_s));
+            if m.v > limits.v_mps {
+                return Err(bound(Quantity::Speed, m.v, limits.v_mps, at_s));
             }
             // a goal's approach may slow below the minimum, but starts at it at least: the
             // cursor hands over to the stop where it falls below (see `Cursor::next`)
-            if (!goal || k == 0) && v < limits.v_min_mps {
-                return Err(bound(Quantity::Speed, v, limits.v_min_mps, at_s));
+            if (!goal || k == 0) && m.v < limits.v_min_mps {
+                return Err(bound(Quantity::Speed, m.v, limits.v_min_mps, at_s));
             }
-            // v' = (d1 . d2) / v, |w| = |d1 x d2| / v^2, the lateral v w = (d1 x d2) / v; at
-            // rest (a goal's last point) the acceleration is all longitudinal
-            let cross = d1[0] * d2[1] - d1[1] * d2[0];
-            let (a_long, w, a_lat) = if v > HEADING_SPEED_MPS {
-                (
-                    (d1[0] * d2[0] + d1[1] * d2[1]) / v,
-                    cross / (v * v),
-                    cross / v,
-                )
-            } else {
-                (math::sqrt(sq(d2[0]) + sq(d2[1])), 0.0, 0.0)
-            };
             let checks = [
                 (
                     Quantity::LongitudinalAcceleration,
-                    a_long,
+                    m.a_long,
                     limits.a_long_mps2,
                 ),
-                (Quantity::YawRate, w, limits.w_radps),
-                (Quantity::LateralAcceleration, a_lat, limits.a_lat_mps2),
+                (Quantity::YawRate, m.w, limits.w_radps),
+                (Quantity::LateralAcceleration, m.a_lat, limits.a_lat_mps2),
             ];
             for (quantity, value, limit) in checks {
                 if value.abs() > limit {
@@ -472,9 +519,7 @@ impl Checker {
         self.check(seg, limits)?;
         self.next += 1;
         self.last_end = Some(seg.end);
-        self.at_goal = seg.end.at_rest_exactly();
         Ok(Checked {
-            index: seg.index,
             start: seg.start,
             held: Held {
                 duration_s: seg.duration_s,
@@ -497,41 +542,20 @@ impl Checker {
         route: &mut Route<N>,
     ) -> Result<(), SegmentError> {
         if route.free() == 0 {
-            return Err(SegmentError {
-                index: seg.index,
-                refusal: Refusal::Full {
-                    capacity: u16::try_from(N).unwrap_or(u16::MAX),
-                },
-            });
+            return Err(SegmentError::full(seg.index, N));
         }
         let c = self.take(seg, limits)?;
-        route.push(c).map_err(|Full| SegmentError {
-            index: seg.index,
-            refusal: Refusal::Full {
-                capacity: u16::try_from(N).unwrap_or(u16::MAX),
-            },
-        })
+        route
+            .push(c)
+            .map_err(|Full| SegmentError::full(seg.index, N))
     }
 }
 
 /// A segment a [`Checker`] took: the only thing a [`Route`] holds.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Checked {
-    index: u32,
     start: Knot,
     held: Held,
-}
-
-impl Checked {
-    /// Its index.
-    pub fn index(&self) -> u32 {
-        self.index
-    }
-
-    /// Whether it ends at a goal.
-    pub fn is_goal(&self) -> bool {
-        self.held.end.at_rest_exactly()
-    }
 }
 
 fn sq(x: f32) -> f32 {
@@ -567,7 +591,8 @@ pub struct Route<const N: usize> {
     ring: [Held; N],
     head: usize,
     len: usize,
-    /// The last segment pushed ends at a goal.
+    /// The last segment pushed ends at a goal (kept, not looked up: the cursor asks each
+    /// period).
     goal: bool,
     /// The length of the segments held, m.
     held_m: f32,
@@ -626,11 +651,6 @@ impl<const N: usize> Route<N> {
         self.goal
     }
 
-    /// The first knot still held (where driving it starts).
-    pub fn start(&self) -> Option<&Knot> {
-        (self.len > 0).then_some(&self.start)
-    }
-
     /// Length of the segments held, m.
     pub fn held_m(&self) -> f32 {
         self.held_m
@@ -649,7 +669,7 @@ impl<const N: usize> Route<N> {
         }
         self.len += 1;
         self.held_m += c.held.length_m;
-        self.goal = c.is_goal();
+        self.goal = c.held.end.at_rest_exactly();
         Ok(())
     }
 
@@ -705,6 +725,8 @@ pub struct Cursor {
     /// The speed along the route, m/s, while slowing (the route's own speed scaled).
     slowing: Option<f32>,
     ended: bool,
+    /// It ended on its goal's approach, not slowed by an underrun.
+    arrived: bool,
     /// The heading kept where the speed is too low to give one.
     theta: f32,
     /// Path deceleration of an underrun, m/s^2.
@@ -733,6 +755,7 @@ impl Cursor {
             seg_m,
             slowing: None,
             ended: false,
+            arrived: false,
             theta,
             a_stop: a_stop_mps2,
             dt,
@@ -740,26 +763,15 @@ impl Cursor {
         })
     }
 
-    /// At the start of `seg` (`seg_ns` long in time, `seg_m` in length), as `was` otherwise.
-    fn on(seg: Quintic, seg_ns: u64, seg_m: f32, was: &Self) -> Self {
-        Self {
-            seg,
-            seg_ns,
-            tau_ns: 0,
-            done_m: 0.0,
-            seg_m,
-            ..*was
-        }
-    }
-
     /// The route's time into the segment, s.
     fn tau(&self) -> f32 {
         seconds(self.tau_ns)
     }
 
-    /// Whether it slowed for an underrun (and, once ended, stopped short of the route's end).
-    pub fn ran_dry(&self) -> bool {
-        self.slowing.is_some()
+    /// Whether it ended on its goal's approach (where the node brakes at the goal), rather
+    /// than slowed by an underrun or at a last knot that is no goal.
+    pub fn arrived(&self) -> bool {
+        self.arrived
     }
 
     /// Where it is.
@@ -832,13 +844,13 @@ impl Cursor {
         // from there
         if route.ends_at_goal() && route.len() == 1 && v < MIN_SPEED_MPS {
             self.ended = true;
+            self.arrived = self.slowing.is_none();
             return r;
         }
         let dt = self.dt;
         let ahead = route.held_m() - self.done_m;
-        let u = self.slowing.unwrap_or(v);
         if self.slowing.is_none() && !route.ends_at_goal() {
-            let stopping = u * u / (2.0 * self.a_stop) + u * dt;
+            let stopping = v * v / (2.0 * self.a_stop) + v * dt;
             if ahead <= stopping {
                 self.slowing = Some(v);
             }
@@ -865,9 +877,12 @@ impl Cursor {
             match route.front() {
                 Some((seg, seg_ns, len)) => {
                     *self = Self {
+                        seg,
+                        seg_ns,
                         tau_ns: over,
                         done_m: self.done_m - seg_m,
-                        ..Self::on(seg, seg_ns, len, self)
+                        seg_m: len,
+                        ..*self
                     };
                 }
                 None => {

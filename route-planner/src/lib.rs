@@ -25,8 +25,7 @@ pub mod waypoints;
 use std::fmt;
 
 use controller_core::route::{
-    Checker, Knot, Quintic, RouteLimits, Segment, SegmentError, CHECK_INTERVALS, MIN_SEGMENT_S,
-    MIN_SPEED_MPS,
+    Checker, Knot, Quintic, RouteLimits, Segment, SegmentError, MIN_SEGMENT_S, MIN_SPEED_MPS,
 };
 pub use waypoints::{Options, RouteFile, Waypoint};
 
@@ -617,19 +616,14 @@ fn summarise(segments: &[Segment], length_m: f64) -> Summary {
     for seg in segments {
         s.duration_s += f64::from(seg.duration_s);
         let q = Quintic::new(&seg.start, &seg.end, seg.duration_s);
-        for k in 0..=CHECK_INTERVALS {
-            let tau = seg.duration_s * f32::from(k) / f32::from(CHECK_INTERVALS);
-            let [_, d1, d2, _] = q.at(tau).map(|v| v.map(f64::from));
-            let v = d1[0].hypot(d1[1]);
-            s.speed_mps = s.speed_mps.max(v);
-            if v > 1e-3 {
-                let cross = d1[0] * d2[1] - d1[1] * d2[0];
-                s.a_long_mps2 = s
-                    .a_long_mps2
-                    .max(((d1[0] * d2[0] + d1[1] * d2[1]) / v).abs());
-                s.yaw_rate_radps = s.yaw_rate_radps.max((cross / (v * v)).abs());
-                s.a_lat_mps2 = s.a_lat_mps2.max((cross / v).abs());
-                s.curvature_per_m = s.curvature_per_m.max((cross / (v * v * v)).abs());
+        for (_, _, m) in q.checked_points() {
+            let peak = |x: &mut f64, y: f32| *x = x.max(f64::from(y.abs()));
+            peak(&mut s.speed_mps, m.v);
+            peak(&mut s.a_long_mps2, m.a_long);
+            peak(&mut s.yaw_rate_radps, m.w);
+            peak(&mut s.a_lat_mps2, m.a_lat);
+            if m.v > 0.0 {
+                peak(&mut s.curvature_per_m, m.w / m.v);
             }
         }
     }
