@@ -37,7 +37,6 @@ use crate::params::{NodeParams, ProfileKind};
 const NATIVE_CYCLIC_FRAMES: usize = 1;
 const CIA402_CYCLIC_FRAMES: usize = 6;
 use can_protocol::canopen::layout::Bus;
-use controller_core::kinematic::CommandLimits;
 
 /// Timing and safety parameters of the node.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -91,7 +90,7 @@ impl AppConfig {
         let mut controller = ControllerConfig::tuned(p.controller, &p.tuning);
         controller.vehicle = p.vehicle;
         controller.traction = p.traction;
-        controller.commands = CommandLimits::for_vehicle(&p.vehicle, p.wheel_speed_max_radps);
+        controller.commands = p.command_limits();
         controller.dt = p.dt;
         let t = &p.timeouts;
         Self {
@@ -805,12 +804,15 @@ impl App {
             return State::Tracking;
         }
         let c = &self.config.controller;
-        let (a_stop, dt) = (controller_core::route::underrun_decel(&c.commands), c.dt);
+        let (a_stop, dt, d) = (
+            controller_core::route::underrun_decel(&c.commands),
+            c.dt,
+            c.vehicle.d,
+        );
         let cursor = routes.with(|r| {
             r.take_commit();
             Cursor::start(r.active(), a_stop, dt)
         });
-        let d = self.config.controller.vehicle.d;
         let refused = match (cursor, self.estimator.state()) {
             (None, _) => Some(RouteRefused::NoRoute),
             (Some(_), None) => Some(RouteRefused::NoPose),
@@ -835,11 +837,6 @@ impl App {
     /// instructions, out of the control step.
     pub fn status(&mut self) -> Option<ControllerStatus> {
         self.status.take()
-    }
-
-    /// Why the last start of a route did not start.
-    pub fn route_refused(&self) -> Option<RouteRefused> {
-        self.route_refused
     }
 
     /// Where the robot is on the route it drives.
@@ -1051,8 +1048,7 @@ impl App {
                             .filter(|c| c.progress() == Progress::Ended)
                         {
                             // at rest on the route's end: braked there from the next tick
-                            let goal = !c.ran_dry() && routes.with(|r| r.active().ends_at_goal());
-                            let cause = if goal {
+                            let cause = if c.arrived() {
                                 StopCause::RouteEnded
                             } else {
                                 StopCause::RouteUnderrun

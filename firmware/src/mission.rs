@@ -19,7 +19,7 @@
 //!   its bound. Decoding and checking a segment happen outside any lock; holding it is a copy.
 
 use controller_core::route::{
-    Checker, Quantity, Refusal, Route, RouteLimits, Segment, SegmentError,
+    Checker, Knot, Quantity, Refusal, Route, RouteLimits, Segment, SegmentError,
 };
 
 /// Segments a buffer holds: 256 of 40 bytes (`route::BYTES_PER_SEGMENT`), 10 KiB a buffer.
@@ -58,34 +58,19 @@ const _: () = assert!(
 
 use crate::params::CRC;
 
-fn knot_fields(k: &controller_core::route::Knot) -> [f32; 6] {
-    [k.p[0], k.p[1], k.v[0], k.v[1], k.a[0], k.a[1]]
-}
-
-fn knot_of([x, y, vx, vy, ax, ay]: [f32; 6]) -> controller_core::route::Knot {
-    controller_core::route::Knot {
-        p: [x, y],
-        v: [vx, vy],
-        a: [ax, ay],
-    }
-}
-
 /// `seg`'s record, as a host sends it.
 pub fn encode(seg: &Segment) -> [u8; SEGMENT_BYTES] {
     let wire = Wire {
         index: seg.index,
         duration_s: seg.duration_s,
-        start: knot_fields(&seg.start),
-        end: knot_fields(&seg.end),
+        start: seg.start.fields(),
+        end: seg.end.fields(),
     };
-    let mut buf = [0; SEGMENT_BYTES + 1];
     let mut out = [0; SEGMENT_BYTES];
-    if let Ok(bytes) = postcard::to_slice_crc32(&wire, &mut buf, CRC.digest()) {
-        for (o, b) in out.iter_mut().zip(bytes.iter()) {
-            *o = *b;
-        }
+    match postcard::to_slice_crc32(&wire, &mut out, CRC.digest()) {
+        Ok(_) => out,
+        Err(_) => [0; SEGMENT_BYTES],
     }
-    out
 }
 
 /// Why a record is not a segment.
@@ -106,8 +91,8 @@ pub fn decode(bytes: &[u8]) -> Result<Segment, Corrupt> {
     Ok(Segment {
         index: w.index,
         duration_s: w.duration_s,
-        start: knot_of(w.start),
-        end: knot_of(w.end),
+        start: Knot::from_fields(w.start),
+        end: Knot::from_fields(w.end),
     })
 }
 
@@ -139,12 +124,7 @@ impl Routes {
 
     /// The route the App drives.
     pub fn active(&mut self) -> &mut NodeRoute {
-        let [a, b] = &mut self.bufs;
-        if self.active == 0 {
-            a
-        } else {
-            b
-        }
+        self.buffer(self.active)
     }
 
     fn buffer(&mut self, i: usize) -> &mut NodeRoute {
@@ -156,14 +136,10 @@ impl Routes {
         }
     }
 
-    /// The App's: the committed buffer becomes the active one, if there is one; whether it did.
-    pub fn take_commit(&mut self) -> bool {
-        match self.commit.take() {
-            Some(i) => {
-                self.active = i;
-                true
-            }
-            None => false,
+    /// The App's: the committed buffer becomes the active one, if there is one.
+    pub fn take_commit(&mut self) {
+        if let Some(i) = self.commit.take() {
+            self.active = i;
         }
     }
 
@@ -253,9 +229,7 @@ pub struct Upload {
     checker: Checker,
     /// The buffer being filled, once an upload began.
     target: Option<usize>,
-    /// Segments taken since the upload began.
-    taken: u32,
-    /// The last refusal, and the index of the segment it refused (if it was one).
+    /// The last refusal.
     last: Option<UploadError>,
 }
 
@@ -265,7 +239,6 @@ impl Upload {
         Self {
             checker: Checker::new(),
             target: None,
-            taken: 0,
             last: None,
         }
     }
@@ -280,9 +253,9 @@ impl Upload {
         self.checker.next_index()
     }
 
-    /// Segments taken since the upload began.
+    /// Segments taken since the upload began: as many as the indexes it took, from 0.
     pub fn taken(&self) -> u32 {
-        self.taken
+        self.checker.next_index()
     }
 
     fn refuse<T>(&mut self, e: UploadError) -> Result<T, UploadError> {
@@ -323,12 +296,7 @@ impl Upload {
             Ok(s) => s,
             Err(e) => return self.refuse(UploadError::Corrupt(e)),
         };
-        let full = SegmentError {
-            index: seg.index,
-            refusal: Refusal::Full {
-                capacity: ROUTE_CAPACITY as u16,
-            },
-        };
+        let full = SegmentError::full(seg.index, ROUTE_CAPACITY);
         // only this side pushes: room now is room after the checks
         if routes.with(|r| r.buffer(target).free()) == 0 {
             return self.refuse(UploadError::Segment(full));
@@ -341,7 +309,6 @@ impl Upload {
         match routes.with(|r| r.buffer(target).push(checked)) {
             Ok(()) => {
                 self.checker = checker;
-                self.taken += 1;
                 Ok(())
             }
             Err(_) => self.refuse(UploadError::Segment(full)),
@@ -358,7 +325,7 @@ impl Upload {
         let Some(target) = self.target else {
             return self.refuse(UploadError::NotBegun);
         };
-        if self.taken == 0 {
+        if self.taken() == 0 {
             return self.refuse(UploadError::Empty);
         }
         let committed = routes.with(|r| {

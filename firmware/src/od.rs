@@ -21,7 +21,6 @@ use can_protocol::{CanFrame, ControllerState, ControllerStatus, Message, Transmi
 
 use crate::link::LinkCounts;
 use crate::mission::{control, quantity_code, RouteAccess, Upload, UploadError, SEGMENT_BYTES};
-use controller_core::kinematic::CommandLimits;
 use controller_core::route::{Refusal, RouteLimits};
 
 /// The node's SDO channel (CiA 301's default server channel of node `NodeId::MASTER`).
@@ -312,7 +311,7 @@ impl Server {
             view: View::BOOT,
             hardware,
             upload: Upload::new(),
-            route_limits: route_limits(&running),
+            route_limits: RouteLimits::within(&running.command_limits()),
             tx: Transmitter::default(),
             health_every,
             health_at: health_every,
@@ -373,7 +372,7 @@ impl Server {
         if view.taken != self.view.taken {
             if let Some(p) = self.published.iter().find(|p| p.generation == view.taken) {
                 self.running = p.set.with_rows_of(&self.running, Access::Boot);
-                self.route_limits = route_limits(&self.running);
+                self.route_limits = RouteLimits::within(&self.running.command_limits());
             }
         }
         self.view = *view;
@@ -385,15 +384,11 @@ impl Server {
         self.status = Some(status);
     }
 
-    /// The route upload.
-    pub fn upload(&self) -> &Upload {
-        &self.upload
-    }
-
     /// The node's next frame of its own at tick `now`, at most one: the link health when it
     /// is due (ControllerHealth, 1 Hz, its counts as of the last view), else the 10 Hz status
-    /// the last view brought (ControllerStatus), else the SDO channel's next answer (paced: a job's, a time-out's abort, or the next request's), with
-    /// the node's route buffers for a route upload.
+    /// the last view brought (ControllerStatus), else the SDO channel's next answer (paced: a
+    /// job's, a time-out's abort, or the next request's), with the node's route buffers for a
+    /// route upload.
     pub fn serve(&mut self, now: u64, routes: &mut impl RouteAccess) -> Option<CanFrame> {
         if now >= self.health_at {
             self.health_at = now + self.health_every;
@@ -462,14 +457,6 @@ impl Server {
         };
         self.sdo.finish(answer);
     }
-}
-
-/// The bounds of a route for the node running `set`: its command limits.
-fn route_limits(set: &NodeParams) -> RouteLimits {
-    RouteLimits::within(&CommandLimits::for_vehicle(
-        &set.vehicle,
-        set.wheel_speed_max_radps,
-    ))
 }
 
 /// The abort of a refused route upload step.

@@ -776,6 +776,15 @@ impl fmt::Display for RecordError {
 pub(crate) static CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISCSI);
 
 impl NodeParams {
+    /// The bounds on the kinematic command of a node running this set: from its vehicle and
+    /// its drives' top wheel speed.
+    pub fn command_limits(&self) -> controller_core::kinematic::CommandLimits {
+        controller_core::kinematic::CommandLimits::for_vehicle(
+            &self.vehicle,
+            self.wheel_speed_max_radps,
+        )
+    }
+
     /// Its record in `buf`; the bytes written.
     pub fn to_record<'b>(&self, buf: &'b mut [u8; RECORD_MAX]) -> &'b [u8] {
         let mut values = heapless::Vec::new();

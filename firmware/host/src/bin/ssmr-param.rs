@@ -294,13 +294,8 @@ fn route(args: &Args, file: &std::path::Path, dry_run: bool) -> Result<(), Strin
     use firmware::mission::{self, control};
     let waypoints = route_planner::RouteFile::read(file, route_planner::Options::default())
         .map_err(|e| e.to_string())?;
-    let set = params::NodeParams::DEFAULT;
-    let limits = controller_core::route::RouteLimits::within(
-        &controller_core::kinematic::CommandLimits::for_vehicle(
-            &set.vehicle,
-            set.wheel_speed_max_radps,
-        ),
-    );
+    let limits =
+        controller_core::route::RouteLimits::within(&params::NodeParams::DEFAULT.command_limits());
     let plan =
         route_planner::plan(&waypoints, &limits).map_err(|e| format!("{}: {e}", file.display()))?;
     println!(
