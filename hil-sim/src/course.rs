@@ -3,7 +3,7 @@
 //! its buffer kept full as a host that streams it would. One source of the reference for the
 //! direct transport and for the logs.
 
-use controller_core::route::{Checker, Cursor, Progress, Route, RouteLimits, Segment};
+use controller_core::route::{Checker, Cursor, Route, RouteLimits, Segment, SegmentError};
 use controller_core::trajectory::{reference, Path, PathClock, Reference};
 use firmware::mission::ROUTE_CAPACITY;
 
@@ -14,19 +14,36 @@ use crate::scenario::Scenario;
 pub enum Course {
     /// A closed-form path on its clock (whole periods, reduced by the path's period).
     Path { path: Path, clock: PathClock },
-    /// A route in a buffer of the node's capacity, refilled from `segments` as the cursor
-    /// empties it.
+    /// A route through the node's cursor, and the measurement's time: periods driven.
     Route {
-        segments: Vec<Segment>,
-        next: usize,
-        checker: Checker,
-        limits: RouteLimits,
-        held: Box<Route<ROUTE_CAPACITY>>,
+        feed: Feed,
         cursor: Cursor,
-        /// Periods driven, for the measurement's time.
         ticks: u64,
         dt: f32,
     },
+}
+
+/// A route's segments, and the buffer of the node's capacity they stream through.
+pub struct Feed {
+    segments: Vec<Segment>,
+    next: usize,
+    checker: Checker,
+    limits: RouteLimits,
+    held: Box<Route<ROUTE_CAPACITY>>,
+}
+
+impl Feed {
+    /// The buffer filled with the segments not yet taken, as far as it has room.
+    fn fill(&mut self) -> Result<(), SegmentError> {
+        while self.held.free() > 0 {
+            let Some(seg) = self.segments.get(self.next) else {
+                break;
+            };
+            self.checker.append(seg, &self.limits, &mut self.held)?;
+            self.next += 1;
+        }
+        Ok(())
+    }
 }
 
 impl Course {
@@ -38,24 +55,20 @@ impl Course {
                 clock: PathClock::new(&sc.trajectory, dt),
             });
         };
-        let limits = sc.route_limits()?;
-        let (mut checker, mut held) = (Checker::new(), Box::new(Route::new()));
-        let mut next = 0;
-        for seg in route.segments.iter().take(ROUTE_CAPACITY) {
-            checker
-                .append(seg, &limits, &mut held)
-                .map_err(|e| ScenarioError(format!("{}: {e}", route.file)))?;
-            next += 1;
-        }
+        let mut feed = Feed {
+            segments: route.segments.clone(),
+            next: 0,
+            checker: Checker::new(),
+            limits: sc.route_limits()?,
+            held: Box::new(Route::new()),
+        };
+        feed.fill()
+            .map_err(|e| ScenarioError(format!("{}: {e}", route.file)))?;
         let a_stop = controller_core::route::underrun_decel(&sc.controller_config()?.commands);
-        let cursor = Cursor::start(&held, a_stop, dt)
+        let cursor = Cursor::start(&feed.held, a_stop, dt)
             .ok_or_else(|| ScenarioError(format!("{}: no segment", route.file)))?;
         Ok(Course::Route {
-            segments: route.segments.clone(),
-            next,
-            checker,
-            limits,
-            held,
+            feed,
             cursor,
             ticks: 0,
             dt,
@@ -73,37 +86,18 @@ impl Course {
                 (t, reference(path, d, t))
             }
             Course::Route {
-                segments,
-                next,
-                checker,
-                limits,
-                held,
+                feed,
                 cursor,
                 ticks,
                 dt,
             } => {
-                // the host keeps the buffer full (the checks passed when it was planned)
-                while held.free() > 0 {
-                    let Some(seg) = segments.get(*next) else {
-                        break;
-                    };
-                    if checker.append(seg, limits, held).is_err() {
-                        break;
-                    }
-                    *next += 1;
-                }
+                // the host keeps the buffer full: the whole route passed these checks when
+                // it was planned, so a refusal only ends the feed
+                let _ = feed.fill();
                 let t = *ticks as f32 * *dt;
                 *ticks += 1;
-                (t, cursor.next(held, d))
+                (t, cursor.next(&mut feed.held, d))
             }
-        }
-    }
-
-    /// Where the cursor is on a route (`None` on a path).
-    pub fn progress(&self) -> Option<Progress> {
-        match self {
-            Course::Path { .. } => None,
-            Course::Route { cursor, .. } => Some(cursor.progress()),
         }
     }
 }
