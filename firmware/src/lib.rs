@@ -11,6 +11,7 @@ pub mod node;
 pub mod od;
 pub mod params;
 pub mod store;
+pub mod stream;
 
 pub use app::{path_of, App, AppConfig, DriveProfile, Outbox, StopCause};
 pub use brake::{BrakeConfig, StopCategories, StopCategory};

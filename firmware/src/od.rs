@@ -307,7 +307,12 @@ impl Server {
                 set: running,
                 generation: 0,
             }; 2],
-            sdo: SdoChannel::new(periods(1.0 / ANSWERS_PER_S), periods(TRANSFER_TIMEOUT_S)),
+            // (rounded up: 33.3 periods rounded to 33 gave 30.3 answers a second, over the
+            // allowance)
+            sdo: SdoChannel::new(
+                libm::ceilf(1.0 / (ANSWERS_PER_S * running.dt) - 1e-3) as u64,
+                periods(TRANSFER_TIMEOUT_S),
+            ),
             view: View::BOOT,
             hardware,
             upload: Upload::new(),

@@ -382,3 +382,73 @@ fn no_upload_no_room_and_a_start_too_far_are_refused() {
     assert_eq!(c.read(rs::REFUSAL), 9);
     assert_eq!(c.read(rs::TAKEN), 256);
 }
+
+/// A route 2.3 times the node's buffer, streamed by the host's `Streamer` as the node makes
+/// room, frame by frame, while the robot drives it: started after its first 8 segments, it
+/// never runs dry, and a lost answer mid-segment (the streamer's time-out, its abort and its
+/// read of where the node is) loses no segment and sends none twice.
+#[test]
+fn a_route_longer_than_the_buffer_streams_through_it_and_a_lost_answer_resyncs() {
+    use firmware::stream::{Milestone, Streamer};
+    let route: Vec<Segment> = (0..600).map(circle).collect();
+    let mut rig = Rig::new();
+    rig.run_until(State::Ready, 400);
+    let mut streamer = Streamer::new(route.len(), 8);
+    let sdo = |data: [u8; 8]| CanFrame::new(StandardId::new(0x605).unwrap(), &data).unwrap();
+    let (mut answer, mut lost, mut started, mut requests) = (None, false, false, 0u32);
+    let mut taken_at = vec![];
+    for tick in 0..400_000u32 {
+        let now = f64::from(tick) * 1e-3;
+        if let Some(a) = answer.take() {
+            match streamer.answer(now, &a).unwrap() {
+                Some(Milestone::Committed) => {
+                    rig.mission(MissionCommand::Select(Trajectory::Route));
+                    rig.mission(MissionCommand::Start);
+                }
+                Some(Milestone::Segment { taken }) => taken_at.push((taken, tick)),
+                None => {}
+            }
+        }
+        if let Some(r) = streamer.request(now, &route).unwrap() {
+            rig.node.on_frame(&sdo(r));
+            requests += 1;
+        }
+        let out = rig.step();
+        answer = out
+            .frames()
+            .find(|f| f.id() == Id::Standard(StandardId::new(0x585).unwrap()))
+            .map(|a| a.data().try_into().unwrap());
+        // the answer to the fourth part of segment 300, lost on the bus
+        if !lost && streamer.taken() == 300 && answer.is_some_and(|a: [u8; 8]| a[0] == 0x30) {
+            answer = None;
+            lost = true;
+        }
+        let state = rig.node.app.state();
+        started |= state == State::Tracking;
+        // (the route's last knot is no goal: its end is an underrun, once all is sent)
+        if started && !streamer.done() {
+            assert_ne!(
+                rig.node.app.route_progress(),
+                Some(Progress::Underrun),
+                "at {now} s, {} segments taken",
+                streamer.taken()
+            );
+        }
+        if started && state != State::Tracking {
+            break;
+        }
+    }
+    assert!(lost && streamer.done(), "{streamer:?}");
+    // all 600 taken, each once: the node expects the 601st
+    assert_eq!(streamer.taken(), 600);
+    let mut c = Client { rig };
+    assert_eq!(c.read(rs::NEXT), 600);
+    assert_eq!(c.read(rs::REFUSAL), 0, "no refusal");
+    assert_eq!(c.rig.node.app.cause(), Some(StopCause::RouteUnderrun));
+    // ten pairs a segment, a room report each time the buffer had room, one time-out's
+    // abort and resync: at most 12 requests a segment on average
+    assert!(requests < 12 * 600, "{requests} requests");
+    // the first 8 before the start, in well under the controller's 5 s start-up allowance
+    let (_, eighth) = taken_at[7];
+    assert!(eighth < 3000, "8 segments took {eighth} ms");
+}

@@ -112,19 +112,22 @@ def main(out, dbc_path):
 
     # A route uploaded by ssmr-param to firmware-host: its segments (the count it printed) and
     # the commit, each request on 0x605 answered on 0x585 and none aborted: one begin, ten
-    # exchanges a segment (the initiate and nine segments of 7 bytes), one commit.
+    # exchanges a segment (the initiate and nine segments of 7 bytes), one commit, and a read
+    # of the node's room (0x2301:1) whenever the streamer counted none left.
     up = load(out, "route-upload", "upload.log", "") or ""
-    sent = re.search(r"(\d+) segments uploaded and committed", up)
+    sent = re.search(r"all (\d+) segments sent", up)
     n = int(sent.group(1)) if sent else 0
+    committed = re.search(r"(\d+) segments uploaded and committed", up)
     sdo = frames(out, "route-upload")
     requests = [m for m in sdo if m.arbitration_id == 0x605]
     answers = [m for m in sdo if m.arbitration_id == 0x585]
     aborts = [m for m in answers if m.data[0] == 0x80]
-    check("a route uploaded by ssmr-param over SDO, segment by segment, and committed",
-          load(out, "route-upload", "upload.rc") == "0" and n >= 30
-          and len(requests) == 10 * n + 2 == len(answers) and not aborts,
-          f"{n} segments, {len(requests)} requests, {len(answers)} answers, {len(aborts)} aborts; "
-          f"ssmr-param said {up[-160:]!r}")
+    rooms = [m for m in requests if bytes(m.data[:4]) == bytes([0x40, 0x01, 0x23, 0x01])]
+    check("a route uploaded by ssmr-param over SDO, segment by segment, committed and streamed",
+          load(out, "route-upload", "upload.rc") == "0" and n >= 30 and committed
+          and len(requests) == 10 * n + 2 + len(rooms) == len(answers) and not aborts,
+          f"{n} segments, {len(requests)} requests ({len(rooms)} room reads), {len(answers)} "
+          f"answers, {len(aborts)} aborts; ssmr-param said {up[-160:]!r}")
 
     msgs = frames(out, "nominal")
     bad, decoded = [], 0

@@ -55,10 +55,31 @@ impl SdoClient {
 
     /// Sends one request and waits for its answer; an abort is an error.
     fn exchange(&self, request: [u8; 8]) -> Result<[u8; 8], SdoFail> {
+        match self.transact(request, self.timeout).map_err(SdoFail::Io)? {
+            Some(r) if r[0] == 0x80 => {
+                let code = u32::from_le_bytes([r[4], r[5], r[6], r[7]]);
+                Err(SdoFail::Abort(SdoAbort::of_code(code)))
+            }
+            Some(r) => Ok(r),
+            None => {
+                // the node's server times the transfer out itself; say so too
+                let _ = self.abort(request, SdoAbort::Timeout);
+                Err(SdoFail::Timeout)
+            }
+        }
+    }
+
+    /// Sends one request frame's data and waits up to `wait` for the node's answer, an abort
+    /// included (`None`: none came). An abort request is only sent: it has no answer.
+    pub fn transact(&self, request: [u8; 8], wait: Duration) -> std::io::Result<Option<[u8; 8]>> {
         let id = StandardId::new(0x600 + u16::from(self.node))
-            .ok_or_else(|| SdoFail::Protocol("node ID".into()))?;
-        let frame = CanFrame::new(id, &request).ok_or_else(|| SdoFail::Protocol("frame".into()))?;
-        self.socket.write_frame(&frame).map_err(SdoFail::Io)?;
+            .ok_or_else(|| std::io::Error::other(format!("node ID {}", self.node)))?;
+        let frame =
+            CanFrame::new(id, &request).ok_or_else(|| std::io::Error::other("an SDO frame"))?;
+        self.socket.write_frame(&frame)?;
+        if request[0] == 0x80 {
+            return Ok(None);
+        }
         let answer_id = 0x580 + u32::from(self.node);
         let start = Instant::now();
         loop {
@@ -66,22 +87,16 @@ impl SdoClient {
                 Ok(f) if f.raw_id() == answer_id && f.data().len() == 8 => {
                     let mut r = [0; 8];
                     r.copy_from_slice(f.data());
-                    if r[0] == 0x80 {
-                        let code = u32::from_le_bytes([r[4], r[5], r[6], r[7]]);
-                        return Err(SdoFail::Abort(SdoAbort::of_code(code)));
-                    }
-                    return Ok(r);
+                    return Ok(Some(r));
                 }
                 Ok(_) => {}
                 Err(e) if e.kind() == ErrorKind::WouldBlock => {
-                    if start.elapsed() > self.timeout {
-                        // the node's server times the transfer out itself; say so too
-                        let _ = self.abort(request, SdoAbort::Timeout);
-                        return Err(SdoFail::Timeout);
+                    if start.elapsed() > wait {
+                        return Ok(None);
                     }
                     std::thread::sleep(Duration::from_micros(200));
                 }
-                Err(e) => return Err(SdoFail::Io(e)),
+                Err(e) => return Err(e),
             }
         }
     }

@@ -291,7 +291,7 @@ fn run(args: &Args) -> Result<(), String> {
 
 /// `ssmr-param route FILE [--dry-run]`.
 fn route(args: &Args, file: &std::path::Path, dry_run: bool) -> Result<(), String> {
-    use firmware::mission::{self, control};
+    use firmware::stream::{self, Milestone, StreamError, Streamer};
     let waypoints = route_planner::RouteFile::read(file, route_planner::Options::default())
         .map_err(|e| e.to_string())?;
     let limits =
@@ -328,39 +328,44 @@ fn route(args: &Args, file: &std::path::Path, dry_run: bool) -> Result<(), Strin
             _ => format!("refused: {e}"),
         }
     };
-    c.download(od::ROUTE_CONTROL, 0, &[control::BEGIN])
-        .map_err(|e| refused(&c, e))?;
-    let mut sent = 0;
-    for seg in plan.segments.iter().take(mission::ROUTE_CAPACITY) {
-        c.download(od::ROUTE_SEGMENT, 0, &mission::encode(seg))
-            .map_err(|e| refused(&c, e))?;
-        sent += 1;
+    // the route's first segments, committed, then the rest as the node makes room (0x2301:1)
+    let total = plan.segments.len();
+    let mut streamer = Streamer::new(total, stream::COMMIT_AFTER);
+    let wait = Duration::from_secs_f64(stream::ANSWER_TIMEOUT_S);
+    let clock = std::time::Instant::now();
+    let mut last_report = clock;
+    let fail = |c: &SdoClient, e: StreamError| match e {
+        StreamError::Refused { code, .. } => refused(c, SdoFail::Abort(code)),
+        e => e.to_string(),
+    };
+    while !streamer.done() {
+        let now = || clock.elapsed().as_secs_f64();
+        let Some(request) = streamer
+            .request(now(), &plan.segments)
+            .map_err(|e| fail(&c, e))?
+        else {
+            std::thread::sleep(Duration::from_millis(20));
+            continue;
+        };
+        let answer = c
+            .transact(request, wait)
+            .map_err(|e| format!("socket: {e}"))?;
+        let Some(answer) = answer else { continue };
+        match streamer.answer(now(), &answer).map_err(|e| fail(&c, e))? {
+            Some(Milestone::Committed) => println!(
+                "{} segments uploaded and committed: select the route and start it",
+                streamer.taken()
+            ),
+            Some(Milestone::Segment { taken })
+                if last_report.elapsed() >= Duration::from_secs(5) =>
+            {
+                println!("streamed {taken} of {total} segments");
+                last_report = std::time::Instant::now();
+            }
+            _ => {}
+        }
     }
-    c.download(od::ROUTE_CONTROL, 0, &[control::COMMIT])
-        .map_err(|e| refused(&c, e))?;
-    println!("{sent} segments uploaded and committed: select the route and start it");
-    // the rest as the node makes room (it reports its free segments, 0x2301:1)
-    let mut last_report = std::time::Instant::now();
-    while sent < plan.segments.len() {
-        let free = c
-            .upload(od::ROUTE_STATUS, od::route_status::FREE)
-            .map_err(|e| refused(&c, e))?;
-        let free = free
-            .get(..2)
-            .map_or(0, |b| u16::from_le_bytes([b[0], b[1]]));
-        if free == 0 {
-            std::thread::sleep(Duration::from_millis(250));
-        }
-        for seg in plan.segments.iter().skip(sent).take(usize::from(free)) {
-            c.download(od::ROUTE_SEGMENT, 0, &mission::encode(seg))
-                .map_err(|e| refused(&c, e))?;
-            sent += 1;
-        }
-        if last_report.elapsed() >= Duration::from_secs(5) {
-            println!("streamed {sent} of {} segments", plan.segments.len());
-            last_report = std::time::Instant::now();
-        }
-    }
+    let sent = streamer.taken();
     println!("all {sent} segments sent");
     Ok(())
 }
