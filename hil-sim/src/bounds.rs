@@ -146,6 +146,7 @@ pub const KEYS: &[KeyRange] = &[
     k("faults.patch.y_max_m", In(-1000.0), In(1000.0), "m", "over y_min_m"),
     k("faults.patch.mu_scale", In(0.01), In(10.0), "-", "every friction coefficient on the patch"),
     k("faults.host_reset.at_s", In(0.0), In(86_400.0), "s", "inside the run"),
+    k("faults.host_silent.at_s", In(0.0), In(86_400.0), "s", "inside the run"),
     k("faults.drive_reboot.at_s", In(0.0), In(86_400.0), "s", "inside the run"),
     k("faults.drive_heartbeat_lost.at_s", In(0.0), In(86_400.0), "s", "inside the run"),
     k("faults.drive_late_boot.boot_at_s", In(0.0), Ex(5.0), "s", "after power-up, before the 5 s start-up limit"),
@@ -297,7 +298,7 @@ mod tests {
         };
         (f.drive_silent, f.drive_fault) = (Some(drive_at), Some(drive_at));
         (f.drive_reboot, f.drive_heartbeat_lost) = (Some(drive_at), Some(drive_at));
-        f.host_reset = Some(at);
+        (f.host_reset, f.host_silent) = (Some(at), Some(at));
         f.drive_late_boot = Some(crate::scenario::LateBoot {
             drive: can_protocol::Drive::Fl,
             boot_at_s: 1.0,

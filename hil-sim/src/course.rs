@@ -1,7 +1,8 @@
 //! What the robot is to follow, period by period: a preset's closed-form path on its clock, or
 //! a planned route (`route-planner`) through the node's own cursor (`controller_core::route`),
-//! its buffer kept full as a host that streams it would. One source of the reference for the
-//! direct transport and for the logs.
+//! its buffer filled with the segments a host has streamed so far. One source of the
+//! reference for the direct transport (whose host streams all at once) and for the logs of
+//! the bus transports (the node's segments, as its host counted them taken).
 
 use controller_core::route::{Checker, Cursor, Route, RouteLimits, Segment, SegmentError};
 use controller_core::trajectory::{reference, Path, PathClock, Reference};
@@ -33,9 +34,10 @@ pub struct Feed {
 }
 
 impl Feed {
-    /// The buffer filled with the segments not yet taken, as far as it has room.
-    fn fill(&mut self) -> Result<(), SegmentError> {
-        while self.held.free() > 0 {
+    /// The buffer filled with the segments not yet taken, of the first `available`, as far as
+    /// it has room.
+    fn fill(&mut self, available: usize) -> Result<(), SegmentError> {
+        while self.held.free() > 0 && self.next < available {
             let Some(seg) = self.segments.get(self.next) else {
                 break;
             };
@@ -47,8 +49,9 @@ impl Feed {
 }
 
 impl Course {
-    /// `sc`'s route if it has one, else its trajectory, stepped by `dt` (s) each period.
-    pub fn of(sc: &Scenario, dt: f32) -> Result<Self, ScenarioError> {
+    /// `sc`'s route if it has one (its first `available` segments held), else its trajectory,
+    /// stepped by `dt` (s) each period.
+    pub fn of(sc: &Scenario, dt: f32, available: usize) -> Result<Self, ScenarioError> {
         let Some(route) = &sc.route else {
             return Ok(Course::Path {
                 path: sc.trajectory,
@@ -62,7 +65,7 @@ impl Course {
             limits: sc.route_limits()?,
             held: Box::new(Route::new()),
         };
-        feed.fill()
+        feed.fill(available)
             .map_err(|e| ScenarioError(format!("{}: {e}", route.file)))?;
         let a_stop = controller_core::route::underrun_decel(&sc.controller_config()?.commands);
         let cursor = Cursor::start(&feed.held, a_stop, dt)
@@ -76,9 +79,9 @@ impl Course {
     }
 
     /// This period's measurement time (s: along the path's period, or since the route's
-    /// start) and reference for a vehicle whose COM is `d` (m) ahead of its COG; then one
-    /// period on.
-    pub fn next(&mut self, d: f32) -> (f32, Reference) {
+    /// start) and reference for a vehicle whose COM is `d` (m) ahead of its COG, with the
+    /// route's first `available` segments streamed; then one period on.
+    pub fn next(&mut self, d: f32, available: usize) -> (f32, Reference) {
         match self {
             Course::Path { path, clock } => {
                 let t = clock.t();
@@ -91,9 +94,9 @@ impl Course {
                 ticks,
                 dt,
             } => {
-                // the host keeps the buffer full: the whole route passed these checks when
-                // it was planned, so a refusal only ends the feed
-                let _ = feed.fill();
+                // the whole route passed these checks when it was planned, so a refusal only
+                // ends the feed
+                let _ = feed.fill(available);
                 let t = *ticks as f32 * *dt;
                 *ticks += 1;
                 (t, cursor.next(&mut feed.held, d))

@@ -258,9 +258,6 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                 None => Scenario::preset(&preset)?,
             };
             if let Some(file) = &route {
-                if transport != Transport::Direct || can.is_some() {
-                    return Err("--route runs on --transport direct: uploading a route to the node over the bus is not built yet".into());
-                }
                 let planned = hil_sim::route::PlannedRoute::read(file, &sc.route_limits()?)?;
                 eprintln!(
                     "route {}: {} segments, {}",

@@ -45,6 +45,19 @@ pub enum What {
     EmergencyStopFrame,
     /// Every drive's torque set-point is zero, `after_fault_s` after the first fault.
     TorqueZero { after_fault_s: f64 },
+    /// The route's upload is committed, `segments` on the node.
+    RouteCommitted { segments: u32 },
+    /// The host has streamed the whole route.
+    RouteStreamed { segments: u32 },
+    /// The route's stream ended early: the node refused `object` (segment `segment`, with
+    /// `abort_code`), or did not answer.
+    RouteStreamFailed {
+        object: u16,
+        segment: Option<u32>,
+        abort_code: Option<u32>,
+    },
+    /// The node's route ran dry: it slows along what it holds (in-process: the node's cursor).
+    RouteUnderrun,
 }
 
 /// The faults a scenario injects, as events name them (`"pose_dropout_starts"`,
@@ -70,6 +83,8 @@ pub enum Injected {
     },
     /// The host's reset (a recovery, not a fault).
     HostReset,
+    /// The route's host stops streaming.
+    HostSilent,
     DriveReboots {
         drive: Drive,
     },
@@ -137,6 +152,44 @@ pub struct BusReport {
     /// before the run (not part of `startup_s`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub commissioning: Option<crate::transport::commission::Commissioning>,
+    /// The controller node's SDO channel on FDCAN1 (a route's upload and stream), from the
+    /// frames on the wire (bus.log's 0x605 and 0x585 lines); null when none went.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub node_sdo: Option<SdoTraffic>,
+}
+
+/// The frames of the controller node's SDO channel during a run, against its allowance of
+/// `can_protocol::canopen::layout::NODE_SDO_ANSWERS_PER_S` (30) pairs a second: the node paces
+/// its answers, and a client sends its next request once answered (one may wait unanswered).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct SdoTraffic {
+    pub requests: u64,
+    pub answers: u64,
+    /// Answers that are aborts.
+    pub aborts: u64,
+    /// The most answers in one whole second since power-up.
+    pub busiest_second_answers: u64,
+    /// The second being counted, and its answers so far.
+    #[serde(skip)]
+    second: (u64, u64),
+}
+
+impl SdoTraffic {
+    /// A frame on the wire at `t_s` since power-up: counted if it is the node's SDO channel's.
+    pub fn see(&mut self, t_s: f64, raw_id: u16, data: &[u8]) {
+        if raw_id == firmware::od::SDO_REQUEST_ID {
+            self.requests += 1;
+        } else if raw_id == firmware::od::SDO_ANSWER_ID.as_raw() {
+            self.answers += 1;
+            self.aborts += u64::from(data.first() == Some(&0x80));
+            let second = t_s.floor() as u64;
+            if second != self.second.0 {
+                self.second = (second, 0);
+            }
+            self.second.1 += 1;
+            self.busiest_second_answers = self.busiest_second_answers.max(self.second.1);
+        }
+    }
 }
 
 /// The controller node's [`firmware::LinkCounts`], by name.

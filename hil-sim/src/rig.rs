@@ -6,15 +6,16 @@
 
 use can_protocol::spec::id;
 use can_protocol::{CanFrame, ControllerState, Drive, DriveFault, RxStats};
-use controller_core::trajectory::{reference, PathClock};
+use controller_core::route::Progress;
 use controller_core::{Diagnostics, Measurement};
 use embedded_can::{Frame, Id};
 use firmware::AppConfig;
 
+use crate::course::Course;
 use crate::error::ScenarioError;
 use crate::log::Row;
 use crate::nodes::babbler::Babbler;
-use crate::nodes::{HostNode, Period, PoseSensorNode, PoseSensorParams, SimDrive};
+use crate::nodes::{HostNode, Period, PoseSensorNode, PoseSensorParams, RouteStream, SimDrive};
 use crate::record::{Keep, Recorder};
 use crate::report::{
     BusCounts, BusReport, BusRun, Event, Injected, NodeFrames, Pacing, UnaskedStop, What,
@@ -51,6 +52,8 @@ pub struct ControllerView<'a> {
     pub step: Option<(&'a Measurement, &'a Diagnostics, f32)>,
     /// Whether `step` can be seen at all (in-process).
     pub steps_visible: bool,
+    /// In-process: where the node's cursor is on its route, when it drives one.
+    pub route: Option<Progress>,
 }
 
 /// The simulated robot around the controller: the plant, the four drive nodes, the pose
@@ -88,6 +91,13 @@ pub struct Rig<'s> {
     record: Recorder,
     diverged: Option<Divergence>,
     last_command: [f32; 4],
+    /// The reference the node follows, from the tracking start: its path, or its route with
+    /// the segments the host streamed.
+    course: Option<Course>,
+    /// The route's stream reported: committed, then streamed or failed.
+    route_said: (bool, bool),
+    underrun_seen: bool,
+    sdo: crate::report::SdoTraffic,
 }
 
 impl<'s> Rig<'s> {
@@ -102,6 +112,10 @@ impl<'s> Rig<'s> {
         let mut host = HostNode::new(sc.drive_profile);
         host.emergency_stop_at_s = f.emergency_stop.map(|e| e.at_s);
         host.reset_at_s = f.host_reset.map(|r| r.at_s);
+        host.route = sc
+            .route
+            .as_ref()
+            .map(|r| RouteStream::new(r.segments.clone(), f.host_silent.map(|a| a.at_s)));
         let babbler = f.babbler;
         // faults in tracking time, announced when their time comes
         let mut scheduled: Vec<(f64, Injected)> = vec![];
@@ -133,6 +147,9 @@ impl<'s> Rig<'s> {
         }
         if let Some(r) = f.host_reset {
             scheduled.push((r.at_s, Injected::HostReset));
+        }
+        if let Some(r) = f.host_silent {
+            scheduled.push((r.at_s, Injected::HostSilent));
         }
         if let Some(d) = f.drive_heartbeat_lost {
             scheduled.push((d.at_s, Injected::DriveHeartbeatLost { drive: d.drive }));
@@ -186,6 +203,10 @@ impl<'s> Rig<'s> {
             record: Recorder::new(sc, ticks, true, keep)?,
             diverged: None,
             last_command: [0.0; 4],
+            course: None,
+            route_said: (false, false),
+            underrun_seen: false,
+            sdo: Default::default(),
         };
         for fault in startup {
             rig.event(None, What::Injected { fault });
@@ -281,9 +302,13 @@ impl<'s> Rig<'s> {
                 let (at, fault) = self.scheduled[k];
                 if (tt - at).abs() < self.period / 2.0 {
                     self.event(Some(at), What::Injected { fault });
-                    // a reset is the way out of a stop, not the start of one
-                    if fault != Injected::HostReset {
-                        self.fault_at(at);
+                    match fault {
+                        // a reset is the way out of a stop, not the start of one
+                        Injected::HostReset => {}
+                        // a silent host stops nothing itself: the stop is measured from the
+                        // underrun the node sees when its route runs dry
+                        Injected::HostSilent => self.first_fault = self.first_fault.or(Some(at)),
+                        _ => self.fault_at(at),
                     }
                 }
             }
@@ -307,8 +332,45 @@ impl<'s> Rig<'s> {
         }
         self.pose_sensor.tick(period(9), &s, &mut self.rng, frames);
         out.extend(frames.drain(..).map(|f| (Bus::Fdcan1, f)));
-        self.host.tick(&self.seen, t, out);
+        self.host.tick(&self.seen, t_sim, t, out);
         self.seen.clear();
+        self.route_events();
+    }
+
+    /// The route stream's milestones, as events.
+    fn route_events(&mut self) {
+        let Some(r) = &self.host.route else { return };
+        let (taken, failed) = (r.taken() as u32, r.failed);
+        let (committed, done) = (r.committed(), r.done());
+        let t = self.tracking_t();
+        if !self.route_said.0 && committed {
+            self.route_said.0 = true;
+            self.event(t, What::RouteCommitted { segments: taken });
+        }
+        if self.route_said.1 {
+            return;
+        }
+        if done {
+            self.route_said.1 = true;
+            self.event(t, What::RouteStreamed { segments: taken });
+        } else if let Some(e) = failed {
+            self.route_said.1 = true;
+            let (object, segment, abort_code) = match e {
+                firmware::stream::StreamError::Refused {
+                    object,
+                    segment,
+                    code,
+                } => (object, segment, Some(code.code())),
+                firmware::stream::StreamError::Unexpected { object, .. }
+                | firmware::stream::StreamError::Unanswered { object } => (object, None, None),
+            };
+            let what = What::RouteStreamFailed {
+                object,
+                segment,
+                abort_code,
+            };
+            self.event(t, what);
+        }
     }
 
     /// A frame seen on `bus` this period. An emergency-stop frame from any node (the host,
@@ -316,6 +378,9 @@ impl<'s> Rig<'s> {
     pub fn receive(&mut self, bus: Bus, frame: &CanFrame) {
         let t = self.t_sim();
         let estop = matches!(frame.id(), Id::Standard(s) if s.as_raw() == id::EMERGENCY_STOP);
+        if let (Bus::Fdcan1, Id::Standard(s)) = (bus, frame.id()) {
+            self.sdo.see(t, s.as_raw(), frame.data());
+        }
         if let (true, Some(tt)) = (estop, self.tracking_t()) {
             if self.first_fault.is_none() {
                 self.fault_at(tt);
@@ -334,7 +399,11 @@ impl<'s> Rig<'s> {
 
     /// What the controller did this period: state changes, the tracking start (which arms the
     /// injected faults), the time to zero torque, and the log row.
-    pub fn observe(&mut self, c: &ControllerView, mut on_tick: impl FnMut(u64)) {
+    pub fn observe(
+        &mut self,
+        c: &ControllerView,
+        mut on_tick: impl FnMut(u64),
+    ) -> Result<(), ScenarioError> {
         let t_sim = self.t_sim();
         if let Some(tau) = c.commanded {
             self.last_command = tau;
@@ -380,19 +449,41 @@ impl<'s> Rig<'s> {
                 );
             }
         }
+        if let (Some(tt), Some(Progress::Underrun), false) = (t, c.route, self.underrun_seen) {
+            self.underrun_seen = true;
+            self.event(t, What::RouteUnderrun);
+            let decel =
+                controller_core::route::underrun_decel(&self.sc.controller_config()?.commands);
+            self.record.arm_stop(&self.sc.vehicle, tt, f64::from(decel));
+        }
         if let Some(tt) = t {
-            let row = self.row(tt, c);
+            let row = self.row(tt, c)?;
             self.record.row(row);
             on_tick(self.record.rows());
         }
+        Ok(())
     }
 
-    fn row(&self, tt: f64, c: &ControllerView) -> Row {
+    /// The reference of this tracking period: the node's time along its path (the ticks
+    /// since tracking started), or its cursor on the route's segments streamed so far.
+    fn reference(&mut self) -> Result<controller_core::trajectory::Reference, ScenarioError> {
+        let available = self
+            .host
+            .route
+            .as_ref()
+            .map_or(usize::MAX, RouteStream::taken);
+        let course = match &mut self.course {
+            Some(c) => c,
+            None => self
+                .course
+                .insert(Course::of(self.sc, self.period as f32, available)?),
+        };
+        Ok(course.next(self.sc.vehicle.d, available).1)
+    }
+
+    fn row(&mut self, tt: f64, c: &ControllerView) -> Result<Row, ScenarioError> {
         let s = self.plant.state;
-        // the node's time along the path, from the ticks since tracking started
-        let ticks = self.tracking_start.map_or(0, |s| self.k - s);
-        let t_path = PathClock::at(&self.sc.trajectory, self.period as f32, ticks).t();
-        let r = reference(&self.sc.trajectory, self.sc.vehicle.d, t_path);
+        let r = self.reference()?;
         let omega_m = self.drives.each_ref().map(SimDrive::last_speed_radps);
         let mut row = Row::of(tt, &s, &r, self.last_command, omega_m);
         row.step_ok =
@@ -403,7 +494,7 @@ impl<'s> Rig<'s> {
             row.e_a_int = e_a_int;
             row.step_ok = true;
         }
-        row
+        Ok(row)
     }
 
     /// Sets the injected faults' absolute times once tracking starts at `t0`, s since power-up.
@@ -470,9 +561,12 @@ impl<'s> Rig<'s> {
                 .map(|n| row(format!("drive {}", n.drive().name()), n.rx_stats())),
         );
         frames.push(row("host".into(), self.host.rx_stats()));
+        // a route that ends at its goal ends in the node's stop there, as asked
+        let arrived = self.sc.route.is_some() && end.cause == Some(StopCause::RouteEnded);
         let unasked_stop = (end.state != ControllerState::Tracking
             && self.first_fault.is_none()
-            && !self.startup_fault)
+            && !self.startup_fault
+            && !arrived)
             .then_some(UnaskedStop {
                 state: end.state,
                 cause: end.cause,
@@ -494,6 +588,7 @@ impl<'s> Rig<'s> {
             overruns: end.overruns,
             controller_link: end.link,
             commissioning: None,
+            node_sdo: (self.sdo.requests > 0).then_some(self.sdo),
         };
         Ok(BusRun {
             rows: recording.rows,

@@ -16,12 +16,40 @@ pub struct PlannedRoute {
     pub summary: route_planner::Summary,
 }
 
+/// The route stays where the pose sensor's message can say where the robot is (its X and Y
+/// signals' range, +-32.77 m): checked at each segment's knots and at eight points between,
+/// with the robot's half length of margin.
+fn within_pose_range(segments: &[Segment]) -> Result<(), String> {
+    use can_protocol::spec::{POSE_X, POSE_Y};
+    const MARGIN_M: f32 = 0.5;
+    for s in segments {
+        let q = controller_core::route::Quintic::new(&s.start, &s.end, s.duration_s);
+        for k in 0..=8 {
+            let [p, ..] = q.at(s.duration_s * k as f32 / 8.0);
+            for (axis, signal, v) in [("x", POSE_X, p[0]), ("y", POSE_Y, p[1])] {
+                let (lo, hi) = (signal.min() + MARGIN_M, signal.max() - MARGIN_M);
+                if !(lo..=hi).contains(&v) {
+                    return Err(format!(
+                        "segment {} reaches {axis} = {v:.2} m: the pose sensor's message carries {:.2} to {:.2} m ({MARGIN_M} m kept for the robot's body)",
+                        s.index,
+                        signal.min(),
+                        signal.max()
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 impl PlannedRoute {
     /// Plans the waypoint file at `path` within `limits` (a scenario's: `Scenario::route_limits`).
     pub fn read(path: &Path, limits: &RouteLimits) -> Result<Self, ScenarioError> {
         let file = route_planner::RouteFile::read(path, route_planner::Options::default())
             .map_err(|e| ScenarioError(e.to_string()))?;
         let plan = route_planner::plan(&file, limits)
+            .map_err(|e| ScenarioError(format!("{}: {e}", path.display())))?;
+        within_pose_range(&plan.segments)
             .map_err(|e| ScenarioError(format!("{}: {e}", path.display())))?;
         Ok(Self {
             file: path.display().to_string(),

@@ -123,6 +123,10 @@ pub struct FaultSection {
     /// (the controller takes it in SafeStop only) and Start again once the controller is Ready.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub host_reset: Option<At>,
+    /// With a route: its host stops streaming at `at_s` (and sends nothing more), so that the
+    /// node's buffer runs dry, on whatever part of the route the robot is then.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host_silent: Option<At>,
     /// CiA 402 drives: this drive reboots at `at_s` (boot-up message, configuration lost).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub drive_reboot: Option<DriveAt>,
@@ -288,6 +292,7 @@ fn optional_tables() -> Vec<(&'static str, toml::Table)> {
         ("faults.babbler", example(babbler)),
         ("faults.patch", example(patch)),
         ("faults.host_reset", example(at)),
+        ("faults.host_silent", example(at)),
         ("faults.drive_reboot", example(drive_at)),
         ("faults.drive_heartbeat_lost", example(drive_at)),
         (
@@ -798,6 +803,7 @@ impl Scenario {
                 f.controller_dead.map(|a| a.at_s),
             ),
             ("faults.host_reset.at_s", f.host_reset.map(|a| a.at_s)),
+            ("faults.host_silent.at_s", f.host_silent.map(|a| a.at_s)),
             ("faults.drive_reboot.at_s", f.drive_reboot.map(|d| d.at_s)),
             (
                 "faults.drive_heartbeat_lost.at_s",

@@ -147,9 +147,9 @@ const CASES: &[Case] = &[
     ("", &["faults", "--scenarios", "NOSCEN", "--out", "OUT"], "holds no scenario file"),
     ("", &["sweep", "--spec", "SPEC", "--shard", "2/3", "--out", "OUT"], "selects none of the spec's 2 runs"),
     ("", &["sweep", "--spec", "SPEC", "--shard", "7/8", "--out", "OUT"], "use at most 2 shards"),
-    // a route: on the bus (not built yet), a file that is no waypoint file, a corner that
-    // does not fit
-    ("", &["run", "--route", "routes/warehouse-loop.toml", "--out", "OUT"], "--route runs on --transport direct"),
+    // a route: one that leaves the pose sensor's range, a file that is no waypoint file, a
+    // corner that does not fit
+    ("", &["run", "--route", "FARWAY", "--out", "OUT"], "the pose sensor's message carries -32.77 to 32.77 m"),
     ("", &["run", "--route", "FILE", "--transport", "direct", "--out", "OUT"], "a-file: TOML parse error"),
     ("", &["run", "--route", "WAYPOINTS", "--transport", "direct", "--out", "OUT"], "the corner at waypoint 1 needs 0.500 m of a 0.300 m leg"),
 ];
@@ -179,6 +179,12 @@ fn run_case(dir: &Path, (text, args, needle): &Case, out_exists: bool) {
         "[[waypoint]]\nx = 0\ny = 0\n[[waypoint]]\nx = 0.3\ny = 0\n[[waypoint]]\nx = 0.3\ny = 3\n",
     )
     .unwrap();
+    let far = dir.join("far.toml");
+    std::fs::write(
+        &far,
+        "[[waypoint]]\nx = 0\ny = 0\n[[waypoint]]\nx = 40\ny = 0\n",
+    )
+    .unwrap();
     let spec = dir.join("spec.toml");
     std::fs::write(
         &spec,
@@ -200,6 +206,7 @@ fn run_case(dir: &Path, (text, args, needle): &Case, out_exists: bool) {
                 .replace("NOSCEN", no_scenario.to_str().unwrap())
                 .replace("SPEC", spec.to_str().unwrap())
                 .replace("WAYPOINTS", route.to_str().unwrap())
+                .replace("FARWAY", far.to_str().unwrap())
         })
         .collect();
     if !text.is_empty() {

@@ -1,16 +1,24 @@
-//! The committed routes (hil-sim/routes/) on the full plant, through the direct transport: the
-//! paper's controller follows each through the node's own cursor, within the 2 cm of
-//! steady RMS position error while the route moves, at p = 0 and 0.875, and from a start off
-//! the route; and where the tracking hands over to the node's stop on the goal's approach,
-//! within the arrival tolerance of the goal (the braking itself, and the hold, are the
-//! node's: not in the direct transport).
+//! The committed routes (hil-sim/routes/) on the full plant with the paper's controller, within
+//! the 2 cm of steady RMS position error while the route moves, at p = 0 and 0.875:
+//! - through the direct transport (the node's own cursor, no bus), and from a start off the
+//!   route; where the tracking hands over to the node's stop on the goal's approach, within
+//!   the arrival tolerance of the goal;
+//! - through the firmware on the in-process bus, on both drive profiles: the host uploads each
+//!   route over the node's SDO server, commits it after its first segments and streams the
+//!   rest (`firmware::stream`); the node drives it to its goal and stops there. A kilometre
+//!   streams through the 256-segment buffer without running dry, within the SDO allowance; a
+//!   host that falls silent on a corner ends in the underrun stop, on the path.
 
 use std::path::PathBuf;
 
 use controller_core::ControllerKind;
+use hil_sim::log::Row;
+use hil_sim::nodes::DriveProfileKind;
+use hil_sim::report::{BusRun, Pacing, What};
 use hil_sim::route::PlannedRoute;
-use hil_sim::scenario::Scenario;
+use hil_sim::scenario::{At, Scenario};
 use hil_sim::transport::direct::simulate;
+use hil_sim::transport::memory::simulate_bus;
 use rayon::prelude::*;
 
 fn route_scenario(file: &str, p: f64) -> Scenario {
@@ -57,17 +65,50 @@ fn moving_errors(sc: &Scenario) -> (f64, f64, usize) {
         "{}: at the handover {to_goal} m from the goal, heading off by {heading} rad",
         route.file
     );
-    let e: Vec<f64> = run
-        .rows
+    moving(&run.rows)
+}
+
+/// RMS and max of the true COM's distance from the reference (m), and the rows counted: from
+/// 10 s on, where the reference moves at 0.1 m/s or more.
+fn moving(rows: &[Row]) -> (f64, f64, usize) {
+    let e: Vec<f64> = rows
         .iter()
         .filter(|r| r.t >= 10.0 && r.reference.v_d >= 0.1)
-        .map(|r| {
-            let [x, y, _] = r.reference.q_d.map(f64::from);
-            (r.truth.x - x).hypot(r.truth.y - y)
-        })
+        .map(distance)
         .collect();
     let rms = (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt();
     (rms, e.iter().copied().fold(0.0, f64::max), e.len())
+}
+
+/// The true COM's distance from the reference, m.
+fn distance(r: &Row) -> f64 {
+    let [x, y, _] = r.reference.q_d.map(f64::from);
+    (r.truth.x - x).hypot(r.truth.y - y)
+}
+
+/// The true COG's distance from `p` at the last row, m.
+fn cog_to(sc: &Scenario, rows: &[Row], p: [f32; 2]) -> f64 {
+    let last = rows.last().unwrap();
+    let (d, theta) = (f64::from(sc.vehicle.d), last.truth.theta);
+    let cog = [
+        last.truth.x - d * theta.cos(),
+        last.truth.y - d * theta.sin(),
+    ];
+    (cog[0] - f64::from(p[0])).hypot(cog[1] - f64::from(p[1]))
+}
+
+fn on_the_bus(file: &str, p: f64, profile: DriveProfileKind) -> (Scenario, BusRun) {
+    let mut sc = route_scenario(file, p);
+    sc.drive_profile = profile;
+    let run = simulate_bus(&sc, Pacing::Lockstep, |_| {}).unwrap();
+    (sc, run)
+}
+
+fn events<'a>(
+    run: &'a BusRun,
+    pick: impl Fn(&What) -> bool + 'a,
+) -> impl Iterator<Item = &'a hil_sim::report::Event> {
+    run.report.events.iter().filter(move |e| pick(&e.what))
 }
 
 #[test]
@@ -102,4 +143,151 @@ fn the_warehouse_loop_from_a_start_off_it_settles_and_follows_it() {
     sc.initial.theta_rad += 0.5;
     let (rms, max, _) = moving_errors(&sc);
     assert!(rms <= 0.02, "RMS {rms} m (max {max} m)");
+}
+
+/// Every committed route through the firmware on the in-process bus, both drive profiles, p =
+/// 0 and 0.875: uploaded and streamed whole, never run dry, followed within 2 cm while it moves,
+/// ended in the node's stop at its goal (asked for: no unasked stop), within 1 cm of it. The
+/// node's SDO channel carried the upload and nothing else, no request refused, within its 30
+/// pairs a second, and bus.log shows every request.
+#[test]
+fn every_route_is_uploaded_streamed_and_driven_to_its_goal_through_the_node_on_the_bus() {
+    let files = [
+        "warehouse-loop.toml",
+        "s-curve.toml",
+        "lane-change.toml",
+        "dock-approach.toml",
+    ];
+    let cases: Vec<_> = files
+        .iter()
+        .flat_map(|f| [(*f, 0.0), (*f, 0.875)])
+        .flat_map(|(f, p)| {
+            [
+                (f, p, DriveProfileKind::Native),
+                (f, p, DriveProfileKind::Cia402),
+            ]
+        })
+        .collect();
+    let results: Vec<_> = cases
+        .par_iter()
+        .map(|&(f, p, profile)| (f, p, profile, on_the_bus(f, p, profile)))
+        .collect();
+    for (f, p, profile, (sc, run)) in results {
+        let case = format!("{f} p={p} {profile:?}");
+        let n = sc.route.as_ref().unwrap().segments.len() as u32;
+        let r = &run.report;
+        assert_eq!(r.unasked_stop, None, "{case}");
+        assert_eq!(
+            r.stop_cause,
+            Some(firmware::StopCause::RouteEnded),
+            "{case}"
+        );
+        let streamed: Vec<_> = events(&run, |w| matches!(w, What::RouteStreamed { .. })).collect();
+        assert!(
+            matches!(streamed[..], [e] if e.what == What::RouteStreamed { segments: n }),
+            "{case}: {streamed:?}"
+        );
+        assert_eq!(
+            events(&run, |w| *w == What::RouteUnderrun).count(),
+            0,
+            "{case}"
+        );
+        let (rms, max, rows) = moving(&run.rows);
+        assert!(
+            rows >= 4000 && rms <= 0.02,
+            "{case}: RMS {rms} m (max {max} m) over {rows} rows"
+        );
+        let goal = sc.route.as_ref().unwrap().segments.last().unwrap().end.p;
+        let to_goal = cog_to(&sc, &run.rows, goal);
+        assert!(to_goal <= 0.01, "{case}: stopped {to_goal} m from the goal");
+        // ten pairs a segment, the begin and the commit (no room read: 256 segments of room)
+        let sdo = r.node_sdo.unwrap();
+        assert_eq!(sdo.requests, 10 * u64::from(n) + 2, "{case}: {sdo:?}");
+        assert_eq!(
+            (sdo.answers, sdo.aborts),
+            (sdo.requests, 0),
+            "{case}: {sdo:?}"
+        );
+        let allowance = can_protocol::canopen::layout::NODE_SDO_ANSWERS_PER_S as u64;
+        assert!(sdo.busiest_second_answers <= allowance, "{case}: {sdo:?}");
+        let logged = run.candump.lines().filter(|l| l.contains(" 605#")).count() as u64;
+        assert_eq!(logged, sdo.requests, "{case}: bus.log's requests");
+    }
+}
+
+/// The kilometre route (five laps, 2,077 half-second segments at 1 m/s) through the node's
+/// 256-segment buffer: the host streams it as the node makes room, within the SDO allowance;
+/// it never runs dry, and the robot follows it as well as the loop (within 2 cm), to its goal.
+#[test]
+fn a_kilometre_streams_through_the_buffer_without_running_dry() {
+    let mut sc = route_scenario("kilometre.toml", 0.875);
+    sc.drive_profile = DriveProfileKind::Native;
+    let n = sc.route.as_ref().unwrap().segments.len() as u32;
+    assert!(n >= 2000 && sc.route.as_ref().unwrap().summary.length_m >= 1000.0);
+    // (a million rows: the summary alone is kept)
+    let keep = hil_sim::record::Keep::default();
+    let run = hil_sim::transport::memory::simulate_bus_with(&sc, Pacing::Lockstep, &keep, |_| {})
+        .unwrap();
+    let r = &run.report;
+    assert_eq!(r.unasked_stop, None);
+    assert_eq!(r.stop_cause, Some(firmware::StopCause::RouteEnded));
+    assert!(r
+        .events
+        .iter()
+        .any(|e| e.what == What::RouteStreamed { segments: n }));
+    assert!(!r.events.iter().any(|e| e.what == What::RouteUnderrun));
+    let s = &run.summary;
+    assert!(
+        s.steady_rms_pos_err_m <= 0.02 && s.max_pos_err_m <= 0.03,
+        "RMS {} m, max {} m",
+        s.steady_rms_pos_err_m,
+        s.max_pos_err_m
+    );
+    let sdo = r.node_sdo.unwrap();
+    let allowance = can_protocol::canopen::layout::NODE_SDO_ANSWERS_PER_S as u64;
+    assert!(
+        sdo.busiest_second_answers <= allowance && sdo.aborts == 0,
+        "{sdo:?}"
+    );
+    // every segment once (ten pairs), the begin, the commit and the room reads
+    assert!(sdo.requests >= 10 * u64::from(n) + 2, "{sdo:?}");
+}
+
+/// The host falls silent 4.5 s into the warehouse loop: the node's buffer runs dry on the
+/// first corner (0.5 m radius); the robot slows along the corner and stops on it, within
+/// 1.5 v^2 / (2 a_path) + 0.05 m of travel after the node saw the underrun (a_path =
+/// `route::underrun_decel`, 1.47 m/s^2), never more than 2 cm off the reference path, and the
+/// stop cause names the underrun. Both drive profiles.
+#[test]
+fn a_host_that_falls_silent_on_a_corner_ends_in_the_underrun_stop_on_the_path() {
+    for profile in [DriveProfileKind::Native, DriveProfileKind::Cia402] {
+        let mut sc = route_scenario("warehouse-loop.toml", 0.875);
+        sc.drive_profile = profile;
+        sc.faults.host_silent = Some(At { at_s: 4.5 });
+        let run = simulate_bus(&sc, Pacing::Lockstep, |_| {}).unwrap();
+        let r = &run.report;
+        assert_eq!(r.unasked_stop, None, "{profile:?}");
+        assert_eq!(
+            r.stop_cause,
+            Some(firmware::StopCause::RouteUnderrun),
+            "{profile:?}"
+        );
+        let seen = events(&run, |w| *w == What::RouteUnderrun).next().unwrap();
+        let at = seen.t.unwrap();
+        let row = run.rows.iter().find(|x| x.t >= at).unwrap();
+        let kappa = row.reference.w_d / row.reference.v_d;
+        assert!(
+            kappa > 1.0,
+            "{profile:?}: the underrun at {at} s is on no corner (kappa {kappa})"
+        );
+        let stop = r.stop.as_ref().unwrap();
+        assert!(stop.time_to_standstill_s.is_some(), "{profile:?}: {stop:?}");
+        let bound = 1.5 * stop.floor_m + 0.05;
+        assert!(
+            stop.distance_m <= bound,
+            "{profile:?}: {stop:?}, bound {bound} m"
+        );
+        let off = run.rows.iter().map(distance).fold(0.0, f64::max);
+        assert!(off < 0.02, "{profile:?}: {off} m off the reference path");
+    }
 }

@@ -49,8 +49,8 @@ fn every_committed_route_plans_within_the_limits_and_ends_at_rest_on_its_last_wa
             s.speed_mps > 0.95 * cruise.min(PLAN_MARGIN * 3.0),
             "{name}: {s}"
         );
-        // every segment in a ring of its own size, driven to the end
-        let (mut checker, mut route) = (Checker::new(), Route::<256>::new());
+        // every segment in one ring (the kilometre's 2,077 too), driven to the end
+        let (mut checker, mut route) = (Checker::new(), Box::new(Route::<4096>::new()));
         for seg in &plan.segments {
             checker.append(seg, &l, &mut route).unwrap();
         }

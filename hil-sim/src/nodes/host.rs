@@ -1,7 +1,10 @@
 //! The host node: starts the mission (its acceptance filter passes the controller's status
-//! alone), and sends an emergency stop when the scenario says so:
+//! and the answers of its SDO server), and sends an emergency stop when the scenario says so:
 //! can-protocol's EmergencyStop on FDCAN1 with native drives; with CiA 402 drives NMT stop-all
-//! (000#0200) on both buses, which the drives obey without the controller.
+//! (000#0200) on both buses, which the drives obey without the controller. With a route, it
+//! uploads it first through the node's SDO server as `ssmr-param route` does (the same
+//! `firmware::stream::Streamer`), starts it once committed, and streams the rest as the node
+//! makes room, until the scenario silences it.
 
 use can_protocol::canopen::layout::Bus;
 use can_protocol::canopen::NmtCommand;
@@ -11,9 +14,50 @@ use can_protocol::{
     Transmitter,
 };
 
-use embedded_can::{Frame, Id};
+use controller_core::route::Segment;
+use embedded_can::{Frame, Id, StandardId};
+use firmware::stream::{Milestone, StreamError, Streamer};
 
 use super::DriveProfileKind;
+
+/// A route the host uploads and streams.
+pub struct RouteStream {
+    segments: Vec<Segment>,
+    streamer: Streamer,
+    /// It stops streaming at this tracking time (the scenario's host that goes silent).
+    pub silent_at_s: Option<f64>,
+    /// Why the stream ended early, once it did.
+    pub failed: Option<StreamError>,
+}
+
+impl RouteStream {
+    /// The upload of `segments`, committed after the first [`firmware::stream::COMMIT_AFTER`],
+    /// by a host that goes silent at tracking time `silent_at_s` (s) if given.
+    pub fn new(segments: Vec<Segment>, silent_at_s: Option<f64>) -> Self {
+        let streamer = Streamer::new(segments.len(), firmware::stream::COMMIT_AFTER);
+        Self {
+            segments,
+            streamer,
+            silent_at_s,
+            failed: None,
+        }
+    }
+
+    /// Segments the node took, as the host counted its answers.
+    pub fn taken(&self) -> usize {
+        self.streamer.taken() as usize
+    }
+
+    /// Whether its upload is committed.
+    pub fn committed(&self) -> bool {
+        self.streamer.committed()
+    }
+
+    /// Whether the whole route is streamed.
+    pub fn done(&self) -> bool {
+        self.streamer.done()
+    }
+}
 
 /// The host: starts tracking once the controller reports Ready; sends an emergency stop when
 /// the scenario says so.
@@ -26,6 +70,8 @@ pub struct HostNode {
     /// It sends a reset at this tracking time.
     pub reset_at_s: Option<f64>,
     profile: DriveProfileKind,
+    /// The route it uploads, if any: tracking starts only once it is committed.
+    pub route: Option<RouteStream>,
 }
 
 impl HostNode {
@@ -37,6 +83,7 @@ impl HostNode {
             started: false,
             emergency_stop_at_s: None,
             reset_at_s: None,
+            route: None,
         }
     }
 
@@ -49,36 +96,33 @@ impl HostNode {
         self.started
     }
 
-    /// Frames for this period, each with its bus, appended to `out`, given the frames it saw
-    /// on FDCAN1 (with CiA 402 drives its acceptance filter takes can-protocol's IDs
-    /// 0x001-0x07F only, not CANopen's NMT and 0x080 and up).
+    /// Frames for this period (at `t_sim` s since power-up), each with its bus, appended to
+    /// `out`, given the frames it saw on FDCAN1 (with CiA 402 drives its acceptance filter
+    /// takes can-protocol's IDs 0x001-0x07F and the node's SDO answers only, not CANopen's NMT
+    /// and the drives').
     pub fn tick(
         &mut self,
         seen: &[CanFrame],
+        t_sim: f64,
         tracking_t: Option<f64>,
         out: &mut Vec<(Bus, CanFrame)>,
     ) {
         let native = self.profile == DriveProfileKind::Native;
-        // its acceptance filter: the controller's status is all it acts on
-        for f in seen
-            .iter()
-            .filter(|f| matches!(f.id(), Id::Standard(s) if s.as_raw() == id::CONTROLLER_STATUS))
-        {
-            if let Ok(r) = self.rx.receive(f) {
-                if let Message::ControllerStatus(s) = r.message {
-                    // again at each Ready status (10 Hz) until tracking: a start may be lost
-                    if s.state == ControllerState::Ready {
-                        self.started = true;
-                        out.extend(
-                            self.tx
-                                .encode::<CanFrame>(&Message::MissionCommand(MissionCommand::Start))
-                                .ok()
-                                .map(|f| (Bus::Fdcan1, f)),
-                        );
+        let answers = firmware::od::SDO_ANSWER_ID;
+        for f in seen {
+            match f.id() {
+                Id::Standard(s) if s.as_raw() == id::CONTROLLER_STATUS => {
+                    if let Ok(r) = self.rx.receive(f) {
+                        if let Message::ControllerStatus(s) = r.message {
+                            self.on_status(s.state, out);
+                        }
                     }
                 }
+                Id::Standard(s) if s == answers => self.on_answer(t_sim, f.data()),
+                _ => {}
             }
         }
+        self.stream(t_sim, tracking_t, out);
         if let (Some(at), Some(t)) = (self.reset_at_s, tracking_t) {
             if t >= at {
                 self.reset_at_s = None;
@@ -106,6 +150,58 @@ impl HostNode {
                     }
                 }
             }
+        }
+    }
+}
+
+impl HostNode {
+    /// Again at each Ready status (10 Hz) until tracking, a start may be lost: Start, after
+    /// Select(Route) with a route, once its upload is committed.
+    fn on_status(&mut self, state: ControllerState, out: &mut Vec<(Bus, CanFrame)>) {
+        if state != ControllerState::Ready {
+            return;
+        }
+        let select = match &self.route {
+            Some(r) if !r.streamer.committed() => return,
+            Some(_) => Some(MissionCommand::Select(can_protocol::Trajectory::Route)),
+            None => None,
+        };
+        self.started = true;
+        for c in select.into_iter().chain([MissionCommand::Start]) {
+            let f = self.tx.encode::<CanFrame>(&Message::MissionCommand(c));
+            out.extend(f.ok().map(|f| (Bus::Fdcan1, f)));
+        }
+    }
+
+    /// An answer of the node's SDO server, to the route's streamer.
+    fn on_answer(&mut self, t_sim: f64, data: &[u8]) {
+        let Some(r) = self.route.as_mut().filter(|r| r.failed.is_none()) else {
+            return;
+        };
+        let Ok(a) = <[u8; 8]>::try_from(data) else {
+            return;
+        };
+        match r.streamer.answer(t_sim, &a) {
+            Ok(Some(Milestone::Committed | Milestone::Segment { .. }) | None) => {}
+            Err(e) => r.failed = Some(e),
+        }
+    }
+
+    /// The route's next request, while it streams.
+    fn stream(&mut self, t_sim: f64, tracking_t: Option<f64>, out: &mut Vec<(Bus, CanFrame)>) {
+        let Some(r) = self.route.as_mut().filter(|r| r.failed.is_none()) else {
+            return;
+        };
+        if r.silent_at_s.zip(tracking_t).is_some_and(|(at, t)| t >= at) {
+            return;
+        }
+        match r.streamer.request(t_sim, &r.segments) {
+            Ok(Some(data)) => {
+                let id = StandardId::new(firmware::od::SDO_REQUEST_ID).unwrap_or(StandardId::ZERO);
+                out.extend(CanFrame::new(id, &data).map(|f| (Bus::Fdcan1, f)));
+            }
+            Ok(None) => {}
+            Err(e) => r.failed = Some(e),
         }
     }
 }

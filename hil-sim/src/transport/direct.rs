@@ -45,8 +45,8 @@ pub fn simulate_with(
     let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
     let d = sc.vehicle.d;
     // the reference and its time, as the node keeps them: a path on whole periods reduced by
-    // its period, or a route through the node's cursor
-    let mut course = Course::of(sc, period as f32)?;
+    // its period, or a route through the node's cursor (its host streams all it can at once)
+    let mut course = Course::of(sc, period as f32, usize::MAX)?;
     let mut counts_before = plant.state.phi.map(|p| encoder_counts(&sc.drive, p));
     let mut record = Recorder::new(sc, ticks, false, keep)?;
     let mut diverged = None;
@@ -59,7 +59,7 @@ pub fn simulate_with(
         let omega_m =
             [0, 1, 2, 3].map(|i| encoder_speed(&sc.drive, counts[i], counts_before[i], period));
         counts_before = counts;
-        let (t_ref, r) = course.next(d);
+        let (t_ref, r) = course.next(d, usize::MAX);
         let meas = Measurement {
             t: t_ref,
             state: RobotState {

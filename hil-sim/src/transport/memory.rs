@@ -381,8 +381,9 @@ pub fn simulate_bus_with(
             commanded,
             step,
             steps_visible: true,
+            route: app.route_progress(),
         };
-        rig.observe(&view, &mut on_tick);
+        rig.observe(&view, &mut on_tick)?;
         if let (false, Some(b), Some(bus)) = (babbling, rig.babbler(), buses.first_mut()) {
             bus.set_babbler(b);
             babbling = true;

@@ -325,8 +325,9 @@ pub fn simulate_socket(
             commanded,
             step: None,
             steps_visible: false,
+            route: None,
         };
-        rig.observe(&view, &mut on_tick);
+        rig.observe(&view, &mut on_tick)?;
         rig.advance();
     }
     rig.finish(Ending {
