@@ -215,17 +215,20 @@ bus_enum! {
         Stopping = "Stopping",
         SafeStop = "SafeStop",
         Fault = "Fault",
+        /// At its goal, holding it (a route's, or a go-to-pose mission's): no stop.
+        Arrived = "Arrived",
     }
 }
 
 bus_enum! {
-    /// A trajectory the host can choose: a preset, or the route it uploaded (the node's
-    /// object dictionary, 0x2300-0x2302).
+    /// A trajectory the host can choose: a preset, the route it uploaded (the node's object
+    /// dictionary, 0x2300-0x2302), or a goal pose to go to without a path (0x2303).
     Trajectory {
         PaperCircle = "PaperCircle",
         FigureEight = "FigureEight",
         Line = "Line",
         Route = "Route",
+        GoToPose = "GoToPose",
     }
 }
 

@@ -260,7 +260,40 @@ impl Controller {
     /// [`Controller::step`] against the reference `r` instead of the configured path's at
     /// `m.t`: a route's ([`crate::route::Cursor::reference`]).
     pub fn step_to(&mut self, m: &Measurement, r: &Reference) -> Step {
-        match self.compute(m, r) {
+        let result = self.compute(m, r);
+        self.finish(result)
+    }
+
+    /// One control period that follows the command `eta_c` = [v_c, w_c] (m/s, rad/s) in
+    /// place of the kinematic level's (a posture law's, `crate::posture`): the same limits,
+    /// velocity level and traction control; with the velocity law's robust term when
+    /// `robust`, else its computed-torque part alone (Eq. 34 without sigma: on a robot all but
+    /// at rest, a switching term acts on the encoders' quantization and dithers). `r`: the
+    /// reference to report it against (the goal at rest).
+    pub fn step_command(
+        &mut self,
+        m: &Measurement,
+        eta_c: [f32; 2],
+        r: &Reference,
+        robust: bool,
+    ) -> Step {
+        let kin = KinematicOutput {
+            v_c: eta_c[0],
+            w_c: eta_c[1],
+            ..Default::default()
+        };
+        let law = if robust {
+            self.config.velocity_law
+        } else {
+            VelocityLaw::Ctm
+        };
+        let result = validate(m, &self.config.limits)
+            .and_then(|()| self.follow(m, r, kin, self.state.kinematic, &law));
+        self.finish(result)
+    }
+
+    fn finish(&mut self, result: Result<(Diagnostics, ControllerState), StepError>) -> Step {
+        match result {
             Ok((diag, next)) => {
                 self.state = next;
                 #[cfg(feature = "diagnostics")]
@@ -290,10 +323,28 @@ impl Controller {
         validate(m, &c.limits)?;
         let q = &m.state;
         let before = &self.state.kinematic;
-        let (mut kin, mut kin_state) = match c.kinematic {
+        let (kin, kin_state) = match c.kinematic {
             KinematicLaw::Vfo { gains, law } => vfo(&gains, law, c.vehicle.d, q, r, before, c.dt),
             KinematicLaw::FierroLewis(g) => (fierro_lewis(&g, c.vehicle.d, q, r), *before),
         };
+        self.follow(m, r, kin, kin_state, &c.velocity_law)
+    }
+
+    /// The kinematic command `kin` limited, then the velocity level (by `law`) and the traction
+    /// control. (Inlined into both callers: called, it cost the preset's period 170
+    /// instructions on the Cortex-M4F.)
+    #[inline(always)]
+    fn follow(
+        &self,
+        m: &Measurement,
+        r: &Reference,
+        mut kin: KinematicOutput,
+        mut kin_state: KinematicState,
+        law: &VelocityLaw,
+    ) -> Result<(Diagnostics, ControllerState), StepError> {
+        let c = &self.config;
+        let q = &m.state;
+        let before = &self.state.kinematic;
         let last = before.eta_c.unwrap_or([q.v_x, q.w]);
         (kin.eta_c, kin.limited) = limit_command(&c.commands, [kin.v_c, kin.w_c], last, c.dt);
         kin_state.eta_c = Some(kin.eta_c);
@@ -303,7 +354,7 @@ impl Controller {
         }
         let (vel, vel_state) = velocity_step(
             &c.velocity,
-            &c.velocity_law,
+            law,
             &c.vehicle,
             kin.eta_c,
             [q.v_x, q.w],

@@ -7,6 +7,7 @@ pub mod kinematic;
 pub mod math;
 pub mod model;
 pub mod params;
+pub mod posture;
 pub mod presets;
 pub mod range;
 pub mod robust;

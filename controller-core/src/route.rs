@@ -774,6 +774,13 @@ impl Cursor {
         self.arrived
     }
 
+    /// The goal it ended on, once it [`arrived`](Cursor::arrived): the COG pose [x, y, theta]
+    /// of the route's last knot (m, rad), with the heading it kept on the approach.
+    pub fn goal(&self) -> Option<[f32; 3]> {
+        let [p, ..] = self.seg.at(seconds(self.seg_ns));
+        self.arrived.then_some([p[0], p[1], self.theta])
+    }
+
     /// Where it is.
     pub fn progress(&self) -> Progress {
         match (self.ended, self.slowing) {

@@ -172,6 +172,22 @@ pub struct Reference {
     pub w_d_dot: f32,
 }
 
+impl Reference {
+    /// At rest on the COG pose `cog` = [x, y, theta] (m, rad), for a vehicle whose COM is `d`
+    /// (m) ahead of its COG: a goal's.
+    pub fn at_rest(cog: [f32; 3], d: f32) -> Self {
+        let (s, c) = math::sin_cos(cog[2]);
+        Self {
+            q_d: [cog[0] + d * c, cog[1] + d * s, cog[2]],
+            q_cd: [cog[0], cog[1]],
+            v_d: 0.0,
+            w_d: 0.0,
+            v_d_dot: 0.0,
+            w_d_dot: 0.0,
+        }
+    }
+}
+
 /// Evaluates `path` at time `t` (s) for a vehicle whose COM is `d` (m) ahead of its COG.
 pub fn reference(path: &Path, d: f32, t: f32) -> Reference {
     let (q_cd, theta_d, v_d, w_d, v_d_dot, w_d_dot) = match *path {

@@ -4,7 +4,10 @@
 //!
 //! Boot -> WaitForNodes (heartbeats of the four drives and the pose sensor) -> Enabling (enable
 //! each drive, wait for its confirmation) -> Ready -> Tracking (the host's mission command) ->
-//! Stopping -> SafeStop. Any timeout, drive fault, emergency stop or controller error stops
+//! Stopping -> SafeStop. A route that ends at its goal, and a go-to-pose mission, end in
+//! Arrived instead: the posture law (`controller_core::posture`) brings the robot onto the goal
+//! and then holds it, with no torque while it stays within the tolerance (back to Tracking
+//! when pushed out of it); a start there starts the next mission. Any timeout, drive fault, emergency stop or controller error stops
 //! the robot by its stop category (`AppConfig::stop_categories`): category 1 brakes to
 //! standstill in Stopping (`crate::brake`) while the drives still answer, then SafeStop;
 //! category 0, or braking that is impossible, is SafeStop at once. SafeStop commands zero
@@ -16,6 +19,7 @@ use can_protocol::{
     DriveControl, DriveState, Message, MissionCommand, Node, Receiver, ResetCause, RxStats,
     SensorState, TorqueCommand, Trajectory, Transmitter,
 };
+use controller_core::posture::{Posture, PostureGains};
 use controller_core::range::Edge;
 use controller_core::route::{Cursor, Progress};
 use controller_core::trajectory::PathClock;
@@ -206,9 +210,6 @@ pub enum StopCause {
     /// The route ran dry: the host sent no more segments in time, and the robot slowed along
     /// the route to a stop on it (`route::Cursor`).
     RouteUnderrun,
-    /// The route ended at its goal, at rest: braked to standstill there (until the posture
-    /// law that is to hold it at the goal).
-    RouteEnded,
 }
 
 impl StopCause {
@@ -230,7 +231,6 @@ impl StopCause {
             StopCause::DriveConfig(_) => 13,
             StopCause::BusOff(_) => 14,
             StopCause::RouteUnderrun => 15,
-            StopCause::RouteEnded => 16,
         }
     }
 
@@ -247,7 +247,7 @@ impl StopCause {
             StopCause::MeasurementOutOfRange(_) => c.measurement_out_of_range,
             StopCause::ControllerError => c.controller_error,
             // the route asked for the stop, as a host's Stop does
-            StopCause::RouteUnderrun | StopCause::RouteEnded => c.requested,
+            StopCause::RouteUnderrun => c.requested,
             StopCause::DriveEmcy { .. } | StopCause::DriveRebooted(_) => c.drive_fault,
             StopCause::Config(_) | StopCause::DriveConfig(_) | StopCause::BusOff(_) => {
                 StopCategory::Cat0
@@ -383,6 +383,9 @@ pub struct App {
     route: Option<Cursor>,
     /// Why the last start of a route did not start, if it did not.
     route_refused: Option<RouteRefused>,
+    /// The goal the robot goes to and holds: its route's, once the tracking hands over on the
+    /// goal's approach, or a go-to-pose mission's.
+    posture: Option<Posture>,
     /// The last tracking step's reference pose q_d and measured pose [x, y, theta], for the
     /// 10 Hz status's tracking errors.
     last_poses: Option<([f32; 3], [f32; 3])>,
@@ -443,6 +446,7 @@ impl App {
             trajectory: None,
             route: None,
             route_refused: None,
+            posture: None,
             last_poses: None,
             #[cfg(feature = "sim-diagnostics")]
             last_measurement: None,
@@ -725,7 +729,7 @@ impl App {
             self.last_measurement = None;
         }
         let mut next = self.transition();
-        if next == State::Tracking && self.state == State::Ready {
+        if next == State::Tracking && matches!(self.state, State::Ready | State::Arrived) {
             next = self.start_route(routes);
         }
         if self.state == State::Ready && next == State::Ready {
@@ -754,7 +758,9 @@ impl App {
         if let Some(master) = self.master.as_mut() {
             let ask = match self.state {
                 State::Enabling => Ask::Enable,
-                State::Ready | State::Tracking | State::Stopping => Ask::Torque(torques),
+                State::Ready | State::Tracking | State::Arrived | State::Stopping => {
+                    Ask::Torque(torques)
+                }
                 State::SafeStop if self.cause == Some(StopCause::EmergencyStop) => Ask::QuickStop,
                 _ => Ask::Disable,
             };
@@ -794,41 +800,63 @@ impl App {
         }
     }
 
-    /// A start in Ready: Tracking, on a preset or on the committed route from its first knot
-    /// (a commit waiting is taken first), or Ready again when that route cannot start
-    /// ([`RouteRefused`], in the next [`App::view_into`]).
+    /// A start in Ready (or Arrived): Tracking, on a preset, on the committed route from its
+    /// first knot (a commit waiting is taken first) or to the goal pose of a go-to-pose
+    /// mission; or the state it was in when that route or goal cannot start ([`RouteRefused`],
+    /// in the next [`App::view_into`]).
     fn start_route(&mut self, routes: &mut impl RouteAccess) -> State {
         self.route = None;
-        if self.trajectory != Some(Trajectory::Route) {
-            self.route_refused = None;
-            return State::Tracking;
-        }
+        self.posture = None;
         let c = &self.config.controller;
         let (a_stop, dt, d) = (
             controller_core::route::underrun_decel(&c.commands),
             c.dt,
             c.vehicle.d,
         );
-        let cursor = routes.with(|r| {
-            r.take_commit();
-            Cursor::start(r.active(), a_stop, dt)
-        });
-        let refused = match (cursor, self.estimator.state()) {
-            (None, _) => Some(RouteRefused::NoRoute),
-            (Some(_), None) => Some(RouteRefused::NoPose),
-            (Some(c), Some(q)) => {
-                let r = c.reference(d);
-                let (ex, ey) = (r.q_d[0] - q.x, r.q_d[1] - q.y);
-                let far = controller_core::math::sqrt(ex * ex + ey * ey) > START_ENVELOPE_M;
-                far.then_some(RouteRefused::TooFar)
+        let q = self.estimator.state();
+        // the COG's distance from a point (x, y), beyond the start envelope
+        let too_far = |x: f32, y: f32, q: &controller_core::RobotState| {
+            let cog = controller_core::kinematic::cog(d, q.x, q.y, q.theta);
+            let (ex, ey) = (x - cog[0], y - cog[1]);
+            controller_core::math::sqrt(ex * ex + ey * ey) > START_ENVELOPE_M
+        };
+        let refused = match self.trajectory {
+            Some(Trajectory::Route) => {
+                let cursor = routes.with(|r| {
+                    r.take_commit();
+                    Cursor::start(r.active(), a_stop, dt)
+                });
+                let refused = match (cursor, q) {
+                    (None, _) => Some(RouteRefused::NoRoute),
+                    (Some(_), None) => Some(RouteRefused::NoPose),
+                    (Some(c), Some(q)) => {
+                        let r = c.reference(d);
+                        too_far(r.q_cd[0], r.q_cd[1], &q).then_some(RouteRefused::TooFar)
+                    }
+                };
+                self.route = cursor.filter(|_| refused.is_none());
+                refused
             }
+            Some(Trajectory::GoToPose) => {
+                let goal = routes.with(|r| r.goal());
+                let refused = match (goal, q) {
+                    (None, _) => Some(RouteRefused::NoRoute),
+                    (Some(_), None) => Some(RouteRefused::NoPose),
+                    (Some(g), Some(q)) => too_far(g[0], g[1], &q).then_some(RouteRefused::TooFar),
+                };
+                let eta = q.map_or([0.0; 2], |q| [q.v_x, q.w]);
+                self.posture = goal
+                    .filter(|_| refused.is_none())
+                    .map(|g| Posture::new(g, dt, eta));
+                refused
+            }
+            _ => None,
         };
         self.route_refused = refused;
         if refused.is_some() {
             self.viewed = None;
-            return State::Ready;
+            return self.state;
         }
-        self.route = cursor;
         State::Tracking
     }
 
@@ -901,9 +929,10 @@ impl App {
                 self.stop_requested = false;
                 Tracking
             }
-            Tracking if core::mem::take(&mut self.stop_requested) => {
+            Tracking | Arrived if core::mem::take(&mut self.stop_requested) => {
                 self.stop(StopCause::Requested)
             }
+            Arrived if core::mem::take(&mut self.start_requested) => Tracking,
             Stopping if self.stopped() => SafeStop,
             s => s,
         }
@@ -935,7 +964,10 @@ impl App {
             self.cause = Some(cause);
         }
         let first = self.cause.unwrap_or(cause);
-        let enabled = matches!(self.state, State::Ready | State::Tracking | State::Stopping);
+        let enabled = matches!(
+            self.state,
+            State::Ready | State::Tracking | State::Arrived | State::Stopping
+        );
         // CiA 402 drives stop themselves on an emergency stop (each by its quick stop ramp).
         let drives_stop = self.master.is_some() && first == StopCause::EmergencyStop;
         let cat1 =
@@ -967,7 +999,7 @@ impl App {
         if self.emergency_stop {
             return Some(StopCause::EmergencyStop);
         }
-        let running = matches!(self.state, Enabling | Ready | Tracking | Stopping);
+        let running = matches!(self.state, Enabling | Ready | Tracking | Arrived | Stopping);
         if !running {
             return None;
         }
@@ -1019,7 +1051,7 @@ impl App {
         let measured = self.estimator.state();
         self.estimator.predict(dt);
         match self.state {
-            State::Tracking => {
+            State::Tracking | State::Arrived => {
                 let t = self.clock.t();
                 self.clock.advance();
                 let (Some(controller), Some(state)) = (self.controller.as_mut(), measured) else {
@@ -1030,32 +1062,62 @@ impl App {
                     state,
                     omega: speeds,
                 };
-                let step = match self.route.as_mut() {
-                    Some(cursor) => {
-                        let d = self.config.controller.vehicle.d;
+                let d = self.config.controller.vehicle.d;
+                let q = &measurement.state;
+                let step = match (self.posture.as_mut(), self.route.as_mut()) {
+                    (Some(p), _) => {
+                        let cog = controller_core::kinematic::cog(d, q.x, q.y, q.theta);
+                        let command = p.step(
+                            &PostureGains::DEFAULT,
+                            &[cog[0], cog[1], q.theta],
+                            [q.v_x, q.w],
+                        );
+                        let r = controller_core::trajectory::Reference::at_rest(p.goal, d);
+                        // Arrived while it holds the goal (no torque), Tracking while it moves
+                        let holding = if command.is_some() {
+                            State::Tracking
+                        } else {
+                            State::Arrived
+                        };
+                        if holding != self.state {
+                            self.state = holding;
+                            self.entered_at = self.ticks;
+                        }
+                        let Some(eta_c) = command else {
+                            self.last_poses = Some((r.q_d, [q.x, q.y, q.theta]));
+                            return [0.0; 4];
+                        };
+                        // turning on the goal, the robot is all but at rest: no switching
+                        let robust = p.phase() != controller_core::posture::Phase::Turn;
+                        controller.step_command(&measurement, eta_c, &r, robust)
+                    }
+                    (None, Some(cursor)) => {
                         let r = routes.with(|rt| cursor.next(rt.active(), d));
                         controller.step_to(&measurement, &r)
                     }
-                    None => controller.step(&measurement),
+                    (None, None) => controller.step(&measurement),
                 };
                 match step.outcome {
                     Ok(()) => {
-                        let q = &measurement.state;
                         self.last_poses = Some((step.q_d, [q.x, q.y, q.theta]));
                         if let Some(c) = self
                             .route
                             .as_ref()
                             .filter(|c| c.progress() == Progress::Ended)
                         {
-                            // at rest on the route's end: braked there from the next tick
-                            let cause = if c.arrived() {
-                                StopCause::RouteEnded
-                            } else {
-                                StopCause::RouteUnderrun
-                            };
+                            // on its goal's approach: the posture law takes the robot onto the
+                            // goal from the next tick; slowed by an underrun: braked there
+                            match c.goal() {
+                                Some(goal) => {
+                                    let dt = self.config.controller.dt;
+                                    self.posture = Some(Posture::new(goal, dt, [q.v_x, q.w]));
+                                }
+                                None => {
+                                    self.state = self.stop(StopCause::RouteUnderrun);
+                                    self.entered_at = self.ticks;
+                                }
+                            }
                             self.route = None;
-                            self.state = self.stop(cause);
-                            self.entered_at = self.ticks;
                         }
                         #[cfg(feature = "sim-diagnostics")]
                         {
@@ -1143,13 +1205,13 @@ fn drive_mut(drives: &mut [DriveView; 4], drive: Drive) -> &mut DriveView {
     }
 }
 
-/// The path of a preset the host can choose (`None` for the uploaded route).
+/// The path of a preset the host can choose (`None` for the uploaded route and a goal pose).
 pub fn path_of(t: Trajectory) -> Option<Path> {
     match t {
         Trajectory::PaperCircle => Some(Path::PAPER_CIRCLE),
         Trajectory::FigureEight => Some(Path::FIGURE_EIGHT),
         Trajectory::Line => Some(Path::LINE),
-        Trajectory::Route => None,
+        Trajectory::Route | Trajectory::GoToPose => None,
     }
 }
 

@@ -104,6 +104,8 @@ pub struct Routes {
     active: usize,
     /// A committed buffer the App has not yet made the active one.
     commit: Option<usize>,
+    /// The goal COG pose [x, y, theta] of a go-to-pose mission (0x2303), m and rad.
+    goal: Option<[f32; 3]>,
 }
 
 impl Default for Routes {
@@ -119,7 +121,23 @@ impl Routes {
             bufs: [NodeRoute::new(), NodeRoute::new()],
             active: 0,
             commit: None,
+            goal: None,
         }
+    }
+
+    /// The goal pose of a go-to-pose mission, once one was written.
+    pub fn goal(&self) -> Option<[f32; 3]> {
+        self.goal
+    }
+
+    /// A go-to-pose mission's goal pose [x, y, theta] (m, rad), if finite (else refused, the
+    /// goal as it was).
+    pub fn set_goal(&mut self, goal: [f32; 3]) -> Result<(), UploadError> {
+        if !goal.iter().all(|v| v.is_finite()) {
+            return Err(UploadError::Goal);
+        }
+        self.goal = Some(goal);
+        Ok(())
     }
 
     /// The route the App drives.
@@ -176,6 +194,8 @@ pub enum UploadError {
     Empty,
     /// A commit while the robot moves, or a new upload while a commit waits.
     State,
+    /// A goal pose that is not three finite numbers.
+    Goal,
 }
 
 /// What 0x2301 reads of a refusal: its kind's code (sub 5), 0 for none.
@@ -188,6 +208,7 @@ impl UploadError {
             UploadError::NotBegun => 3,
             UploadError::Empty => 4,
             UploadError::State => 5,
+            UploadError::Goal => 12,
             UploadError::Segment(e) => match e.refusal {
                 Refusal::OutOfOrder { .. } => 6,
                 Refusal::NotFinite { .. } => 7,

@@ -58,6 +58,11 @@ pub const ROUTE_SEGMENT: u16 = 0x2300;
 pub const ROUTE_STATUS: u16 = 0x2301;
 /// Begin a route upload, or commit it ([`crate::mission::control`]).
 pub const ROUTE_CONTROL: u16 = 0x2302;
+/// The goal COG pose of a go-to-pose mission: x, y (m) and theta (rad) as three REAL32, 12
+/// bytes (`struct.pack("<3f", x, y, theta)`), read-write; NaNs until written.
+pub const ROUTE_GOAL: u16 = 0x2303;
+/// Its bytes.
+pub const GOAL_BYTES: usize = 12;
 
 /// 0x2301's sub-indexes.
 pub mod route_status {
@@ -470,6 +475,7 @@ pub fn route_abort(e: &UploadError) -> SdoAbort {
         UploadError::Corrupt(crate::mission::Corrupt::Length) => SdoAbort::LengthMismatch,
         UploadError::Corrupt(crate::mission::Corrupt::Crc) => SdoAbort::InvalidValue,
         UploadError::NotBegun | UploadError::State => SdoAbort::DeviceState,
+        UploadError::Goal => SdoAbort::InvalidValue,
         UploadError::Empty => SdoAbort::CannotStore,
         UploadError::Segment(e) => match e.refusal {
             Refusal::Bound { value, bound, .. } if value < bound => SdoAbort::ValueTooLow,
@@ -668,6 +674,15 @@ impl<A: RouteAccess> Dictionary for Od<'_, A> {
             ROUTE_SEGMENT | ROUTE_CONTROL if sub == 0 => return Err(SdoAbort::WriteOnly),
             ROUTE_SEGMENT | ROUTE_CONTROL => return Err(SdoAbort::NoSubIndex),
             ROUTE_STATUS => return self.route_status(sub, buf).map(Read::Now),
+            ROUTE_GOAL if sub == 0 => {
+                let goal = self.routes.with(|r| r.goal()).unwrap_or([f32::NAN; 3]);
+                let mut bytes = [0; GOAL_BYTES];
+                for (to, v) in bytes.chunks_exact_mut(4).zip(goal) {
+                    to.copy_from_slice(&v.to_le_bytes());
+                }
+                return put(buf, &bytes).map(Read::Now);
+            }
+            ROUTE_GOAL => return Err(SdoAbort::NoSubIndex),
             _ => {}
         }
         self.read_now(index, sub, buf).map(Read::Now)
@@ -682,6 +697,8 @@ impl<A: RouteAccess> Dictionary for Od<'_, A> {
             (STORE | RESTORE, 1) => exact(4),
             (ROUTE_SEGMENT, 0) => exact(SEGMENT_BYTES),
             (ROUTE_CONTROL, 0) => exact(1),
+            (ROUTE_GOAL, 0) => exact(GOAL_BYTES),
+            (ROUTE_GOAL, _) => Err(SdoAbort::NoSubIndex),
             (ROUTE_SEGMENT | ROUTE_CONTROL, _) => Err(SdoAbort::NoSubIndex),
             (ROUTE_STATUS, s) if s <= route_status::LAST => Err(SdoAbort::ReadOnly),
             (ROUTE_STATUS, _) => Err(SdoAbort::NoSubIndex),
@@ -735,6 +752,19 @@ impl<A: RouteAccess> Dictionary for Od<'_, A> {
                 .segment(self.routes, data, self.route_limits)
                 .map(|()| Written::Now)
                 .map_err(|e| route_abort(&e)),
+            (ROUTE_GOAL, 0) => {
+                if data.len() != GOAL_BYTES {
+                    return Err(SdoAbort::LengthMismatch);
+                }
+                let mut goal = [0.0f32; 3];
+                for (v, b) in goal.iter_mut().zip(data.chunks_exact(4)) {
+                    *v = <[u8; 4]>::try_from(b).map_or(f32::NAN, f32::from_le_bytes);
+                }
+                self.routes
+                    .with(|r| r.set_goal(goal))
+                    .map(|()| Written::Now)
+                    .map_err(|e| route_abort(&e))
+            }
             (ROUTE_CONTROL, 0) => {
                 let done = match data {
                     [control::BEGIN] => self.upload.begin(self.routes),

@@ -13,7 +13,7 @@ use can_protocol::canopen::sdo_segments as seg;
 use can_protocol::canopen::SdoAbort;
 use controller_core::route::Segment;
 
-use crate::mission::{control, encode, ROUTE_CAPACITY, SEGMENT_BYTES};
+use crate::mission::{control, encode, ROUTE_CAPACITY};
 use crate::od::{route_status, ROUTE_CONTROL, ROUTE_SEGMENT, ROUTE_STATUS};
 
 /// A request without its answer this long is over: the streamer aborts it and asks the node
@@ -27,8 +27,6 @@ pub const FULL_WAIT_S: f64 = 0.25;
 /// as it drives): 8 segments are 80 answers, 2.7 s of upload, and at the node's shortest
 /// segments (0.5 s) 4 s of route, which the 3 segments a second of streaming then stay ahead of.
 pub const COMMIT_AFTER: usize = 8;
-/// Segments the record takes: its 60 bytes in 7-byte segments.
-const PARTS: u8 = SEGMENT_BYTES.div_ceil(7) as u8;
 
 /// Why a stream ended before its route was sent.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -70,14 +68,97 @@ impl core::fmt::Display for StreamError {
 
 impl core::error::Error for StreamError {}
 
+/// One object written, request by request: expedited for 1 to 4 bytes, else a segmented
+/// download (an initiate with the size, then 7-byte segments). The goal pose of a go-to-pose
+/// mission (0x2303) is one; each step of a route's upload is another.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Write {
+    index: u16,
+    sub: u8,
+    data: [u8; Write::MAX],
+    len: u8,
+    /// The segment to send next; `None` before the initiate is answered.
+    part: Option<u8>,
+}
+
+/// Why a write did not complete.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WriteError {
+    /// The node's abort.
+    Refused(SdoAbort),
+    /// An answer that is not the one the request asks for.
+    Unexpected([u8; 8]),
+}
+
+impl Write {
+    /// The most bytes it writes.
+    pub const MAX: usize = 64;
+
+    /// `data` (1 to [`Write::MAX`] bytes) to `index`:`sub`.
+    pub fn new(index: u16, sub: u8, data: &[u8]) -> Option<Self> {
+        if data.is_empty() || data.len() > Self::MAX {
+            return None;
+        }
+        let mut bytes = [0; Self::MAX];
+        bytes.get_mut(..data.len())?.copy_from_slice(data);
+        Some(Self {
+            index,
+            sub,
+            data: bytes,
+            len: data.len() as u8,
+            part: None,
+        })
+    }
+
+    /// Its object.
+    pub fn index(&self) -> u16 {
+        self.index
+    }
+
+    fn bytes(&self) -> &[u8] {
+        self.data.get(..usize::from(self.len)).unwrap_or(&[])
+    }
+
+    /// The request to send now.
+    pub fn request(&self) -> [u8; 8] {
+        match self.part {
+            None => seg::initiate_download(self.index, self.sub, self.bytes()),
+            Some(k) => seg::download_segments(self.bytes())
+                .nth(usize::from(k))
+                .unwrap_or([0; 8]),
+        }
+    }
+
+    /// The node's answer to the last request: whether the write is complete.
+    pub fn answer(&mut self, a: &[u8; 8]) -> Result<bool, WriteError> {
+        if a[0] == 0x80 {
+            let code = u32::from_le_bytes([a[4], a[5], a[6], a[7]]);
+            return Err(WriteError::Refused(SdoAbort::of_code(code)));
+        }
+        let parts = usize::from(self.len).div_ceil(7) as u8;
+        match self.part {
+            // an initiate's answer names its object
+            None if a[0] == 0x60 && u16::from_le_bytes([a[1], a[2]]) == self.index => {
+                let expedited = self.len <= 4;
+                self.part = (!expedited).then_some(0);
+                Ok(expedited)
+            }
+            Some(k) if a[0] == seg::segment_confirmed(usize::from(k)) => {
+                self.part = Some(k + 1);
+                Ok(k + 1 >= parts)
+            }
+            _ => Err(WriteError::Unexpected(*a)),
+        }
+    }
+}
+
 /// What the streamer does next.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Step {
     /// 0x2302 = begin.
     Begin,
-    /// A segment's initiate, then its parts `0..PARTS`.
-    Initiate,
-    Part(u8),
+    /// A segment's record, to 0x2300.
+    Segment,
     /// 0x2302 = commit.
     Commit,
     /// Reads the node's room (0x2301:1).
@@ -109,8 +190,8 @@ pub struct Streamer {
     room: u32,
     committed: bool,
     step: Step,
-    /// The record being written.
-    record: [u8; SEGMENT_BYTES],
+    /// The write of the current step, once begun.
+    write: Option<Write>,
     /// When the outstanding request went, s.
     asked_at: Option<f64>,
     /// No request before this time, s (the node had no room).
@@ -132,7 +213,7 @@ impl Streamer {
             room: 0,
             committed: false,
             step: Step::Begin,
-            record: [0; SEGMENT_BYTES],
+            write: None,
             asked_at: None,
             not_before: 0.0,
         }
@@ -169,8 +250,9 @@ impl Streamer {
                 // a begin again empties the same buffer; a read is asked again
                 Step::Begin | Step::Room | Step::Resync => {}
                 // the server drops the transfer on the abort; where the node is, it says next
-                Step::Initiate | Step::Part(_) | Step::Done => self.step = Step::Resync,
+                Step::Segment | Step::Done => self.step = Step::Resync,
             }
+            self.write = None;
             let abort = seg::request(0x80, object, 0, SdoAbort::Timeout.code().to_le_bytes());
             return Ok(Some(abort));
         }
@@ -178,23 +260,28 @@ impl Streamer {
             return Ok(None);
         }
         let r = match self.step {
-            Step::Begin => seg::initiate_download(ROUTE_CONTROL, 0, &[control::BEGIN]),
-            Step::Commit => seg::initiate_download(ROUTE_CONTROL, 0, &[control::COMMIT]),
             Step::Room => seg::initiate_upload(ROUTE_STATUS, route_status::FREE),
             Step::Resync => seg::initiate_upload(ROUTE_STATUS, route_status::NEXT),
-            Step::Initiate => {
-                let Some(s) = route.get(self.taken as usize) else {
-                    self.step = Step::Done;
-                    return Ok(None);
-                };
-                self.record = encode(s);
-                seg::initiate_download(ROUTE_SEGMENT, 0, &self.record)
-            }
-            Step::Part(k) => match seg::download_segments(&self.record).nth(usize::from(k)) {
-                Some(f) => f,
-                None => return Ok(None),
-            },
             Step::Done => return Ok(None),
+            Step::Begin | Step::Commit | Step::Segment => {
+                if self.write.is_none() {
+                    self.write = match self.step {
+                        Step::Begin => Write::new(ROUTE_CONTROL, 0, &[control::BEGIN]),
+                        Step::Commit => Write::new(ROUTE_CONTROL, 0, &[control::COMMIT]),
+                        _ => match route.get(self.taken as usize) {
+                            Some(s) => Write::new(ROUTE_SEGMENT, 0, &encode(s)),
+                            None => {
+                                self.step = Step::Done;
+                                return Ok(None);
+                            }
+                        },
+                    };
+                }
+                match &self.write {
+                    Some(w) => w.request(),
+                    None => return Ok(None),
+                }
+            }
         };
         self.asked_at = Some(now);
         Ok(Some(r))
@@ -205,7 +292,7 @@ impl Streamer {
         match self.step {
             Step::Begin | Step::Commit => ROUTE_CONTROL,
             Step::Room | Step::Resync => ROUTE_STATUS,
-            Step::Initiate | Step::Part(_) | Step::Done => ROUTE_SEGMENT,
+            Step::Segment | Step::Done => ROUTE_SEGMENT,
         }
     }
 
@@ -217,71 +304,74 @@ impl Streamer {
             return Ok(None);
         }
         let object = self.object();
-        if a[0] == 0x80 {
-            let code = SdoAbort::of_code(u32::from_le_bytes([a[4], a[5], a[6], a[7]]));
-            let segment = (object == ROUTE_SEGMENT).then_some(self.taken);
-            return Err(StreamError::Refused {
-                object,
-                segment,
-                code,
-            });
-        }
+        let refused = |code| StreamError::Refused {
+            object,
+            segment: (object == ROUTE_SEGMENT).then_some(self.taken),
+            code,
+        };
         let unexpected = StreamError::Unexpected { object, answer: *a };
-        // an initiate's answer names its object; a segment's confirmation does not
-        let named = u16::from_le_bytes([a[1], a[2]]);
-        if !matches!(self.step, Step::Part(_)) && named != object {
-            return Err(unexpected);
-        }
-        match self.step {
-            Step::Begin if a[0] == 0x60 => {
-                self.room = ROUTE_CAPACITY as u32;
-                self.step = Step::Initiate;
+        if let Some(w) = self.write.as_mut() {
+            let done = w.answer(a).map_err(|e| match e {
+                WriteError::Refused(code) => refused(code),
+                WriteError::Unexpected(_) => unexpected,
+            })?;
+            if !done {
+                return Ok(None);
             }
-            Step::Commit if a[0] == 0x60 => {
-                self.committed = true;
-                self.next_segment();
-                return Ok(Some(Milestone::Committed));
-            }
-            Step::Initiate if a[0] == 0x60 => self.step = Step::Part(0),
-            Step::Part(k) if a[0] == seg::segment_confirmed(usize::from(k)) => {
-                if k + 1 < PARTS {
-                    self.step = Step::Part(k + 1);
-                    return Ok(None);
+            self.write = None;
+            return Ok(match self.step {
+                Step::Begin => {
+                    self.room = ROUTE_CAPACITY as u32;
+                    self.step = Step::Segment;
+                    None
                 }
-                self.taken += 1;
-                self.room = self.room.saturating_sub(1);
-                if !self.committed && self.taken >= self.commit_after {
-                    self.step = Step::Commit;
-                } else {
+                Step::Commit => {
+                    self.committed = true;
                     self.next_segment();
+                    Some(Milestone::Committed)
                 }
-                return Ok(Some(Milestone::Segment { taken: self.taken }));
-            }
-            Step::Room | Step::Resync => {
-                let Some(seg::Upload::Value(v)) = seg::upload_answer(a) else {
-                    return Err(unexpected);
-                };
-                let mut b = [0; 4];
-                for (to, from) in b.iter_mut().zip(v) {
-                    *to = *from;
-                }
-                let value = u32::from_le_bytes(b);
-                if self.step == Step::Room {
-                    self.room = value;
-                    if value == 0 {
-                        self.not_before = now + FULL_WAIT_S;
-                    }
-                    self.next_segment();
-                } else {
-                    // where the node is: the index it expects is the count it took
-                    self.taken = value.min(self.total);
-                    self.step = Step::Room;
+                _ => {
+                    self.taken += 1;
+                    self.room = self.room.saturating_sub(1);
                     if !self.committed && self.taken >= self.commit_after {
                         self.step = Step::Commit;
+                    } else {
+                        self.next_segment();
                     }
+                    Some(Milestone::Segment { taken: self.taken })
                 }
+            });
+        }
+        if a[0] == 0x80 {
+            let code = SdoAbort::of_code(u32::from_le_bytes([a[4], a[5], a[6], a[7]]));
+            return Err(refused(code));
+        }
+        // a read of 0x2301: the node's room, or the index it expects next
+        let Some(seg::Upload::Value(v)) = seg::upload_answer(a) else {
+            return Err(unexpected);
+        };
+        if u16::from_le_bytes([a[1], a[2]]) != object {
+            return Err(unexpected);
+        }
+        let mut b = [0; 4];
+        for (to, from) in b.iter_mut().zip(v) {
+            *to = *from;
+        }
+        let value = u32::from_le_bytes(b);
+        if self.step == Step::Room {
+            self.room = value;
+            if value == 0 {
+                self.not_before = now + FULL_WAIT_S;
             }
-            _ => return Err(unexpected),
+            self.next_segment();
+        } else {
+            // where the node is: the index it expects is the count it took
+            self.taken = value.min(self.total);
+            self.step = if !self.committed && self.taken >= self.commit_after {
+                Step::Commit
+            } else {
+                Step::Room
+            };
         }
         Ok(None)
     }
@@ -293,7 +383,7 @@ impl Streamer {
         } else if self.room == 0 {
             Step::Room
         } else {
-            Step::Initiate
+            Step::Segment
         };
     }
 }

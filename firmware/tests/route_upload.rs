@@ -60,8 +60,13 @@ impl Client {
 
     /// A segmented download of `record` to 0x2300: the abort code, if any.
     fn record(&mut self, record: &[u8]) -> Result<(), u32> {
+        self.download(od::ROUTE_SEGMENT, record)
+    }
+
+    /// A segmented download of `record` to `index`: the abort code, if any.
+    fn download(&mut self, index: u16, record: &[u8]) -> Result<(), u32> {
         let size = (record.len() as u32).to_le_bytes();
-        let r = self.send(&req(0x21, od::ROUTE_SEGMENT, 0, size));
+        let r = self.send(&req(0x21, index, 0, size));
         abort_code(r).map_or(Ok(()), Err)?;
         for f in seg::download_segments(record) {
             abort_code(self.send(&f)).map_or(Ok(()), Err)?;
@@ -451,4 +456,66 @@ fn a_route_longer_than_the_buffer_streams_through_it_and_a_lost_answer_resyncs()
     // the first 8 before the start, in well under the controller's 5 s start-up allowance
     let (_, eighth) = taken_at[7];
     assert!(eighth < 3000, "8 segments took {eighth} ms");
+}
+
+/// A go-to-pose goal through 0x2303 as raw SDO frames: a start with none is refused (no
+/// goal), a goal that is not three finite numbers is refused with its abort and the goal as it
+/// was, a goal read back as written, one 1.5 m from the robot refused at its start, and one
+/// within the envelope started: Tracking under the posture law.
+#[test]
+fn a_goal_pose_is_written_read_back_refused_when_bad_or_far_and_started_when_near() {
+    let mut rig = Rig::new();
+    rig.run_until(State::Ready, 400);
+    let mut c = Client { rig };
+    let goal = |x: f32, y: f32, theta: f32| {
+        let mut b = vec![];
+        for v in [x, y, theta] {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        b
+    };
+    c.mission(MissionCommand::Select(Trajectory::GoToPose));
+    c.mission(MissionCommand::Start);
+    for _ in 0..150 {
+        c.rig.step();
+    }
+    assert_eq!(c.rig.node.app.state(), State::Ready);
+    assert_eq!(c.read(rs::START_REFUSED), 1, "no goal written");
+    assert_eq!(c.download(od::ROUTE_GOAL, &goal(2.0, 0.1, 1.6)), Ok(()));
+    assert_eq!(
+        c.download(od::ROUTE_GOAL, &goal(f32::NAN, 0.0, 0.0)),
+        Err(0x0609_0030),
+        "NaN"
+    );
+    assert_eq!(
+        c.download(od::ROUTE_GOAL, &goal(1.0, 0.0, 0.0)[..8]),
+        Err(0x0607_0010),
+        "8 bytes"
+    );
+    assert_eq!(c.rig.node.routes.goal(), Some([2.0, 0.1, 1.6]), "as written first");
+    // read back (a segmented upload of 12 bytes)
+    let r = c.send(&req(0x40, od::ROUTE_GOAL, 0, [0; 4]));
+    assert_eq!((r[0], u32::from_le_bytes([r[4], r[5], r[6], r[7]])), (0x41, 12));
+    let mut back = vec![];
+    for k in 0..2 {
+        let r = c.send(&seg::upload_segment(k));
+        let (data, last) = seg::upload_segment_data(&r, k).unwrap();
+        back.extend_from_slice(data);
+        if last {
+            break;
+        }
+    }
+    assert_eq!(back, goal(2.0, 0.1, 1.6));
+    // the robot is at (2.1, 0) (its COG 5 cm behind): 1.5 m away is too far
+    assert_eq!(c.download(od::ROUTE_GOAL, &goal(2.05, 1.5, 0.0)), Ok(()));
+    c.mission(MissionCommand::Start);
+    for _ in 0..150 {
+        c.rig.step();
+    }
+    assert_eq!(c.rig.node.app.state(), State::Ready);
+    assert_eq!(c.read(rs::START_REFUSED), 2, "too far");
+    assert_eq!(c.download(od::ROUTE_GOAL, &goal(2.0, 0.1, 1.6)), Ok(()));
+    c.mission(MissionCommand::Start);
+    c.rig.run_until(State::Tracking, 150);
+    assert_eq!(c.read(rs::START_REFUSED), 0);
 }

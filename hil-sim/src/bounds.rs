@@ -111,6 +111,9 @@ pub const KEYS: &[KeyRange] = &[
     k("initial.x_m", In(-1000.0), In(1000.0), "m", "the controller's 1 km site"),
     k("initial.y_m", In(-1000.0), In(1000.0), "m", "the controller's 1 km site"),
     k("initial.theta_rad", In(-100.0), In(100.0), "rad", "heading, unwrapped"),
+    k("goal.x_m", In(-32.0), In(32.0), "m", "COG, inside the pose sensor's +-32.77 m"),
+    k("goal.y_m", In(-32.0), In(32.0), "m", "COG, inside the pose sensor's +-32.77 m"),
+    k("goal.theta_rad", In(-100.0), In(100.0), "rad", "heading, unwrapped"),
     k("noise.position_m", In(0.0), In(1.0), "m", "standard deviation"),
     k("noise.theta_rad", In(0.0), In(1.0), "rad", "standard deviation"),
     k("noise.v_x_mps", In(0.0), In(1.0), "m/s", "standard deviation"),
@@ -326,6 +329,11 @@ mod tests {
             y_min_m: 0.0,
             y_max_m: 1.0,
             mu_scale: 0.5,
+        });
+        sc.goal = Some(crate::scenario::Goal {
+            x_m: 1.0,
+            y_m: 0.0,
+            theta_rad: 0.0,
         });
     }
 

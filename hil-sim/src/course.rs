@@ -2,7 +2,8 @@
 //! a planned route (`route-planner`) through the node's own cursor (`controller_core::route`),
 //! its buffer filled with the segments a host has streamed so far. One source of the
 //! reference for the direct transport (whose host streams all at once) and for the logs of
-//! the bus transports (the node's segments, as its host counted them taken).
+//! the bus transports (the node's segments, as its host counted them taken); or a go-to-pose
+//! mission's goal at rest.
 
 use controller_core::route::{Checker, Cursor, Route, RouteLimits, Segment, SegmentError};
 use controller_core::trajectory::{reference, Path, PathClock, Reference};
@@ -22,6 +23,8 @@ pub enum Course {
         ticks: u64,
         dt: f32,
     },
+    /// A goal pose at rest (a go-to-pose mission: the bus transports only).
+    Goal(Reference),
 }
 
 /// A route's segments, and the buffer of the node's capacity they stream through.
@@ -52,6 +55,13 @@ impl Course {
     /// `sc`'s route if it has one (its first `available` segments held), else its trajectory,
     /// stepped by `dt` (s) each period.
     pub fn of(sc: &Scenario, dt: f32, available: usize) -> Result<Self, ScenarioError> {
+        if let Some(g) = sc.goal {
+            let [x, y, theta] = g.pose().map(|v| v as f32);
+            return Ok(Course::Goal(Reference::at_rest(
+                [x, y, theta],
+                sc.vehicle.d,
+            )));
+        }
         let Some(route) = &sc.route else {
             return Ok(Course::Path {
                 path: sc.trajectory,
@@ -101,6 +111,23 @@ impl Course {
                 *ticks += 1;
                 (t, cursor.next(&mut feed.held, d))
             }
+            Course::Goal(r) => (0.0, *r),
         }
+    }
+
+    /// The goal COG pose [x, y, theta] it ends on: a go-to-pose mission's, or a route's once
+    /// its cursor has ended on the goal's approach.
+    pub fn goal(&self) -> Option<[f32; 3]> {
+        match self {
+            Course::Path { .. } => None,
+            Course::Route { cursor, .. } => cursor.goal(),
+            Course::Goal(r) => Some([r.q_cd[0], r.q_cd[1], r.q_d[2]]),
+        }
+    }
+
+    /// Whether a route's cursor has ended (where the node's posture law, or its stop, takes
+    /// over: the direct transport has neither).
+    pub fn ended(&self) -> bool {
+        matches!(self, Course::Route { cursor, .. } if cursor.progress() == controller_core::route::Progress::Ended)
     }
 }

@@ -7,7 +7,7 @@ use hil_sim::nodes::DriveProfileKind;
 use hil_sim::output::{write_summary_and_plots, Staging, RUN_FILES};
 use hil_sim::record::Keep;
 use hil_sim::report::{BusSummary, Pacing};
-use hil_sim::scenario::{Scenario, MAX_PLANT_STEPS};
+use hil_sim::scenario::{Expect, Scenario, MAX_PLANT_STEPS};
 use hil_sim::table::{markdown, run_table, table_scenarios};
 use hil_sim::transport::direct::simulate_with;
 use hil_sim::transport::memory::simulate_bus_with;
@@ -348,10 +348,18 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                 )?;
                 if let Some(stop) = &run.report.unasked_stop {
                     let cause = stop.cause.map_or(String::new(), |c| format!(", {c:?}"));
-                    outcome = Outcome::Unasked(format!(
-                        "the controller stopped ({}{cause}) with no fault injected and no emergency stop on the bus; summary.json has the events",
-                        stop.state.name()
-                    ));
+                    let state = stop.state.name();
+                    outcome = Outcome::Unasked(match run.report.expected {
+                        Expect::Arrive => format!(
+                            "the run was to arrive at its goal and ended in {state}{cause}; summary.json has the events"
+                        ),
+                        Expect::UnderrunStop => format!(
+                            "the run was to end in its route's underrun stop and ended in {state}{cause}; summary.json has the events"
+                        ),
+                        Expect::Auto | Expect::Track => format!(
+                            "the controller stopped ({state}{cause}) with no fault injected and no emergency stop on the bus; summary.json has the events"
+                        ),
+                    });
                 }
                 (json, run.summary.diverged.clone())
             };

@@ -129,9 +129,10 @@ pub struct BusReport {
     /// SocketCAN the cause is the node's own to report).
     pub final_state: ControllerState,
     pub stop_cause: Option<StopCause>,
-    /// Set when the run ended out of Tracking although nothing asked for a stop (no injected
-    /// fault had come, no emergency-stop frame was on the bus). The command line exits with 2
-    /// then.
+    /// Set when the run ended otherwise than it expected (`expected`): out of Tracking although
+    /// nothing asked for a stop (no injected fault had come, no emergency-stop frame was on the
+    /// bus), not Arrived at its goal, not stopped by its underrun. The command line exits with
+    /// 2 then.
     pub unasked_stop: Option<UnaskedStop>,
     /// First injected fault to the first period with every drive's torque set-point at zero, s.
     pub time_to_zero_torque_s: Option<f64>,
@@ -156,6 +157,11 @@ pub struct BusReport {
     /// frames on the wire (bus.log's 0x605 and 0x585 lines); null when none went.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub node_sdo: Option<SdoTraffic>,
+    /// The outcome the run expected (`unasked_stop` is set when another came).
+    pub expected: crate::scenario::Expect,
+    /// The arrival at the goal and the hold after it, once the node declared Arrived.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub arrival: Option<crate::arrival::ArrivalReport>,
 }
 
 /// The frames of the controller node's SDO channel during a run, against its allowance of

@@ -11,17 +11,20 @@ use controller_core::{Diagnostics, Measurement};
 use embedded_can::{Frame, Id};
 use firmware::AppConfig;
 
+use crate::arrival::ArrivalTally;
 use crate::course::Course;
 use crate::error::ScenarioError;
 use crate::log::Row;
 use crate::nodes::babbler::Babbler;
-use crate::nodes::{HostNode, Period, PoseSensorNode, PoseSensorParams, RouteStream, SimDrive};
+use crate::nodes::{
+    GoalWrite, HostNode, Period, PoseSensorNode, PoseSensorParams, RouteStream, SimDrive,
+};
 use crate::record::{Keep, Recorder};
 use crate::report::{
     BusCounts, BusReport, BusRun, Event, Injected, NodeFrames, Pacing, UnaskedStop, What,
 };
 use crate::rng::Rng;
-use crate::scenario::{Scenario, STARTUP_LIMIT_S};
+use crate::scenario::{Expect, Scenario, STARTUP_LIMIT_S};
 use crate::world::plant::Plant;
 use crate::world::{divergence, integrate, plant_at, Divergence, Physics};
 use can_protocol::canopen::layout::Bus;
@@ -98,6 +101,8 @@ pub struct Rig<'s> {
     route_said: (bool, bool),
     underrun_seen: bool,
     sdo: crate::report::SdoTraffic,
+    /// From the first Arrived on: the arrival and the hold after it.
+    arrival: Option<ArrivalTally>,
 }
 
 impl<'s> Rig<'s> {
@@ -116,6 +121,9 @@ impl<'s> Rig<'s> {
             .route
             .as_ref()
             .map(|r| RouteStream::new(r.segments.clone(), f.host_silent.map(|a| a.at_s)));
+        host.goal = sc
+            .goal
+            .and_then(|g| GoalWrite::new(g.pose().map(|v| v as f32)));
         let babbler = f.babbler;
         // faults in tracking time, announced when their time comes
         let mut scheduled: Vec<(f64, Injected)> = vec![];
@@ -207,6 +215,7 @@ impl<'s> Rig<'s> {
             route_said: (false, false),
             underrun_seen: false,
             sdo: Default::default(),
+            arrival: None,
         };
         for fault in startup {
             rig.event(None, What::Injected { fault });
@@ -458,6 +467,14 @@ impl<'s> Rig<'s> {
         }
         if let Some(tt) = t {
             let row = self.row(tt, c)?;
+            if c.state == ControllerState::Arrived && self.arrival.is_none() {
+                let goal = self.course.as_ref().and_then(Course::goal);
+                self.arrival = goal
+                    .map(|g| ArrivalTally::new(g.map(f64::from), f64::from(self.sc.vehicle.d), tt));
+            }
+            if let Some(a) = &mut self.arrival {
+                a.push(&row);
+            }
             self.record.row(row);
             on_tick(self.record.rows());
         }
@@ -486,8 +503,9 @@ impl<'s> Rig<'s> {
         let r = self.reference()?;
         let omega_m = self.drives.each_ref().map(SimDrive::last_speed_radps);
         let mut row = Row::of(tt, &s, &r, self.last_command, omega_m);
-        row.step_ok =
-            !c.steps_visible && c.state == ControllerState::Tracking && c.commanded.is_some();
+        // (holding its goal, the node steps no controller: a good period too)
+        row.step_ok = c.state == ControllerState::Arrived
+            || (!c.steps_visible && c.state == ControllerState::Tracking && c.commanded.is_some());
         if let Some((m, diag, e_a_int)) = c.step {
             row.measured = m.state;
             row.step = Some(*diag);
@@ -561,16 +579,20 @@ impl<'s> Rig<'s> {
                 .map(|n| row(format!("drive {}", n.drive().name()), n.rx_stats())),
         );
         frames.push(row("host".into(), self.host.rx_stats()));
-        // a route that ends at its goal ends in the node's stop there, as asked
-        let arrived = self.sc.route.is_some() && end.cause == Some(StopCause::RouteEnded);
-        let unasked_stop = (end.state != ControllerState::Tracking
-            && self.first_fault.is_none()
-            && !self.startup_fault
-            && !arrived)
-            .then_some(UnaskedStop {
-                state: end.state,
-                cause: end.cause,
-            });
+        let expected = self.sc.expected();
+        let as_expected = match expected {
+            Expect::Auto | Expect::Track => {
+                end.state == ControllerState::Tracking
+                    || self.first_fault.is_some()
+                    || self.startup_fault
+            }
+            Expect::Arrive => end.state == ControllerState::Arrived,
+            Expect::UnderrunStop => end.cause == Some(StopCause::RouteUnderrun),
+        };
+        let unasked_stop = (!as_expected).then_some(UnaskedStop {
+            state: end.state,
+            cause: end.cause,
+        });
         let report = BusReport {
             startup_s: self
                 .tracking_start
@@ -589,6 +611,8 @@ impl<'s> Rig<'s> {
             controller_link: end.link,
             commissioning: None,
             node_sdo: (self.sdo.requests > 0).then_some(self.sdo),
+            expected,
+            arrival: self.arrival.as_ref().and_then(ArrivalTally::finish),
         };
         Ok(BusRun {
             rows: recording.rows,

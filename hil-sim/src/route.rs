@@ -58,6 +58,11 @@ impl PlannedRoute {
         })
     }
 
+    /// Whether it ends at a goal: its last knot at rest (the planner ends every route so).
+    pub fn has_goal(&self) -> bool {
+        self.segments.last().is_some_and(|s| s.end.v == [0.0; 2])
+    }
+
     /// The pose [x, y, theta] (m, m, rad) of a robot on its first knot: the COM `d` (m) ahead
     /// of the COG along the route's direction there.
     pub fn start_pose(&self, d: f32) -> [f64; 3] {

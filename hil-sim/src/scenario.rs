@@ -58,6 +58,13 @@ pub struct Scenario {
     pub bus: BusSection,
     /// Faults injected on the bus, in tracking time (t = 0 when tracking starts).
     pub faults: FaultSection,
+    /// A goal pose to go to instead of following `trajectory`: a go-to-pose mission, which
+    /// the host writes to the node (0x2303) and starts. Runs on the bus transports only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goal: Option<Goal>,
+    /// What the run is to end in: exit 0 when it does, 2 when something else happened.
+    #[serde(default)]
+    pub expect: Expect,
     /// A planned route to follow instead of `trajectory` (`hil-sim run --route FILE`; not a
     /// key of the file).
     #[serde(skip)]
@@ -293,6 +300,14 @@ fn optional_tables() -> Vec<(&'static str, toml::Table)> {
         ("faults.patch", example(patch)),
         ("faults.host_reset", example(at)),
         ("faults.host_silent", example(at)),
+        (
+            "goal",
+            example(Goal {
+                x_m: 0.0,
+                y_m: 0.0,
+                theta_rad: 0.0,
+            }),
+        ),
         ("faults.drive_reboot", example(drive_at)),
         ("faults.drive_heartbeat_lost", example(drive_at)),
         (
@@ -327,6 +342,38 @@ impl BusSection {
 pub struct PlantSection {
     pub model: PlantModel,
     pub tyre: TyreParams,
+}
+
+/// A go-to-pose mission's goal: the COG pose, m, m and rad (a route's knots are the COG's).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Goal {
+    pub x_m: f64,
+    pub y_m: f64,
+    pub theta_rad: f64,
+}
+
+impl Goal {
+    /// [x, y, theta], m, m and rad.
+    pub fn pose(&self) -> [f64; 3] {
+        [self.x_m, self.y_m, self.theta_rad]
+    }
+}
+
+/// The outcome a run expects.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Expect {
+    /// `underrun-stop` for a route whose host falls silent (`faults.host_silent`), `arrive`
+    /// for a route that ends at a goal and for a goal pose, `track` otherwise.
+    #[default]
+    Auto,
+    /// Tracking to the end: a stop only after an injected fault or an emergency stop frame.
+    Track,
+    /// At the goal, holding it (the node in Arrived), at the end.
+    Arrive,
+    /// Stopped by the route running dry (the stop cause `RouteUnderrun`).
+    UnderrunStop,
 }
 
 /// Initial COM pose of the robot, at rest.
@@ -375,6 +422,10 @@ pub const MIN_DURATION_S: f64 = crate::bounds::MIN_DURATION_S;
 
 /// Longest start-up (power-up to tracking) before a bus run is declared failed, s.
 pub const STARTUP_LIMIT_S: f64 = 5.0;
+
+/// A route that ends at a goal runs this long past its planned end: the posture law's last
+/// millimetres and the hold after arrival (`arrival::HOLD_S`), s.
+pub const ARRIVE_AND_HOLD_S: f64 = 10.0;
 
 /// Most plant steps one command runs unless told otherwise (`--max-plant-steps`): 5.5 hours
 /// simulated at 1 kHz and two steps per tick (an hour is 7.2e6), about five minutes of CPU
@@ -460,6 +511,8 @@ impl Scenario {
             },
             bus: BusSection::DEFAULT,
             faults: FaultSection::default(),
+            goal: None,
+            expect: Expect::Auto,
             route: None,
         })
     }
@@ -660,7 +713,24 @@ impl Scenario {
         ))
     }
 
-    /// Follows `route`: for its duration, and from its first knot when `start_on_it`.
+    /// The outcome it expects, `Auto` resolved.
+    pub fn expected(&self) -> Expect {
+        let route = self.route.as_ref();
+        match self.expect {
+            // a host that falls silent mid-route leaves the node to run dry
+            Expect::Auto if route.is_some() && self.faults.host_silent.is_some() => {
+                Expect::UnderrunStop
+            }
+            Expect::Auto if self.goal.is_some() || route.is_some_and(|r| r.has_goal()) => {
+                Expect::Arrive
+            }
+            Expect::Auto => Expect::Track,
+            e => e,
+        }
+    }
+
+    /// Follows `route`: for its duration and [`ARRIVE_AND_HOLD_S`] more when it ends at a
+    /// goal, from its first knot when `start_on_it`.
     pub fn follow(&mut self, route: crate::route::PlannedRoute, start_on_it: bool) {
         if start_on_it {
             let [x_m, y_m, theta_rad] = route.start_pose(self.vehicle.d);
@@ -670,7 +740,12 @@ impl Scenario {
                 theta_rad,
             };
         }
-        self.duration_s = route.summary.duration_s;
+        let hold = if route.has_goal() {
+            ARRIVE_AND_HOLD_S
+        } else {
+            0.0
+        };
+        self.duration_s = route.summary.duration_s + hold;
         self.route = Some(route);
     }
 

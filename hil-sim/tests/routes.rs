@@ -5,7 +5,8 @@
 //!   the issue's arrival tolerance of the goal;
 //! - through the firmware on the in-process bus, on both drive profiles: the host uploads each
 //!   route over the node's SDO server, commits it after its first segments and streams the
-//!   rest (`firmware::stream`); the node drives it to its goal and stops there. A kilometre
+//!   rest (`firmware::stream`); the node drives it to its goal, where its posture law brings
+//!   the robot onto the goal and holds it (Arrived): arrival and hold as the issue judges them. A kilometre
 //!   streams through the 256-segment buffer without running dry, within the SDO allowance; a
 //!   host that falls silent on a corner ends in the underrun stop, on the path.
 
@@ -97,6 +98,25 @@ fn cog_to(sc: &Scenario, rows: &[Row], p: [f32; 2]) -> f64 {
     (cog[0] - f64::from(p[0])).hypot(cog[1] - f64::from(p[1]))
 }
 
+/// The issue's arrival and hold, judged on the plant's true motion: arrived within 1 cm and
+/// 0.02 rad; for 5 s after, within them still, the wheels below 0.01 rad/s RMS, and no wheel
+/// torque reversing more than twice at 1 N m or more.
+fn assert_held(case: &str, arrival: Option<hil_sim::arrival::ArrivalReport>) {
+    let a = arrival.unwrap_or_else(|| panic!("{case}: no arrival"));
+    assert!(
+        a.goal_error_m <= 0.01 && a.heading_error_rad <= 0.02,
+        "{case}: arrived off the goal: {a:?}"
+    );
+    assert!(a.hold_s >= hil_sim::arrival::HOLD_S - 0.01, "{case}: {a:?}");
+    assert!(
+        a.hold_max_error_m <= 0.01
+            && a.hold_max_heading_error_rad <= 0.02
+            && a.hold_wheel_rms_radps < 0.01
+            && a.hold_torque_reversals <= 2,
+        "{case}: the hold: {a:?}"
+    );
+}
+
 fn on_the_bus(file: &str, p: f64, profile: DriveProfileKind) -> (Scenario, BusRun) {
     let mut sc = route_scenario(file, p);
     sc.drive_profile = profile;
@@ -147,7 +167,7 @@ fn the_warehouse_loop_from_a_start_off_it_settles_and_follows_it() {
 
 /// Every committed route through the firmware on the in-process bus, both drive profiles, p =
 /// 0 and 0.875: uploaded and streamed whole, never run dry, followed within 2 cm while it moves,
-/// ended in the node's stop at its goal (asked for: no unasked stop), within 1 cm of it. The
+/// arrived at its goal and held there (the issue's tolerance and hold). The
 /// node's SDO channel carried the upload and nothing else, no request refused, within its 30
 /// pairs a second, and bus.log shows every request.
 #[test]
@@ -178,10 +198,11 @@ fn every_route_is_uploaded_streamed_and_driven_to_its_goal_through_the_node_on_t
         let r = &run.report;
         assert_eq!(r.unasked_stop, None, "{case}");
         assert_eq!(
-            r.stop_cause,
-            Some(firmware::StopCause::RouteEnded),
+            r.final_state,
+            can_protocol::ControllerState::Arrived,
             "{case}"
         );
+        assert_held(&case, r.arrival);
         let streamed: Vec<_> = events(&run, |w| matches!(w, What::RouteStreamed { .. })).collect();
         assert!(
             matches!(streamed[..], [e] if e.what == What::RouteStreamed { segments: n }),
@@ -199,7 +220,10 @@ fn every_route_is_uploaded_streamed_and_driven_to_its_goal_through_the_node_on_t
         );
         let goal = sc.route.as_ref().unwrap().segments.last().unwrap().end.p;
         let to_goal = cog_to(&sc, &run.rows, goal);
-        assert!(to_goal <= 0.01, "{case}: stopped {to_goal} m from the goal");
+        assert!(
+            to_goal <= 0.01,
+            "{case}: ended {to_goal} m from the goal's knot"
+        );
         // ten pairs a segment, the begin and the commit (no room read: 256 segments of room)
         let sdo = r.node_sdo.unwrap();
         assert_eq!(sdo.requests, 10 * u64::from(n) + 2, "{case}: {sdo:?}");
@@ -230,7 +254,7 @@ fn a_kilometre_streams_through_the_buffer_without_running_dry() {
         .unwrap();
     let r = &run.report;
     assert_eq!(r.unasked_stop, None);
-    assert_eq!(r.stop_cause, Some(firmware::StopCause::RouteEnded));
+    assert_held("kilometre", r.arrival);
     assert!(r
         .events
         .iter()
@@ -264,6 +288,7 @@ fn a_host_that_falls_silent_on_a_corner_ends_in_the_underrun_stop_on_the_path() 
         let mut sc = route_scenario("warehouse-loop.toml", 0.875);
         sc.drive_profile = profile;
         sc.faults.host_silent = Some(At { at_s: 4.5 });
+        assert_eq!(sc.expected(), hil_sim::scenario::Expect::UnderrunStop);
         let run = simulate_bus(&sc, Pacing::Lockstep, |_| {}).unwrap();
         let r = &run.report;
         assert_eq!(r.unasked_stop, None, "{profile:?}");
@@ -289,5 +314,62 @@ fn a_host_that_falls_silent_on_a_corner_ends_in_the_underrun_stop_on_the_path() 
         );
         let off = run.rows.iter().map(distance).fold(0.0, f64::max);
         assert!(off < 0.02, "{profile:?}: {off} m off the reference path");
+    }
+}
+
+/// Go-to-pose missions through the node on the bus (the host writes the goal to 0x2303 and
+/// starts it), both drive profiles, p = 0 and 0.875: from 5 cm and 0.1 rad off the goal, and
+/// from 1 m off it facing away (a half turn on the spot, a metre's drive): arrival and hold as
+/// the issue judges them, so the posture law is tested and not only braking.
+#[test]
+fn a_goal_pose_is_reached_and_held_from_nearby_and_from_a_metre_away_facing_away() {
+    use std::f64::consts::PI;
+    let goal = hil_sim::scenario::Goal {
+        x_m: 1.0,
+        y_m: -0.5,
+        theta_rad: 0.3,
+    };
+    // (what, the COG's start pose relative to the goal's frame)
+    let starts = [
+        ("5 cm and 0.1 rad off", [-0.05, 0.0, 0.1]),
+        ("1 m off, facing away", [-1.0, 0.0, PI]),
+    ];
+    let mut cases = vec![];
+    for (what, rel) in starts {
+        for p in [0.0, 0.875] {
+            for profile in [DriveProfileKind::Native, DriveProfileKind::Cia402] {
+                cases.push((what, rel, p, profile));
+            }
+        }
+    }
+    let results: Vec<_> = cases
+        .par_iter()
+        .map(|&(what, [dx, dy, dth], p, profile)| {
+            let mut sc = Scenario::preset("paper-circle").unwrap();
+            sc.controller = ControllerKind::VfoPidSmc;
+            (sc.perturbation, sc.drive_profile, sc.duration_s) = (p, profile, 25.0);
+            let (s, c) = goal.theta_rad.sin_cos();
+            let th = goal.theta_rad + dth;
+            let d = f64::from(sc.vehicle.d);
+            let cog = [goal.x_m + c * dx - s * dy, goal.y_m + s * dx + c * dy];
+            sc.initial = hil_sim::scenario::Initial {
+                x_m: cog[0] + d * th.cos(),
+                y_m: cog[1] + d * th.sin(),
+                theta_rad: th,
+            };
+            sc.goal = Some(goal);
+            let run = simulate_bus(&sc, Pacing::Lockstep, |_| {}).unwrap();
+            (format!("{what} p={p} {profile:?}"), run)
+        })
+        .collect();
+    for (case, run) in results {
+        let r = &run.report;
+        assert_eq!(r.unasked_stop, None, "{case}");
+        assert_eq!(
+            r.final_state,
+            can_protocol::ControllerState::Arrived,
+            "{case}"
+        );
+        assert_held(&case, r.arrival);
     }
 }

@@ -121,6 +121,7 @@ pub fn eds() -> String {
             od::ROUTE_SEGMENT,
             od::ROUTE_STATUS,
             od::ROUTE_CONTROL,
+            od::ROUTE_GOAL,
         ])
         .collect();
     for (name, list) in [
@@ -317,11 +318,19 @@ pub fn eds() -> String {
             real("Its bound"),
             real("Where in the segment, s"),
             u8ro("A commit waits for Ready"),
-            u8ro("Last start on the route refused (0 no, 1 no route, 2 too far, 3 no pose)"),
+            u8ro("Last start on the route or goal refused (0 no, 1 none uploaded, 2 too far, 3 no pose)"),
         ],
     );
     let mut control = wo("Route upload control (1 begin, 2 commit)", 0x0005);
     control.default = "0".into();
     var(&mut s, &format!("{:04X}", od::ROUTE_CONTROL), &control);
+    let goal = Var {
+        access: "rw",
+        ..wo(
+            "Go-to-pose goal (12 bytes: COG x, y in m and theta in rad as 3 f32)",
+            0x000F,
+        )
+    };
+    var(&mut s, &format!("{:04X}", od::ROUTE_GOAL), &goal);
     s
 }

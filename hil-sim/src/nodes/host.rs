@@ -16,7 +16,7 @@ use can_protocol::{
 
 use controller_core::route::Segment;
 use embedded_can::{Frame, Id, StandardId};
-use firmware::stream::{Milestone, StreamError, Streamer};
+use firmware::stream::{Milestone, StreamError, Streamer, Write, WriteError};
 
 use super::DriveProfileKind;
 
@@ -28,6 +28,41 @@ pub struct RouteStream {
     pub silent_at_s: Option<f64>,
     /// Why the stream ended early, once it did.
     pub failed: Option<StreamError>,
+}
+
+/// A go-to-pose mission's goal, written to the node (0x2303) before its start.
+pub struct GoalWrite {
+    /// The write from its start (again after a lost answer), and as far as it got.
+    start: Write,
+    write: Write,
+    /// When the outstanding request went, s.
+    asked_at: Option<f64>,
+    done: bool,
+    /// Why the node refused it, once it did.
+    pub failed: Option<WriteError>,
+}
+
+impl GoalWrite {
+    /// The goal COG pose [x, y, theta] (m, rad).
+    pub fn new(goal: [f32; 3]) -> Option<Self> {
+        let mut bytes = [0; firmware::od::GOAL_BYTES];
+        for (to, v) in bytes.chunks_exact_mut(4).zip(goal) {
+            to.copy_from_slice(&v.to_le_bytes());
+        }
+        let write = Write::new(firmware::od::ROUTE_GOAL, 0, &bytes)?;
+        Some(Self {
+            start: write,
+            write,
+            asked_at: None,
+            done: false,
+            failed: None,
+        })
+    }
+
+    /// Whether the node has it.
+    pub fn done(&self) -> bool {
+        self.done
+    }
 }
 
 impl RouteStream {
@@ -72,6 +107,8 @@ pub struct HostNode {
     profile: DriveProfileKind,
     /// The route it uploads, if any: tracking starts only once it is committed.
     pub route: Option<RouteStream>,
+    /// The goal pose it writes for a go-to-pose mission, if any: tracking starts once written.
+    pub goal: Option<GoalWrite>,
 }
 
 impl HostNode {
@@ -84,6 +121,7 @@ impl HostNode {
             emergency_stop_at_s: None,
             reset_at_s: None,
             route: None,
+            goal: None,
         }
     }
 
@@ -122,6 +160,7 @@ impl HostNode {
                 _ => {}
             }
         }
+        self.write_goal(t_sim, out);
         self.stream(t_sim, tracking_t, out);
         if let (Some(at), Some(t)) = (self.reset_at_s, tracking_t) {
             if t >= at {
@@ -161,10 +200,13 @@ impl HostNode {
         if state != ControllerState::Ready {
             return;
         }
-        let select = match &self.route {
-            Some(r) if !r.streamer.committed() => return,
-            Some(_) => Some(MissionCommand::Select(can_protocol::Trajectory::Route)),
-            None => None,
+        use can_protocol::Trajectory;
+        let select = match (&self.route, &self.goal) {
+            (Some(r), _) if !r.streamer.committed() => return,
+            (Some(_), _) => Some(MissionCommand::Select(Trajectory::Route)),
+            (None, Some(g)) if !g.done => return,
+            (None, Some(_)) => Some(MissionCommand::Select(Trajectory::GoToPose)),
+            (None, None) => None,
         };
         self.started = true;
         for c in select.into_iter().chain([MissionCommand::Start]) {
@@ -173,18 +215,54 @@ impl HostNode {
         }
     }
 
-    /// An answer of the node's SDO server, to the route's streamer.
+    /// An answer of the node's SDO server, to the goal's write or the route's streamer.
     fn on_answer(&mut self, t_sim: f64, data: &[u8]) {
-        let Some(r) = self.route.as_mut().filter(|r| r.failed.is_none()) else {
+        let Ok(a) = <[u8; 8]>::try_from(data) else {
             return;
         };
-        let Ok(a) = <[u8; 8]>::try_from(data) else {
+        if let Some(g) = self.goal.as_mut().filter(|g| g.asked_at.is_some()) {
+            g.asked_at = None;
+            match g.write.answer(&a) {
+                Ok(done) => g.done = done,
+                Err(e) => g.failed = Some(e),
+            }
+            return;
+        }
+        let Some(r) = self.route.as_mut().filter(|r| r.failed.is_none()) else {
             return;
         };
         match r.streamer.answer(t_sim, &a) {
             Ok(Some(Milestone::Committed | Milestone::Segment { .. }) | None) => {}
             Err(e) => r.failed = Some(e),
         }
+    }
+
+    /// The goal's next request (again after a lost answer, from its start), until written.
+    fn write_goal(&mut self, t_sim: f64, out: &mut Vec<(Bus, CanFrame)>) {
+        let Some(g) = self.goal.as_mut().filter(|g| !g.done && g.failed.is_none()) else {
+            return;
+        };
+        if g.asked_at
+            .is_some_and(|at| t_sim - at < firmware::stream::ANSWER_TIMEOUT_S)
+        {
+            return;
+        }
+        if g.asked_at.is_some() {
+            // unanswered: the abort (the server drops the transfer), and from the start
+            let abort = can_protocol::canopen::sdo_segments::request(
+                0x80,
+                g.write.index(),
+                0,
+                can_protocol::canopen::SdoAbort::Timeout
+                    .code()
+                    .to_le_bytes(),
+            );
+            out.extend(sdo_frame(abort).map(|f| (Bus::Fdcan1, f)));
+            (g.write, g.asked_at) = (g.start, None);
+            return;
+        }
+        g.asked_at = Some(t_sim);
+        out.extend(sdo_frame(g.write.request()).map(|f| (Bus::Fdcan1, f)));
     }
 
     /// The route's next request, while it streams.
@@ -196,14 +274,17 @@ impl HostNode {
             return;
         }
         match r.streamer.request(t_sim, &r.segments) {
-            Ok(Some(data)) => {
-                let id = StandardId::new(firmware::od::SDO_REQUEST_ID).unwrap_or(StandardId::ZERO);
-                out.extend(CanFrame::new(id, &data).map(|f| (Bus::Fdcan1, f)));
-            }
+            Ok(Some(data)) => out.extend(sdo_frame(data).map(|f| (Bus::Fdcan1, f))),
             Ok(None) => {}
             Err(e) => r.failed = Some(e),
         }
     }
+}
+
+/// A request frame on the node's SDO channel.
+fn sdo_frame(data: [u8; 8]) -> Option<CanFrame> {
+    let id = StandardId::new(firmware::od::SDO_REQUEST_ID)?;
+    CanFrame::new(id, &data)
 }
 
 impl Default for HostNode {

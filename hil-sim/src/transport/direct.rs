@@ -35,6 +35,11 @@ pub fn simulate_with(
     mut on_tick: impl FnMut(u64),
 ) -> Result<Run, ScenarioError> {
     sc.validate()?;
+    if sc.goal.is_some() {
+        return Err(ScenarioError(
+            "a goal pose is the node's go-to-pose mission (its posture law): run it on the bus, not --transport direct".into(),
+        ));
+    }
     let mut controller =
         Controller::new(sc.controller_config()?).map_err(|e| ScenarioError(e.to_string()))?;
     let physics = sc.physics();
@@ -91,7 +96,8 @@ pub fn simulate_with(
             return Err(e);
         }
         diverged = divergence(&physics, &plant.state, Some(t + period));
-        if diverged.is_some() {
+        // at a route's end the node's posture law or stop takes over: there is none here
+        if diverged.is_some() || course.ended() {
             break;
         }
     }

@@ -373,23 +373,24 @@ fn main() -> ! {
         }
     );
     // the preset (the paper circle in closed form), then the same circle as an uploaded route
-    // of half-second segments (three segment changes among the measured periods): the
-    // preset's periods are the checked line, the route's are printed on their own line
+    // of half-second segments (three segment changes among the measured periods), then a
+    // go-to-pose mission (the posture law, `controller_core::posture`): the preset's periods
+    // are the checked line, the route's and the goal's are printed on their own lines
     let mut stack_bytes = 0;
     let mut preset = [0u32; CYCLES];
-    for route in [false, true] {
-        let m = measure(config, route, overhead);
+    for run in [Run::Preset, Run::Route, Run::Goal] {
+        let m = measure(config, run, overhead);
         let mut counts = m.counts;
         counts.sort_unstable();
-        if route {
-            hprintln!(
-                "route periods: min={} median={} max={}",
+        match run {
+            Run::Preset => preset = counts,
+            Run::Route | Run::Goal => hprintln!(
+                "{} periods: min={} median={} max={}",
+                run.name(),
                 counts[0],
                 counts[CYCLES / 2],
                 counts[CYCLES - 1]
-            );
-        } else {
-            preset = counts;
+            ),
         }
         stack_bytes = stack_bytes.max(m.stack_bytes);
     }
@@ -413,17 +414,44 @@ fn main() -> ! {
     }
 }
 
+/// Tracking, or holding a goal (Arrived): a period the control step runs its law.
+fn on_mission(s: State) -> bool {
+    matches!(s, State::Tracking | State::Arrived)
+}
+
+/// What a measured run tracks.
+#[derive(Clone, Copy, PartialEq)]
+enum Run {
+    /// The paper circle in closed form.
+    Preset,
+    /// The paper circle as an uploaded route.
+    Route,
+    /// A go-to-pose mission to the circle's first point, from the poses the run varies.
+    Goal,
+}
+
+impl Run {
+    fn name(self) -> &'static str {
+        match self {
+            Run::Preset => "preset",
+            Run::Route => "route",
+            Run::Goal => "goal",
+        }
+    }
+}
+
 /// One run's measured periods and the stack of a control period.
 struct Measured {
     counts: [u32; CYCLES],
     stack_bytes: usize,
 }
 
-/// The node from start-up into tracking the paper circle, as its preset or (`route`) as an
-/// uploaded route, measured over [`CYCLES`] tracking periods after [`WARM_UP`]; prints its
-/// profile, SDO and start-of-tracking lines.
-fn measure(config: AppConfig, route: bool, overhead: u32) -> Measured {
-    let name = if route { "route" } else { "preset" };
+/// The node from start-up into tracking the paper circle, as its preset or as an uploaded
+/// route, or into a go-to-pose mission, measured over [`CYCLES`] tracking periods after
+/// [`WARM_UP`]; prints its profile, SDO and start-of-tracking lines.
+fn measure(config: AppConfig, run: Run, overhead: u32) -> Measured {
+    let name = run.name();
+    let route = run != Run::Preset;
     let mut app = App::new(config);
     // the node's dictionary, a thread-mode task on the board: its work is counted on its own
     let mut od = Server::new(config.params, Source::Defaults, "QEMU mps2-an386");
@@ -436,8 +464,16 @@ fn measure(config: AppConfig, route: bool, overhead: u32) -> Measured {
     // not the control task's), and chosen by the host
     let mut routes = firmware::mission::Routes::new();
     if route {
-        upload_circle(&mut routes, &config);
-        let select = MissionCommand::Select(can_protocol::Trajectory::Route);
+        let trajectory = if run == Run::Route {
+            upload_circle(&mut routes, &config);
+            can_protocol::Trajectory::Route
+        } else {
+            if routes.set_goal([2.5, 0.0, core::f32::consts::FRAC_PI_2]).is_err() {
+                fail("the goal was refused");
+            }
+            can_protocol::Trajectory::GoToPose
+        };
+        let select = MissionCommand::Select(trajectory);
         let mut tx = Transmitter::default();
         match tx.encode::<CanFrame>(&Message::MissionCommand(select)) {
             Ok(f) => app.on_frame(&f),
@@ -520,9 +556,9 @@ fn measure(config: AppConfig, route: bool, overhead: u32) -> Measured {
             app.on_frame(&start);
             started = true;
         }
-        let tracking = app.state() == State::Tracking;
+        let tracking = on_mission(app.state());
         let ready = app.state() == State::Ready;
-        // a host's SDO request every 37 periods (past the node's 33-period pacing, so each is
+        // a host's SDO request every 37 periods (past the node's 34-period pacing, so each is
         // answered in the period it arrives), while tracking: the period that serves it
         // is measured with the others
         // (the receive task routes it to the dictionary, not the control task)
@@ -573,7 +609,7 @@ fn measure(config: AppConfig, route: bool, overhead: u32) -> Measured {
             split[measured - WARM_UP] = (instructions(frames_in), instructions(tick));
         }
         nodes.obey(&out);
-        if tracking && app.state() == State::Tracking {
+        if tracking && on_mission(app.state()) {
             if (WARM_UP..WARM_UP + CYCLES).contains(&measured) {
                 let n = instructions(t0.wrapping_sub(t1).wrapping_sub(overhead));
                 counts[measured - WARM_UP] = n;
@@ -589,7 +625,7 @@ fn measure(config: AppConfig, route: bool, overhead: u32) -> Measured {
         if measured >= WARM_UP + CYCLES {
             break;
         }
-        if started && app.state() != State::Tracking && app.state() != State::Ready {
+        if started && !on_mission(app.state()) && app.state() != State::Ready {
             hprintln!("stopped: {:?}", app.cause());
             fail("the node left Tracking during the measurement");
         }
