@@ -382,6 +382,14 @@ impl<'s> Rig<'s> {
         }
     }
 
+    /// A frame the simulated nodes put on `bus` over SocketCAN, where they do not read their
+    /// own frames back: counted as the in-process bus counts every frame on the wire.
+    pub fn sent(&mut self, bus: Bus, frame: &CanFrame) {
+        if let (Bus::Fdcan1, Id::Standard(s)) = (bus, frame.id()) {
+            self.sdo.see(self.t_sim(), s.as_raw(), frame.data());
+        }
+    }
+
     /// A frame seen on `bus` this period. An emergency-stop frame from any node (the host,
     /// or `cansend` on a real bus) starts the stop that the report measures.
     pub fn receive(&mut self, bus: Bus, frame: &CanFrame) {

@@ -129,6 +129,23 @@ def main(out, dbc_path):
           f"{n} segments, {len(requests)} requests ({len(rooms)} room reads), {len(answers)} "
           f"answers, {len(aborts)} aborts; ssmr-param said {up[-160:]!r}")
 
+    # A route hil-sim's host streamed to firmware-host over vcan0: the node arrived at its goal
+    # (its state Arrived, as its 10 Hz status says) within 1 cm and 0.02 rad on the plant's true
+    # motion; the whole route streamed, no SDO request refused, within the 30 answers a second.
+    s = load(out, "route-bus", "summary.json") or {}
+    bus = s.get("bus", {})
+    arrival = bus.get("arrival") or {}
+    sdo = bus.get("node_sdo") or {}
+    streamed = [e for e in bus.get("events", []) if e.get("event") == "route_streamed"]
+    logged = [m for m in frames(out, "route-bus") if m.arbitration_id == 0x605]
+    check("a route streamed by hil-sim's host over SocketCAN, driven to its goal and held",
+          load(out, "route-bus", "sim.rc") == "0" and bus.get("final_state") == "Arrived"
+          and arrival.get("goal_error_m", 1) <= 0.01 and arrival.get("heading_error_rad", 1) <= 0.02
+          and len(streamed) == 1 and sdo.get("aborts") == 0 and sdo.get("busiest_second_answers", 99) <= 30
+          and len(logged) == sdo.get("requests"),
+          f"final {bus.get('final_state')}, arrival {arrival}, sdo {sdo}, {len(logged)} requests in candump, "
+          f"streamed {streamed}")
+
     msgs = frames(out, "nominal")
     bad, decoded = [], 0
     for m in msgs:

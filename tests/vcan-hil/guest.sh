@@ -143,6 +143,27 @@ kill -INT $dump
 wait $dump
 echo "vcan HIL: route-upload: ssmr-param exit $(cat /out/route-upload/upload.rc), firmware $(cat /out/route-upload/fw.rc) ($(( $(date +%s) - began )) s): $(tail -c 200 /out/route-upload/upload.log)"
 
+# A route driven over SocketCAN: hil-sim's host uploads the short route to firmware-host on
+# vcan0 through its SDO server (the same streamer as ssmr-param), commits it after 8 segments,
+# starts it and streams the rest while the simulated robot drives it; the node arrives at the
+# goal and holds it (13 s of tracking: the route's 10.8 s and the arrival).
+mkdir -p /out/route-bus
+echo "vcan HIL: running route-bus"
+began=$(date +%s)
+candump -L vcan0 > /out/route-bus/candump.log &
+dump=$!
+firmware-host --can vcan0 --clock lockstep --summary /out/route-bus/fw.json > /out/route-bus/fw.log 2>&1 &
+fw=$!
+hil-sim run --can vcan0 --clock lockstep --route /scen/short-route.toml --duration 13 --no-plots \
+    --out /out/route-bus > /out/route-bus/sim.log 2>&1
+echo $? > /out/route-bus/sim.rc
+kill -INT $fw; wait $fw; echo $? > /out/route-bus/fw.rc
+sleep 0.2
+kill -INT $dump
+wait $dump
+echo "vcan HIL: route-bus: simulator exit $(cat /out/route-bus/sim.rc), firmware $(cat /out/route-bus/fw.rc) ($(( $(date +%s) - began )) s)"
+[ "$(cat /out/route-bus/sim.rc)" = 0 ] || tail -n 3 /out/route-bus/sim.log
+
 # Commissioning: python canopen as the client of the controller node's SDO server, from the
 # node's EDS. Run 1 (the circle, 10 s): while tracking, the identity, the name and three
 # refusals; once the node has stopped, the whole set read, tuning.velocity.tau_max halved in

@@ -223,6 +223,7 @@ pub fn simulate_socket(
             if socket.write_frame(&frame).is_ok() {
                 counts.sent += 1;
                 rig.log_frame(stamp(start), ifaces[k], &f);
+                rig.sent(bus, &f);
             }
         }
         // What the controller sends this period.
