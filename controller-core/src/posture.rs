@@ -64,10 +64,13 @@ pub const ARRIVE_HEADING_RAD: f32 = 0.004;
 pub const STILL_MPS: f32 = 0.005;
 /// ...and turning slower than this, rad/s...
 pub const STILL_RADPS: f32 = 0.01;
-/// ...the speeds filtered with this time constant, s.
+/// ...the speeds filtered with this time constant, s, and so for as long on end.
 pub const STILL_TAU_S: f32 = 0.2;
-/// A robot holding its goal turns back to it when turned this far, rad.
+/// A robot holding its goal turns back to it when turned this far, rad...
 pub const LEAVE_HEADING_RAD: f32 = 0.02;
+/// ...or pushed out of [`LEAVE_POSITION_M`], for this long on end, s (a pose's noise is no
+/// push).
+pub const LEAVE_S: f32 = 0.1;
 /// Facing the goal point within this, rad, the robot drives to it.
 pub const FACED_RAD: f32 = 0.03;
 /// Driving, it faces the goal point again when its bearing is this far off, rad.
@@ -143,6 +146,10 @@ pub struct Posture {
     /// The world heading Face turns to, fixed as it starts facing: the bearing of the goal
     /// then (recomputed each period, it chased a point that the turn itself moves).
     face_heading: Option<f32>,
+    /// How long a holding robot has been out of the tolerance, s, and how long a turning one
+    /// has been at rest on the goal's heading.
+    out_s: f32,
+    still_s: f32,
     /// The measured [v, w] low-pass filtered ([`STILL_TAU_S`]), and the control period, s.
     eta_f: [f32; 2],
     dt: f32,
@@ -190,6 +197,8 @@ impl Posture {
             reverse: None,
             face_heading: None,
             via: None,
+            out_s: 0.0,
+            still_s: 0.0,
             eta_f: eta,
             dt,
             anchor: None,
@@ -335,7 +344,22 @@ impl Posture {
             } else {
                 LEAVE_POSITION_M
             };
-        if self.phase == Phase::Hold && (far || e.e_theta.abs() > LEAVE_HEADING_RAD) {
+        // on the goal's heading and at rest for STILL_TAU_S on end (not a creep's zero
+        // crossing)
+        let still = self.phase == Phase::Turn
+            && self.via.is_none()
+            && e.e_theta.abs() <= ARRIVE_HEADING_RAD
+            && self.eta_f[0].abs() <= STILL_MPS
+            && self.eta_f[1].abs() <= STILL_RADPS;
+        self.still_s = if still { self.still_s + self.dt } else { 0.0 };
+        // out of the tolerance for LEAVE_S on end, not one noisy pose
+        let out = far || e.e_theta.abs() > LEAVE_HEADING_RAD;
+        self.out_s = if self.phase == Phase::Hold && out {
+            self.out_s + self.dt
+        } else {
+            0.0
+        };
+        if self.out_s >= LEAVE_S {
             self.face();
         }
         let face_aim = self.face_heading.map_or(aim, |h| wrap_angle(h - cog[2]));
@@ -357,11 +381,7 @@ impl Posture {
         if self.phase == Phase::Turn {
             if far {
                 self.face();
-            } else if self.via.is_none()
-                && e.e_theta.abs() <= ARRIVE_HEADING_RAD
-                && self.eta_f[0].abs() <= STILL_MPS
-                && self.eta_f[1].abs() <= STILL_RADPS
-            {
+            } else if self.still_s >= STILL_TAU_S {
                 self.phase = Phase::Hold;
             }
         }
@@ -478,9 +498,14 @@ mod tests {
         let goal = [0.0, 0.0, 0.0];
         let mut p = Posture::new(goal, 1e-3, [0.0; 2]);
         let g = PostureGains::DEFAULT;
+        // on the goal at rest: Hold once at rest for STILL_TAU_S, not before
+        let settle = |p: &mut Posture, cog: &[f32; 3]| {
+            (0..400).position(|_| p.step(&g, cog, [0.0; 2]).is_none())
+        };
+        let held_after = settle(&mut p, &[0.001, 0.0, 0.001]).unwrap() as f32 * 1e-3;
         assert!(
-            p.step(&g, &[0.001, 0.0, 0.001], [0.0; 2]).is_none(),
-            "on the goal: Hold"
+            (STILL_TAU_S - 0.002..STILL_TAU_S + 0.002).contains(&held_after),
+            "held after {held_after} s"
         );
         // moving (the filtered speed), it would not have arrived
         let mut moving = Posture::new(goal, 1e-3, [0.01, 0.0]);
@@ -488,7 +513,12 @@ mod tests {
         // inside the tolerance, still no command
         assert!(p.step(&g, &[0.0089, 0.0, 0.0], [0.0; 2]).is_none());
         assert!(p.step(&g, &[0.0, 0.0, 0.019], [0.0; 2]).is_none());
-        // out of it: the approach again (the point 1.1 cm behind: backs onto it)
+        // out of it for one period (a noisy pose): still holding
+        assert!(p.step(&g, &[0.011, 0.0, 0.0], [0.0; 2]).is_none());
+        // out of it for LEAVE_S: the approach again (the point 1.1 cm behind: backs onto it)
+        for _ in 0..(LEAVE_S / 1e-3) as u32 - 2 {
+            assert!(p.step(&g, &[0.011, 0.0, 0.0], [0.0; 2]).is_none());
+        }
         let c = p.step(&g, &[0.011, 0.0, 0.0], [0.0; 2]).unwrap();
         assert!(
             c[0] < 0.0 && p.phase() == Phase::Drive,
@@ -496,7 +526,10 @@ mod tests {
             p.phase()
         );
         let mut turned = Posture::new(goal, 1e-3, [0.0; 2]);
-        let _ = turned.step(&g, &[0.0, 0.0, 0.0], [0.0; 2]);
+        assert!(settle(&mut turned, &[0.0, 0.0, 0.0]).is_some());
+        for _ in 0..(LEAVE_S / 1e-3) as u32 - 1 {
+            assert!(turned.step(&g, &[0.0, 0.0, 0.021], [0.0; 2]).is_none());
+        }
         let c = turned.step(&g, &[0.0, 0.0, 0.021], [0.0; 2]).unwrap();
         assert!(c[1] < 0.0 && turned.phase() == Phase::Turn, "{c:?}");
     }

@@ -492,10 +492,17 @@ fn a_goal_pose_is_written_read_back_refused_when_bad_or_far_and_started_when_nea
         Err(0x0607_0010),
         "8 bytes"
     );
-    assert_eq!(c.rig.node.routes.goal(), Some([2.0, 0.1, 1.6]), "as written first");
+    assert_eq!(
+        c.rig.node.routes.goal(),
+        Some([2.0, 0.1, 1.6]),
+        "as written first"
+    );
     // read back (a segmented upload of 12 bytes)
     let r = c.send(&req(0x40, od::ROUTE_GOAL, 0, [0; 4]));
-    assert_eq!((r[0], u32::from_le_bytes([r[4], r[5], r[6], r[7]])), (0x41, 12));
+    assert_eq!(
+        (r[0], u32::from_le_bytes([r[4], r[5], r[6], r[7]])),
+        (0x41, 12)
+    );
     let mut back = vec![];
     for k in 0..2 {
         let r = c.send(&seg::upload_segment(k));

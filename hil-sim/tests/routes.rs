@@ -98,6 +98,17 @@ fn cog_to(sc: &Scenario, rows: &[Row], p: [f32; 2]) -> f64 {
     (cog[0] - f64::from(p[0])).hypot(cog[1] - f64::from(p[1]))
 }
 
+/// The run ended as it expected, in Arrived, arrived and held as [`assert_held`] says.
+fn assert_arrived(case: &str, r: &hil_sim::report::BusReport) {
+    assert_eq!(r.unasked_stop, None, "{case}");
+    assert_eq!(
+        r.final_state,
+        can_protocol::ControllerState::Arrived,
+        "{case}"
+    );
+    assert_held(case, r.arrival);
+}
+
 /// The arrival and hold, judged on the plant's true motion: arrived within 1 cm and
 /// 0.02 rad; for 5 s after, within them still, the wheels below 0.01 rad/s RMS, and no wheel
 /// torque reversing more than twice at 1 N m or more.
@@ -117,9 +128,14 @@ fn assert_held(case: &str, arrival: Option<hil_sim::arrival::ArrivalReport>) {
     );
 }
 
-fn on_the_bus(file: &str, p: f64, profile: DriveProfileKind) -> (Scenario, BusRun) {
+fn on_the_bus(
+    file: &str,
+    p: f64,
+    profile: DriveProfileKind,
+    law: ControllerKind,
+) -> (Scenario, BusRun) {
     let mut sc = route_scenario(file, p);
-    sc.drive_profile = profile;
+    (sc.drive_profile, sc.controller) = (profile, law);
     let run = simulate_bus(&sc, Pacing::Lockstep, |_| {}).unwrap();
     (sc, run)
 }
@@ -166,7 +182,7 @@ fn the_warehouse_loop_from_a_start_off_it_settles_and_follows_it() {
 }
 
 /// Every committed route through the firmware on the in-process bus, both drive profiles, p =
-/// 0 and 0.875: uploaded and streamed whole, never run dry, followed within 2 cm while it moves,
+/// 0 and 0.875, the paper's law and the robust law the README recommends (vfo-eso): uploaded and streamed whole, never run dry, followed within 2 cm while it moves,
 /// arrived at its goal and held there (the tolerance and hold). The
 /// node's SDO channel carried the upload and nothing else, no request refused, within its 30
 /// pairs a second, and bus.log shows every request.
@@ -187,22 +203,22 @@ fn every_route_is_uploaded_streamed_and_driven_to_its_goal_through_the_node_on_t
                 (f, p, DriveProfileKind::Cia402),
             ]
         })
+        .flat_map(|(f, p, d)| {
+            [
+                (f, p, d, ControllerKind::VfoPidSmc),
+                (f, p, d, ControllerKind::VfoEso),
+            ]
+        })
         .collect();
     let results: Vec<_> = cases
         .par_iter()
-        .map(|&(f, p, profile)| (f, p, profile, on_the_bus(f, p, profile)))
+        .map(|&(f, p, profile, law)| (f, p, profile, law, on_the_bus(f, p, profile, law)))
         .collect();
-    for (f, p, profile, (sc, run)) in results {
-        let case = format!("{f} p={p} {profile:?}");
+    for (f, p, profile, law, (sc, run)) in results {
+        let case = format!("{f} p={p} {profile:?} {}", law.name());
         let n = sc.route.as_ref().unwrap().segments.len() as u32;
         let r = &run.report;
-        assert_eq!(r.unasked_stop, None, "{case}");
-        assert_eq!(
-            r.final_state,
-            can_protocol::ControllerState::Arrived,
-            "{case}"
-        );
-        assert_held(&case, r.arrival);
+        assert_arrived(&case, r);
         let streamed: Vec<_> = events(&run, |w| matches!(w, What::RouteStreamed { .. })).collect();
         assert!(
             matches!(streamed[..], [e] if e.what == What::RouteStreamed { segments: n }),
@@ -364,12 +380,63 @@ fn a_goal_pose_is_reached_and_held_from_nearby_and_from_a_metre_away_facing_away
         .collect();
     for (case, run) in results {
         let r = &run.report;
-        assert_eq!(r.unasked_stop, None, "{case}");
+        assert_arrived(&case, r);
+    }
+}
+
+/// The warehouse loop under the table's named measurement noise (2 mm, 2 mrad, 5 mm/s,
+/// 5 mrad/s), both drive profiles, p = 0 and 0.875: arrived within the 1.5 cm and
+/// 0.03 rad for a noisy run, and held without hunting (one arrival, no approach again, no
+/// torque reversal to speak of): the robust term does not dither at standstill.
+#[test]
+fn under_measurement_noise_the_warehouse_loop_arrives_and_holds_without_hunting() {
+    let mut cases = vec![];
+    for p in [0.0, 0.875] {
+        for profile in [DriveProfileKind::Native, DriveProfileKind::Cia402] {
+            cases.push((p, profile));
+        }
+    }
+    let results: Vec<_> = cases
+        .par_iter()
+        .map(|&(p, profile)| {
+            let mut sc = route_scenario("warehouse-loop.toml", p);
+            sc.drive_profile = profile;
+            sc.noise = hil_sim::scenario::Noise {
+                position_m: 0.002,
+                theta_rad: 0.002,
+                v_x_mps: 0.005,
+                w_radps: 0.005,
+            };
+            let run = simulate_bus(&sc, Pacing::Lockstep, |_| {}).unwrap();
+            (format!("p={p} {profile:?}"), run)
+        })
+        .collect();
+    for (case, run) in results {
+        let r = &run.report;
         assert_eq!(
             r.final_state,
             can_protocol::ControllerState::Arrived,
             "{case}"
         );
-        assert_held(&case, r.arrival);
+        let arrivals = events(&run, |w| {
+            matches!(
+                w,
+                What::Controller {
+                    to: can_protocol::ControllerState::Arrived,
+                    ..
+                }
+            )
+        });
+        assert_eq!(arrivals.count(), 1, "{case}: hunting");
+        let a = r.arrival.unwrap();
+        assert!(
+            a.goal_error_m <= 0.015
+                && a.heading_error_rad <= 0.03
+                && a.hold_max_error_m <= 0.015
+                && a.hold_max_heading_error_rad <= 0.03
+                && a.hold_wheel_rms_radps < 0.01
+                && a.hold_torque_reversals <= 2,
+            "{case}: {a:?}"
+        );
     }
 }

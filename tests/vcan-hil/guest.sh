@@ -123,6 +123,17 @@ echo "{\"least_s\": $(echo "$d0 $a1" | awk '{ print $1 - $2 }'), \"most_s\": $(e
 [ -n "$fw" ] && { wait $fw; echo $? > /out/tx-refused/fw.rc; }
 echo "vcan HIL: tx-refused: firmware exit $(cat /out/tx-refused/fw.rc) ($(( $(date +%s) - began )) s), $(head -c 300 /out/tx-refused/fw.json 2>/dev/null) $(cat /out/tx-refused/tc.log)"
 
+# end_alone NAME: the end of a case run outside case_run: firmware-host ($fw) stopped and its
+# exit kept, then candump ($dump) once the last frames are in.
+end_alone() {
+    kill -INT "$fw"
+    wait "$fw"
+    echo $? > "/out/$1/fw.rc"
+    sleep 0.2
+    kill -INT "$dump"
+    wait "$dump"
+}
+
 # A route uploaded by ssmr-param, the host tool, to firmware-host on vcan0: firmware-host alone
 # on the realtime clock (it waits for drives that never come, which stops neither an upload nor
 # a commit: the App takes the route at its next Ready period). The lane change planned, each
@@ -137,10 +148,7 @@ fw=$!
 sleep 0.5
 ssmr-param --can vcan0 --timeout 2 route /scen/lane-change.toml > /out/route-upload/upload.log 2>&1
 echo $? > /out/route-upload/upload.rc
-kill -INT $fw; wait $fw; echo $? > /out/route-upload/fw.rc
-sleep 0.2
-kill -INT $dump
-wait $dump
+end_alone route-upload
 echo "vcan HIL: route-upload: ssmr-param exit $(cat /out/route-upload/upload.rc), firmware $(cat /out/route-upload/fw.rc) ($(( $(date +%s) - began )) s): $(tail -c 200 /out/route-upload/upload.log)"
 
 # A route driven over SocketCAN: hil-sim's host uploads the short route to firmware-host on
@@ -157,10 +165,7 @@ fw=$!
 hil-sim run --can vcan0 --clock lockstep --route /scen/short-route.toml --duration 13 --no-plots \
     --out /out/route-bus > /out/route-bus/sim.log 2>&1
 echo $? > /out/route-bus/sim.rc
-kill -INT $fw; wait $fw; echo $? > /out/route-bus/fw.rc
-sleep 0.2
-kill -INT $dump
-wait $dump
+end_alone route-bus
 echo "vcan HIL: route-bus: simulator exit $(cat /out/route-bus/sim.rc), firmware $(cat /out/route-bus/fw.rc) ($(( $(date +%s) - began )) s)"
 [ "$(cat /out/route-bus/sim.rc)" = 0 ] || tail -n 3 /out/route-bus/sim.log
 
