@@ -171,8 +171,12 @@ struct Errors {
 }
 
 fn errors(goal: &[f32; 3], cog: &[f32; 3]) -> Errors {
+    errors_at(goal, cog, math::sin_cos(cog[2]))
+}
+
+/// [`errors`] with the heading's sine and cosine already known.
+fn errors_at(goal: &[f32; 3], cog: &[f32; 3], (s, c): (f32, f32)) -> Errors {
     let e = [goal[0] - cog[0], goal[1] - cog[1]];
-    let (s, c) = math::sin_cos(cog[2]);
     let rho = math::sqrt(e[0] * e[0] + e[1] * e[1]);
     let alpha = if rho > 0.0 {
         wrap_angle(math::atan2(e[1], e[0]) - cog[2])
@@ -255,8 +259,10 @@ impl Posture {
     /// off its heading, left once reached and turned.
     fn stage(&mut self, cog: &[f32; 3]) {
         if let Some(v) = self.via {
-            let e = errors(&v, cog);
-            if e.rho <= STAGED_M && e.e_theta.abs() <= FACE_AGAIN_RAD {
+            // (the distance and the heading error only: no bearing, no rotation)
+            let (dx, dy) = (v[0] - cog[0], v[1] - cog[1]);
+            let near = dx * dx + dy * dy <= STAGED_M * STAGED_M;
+            if near && wrap_angle(v[2] - cog[2]).abs() <= FACE_AGAIN_RAD {
                 self.via = None;
                 self.phase = Phase::Face;
                 self.face_heading = None;
@@ -281,17 +287,15 @@ impl Posture {
         }
     }
 
-    /// The point the law steers, for COG pose `pose`: its pivot once estimated, else the COG.
-    fn steered(&self, pose: &[f32; 3]) -> [f32; 3] {
+    /// The point the law steers, for COG pose `pose` whose heading has sine and cosine `s, c`:
+    /// its pivot once estimated, else the COG.
+    fn steered(&self, pose: &[f32; 3], (s, c): (f32, f32)) -> [f32; 3] {
         match self.pivot() {
-            Some(o) => {
-                let (s, c) = math::sin_cos(pose[2]);
-                [
-                    pose[0] + c * o[0] - s * o[1],
-                    pose[1] + s * o[0] + c * o[1],
-                    pose[2],
-                ]
-            }
+            Some(o) => [
+                pose[0] + c * o[0] - s * o[1],
+                pose[1] + s * o[0] + c * o[1],
+                pose[2],
+            ],
             None => *pose,
         }
     }
@@ -319,7 +323,14 @@ impl Posture {
         self.observe_pivot(cog);
         self.stage(cog);
         let target = self.via.unwrap_or(self.goal);
-        let e = errors(&self.steered(&target), &self.steered(cog));
+        // (the robot's heading's sine and cosine once, for its pivot and its errors)
+        let sc = math::sin_cos(cog[2]);
+        let steered = self.steered(cog, sc);
+        let goal_sc = match self.pivot() {
+            Some(_) => math::sin_cos(target[2]),
+            None => (0.0, 1.0),
+        };
+        let e = errors_at(&self.steered(&target, goal_sc), &steered, sc);
         let k = self.dt / (STILL_TAU_S + self.dt);
         for (f, x) in self.eta_f.iter_mut().zip(eta) {
             *f += k * (x - *f);
