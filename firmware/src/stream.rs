@@ -131,9 +131,8 @@ impl Write {
 
     /// The node's answer to the last request: whether the write is complete.
     pub fn answer(&mut self, a: &[u8; 8]) -> Result<bool, WriteError> {
-        if a[0] == 0x80 {
-            let code = u32::from_le_bytes([a[4], a[5], a[6], a[7]]);
-            return Err(WriteError::Refused(SdoAbort::of_code(code)));
+        if let Some(code) = seg::abort_of(a) {
+            return Err(WriteError::Refused(code));
         }
         let parts = usize::from(self.len).div_ceil(7) as u8;
         match self.part {
@@ -253,8 +252,7 @@ impl Streamer {
                 Step::Segment | Step::Done => self.step = Step::Resync,
             }
             self.write = None;
-            let abort = seg::request(0x80, object, 0, SdoAbort::Timeout.code().to_le_bytes());
-            return Ok(Some(abort));
+            return Ok(Some(seg::abort(object, 0, SdoAbort::Timeout)));
         }
         if now < self.not_before {
             return Ok(None);
@@ -333,17 +331,12 @@ impl Streamer {
                 _ => {
                     self.taken += 1;
                     self.room = self.room.saturating_sub(1);
-                    if !self.committed && self.taken >= self.commit_after {
-                        self.step = Step::Commit;
-                    } else {
-                        self.next_segment();
-                    }
+                    self.advance();
                     Some(Milestone::Segment { taken: self.taken })
                 }
             });
         }
-        if a[0] == 0x80 {
-            let code = SdoAbort::of_code(u32::from_le_bytes([a[4], a[5], a[6], a[7]]));
+        if let Some(code) = seg::abort_of(a) {
             return Err(refused(code));
         }
         // a read of 0x2301: the node's room, or the index it expects next
@@ -365,15 +358,23 @@ impl Streamer {
             }
             self.next_segment();
         } else {
-            // where the node is: the index it expects is the count it took
+            // where the node is: the index it expects is the count it took; its room it says
+            // next
             self.taken = value.min(self.total);
-            self.step = if !self.committed && self.taken >= self.commit_after {
-                Step::Commit
-            } else {
-                Step::Room
-            };
+            self.room = 0;
+            self.advance();
         }
         Ok(None)
+    }
+
+    /// Once segments were taken: the commit when enough are on the node, else as
+    /// [`Streamer::next_segment`].
+    fn advance(&mut self) {
+        if !self.committed && self.taken >= self.commit_after {
+            self.step = Step::Commit;
+        } else {
+            self.next_segment();
+        }
     }
 
     /// After a segment or a room report: the next segment, a room report, or done.

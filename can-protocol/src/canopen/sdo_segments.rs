@@ -77,6 +77,22 @@ pub enum Upload<'a> {
     Segmented(usize),
 }
 
+/// The abort a client sends to end its transfer of `index`:`sub` (CiA 301's abort transfer,
+/// command 0x80, with `code`).
+pub const fn abort(index: u16, sub: u8, code: super::SdoAbort) -> [u8; 8] {
+    request(0x80, index, sub, code.code().to_le_bytes())
+}
+
+/// The abort code of an answer that is an abort, `None` for any other answer.
+pub const fn abort_of(answer: &[u8; 8]) -> Option<super::SdoAbort> {
+    let [command, _, _, _, a, b, c, d] = *answer;
+    if command == 0x80 {
+        Some(super::SdoAbort::of_code(u32::from_le_bytes([a, b, c, d])))
+    } else {
+        None
+    }
+}
+
 /// The answer to an upload's initiate, or `None` for another answer (an abort, say).
 pub fn upload_answer(answer: &[u8; 8]) -> Option<Upload<'_>> {
     let [command, _, _, _, a, b, c, d] = *answer;

@@ -4,7 +4,6 @@
 
 use can_protocol::canopen::sdo::SdoAbort;
 use can_protocol::canopen::sdo_segments as seg;
-use seg::request as req;
 use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Frame as _, Socket, StandardId};
 use std::io::ErrorKind;
 use std::time::{Duration, Instant};
@@ -56,11 +55,10 @@ impl SdoClient {
     /// Sends one request and waits for its answer; an abort is an error.
     fn exchange(&self, request: [u8; 8]) -> Result<[u8; 8], SdoFail> {
         match self.transact(request, self.timeout).map_err(SdoFail::Io)? {
-            Some(r) if r[0] == 0x80 => {
-                let code = u32::from_le_bytes([r[4], r[5], r[6], r[7]]);
-                Err(SdoFail::Abort(SdoAbort::of_code(code)))
-            }
-            Some(r) => Ok(r),
+            Some(r) => match seg::abort_of(&r) {
+                Some(code) => Err(SdoFail::Abort(code)),
+                None => Ok(r),
+            },
             None => {
                 // the node's server times the transfer out itself; say so too
                 let _ = self.abort(request, SdoAbort::Timeout);
@@ -103,7 +101,7 @@ impl SdoClient {
 
     fn abort(&self, request: [u8; 8], code: SdoAbort) -> std::io::Result<()> {
         let index = u16::from_le_bytes([request[1], request[2]]);
-        let r = req(0x80, index, request[3], code.code().to_le_bytes());
+        let r = seg::abort(index, request[3], code);
         let id = StandardId::new(0x600 + u16::from(self.node)).unwrap_or(StandardId::ZERO);
         match CanFrame::new(id, &r) {
             Some(f) => self.socket.write_frame(&f),
