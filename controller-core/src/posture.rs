@@ -10,11 +10,12 @@
 //! does well, and each phase is a first-order regulator whose end is easy to state:
 //!
 //! 1. **Face** the goal point, while it is further than [`LEAVE_POSITION_M`]: w = k_theta
-//!    alpha (alpha: the goal's bearing from the heading, as it was when facing began), v = 0. Within [`REVERSE_MAX_M`] the
-//!    robot may face the point or its opposite, whichever is nearer: a few centimetres back
-//!    is no U-turn. Nearer than the tolerance it does not face the point at all: the true
-//!    pivot of a skid-steered turn is a few millimetres off the model's COG, the COG circles
-//!    as the robot turns, and the bearing of a point that near turns with it.
+//!    alpha (alpha: the goal's bearing from the heading, as it was when facing began), v = 0.
+//!    Within [`REVERSE_MAX_M`] the robot may face the point or its opposite, whichever is
+//!    nearer: a few centimetres back is no U-turn. Nearer than the tolerance it does not face
+//!    the point at all: the true pivot of a skid-steered turn is off the model's COG (below,
+//!    the pivot), the COG circles as the robot turns, and the bearing of a point that near
+//!    turns with it.
 //! 2. **Drive** to it: v = k_rho (e . g(theta)), the goal's distance along the heading;
 //!    w = k_theta alpha while the goal is further than [`STEER_MIN_M`] (nearer, the bearing
 //!    turns fast and steering would chase it). Back to Face if alpha grows past
@@ -213,7 +214,7 @@ impl Posture {
     }
 
     /// The pivot's body-frame offset from the COG, m, once enough turn was seen.
-    pub fn pivot(&self) -> Option<[f32; 2]> {
+    fn pivot(&self) -> Option<[f32; 2]> {
         (self.turned >= PIVOT_TRUSTED_RAD && self.pivot_weight > 0.0).then(|| {
             [
                 self.pivot_sum[0] / self.pivot_weight,
@@ -264,8 +265,7 @@ impl Posture {
             let near = dx * dx + dy * dy <= STAGED_M * STAGED_M;
             if near && wrap_angle(v[2] - cog[2]).abs() <= FACE_AGAIN_RAD {
                 self.via = None;
-                self.phase = Phase::Face;
-                self.face_heading = None;
+                self.face();
                 self.reverse = None;
             }
             return;
@@ -347,8 +347,8 @@ impl Posture {
         } else {
             e.alpha
         };
-        // facing a point nearer than this chases it: the true pivot of a skid-steered turn is
-        // a few millimetres off the model's COG, so the COG circles as the robot turns
+        // facing a point nearer than this chases it: the COG circles the true pivot of a
+        // skid-steered turn as the robot turns
         let far = e.rho
             > if self.via.is_some() {
                 STAGED_M

@@ -768,13 +768,8 @@ impl Cursor {
         seconds(self.tau_ns)
     }
 
-    /// Whether it ended on its goal's approach (where the node brakes at the goal), rather
-    /// than slowed by an underrun or at a last knot that is no goal.
-    pub fn arrived(&self) -> bool {
-        self.arrived
-    }
-
-    /// The goal it ended on, once it [`arrived`](Cursor::arrived): the COG pose [x, y, theta]
+    /// The goal it ended on, once it ended on its goal's approach (not slowed by an underrun,
+    /// nor at a last knot that is no goal): the COG pose [x, y, theta]
     /// of the route's last knot (m, rad), with the heading it kept on the approach.
     pub fn goal(&self) -> Option<[f32; 3]> {
         let [p, ..] = self.seg.at(seconds(self.seg_ns));

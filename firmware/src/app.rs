@@ -22,7 +22,7 @@ use can_protocol::{
 use controller_core::posture::{Posture, PostureGains};
 use controller_core::range::Edge;
 use controller_core::route::{Cursor, Progress};
-use controller_core::trajectory::PathClock;
+use controller_core::trajectory::{PathClock, Reference};
 #[cfg(feature = "sim-diagnostics")]
 use controller_core::Diagnostics;
 use controller_core::{ConfigError, Controller, ControllerConfig, Measurement, Path, Range};
@@ -384,8 +384,9 @@ pub struct App {
     /// Why the last start of a route did not start, if it did not.
     route_refused: Option<RouteRefused>,
     /// The goal the robot goes to and holds: its route's, once the tracking hands over on the
-    /// goal's approach, or a go-to-pose mission's.
-    posture: Option<Posture>,
+    /// goal's approach, or a go-to-pose mission's; with its reference at rest (for the step's
+    /// report and the status's errors), computed once.
+    posture: Option<(Posture, Reference)>,
     /// The last tracking step's reference pose q_d and measured pose [x, y, theta], for the
     /// 10 Hz status's tracking errors.
     last_poses: Option<([f32; 3], [f32; 3])>,
@@ -844,10 +845,9 @@ impl App {
                     (Some(_), None) => Some(RouteRefused::NoPose),
                     (Some(g), Some(q)) => too_far(g[0], g[1], &q).then_some(RouteRefused::TooFar),
                 };
-                let eta = q.map_or([0.0; 2], |q| [q.v_x, q.w]);
-                self.posture = goal
-                    .filter(|_| refused.is_none())
-                    .map(|g| Posture::new(g, dt, eta));
+                if let (Some(g), None) = (goal, refused) {
+                    self.aim_at(g, q.map_or([0.0; 2], |q| [q.v_x, q.w]));
+                }
                 refused
             }
             _ => None,
@@ -858,6 +858,16 @@ impl App {
             return self.state;
         }
         State::Tracking
+    }
+
+    /// The posture law towards `goal` (the COG's [x, y, theta]), for a robot moving at `eta`
+    /// = [v, w].
+    fn aim_at(&mut self, goal: [f32; 3], eta: [f32; 2]) {
+        let c = &self.config.controller;
+        self.posture = Some((
+            Posture::new(goal, c.dt, eta),
+            Reference::at_rest(goal, c.vehicle.d),
+        ));
     }
 
     /// The 10 Hz ControllerStatus after the tick that made it, for the dictionary to encode
@@ -1065,14 +1075,13 @@ impl App {
                 let d = self.config.controller.vehicle.d;
                 let q = &measurement.state;
                 let step = match (self.posture.as_mut(), self.route.as_mut()) {
-                    (Some(p), _) => {
+                    (Some((p, r)), _) => {
                         let cog = controller_core::kinematic::cog(d, q.x, q.y, q.theta);
                         let command = p.step(
                             &PostureGains::DEFAULT,
                             &[cog[0], cog[1], q.theta],
                             [q.v_x, q.w],
                         );
-                        let r = controller_core::trajectory::Reference::at_rest(p.goal, d);
                         // Arrived while it holds the goal (no torque), Tracking while it moves
                         let holding = if command.is_some() {
                             State::Tracking
@@ -1089,7 +1098,7 @@ impl App {
                         };
                         // turning on the goal, the robot is all but at rest: no switching
                         let robust = p.phase() != controller_core::posture::Phase::Turn;
-                        controller.step_command(&measurement, eta_c, &r, robust)
+                        controller.step_command(&measurement, eta_c, r, robust)
                     }
                     (None, Some(cursor)) => {
                         let r = routes.with(|rt| cursor.next(rt.active(), d));
@@ -1108,10 +1117,7 @@ impl App {
                             // on its goal's approach: the posture law takes the robot onto the
                             // goal from the next tick; slowed by an underrun: braked there
                             match c.goal() {
-                                Some(goal) => {
-                                    let dt = self.config.controller.dt;
-                                    self.posture = Some(Posture::new(goal, dt, [q.v_x, q.w]));
-                                }
+                                Some(goal) => self.aim_at(goal, [q.v_x, q.w]),
                                 None => {
                                     self.state = self.stop(StopCause::RouteUnderrun);
                                     self.entered_at = self.ticks;

@@ -132,9 +132,9 @@ impl Routes {
 
     /// A go-to-pose mission's goal pose [x, y, theta] (m, rad), if finite (else refused, the
     /// goal as it was).
-    pub fn set_goal(&mut self, goal: [f32; 3]) -> Result<(), UploadError> {
+    pub fn set_goal(&mut self, goal: [f32; 3]) -> Result<(), NotFinite> {
         if !goal.iter().all(|v| v.is_finite()) {
-            return Err(UploadError::Goal);
+            return Err(NotFinite);
         }
         self.goal = Some(goal);
         Ok(())
@@ -194,8 +194,35 @@ pub enum UploadError {
     Empty,
     /// A commit while the robot moves, or a new upload while a commit waits.
     State,
-    /// A goal pose that is not three finite numbers.
-    Goal,
+}
+
+/// A goal pose that is not three finite numbers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct NotFinite;
+
+/// A goal's record (0x2303): x, y and theta as three little-endian f32, as Python's
+/// `struct.pack("<3f", x, y, theta)` writes them.
+pub const GOAL_BYTES: usize = 12;
+
+/// The record of a goal pose.
+pub fn encode_goal(goal: [f32; 3]) -> [u8; GOAL_BYTES] {
+    let mut bytes = [0; GOAL_BYTES];
+    for (to, v) in bytes.chunks_exact_mut(4).zip(goal) {
+        to.copy_from_slice(&v.to_le_bytes());
+    }
+    bytes
+}
+
+/// The goal pose of a record, if it is [`GOAL_BYTES`] long.
+pub fn decode_goal(bytes: &[u8]) -> Option<[f32; 3]> {
+    if bytes.len() != GOAL_BYTES {
+        return None;
+    }
+    let mut goal = [0.0f32; 3];
+    for (v, b) in goal.iter_mut().zip(bytes.chunks_exact(4)) {
+        *v = f32::from_le_bytes(<[u8; 4]>::try_from(b).ok()?);
+    }
+    Some(goal)
 }
 
 /// What 0x2301 reads of a refusal: its kind's code (sub 5), 0 for none.
@@ -208,7 +235,6 @@ impl UploadError {
             UploadError::NotBegun => 3,
             UploadError::Empty => 4,
             UploadError::State => 5,
-            UploadError::Goal => 12,
             UploadError::Segment(e) => match e.refusal {
                 Refusal::OutOfOrder { .. } => 6,
                 Refusal::NotFinite { .. } => 7,

@@ -20,7 +20,10 @@ use can_protocol::canopen::sdo_server::{Dictionary, Read, Response, SdoServer, W
 use can_protocol::{CanFrame, ControllerState, ControllerStatus, Message, Transmitter};
 
 use crate::link::LinkCounts;
-use crate::mission::{control, quantity_code, RouteAccess, Upload, UploadError, SEGMENT_BYTES};
+use crate::mission::{
+    control, decode_goal, encode_goal, quantity_code, RouteAccess, Upload, UploadError, GOAL_BYTES,
+    SEGMENT_BYTES,
+};
 use controller_core::route::{Refusal, RouteLimits};
 
 /// The node's SDO channel (CiA 301's default server channel of node `NodeId::MASTER`).
@@ -58,11 +61,9 @@ pub const ROUTE_SEGMENT: u16 = 0x2300;
 pub const ROUTE_STATUS: u16 = 0x2301;
 /// Begin a route upload, or commit it ([`crate::mission::control`]).
 pub const ROUTE_CONTROL: u16 = 0x2302;
-/// The goal COG pose of a go-to-pose mission: x, y (m) and theta (rad) as three REAL32, 12
-/// bytes (`struct.pack("<3f", x, y, theta)`), read-write; NaNs until written.
+/// The goal COG pose of a go-to-pose mission: x, y (m) and theta (rad) as three REAL32
+/// (`crate::mission::encode_goal`), read-write; NaNs until written.
 pub const ROUTE_GOAL: u16 = 0x2303;
-/// Its bytes.
-pub const GOAL_BYTES: usize = 12;
 
 /// 0x2301's sub-indexes.
 pub mod route_status {
@@ -475,7 +476,6 @@ pub fn route_abort(e: &UploadError) -> SdoAbort {
         UploadError::Corrupt(crate::mission::Corrupt::Length) => SdoAbort::LengthMismatch,
         UploadError::Corrupt(crate::mission::Corrupt::Crc) => SdoAbort::InvalidValue,
         UploadError::NotBegun | UploadError::State => SdoAbort::DeviceState,
-        UploadError::Goal => SdoAbort::InvalidValue,
         UploadError::Empty => SdoAbort::CannotStore,
         UploadError::Segment(e) => match e.refusal {
             Refusal::Bound { value, bound, .. } if value < bound => SdoAbort::ValueTooLow,
@@ -676,11 +676,7 @@ impl<A: RouteAccess> Dictionary for Od<'_, A> {
             ROUTE_STATUS => return self.route_status(sub, buf).map(Read::Now),
             ROUTE_GOAL if sub == 0 => {
                 let goal = self.routes.with(|r| r.goal()).unwrap_or([f32::NAN; 3]);
-                let mut bytes = [0; GOAL_BYTES];
-                for (to, v) in bytes.chunks_exact_mut(4).zip(goal) {
-                    to.copy_from_slice(&v.to_le_bytes());
-                }
-                return put(buf, &bytes).map(Read::Now);
+                return put(buf, &encode_goal(goal)).map(Read::Now);
             }
             ROUTE_GOAL => return Err(SdoAbort::NoSubIndex),
             _ => {}
@@ -753,17 +749,11 @@ impl<A: RouteAccess> Dictionary for Od<'_, A> {
                 .map(|()| Written::Now)
                 .map_err(|e| route_abort(&e)),
             (ROUTE_GOAL, 0) => {
-                if data.len() != GOAL_BYTES {
-                    return Err(SdoAbort::LengthMismatch);
-                }
-                let mut goal = [0.0f32; 3];
-                for (v, b) in goal.iter_mut().zip(data.chunks_exact(4)) {
-                    *v = <[u8; 4]>::try_from(b).map_or(f32::NAN, f32::from_le_bytes);
-                }
+                let goal = decode_goal(data).ok_or(SdoAbort::LengthMismatch)?;
                 self.routes
                     .with(|r| r.set_goal(goal))
                     .map(|()| Written::Now)
-                    .map_err(|e| route_abort(&e))
+                    .map_err(|crate::mission::NotFinite| SdoAbort::InvalidValue)
             }
             (ROUTE_CONTROL, 0) => {
                 let done = match data {

@@ -74,7 +74,7 @@ impl ArrivalTally {
             return;
         }
         let s = &r.truth;
-        let (cx, cy) = (s.x - self.d * s.theta.cos(), s.y - self.d * s.theta.sin());
+        let [cx, cy] = s.cog(self.d);
         let error = (cx - self.goal[0]).hypot(cy - self.goal[1]);
         let heading = wrap_angle(self.goal[2] - s.theta).abs();
         self.first.get_or_insert((error, heading));

@@ -79,7 +79,7 @@ impl Row {
     /// COG position error |q_cd - q_c| of the true state, m (`d`, the COM offset, m).
     pub fn pos_err(&self, d: f64) -> f64 {
         let s = &self.truth;
-        let (xc, yc) = (s.x - d * s.theta.cos(), s.y - d * s.theta.sin());
+        let [xc, yc] = s.cog(d);
         let [x_d, y_d, theta_d] = self.reference.q_d.map(f64::from);
         let (xcd, ycd) = (x_d - d * theta_d.cos(), y_d - d * theta_d.sin());
         // (errors of metres or less: their squares neither overflow nor underflow to matter,

@@ -382,8 +382,9 @@ impl<'s> Rig<'s> {
         }
     }
 
-    /// A frame the simulated nodes put on `bus` over SocketCAN, where they do not read their
-    /// own frames back: counted as the in-process bus counts every frame on the wire.
+    /// A frame on `bus`'s wire, counted (the node's SDO channel): each one [`Rig::receive`]
+    /// takes, and those the simulated nodes put on the bus over SocketCAN, where they do not
+    /// read their own frames back.
     pub fn sent(&mut self, bus: Bus, frame: &CanFrame) {
         if let (Bus::Fdcan1, Id::Standard(s)) = (bus, frame.id()) {
             self.sdo.see(self.t_sim(), s.as_raw(), frame.data());
@@ -395,9 +396,7 @@ impl<'s> Rig<'s> {
     pub fn receive(&mut self, bus: Bus, frame: &CanFrame) {
         let t = self.t_sim();
         let estop = matches!(frame.id(), Id::Standard(s) if s.as_raw() == id::EMERGENCY_STOP);
-        if let (Bus::Fdcan1, Id::Standard(s)) = (bus, frame.id()) {
-            self.sdo.see(t, s.as_raw(), frame.data());
-        }
+        self.sent(bus, frame);
         if let (true, Some(tt)) = (estop, self.tracking_t()) {
             if self.first_fault.is_none() {
                 self.fault_at(tt);

@@ -51,10 +51,7 @@ fn moving_errors(sc: &Scenario) -> (f64, f64, usize) {
     let d = f64::from(sc.vehicle.d);
     let theta = handover.truth.theta;
     // the COG's distance to the goal (the route's knots are the COG's)
-    let cog = [
-        handover.truth.x - d * theta.cos(),
-        handover.truth.y - d * theta.sin(),
-    ];
+    let cog = handover.truth.cog(d);
     let to_goal = (cog[0] - goal[0]).hypot(cog[1] - goal[1]);
     let heading = (theta - f64::from(handover.reference.q_d[2]) + std::f64::consts::PI)
         .rem_euclid(std::f64::consts::TAU)
@@ -89,12 +86,7 @@ fn distance(r: &Row) -> f64 {
 
 /// The true COG's distance from `p` at the last row, m.
 fn cog_to(sc: &Scenario, rows: &[Row], p: [f32; 2]) -> f64 {
-    let last = rows.last().unwrap();
-    let (d, theta) = (f64::from(sc.vehicle.d), last.truth.theta);
-    let cog = [
-        last.truth.x - d * theta.cos(),
-        last.truth.y - d * theta.sin(),
-    ];
+    let cog = rows.last().unwrap().truth.cog(f64::from(sc.vehicle.d));
     (cog[0] - f64::from(p[0])).hypot(cog[1] - f64::from(p[1]))
 }
 

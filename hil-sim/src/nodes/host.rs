@@ -16,7 +16,7 @@ use can_protocol::{
 
 use controller_core::route::Segment;
 use embedded_can::{Frame, Id, StandardId};
-use firmware::stream::{Milestone, StreamError, Streamer, Write, WriteError};
+use firmware::stream::{StreamError, Streamer, Write, WriteError};
 
 use super::DriveProfileKind;
 
@@ -45,10 +45,7 @@ pub struct GoalWrite {
 impl GoalWrite {
     /// The goal COG pose [x, y, theta] (m, rad).
     pub fn new(goal: [f32; 3]) -> Option<Self> {
-        let mut bytes = [0; firmware::od::GOAL_BYTES];
-        for (to, v) in bytes.chunks_exact_mut(4).zip(goal) {
-            to.copy_from_slice(&v.to_le_bytes());
-        }
+        let bytes = firmware::mission::encode_goal(goal);
         let write = Write::new(firmware::od::ROUTE_GOAL, 0, &bytes)?;
         Some(Self {
             start: write,
@@ -231,9 +228,8 @@ impl HostNode {
         let Some(r) = self.route.as_mut().filter(|r| r.failed.is_none()) else {
             return;
         };
-        match r.streamer.answer(t_sim, &a) {
-            Ok(Some(Milestone::Committed | Milestone::Segment { .. }) | None) => {}
-            Err(e) => r.failed = Some(e),
+        if let Err(e) = r.streamer.answer(t_sim, &a) {
+            r.failed = Some(e);
         }
     }
 
@@ -249,13 +245,10 @@ impl HostNode {
         }
         if g.asked_at.is_some() {
             // unanswered: the abort (the server drops the transfer), and from the start
-            let abort = can_protocol::canopen::sdo_segments::request(
-                0x80,
+            let abort = can_protocol::canopen::sdo_segments::abort(
                 g.write.index(),
                 0,
-                can_protocol::canopen::SdoAbort::Timeout
-                    .code()
-                    .to_le_bytes(),
+                can_protocol::canopen::SdoAbort::Timeout,
             );
             out.extend(sdo_frame(abort).map(|f| (Bus::Fdcan1, f)));
             (g.write, g.asked_at) = (g.start, None);

@@ -105,6 +105,13 @@ pub struct PlantState {
     pub phi: [f64; 4],
 }
 
+impl PlantState {
+    /// The COG of a vehicle whose COM is `d` (m) ahead of it: [x, y], m.
+    pub fn cog(&self, d: f64) -> [f64; 2] {
+        [self.x - d * self.theta.cos(), self.y - d * self.theta.sin()]
+    }
+}
+
 /// External disturbance in the body frame at the COM: [F_x (N), F_y (N), M_z (N m)].
 pub type Disturbance = [f64; 3];
 
