@@ -320,6 +320,32 @@ pub struct Share {
     pub frames_per_s: f32,
     /// Whether it is sent every control cycle (so scales with the control rate).
     pub per_cycle: bool,
+    /// The missions it is sent in.
+    pub mode: Mode,
+}
+
+/// The missions a share of the bus is sent in. Velocity mode and the other missions exclude
+/// each other (a start picks one), so a load counts the busier of the two, not their sum.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// In every mission.
+    Always,
+    /// On a path (a preset, a streamed route, a goal): the node's SDO server at its full rate.
+    Path,
+    /// In velocity mode: the host's set-points, and the node's SDO server at its slower
+    /// rate there.
+    Velocity,
+}
+
+impl Mode {
+    /// The label the reports add to a share's name (none for every mission).
+    pub fn label(self) -> &'static str {
+        match self {
+            Mode::Always => "",
+            Mode::Path => " (path missions)",
+            Mode::Velocity => " (velocity mode)",
+        }
+    }
 }
 
 impl Share {
@@ -327,6 +353,23 @@ impl Share {
     pub fn bits_per_s(&self) -> f32 {
         self.bits as f32 * self.frames_per_s
     }
+}
+
+/// The worst-case bits per second of `shares` as (those sent every control cycle, the rest):
+/// the rest counts every mission's shares once and the busier of path missions and velocity
+/// mode on top.
+pub(crate) fn worst_bits(shares: impl Iterator<Item = Share>) -> (f32, f32) {
+    let (mut cycle, mut fixed, mut path, mut velocity) = (0.0, 0.0, 0.0, 0.0);
+    for s in shares {
+        let b = s.bits_per_s();
+        match (s.per_cycle, s.mode) {
+            (true, _) => cycle += b,
+            (false, Mode::Always) => fixed += b,
+            (false, Mode::Path) => path += b,
+            (false, Mode::Velocity) => velocity += b,
+        }
+    }
+    (cycle, fixed + f32::max(path, velocity))
 }
 
 /// Every message's worst-case share at a control rate, sporadic ones at their maximum rate,
@@ -337,6 +380,10 @@ pub fn schedule(control_hz: f32) -> impl Iterator<Item = Share> {
             Rate::EveryCycle => (control_hz, true),
             Rate::Periodic(hz) | Rate::Sporadic(hz) => (hz, false),
         };
+        let mode = match spec.id {
+            crate::spec::id::VELOCITY_COMMAND => Mode::Velocity,
+            _ => Mode::Always,
+        };
         Share {
             name: spec.name,
             ids: (spec.id, spec.id + spec.instances() - 1),
@@ -344,25 +391,31 @@ pub fn schedule(control_hz: f32) -> impl Iterator<Item = Share> {
             bits: worst_case_bits(spec.len, false),
             frames_per_s: rate * f32::from(spec.instances()),
             per_cycle,
+            mode,
         }
     });
-    messages.chain([crate::canopen::layout::node_sdo_share()])
+    messages.chain(crate::canopen::layout::node_sdo_shares())
 }
 
-/// Worst-case bus load of the schedule, as a fraction of the bit rate.
+/// Worst-case bus load of the schedule, as a fraction of the bit rate (the busier of path
+/// missions and velocity mode: see [`Mode`]).
 pub fn load(control_hz: f32, bitrate: f32) -> f32 {
-    schedule(control_hz).map(|s| s.bits_per_s()).sum::<f32>() / bitrate
+    let (cycle, fixed) = worst_bits(schedule(control_hz));
+    (cycle + fixed) / bitrate
 }
 
 /// The highest control rate, Hz, at which the worst-case load stays at or under `max_load`.
 pub fn max_control_rate(bitrate: f32, max_load: f32) -> f32 {
     // At 1 Hz a per-cycle share's bits per second are its bits per cycle.
-    let (per_cycle, fixed) = schedule(1.0).fold((0.0, 0.0), |(c, f), s| match s.per_cycle {
-        true => (c + s.bits_per_s(), f),
-        false => (c, f + s.bits_per_s()),
-    });
+    let (per_cycle, fixed) = worst_bits(schedule(1.0));
     (max_load * bitrate - fixed) / per_cycle
 }
+
+/// The velocity set-points' budgeted rate, Hz (the host sends 10-50 Hz).
+pub const VELOCITY_HZ: f32 = match crate::spec::VELOCITY_COMMAND.rate {
+    Rate::Periodic(hz) | Rate::Sporadic(hz) => hz,
+    Rate::EveryCycle => 0.0,
+};
 
 /// The budget: the worst-case load a schedule may have.
 pub const MAX_LOAD: f32 = 0.60;
@@ -388,16 +441,15 @@ pub fn write_report(w: &mut impl fmt::Write) -> fmt::Result {
             // the controller node's SDO server: requests and answers, each at its rate
             None => (
                 "host, controller",
-                RateText(Rate::Sporadic(
-                    crate::canopen::layout::NODE_SDO_ANSWERS_PER_S,
-                )),
+                RateText(Rate::Sporadic(s.frames_per_s / 2.0)),
             ),
         };
         writeln!(
             w,
-            "| {} | {} | {sender} | {rate} | {} | {} | {:.0} | {:.1} |",
+            "| {} | {}{} | {sender} | {rate} | {} | {} | {:.0} | {:.1} |",
             IdRange(s.ids),
             s.name,
+            s.mode.label(),
             s.len,
             s.bits,
             s.frames_per_s,
@@ -405,6 +457,15 @@ pub fn write_report(w: &mut impl fmt::Write) -> fmt::Result {
         )?;
     }
     writeln!(w)?;
+    writeln!(
+        w,
+        "- Velocity mode and the path missions exclude each other: a load counts the busier of \
+         the two (velocity mode's set-points at {:.0} Hz and the node's SDO server at {:.0} \
+         answers/s there, or the server at {:.0} answers/s on a path), not both.",
+        VELOCITY_HZ,
+        crate::canopen::layout::NODE_SDO_ANSWERS_PER_S_VELOCITY_MODE,
+        crate::canopen::layout::NODE_SDO_ANSWERS_PER_S,
+    )?;
     for bitrate in [1_000_000.0, 500_000.0] {
         writeln!(
             w,

@@ -222,13 +222,15 @@ bus_enum! {
 
 bus_enum! {
     /// A trajectory the host can choose: a preset, the route it uploaded (the node's object
-    /// dictionary, 0x2300-0x2302), or a goal pose to go to without a path (0x2303).
+    /// dictionary, 0x2300-0x2302), a goal pose to go to without a path (0x2303), or velocity
+    /// mode (teleop: the host's VelocityCommand set-points, with a deadman).
     Trajectory {
         PaperCircle = "PaperCircle",
         FigureEight = "FigureEight",
         Line = "Line",
         Route = "Route",
         GoToPose = "GoToPose",
+        Velocity = "Velocity",
     }
 }
 

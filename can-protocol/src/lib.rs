@@ -25,6 +25,6 @@ pub use link::{DecodedFrame, Received, Receiver, RxStats, Transmitter};
 pub use message::{
     decode, encode, ControllerHealth, ControllerStatus, Decoded, DriveControl, DriveFeedback,
     DriveStatus, EmergencyStop, Message, MissionCommand, Pose, SensorStatus, TorqueCommand,
-    YawRate,
+    VelocityCommand, YawRate,
 };
 pub use spec::MessageSpec;

@@ -318,6 +318,29 @@ impl Payload for MissionCommand {
     }
 }
 
+/// The host's velocity set-point in velocity mode (teleop), 10-50 Hz.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct VelocityCommand {
+    /// Longitudinal speed v, m/s, 1 mm/s resolution, [-32.768, 32.767].
+    pub v_mps: f32,
+    /// Yaw rate w, rad/s, 1 mrad/s resolution, [-32.768, 32.767].
+    pub w_radps: f32,
+}
+
+impl Payload for VelocityCommand {
+    const SPEC: &'static MessageSpec = &spec::VELOCITY_COMMAND;
+    fn put<S: Sink>(&self, s: &mut S) -> Result<(), EncodeError> {
+        s.phys(&spec::SETPOINT_V, self.v_mps)?;
+        s.phys(&spec::SETPOINT_W, self.w_radps)
+    }
+    fn get(f: &Fields, _: u16) -> Result<Self, DecodeError> {
+        Ok(Self {
+            v_mps: f.phys(&spec::SETPOINT_V)?,
+            w_radps: f.phys(&spec::SETPOINT_W)?,
+        })
+    }
+}
+
 /// The controller's report to the host, 10 Hz.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ControllerStatus {
@@ -416,6 +439,8 @@ pub enum Message {
     DriveControl(DriveControl),
     /// ID 0x050, the host: select a trajectory, start, stop.
     MissionCommand(MissionCommand),
+    /// ID 0x051, the host: a velocity set-point (velocity mode).
+    VelocityCommand(VelocityCommand),
     /// ID 0x060, the controller: its state and tracking errors at 10 Hz.
     ControllerStatus(ControllerStatus),
     /// ID 0x061, the controller: its link health at 1 Hz.
@@ -437,6 +462,7 @@ macro_rules! with_payload {
             Message::YawRate($m) => $body,
             Message::DriveControl($m) => $body,
             Message::MissionCommand($m) => $body,
+            Message::VelocityCommand($m) => $body,
             Message::ControllerStatus($m) => $body,
             Message::ControllerHealth($m) => $body,
             Message::DriveStatus($m) => $body,
@@ -612,6 +638,7 @@ pub(crate) fn decode_located(frame: &impl Frame) -> Result<(Decoded, Location), 
         id::YAW_RATE => Message::YawRate(YawRate::get(&f, instance)?),
         id::DRIVE_CONTROL => Message::DriveControl(DriveControl::get(&f, instance)?),
         id::MISSION_COMMAND => Message::MissionCommand(MissionCommand::get(&f, instance)?),
+        id::VELOCITY_COMMAND => Message::VelocityCommand(VelocityCommand::get(&f, instance)?),
         id::CONTROLLER_STATUS => Message::ControllerStatus(ControllerStatus::get(&f, instance)?),
         id::CONTROLLER_HEALTH => Message::ControllerHealth(ControllerHealth::get(&f, instance)?),
         id::DRIVE_STATUS => Message::DriveStatus(DriveStatus::get(&f, instance)?),

@@ -24,6 +24,8 @@ pub mod id {
     pub const DRIVE_CONTROL: u16 = 0x040;
     /// The host's mission command.
     pub const MISSION_COMMAND: u16 = 0x050;
+    /// The host's velocity set-point (velocity mode).
+    pub const VELOCITY_COMMAND: u16 = 0x051;
     /// The controller's status.
     pub const CONTROLLER_STATUS: u16 = 0x060;
     /// The controller's link health: what it could not send or receive.
@@ -248,6 +250,26 @@ pub const MISSION_TRAJECTORY: Signal = Signal::enumerated(
     "trajectory to select (0 unless Action = Select)",
 );
 
+// Velocity command (teleop).
+/// The velocity command's longitudinal speed.
+pub const SETPOINT_V: Signal = Signal::signed(
+    "V",
+    16,
+    16,
+    0.001,
+    "m/s",
+    "longitudinal speed set-point v, + forward (refused beyond the command limit)",
+);
+/// The velocity command's yaw rate.
+pub const SETPOINT_W: Signal = Signal::signed(
+    "W",
+    32,
+    16,
+    0.001,
+    "rad/s",
+    "yaw rate set-point w, + counter-clockwise (refused beyond the command limit)",
+);
+
 // Controller status.
 /// The controller status's state.
 pub const CONTROLLER_STATE: Signal =
@@ -354,7 +376,7 @@ pub const HEALTH_RX_OVERFLOWS: Signal = Signal::unsigned(
 );
 
 /// Every message of the plan, in ID (priority) order.
-pub const MESSAGES: [&MessageSpec; 11] = [
+pub const MESSAGES: [&MessageSpec; 12] = [
     &EMERGENCY_STOP,
     &TORQUE_COMMAND,
     &DRIVE_FEEDBACK,
@@ -362,6 +384,7 @@ pub const MESSAGES: [&MessageSpec; 11] = [
     &YAW_RATE_MSG,
     &DRIVE_CONTROL,
     &MISSION_COMMAND,
+    &VELOCITY_COMMAND,
     &CONTROLLER_STATUS,
     &CONTROLLER_HEALTH,
     &DRIVE_STATUS,
@@ -464,6 +487,19 @@ pub const MISSION_COMMAND: MessageSpec = MessageSpec {
     rate: Rate::Sporadic(10.0),
     signals: &[MISSION_ACTION, MISSION_TRAJECTORY],
     comment: "select a trajectory, start or stop tracking",
+};
+/// The velocity set-point of velocity mode, 10-50 Hz from the host (budgeted at 50).
+pub const VELOCITY_COMMAND: MessageSpec = MessageSpec {
+    name: "VelocityCommand",
+    id: id::VELOCITY_COMMAND,
+    per_drive: false,
+    len: 6,
+    e2e: true,
+    sender: Sender::Node(Node::Host),
+    receivers: CONTROLLER,
+    rate: Rate::Periodic(50.0),
+    signals: &[SETPOINT_V, SETPOINT_W],
+    comment: "velocity mode: the (v, w) set-point, ramped by the node through its command limits; none valid for the deadman time (0.5 s) stops the robot",
 };
 /// The controller status.
 pub const CONTROLLER_STATUS: MessageSpec = MessageSpec {

@@ -107,6 +107,9 @@ proptest! {
         let Message::YawRate(r) = back(Message::YawRate(YawRate { w_radps: w })) else { panic!() };
         prop_assert!(close(r.w_radps, w, &spec::YAW_RATE));
 
+        let Message::VelocityCommand(v) = back(Message::VelocityCommand(VelocityCommand { v_mps: x, w_radps: w })) else { panic!() };
+        prop_assert!(close(v.v_mps, x, &spec::SETPOINT_V) && close(v.w_radps, w, &spec::SETPOINT_W));
+
         let cs = ControllerStatus { state: ControllerState::Tracking, pos_err_m: pos, heading_err_rad: heading, deadline_overruns: overruns };
         let Message::ControllerStatus(c) = back(Message::ControllerStatus(cs)) else { panic!() };
         prop_assert!(close(c.pos_err_m, pos, &spec::POS_ERROR) && close(c.heading_err_rad, heading, &spec::HEADING_ERROR));

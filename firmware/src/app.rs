@@ -17,7 +17,7 @@ use can_protocol::spec::id;
 use can_protocol::{
     BusState, CanFrame, ControllerState as State, ControllerStatus, Drive, DriveCommand,
     DriveControl, DriveState, Message, MissionCommand, Node, Receiver, ResetCause, RxStats,
-    SensorState, TorqueCommand, Trajectory, Transmitter,
+    SensorState, TorqueCommand, Trajectory, Transmitter, VelocityCommand,
 };
 use controller_core::posture::{Posture, PostureGains};
 use controller_core::range::Edge;
@@ -58,6 +58,8 @@ pub struct AppConfig {
     pub enable_timeout_s: f32,
     /// Stopping brakes the wheels for at most this long, s, before disabling the drives.
     pub stop_timeout_s: f32,
+    /// Velocity mode's deadman: no valid set-point for this long stops the robot, s.
+    pub deadman_s: f32,
     /// Controlled braking to standstill (category-1 stops).
     pub brake: BrakeConfig,
     /// The stop category of each cause.
@@ -104,6 +106,7 @@ impl AppConfig {
             heartbeat_timeout_s: t.heartbeat_s,
             enable_timeout_s: t.enable_s,
             stop_timeout_s: t.stop_s,
+            deadman_s: t.deadman_s,
             brake: p.brake,
             stop_categories: StopCategories::DEFAULT,
             max_lost_frames: t.max_lost_frames,
@@ -135,6 +138,7 @@ impl AppConfig {
             heartbeat: self.periods(self.heartbeat_timeout_s),
             enable: self.periods(self.enable_timeout_s),
             stop: self.periods(self.stop_timeout_s),
+            deadman: self.periods(self.deadman_s),
             ten_hz: self.ten_hz(),
         }
     }
@@ -145,6 +149,7 @@ impl AppConfig {
             ("heartbeat_timeout_s", self.heartbeat_timeout_s),
             ("enable_timeout_s", self.enable_timeout_s),
             ("stop_timeout_s", self.stop_timeout_s),
+            ("deadman_s", self.deadman_s),
             ("brake.decel_mps2", self.brake.decel_mps2),
             ("brake.gain_nm_per_radps", self.brake.gain_nm_per_radps),
             ("brake.torque_nm", self.brake.torque_nm),
@@ -167,6 +172,7 @@ struct Limits {
     heartbeat: u64,
     enable: u64,
     stop: u64,
+    deadman: u64,
     /// Periods between 10 Hz messages.
     ten_hz: u32,
 }
@@ -210,6 +216,8 @@ pub enum StopCause {
     /// The route ran dry: the host sent no more segments in time, and the robot slowed along
     /// the route to a stop on it (`route::Cursor`).
     RouteUnderrun,
+    /// Velocity mode had no valid set-point for the deadman time (`AppConfig::deadman_s`).
+    Deadman,
 }
 
 impl StopCause {
@@ -231,6 +239,7 @@ impl StopCause {
             StopCause::DriveConfig(_) => 13,
             StopCause::BusOff(_) => 14,
             StopCause::RouteUnderrun => 15,
+            StopCause::Deadman => 16,
         }
     }
 
@@ -246,8 +255,8 @@ impl StopCause {
             StopCause::DriveFault(_) => c.drive_fault,
             StopCause::MeasurementOutOfRange(_) => c.measurement_out_of_range,
             StopCause::ControllerError => c.controller_error,
-            // the route asked for the stop, as a host's Stop does
-            StopCause::RouteUnderrun => c.requested,
+            // the route, or the host by its silence, asked for the stop, as a host's Stop does
+            StopCause::RouteUnderrun | StopCause::Deadman => c.requested,
             StopCause::DriveEmcy { .. } | StopCause::DriveRebooted(_) => c.drive_fault,
             StopCause::Config(_) | StopCause::DriveConfig(_) | StopCause::BusOff(_) => {
                 StopCategory::Cat0
@@ -348,6 +357,27 @@ impl RouteRefused {
     }
 }
 
+/// Velocity mode's set-points, as the node took or refused them since boot (0x2200:12-14).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SetpointCounts {
+    /// Taken in velocity mode.
+    pub taken: u32,
+    /// Refused: |v| or |w| beyond the command limits (never clamped).
+    pub out_of_range: u32,
+    /// Refused: the node was not driving in velocity mode.
+    pub outside_mode: u32,
+}
+
+/// Velocity mode while it drives: the host's last valid set-point [v, w] (m/s, rad/s) and
+/// the tick it came, the deadman's start; the reference at rest the steps are reported
+/// against (where the mode began).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Teleop {
+    eta: [f32; 2],
+    at: u64,
+    reference: Reference,
+}
+
 /// A route starts from up to this far from its first knot, m, in any heading: the any-path
 /// envelope the controller is tested from.
 pub const START_ENVELOPE_M: f32 = 1.0;
@@ -383,6 +413,9 @@ pub struct App {
     route: Option<Cursor>,
     /// Why the last start of a route did not start, if it did not.
     route_refused: Option<RouteRefused>,
+    /// Velocity mode, while the robot drives in it.
+    teleop: Option<Teleop>,
+    setpoints: SetpointCounts,
     /// The goal the robot goes to and holds: its route's, once the tracking hands over on the
     /// goal's approach, or a go-to-pose mission's; with its reference at rest (for the step's
     /// report and the status's errors), computed once.
@@ -447,6 +480,8 @@ impl App {
             trajectory: None,
             route: None,
             route_refused: None,
+            teleop: None,
+            setpoints: SetpointCounts::default(),
             posture: None,
             last_poses: None,
             #[cfg(feature = "sim-diagnostics")]
@@ -536,6 +571,8 @@ impl App {
         view.link = self.link;
         view.taken = self.taken;
         view.route_refused = self.route_refused.map_or(0, RouteRefused::code);
+        view.velocity_mode = self.teleop.is_some();
+        view.setpoints = self.setpoints;
         true
     }
 
@@ -693,6 +730,7 @@ impl App {
                 self.pose_at = Some(now);
             }
             Message::YawRate(y) => self.estimator.on_yaw_rate(&y),
+            Message::VelocityCommand(v) => self.on_setpoint(now, v),
             Message::SensorStatus(s) if s.state == SensorState::Valid => {
                 self.sensor_at = Some(now);
             }
@@ -709,6 +747,34 @@ impl App {
             // Messages the protocol may add for other nodes (Message is non_exhaustive).
             _ => {}
         }
+    }
+
+    /// A velocity set-point at tick `now`: taken in velocity mode within the command limits,
+    /// refused and counted otherwise.
+    fn on_setpoint(&mut self, now: u64, v: VelocityCommand) {
+        let l = &self.config.controller.commands;
+        let c = &mut self.setpoints;
+        // a limit as the host writes it, in whole counts of the signal: -3.000 m/s decodes
+        // as -3000 * 0.001 = -3.0000002 (NaN cannot come off the bus: the signals are integers)
+        let (v_lsb, w_lsb) = (
+            can_protocol::spec::SETPOINT_V.lsb,
+            can_protocol::spec::SETPOINT_W.lsb,
+        );
+        let within =
+            v.v_mps.abs() <= l.v_mps + v_lsb / 2.0 && v.w_radps.abs() <= l.w_radps + w_lsb / 2.0;
+        match self.teleop.as_mut() {
+            _ if !within => c.out_of_range = c.out_of_range.saturating_add(1),
+            Some(t) => {
+                (t.eta, t.at) = ([v.v_mps, v.w_radps], now);
+                c.taken = c.taken.saturating_add(1);
+            }
+            None => c.outside_mode = c.outside_mode.saturating_add(1),
+        }
+    }
+
+    /// Velocity set-points taken and refused since boot.
+    pub fn setpoints(&self) -> SetpointCounts {
+        self.setpoints
     }
 
     /// One control period: check the rules, move the state machine, compute; the frames to
@@ -754,6 +820,9 @@ impl App {
                 self.controller = Controller::new(config).ok();
                 self.clock = PathClock::new(&path, config.dt);
             }
+        }
+        if self.state != State::Tracking {
+            self.teleop = None;
         }
         let torques = self.torques(routes);
         if let Some(master) = self.master.as_mut() {
@@ -808,6 +877,7 @@ impl App {
     fn start_route(&mut self, routes: &mut impl RouteAccess) -> State {
         self.route = None;
         self.posture = None;
+        self.teleop = None;
         let c = &self.config.controller;
         let (a_stop, dt, d) = (
             controller_core::route::underrun_decel(&c.commands),
@@ -850,6 +920,19 @@ impl App {
                 }
                 refused
             }
+            Some(Trajectory::Velocity) => match q {
+                None => Some(RouteRefused::NoPose),
+                Some(q) => {
+                    // from rest, until the host's first set-point; the deadman runs from now
+                    let cog = controller_core::kinematic::cog(d, q.x, q.y, q.theta);
+                    self.teleop = Some(Teleop {
+                        eta: [0.0; 2],
+                        at: self.ticks,
+                        reference: Reference::at_rest([cog[0], cog[1], q.theta], d),
+                    });
+                    None
+                }
+            },
             _ => None,
         };
         self.route_refused = refused;
@@ -941,6 +1024,13 @@ impl App {
             }
             Tracking | Arrived if core::mem::take(&mut self.stop_requested) => {
                 self.stop(StopCause::Requested)
+            }
+            Tracking
+                if self
+                    .teleop
+                    .is_some_and(|t| self.ticks.wrapping_sub(t.at) > l.deadman) =>
+            {
+                self.stop(StopCause::Deadman)
             }
             Arrived if core::mem::take(&mut self.start_requested) => Tracking,
             Stopping if self.stopped() => SafeStop,
@@ -1104,11 +1194,22 @@ impl App {
                         let r = routes.with(|rt| cursor.next(rt.active(), d));
                         controller.step_to(&measurement, &r)
                     }
-                    (None, None) => controller.step(&measurement),
+                    // velocity mode: the set-point, ramped through the command limits (its
+                    // errors are none: it has no path)
+                    (None, None) => match self.teleop {
+                        Some(t) => controller.step_command(&measurement, t.eta, &t.reference, true),
+                        None => controller.step(&measurement),
+                    },
                 };
                 match step.outcome {
                     Ok(()) => {
-                        self.last_poses = Some((step.q_d, [q.x, q.y, q.theta]));
+                        let pose = [q.x, q.y, q.theta];
+                        let q_d = if self.teleop.is_some() {
+                            pose
+                        } else {
+                            step.q_d
+                        };
+                        self.last_poses = Some((q_d, pose));
                         if let Some(c) = self
                             .route
                             .as_ref()
@@ -1211,13 +1312,14 @@ fn drive_mut(drives: &mut [DriveView; 4], drive: Drive) -> &mut DriveView {
     }
 }
 
-/// The path of a preset the host can choose (`None` for the uploaded route and a goal pose).
+/// The path of a preset the host can choose (`None` for the uploaded route, a goal pose and
+/// velocity mode).
 pub fn path_of(t: Trajectory) -> Option<Path> {
     match t {
         Trajectory::PaperCircle => Some(Path::PAPER_CIRCLE),
         Trajectory::FigureEight => Some(Path::FIGURE_EIGHT),
         Trajectory::Line => Some(Path::LINE),
-        Trajectory::Route | Trajectory::GoToPose => None,
+        Trajectory::Route | Trajectory::GoToPose | Trajectory::Velocity => None,
     }
 }
 

@@ -192,8 +192,13 @@ pub mod status {
     pub const RESET_CAUSE: u8 = 9;
     pub const SDO_ABORTS: u8 = 10;
     pub const SDO_DROPPED: u8 = 11;
+    /// Velocity set-points taken, refused beyond the command limits, refused outside velocity
+    /// mode.
+    pub const SETPOINTS_TAKEN: u8 = 12;
+    pub const SETPOINTS_OUT_OF_RANGE: u8 = 13;
+    pub const SETPOINTS_OUTSIDE_MODE: u8 = 14;
     /// The highest.
-    pub const LAST: u8 = 11;
+    pub const LAST: u8 = 14;
     /// Those of one byte.
     pub const fn is_u8(sub: u8) -> bool {
         matches!(sub, STATE | CAUSE | RESET_CAUSE)
@@ -248,6 +253,11 @@ pub struct View {
     pub taken: u32,
     /// Why the last start on the uploaded route stayed in Ready (0x2301:11; 0 for none).
     pub route_refused: u8,
+    /// Whether the node drives in velocity mode: route uploads are refused, and the SDO
+    /// server answers at its slower rate ([`ANSWERS_PER_S_VELOCITY_MODE`]).
+    pub velocity_mode: bool,
+    /// Velocity set-points taken and refused (0x2200:12-14).
+    pub setpoints: crate::app::SetpointCounts,
 }
 
 impl View {
@@ -259,6 +269,12 @@ impl View {
         link: LinkCounts::NONE,
         taken: 0,
         route_refused: 0,
+        velocity_mode: false,
+        setpoints: crate::app::SetpointCounts {
+            taken: 0,
+            out_of_range: 0,
+            outside_mode: 0,
+        },
     };
 }
 
@@ -317,6 +333,7 @@ impl Server {
             // allowance)
             sdo: SdoChannel::new(
                 libm::ceilf(1.0 / (ANSWERS_PER_S * running.dt) - 1e-3) as u64,
+                libm::ceilf(1.0 / (ANSWERS_PER_S_VELOCITY_MODE * running.dt) - 1e-3) as u64,
                 periods(TRANSFER_TIMEOUT_S),
             ),
             view: View::BOOT,
@@ -560,6 +577,9 @@ impl<A: RouteAccess> Od<'_, A> {
             status::RESET_CAUSE => u32::from(link.reset_cause.raw()),
             status::SDO_ABORTS => self.sdo.0,
             status::SDO_DROPPED => self.sdo.1,
+            status::SETPOINTS_TAKEN => view.setpoints.taken,
+            status::SETPOINTS_OUT_OF_RANGE => view.setpoints.out_of_range,
+            status::SETPOINTS_OUTSIDE_MODE => view.setpoints.outside_mode,
             _ => return None,
         })
     }
@@ -691,6 +711,10 @@ impl<A: RouteAccess> Dictionary for Od<'_, A> {
         };
         match (index, sub) {
             (STORE | RESTORE, 1) => exact(4),
+            // velocity mode and route streaming exclude each other (their traffic never adds up)
+            (ROUTE_SEGMENT | ROUTE_CONTROL, 0) if self.view.velocity_mode => {
+                Err(SdoAbort::DeviceState)
+            }
             (ROUTE_SEGMENT, 0) => exact(SEGMENT_BYTES),
             (ROUTE_CONTROL, 0) => exact(1),
             (ROUTE_GOAL, 0) => exact(GOAL_BYTES),
@@ -792,8 +816,9 @@ const INBOX: usize = 4;
 struct SdoChannel {
     server: SdoServer<RECORD_MAX>,
     inbox: heapless::Deque<([u8; 8], u8), INBOX>,
-    /// Periods between two answers at least.
+    /// Periods between two answers at least: on a path, and in velocity mode.
     interval: u64,
+    interval_velocity_mode: u64,
     /// The first tick of the next answer.
     next_at: u64,
     /// An answer a job finished, for the next period.
@@ -810,6 +835,9 @@ struct SdoChannel {
 /// The SDO server's answers per second at most (one period apart at least): 30 request and
 /// answer pairs of 135 bits are 8.1 kbit/s, 0.81 % of the 1 Mbit/s bus.
 pub const ANSWERS_PER_S: f32 = can_protocol::canopen::layout::NODE_SDO_ANSWERS_PER_S;
+/// In velocity mode, at most this many: beside the host's set-points (the bus-load table).
+pub const ANSWERS_PER_S_VELOCITY_MODE: f32 =
+    can_protocol::canopen::layout::NODE_SDO_ANSWERS_PER_S_VELOCITY_MODE;
 /// The link health's rate (ControllerHealth, as the bus spec has it), Hz.
 pub const HEALTH_HZ: f32 = match can_protocol::spec::CONTROLLER_HEALTH.rate {
     can_protocol::spec::Rate::Periodic(hz) => hz,
@@ -820,15 +848,16 @@ pub const HEALTH_HZ: f32 = match can_protocol::spec::CONTROLLER_HEALTH.rate {
 pub const TRANSFER_TIMEOUT_S: f32 = 1.0;
 
 impl SdoChannel {
-    /// A channel answering every `interval` periods at most, whose transfers time out after
-    /// `timeout` periods.
-    pub fn new(interval: u64, timeout: u64) -> Self {
+    /// A channel answering every `interval` periods at most (`interval_velocity_mode` in
+    /// velocity mode), whose transfers time out after `timeout` periods.
+    pub fn new(interval: u64, interval_velocity_mode: u64, timeout: u64) -> Self {
         Self {
             server: SdoServer::new(),
             last_at: 0,
             timeout,
             inbox: heapless::Deque::new(),
             interval: interval.max(1),
+            interval_velocity_mode: interval_velocity_mode.max(1),
             next_at: 0,
             answer: None,
             aborts: 0,
@@ -867,7 +896,11 @@ impl SdoChannel {
         }
         if r.is_none() && now >= self.next_at && !self.server.deferred() {
             if let Some((data, len)) = self.inbox.pop_front() {
-                self.next_at = now + self.interval;
+                self.next_at = now
+                    + match od.view.velocity_mode {
+                        true => self.interval_velocity_mode,
+                        false => self.interval,
+                    };
                 r = self
                     .server
                     .on_request(data.get(..usize::from(len)).unwrap_or(&[]), od);

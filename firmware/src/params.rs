@@ -35,6 +35,8 @@ pub struct Timeouts {
     pub stop_s: f32,
     /// Frames of one ID that may go missing between two accepted ones.
     pub max_lost_frames: u8,
+    /// Velocity mode's deadman: no valid set-point for this long stops the robot, s.
+    pub deadman_s: f32,
 }
 
 /// Which drives the node speaks to (fixed by the build or the command line: read-only).
@@ -88,6 +90,7 @@ impl NodeParams {
             enable_s: 1.0,
             stop_s: 3.0,
             max_lost_frames: 3,
+            deadman_s: 0.5,
         },
         brake: BrakeConfig::DEFAULT,
         cia402: Cia402Config::DEFAULT,
@@ -491,6 +494,7 @@ pub static TABLE: &[Param] = &[
     real!(NODE, 7, "node.enable_timeout_s", "s", r(Ex(0.0), In(60.0)), Still, "enabling the drives may take this long", timeouts.enable_s),
     real!(NODE, 8, "node.stop_timeout_s", "s", r(Ex(0.0), In(60.0)), Still, "braking to standstill may take this long before the drives are disabled", timeouts.stop_s),
     int!(U8, NODE, 9, "node.max_lost_frames", "frames", r(In(1.0), In(14.0)), Still, "frames of one ID that may go missing between two taken; at least node.feedback_timeout_periods; at most 14, what a 4-bit counter tells from a stale frame", timeouts.max_lost_frames),
+    real!(NODE, 10, "node.deadman_s", "s", r(In(0.1), In(5.0)), Still, "velocity mode: no valid set-point for this long brakes the robot to a stop (ROS's cmd_vel time-out: 0.5 s); at least twice the host's set-point interval", timeouts.deadman_s),
 
     real!(VEHICLE, 1, "vehicle.m", "kg", r(In(10.0), In(2000.0)), Still, "a mobile robot: 10 kg to 2 t (the paper: 150)", vehicle.m),
     real!(VEHICLE, 2, "vehicle.i", "kg m^2", r(In(0.1), In(2000.0)), Still, "yaw inertia of such a robot (the paper: 30)", vehicle.i),

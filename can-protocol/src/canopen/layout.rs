@@ -11,7 +11,7 @@
 
 use super::pdo::{PdoMap, RPDO1, TPDO1, TPDO2};
 use super::NodeId;
-use crate::bus_load::{worst_case_bits, IdRange, Share};
+use crate::bus_load::{worst_case_bits, IdRange, Mode, Share};
 use crate::Drive;
 use core::fmt;
 
@@ -111,17 +111,26 @@ impl NodeId {
 /// the client sends. Its share of each bus-load table is one request and one answer at this
 /// rate: 30 pairs of 8-byte frames.
 pub const NODE_SDO_ANSWERS_PER_S: f32 = 30.0;
+/// In velocity mode the server answers at most this many a second: with the host's 50
+/// set-points a second, the two keep within the path missions' share of the bus and its
+/// headroom (route streaming is refused there; parameters can still be read and written).
+pub const NODE_SDO_ANSWERS_PER_S_VELOCITY_MODE: f32 = 10.0;
 
-/// The controller node's SDO server's share of FDCAN1 ([`NODE_SDO_ANSWERS_PER_S`]).
-pub fn node_sdo_share() -> Share {
+/// The controller node's SDO server's shares of FDCAN1: on a path
+/// ([`NODE_SDO_ANSWERS_PER_S`]) and in velocity mode
+/// ([`NODE_SDO_ANSWERS_PER_S_VELOCITY_MODE`]).
+pub fn node_sdo_shares() -> [Share; 2] {
     let master = u16::from(NodeId::MASTER.get());
-    share(
-        "SDO of the controller node's server, <= 30 request/answer pairs/s",
-        (0x580 + master, 0x600 + master),
-        8,
-        2.0 * NODE_SDO_ANSWERS_PER_S,
-        false,
-    )
+    let ids = (0x580 + master, 0x600 + master);
+    let name = "SDO of the controller node's server, request/answer pairs";
+    [
+        (NODE_SDO_ANSWERS_PER_S, Mode::Path),
+        (NODE_SDO_ANSWERS_PER_S_VELOCITY_MODE, Mode::Velocity),
+    ]
+    .map(|(per_s, mode)| Share {
+        mode,
+        ..share(name, ids, 8, 2.0 * per_s, false)
+    })
 }
 
 /// The controller's heartbeat period, ms (its producer time, 0x1017 on the board).
@@ -152,6 +161,7 @@ fn share(name: &'static str, ids: (u16, u16), len: usize, per_s: f32, per_cycle:
         bits: worst_case_bits(len, false),
         frames_per_s: per_s,
         per_cycle,
+        mode: Mode::Always,
     }
 }
 
@@ -220,6 +230,7 @@ pub fn schedule(bus: Bus, control_hz: f32) -> impl Iterator<Item = Share> {
             ("Pose", 0x030, 8, 100.0),
             ("YawRate", 0x031, 4, 100.0),
             ("MissionCommand, <= 10 Hz", 0x050, 3, 10.0),
+            ("VelocityCommand", 0x051, 6, crate::bus_load::VELOCITY_HZ),
             ("ControllerStatus", 0x060, 8, 10.0),
             ("ControllerHealth", 0x061, 8, 1.0),
             ("SensorStatus", 0x074, 2, 10.0),
@@ -227,25 +238,29 @@ pub fn schedule(bus: Bus, control_hz: f32) -> impl Iterator<Item = Share> {
         Bus::Fdcan2 => &[],
     };
     let node_sdo = match bus {
-        Bus::Fdcan1 => Some(node_sdo_share()),
+        Bus::Fdcan1 => Some(node_sdo_shares()),
         Bus::Fdcan2 => None,
     };
     common
         .into_iter()
-        .chain(
-            native
-                .iter()
-                .map(|&(name, id, len, hz)| share(name, (id, id), len, hz, false)),
-        )
-        .chain(node_sdo)
+        .chain(native.iter().map(|&(name, id, len, hz)| {
+            let mode = match id {
+                crate::spec::id::VELOCITY_COMMAND => Mode::Velocity,
+                _ => Mode::Always,
+            };
+            Share {
+                mode,
+                ..share(name, (id, id), len, hz, false)
+            }
+        }))
+        .chain(node_sdo.into_iter().flatten())
 }
 
-/// Worst-case load of `bus` at `control_hz` on `bitrate`, as a fraction.
+/// Worst-case load of `bus` at `control_hz` on `bitrate`, as a fraction (the busier of path
+/// missions and velocity mode, [`Mode`]).
 pub fn load(bus: Bus, control_hz: f32, bitrate: f32) -> f32 {
-    schedule(bus, control_hz)
-        .map(|s| s.bits_per_s())
-        .sum::<f32>()
-        / bitrate
+    let (cycle, fixed) = crate::bus_load::worst_bits(schedule(bus, control_hz));
+    (cycle + fixed) / bitrate
 }
 
 /// The README's CiA 402 load section: each bus's flows at 1 kHz on 1 Mbit/s, its load, and the
@@ -272,8 +287,9 @@ pub fn write_report(w: &mut impl fmt::Write) -> fmt::Result {
             let ids = IdRange(s.ids);
             writeln!(
                 w,
-                "| {ids} | {} | {} | {} | {:.0} | {:.1} |",
+                "| {ids} | {}{} | {} | {} | {:.0} | {:.1} |",
                 s.name,
+                s.mode.label(),
                 s.len,
                 s.bits,
                 s.frames_per_s,

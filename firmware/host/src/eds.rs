@@ -285,6 +285,9 @@ pub fn eds() -> String {
             u8ro("Reset cause"),
             u32ro("SDO aborts sent"),
             u32ro("SDO requests dropped (inbox full)"),
+            u32ro("Velocity set-points taken"),
+            u32ro("Velocity set-points refused: beyond the command limits"),
+            u32ro("Velocity set-points refused: not in velocity mode"),
         ],
     );
     let wo = |name, ty| Var {
