@@ -198,6 +198,32 @@ impl CommandLimits {
     }
 }
 
+/// The limits a velocity set-point is ramped through (velocity mode): the command limits'
+/// speeds, and half their accelerations, which leaves the velocity law the other half to
+/// follow the ramp with (as a route that runs dry decelerates at half the limit,
+/// `route::underrun_decel`).
+pub fn setpoint_ramp(c: &CommandLimits) -> CommandLimits {
+    CommandLimits {
+        a_mps2: 0.5 * c.a_mps2,
+        alpha_radps2: 0.5 * c.alpha_radps2,
+        ..*c
+    }
+}
+
+/// One period of a ramp from `from` towards `target` ([v, w]) within `l`'s accelerations, on
+/// the straight line between them: both channels arrive together, so that the curvature of
+/// the way there is the set-point's (a channel ramped alone would turn on the spot first).
+/// No loop: bounded time.
+pub fn ramp_toward(l: &CommandLimits, target: [f32; 2], from: [f32; 2], dt: f32) -> [f32; 2] {
+    let (dv, dw) = (target[0] - from[0], target[1] - from[1]);
+    // the ramp's time left, in periods: the slower channel's
+    let periods = (dv.abs() / (l.a_mps2 * dt)).max(dw.abs() / (l.alpha_radps2 * dt));
+    if periods <= 1.0 {
+        return target;
+    }
+    [from[0] + dv / periods, from[1] + dw / periods]
+}
+
 /// eta_c within `l`, and whether it had to be changed. The pair is scaled by one factor until
 /// |v_c| and |w_c| are within their bounds, so the curvature w_c / v_c that the VFO field asks
 /// for is kept; then each channel moves at most `a dt` and `alpha dt` from the last command
@@ -360,6 +386,42 @@ pub fn fierro_lewis(g: &FlGains, d: f32, q: &RobotState, r: &Reference) -> Kinem
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_ramp_brings_both_channels_together_within_each_acceleration() {
+        let l = setpoint_ramp(&CommandLimits::for_vehicle(
+            &crate::VehicleParams::PAPER,
+            30.0,
+        ));
+        let (dt, target) = (1e-3, [0.5, 0.3]);
+        let mut eta = [0.0, 0.0];
+        let mut periods = 0;
+        while eta != target {
+            let next = ramp_toward(&l, target, eta, dt);
+            assert!(
+                (next[0] - eta[0]).abs() <= l.a_mps2 * dt * 1.0001,
+                "{next:?}"
+            );
+            assert!(
+                (next[1] - eta[1]).abs() <= l.alpha_radps2 * dt * 1.0001,
+                "{next:?}"
+            );
+            // on the straight line from rest: the set-point's curvature all the way
+            assert!(
+                (next[1] * target[0] - next[0] * target[1]).abs() < 1e-6,
+                "{next:?}"
+            );
+            eta = next;
+            periods += 1;
+            assert!(periods < 10_000, "the ramp never arrives");
+        }
+        // the slower channel's time: v at 1.45 m/s^2 takes 0.345 s, w at 3.27 rad/s^2 0.092 s
+        let want = (0.5 / (l.a_mps2 * dt)).ceil() as u32;
+        assert!(
+            (periods as i64 - i64::from(want)).abs() <= 1,
+            "{periods} vs {want}"
+        );
+    }
 
     const L: CommandLimits = CommandLimits {
         v_mps: 3.0,

@@ -375,6 +375,8 @@ pub struct SetpointCounts {
 struct Teleop {
     eta: [f32; 2],
     at: u64,
+    /// The set-point ramped through `controller_core::kinematic::setpoint_ramp`.
+    ramped: [f32; 2],
     reference: Reference,
 }
 
@@ -928,6 +930,7 @@ impl App {
                     self.teleop = Some(Teleop {
                         eta: [0.0; 2],
                         at: self.ticks,
+                        ramped: [q.v_x, q.w],
                         reference: Reference::at_rest([cog[0], cog[1], q.theta], d),
                     });
                     None
@@ -1196,8 +1199,15 @@ impl App {
                     }
                     // velocity mode: the set-point, ramped through the command limits (its
                     // errors are none: it has no path)
-                    (None, None) => match self.teleop {
-                        Some(t) => controller.step_command(&measurement, t.eta, &t.reference, true),
+                    (None, None) => match self.teleop.as_mut() {
+                        Some(t) => {
+                            let ramp = controller_core::kinematic::setpoint_ramp(
+                                &self.config.controller.commands,
+                            );
+                            t.ramped =
+                                controller_core::kinematic::ramp_toward(&ramp, t.eta, t.ramped, dt);
+                            controller.step_command(&measurement, t.ramped, &t.reference, true)
+                        }
                         None => controller.step(&measurement),
                     },
                 };

@@ -114,6 +114,10 @@ pub const KEYS: &[KeyRange] = &[
     k("goal.x_m", In(-32.0), In(32.0), "m", "COG, inside the pose sensor's +-32.77 m"),
     k("goal.y_m", In(-32.0), In(32.0), "m", "COG, inside the pose sensor's +-32.77 m"),
     k("goal.theta_rad", In(-100.0), In(100.0), "rad", "heading, unwrapped"),
+    k("teleop.rate_hz", In(10.0), In(50.0), "Hz", "the host's set-points: 10-50 Hz, what the bus-load table budgets"),
+    k("teleop.steps.at_s", In(0.0), In(86_400.0), "s", "inside the run, strictly increasing"),
+    k("teleop.steps.v_mps", In(-32.768), In(32.767), "m/s", "the VelocityCommand signal's range; the node refuses (and counts) one beyond its command limits"),
+    k("teleop.steps.w_radps", In(-32.768), In(32.767), "rad/s", "the VelocityCommand signal's range; the node refuses (and counts) one beyond its command limits"),
     k("noise.position_m", In(0.0), In(1.0), "m", "standard deviation"),
     k("noise.theta_rad", In(0.0), In(1.0), "rad", "standard deviation"),
     k("noise.v_x_mps", In(0.0), In(1.0), "m/s", "standard deviation"),
@@ -209,6 +213,11 @@ fn check_under(table: &toml::Table, path: &str) -> Result<(), ScenarioError> {
             toml::Value::Table(t) => check_under(t, &full)?,
             toml::Value::Array(items) => {
                 for (i, item) in items.iter().enumerate() {
+                    // an array of tables: each table's keys under the array's (`teleop.steps`)
+                    if let toml::Value::Table(t) = item {
+                        check_under(t, &full)?;
+                        continue;
+                    }
                     // an element's own row (`tuning.velocity.k_eta[0]`), else the array's
                     let element = format!("{full}[{i}]");
                     let key = if range_of(&element).is_some() {
@@ -281,6 +290,11 @@ mod tests {
             match value {
                 toml::Value::Table(t) => numeric_keys(t, &full, out),
                 toml::Value::Array(items) => {
+                    for item in items {
+                        if let toml::Value::Table(t) = item {
+                            numeric_keys(t, &full, out);
+                        }
+                    }
                     out.extend((0..items.len()).map(|i| format!("{full}[{i}]")));
                     out.push(full)
                 }
@@ -334,6 +348,14 @@ mod tests {
             x_m: 1.0,
             y_m: 0.0,
             theta_rad: 0.0,
+        });
+        sc.teleop = Some(crate::scenario::Teleop {
+            rate_hz: 20.0,
+            steps: vec![crate::scenario::Setpoint {
+                at_s: 0.0,
+                v_mps: 0.5,
+                w_radps: 0.3,
+            }],
         });
     }
 

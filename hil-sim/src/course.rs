@@ -5,6 +5,8 @@
 //! the bus transports (the node's segments, as its host counted them taken); or a go-to-pose
 //! mission's goal at rest.
 
+use controller_core::kinematic::{ramp_toward, CommandLimits};
+// (velocity mode's ramp: `controller_core::kinematic::setpoint_ramp`)
 use controller_core::route::{Checker, Cursor, Route, RouteLimits, Segment, SegmentError};
 use controller_core::trajectory::{reference, Path, PathClock, Reference};
 use firmware::mission::ROUTE_CAPACITY;
@@ -25,6 +27,48 @@ pub enum Course {
     },
     /// A goal pose at rest (a go-to-pose mission: the bus transports only).
     Goal(Reference),
+    /// Velocity mode's script (the bus transports only).
+    Velocity(Box<Ramp>),
+}
+
+/// Velocity mode's script through the command limits, and the COG pose it integrates to.
+pub struct Ramp {
+    script: crate::scenario::Teleop,
+    silent_at_s: Option<f64>,
+    limits: CommandLimits,
+    /// The ramped command [v, w] and the COG pose [x, y, theta].
+    eta: [f32; 2],
+    cog: [f64; 3],
+    ticks: u64,
+    dt: f32,
+}
+
+impl Ramp {
+    fn next(&mut self, d: f32) -> (f32, Reference) {
+        let t = self.ticks as f64 * f64::from(self.dt);
+        self.ticks += 1;
+        // what the node holds: the last set-point sent (none before the first, or after the
+        // host fell silent: the last one, until the deadman)
+        let heard = self
+            .silent_at_s
+            .map_or(t, |at| t.min(at - f64::from(self.dt)));
+        let sp = self
+            .script
+            .at(heard)
+            .map_or([0.0; 2], |s| [s.v_mps as f32, s.w_radps as f32]);
+        let eta = ramp_toward(&self.limits, sp, self.eta, self.dt);
+        let rate = [0, 1].map(|k| (eta[k] - self.eta[k]) / self.dt);
+        self.eta = eta;
+        let [x, y, theta] = &mut self.cog;
+        let dt = f64::from(self.dt);
+        *x += f64::from(eta[0]) * theta.cos() * dt;
+        *y += f64::from(eta[0]) * theta.sin() * dt;
+        *theta += f64::from(eta[1]) * dt;
+        let cog = self.cog.map(|v| v as f32);
+        let mut r = Reference::at_rest(cog, d);
+        (r.v_d, r.w_d, r.v_d_dot, r.w_d_dot) = (eta[0], eta[1], rate[0], rate[1]);
+        (t as f32, r)
+    }
 }
 
 /// A route's segments, and the buffer of the node's capacity they stream through.
@@ -55,6 +99,21 @@ impl Course {
     /// `sc`'s route if it has one (its first `available` segments held), else its trajectory,
     /// stepped by `dt` (s) each period.
     pub fn of(sc: &Scenario, dt: f32, available: usize) -> Result<Self, ScenarioError> {
+        if let Some(script) = &sc.teleop {
+            let [x, y, theta] = sc.initial.pose();
+            let d = f64::from(sc.vehicle.d);
+            return Ok(Course::Velocity(Box::new(Ramp {
+                script: script.clone(),
+                silent_at_s: sc.faults.host_silent.map(|a| a.at_s),
+                limits: controller_core::kinematic::setpoint_ramp(
+                    &sc.controller_config()?.commands,
+                ),
+                eta: [0.0; 2],
+                cog: [x - d * theta.cos(), y - d * theta.sin(), theta],
+                ticks: 0,
+                dt,
+            })));
+        }
         if let Some(g) = sc.goal {
             let [x, y, theta] = g.pose().map(|v| v as f32);
             return Ok(Course::Goal(Reference::at_rest(
@@ -112,6 +171,7 @@ impl Course {
                 (t, cursor.next(&mut feed.held, d))
             }
             Course::Goal(r) => (0.0, *r),
+            Course::Velocity(ramp) => ramp.next(d),
         }
     }
 
@@ -119,7 +179,7 @@ impl Course {
     /// its cursor has ended on the goal's approach.
     pub fn goal(&self) -> Option<[f32; 3]> {
         match self {
-            Course::Path { .. } => None,
+            Course::Path { .. } | Course::Velocity(_) => None,
             Course::Route { cursor, .. } => cursor.goal(),
             Course::Goal(r) => Some([r.q_cd[0], r.q_cd[1], r.q_d[2]]),
         }

@@ -20,5 +20,6 @@ pub mod scenario;
 pub mod stopping;
 pub mod sweep;
 pub mod table;
+pub mod teleop;
 pub mod transport;
 pub mod world;

@@ -356,6 +356,9 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                         Expect::UnderrunStop => format!(
                             "the run was to end in its route's underrun stop and ended in {state}{cause}; summary.json has the events"
                         ),
+                        Expect::DeadmanStop => format!(
+                            "the run was to end in velocity mode's deadman stop and ended in {state}{cause}; summary.json has the events"
+                        ),
                         Expect::Auto | Expect::Track => format!(
                             "the controller stopped ({state}{cause}) with no fault injected and no emergency stop on the bus; summary.json has the events"
                         ),

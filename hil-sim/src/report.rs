@@ -162,6 +162,9 @@ pub struct BusReport {
     /// The arrival at the goal and the hold after it, once the node declared Arrived.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub arrival: Option<crate::arrival::ArrivalReport>,
+    /// Velocity mode: each set-point's response, and the stop after the host fell silent.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub teleop: Option<crate::teleop::TeleopReport>,
 }
 
 /// The frames of the controller node's SDO channel during a run, against its allowance of

@@ -17,7 +17,8 @@ use crate::error::ScenarioError;
 use crate::log::Row;
 use crate::nodes::babbler::Babbler;
 use crate::nodes::{
-    GoalWrite, HostNode, Period, PoseSensorNode, PoseSensorParams, RouteStream, SimDrive,
+    GoalWrite, HostNode, Period, PoseSensorNode, PoseSensorParams, RouteStream, SetpointStream,
+    SimDrive,
 };
 use crate::record::{Keep, Recorder};
 use crate::report::{
@@ -103,6 +104,8 @@ pub struct Rig<'s> {
     sdo: crate::report::SdoTraffic,
     /// From the first Arrived on: the arrival and the hold after it.
     arrival: Option<ArrivalTally>,
+    /// Velocity mode's response to its script, and its deadman.
+    teleop: Option<crate::teleop::TeleopTally>,
 }
 
 impl<'s> Rig<'s> {
@@ -124,6 +127,8 @@ impl<'s> Rig<'s> {
         host.goal = sc
             .goal
             .and_then(|g| GoalWrite::new(g.pose().map(|v| v as f32)));
+        let silent_at = f.host_silent.map(|a| a.at_s);
+        host.teleop = sc.teleop.clone().map(|t| SetpointStream::new(t, silent_at));
         let babbler = f.babbler;
         // faults in tracking time, announced when their time comes
         let mut scheduled: Vec<(f64, Injected)> = vec![];
@@ -216,6 +221,10 @@ impl<'s> Rig<'s> {
             underrun_seen: false,
             sdo: Default::default(),
             arrival: None,
+            teleop: sc
+                .teleop
+                .as_ref()
+                .map(|t| crate::teleop::TeleopTally::new(t, silent_at, sc.duration_s)),
         };
         for fault in startup {
             rig.event(None, What::Injected { fault });
@@ -341,7 +350,7 @@ impl<'s> Rig<'s> {
         }
         self.pose_sensor.tick(period(9), &s, &mut self.rng, frames);
         out.extend(frames.drain(..).map(|f| (Bus::Fdcan1, f)));
-        self.host.tick(&self.seen, t_sim, t, out);
+        self.host.tick(&self.seen, t_sim, (t, self.period), out);
         self.seen.clear();
         self.route_events();
     }
@@ -431,6 +440,16 @@ impl<'s> Rig<'s> {
                 self.record.tracking_starts(self.t_sim());
                 self.arm_faults(t_sim);
             }
+            // velocity mode's stop (its deadman after a silence), measured from the node's
+            // stop at the brake's deceleration
+            let tt = self.tracking_t();
+            if let (Some(tally), Some(tt), ControllerState::Tracking) =
+                (&mut self.teleop, tt, self.last_state)
+            {
+                tally.stopped(tt);
+                let decel = f64::from(self.sc.app_config().brake.decel_mps2);
+                self.record.arm_stop(&self.sc.vehicle, tt, decel);
+            }
             let what = What::Controller {
                 from: self.last_state,
                 to: c.state,
@@ -481,6 +500,9 @@ impl<'s> Rig<'s> {
             }
             if let Some(a) = &mut self.arrival {
                 a.push(&row);
+            }
+            if let Some(tally) = &mut self.teleop {
+                tally.push(&row);
             }
             self.record.row(row);
             on_tick(self.record.rows());
@@ -595,6 +617,14 @@ impl<'s> Rig<'s> {
             }
             Expect::Arrive => end.state == ControllerState::Arrived,
             Expect::UnderrunStop => end.cause == Some(StopCause::RouteUnderrun),
+            // over SocketCAN the cause is the node's: a braked stop after the silence
+            Expect::DeadmanStop => match end.cause {
+                Some(cause) => cause == StopCause::Deadman,
+                None => self
+                    .teleop
+                    .as_ref()
+                    .is_some_and(crate::teleop::TeleopTally::stopped_after_silence),
+            },
         };
         let unasked_stop = (!as_expected).then_some(UnaskedStop {
             state: end.state,
@@ -620,6 +650,10 @@ impl<'s> Rig<'s> {
             node_sdo: (self.sdo.requests > 0).then_some(self.sdo),
             expected,
             arrival: self.arrival.as_ref().and_then(ArrivalTally::finish),
+            teleop: self
+                .teleop
+                .as_ref()
+                .map(|t| t.finish(self.host.teleop.as_ref().map_or(0, |s| s.sent))),
         };
         Ok(BusRun {
             rows: recording.rows,

@@ -62,6 +62,11 @@ pub struct Scenario {
     /// the host writes to the node (0x2303) and starts. Runs on the bus transports only.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub goal: Option<Goal>,
+    /// Velocity mode instead of `trajectory`: the host selects it, starts it and sends its
+    /// set-points (until `faults.host_silent`, after which the node's deadman stops the
+    /// robot). Runs on the bus transports only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub teleop: Option<Teleop>,
     /// What the run is to end in: exit 0 when it does, 2 when something else happened.
     #[serde(default)]
     pub expect: Expect,
@@ -131,7 +136,8 @@ pub struct FaultSection {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub host_reset: Option<At>,
     /// With a route: its host stops streaming at `at_s` (and sends nothing more), so that the
-    /// node's buffer runs dry, on whatever part of the route the robot is then.
+    /// node's buffer runs dry, on whatever part of the route the robot is then. In velocity
+    /// mode: it sends no more set-points, and the node's deadman stops the robot.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub host_silent: Option<At>,
     /// CiA 402 drives: this drive reboots at `at_s` (boot-up message, configuration lost).
@@ -308,6 +314,13 @@ fn optional_tables() -> Vec<(&'static str, toml::Table)> {
                 theta_rad: 0.0,
             }),
         ),
+        (
+            "teleop",
+            example(Teleop {
+                rate_hz: 20.0,
+                steps: vec![],
+            }),
+        ),
         ("faults.drive_reboot", example(drive_at)),
         ("faults.drive_heartbeat_lost", example(drive_at)),
         (
@@ -360,12 +373,42 @@ impl Goal {
     }
 }
 
+/// Velocity mode's script: set-points the host sends at `rate_hz`, each from its time on.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Teleop {
+    /// The host's set-point rate, Hz (10-50: what the bus-load table budgets).
+    pub rate_hz: f64,
+    /// The set-points in tracking time, strictly increasing; none is sent before the first.
+    /// An empty list: the host sends none (another client does, as `cansend` in the VM).
+    pub steps: Vec<Setpoint>,
+}
+
+/// One set-point of a velocity-mode script, held from `at_s` (tracking time) to the next.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Setpoint {
+    pub at_s: f64,
+    /// Longitudinal speed, m/s.
+    pub v_mps: f64,
+    /// Yaw rate, rad/s.
+    pub w_radps: f64,
+}
+
+impl Teleop {
+    /// The set-point the script holds at tracking time `t` (s), `None` before its first.
+    pub fn at(&self, t: f64) -> Option<&Setpoint> {
+        self.steps.iter().rev().find(|s| s.at_s <= t + 1e-9)
+    }
+}
+
 /// The outcome a run expects.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Expect {
-    /// `underrun-stop` for a route whose host falls silent (`faults.host_silent`), `arrive`
-    /// for a route that ends at a goal and for a goal pose, `track` otherwise.
+    /// `underrun-stop` for a route whose host falls silent (`faults.host_silent`),
+    /// `deadman-stop` for velocity mode's, `arrive` for a route that ends at a goal and for a
+    /// goal pose, `track` otherwise.
     #[default]
     Auto,
     /// Tracking to the end: a stop only after an injected fault or an emergency stop frame.
@@ -374,6 +417,9 @@ pub enum Expect {
     Arrive,
     /// Stopped by the route running dry (the stop cause `RouteUnderrun`).
     UnderrunStop,
+    /// Stopped by velocity mode's deadman (the stop cause `Deadman`; over SocketCAN, where the
+    /// cause is not seen, a braked stop after the host fell silent).
+    DeadmanStop,
 }
 
 /// Initial COM pose of the robot, at rest.
@@ -512,6 +558,7 @@ impl Scenario {
             bus: BusSection::DEFAULT,
             faults: FaultSection::default(),
             goal: None,
+            teleop: None,
             expect: Expect::Auto,
             route: None,
         })
@@ -721,6 +768,9 @@ impl Scenario {
             Expect::Auto if route.is_some() && self.faults.host_silent.is_some() => {
                 Expect::UnderrunStop
             }
+            Expect::Auto if self.teleop.is_some() && self.faults.host_silent.is_some() => {
+                Expect::DeadmanStop
+            }
             Expect::Auto if self.goal.is_some() || route.is_some_and(|r| r.has_goal()) => {
                 Expect::Arrive
             }
@@ -829,7 +879,30 @@ impl Scenario {
             ));
         }
         self.check_windows()?;
+        self.check_teleop()?;
         self.check_path_is_drivable()
+    }
+
+    /// Velocity mode's script: its times strictly increasing inside the run, and the mode
+    /// alone (not with a goal or a route: one mission a run).
+    fn check_teleop(&self) -> Result<(), ScenarioError> {
+        let Some(t) = &self.teleop else {
+            return Ok(());
+        };
+        if self.goal.is_some() || self.route.is_some() {
+            return err("teleop: velocity mode is a mission of its own; a run with it has no [goal] and no --route");
+        }
+        let mut last: Option<f64> = None;
+        for (k, s) in t.steps.iter().enumerate() {
+            if last.is_some_and(|l| s.at_s <= l) || s.at_s >= self.duration_s {
+                return err(format!(
+                    "teleop.steps[{k}].at_s = {}: the steps' times must increase strictly, inside the run (duration_s = {})",
+                    s.at_s, self.duration_s
+                ));
+            }
+            last = Some(s.at_s);
+        }
+        Ok(())
     }
 
     /// Every fault and disturbance window that is set: start before end, inside the run; every

@@ -4,14 +4,15 @@
 //! (000#0200) on both buses, which the drives obey without the controller. With a route, it
 //! uploads it first through the node's SDO server as `ssmr-param route` does (the same
 //! `firmware::stream::Streamer`), starts it once committed, and streams the rest as the node
-//! makes room, until the scenario silences it.
+//! makes room, until the scenario silences it. In velocity mode it selects the mode, starts
+//! it and sends its script's set-points at the script's rate, until the scenario silences it.
 
 use can_protocol::canopen::layout::Bus;
 use can_protocol::canopen::NmtCommand;
 use can_protocol::spec::id;
 use can_protocol::{
     CanFrame, ControllerState, EmergencyStop, Message, MissionCommand, Node, Receiver, RxStats,
-    Transmitter,
+    Transmitter, VelocityCommand,
 };
 
 use controller_core::route::Segment;
@@ -40,6 +41,44 @@ pub struct GoalWrite {
     done: bool,
     /// Why the node refused it, once it did.
     pub failed: Option<WriteError>,
+}
+
+/// Velocity mode's script, as the host sends it.
+pub struct SetpointStream {
+    script: crate::scenario::Teleop,
+    /// It sends nothing from this tracking time on (the scenario's host that goes silent).
+    pub silent_at_s: Option<f64>,
+    /// Tracking time of its next set-point, s.
+    next_at: f64,
+    /// Set-points sent.
+    pub sent: u64,
+}
+
+impl SetpointStream {
+    pub fn new(script: crate::scenario::Teleop, silent_at_s: Option<f64>) -> Self {
+        Self {
+            script,
+            silent_at_s,
+            next_at: 0.0,
+            sent: 0,
+        }
+    }
+
+    /// This period's set-point at tracking time `t`, if one is due.
+    fn due(&mut self, t: f64, period: f64) -> Option<VelocityCommand> {
+        if self.silent_at_s.is_some_and(|at| t >= at - period / 2.0)
+            || t < self.next_at - period / 2.0
+        {
+            return None;
+        }
+        let sp = self.script.at(t)?;
+        self.next_at += 1.0 / self.script.rate_hz;
+        self.sent += 1;
+        Some(VelocityCommand {
+            v_mps: sp.v_mps as f32,
+            w_radps: sp.w_radps as f32,
+        })
+    }
 }
 
 impl GoalWrite {
@@ -106,6 +145,8 @@ pub struct HostNode {
     pub route: Option<RouteStream>,
     /// The goal pose it writes for a go-to-pose mission, if any: tracking starts once written.
     pub goal: Option<GoalWrite>,
+    /// Velocity mode's set-points, if it drives the robot so.
+    pub teleop: Option<SetpointStream>,
 }
 
 impl HostNode {
@@ -119,6 +160,7 @@ impl HostNode {
             reset_at_s: None,
             route: None,
             goal: None,
+            teleop: None,
         }
     }
 
@@ -139,7 +181,7 @@ impl HostNode {
         &mut self,
         seen: &[CanFrame],
         t_sim: f64,
-        tracking_t: Option<f64>,
+        (tracking_t, period): (Option<f64>, f64),
         out: &mut Vec<(Bus, CanFrame)>,
     ) {
         let native = self.profile == DriveProfileKind::Native;
@@ -159,6 +201,15 @@ impl HostNode {
         }
         self.write_goal(t_sim, out);
         self.stream(t_sim, tracking_t, out);
+        if let Some(v) = self
+            .teleop
+            .as_mut()
+            .zip(tracking_t)
+            .and_then(|(s, t)| s.due(t, period))
+        {
+            let f = self.tx.encode::<CanFrame>(&Message::VelocityCommand(v));
+            out.extend(f.ok().map(|f| (Bus::Fdcan1, f)));
+        }
         if let (Some(at), Some(t)) = (self.reset_at_s, tracking_t) {
             if t >= at {
                 self.reset_at_s = None;
@@ -203,6 +254,9 @@ impl HostNode {
             (Some(_), _) => Some(MissionCommand::Select(Trajectory::Route)),
             (None, Some(g)) if !g.done => return,
             (None, Some(_)) => Some(MissionCommand::Select(Trajectory::GoToPose)),
+            (None, None) if self.teleop.is_some() => {
+                Some(MissionCommand::Select(Trajectory::Velocity))
+            }
             (None, None) => None,
         };
         self.started = true;

@@ -10,7 +10,7 @@ pub mod host;
 pub mod pose;
 
 pub use drive::DriveNode;
-pub use host::{GoalWrite, HostNode, RouteStream};
+pub use host::{GoalWrite, HostNode, RouteStream, SetpointStream};
 pub use pose::{PoseSensorNode, PoseSensorParams};
 
 use can_protocol::canopen::layout::{self, Bus};

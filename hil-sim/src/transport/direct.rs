@@ -40,6 +40,11 @@ pub fn simulate_with(
             "a goal pose is the node's go-to-pose mission (its posture law): run it on the bus, not --transport direct".into(),
         ));
     }
+    if sc.teleop.is_some() {
+        return Err(ScenarioError(
+            "[teleop] is the node's velocity mode (its ramp and its deadman): run it on the bus, not --transport direct".into(),
+        ));
+    }
     let mut controller =
         Controller::new(sc.controller_config()?).map_err(|e| ScenarioError(e.to_string()))?;
     let physics = sc.physics();
