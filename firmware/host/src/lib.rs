@@ -1,5 +1,6 @@
 //! firmware-host's library: what its two binaries share. `firmware-host` runs the node on
-//! Linux; `ssmr-param` sets its parameters over the bus.
+//! Linux; `ssmr-param` sets its parameters, uploads routes and drives it by velocity over the bus.
 
+pub mod drive;
 pub mod eds;
 pub mod sdo_client;

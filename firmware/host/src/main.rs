@@ -454,7 +454,7 @@ fn run(args: &Args) -> Result<(), String> {
             .cause()
             .map_or("null".to_string(), |c| format!("\"{c:?}\""));
         let json = format!(
-            "{{\"ticks\": {ticks}, \"state\": \"{}\", \"cause\": {cause}, \"overruns\": {}, \"accepted\": {}, \"rejected\": {}, \"lost\": {}, \"unknown_id\": {}, \"remote\": {}, \"bad_length\": {}, \"bad_crc\": {}, \"reserved_bits\": {}, \"out_of_range\": {}, \"repeated\": {}, \"stale\": {}, \"error_frames\": {error_frames}, \"sent\": {sent}, \"params\": {}, \"link\": {}}}\n",
+            "{{\"ticks\": {ticks}, \"state\": \"{}\", \"cause\": {cause}, \"overruns\": {}, \"accepted\": {}, \"rejected\": {}, \"lost\": {}, \"unknown_id\": {}, \"remote\": {}, \"bad_length\": {}, \"bad_crc\": {}, \"reserved_bits\": {}, \"out_of_range\": {}, \"repeated\": {}, \"stale\": {}, \"error_frames\": {error_frames}, \"sent\": {sent}, \"setpoints\": {{\"taken\": {}, \"out_of_range\": {}, \"outside_mode\": {}}}, \"params\": {}, \"link\": {}}}\n",
             app.state().name(),
             app.overruns(),
             rx.accepted,
@@ -468,6 +468,9 @@ fn run(args: &Args) -> Result<(), String> {
             rx.out_of_range,
             rx.repeated,
             rx.stale,
+            app.setpoints().taken,
+            app.setpoints().out_of_range,
+            app.setpoints().outside_mode,
             params_json(node.od.params()),
             link_json(app.link()),
         );

@@ -185,3 +185,57 @@ fn a_route_is_planned_and_checked_without_a_bus_and_a_bad_one_is_named() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn drive_prints_its_frames_without_a_bus_and_names_what_it_refuses() {
+    let bin = env!("CARGO_BIN_EXE_ssmr-param");
+    let drive = |args: &[&str]| {
+        let out = Command::new(bin).arg("drive").args(args).output().unwrap();
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    // half a second at 20 Hz, after the start: Select(Velocity) and Start, then 10 set-points
+    let (code, stdout, stderr) =
+        drive(&["0.5", "-0.3", "--seconds", "0.5", "--start", "--dry-run"]);
+    assert_eq!(code, Some(0), "{stderr}");
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert_eq!(lines.len(), 12, "{stdout}");
+    assert!(lines[..2].iter().all(|l| l.starts_with("050#")), "{stdout}");
+    // each decodes as the set-point, its counter rolling
+    let mut rx = can_protocol::Receiver::new(1);
+    for line in &lines[2..] {
+        let (id, hex) = line.split_once('#').unwrap();
+        assert_eq!(id, "051");
+        let data: Vec<u8> = (0..hex.len())
+            .step_by(2)
+            .map(|k| u8::from_str_radix(&hex[k..k + 2], 16).unwrap())
+            .collect();
+        let id = embedded_can::StandardId::new(0x051).unwrap();
+        let f = <can_protocol::CanFrame as embedded_can::Frame>::new(id, &data).unwrap();
+        match rx.receive(&f).unwrap().message {
+            can_protocol::Message::VelocityCommand(v) => {
+                assert!((v.v_mps - 0.5).abs() < 1e-3 && (v.w_radps + 0.3).abs() < 1e-3)
+            }
+            m => panic!("{m:?}"),
+        }
+    }
+    for (args, want) in [
+        (
+            &["3.5", "0", "--dry-run"][..],
+            "v = 3.5 m/s: must be within +-3 m/s",
+        ),
+        (&["0", "9", "--dry-run"][..], "w = 9 rad/s"),
+        (
+            &["0.2", "0", "--rate", "100", "--dry-run"][..],
+            "--rate 100: must be in [10, 50]",
+        ),
+        (&["0.2", "--dry-run"][..], "both V and W"),
+    ] {
+        let (code, _, stderr) = drive(args);
+        assert_eq!(code, Some(1), "{args:?}: {stderr}");
+        assert!(stderr.contains(want), "{args:?}: {stderr}");
+    }
+}

@@ -4,7 +4,8 @@
 //!
 //! `ssmr-param --can can0 list`, `get tuning.smc.rho_v`, `set tuning.smc.rho_v 0.8`, `save`,
 //! `restore`, `info`, `read-set FILE`, `write-set FILE`, `route FILE` (a waypoint file planned,
-//! uploaded and committed); `ssmr-param eds` and `route FILE --dry-run` need no bus.
+//! uploaded and committed), `drive [V W]` (velocity mode's set-points, from the arguments or
+//! stdin); `ssmr-param eds`, `route FILE --dry-run` and `drive V W --dry-run` need no bus.
 
 use std::process::ExitCode;
 use std::time::Duration;
@@ -59,6 +60,35 @@ enum Command {
     Route {
         file: std::path::PathBuf,
         /// Plan and check it only, as the node would: no bus.
+        #[arg(long)]
+        dry_run: bool,
+    },
+    /// Velocity mode: sends set-points (VelocityCommand, 0x051) at `--rate`. With V and W,
+    /// that one for `--seconds`; without, one per stdin line "V W", repeated at the rate until
+    /// the next, and none once a line is older than the node's deadman (so a host that stops
+    /// typing stops the robot as a silent one would). A set-point beyond the node's command
+    /// limits is refused with its bound and not sent. At the end it sends no more: the node's
+    /// deadman brakes the robot to a stop (`--stop`: it asks for the stop at once).
+    Drive {
+        /// Speed, m/s (+ forward).
+        #[arg(allow_negative_numbers = true)]
+        v_mps: Option<f32>,
+        /// Yaw rate, rad/s (+ counter-clockwise).
+        #[arg(allow_negative_numbers = true)]
+        w_radps: Option<f32>,
+        /// How long V and W are sent, s.
+        #[arg(long, default_value_t = 1.0)]
+        seconds: f64,
+        /// Set-points a second, 10-50.
+        #[arg(long, default_value_t = 20.0)]
+        rate: f64,
+        /// Selects velocity mode and starts it first (the node in Ready).
+        #[arg(long)]
+        start: bool,
+        /// Sends MissionCommand Stop at the end instead of leaving the stop to the deadman.
+        #[arg(long)]
+        stop: bool,
+        /// Prints the frames as `cansend` arguments, one a line: no bus.
         #[arg(long)]
         dry_run: bool,
     },
@@ -278,6 +308,20 @@ fn run(args: &Args) -> Result<(), String> {
             Ok(())
         }
         Command::Route { file, dry_run } => route(args, file, *dry_run),
+        Command::Drive {
+            v_mps,
+            w_radps,
+            seconds,
+            rate,
+            start,
+            stop,
+            dry_run,
+        } => drive(
+            args,
+            (*v_mps, *w_radps),
+            (*seconds, *rate),
+            (*start, *stop, *dry_run),
+        ),
         Command::WriteSet { file } => {
             let bytes = std::fs::read(file).map_err(|e| format!("{}: {e}", file.display()))?;
             let c = client(args)?;
@@ -367,5 +411,133 @@ fn route(args: &Args, file: &std::path::Path, dry_run: bool) -> Result<(), Strin
     }
     let sent = streamer.taken();
     println!("all {sent} segments sent");
+    Ok(())
+}
+
+/// `ssmr-param drive [V W] [--seconds S] [--rate HZ] [--start] [--stop] [--dry-run]`.
+fn drive(
+    args: &Args,
+    setpoint: (Option<f32>, Option<f32>),
+    (seconds, rate): (f64, f64),
+    (start, stop, dry_run): (bool, bool, bool),
+) -> Result<(), String> {
+    use firmware_host::drive::{self, cansend_arg, check, parse_line, setpoint_frame};
+    use std::sync::mpsc;
+    if !drive::RATE_HZ.contains(&rate) {
+        return Err(format!(
+            "--rate {rate}: must be in [10, 50] set-points a second (the bus-load table's budget)"
+        ));
+    }
+    if !(seconds > 0.0 && seconds <= 3600.0) {
+        return Err(format!("--seconds {seconds}: must be in (0, 3600]"));
+    }
+    let node = params::NodeParams::DEFAULT;
+    let limits = node.command_limits();
+    let fixed = match setpoint {
+        (Some(v), Some(w)) => Some(check(v, w, &limits)?),
+        (None, None) => None,
+        _ => return Err("drive takes both V and W, or neither (then stdin's lines)".into()),
+    };
+    let mut tx = can_protocol::Transmitter::default();
+    let period = Duration::from_secs_f64(1.0 / rate);
+    if dry_run {
+        let Some(eta) = fixed else {
+            return Err("--dry-run prints a fixed set-point's frames: give V and W".into());
+        };
+        if start {
+            for f in drive::start_frames(&mut tx)? {
+                println!("{}", cansend_arg(&f));
+            }
+        }
+        for _ in 0..(seconds * rate).round() as u64 {
+            println!("{}", cansend_arg(&setpoint_frame(&mut tx, eta)?));
+        }
+        return Ok(());
+    }
+    firmware_linux::socket::check_name(&args.can).map_err(|e| format!("--can {e}"))?;
+    let socket = firmware_linux::socket::open(&args.can)?;
+    let send = |f: can_protocol::CanFrame| -> Result<(), String> {
+        use embedded_can::Frame as _;
+        let id = match f.id() {
+            embedded_can::Id::Standard(s) => s,
+            embedded_can::Id::Extended(_) => return Err("an extended ID".into()),
+        };
+        let frame = socketcan::StandardId::new(id.as_raw())
+            .and_then(|id| socketcan::CanFrame::new(id, f.data()))
+            .ok_or("a frame")?;
+        socketcan::Socket::write_frame(&socket, &frame).map_err(|e| format!("{}: {e}", args.can))
+    };
+    if start {
+        for f in drive::start_frames(&mut tx)? {
+            send(f)?;
+        }
+    }
+    let deadman = Duration::from_secs_f64(f64::from(node.timeouts.deadman_s));
+    let began = std::time::Instant::now();
+    let mut sent = 0u64;
+    match fixed {
+        Some(eta) => {
+            while began.elapsed().as_secs_f64() < seconds {
+                send(setpoint_frame(&mut tx, eta)?)?;
+                sent += 1;
+                std::thread::sleep(period);
+            }
+        }
+        None => {
+            // stdin's lines on their own thread: the set-points go out at the rate meanwhile
+            let (lines, from_stdin) = mpsc::channel();
+            std::thread::spawn(move || {
+                for line in std::io::stdin().lines() {
+                    if lines.send(line).is_err() {
+                        return;
+                    }
+                }
+            });
+            let mut current: Option<([f32; 2], std::time::Instant)> = None;
+            let mut n = 0usize;
+            loop {
+                match from_stdin.try_recv() {
+                    Ok(Ok(line)) => {
+                        n += 1;
+                        match parse_line(&line, &limits) {
+                            Ok(Some(eta)) => current = Some((eta, std::time::Instant::now())),
+                            Ok(None) => {}
+                            Err(e) => {
+                                // refused: not sent, and the last one no longer either
+                                eprintln!("ssmr-param: line {n}: {e}; not sent");
+                                current = None;
+                            }
+                        }
+                        continue;
+                    }
+                    Ok(Err(e)) => return Err(format!("stdin: {e}")),
+                    Err(mpsc::TryRecvError::Disconnected) => break,
+                    Err(mpsc::TryRecvError::Empty) => {}
+                }
+                if let Some((eta, _)) = current.filter(|(_, at)| at.elapsed() < deadman) {
+                    send(setpoint_frame(&mut tx, eta)?)?;
+                    sent += 1;
+                }
+                std::thread::sleep(period);
+            }
+        }
+    }
+    if stop {
+        let f = tx
+            .encode(&can_protocol::Message::MissionCommand(
+                can_protocol::MissionCommand::Stop,
+            ))
+            .map_err(|e| e.to_string())?;
+        send(f)?;
+    }
+    println!(
+        "{sent} set-points sent in {:.1} s; {}",
+        began.elapsed().as_secs_f64(),
+        if stop {
+            "asked the node to stop"
+        } else {
+            "none more: the node's deadman brakes the robot to a stop"
+        }
+    );
     Ok(())
 }
