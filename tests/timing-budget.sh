@@ -6,8 +6,8 @@
 # fail past 4000 instructions or max/min 1.25.
 # The node tracks the paper circle twice: as its preset (closed form), whose periods are the
 # checked line, and as an uploaded route of half-second segments; then it runs a go-to-pose
-# mission (the posture law). The route's and the goal's periods are printed against the same
-# ceiling and do not fail the run: issue 33 is to bring them under it (its budget is open; the
+# mission (the posture law), then velocity mode (a set-point at 50 Hz). The route's, the goal's
+# and velocity mode's periods are printed against the same ceiling and do not fail the run: issue 33 is to bring them under it (its budget is open; the
 # figures are in its note and in firmware/README.md).
 # Fails when max > 4400 on either drive profile (issue 32's ceiling, under the chip's 8500: 10 %
 # of the 1 ms period of the 170 MHz STM32G474 at 2 cycles per instruction), max/min > 1.25
@@ -39,7 +39,7 @@ measure() { # FEATURES BASELINE-FILE CEILING STACK-FILE
     sed -nE 's/^stack: control period ([0-9]+) bytes.*/\1/p' <<<"$out" > "$stack_dir/$stack_file"
     [ -s "$stack_dir/$stack_file" ] || { echo "timing budget: FAILED (no stack line)"; return 1; }
     read -r min median max < <(sed -E 's/.*min=([0-9]+) median=([0-9]+) max=([0-9]+).*/\1 \2 \3/' <<<"$line")
-    for run in route goal; do
+    for run in route goal velocity; do
         line=$(grep "^$run periods:" <<<"$out") || { echo "timing budget: FAILED (no $run line)"; return 1; }
         awk -v ceiling="$ceiling" -v line="$line" -v run="$run" 'BEGIN {
             split(line, f, /max=/); max = f[2] + 0

@@ -76,6 +76,19 @@ def main(out, dbc_path):
           ran("estop") and ok and fw.get("cause") == "EmergencyStop" and fw.get("state") == "SafeStop",
           f"{text}, firmware {fw.get('state')} {fw.get('cause')}")
 
+    # Velocity mode: every set-point cansend typed was taken (none refused, none outside the
+    # mode), then the deadman's stop, braked within 1.5 v^2 / (2 a_brake) + 0.05 m from the
+    # node's stop (the simulator's stop report, from the plant's true motion).
+    fw = load(out, "teleop-deadman", "fw.json", {}) or {}
+    sp = fw.get("setpoints", {})
+    typed = sum(1 for m in frames(out, "teleop-deadman") if m.arbitration_id == 0x051)
+    ok, text = stopped("teleop-deadman", 1.0, 0.5)
+    check("cansend velocity set-points, then silence -> the deadman brakes to standstill",
+          ran("teleop-deadman") and ok and fw.get("cause") == "Deadman" and fw.get("state") == "SafeStop"
+          and typed == 100 and sp.get("taken") == typed and sp.get("out_of_range") == 0
+          and sp.get("outside_mode") == 0,
+          f"{typed} set-points typed, firmware took {sp}, {text}, firmware {fw.get('state')} {fw.get('cause')}")
+
     msgs = frames(out, "garbage")
     garbage = sum(1 for m in msgs if m.is_extended_id or m.is_remote_frame)
     fw = load(out, "garbage", "fw.json", {})

@@ -93,6 +93,12 @@ case_run garbage garbage "after_tracking 2000 && exec cangen vcan0 -e -g 2 -I r 
 # CiA 402 drives on two buses: the paper circle at p = 0.875 (the master configures the
 # emulated drives by SDO, starts them and drives them by SYNC and PDOs), and NMT stop-all typed
 # with can-utils on both buses 2 s into tracking, which stops the drives without the controller.
+# Velocity mode: set-points typed with can-utils, 2 s at 50 Hz (ssmr-param's frames, printed
+# without a bus beforehand), from the first tracking period on; then silence, and the node's
+# deadman stops the robot.
+ssmr-param drive 0.4 0.2 --seconds 2 --rate 50 --dry-run > /tmp/teleop-frames
+case_run teleop-deadman teleop-deadman \
+    "after_tracking 1 && for f in \$(cat /tmp/teleop-frames); do cansend vcan0 \$f; sleep 0.02; done; exec sleep 30"
 case_run cia402 cia402 "" cia402
 case_run cia402-nmt-stop cia402-nmt-stop \
     "after_tracking 2000 080 && cansend vcan0 000#0200 && exec cansend vcan1 000#0200" cia402

@@ -378,13 +378,13 @@ fn main() -> ! {
     // are the checked line, the route's and the goal's are printed on their own lines
     let mut stack_bytes = 0;
     let mut preset = [0u32; CYCLES];
-    for run in [Run::Preset, Run::Route, Run::Goal] {
+    for run in [Run::Preset, Run::Route, Run::Goal, Run::Velocity] {
         let m = measure(config, run, overhead);
         let mut counts = m.counts;
         counts.sort_unstable();
         match run {
             Run::Preset => preset = counts,
-            Run::Route | Run::Goal => hprintln!(
+            Run::Route | Run::Goal | Run::Velocity => hprintln!(
                 "{} periods: min={} median={} max={}",
                 run.name(),
                 counts[0],
@@ -428,6 +428,8 @@ enum Run {
     Route,
     /// A go-to-pose mission to the circle's first point, from the poses the run varies.
     Goal,
+    /// Velocity mode, a varied set-point every 20 periods (50 Hz).
+    Velocity,
 }
 
 impl Run {
@@ -436,6 +438,7 @@ impl Run {
             Run::Preset => "preset",
             Run::Route => "route",
             Run::Goal => "goal",
+            Run::Velocity => "velocity",
         }
     }
 }
@@ -464,14 +467,18 @@ fn measure(config: AppConfig, run: Run, overhead: u32) -> Measured {
     // not the control task's), and chosen by the host
     let mut routes = firmware::mission::Routes::new();
     if route {
-        let trajectory = if run == Run::Route {
-            upload_circle(&mut routes, &config);
-            can_protocol::Trajectory::Route
-        } else {
-            if routes.set_goal([2.5, 0.0, core::f32::consts::FRAC_PI_2]).is_err() {
-                fail("the goal was refused");
+        let trajectory = match run {
+            Run::Route => {
+                upload_circle(&mut routes, &config);
+                can_protocol::Trajectory::Route
             }
-            can_protocol::Trajectory::GoToPose
+            Run::Velocity => can_protocol::Trajectory::Velocity,
+            _ => {
+                if routes.set_goal([2.5, 0.0, core::f32::consts::FRAC_PI_2]).is_err() {
+                    fail("the goal was refused");
+                }
+                can_protocol::Trajectory::GoToPose
+            }
         };
         let select = MissionCommand::Select(trajectory);
         let mut tx = Transmitter::default();
@@ -565,8 +572,19 @@ fn measure(config: AppConfig, run: Run, overhead: u32) -> Measured {
         if tracking && k % 37 == 0 {
             od.on_request(app.ticks(), sdo_request(k / 37).data());
         }
+        // velocity mode's set-point, at 50 Hz, within the command limits
+        let setpoint = (run == Run::Velocity && k % 20 == 0).then(|| {
+            let l = &config.controller.commands;
+            nodes.encode(Message::VelocityCommand(can_protocol::VelocityCommand {
+                v_mps: rng.range(-l.v_mps, l.v_mps),
+                w_radps: rng.range(-l.w_radps, l.w_radps),
+            }))
+        });
         let t0 = timer();
         for f in &frames {
+            app.on_frame(f);
+        }
+        if let Some(f) = &setpoint {
             app.on_frame(f);
         }
         // the board's control task: the pending set only at a start, the dictionary's frame
