@@ -6,9 +6,8 @@
 # fail past 4000 instructions or max/min 1.25.
 # The node tracks the paper circle twice: as its preset (closed form), whose periods are the
 # checked line, and as an uploaded route of half-second segments; then it runs a go-to-pose
-# mission (the posture law), then velocity mode (a set-point at 50 Hz). The route's, the goal's
-# and velocity mode's periods are printed against the same ceiling and do not fail the run: issue 33 is to bring them under it (its budget is open; the
-# figures are in its note and in firmware/README.md).
+# mission (the posture law), then velocity mode (a set-point at 50 Hz). Each run's periods are
+# held to the same ceiling and max/min (the preset's also to its baseline below).
 # Fails when max > 4400 on either drive profile (issue 32's ceiling, under the chip's 8500: 10 %
 # of the 1 ms period of the 170 MHz STM32G474 at 2 cycles per instruction), max/min > 1.25
 # (near-constant time), or max is more than 5 % away from
@@ -42,10 +41,13 @@ measure() { # FEATURES BASELINE-FILE CEILING STACK-FILE
     for run in route goal velocity; do
         line=$(grep "^$run periods:" <<<"$out") || { echo "timing budget: FAILED (no $run line)"; return 1; }
         awk -v ceiling="$ceiling" -v line="$line" -v run="$run" 'BEGIN {
+            split(line, f, /min=/); min = f[2] + 0
             split(line, f, /max=/); max = f[2] + 0
-            printf "timing budget, %s periods: max %d against %d: %s\n", run, max, ceiling,
-                max <= ceiling ? "within" : sprintf("over by %d (issue 33, open: not a failure yet)", max - ceiling)
-        }'
+            ratio = max / min
+            fits = max <= ceiling && ratio <= 1.25
+            printf "timing budget, %s periods: max %d <= %d and max/min %.3f <= 1.25: %s\n", run, max, ceiling, ratio, fits ? "ok" : "FAILED"
+            exit fits ? 0 : 1
+        }' || status=1
     done
     baseline=$(tr -dc 0-9 < "$baseline_file")
     awk -v min="$min" -v max="$max" -v base="$baseline" -v file="$baseline_file" -v ceiling="$ceiling" 'BEGIN {
@@ -58,7 +60,8 @@ measure() { # FEATURES BASELINE-FILE CEILING STACK-FILE
         else
             printf "timing baseline: max %d within 5 %% of tests/timing-budget/%s (%d): ok\n", max, file, base
         exit (fits && drift == "") ? 0 : 1
-    }'
+    }' || status=1
+    return $status
 }
 # each velocity law's controller-core step alone (the native build prints them): the
 # continuous laws of issue 14 within 4000 instructions and near-constant time, next to the

@@ -440,8 +440,10 @@ pub struct App {
     status: Option<ControllerStatus>,
     /// The CiA 402 master, when the drives speak CiA 402.
     master: Option<Cia402Master>,
-    /// What did not reach a bus or came too many, and the buses' error states.
+    /// What did not reach a bus or came too many, and the buses' error states; whether they
+    /// changed since the last view took them.
     link: LinkCounts,
+    link_changed: bool,
     /// The dictionary's next frame ([`crate::od::Server::serve`]), for the next quiet period.
     relayed: Option<CanFrame>,
     /// The dictionary's pending set, offered for a start of tracking ([`App::offer_set`]).
@@ -500,6 +502,7 @@ impl App {
                 DriveProfile::Cia402(c) => Some(Cia402Master::new(c, config.controller.dt)),
             },
             link: LinkCounts::default(),
+            link_changed: true,
             relayed: None,
             offered: None,
             taken: 0,
@@ -559,8 +562,9 @@ impl App {
 
     /// The state and counters for the dictionary ([`crate::od::Server::observe`]), written into
     /// `view` after a tick, in place (the link counts' 152 bytes copied once, not through a
-    /// returned value: about 600 instructions that way): at 10 Hz, halfway between two
-    /// statuses, and after each change of state. Whether it wrote; `view` is left as it was
+    /// returned value: about 600 instructions that way; and only when they changed since the
+    /// last write, so the caller passes the same `view` each time): at 10 Hz, halfway between
+    /// two statuses, and after each change of state. Whether it wrote; `view` is left as it was
     /// after the other ticks.
     pub fn view_into(&mut self, view: &mut View) -> bool {
         if self.cycle != self.limits.ten_hz / 2 && self.viewed == Some(self.state) {
@@ -570,7 +574,10 @@ impl App {
         view.state = self.state;
         view.cause = self.cause.map_or(0, StopCause::code);
         view.overruns = self.overruns;
-        view.link = self.link;
+        // (152 bytes, copied only when they changed: the view's copy is the last one taken)
+        if core::mem::take(&mut self.link_changed) {
+            view.link = self.link;
+        }
         view.taken = self.taken;
         view.route_refused = self.route_refused.map_or(0, RouteRefused::code);
         view.velocity_mode = self.teleop.is_some();
@@ -651,23 +658,25 @@ impl App {
     /// torque command or the RPDOs first), never waiting: what `tx` refuses or pushes out is
     /// dropped and counted by message.
     pub fn transmit(&mut self, out: &Outbox, bus: Bus, tx: &mut impl TrySend) {
-        self.link.transmit(out.on(bus), tx);
+        self.link_changed |= self.link.transmit(out.on(bus), tx);
     }
 
     /// The CAN controller of `bus` is in `state` this period (the platform reads it once a
     /// period). Off the bus, a running node stops: [`StopCause::BusOff`].
     pub fn on_bus_state(&mut self, bus: Bus, state: BusState) {
-        self.link.bus_mut(bus).report(state);
+        self.link_changed |= self.link.bus_mut(bus).report(state);
     }
 
     /// The platform's receive queue had no room for `n` frames.
     pub fn record_rx_overflows(&mut self, n: u32) {
         self.link.rx_overflows = self.link.rx_overflows.saturating_add(n);
+        self.link_changed |= n > 0;
     }
 
     /// Why the node started (the MCU's reset flags), kept with the link counts.
     pub fn set_reset_cause(&mut self, cause: ResetCause) {
         self.link.reset_cause = cause;
+        self.link_changed = true;
     }
 
     /// What the node lost so far, and its buses' states.
@@ -865,6 +874,7 @@ impl App {
         self.send_relayed(out);
         self.offered = None;
         self.link.outbox_overflows = self.link.outbox_overflows.saturating_add(out.overflowed);
+        self.link_changed |= out.overflowed > 0;
         self.ticks += 1;
         self.cycle += 1;
         if self.cycle >= self.limits.ten_hz {

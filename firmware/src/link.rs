@@ -166,8 +166,9 @@ impl BusHealth {
         bus_off_periods: 0,
     };
 
-    /// The state reported this period.
-    pub(crate) fn report(&mut self, state: BusState) {
+    /// The state reported this period; whether that changed a count or the state.
+    pub(crate) fn report(&mut self, state: BusState) -> bool {
+        let changed = state != self.state || state == BusState::BusOff;
         if state != self.state {
             match state {
                 BusState::ErrorPassive => {
@@ -181,6 +182,7 @@ impl BusHealth {
         if state == BusState::BusOff {
             self.bus_off_periods = self.bus_off_periods.saturating_add(1);
         }
+        changed
     }
 }
 
@@ -199,19 +201,22 @@ pub struct LinkCounts {
 
 impl LinkCounts {
     /// The frames of `frames` (each with its bus) for `bus`, to `tx` in order, counting what
-    /// did not reach the bus.
+    /// did not reach the bus; whether any did not.
     pub(crate) fn transmit<'a>(
         &mut self,
         frames: impl Iterator<Item = &'a CanFrame>,
         tx: &mut impl TrySend,
-    ) {
+    ) -> bool {
+        let mut lost = false;
         for f in frames {
             match tx.try_send(f) {
-                Sent::Queued => {}
+                Sent::Queued => continue,
                 Sent::PushedOut(id) => TxDrops::add(&mut self.tx.pushed_out, id),
                 Sent::Refused => TxDrops::add(&mut self.tx.refused, f.id()),
             }
+            lost = true;
         }
+        lost
     }
 
     /// The health of `bus`.
