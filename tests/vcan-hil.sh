@@ -102,6 +102,7 @@ done
 site=$("$python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
 for pkg in canopen can packaging wrapt typing_extensions.py; do cp -r "$site/$pkg" "$root/pylib/"; done
 cp tests/vcan-hil/canopen_master.py tests/vcan-hil/canopen_drives.py tests/vcan-hil/commission.py \
+    tests/vcan-hil/route_client.py tests/vcan-hil/codecs_ssmr.py \
     hil-sim/cia402-drive.eds firmware/controller.eds "$root/scen/"
 cp tests/vcan-hil/guest.sh "$root/guest.sh"
 cat > "$root/init" <<INIT

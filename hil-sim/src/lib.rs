@@ -16,6 +16,7 @@ pub mod report;
 pub mod rig;
 pub mod rng;
 pub mod route;
+pub mod route_table;
 pub mod scenario;
 pub mod stopping;
 pub mod sweep;

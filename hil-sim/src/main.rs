@@ -85,11 +85,17 @@ enum Command {
         clock: Pacing,
         /// Follow the route of this waypoint file (TOML or CSV, as `hil-sim/routes/` has them),
         /// planned within the node's limits, instead of the preset's path: from its first knot
-        /// (unless --scenario sets the start), for its duration (where the node brakes at its
-        /// goal). On `--transport direct`: uploading it to the node over the bus is not built
-        /// yet.
+        /// (unless --scenario sets the start), for its duration and, ending at a goal, 10 s
+        /// more to arrive and hold it. On the bus its host uploads it to the node and streams
+        /// it; `--transport direct` drives the node's cursor without a bus.
         #[arg(long)]
         route: Option<PathBuf>,
+        /// Who uploads and starts `--route`: `hil-sim` (its simulated host, as `ssmr-param
+        /// route` would), or `external`, another client on the bus (python canopen in the VM
+        /// suite): the host then neither uploads nor starts it, and the run waits up to 120 s
+        /// for the start.
+        #[arg(long, value_enum, default_value_t = RouteClient::HilSim, requires = "route")]
+        route_client: RouteClient,
     },
     /// Every controller on every preset at p = 0, 0.3, 0.875 and 1.5: table.md and table.json.
     Table {
@@ -102,6 +108,13 @@ enum Command {
         /// Refuse a table of more plant steps than this, all runs together.
         #[arg(long, allow_negative_numbers = true, default_value_t = MAX_PLANT_STEPS)]
         max_plant_steps: u64,
+    },
+    /// The table's route rows: every committed route (hil-sim/routes/ but the kilometre) with
+    /// every controller at p = 0, 0.3, 0.875 and 1.5, through the firmware on the in-process
+    /// bus, to its goal and the hold: routes.md and routes.json.
+    Routes {
+        #[arg(long, default_value = "out/routes")]
+        out: PathBuf,
     },
     /// Many runs of sampled scenarios from a spec (examples/sweep/spec.toml): runs.csv, one
     /// row per run; summary.md and summary.json, quantiles per controller; cdf.png and
@@ -189,6 +202,15 @@ enum Transport {
     Direct,
 }
 
+/// Who uploads and starts a route.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum RouteClient {
+    /// The simulated host.
+    HilSim,
+    /// Another client on the bus.
+    External,
+}
+
 /// A controller kind on the command line.
 #[derive(Clone, Copy, Debug)]
 struct Kind(ControllerKind);
@@ -252,13 +274,15 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             can2,
             clock,
             route,
+            route_client,
         } => {
             let mut sc = match &scenario {
                 Some(path) => Scenario::from_file(path, &preset)?,
                 None => Scenario::preset(&preset)?,
             };
             if let Some(file) = &route {
-                let planned = hil_sim::route::PlannedRoute::read(file, &sc.route_limits()?)?;
+                let mut planned = hil_sim::route::PlannedRoute::read(file, &sc.route_limits()?)?;
+                planned.external = route_client == RouteClient::External;
                 eprintln!(
                     "route {}: {} segments, {}",
                     planned.file,
@@ -404,6 +428,29 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             let rows = run_table(&scenarios, threads, &|done| bar.set_position(done))?;
             bar.finish_and_clear();
             write_table(&out, "table", &markdown(&rows), &rows)?;
+        }
+        Command::Routes { out } => {
+            let scenarios = hil_sim::route_table::route_scenarios()?;
+            for sc in &scenarios {
+                sc.validate()?;
+            }
+            check_out(&out)?;
+            let total: u64 = scenarios
+                .iter()
+                .map(|s| (s.duration_s * s.control_rate_hz).round() as u64)
+                .sum();
+            let bar = progress_bar(total, &format!("{} route runs", scenarios.len()));
+            let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let rows = hil_sim::route_table::run_routes(&scenarios, threads, &|done| {
+                bar.set_position(done)
+            })?;
+            bar.finish_and_clear();
+            write_table(
+                &out,
+                "routes",
+                &hil_sim::route_table::markdown(&rows),
+                &rows,
+            )?;
         }
         Command::Sweep {
             merge:

@@ -25,7 +25,7 @@ use crate::report::{
     BusCounts, BusReport, BusRun, Event, Injected, NodeFrames, Pacing, UnaskedStop, What,
 };
 use crate::rng::Rng;
-use crate::scenario::{Expect, Scenario, STARTUP_LIMIT_S};
+use crate::scenario::{Expect, Scenario, EXTERNAL_STARTUP_LIMIT_S, STARTUP_LIMIT_S};
 use crate::world::plant::Plant;
 use crate::world::{divergence, integrate, plant_at, Divergence, Physics};
 use can_protocol::canopen::layout::Bus;
@@ -120,10 +120,14 @@ impl<'s> Rig<'s> {
         let mut host = HostNode::new(sc.drive_profile);
         host.emergency_stop_at_s = f.emergency_stop.map(|e| e.at_s);
         host.reset_at_s = f.host_reset.map(|r| r.at_s);
+        let external = sc.route.as_ref().is_some_and(|r| r.external);
         host.route = sc
             .route
             .as_ref()
+            .filter(|_| !external)
             .map(|r| RouteStream::new(r.segments.clone(), f.host_silent.map(|a| a.at_s)));
+        // another client uploads the route and starts it
+        host.starts = !external;
         host.goal = sc
             .goal
             .and_then(|g| GoalWrite::new(g.pose().map(|v| v as f32)));
@@ -261,9 +265,13 @@ impl<'s> Rig<'s> {
         if self.tracking_start.is_none() && self.last_state == ControllerState::Fault {
             return Ok(true);
         }
-        if self.tracking_start.is_none() && self.t_sim() > STARTUP_LIMIT_S {
+        let limit = match self.sc.route.as_ref().is_some_and(|r| r.external) {
+            true => EXTERNAL_STARTUP_LIMIT_S,
+            false => STARTUP_LIMIT_S,
+        };
+        if self.tracking_start.is_none() && self.t_sim() > limit {
             return Err(ScenarioError(format!(
-                "the controller did not start tracking within {STARTUP_LIMIT_S} s (last state {}, cause {:?})",
+                "the controller did not start tracking within {limit} s (last state {}, cause {:?})",
                 self.last_state.name(),
                 self.last_cause
             )));

@@ -14,6 +14,10 @@ pub struct PlannedRoute {
     pub file: String,
     pub segments: Vec<Segment>,
     pub summary: route_planner::Summary,
+    /// Another client uploads it and starts it (a commissioning tool on the bus: `hil-sim run
+    /// --route-client external`); the simulated host then does neither, and the run judges the
+    /// robot against this plan.
+    pub external: bool,
 }
 
 /// The route stays where the pose sensor's message can say where the robot is (its X and Y
@@ -55,6 +59,7 @@ impl PlannedRoute {
             file: path.display().to_string(),
             segments: plan.segments,
             summary: plan.summary,
+            external: false,
         })
     }
 

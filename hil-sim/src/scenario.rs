@@ -468,6 +468,9 @@ pub const MIN_DURATION_S: f64 = crate::bounds::MIN_DURATION_S;
 
 /// Longest start-up (power-up to tracking) before a bus run is declared failed, s.
 pub const STARTUP_LIMIT_S: f64 = 5.0;
+/// ... and this long when another client uploads a route and starts it (`--route-client
+/// external`), s: its upload comes first, 0.34 s a segment at the node's pacing.
+pub const EXTERNAL_STARTUP_LIMIT_S: f64 = 120.0;
 
 /// A route that ends at a goal runs this long past its planned end: the posture law's last
 /// millimetres and the hold after arrival (`arrival::HOLD_S`), s.

@@ -17,6 +17,7 @@ use hil_sim::log::Row;
 use hil_sim::nodes::DriveProfileKind;
 use hil_sim::report::{BusRun, Pacing, What};
 use hil_sim::route::PlannedRoute;
+use hil_sim::route_table::moving;
 use hil_sim::scenario::{At, Scenario};
 use hil_sim::transport::direct::simulate;
 use hil_sim::transport::memory::simulate_bus;
@@ -66,19 +67,6 @@ fn moving_errors(sc: &Scenario) -> (f64, f64, usize) {
     moving(&run.rows)
 }
 
-/// RMS and max of the true COM's distance from the reference (m), and the rows counted: from
-/// 10 s on, where the reference moves at 0.1 m/s or more.
-fn moving(rows: &[Row]) -> (f64, f64, usize) {
-    let e: Vec<f64> = rows
-        .iter()
-        .filter(|r| r.t >= 10.0 && r.reference.v_d >= 0.1)
-        .map(distance)
-        .collect();
-    let rms = (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt();
-    (rms, e.iter().copied().fold(0.0, f64::max), e.len())
-}
-
-/// The true COM's distance from the reference, m.
 fn distance(r: &Row) -> f64 {
     let [x, y, _] = r.reference.q_d.map(f64::from);
     (r.truth.x - x).hypot(r.truth.y - y)
@@ -430,5 +418,36 @@ fn under_measurement_noise_the_warehouse_loop_arrives_and_holds_without_hunting(
                 && a.hold_torque_reversals <= 2,
             "{case}: {a:?}"
         );
+    }
+}
+
+/// The route rows of hil-sim/README.md are what `hil-sim routes` prints now, and every run in
+/// them arrived at its goal within the 1 cm and 0.02 rad, and held it.
+#[test]
+fn the_readme_route_table_is_what_the_code_prints_and_every_run_arrived() {
+    use hil_sim::route_table::{markdown, route_scenarios, run_routes};
+    let scenarios = route_scenarios().unwrap();
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let rows = run_routes(&scenarios, threads, &|_| {}).unwrap();
+    for r in &rows {
+        let case = format!("{} {} p = {}", r.route, r.controller.name(), r.perturbation);
+        assert!(!r.unasked_stop, "{case}: stopped");
+        let a = r
+            .arrival
+            .unwrap_or_else(|| panic!("{case}: did not arrive"));
+        assert!(
+            a.goal_error_m <= 0.01 && a.heading_error_rad <= 0.02 && a.hold_max_error_m <= 0.01,
+            "{case}: {a:?}"
+        );
+    }
+    let md: String = markdown(&rows)
+        .lines()
+        .map(|l| format!("  {l}\n"))
+        .collect();
+    let readme = include_str!("../README.md");
+    if !readme.contains(&md) {
+        let out = concat!(env!("CARGO_MANIFEST_DIR"), "/../target/routes-table.md");
+        std::fs::write(out, &md).unwrap();
+        panic!("hil-sim/README.md's route table differs from `hil-sim routes`: paste {out}");
     }
 }

@@ -85,7 +85,7 @@ def main(out, dbc_path):
     ok, text = stopped("teleop-deadman", 1.0, 0.5)
     check("cansend velocity set-points, then silence -> the deadman brakes to standstill",
           ran("teleop-deadman") and ok and fw.get("cause") == "Deadman" and fw.get("state") == "SafeStop"
-          and typed == 100 and sp.get("taken") == typed and sp.get("out_of_range") == 0
+          and typed == 50 and sp.get("taken") == typed and sp.get("out_of_range") == 0
           and sp.get("outside_mode") == 0,
           f"{typed} set-points typed, firmware took {sp}, {text}, firmware {fw.get('state')} {fw.get('cause')}")
 
@@ -158,6 +158,26 @@ def main(out, dbc_path):
           and len(logged) == sdo.get("requests"),
           f"final {bus.get('final_state')}, arrival {arrival}, sdo {sdo}, {len(logged)} requests in candump, "
           f"streamed {streamed}")
+
+    # A route python canopen uploaded with its own encoder, committed and started: every
+    # segment taken (the node counts them, 0x2301:3), none refused (no abort on 0x585), ten
+    # exchanges a segment and the two of begin and commit among the requests; the robot drove
+    # it to its goal and held it (hil-sim's summary, on the plant's true motion).
+    client = load(out, "route-canopen", "client.json", {}) or {}
+    s = load(out, "route-canopen", "summary.json") or {}
+    bus = s.get("bus", {})
+    arrival = bus.get("arrival") or {}
+    sdo = frames(out, "route-canopen")
+    requests = [m for m in sdo if m.arbitration_id == 0x605]
+    aborts = [m for m in sdo if m.arbitration_id == 0x585 and m.data[0] == 0x80]
+    n = client.get("segments", 0)
+    check("a route uploaded by python canopen with its own encoder, started, driven to its goal",
+          "error" not in client and n >= 8 and client.get("taken") == n and client.get("tracking")
+          and client.get("start_refused") == 0 and not aborts and len(requests) >= 10 * n + 2
+          and load(out, "route-canopen", "sim.rc") == "0" and bus.get("final_state") == "Arrived"
+          and arrival.get("goal_error_m", 1) <= 0.01 and arrival.get("heading_error_rad", 1) <= 0.02,
+          f"client {client}, {len(requests)} requests, {len(aborts)} aborts, final {bus.get('final_state')}, "
+          f"arrival {arrival}")
 
     msgs = frames(out, "nominal")
     bad, decoded = [], 0

@@ -19,18 +19,10 @@ import sys
 import time
 
 import canopen
+from codecs_ssmr import crc32c
 
 NODE, KEY = 5, "tuning.velocity.tau_max"
 TRACKING, SAFE_STOP = 4, 6  # ControllerState's numbers (0x2200:1)
-
-
-def crc32c(data):
-    crc = 0xFFFFFFFF
-    for b in data:
-        crc ^= b
-        for _ in range(8):
-            crc = (crc >> 1) ^ (0x82F63B78 if crc & 1 else 0)
-    return crc ^ 0xFFFFFFFF
 
 
 def varint(data, at):

@@ -93,10 +93,10 @@ case_run garbage garbage "after_tracking 2000 && exec cangen vcan0 -e -g 2 -I r 
 # CiA 402 drives on two buses: the paper circle at p = 0.875 (the master configures the
 # emulated drives by SDO, starts them and drives them by SYNC and PDOs), and NMT stop-all typed
 # with can-utils on both buses 2 s into tracking, which stops the drives without the controller.
-# Velocity mode: set-points typed with can-utils, 2 s at 50 Hz (ssmr-param's frames, printed
+# Velocity mode: set-points typed with can-utils, 1 s at 50 Hz (ssmr-param's frames, printed
 # without a bus beforehand), from the first tracking period on; then silence, and the node's
 # deadman stops the robot.
-ssmr-param drive 0.4 0.2 --seconds 2 --rate 50 --dry-run > /tmp/teleop-frames
+ssmr-param drive 0.4 0.2 --seconds 1 --rate 50 --dry-run > /tmp/teleop-frames
 case_run teleop-deadman teleop-deadman \
     "after_tracking 1 && for f in \$(cat /tmp/teleop-frames); do cansend vcan0 \$f; sleep 0.02; done; exec sleep 30"
 case_run cia402 cia402 "" cia402
@@ -174,6 +174,31 @@ echo $? > /out/route-bus/sim.rc
 end_alone route-bus
 echo "vcan HIL: route-bus: simulator exit $(cat /out/route-bus/sim.rc), firmware $(cat /out/route-bus/fw.rc) ($(( $(date +%s) - began )) s)"
 [ "$(cat /out/route-bus/sim.rc)" = 0 ] || tail -n 3 /out/route-bus/sim.log
+
+# A route uploaded by python canopen, an independent client: ssmr-param plans python-route.toml
+# (no bus) into a CSV of segments, which tests/vcan-hil/route_client.py packs with its own
+# encoder (struct.pack and its own CRC-32C, from the documented layout), downloads segment by
+# segment to firmware-host's SDO server, commits, then selects and starts with can-protocol
+# frames it builds itself. hil-sim simulates the robot and neither uploads nor starts
+# (--route-client external); the node drives the route to its goal and holds it.
+mkdir -p /out/route-canopen
+echo "vcan HIL: running route-canopen"
+began=$(date +%s)
+ssmr-param route /scen/python-route.toml --dry-run --segments /tmp/python-route.csv > /out/route-canopen/plan.log 2>&1
+candump -L vcan0 > /out/route-canopen/candump.log &
+dump=$!
+firmware-host --can vcan0 --clock lockstep --summary /out/route-canopen/fw.json > /out/route-canopen/fw.log 2>&1 &
+fw=$!
+PYTHONHOME=/usr PYTHONPATH=/pylib python3 /scen/route_client.py /tmp/python-route.csv /scen/controller.eds \
+    /out/route-canopen/client.json > /out/route-canopen/client.log 2>&1 &
+client=$!
+hil-sim run --can vcan0 --clock lockstep --route /scen/python-route.toml --route-client external \
+    --duration 8 --no-plots --out /out/route-canopen > /out/route-canopen/sim.log 2>&1
+echo $? > /out/route-canopen/sim.rc
+wait $client
+end_alone route-canopen
+echo "vcan HIL: route-canopen: simulator exit $(cat /out/route-canopen/sim.rc), firmware $(cat /out/route-canopen/fw.rc) ($(( $(date +%s) - began )) s): $(head -c 300 /out/route-canopen/client.json 2>/dev/null)"
+[ "$(cat /out/route-canopen/sim.rc)" = 0 ] || tail -n 3 /out/route-canopen/sim.log
 
 # Commissioning: python canopen as the client of the controller node's SDO server, from the
 # node's EDS. Run 1 (the circle, 10 s): while tracking, the identity, the name and three

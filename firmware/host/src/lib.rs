@@ -3,4 +3,5 @@
 
 pub mod drive;
 pub mod eds;
+pub mod route_plot;
 pub mod sdo_client;

@@ -147,6 +147,8 @@ pub struct HostNode {
     pub goal: Option<GoalWrite>,
     /// Velocity mode's set-points, if it drives the robot so.
     pub teleop: Option<SetpointStream>,
+    /// Whether it starts the mission (not when another client does: `--route-client external`).
+    pub starts: bool,
 }
 
 impl HostNode {
@@ -161,6 +163,7 @@ impl HostNode {
             route: None,
             goal: None,
             teleop: None,
+            starts: true,
         }
     }
 
@@ -245,7 +248,7 @@ impl HostNode {
     /// Again at each Ready status (10 Hz) until tracking, a start may be lost: Start, after
     /// Select(Route) with a route, once its upload is committed.
     fn on_status(&mut self, state: ControllerState, out: &mut Vec<(Bus, CanFrame)>) {
-        if state != ControllerState::Ready {
+        if state != ControllerState::Ready || !self.starts {
             return;
         }
         use can_protocol::Trajectory;

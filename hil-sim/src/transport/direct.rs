@@ -40,6 +40,11 @@ pub fn simulate_with(
             "a goal pose is the node's go-to-pose mission (its posture law): run it on the bus, not --transport direct".into(),
         ));
     }
+    if sc.route.as_ref().is_some_and(|r| r.external) {
+        return Err(ScenarioError(
+            "--route-client external: another client uploads the route to the node over the bus; --transport direct has no node".into(),
+        ));
+    }
     if sc.teleop.is_some() {
         return Err(ScenarioError(
             "[teleop] is the node's velocity mode (its ramp and its deadman): run it on the bus, not --transport direct".into(),

@@ -62,6 +62,15 @@ enum Command {
         /// Plan and check it only, as the node would: no bus.
         #[arg(long)]
         dry_run: bool,
+        /// Also writes the planned segments to this CSV file, one a line: index, duration_s,
+        /// then each knot's x, y, x', y', x'', y'' (start, then end), for a client of one's
+        /// own to pack (the record's layout: firmware/README.md, "Routes").
+        #[arg(long)]
+        segments: Option<std::path::PathBuf>,
+        /// Also writes a plot of the route (its path, and its speed and yaw rate against time)
+        /// to this PNG file.
+        #[arg(long)]
+        plot: Option<std::path::PathBuf>,
     },
     /// Velocity mode: sends set-points (VelocityCommand, 0x051) at `--rate`. With V and W,
     /// that one for `--seconds`; without, one per stdin line "V W", repeated at the rate until
@@ -307,7 +316,12 @@ fn run(args: &Args) -> Result<(), String> {
             println!("{} bytes to {}", bytes.len(), file.display());
             Ok(())
         }
-        Command::Route { file, dry_run } => route(args, file, *dry_run),
+        Command::Route {
+            file,
+            dry_run,
+            segments,
+            plot,
+        } => route(args, file, *dry_run, (segments.as_deref(), plot.as_deref())),
         Command::Drive {
             v_mps,
             w_radps,
@@ -334,7 +348,12 @@ fn run(args: &Args) -> Result<(), String> {
 }
 
 /// `ssmr-param route FILE [--dry-run]`.
-fn route(args: &Args, file: &std::path::Path, dry_run: bool) -> Result<(), String> {
+fn route(
+    args: &Args,
+    file: &std::path::Path,
+    dry_run: bool,
+    (segments, plot): (Option<&std::path::Path>, Option<&std::path::Path>),
+) -> Result<(), String> {
     use firmware::stream::{self, Milestone, StreamError, Streamer};
     let waypoints = route_planner::RouteFile::read(file, route_planner::Options::default())
         .map_err(|e| e.to_string())?;
@@ -348,6 +367,38 @@ fn route(args: &Args, file: &std::path::Path, dry_run: bool) -> Result<(), Strin
         plan.segments.len(),
         plan.summary
     );
+    if let Some(out) = segments {
+        let mut csv =
+            String::from("index,duration_s,x0,y0,vx0,vy0,ax0,ay0,x1,y1,vx1,vy1,ax1,ay1\n");
+        for s in &plan.segments {
+            let fields: Vec<String> = [s.duration_s]
+                .into_iter()
+                .chain(s.start.fields())
+                .chain(s.end.fields())
+                .map(|x| x.to_string())
+                .collect();
+            csv.push_str(&format!("{},{}\n", s.index, fields.join(",")));
+        }
+        std::fs::write(out, csv).map_err(|e| format!("{}: {e}", out.display()))?;
+        println!(
+            "{} segments written to {}",
+            plan.segments.len(),
+            out.display()
+        );
+    }
+    if let Some(out) = plot {
+        let name = file.file_name().map_or(file.display().to_string(), |n| {
+            n.to_string_lossy().into_owned()
+        });
+        let title = format!(
+            "{name}: {} segments, {:.1} s, {:.2} m",
+            plan.segments.len(),
+            plan.summary.duration_s,
+            plan.summary.length_m
+        );
+        firmware_host::route_plot::plot(out, &plan.segments, &title)?;
+        println!("plot written to {}", out.display());
+    }
     if dry_run {
         println!("every segment passes the node's checks (its compiled-in limits)");
         return Ok(());
