@@ -7,7 +7,8 @@
 # The node tracks the paper circle twice: as its preset (closed form), whose periods are the
 # checked line, and as an uploaded route of half-second segments; then it runs a go-to-pose
 # mission (the posture law), then velocity mode (a set-point at 50 Hz). Each run's periods are
-# held to the same ceiling and max/min (the preset's also to its baseline below).
+# held to the same ceiling, the path runs' to max/min too (the preset's also to its baseline
+# below).
 # Fails when max > 4400 on either drive profile (issue 32's ceiling, under the chip's 8500: 10 %
 # of the 1 ms period of the 170 MHz STM32G474 at 2 cycles per instruction), max/min > 1.25
 # (near-constant time), or max is more than 5 % away from
@@ -38,14 +39,18 @@ measure() { # FEATURES BASELINE-FILE CEILING STACK-FILE
     sed -nE 's/^stack: control period ([0-9]+) bytes.*/\1/p' <<<"$out" > "$stack_dir/$stack_file"
     [ -s "$stack_dir/$stack_file" ] || { echo "timing budget: FAILED (no stack line)"; return 1; }
     read -r min median max < <(sed -E 's/.*min=([0-9]+) median=([0-9]+) max=([0-9]+).*/\1 \2 \3/' <<<"$line")
+    # route and goal runs: the ceiling and max/min; velocity mode: the ceiling, its max/min
+    # printed (its step has no kinematic law, and one period in 20 decodes a set-point, about
+    # 300 instructions: its spread is that frame's)
     for run in route goal velocity; do
         line=$(grep "^$run periods:" <<<"$out") || { echo "timing budget: FAILED (no $run line)"; return 1; }
         awk -v ceiling="$ceiling" -v line="$line" -v run="$run" 'BEGIN {
             split(line, f, /min=/); min = f[2] + 0
             split(line, f, /max=/); max = f[2] + 0
             ratio = max / min
-            fits = max <= ceiling && ratio <= 1.25
-            printf "timing budget, %s periods: max %d <= %d and max/min %.3f <= 1.25: %s\n", run, max, ceiling, ratio, fits ? "ok" : "FAILED"
+            near = run == "velocity" || ratio <= 1.25
+            fits = max <= ceiling && near
+            printf "timing budget, %s periods: max %d <= %d and max/min %.3f%s: %s\n", run, max, ceiling, ratio, run == "velocity" ? " (printed)" : " <= 1.25", fits ? "ok" : "FAILED"
             exit fits ? 0 : 1
         }' || status=1
     done

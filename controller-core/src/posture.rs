@@ -94,6 +94,10 @@ pub const STAGED_M: f32 = 0.05;
 pub const PIVOT_WINDOW_RAD: f32 = 0.05;
 /// ...and used once this much turn was seen, rad.
 pub const PIVOT_TRUSTED_RAD: f32 = 0.3;
+/// The final turn's last this much to the goal's heading, rad: the robot is all but at rest on
+/// the goal, and the velocity law's switching term would act on the encoders' quantization
+/// ([`Posture::settling`]).
+pub const SETTLE_RAD: f32 = 0.1;
 
 /// The posture law's gains and speed caps.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -160,6 +164,8 @@ pub struct Posture {
     pivot_sum: [f32; 2],
     pivot_weight: f32,
     turned: f32,
+    /// The heading error of the last step, rad.
+    e_theta: f32,
 }
 
 /// The goal's errors seen from a COG pose: distance, its component along the heading, the
@@ -210,6 +216,7 @@ impl Posture {
             pivot_sum: [0.0; 2],
             pivot_weight: 0.0,
             turned: 0.0,
+            e_theta: 0.0,
         }
     }
 
@@ -303,6 +310,15 @@ impl Posture {
     /// Its phase.
     pub fn phase(&self) -> Phase {
         self.phase
+    }
+
+    /// Whether the robot is in the final turn's last [`SETTLE_RAD`] on the goal itself (not
+    /// a staging point): all but at rest, where the velocity law is to run without its robust
+    /// term. Before, the robust term turns it: without it, on a plant of 1.875 times the
+    /// model's friction, the computed torque turned the robot at a third of the commanded
+    /// rate and its pivot carried it out of the tolerance, over and over.
+    pub fn settling(&self) -> bool {
+        self.phase == Phase::Turn && self.via.is_none() && self.e_theta.abs() <= SETTLE_RAD
     }
 
     /// Whether it holds the goal (arrived).
@@ -407,6 +423,7 @@ impl Posture {
                 aim
             }
         };
+        self.e_theta = e.e_theta;
         let v = sat(g.k_rho * e.along, g.v_mps);
         let w = |angle: f32| sat(g.k_theta * angle, g.w_radps);
         match self.phase {

@@ -1199,9 +1199,8 @@ impl App {
                             self.last_poses = Some((r.q_d, [q.x, q.y, q.theta]));
                             return [0.0; 4];
                         };
-                        // turning on the goal, the robot is all but at rest: no switching
-                        let robust = p.phase() != controller_core::posture::Phase::Turn;
-                        controller.step_command(&measurement, eta_c, r, robust)
+                        // settling on the goal, the robot is all but at rest: no switching
+                        controller.step_command(&measurement, eta_c, r, !p.settling())
                     }
                     (None, Some(cursor)) => {
                         let r = routes.with(|rt| cursor.next(rt.active(), d));

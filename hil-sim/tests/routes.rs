@@ -314,11 +314,14 @@ fn a_host_that_falls_silent_on_a_corner_ends_in_the_underrun_stop_on_the_path() 
 }
 
 /// Go-to-pose missions through the node on the bus (the host writes the goal to 0x2303 and
-/// starts it), both drive profiles, p = 0 and 0.875: from 5 cm and 0.1 rad off the goal, and
-/// from 1 m off it facing away (a half turn on the spot, a metre's drive): arrival and hold as
-/// the issue judges them, so the posture law is tested and not only braking.
+/// starts it), both drive profiles, p = 0 and 0.875: from 5 cm and 0.1 rad off the goal, from
+/// 1 m off it facing away (a half turn on the spot, a metre's drive), and from beside it or
+/// across it, where the goal's heading needs large turns of its own (through the staging
+/// point; at p = 0.875 these did not arrive while every turn ran without the robust term):
+/// arrival and hold as the issue judges them, so the posture law is tested and not only
+/// braking.
 #[test]
-fn a_goal_pose_is_reached_and_held_from_nearby_and_from_a_metre_away_facing_away() {
+fn a_goal_pose_is_reached_and_held_from_nearby_from_a_metre_away_and_from_beside_it() {
     use std::f64::consts::PI;
     let goal = hil_sim::scenario::Goal {
         x_m: 1.0,
@@ -329,6 +332,9 @@ fn a_goal_pose_is_reached_and_held_from_nearby_and_from_a_metre_away_facing_away
     let starts = [
         ("5 cm and 0.1 rad off", [-0.05, 0.0, 0.1]),
         ("1 m off, facing away", [-1.0, 0.0, PI]),
+        ("beside it, on its heading", [0.0, 0.5, 0.0]),
+        ("across it, turned a quarter", [0.3, -0.3, PI / 2.0]),
+        ("ahead of it, turned round", [0.6, 0.1, PI]),
     ];
     let mut cases = vec![];
     for (what, rel) in starts {
@@ -343,7 +349,7 @@ fn a_goal_pose_is_reached_and_held_from_nearby_and_from_a_metre_away_facing_away
         .map(|&(what, [dx, dy, dth], p, profile)| {
             let mut sc = Scenario::preset("paper-circle").unwrap();
             sc.controller = ControllerKind::VfoPidSmc;
-            (sc.perturbation, sc.drive_profile, sc.duration_s) = (p, profile, 25.0);
+            (sc.perturbation, sc.drive_profile, sc.duration_s) = (p, profile, 30.0);
             let (s, c) = goal.theta_rad.sin_cos();
             let th = goal.theta_rad + dth;
             let d = f64::from(sc.vehicle.d);
