@@ -2,23 +2,19 @@
 
 python-can reads the candump log written by the Rust encoder, cantools decodes every frame
 with can-protocol/ssmr.dbc, and each signal is compared with the value the encoder was given.
-The E2E CRC is recomputed here from its definition (CRC-8 SAE J1850 over the ID and data bytes
-1..DLC-1). Usage: cross_decode.py DBC FRAMES.log EXPECTED.jsonl
+The E2E CRC is recomputed from its definition (CRC-8 SAE J1850 over the ID and data bytes
+1..DLC-1: tests/vcan-hil/codecs_ssmr.py, which the VM's clients use too). Usage:
+cross_decode.py DBC FRAMES.log EXPECTED.jsonl
 """
 import json
+import os
 import sys
 
 import can
 import cantools
 
-
-def crc8_sae_j1850(data: bytes) -> int:
-    crc = 0xFF
-    for byte in data:
-        crc ^= byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-    return crc ^ 0xFF
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "tests", "vcan-hil"))
+from codecs_ssmr import crc8_sae_j1850  # noqa: E402
 
 
 def main(dbc_path, log_path, expected_path):

@@ -33,6 +33,7 @@ use crate::cia402::{Ask, Cia402Config, Cia402Master, ConfigFailure, Seen};
 use crate::estimator::Estimator;
 use crate::link::{LinkCounts, TrySend};
 use crate::mission::RouteAccess;
+pub use crate::od::SetpointCounts;
 use crate::od::{Published, View, SDO_REQUEST_ID};
 use crate::params::{NodeParams, ProfileKind};
 
@@ -355,17 +356,6 @@ impl RouteRefused {
     pub fn code(self) -> u8 {
         self as u8 + 1
     }
-}
-
-/// Velocity mode's set-points, as the node took or refused them since boot (0x2200:12-14).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct SetpointCounts {
-    /// Taken in velocity mode.
-    pub taken: u32,
-    /// Refused: |v| or |w| beyond the command limits (never clamped).
-    pub out_of_range: u32,
-    /// Refused: the node was not driving in velocity mode.
-    pub outside_mode: u32,
 }
 
 /// Velocity mode while it drives: the host's last valid set-point [v, w] (m/s, rad/s) and

@@ -257,7 +257,18 @@ pub struct View {
     /// server answers at its slower rate ([`ANSWERS_PER_S_VELOCITY_MODE`]).
     pub velocity_mode: bool,
     /// Velocity set-points taken and refused (0x2200:12-14).
-    pub setpoints: crate::app::SetpointCounts,
+    pub setpoints: SetpointCounts,
+}
+
+/// Velocity mode's set-points, as the node took or refused them since boot (0x2200:12-14).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SetpointCounts {
+    /// Taken in velocity mode.
+    pub taken: u32,
+    /// Refused: |v| or |w| beyond the command limits (never clamped).
+    pub out_of_range: u32,
+    /// Refused: the node was not driving in velocity mode.
+    pub outside_mode: u32,
 }
 
 impl View {
@@ -270,7 +281,7 @@ impl View {
         taken: 0,
         route_refused: 0,
         velocity_mode: false,
-        setpoints: crate::app::SetpointCounts {
+        setpoints: SetpointCounts {
             taken: 0,
             out_of_range: 0,
             outside_mode: 0,

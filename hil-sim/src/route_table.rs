@@ -7,10 +7,8 @@
 //! true motion.
 
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use controller_core::ControllerKind;
-use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::arrival::ArrivalReport;
@@ -19,7 +17,7 @@ use crate::record::Keep;
 use crate::report::Pacing;
 use crate::route::PlannedRoute;
 use crate::scenario::{Scenario, ScenarioError};
-use crate::table::PERTURBATIONS;
+use crate::table::{in_parallel, PERTURBATIONS};
 use crate::transport::memory::simulate_bus_with;
 
 /// The routes of the table, by file stem under `hil-sim/routes/`.
@@ -93,41 +91,27 @@ pub fn run_routes(
     threads: usize,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<Vec<RouteRow>, ScenarioError> {
-    let ticks = AtomicU64::new(0);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.max(1))
-        .build()
-        .map_err(|e| ScenarioError(format!("cannot start {threads} worker threads: {e}")))?;
-    pool.install(|| {
-        scenarios
-            .par_iter()
-            .map(|sc| {
-                let run = simulate_bus_with(sc, Pacing::Lockstep, &Keep::memory(), |k| {
-                    if k % 1000 == 999 {
-                        progress(ticks.fetch_add(1000, Ordering::Relaxed) + 1000);
-                    }
-                })?;
-                let (rms, max, _) = moving(&run.rows);
-                Ok(RouteRow {
-                    route: sc.preset.clone(),
-                    controller: sc.controller,
-                    perturbation: sc.perturbation,
-                    planned_s: sc.route.as_ref().map_or(0.0, |r| r.summary.duration_s),
-                    moving_rms_pos_err_m: rms,
-                    moving_max_pos_err_m: max,
-                    settling_s: run.summary.settling_time_s,
-                    arrival: run.report.arrival,
-                    unasked_stop: run.report.unasked_stop.is_some(),
-                })
-            })
-            .collect()
+    in_parallel(scenarios, threads, progress, |sc, on_tick| {
+        let run = simulate_bus_with(sc, Pacing::Lockstep, &Keep::memory(), on_tick)?;
+        let (rms, max, _) = moving(&run.rows);
+        Ok(RouteRow {
+            route: sc.preset.clone(),
+            controller: sc.controller,
+            perturbation: sc.perturbation,
+            planned_s: sc.route.as_ref().map_or(0.0, |r| r.summary.duration_s),
+            moving_rms_pos_err_m: rms,
+            moving_max_pos_err_m: max,
+            settling_s: run.summary.settling_time_s,
+            arrival: run.report.arrival,
+            unasked_stop: run.report.unasked_stop.is_some(),
+        })
     })
 }
 
 /// The route rows as Markdown.
 pub fn markdown(rows: &[RouteRow]) -> String {
     let mut s = String::from(
-        "| route | controller | p | planned [s] | moving RMS pos [m] | moving max pos [m] | settling [s] | arrived at [s] | goal error [mm] | heading error [mrad] | hold max [mm] | hold wheels RMS [rad/s] | torque reversals | outcome |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| route | controller | p | planned, s | moving RMS pos, m | moving max pos, m | settling, s | arrived at, s | goal error, mm | heading error, mrad | hold max, mm | hold wheels RMS, rad/s | torque reversals | outcome |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         let settling = r.settling_s.map_or("never".into(), |v| format!("{v:.2}"));

@@ -86,6 +86,19 @@ pub fn run_table(
     threads: usize,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<Vec<Summary>, ScenarioError> {
+    in_parallel(scenarios, threads, progress, |sc, on_tick| {
+        simulate_with(sc, &Keep::default(), on_tick).map(|run| run.summary)
+    })
+}
+
+/// `one` of each scenario on `threads` worker threads, in the order of `scenarios`; `progress`
+/// gets the control ticks done so far, from each run's tick count (`one`'s second argument).
+pub fn in_parallel<T: Send>(
+    scenarios: &[Scenario],
+    threads: usize,
+    progress: &(dyn Fn(u64) + Sync),
+    one: impl Fn(&Scenario, &mut dyn FnMut(u64)) -> Result<T, ScenarioError> + Sync,
+) -> Result<Vec<T>, ScenarioError> {
     let ticks = AtomicU64::new(0);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads.max(1))
@@ -95,12 +108,11 @@ pub fn run_table(
         scenarios
             .par_iter()
             .map(|sc| {
-                simulate_with(sc, &Keep::default(), |k| {
+                one(sc, &mut |k| {
                     if k % 1000 == 999 {
                         progress(ticks.fetch_add(1000, Ordering::Relaxed) + 1000);
                     }
                 })
-                .map(|run| run.summary)
             })
             .collect()
     })

@@ -9,9 +9,8 @@ import sys
 import can
 import cantools
 
-# The CRC from its definition, shared with the DBC cross-check.
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "can-protocol", "tests"))
-from cross_decode import crc8_sae_j1850  # noqa: E402
+# The CRC from its definition, shared with the DBC cross-check and the VM's clients.
+from codecs_ssmr import crc8_sae_j1850
 
 
 def load(out, case, name, default=None):
