@@ -272,7 +272,7 @@ fn example<T: Serialize>(v: T) -> toml::Table {
 
 /// The optional tables a file may add where its preset has none, each as an example (which
 /// gives its keys and their types; every key must be set).
-fn optional_tables() -> Vec<(&'static str, toml::Table)> {
+pub(crate) fn optional_tables() -> Vec<(&'static str, toml::Table)> {
     let drive_at = DriveAt {
         drive: can_protocol::Drive::Fl,
         at_s: 0.0,

@@ -6,7 +6,7 @@ use crate::log::Row;
 use crate::metrics::Summary;
 use crate::record::{Keep, PlotRows, Recorder};
 use crate::rng::Rng;
-use crate::scenario::Scenario;
+use crate::scenario::{Expect, Scenario};
 use crate::world::drive::{encoder_counts, encoder_speed, Drive};
 use crate::world::{divergence, integrate, plant_at, wrap_angle};
 use controller_core::kinematic::RobotState;
@@ -22,6 +22,63 @@ pub struct Run {
     pub plots: PlotRows,
 }
 
+/// What of `sc` only a bus transport carries out (each key as the scenario names it, with what
+/// it needs when that is the node): every fault but the friction patch (a fault table set, a
+/// link rate above 0), the bus's keys away from their defaults, the CiA 402 profile and its
+/// lost-controller reaction, a goal, velocity mode, a route another client uploads, and an
+/// outcome only the node can give. Read off the scenario's TOML form, so that a fault added
+/// later is refused too until this transport learns it.
+pub fn needs_the_bus(sc: &Scenario) -> Vec<String> {
+    /// What this transport does carry out among the faults: the world's, not the bus's.
+    const HONOURED_FAULTS: [&str; 1] = ["patch"];
+    let mut out = vec![];
+    for (key, value) in table(&sc.faults) {
+        let set = match value {
+            toml::Value::Float(x) => x != 0.0,
+            toml::Value::Integer(i) => i != 0,
+            _ => true,
+        };
+        if set && !HONOURED_FAULTS.contains(&key.as_str()) {
+            out.push(format!("faults.{key}"));
+        }
+    }
+    let (bus, default) = (table(&sc.bus), table(&crate::scenario::BusSection::DEFAULT));
+    for (key, value) in bus {
+        if default.get(&key) != Some(&value) {
+            out.push(format!("bus.{key}"));
+        }
+    }
+    if sc.drive_profile != crate::nodes::DriveProfileKind::Native {
+        out.push("drive_profile = \"cia402\"".into());
+    }
+    if sc.on_lost_controller != can_protocol::canopen::layout::LostController::default() {
+        out.push("on_lost_controller".into());
+    }
+    let node = [
+        (sc.goal.is_some(), "[goal] (the node's posture law)"),
+        (sc.teleop.is_some(), "[teleop] (the node's velocity mode)"),
+        (
+            sc.route.as_ref().is_some_and(|r| r.external),
+            "--route-client external (the node's SDO server)",
+        ),
+        (
+            !matches!(sc.expect, Expect::Auto | Expect::Track),
+            "expect (an outcome only the node gives)",
+        ),
+    ];
+    out.extend(
+        node.iter()
+            .filter(|(set, _)| *set)
+            .map(|(_, k)| k.to_string()),
+    );
+    out
+}
+
+/// A section as its TOML table (what the scenario file has).
+fn table<T: serde::Serialize>(v: &T) -> toml::Table {
+    toml::Table::try_from(v).unwrap_or_default()
+}
+
 /// Runs the scenario with every row in memory; `on_tick` is called every control tick with
 /// the tick index (progress).
 pub fn simulate(sc: &Scenario, on_tick: impl FnMut(u64)) -> Result<Run, ScenarioError> {
@@ -35,20 +92,12 @@ pub fn simulate_with(
     mut on_tick: impl FnMut(u64),
 ) -> Result<Run, ScenarioError> {
     sc.validate()?;
-    if sc.goal.is_some() {
-        return Err(ScenarioError(
-            "a goal pose is the node's go-to-pose mission (its posture law): run it on the bus, not --transport direct".into(),
-        ));
-    }
-    if sc.route.as_ref().is_some_and(|r| r.external) {
-        return Err(ScenarioError(
-            "--route-client external: another client uploads the route to the node over the bus; --transport direct has no node".into(),
-        ));
-    }
-    if sc.teleop.is_some() {
-        return Err(ScenarioError(
-            "[teleop] is the node's velocity mode (its ramp and its deadman): run it on the bus, not --transport direct".into(),
-        ));
+    let bus_only = needs_the_bus(sc);
+    if !bus_only.is_empty() {
+        return Err(ScenarioError(format!(
+            "--transport direct cannot carry out {}: it runs controller-core alone, fed the true state, without the bus, its nodes or the firmware; run it in-process (the default) or over SocketCAN",
+            bus_only.join(", ")
+        )));
     }
     let mut controller =
         Controller::new(sc.controller_config()?).map_err(|e| ScenarioError(e.to_string()))?;
@@ -118,4 +167,87 @@ pub fn simulate_with(
         summary: out.summary,
         plots: out.plots,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::optional_tables;
+
+    /// An optional table's example with values a scenario of 3 s takes (its windows inside
+    /// the run, its rates above 0).
+    fn valid(mut t: toml::Table) -> toml::Table {
+        for (k, v) in t.iter_mut() {
+            let x = match k.as_str() {
+                "start_s" => 0.5,
+                "end_s" | "at_s" | "boot_at_s" | "x_max_m" | "y_max_m" => 1.0,
+                "mu_scale" => 0.5,
+                "rate_hz" => 20.0,
+                _ => continue,
+            };
+            *v = toml::Value::Float(x);
+        }
+        t
+    }
+
+    fn run(text: &str) -> Result<Run, ScenarioError> {
+        let sc = Scenario::from_toml(text, "paper-circle").or_else(|_| {
+            Scenario::from_toml(
+                &format!("drive_profile = \"cia402\"\n{text}"),
+                "paper-circle",
+            )
+        })?;
+        simulate(&sc, |_| {})
+    }
+
+    /// Every optional table a file can set (every fault table, a goal, velocity mode), every
+    /// link rate, a bus key off its default and an outcome only the node gives: the direct
+    /// transport refuses each, naming it, rather than run without it. The friction patch, a
+    /// fault of the world, it runs.
+    #[test]
+    fn direct_refuses_what_only_a_bus_carries_out_and_names_it() {
+        let mut cases: Vec<(String, String)> = optional_tables()
+            .into_iter()
+            .map(|(key, example)| {
+                let body = toml::to_string(&valid(example)).unwrap();
+                (
+                    key.to_string(),
+                    format!("duration_s = 3.0\n[{key}]\n{body}"),
+                )
+            })
+            .collect();
+        for rate in ["drop_rate", "corrupt_rate", "latency_s", "jitter_s"] {
+            cases.push((
+                format!("faults.{rate}"),
+                format!("duration_s = 3.0\n[faults]\n{rate} = 0.01\n"),
+            ));
+        }
+        cases.push((
+            "bus.pose_latency_s".into(),
+            "duration_s = 3.0\n[bus]\npose_latency_s = 0.003\n".into(),
+        ));
+        cases.push((
+            "expect".into(),
+            "duration_s = 3.0\nexpect = \"arrive\"\n".into(),
+        ));
+        assert!(cases.len() >= 20, "{} cases", cases.len());
+        for (key, text) in cases {
+            let result = run(&text);
+            if key == "faults.patch" {
+                assert!(result.is_ok(), "{key}: {:?}", result.err());
+                continue;
+            }
+            let shown = match key.as_str() {
+                "goal" | "teleop" => format!("[{key}]"),
+                _ => key.clone(),
+            };
+            match result {
+                Err(e) => assert!(
+                    e.to_string().contains(&shown) && e.to_string().contains("--transport direct"),
+                    "{key}: {e}"
+                ),
+                Ok(_) => panic!("{key}: ran on --transport direct"),
+            }
+        }
+    }
 }

@@ -190,6 +190,12 @@ pub fn simulate_socket(
                 .into(),
         ));
     }
+    if sc.expected() == crate::scenario::Expect::UnderrunStop {
+        return Err(ScenarioError(
+            "expect = \"underrun-stop\" (a route whose host falls silent expects it): over SocketCAN the stop cause is the node's own (0x2200:2), which this run does not see, so it could not tell that stop from another; run it in-process"
+                .into(),
+        ));
+    }
     let mut rig = Rig::new(sc, keep)?;
     let mut rng = Rng::new(sc.seed ^ 0x50C);
     let faults = &sc.faults;
