@@ -32,6 +32,9 @@ pub struct KeyRange {
     pub why: &'static str,
     /// The plant's value is this times (1 + perturbation).
     pub perturbed: bool,
+    /// The node's keys: the range as the node checks a stored f32 (`Param::range32`), what a
+    /// value read back from a scenario's own fields is held to.
+    pub range32: Option<Range<f32>>,
 }
 
 const fn k(
@@ -47,6 +50,7 @@ const fn k(
         unit,
         why,
         perturbed: false,
+        range32: None,
     }
 }
 
@@ -63,6 +67,7 @@ const fn k_from(
         unit,
         why,
         perturbed: false,
+        range32: None,
     }
 }
 
@@ -173,6 +178,7 @@ fn node_keys() -> impl Iterator<Item = KeyRange> {
             unit: p.unit,
             why: p.why,
             perturbed: PERTURBED.contains(&p.key),
+            range32: Some(p.range32),
         })
 }
 
@@ -194,7 +200,15 @@ pub fn range_of(key: &str) -> Option<&'static KeyRange> {
 /// Checks every number in a scenario's TOML form (the file's values over its preset's, as
 /// written) against [`KEYS`]; the error names the key, the value and the range.
 pub fn check(table: &toml::Table) -> Result<(), ScenarioError> {
-    check_under(table, "")
+    check_under(table, "", false)
+}
+
+/// [`check`] on a scenario's own fields read back as TOML (`Scenario::validate`): the node's
+/// keys, stored as f32, are held to their range as the node holds them, in f32 (0.02 written
+/// for `vehicle.r` reads back as 0.019999999552965164, under the f64 bound 0.02 but the very
+/// f32 the node's own bound is).
+pub fn check_stored(table: &toml::Table) -> Result<(), ScenarioError> {
+    check_under(table, "", true)
 }
 
 /// The dotted key of `key` in the table at `path` ("" at the top).
@@ -206,16 +220,16 @@ pub fn join_key(path: &str, key: &str) -> String {
     }
 }
 
-fn check_under(table: &toml::Table, path: &str) -> Result<(), ScenarioError> {
+fn check_under(table: &toml::Table, path: &str, stored: bool) -> Result<(), ScenarioError> {
     for (key, value) in table {
         let full = join_key(path, key);
         match value {
-            toml::Value::Table(t) => check_under(t, &full)?,
+            toml::Value::Table(t) => check_under(t, &full, stored)?,
             toml::Value::Array(items) => {
                 for (i, item) in items.iter().enumerate() {
                     // an array of tables: each table's keys under the array's (`teleop.steps`)
                     if let toml::Value::Table(t) = item {
-                        check_under(t, &full)?;
+                        check_under(t, &full, stored)?;
                         continue;
                     }
                     // an element's own row (`tuning.velocity.k_eta[0]`), else the array's
@@ -225,16 +239,21 @@ fn check_under(table: &toml::Table, path: &str) -> Result<(), ScenarioError> {
                     } else {
                         &full
                     };
-                    check_number(key, &element, item)?;
+                    check_number(key, &element, item, stored)?;
                 }
             }
-            other => check_number(&full, &full, other)?,
+            other => check_number(&full, &full, other, stored)?,
         }
     }
     Ok(())
 }
 
-fn check_number(key: &str, shown: &str, value: &toml::Value) -> Result<(), ScenarioError> {
+fn check_number(
+    key: &str,
+    shown: &str,
+    value: &toml::Value,
+    stored: bool,
+) -> Result<(), ScenarioError> {
     let x = match value {
         toml::Value::Float(x) => *x,
         toml::Value::Integer(i) => *i as f64,
@@ -245,7 +264,7 @@ fn check_number(key: &str, shown: &str, value: &toml::Value) -> Result<(), Scena
             "{shown} = {value}: hil-sim has no range for this key (a bug: add it to bounds::KEYS or firmware::params::TABLE)"
         )));
     };
-    if range.range.contains(x) {
+    if range.range.contains(x) || (stored && range.range32.is_some_and(|r| r.contains(x as f32))) {
         return Ok(());
     }
     let unit = if range.unit == "-" {
@@ -389,6 +408,59 @@ mod tests {
         let e = check(&t).unwrap_err().to_string();
         assert_eq!(e, "perturbation = -1: must be in (-1, 10] (plant = (1 + p) x the model; -1 would be a massless plant)");
         assert_eq!(range_of("seed").unwrap().range.to_string(), ">= 0");
+    }
+
+    /// `v` at the dotted `key` of `t` (`a.b[1]`: element 1 of the array `b` under `a`).
+    fn set(t: &mut toml::Table, key: &str, v: f64) {
+        let (path, last) = key.rsplit_once('.').map_or(("", key), |(p, l)| (p, l));
+        let mut at = t;
+        for part in path.split('.').filter(|p| !p.is_empty()) {
+            at = at
+                .get_mut(part)
+                .and_then(toml::Value::as_table_mut)
+                .unwrap();
+        }
+        match last.split_once('[') {
+            Some((name, i)) => {
+                let i: usize = i.trim_end_matches(']').parse().unwrap();
+                at.get_mut(name)
+                    .and_then(toml::Value::as_array_mut)
+                    .unwrap()[i] = toml::Value::Float(v);
+            }
+            None => {
+                at.insert(last.to_string(), toml::Value::Float(v));
+            }
+        }
+    }
+
+    /// Every node key at each of its inclusive ends, as a file writes it: the scenario takes it
+    /// at its range (what else refuses it, a check across keys, is not this class). They are
+    /// stored as f32 and checked again from the scenario's own fields, where 0.02 came back as
+    /// 0.019999999552965164 and was refused under the f64 bound.
+    #[test]
+    fn every_node_key_is_taken_at_each_inclusive_end_of_its_range() {
+        let base = toml::Table::try_from(Scenario::preset("paper-circle").unwrap()).unwrap();
+        let mut ends = 0;
+        for r in node_keys() {
+            for edge in [r.range.min, r.range.max] {
+                let Some(Edge::In(v)) = edge else { continue };
+                let mut t = base.clone();
+                set(&mut t, r.key, v);
+                let text = toml::to_string(&t).unwrap();
+                if let Err(e) = Scenario::from_toml(&text, "paper-circle") {
+                    let e = e.to_string();
+                    // the range's own refusal names the key and the range
+                    let refused = format!(": must be {}", r.range);
+                    assert!(
+                        !(e.contains(r.key) && e.contains(&refused)),
+                        "{} = {v}: {e}",
+                        r.key
+                    );
+                }
+                ends += 1;
+            }
+        }
+        assert!(ends >= 80, "{ends} ends");
     }
 
     #[test]

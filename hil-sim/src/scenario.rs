@@ -809,7 +809,7 @@ impl Scenario {
     /// names controller-core's field.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         let table = toml::Table::try_from(self).map_err(|e| ScenarioError(e.to_string()))?;
-        crate::bounds::check(&table)?;
+        crate::bounds::check_stored(&table)?;
         self.node_params()
             .validate()
             .map_err(|e| ScenarioError(e.to_string()))?;
