@@ -338,6 +338,14 @@ pub enum Mode {
 }
 
 impl Mode {
+    /// The missions a message on `id` is sent in (the plan's single velocity-mode message).
+    pub fn of(id: u16) -> Self {
+        match id {
+            crate::spec::id::VELOCITY_COMMAND => Mode::Velocity,
+            _ => Mode::Always,
+        }
+    }
+
     /// The label the reports add to a share's name (none for every mission).
     pub fn label(self) -> &'static str {
         match self {
@@ -380,10 +388,6 @@ pub fn schedule(control_hz: f32) -> impl Iterator<Item = Share> {
             Rate::EveryCycle => (control_hz, true),
             Rate::Periodic(hz) | Rate::Sporadic(hz) => (hz, false),
         };
-        let mode = match spec.id {
-            crate::spec::id::VELOCITY_COMMAND => Mode::Velocity,
-            _ => Mode::Always,
-        };
         Share {
             name: spec.name,
             ids: (spec.id, spec.id + spec.instances() - 1),
@@ -391,7 +395,7 @@ pub fn schedule(control_hz: f32) -> impl Iterator<Item = Share> {
             bits: worst_case_bits(spec.len, false),
             frames_per_s: rate * f32::from(spec.instances()),
             per_cycle,
-            mode,
+            mode: Mode::of(spec.id),
         }
     });
     messages.chain(crate::canopen::layout::node_sdo_shares())

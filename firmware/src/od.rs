@@ -332,6 +332,8 @@ impl Server {
     /// (0x1009).
     pub fn new(running: NodeParams, source: Source, hardware: &'static str) -> Self {
         let periods = |seconds: f32| (seconds / running.dt + 0.5) as u64;
+        // periods between two answers at `per_s` at most, rounded up
+        let interval = |per_s: f32| libm::ceilf(1.0 / (per_s * running.dt) - 1e-3) as u64;
         let health_every = periods(1.0 / HEALTH_HZ).max(1);
         Self {
             params: ParamState::new(running, source),
@@ -343,8 +345,8 @@ impl Server {
             // (rounded up: 33.3 periods rounded to 33 gave 30.3 answers a second, over the
             // allowance)
             sdo: SdoChannel::new(
-                libm::ceilf(1.0 / (ANSWERS_PER_S * running.dt) - 1e-3) as u64,
-                libm::ceilf(1.0 / (ANSWERS_PER_S_VELOCITY_MODE * running.dt) - 1e-3) as u64,
+                interval(ANSWERS_PER_S),
+                interval(ANSWERS_PER_S_VELOCITY_MODE),
                 periods(TRANSFER_TIMEOUT_S),
             ),
             view: View::BOOT,

@@ -5,8 +5,7 @@
 //! the bus transports (the node's segments, as its host counted them taken); or a go-to-pose
 //! mission's goal at rest.
 
-use controller_core::kinematic::{ramp_toward, CommandLimits};
-// (velocity mode's ramp: `controller_core::kinematic::setpoint_ramp`)
+use controller_core::kinematic::{ramp_toward, setpoint_ramp, CommandLimits};
 use controller_core::route::{Checker, Cursor, Route, RouteLimits, Segment, SegmentError};
 use controller_core::trajectory::{reference, Path, PathClock, Reference};
 use firmware::mission::ROUTE_CAPACITY;
@@ -105,9 +104,7 @@ impl Course {
             return Ok(Course::Velocity(Box::new(Ramp {
                 script: script.clone(),
                 silent_at_s: sc.faults.host_silent.map(|a| a.at_s),
-                limits: controller_core::kinematic::setpoint_ramp(
-                    &sc.controller_config()?.commands,
-                ),
+                limits: setpoint_ramp(&sc.controller_config()?.commands),
                 eta: [0.0; 2],
                 cog: [x - d * theta.cos(), y - d * theta.sin(), theta],
                 ticks: 0,

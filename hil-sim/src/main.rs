@@ -411,46 +411,13 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             max_plant_steps,
         } => {
             let scenarios = table_scenarios(duration)?;
-            for sc in &scenarios {
-                sc.validate()?;
-            }
-            check_work(
-                scenarios.iter().map(Scenario::plant_steps).sum(),
-                max_plant_steps,
-            )?;
-            check_out(&out)?;
-            let total: u64 = scenarios
-                .iter()
-                .map(|s| (s.duration_s * s.control_rate_hz).round() as u64)
-                .sum();
-            let bar = progress_bar(total, &format!("{} runs", scenarios.len()));
-            let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-            let rows = run_table(&scenarios, threads, &|done| bar.set_position(done))?;
-            bar.finish_and_clear();
-            write_table(&out, "table", &markdown(&rows), &rows)?;
+            let table = (run_table, markdown);
+            run_and_write(&out, "table", &scenarios, Some(max_plant_steps), table)?;
         }
         Command::Routes { out } => {
-            let scenarios = hil_sim::route_table::route_scenarios()?;
-            for sc in &scenarios {
-                sc.validate()?;
-            }
-            check_out(&out)?;
-            let total: u64 = scenarios
-                .iter()
-                .map(|s| (s.duration_s * s.control_rate_hz).round() as u64)
-                .sum();
-            let bar = progress_bar(total, &format!("{} route runs", scenarios.len()));
-            let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-            let rows = hil_sim::route_table::run_routes(&scenarios, threads, &|done| {
-                bar.set_position(done)
-            })?;
-            bar.finish_and_clear();
-            write_table(
-                &out,
-                "routes",
-                &hil_sim::route_table::markdown(&rows),
-                &rows,
-            )?;
+            use hil_sim::route_table::{markdown, route_scenarios, run_routes};
+            let scenarios = route_scenarios()?;
+            run_and_write(&out, "routes", &scenarios, None, (run_routes, markdown))?;
         }
         Command::Sweep {
             merge:
@@ -541,6 +508,41 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
         }
     }
     Ok(outcome)
+}
+
+/// A table's scenarios, each validated (and all within `max_plant_steps` when given), run by
+/// `run` on every core with a progress bar, written as NAME.md (by `md`) and NAME.json into
+/// `out`.
+fn run_and_write<T: serde::Serialize>(
+    out: &Path,
+    name: &str,
+    scenarios: &[Scenario],
+    max_plant_steps: Option<u64>,
+    (run, md): (
+        impl FnOnce(
+            &[Scenario],
+            usize,
+            &(dyn Fn(u64) + Sync),
+        ) -> Result<Vec<T>, hil_sim::scenario::ScenarioError>,
+        impl FnOnce(&[T]) -> String,
+    ),
+) -> Result<(), Box<dyn std::error::Error>> {
+    for sc in scenarios {
+        sc.validate()?;
+    }
+    if let Some(max) = max_plant_steps {
+        check_work(scenarios.iter().map(Scenario::plant_steps).sum(), max)?;
+    }
+    check_out(out)?;
+    let total: u64 = scenarios
+        .iter()
+        .map(|s| (s.duration_s * s.control_rate_hz).round() as u64)
+        .sum();
+    let bar = progress_bar(total, &format!("{} runs of {name}", scenarios.len()));
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let rows = run(scenarios, threads, &|done| bar.set_position(done))?;
+    bar.finish_and_clear();
+    write_table(out, name, &md(&rows), &rows)
 }
 
 /// Writes NAME.md and NAME.json (`{"rows": [...]}`) into `out`, all or nothing, and prints

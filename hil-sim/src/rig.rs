@@ -120,18 +120,18 @@ impl<'s> Rig<'s> {
         let mut host = HostNode::new(sc.drive_profile);
         host.emergency_stop_at_s = f.emergency_stop.map(|e| e.at_s);
         host.reset_at_s = f.host_reset.map(|r| r.at_s);
+        let silent_at = f.host_silent.map(|a| a.at_s);
         let external = sc.route.as_ref().is_some_and(|r| r.external);
         host.route = sc
             .route
             .as_ref()
             .filter(|_| !external)
-            .map(|r| RouteStream::new(r.segments.clone(), f.host_silent.map(|a| a.at_s)));
+            .map(|r| RouteStream::new(r.segments.clone(), silent_at));
         // another client uploads the route and starts it
         host.starts = !external;
         host.goal = sc
             .goal
             .and_then(|g| GoalWrite::new(g.pose().map(|v| v as f32)));
-        let silent_at = f.host_silent.map(|a| a.at_s);
         host.teleop = sc.teleop.clone().map(|t| SetpointStream::new(t, silent_at));
         let babbler = f.babbler;
         // faults in tracking time, announced when their time comes

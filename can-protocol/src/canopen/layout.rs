@@ -243,15 +243,9 @@ pub fn schedule(bus: Bus, control_hz: f32) -> impl Iterator<Item = Share> {
     };
     common
         .into_iter()
-        .chain(native.iter().map(|&(name, id, len, hz)| {
-            let mode = match id {
-                crate::spec::id::VELOCITY_COMMAND => Mode::Velocity,
-                _ => Mode::Always,
-            };
-            Share {
-                mode,
-                ..share(name, (id, id), len, hz, false)
-            }
+        .chain(native.iter().map(|&(name, id, len, hz)| Share {
+            mode: Mode::of(id),
+            ..share(name, (id, id), len, hz, false)
         }))
         .chain(node_sdo.into_iter().flatten())
 }

@@ -47,6 +47,12 @@ pub fn parse_line(line: &str, l: &CommandLimits) -> Result<Option<[f32; 2]>, Str
     check(num(v, "v")?, num(w, "w")?, l).map(Some)
 }
 
+/// A mission command's frame (its rolling counter from `tx`).
+pub fn mission_frame(tx: &mut Transmitter, c: MissionCommand) -> Result<CanFrame, String> {
+    tx.encode(&Message::MissionCommand(c))
+        .map_err(|e| e.to_string())
+}
+
 /// The frames that select velocity mode and start it (the node in Ready).
 pub fn start_frames(tx: &mut Transmitter) -> Result<Vec<CanFrame>, String> {
     [
@@ -54,10 +60,7 @@ pub fn start_frames(tx: &mut Transmitter) -> Result<Vec<CanFrame>, String> {
         MissionCommand::Start,
     ]
     .into_iter()
-    .map(|c| {
-        tx.encode(&Message::MissionCommand(c))
-            .map_err(|e| e.to_string())
-    })
+    .map(|c| mission_frame(tx, c))
     .collect()
 }
 

@@ -509,13 +509,7 @@ fn drive(
     let socket = firmware_linux::socket::open(&args.can)?;
     let send = |f: can_protocol::CanFrame| -> Result<(), String> {
         use embedded_can::Frame as _;
-        let id = match f.id() {
-            embedded_can::Id::Standard(s) => s,
-            embedded_can::Id::Extended(_) => return Err("an extended ID".into()),
-        };
-        let frame = socketcan::StandardId::new(id.as_raw())
-            .and_then(|id| socketcan::CanFrame::new(id, f.data()))
-            .ok_or("a frame")?;
+        let frame = socketcan::CanFrame::new(f.id(), f.data()).ok_or("a frame")?;
         socketcan::Socket::write_frame(&socket, &frame).map_err(|e| format!("{}: {e}", args.can))
     };
     if start {
@@ -574,12 +568,10 @@ fn drive(
         }
     }
     if stop {
-        let f = tx
-            .encode(&can_protocol::Message::MissionCommand(
-                can_protocol::MissionCommand::Stop,
-            ))
-            .map_err(|e| e.to_string())?;
-        send(f)?;
+        send(drive::mission_frame(
+            &mut tx,
+            can_protocol::MissionCommand::Stop,
+        )?)?;
     }
     println!(
         "{sent} set-points sent in {:.1} s; {}",
