@@ -2,6 +2,7 @@
 //! in-process bus, on the paper circle and the line, with its outcome and how the robot
 //! stopped, measured from the plant's true motion.
 
+use crate::limits::MAX_SCENARIO_FILES;
 use crate::metrics::Summary;
 use crate::nodes::DriveProfileKind;
 use crate::record::Keep;
@@ -32,7 +33,14 @@ pub fn scenario_files(dir: &Path) -> Result<Vec<std::path::PathBuf>, ScenarioErr
     let mut files: Vec<_> = read
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .take(MAX_SCENARIO_FILES + 1)
         .collect();
+    if files.len() > MAX_SCENARIO_FILES {
+        return Err(ScenarioError(format!(
+            "{} holds more than {MAX_SCENARIO_FILES} scenario files, the cap of one fault table",
+            dir.display()
+        )));
+    }
     if files.is_empty() {
         return Err(ScenarioError(format!(
             "{} holds no scenario file (*.toml): nothing to run",
@@ -43,35 +51,48 @@ pub fn scenario_files(dir: &Path) -> Result<Vec<std::path::PathBuf>, ScenarioErr
     Ok(files)
 }
 
-/// Runs every file of `dir` on every preset, on `profile`'s drives when given (else the
-/// file's); `progress` gets each row's label when it starts.
-pub fn run_faults(
+/// Every file of `dir` on every preset, on `profile`'s drives when given (else the file's),
+/// each labelled "NAME on PRESET"; all read and checked before any runs.
+pub fn fault_scenarios(
     dir: &Path,
     profile: Option<DriveProfileKind>,
-    progress: impl Fn(&str),
-) -> Result<Vec<FaultRow>, ScenarioError> {
-    let mut rows = vec![];
+) -> Result<Vec<(String, Scenario)>, ScenarioError> {
+    let mut all = vec![];
     for file in scenario_files(dir)? {
         let name = file
             .file_stem()
             .map_or(String::new(), |s| s.to_string_lossy().into_owned());
         for preset in PRESETS {
-            progress(&format!("{name} on {preset}"));
             let mut sc = Scenario::from_file(&file, preset)?;
             if let Some(p) = profile {
                 sc.drive_profile = p;
+                sc.validate()?;
             }
-            let run = simulate_bus_with(&sc, Pacing::Lockstep, &Keep::default(), |_| {})?;
-            rows.push(FaultRow {
+            all.push((name.clone(), sc));
+        }
+    }
+    Ok(all)
+}
+
+/// Runs the scenarios of [`fault_scenarios`]; `progress` gets each label when it starts.
+pub fn run_faults(
+    scenarios: &[(String, Scenario)],
+    progress: impl Fn(&str),
+) -> Result<Vec<FaultRow>, ScenarioError> {
+    scenarios
+        .iter()
+        .map(|(name, sc)| {
+            progress(&format!("{name} on {}", sc.preset));
+            let run = simulate_bus_with(sc, Pacing::Lockstep, &Keep::default(), |_| {})?;
+            Ok(FaultRow {
                 scenario: name.clone(),
-                preset: preset.to_string(),
+                preset: sc.preset.clone(),
                 perturbation: sc.perturbation,
                 summary: run.summary,
                 bus: run.report,
-            });
-        }
-    }
-    Ok(rows)
+            })
+        })
+        .collect()
 }
 
 /// The table as Markdown.

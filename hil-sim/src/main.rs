@@ -3,11 +3,12 @@
 use clap::{Parser, Subcommand};
 use controller_core::ControllerKind;
 use hil_sim::fault_table;
+use hil_sim::limits::{check_count, MAX_JOBS, MAX_PLANT_STEPS, MAX_REPEAT, MAX_SERVE_S};
 use hil_sim::nodes::DriveProfileKind;
 use hil_sim::output::{write_summary_and_plots, Staging, RUN_FILES};
 use hil_sim::record::Keep;
 use hil_sim::report::{BusSummary, Pacing};
-use hil_sim::scenario::{Expect, Scenario, MAX_PLANT_STEPS};
+use hil_sim::scenario::{Expect, Scenario};
 use hil_sim::table::{markdown, run_table, table_scenarios};
 use hil_sim::transport::direct::simulate_with;
 use hil_sim::transport::memory::simulate_bus_with;
@@ -128,7 +129,7 @@ enum Command {
         spec: Option<PathBuf>,
         #[arg(long, default_value = "out/sweep")]
         out: PathBuf,
-        /// Worker threads [default: every core].
+        /// Worker threads, 1 to 256 [default: every core].
         #[arg(long)]
         jobs: Option<usize>,
         /// Run only the runs whose index is I modulo N (`--shard $SLURM_ARRAY_TASK_ID/N`).
@@ -145,6 +146,7 @@ enum Command {
     /// 40 s): with full logs in-process, and summary only in-process and direct. Median of
     /// `--repeat` runs on one thread.
     Bench {
+        /// Runs of each mode, 1 to 100.
         #[arg(long, default_value_t = 3)]
         repeat: u32,
     },
@@ -175,6 +177,9 @@ enum Command {
         /// The drives every scenario runs on [default: each file's, native].
         #[arg(long, value_enum)]
         drive_profile: Option<DriveProfileKind>,
+        /// Refuse a table of more plant steps than this, all runs together.
+        #[arg(long, allow_negative_numbers = true, default_value_t = MAX_PLANT_STEPS)]
+        max_plant_steps: u64,
     },
 }
 
@@ -459,7 +464,10 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             }
             let jobs = match jobs {
                 Some(0) => return Err("--jobs 0: at least one worker thread".into()),
-                Some(n) => n,
+                Some(n) => {
+                    check_count("--jobs", n as u64, MAX_JOBS as u64)?;
+                    n
+                }
                 None => std::thread::available_parallelism().map_or(1, |n| n.get()),
             };
             let what = match shard {
@@ -483,14 +491,15 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             if repeat == 0 {
                 return Err("--repeat 0: at least one run".into());
             }
+            check_count("--repeat", repeat.into(), MAX_REPEAT.into())?;
             say(&bench(repeat)?)?;
         }
         Command::Keys => say(hil_sim::bounds::markdown().trim_end())?,
         Command::Eds => say(hil_sim::nodes::cia402::dictionary::eds().trim_end())?,
         Command::Drive { can, node, seconds } => {
             firmware_linux::socket::check_name(&can).map_err(|e| format!("--can {e}"))?;
-            if !(seconds.is_finite() && seconds > 0.0 && seconds <= 3600.0) {
-                return Err(format!("--seconds {seconds}: must be in (0, 3600]").into());
+            if !(seconds.is_finite() && seconds > 0.0 && seconds <= MAX_SERVE_S) {
+                return Err(format!("--seconds {seconds}: must be in (0, {MAX_SERVE_S}]").into());
             }
             let node = can_protocol::canopen::NodeId::new(node).ok_or("--node: 1 to 127")?;
             let served = hil_sim::transport::socketcan::serve_drive(&can, node, seconds)?;
@@ -500,10 +509,16 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             scenarios,
             out,
             drive_profile,
+            max_plant_steps,
         } => {
+            let scenarios = fault_table::fault_scenarios(&scenarios, drive_profile)?;
+            check_work(
+                scenarios.iter().map(|(_, s)| s.plant_steps()).sum(),
+                max_plant_steps,
+            )?;
             check_out(&out)?;
             let progress = |what: &str| eprintln!("running {what}");
-            let rows = fault_table::run_faults(&scenarios, drive_profile, progress)?;
+            let rows = fault_table::run_faults(&scenarios, progress)?;
             write_table(&out, "faults", &fault_table::markdown(&rows), &rows)?;
         }
     }

@@ -476,15 +476,6 @@ pub const EXTERNAL_STARTUP_LIMIT_S: f64 = 120.0;
 /// millimetres and the hold after arrival (`arrival::HOLD_S`), s.
 pub const ARRIVE_AND_HOLD_S: f64 = 10.0;
 
-/// Most plant steps one command runs unless told otherwise (`--max-plant-steps`): 5.5 hours
-/// simulated at 1 kHz and two steps per tick (an hour is 7.2e6), about five minutes of CPU
-/// here on the in-process bus with its logs.
-pub const MAX_PLANT_STEPS: u64 = 40_000_000;
-
-/// Largest scenario file read, bytes: a scenario is a few kB; a larger file is refused before
-/// it is parsed (issue 16: a 48 MB file took 2.4 GB to report an unknown key).
-pub const MAX_SCENARIO_BYTES: u64 = 1 << 20;
-
 /// The robot at rest with its COG at (x, y) and heading theta: its COM pose.
 fn initial_from_cog(d: f64, x: f64, y: f64, theta: f64) -> Initial {
     Initial {
@@ -600,21 +591,11 @@ impl Scenario {
     }
 
     /// Reads a scenario file (see [`Scenario::from_toml`]); a file over
-    /// [`MAX_SCENARIO_BYTES`] is refused before it is read. Errors name the path.
+    /// [`crate::limits::MAX_INPUT_BYTES`] is refused before it is read. Errors name the path.
     pub fn from_file(path: &std::path::Path, default_preset: &str) -> Result<Self, ScenarioError> {
-        use std::io::Read;
+        let text = crate::limits::read_text(path, "scenario", crate::limits::MAX_INPUT_BYTES)
+            .map_err(ScenarioError)?;
         let shown = path.display();
-        let file = std::fs::File::open(path)
-            .map_err(|e| ScenarioError(format!("cannot read scenario {shown}: {e}")))?;
-        let mut text = String::new();
-        file.take(MAX_SCENARIO_BYTES + 1)
-            .read_to_string(&mut text)
-            .map_err(|e| ScenarioError(format!("cannot read scenario {shown}: {e}")))?;
-        if text.len() as u64 > MAX_SCENARIO_BYTES {
-            return err(format!(
-                "scenario {shown}: larger than {MAX_SCENARIO_BYTES} bytes; a scenario is a few kB"
-            ));
-        }
         Self::from_toml(&text, default_preset).map_err(|e| ScenarioError(format!("{shown}: {e}")))
     }
 

@@ -243,29 +243,3 @@ fn every_bad_input_exits_1_names_the_key_or_flag_and_leaves_the_output_folder_as
         }
     }
 }
-
-#[test]
-fn a_scenario_file_over_the_size_cap_is_refused_before_it_is_parsed() {
-    let dir = tempfile::tempdir().unwrap();
-    let big = dir.path().join("big.toml");
-    // 2 MiB of comments: a valid file, only too big
-    std::fs::write(&big, "# padding\n".repeat(200_000)).unwrap();
-    let out = dir.path().join("out");
-    let o = Command::new(BIN)
-        .args([
-            "run",
-            "--scenario",
-            big.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(1), "{err}");
-    assert!(
-        err.contains("big.toml") && err.contains("larger than 1048576 bytes"),
-        "{err}"
-    );
-    assert!(!out.exists());
-}

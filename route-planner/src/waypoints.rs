@@ -87,15 +87,33 @@ impl fmt::Display for FileError {
 
 impl std::error::Error for FileError {}
 
+/// Largest waypoint file read, bytes: a route is a few kB (the committed kilometre is 1.1 kB);
+/// a larger file is refused before it is parsed.
+pub const MAX_FILE_BYTES: u64 = 1 << 20;
+
 impl RouteFile {
-    /// Reads `path`: CSV if it ends in `.csv` (with `options`), else TOML (whose own options
+    /// Reads `path` (at most [`MAX_FILE_BYTES`]): CSV if it ends in `.csv` (with `options`), else TOML (whose own options
     /// replace `options`' defaults).
     pub fn read(path: &Path, options: Options) -> Result<Self, FileError> {
         let fail = |why: String| FileError {
             path: path.display().to_string(),
             why,
         };
-        let text = std::fs::read_to_string(path).map_err(|e| fail(e.to_string()))?;
+        use std::io::Read;
+        let mut text = String::new();
+        // the size before a byte is read, and again while reading (a file that grows)
+        let file = std::fs::File::open(path).map_err(|e| fail(e.to_string()))?;
+        let len = file.metadata().map_err(|e| fail(e.to_string()))?.len();
+        if len <= MAX_FILE_BYTES {
+            file.take(MAX_FILE_BYTES + 1)
+                .read_to_string(&mut text)
+                .map_err(|e| fail(e.to_string()))?;
+        }
+        if len.max(text.len() as u64) > MAX_FILE_BYTES {
+            return Err(fail(format!(
+                "larger than its cap of {MAX_FILE_BYTES} bytes; a route is a few kB"
+            )));
+        }
         if path.extension().is_some_and(|e| e == "csv") {
             Ok(Self {
                 options,

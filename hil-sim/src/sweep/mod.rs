@@ -9,6 +9,7 @@ pub mod runs;
 pub mod spec;
 pub mod summary;
 
+use crate::limits::{read_text, MAX_RUNS, MAX_RUNS_CSV_BYTES, MAX_SWEEP_JSON_BYTES};
 use crate::output::Staging;
 use crate::scenario::ScenarioError;
 use rayon::prelude::*;
@@ -125,13 +126,19 @@ pub fn write(
 /// Reads a sweep folder's sweep.json and runs.csv.
 pub fn read(dir: &Path) -> Result<(SweepInfo, Vec<RunRow>), String> {
     let path = dir.join("sweep.json");
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let text = read_text(&path, "the shard's", MAX_SWEEP_JSON_BYTES)?;
     let info: SweepInfo =
         serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    if !(info.runs_here <= info.runs_total && info.runs_total <= MAX_RUNS) {
+        return Err(format!(
+            "{}: {} runs here of {} in all; a sweep has at most {MAX_RUNS}",
+            path.display(),
+            info.runs_here,
+            info.runs_total
+        ));
+    }
     let path = dir.join("runs.csv");
-    let csv = std::fs::read_to_string(&path)
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let csv = read_text(&path, "the shard's", MAX_RUNS_CSV_BYTES)?;
     let mut lines = csv.lines();
     let want = header(&info.keys);
     if lines.next() != Some(want.as_str()) {
@@ -173,7 +180,13 @@ pub fn merge(dirs: &[&Path]) -> Result<(SweepInfo, Vec<RunRow>), String> {
                 ));
             }
         }
-        first.get_or_insert(info);
+        let total = first.get_or_insert(info).runs_total;
+        if (all.len() + rows.len()) as u64 > total {
+            return Err(format!(
+                "{}: with it the folders hold more than the sweep's {total} runs, so a run is in two of the folders (a shard given twice?)",
+                dir.display()
+            ));
+        }
         all.extend(rows);
     }
     let Some(mut info) = first else {

@@ -2,14 +2,15 @@
 //! and how. Run `i`'s scenario follows from (spec, seed, i) alone, so a shard on another
 //! machine builds the same one.
 
+use crate::limits::{read_text, MAX_INPUT_BYTES, MAX_RUNS, MAX_VALUES};
 use crate::rng::Rng;
 use crate::scenario::{Scenario, ScenarioError};
 use controller_core::ControllerKind;
 use serde::Deserialize;
 use std::path::Path;
 
-/// Largest number of runs a spec may ask for (samples x grid points x controllers).
-pub const MAX_RUNS: u64 = 10_000_000;
+/// Keys a spec sets in its own way, not by `vary`.
+const UNVARIED: [&str; 1] = ["controller"];
 
 /// Tries at drawing a bounded normal inside its bounds before the spec is refused.
 const NORMAL_TRIES: u32 = 1000;
@@ -56,7 +57,7 @@ pub struct Vary {
     /// A dotted scenario key (`perturbation`, `initial.theta_rad`, `noise.position_m`, ...).
     pub key: String,
     /// Uniform in [min, max].
-    pub uniform: Option<[f64; 2]>,
+    pub uniform: Option<Vec<f64>>,
     /// Normal, redrawn until inside [min, max].
     pub normal: Option<Normal>,
     /// One of these values, each equally likely.
@@ -83,8 +84,9 @@ pub struct Plan {
     pub text: String,
     /// The scenario file's keys (empty for a preset), under `set`.
     base: toml::Table,
-    /// The grid's points, each a value per grid key (one empty point without a grid).
-    grid: Vec<Vec<toml::Value>>,
+    /// The grid's points (1 without a grid): every combination of the grid keys' values,
+    /// the first key's slowest. A point is decoded from its index, never listed.
+    points: u64,
 }
 
 fn err<T>(msg: String) -> Result<T, ScenarioError> {
@@ -117,7 +119,18 @@ impl Vary {
         if k.is_empty() || k.split('.').any(str::is_empty) {
             return err(format!("vary `{k}`: not a dotted scenario key"));
         }
-        if let Some([lo, hi]) = self.uniform {
+        if UNVARIED.contains(&k.as_str()) {
+            return err(format!(
+                "vary `{k}`: a sweep may not vary it (the `controllers` list gives each run's controller)"
+            ));
+        }
+        if let Some(u) = &self.uniform {
+            let [lo, hi] = u[..] else {
+                return err(format!(
+                    "vary `{k}`: uniform has {} values; it takes two, [min, max]",
+                    u.len()
+                ));
+            };
             if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
                 return err(format!(
                     "vary `{k}`: uniform = [{lo}, {hi}] needs finite min <= max"
@@ -133,18 +146,41 @@ impl Vary {
                     "vary `{k}`: normal = {n:?} needs finite values, std >= 0 and min <= max"
                 ));
             }
+            if !(n.min..=n.max).contains(&n.mean) {
+                return err(format!(
+                    "vary `{k}`: normal's mean {} is outside its bounds [{}, {}]",
+                    n.mean, n.min, n.max
+                ));
+            }
         }
         for (name, list) in [("choice", &self.choice), ("grid", &self.grid)] {
             let Some(list) = list else { continue };
             if list.is_empty() {
                 return err(format!("vary `{k}`: {name} is empty"));
             }
-            for v in list {
+            if list.len() > MAX_VALUES {
+                return err(format!(
+                    "vary `{k}`: {name} has {} values, over the cap of {MAX_VALUES}",
+                    list.len()
+                ));
+            }
+            for (i, v) in list.iter().enumerate() {
                 let text = show(v);
                 if v.is_table() || v.is_array() || text.contains([',', '"', '\n', '\r']) {
                     return err(format!(
                         "vary `{k}`: {name} value {v} must be a number, a boolean or a string without commas, quotes or line breaks (it is a runs.csv cell)"
                     ));
+                }
+                if kind(v) != kind(&list[0]) {
+                    return err(format!(
+                        "vary `{k}`: {name} mixes a {} ({}) and a {} ({v})",
+                        kind(&list[0]),
+                        list[0],
+                        kind(v)
+                    ));
+                }
+                if list[..i].contains(v) {
+                    return err(format!("vary `{k}`: {name} lists {v} twice"));
                 }
             }
         }
@@ -153,7 +189,7 @@ impl Vary {
 
     /// A value the key takes in the middle of its distribution (the first listed one).
     fn typical(&self) -> toml::Value {
-        if let Some([lo, hi]) = self.uniform {
+        if let Some(&[lo, hi]) = self.uniform.as_deref() {
             return toml::Value::Float(0.5 * (lo + hi));
         }
         if let Some(n) = self.normal {
@@ -173,7 +209,7 @@ impl Vary {
         if let Some(v) = grid_value {
             return Ok(v.clone());
         }
-        if let Some([lo, hi]) = self.uniform {
+        if let Some(&[lo, hi]) = self.uniform.as_deref() {
             return Ok(toml::Value::Float(lo + (hi - lo) * (1.0 - rng.uniform())));
         }
         if let Some(n) = self.normal {
@@ -194,12 +230,31 @@ impl Vary {
     }
 }
 
+/// The kind of a listed value, as a message names it: integers and floats are both numbers.
+fn kind(v: &toml::Value) -> &'static str {
+    match v {
+        toml::Value::Integer(_) | toml::Value::Float(_) => "number",
+        toml::Value::Boolean(_) => "boolean",
+        _ => "string",
+    }
+}
+
 /// SplitMix64's finaliser of (seed, sample): a different stream per sample.
 fn mix(seed: u64, sample: u64) -> u64 {
     let mut z = seed ^ sample.wrapping_mul(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
+}
+
+/// The value at the dotted `key` of `table`, if there is one.
+fn dotted<'a>(table: &'a toml::Table, key: &str) -> Option<&'a toml::Value> {
+    let (head, rest) = key.split_once('.').unwrap_or((key, ""));
+    match (table.get(head)?, rest) {
+        (v, "") => Some(v),
+        (toml::Value::Table(t), rest) => dotted(t, rest),
+        (v, _) => Some(v),
+    }
 }
 
 /// Sets the dotted `key` of `table` to `value`, creating the tables on the way.
@@ -238,8 +293,7 @@ impl Plan {
     /// Reads and checks a spec file.
     pub fn read(path: &Path) -> Result<Self, ScenarioError> {
         let shown = path.display();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| ScenarioError(format!("cannot read the spec {shown}: {e}")))?;
+        let text = read_text(path, "the spec", MAX_INPUT_BYTES).map_err(ScenarioError)?;
         let dir = path.parent().unwrap_or(Path::new("."));
         Self::parse(&text, dir).map_err(|e| ScenarioError(format!("{shown}: {e}")))
     }
@@ -253,55 +307,59 @@ impl Plan {
         if spec.preset.is_some() && spec.scenario.is_some() {
             return err("give preset or scenario, not both".into());
         }
+        for (i, c) in spec.controllers.iter().enumerate() {
+            if spec.controllers[..i].contains(c) {
+                return err(format!("controllers lists {} twice", c.name()));
+            }
+        }
         for v in &spec.vary {
             v.check()?;
             if spec.vary.iter().filter(|w| w.key == v.key).count() > 1 {
                 return err(format!("vary `{}` appears twice", v.key));
+            }
+            if let Some(value) = dotted(&spec.set, &v.key) {
+                return err(format!(
+                    "vary `{}`: [set] gives it too ({value}); a key is set or varied, not both",
+                    v.key
+                ));
             }
         }
         let base = match &spec.scenario {
             None => toml::Table::new(),
             Some(file) => {
                 let path = dir.join(file);
-                let text = std::fs::read_to_string(&path).map_err(|e| {
-                    ScenarioError(format!(
-                        "scenario = {file}: cannot read {}: {e}",
-                        path.display()
-                    ))
-                })?;
+                let text = read_text(&path, "the scenario", MAX_INPUT_BYTES)
+                    .map_err(|e| ScenarioError(format!("scenario = {file}: {e}")))?;
                 text.parse().map_err(|e: toml::de::Error| {
                     ScenarioError(format!("scenario = {file}: {e}"))
                 })?
             }
         };
-        let mut grid: Vec<Vec<toml::Value>> = vec![vec![]];
-        for list in spec.vary.iter().filter_map(|v| v.grid.as_ref()) {
-            grid = grid
-                .into_iter()
-                .flat_map(|point| {
-                    list.iter().map(move |v| {
-                        let mut p = point.clone();
-                        p.push(v.clone());
-                        p
-                    })
-                })
-                .collect();
+        // the count is checked before anything of its size exists
+        let lens = spec
+            .vary
+            .iter()
+            .filter_map(|v| v.grid.as_ref().map(Vec::len));
+        let points = lens.fold(Some(1u64), |n, len| n?.checked_mul(len as u64));
+        let runs = points
+            .and_then(|p| p.checked_mul(spec.samples))
+            .and_then(|s| s.checked_mul(spec.controllers.len() as u64));
+        let shown = |n: Option<u64>| n.map_or("over 2^64".to_string(), |n| n.to_string());
+        if !runs.is_some_and(|r| (1..=MAX_RUNS).contains(&r)) {
+            return err(format!(
+                "samples = {} gives {} runs ({} grid points x {} controllers): must be 1 to {MAX_RUNS}",
+                spec.samples,
+                shown(runs),
+                shown(points),
+                spec.controllers.len()
+            ));
         }
         let plan = Self {
             text: text.to_string(),
             spec,
             base,
-            grid,
+            points: points.unwrap_or(1),
         };
-        let runs = plan.runs();
-        if runs == 0 || runs > MAX_RUNS {
-            return err(format!(
-                "samples = {} gives {runs} runs ({} grid points x {} controllers): must be 1 to {MAX_RUNS}",
-                plan.spec.samples,
-                plan.grid.len(),
-                plan.spec.controllers.len()
-            ));
-        }
         // the keys and the values every run shares are checked once, before any run: a
         // typo fails the spec, a bad draw only its run
         let typical: Vec<toml::Value> = plan.spec.vary.iter().map(Vary::typical).collect();
@@ -314,13 +372,12 @@ impl Plan {
 
     /// Samples (draws x grid points).
     pub fn samples(&self) -> u64 {
-        self.spec.samples.saturating_mul(self.grid.len() as u64)
+        self.spec.samples * self.points
     }
 
     /// Runs: every sample with every controller; run `i` is sample `i / controllers`.
     pub fn runs(&self) -> u64 {
-        self.samples()
-            .saturating_mul(self.spec.controllers.len() as u64)
+        self.samples() * self.spec.controllers.len() as u64
     }
 
     /// Sample and controller of run `i`.
@@ -332,14 +389,37 @@ impl Plan {
     /// The values drawn for sample `s`, one per `vary` key in spec order.
     pub fn values_of(&self, s: u64) -> Result<Vec<toml::Value>, ScenarioError> {
         let draws = self.spec.samples.max(1);
-        let point = &self.grid[((s / draws) as usize).min(self.grid.len() - 1)];
+        let point = self.point((s / draws).min(self.points - 1));
         let mut rng = Rng::new(mix(self.spec.seed, s));
-        let mut grid_values = point.iter();
+        let mut grid_values = point.into_iter();
         self.spec
             .vary
             .iter()
             .map(|v| v.draw(&mut rng, v.grid.as_ref().and_then(|_| grid_values.next())))
             .collect()
+    }
+
+    /// Grid point `p`'s value of each grid key, in spec order: `p` in mixed radix, the last
+    /// key's digit the fastest.
+    fn point(&self, mut p: u64) -> Vec<&toml::Value> {
+        let lists: Vec<&Vec<toml::Value>> = self
+            .spec
+            .vary
+            .iter()
+            .filter_map(|v| v.grid.as_ref())
+            .collect();
+        let mut values: Vec<&toml::Value> = lists
+            .iter()
+            .rev()
+            .map(|list| {
+                let n = list.len() as u64;
+                let v = &list[(p % n) as usize];
+                p /= n;
+                v
+            })
+            .collect();
+        values.reverse();
+        values
     }
 
     /// Run `i`'s scenario: the base, `set`, the sample's values, its controller, and a noise
@@ -456,6 +536,55 @@ mod tests {
             let e = plan(&text).unwrap_err().to_string();
             assert!(e.contains(want), "{want}: {e}");
         }
+    }
+
+    /// Every shape of spec that is an error (issue 36, class 5): each replacement of the
+    /// valid SPEC's text, and what the message must say.
+    #[test]
+    fn every_malformed_spec_shape_is_refused() {
+        let uniform = "uniform = [0.0, 1.5]";
+        let normal = "normal = { mean = 0.0, std = 0.3, min = -0.5, max = 0.5 }";
+        let grid = "grid = [\"full\", \"reduced\"]";
+        let controllers = "controllers = [\"vfo-pid-smc\", \"vfo-ctm\"]";
+        #[rustfmt::skip]
+        let cases: &[(&str, &str, &str)] = &[
+            // wrong arity
+            (uniform, "uniform = [0.0, 1.0, 1.5]", "uniform has 3 values; it takes two"),
+            (uniform, "uniform = [0.0]", "uniform has 1 values; it takes two"),
+            (uniform, "uniform = []", "uniform has 0 values"),
+            (normal, "normal = { mean = 0.0, std = 0.3, min = -0.5 }", "missing field `max`"),
+            (normal, "normal = { mean = 0.0, std = 0.3, min = -0.5, max = 0.5, skew = 1 }", "unknown field `skew`"),
+            (uniform, "", "give exactly one of uniform, normal, choice, grid"),
+            (uniform, "uniform = [0.0, 1.5]\nchoice = [1]", "give exactly one"),
+            (grid, "grid = []", "grid is empty"),
+            (grid, "choice = []", "choice is empty"),
+            // a duplicate
+            (grid, "grid = [\"full\", \"full\"]", "grid lists \"full\" twice"),
+            (grid, "choice = [\"full\", \"reduced\", \"full\"]", "choice lists \"full\" twice"),
+            ("key = \"plant.model\"", "key = \"perturbation\"", "vary `perturbation` appears twice"),
+            (controllers, "controllers = [\"vfo-ctm\", \"vfo-ctm\"]", "controllers lists vfo-ctm twice"),
+            // a key both set and varied, directly or as a table's key
+            ("duration_s = 5.0", "duration_s = 5.0\nperturbation = 0.5", "vary `perturbation`: [set] gives it too (0.5)"),
+            ("duration_s = 5.0", "duration_s = 5.0\ninitial = { theta_rad = 0.1 }", "vary `initial.theta_rad`: [set] gives it too"),
+            ("duration_s = 5.0", "duration_s = 5.0\nplant = { model = \"full\" }", "vary `plant.model`: [set] gives it too"),
+            // a key that no sweep may vary
+            ("key = \"plant.model\"", "key = \"controller\"", "vary `controller`: a sweep may not vary it"),
+            // mixed types
+            (grid, "grid = [\"full\", 1]", "grid mixes a string (\"full\") and a number (1)"),
+            (grid, "choice = [true, 0.5]", "choice mixes a boolean (true) and a number (0.5)"),
+            // bounds that exclude the distribution's own mean, or themselves
+            (normal, "normal = { mean = 0.7, std = 0.3, min = -0.5, max = 0.5 }", "normal's mean 0.7 is outside its bounds [-0.5, 0.5]"),
+            (normal, "normal = { mean = 0.0, std = 0.3, min = 0.5, max = -0.5 }", "min <= max"),
+            (uniform, "uniform = [1.5, 0.0]", "needs finite min <= max"),
+            (uniform, "uniform = [0.0, inf]", "needs finite min <= max"),
+        ];
+        for (from, to, want) in cases {
+            assert!(SPEC.contains(from), "{from}");
+            let e = plan(&SPEC.replacen(from, to, 1)).unwrap_err().to_string();
+            assert!(e.contains(want), "{to}: `{e}` does not say `{want}`");
+        }
+        // integers and floats are one kind: a grid may list both
+        plan(&SPEC.replace(uniform, "grid = [0, 0.5]")).unwrap();
     }
 
     #[test]
