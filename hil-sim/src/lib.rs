@@ -6,6 +6,7 @@ pub mod course;
 pub mod error;
 pub mod fault_table;
 pub mod foxglove;
+pub mod interrupt;
 pub mod limits;
 pub mod log;
 pub mod metrics;

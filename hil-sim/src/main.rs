@@ -626,15 +626,13 @@ fn bench(repeat: u32) -> Result<String, Box<dyn std::error::Error>> {
             // is the run, not the removal of an earlier run's 31 MB
             let dir = logs.then(|| bench_dir(k)).transpose()?;
             let keep = Keep {
-                dir: dir.clone(),
+                dir: dir.as_ref().map(|d| d.path().to_path_buf()),
                 ..Keep::default()
             };
             let t0 = std::time::Instant::now();
             run(&keep)?;
             walls.push(t0.elapsed().as_secs_f64());
-            if let Some(dir) = dir {
-                let _ = std::fs::remove_dir_all(dir);
-            }
+            drop(dir);
         }
         walls.sort_by(f64::total_cmp);
         let wall = walls[walls.len() / 2];
@@ -664,12 +662,10 @@ fn machine() -> String {
     format!("{cpu}, {cores} cores")
 }
 
-/// A new empty folder for the log files of the benchmark's `k`-th run.
-fn bench_dir(k: u32) -> Result<PathBuf, String> {
+/// A new empty folder for the log files of the benchmark's `k`-th run, removed when dropped.
+fn bench_dir(k: u32) -> Result<hil_sim::interrupt::TempFolder, String> {
     let dir = std::env::temp_dir().join(format!("hil-sim-bench-{}-{k}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-    Ok(dir)
+    hil_sim::interrupt::TempFolder::new(dir)
 }
 
 /// Refuses more than `cap` plant steps, saying how to raise the cap.
@@ -712,6 +708,7 @@ fn check_out(out: &Path) -> Result<(), String> {
         ));
     }
     let probe = existing.join(format!(".hil-sim-write-test-{}", std::process::id()));
+    let _registered = hil_sim::interrupt::register(&probe, None);
     std::fs::write(&probe, b"")
         .and_then(|()| std::fs::remove_file(&probe))
         .map_err(|e| {
@@ -726,6 +723,10 @@ fn check_out(out: &Path) -> Result<(), String> {
 /// nothing asked for (the outputs are kept, summary.json names the cause); 1 for an input or
 /// I/O error, command-line errors included.
 fn main() -> ExitCode {
+    if let Err(e) = hil_sim::interrupt::install() {
+        eprintln!("hil-sim: error: {e}");
+        return ExitCode::FAILURE;
+    }
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {

@@ -2,8 +2,10 @@
 //! staging folder inside `--out` first and is renamed into place when the whole command has
 //! written it, so a failed run leaves the folder as it was; a finished run then removes
 //! hil-sim's own files of an earlier run that it did not write again (an old bus.log, stale
-//! plots). Files that other programs put there stay. Every I/O error names its path.
+//! plots). Files that other programs put there stay. Every I/O error names its path. Ctrl-C
+//! and SIGTERM remove the staging folder too ([`crate::interrupt`]).
 
+use crate::interrupt::{self, Registered};
 use crate::plots::{plot_run, plot_stop};
 use crate::record::PlotRows;
 use crate::stopping::StopReport;
@@ -33,6 +35,7 @@ pub struct Staging {
     dir: PathBuf,
     created_out: bool,
     committed: bool,
+    _registered: Registered,
 }
 
 fn io_error(what: &str, path: &Path, e: std::io::Error) -> String {
@@ -44,9 +47,11 @@ impl Staging {
     /// that killed runs left behind.
     pub fn new(out: &Path) -> Result<Self, String> {
         let created_out = !out.exists();
+        let dir = out.join(format!("{STAGING_PREFIX}{}", std::process::id()));
+        // registered before it exists: a signal from here on removes what was made
+        let registered = interrupt::register(&dir, created_out.then_some(out));
         fs::create_dir_all(out).map_err(|e| io_error("create", out, e))?;
         remove_abandoned(out);
-        let dir = out.join(format!("{STAGING_PREFIX}{}", std::process::id()));
         if dir.exists() {
             fs::remove_dir_all(&dir).map_err(|e| io_error("remove", &dir, e))?;
         }
@@ -56,6 +61,7 @@ impl Staging {
             dir,
             created_out,
             committed: false,
+            _registered: registered,
         })
     }
 
@@ -73,6 +79,8 @@ impl Staging {
     /// Moves every staged file into `--out` (replacing the earlier run's), then removes the
     /// files of `own` that this command did not write.
     pub fn commit(mut self, own: &[&str]) -> Result<(), String> {
+        // a signal waits for the commit to end
+        let mut held = interrupt::lock();
         let staged: Vec<PathBuf> = fs::read_dir(&self.dir)
             .map_err(|e| io_error("list", &self.dir, e))?
             .map(|entry| entry.map(|e| e.path()))
@@ -97,6 +105,7 @@ impl Staging {
             }
         }
         self.committed = true;
+        self._registered.release(&mut held);
         fs::remove_dir(&self.dir).map_err(|e| io_error("remove", &self.dir, e))
     }
 }

@@ -336,11 +336,11 @@ impl Plan {
             }
         };
         // the count is checked before anything of its size exists
-        let lens = spec
+        let mut lens = spec
             .vary
             .iter()
             .filter_map(|v| v.grid.as_ref().map(Vec::len));
-        let points = lens.fold(Some(1u64), |n, len| n?.checked_mul(len as u64));
+        let points = lens.try_fold(1u64, |n, len| n.checked_mul(len as u64));
         let runs = points
             .and_then(|p| p.checked_mul(spec.samples))
             .and_then(|s| s.checked_mul(spec.controllers.len() as u64));
