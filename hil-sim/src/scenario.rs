@@ -876,6 +876,9 @@ impl Scenario {
         if self.goal.is_some() || self.route.is_some() {
             return err("teleop: velocity mode is a mission of its own; a run with it has no [goal] and no --route");
         }
+        if t.steps.is_empty() {
+            return err("teleop.steps is empty: velocity mode needs a set-point to send");
+        }
         let mut last: Option<f64> = None;
         for (k, s) in t.steps.iter().enumerate() {
             if last.is_some_and(|l| s.at_s <= l) || s.at_s >= self.duration_s {

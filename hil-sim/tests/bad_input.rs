@@ -11,6 +11,7 @@ const BIN: &str = env!("CARGO_BIN_EXE_hil-sim");
 
 /// (scenario file text, or "" for none; arguments, `OUT` standing for the output folder,
 /// `FILE` for a regular file, `NOSCEN` for a folder with no scenario in it (a text file only),
+/// `BLANKWAYS` for a waypoint file of a header only, `BLANKSPC` for an empty file,
 /// `SPEC` for a sweep spec of 2 runs and `WAYPOINTS` for a waypoint file with a corner too tight for
 /// its legs; what the message must contain).
 type Case = (&'static str, &'static [&'static str], &'static str);
@@ -141,12 +142,16 @@ const CASES: &[Case] = &[
     ("", &["run", "--duration", "1", "--out", "FILE/sub"], "--out"),
     ("", &["table", "--duration", "0.5", "--out", "OUT"], "duration_s = 0.5"),
     ("", &["faults", "--scenarios", "/nonexistent", "--out", "OUT"], "/nonexistent"),
-    // an empty selection, of each kind the program has, is an error (a sweep spec that gives
-    // no run is refused by the spec's own checks, and `sweep merge` takes only shards, each
-    // with a run at least): no scenario in the folder, a shard past the runs
+    // an empty selection, of each kind the program has, is an error (issue 36, class 9; a
+    // sweep spec's empty lists are refused by the spec's own checks, and `sweep merge` takes
+    // only shards, each with a run at least): no scenario in the folder, a shard past the
+    // runs, velocity mode without a set-point, a route without waypoints, an empty spec
     ("", &["faults", "--scenarios", "NOSCEN", "--out", "OUT"], "holds no scenario file"),
     ("", &["sweep", "--spec", "SPEC", "--shard", "2/3", "--out", "OUT"], "selects none of the spec's 2 runs"),
     ("", &["sweep", "--spec", "SPEC", "--shard", "7/8", "--out", "OUT"], "use at most 2 shards"),
+    ("[teleop]\nrate_hz = 20\nsteps = []\n", RUN, "teleop.steps is empty"),
+    ("", &["run", "--route", "BLANKWAYS", "--out", "OUT"], "a route needs at least two waypoints"),
+    ("", &["sweep", "--spec", "BLANKSPC", "--out", "OUT"], "missing field `controllers`"),
     // a route: one that leaves the pose sensor's range, a file that is no waypoint file, a
     // corner that does not fit
     ("", &["run", "--route", "FARWAY", "--out", "OUT"], "the pose sensor's message carries -32.77 to 32.77 m"),
@@ -185,6 +190,10 @@ fn run_case(dir: &Path, (text, args, needle): &Case, out_exists: bool) {
         "[[waypoint]]\nx = 0\ny = 0\n[[waypoint]]\nx = 40\ny = 0\n",
     )
     .unwrap();
+    let no_route = dir.join("no-route.csv");
+    std::fs::write(&no_route, "x,y\n").unwrap();
+    let no_spec = dir.join("no-spec.toml");
+    std::fs::write(&no_spec, "").unwrap();
     let spec = dir.join("spec.toml");
     std::fs::write(
         &spec,
@@ -207,6 +216,8 @@ fn run_case(dir: &Path, (text, args, needle): &Case, out_exists: bool) {
                 .replace("SPEC", spec.to_str().unwrap())
                 .replace("WAYPOINTS", route.to_str().unwrap())
                 .replace("FARWAY", far.to_str().unwrap())
+                .replace("BLANKWAYS", no_route.to_str().unwrap())
+                .replace("BLANKSPC", no_spec.to_str().unwrap())
         })
         .collect();
     if !text.is_empty() {
