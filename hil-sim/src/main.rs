@@ -435,7 +435,7 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
         } => {
             check_out(&out)?;
             let dirs: Vec<&Path> = dirs.iter().map(PathBuf::as_path).collect();
-            let (info, rows) = hil_sim::sweep::merge(&dirs)?;
+            let (info, rows) = hil_sim::sweep::merge(&dirs, &out)?;
             write_sweep(&out, &info, &rows, !no_plots)?;
         }
         Command::Sweep {
@@ -484,6 +484,7 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                 runs_total: plan.runs(),
                 runs_here: rows.len() as u64,
                 keys: plan.spec.vary.iter().map(|v| v.key.clone()).collect(),
+                options: hil_sim::sweep::RunOptions { max_plant_steps },
             };
             write_sweep(&out, &info, &rows, !no_plots)?;
         }

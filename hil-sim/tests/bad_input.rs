@@ -254,3 +254,91 @@ fn every_bad_input_exits_1_names_the_key_or_flag_and_leaves_the_output_folder_as
         }
     }
 }
+
+/// `hil-sim sweep`'s options that change a run's row; every other option must be in
+/// [`NEUTRAL_SWEEP_FLAGS`], so that a new option is classed before it can merge unnoticed.
+const RESULT_SWEEP_FLAGS: &[(&str, &str, &str)] = &[("--max-plant-steps", "40000000", "10000000")];
+const NEUTRAL_SWEEP_FLAGS: &[&str] = &[
+    "--spec",
+    "--out",
+    "--jobs",
+    "--shard",
+    "--no-plots",
+    "--help",
+];
+
+/// A merge refuses what one run could not give (issue 36, class 8): shards run with another
+/// value of an option that changes results, and an `--out` that is one of its inputs.
+#[test]
+fn a_merge_refuses_shards_of_other_options_and_an_out_that_is_an_input() {
+    let help = Command::new(BIN)
+        .args(["sweep", "--help"])
+        .output()
+        .unwrap();
+    let help = String::from_utf8_lossy(&help.stdout);
+    for flag in help.split_whitespace().filter(|w| w.starts_with("--")) {
+        let flag = flag.trim_end_matches([',', '.']);
+        assert!(
+            RESULT_SWEEP_FLAGS.iter().any(|(f, ..)| *f == flag)
+                || NEUTRAL_SWEEP_FLAGS.contains(&flag),
+            "sweep {flag}: does it change a run's row? Class it in this test"
+        );
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let spec = d.join("spec.toml");
+    std::fs::write(
+        &spec,
+        "preset = \"line\"\ncontrollers = [\"vfo-eso\"]\nsamples = 2\nseed = 7\ntransport = \"direct\"\n[set]\nduration_s = 1.0\n",
+    )
+    .unwrap();
+    let sweep = |shard: &str, extra: &[&str], out: &str| {
+        let o = Command::new(BIN)
+            .args([
+                "sweep",
+                "--no-plots",
+                "--spec",
+                spec.to_str().unwrap(),
+                "--shard",
+                shard,
+            ])
+            .args(extra)
+            .arg("--out")
+            .arg(d.join(out))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    let merge = |inputs: &[&str], out: &str| {
+        let mut cmd = Command::new(BIN);
+        cmd.args(["sweep", "merge", "--no-plots"]);
+        cmd.args(inputs.iter().map(|i| d.join(i)));
+        let o = cmd.arg("--out").arg(d.join(out)).output().unwrap();
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    for (flag, a, b) in RESULT_SWEEP_FLAGS {
+        sweep("0/2", &[flag, a], "a0");
+        sweep("1/2", &[flag, a], "a1");
+        sweep("1/2", &[flag, b], "b1");
+        // the same value merges; another one is refused, naming the option
+        assert_eq!(merge(&["a0", "a1"], "same").0, Some(0), "{flag}");
+        let (code, err) = merge(&["a0", "b1"], "mixed");
+        assert_eq!(code, Some(1), "{flag}: {err}");
+        let key = flag.trim_start_matches("--").replace('-', "_");
+        assert!(
+            err.contains(&format!("{key}: {b}")) && err.contains(&format!("{key}: {a}")),
+            "{flag}: {err}"
+        );
+        assert!(!d.join("mixed").exists());
+    }
+    for input in ["a0", "a1"] {
+        let before = snapshot(&d.join(input));
+        let (code, err) = merge(&["a0", "a1"], input);
+        assert_eq!(code, Some(1), "--out {input}: {err}");
+        assert!(err.contains("it is the input"), "{err}");
+        assert!(snapshot(&d.join(input)) == before, "--out {input} changed");
+    }
+}

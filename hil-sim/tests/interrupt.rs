@@ -60,7 +60,7 @@ fn inputs(dir: &Path) {
     let shard = dir.join("shard");
     std::fs::create_dir(&shard).unwrap();
     let json = format!(
-        r#"{{"spec": "samples", "shard": null, "runs_total": {MERGE_ROWS}, "runs_here": {MERGE_ROWS}, "keys": []}}"#
+        r#"{{"spec": "samples", "shard": null, "runs_total": {MERGE_ROWS}, "runs_here": {MERGE_ROWS}, "keys": [], "options": {{"max_plant_steps": 1}}}}"#
     );
     std::fs::write(shard.join("sweep.json"), json).unwrap();
     let mut csv = String::from("index,sample,controller,status,final_state,steady_rms_pos_err_m,steady_rms_heading_err_rad,chattering_index_n,steady_yaw_ripple_radps,max_pos_err_m,settling_time_s,frac_time_saturated,max_abs_wheel_torque_nm,cause\n");

@@ -104,7 +104,7 @@ const CASES: &[Case] = &[
                "preset = \"line\"\ncontrollers = [\"vfo-eso\", \"vfo-sta\", \"vfo-ctm\"]\nsamples = 9000000000000000000\nseed = 1\n").unwrap(),
            needle: "gives over 2^64 runs (1 grid points x 3 controllers)" },
     Case { cap: "MAX_RUNS", args: &["sweep", "merge", "D/shard", "--out", "D/out"],
-           setup: |d| shard(d, r#"{"spec": "", "shard": null, "runs_total": 1000000000000, "runs_here": 0, "keys": []}"#),
+           setup: |d| shard(d, r#"{"spec": "", "shard": null, "runs_total": 1000000000000, "runs_here": 0, "keys": [], "options": {"max_plant_steps": 1}}"#),
            needle: "0 runs here of 1000000000000 in all; a sweep has at most 1000000" },
     Case { cap: "MAX_VALUES", args: &["sweep", "--spec", "D/spec.toml", "--out", "D/out"],
            setup: |d| spec(d, &format!("[[vary]]\nkey = \"perturbation\"\nchoice = [{}]\n",
@@ -115,7 +115,7 @@ const CASES: &[Case] = &[
     Case { cap: "MAX_REPEAT", args: &["bench", "--repeat", "4000000000"],
            setup: |_| {}, needle: "--repeat 4000000000: over the cap of 100" },
     Case { cap: "MAX_RUNS_CSV_BYTES", args: &["sweep", "merge", "D/shard", "--out", "D/out"],
-           setup: |d| { shard(d, r#"{"spec": "", "shard": null, "runs_total": 1, "runs_here": 1, "keys": []}"#);
+           setup: |d| { shard(d, r#"{"spec": "", "shard": null, "runs_total": 1, "runs_here": 1, "keys": [], "options": {"max_plant_steps": 1}}"#);
                sparse(&d.join("shard/runs.csv"), 1 << 40) },
            needle: "runs.csv: larger than its cap of 512000000 bytes" },
     Case { cap: "MAX_SWEEP_JSON_BYTES", args: &["sweep", "merge", "D/shard", "--out", "D/out"],

@@ -64,6 +64,18 @@ pub struct SweepInfo {
     pub runs_here: u64,
     /// The sampled keys, as runs.csv's columns after `controller`.
     pub keys: Vec<String>,
+    /// The command-line options that change a run's row, as given: shards run with other
+    /// values do not merge into a sweep that one command could give.
+    pub options: RunOptions,
+}
+
+/// The `hil-sim sweep` options that change results (the others: where it writes, how many
+/// threads, which shard, the plots).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunOptions {
+    /// `--max-plant-steps`: a run over it is a row with that cause.
+    pub max_plant_steps: u64,
 }
 
 /// The indices of the runs of `shard` (all without one).
@@ -165,8 +177,18 @@ pub fn read(dir: &Path) -> Result<(SweepInfo, Vec<RunRow>), String> {
     Ok((info, rows))
 }
 
-/// The shards' folders as one sweep: the same spec in each, every run exactly once.
-pub fn merge(dirs: &[&Path]) -> Result<(SweepInfo, Vec<RunRow>), String> {
+/// The shards' folders as one sweep: the same spec and options in each, every run exactly
+/// once, into an `out` that is none of them.
+pub fn merge(dirs: &[&Path], out: &Path) -> Result<(SweepInfo, Vec<RunRow>), String> {
+    if let Ok(o) = out.canonicalize() {
+        if let Some(d) = dirs.iter().find(|d| d.canonicalize().is_ok_and(|d| d == o)) {
+            return Err(format!(
+                "--out {}: it is the input {}; the merge writes a new folder",
+                out.display(),
+                d.display()
+            ));
+        }
+    }
     let mut all: Vec<RunRow> = vec![];
     let mut first: Option<SweepInfo> = None;
     for dir in dirs {
@@ -177,6 +199,15 @@ pub fn merge(dirs: &[&Path]) -> Result<(SweepInfo, Vec<RunRow>), String> {
                     "{}: another sweep's shard (its spec differs from {}'s)",
                     dir.display(),
                     dirs[0].display()
+                ));
+            }
+            if info.options != f.options {
+                return Err(format!(
+                    "{}: run with {:?}, {} with {:?}; one sweep has one value of each",
+                    dir.display(),
+                    info.options,
+                    dirs[0].display(),
+                    f.options
                 ));
             }
         }
