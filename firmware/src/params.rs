@@ -497,7 +497,7 @@ pub static TABLE: &[Param] = &[
     real!(NODE, 10, "node.deadman_s", "s", r(In(0.1), In(5.0)), Still, "velocity mode: no valid set-point for this long brakes the robot to a stop (ROS's cmd_vel time-out: 0.5 s); at least twice the host's set-point interval", timeouts.deadman_s),
 
     real!(VEHICLE, 1, "vehicle.m", "kg", r(In(10.0), In(2000.0)), Still, "a mobile robot: 10 kg to 2 t (the paper: 150)", vehicle.m),
-    real!(VEHICLE, 2, "vehicle.i", "kg m^2", r(In(0.1), In(2000.0)), Still, "yaw inertia of such a robot (the paper: 30)", vehicle.i),
+    real!(VEHICLE, 2, "vehicle.i", "kg m^2", r(In(0.1), In(2000.0)), Still, "yaw inertia (the paper: 30); also at most m ((max(a, b) + r)^2 + c^2): the mass inside the tyres' footprint", vehicle.i),
     real!(VEHICLE, 3, "vehicle.mu_x", "-", r(In(0.0), In(3.0)), Still, "friction coefficient (the paper's rolling: 0.003)", vehicle.mu_x),
     real!(VEHICLE, 4, "vehicle.mu_y", "-", r(Ex(0.0), In(3.0)), Still, "friction coefficient (the paper's lateral: 0.6); over 0: the acceleration limits are half of its grip", vehicle.mu_y),
     real!(VEHICLE, 5, "vehicle.r", "m", r(In(0.02), In(1.0)), Still, "wheel radius", vehicle.r),
@@ -666,6 +666,22 @@ impl NodeParams {
                     bound: half_base,
                     inclusive: false,
                     reason: "the COM inside the wheelbase",
+                },
+            );
+        }
+        // the most yaw inertia a mass can have inside the tyres' footprint: all of it at the
+        // corner farthest from the COM
+        let (reach, c) = (v.a.max(v.b) + v.r, v.c);
+        let i_max = v.m * (reach * reach + c * c);
+        if v.i > i_max {
+            return fail(
+                "vehicle.i",
+                v.i,
+                Must::Under {
+                    what: "vehicle.m x ((max(vehicle.a, vehicle.b) + vehicle.r)^2 + vehicle.c^2)",
+                    bound: i_max,
+                    inclusive: true,
+                    reason: "no robot of that mass within its tyres' footprint has more: that is all of it at the farthest corner",
                 },
             );
         }

@@ -346,7 +346,7 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                 plots: !no_plots,
                 mcap,
             };
-            let (summary, diverged) = if transport == Transport::Direct {
+            let (summary, diverged, unsettled) = if transport == Transport::Direct {
                 let run = simulate_with(&sc, &keep, progress)?;
                 let plots = keep.plots.then_some((title.as_str(), &run.plots));
                 let json = write_summary_and_plots(&staging, &run.summary, plots, None, d)?;
@@ -356,7 +356,8 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                         run.summary.step_errors,
                     ));
                 }
-                (json, run.summary.diverged)
+                let unsettled = never_settled(&run.summary);
+                (json, run.summary.diverged, unsettled)
             } else {
                 let run = if ifaces.is_empty() {
                     simulate_bus_with(&sc, clock, &keep, progress)?
@@ -393,7 +394,8 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                         ),
                     });
                 }
-                (json, run.summary.diverged.clone())
+                let unsettled = never_settled(&run.summary);
+                (json, run.summary.diverged.clone(), unsettled)
             };
             bar.finish_and_clear();
             staging.write("scenario.toml", toml::to_string(&sc)?)?;
@@ -409,6 +411,9 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                 ));
             }
             say(&format!("{summary}wrote {}", out.display()))?;
+            if let Some(why) = unsettled {
+                eprintln!("hil-sim: note: settling_time_s is null: {why}");
+            }
         }
         Command::Table {
             out,
@@ -667,6 +672,14 @@ fn machine() -> String {
 fn bench_dir(k: u32) -> Result<hil_sim::interrupt::TempFolder, String> {
     let dir = std::env::temp_dir().join(format!("hil-sim-bench-{}-{k}", std::process::id()));
     hil_sim::interrupt::TempFolder::new(dir)
+}
+
+/// Why a run's settling time is null, when it never settled.
+fn never_settled(s: &hil_sim::metrics::Summary) -> Option<String> {
+    s.settling_time_s
+        .is_none()
+        .then(|| s.null_reasons.get("settling_time_s").cloned())
+        .flatten()
 }
 
 /// Refuses more than `cap` plant steps, saying how to raise the cap.

@@ -527,6 +527,15 @@ impl Tally {
             );
         }
         let recovery_s = self.recovery(&mut null_reasons);
+        if self.n > 0 && self.ever_unsettled && self.settled_since.is_none() {
+            null_reasons.insert(
+                "settling_time_s".to_string(),
+                format!(
+                    "the position error was {:.3} m at the end, not under the {SETTLED_M} m that settling counts from: the run never settled",
+                    self.last_pos
+                ),
+            );
+        }
         if self.n == 0 {
             for key in [
                 "max_pos_err_m",

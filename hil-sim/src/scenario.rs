@@ -862,6 +862,14 @@ impl Scenario {
                 b.rate_hz, self.bus.bitrate_bps
             ));
         }
+        // the plant scales both by (1 + p): the ratio is the file's; compared in the node's
+        // f32, as mu_x is held
+        let (mu_x, mu_peak) = (self.vehicle.mu_x, self.plant.tyre.mu_peak as f32);
+        if mu_x >= mu_peak {
+            return err(format!(
+                "vehicle.mu_x = {mu_x}: must be under plant.tyre.mu_peak = {mu_peak}; a rolling resistance at or above the tyres' grip holds the robot harder than the ground can push it, and it barely moves"
+            ));
+        }
         self.check_windows()?;
         self.check_teleop()?;
         self.check_path_is_drivable()

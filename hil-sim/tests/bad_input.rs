@@ -107,6 +107,15 @@ const CASES: &[Case] = &[
     ("[trajectory]\nspeed = 4\n", RUN, "trajectory"),
     ("[trajectory]\nkind = \"figure-eight\"\ncenter = [0, 0]\nhalf_width = 2.5\nperiod = 2\n", RUN, "trajectory"),
     ("[trajectory]\nkind = \"line\"\nstart = [0, 0]\nheading = 0\nspeed = 5\n", RUN, "v_d reaches 5"),
+    // a robot no physics has (issue 36, class 11), each key in its range: rolling resistance
+    // at or above the grip, from either side; a yaw inertia that the mass cannot have inside
+    // the tyres' footprint (150 kg x (0.5^2 + 0.45^2) m^2 = 67.875 kg m^2), from each key
+    ("[vehicle]\nmu_x = 3\n", RUN, "vehicle.mu_x = 3: must be under plant.tyre.mu_peak = 0.9; a rolling resistance at or above the tyres' grip"),
+    ("[vehicle]\nmu_x = 0.9\n", RUN, "vehicle.mu_x = 0.9: must be under plant.tyre.mu_peak = 0.9"),
+    ("[plant.tyre]\nmu_peak = 0.002\n", RUN, "vehicle.mu_x = 0.003"),
+    ("[vehicle]\ni = 68\n", RUN, "vehicle.i = 68: must be <= vehicle.m x ((max(vehicle.a, vehicle.b) + vehicle.r)^2 + vehicle.c^2) = 67.875 (no robot of that mass"),
+    ("[vehicle]\nm = 40\n", RUN, "vehicle.i = 30: must be <= vehicle.m x"),
+    ("[vehicle]\nc = 0.05\nr = 0.02\nm = 100\n", RUN, "vehicle.i = 30: must be <= vehicle.m x"),
     // bounded work
     ("duration_s = 86400\n", RUN, "--max-plant-steps"),
     ("", &["run", "--duration", "40000", "--out", "OUT"], "--max-plant-steps"),
@@ -340,5 +349,40 @@ fn a_merge_refuses_shards_of_other_options_and_an_out_that_is_an_input() {
         assert_eq!(code, Some(1), "--out {input}: {err}");
         assert!(err.contains("it is the input"), "{err}");
         assert!(snapshot(&d.join(input)) == before, "--out {input} changed");
+    }
+}
+
+/// The physical checks refuse only what no robot has: at their bounds the robot runs
+/// (issue 36, class 11), and a run that never settles says so on stderr beside its null.
+#[test]
+fn a_robot_at_the_physical_bounds_runs_and_a_run_that_never_settles_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    for (text, settles) in [
+        ("[vehicle]\ni = 67.875\n", true),
+        ("[vehicle]\nmu_x = 0.5\n", true),
+        ("[initial]\ny_m = 3\n", false),
+    ] {
+        let scenario = dir.path().join("s.toml");
+        std::fs::write(&scenario, text).unwrap();
+        let out = dir.path().join("out");
+        let o = Command::new(BIN)
+            .args(["run", "--no-plots", "--duration", "3", "--scenario"])
+            .arg(&scenario)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(0), "{text}: {err}");
+        let summary: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+        let note = "settling_time_s is null: the position error was";
+        assert_eq!(summary["settling_time_s"].is_null(), !settles, "{text}");
+        assert_eq!(err.contains(note), !settles, "{text}: {err}");
+        assert_eq!(
+            summary["null_reasons"]["settling_time_s"].is_string(),
+            !settles,
+            "{text}"
+        );
     }
 }

@@ -209,7 +209,14 @@ mod tests {
         let mut cases: Vec<(String, String)> = optional_tables()
             .into_iter()
             .map(|(key, example)| {
-                let body = toml::to_string(&valid(example)).unwrap();
+                let mut body = toml::to_string(&valid(example)).unwrap();
+                if key == "teleop" {
+                    // the example holds no set-point, and velocity mode needs one
+                    body = body.replace(
+                        "steps = []",
+                        "steps = [{ at_s = 0.5, v_mps = 0.1, w_radps = 0.0 }]",
+                    );
+                }
                 (
                     key.to_string(),
                     format!("duration_s = 3.0\n[{key}]\n{body}"),
