@@ -695,12 +695,31 @@ fn check_work(steps: f64, cap: u64) -> Result<(), String> {
 
 /// One line (or block) on stdout. A reader that went away (`hil-sim run ... | head -1`) is not
 /// an error: the outputs are written by then.
-fn say(text: &str) -> std::io::Result<()> {
+fn say(text: &str) -> Result<(), String> {
     use std::io::Write;
-    match writeln!(std::io::stdout().lock(), "{text}") {
+    let mut out = std::io::stdout().lock();
+    match writeln!(out, "{text}").and_then(|()| out.flush()) {
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
-        other => other,
+        other => other.map_err(|e| format!("cannot write to stdout: {e}")),
     }
+}
+
+/// Longest line of an error message printed: a parser's echo of a 100 kB line is cut.
+const MAX_MESSAGE_LINE: usize = 300;
+
+/// `message` with each line over [`MAX_MESSAGE_LINE`] characters cut, saying how much.
+fn shorten(message: &str) -> String {
+    let lines: Vec<String> = message
+        .lines()
+        .map(|l| match l.char_indices().nth(MAX_MESSAGE_LINE) {
+            Some((cut, _)) => {
+                let more = l[cut..].chars().count();
+                format!("{}... ({more} more characters)", &l[..cut])
+            }
+            None => l.to_string(),
+        })
+        .collect();
+    lines.join("\n")
 }
 
 /// Checks before the run that `--out` can be written, so that a bad one fails at once rather
@@ -755,7 +774,7 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
         Err(e) => {
-            eprintln!("hil-sim: error: {e}");
+            eprintln!("hil-sim: error: {}", shorten(&e.to_string()));
             ExitCode::FAILURE
         }
     }

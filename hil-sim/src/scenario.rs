@@ -248,9 +248,64 @@ fn moved(full: &str, value: &toml::Value) -> Option<ScenarioError> {
             .find_map(|(k, v)| moved(&crate::bounds::join_key(full, k), v));
     }
     let now = renamed(&MOVED_KEYS, full)?;
+    if !accepted(&now) {
+        // a prefix's move gives a key there is no such key for: no hint to a key refused
+        let section = now.split('.').next().unwrap_or_default();
+        return Some(ScenarioError(format!(
+            "`{full}` = {value}: a key of an older form with no place now (that form's keys are under [{section}] now; `hil-sim keys` lists them)"
+        )));
+    }
     Some(ScenarioError(format!(
         "`{full}` = {value}: this key is `{now}` now (see hil-sim/scenarios/README.md)"
     )))
+}
+
+/// Every key a scenario file may set, as one table: the preset's keys and the optional
+/// tables' examples.
+fn all_keys() -> toml::Table {
+    let mut all = Scenario::preset("paper-circle")
+        .ok()
+        .and_then(|sc| toml::Table::try_from(sc).ok())
+        .unwrap_or_default();
+    for (path, example) in optional_tables() {
+        let mut at = &mut all;
+        let mut parts = path.split('.').peekable();
+        while let Some(part) = parts.next() {
+            if parts.peek().is_none() {
+                at.insert(part.to_string(), toml::Value::Table(example.clone()));
+                break;
+            }
+            let next = at
+                .entry(part.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            let toml::Value::Table(t) = next else { break };
+            at = t;
+        }
+    }
+    all
+}
+
+/// Whether a scenario file may set the dotted `key` (`name[i]` an array's item).
+fn accepted(key: &str) -> bool {
+    let all = toml::Value::Table(all_keys());
+    let mut at = &all;
+    for part in key.split('.') {
+        let (name, index) = match part.strip_suffix(']').and_then(|p| p.split_once('[')) {
+            Some((name, i)) => (name, i.parse::<usize>().ok()),
+            None => (part, None),
+        };
+        let Some(next) = at.get(name) else {
+            return false;
+        };
+        at = match index {
+            Some(i) => match next.get(i) {
+                Some(item) => item,
+                None => return false,
+            },
+            None => next,
+        };
+    }
+    true
 }
 
 /// `key` under the first pair of `table` that names it (`(from, to)`): an entry ending in `.`
@@ -1053,6 +1108,22 @@ impl Scenario {
     }
 }
 
+/// A value as a file would write it: a float that an f32 holds in its shortest f32 form
+/// (0.2, not the 0.20000000298023224 its f64 widening prints).
+fn as_written(v: &toml::Value) -> String {
+    match v {
+        toml::Value::Float(x) if (*x as f32) as f64 == *x => {
+            let short = (*x as f32).to_string();
+            if short.contains(['.', 'e', 'i', 'N']) {
+                short
+            } else {
+                format!("{short}.0")
+            }
+        }
+        other => other.to_string(),
+    }
+}
+
 /// Overlays `user` onto `base`, naming the first key that `base` does not have or whose type
 /// differs. Integers are accepted where a float is expected. A trajectory of another `kind`
 /// replaces the preset's trajectory whole.
@@ -1111,10 +1182,16 @@ fn merge(base: &mut toml::Table, user: &toml::Table, path: &str) -> Result<(), S
             }
             (slot, value) if slot.same_type(value) => *slot = value.clone(),
             (slot, value) => {
+                let ty = slot.type_str();
+                let article = if ty.starts_with(['a', 'e', 'i', 'o', 'u']) {
+                    "an"
+                } else {
+                    "a"
+                };
                 return err(format!(
-                    "`{full}` = {value}: expected a {} like {slot}",
-                    slot.type_str()
-                ))
+                    "`{full}` = {value}: expected {article} {ty} like {}",
+                    as_written(slot)
+                ));
             }
         }
     }
@@ -1124,6 +1201,122 @@ fn merge(base: &mut toml::Table, user: &toml::Table, path: &str) -> Result<(), S
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The dotted keys of `t` (`name[i]` for an array's items), each with its path.
+    fn dotted_keys(t: &toml::Table, path: &str, out: &mut Vec<String>) {
+        for (k, v) in t {
+            let full = crate::bounds::join_key(path, k);
+            match v {
+                toml::Value::Table(inner) => dotted_keys(inner, &full, out),
+                toml::Value::Array(items) => {
+                    for i in 0..items.len() {
+                        out.push(format!("{full}[{i}]"));
+                    }
+                    out.push(full);
+                }
+                _ => out.push(full),
+            }
+        }
+    }
+
+    /// A value of the wrong type at every key a file may set is refused with an example as a
+    /// file would write it and the right article (issue 36, class 10: "expected a integer",
+    /// "like 0.20000000298023224").
+    #[test]
+    fn every_key_of_the_wrong_type_is_refused_with_a_clean_example() {
+        let mut keys = vec![];
+        dotted_keys(&all_keys(), "", &mut keys);
+        let mut checked = 0;
+        for key in keys
+            .iter()
+            .filter(|k| !k.contains('[') && !k.starts_with("trajectory"))
+        {
+            let (table, leaf) = key.rsplit_once('.').unwrap_or(("", key));
+            let wrong = if accepted_string(key) {
+                "true"
+            } else {
+                "\"x\""
+            };
+            let text = if table.is_empty() {
+                format!("{leaf} = {wrong}\n")
+            } else {
+                format!("[{table}]\n{leaf} = {wrong}\n")
+            };
+            let Err(e) = Scenario::from_toml(&text, "paper-circle") else {
+                panic!("{key} = {wrong}: taken");
+            };
+            let e = e.to_string();
+            if !e.contains("expected") {
+                continue; // an optional table's missing key, named as such
+            }
+            assert!(
+                !e.contains(" a integer") && !e.contains(" a array"),
+                "{key}: {e}"
+            );
+            // an f32 printed through its f64 widening: longer than its own shortest form
+            let noisy = e.split(|c: char| !c.is_ascii_digit() && c != '.').any(|w| {
+                let long = w.split_once('.').is_some_and(|(_, frac)| frac.len() > 9);
+                long && w.parse::<f64>().is_ok_and(|x| (x as f32) as f64 == x)
+            });
+            assert!(!noisy, "{key}: {e}");
+            checked += 1;
+        }
+        assert!(checked > 100, "{checked} keys");
+    }
+
+    /// Whether the default (or example) value at `key` is a string.
+    fn accepted_string(key: &str) -> bool {
+        let all = toml::Value::Table(all_keys());
+        key.split('.')
+            .try_fold(&all, |at, part| at.get(part))
+            .is_some_and(toml::Value::is_str)
+    }
+
+    /// Every hint of an older form's key names a key the program accepts (issue 36, class
+    /// 10): each exact entry's target, and through each prefix entry every key now under its
+    /// target, while a key with no place now gets no hint (`gains.k_c` had pointed to
+    /// `tuning.k_c`, refused as unknown).
+    #[test]
+    fn every_moved_key_hint_names_a_key_the_program_accepts() {
+        let mut keys = vec![];
+        dotted_keys(&all_keys(), "", &mut keys);
+        assert!(keys.len() > 100, "{} keys", keys.len());
+        let value = toml::Value::Float(1.0);
+        let hint = |old: &str| moved(old, &value).map(|e| e.to_string());
+        let mut hinted = 0;
+        for (from, to) in MOVED_KEYS {
+            let olds: Vec<String> = if from.ends_with(['.', '_']) {
+                let under: Vec<String> = keys
+                    .iter()
+                    .filter_map(|k| k.strip_prefix(to).map(|rest| format!("{from}{rest}")))
+                    .collect();
+                assert!(!under.is_empty(), "{from} -> {to}: no key is there now");
+                under
+            } else {
+                vec![from.to_string()]
+            };
+            for old in olds.iter().chain([&format!("{from}no_such_key")]) {
+                let Some(text) = hint(old) else { continue };
+                match text.split_once("this key is `") {
+                    Some((_, rest)) => {
+                        let now = rest.split('`').next().unwrap_or_default();
+                        assert!(
+                            accepted(now),
+                            "`{old}`'s hint names `{now}`, which is refused"
+                        );
+                        hinted += 1;
+                    }
+                    None => assert!(text.contains("no place now"), "{old}: {text}"),
+                }
+            }
+        }
+        assert!(hinted > 40, "{hinted} hints");
+        let e = hint("gains.k_c").unwrap();
+        assert!(
+            e.contains("no place now") && !e.contains("tuning.k_c"),
+            "{e}"
+        );
+    }
 
     #[test]
     fn every_preset_is_valid_and_round_trips_through_toml() {

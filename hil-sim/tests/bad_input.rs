@@ -386,3 +386,57 @@ fn a_robot_at_the_physical_bounds_runs_and_a_run_that_never_settles_says_so() {
         );
     }
 }
+
+/// Every message helps (issue 36, class 10): a failed write to stdout names stdout, for every
+/// command that prints its result there; and a parser's echo of a 100 kB line is cut to a
+/// readable message.
+#[test]
+fn a_full_stdout_is_named_and_a_long_line_is_not_echoed_whole() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let spec = d.join("spec.toml");
+    std::fs::write(
+        &spec,
+        "preset = \"line\"\ncontrollers = [\"vfo-eso\"]\nsamples = 1\nseed = 7\ntransport = \"direct\"\n[set]\nduration_s = 1.0\n",
+    )
+    .unwrap();
+    let out = d.join("out").display().to_string();
+    let spec = spec.display().to_string();
+    let printing: &[&[&str]] = &[
+        &["keys"],
+        &["eds"],
+        &["run", "--duration", "1", "--no-plots", "--out", &out],
+        &["sweep", "--no-plots", "--spec", &spec, "--out", &out],
+        &["bench", "--repeat", "1"],
+    ];
+    for args in printing {
+        let full = std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/full")
+            .unwrap();
+        let o = Command::new(BIN).args(*args).stdout(full).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert!(err.contains("cannot write to stdout"), "{args:?}: {err}");
+    }
+    for (name, text) in [
+        ("deep.toml", format!("x = {}\n", "[".repeat(100_000))),
+        ("long.toml", format!("x = {}\n", "1".repeat(100_000))),
+    ] {
+        let file = d.join(name);
+        std::fs::write(&file, text).unwrap();
+        let o = Command::new(BIN)
+            .args(["run", "--scenario"])
+            .arg(&file)
+            .args(["--out", &out])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{name}: {err}");
+        assert!(
+            err.len() < 2000 && err.contains("more characters"),
+            "{name}: {} bytes",
+            err.len()
+        );
+    }
+}
