@@ -220,6 +220,17 @@ pub fn join_key(path: &str, key: &str) -> String {
     }
 }
 
+/// Every dotted key of `table`'s values (tables walked, an array one key), into `out`.
+pub fn leaf_keys(table: &toml::Table, path: &str, out: &mut Vec<String>) {
+    for (key, value) in table {
+        let full = join_key(path, key);
+        match value {
+            toml::Value::Table(t) => leaf_keys(t, &full, out),
+            _ => out.push(full),
+        }
+    }
+}
+
 fn check_under(table: &toml::Table, path: &str, stored: bool) -> Result<(), ScenarioError> {
     for (key, value) in table {
         let full = join_key(path, key);

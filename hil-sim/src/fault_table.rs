@@ -7,7 +7,7 @@ use crate::metrics::Summary;
 use crate::nodes::DriveProfileKind;
 use crate::record::Keep;
 use crate::report::{BusReport, Pacing};
-use crate::scenario::{Scenario, ScenarioError};
+use crate::scenario::{Flag, Scenario, ScenarioError};
 use crate::transport::memory::simulate_bus_with;
 use serde::Serialize;
 use std::path::Path;
@@ -62,12 +62,17 @@ pub fn fault_scenarios(
         let name = file
             .file_stem()
             .map_or(String::new(), |s| s.to_string_lossy().into_owned());
+        let flags: Vec<Flag> = profile
+            .and_then(|p| toml::Value::try_from(p).ok())
+            .map(|value| Flag {
+                key: "drive_profile",
+                flag: "--drive-profile",
+                value,
+            })
+            .into_iter()
+            .collect();
         for preset in PRESETS {
-            let mut sc = Scenario::from_file(&file, preset)?;
-            if let Some(p) = profile {
-                sc.drive_profile = p;
-                sc.validate()?;
-            }
+            let sc = Scenario::from_file_and_flags(Some(&file), &flags, preset)?;
             all.push((name.clone(), sc));
         }
     }

@@ -8,7 +8,7 @@ use hil_sim::nodes::DriveProfileKind;
 use hil_sim::output::{write_summary_and_plots, Staging, RUN_FILES};
 use hil_sim::record::Keep;
 use hil_sim::report::{BusSummary, Pacing};
-use hil_sim::scenario::{Expect, Scenario};
+use hil_sim::scenario::{Expect, Flag, Scenario};
 use hil_sim::table::{markdown, run_table, table_scenarios};
 use hil_sim::transport::direct::simulate_with;
 use hil_sim::transport::memory::simulate_bus_with;
@@ -281,10 +281,44 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             route,
             route_client,
         } => {
-            let mut sc = match &scenario {
-                Some(path) => Scenario::from_file(path, &preset)?,
-                None => Scenario::preset(&preset)?,
-            };
+            let flags: Vec<Flag> = [
+                (
+                    "controller",
+                    "--controller",
+                    controller.map(|Kind(c)| toml::Value::String(c.name().into())),
+                ),
+                (
+                    "perturbation",
+                    "--perturbation",
+                    perturbation.map(toml::Value::Float),
+                ),
+                ("duration_s", "--duration", duration.map(toml::Value::Float)),
+                (
+                    "plant.model",
+                    "--plant",
+                    plant.map(|p| toml::Value::String(p.name().into())),
+                ),
+                (
+                    "drive_profile",
+                    "--drive-profile",
+                    drive_profile.and_then(|p| toml::Value::try_from(p).ok()),
+                ),
+                (
+                    "seed",
+                    "--seed",
+                    seed.map(|s| toml::Value::Integer(s as i64)),
+                ),
+            ]
+            .into_iter()
+            .filter_map(|(key, flag, value)| {
+                Some(Flag {
+                    key,
+                    flag,
+                    value: value?,
+                })
+            })
+            .collect();
+            let mut sc = Scenario::from_file_and_flags(scenario.as_deref(), &flags, &preset)?;
             if let Some(file) = &route {
                 let mut planned = hil_sim::route::PlannedRoute::read(file, &sc.route_limits()?)?;
                 planned.external = route_client == RouteClient::External;
@@ -295,27 +329,14 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                     planned.summary
                 );
                 sc.follow(planned, scenario.is_none());
+                if let Some(d) = duration {
+                    sc.duration_s = d;
+                }
             }
-            if let Some(Kind(c)) = controller {
-                sc.controller = c;
+            if route.is_some() {
+                // the route's own keys, checked with the rest before anything is written
+                sc.validate()?;
             }
-            if let Some(p) = perturbation {
-                sc.perturbation = p;
-            }
-            if let Some(d) = duration {
-                sc.duration_s = d;
-            }
-            if let Some(p) = plant {
-                sc.plant.model = p;
-            }
-            if let Some(p) = drive_profile {
-                sc.drive_profile = p;
-            }
-            if let Some(s) = seed {
-                sc.seed = s;
-            }
-            // the flags are checked as the file's keys are, before anything is written
-            sc.validate()?;
             check_work(sc.plant_steps(), max_plant_steps)?;
             if can.is_some() && transport == Transport::Direct {
                 return Err("--can needs the bus: drop --transport direct".into());

@@ -645,13 +645,55 @@ impl Scenario {
         Ok(sc)
     }
 
-    /// Reads a scenario file (see [`Scenario::from_toml`]); a file over
-    /// [`crate::limits::MAX_INPUT_BYTES`] is refused before it is read. Errors name the path.
-    pub fn from_file(path: &std::path::Path, default_preset: &str) -> Result<Self, ScenarioError> {
-        let text = crate::limits::read_text(path, "scenario", crate::limits::MAX_INPUT_BYTES)
-            .map_err(ScenarioError)?;
-        let shown = path.display();
-        Self::from_toml(&text, default_preset).map_err(|e| ScenarioError(format!("{shown}: {e}")))
+    /// The scenario of a file (or of `default_preset` alone) with the command line's `flags`
+    /// over it, checked once, as one: a flag's value is checked as the file's keys are, and
+    /// a flag may make a file's key valid (`--drive-profile cia402` for its CiA 402 fault).
+    /// A refusal names where each value it names came from: a flag, the file or the preset.
+    /// A file over [`crate::limits::MAX_INPUT_BYTES`] is refused before it is read.
+    pub fn from_file_and_flags(
+        file: Option<&std::path::Path>,
+        flags: &[Flag],
+        default_preset: &str,
+    ) -> Result<Self, ScenarioError> {
+        let from_file = match file {
+            Some(path) => {
+                let text =
+                    crate::limits::read_text(path, "scenario", crate::limits::MAX_INPUT_BYTES)
+                        .map_err(ScenarioError)?;
+                text.parse().map_err(|e: toml::de::Error| {
+                    ScenarioError(format!("{}: scenario file: {e}", path.display()))
+                })?
+            }
+            None => toml::Table::new(),
+        };
+        let mut user = from_file.clone();
+        for f in flags {
+            set_dotted(&mut user, f.key, f.value.clone())?;
+        }
+        Self::from_table(&user, default_preset).map_err(|e| {
+            let e = e.to_string();
+            let mut from: Vec<String> = flags
+                .iter()
+                .filter(|f| e.contains(f.key))
+                .map(|f| format!("{} from {}", f.key, f.flag))
+                .collect();
+            if let Some(path) = file {
+                let mut keys = vec![];
+                crate::bounds::leaf_keys(&from_file, "", &mut keys);
+                let named = keys.iter().filter(|k| {
+                    e.contains(k.as_str()) && !flags.iter().any(|f| f.key == k.as_str())
+                });
+                from.extend(named.map(|k| format!("{k} from {}", path.display())));
+            }
+            if from.is_empty() {
+                let what = file.map_or(format!("the preset {default_preset}"), |p| {
+                    p.display().to_string()
+                });
+                ScenarioError(format!("{what}: {e}"))
+            } else {
+                ScenarioError(format!("{e} ({})", from.join("; ")))
+            }
+        })
     }
 
     /// For a run on a bus (in-process or SocketCAN; `direct` has none): the drive profile's
@@ -1106,6 +1148,39 @@ impl Scenario {
             .map(|s| s.lines().collect::<Vec<_>>().join(", "))
             .unwrap_or_default()
     }
+}
+
+/// Sets the dotted `key` of `table` to `value`, creating the tables on the way.
+pub(crate) fn set_dotted(
+    table: &mut toml::Table,
+    key: &str,
+    value: toml::Value,
+) -> Result<(), ScenarioError> {
+    let mut parts = key.split('.').peekable();
+    let mut at = table;
+    while let Some(part) = parts.next() {
+        if parts.peek().is_none() {
+            at.insert(part.to_string(), value);
+            return Ok(());
+        }
+        let next = at
+            .entry(part.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        let toml::Value::Table(t) = next else {
+            return err(format!("`{key}`: `{part}` is a value, not a table"));
+        };
+        at = t;
+    }
+    Ok(())
+}
+
+/// A command-line flag that sets a scenario key.
+pub struct Flag {
+    /// The dotted key it sets.
+    pub key: &'static str,
+    /// The flag, as typed.
+    pub flag: &'static str,
+    pub value: toml::Value,
 }
 
 /// A value as a file would write it: a float that an f32 holds in its shortest f32 form

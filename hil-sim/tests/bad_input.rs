@@ -440,3 +440,84 @@ fn a_full_stdout_is_named_and_a_long_line_is_not_echoed_whole() {
         );
     }
 }
+
+/// The file and the flags are checked as one (issue 36, class 2): for every flag that sets a
+/// scenario key, a file whose value there is wrong runs when the flag gives a right one (the
+/// flag is applied before anything is checked), a wrong flag is refused naming the flag, and
+/// a file's key that needs the flag (a CiA 402 fault) runs with it.
+#[test]
+fn every_flag_is_checked_with_the_file_as_one_scenario() {
+    // (flag, the key it sets, a wrong value in the file, a right value on the command line,
+    // a wrong value on the command line that clap lets through)
+    #[rustfmt::skip]
+    let flags: &[(&str, &str, &str, &str, Option<&str>)] = &[
+        ("--controller", "controller", "\"pid\"", "vfo-eso", None),
+        ("--perturbation", "perturbation", "20", "0.5", Some("-3")),
+        ("--duration", "duration_s", "-5", "1", Some("1e9")),
+        ("--plant", "plant.model", "\"rigid\"", "reduced", None),
+        ("--drive-profile", "drive_profile", "\"canopen\"", "cia402", None),
+        ("--seed", "seed", "-1", "3", None),
+    ];
+    let help = Command::new(BIN).args(["run", "--help"]).output().unwrap();
+    let help = String::from_utf8_lossy(&help.stdout);
+    let dir = tempfile::tempdir().unwrap();
+    let run = |text: &str, args: &[&str]| {
+        let file = dir.path().join("s.toml");
+        std::fs::write(&file, text).unwrap();
+        let o = Command::new(BIN)
+            .args(["run", "--no-plots", "--scenario"])
+            .arg(&file)
+            .args(args)
+            .arg("--out")
+            .arg(dir.path().join("out"))
+            .output()
+            .unwrap();
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    for (flag, key, wrong_in_file, right, wrong_flag) in flags {
+        assert!(help.contains(flag), "{flag} is not a flag of run");
+        let (table, leaf) = key.rsplit_once('.').unwrap_or(("", key));
+        let short = if *key == "duration_s" {
+            ""
+        } else {
+            "duration_s = 1\n"
+        };
+        let text = if table.is_empty() {
+            format!("{short}{leaf} = {wrong_in_file}\n")
+        } else {
+            format!("{short}[{table}]\n{leaf} = {wrong_in_file}\n")
+        };
+        let (code, err) = run(&text, &[flag, right]);
+        assert_eq!(
+            code,
+            Some(0),
+            "{flag} {right} over {key} = {wrong_in_file}: {err}"
+        );
+        if let Some(bad) = wrong_flag {
+            let (code, err) = run("duration_s = 1\n", &[flag, bad]);
+            assert_eq!(code, Some(1), "{flag} {bad}: {err}");
+            assert!(
+                err.contains(&format!("({key} from {flag})")),
+                "{flag} {bad}: {err}"
+            );
+        }
+    }
+    let reboot = "duration_s = 3\n[faults.drive_reboot]\ndrive = \"FR\"\nat_s = 2\n";
+    assert_eq!(run(reboot, &["--drive-profile", "cia402"]).0, Some(0));
+    let (code, err) = run(reboot, &[]);
+    assert!(
+        code == Some(1) && err.contains("s.toml: faults.drive_reboot: for CiA 402 drives only"),
+        "{err}"
+    );
+    // a value refused for a flag's sake names both sources
+    let (code, err) = run("[faults.emergency_stop]\nat_s = 4\n", &["--duration", "3"]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("duration_s from --duration")
+            && err.contains("faults.emergency_stop.at_s from"),
+        "{err}"
+    );
+}

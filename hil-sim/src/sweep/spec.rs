@@ -4,7 +4,7 @@
 
 use crate::limits::{read_text, MAX_INPUT_BYTES, MAX_RUNS, MAX_VALUES};
 use crate::rng::Rng;
-use crate::scenario::{Scenario, ScenarioError};
+use crate::scenario::{set_dotted, Scenario, ScenarioError};
 use controller_core::ControllerKind;
 use serde::Deserialize;
 use std::path::Path;
@@ -255,26 +255,6 @@ fn dotted<'a>(table: &'a toml::Table, key: &str) -> Option<&'a toml::Value> {
         (toml::Value::Table(t), rest) => dotted(t, rest),
         (v, _) => Some(v),
     }
-}
-
-/// Sets the dotted `key` of `table` to `value`, creating the tables on the way.
-fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), ScenarioError> {
-    let mut parts = key.split('.').peekable();
-    let mut at = table;
-    while let Some(part) = parts.next() {
-        if parts.peek().is_none() {
-            at.insert(part.to_string(), value);
-            return Ok(());
-        }
-        let next = at
-            .entry(part.to_string())
-            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        let toml::Value::Table(t) = next else {
-            return err(format!("vary `{key}`: `{part}` is a value, not a table"));
-        };
-        at = t;
-    }
-    Ok(())
 }
 
 /// `over` merged into `base`, table by table.
