@@ -350,7 +350,7 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             if !ifaces.is_empty() {
                 hil_sim::transport::socketcan::check_ifaces(sc.drive_profile, &ifaces)?;
             }
-            check_out(&out)?;
+            check_out(&out, "run")?;
             let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
             let title = format!("{} p={}", sc.controller.name(), sc.perturbation);
             let bar = progress_bar(ticks, &title);
@@ -459,7 +459,7 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                 }),
             ..
         } => {
-            check_out(&out)?;
+            check_out(&out, "sweep")?;
             let dirs: Vec<&Path> = dirs.iter().map(PathBuf::as_path).collect();
             let (info, rows) = hil_sim::sweep::merge(&dirs, &out)?;
             write_sweep(&out, &info, &rows, !no_plots)?;
@@ -475,7 +475,7 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
         } => {
             let spec = spec.ok_or("--spec FILE is required")?;
             let plan = hil_sim::sweep::spec::Plan::read(&spec)?;
-            check_out(&out)?;
+            check_out(&out, "sweep")?;
             let indices = hil_sim::sweep::indices(&plan, shard);
             if let (Some(s), true) = (shard, indices.is_empty()) {
                 // an empty selection is an error, not an empty runs.csv
@@ -543,7 +543,7 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                 scenarios.iter().map(|(_, s)| s.plant_steps()).sum(),
                 max_plant_steps,
             )?;
-            check_out(&out)?;
+            check_out(&out, "faults")?;
             let progress = |what: &str| eprintln!("running {what}");
             let rows = fault_table::run_faults(&scenarios, progress)?;
             write_table(&out, "faults", &fault_table::markdown(&rows), &rows)?;
@@ -575,7 +575,7 @@ fn run_and_write<T: serde::Serialize>(
     if let Some(max) = max_plant_steps {
         check_work(scenarios.iter().map(Scenario::plant_steps).sum(), max)?;
     }
-    check_out(out)?;
+    check_out(out, name)?;
     let total: u64 = scenarios
         .iter()
         .map(|s| (s.duration_s * s.control_rate_hz).round() as u64)
@@ -745,8 +745,10 @@ fn shorten(message: &str) -> String {
 
 /// Checks before the run that `--out` can be written, so that a bad one fails at once rather
 /// than after the whole simulation, and without creating anything: it must be a folder, or not
-/// exist yet under a folder this process can write into. The error names the path.
-fn check_out(out: &Path) -> Result<(), String> {
+/// exist yet under a folder this process can write into, and hold no other command's outputs.
+/// The error names the path.
+fn check_out(out: &Path, command: &str) -> Result<(), String> {
+    hil_sim::output::check_owner(out, command)?;
     let shown = out.display();
     if out.exists() && !out.is_dir() {
         return Err(format!("--out {shown}: exists and is not a folder"));

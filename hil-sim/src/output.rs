@@ -28,6 +28,40 @@ pub const RUN_FILES: [&str; 10] = [
 
 const STAGING_PREFIX: &str = ".hil-sim-staging-";
 
+/// Each command that writes an output folder, and the files only it writes there: a folder
+/// holding one command's is refused as another's `--out` (a run into a sweep's folder had
+/// left a summary.json that contradicted its runs.csv).
+pub const OWNERS: [(&str, &[&str]); 5] = [
+    ("run", &["log.csv", "scenario.toml", "bus.log", "run.mcap"]),
+    ("sweep", &["runs.csv", "sweep.json", "cdf.png"]),
+    ("table", &["table.md", "table.json"]),
+    ("routes", &["routes.md", "routes.json"]),
+    ("faults", &["faults.md", "faults.json"]),
+];
+
+/// Refuses an `--out` of `command` that holds another command's outputs, naming the file.
+pub fn check_owner(out: &Path, command: &str) -> Result<(), String> {
+    for (other, files) in OWNERS.iter().filter(|(c, _)| *c != command) {
+        if let Some(f) = files.iter().find(|f| out.join(f).exists()) {
+            return Err(format!(
+                "--out {}: it holds a {other}'s outputs ({f}); {command} writes its own folder (remove them or choose another)",
+                out.display()
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Whether `name` matches `pattern`, which may hold one `*`.
+fn matches(pattern: &str, name: &str) -> bool {
+    match pattern.split_once('*') {
+        Some((head, tail)) => {
+            name.len() >= head.len() + tail.len() && name.starts_with(head) && name.ends_with(tail)
+        }
+        None => pattern == name,
+    }
+}
+
 /// The staging folder of one command's outputs. Dropped without [`Staging::commit`], it is
 /// removed, and so is `--out` if this command created it.
 pub struct Staging {
@@ -77,7 +111,7 @@ impl Staging {
     }
 
     /// Moves every staged file into `--out` (replacing the earlier run's), then removes the
-    /// files of `own` that this command did not write.
+    /// files of `own` (names, or patterns with one `*`) that this command did not write.
     pub fn commit(mut self, own: &[&str]) -> Result<(), String> {
         // a signal waits for the commit to end
         let mut held = interrupt::lock();
@@ -98,7 +132,14 @@ impl Staging {
             fs::rename(from, &to).map_err(|e| io_error("move into place", &to, e))?;
         }
         let written = |name: &str| staged.iter().any(|p| p.file_name() == Some(name.as_ref()));
-        for name in own.iter().filter(|n| !written(n)) {
+        let present: Vec<String> = fs::read_dir(&self.out)
+            .map_err(|e| io_error("list", &self.out, e))?
+            .filter_map(|e| e.ok()?.file_name().into_string().ok())
+            .collect();
+        let stale = present
+            .iter()
+            .filter(|n| own.iter().any(|p| matches(p, n)) && !written(n));
+        for name in stale {
             let stale = self.out.join(name);
             if stale.is_file() {
                 fs::remove_file(&stale).map_err(|e| io_error("remove the stale", &stale, e))?;

@@ -102,3 +102,91 @@ fn a_rerun_replaces_the_earlier_runs_files_and_keeps_other_programs_files() {
         "the direct run's summary: {summary}"
     );
 }
+
+/// A reused output folder stays consistent (issue 36, class 7): every command refuses a
+/// folder that holds another command's outputs, naming it and changing nothing; a sweep rerun
+/// with other keys removes its earlier error-vs-KEY plots and keeps other programs' files.
+#[test]
+fn every_command_refuses_another_commands_folder_and_a_sweep_rerun_drops_its_old_plots() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let spec = |key: &str| {
+        let path = d.join(format!("spec-{key}.toml"));
+        std::fs::write(
+            &path,
+            format!("preset = \"line\"\ncontrollers = [\"vfo-eso\"]\nsamples = 2\nseed = 7\ntransport = \"direct\"\n[set]\nduration_s = 1.0\n[[vary]]\nkey = \"{key}\"\nuniform = [0.0, 0.2]\n"),
+        )
+        .unwrap();
+        path.display().to_string()
+    };
+    let perturbation = spec("perturbation");
+    let theta = spec("initial.theta_rad");
+    let faults = d.join("faults");
+    std::fs::create_dir(&faults).unwrap();
+    std::fs::write(
+        faults.join("stop.toml"),
+        "[faults.emergency_stop]\nat_s = 3\n",
+    )
+    .unwrap();
+    let faults = faults.display().to_string();
+    let commands: Vec<(&str, Vec<&str>)> = vec![
+        ("run", vec!["run", "--duration", "1", "--no-plots"]),
+        ("sweep", vec!["sweep", "--spec", &perturbation]),
+        ("table", vec!["table"]),
+        ("routes", vec!["routes"]),
+        ("faults", vec!["faults", "--scenarios", &faults]),
+    ];
+    assert_eq!(commands.len(), hil_sim::output::OWNERS.len());
+    for (owner, files) in hil_sim::output::OWNERS {
+        for (command, args) in commands.iter().filter(|(c, _)| *c != owner) {
+            let out = d.join(format!("{owner}-then-{command}"));
+            std::fs::create_dir(&out).unwrap();
+            for f in files {
+                std::fs::write(out.join(f), "an earlier output\n").unwrap();
+            }
+            let before = snapshot(&out);
+            let o = Command::new(BIN)
+                .args(args)
+                .arg("--out")
+                .arg(&out)
+                .output()
+                .unwrap();
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(
+                o.status.code(),
+                Some(1),
+                "{command} into a {owner}'s folder: {err}"
+            );
+            assert!(
+                err.contains(&format!("holds a {owner}'s outputs")),
+                "{command}: {err}"
+            );
+            assert!(
+                snapshot(&out) == before,
+                "{command} changed a {owner}'s folder"
+            );
+        }
+    }
+    let out = d.join("sweep");
+    let sweep = |spec: &str| {
+        let o = Command::new(BIN)
+            .args(["sweep", "--spec", spec, "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    sweep(&perturbation);
+    assert!(out.join("error-vs-perturbation.png").exists());
+    std::fs::write(out.join("notes.txt"), "mine\n").unwrap();
+    sweep(&theta);
+    assert!(out.join("error-vs-initial-theta_rad.png").exists());
+    assert!(
+        !out.join("error-vs-perturbation.png").exists(),
+        "the old key's plot stayed"
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("notes.txt")).unwrap(),
+        "mine\n"
+    );
+}

@@ -18,13 +18,14 @@ use serde::{Deserialize, Serialize};
 use spec::Plan;
 use std::path::Path;
 
-/// The files a sweep folder has besides its error-vs-KEY.png plots.
-pub const SWEEP_FILES: [&str; 5] = [
+/// The files a sweep folder has; an earlier sweep's plots of other keys are removed.
+pub const SWEEP_FILES: [&str; 6] = [
     "runs.csv",
     "sweep.json",
     "summary.md",
     "summary.json",
     "cdf.png",
+    "error-vs-*.png",
 ];
 
 /// Which share of the runs this process runs: those whose index is `index` modulo `count`
