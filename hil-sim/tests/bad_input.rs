@@ -211,7 +211,10 @@ fn run_case(dir: &Path, (text, args, needle): &Case, out_exists: bool) {
     .unwrap();
     if out_exists {
         std::fs::create_dir_all(&out).unwrap();
-        std::fs::write(out.join("log.csv"), "t,x\n0,1\n").unwrap();
+        // an earlier output of the command under test (another's is refused: atomic_outputs.rs)
+        if args[0] == "run" {
+            std::fs::write(out.join("log.csv"), "t,x\n0,1\n").unwrap();
+        }
         std::fs::write(out.join("summary.json"), "{}\n").unwrap();
         std::fs::write(out.join("candump-vcan0.log"), "another program's\n").unwrap();
     }
@@ -401,12 +404,13 @@ fn a_full_stdout_is_named_and_a_long_line_is_not_echoed_whole() {
     )
     .unwrap();
     let out = d.join("out").display().to_string();
+    let sweep_out = d.join("sweep").display().to_string();
     let spec = spec.display().to_string();
     let printing: &[&[&str]] = &[
         &["keys"],
         &["eds"],
         &["run", "--duration", "1", "--no-plots", "--out", &out],
-        &["sweep", "--no-plots", "--spec", &spec, "--out", &out],
+        &["sweep", "--no-plots", "--spec", &spec, "--out", &sweep_out],
         &["bench", "--repeat", "1"],
     ];
     for args in printing {
