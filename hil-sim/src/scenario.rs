@@ -672,17 +672,19 @@ impl Scenario {
         }
         Self::from_table(&user, default_preset).map_err(|e| {
             let e = e.to_string();
+            // a key the message names as a value (`key = ...`, `` `key` ``), not in a list
+            let names = |k: &str| e.contains(&format!("{k} =")) || e.contains(&format!("`{k}`"));
             let mut from: Vec<String> = flags
                 .iter()
-                .filter(|f| e.contains(f.key))
+                .filter(|f| names(f.key))
                 .map(|f| format!("{} from {}", f.key, f.flag))
                 .collect();
             if let Some(path) = file {
                 let mut keys = vec![];
                 crate::bounds::leaf_keys(&from_file, "", &mut keys);
-                let named = keys.iter().filter(|k| {
-                    e.contains(k.as_str()) && !flags.iter().any(|f| f.key == k.as_str())
-                });
+                let named = keys
+                    .iter()
+                    .filter(|k| names(k) && !flags.iter().any(|f| f.key == k.as_str()));
                 from.extend(named.map(|k| format!("{k} from {}", path.display())));
             }
             if from.is_empty() {
@@ -981,8 +983,11 @@ impl Scenario {
         if self.goal.is_some() || self.route.is_some() {
             return err("teleop: velocity mode is a mission of its own; a run with it has no [goal] and no --route");
         }
-        if t.steps.is_empty() {
-            return err("teleop.steps is empty: velocity mode needs a set-point to send");
+        // with no set-point the run can only end in the deadman's stop: an empty script is an
+        // error unless that stop is what the run expects (another client on the bus sends
+        // the set-points: the VM's cansend case)
+        if t.steps.is_empty() && self.expected() != Expect::DeadmanStop {
+            return err("teleop.steps is empty: velocity mode needs a set-point to send, unless the run is for the deadman's stop (expect = \"deadman-stop\", or [faults.host_silent])");
         }
         let mut last: Option<f64> = None;
         for (k, s) in t.steps.iter().enumerate() {
@@ -1292,6 +1297,32 @@ mod tests {
                 _ => out.push(full),
             }
         }
+    }
+
+    /// Every scenario file the repository has is taken, the VM suite's too (its
+    /// teleop-deadman case has no set-point of its own: cansend types them). Waypoint files
+    /// are routes, not scenarios.
+    #[test]
+    fn every_committed_scenario_file_is_taken() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let mut taken = 0;
+        for dir in [
+            "hil-sim/scenarios",
+            "hil-sim/scenarios/faults",
+            "tests/vcan-hil",
+        ] {
+            for entry in std::fs::read_dir(root.join(dir)).unwrap().flatten() {
+                let path = entry.path();
+                let text = std::fs::read_to_string(&path).unwrap_or_default();
+                if path.extension().is_none_or(|e| e != "toml") || text.contains("[[waypoint]]") {
+                    continue;
+                }
+                let sc = Scenario::from_file_and_flags(Some(&path), &[], "paper-circle");
+                assert!(sc.is_ok(), "{}: {:?}", path.display(), sc.err());
+                taken += 1;
+            }
+        }
+        assert!(taken >= 15, "{taken} files");
     }
 
     /// A value of the wrong type at every key a file may set is refused with an example as a
