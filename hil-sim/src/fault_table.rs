@@ -57,20 +57,20 @@ pub fn fault_scenarios(
     dir: &Path,
     profile: Option<DriveProfileKind>,
 ) -> Result<Vec<(String, Scenario)>, ScenarioError> {
+    let flags: Vec<Flag> = profile
+        .and_then(|p| toml::Value::try_from(p).ok())
+        .map(|value| Flag {
+            key: "drive_profile",
+            flag: "--drive-profile",
+            value,
+        })
+        .into_iter()
+        .collect();
     let mut all = vec![];
     for file in scenario_files(dir)? {
         let name = file
             .file_stem()
             .map_or(String::new(), |s| s.to_string_lossy().into_owned());
-        let flags: Vec<Flag> = profile
-            .and_then(|p| toml::Value::try_from(p).ok())
-            .map(|value| Flag {
-                key: "drive_profile",
-                flag: "--drive-profile",
-                value,
-            })
-            .into_iter()
-            .collect();
         for preset in PRESETS {
             let sc = Scenario::from_file_and_flags(Some(&file), &flags, preset)?;
             all.push((name.clone(), sc));

@@ -697,10 +697,10 @@ fn bench_dir(k: u32) -> Result<hil_sim::interrupt::TempFolder, String> {
 
 /// Why a run's settling time is null, when it never settled.
 fn never_settled(s: &hil_sim::metrics::Summary) -> Option<String> {
-    s.settling_time_s
-        .is_none()
-        .then(|| s.null_reasons.get("settling_time_s").cloned())
-        .flatten()
+    match s.settling_time_s {
+        Some(_) => None,
+        None => s.null_reasons.get("settling_time_s").cloned(),
+    }
 }
 
 /// Refuses more than `cap` plant steps, saying how to raise the cap.
