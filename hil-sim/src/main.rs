@@ -341,6 +341,9 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             if can.is_some() && transport == Transport::Direct {
                 return Err("--can needs the bus: drop --transport direct".into());
             }
+            if clock == Pacing::Realtime && transport == Transport::Direct {
+                return Err("--transport direct cannot carry out --clock realtime: it has no bus whose periods keep a wall-clock deadline, and runs as fast as it computes; drop one of the two".into());
+            }
             for (flag, iface) in [("--can", &can), ("--can2", &can2)] {
                 if let Some(iface) = iface {
                     firmware_linux::socket::check_name(iface).map_err(|e| format!("{flag} {e}"))?;

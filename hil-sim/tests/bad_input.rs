@@ -12,7 +12,8 @@ const BIN: &str = env!("CARGO_BIN_EXE_hil-sim");
 /// (scenario file text, or "" for none; arguments, `OUT` standing for the output folder,
 /// `FILE` for a regular file, `NOSCEN` for a folder with no scenario in it (a text file only),
 /// `BLANKWAYS` for a waypoint file of a header only, `BLANKSPC` for an empty file,
-/// `SPEC` for a sweep spec of 2 runs and `WAYPOINTS` for a waypoint file with a corner too tight for
+/// `SPEC` for a sweep spec of 2 runs, `DSWEEP` for a direct one that varies a link rate,
+/// `COMMITTED` for the committed routes' folder and `WAYPOINTS` for a waypoint file with a corner too tight for
 /// its legs; what the message must contain).
 type Case = (&'static str, &'static [&'static str], &'static str);
 
@@ -166,6 +167,13 @@ const CASES: &[Case] = &[
     ("", &["run", "--route", "FARWAY", "--out", "OUT"], "the pose sensor's message carries -32.77 to 32.77 m"),
     ("", &["run", "--route", "FILE", "--transport", "direct", "--out", "OUT"], "a-file: TOML parse error"),
     ("", &["run", "--route", "WAYPOINTS", "--transport", "direct", "--out", "OUT"], "the corner at waypoint 1 needs 0.500 m of a 0.300 m leg"),
+    // what a transport cannot carry out, through the command (every member on every
+    // transport: transport/mod.rs's unit test): a clock, a route client, a link fault over
+    // SocketCAN, a direct sweep's sampled key at a listed value
+    ("", &["run", "--transport", "direct", "--clock", "realtime", "--out", "OUT"], "--transport direct cannot carry out --clock realtime"),
+    ("", &["run", "--route", "COMMITTED/lane-change.toml", "--route-client", "external", "--out", "OUT"], "in-process, --route-client external cannot be carried out"),
+    ("[faults]\nlatency_s = 0.01\n", &["run", "--can", "vcan0", "--out", "OUT"], "over SocketCAN (vcan0) this run cannot carry out faults.latency_s"),
+    ("", &["sweep", "--spec", "DSWEEP", "--out", "OUT"], "vary `faults.drop_rate` at 0.1: transport = \"direct\" cannot carry out faults.drop_rate"),
 ];
 
 /// Every file under `dir` with its bytes.
@@ -209,6 +217,12 @@ fn run_case(dir: &Path, (text, args, needle): &Case, out_exists: bool) {
         "preset = \"paper-circle\"\ncontrollers = [\"vfo-eso\"]\nsamples = 2\nseed = 7\n[set]\nduration_s = 1.0\n",
     )
     .unwrap();
+    let direct_spec = dir.join("direct-spec.toml");
+    std::fs::write(
+        &direct_spec,
+        "controllers = [\"vfo-eso\"]\nsamples = 2\nseed = 7\ntransport = \"direct\"\n[[vary]]\nkey = \"faults.drop_rate\"\nchoice = [0.0, 0.1]\n",
+    )
+    .unwrap();
     if out_exists {
         std::fs::create_dir_all(&out).unwrap();
         // an earlier output of the command under test (another's is refused: atomic_outputs.rs)
@@ -230,6 +244,8 @@ fn run_case(dir: &Path, (text, args, needle): &Case, out_exists: bool) {
                 .replace("FARWAY", far.to_str().unwrap())
                 .replace("BLANKWAYS", no_route.to_str().unwrap())
                 .replace("BLANKSPC", no_spec.to_str().unwrap())
+                .replace("DSWEEP", direct_spec.to_str().unwrap())
+                .replace("COMMITTED", concat!(env!("CARGO_MANIFEST_DIR"), "/routes"))
         })
         .collect();
     if !text.is_empty() {

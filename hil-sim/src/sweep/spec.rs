@@ -5,6 +5,7 @@
 use crate::limits::{read_text, MAX_INPUT_BYTES, MAX_RUNS, MAX_VALUES};
 use crate::rng::Rng;
 use crate::scenario::{set_dotted, Scenario, ScenarioError};
+use crate::transport::direct::carried_out;
 use controller_core::ControllerKind;
 use serde::Deserialize;
 use std::path::Path;
@@ -200,6 +201,20 @@ impl Vary {
             .unwrap_or(toml::Value::Boolean(false))
     }
 
+    /// The values that bound what the key takes: a range's two ends, or every listed value.
+    fn ends(&self) -> Vec<toml::Value> {
+        if let Some(&[lo, hi]) = self.uniform.as_deref() {
+            return vec![toml::Value::Float(lo), toml::Value::Float(hi)];
+        }
+        if let Some(n) = self.normal {
+            return vec![toml::Value::Float(n.min), toml::Value::Float(n.max)];
+        }
+        self.choice
+            .clone()
+            .or(self.grid.clone())
+            .unwrap_or_default()
+    }
+
     /// This key's value in a sample, drawn from `rng` (grid keys take `grid_value`).
     fn draw(
         &self,
@@ -343,10 +358,29 @@ impl Plan {
         // the keys and the values every run shares are checked once, before any run: a
         // typo fails the spec, a bad draw only its run
         let typical: Vec<toml::Value> = plan.spec.vary.iter().map(Vary::typical).collect();
-        plan.scenario_with(typical, plan.spec.controllers[0], 0)
-            .map_err(|e| {
-                ScenarioError(format!("with every sampled key at its typical value: {e}"))
-            })?;
+        let first = plan.spec.controllers[0];
+        let sc = plan.scenario_with(typical.clone(), first, 0).map_err(|e| {
+            ScenarioError(format!("with every sampled key at its typical value: {e}"))
+        })?;
+        if plan.spec.transport == SweepTransport::Direct {
+            // what no direct run carries out fails the spec, not each row: the shared keys,
+            // then each sampled key at each end of its range and at each listed value
+            const NAMED: &str = "transport = \"direct\"";
+            carried_out(&sc, NAMED)?;
+            for (i, v) in plan.spec.vary.iter().enumerate() {
+                for value in v.ends() {
+                    let mut values = typical.clone();
+                    values[i] = value.clone();
+                    // a value out of its range fails its own rows, as it would anyway
+                    let Ok(sc) = plan.scenario_with(values, first, 0) else {
+                        continue;
+                    };
+                    carried_out(&sc, NAMED).map_err(|e| {
+                        ScenarioError(format!("vary `{}` at {}: {e}", v.key, show(&value)))
+                    })?;
+                }
+            }
+        }
         Ok(plan)
     }
 

@@ -74,6 +74,19 @@ pub fn needs_the_bus(sc: &Scenario) -> Vec<String> {
     out
 }
 
+/// That this transport carries out all of `sc`: the error names what it cannot
+/// ([`needs_the_bus`]) and the transport as the user chose it (`named`: a flag or a spec key).
+pub fn carried_out(sc: &Scenario, named: &str) -> Result<(), ScenarioError> {
+    let bus_only = needs_the_bus(sc);
+    if bus_only.is_empty() {
+        return Ok(());
+    }
+    Err(ScenarioError(format!(
+        "{named} cannot carry out {}: it runs controller-core alone, fed the true state, without the bus, its nodes or the firmware; run it in-process (the default) or over SocketCAN",
+        bus_only.join(", ")
+    )))
+}
+
 /// A section as its TOML table (what the scenario file has).
 fn table<T: serde::Serialize>(v: &T) -> toml::Table {
     toml::Table::try_from(v).unwrap_or_default()
@@ -92,13 +105,7 @@ pub fn simulate_with(
     mut on_tick: impl FnMut(u64),
 ) -> Result<Run, ScenarioError> {
     sc.validate()?;
-    let bus_only = needs_the_bus(sc);
-    if !bus_only.is_empty() {
-        return Err(ScenarioError(format!(
-            "--transport direct cannot carry out {}: it runs controller-core alone, fed the true state, without the bus, its nodes or the firmware; run it in-process (the default) or over SocketCAN",
-            bus_only.join(", ")
-        )));
-    }
+    carried_out(sc, "--transport direct")?;
     let mut controller =
         Controller::new(sc.controller_config()?).map_err(|e| ScenarioError(e.to_string()))?;
     let physics = sc.physics();
@@ -167,94 +174,4 @@ pub fn simulate_with(
         summary: out.summary,
         plots: out.plots,
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::scenario::optional_tables;
-
-    /// An optional table's example with values a scenario of 3 s takes (its windows inside
-    /// the run, its rates above 0).
-    fn valid(mut t: toml::Table) -> toml::Table {
-        for (k, v) in t.iter_mut() {
-            let x = match k.as_str() {
-                "start_s" => 0.5,
-                "end_s" | "at_s" | "boot_at_s" | "x_max_m" | "y_max_m" => 1.0,
-                "mu_scale" => 0.5,
-                "rate_hz" => 20.0,
-                _ => continue,
-            };
-            *v = toml::Value::Float(x);
-        }
-        t
-    }
-
-    fn run(text: &str) -> Result<Run, ScenarioError> {
-        let sc = Scenario::from_toml(text, "paper-circle").or_else(|_| {
-            Scenario::from_toml(
-                &format!("drive_profile = \"cia402\"\n{text}"),
-                "paper-circle",
-            )
-        })?;
-        simulate(&sc, |_| {})
-    }
-
-    /// Every optional table a file can set (every fault table, a goal, velocity mode), every
-    /// link rate, a bus key off its default and an outcome only the node gives: the direct
-    /// transport refuses each, naming it, rather than run without it. The friction patch, a
-    /// fault of the world, it runs.
-    #[test]
-    fn direct_refuses_what_only_a_bus_carries_out_and_names_it() {
-        let mut cases: Vec<(String, String)> = optional_tables()
-            .into_iter()
-            .map(|(key, example)| {
-                let mut body = toml::to_string(&valid(example)).unwrap();
-                if key == "teleop" {
-                    // the example holds no set-point, and velocity mode needs one
-                    body = body.replace(
-                        "steps = []",
-                        "steps = [{ at_s = 0.5, v_mps = 0.1, w_radps = 0.0 }]",
-                    );
-                }
-                (
-                    key.to_string(),
-                    format!("duration_s = 3.0\n[{key}]\n{body}"),
-                )
-            })
-            .collect();
-        for rate in ["drop_rate", "corrupt_rate", "latency_s", "jitter_s"] {
-            cases.push((
-                format!("faults.{rate}"),
-                format!("duration_s = 3.0\n[faults]\n{rate} = 0.01\n"),
-            ));
-        }
-        cases.push((
-            "bus.pose_latency_s".into(),
-            "duration_s = 3.0\n[bus]\npose_latency_s = 0.003\n".into(),
-        ));
-        cases.push((
-            "expect".into(),
-            "duration_s = 3.0\nexpect = \"arrive\"\n".into(),
-        ));
-        assert!(cases.len() >= 20, "{} cases", cases.len());
-        for (key, text) in cases {
-            let result = run(&text);
-            if key == "faults.patch" {
-                assert!(result.is_ok(), "{key}: {:?}", result.err());
-                continue;
-            }
-            let shown = match key.as_str() {
-                "goal" | "teleop" => format!("[{key}]"),
-                _ => key.clone(),
-            };
-            match result {
-                Err(e) => assert!(
-                    e.to_string().contains(&shown) && e.to_string().contains("--transport direct"),
-                    "{key}: {e}"
-                ),
-                Ok(_) => panic!("{key}: ran on --transport direct"),
-            }
-        }
-    }
 }

@@ -283,6 +283,11 @@ pub fn simulate_bus_with(
     keep: &Keep,
     mut on_tick: impl FnMut(u64),
 ) -> Result<BusRun, ScenarioError> {
+    if sc.route.as_ref().is_some_and(|r| r.external) {
+        return Err(ScenarioError(
+            "in-process, --route-client external cannot be carried out: no other client is on the in-memory bus to upload and start the route; run over SocketCAN (--can) with the client on that bus, or drop --route-client".into(),
+        ));
+    }
     let mut rig = Rig::new(sc, keep)?;
     let mut clock =
         firmware_linux::clock::Clock::start(std::time::Duration::from_secs_f64(rig.period()));

@@ -153,6 +153,45 @@ impl Period {
     }
 }
 
+/// What of `sc` a run over SocketCAN cannot carry out, each as its key and why: what only the
+/// in-process bus models (its bit rate, the link's latency, the controller's own transmitters
+/// and death), what the controller node's master configures itself, and an outcome this side
+/// of the bus cannot see. Checked before a socket is opened.
+pub fn cannot_carry_out(sc: &Scenario) -> Vec<String> {
+    let f = &sc.faults;
+    let default_bus = crate::scenario::BusSection::DEFAULT;
+    [
+        (
+            sc.bus.bitrate_bps != default_bus.bitrate_bps,
+            "bus.bitrate_bps: the interface has its own (ip link set IFACE type can bitrate N; a vcan has none)",
+        ),
+        (
+            f.latency_s != 0.0 || f.jitter_s != 0.0,
+            "faults.latency_s and faults.jitter_s: frames here cross the kernel's bus as they are sent; delay them with a qdisc (tc qdisc add dev IFACE root netem delay 2ms 1ms) or run in-process",
+        ),
+        (
+            sc.on_lost_controller != Default::default(),
+            "on_lost_controller: the controller node's master writes it to the drives; on a real bus give it there (firmware-host --on-lost-controller torque-off)",
+        ),
+        (
+            f.controller_tx_refused.is_some(),
+            "faults.controller_tx_refused: only in-process; on a real bus, shrink the node's transmit queue (ip link set IFACE txqueuelen 1) or take the other nodes off it",
+        ),
+        (
+            f.controller_dead.is_some(),
+            "faults.controller_dead: only in-process; on a real bus, stop the controller node",
+        ),
+        (
+            sc.expected() == crate::scenario::Expect::UnderrunStop,
+            "expect = \"underrun-stop\" (a route whose host falls silent expects it): the stop cause is the node's own (0x2200:2), which this run does not see, so it could not tell that stop from another; run it in-process",
+        ),
+    ]
+    .into_iter()
+    .filter(|(set, _)| *set)
+    .map(|(_, why)| why.to_string())
+    .collect()
+}
+
 /// Runs the scenario against the controller node on `ifaces`, one SocketCAN interface per bus
 /// of the drive profile ([`buses_of`]): the native drives' one, or FDCAN1's and FDCAN2's.
 pub fn simulate_socket(
@@ -163,6 +202,14 @@ pub fn simulate_socket(
     mut on_tick: impl FnMut(u64),
 ) -> Result<BusRun, ScenarioError> {
     check_ifaces(sc.drive_profile, ifaces).map_err(ScenarioError)?;
+    let refused = cannot_carry_out(sc);
+    if !refused.is_empty() {
+        return Err(ScenarioError(format!(
+            "over SocketCAN ({}) this run cannot carry out {}",
+            ifaces.join(", "),
+            refused.join("; ")
+        )));
+    }
     let buses = buses_of(sc.drive_profile);
     let sockets = ifaces
         .iter()
@@ -171,31 +218,6 @@ pub fn simulate_socket(
                 .map_err(|e| ScenarioError(format!("{e}; or run in-process without --can")))
         })
         .collect::<Result<Vec<_>, _>>()?;
-    if sc.on_lost_controller != Default::default() {
-        return Err(ScenarioError(
-            "on_lost_controller: the controller node's master writes it to the drives; on a real \
-             bus give it there (firmware-host --on-lost-controller torque-off)"
-                .into(),
-        ));
-    }
-    if sc.faults.controller_tx_refused.is_some() {
-        return Err(ScenarioError(
-            "faults.controller_tx_refused: only in-process; on a real bus, shrink the node's transmit queue (ip link set IFACE txqueuelen 1) or take the other nodes off it"
-                .into(),
-        ));
-    }
-    if sc.faults.controller_dead.is_some() {
-        return Err(ScenarioError(
-            "faults.controller_dead: only in-process; on a real bus, stop the controller node"
-                .into(),
-        ));
-    }
-    if sc.expected() == crate::scenario::Expect::UnderrunStop {
-        return Err(ScenarioError(
-            "expect = \"underrun-stop\" (a route whose host falls silent expects it): over SocketCAN the stop cause is the node's own (0x2200:2), which this run does not see, so it could not tell that stop from another; run it in-process"
-                .into(),
-        ));
-    }
     let mut rig = Rig::new(sc, keep)?;
     let mut rng = Rng::new(sc.seed ^ 0x50C);
     let faults = &sc.faults;
