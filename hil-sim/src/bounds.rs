@@ -421,57 +421,110 @@ mod tests {
         assert_eq!(range_of("seed").unwrap().range.to_string(), ">= 0");
     }
 
-    /// `v` at the dotted `key` of `t` (`a.b[1]`: element 1 of the array `b` under `a`).
-    fn set(t: &mut toml::Table, key: &str, v: f64) {
-        let (path, last) = key.rsplit_once('.').map_or(("", key), |(p, l)| (p, l));
+    /// `v` at the dotted `key` of `t`, in the type the key has there: `a.b[1]` is element 1
+    /// of the array `b`, an array of numbers named whole takes `v` in every element, and an
+    /// array of tables is entered at its first (`teleop.steps.at_s`). False when `t` has no
+    /// such key.
+    fn set(t: &mut toml::Table, key: &str, v: f64) -> bool {
+        let (path, last) = key.rsplit_once('.').unwrap_or(("", key));
         let mut at = t;
         for part in path.split('.').filter(|p| !p.is_empty()) {
-            at = at
-                .get_mut(part)
-                .and_then(toml::Value::as_table_mut)
-                .unwrap();
+            let next = match at.get_mut(part) {
+                Some(toml::Value::Table(t)) => t,
+                Some(toml::Value::Array(items)) => match items.first_mut() {
+                    Some(toml::Value::Table(t)) => t,
+                    _ => return false,
+                },
+                _ => return false,
+            };
+            at = next;
         }
-        match last.split_once('[') {
-            Some((name, i)) => {
-                let i: usize = i.trim_end_matches(']').parse().unwrap();
-                at.get_mut(name)
-                    .and_then(toml::Value::as_array_mut)
-                    .unwrap()[i] = toml::Value::Float(v);
+        let (name, index) = match last.split_once('[') {
+            Some((name, i)) => (
+                name,
+                Some(i.trim_end_matches(']').parse::<usize>().unwrap()),
+            ),
+            None => (last, None),
+        };
+        let typed = |old: &toml::Value| match old {
+            toml::Value::Integer(_) => toml::Value::Integer(v as i64),
+            _ => toml::Value::Float(v),
+        };
+        match (at.get_mut(name), index) {
+            (Some(toml::Value::Array(items)), Some(i)) if i < items.len() => {
+                items[i] = typed(&items[i]);
             }
-            None => {
-                at.insert(last.to_string(), toml::Value::Float(v));
+            (Some(toml::Value::Array(items)), None) => {
+                items.iter_mut().for_each(|x| *x = typed(x));
             }
+            (Some(old), None) if old.is_integer() || old.is_float() => *old = typed(old),
+            _ => return false,
         }
+        true
     }
 
-    /// Every node key at each of its inclusive ends, as a file writes it: the scenario takes it
-    /// at its range (what else refuses it, a check across keys, is not this class). They are
-    /// stored as f32 and checked again from the scenario's own fields, where 0.02 came back as
-    /// 0.019999999552965164 and was refused under the f64 bound.
-    #[test]
-    fn every_node_key_is_taken_at_each_inclusive_end_of_its_range() {
-        let base = toml::Table::try_from(Scenario::preset("paper-circle").unwrap()).unwrap();
-        let mut ends = 0;
-        for r in node_keys() {
-            for edge in [r.range.min, r.range.max] {
-                let Some(Edge::In(v)) = edge else { continue };
-                let mut t = base.clone();
-                set(&mut t, r.key, v);
-                let text = toml::to_string(&t).unwrap();
-                if let Err(e) = Scenario::from_toml(&text, "paper-circle") {
-                    let e = e.to_string();
-                    // the range's own refusal names the key and the range
-                    let refused = format!(": must be {}", r.range);
-                    assert!(
-                        !(e.contains(r.key) && e.contains(&refused)),
-                        "{} = {v}: {e}",
-                        r.key
-                    );
-                }
-                ends += 1;
+    /// Scenario files that the simulator takes, which between them hold every key: every
+    /// preset on every path, and the circle with each optional table (with CiA 402 drives,
+    /// which every fault table may have).
+    fn bases() -> Vec<toml::Table> {
+        let mut out = vec![];
+        for name in PRESETS {
+            for path in [Path::PAPER_CIRCLE, Path::FIGURE_EIGHT, Path::LINE] {
+                let mut sc = Scenario::preset(name).unwrap();
+                sc.trajectory = path;
+                out.push(toml::Table::try_from(&sc).unwrap());
             }
         }
-        assert!(ends >= 80, "{ends} ends");
+        for (key, example) in crate::scenario::optional_tables() {
+            let mut t = toml::Table::try_from(Scenario::preset("paper-circle").unwrap()).unwrap();
+            t.insert("drive_profile".into(), "cia402".into());
+            let table = toml::Value::Table(crate::scenario::valid_example(example));
+            crate::scenario::set_dotted(&mut t, key, table).unwrap();
+            out.push(t);
+        }
+        for t in &out {
+            let text = toml::to_string(t).unwrap();
+            Scenario::from_toml(&text, "paper-circle").unwrap_or_else(|e| panic!("{e}\n{text}"));
+        }
+        out
+    }
+
+    /// Every key, the simulator's and the node's, at each of its inclusive ends, as a file
+    /// writes it: the scenario takes it at its range (what else refuses it, a check across
+    /// keys, is not this class). The node's keys are stored as f32 and checked again from the
+    /// scenario's own fields, where 0.02 came back as 0.019999999552965164 and was refused
+    /// under the f64 bound; an integer key is written as an integer.
+    #[test]
+    fn every_key_is_taken_at_each_inclusive_end_of_its_range() {
+        let bases = bases();
+        let mut ends = 0;
+        for r in keys() {
+            let mut held = false;
+            for base in &bases {
+                for edge in [r.range.min, r.range.max] {
+                    let Some(Edge::In(v)) = edge else { continue };
+                    let mut t = base.clone();
+                    if !set(&mut t, r.key, v) {
+                        continue;
+                    }
+                    held = true;
+                    let text = toml::to_string(&t).unwrap();
+                    if let Err(e) = Scenario::from_toml(&text, "paper-circle") {
+                        let e = e.to_string();
+                        // the range's own refusal names the key and the range
+                        let refused = format!(": must be {}", r.range);
+                        assert!(
+                            !(e.contains(r.key) && e.contains(&refused)),
+                            "{} = {v}: {e}",
+                            r.key
+                        );
+                    }
+                    ends += 1;
+                }
+            }
+            assert!(held, "{}: no scenario file of the tests holds it", r.key);
+        }
+        assert!(ends >= 300, "{ends} ends");
     }
 
     #[test]

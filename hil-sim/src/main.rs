@@ -287,12 +287,8 @@ fn run(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
                     "--controller",
                     controller.map(|Kind(c)| toml::Value::String(c.name().into())),
                 ),
-                (
-                    "perturbation",
-                    "--perturbation",
-                    perturbation.map(toml::Value::Float),
-                ),
-                ("duration_s", "--duration", duration.map(toml::Value::Float)),
+                ("perturbation", "--perturbation", perturbation.map(as_typed)),
+                ("duration_s", "--duration", duration.map(as_typed)),
                 (
                     "plant.model",
                     "--plant",
@@ -707,6 +703,17 @@ fn never_settled(s: &hil_sim::metrics::Summary) -> Option<String> {
 }
 
 /// Refuses more than `cap` plant steps, saying how to raise the cap.
+/// A number flag's value as a file would hold what was typed: a whole number as an integer
+/// (`--perturbation 12` is refused as `perturbation = 12`, not 12.0), else its float.
+fn as_typed(x: f64) -> toml::Value {
+    const EXACT: f64 = 9_007_199_254_740_992.0; // 2^53: every integer below is an f64
+    if x.fract() == 0.0 && x.abs() < EXACT {
+        toml::Value::Integer(x as i64)
+    } else {
+        toml::Value::Float(x)
+    }
+}
+
 fn check_work(steps: f64, cap: u64) -> Result<(), String> {
     if steps > cap as f64 {
         return Err(format!(

@@ -637,7 +637,9 @@ impl Scenario {
         let base = Self::preset(preset)?;
         let mut merged = toml::Table::try_from(&base).map_err(|e| ScenarioError(e.to_string()))?;
         merge(&mut merged, user, "")?;
-        crate::bounds::check(&merged)?;
+        // the values as written (an integer stays one), the preset's being in range
+        // (bounds' tests)
+        crate::bounds::check(user)?;
         // the path of the field that fails, which toml's own error does not give
         let sc: Scenario = serde_path_to_error::deserialize(toml::Value::Table(merged))
             .map_err(|e| ScenarioError(format!("{}: {}", e.path(), e.inner().message())))?;
@@ -1202,6 +1204,29 @@ fn as_written(v: &toml::Value) -> String {
         }
         other => other.to_string(),
     }
+}
+
+/// An optional table's example with values a scenario of 3 s takes: its windows inside the
+/// run, its rates above 0, velocity mode with a set-point (the tests of every optional table).
+#[cfg(test)]
+pub(crate) fn valid_example(mut t: toml::Table) -> toml::Table {
+    for (k, v) in t.iter_mut() {
+        let x = match k.as_str() {
+            "start_s" => 0.5,
+            "end_s" | "at_s" | "boot_at_s" | "x_max_m" | "y_max_m" => 1.0,
+            "mu_scale" => 0.5,
+            "rate_hz" => 20.0,
+            "steps" => {
+                *v = toml::Value::Array(vec![toml::Value::Table(
+                    "at_s = 0.5\nv_mps = 0.1\nw_radps = 0.0\n".parse().unwrap(),
+                )]);
+                continue;
+            }
+            _ => continue,
+        };
+        *v = toml::Value::Float(x);
+    }
+    t
 }
 
 /// Overlays `user` onto `base`, naming the first key that `base` does not have or whose type

@@ -26,6 +26,12 @@ const CASES: &[Case] = &[
     ("duration_s = \"long\"\n", RUN, "duration_s"),
     ("[vehicle]\nmass = 3\n", RUN, "vehicle.mass"),
     ("duration_s = 1\nduration_s = 2\n", RUN, "duration_s"),
+    // a value out of its range is shown as written, from a file and from a flag (issue 36,
+    // class 4: every key at its ends is bounds.rs's unit test)
+    ("[vehicle]\nr = 0.019\n", RUN, "vehicle.r = 0.019: must be in [0.02, 1] m"),
+    ("perturbation = 12\n", RUN, "perturbation = 12: must be"),
+    ("", &["run", "--perturbation", "12", "--out", "OUT"], "perturbation = 12: must be"),
+    ("", &["run", "--duration", "0.5", "--out", "OUT"], "duration_s = 0.5: must be"),
     ("preset = \"square\"\n", RUN, "square"),
     ("preset = 3\n", RUN, "preset"),
     ("controller = \"pid\"\n", RUN, "controller: unknown variant `pid`"),

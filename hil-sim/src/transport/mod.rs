@@ -13,28 +13,8 @@ pub mod socketcan;
 mod tests {
     use crate::record::Keep;
     use crate::report::Pacing;
-    use crate::scenario::{optional_tables, Scenario};
+    use crate::scenario::{optional_tables, set_dotted, valid_example, Scenario};
     use crate::transport::{direct, socketcan};
-
-    /// An optional table's example with values a scenario of 3 s takes (its windows inside
-    /// the run, its rates above 0, velocity mode with a set-point).
-    fn valid(key: &str, mut t: toml::Table) -> String {
-        for (k, v) in t.iter_mut() {
-            let x = match k.as_str() {
-                "start_s" => 0.5,
-                "end_s" | "at_s" | "boot_at_s" | "x_max_m" | "y_max_m" => 1.0,
-                "mu_scale" => 0.5,
-                "rate_hz" => 20.0,
-                _ => continue,
-            };
-            *v = toml::Value::Float(x);
-        }
-        let body = toml::to_string(&t).unwrap().replace(
-            "steps = []",
-            "steps = [{ at_s = 0.5, v_mps = 0.1, w_radps = 0.0 }]",
-        );
-        format!("[{key}]\n{body}")
-    }
 
     /// Every member a scenario can set that some transport may not carry out: each optional
     /// table (every fault table, a goal, velocity mode), each link rate, each bus key off its
@@ -48,7 +28,10 @@ mod tests {
                     "goal" | "teleop" => format!("[{key}]"),
                     _ => key.to_string(),
                 };
-                (key.to_string(), valid(key, example), shown)
+                let mut file = toml::Table::new();
+                let table = toml::Value::Table(valid_example(example));
+                set_dotted(&mut file, key, table).unwrap();
+                (key.to_string(), toml::to_string(&file).unwrap(), shown)
             })
             .collect();
         let mut add = |key: &str, text: String, shown: &str| {
