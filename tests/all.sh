@@ -44,8 +44,9 @@ step "lints"
 cargo clippy --workspace --all-targets -- -D warnings
 for crate in hil-sim controller-core can-protocol firmware; do python3 tests/module-cycles.py $crate/src; done
 
-step "docs: every public item of controller-core and can-protocol documented (missing_docs), no broken link"
+step "docs: every public item of controller-core and can-protocol documented (missing_docs), no broken link; every relative link and anchor of the Markdown pages"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps
+python3 tests/docs-check.py
 
 step "the library crates' examples: one controller step loop, one candump decoder"
 cargo run -q -p controller-core --example step
@@ -101,6 +102,9 @@ if ! $quick; then
     step "run.mcap for Foxglove: the main job's, read back by the mcap package and checked against log.csv and bus.log"
     keep mcap bash tests/mcap-check.sh
 
+    step "the documentation's generated tables (results, faults, the README's headline rows) as the release build prints them"
+    keep tables python3 tests/tables-check.py "$(. tests/lib.sh && target_dir)/release/hil-sim"
+
     step "HIL on a real vcan bus in a QEMU VM: simulator and firmware twin as separate processes"
     keep vcan bash tests/vcan-hil.sh
 fi
@@ -116,6 +120,7 @@ if ! $quick; then
     grep '^sweep-check:' "$steps/sweep"
     tail -n 2 "$steps/long"
     grep '^mcap-check:' "$steps/mcap"
+    last tables
     grep 'x real time' "$steps/bench"
     last fuzz
     grep '^module order:' "$steps/vcan"
