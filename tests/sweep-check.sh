@@ -4,7 +4,8 @@
 # merge`, which must give the same runs.csv and summary.json byte for byte; a merge with a shard
 # missing or given twice must fail. The Slurm script goes through shellcheck (apt-get), the
 # Kubernetes manifest through tests/sweep-check.py (PyYAML): an Indexed Job of as many shards
-# as the Slurm array, running the Slurm script's command. Neither is tried on a live cluster.
+# as the Slurm array, running the Slurm script's command, in the image examples/sweep/Containerfile
+# builds (its structure checked there too). Neither is tried on a live cluster.
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 cd "$here"
@@ -13,7 +14,7 @@ need_packages shellcheck:shellcheck
 python=$(pyenv)
 
 shellcheck examples/sweep/slurm.sh
-shards=$("$python" tests/sweep-check.py examples/sweep/slurm.sh examples/sweep/k8s-job.yaml)
+shards=$("$python" tests/sweep-check.py examples/sweep/slurm.sh examples/sweep/k8s-job.yaml examples/sweep/Containerfile)
 
 bin=$(dirname "$(workspace_bin hil-sim)")
 [ -x "$bin/hil-sim" ] || { echo "sweep-check: no hil-sim binary (the build failed)" >&2; exit 1; }

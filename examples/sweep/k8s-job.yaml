@@ -2,7 +2,8 @@
 # shared volume; then merge the shards' folders (kubectl exec into a pod on the volume, or a
 # second Job):  hil-sim sweep merge /data/sweep/shard-* --out /data/sweep/all
 # Untested against a live cluster (tests/sweep-check.sh checks its structure and that its
-# command is the Slurm script's). The image holds hil-sim and this repository at /work.
+# command is the Slurm script's). The image is the one examples/sweep/Containerfile builds
+# (hil-sim on PATH, this repository at /work): podman build -t ssmr-hil-sim:latest -f examples/sweep/Containerfile .
 apiVersion: batch/v1
 kind: Job
 metadata:
