@@ -90,7 +90,7 @@ if ! $quick; then
     step "DBC cross-check: Rust encoder -> candump log -> python-can + cantools; the EDS through canopen"
     keep dbc bash tests/dbc-cross-check.sh
 
-    step "campaign: the 200 runs of examples/sweep/, unsharded and as 4 Slurm shards merged (same bytes)"
+    step "campaign: the 200 runs of examples/sweep/, unsharded and on a single-node Slurm cluster as 4 shards merged by a dependent job (same bytes)"
     keep sweep bash tests/sweep-check.sh
 
     step "long runs: 8 simulated hours as exact as 10 minutes (circle; figure-eight with the crab adaptation off), in-process, on the release build"

@@ -1,16 +1,18 @@
 #!/usr/bin/env bash
-# The campaign of examples/sweep/: its 200 runs on this machine, then the same spec as 4 shards
-# through examples/sweep/slurm.sh (with the variables sbatch would set) and `hil-sim sweep
-# merge`, which must give the same runs.csv and summary.json byte for byte; a merge with a shard
-# missing or given twice must fail. The Slurm script goes through shellcheck (apt-get), the
-# Kubernetes manifest through tests/sweep-check.py (PyYAML): an Indexed Job of as many shards
-# as the Slurm array, running the Slurm script's command, in the image examples/sweep/Containerfile
-# builds (its structure checked there too). Neither is tried on a live cluster.
+# The campaign of examples/sweep/: its 200 runs on this machine, then the same spec on a real
+# single-node Slurm cluster (Debian's slurm-wlm 22.05 and munge, started and stopped here):
+# examples/sweep/slurm.sh's 4-task array and the dependent merge job, submitted with the lines
+# of the script's header, must give the same runs.csv, summary.json and summary.md byte for
+# byte; a merge with a shard missing or given twice must fail. The Slurm script is linted
+# (shellcheck, apt-get), the Kubernetes manifest checked by tests/sweep-check.py (PyYAML): an
+# Indexed Job of as many shards as the Slurm array, running the Slurm script's command, in the
+# image examples/sweep/Containerfile builds (its structure checked there too; base images cannot
+# be pulled here, and there is no Kubernetes to run it on).
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 cd "$here"
 source tests/lib.sh
-need_packages shellcheck:shellcheck
+need_packages shellcheck:shellcheck sbatch:slurm-wlm munged:munge
 python=$(pyenv)
 
 shellcheck examples/sweep/slurm.sh
@@ -30,22 +32,73 @@ for png in cdf.png error-vs-perturbation.png; do
     [ -s "all/$png" ] || { echo "sweep-check: no all/$png" >&2; exit 1; }
 done
 
+# A real single-node Slurm cluster (Debian's slurm-wlm and munge), its daemons started here as
+# root on ports and files of their own and stopped on exit; then the script's own submit lines
+# (its header's `jobid=$(sbatch ...)` and the dependent merge), as a new user types them.
+slurm=$work/slurm
+mkdir -p "$slurm/state" "$slurm/spool"
+stop_slurm() {
+    local daemon
+    for daemon in slurmctld slurmd munged; do
+        if [ -f "$slurm/$daemon.pid" ]; then kill "$(cat "$slurm/$daemon.pid")" 2>/dev/null || true; fi
+    done
+}
+trap 'stop_slurm; rm -rf "$work"' EXIT
+node=$(hostname -s)
+dd if=/dev/urandom of="$slurm/munge.key" bs=128 count=1 status=none
+chmod 400 "$slurm/munge.key"
+munged --force --key-file="$slurm/munge.key" --socket="$slurm/munge.sock" \
+    --pid-file="$slurm/munged.pid" --log-file="$slurm/munged.log" --seed-file="$slurm/munge.seed"
+cat > "$slurm/slurm.conf" <<CONF
+ClusterName=ssmrcheck
+SlurmctldHost=$node(127.0.0.1)
+SlurmUser=root
+SlurmdUser=root
+AuthType=auth/munge
+AuthInfo=socket=$slurm/munge.sock
+CredType=cred/munge
+StateSaveLocation=$slurm/state
+SlurmdSpoolDir=$slurm/spool
+SlurmctldPidFile=$slurm/slurmctld.pid
+SlurmdPidFile=$slurm/slurmd.pid
+SlurmctldPort=16817
+SlurmdPort=16818
+SlurmctldLogFile=$slurm/slurmctld.log
+SlurmdLogFile=$slurm/slurmd.log
+ProctrackType=proctrack/linuxproc
+TaskPlugin=task/none
+SelectType=select/cons_tres
+SelectTypeParameters=CR_CPU
+SchedulerType=sched/builtin
+ReturnToService=2
+MpiDefault=none
+JobAcctGatherType=jobacct_gather/none
+AccountingStorageType=accounting_storage/none
+NodeName=$node NodeAddr=127.0.0.1 CPUs=$(nproc) State=UNKNOWN
+PartitionName=check Nodes=ALL Default=YES MaxTime=INFINITE State=UP
+CONF
+export SLURM_CONF=$slurm/slurm.conf
+slurmctld -f "$SLURM_CONF"
+slurmd -f "$SLURM_CONF" -N "$node"
+up() { sinfo -h -o %t 2>/dev/null | grep -q idle; }
+for _ in $(seq 60); do up && break; sleep 1; done
+up || { echo "sweep-check: the Slurm node did not come up" >&2; tail "$slurm"/*.log >&2; exit 1; }
+
 start=$SECONDS
-pids=()
-for ((task = 0; task < shards; task++)); do
-    SLURM_ARRAY_TASK_COUNT=$shards SLURM_ARRAY_TASK_ID=$task SLURM_ARRAY_JOB_ID=check \
-        SLURM_CPUS_PER_TASK=1 PATH=$bin:$PATH bash examples/sweep/slurm.sh > "shard-$task.log" 2>&1 &
-    pids+=($!)
-    # two at a time: one per core of the CI machine
-    if (( ${#pids[@]} == 2 )); then wait "${pids[@]}"; pids=(); fi
-done
-[ ${#pids[@]} -eq 0 ] || wait "${pids[@]}"
-echo "sweep-check: $shards shards in $((SECONDS - start)) s"
-"$bin/hil-sim" sweep merge out/sweep-check/shard-* --out merged > /dev/null
+submit=$(sed -n 's/^#   \(jobid=.*\)$/\1/p' examples/sweep/slurm.sh)
+merge=$(sed -n 's/^#   \(sbatch --dependency.*\)$/\1/p' examples/sweep/slurm.sh)
+[ -n "$submit" ] && [ -n "$merge" ] || { echo "sweep-check: slurm.sh's header has no submit lines" >&2; exit 1; }
+export PATH=$bin:$PATH
+eval "$submit"
+merge_job=$(eval "${merge/sbatch /sbatch --parsable }")
+queued() { [ -n "$(squeue -h -j "$jobid,$merge_job" 2>/dev/null)" ]; }
+for _ in $(seq 600); do queued || break; sleep 1; done
+if queued; then echo "sweep-check: the Slurm jobs did not end in 600 s" >&2; squeue >&2; exit 1; fi
+echo "sweep-check: Slurm ran the $shards-task array and the dependent merge in $((SECONDS - start)) s"
 for f in runs.csv summary.json summary.md; do
-    cmp "all/$f" "merged/$f" || { echo "sweep-check: merged $f differs from the unsharded one" >&2; exit 1; }
+    cmp "all/$f" "out/sweep-$jobid/$f" || { echo "sweep-check: Slurm's merged $f differs from the unsharded one" >&2; cat slurm-*.out >&2; exit 1; }
 done
-echo "sweep-check: $shards shards merged = the unsharded sweep (runs.csv, summary.json, summary.md)"
+echo "sweep-check: $shards shards run and merged by Slurm = the unsharded sweep (runs.csv, summary.json, summary.md)"
 
 fails() { # the merge must fail, saying $1
     local msg
@@ -53,7 +106,7 @@ fails() { # the merge must fail, saying $1
         echo "sweep-check: merge of ${*:2} succeeded" >&2; exit 1; fi
     grep -q "$1" <<<"$msg" || { echo "sweep-check: merge said: $msg" >&2; exit 1; }
 }
-fails "a shard is missing" out/sweep-check/shard-0 out/sweep-check/shard-1
-fails "in two of the folders" out/sweep-check/shard-* out/sweep-check/shard-0
+fails "a shard is missing" "out/sweep-$jobid/shard-0" "out/sweep-$jobid/shard-1"
+fails "in two of the folders" "out/sweep-$jobid"/shard-* "out/sweep-$jobid/shard-0"
 echo "sweep-check: a shard missing or given twice fails the merge"
 cat all/summary.md

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The sweep of spec.toml as a Slurm job array: one shard per array task, then one merge.
-# Untested against a live cluster (tests/sweep-check.sh runs this script with the variables
-# sbatch would set). From the repository's root, with hil-sim on PATH
-# (cargo install --path hil-sim):
+# tests/sweep-check.sh submits it with the two lines below to a single-node Slurm 22.05 cluster
+# that it starts, and checks the merge against the unsharded sweep. From the repository's root,
+# with hil-sim on PATH (cargo install --path hil-sim):
 #
 #   jobid=$(sbatch --parsable examples/sweep/slurm.sh)
 #   sbatch --dependency=afterok:"$jobid" --wrap "hil-sim sweep merge out/sweep-$jobid/shard-* --out out/sweep-$jobid"
