@@ -1,6 +1,7 @@
 #![doc = include_str!("../README.md")]
 
 pub mod arrival;
+pub mod bench;
 pub mod bounds;
 pub mod course;
 pub mod error;
