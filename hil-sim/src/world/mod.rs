@@ -1,4 +1,4 @@
-//! The simulated world: the plant (`plant.rs`), each wheel's drive physics (`drive.rs`), the
+//! The simulated world: the plant (`plant/`), each wheel's drive physics (`drive.rs`), the
 //! external push and the friction patch. [`integrate`] advances it one control period;
 //! [`divergence`] tells a state past its physical bounds.
 
