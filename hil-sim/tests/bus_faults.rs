@@ -3,21 +3,15 @@
 //! safety rules require (zero torque within 3 control periods) or is ridden through.
 
 use can_protocol::{ControllerState, DriveFault, DriveState};
-use hil_sim::report::{BusRun, Pacing, What};
+use hil_sim::nodes::DriveProfileKind;
+use hil_sim::report::{BusRun, What};
 use hil_sim::scenario::Scenario;
-use hil_sim::transport::memory::simulate_bus;
 
-const PERIOD_S: f64 = 1e-3;
+mod common;
+use common::{run, PERIOD_S};
 
 fn paper(duration_s: f64) -> Scenario {
-    let mut sc = Scenario::preset("paper-circle").unwrap();
-    sc.perturbation = 0.875;
-    sc.duration_s = duration_s;
-    sc
-}
-
-fn run(sc: &Scenario) -> BusRun {
-    simulate_bus(sc, Pacing::Lockstep, |_| {}).unwrap()
+    common::paper(DriveProfileKind::Native, duration_s)
 }
 
 fn csv(run: &BusRun, sc: &Scenario) -> String {
@@ -83,14 +77,7 @@ fn two_lockstep_runs_are_byte_identical() {
 
 /// A fault scenario of `hil-sim/scenarios/faults/` on `preset` at perturbation `p`.
 fn fault_scenario(file: &str, preset: &str, p: f64) -> Scenario {
-    let path = format!(
-        "{}/scenarios/faults/{file}.toml",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let text = std::fs::read_to_string(&path).unwrap();
-    let mut sc = Scenario::from_toml(&text, preset).unwrap();
-    sc.perturbation = p;
-    sc
+    common::scenario(Some(file), preset, p, DriveProfileKind::Native)
 }
 
 /// The stop measured from the true motion is within `k` times the braking bound

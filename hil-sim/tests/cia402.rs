@@ -7,33 +7,18 @@
 use can_protocol::canopen::layout::{self, LostController, MASTER_HEARTBEAT_MS};
 use can_protocol::{ControllerState, Drive, DriveFault, DriveState};
 use hil_sim::nodes::DriveProfileKind;
-use hil_sim::report::{BusRun, Pacing, What};
+use hil_sim::report::{BusRun, What};
 use hil_sim::scenario::Scenario;
-use hil_sim::transport::memory::simulate_bus;
 
-const PERIOD_S: f64 = 1e-3;
+mod common;
+use common::{run, PERIOD_S};
 
 fn cia402(file: Option<&str>, preset: &str, p: f64) -> Scenario {
-    let mut sc = match file {
-        Some(f) => {
-            let path = format!("{}/scenarios/faults/{f}.toml", env!("CARGO_MANIFEST_DIR"));
-            Scenario::from_toml(&std::fs::read_to_string(path).unwrap(), preset).unwrap()
-        }
-        None => Scenario::preset(preset).unwrap(),
-    };
-    sc.drive_profile = DriveProfileKind::Cia402;
-    sc.perturbation = p;
-    sc
+    common::scenario(file, preset, p, DriveProfileKind::Cia402)
 }
 
 fn paper_cia402(duration_s: f64) -> Scenario {
-    let mut sc = cia402(None, "paper-circle", 0.875);
-    sc.duration_s = duration_s;
-    sc
-}
-
-fn run(sc: &Scenario) -> BusRun {
-    simulate_bus(sc, Pacing::Lockstep, |_| {}).unwrap()
+    common::paper(DriveProfileKind::Cia402, duration_s)
 }
 
 /// Lines of the bus log on `iface` whose ID and data start with `prefix` (`080#`, `000#0101`).
@@ -128,91 +113,181 @@ fn drive_events_after(r: &BusRun, at_s: f64, to: DriveState) -> Vec<(Drive, f64,
         .collect()
 }
 
+/// How a CiA 402 fault must stop the robot, counted from the fault.
+enum Stop {
+    /// The controller decides the stop, for this cause, within `within_s` and not before
+    /// `not_before_s`.
+    Decided {
+        cause: fn(&firmware::StopCause) -> bool,
+        within_s: f64,
+        not_before_s: f64,
+    },
+    /// Every drive stops on its own within `within_s` (for `fault`, when given).
+    EveryDrive {
+        within_s: f64,
+        fault: Option<DriveFault>,
+    },
+}
+
+/// A fault of the CiA 402 profile: its scenario on a preset at a perturbation, when it comes,
+/// the stop it must bring, and the presets and perturbations it runs on.
+struct StopCase {
+    name: &'static str,
+    scenario: fn(&str, f64) -> Scenario,
+    at_s: f64,
+    stop: Stop,
+    on: &'static [(&'static str, f64)],
+}
+
+const EVERY_PRESET: &[(&str, f64)] = &[
+    ("paper-circle", 0.0),
+    ("paper-circle", 0.875),
+    ("line", 0.0),
+    ("line", 0.875),
+];
+
+/// The paper circle at p = 0.875 for 8 s, with `fault` set on it.
+fn paper_with(fault: impl Fn(&mut hil_sim::scenario::FaultSection)) -> Scenario {
+    let mut sc = paper_cia402(8.0);
+    fault(&mut sc.faults);
+    sc
+}
+
+fn stop_cases() -> Vec<StopCase> {
+    use firmware::StopCause;
+    use hil_sim::scenario::DriveAt;
+    // the application's heartbeat limit, counted from the last heartbeat (one 100 ms producer
+    // period at most before the fault)
+    let heartbeat = firmware::AppConfig::paper().heartbeat_timeout_s as f64;
+    vec![
+        // the host's NMT stop-all: each drive quick-stops on the frame, in its period
+        StopCase {
+            name: "emergency-stop",
+            scenario: |preset, p| cia402(Some("emergency-stop"), preset, p),
+            at_s: 5.0,
+            stop: Stop::EveryDrive {
+                within_s: PERIOD_S,
+                fault: None,
+            },
+            on: EVERY_PRESET,
+        },
+        // an EMCY (over-current): the stop is decided in the EMCY's period
+        StopCase {
+            name: "drive-fault",
+            scenario: |preset, p| cia402(Some("drive-fault"), preset, p),
+            at_s: 5.0,
+            stop: Stop::Decided {
+                cause: |c| matches!(c, StopCause::DriveEmcy { code: 0x2310, .. }),
+                within_s: PERIOD_S,
+                not_before_s: 0.0,
+            },
+            on: EVERY_PRESET,
+        },
+        // a drive's TPDO lost: the feedback time-out, 3 periods
+        StopCase {
+            name: "drive-silent",
+            scenario: |preset, p| cia402(Some("drive-silent"), preset, p),
+            at_s: 5.0,
+            stop: Stop::Decided {
+                cause: |c| matches!(c, StopCause::FeedbackTimeout(_)),
+                within_s: 3.0 * PERIOD_S,
+                not_before_s: 0.0,
+            },
+            on: EVERY_PRESET,
+        },
+        // the controller killed: no RPDO, SYNC or heartbeat; no drive holds its torque
+        // command more than its 5 ms RPDO deadline, plus the period in which it notices
+        // (EMCY 0x8250)
+        StopCase {
+            name: "controller-dead",
+            scenario: |preset, p| cia402(Some("controller-dead"), preset, p),
+            at_s: 5.0,
+            stop: Stop::EveryDrive {
+                within_s: 0.005 + PERIOD_S,
+                fault: Some(DriveFault::CommandTimeout),
+            },
+            on: EVERY_PRESET,
+        },
+        // a drive reboots (its configuration lost): the stop in its boot-up message's period,
+        // naming it
+        StopCase {
+            name: "drive_reboot FR",
+            scenario: |_, _| {
+                paper_with(|f| {
+                    f.drive_reboot = Some(DriveAt {
+                        drive: Drive::Fr,
+                        at_s: 5.0,
+                    })
+                })
+            },
+            at_s: 5.0,
+            stop: Stop::Decided {
+                cause: |c| *c == StopCause::DriveRebooted(Drive::Fr),
+                within_s: PERIOD_S,
+                not_before_s: 0.0,
+            },
+            on: &[("paper-circle", 0.875)],
+        },
+        // a drive's heartbeat lost (its PDOs go on): the heartbeat limit, not before
+        StopCase {
+            name: "drive_heartbeat_lost RL",
+            scenario: |_, _| {
+                paper_with(|f| {
+                    f.drive_heartbeat_lost = Some(DriveAt {
+                        drive: Drive::Rl,
+                        at_s: 5.0,
+                    })
+                })
+            },
+            at_s: 5.0,
+            stop: Stop::Decided {
+                cause: |c| *c == StopCause::HeartbeatTimeout(can_protocol::Node::DriveRl),
+                within_s: heartbeat + PERIOD_S,
+                not_before_s: heartbeat - 0.1,
+            },
+            on: &[("paper-circle", 0.875)],
+        },
+    ]
+}
+
+/// Every CiA 402 fault stops the robot by its mechanism, in the time that mechanism allows,
+/// and the robot comes to standstill; each on the presets and perturbations its case names.
 #[test]
-fn cia402_faults_stop_the_robot_within_their_mechanisms_time() {
-    for preset in ["paper-circle", "line"] {
-        for p in [0.0, 0.875] {
-            let what = |f: &str| format!("{f} on {preset} at p = {p}");
-            // the host's NMT stop-all: each drive quick-stops on the frame, in its period
-            let r = run(&cia402(Some("emergency-stop"), preset, p));
-            let at = 5.0;
-            let stops = drive_events_after(&r, at, DriveState::Disabled);
-            assert_eq!(
-                stops.len(),
-                4,
-                "{}: {:?}",
-                what("emergency stop"),
-                r.report.events
-            );
-            assert!(
-                stops.iter().all(|(_, dt, _)| *dt <= PERIOD_S + 1e-9),
-                "{}: {stops:?}",
-                what("emergency stop")
-            );
-            assert_eq!(r.report.final_state, ControllerState::SafeStop);
+fn every_cia402_fault_stops_the_robot_within_its_mechanisms_time() {
+    for case in stop_cases() {
+        for &(preset, p) in case.on {
+            let what = format!("{} on {preset} at p = {p}", case.name);
+            let r = run(&(case.scenario)(preset, p));
+            match case.stop {
+                Stop::Decided {
+                    cause,
+                    within_s,
+                    not_before_s,
+                } => {
+                    assert!(
+                        r.report.stop_cause.as_ref().is_some_and(cause),
+                        "{what}: {:?}",
+                        r.report.stop_cause
+                    );
+                    let began = r.report.stop_decided_after_s().expect("a stop decided");
+                    assert!(
+                        began <= within_s + 1e-9 && began >= not_before_s - 1e-9,
+                        "{what}: decided {began} s after the fault"
+                    );
+                }
+                Stop::EveryDrive { within_s, fault } => {
+                    let stops = drive_events_after(&r, case.at_s, DriveState::Disabled);
+                    assert_eq!(stops.len(), 4, "{what}: {:?}", r.report.events);
+                    assert!(
+                        stops.iter().all(|(_, dt, f)| *dt <= within_s + 1e-9
+                            && fault.is_none_or(|want| *f == want)),
+                        "{what}: {stops:?}"
+                    );
+                }
+            }
+            assert_eq!(r.report.final_state, ControllerState::SafeStop, "{what}");
             let s = r.report.stop.as_ref().expect("a stop report");
-            assert!(
-                s.time_to_standstill_s.is_some(),
-                "{}: {s:?}",
-                what("emergency stop")
-            );
-            // an EMCY (over-current): the stop is decided in the EMCY's period
-            let r = run(&cia402(Some("drive-fault"), preset, p));
-            assert!(
-                matches!(
-                    r.report.stop_cause,
-                    Some(firmware::StopCause::DriveEmcy { code: 0x2310, .. })
-                ),
-                "{}: {:?}",
-                what("EMCY"),
-                r.report.stop_cause
-            );
-            let began = r.report.stop_decided_after_s().expect("a stop decided");
-            assert!(began <= PERIOD_S + 1e-9, "{}: {began} s", what("EMCY"));
-            // a drive's TPDO lost: the feedback time-out, 3 periods
-            let r = run(&cia402(Some("drive-silent"), preset, p));
-            assert!(
-                matches!(
-                    r.report.stop_cause,
-                    Some(firmware::StopCause::FeedbackTimeout(_))
-                ),
-                "{}: {:?}",
-                what("TPDO lost"),
-                r.report.stop_cause
-            );
-            let began = r.report.stop_decided_after_s().expect("a stop decided");
-            assert!(
-                began <= 3.0 * PERIOD_S + 1e-9,
-                "{}: {began} s",
-                what("TPDO lost")
-            );
-            // the controller killed: no RPDO, SYNC or heartbeat; every drive's RPDO deadline
-            // quick-stops it (EMCY 0x8250), and the wheels come to standstill
-            let r = run(&cia402(Some("controller-dead"), preset, p));
-            let stops = drive_events_after(&r, at, DriveState::Disabled);
-            // the requirement: no drive holds its torque command more than 5 ms (its RPDO
-            // deadline), plus the period in which the drive notices
-            let deadline = 0.005 + PERIOD_S;
-            assert_eq!(
-                stops.len(),
-                4,
-                "{}: {:?}",
-                what("controller dead"),
-                r.report.events
-            );
-            assert!(
-                stops
-                    .iter()
-                    .all(|(_, dt, f)| *dt <= deadline + 1e-9 && *f == DriveFault::CommandTimeout),
-                "{}: {stops:?}",
-                what("controller dead")
-            );
-            let s = r.report.stop.as_ref().expect("a stop report");
-            assert!(
-                s.time_to_standstill_s.is_some(),
-                "{}: {s:?}",
-                what("controller dead")
-            );
+            assert!(s.time_to_standstill_s.is_some(), "{what}: {s:?}");
         }
     }
 }
@@ -233,54 +308,6 @@ fn a_lossy_bus_is_ridden_through_on_cia402_drives() {
         r.report.bus.dropped > 0 && r.report.bus.corrupted > 0,
         "{:?}",
         r.report.bus
-    );
-}
-
-#[test]
-fn a_rebooted_drive_stops_the_robot_in_its_boot_up_messages_period_naming_it() {
-    use hil_sim::scenario::DriveAt;
-    let mut sc = paper_cia402(8.0);
-    sc.faults.drive_reboot = Some(DriveAt {
-        drive: Drive::Fr,
-        at_s: 5.0,
-    });
-    let r = run(&sc);
-    assert_eq!(
-        r.report.stop_cause,
-        Some(firmware::StopCause::DriveRebooted(Drive::Fr))
-    );
-    let began = r.report.stop_decided_after_s().expect("a stop decided");
-    assert!(began <= PERIOD_S + 1e-9, "{began} s after the reboot");
-    assert!(r
-        .report
-        .stop
-        .as_ref()
-        .and_then(|s| s.time_to_standstill_s)
-        .is_some());
-}
-
-#[test]
-fn a_lost_drive_heartbeat_stops_the_robot_within_its_limit() {
-    use hil_sim::scenario::DriveAt;
-    let mut sc = paper_cia402(8.0);
-    sc.faults.drive_heartbeat_lost = Some(DriveAt {
-        drive: Drive::Rl,
-        at_s: 5.0,
-    });
-    let r = run(&sc);
-    assert_eq!(
-        r.report.stop_cause,
-        Some(firmware::StopCause::HeartbeatTimeout(
-            can_protocol::Node::DriveRl
-        ))
-    );
-    // the application's 0.5 s heartbeat limit, counted from the last heartbeat (one 100 ms
-    // producer period at most before the fault), plus a period
-    let limit = firmware::AppConfig::paper().heartbeat_timeout_s as f64;
-    let began = r.report.stop_decided_after_s().expect("a stop decided");
-    assert!(
-        began <= limit + PERIOD_S + 1e-9 && began >= limit - 0.1 - 1e-9,
-        "{began} s"
     );
 }
 

@@ -1,0 +1,38 @@
+//! What the bus tests share: the paper's scenario and the committed fault scenarios on either
+//! drive profile, run on the in-process bus in lockstep.
+#![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
+
+use hil_sim::nodes::DriveProfileKind;
+use hil_sim::report::{BusRun, Pacing};
+use hil_sim::scenario::Scenario;
+use hil_sim::transport::memory::simulate_bus;
+
+/// The control period of every preset, s.
+pub const PERIOD_S: f64 = 1e-3;
+
+/// `file` of hil-sim/scenarios/faults/ (or `preset` alone) on `profile`'s drives at
+/// perturbation `p`.
+pub fn scenario(file: Option<&str>, preset: &str, p: f64, profile: DriveProfileKind) -> Scenario {
+    let mut sc = match file {
+        Some(f) => {
+            let path = format!("{}/scenarios/faults/{f}.toml", env!("CARGO_MANIFEST_DIR"));
+            Scenario::from_toml(&std::fs::read_to_string(path).unwrap(), preset).unwrap()
+        }
+        None => Scenario::preset(preset).unwrap(),
+    };
+    sc.drive_profile = profile;
+    sc.perturbation = p;
+    sc
+}
+
+/// The paper's scenario (its circle at p = 0.875) on `profile`'s drives for `duration_s`.
+pub fn paper(profile: DriveProfileKind, duration_s: f64) -> Scenario {
+    let mut sc = scenario(None, "paper-circle", 0.875, profile);
+    sc.duration_s = duration_s;
+    sc
+}
+
+/// `sc` through the firmware on the in-process bus, in lockstep, every row and frame kept.
+pub fn run(sc: &Scenario) -> BusRun {
+    simulate_bus(sc, Pacing::Lockstep, |_| {}).unwrap()
+}
