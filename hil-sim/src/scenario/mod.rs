@@ -1,0 +1,923 @@
+//! A scenario: every parameter of one closed-loop run. Presets give complete scenarios; a
+//! TOML file starts from a preset (its `preset` key, default `paper-circle`) and overrides any
+//! key. Unknown keys, wrong types and bad values are errors that name the key.
+//!
+//! By concern: this module holds the types, the presets and the conversions; `overlay` lays a
+//! file and flags over a preset (the optional tables, the renamed keys); `validate` checks a
+//! scenario across its keys.
+
+pub use crate::error::ScenarioError;
+use crate::metrics::{Case, RunInfo, RunSetup};
+use crate::nodes::babbler::Babbler;
+use crate::world::drive::DriveParams;
+use crate::world::plant::{PlantModel, TyreParams};
+use crate::world::{DisturbanceSection, DriveLag, Patch, Physics};
+use controller_core::presets::Tuning;
+use controller_core::traction::TractionParams;
+use controller_core::{ControllerConfig, ControllerKind, Path, VehicleParams};
+use firmware::params::{NodeParams, ProfileKind};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::FRAC_PI_4;
+
+mod overlay;
+mod validate;
+
+use overlay::merge;
+#[cfg(test)]
+pub(crate) use overlay::optional_tables;
+pub(crate) use overlay::set_dotted;
+#[cfg(test)]
+pub(crate) use overlay::valid_example;
+pub use overlay::Flag;
+
+/// Everything one run needs. Units are in the key names or documented per field.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// The preset this scenario started from.
+    pub preset: String,
+    /// fl-ctm, vfo-ctm, vfo-smc, vfo-pid-smc (the paper's), vfo-sta or vfo-eso (beyond it).
+    pub controller: ControllerKind,
+    /// The plant's mass, yaw inertia and friction coefficients are (1 + perturbation) times
+    /// the controller's nominal values.
+    pub perturbation: f64,
+    pub duration_s: f64,
+    pub control_rate_hz: f64,
+    /// Plant integration steps per control period (1 at 1 kHz: a ROS34PW2 step of 1 ms,
+    /// halved where its error estimate asks; the reduced plant takes RK4 substeps of 100 us at
+    /// most).
+    pub plant_steps_per_tick: u32,
+    /// Seed of the measurement noise.
+    pub seed: u64,
+    pub plant: PlantSection,
+    /// What the drives speak: `native` (can-protocol) or `cia402` (CANopen, two buses).
+    pub drive_profile: crate::nodes::DriveProfileKind,
+    /// What CiA 402 drives do by themselves when they lose the controller (0x6007, which the
+    /// master writes): `quick-stop` (brake to standstill on their own ramp, then disable) or
+    /// `torque-off` (disable at once: the robot coasts).
+    pub on_lost_controller: can_protocol::canopen::layout::LostController,
+    /// The controller's nominal vehicle model; the plant is this, perturbed.
+    pub vehicle: VehicleParams,
+    pub drive: DriveParams,
+    /// The controller's gains, shaping and torque limit for every kind: controller-core's
+    /// [`Tuning`], of which the `controller` kind runs its own.
+    pub tuning: Tuning,
+    /// The controller's traction control: slip speed past which a wheel's torque is backed
+    /// off, and the band over which it falls to zero, m/s.
+    pub traction: TractionParams,
+    pub trajectory: Path,
+    pub initial: Initial,
+    pub noise: Noise,
+    pub disturbance: DisturbanceSection,
+    /// The simulated bus and its nodes (runs through the firmware application).
+    pub bus: BusSection,
+    /// Faults injected on the bus, in tracking time (t = 0 when tracking starts).
+    pub faults: FaultSection,
+    /// A goal pose to go to instead of following `trajectory`: a go-to-pose mission, which
+    /// the host writes to the node (0x2303) and starts. Runs on the bus transports only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goal: Option<Goal>,
+    /// Velocity mode instead of `trajectory`: the host selects it, starts it and sends its
+    /// set-points (until `faults.host_silent`, after which the node's deadman stops the
+    /// robot). Runs on the bus transports only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub teleop: Option<Teleop>,
+    /// What the run is to end in: exit 0 when it does, 2 when something else happened.
+    #[serde(default)]
+    pub expect: Expect,
+    /// A planned route to follow instead of `trajectory` (`hil-sim run --route FILE`; not a
+    /// key of the file).
+    #[serde(skip)]
+    pub route: Option<crate::route::PlannedRoute>,
+}
+
+/// The bus and the simulated nodes on it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BusSection {
+    /// Bit rate, bit/s: frames beyond what a period carries wait for the next.
+    pub bitrate_bps: f64,
+    /// Pose and yaw-rate frames per second from the pose sensor.
+    pub pose_rate_hz: f64,
+    /// Pose sensor latency from measurement to the bus, s.
+    pub pose_latency_s: f64,
+    /// A drive without a valid torque command for this long zeroes its torque and faults, s.
+    pub drive_watchdog_s: f64,
+}
+
+/// Faults to inject. Times are tracking time, s (t = 0 when tracking starts). The link's
+/// rates are 0 when unset; every other fault is a table of its own, absent when unset.
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultSection {
+    /// Share of frames lost on the bus, [0, 1].
+    pub drop_rate: f64,
+    /// Share of frames delivered with one data bit flipped, [0, 1].
+    pub corrupt_rate: f64,
+    /// Added latency of every frame, s.
+    pub latency_s: f64,
+    /// Extra latency per frame, uniform in [0, jitter_s], s.
+    pub jitter_s: f64,
+    /// This drive stops sending at `at_s`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drive_silent: Option<DriveAt>,
+    /// This drive latches an over-current fault at `at_s`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drive_fault: Option<DriveAt>,
+    /// The pose sensor measures nothing in [start_s, end_s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pose_dropout: Option<Window>,
+    /// The host sends an emergency stop at `at_s`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub emergency_stop: Option<At>,
+    /// The controller node dies at `at_s`: nothing it sends reaches the bus from then on, and
+    /// the drives' command watchdogs must stop the robot. In-process only (on a real bus, stop
+    /// the node).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller_dead: Option<At>,
+    /// The controller's transmitters refuse every frame in [start_s, end_s) (full mailboxes,
+    /// as with no node to acknowledge them): the node drops and counts each one and never
+    /// waits. In-process only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller_tx_refused: Option<Window>,
+    /// A node floods `id` with random frames at `rate_hz` in [start_s, end_s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub babbler: Option<Babbler>,
+    /// A patch of ground where every friction coefficient is `mu_scale` times the plant's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub patch: Option<Patch>,
+    /// Not a fault, the recovery from one: the host sends MissionCommand::Reset at `at_s`
+    /// (the controller takes it in SafeStop only) and Start again once the controller is Ready.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host_reset: Option<At>,
+    /// With a route: its host stops streaming at `at_s` (and sends nothing more), so that the
+    /// node's buffer runs dry, on whatever part of the route the robot is then. In velocity
+    /// mode: it sends no more set-points, and the node's deadman stops the robot.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host_silent: Option<At>,
+    /// CiA 402 drives: this drive reboots at `at_s` (boot-up message, configuration lost).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drive_reboot: Option<DriveAt>,
+    /// CiA 402 drives: this drive sends no heartbeat from `at_s` on (its PDOs go on).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drive_heartbeat_lost: Option<DriveAt>,
+    /// CiA 402 drives: this drive boots (its boot-up message) at `boot_at_s` after power-up.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drive_late_boot: Option<LateBoot>,
+    /// CiA 402 drives: this drive refuses SDO writes to `index` sub `sub` (abort 0x08000021,
+    /// local control).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sdo_refused: Option<SdoRefused>,
+}
+
+/// A drive that boots late, s after power-up.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LateBoot {
+    /// FL, RL, FR or RR.
+    pub drive: can_protocol::Drive,
+    pub boot_at_s: f64,
+}
+
+/// A drive that refuses writes to one object.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SdoRefused {
+    /// FL, RL, FR or RR.
+    pub drive: can_protocol::Drive,
+    /// The object's index and sub-index.
+    pub index: u16,
+    pub sub: u8,
+}
+
+/// A fault of one drive at a time.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriveAt {
+    /// FL, RL, FR or RR.
+    pub drive: can_protocol::Drive,
+    pub at_s: f64,
+}
+
+/// A fault at a time.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct At {
+    pub at_s: f64,
+}
+
+/// A fault over [start_s, end_s).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Window {
+    pub start_s: f64,
+    pub end_s: f64,
+}
+
+impl BusSection {
+    pub const DEFAULT: Self = Self {
+        bitrate_bps: 1e6,
+        pose_rate_hz: 100.0,
+        pose_latency_s: 0.002,
+        drive_watchdog_s: 0.005,
+    };
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantSection {
+    pub model: PlantModel,
+    pub tyre: TyreParams,
+}
+
+/// A go-to-pose mission's goal: the COG pose, m, m and rad (a route's knots are the COG's).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Goal {
+    pub x_m: f64,
+    pub y_m: f64,
+    pub theta_rad: f64,
+}
+
+impl Goal {
+    /// [x, y, theta], m, m and rad.
+    pub fn pose(&self) -> [f64; 3] {
+        [self.x_m, self.y_m, self.theta_rad]
+    }
+}
+
+/// Velocity mode's script: set-points the host sends at `rate_hz`, each from its time on.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Teleop {
+    /// The host's set-point rate, Hz (10-50: what the bus-load table budgets).
+    pub rate_hz: f64,
+    /// The set-points in tracking time, strictly increasing; none is sent before the first.
+    /// An empty list: the host sends none (another client does, as `cansend` in the VM).
+    pub steps: Vec<Setpoint>,
+}
+
+/// One set-point of a velocity-mode script, held from `at_s` (tracking time) to the next.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Setpoint {
+    pub at_s: f64,
+    /// Longitudinal speed, m/s.
+    pub v_mps: f64,
+    /// Yaw rate, rad/s.
+    pub w_radps: f64,
+}
+
+impl Teleop {
+    /// The set-point the script holds at tracking time `t` (s), `None` before its first.
+    pub fn at(&self, t: f64) -> Option<&Setpoint> {
+        self.steps.iter().rev().find(|s| s.at_s <= t + 1e-9)
+    }
+}
+
+/// The outcome a run expects.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Expect {
+    /// `underrun-stop` for a route whose host falls silent (`faults.host_silent`),
+    /// `deadman-stop` for velocity mode's, `arrive` for a route that ends at a goal and for a
+    /// goal pose, `track` otherwise.
+    #[default]
+    Auto,
+    /// Tracking to the end: a stop only after an injected fault or an emergency stop frame.
+    Track,
+    /// At the goal, holding it (the node in Arrived), at the end.
+    Arrive,
+    /// Stopped by the route running dry (the stop cause `RouteUnderrun`).
+    UnderrunStop,
+    /// Stopped by velocity mode's deadman (the stop cause `Deadman`; over SocketCAN, where the
+    /// cause is not seen, a braked stop after the host fell silent).
+    DeadmanStop,
+}
+
+/// Initial COM pose of the robot, at rest.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Initial {
+    pub x_m: f64,
+    pub y_m: f64,
+    pub theta_rad: f64,
+}
+
+impl Initial {
+    /// [x, y, theta], m, m and rad.
+    pub fn pose(&self) -> [f64; 3] {
+        [self.x_m, self.y_m, self.theta_rad]
+    }
+}
+
+/// Standard deviations of white Gaussian measurement noise.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Noise {
+    pub position_m: f64,
+    pub theta_rad: f64,
+    pub v_x_mps: f64,
+    pub w_radps: f64,
+}
+
+impl Noise {
+    /// Whether any measurement is noisy.
+    pub fn is_set(&self) -> bool {
+        [self.position_m, self.theta_rad, self.v_x_mps, self.w_radps]
+            .iter()
+            .any(|s| *s != 0.0)
+    }
+}
+
+fn err<T>(msg: impl Into<String>) -> Result<T, ScenarioError> {
+    Err(ScenarioError(msg.into()))
+}
+
+pub const PRESETS: [&str; 3] = ["paper-circle", "figure-eight", "line"];
+
+/// Shortest run, s (see [`crate::bounds::MIN_DURATION_S`]).
+pub const MIN_DURATION_S: f64 = crate::bounds::MIN_DURATION_S;
+
+/// Longest start-up (power-up to tracking) before a bus run is declared failed, s.
+pub const STARTUP_LIMIT_S: f64 = 5.0;
+/// ... and this long when another client uploads a route and starts it (`--route-client
+/// external`), s: its upload comes first, 0.34 s a segment at the node's pacing.
+pub const EXTERNAL_STARTUP_LIMIT_S: f64 = 120.0;
+
+/// A route that ends at a goal runs this long past its planned end: the posture law's last
+/// millimetres and the hold after arrival (`arrival::HOLD_S`), s.
+pub const ARRIVE_AND_HOLD_S: f64 = 10.0;
+
+/// The robot at rest with its COG at (x, y) and heading theta: its COM pose.
+fn initial_from_cog(d: f64, x: f64, y: f64, theta: f64) -> Initial {
+    Initial {
+        x_m: x + d * theta.cos(),
+        y_m: y + d * theta.sin(),
+        theta_rad: theta,
+    }
+}
+
+impl Scenario {
+    /// A complete scenario by name:
+    /// - `paper-circle`: the paper's circle (Sec. 4) at 0.5 m/s; the robot starts at rest with
+    ///   its COG half a metre inside the circle, at (2.0, 0), heading pi/4: 45 degrees off the
+    ///   reference heading pi/2.
+    /// - `figure-eight`: a lemniscate 5 m wide, one loop in 40 s (0.39-0.56 m/s); the robot
+    ///   starts 0.3 m to the right of its start, heading 0 (45 degrees off).
+    /// - `line`: along the x axis at 0.5 m/s; the robot starts 0.5 m to the left, heading -pi/4.
+    pub fn preset(name: &str) -> Result<Self, ScenarioError> {
+        let kind = ControllerKind::VfoPidSmc;
+        let paper = ControllerConfig::paper(kind);
+        let d = paper.vehicle.d as f64;
+        let (trajectory, initial, duration_s) = match name {
+            "paper-circle" => (
+                Path::PAPER_CIRCLE,
+                initial_from_cog(d, 2.0, 0.0, FRAC_PI_4),
+                40.0,
+            ),
+            "figure-eight" => (
+                Path::FIGURE_EIGHT,
+                initial_from_cog(d, 0.0, -0.3, 0.0),
+                80.0,
+            ),
+            "line" => (Path::LINE, initial_from_cog(d, 0.0, 0.5, -FRAC_PI_4), 20.0),
+            other => {
+                return err(format!(
+                    "unknown preset `{other}`; presets: {}",
+                    PRESETS.join(", ")
+                ))
+            }
+        };
+        Ok(Self {
+            preset: name.to_string(),
+            controller: kind,
+            perturbation: 0.0,
+            duration_s,
+            control_rate_hz: (1.0 / paper.dt as f64).round(),
+            plant_steps_per_tick: 1,
+            seed: 1,
+            plant: PlantSection {
+                model: PlantModel::Full,
+                tyre: TyreParams::DEFAULT,
+            },
+            drive_profile: crate::nodes::DriveProfileKind::Native,
+            on_lost_controller: Default::default(),
+            vehicle: paper.vehicle,
+            drive: DriveParams::DEFAULT,
+            tuning: Tuning::PAPER,
+            traction: paper.traction,
+            trajectory,
+            initial,
+            noise: Noise {
+                position_m: 0.0,
+                theta_rad: 0.0,
+                v_x_mps: 0.0,
+                w_radps: 0.0,
+            },
+            disturbance: DisturbanceSection {
+                force_x_n: 0.0,
+                force_y_n: 0.0,
+                moment_nm: 0.0,
+                start_s: 0.0,
+                end_s: 0.0,
+            },
+            bus: BusSection::DEFAULT,
+            faults: FaultSection::default(),
+            goal: None,
+            teleop: None,
+            expect: Expect::Auto,
+            route: None,
+        })
+    }
+
+    /// Reads a scenario file's text: the preset it names (`default_preset` if it names none),
+    /// overridden by every key it sets.
+    pub fn from_toml(text: &str, default_preset: &str) -> Result<Self, ScenarioError> {
+        let user: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| ScenarioError(format!("scenario file: {e}")))?;
+        Self::from_table(&user, default_preset)
+    }
+
+    /// [`Scenario::from_toml`] of a parsed TOML table.
+    pub fn from_table(user: &toml::Table, default_preset: &str) -> Result<Self, ScenarioError> {
+        let preset = match user.get("preset") {
+            None => default_preset,
+            Some(toml::Value::String(s)) => s.as_str(),
+            Some(other) => {
+                return err(format!(
+                    "preset = {other}: must be a string ({})",
+                    PRESETS.join(", ")
+                ))
+            }
+        };
+        let base = Self::preset(preset)?;
+        let mut merged = toml::Table::try_from(&base).map_err(|e| ScenarioError(e.to_string()))?;
+        merge(&mut merged, user, "")?;
+        // the values as written (an integer stays one), the preset's being in range
+        // (bounds' tests)
+        crate::bounds::check(user)?;
+        // the path of the field that fails, which toml's own error does not give
+        let sc: Scenario = serde_path_to_error::deserialize(toml::Value::Table(merged))
+            .map_err(|e| ScenarioError(format!("{}: {}", e.path(), e.inner().message())))?;
+        sc.validate()?;
+        Ok(sc)
+    }
+
+    /// The scenario of a file (or of `default_preset` alone) with the command line's `flags`
+    /// over it, checked once, as one: a flag's value is checked as the file's keys are, and
+    /// a flag may make a file's key valid (`--drive-profile cia402` for its CiA 402 fault).
+    /// A refusal names where each value it names came from: a flag, the file or the preset.
+    /// A file over [`crate::limits::MAX_INPUT_BYTES`] is refused before it is read.
+    pub fn from_file_and_flags(
+        file: Option<&std::path::Path>,
+        flags: &[Flag],
+        default_preset: &str,
+    ) -> Result<Self, ScenarioError> {
+        let from_file = match file {
+            Some(path) => {
+                let text =
+                    crate::limits::read_text(path, "scenario", crate::limits::MAX_INPUT_BYTES)
+                        .map_err(ScenarioError)?;
+                text.parse().map_err(|e: toml::de::Error| {
+                    ScenarioError(format!("{}: scenario file: {e}", path.display()))
+                })?
+            }
+            None => toml::Table::new(),
+        };
+        let mut user = from_file.clone();
+        for f in flags {
+            set_dotted(&mut user, f.key, f.value.clone())?;
+        }
+        Self::from_table(&user, default_preset).map_err(|e| {
+            let e = e.to_string();
+            // a key the message names as a value (`key = ...`, `` `key` ``), not in a list
+            let names = |k: &str| e.contains(&format!("{k} =")) || e.contains(&format!("`{k}`"));
+            let mut from: Vec<String> = flags
+                .iter()
+                .filter(|f| names(f.key))
+                .map(|f| format!("{} from {}", f.key, f.flag))
+                .collect();
+            if let Some(path) = file {
+                let mut keys = vec![];
+                crate::bounds::leaf_keys(&from_file, "", &mut keys);
+                let named = keys
+                    .iter()
+                    .filter(|k| names(k) && !flags.iter().any(|f| f.key == k.as_str()));
+                from.extend(named.map(|k| format!("{k} from {}", path.display())));
+            }
+            if from.is_empty() {
+                let what = file.map_or(format!("the preset {default_preset}"), |p| {
+                    p.display().to_string()
+                });
+                ScenarioError(format!("{what}: {e}"))
+            } else {
+                ScenarioError(format!("{e} ({})", from.join("; ")))
+            }
+        })
+    }
+
+    /// The simulated world of this scenario.
+    pub fn physics(&self) -> Physics {
+        let h_s = 1.0 / self.control_rate_hz / self.plant_steps_per_tick as f64;
+        Physics {
+            h_s,
+            lag: DriveLag::new(&self.drive, h_s),
+            vehicle: self.vehicle,
+            tyre: self.plant.tyre,
+            perturbation: self.perturbation,
+            model: self.plant.model,
+            drive: self.drive,
+            disturbance: self.disturbance,
+            patch: self.faults.patch,
+            steps_per_tick: self.plant_steps_per_tick,
+        }
+    }
+
+    /// What the summary needs to know of this run.
+    pub fn setup(&self) -> RunSetup {
+        RunSetup {
+            info: RunInfo {
+                preset: self.preset.clone(),
+                controller: self.controller,
+                perturbation: self.perturbation,
+                plant: self.plant.model,
+                duration_s: self.duration_s,
+                control_rate_hz: self.control_rate_hz,
+                case: Case::of(self.noise.is_set(), self.disturbance.is_set()),
+            },
+            vehicle: self.vehicle,
+            force_limit_n: self.tuning.velocity.force.limit,
+            tau_max_nm: self.tuning.velocity.tau_max,
+            disturbance_start_s: self
+                .disturbance
+                .is_set()
+                .then_some(self.disturbance.start_s),
+        }
+    }
+
+    /// Plant steps the run takes at most: ticks including the start-up limit, times
+    /// `plant_steps_per_tick`.
+    pub fn plant_steps(&self) -> f64 {
+        (self.duration_s + STARTUP_LIMIT_S)
+            * self.control_rate_hz
+            * self.plant_steps_per_tick as f64
+    }
+
+    /// The controller node's parameter set of this scenario: what a commissioning tool writes
+    /// to the node (`firmware::params`), checked by [`Scenario::validate`].
+    pub fn node_params(&self) -> NodeParams {
+        NodeParams {
+            controller: self.controller,
+            vehicle: self.vehicle,
+            tuning: self.tuning,
+            traction: self.traction,
+            wheel_speed_max_radps: self.drive.no_load_speed_radps as f32,
+            dt: (1.0 / self.control_rate_hz) as f32,
+            profile: match self.drive_profile {
+                crate::nodes::DriveProfileKind::Native => ProfileKind::Native,
+                crate::nodes::DriveProfileKind::Cia402 => ProfileKind::Cia402,
+            },
+            cia402: firmware::Cia402Config {
+                tau_max_nm: self.drive.tau_max_nm as f32,
+                lost_controller: self.on_lost_controller,
+                ..firmware::Cia402Config::DEFAULT
+            },
+            ..NodeParams::DEFAULT
+        }
+    }
+
+    /// The controller node this scenario runs, on its path.
+    pub fn app_config(&self) -> firmware::AppConfig {
+        let mut c = firmware::AppConfig::from_params(&self.node_params());
+        c.controller.path = self.trajectory;
+        c
+    }
+
+    /// The controller this scenario runs (checked by [`Scenario::validate`] and
+    /// [`controller_core::Controller::new`]).
+    pub fn controller_config(&self) -> Result<ControllerConfig, ScenarioError> {
+        Ok(self.app_config().controller)
+    }
+
+    /// The bounds the node checks a route against: its command limits.
+    pub fn route_limits(&self) -> Result<controller_core::route::RouteLimits, ScenarioError> {
+        Ok(controller_core::route::RouteLimits::within(
+            &self.controller_config()?.commands,
+        ))
+    }
+
+    /// The outcome it expects, `Auto` resolved.
+    pub fn expected(&self) -> Expect {
+        let route = self.route.as_ref();
+        match self.expect {
+            // a host that falls silent mid-route leaves the node to run dry
+            Expect::Auto if route.is_some() && self.faults.host_silent.is_some() => {
+                Expect::UnderrunStop
+            }
+            Expect::Auto if self.teleop.is_some() && self.faults.host_silent.is_some() => {
+                Expect::DeadmanStop
+            }
+            Expect::Auto if self.goal.is_some() || route.is_some_and(|r| r.has_goal()) => {
+                Expect::Arrive
+            }
+            Expect::Auto => Expect::Track,
+            e => e,
+        }
+    }
+
+    /// Follows `route`: for its duration and [`ARRIVE_AND_HOLD_S`] more when it ends at a
+    /// goal, from its first knot when `start_on_it`.
+    pub fn follow(&mut self, route: crate::route::PlannedRoute, start_on_it: bool) {
+        if start_on_it {
+            let [x_m, y_m, theta_rad] = route.start_pose(self.vehicle.d);
+            self.initial = Initial {
+                x_m,
+                y_m,
+                theta_rad,
+            };
+        }
+        let hold = if route.has_goal() {
+            ARRIVE_AND_HOLD_S
+        } else {
+            0.0
+        };
+        self.duration_s = route.summary.duration_s + hold;
+        self.route = Some(route);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use overlay::{accepted, all_keys, moved, MOVED_KEYS};
+
+    /// The dotted keys of `t` (`name[i]` for an array's items), each with its path.
+    fn dotted_keys(t: &toml::Table, path: &str, out: &mut Vec<String>) {
+        for (k, v) in t {
+            let full = crate::bounds::join_key(path, k);
+            match v {
+                toml::Value::Table(inner) => dotted_keys(inner, &full, out),
+                toml::Value::Array(items) => {
+                    for i in 0..items.len() {
+                        out.push(format!("{full}[{i}]"));
+                    }
+                    out.push(full);
+                }
+                _ => out.push(full),
+            }
+        }
+    }
+
+    /// Every scenario file the repository has is taken, the VM suite's too (its
+    /// teleop-deadman case has no set-point of its own: cansend types them). Waypoint files
+    /// are routes, not scenarios.
+    #[test]
+    fn every_committed_scenario_file_is_taken() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let mut taken = 0;
+        for dir in [
+            "hil-sim/scenarios",
+            "hil-sim/scenarios/faults",
+            "tests/vcan-hil",
+        ] {
+            for entry in std::fs::read_dir(root.join(dir)).unwrap().flatten() {
+                let path = entry.path();
+                let text = std::fs::read_to_string(&path).unwrap_or_default();
+                if path.extension().is_none_or(|e| e != "toml") || text.contains("[[waypoint]]") {
+                    continue;
+                }
+                let sc = Scenario::from_file_and_flags(Some(&path), &[], "paper-circle");
+                assert!(sc.is_ok(), "{}: {:?}", path.display(), sc.err());
+                taken += 1;
+            }
+        }
+        assert!(taken >= 15, "{taken} files");
+    }
+
+    /// A value of the wrong type at every key a file may set is refused with an example as a
+    /// file would write it and the right article (issue 36, class 10: "expected a integer",
+    /// "like 0.20000000298023224").
+    #[test]
+    fn every_key_of_the_wrong_type_is_refused_with_a_clean_example() {
+        let mut keys = vec![];
+        dotted_keys(&all_keys(), "", &mut keys);
+        let mut checked = 0;
+        for key in keys
+            .iter()
+            .filter(|k| !k.contains('[') && !k.starts_with("trajectory"))
+        {
+            let (table, leaf) = key.rsplit_once('.').unwrap_or(("", key));
+            let wrong = if accepted_string(key) {
+                "true"
+            } else {
+                "\"x\""
+            };
+            let text = if table.is_empty() {
+                format!("{leaf} = {wrong}\n")
+            } else {
+                format!("[{table}]\n{leaf} = {wrong}\n")
+            };
+            let Err(e) = Scenario::from_toml(&text, "paper-circle") else {
+                panic!("{key} = {wrong}: taken");
+            };
+            let e = e.to_string();
+            if !e.contains("expected") {
+                continue; // an optional table's missing key, named as such
+            }
+            assert!(
+                !e.contains(" a integer") && !e.contains(" a array"),
+                "{key}: {e}"
+            );
+            // an f32 printed through its f64 widening: longer than its own shortest form
+            let noisy = e.split(|c: char| !c.is_ascii_digit() && c != '.').any(|w| {
+                let long = w.split_once('.').is_some_and(|(_, frac)| frac.len() > 9);
+                long && w.parse::<f64>().is_ok_and(|x| (x as f32) as f64 == x)
+            });
+            assert!(!noisy, "{key}: {e}");
+            checked += 1;
+        }
+        assert!(checked > 100, "{checked} keys");
+    }
+
+    /// Whether the default (or example) value at `key` is a string.
+    fn accepted_string(key: &str) -> bool {
+        let all = toml::Value::Table(all_keys());
+        key.split('.')
+            .try_fold(&all, |at, part| at.get(part))
+            .is_some_and(toml::Value::is_str)
+    }
+
+    /// Every hint of an older form's key names a key the program accepts (issue 36, class
+    /// 10): each exact entry's target, and through each prefix entry every key now under its
+    /// target, while a key with no place now gets no hint (`gains.k_c` had pointed to
+    /// `tuning.k_c`, refused as unknown).
+    #[test]
+    fn every_moved_key_hint_names_a_key_the_program_accepts() {
+        let mut keys = vec![];
+        dotted_keys(&all_keys(), "", &mut keys);
+        assert!(keys.len() > 100, "{} keys", keys.len());
+        let value = toml::Value::Float(1.0);
+        let hint = |old: &str| moved(old, &value).map(|e| e.to_string());
+        let mut hinted = 0;
+        for (from, to) in MOVED_KEYS {
+            let olds: Vec<String> = if from.ends_with(['.', '_']) {
+                let under: Vec<String> = keys
+                    .iter()
+                    .filter_map(|k| k.strip_prefix(to).map(|rest| format!("{from}{rest}")))
+                    .collect();
+                assert!(!under.is_empty(), "{from} -> {to}: no key is there now");
+                under
+            } else {
+                vec![from.to_string()]
+            };
+            for old in olds.iter().chain([&format!("{from}no_such_key")]) {
+                let Some(text) = hint(old) else { continue };
+                match text.split_once("this key is `") {
+                    Some((_, rest)) => {
+                        let now = rest.split('`').next().unwrap_or_default();
+                        assert!(
+                            accepted(now),
+                            "`{old}`'s hint names `{now}`, which is refused"
+                        );
+                        hinted += 1;
+                    }
+                    None => assert!(text.contains("no place now"), "{old}: {text}"),
+                }
+            }
+        }
+        assert!(hinted > 40, "{hinted} hints");
+        let e = hint("gains.k_c").unwrap();
+        assert!(
+            e.contains("no place now") && !e.contains("tuning.k_c"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn every_preset_is_valid_and_round_trips_through_toml() {
+        for name in PRESETS {
+            let sc = Scenario::preset(name).unwrap();
+            sc.validate().unwrap();
+            let text = toml::to_string(&sc).unwrap();
+            assert_eq!(Scenario::from_toml(&text, "line").unwrap(), sc, "{name}");
+        }
+    }
+
+    #[test]
+    fn a_file_overrides_the_preset() {
+        let sc = Scenario::from_toml(
+            "controller = \"vfo-smc\"\nperturbation = 0.3\nduration_s = 12\n[vehicle]\nm = 160\n[plant]\nmodel = \"reduced\"\n",
+            "paper-circle",
+        )
+        .unwrap();
+        assert_eq!(sc.controller, ControllerKind::VfoSmc);
+        assert_eq!(
+            (sc.perturbation, sc.duration_s, sc.vehicle.m),
+            (0.3, 12.0, 160.0)
+        );
+        assert_eq!(sc.plant.model, PlantModel::Reduced);
+        assert_eq!(
+            sc.tuning.vfo,
+            controller_core::presets::VFO_GAINS,
+            "untouched keys keep the preset's values"
+        );
+        let eight = Scenario::from_toml("[trajectory]\nkind = \"figure-eight\"\ncenter = [0, 0]\nhalf_width = 2.0\nperiod = 30\n", "paper-circle").unwrap();
+        assert!(matches!(eight.trajectory, Path::FigureEight { period, .. } if period == 30.0));
+    }
+
+    #[test]
+    fn a_key_of_an_older_form_names_its_place_now() {
+        for (text, now) in [
+            (
+                "[gains.vfo]\nk_1 = 4\n",
+                "`gains.vfo.k_1` = 4: this key is `tuning.vfo.k_1` now",
+            ),
+            ("[gains]\nk_w = 8\n", "`tuning.velocity.k_eta[1]`"),
+            ("[gains]\nrho_w = 8\n", "`tuning.smc.rho_w`"),
+            (
+                "[shaping.sigma_v]\nlimit = 3\n",
+                "`tuning.smc.sigma_v.limit`",
+            ),
+            (
+                "[shaping]\nsmc_boundary_width = 0.1\n",
+                "`tuning.smc.sign.width`",
+            ),
+            (
+                "[faults]\ndrive_silent = \"fl\"\n",
+                "`faults.drive_silent.drive`",
+            ),
+            (
+                "[faults]\nbabbler_rate_hz = 10\n",
+                "`faults.babbler.rate_hz`",
+            ),
+        ] {
+            let e = Scenario::from_toml(text, "line").unwrap_err().to_string();
+            assert!(e.contains(now), "`{text}` gave `{e}`");
+        }
+    }
+
+    #[test]
+    fn errors_name_the_bad_key_or_value() {
+        let cases = [
+            ("[vehicle]\nmass = 3\n", "vehicle.mass"),
+            ("[plant.tyre]\nmu_peak = \"high\"\n", "plant.tyre.mu_peak"),
+            ("[vehicle]\nm = -150\n", "vehicle.m"),
+            ("controller = \"pid\"\n", "controller"),
+            ("perturbation = -2\n", "perturbation"),
+            (
+                "[tuning.velocity.force]\nlimit = 0\n",
+                "tuning.velocity.force.limit",
+            ),
+            ("[tuning.velocity]\ntau_max = 200\n", "drive.tau_max_nm"),
+            ("[tuning.smc.sign]\nwidth = -1\n", "tuning.smc.sign.width"),
+            ("[tuning.velocity]\nk_eta = [10]\n", "tuning.velocity.k_eta"),
+            ("[noise]\nposition_m = -0.1\n", "noise.position_m"),
+            ("preset = \"square\"\n", "square"),
+            ("[plant]\nmodel = \"rigid\"\n", "rigid"),
+            ("duration_s = [1]\n", "duration_s"),
+        ];
+        for (text, needle) in cases {
+            let e = Scenario::from_toml(text, "paper-circle")
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains(needle),
+                "`{text}` gave `{e}`, which does not name `{needle}`"
+            );
+        }
+    }
+
+    #[test]
+    fn a_bus_run_needs_its_schedule_to_fit_the_bus_and_a_direct_run_does_not() {
+        let sc = |text: &str| Scenario::from_toml(text, "paper-circle").unwrap();
+        // the paper's 1 kHz on 1 Mbit/s fits both profiles (59.7 % and 56.2 % worst case)
+        assert!(sc("").check_schedule_fits_the_bus().is_ok());
+        assert!(sc("drive_profile = \"cia402\"\n")
+            .check_schedule_fits_the_bus()
+            .is_ok());
+        let refused = |text: &str| {
+            let s = sc(text);
+            s.check_schedule_fits_the_bus().unwrap_err().to_string()
+        };
+        let e = refused("[bus]\nbitrate_bps = 500000\n");
+        // the figures the message gives are can-protocol's bus-load arithmetic's
+        let load = can_protocol::bus_load::load(1000.0, 500_000.0);
+        let rate = can_protocol::bus_load::max_control_rate(500_000.0, 1.0);
+        assert!(
+            e.contains("bus.bitrate_bps = 500000: the native schedule")
+                && e.contains(&format!("({:.0} % of it)", 100.0 * load))
+                && e.contains(&format!("control_rate_hz to at most {:.0}", rate.floor())),
+            "{e}"
+        );
+        let e = refused("drive_profile = \"cia402\"\n[bus]\nbitrate_bps = 500000\n");
+        assert!(e.contains("the CiA 402 schedule on FDCAN1"), "{e}");
+        let e = refused("control_rate_hz = 2000\n");
+        assert!(e.contains("more than classic CAN's 1 Mbit/s"), "{e}");
+        // the direct transport has no bus: 2 kHz runs there
+        let fast = sc("control_rate_hz = 2000\nduration_s = 1\n");
+        let run = crate::transport::direct::simulate(&fast, |_| {}).unwrap();
+        assert_eq!(run.rows.len(), 2000);
+    }
+}
