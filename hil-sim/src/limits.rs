@@ -11,9 +11,8 @@ use std::path::Path;
 /// report an unknown key).
 pub const MAX_INPUT_BYTES: u64 = 1 << 20;
 
-/// Most plant steps one command runs unless told otherwise (`--max-plant-steps`): 5.5 hours
-/// simulated at 1 kHz and two steps per tick (an hour is 7.2e6), about five minutes of CPU
-/// here on the in-process bus with its logs.
+/// Most plant steps one command runs unless told otherwise (`--max-plant-steps`): 11 hours
+/// simulated at 1 kHz and the default one step per tick (an hour is 3.6e6).
 pub const MAX_PLANT_STEPS: u64 = 40_000_000;
 
 /// A sweep: samples x grid points x controllers. Every run's row is held until runs.csv is
