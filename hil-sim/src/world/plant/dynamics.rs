@@ -7,7 +7,7 @@ use controller_core::math::Sign;
 use controller_core::model;
 
 /// What the `full` plant's derivative needs of its parameters, computed when they change
-/// ([`Plant::set_params`]): per wheel its position, load and the reciprocals that turn its
+/// ([`super::Plant::set_params`]): per wheel its position, load and the reciprocals that turn its
 /// divisions into products.
 #[derive(Clone, Copy, Debug)]
 pub struct FullConstants {
@@ -78,7 +78,7 @@ pub struct Tyres {
 }
 
 /// The state derivative of the `full` plant under wheel torques `tau` (N m), with `rot` the
-/// (sin, cos) of the state's heading, and its tyres, whose slopes [`Plant::step`] takes
+/// (sin, cos) of the state's heading, and its tyres, whose slopes [`super::Plant::step`] takes
 /// implicitly.
 pub fn full_derivative(
     c: &FullConstants,
