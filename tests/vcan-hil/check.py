@@ -111,17 +111,20 @@ def main(out, dbc_path):
     ticks, overruns, sent = fw.get("ticks", 0), fw.get("overruns", 0), fw.get("sent", 0)
     # one torque command a period at 1 kHz is refused while the qdisc is there, in each period
     # the loop steps: at most the window's most (measured in the guest around the two tc runs).
-    # A loop that waited on the full queue would step almost none of the window's periods; this
+    # A loop that waited on the full queue would step almost none of the window's periods. This
     # guest under TCG misses some of its deadlines anyway, spread over the run (32 to 287 in
-    # 4,000 over the runs seen, the most on a host busy with builds), so the loop must have
-    # stepped and counted three quarters of the window's least, and missed no more than a
-    # quarter of the whole run
+    # 4,000 over the runs seen, 2,143 on 12-24 with the host busy), and a missed period is
+    # skipped, not stepped: of the window's periods the loop steps about ticks / (ticks +
+    # overruns). So it must have stepped and counted three quarters of that share of the
+    # window's least (a 1 s stall in the window would miss 1,000 periods and count none), and
+    # met at least half of its deadlines (else the guest is too starved to tell)
     window = load(out, "tx-refused", "window.json", {}) or {}
     least, most = window.get("least_s", 0.0), window.get("most_s", 0.0)
     check("a transmit queue refusing every frame for 1 s: counted, no stall, no exit",
           load(out, "tx-refused", "fw.rc") == "0" and ticks == 4000
-          and least >= 0.9 and 0.75 * 1000 * least <= torque <= 1000 * most + 20
-          and refused.get("controller_status", 0) >= 8 and sent >= 2500 and overruns <= 1000,
+          and least >= 0.9 and 0.75 * 1000 * least * ticks / (ticks + overruns) <= torque
+          and torque <= 1000 * most + 20
+          and refused.get("controller_status", 0) >= 8 and sent >= 2500 and overruns <= ticks,
           f"{ticks} periods, {overruns} deadline overruns, refused {refused} in a window of "
           f"{least:.2f} to {most:.2f} s, {sent} sent, tc {load(out, 'tx-refused', 'tc.log', '')!r}")
 
