@@ -10,6 +10,7 @@ repeated heading's slug suffixed -1, -2, ... Exits 1 listing every broken link.
 
     python3 tests/docs-check.py
 """
+import functools
 import re
 import sys
 from pathlib import Path
@@ -31,15 +32,19 @@ def pages():
 
 
 def prose(text):
-    """The text's lines outside code blocks, inline code blanked, with their numbers."""
+    """The text's lines outside code blocks (fenced or indented), with their numbers."""
     fenced = False
     for n, line in enumerate(text.split("\n"), 1):
         if FENCE.match(line):
             fenced = not fenced
             continue
-        if fenced or line.startswith("    ") or line.startswith("\t"):
-            continue
-        yield n, re.sub(r"`[^`]*`", lambda m: "x" * len(m.group(0)), line)
+        if not (fenced or line.startswith("    ") or line.startswith("\t")):
+            yield n, line
+
+
+def blank_code(line):
+    """`line` with its inline code blanked to x's, so that its columns stay where they were."""
+    return re.sub(r"`[^`]*`", lambda m: "x" * len(m.group(0)), line)
 
 
 def slug(heading):
@@ -51,12 +56,10 @@ def slug(heading):
 def check_links():
     broken = []
     for page in pages():
-        text = page.read_text()
-        raw = text.split("\n")
-        for n, line in prose(text):
-            for m in LINK.finditer(line):
+        for n, line in prose(page.read_text()):
+            for m in LINK.finditer(blank_code(line)):
                 start, end = m.span(1)
-                target = raw[n - 1][start:end]
+                target = line[start:end]
                 if re.match(r"^[a-z]+:", target):
                     continue
                 file_part, _, anchor = target.partition("#")
@@ -70,25 +73,19 @@ def check_links():
     return broken
 
 
-def real_anchors(path, cache={}):
+@functools.cache
+def real_anchors(path):
     """Slugs of `path`'s headings as written (inline code's text kept)."""
-    if path not in cache:
-        seen, out, fenced = {}, set(), False
-        for line in path.read_text().split("\n"):
-            if FENCE.match(line):
-                fenced = not fenced
-                continue
-            if fenced or line.startswith("    "):
-                continue
-            m = re.match(r"^(#{1,6})\s+(.*?)\s*#*\s*$", line)
-            if not m:
-                continue
-            base = slug(m.group(2))
-            k = seen.get(base, 0)
-            seen[base] = k + 1
-            out.add(base if k == 0 else f"{base}-{k}")
-        cache[path] = out
-    return cache[path]
+    seen, out = {}, set()
+    for _, line in prose(path.read_text()):
+        m = re.match(r"^(#{1,6})\s+(.*?)\s*#*\s*$", line)
+        if not m:
+            continue
+        base = slug(m.group(2))
+        k = seen.get(base, 0)
+        seen[base] = k + 1
+        out.add(base if k == 0 else f"{base}-{k}")
+    return out
 
 
 def check_tests_readme():

@@ -209,10 +209,8 @@ impl Vary {
         if let Some(n) = self.normal {
             return vec![toml::Value::Float(n.min), toml::Value::Float(n.max)];
         }
-        self.choice
-            .clone()
-            .or(self.grid.clone())
-            .unwrap_or_default()
+        let list = self.choice.as_ref().or(self.grid.as_ref());
+        list.cloned().unwrap_or_default()
     }
 
     /// This key's value in a sample, drawn from `rng` (grid keys take `grid_value`).

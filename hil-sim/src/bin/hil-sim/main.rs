@@ -140,9 +140,9 @@ enum Outcome {
 
 /// Runs the command that `cli` names.
 fn dispatch(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
-    let mut outcome = Outcome::Expected;
     match cli.command {
-        Command::Run(args) => outcome = run::run(args)?,
+        // the one command whose run may end other than as expected
+        Command::Run(args) => return run::run(args),
         Command::Table {
             out,
             duration,
@@ -193,7 +193,7 @@ fn dispatch(cli: Cli) -> Result<Outcome, Box<dyn std::error::Error>> {
             write_table(&out, "faults", &fault_table::markdown(&rows), &rows)?;
         }
     }
-    Ok(outcome)
+    Ok(Outcome::Expected)
 }
 
 /// A table's scenarios, each validated (and all within `max_plant_steps` when given), run by
