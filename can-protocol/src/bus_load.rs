@@ -427,12 +427,8 @@ pub const MAX_LOAD: f32 = 0.60;
 /// The README's bus-load section: the schedule at 1 kHz and the rates each bit rate allows.
 pub fn write_report(w: &mut impl fmt::Write) -> fmt::Result {
     const CONTROL_HZ: f32 = 1000.0;
-    writeln!(
-        w,
-        "| IDs | message | sender | rate | bytes | worst-case bits/frame | frames/s at 1 kHz | kbit/s |"
-    )?;
-    writeln!(w, "| --- | --- | --- | --- | ---: | ---: | ---: | ---: |")?;
-    for (k, s) in schedule(CONTROL_HZ).enumerate() {
+    let header = ["IDs", "message", "sender", "rate"];
+    write_share_table(w, header, schedule(CONTROL_HZ), |w, k, s| {
         let (sender, rate) = match MESSAGES.get(k) {
             Some(spec) => (
                 match spec.sender {
@@ -448,18 +444,8 @@ pub fn write_report(w: &mut impl fmt::Write) -> fmt::Result {
                 RateText(Rate::Sporadic(s.frames_per_s / 2.0)),
             ),
         };
-        writeln!(
-            w,
-            "| {} | {}{} | {sender} | {rate} | {} | {} | {:.0} | {:.1} |",
-            IdRange(s.ids),
-            s.name,
-            s.mode.label(),
-            s.len,
-            s.bits,
-            s.frames_per_s,
-            s.bits_per_s() / 1000.0
-        )?;
-    }
+        write!(w, " {sender} | {rate} |")
+    })?;
     writeln!(w)?;
     writeln!(
         w,
@@ -499,6 +485,41 @@ pub fn write_report(w: &mut impl fmt::Write) -> fmt::Result {
          (one per drive) would cost {four}, {:.1} % more load at 1 kHz on 1 Mbit/s.",
         (four - one) as f32 * CONTROL_HZ / 1e4
     )
+}
+
+/// The reports' Markdown table of `shares`: the `header`'s columns (the IDs, the flow's name,
+/// then those `cells` writes for the k-th share, each as ` text |`), then bytes, worst-case bits
+/// per frame, frames per second at the 1 kHz control rate, and kbit/s.
+pub(crate) fn write_share_table<W: fmt::Write, const N: usize>(
+    w: &mut W,
+    header: [&str; N],
+    shares: impl Iterator<Item = Share>,
+    mut cells: impl FnMut(&mut W, usize, &Share) -> fmt::Result,
+) -> fmt::Result {
+    for h in header {
+        write!(w, "| {h} ")?;
+    }
+    writeln!(
+        w,
+        "| bytes | worst-case bits/frame | frames/s at 1 kHz | kbit/s |"
+    )?;
+    for _ in header {
+        write!(w, "| --- ")?;
+    }
+    writeln!(w, "| ---: | ---: | ---: | ---: |")?;
+    for (k, s) in shares.enumerate() {
+        write!(w, "| {} | {}{} |", IdRange(s.ids), s.name, s.mode.label())?;
+        cells(w, k, &s)?;
+        writeln!(
+            w,
+            " {} | {} | {:.0} | {:.1} |",
+            s.len,
+            s.bits,
+            s.frames_per_s,
+            s.bits_per_s() / 1000.0
+        )?;
+    }
+    Ok(())
 }
 
 /// A rate, as the report prints it.

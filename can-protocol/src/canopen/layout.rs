@@ -11,7 +11,7 @@
 
 use super::pdo::{PdoMap, RPDO1, TPDO1, TPDO2};
 use super::NodeId;
-use crate::bus_load::{worst_case_bits, IdRange, Mode, Share};
+use crate::bus_load::{worst_case_bits, write_share_table, Mode, Share};
 use crate::Drive;
 use core::fmt;
 
@@ -272,24 +272,8 @@ pub fn write_report(w: &mut impl fmt::Write) -> fmt::Result {
             drive_node(b).get()
         )?;
         writeln!(w)?;
-        writeln!(
-            w,
-            "| COB-IDs | flow | bytes | worst-case bits/frame | frames/s | kbit/s |"
-        )?;
-        writeln!(w, "| --- | --- | ---: | ---: | ---: | ---: |")?;
-        for s in schedule(bus, CONTROL_HZ) {
-            let ids = IdRange(s.ids);
-            writeln!(
-                w,
-                "| {ids} | {}{} | {} | {} | {:.0} | {:.1} |",
-                s.name,
-                s.mode.label(),
-                s.len,
-                s.bits,
-                s.frames_per_s,
-                s.bits_per_s() / 1000.0
-            )?;
-        }
+        let header = ["COB-IDs", "flow"];
+        write_share_table(w, header, schedule(bus, CONTROL_HZ), |_, _, _| Ok(()))?;
         writeln!(w)?;
         writeln!(
             w,
