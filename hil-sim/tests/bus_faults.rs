@@ -8,7 +8,7 @@ use hil_sim::report::{BusRun, What};
 use hil_sim::scenario::Scenario;
 
 mod common;
-use common::{run, PERIOD_S};
+use common::{assert_rides_through, assert_tracks, run, PERIOD_S};
 
 fn paper(duration_s: f64) -> Scenario {
     common::paper(DriveProfileKind::Native, duration_s)
@@ -21,28 +21,11 @@ fn csv(run: &BusRun, sc: &Scenario) -> String {
         .collect()
 }
 
-/// The fault was ridden through: still tracking at the end, within the 0.02 m bound.
-fn assert_rides_through(r: &BusRun) {
-    assert_eq!(
-        r.report.final_state,
-        ControllerState::Tracking,
-        "{:?}",
-        r.report.stop_cause
-    );
-    assert!(r.summary.steady_rms_pos_err_m <= 0.02, "{:?}", r.summary);
-}
-
 #[test]
 fn the_default_run_tracks_through_firmware_protocol_and_drives() {
     let sc = paper(40.0);
     let r = run(&sc);
-    assert!(r.summary.steady_rms_pos_err_m <= 0.02, "{:?}", r.summary);
-    assert!(
-        r.summary.steady_rms_heading_err_rad <= 0.02,
-        "{:?}",
-        r.summary
-    );
-    assert_eq!(r.report.final_state, ControllerState::Tracking);
+    assert_tracks(&r);
     assert_eq!(r.rows.len(), 40_000);
     // nothing lost: no frame refused or pushed out, no overflow, no bus off
     let link = r.report.controller_link.as_ref().unwrap();

@@ -11,7 +11,7 @@ use hil_sim::report::{BusRun, What};
 use hil_sim::scenario::Scenario;
 
 mod common;
-use common::{run, PERIOD_S};
+use common::{assert_rides_through, assert_tracks, run, PERIOD_S};
 
 fn cia402(file: Option<&str>, preset: &str, p: f64) -> Scenario {
     common::scenario(file, preset, p, DriveProfileKind::Cia402)
@@ -33,18 +33,7 @@ fn count(r: &BusRun, iface: &str, prefix: &str) -> usize {
 fn the_paper_scenario_tracks_on_cia402_drives_and_its_bus_log_shows_canopen() {
     let sc = paper_cia402(20.0);
     let r = run(&sc);
-    assert_eq!(
-        r.report.final_state,
-        ControllerState::Tracking,
-        "{:?}",
-        r.report.stop_cause
-    );
-    assert!(r.summary.steady_rms_pos_err_m <= 0.02, "{:?}", r.summary);
-    assert!(
-        r.summary.steady_rms_heading_err_rad <= 0.02,
-        "{:?}",
-        r.summary
-    );
+    assert_tracks(&r);
     let again = run(&sc);
     assert!(
         again.candump == r.candump,
@@ -153,9 +142,13 @@ fn paper_with(fault: impl Fn(&mut hil_sim::scenario::FaultSection)) -> Scenario 
     sc
 }
 
+/// A drive's event 5 s into the run, as the stop cases' faults that name a drive take it.
+fn at_5_s(drive: Drive) -> Option<hil_sim::scenario::DriveAt> {
+    Some(hil_sim::scenario::DriveAt { drive, at_s: 5.0 })
+}
+
 fn stop_cases() -> Vec<StopCase> {
     use firmware::StopCause;
-    use hil_sim::scenario::DriveAt;
     // the application's heartbeat limit, counted from the last heartbeat (one 100 ms producer
     // period at most before the fault)
     let heartbeat = firmware::AppConfig::paper().heartbeat_timeout_s as f64;
@@ -212,14 +205,7 @@ fn stop_cases() -> Vec<StopCase> {
         // naming it
         StopCase {
             name: "drive_reboot FR",
-            scenario: |_, _| {
-                paper_with(|f| {
-                    f.drive_reboot = Some(DriveAt {
-                        drive: Drive::Fr,
-                        at_s: 5.0,
-                    })
-                })
-            },
+            scenario: |_, _| paper_with(|f| f.drive_reboot = at_5_s(Drive::Fr)),
             at_s: 5.0,
             stop: Stop::Decided {
                 cause: |c| *c == StopCause::DriveRebooted(Drive::Fr),
@@ -231,14 +217,7 @@ fn stop_cases() -> Vec<StopCase> {
         // a drive's heartbeat lost (its PDOs go on): the heartbeat limit, not before
         StopCase {
             name: "drive_heartbeat_lost RL",
-            scenario: |_, _| {
-                paper_with(|f| {
-                    f.drive_heartbeat_lost = Some(DriveAt {
-                        drive: Drive::Rl,
-                        at_s: 5.0,
-                    })
-                })
-            },
+            scenario: |_, _| paper_with(|f| f.drive_heartbeat_lost = at_5_s(Drive::Rl)),
             at_s: 5.0,
             stop: Stop::Decided {
                 cause: |c| *c == StopCause::HeartbeatTimeout(can_protocol::Node::DriveRl),
@@ -297,13 +276,7 @@ fn a_lossy_bus_is_ridden_through_on_cia402_drives() {
     let mut sc = cia402(Some("lossy-bus"), "paper-circle", 0.875);
     sc.duration_s = 20.0; // half the file's 40 s: about 4,000 frames lost or corrupted
     let r = run(&sc);
-    assert_eq!(
-        r.report.final_state,
-        ControllerState::Tracking,
-        "{:?}",
-        r.report.stop_cause
-    );
-    assert!(r.summary.steady_rms_pos_err_m <= 0.02, "{:?}", r.summary);
+    assert_rides_through(&r);
     assert!(
         r.report.bus.dropped > 0 && r.report.bus.corrupted > 0,
         "{:?}",

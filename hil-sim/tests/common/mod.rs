@@ -2,6 +2,7 @@
 //! drive profile, run on the in-process bus in lockstep.
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
 
+use can_protocol::ControllerState;
 use hil_sim::nodes::DriveProfileKind;
 use hil_sim::report::{BusRun, Pacing};
 use hil_sim::scenario::Scenario;
@@ -35,4 +36,27 @@ pub fn paper(profile: DriveProfileKind, duration_s: f64) -> Scenario {
 /// `sc` through the firmware on the in-process bus, in lockstep, every row and frame kept.
 pub fn run(sc: &Scenario) -> BusRun {
     simulate_bus(sc, Pacing::Lockstep, |_| {}).unwrap()
+}
+
+/// The run was ridden through: still tracking at the end, within the paper's 0.02 m bound on
+/// the steady RMS position error.
+pub fn assert_rides_through(r: &BusRun) {
+    assert_eq!(
+        r.report.final_state,
+        ControllerState::Tracking,
+        "{:?}",
+        r.report.stop_cause
+    );
+    assert!(r.summary.steady_rms_pos_err_m <= 0.02, "{:?}", r.summary);
+}
+
+/// The run tracked as the paper requires: ridden through, and the steady RMS heading error
+/// within 0.02 rad as well.
+pub fn assert_tracks(r: &BusRun) {
+    assert_rides_through(r);
+    assert!(
+        r.summary.steady_rms_heading_err_rad <= 0.02,
+        "{:?}",
+        r.summary
+    );
 }
