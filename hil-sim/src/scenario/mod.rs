@@ -2,25 +2,28 @@
 //! TOML file starts from a preset (its `preset` key, default `paper-circle`) and overrides any
 //! key. Unknown keys, wrong types and bad values are errors that name the key.
 //!
-//! By concern: this module holds the types, the presets and the conversions; `overlay` lays a
-//! file and flags over a preset (the optional tables, the renamed keys); `validate` checks a
-//! scenario across its keys.
+//! By concern: this module holds the types and the presets; `faults` the bus section and the
+//! injected faults; `overlay` lays a file and flags over a preset (the optional tables, the
+//! renamed keys); `validate` checks a scenario across its keys; `convert` turns it into what
+//! the world, the node and the metrics take.
 
 pub use crate::error::ScenarioError;
-use crate::metrics::{Case, RunInfo, RunSetup};
 use crate::nodes::babbler::Babbler;
 use crate::world::drive::DriveParams;
 use crate::world::plant::{PlantModel, TyreParams};
-use crate::world::{DisturbanceSection, DriveLag, Patch, Physics};
+use crate::world::{DisturbanceSection, Patch};
 use controller_core::presets::Tuning;
 use controller_core::traction::TractionParams;
 use controller_core::{ControllerConfig, ControllerKind, Path, VehicleParams};
-use firmware::params::{NodeParams, ProfileKind};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::FRAC_PI_4;
 
+mod convert;
+mod faults;
 mod overlay;
 mod validate;
+
+pub use faults::{At, BusSection, DriveAt, FaultSection, LateBoot, SdoRefused, Window};
 
 use overlay::merge;
 #[cfg(test)]
@@ -89,138 +92,6 @@ pub struct Scenario {
     /// key of the file).
     #[serde(skip)]
     pub route: Option<crate::route::PlannedRoute>,
-}
-
-/// The bus and the simulated nodes on it.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct BusSection {
-    /// Bit rate, bit/s: frames beyond what a period carries wait for the next.
-    pub bitrate_bps: f64,
-    /// Pose and yaw-rate frames per second from the pose sensor.
-    pub pose_rate_hz: f64,
-    /// Pose sensor latency from measurement to the bus, s.
-    pub pose_latency_s: f64,
-    /// A drive without a valid torque command for this long zeroes its torque and faults, s.
-    pub drive_watchdog_s: f64,
-}
-
-/// Faults to inject. Times are tracking time, s (t = 0 when tracking starts). The link's
-/// rates are 0 when unset; every other fault is a table of its own, absent when unset.
-#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct FaultSection {
-    /// Share of frames lost on the bus, [0, 1].
-    pub drop_rate: f64,
-    /// Share of frames delivered with one data bit flipped, [0, 1].
-    pub corrupt_rate: f64,
-    /// Added latency of every frame, s.
-    pub latency_s: f64,
-    /// Extra latency per frame, uniform in [0, jitter_s], s.
-    pub jitter_s: f64,
-    /// This drive stops sending at `at_s`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub drive_silent: Option<DriveAt>,
-    /// This drive latches an over-current fault at `at_s`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub drive_fault: Option<DriveAt>,
-    /// The pose sensor measures nothing in [start_s, end_s).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub pose_dropout: Option<Window>,
-    /// The host sends an emergency stop at `at_s`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub emergency_stop: Option<At>,
-    /// The controller node dies at `at_s`: nothing it sends reaches the bus from then on, and
-    /// the drives' command watchdogs must stop the robot. In-process only (on a real bus, stop
-    /// the node).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub controller_dead: Option<At>,
-    /// The controller's transmitters refuse every frame in [start_s, end_s) (full mailboxes,
-    /// as with no node to acknowledge them): the node drops and counts each one and never
-    /// waits. In-process only.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub controller_tx_refused: Option<Window>,
-    /// A node floods `id` with random frames at `rate_hz` in [start_s, end_s).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub babbler: Option<Babbler>,
-    /// A patch of ground where every friction coefficient is `mu_scale` times the plant's.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub patch: Option<Patch>,
-    /// Not a fault, the recovery from one: the host sends MissionCommand::Reset at `at_s`
-    /// (the controller takes it in SafeStop only) and Start again once the controller is Ready.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub host_reset: Option<At>,
-    /// With a route: its host stops streaming at `at_s` (and sends nothing more), so that the
-    /// node's buffer runs dry, on whatever part of the route the robot is then. In velocity
-    /// mode: it sends no more set-points, and the node's deadman stops the robot.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub host_silent: Option<At>,
-    /// CiA 402 drives: this drive reboots at `at_s` (boot-up message, configuration lost).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub drive_reboot: Option<DriveAt>,
-    /// CiA 402 drives: this drive sends no heartbeat from `at_s` on (its PDOs go on).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub drive_heartbeat_lost: Option<DriveAt>,
-    /// CiA 402 drives: this drive boots (its boot-up message) at `boot_at_s` after power-up.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub drive_late_boot: Option<LateBoot>,
-    /// CiA 402 drives: this drive refuses SDO writes to `index` sub `sub` (abort 0x08000021,
-    /// local control).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub sdo_refused: Option<SdoRefused>,
-}
-
-/// A drive that boots late, s after power-up.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LateBoot {
-    /// FL, RL, FR or RR.
-    pub drive: can_protocol::Drive,
-    pub boot_at_s: f64,
-}
-
-/// A drive that refuses writes to one object.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SdoRefused {
-    /// FL, RL, FR or RR.
-    pub drive: can_protocol::Drive,
-    /// The object's index and sub-index.
-    pub index: u16,
-    pub sub: u8,
-}
-
-/// A fault of one drive at a time.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DriveAt {
-    /// FL, RL, FR or RR.
-    pub drive: can_protocol::Drive,
-    pub at_s: f64,
-}
-
-/// A fault at a time.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct At {
-    pub at_s: f64,
-}
-
-/// A fault over [start_s, end_s).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Window {
-    pub start_s: f64,
-    pub end_s: f64,
-}
-
-impl BusSection {
-    pub const DEFAULT: Self = Self {
-        bitrate_bps: 1e6,
-        pose_rate_hz: 100.0,
-        pose_latency_s: 0.002,
-        drive_watchdog_s: 0.005,
-    };
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -516,135 +387,6 @@ impl Scenario {
                 ScenarioError(format!("{e} ({})", from.join("; ")))
             }
         })
-    }
-
-    /// The simulated world of this scenario.
-    pub fn physics(&self) -> Physics {
-        let h_s = 1.0 / self.control_rate_hz / self.plant_steps_per_tick as f64;
-        Physics {
-            h_s,
-            lag: DriveLag::new(&self.drive, h_s),
-            vehicle: self.vehicle,
-            tyre: self.plant.tyre,
-            perturbation: self.perturbation,
-            model: self.plant.model,
-            drive: self.drive,
-            disturbance: self.disturbance,
-            patch: self.faults.patch,
-            steps_per_tick: self.plant_steps_per_tick,
-        }
-    }
-
-    /// What the summary needs to know of this run.
-    pub fn setup(&self) -> RunSetup {
-        RunSetup {
-            info: RunInfo {
-                preset: self.preset.clone(),
-                controller: self.controller,
-                perturbation: self.perturbation,
-                plant: self.plant.model,
-                duration_s: self.duration_s,
-                control_rate_hz: self.control_rate_hz,
-                case: Case::of(self.noise.is_set(), self.disturbance.is_set()),
-            },
-            vehicle: self.vehicle,
-            force_limit_n: self.tuning.velocity.force.limit,
-            tau_max_nm: self.tuning.velocity.tau_max,
-            disturbance_start_s: self
-                .disturbance
-                .is_set()
-                .then_some(self.disturbance.start_s),
-        }
-    }
-
-    /// Plant steps the run takes at most: ticks including the start-up limit, times
-    /// `plant_steps_per_tick`.
-    pub fn plant_steps(&self) -> f64 {
-        (self.duration_s + STARTUP_LIMIT_S)
-            * self.control_rate_hz
-            * self.plant_steps_per_tick as f64
-    }
-
-    /// The controller node's parameter set of this scenario: what a commissioning tool writes
-    /// to the node (`firmware::params`), checked by [`Scenario::validate`].
-    pub fn node_params(&self) -> NodeParams {
-        NodeParams {
-            controller: self.controller,
-            vehicle: self.vehicle,
-            tuning: self.tuning,
-            traction: self.traction,
-            wheel_speed_max_radps: self.drive.no_load_speed_radps as f32,
-            dt: (1.0 / self.control_rate_hz) as f32,
-            profile: match self.drive_profile {
-                crate::nodes::DriveProfileKind::Native => ProfileKind::Native,
-                crate::nodes::DriveProfileKind::Cia402 => ProfileKind::Cia402,
-            },
-            cia402: firmware::Cia402Config {
-                tau_max_nm: self.drive.tau_max_nm as f32,
-                lost_controller: self.on_lost_controller,
-                ..firmware::Cia402Config::DEFAULT
-            },
-            ..NodeParams::DEFAULT
-        }
-    }
-
-    /// The controller node this scenario runs, on its path.
-    pub fn app_config(&self) -> firmware::AppConfig {
-        let mut c = firmware::AppConfig::from_params(&self.node_params());
-        c.controller.path = self.trajectory;
-        c
-    }
-
-    /// The controller this scenario runs (checked by [`Scenario::validate`] and
-    /// [`controller_core::Controller::new`]).
-    pub fn controller_config(&self) -> Result<ControllerConfig, ScenarioError> {
-        Ok(self.app_config().controller)
-    }
-
-    /// The bounds the node checks a route against: its command limits.
-    pub fn route_limits(&self) -> Result<controller_core::route::RouteLimits, ScenarioError> {
-        Ok(controller_core::route::RouteLimits::within(
-            &self.controller_config()?.commands,
-        ))
-    }
-
-    /// The outcome it expects, `Auto` resolved.
-    pub fn expected(&self) -> Expect {
-        let route = self.route.as_ref();
-        match self.expect {
-            // a host that falls silent mid-route leaves the node to run dry
-            Expect::Auto if route.is_some() && self.faults.host_silent.is_some() => {
-                Expect::UnderrunStop
-            }
-            Expect::Auto if self.teleop.is_some() && self.faults.host_silent.is_some() => {
-                Expect::DeadmanStop
-            }
-            Expect::Auto if self.goal.is_some() || route.is_some_and(|r| r.has_goal()) => {
-                Expect::Arrive
-            }
-            Expect::Auto => Expect::Track,
-            e => e,
-        }
-    }
-
-    /// Follows `route`: for its duration and [`ARRIVE_AND_HOLD_S`] more when it ends at a
-    /// goal, from its first knot when `start_on_it`.
-    pub fn follow(&mut self, route: crate::route::PlannedRoute, start_on_it: bool) {
-        if start_on_it {
-            let [x_m, y_m, theta_rad] = route.start_pose(self.vehicle.d);
-            self.initial = Initial {
-                x_m,
-                y_m,
-                theta_rad,
-            };
-        }
-        let hold = if route.has_goal() {
-            ARRIVE_AND_HOLD_S
-        } else {
-            0.0
-        };
-        self.duration_s = route.summary.duration_s + hold;
-        self.route = Some(route);
     }
 }
 

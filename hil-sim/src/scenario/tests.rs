@@ -1,4 +1,3 @@
-
 use super::*;
 use overlay::{accepted, all_keys, moved, MOVED_KEYS};
 
