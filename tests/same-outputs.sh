@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Compares what hil-sim writes at two revisions, file by file, on deterministic runs (the paper
 # circle in-process with plots, the figure-eight direct, an emergency stop on the line, the
-# babbling node, a short results table). Each revision runs its own scenario files. For restructuring commits, which must not change a
+# babbling node, a short results table, the fault table, a disturbance step recovered from and
+# one not). Each revision runs its own scenario files. For restructuring commits, which must not change a
 # byte: `bash tests/same-outputs.sh REV [REV2]` (REV2 defaults to the working tree).
 # Exits 1 when a file differs. Builds each revision in its own worktree and target folder.
 set -euo pipefail
@@ -29,10 +30,18 @@ cases=(
   "line-estop|run --preset line --scenario SRC/hil-sim/scenarios/faults/emergency-stop.toml --out OUT"
   "babbling|run --scenario SRC/hil-sim/scenarios/faults/babbling-node.toml --no-plots --out OUT"
   "table|table --duration 4 --out OUT"
+  "faults|faults --scenarios SRC/hil-sim/scenarios/faults --out OUT"
+  "step|run --scenario WORK/step40.toml --no-plots --out OUT"
+  "step-strong|run --scenario WORK/step400.toml --no-plots --out OUT"
 )
+# a disturbance step the run recovers from, and one it does not (recovery_s null, its reason)
+for f in 40 400; do
+  printf '[disturbance]\nforce_y_n = %s\nstart_s = 10.0\nend_s = 39.9\n' "$f" >"$work/step$f.toml"
+done
 differ=0
 for c in "${cases[@]}"; do
   name=${c%%|*}; args=${c#*|}
+  args=${args//WORK/$work}
   a=${args//OUT/$work/old-$name}; (cd "$old_dir" && "$old_bin" ${a//SRC/$old_dir} >/dev/null 2>&1) || true
   a=${args//OUT/$work/new-$name}; (cd "$new_dir" && "$new_bin" ${a//SRC/$new_dir} >/dev/null 2>&1) || true
   if [ ! -d "$work/old-$name" ] || [ ! -d "$work/new-$name" ]; then

@@ -1,4 +1,3 @@
-
 use super::*;
 use crate::scenario::{Scenario, PRESETS};
 use controller_core::Path;

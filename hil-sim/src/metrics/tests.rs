@@ -1,4 +1,3 @@
-
 use super::*;
 use crate::scenario::Scenario;
 use crate::world::plant::PlantState;
@@ -175,11 +174,37 @@ fn a_run_that_ends_early_has_null_steady_metrics_with_the_reason() {
     let s = tally.finish();
     assert!(s.steady_rms_pos_err_m.is_nan() && s.steady_crab_floor_rad.is_nan());
     assert!(s.max_pos_err_m.is_finite());
-    assert_eq!(s.null_reasons.len(), STEADY_METRICS.len());
+    assert_eq!(s.null_reasons.len(), Metric::STEADY.len());
     assert!(s.null_reasons["steady_rms_pos_err_m"].contains("10000 of its 20000"));
     let json = serde_json::to_value(&s).unwrap();
-    assert!(json["steady_rms_pos_err_m"].is_null(), "{json}");
+    for m in Metric::STEADY {
+        assert!(json[m.key()].is_null(), "{}: {json}", m.key());
+    }
     // with every row it expected, nothing is null
     let full = summarize(&sc.setup(), &all);
     assert!(full.null_reasons.is_empty() && full.steady_rms_pos_err_m.is_finite());
+}
+
+/// Every metric's key in `null_reasons` is the name of the field it leaves null: a run of no
+/// tracking tick, with a disturbance step, has a reason for each of them, and each such
+/// field is null in summary.json.
+#[test]
+fn every_null_reason_is_keyed_by_the_field_it_leaves_null() {
+    let mut setup = Scenario::preset("line").unwrap().setup();
+    setup.disturbance_start_s = Some(1.0);
+    let s = Tally::new(setup, 1_000).finish();
+    let json = serde_json::to_value(&s).unwrap();
+    let fields = json.as_object().unwrap();
+    for (key, why) in &s.null_reasons {
+        // recovery_s is left out of summary.json when it is null (runs without a step have none)
+        let left_out = key == Metric::Recovery.key() && !fields.contains_key(key);
+        assert!(
+            left_out || fields.get(key).is_some_and(|v| v.is_null()),
+            "null_reasons names {key} ({why}), which is no null field of {json}"
+        );
+    }
+    for m in Metric::STEADY.iter().chain(&Metric::WHOLE_RUN) {
+        assert!(s.null_reasons.contains_key(m.key()), "{m:?}: {json}");
+    }
+    assert!(s.null_reasons.contains_key(Metric::Recovery.key()));
 }
