@@ -210,21 +210,9 @@ pub fn simulate_socket(
             refused.join("; ")
         )));
     }
-    let buses = buses_of(sc.drive_profile);
-    let sockets = ifaces
-        .iter()
-        .map(|iface| {
-            firmware_linux::socket::open(iface)
-                .map_err(|e| ScenarioError(format!("{e}; or run in-process without --can")))
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+    let mut wire = Wire::open(sc, ifaces)?;
     let mut rig = Rig::new(sc, keep)?;
-    let mut rng = Rng::new(sc.seed ^ 0x50C);
-    let faults = &sc.faults;
-    let mut counts = BusCounts::default();
     let mut clock = Clock::start(Duration::from_secs_f64(rig.period()));
-    let start = Instant::now();
-    let mut state = ControllerState::Boot;
     let mut babble_due = None;
     let mut overruns = 0u64;
     let mut silent_periods = 0u32;
@@ -234,122 +222,32 @@ pub fn simulate_socket(
         rig.send(&mut outgoing);
         if let Some(b) = rig.babbler() {
             let due = babble_due.get_or_insert(b.start_s);
-            let frames = b.frames(due, t_sim + rig.period(), &mut rng);
-            counts.babbled += frames.len() as u64;
+            let frames = b.frames(due, t_sim + rig.period(), &mut wire.rng);
+            wire.counts.babbled += frames.len() as u64;
             outgoing.extend(frames.into_iter().map(|(_, f)| (Bus::Fdcan1, f)));
         }
-        let stamp = |t0: Instant| t0.elapsed().as_micros() as u64;
-        for (bus, f) in outgoing.drain(..) {
-            if rng.uniform() < faults.drop_rate {
-                counts.dropped += 1;
-                continue;
-            }
-            let k = index(bus);
-            let (Some(socket), Some(frame)) = (sockets.get(k), to_socket(&f)) else {
-                continue;
-            };
-            if socket.write_frame(&frame).is_ok() {
-                counts.sent += 1;
-                rig.log_frame(stamp(start), ifaces[k], &f);
-                rig.sent(bus, &f);
-            }
-        }
-        // What the controller sends this period.
-        let mut period = Period::default();
-        let deadline = Instant::now() + LOCKSTEP_TIMEOUT;
+        wire.write(&mut rig, &mut outgoing);
         if pacing == Pacing::Realtime {
             overruns += u64::from(clock.wait().missed);
         }
-        loop {
-            let mut read_any = false;
-            for (k, (socket, iface)) in sockets.iter().zip(ifaces).enumerate() {
-                let bus = buses[k];
-                let frame = match socket.read_frame() {
-                    Ok(frame) => frame,
-                    Err(e) if e.kind() == ErrorKind::WouldBlock => continue,
-                    Err(e) => return Err(ScenarioError(format!("reading {iface}: {e}"))),
-                };
-                read_any = true;
-                let Some(mut f) = from_socket(&frame) else {
-                    continue;
-                };
-                rig.log_frame(stamp(start), iface, &f);
-                if rng.uniform() < faults.corrupt_rate {
-                    // (the frame CAN sends again is the one read here: no time on a real bus
-                    // to model)
-                    if caught_by_can(sc.drive_profile == DriveProfileKind::Cia402, &f) {
-                        counts.retransmitted += 1;
-                    } else {
-                        f = flip_bit(&f, &mut rng);
-                        counts.corrupted += 1;
-                    }
-                }
-                rig.receive(bus, &f);
-                if sc.drive_profile == DriveProfileKind::Cia402 {
-                    match canopen::decode(&f) {
-                        Ok(canopen::Message::Sync) => period.synced[k] = true,
-                        Ok(canopen::Message::Rpdo(..)) => period.rpdos.push(f),
-                        _ => {}
-                    }
-                }
-                match decode(&f) {
-                    Ok(Decoded {
-                        message: Message::TorqueCommand(c),
-                        ..
-                    }) if bus == Bus::Fdcan1 => period.commanded = Some(c.torque_nm),
-                    // The 10 Hz status lags; once tracking is seen, Ready is stale.
-                    Ok(Decoded {
-                        message: Message::ControllerStatus(s),
-                        ..
-                    }) if !(state == ControllerState::Tracking
-                        && s.state == ControllerState::Ready) =>
-                    {
-                        state = s.state;
-                    }
-                    _ => {}
-                }
-            }
-            if !read_any {
-                let lockstep_wait = pacing == Pacing::Lockstep && !period.done(buses);
-                if !lockstep_wait || Instant::now() > deadline {
-                    break;
-                }
-                std::thread::sleep(Duration::from_micros(50));
-            }
-        }
-        if sc.drive_profile == DriveProfileKind::Cia402 {
-            period.commanded = rpdo_torques(period.rpdos.iter());
-        }
-        silent_periods = if period.done(buses) {
+        let period = wire.read_period(&mut rig, pacing)?;
+        silent_periods = if period.done(wire.buses) {
             0
         } else {
             silent_periods + 1
         };
         if pacing == Pacing::Lockstep && silent_periods >= LOCKSTEP_GIVE_UP {
-            return Err(ScenarioError(format!(
-                "no {} on {} for {LOCKSTEP_GIVE_UP} periods of {} ms: is the controller node \
-                 (the board or firmware-host{}) running?",
-                match sc.drive_profile {
-                    DriveProfileKind::Native => "torque command",
-                    DriveProfileKind::Cia402 => "SYNC",
-                },
-                ifaces.join(" and "),
-                LOCKSTEP_TIMEOUT.as_millis(),
-                match sc.drive_profile {
-                    DriveProfileKind::Native => "",
-                    DriveProfileKind::Cia402 => " --drive-profile cia402",
-                },
-            )));
+            return Err(no_controller(sc.drive_profile, ifaces));
         }
         let commanded = period.commanded;
         // Tracking starts with the first torque command after the host's start: the status
         // would tell only up to 100 ms later.
         let first_command = commanded.is_some_and(|tau| tau.iter().any(|t| *t != 0.0));
         if rig.host.started() && rig.tracking_t().is_none() && first_command {
-            state = ControllerState::Tracking;
+            wire.state = ControllerState::Tracking;
         }
         let view = ControllerView {
-            state,
+            state: wire.state,
             cause: None,
             commanded,
             step: None,
@@ -361,11 +259,167 @@ pub fn simulate_socket(
     }
     rig.finish(Ending {
         controller: None,
-        state,
+        state: wire.state,
         cause: None,
-        bus: counts,
+        bus: wire.counts,
         clock: pacing,
         overruns,
         link: None,
     })
+}
+
+/// A lockstep run's end when no controller answers on `ifaces`.
+fn no_controller(profile: DriveProfileKind, ifaces: &[&str]) -> ScenarioError {
+    let (awaited, flag) = match profile {
+        DriveProfileKind::Native => ("torque command", ""),
+        DriveProfileKind::Cia402 => ("SYNC", " --drive-profile cia402"),
+    };
+    ScenarioError(format!(
+        "no {awaited} on {} for {LOCKSTEP_GIVE_UP} periods of {} ms: is the controller node \
+         (the board or firmware-host{flag}) running?",
+        ifaces.join(" and "),
+        LOCKSTEP_TIMEOUT.as_millis(),
+    ))
+}
+
+/// The simulator's side of the SocketCAN wire: a socket per bus, the link faults injected on
+/// the frames it writes and reads, what it has counted, and the controller's state as its
+/// frames tell it.
+struct Wire<'a> {
+    sc: &'a Scenario,
+    ifaces: &'a [&'a str],
+    buses: &'static [Bus],
+    sockets: Vec<socketcan::CanSocket>,
+    rng: Rng,
+    counts: BusCounts,
+    start: Instant,
+    state: ControllerState,
+}
+
+impl<'a> Wire<'a> {
+    fn open(sc: &'a Scenario, ifaces: &'a [&'a str]) -> Result<Self, ScenarioError> {
+        let sockets = ifaces
+            .iter()
+            .map(|iface| {
+                firmware_linux::socket::open(iface)
+                    .map_err(|e| ScenarioError(format!("{e}; or run in-process without --can")))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self {
+            sc,
+            ifaces,
+            buses: buses_of(sc.drive_profile),
+            sockets,
+            rng: Rng::new(sc.seed ^ 0x50C),
+            counts: BusCounts::default(),
+            start: Instant::now(),
+            state: ControllerState::Boot,
+        })
+    }
+
+    /// Microseconds since the run started, for the bus log.
+    fn stamp(&self) -> u64 {
+        self.start.elapsed().as_micros() as u64
+    }
+
+    /// The simulated nodes' frames of this period (drained from `outgoing`) onto their buses,
+    /// less those the drop rate loses.
+    fn write(&mut self, rig: &mut Rig, outgoing: &mut Vec<(Bus, CanFrame)>) {
+        for (bus, f) in outgoing.drain(..) {
+            if self.rng.uniform() < self.sc.faults.drop_rate {
+                self.counts.dropped += 1;
+                continue;
+            }
+            let k = index(bus);
+            let (Some(socket), Some(frame)) = (self.sockets.get(k), to_socket(&f)) else {
+                continue;
+            };
+            if socket.write_frame(&frame).is_ok() {
+                self.counts.sent += 1;
+                rig.log_frame(self.stamp(), self.ifaces[k], &f);
+                rig.sent(bus, &f);
+            }
+        }
+    }
+
+    /// What the controller sends this period: every frame waiting, and in lockstep until its
+    /// period is complete or [`LOCKSTEP_TIMEOUT`] has passed.
+    fn read_period(&mut self, rig: &mut Rig, pacing: Pacing) -> Result<Period, ScenarioError> {
+        let mut period = Period::default();
+        let deadline = Instant::now() + LOCKSTEP_TIMEOUT;
+        loop {
+            let mut read_any = false;
+            for k in 0..self.sockets.len() {
+                let Some(socket) = self.sockets.get(k) else {
+                    continue;
+                };
+                let frame = match socket.read_frame() {
+                    Ok(frame) => frame,
+                    Err(e) if e.kind() == ErrorKind::WouldBlock => continue,
+                    Err(e) => {
+                        let iface = self.ifaces[k];
+                        return Err(ScenarioError(format!("reading {iface}: {e}")));
+                    }
+                };
+                read_any = true;
+                if let Some(f) = from_socket(&frame) {
+                    self.take(rig, k, f, &mut period);
+                }
+            }
+            if !read_any {
+                let lockstep_wait = pacing == Pacing::Lockstep && !period.done(self.buses);
+                if !lockstep_wait || Instant::now() > deadline {
+                    break;
+                }
+                std::thread::sleep(Duration::from_micros(50));
+            }
+        }
+        if self.sc.drive_profile == DriveProfileKind::Cia402 {
+            period.commanded = rpdo_torques(period.rpdos.iter());
+        }
+        Ok(period)
+    }
+
+    /// A frame read on the `k`-th bus: logged, corrupted at the scenario's rate, given to the
+    /// rig, and noted in `period` when it is the controller's command, SYNC or status.
+    fn take(&mut self, rig: &mut Rig, k: usize, mut f: CanFrame, period: &mut Period) {
+        let (bus, cia402) = (
+            self.buses[k],
+            self.sc.drive_profile == DriveProfileKind::Cia402,
+        );
+        rig.log_frame(self.stamp(), self.ifaces[k], &f);
+        if self.rng.uniform() < self.sc.faults.corrupt_rate {
+            // (the frame CAN sends again is the one read here: no time on a real bus to model)
+            if caught_by_can(cia402, &f) {
+                self.counts.retransmitted += 1;
+            } else {
+                f = flip_bit(&f, &mut self.rng);
+                self.counts.corrupted += 1;
+            }
+        }
+        rig.receive(bus, &f);
+        if cia402 {
+            match canopen::decode(&f) {
+                Ok(canopen::Message::Sync) => period.synced[k] = true,
+                Ok(canopen::Message::Rpdo(..)) => period.rpdos.push(f),
+                _ => {}
+            }
+        }
+        match decode(&f) {
+            Ok(Decoded {
+                message: Message::TorqueCommand(c),
+                ..
+            }) if bus == Bus::Fdcan1 => period.commanded = Some(c.torque_nm),
+            // The 10 Hz status lags; once tracking is seen, Ready is stale.
+            Ok(Decoded {
+                message: Message::ControllerStatus(s),
+                ..
+            }) if !(self.state == ControllerState::Tracking
+                && s.state == ControllerState::Ready) =>
+            {
+                self.state = s.state;
+            }
+            _ => {}
+        }
+    }
 }

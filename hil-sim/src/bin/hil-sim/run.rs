@@ -2,6 +2,7 @@
 
 use crate::{check_out, check_work, progress_bar, say, Kind, Outcome};
 use hil_sim::limits::MAX_PLANT_STEPS;
+use hil_sim::metrics::Metric;
 use hil_sim::nodes::DriveProfileKind;
 use hil_sim::output::{write_summary_and_plots, Staging, RUN_FILES};
 use hil_sim::record::Keep;
@@ -103,96 +104,11 @@ pub enum RouteClient {
 /// `hil-sim run`: the scenario from the file and flags, checked as one, run on the transport
 /// asked for, its outputs staged and committed together.
 pub fn run(args: RunArgs) -> Result<Outcome, Box<dyn std::error::Error>> {
-    let mut outcome = Outcome::Expected;
-    let RunArgs {
-        preset,
-        scenario,
-        controller,
-        perturbation,
-        duration,
-        plant,
-        drive_profile,
-        seed,
-        out,
-        max_plant_steps,
-        no_plots,
-        mcap,
-        transport,
-        can,
-        can2,
-        clock,
-        route,
-        route_client,
-    } = args;
-    let flags: Vec<Flag> = [
-        (
-            "controller",
-            "--controller",
-            controller.map(|Kind(c)| toml::Value::String(c.name().into())),
-        ),
-        ("perturbation", "--perturbation", perturbation.map(as_typed)),
-        ("duration_s", "--duration", duration.map(as_typed)),
-        (
-            "plant.model",
-            "--plant",
-            plant.map(|p| toml::Value::String(p.name().into())),
-        ),
-        (
-            "drive_profile",
-            "--drive-profile",
-            drive_profile.and_then(|p| toml::Value::try_from(p).ok()),
-        ),
-        (
-            "seed",
-            "--seed",
-            seed.map(|s| toml::Value::Integer(s as i64)),
-        ),
-    ]
-    .into_iter()
-    .filter_map(|(key, flag, value)| {
-        Some(Flag {
-            key,
-            flag,
-            value: value?,
-        })
-    })
-    .collect();
-    let mut sc = Scenario::from_file_and_flags(scenario.as_deref(), &flags, &preset)?;
-    if let Some(file) = &route {
-        let mut planned = hil_sim::route::PlannedRoute::read(file, &sc.route_limits()?)?;
-        planned.external = route_client == RouteClient::External;
-        eprintln!(
-            "route {}: {} segments, {}",
-            planned.file,
-            planned.segments.len(),
-            planned.summary
-        );
-        sc.follow(planned, scenario.is_none());
-        if let Some(d) = duration {
-            sc.duration_s = d;
-        }
-    }
-    if route.is_some() {
-        // the route's own keys, checked with the rest before anything is written
-        sc.validate()?;
-    }
-    check_work(sc.plant_steps(), max_plant_steps)?;
-    if can.is_some() && transport == Transport::Direct {
-        return Err("--can needs the bus: drop --transport direct".into());
-    }
-    if clock == Pacing::Realtime && transport == Transport::Direct {
-        return Err("--transport direct cannot carry out --clock realtime: it has no bus whose periods keep a wall-clock deadline, and runs as fast as it computes; drop one of the two".into());
-    }
-    for (flag, iface) in [("--can", &can), ("--can2", &can2)] {
-        if let Some(iface) = iface {
-            firmware_linux::socket::check_name(iface).map_err(|e| format!("{flag} {e}"))?;
-        }
-    }
-    let ifaces: Vec<&str> = can.iter().chain(&can2).map(String::as_str).collect();
-    if !ifaces.is_empty() {
-        hil_sim::transport::socketcan::check_ifaces(sc.drive_profile, &ifaces)?;
-    }
-    check_out(&out, "run")?;
+    let sc = scenario_of(&args)?;
+    check_work(sc.plant_steps(), args.max_plant_steps)?;
+    let ifaces = interfaces(&args, &sc)?;
+    let out = &args.out;
+    check_out(out, "run")?;
     let ticks = (sc.duration_s * sc.control_rate_hz).round() as u64;
     let title = format!("{} p={}", sc.controller.name(), sc.perturbation);
     let bar = progress_bar(ticks, &title);
@@ -202,30 +118,30 @@ pub fn run(args: RunArgs) -> Result<Outcome, Box<dyn std::error::Error>> {
         }
     };
     let d = sc.vehicle.d as f64;
-    let staging = Staging::new(&out)?;
+    let staging = Staging::new(out)?;
     let keep = Keep {
         all_in_memory: false,
         dir: Some(staging.dir().to_path_buf()),
-        plots: !no_plots,
-        mcap,
+        plots: !args.no_plots,
+        mcap: args.mcap,
     };
-    let (summary, diverged, unsettled) = if transport == Transport::Direct {
+    let (summary, diverged, unsettled, mut outcome) = if args.transport == Transport::Direct {
         let run = simulate_with(&sc, &keep, progress)?;
         let plots = keep.plots.then_some((title.as_str(), &run.plots));
         let json = write_summary_and_plots(&staging, &run.summary, plots, None, d)?;
-        if run.summary.step_errors > 0 {
-            outcome = Outcome::Unasked(format!(
-                "the controller refused {} of {ticks} steps (zero torque)",
-                run.summary.step_errors,
-            ));
-        }
+        let outcome = match run.summary.step_errors {
+            0 => Outcome::Expected,
+            n => Outcome::Unasked(format!(
+                "the controller refused {n} of {ticks} steps (zero torque)"
+            )),
+        };
         let unsettled = never_settled(&run.summary);
-        (json, run.summary.diverged, unsettled)
+        (json, run.summary.diverged, unsettled, outcome)
     } else {
         let run = if ifaces.is_empty() {
-            simulate_bus_with(&sc, clock, &keep, progress)?
+            simulate_bus_with(&sc, args.clock, &keep, progress)?
         } else {
-            simulate_socket(&sc, &ifaces, clock, &keep, progress)?
+            simulate_socket(&sc, &ifaces, args.clock, &keep, progress)?
         };
         let summary = BusSummary {
             tracking: &run.summary,
@@ -233,26 +149,9 @@ pub fn run(args: RunArgs) -> Result<Outcome, Box<dyn std::error::Error>> {
         };
         let plots = keep.plots.then_some((title.as_str(), &run.plots));
         let json = write_summary_and_plots(&staging, &summary, plots, run.report.stop.as_ref(), d)?;
-        if let Some(stop) = &run.report.unasked_stop {
-            let cause = stop.cause.map_or(String::new(), |c| format!(", {c:?}"));
-            let state = stop.state.name();
-            outcome = Outcome::Unasked(match run.report.expected {
-                Expect::Arrive => format!(
-                    "the run was to arrive at its goal and ended in {state}{cause}; summary.json has the events"
-                ),
-                Expect::UnderrunStop => format!(
-                    "the run was to end in its route's underrun stop and ended in {state}{cause}; summary.json has the events"
-                ),
-                Expect::DeadmanStop => format!(
-                    "the run was to end in velocity mode's deadman stop and ended in {state}{cause}; summary.json has the events"
-                ),
-                Expect::Auto | Expect::Track => format!(
-                    "the controller stopped ({state}{cause}) with no fault injected and no emergency stop on the bus; summary.json has the events"
-                ),
-            });
-        }
+        let outcome = unasked(&run.report).map_or(Outcome::Expected, Outcome::Unasked);
         let unsettled = never_settled(&run.summary);
-        (json, run.summary.diverged.clone(), unsettled)
+        (json, run.summary.diverged.clone(), unsettled, outcome)
     };
     bar.finish_and_clear();
     staging.write("scenario.toml", toml::to_string(&sc)?)?;
@@ -274,11 +173,124 @@ pub fn run(args: RunArgs) -> Result<Outcome, Box<dyn std::error::Error>> {
     Ok(outcome)
 }
 
+/// The flags that set a scenario key, each with the key it sets and its value as typed.
+fn flags(args: &RunArgs) -> Vec<Flag> {
+    let name = |s: &str| toml::Value::String(s.into());
+    [
+        (
+            "controller",
+            "--controller",
+            args.controller.as_ref().map(|Kind(c)| name(c.name())),
+        ),
+        (
+            "perturbation",
+            "--perturbation",
+            args.perturbation.map(as_typed),
+        ),
+        ("duration_s", "--duration", args.duration.map(as_typed)),
+        ("plant.model", "--plant", args.plant.map(|p| name(p.name()))),
+        (
+            "drive_profile",
+            "--drive-profile",
+            args.drive_profile
+                .and_then(|p| toml::Value::try_from(p).ok()),
+        ),
+        (
+            "seed",
+            "--seed",
+            args.seed.map(|s| toml::Value::Integer(s as i64)),
+        ),
+    ]
+    .into_iter()
+    .filter_map(|(key, flag, value)| {
+        Some(Flag {
+            key,
+            flag,
+            value: value?,
+        })
+    })
+    .collect()
+}
+
+/// The scenario of the file and flags, following `--route` when it is given (its own keys
+/// checked with the rest before anything is written).
+fn scenario_of(args: &RunArgs) -> Result<Scenario, Box<dyn std::error::Error>> {
+    let file = args.scenario.as_deref();
+    let mut sc = Scenario::from_file_and_flags(file, &flags(args), &args.preset)?;
+    if let Some(route) = &args.route {
+        let mut planned = hil_sim::route::PlannedRoute::read(route, &sc.route_limits()?)?;
+        planned.external = args.route_client == RouteClient::External;
+        eprintln!(
+            "route {}: {} segments, {}",
+            planned.file,
+            planned.segments.len(),
+            planned.summary
+        );
+        sc.follow(planned, file.is_none());
+        if let Some(d) = args.duration {
+            sc.duration_s = d;
+        }
+        sc.validate()?;
+    }
+    Ok(sc)
+}
+
+/// The interfaces of `--can` and `--can2` (none in-process), once the transport is known to
+/// carry out the run: refused with the reason when it cannot.
+fn interfaces<'a>(
+    args: &'a RunArgs,
+    sc: &Scenario,
+) -> Result<Vec<&'a str>, Box<dyn std::error::Error>> {
+    if args.can.is_some() && args.transport == Transport::Direct {
+        return Err("--can needs the bus: drop --transport direct".into());
+    }
+    if args.clock == Pacing::Realtime && args.transport == Transport::Direct {
+        return Err("--transport direct cannot carry out --clock realtime: it has no bus whose periods keep a wall-clock deadline, and runs as fast as it computes; drop one of the two".into());
+    }
+    for (flag, iface) in [("--can", &args.can), ("--can2", &args.can2)] {
+        if let Some(iface) = iface {
+            firmware_linux::socket::check_name(iface).map_err(|e| format!("{flag} {e}"))?;
+        }
+    }
+    let ifaces: Vec<&str> = args
+        .can
+        .iter()
+        .chain(&args.can2)
+        .map(String::as_str)
+        .collect();
+    if !ifaces.is_empty() {
+        hil_sim::transport::socketcan::check_ifaces(sc.drive_profile, &ifaces)?;
+    }
+    Ok(ifaces)
+}
+
+/// How a bus run ended otherwise than its scenario expected, when it did.
+fn unasked(report: &hil_sim::report::BusReport) -> Option<String> {
+    let stop = report.unasked_stop.as_ref()?;
+    let cause = stop.cause.map_or(String::new(), |c| format!(", {c:?}"));
+    let state = stop.state.name();
+    let events = "summary.json has the events";
+    Some(match report.expected {
+        Expect::Arrive => format!(
+            "the run was to arrive at its goal and ended in {state}{cause}; {events}"
+        ),
+        Expect::UnderrunStop => format!(
+            "the run was to end in its route's underrun stop and ended in {state}{cause}; {events}"
+        ),
+        Expect::DeadmanStop => format!(
+            "the run was to end in velocity mode's deadman stop and ended in {state}{cause}; {events}"
+        ),
+        Expect::Auto | Expect::Track => format!(
+            "the controller stopped ({state}{cause}) with no fault injected and no emergency stop on the bus; {events}"
+        ),
+    })
+}
+
 /// Why a run's settling time is null, when it never settled.
 fn never_settled(s: &hil_sim::metrics::Summary) -> Option<String> {
     match s.settling_time_s {
         Some(_) => None,
-        None => s.null_reasons.get("settling_time_s").cloned(),
+        None => s.null_reasons.get(Metric::SettlingTime.key()).cloned(),
     }
 }
 

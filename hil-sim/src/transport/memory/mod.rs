@@ -26,7 +26,7 @@ use crate::transport::link::LinkFaults;
 use can_protocol::canopen::layout::Bus;
 use can_protocol::{decode, Decoded, Message};
 use firmware::node::Node;
-use firmware::{Outbox, Sent, TrySend};
+use firmware::{App, Outbox, Sent, TrySend};
 
 /// The interface names in the bus log: FDCAN1's bus, and FDCAN2's (CiA 402 drives only).
 pub const IFACES: [&str; 2] = ["sim0", "sim1"];
@@ -70,25 +70,13 @@ pub fn simulate_bus_with(
     let mut clock =
         firmware_linux::clock::Clock::start(std::time::Duration::from_secs_f64(rig.period()));
     let mut overruns = 0u64;
-    let buses_used = match sc.drive_profile {
-        DriveProfileKind::Native => 1,
-        DriveProfileKind::Cia402 => 2,
-    };
     // commissioned over SDO and restarted on its store, as on a bench before the run
     let (set, commissioning) = super::commission::commission(&sc.node_params())?;
     let mut config = firmware::AppConfig::from_params(&set);
     config.controller.path = sc.trajectory;
     // the node with its dictionary, which sends the link health (nothing else talks to it)
     let mut node = Node::new(config, firmware::od::Source::Stored, "hil-sim in-process");
-    let link = LinkFaults::of(&sc.faults);
-    // the first bus keeps the seed of the native runs; the second has its own
-    let mut buses: Vec<MemoryBus> = (0..buses_used)
-        .map(|k| {
-            let mut bus = MemoryBus::new(sc.bus.bitrate_bps, link, sc.seed ^ (k as u64) << 32);
-            bus.canopen = sc.drive_profile == DriveProfileKind::Cia402;
-            bus
-        })
-        .collect();
+    let mut buses = memory_buses(sc);
     let mut babbling = false;
     let mut sent = vec![];
     // the application's frames of a period, kept from tick to tick (`App::tick` returns a new
@@ -113,61 +101,11 @@ pub fn simulate_bus_with(
         // The controller decides; its frames reach the drives in the same period (unless it
         // is dead).
         node.tick_into(&mut out);
-        let app = &mut node.app;
-        let f = &sc.faults;
-        let tt = rig.tracking_t();
-        let dead = f.controller_dead.zip(tt).is_some_and(|(c, t)| t >= c.at_s);
-        let refused = f
-            .controller_tx_refused
-            .zip(tt)
-            .is_some_and(|(w, t)| t >= w.start_s && t < w.end_s);
-        let through = !dead && !refused;
-        for b in Bus::ALL.into_iter().take(buses_used) {
-            // a dead node sends nothing and counts nothing
-            if let (false, Some(bus)) = (dead, buses.get_mut(index(b))) {
-                let mut tx = ControllerTx {
-                    bus,
-                    t: t_sim,
-                    refuse: refused,
-                };
-                app.transmit(&out, b, &mut tx);
-            }
-        }
-        let commanded = match sc.drive_profile {
-            DriveProfileKind::Cia402 => {
-                crate::nodes::cia402::rpdo_torques(out.frames().filter(|_| through))
-            }
-            DriveProfileKind::Native => {
-                out.frames()
-                    .filter(|_| through)
-                    .find_map(|fr| match decode(fr) {
-                        Ok(Decoded {
-                            message: Message::TorqueCommand(c),
-                            ..
-                        }) => Some(c.torque_nm),
-                        _ => None,
-                    })
-            }
-        };
+        let commanded = transmit(sc, &mut node.app, &out, &mut buses, rig.tracking_t(), t_sim);
         // (Late node frames go out now too: the controller has them for its next tick.)
         let t_cmd = t_sim + rig.period() / 2.0;
         deliver(&mut buses, &mut rig, &mut node, t_cmd);
-        let app = &mut node.app;
-        let step = app.last_step().map(|(m, d)| {
-            let e_a_int = app
-                .controller_state()
-                .map_or(f32::NAN, |c| c.kinematic.e_a_int);
-            (m, d, e_a_int)
-        });
-        let view = ControllerView {
-            state: app.state(),
-            cause: app.cause(),
-            commanded,
-            step,
-            steps_visible: true,
-            route: app.route_progress(),
-        };
-        rig.observe(&view, &mut on_tick)?;
+        rig.observe(&view(&node.app, commanded), &mut on_tick)?;
         if let (false, Some(b), Some(bus)) = (babbling, rig.babbler(), buses.first_mut()) {
             bus.set_babbler(b);
             babbling = true;
@@ -176,7 +114,7 @@ pub fn simulate_bus_with(
         if pacing == Pacing::Realtime {
             let late = clock.wait();
             overruns += u64::from(late.missed);
-            app.record_overruns(late.missed);
+            node.app.record_overruns(late.missed);
         }
     }
     let counts = buses
@@ -195,6 +133,85 @@ pub fn simulate_bus_with(
     })?;
     run.report.commissioning = Some(commissioning);
     Ok(run)
+}
+
+/// The drive profile's buses: the native drives' one, or FDCAN1's and FDCAN2's. The first
+/// keeps the seed of the native runs; the second has its own.
+fn memory_buses(sc: &Scenario) -> Vec<MemoryBus> {
+    let used = match sc.drive_profile {
+        DriveProfileKind::Native => 1,
+        DriveProfileKind::Cia402 => 2,
+    };
+    let link = LinkFaults::of(&sc.faults);
+    (0..used)
+        .map(|k| {
+            let mut bus = MemoryBus::new(sc.bus.bitrate_bps, link, sc.seed ^ (k as u64) << 32);
+            bus.canopen = sc.drive_profile == DriveProfileKind::Cia402;
+            bus
+        })
+        .collect()
+}
+
+/// The application's frames of this period (`out`) onto its buses at `t_sim`, as the
+/// scenario's faults allow at tracking time `tt`: none once the controller is dead, each
+/// refused while its transmitters refuse. Returns the torque command that got through.
+fn transmit(
+    sc: &Scenario,
+    app: &mut App,
+    out: &Outbox,
+    buses: &mut [MemoryBus],
+    tt: Option<f64>,
+    t_sim: f64,
+) -> Option<[f32; 4]> {
+    let f = &sc.faults;
+    let dead = f.controller_dead.zip(tt).is_some_and(|(c, t)| t >= c.at_s);
+    let refused = f
+        .controller_tx_refused
+        .zip(tt)
+        .is_some_and(|(w, t)| t >= w.start_s && t < w.end_s);
+    for (b, bus) in Bus::ALL.into_iter().zip(buses.iter_mut()) {
+        // a dead node sends nothing and counts nothing
+        if !dead {
+            let mut tx = ControllerTx {
+                bus,
+                t: t_sim,
+                refuse: refused,
+            };
+            app.transmit(out, b, &mut tx);
+        }
+    }
+    if dead || refused {
+        return None;
+    }
+    match sc.drive_profile {
+        DriveProfileKind::Cia402 => crate::nodes::cia402::rpdo_torques(out.frames()),
+        DriveProfileKind::Native => out.frames().find_map(|fr| match decode(fr) {
+            Ok(Decoded {
+                message: Message::TorqueCommand(c),
+                ..
+            }) => Some(c.torque_nm),
+            _ => None,
+        }),
+    }
+}
+
+/// What the simulator sees of the application after its tick: its state, its step, its
+/// cursor on a route, and the torque command `commanded` that reached the bus.
+fn view(app: &App, commanded: Option<[f32; 4]>) -> ControllerView<'_> {
+    let step = app.last_step().map(|(m, d)| {
+        let e_a_int = app
+            .controller_state()
+            .map_or(f32::NAN, |c| c.kinematic.e_a_int);
+        (m, d, e_a_int)
+    });
+    ControllerView {
+        state: app.state(),
+        cause: app.cause(),
+        commanded,
+        step,
+        steps_visible: true,
+        route: app.route_progress(),
+    }
 }
 
 /// The controller's transmit side on the in-memory bus: every frame queued, or every frame
