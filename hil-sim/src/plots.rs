@@ -112,119 +112,126 @@ fn series<'a>(rows: &[Row], name: &'a str, color: RGBColor, f: impl Fn(&Row) -> 
 /// Writes xy.png, velocities.png, forces.png and errors.png into `dir`.
 pub fn plot_run(dir: &Path, rows: &[Row], d: f64, title: &str) -> PlotResult {
     register_font();
+    plot_path(&dir.join("xy.png"), rows, d, title)?;
+    plot_velocities(&dir.join("velocities.png"), rows, title)?;
+    plot_forces(&dir.join("forces.png"), rows, title)?;
+    plot_errors(&dir.join("errors.png"), rows, d, title)
+}
+
+/// xy.png: the path of the COG, the point VFO steers, against the reference's.
+fn plot_path(file: &Path, rows: &[Row], d: f64, title: &str) -> PlotResult {
     let cog = |x: f64, y: f64, th: f64| (x - d * th.cos(), y - d * th.sin());
-    // (a) path of the COG, the point VFO steers
-    {
-        let file = dir.join("xy.png");
-        let root = BitMapBackend::new(&file, (900, 900)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let reference: Vec<(f64, f64)> = every(rows)
-            .map(|r| {
-                cog(
-                    r.reference.q_d[0] as f64,
-                    r.reference.q_d[1] as f64,
-                    r.reference.q_d[2] as f64,
-                )
-            })
-            .collect();
-        let actual: Vec<(f64, f64)> = every(rows)
-            .map(|r| cog(r.truth.x, r.truth.y, r.truth.theta))
-            .collect();
-        let all = reference.iter().chain(&actual);
-        let (x0, x1, y0, y1) = all.fold((f64::MAX, f64::MIN, f64::MAX, f64::MIN), |b, p| {
-            (b.0.min(p.0), b.1.max(p.0), b.2.min(p.1), b.3.max(p.1))
-        });
-        let half = ((x1 - x0).max(y1 - y0) / 2.0 + 0.2).max(0.5);
-        let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
-        let mut chart = ChartBuilder::on(&root)
-            .caption(format!("{title}: COG path"), ("sans-serif", 22))
-            .margin(15)
-            .x_label_area_size(40)
-            .y_label_area_size(50)
-            .build_cartesian_2d(cx - half..cx + half, cy - half..cy + half)?;
+    let root = BitMapBackend::new(file, (900, 900)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let reference: Vec<(f64, f64)> = every(rows)
+        .map(|r| {
+            cog(
+                r.reference.q_d[0] as f64,
+                r.reference.q_d[1] as f64,
+                r.reference.q_d[2] as f64,
+            )
+        })
+        .collect();
+    let actual: Vec<(f64, f64)> = every(rows)
+        .map(|r| cog(r.truth.x, r.truth.y, r.truth.theta))
+        .collect();
+    let all = reference.iter().chain(&actual);
+    let (x0, x1, y0, y1) = all.fold((f64::MAX, f64::MIN, f64::MAX, f64::MIN), |b, p| {
+        (b.0.min(p.0), b.1.max(p.0), b.2.min(p.1), b.3.max(p.1))
+    });
+    let half = ((x1 - x0).max(y1 - y0) / 2.0 + 0.2).max(0.5);
+    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("{title}: COG path"), ("sans-serif", 22))
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(cx - half..cx + half, cy - half..cy + half)?;
+    chart
+        .configure_mesh()
+        .x_desc("X [m]")
+        .y_desc("Y [m]")
+        .draw()?;
+    for (name, color, width, pts) in [
+        ("reference", REFERENCE, 5, reference),
+        ("robot", ACTUAL, 2, actual),
+    ] {
+        let start = pts.first().copied();
         chart
-            .configure_mesh()
-            .x_desc("X [m]")
-            .y_desc("Y [m]")
-            .draw()?;
-        for (name, color, width, pts) in [
-            ("reference", REFERENCE, 5, reference),
-            ("robot", ACTUAL, 2, actual),
-        ] {
-            let start = pts.first().copied();
-            chart
-                .draw_series(LineSeries::new(pts, color.stroke_width(width)))?
-                .label(name)
-                .legend(legend_line(color, 2));
-            if let Some(p) = start {
-                chart.draw_series(std::iter::once(Circle::new(p, 6, color.filled())))?;
-            }
+            .draw_series(LineSeries::new(pts, color.stroke_width(width)))?
+            .label(name)
+            .legend(legend_line(color, 2));
+        if let Some(p) = start {
+            chart.draw_series(std::iter::once(Circle::new(p, 6, color.filled())))?;
         }
-        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
-        root.present()?;
     }
-    // (b) velocities
-    {
-        let file = dir.join("velocities.png");
-        let root = BitMapBackend::new(&file, (1200, 900)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let parts = root.split_evenly((2, 1));
-        let v = [
-            series(rows, "v_d (desired)", REFERENCE, |r| r.reference.v_d as f64),
-            series(rows, "v_c (commanded)", COMMAND, |r| {
-                r.step.map_or(f64::NAN, |s| s.kinematic.v_c as f64)
-            }),
-            series(rows, "v_x (actual)", ACTUAL, |r| r.truth.vx),
-        ];
-        panel(
-            &parts[0],
-            &format!("{title}: linear velocity"),
-            "v [m/s]",
-            &v,
-        )?;
-        let w = [
-            series(rows, "w_d (desired)", REFERENCE, |r| r.reference.w_d as f64),
-            series(rows, "w_c (commanded)", COMMAND, |r| {
-                r.step.map_or(f64::NAN, |s| s.kinematic.w_c as f64)
-            }),
-            series(rows, "w (actual)", ACTUAL, |r| r.truth.w),
-        ];
-        panel(&parts[1], "angular velocity", "w [rad/s]", &w)?;
-        root.present()?;
-    }
-    // (c) side forces
-    {
-        let file = dir.join("forces.png");
-        let root = BitMapBackend::new(&file, (1200, 600)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let f = [
-            series(rows, "F_L (left)", ACTUAL, |r| {
-                r.step.map_or(f64::NAN, |s| s.velocity.force[0] as f64)
-            }),
-            series(rows, "F_R (right)", RIGHT, |r| {
-                r.step.map_or(f64::NAN, |s| s.velocity.force[1] as f64)
-            }),
-        ];
-        panel(&root, &format!("{title}: side forces"), "F [N]", &f)?;
-        root.present()?;
-    }
-    // tracking errors
-    {
-        let file = dir.join("errors.png");
-        let root = BitMapBackend::new(&file, (1200, 800)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let parts = root.split_evenly((2, 1));
-        let e = [series(rows, "|q_cd - q_c|", ACTUAL, |r| r.pos_err(d))];
-        panel(
-            &parts[0],
-            &format!("{title}: COG position error"),
-            "[m]",
-            &e,
-        )?;
-        let h = [series(rows, "theta_d - theta", ACTUAL, Row::heading_err)];
-        panel(&parts[1], "heading error", "[rad]", &h)?;
-        root.present()?;
-    }
+    draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
+    root.present()?;
+    Ok(())
+}
+
+/// velocities.png: the linear and angular velocities, desired, commanded and actual.
+fn plot_velocities(file: &Path, rows: &[Row], title: &str) -> PlotResult {
+    let root = BitMapBackend::new(file, (1200, 900)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let parts = root.split_evenly((2, 1));
+    let v = [
+        series(rows, "v_d (desired)", REFERENCE, |r| r.reference.v_d as f64),
+        series(rows, "v_c (commanded)", COMMAND, |r| {
+            r.step.map_or(f64::NAN, |s| s.kinematic.v_c as f64)
+        }),
+        series(rows, "v_x (actual)", ACTUAL, |r| r.truth.vx),
+    ];
+    panel(
+        &parts[0],
+        &format!("{title}: linear velocity"),
+        "v [m/s]",
+        &v,
+    )?;
+    let w = [
+        series(rows, "w_d (desired)", REFERENCE, |r| r.reference.w_d as f64),
+        series(rows, "w_c (commanded)", COMMAND, |r| {
+            r.step.map_or(f64::NAN, |s| s.kinematic.w_c as f64)
+        }),
+        series(rows, "w (actual)", ACTUAL, |r| r.truth.w),
+    ];
+    panel(&parts[1], "angular velocity", "w [rad/s]", &w)?;
+    root.present()?;
+    Ok(())
+}
+
+/// forces.png: the side forces the controller commands.
+fn plot_forces(file: &Path, rows: &[Row], title: &str) -> PlotResult {
+    let root = BitMapBackend::new(file, (1200, 600)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let f = [
+        series(rows, "F_L (left)", ACTUAL, |r| {
+            r.step.map_or(f64::NAN, |s| s.velocity.force[0] as f64)
+        }),
+        series(rows, "F_R (right)", RIGHT, |r| {
+            r.step.map_or(f64::NAN, |s| s.velocity.force[1] as f64)
+        }),
+    ];
+    panel(&root, &format!("{title}: side forces"), "F [N]", &f)?;
+    root.present()?;
+    Ok(())
+}
+
+/// errors.png: the COG's position error and the heading error.
+fn plot_errors(file: &Path, rows: &[Row], d: f64, title: &str) -> PlotResult {
+    let root = BitMapBackend::new(file, (1200, 800)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let parts = root.split_evenly((2, 1));
+    let e = [series(rows, "|q_cd - q_c|", ACTUAL, |r| r.pos_err(d))];
+    panel(
+        &parts[0],
+        &format!("{title}: COG position error"),
+        "[m]",
+        &e,
+    )?;
+    let h = [series(rows, "theta_d - theta", ACTUAL, Row::heading_err)];
+    panel(&parts[1], "heading error", "[rad]", &h)?;
+    root.present()?;
     Ok(())
 }
 
@@ -251,6 +258,43 @@ pub fn plot_stop(dir: &Path, rows: &[Row], stop: &StopReport, title: &str) -> Pl
     let root = BitMapBackend::new(&file, (1400, 700)).into_drawing_area();
     root.fill(&WHITE)?;
     let (left, right) = root.split_horizontally(700);
+    stop_path(&left, &window, local, stop, title)?;
+    let parts = right.split_evenly((2, 1));
+    let speed: Vec<Row> = window
+        .iter()
+        .map(|r| Row {
+            t: r.t - t0 + 0.5,
+            ..**r
+        })
+        .collect();
+    panel(
+        &parts[0],
+        "COM speed (t = 0.5 s: the stop starts)",
+        "[m/s]",
+        &[series(&speed, "|v|", ACTUAL, |r| {
+            r.truth.vx.hypot(r.truth.vy)
+        })],
+    )?;
+    panel(
+        &parts[1],
+        "yaw rate",
+        "[rad/s]",
+        &[series(&speed, "w", ACTUAL, |r| r.truth.w)],
+    )?;
+    root.present()?;
+    Ok(())
+}
+
+/// stop.png's left half: the COM's path from 0.5 s before the stop, in the robot's frame at
+/// the stop's start (`local`, cm), the braking part and its end marked.
+fn stop_path(
+    area: &DrawingArea<BitMapBackend, Shift>,
+    window: &[&Row],
+    local: impl Fn(&Row) -> (f64, f64),
+    stop: &StopReport,
+    title: &str,
+) -> PlotResult {
+    let t0 = stop.from_t_s;
     let path: Vec<(f64, f64)> = window.iter().map(|r| local(r)).collect();
     let braking: Vec<(f64, f64)> = window
         .iter()
@@ -261,7 +305,7 @@ pub fn plot_stop(dir: &Path, rows: &[Row], stop: &StopReport, title: &str) -> Pl
         .iter()
         .fold(5.0f64, |m, p| m.max(p.0.abs()).max(p.1.abs()))
         * 1.1;
-    let mut chart = ChartBuilder::on(&left)
+    let mut chart = ChartBuilder::on(area)
         .caption(
             format!(
                 "{title}: stop in {:.1} cm (floor {:.1} cm)",
@@ -295,28 +339,5 @@ pub fn plot_stop(dir: &Path, rows: &[Row], stop: &StopReport, title: &str) -> Pl
             .map(|p| Circle::new(p, 6, RIGHT.filled())),
     )?;
     draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
-    let parts = right.split_evenly((2, 1));
-    let speed: Vec<Row> = window
-        .iter()
-        .map(|r| Row {
-            t: r.t - t0 + 0.5,
-            ..**r
-        })
-        .collect();
-    panel(
-        &parts[0],
-        "COM speed (t = 0.5 s: the stop starts)",
-        "[m/s]",
-        &[series(&speed, "|v|", ACTUAL, |r| {
-            r.truth.vx.hypot(r.truth.vy)
-        })],
-    )?;
-    panel(
-        &parts[1],
-        "yaw rate",
-        "[rad/s]",
-        &[series(&speed, "w", ACTUAL, |r| r.truth.w)],
-    )?;
-    root.present()?;
     Ok(())
 }

@@ -103,6 +103,40 @@ pub fn show(v: &toml::Value) -> String {
     }
 }
 
+/// Vary `k`'s `name` list (choice or grid): 1 to [`MAX_VALUES`] distinct values of one kind,
+/// each a plain runs.csv cell.
+fn check_list(k: &str, name: &str, list: &[toml::Value]) -> Result<(), ScenarioError> {
+    if list.is_empty() {
+        return err(format!("vary `{k}`: {name} is empty"));
+    }
+    if list.len() > MAX_VALUES {
+        return err(format!(
+            "vary `{k}`: {name} has {} values, over the cap of {MAX_VALUES}",
+            list.len()
+        ));
+    }
+    for (i, v) in list.iter().enumerate() {
+        let text = show(v);
+        if v.is_table() || v.is_array() || text.contains([',', '"', '\n', '\r']) {
+            return err(format!(
+                "vary `{k}`: {name} value {v} must be a number, a boolean or a string without commas, quotes or line breaks (it is a runs.csv cell)"
+            ));
+        }
+        if kind(v) != kind(&list[0]) {
+            return err(format!(
+                "vary `{k}`: {name} mixes a {} ({}) and a {} ({v})",
+                kind(&list[0]),
+                list[0],
+                kind(v)
+            ));
+        }
+        if list[..i].contains(v) {
+            return err(format!("vary `{k}`: {name} lists {v} twice"));
+        }
+    }
+    Ok(())
+}
+
 impl Vary {
     fn check(&self) -> Result<(), ScenarioError> {
         let k = &self.key;
@@ -155,34 +189,8 @@ impl Vary {
             }
         }
         for (name, list) in [("choice", &self.choice), ("grid", &self.grid)] {
-            let Some(list) = list else { continue };
-            if list.is_empty() {
-                return err(format!("vary `{k}`: {name} is empty"));
-            }
-            if list.len() > MAX_VALUES {
-                return err(format!(
-                    "vary `{k}`: {name} has {} values, over the cap of {MAX_VALUES}",
-                    list.len()
-                ));
-            }
-            for (i, v) in list.iter().enumerate() {
-                let text = show(v);
-                if v.is_table() || v.is_array() || text.contains([',', '"', '\n', '\r']) {
-                    return err(format!(
-                        "vary `{k}`: {name} value {v} must be a number, a boolean or a string without commas, quotes or line breaks (it is a runs.csv cell)"
-                    ));
-                }
-                if kind(v) != kind(&list[0]) {
-                    return err(format!(
-                        "vary `{k}`: {name} mixes a {} ({}) and a {} ({v})",
-                        kind(&list[0]),
-                        list[0],
-                        kind(v)
-                    ));
-                }
-                if list[..i].contains(v) {
-                    return err(format!("vary `{k}`: {name} lists {v} twice"));
-                }
+            if let Some(list) = list {
+                check_list(k, name, list)?;
             }
         }
         Ok(())
@@ -282,6 +290,61 @@ fn overlay(base: &mut toml::Table, over: &toml::Table) {
     }
 }
 
+impl Spec {
+    /// The lists a spec names: at least one controller, none twice, each varied key once and
+    /// not also set, a preset or a scenario file but not both.
+    fn check_lists(&self) -> Result<(), ScenarioError> {
+        if self.controllers.is_empty() {
+            return err("controllers is empty: name at least one".into());
+        }
+        if self.preset.is_some() && self.scenario.is_some() {
+            return err("give preset or scenario, not both".into());
+        }
+        for (i, c) in self.controllers.iter().enumerate() {
+            if self.controllers[..i].contains(c) {
+                return err(format!("controllers lists {} twice", c.name()));
+            }
+        }
+        for v in &self.vary {
+            v.check()?;
+            if self.vary.iter().filter(|w| w.key == v.key).count() > 1 {
+                return err(format!("vary `{}` appears twice", v.key));
+            }
+            if let Some(value) = dotted(&self.set, &v.key) {
+                return err(format!(
+                    "vary `{}`: [set] gives it too ({value}); a key is set or varied, not both",
+                    v.key
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The grid's points, once the runs they make with the samples and controllers are
+    /// known to be 1 to [`MAX_RUNS`]: the count is checked before anything of its size exists.
+    fn grid_points(&self) -> Result<u64, ScenarioError> {
+        let mut lens = self
+            .vary
+            .iter()
+            .filter_map(|v| v.grid.as_ref().map(Vec::len));
+        let points = lens.try_fold(1u64, |n, len| n.checked_mul(len as u64));
+        let runs = points
+            .and_then(|p| p.checked_mul(self.samples))
+            .and_then(|s| s.checked_mul(self.controllers.len() as u64));
+        let shown = |n: Option<u64>| n.map_or("over 2^64".to_string(), |n| n.to_string());
+        match (runs, points) {
+            (Some(r), Some(p)) if (1..=MAX_RUNS).contains(&r) => Ok(p),
+            _ => err(format!(
+                "samples = {} gives {} runs ({} grid points x {} controllers): must be 1 to {MAX_RUNS}",
+                self.samples,
+                shown(runs),
+                shown(points),
+                self.controllers.len()
+            )),
+        }
+    }
+}
+
 impl Plan {
     /// Reads and checks a spec file.
     pub fn read(path: &Path) -> Result<Self, ScenarioError> {
@@ -294,29 +357,7 @@ impl Plan {
     /// Checks a spec's text; a scenario file it names is read from `dir`.
     pub fn parse(text: &str, dir: &Path) -> Result<Self, ScenarioError> {
         let spec: Spec = toml::from_str(text).map_err(|e| ScenarioError(e.to_string()))?;
-        if spec.controllers.is_empty() {
-            return err("controllers is empty: name at least one".into());
-        }
-        if spec.preset.is_some() && spec.scenario.is_some() {
-            return err("give preset or scenario, not both".into());
-        }
-        for (i, c) in spec.controllers.iter().enumerate() {
-            if spec.controllers[..i].contains(c) {
-                return err(format!("controllers lists {} twice", c.name()));
-            }
-        }
-        for v in &spec.vary {
-            v.check()?;
-            if spec.vary.iter().filter(|w| w.key == v.key).count() > 1 {
-                return err(format!("vary `{}` appears twice", v.key));
-            }
-            if let Some(value) = dotted(&spec.set, &v.key) {
-                return err(format!(
-                    "vary `{}`: [set] gives it too ({value}); a key is set or varied, not both",
-                    v.key
-                ));
-            }
-        }
+        spec.check_lists()?;
         let base = match &spec.scenario {
             None => toml::Table::new(),
             Some(file) => {
@@ -328,58 +369,46 @@ impl Plan {
                 })?
             }
         };
-        // the count is checked before anything of its size exists
-        let mut lens = spec
-            .vary
-            .iter()
-            .filter_map(|v| v.grid.as_ref().map(Vec::len));
-        let points = lens.try_fold(1u64, |n, len| n.checked_mul(len as u64));
-        let runs = points
-            .and_then(|p| p.checked_mul(spec.samples))
-            .and_then(|s| s.checked_mul(spec.controllers.len() as u64));
-        let shown = |n: Option<u64>| n.map_or("over 2^64".to_string(), |n| n.to_string());
-        if !runs.is_some_and(|r| (1..=MAX_RUNS).contains(&r)) {
-            return err(format!(
-                "samples = {} gives {} runs ({} grid points x {} controllers): must be 1 to {MAX_RUNS}",
-                spec.samples,
-                shown(runs),
-                shown(points),
-                spec.controllers.len()
-            ));
-        }
+        let points = spec.grid_points()?;
         let plan = Self {
             text: text.to_string(),
             spec,
             base,
-            points: points.unwrap_or(1),
+            points,
         };
-        // the keys and the values every run shares are checked once, before any run: a
-        // typo fails the spec, a bad draw only its run
-        let typical: Vec<toml::Value> = plan.spec.vary.iter().map(Vary::typical).collect();
-        let first = plan.spec.controllers[0];
-        let sc = plan.scenario_with(typical.clone(), first, 0).map_err(|e| {
+        plan.check_shared()?;
+        Ok(plan)
+    }
+
+    /// The keys and the values every run shares, checked once before any run: a typo fails
+    /// the spec, a bad draw only its run. A direct sweep also refuses what no direct run
+    /// carries out: the shared keys, then each sampled key at each end of its range and at
+    /// each listed value.
+    fn check_shared(&self) -> Result<(), ScenarioError> {
+        let typical: Vec<toml::Value> = self.spec.vary.iter().map(Vary::typical).collect();
+        let first = self.spec.controllers[0];
+        let sc = self.scenario_with(typical.clone(), first, 0).map_err(|e| {
             ScenarioError(format!("with every sampled key at its typical value: {e}"))
         })?;
-        if plan.spec.transport == SweepTransport::Direct {
-            // what no direct run carries out fails the spec, not each row: the shared keys,
-            // then each sampled key at each end of its range and at each listed value
-            const NAMED: &str = "transport = \"direct\"";
-            carried_out(&sc, NAMED)?;
-            for (i, v) in plan.spec.vary.iter().enumerate() {
-                for value in v.ends() {
-                    let mut values = typical.clone();
-                    values[i] = value.clone();
-                    // a value out of its range fails its own rows, as it would anyway
-                    let Ok(sc) = plan.scenario_with(values, first, 0) else {
-                        continue;
-                    };
-                    carried_out(&sc, NAMED).map_err(|e| {
-                        ScenarioError(format!("vary `{}` at {}: {e}", v.key, show(&value)))
-                    })?;
-                }
+        if self.spec.transport != SweepTransport::Direct {
+            return Ok(());
+        }
+        const NAMED: &str = "transport = \"direct\"";
+        carried_out(&sc, NAMED)?;
+        for (i, v) in self.spec.vary.iter().enumerate() {
+            for value in v.ends() {
+                let mut values = typical.clone();
+                values[i] = value.clone();
+                // a value out of its range fails its own rows, as it would anyway
+                let Ok(sc) = self.scenario_with(values, first, 0) else {
+                    continue;
+                };
+                carried_out(&sc, NAMED).map_err(|e| {
+                    ScenarioError(format!("vary `{}` at {}: {e}", v.key, show(&value)))
+                })?;
             }
         }
-        Ok(plan)
+        Ok(())
     }
 
     /// Samples (draws x grid points).

@@ -59,25 +59,14 @@ pub fn commission(set: &NodeParams) -> Result<(NodeParams, Commissioning), Scena
     for (k, request) in requests.iter().enumerate() {
         let frame = CanFrame::new(sdo_id(request_id)?, request)
             .ok_or_else(|| ScenarioError("commissioning: an SDO frame".into()))?;
-        node.on_frame(&frame);
-        let mut waited = 0;
-        let answer = loop {
-            node.tick_into(&mut out);
-            periods += 1;
-            // the dictionary's job (decoding the set, saving it) between its periods, as the
-            // board's dictionary task and firmware-host run it
-            block_on(store::run_job(&mut node.od, &mut store));
-            if let Some(a) = out.frames().find(|f| f.id() == answer_id) {
-                break a.data().to_vec();
-            }
-            waited += 1;
-            if waited > ANSWER_WITHIN {
-                return Err(ScenarioError(format!(
+        let (answer, waited) = answer(&mut node, &mut store, &mut out, &frame, answer_id)
+            .ok_or_else(|| {
+                ScenarioError(format!(
                     "commissioning: no SDO answer to request {k} of {} within {ANSWER_WITHIN} periods",
                     requests.len()
-                )));
-            }
-        };
+                ))
+            })?;
+        periods += waited;
         if answer.first() == Some(&0x80) {
             let code = answer
                 .get(4..8)
@@ -91,28 +80,7 @@ pub fn commission(set: &NodeParams) -> Result<(NodeParams, Commissioning), Scena
         }
     }
     let (booted, source) = block_on(store::boot_set(&mut store, &base));
-    let differ: Vec<String> = TABLE
-        .iter()
-        .filter(|r| (r.get)(&booted).to_bits() != (r.get)(set).to_bits())
-        .map(|r| {
-            format!(
-                "{} = {} (written {})",
-                r.key,
-                (r.get)(&booted),
-                (r.get)(set)
-            )
-        })
-        .collect();
-    if source != Source::Stored || booted != *set {
-        return Err(ScenarioError(format!(
-            "commissioning: the node restarted with {source:?}, not the scenario's set: {}",
-            if differ.is_empty() {
-                "a value outside the table differs".to_string()
-            } else {
-                differ.join(", ")
-            }
-        )));
-    }
+    booted_as_written(&booted, source, set)?;
     Ok((
         booted,
         Commissioning {
@@ -122,6 +90,54 @@ pub fn commission(set: &NodeParams) -> Result<(NodeParams, Commissioning), Scena
             record_bytes: record.len(),
         },
     ))
+}
+
+/// The node's answer on `answer_id` to the request `frame`, and the periods it took, ticking
+/// it and running its dictionary's job between periods; None when none came within
+/// [`ANSWER_WITHIN`] periods.
+fn answer(
+    node: &mut Node,
+    store: &mut SetStore<ImageFlash>,
+    out: &mut Outbox,
+    frame: &CanFrame,
+    answer_id: Id,
+) -> Option<(Vec<u8>, u64)> {
+    node.on_frame(frame);
+    for periods in 1..=ANSWER_WITHIN + 1 {
+        node.tick_into(out);
+        // the dictionary's job (decoding the set, saving it) between its periods, as the
+        // board's dictionary task and firmware-host run it
+        block_on(store::run_job(&mut node.od, store));
+        if let Some(a) = out.frames().find(|f| f.id() == answer_id) {
+            return Some((a.data().to_vec(), periods));
+        }
+    }
+    None
+}
+
+/// Refused unless the node restarted on its store (`source`) with the set written, `set`:
+/// the rows that differ, by key, when it did not.
+fn booted_as_written(
+    booted: &NodeParams,
+    source: Source,
+    set: &NodeParams,
+) -> Result<(), ScenarioError> {
+    let differ: Vec<String> = TABLE
+        .iter()
+        .filter(|r| (r.get)(booted).to_bits() != (r.get)(set).to_bits())
+        .map(|r| format!("{} = {} (written {})", r.key, (r.get)(booted), (r.get)(set)))
+        .collect();
+    if source != Source::Stored || *booted != *set {
+        return Err(ScenarioError(format!(
+            "commissioning: the node restarted with {source:?}, not the scenario's set: {}",
+            if differ.is_empty() {
+                "a value outside the table differs".to_string()
+            } else {
+                differ.join(", ")
+            }
+        )));
+    }
+    Ok(())
 }
 
 fn sdo_id(raw: u16) -> Result<StandardId, ScenarioError> {

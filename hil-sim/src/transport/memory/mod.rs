@@ -101,7 +101,7 @@ pub fn simulate_bus_with(
         // The controller decides; its frames reach the drives in the same period (unless it
         // is dead).
         node.tick_into(&mut out);
-        let commanded = transmit(sc, &mut node.app, &out, &mut buses, rig.tracking_t(), t_sim);
+        let commanded = transmit(sc, &mut node.app, &out, &mut buses, &rig);
         // (Late node frames go out now too: the controller has them for its next tick.)
         let t_cmd = t_sim + rig.period() / 2.0;
         deliver(&mut buses, &mut rig, &mut node, t_cmd);
@@ -152,17 +152,17 @@ fn memory_buses(sc: &Scenario) -> Vec<MemoryBus> {
         .collect()
 }
 
-/// The application's frames of this period (`out`) onto its buses at `t_sim`, as the
-/// scenario's faults allow at tracking time `tt`: none once the controller is dead, each
+/// The application's frames of this period (`out`) onto its buses, as the scenario's faults
+/// allow at the rig's tracking time: none once the controller is dead, each
 /// refused while its transmitters refuse. Returns the torque command that got through.
 fn transmit(
     sc: &Scenario,
     app: &mut App,
     out: &Outbox,
     buses: &mut [MemoryBus],
-    tt: Option<f64>,
-    t_sim: f64,
+    rig: &Rig,
 ) -> Option<[f32; 4]> {
+    let (tt, t_sim) = (rig.tracking_t(), rig.t_sim());
     let f = &sc.faults;
     let dead = f.controller_dead.zip(tt).is_some_and(|(c, t)| t >= c.at_s);
     let refused = f
