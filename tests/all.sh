@@ -43,6 +43,7 @@ cargo fmt --all --check
 step "lints"
 cargo clippy --workspace --all-targets -- -D warnings
 for crate in hil-sim controller-core can-protocol firmware; do python3 tests/module-cycles.py $crate/src; done
+python3 tests/code-size.py hil-sim/src
 
 step "docs: every public item of controller-core and can-protocol documented (missing_docs), no broken link; every relative link and anchor of the Markdown pages"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps

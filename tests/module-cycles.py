@@ -7,7 +7,7 @@ src = sys.argv[1]
 mods = {}
 for root, _, files in os.walk(src):
     for f in files:
-        if not f.endswith('.rs') or f in ('main.rs',): continue
+        if not f.endswith('.rs') or f in ('main.rs', 'tests.rs'): continue  # tests.rs: a #[cfg(test)] module
         p = os.path.join(root, f); rel = os.path.relpath(p, src)[:-3]
         name = rel.replace('/mod', '').replace('/', '::')
         if name == 'lib': continue
