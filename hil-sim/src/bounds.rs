@@ -197,18 +197,19 @@ pub fn range_of(key: &str) -> Option<&'static KeyRange> {
     keys().iter().find(|r| r.key == key)
 }
 
-/// Checks every number in a scenario's TOML form (the file's values over its preset's, as
-/// written) against [`KEYS`]; the error names the key, the value and the range.
-pub fn check(table: &toml::Table) -> Result<(), ScenarioError> {
-    check_under(table, "", false)
+/// Checks every number of a scenario's merged TOML form (the file's and the flags' values,
+/// `user`, laid over its preset's) against [`KEYS`], once; the error names the key, the value
+/// and the range. A value the user wrote is held to its range as written (an integer stays
+/// one, compared in f64); a preset's value is held as the scenario stores it: the node's keys,
+/// stored as f32, in f32 as the node holds them (0.02 for `vehicle.r` reads back as
+/// 0.019999999552965164, under the f64 bound 0.02 but the very f32 the node's own bound is).
+pub fn check(merged: &toml::Table, user: &toml::Table) -> Result<(), ScenarioError> {
+    check_under(merged, "", Some(user))
 }
 
-/// [`check`] on a scenario's own fields read back as TOML (`Scenario::validate`): the node's
-/// keys, stored as f32, are held to their range as the node holds them, in f32 (0.02 written
-/// for `vehicle.r` reads back as 0.019999999552965164, under the f64 bound 0.02 but the very
-/// f32 the node's own bound is).
-pub fn check_stored(table: &toml::Table) -> Result<(), ScenarioError> {
-    check_under(table, "", true)
+/// `key`'s value `x`, set by code after the file (a route's duration), held to its range.
+pub fn check_value(key: &str, x: f64) -> Result<(), ScenarioError> {
+    check_number(key, key, &toml::Value::Float(x), false)
 }
 
 /// The dotted key of `key` in the table at `path` ("" at the top).
@@ -231,16 +232,30 @@ pub fn leaf_keys(table: &toml::Table, path: &str, out: &mut Vec<String>) {
     }
 }
 
-fn check_under(table: &toml::Table, path: &str, stored: bool) -> Result<(), ScenarioError> {
+/// [`check`] of the merged table at `path`, with the user's table there (None where the user
+/// wrote nothing: every value is the preset's). Where the user wrote a value, it is the one
+/// checked: the merge has made it the preset's type (`perturbation = 12` a float).
+fn check_under(
+    table: &toml::Table,
+    path: &str,
+    user: Option<&toml::Table>,
+) -> Result<(), ScenarioError> {
     for (key, value) in table {
         let full = join_key(path, key);
+        let written = user.and_then(|u| u.get(key));
+        let stored = written.is_none();
         match value {
-            toml::Value::Table(t) => check_under(t, &full, stored)?,
+            toml::Value::Table(t) => check_under(t, &full, written.and_then(|w| w.as_table()))?,
             toml::Value::Array(items) => {
+                let items = match written {
+                    Some(toml::Value::Array(w)) => w,
+                    _ => items,
+                };
                 for (i, item) in items.iter().enumerate() {
-                    // an array of tables: each table's keys under the array's (`teleop.steps`)
+                    // an array of tables: each table's keys under the array's (`teleop.steps`),
+                    // all the user's when the user wrote the array
                     if let toml::Value::Table(t) = item {
-                        check_under(t, &full, stored)?;
+                        check_under(t, &full, (!stored).then_some(t))?;
                         continue;
                     }
                     // an element's own row (`tuning.velocity.k_eta[0]`), else the array's
@@ -253,7 +268,8 @@ fn check_under(table: &toml::Table, path: &str, stored: bool) -> Result<(), Scen
                     check_number(key, &element, item, stored)?;
                 }
             }
-            other => check_number(&full, &full, other, stored)?,
+            // the value as the user wrote it: the merge gives it the preset's type
+            other => check_number(&full, &full, written.unwrap_or(other), stored)?,
         }
     }
     Ok(())

@@ -86,7 +86,7 @@ fn every_key_of_every_preset_and_path_has_a_range_that_its_preset_value_is_in() 
         for path in [Path::PAPER_CIRCLE, Path::FIGURE_EIGHT, Path::LINE] {
             sc.trajectory = path;
             let t = toml::Table::try_from(&sc).unwrap();
-            check(&t).unwrap_or_else(|e| panic!("{name}: {e}"));
+            check(&t, &t).unwrap_or_else(|e| panic!("{name}: {e}"));
             numeric_keys(&t, "", &mut seen);
         }
     }
@@ -104,7 +104,7 @@ fn a_key_out_of_its_range_is_named_with_its_range_and_unit() {
     let t: toml::Table = "perturbation = -1\n[trajectory]\nradius = 1e6\n"
         .parse()
         .unwrap();
-    let e = check(&t).unwrap_err().to_string();
+    let e = check(&t, &t).unwrap_err().to_string();
     assert_eq!(e, "perturbation = -1: must be in (-1, 10] (plant = (1 + p) x the model; -1 would be a massless plant)");
     assert_eq!(range_of("seed").unwrap().range.to_string(), ">= 0");
 }
@@ -222,4 +222,27 @@ fn the_readme_lists_the_table() {
             readme.contains(&markdown()),
             "hil-sim/scenarios/README.md does not have the current key table: paste the output of `hil-sim keys`"
         );
+}
+
+/// The user's value is held to its range as written, the preset's as the scenario stores it,
+/// in one pass over the merged file: 0.019999999 for `vehicle.r` is under its 0.02 though its
+/// f32 is the very f32 of 0.02 (which the preset's own 0.02 reads back as, and is taken).
+#[test]
+fn the_users_value_is_checked_as_written_and_the_presets_as_stored() {
+    let e = Scenario::from_toml("[vehicle]\nr = 0.019999999\n", "line")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("vehicle.r = 0.019999999: must be in [0.02, 1]"),
+        "{e}"
+    );
+    assert_eq!(0.019_999_999_f32, 0.02_f32);
+    let mut sc = Scenario::preset("line").unwrap();
+    sc.vehicle.r = 0.02;
+    let t = toml::Table::try_from(&sc).unwrap();
+    check(&t, &toml::Table::new()).unwrap();
+    assert!(
+        check(&t, &t).is_err(),
+        "0.02's f32 read back is under 0.02 as written"
+    );
 }

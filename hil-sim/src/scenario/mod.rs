@@ -326,9 +326,8 @@ impl Scenario {
         let base = Self::preset(preset)?;
         let mut merged = toml::Table::try_from(&base).map_err(|e| ScenarioError(e.to_string()))?;
         merge(&mut merged, user, "")?;
-        // the values as written (an integer stays one), the preset's being in range
-        // (bounds' tests)
-        crate::bounds::check(user)?;
+        // every key in its range, once: the user's values as written (an integer stays one)
+        crate::bounds::check(&merged, user)?;
         // the path of the field that fails, which toml's own error does not give
         let sc: Scenario = serde_path_to_error::deserialize(toml::Value::Table(merged))
             .map_err(|e| ScenarioError(format!("{}: {}", e.path(), e.inner().message())))?;

@@ -60,14 +60,15 @@ impl Scenario {
         ))
     }
 
-    /// Every value the simulator relies on: each key within its range ([`crate::bounds`]),
+    /// What the simulator relies on across a scenario's keys, each key's range having been
+    /// checked once on the merged file ([`crate::bounds::check`], in [`Scenario::from_table`]):
     /// the node's set as the node checks it (`NodeParams::validate`, with the checks across
     /// its values), then the simulator's checks across keys. controller-core's own check
     /// follows; a set the node takes always passes it (firmware's tests), so a refusal there
-    /// names controller-core's field.
+    /// names controller-core's field. A run that changes a scenario after its file (a route
+    /// sets the duration) runs it again.
     pub fn validate(&self) -> Result<(), ScenarioError> {
-        let table = toml::Table::try_from(self).map_err(|e| ScenarioError(e.to_string()))?;
-        crate::bounds::check_stored(&table)?;
+        crate::bounds::check_value("duration_s", self.duration_s)?;
         self.node_params()
             .validate()
             .map_err(|e| ScenarioError(e.to_string()))?;
