@@ -236,7 +236,7 @@ fn the_users_value_is_checked_as_written_and_the_presets_as_stored() {
         e.starts_with("vehicle.r = 0.019999999: must be in [0.02, 1]"),
         "{e}"
     );
-    assert_eq!(0.019_999_999_f32, 0.02_f32);
+    assert_eq!("0.019999999".parse::<f32>(), Ok(0.02_f32));
     let mut sc = Scenario::preset("line").unwrap();
     sc.vehicle.r = 0.02;
     let t = toml::Table::try_from(&sc).unwrap();
