@@ -89,8 +89,8 @@ def main(run):
         fail(f"/events: {counts['/events']} messages, summary.json has {len(events)} events")
     for k, (row, pose, ref, tick) in enumerate(zip(rows, poses, refs, ticks)):
         p = pose["pose"]
-        if (p["position"]["x"], p["position"]["y"]) != (float(row["x"]), float(row["y"])) or not close_angle(yaw(p["orientation"]), float(row["theta"])):
-            fail(f"row {k}: robot pose {p} but log.csv x {row['x']} y {row['y']} theta {row['theta']}")
+        if (p["position"]["x"], p["position"]["y"]) != (float(row["x_m"]), float(row["y_m"])) or not close_angle(yaw(p["orientation"]), float(row["theta_rad"])):
+            fail(f"row {k}: robot pose {p} but log.csv x_m {row['x_m']} y_m {row['y_m']} theta_rad {row['theta_rad']}")
         r = ref["pose"]
         if not (same(r["position"]["x"], row["x_d"]) and same(r["position"]["y"], row["y_d"])):
             fail(f"row {k}: reference pose {r} but log.csv x_d {row['x_d']} y_d {row['y_d']}")

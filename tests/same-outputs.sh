@@ -2,7 +2,7 @@
 # Compares what hil-sim writes at two revisions, file by file, on deterministic runs (the paper
 # circle in-process with plots, the figure-eight direct, an emergency stop on the line, the
 # babbling node, a short results table, the fault table, a disturbance step recovered from and
-# one not). Each revision runs its own scenario files. For restructuring commits, which must not change a
+# one not), log.csv by its rows (its header may change). Each revision runs its own scenario files. For restructuring commits, which must not change a
 # byte: `bash tests/same-outputs.sh REV [REV2]` (REV2 defaults to the working tree).
 # Exits 1 when a file differs. Builds each revision in its own worktree and target folder.
 set -euo pipefail
@@ -48,6 +48,9 @@ for c in "${cases[@]}"; do
     echo "MISSING  $name (a run wrote no folder)"; differ=1; continue; fi
   for f in $(ls "$work/old-$name"); do
     if cmp -s "$work/old-$name/$f" "$work/new-$name/$f"; then echo "same     $name/$f"
+    # log.csv's header may change (its columns gained their units); its rows may not
+    elif [ "$f" = log.csv ] && cmp -s <(tail -n +2 "$work/old-$name/$f") <(tail -n +2 "$work/new-$name/$f"); then
+      echo "same     $name/$f (its rows; the header differs)"
     else echo "DIFFERS  $name/$f"; differ=1; fi
   done
 done

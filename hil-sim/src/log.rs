@@ -1,6 +1,6 @@
 //! The run's log: one [`Row`] per control tick, and its line in log.csv.
 
-use crate::world::plant::PlantState;
+use crate::world::plant::{PlantState, StateField, STATE_FIELDS};
 use controller_core::kinematic::{KinematicOutput, RobotState};
 use controller_core::trajectory::Reference;
 use controller_core::velocity::VelocityOutput;
@@ -107,20 +107,21 @@ impl Row {
         let v = |f: fn(&VelocityOutput) -> f32| F32(vel.as_ref().map_or(nan, f));
         let [tau_fl, tau_rl, tau_fr, tau_rr] = self.tau;
         let [om_fl, om_rl, om_fr, om_rr] = self.omega_m;
-        let [o_fl, o_rl, o_fr, o_rr] = s.omega;
+        let [x, y, theta, vx, vy, w, o_fl, o_rl, o_fr, o_rr] = STATE_FIELDS;
+        let truth = |f: &StateField| (f.column, F64((f.get)(s)));
         [
             ("t", F64(self.t)),
-            ("x", F64(s.x)),
-            ("y", F64(s.y)),
-            ("theta", F64(s.theta)),
-            ("vx", F64(s.vx)),
-            ("vy", F64(s.vy)),
-            ("w", F64(s.w)),
-            ("x_m", F32(m.x)),
-            ("y_m", F32(m.y)),
-            ("theta_m", F32(m.theta)),
-            ("vx_m", F32(m.v_x)),
-            ("w_m", F32(m.w)),
+            truth(&x),
+            truth(&y),
+            truth(&theta),
+            truth(&vx),
+            truth(&vy),
+            truth(&w),
+            (x.measured, F32(m.x)),
+            (y.measured, F32(m.y)),
+            (theta.measured, F32(m.theta)),
+            (vx.measured, F32(m.v_x)),
+            (w.measured, F32(m.w)),
             ("x_d", F32(r.q_d[0])),
             ("y_d", F32(r.q_d[1])),
             ("theta_d", F32(r.q_d[2])),
@@ -148,14 +149,15 @@ impl Row {
             ("tau_rl", F32(tau_rl)),
             ("tau_fr", F32(tau_fr)),
             ("tau_rr", F32(tau_rr)),
-            ("omega_fl_m", F64(om_fl)),
-            ("omega_rl_m", F64(om_rl)),
-            ("omega_fr_m", F64(om_fr)),
-            ("omega_rr_m", F64(om_rr)),
-            ("omega_fl", F64(o_fl)),
-            ("omega_rl", F64(o_rl)),
-            ("omega_fr", F64(o_fr)),
-            ("omega_rr", F64(o_rr)),
+            // the drives' encoders, then the true wheel speeds
+            (o_fl.measured, F64(om_fl)),
+            (o_rl.measured, F64(om_rl)),
+            (o_fr.measured, F64(om_fr)),
+            (o_rr.measured, F64(om_rr)),
+            truth(&o_fl),
+            truth(&o_rl),
+            truth(&o_fr),
+            truth(&o_rr),
             ("step_ok", Flag(self.step_ok)),
             ("plant_vy_minus_dw", F64(s.vy - d * s.w)),
             ("e_pos", F64(self.pos_err(d))),
@@ -207,5 +209,68 @@ impl Row {
             }
             cell.write(&mut floats, out);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// log.csv's header spells every state field as the one list does, with its unit, for
+    /// the true state and for what the controller received of it; each column holds its
+    /// field's value; and the divergence check names a state past its bound by the same
+    /// column.
+    #[test]
+    fn the_state_columns_and_the_divergence_check_spell_each_field_by_the_one_list() {
+        let header = Row::header();
+        let columns: Vec<&str> = header.trim_end().split(',').collect();
+        let mut s = PlantState::default();
+        for (k, f) in STATE_FIELDS.iter().enumerate() {
+            assert_eq!(
+                columns.iter().filter(|c| **c == f.column).count(),
+                1,
+                "{}",
+                f.column
+            );
+            assert!(f.column.contains('_') && f.measured == format!("meas_{}", f.column));
+            // a distinct value in each field, read back through the list
+            match k {
+                0 => s.x = 1.0,
+                1 => s.y = 2.0,
+                2 => s.theta = 3.0,
+                3 => s.vx = 4.0,
+                4 => s.vy = 5.0,
+                5 => s.w = 6.0,
+                _ => s.omega[k - 6] = k as f64 + 1.0,
+            }
+            assert_eq!((f.get)(&s), k as f64 + 1.0, "{}", f.column);
+        }
+        for f in ["x_m", "theta_rad", "vx_mps", "w_radps", "omega_fl_radps"] {
+            let measured = format!("meas_{f}");
+            assert!(
+                columns.contains(&f) && columns.contains(&measured.as_str()),
+                "{f}"
+            );
+        }
+        let row = Row::of(0.0, &s, &Reference::default(), [0.0; 4], [0.0; 4]);
+        let line = row.csv(0.0);
+        let cells: Vec<&str> = line.split(',').collect();
+        for f in &STATE_FIELDS {
+            let i = columns.iter().position(|c| *c == f.column).unwrap();
+            assert_eq!(
+                cells[i].parse::<f64>().unwrap(),
+                (f.get)(&s),
+                "{}",
+                f.column
+            );
+        }
+        let physics = crate::scenario::Scenario::preset("line").unwrap().physics();
+        s.vy = 1e3;
+        let d = crate::world::divergence(&physics, &s, None).unwrap();
+        assert!(
+            d.what.starts_with("the plant's vy_mps = 1000"),
+            "{}",
+            d.what
+        );
     }
 }

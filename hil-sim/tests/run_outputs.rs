@@ -42,8 +42,8 @@ fn vfo_reference(
 ) -> (f64, f64, f64) {
     let (k_c, k_1, k_2, k_3, d) = (1.0, 5.0, 1.0, 1.0, 0.05);
     let g = |k: &str| r[k];
-    let (th, th_d) = (g("theta_m"), g("theta_d"));
-    let qc = (g("x_m") - d * th.cos(), g("y_m") - d * th.sin()); // Eq. 25
+    let (th, th_d) = (g("meas_theta_rad"), g("theta_d"));
+    let qc = (g("meas_x_m") - d * th.cos(), g("meas_y_m") - d * th.sin()); // Eq. 25
     let qcd = (g("x_d") - d * th_d.cos(), g("y_d") - d * th_d.sin());
     let e_c = (qcd.0 - qc.0, qcd.1 - qc.1);
     let (v_d, w_d, v_d_dot) = (g("v_d"), g("w_d"), g("v_d_dot"));
@@ -57,10 +57,10 @@ fn vfo_reference(
     assert_eq!(g("w_d_dot"), 0.0);
     let e_a = wrap(h.1.atan2(h.0) - th); // Eqs. 27-28
     let h_dot = (
-        k_c * (v_d * th_d.cos() - g("vx_m") * th.cos()) + v_d_dot * th_d.cos()
+        k_c * (v_d * th_d.cos() - g("meas_vx_mps") * th.cos()) + v_d_dot * th_d.cos()
             - v_d * w_d * th_d.sin()
             + u * w_d * th_d.cos(),
-        k_c * (v_d * th_d.sin() - g("vx_m") * th.sin())
+        k_c * (v_d * th_d.sin() - g("meas_vx_mps") * th.sin())
             + v_d_dot * th_d.sin()
             + v_d * w_d * th_d.cos()
             + u * w_d * th_d.sin(),
@@ -70,7 +70,7 @@ fn vfo_reference(
     let v_c = n2.sqrt() * e_a.cos(); // Eq. 29
     let int = int_before + e_a * dt;
     let w_c = if multi {
-        let w = g("w_m");
+        let w = g("meas_w_radps");
         k_1 * e_a + k_2 * (theta_a_dot - w) + k_3 * int + w // Eq. 30
     } else {
         k_1 * e_a + theta_a_dot // Eq. 26
@@ -140,7 +140,7 @@ fn a_run_writes_the_log_the_summary_and_the_plots() {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let (header, rows) = read_log(dir.path());
-    let required = "t x y theta vx vy w x_m y_m theta_m vx_m w_m x_d y_d theta_d v_d w_d v_c w_c f_l f_r tau_fl tau_rl tau_fr tau_rr";
+    let required = "t x_m y_m theta_rad vx_mps vy_mps w_radps meas_x_m meas_y_m meas_theta_rad meas_vx_mps meas_w_radps x_d y_d theta_d v_d w_d v_c w_c f_l f_r tau_fl tau_rl tau_fr tau_rr";
     for c in required.split(' ') {
         assert!(header.iter().any(|h| h == c), "log.csv has no column {c}");
     }

@@ -7,7 +7,7 @@ pub mod plant;
 
 use controller_core::VehicleParams;
 use drive::{Drive, DriveParams};
-use plant::{Plant, PlantModel, PlantParams, PlantState, TyreParams};
+use plant::{Plant, PlantModel, PlantParams, PlantState, TyreParams, STATE_FIELDS};
 use serde::{Deserialize, Serialize};
 
 /// An angle (rad) wrapped into [-pi, pi), in f64: the plant's heading is continuous, and
@@ -137,20 +137,7 @@ pub const DIVERGED_WHEEL_X_NO_LOAD: f64 = 10.0;
 /// Why the plant state at tracking time `t` (if tracking) is past its physical bounds (non-finite, or
 /// faster than anything the robot can do), or `None`.
 pub fn divergence(ph: &Physics, s: &PlantState, t: Option<f64>) -> Option<Divergence> {
-    const KEYS: [&str; 10] = [
-        "x_m",
-        "y_m",
-        "theta_rad",
-        "vx_mps",
-        "vy_mps",
-        "w_radps",
-        "omega_fl",
-        "omega_rl",
-        "omega_fr",
-        "omega_rr",
-    ];
-    let [o_fl, o_rl, o_fr, o_rr] = s.omega;
-    let values = [s.x, s.y, s.theta, s.vx, s.vy, s.w, o_fl, o_rl, o_fr, o_rr];
+    let values = STATE_FIELDS.map(|f| (f.get)(s));
     let wheel = DIVERGED_WHEEL_X_NO_LOAD * ph.drive.no_load_speed_radps;
     let inf = f64::INFINITY;
     let bounds = [
@@ -171,7 +158,7 @@ pub fn divergence(ph: &Physics, s: &PlantState, t: Option<f64>) -> Option<Diverg
         .iter()
         .zip(bounds)
         .position(|(value, bound)| !(value.is_finite() && value.abs() <= bound))?;
-    let (key, value, bound) = (KEYS[k], values[k], bounds[k]);
+    let (key, value, bound) = (STATE_FIELDS[k].column, values[k], bounds[k]);
     Some(Divergence {
         t_s: t,
         what: if value.is_finite() {
