@@ -8,7 +8,7 @@ use hil_sim::report::{BusRun, What};
 use hil_sim::scenario::Scenario;
 
 mod common;
-use common::{assert_rides_through, assert_tracks, run, PERIOD_S};
+use common::{assert_rides_through, assert_still_tracking, run, PERIOD_S};
 
 fn paper(duration_s: f64) -> Scenario {
     common::paper(DriveProfileKind::Native, duration_s)
@@ -23,9 +23,7 @@ fn csv(run: &BusRun, sc: &Scenario) -> String {
 
 #[test]
 fn the_default_run_tracks_through_firmware_protocol_and_drives() {
-    let sc = paper(40.0);
-    let r = run(&sc);
-    assert_tracks(&r);
+    let (_, r) = common::paper_tracked(DriveProfileKind::Native, 40.0);
     assert_eq!(r.rows.len(), 40_000);
     // nothing lost: no frame refused or pushed out, no overflow, no bus off
     let link = r.report.controller_link.as_ref().unwrap();
@@ -148,12 +146,7 @@ fn a_pose_dropout_shorter_than_its_timeout_is_ridden_through() {
         end_s: 1.03,
     });
     let r = run(&sc);
-    assert_eq!(
-        r.report.final_state,
-        ControllerState::Tracking,
-        "{:?}",
-        r.report.stop_cause
-    );
+    assert_still_tracking(&r);
 }
 
 #[test]

@@ -11,7 +11,7 @@ use hil_sim::report::{BusRun, What};
 use hil_sim::scenario::Scenario;
 
 mod common;
-use common::{assert_rides_through, assert_tracks, run, PERIOD_S};
+use common::{assert_rides_through, assert_still_tracking, run, PERIOD_S};
 
 fn cia402(file: Option<&str>, preset: &str, p: f64) -> Scenario {
     common::scenario(file, preset, p, DriveProfileKind::Cia402)
@@ -31,9 +31,7 @@ fn count(r: &BusRun, iface: &str, prefix: &str) -> usize {
 
 #[test]
 fn the_paper_scenario_tracks_on_cia402_drives_and_its_bus_log_shows_canopen() {
-    let sc = paper_cia402(20.0);
-    let r = run(&sc);
-    assert_tracks(&r);
+    let (sc, r) = common::paper_tracked(DriveProfileKind::Cia402, 20.0);
     let again = run(&sc);
     assert!(
         again.candump == r.candump,
@@ -293,12 +291,7 @@ fn a_drive_that_boots_two_seconds_late_is_configured_and_enabled_when_it_appears
         boot_at_s: 2.0,
     });
     let r = run(&sc);
-    assert_eq!(
-        r.report.final_state,
-        ControllerState::Tracking,
-        "{:?}",
-        r.report.stop_cause
-    );
+    assert_still_tracking(&r);
     assert!(
         r.report.startup_s >= 2.0 && r.report.startup_s < 2.5,
         "{}",

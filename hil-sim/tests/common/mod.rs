@@ -38,15 +38,20 @@ pub fn run(sc: &Scenario) -> BusRun {
     simulate_bus(sc, Pacing::Lockstep, |_| {}).unwrap()
 }
 
-/// The run was ridden through: still tracking at the end, within the paper's 0.02 m bound on
-/// the steady RMS position error.
-pub fn assert_rides_through(r: &BusRun) {
+/// The run is still tracking at the end (the stop cause shown when it is not).
+pub fn assert_still_tracking(r: &BusRun) {
     assert_eq!(
         r.report.final_state,
         ControllerState::Tracking,
         "{:?}",
         r.report.stop_cause
     );
+}
+
+/// The run was ridden through: still tracking at the end, within the paper's 0.02 m bound on
+/// the steady RMS position error.
+pub fn assert_rides_through(r: &BusRun) {
+    assert_still_tracking(r);
     assert!(r.summary.steady_rms_pos_err_m <= 0.02, "{:?}", r.summary);
 }
 
@@ -59,4 +64,13 @@ pub fn assert_tracks(r: &BusRun) {
         "{:?}",
         r.summary
     );
+}
+
+/// The paper's scenario on `profile`'s drives for `duration_s`, run, and held to the paper's
+/// tracking bounds ([`assert_tracks`]): the scenario and its run.
+pub fn paper_tracked(profile: DriveProfileKind, duration_s: f64) -> (Scenario, BusRun) {
+    let sc = paper(profile, duration_s);
+    let r = run(&sc);
+    assert_tracks(&r);
+    (sc, r)
 }

@@ -1,4 +1,3 @@
-
 use super::*;
 use fast_math::{tanh_all, turned, TANH_SATURATED};
 
