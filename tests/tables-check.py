@@ -3,6 +3,8 @@
 
 - docs/results.md's results table (`hil-sim table`) and fault table (`hil-sim faults`), each
   verbatim;
+- docs/results.md's reduced-plant table: the circle on the `reduced` plant, direct, 40 s, each
+  VFO controller at each perturbation, from each run's summary.json;
 - the README's headline rows: every controller on the main job (the paper circle at
   p = 0.875, 40 s, through the firmware on the in-process bus), from each run's summary.json.
 
@@ -22,6 +24,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 CONTROLLERS = ["fl-ctm", "vfo-ctm", "vfo-smc", "vfo-pid-smc", "vfo-sta", "vfo-eso"]
 MAIN_JOB = ["--preset", "paper-circle", "--perturbation", "0.875", "--duration", "40"]
+REDUCED = ["--preset", "paper-circle", "--plant", "reduced", "--transport", "direct", "--duration", "40"]
+PERTURBATIONS = ["0", "0.3", "0.875", "1.5"]
 
 
 def run(binary, *args):
@@ -43,6 +47,24 @@ def headline_cells(summary):
     ]
 
 
+def reduced_table(binary, tmp):
+    """docs/results.md's reduced-plant table, as the runs give it now."""
+    lines = [
+        "| controller | p | steady RMS pos [m] | steady RMS heading [rad] | chattering [N] | saturated |",
+        "|---|---|---|---|---|---|",
+    ]
+    for c in CONTROLLERS[1:]:
+        for p in PERTURBATIONS:
+            out = tmp / f"reduced-{c}-{p}"
+            run(binary, "run", *REDUCED, "--controller", c, "--perturbation", p, "--no-plots", "--out", str(out))
+            s = json.loads((out / "summary.json").read_text())
+            lines.append(
+                f"| {c} | {p} | {s['steady_rms_pos_err_m']:.4f} | {s['steady_rms_heading_err_rad']:.4f} "
+                f"| {s['chattering_index']:.1f} | {100 * s['frac_time_saturated']:.1f} % |"
+            )
+    return "\n".join(lines) + "\n"
+
+
 def main():
     if len(sys.argv) != 2:
         sys.exit(__doc__)
@@ -60,6 +82,10 @@ def main():
             if table.strip() not in results:
                 (saved / name).write_text(table)
                 problems.append(f"docs/results.md's `hil-sim {command}` table differs: paste {saved / name}")
+        reduced = reduced_table(binary, tmp)
+        if reduced not in results:
+            (saved / "reduced.md").write_text(reduced)
+            problems.append(f"docs/results.md's reduced-plant table differs: paste {saved / 'reduced.md'}")
         rows = []
         for c in CONTROLLERS:
             out = tmp / f"main-{c}"
@@ -79,7 +105,7 @@ def main():
         print(p)
     if problems:
         return 1
-    print(f"tables-check: docs/results.md's results and fault tables and the README's {len(rows)} headline rows are what the code prints")
+    print(f"tables-check: docs/results.md's results, fault and reduced-plant tables and the README's {len(rows)} headline rows are what the code prints")
     return 0
 
 
