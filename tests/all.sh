@@ -103,7 +103,7 @@ if ! $quick; then
     step "run.mcap for Foxglove: the main job's, read back by the mcap package and checked against log.csv and bus.log"
     keep mcap bash tests/mcap-check.sh
 
-    step "the documentation's generated tables (results, faults, the reduced plant, the README's headline rows) as the release build prints them"
+    step "the documentation's generated tables (results, faults, the reduced plant, the SMC gains, the robust laws, the README's headline rows) as the release build prints them"
     keep tables python3 tests/tables-check.py "$(. tests/lib.sh && target_dir)/release/hil-sim"
 
     step "HIL on a real vcan bus in a QEMU VM: simulator and firmware twin as separate processes"

@@ -5,6 +5,9 @@
   verbatim;
 - docs/results.md's reduced-plant table: the circle on the `reduced` plant, direct, 40 s, each
   VFO controller at each perturbation, from each run's summary.json;
+- docs/choices.md's table of the paper's SMC gains (sigma saturated at rho), from its runs;
+- docs/robust-laws.md's table of vfo-pid-smc / vfo-sta / vfo-eso, from the `hil-sim table`
+  run's table.json;
 - the README's headline rows: every controller on the main job (the paper circle at
   p = 0.875, 40 s, through the firmware on the in-process bus), from each run's summary.json.
 
@@ -47,22 +50,61 @@ def headline_cells(summary):
     ]
 
 
-def reduced_table(binary, tmp):
-    """docs/results.md's reduced-plant table, as the runs give it now."""
-    lines = [
-        "| controller | p | steady RMS pos [m] | steady RMS heading [rad] | chattering [N] | saturated |",
-        "|---|---|---|---|---|---|",
-    ]
-    for c in CONTROLLERS[1:]:
-        for p in PERTURBATIONS:
-            out = tmp / f"reduced-{c}-{p}"
-            run(binary, "run", *REDUCED, "--controller", c, "--perturbation", p, "--no-plots", "--out", str(out))
+HEADER = [
+    "| controller | p | steady RMS pos [m] | steady RMS heading [rad] | chattering [N] | saturated |",
+    "|---|---|---|---|---|---|",
+]
+
+
+def runs_table(binary, tmp, args, controllers, perturbations):
+    """A table of `HEADER`'s columns: each controller at each perturbation, `args` given."""
+    lines = list(HEADER)
+    for c in controllers:
+        for p in perturbations:
+            out = tmp / f"runs-{len(list(tmp.iterdir()))}"
+            run(binary, "run", *args, "--controller", c, "--perturbation", p, "--no-plots", "--out", str(out))
             s = json.loads((out / "summary.json").read_text())
             lines.append(
                 f"| {c} | {p} | {s['steady_rms_pos_err_m']:.4f} | {s['steady_rms_heading_err_rad']:.4f} "
                 f"| {s['chattering_index']:.1f} | {100 * s['frac_time_saturated']:.1f} % |"
             )
     return "\n".join(lines) + "\n"
+
+
+def robust_table(table_json):
+    """docs/robust-laws.md's table: each preset and p of the full plant's nominal runs, each
+    cell the smc / sta / eso values."""
+    laws = ["vfo-pid-smc", "vfo-sta", "vfo-eso"]
+    columns = [
+        ("steady_rms_pos_err_m", lambda x: f"{1000 * x:.1f}"),
+        ("steady_rms_heading_err_rad", lambda x: f"{x:.4f}"),
+        ("chattering_index", lambda x: f"{x:.1f}"),
+        ("chattering_centred_n", lambda x: f"{x:.1f}"),
+        ("steady_v_ripple_mps", lambda x: f"{x:.4f}"),
+        ("steady_yaw_ripple_radps", lambda x: f"{x:.4f}"),
+        ("steady_yaw_ripple_fast_radps", lambda x: f"{x:.4f}"),
+    ]
+    rows = {}
+    for r in table_json["rows"]:
+        if r["plant"] == "full" and "case" not in r and r["controller"] in laws:
+            rows[(r["preset"], r["perturbation"], r["controller"])] = r
+    lines = [
+        "| preset | p | position [mm] | heading [rad] | chattering [N] | chattering, centred [N] | v ripple [m/s] | w ripple [rad/s] | w ripple > 1 Hz [rad/s] |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for preset in ["paper-circle", "figure-eight", "line"]:
+        for p in PERTURBATIONS:
+            got = [rows[(preset, float(p), law)] for law in laws]
+            cells = [" / ".join(show(g[key]) for g in got) for key, show in columns]
+            lines.append(f"| {preset} | {p} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def check_in(page, text, name, saved, problems):
+    """`text` (a table) must stand verbatim in `page`; else it is saved as `name` to paste."""
+    if text not in (ROOT / page).read_text():
+        (saved / name).write_text(text)
+        problems.append(f"{page}'s table differs: paste {saved / name}")
 
 
 def main():
@@ -82,10 +124,12 @@ def main():
             if table.strip() not in results:
                 (saved / name).write_text(table)
                 problems.append(f"docs/results.md's `hil-sim {command}` table differs: paste {saved / name}")
-        reduced = reduced_table(binary, tmp)
-        if reduced not in results:
-            (saved / "reduced.md").write_text(reduced)
-            problems.append(f"docs/results.md's reduced-plant table differs: paste {saved / 'reduced.md'}")
+        check_in("docs/robust-laws.md", robust_table(json.loads((tmp / "table" / "table.json").read_text())), "robust.md", saved, problems)
+        reduced = runs_table(binary, tmp, REDUCED, CONTROLLERS[1:], PERTURBATIONS)
+        check_in("docs/results.md", reduced, "reduced.md", saved, problems)
+        sigma_at_rho = ["--scenario", str(ROOT / "hil-sim/scenarios/paper-smc-sigma-at-rho.toml"), "--transport", "direct", "--duration", "40"]
+        smc = runs_table(binary, tmp, sigma_at_rho, ["vfo-smc", "vfo-pid-smc"], ["0", "0.875"])
+        check_in("docs/choices.md", smc, "sigma-at-rho.md", saved, problems)
         rows = []
         for c in CONTROLLERS:
             out = tmp / f"main-{c}"
@@ -105,7 +149,7 @@ def main():
         print(p)
     if problems:
         return 1
-    print(f"tables-check: docs/results.md's results, fault and reduced-plant tables and the README's {len(rows)} headline rows are what the code prints")
+    print(f"tables-check: docs/results.md's results, fault and reduced-plant tables, docs/choices.md's SMC-gains table, docs/robust-laws.md's table and the README's {len(rows)} headline rows are what the code prints")
     return 0
 
 
