@@ -28,6 +28,11 @@ cd "$work"
 start=$SECONDS
 PATH=$bin:$PATH hil-sim sweep --spec examples/sweep/spec.toml --out all
 echo "sweep-check: 200 runs unsharded in $((SECONDS - start)) s"
+# docs/campaigns.md quotes the campaign's summary.md: it must be the one the sweep writes now
+python3 -c 'import sys; sys.exit(open(sys.argv[1]).read().strip() not in open(sys.argv[2]).read())' \
+    all/summary.md "$here/docs/campaigns.md" \
+    || { echo "sweep-check: docs/campaigns.md does not quote all/summary.md as it is now:" >&2; cat all/summary.md >&2; exit 1; }
+echo "sweep-check: docs/campaigns.md quotes the sweep's summary.md"
 for png in cdf.png error-vs-perturbation.png; do
     [ -s "all/$png" ] || { echo "sweep-check: no all/$png" >&2; exit 1; }
 done
