@@ -129,7 +129,7 @@ pub fn markdown(rows: &[Summary]) -> String {
     );
     for r in rows {
         let recovery = match (r.run.case, r.recovery_s) {
-            (Case::Step | Case::NoiseAndStep, x) => opt(x),
+            (Case::Step | Case::NoiseAndStep, x) => opt(x.flatten()),
             _ => "-".to_string(),
         };
         s += &format!(

@@ -319,7 +319,7 @@ fn robust_law_misses(rows: &[Summary], law: &str) -> Vec<String> {
         // under 5 mm before the step: not on the figure-eight, whose error is ~10 mm)
         let r = row(rows, preset, law, (p, Case::Step, full));
         let smc = row(rows, preset, "vfo-pid-smc", (p, Case::Step, full));
-        let recovered = match (r.recovery_s, smc.recovery_s) {
+        let recovered = match (r.recovery_s.flatten(), smc.recovery_s.flatten()) {
             (Some(a), Some(b)) => a <= b,
             (None, None) => eight,
             _ => false,

@@ -74,11 +74,15 @@ pub struct Summary {
     /// against it until it breaks loose; the yaw ripple shows the bursts only as a larger
     /// std. Null when the run ended before its steady window did.
     pub steady_stick_slip_cycles: Option<u64>,
-    /// Runs with a disturbance step: the time from the step until the position error stays
-    /// under [`RECOVERED_M`], s; null (with the reason) if it never does, or was not under it
-    /// before the step.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub recovery_s: Option<f64>,
+    /// Runs with a disturbance step (`Some`; left out of summary.json without one): the time
+    /// from the step until the position error stays under [`RECOVERED_M`], s; null (`None`,
+    /// with the reason) if it never does, or was not under it before the step.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "present"
+    )]
+    pub recovery_s: Option<Option<f64>>,
     /// The crab-angle floor, rad: RMS over the steady window of the 1 s moving average of the
     /// true COG's drift angle atan2(v_y - d w, v_x). Where the COG slides sideways the heading
     /// must differ from the path's tangent by that angle, whatever the controller does; the
@@ -95,6 +99,12 @@ pub struct Summary {
     pub null_reasons: BTreeMap<String, String>,
     /// Set when the plant's state left its physical bounds and the run ended there.
     pub diverged: Option<Divergence>,
+}
+
+/// A field that summary.json holds, as `Some` (its null as `Some(None)`); a field it leaves out
+/// is `None` by `#[serde(default)]`.
+fn present<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Option<f64>>, D::Error> {
+    Option::<f64>::deserialize(d).map(Some)
 }
 
 /// Window of the moving average in the crab-angle floor, s.

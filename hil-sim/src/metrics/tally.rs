@@ -151,7 +151,7 @@ impl Tally {
                 format!("the COM moved slower than {CRAB_MIN_SPEED_MPS} m/s over the whole steady window: no drift angle"),
             );
         }
-        let recovery_s = self.recovery.as_ref().and_then(|r| {
+        let recovery_s = self.recovery.as_ref().map(|r| {
             r.time(self.last_t, self.last_pos, self.dt as f64)
                 .map_err(|why| nulls.set(Metric::Recovery, why))
                 .ok()

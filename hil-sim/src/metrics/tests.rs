@@ -196,10 +196,8 @@ fn every_null_reason_is_keyed_by_the_field_it_leaves_null() {
     let json = serde_json::to_value(&s).unwrap();
     let fields = json.as_object().unwrap();
     for (key, why) in &s.null_reasons {
-        // recovery_s is left out of summary.json when it is null (runs without a step have none)
-        let left_out = key == Metric::Recovery.key() && !fields.contains_key(key);
         assert!(
-            left_out || fields.get(key).is_some_and(|v| v.is_null()),
+            fields.get(key).is_some_and(|v| v.is_null()),
             "null_reasons names {key} ({why}), which is no null field of {json}"
         );
     }
@@ -207,4 +205,40 @@ fn every_null_reason_is_keyed_by_the_field_it_leaves_null() {
         assert!(s.null_reasons.contains_key(m.key()), "{m:?}: {json}");
     }
     assert!(s.null_reasons.contains_key(Metric::Recovery.key()));
+}
+
+/// summary.json leaves recovery_s out of a run without a disturbance step, writes it null
+/// (with its reason) for a step run that never recovered, and reads each back as it was.
+#[test]
+fn recovery_is_absent_without_a_step_and_null_when_it_never_came() {
+    let mut setup = Scenario::preset("line").unwrap().setup();
+    let plain = Tally::new(setup.clone(), 1_000).finish();
+    setup.disturbance_start_s = Some(1.0);
+    let stepped = Tally::new(setup, 1_000).finish();
+    let (a, b) = (
+        serde_json::to_value(&plain).unwrap(),
+        serde_json::to_value(&stepped).unwrap(),
+    );
+    assert!(!a.as_object().unwrap().contains_key("recovery_s"), "{a}");
+    assert!(
+        b["recovery_s"].is_null() && b["null_reasons"]["recovery_s"].is_string(),
+        "{b}"
+    );
+    assert_eq!((plain.recovery_s, stepped.recovery_s), (None, Some(None)));
+    // read back (runs that went to their end: a null metric does not read back as an f64)
+    let mut setup = Scenario::preset("line").unwrap().setup();
+    let all = rows(|_| 0.0, |_| 0.0);
+    for step in [None, Some(1.0)] {
+        setup.disturbance_start_s = step;
+        let s = summarize(&setup, &all);
+        let text = serde_json::to_string(&s).unwrap();
+        let back: Summary = serde_json::from_str(&text).unwrap();
+        assert_eq!(back.recovery_s, s.recovery_s, "{text}");
+        assert_eq!(s.recovery_s.is_some(), step.is_some(), "{text}");
+        // a null read back is a step run that never recovered, not a run without a step
+        let mut json = serde_json::to_value(&s).unwrap();
+        json["recovery_s"] = serde_json::Value::Null;
+        let back: Summary = serde_json::from_value(json).unwrap();
+        assert_eq!(back.recovery_s, Some(None));
+    }
 }
