@@ -56,12 +56,13 @@ HEADER = [
 ]
 
 
-def runs_table(binary, tmp, args, controllers, perturbations):
-    """A table of `HEADER`'s columns: each controller at each perturbation, `args` given."""
+def runs_table(binary, tmp, name, args, controllers, perturbations):
+    """A table of `HEADER`'s columns: each controller at each perturbation, `args` given (the
+    runs in `tmp`, under `name`)."""
     lines = list(HEADER)
     for c in controllers:
         for p in perturbations:
-            out = tmp / f"runs-{len(list(tmp.iterdir()))}"
+            out = tmp / f"{name}-{c}-{p}"
             run(binary, "run", *args, "--controller", c, "--perturbation", p, "--no-plots", "--out", str(out))
             s = json.loads((out / "summary.json").read_text())
             lines.append(
@@ -125,10 +126,10 @@ def main():
                 (saved / name).write_text(table)
                 problems.append(f"docs/results.md's `hil-sim {command}` table differs: paste {saved / name}")
         check_in("docs/robust-laws.md", robust_table(json.loads((tmp / "table" / "table.json").read_text())), "robust.md", saved, problems)
-        reduced = runs_table(binary, tmp, REDUCED, CONTROLLERS[1:], PERTURBATIONS)
+        reduced = runs_table(binary, tmp, "reduced", REDUCED, CONTROLLERS[1:], PERTURBATIONS)
         check_in("docs/results.md", reduced, "reduced.md", saved, problems)
         sigma_at_rho = ["--scenario", str(ROOT / "hil-sim/scenarios/paper-smc-sigma-at-rho.toml"), "--transport", "direct", "--duration", "40"]
-        smc = runs_table(binary, tmp, sigma_at_rho, ["vfo-smc", "vfo-pid-smc"], ["0", "0.875"])
+        smc = runs_table(binary, tmp, "sigma-at-rho", sigma_at_rho, ["vfo-smc", "vfo-pid-smc"], ["0", "0.875"])
         check_in("docs/choices.md", smc, "sigma-at-rho.md", saved, problems)
         rows = []
         for c in CONTROLLERS:

@@ -169,18 +169,19 @@ fn transmit(
         .controller_tx_refused
         .zip(tt)
         .is_some_and(|(w, t)| t >= w.start_s && t < w.end_s);
-    for (b, bus) in Bus::ALL.into_iter().zip(buses.iter_mut()) {
-        // a dead node sends nothing and counts nothing
-        if !dead {
-            let mut tx = ControllerTx {
-                bus,
-                t: t_sim,
-                refuse: refused,
-            };
-            app.transmit(out, b, &mut tx);
-        }
+    // a dead node sends nothing and counts nothing
+    if dead {
+        return None;
     }
-    if dead || refused {
+    for (b, bus) in Bus::ALL.into_iter().zip(buses.iter_mut()) {
+        let mut tx = ControllerTx {
+            bus,
+            t: t_sim,
+            refuse: refused,
+        };
+        app.transmit(out, b, &mut tx);
+    }
+    if refused {
         return None;
     }
     match sc.drive_profile {
