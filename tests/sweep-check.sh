@@ -42,10 +42,14 @@ done
 # (its header's `jobid=$(sbatch ...)` and the dependent merge), as a new user types them.
 slurm=$work/slurm
 mkdir -p "$slurm/state" "$slurm/spool"
-stop_slurm() {
-    local daemon
+stop_slurm() { # and wait for each daemon to exit: slurmctld writes its state on the way out
+    local daemon pid
     for daemon in slurmctld slurmd munged; do
-        if [ -f "$slurm/$daemon.pid" ]; then kill "$(cat "$slurm/$daemon.pid")" 2>/dev/null || true; fi
+        [ -f "$slurm/$daemon.pid" ] || continue
+        pid=$(cat "$slurm/$daemon.pid")
+        kill "$pid" 2>/dev/null || continue
+        for _ in $(seq 100); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
+        kill -9 "$pid" 2>/dev/null || true
     done
 }
 trap 'stop_slurm; rm -rf "$work"' EXIT
