@@ -239,6 +239,18 @@ impl Controller {
         })
     }
 
+    /// At rest again on `path`, as [`Controller::new`] left it: the state (and the
+    /// diagnostics) cleared, the rest of the configuration kept as validated there (a path is
+    /// not a value the step divides by or relies on: `validate` has nothing to check in it).
+    pub fn restart(&mut self, path: Path) {
+        self.config.path = path;
+        self.state = ControllerState::default();
+        #[cfg(feature = "diagnostics")]
+        {
+            self.diag = Diagnostics::default();
+        }
+    }
+
     /// Its state after the last step.
     pub fn state(&self) -> &ControllerState {
         &self.state
@@ -706,6 +718,32 @@ mod tests {
                 ..start()
             };
             assert_eq!(c.step(&next).torques, fresh.step(&next).torques);
+        }
+    }
+
+    #[test]
+    fn a_restart_is_a_new_controller_on_its_path() {
+        // driven off its state at rest first, on the circle; restarted on the figure-eight, it
+        // steps as a controller built there (a restart that kept any state fails this: the
+        // integrals, the shaping filters and the SMC's sgn filters all moved in 200 steps)
+        for kind in ControllerKind::ALL {
+            let mut used = Controller::new(ControllerConfig::paper(kind)).unwrap();
+            let mut m = start();
+            for k in 0..200 {
+                m.t = k as f32 * 1e-3;
+                assert!(used.step(&m).outcome.is_ok());
+            }
+            assert_ne!(*used.state(), ControllerState::default(), "{kind:?}");
+            used.restart(Path::FIGURE_EIGHT);
+            let mut fresh = Controller::new(ControllerConfig {
+                path: Path::FIGURE_EIGHT,
+                ..ControllerConfig::paper(kind)
+            })
+            .unwrap();
+            for k in 0..50 {
+                m.t = k as f32 * 1e-3;
+                assert_eq!(used.step(&m).torques, fresh.step(&m).torques, "{kind:?}");
+            }
         }
     }
 
