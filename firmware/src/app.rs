@@ -2,6 +2,9 @@
 //! `on_frame` for every frame received. Hardware independent: the MCU binary and the Linux
 //! twin only move frames and call these two functions.
 //!
+//! The state carries its data (`Mode`: a stop's cause, the braking); the host's requests
+//! since the last tick (`Asked`) are taken whole by the tick.
+//!
 //! Boot -> WaitForNodes (heartbeats of the four drives and the pose sensor) -> Enabling (enable
 //! each drive, wait for its confirmation) -> Ready -> Tracking (the host's mission command) ->
 //! Stopping -> SafeStop. A route that ends at its goal, and a go-to-pose mission, end in
@@ -142,6 +145,13 @@ impl AppConfig {
             deadman: self.periods(self.deadman_s),
             ten_hz: self.ten_hz(),
         }
+    }
+
+    /// The controller this configuration runs, at rest; or its first value that cannot work,
+    /// named (the node's own time limits and brake, then the controller's).
+    fn accept(&self) -> Result<Controller, ConfigError> {
+        self.validate()?;
+        Controller::new(self.controller)
     }
 
     fn validate(&self) -> Result<(), ConfigError> {
@@ -339,23 +349,41 @@ impl DriveView {
     }
 }
 
-/// Why a start on the uploaded route stays in Ready.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Why a start stays in Ready (or Arrived).
+#[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum RouteRefused {
-    /// No route is committed, or it holds no segment.
+    /// No route is committed, or it holds no segment (no goal written, for a go-to-pose).
     NoRoute,
-    /// Its first knot is further from the robot than [`START_ENVELOPE_M`].
+    /// Its first knot (or the goal) is further from the robot than [`START_ENVELOPE_M`].
     TooFar,
     /// The robot's pose is not known yet.
     NoPose,
+    /// The dictionary's pending set gives a configuration the node's own checks refuse
+    /// (`AppConfig`'s time limits and brake, the controller's values), named; the node keeps
+    /// the set it runs.
+    Set(ConfigError),
 }
 
 impl RouteRefused {
     /// Its code (0x2301:11; 0 for a start that started).
     pub fn code(self) -> u8 {
-        self as u8 + 1
+        match self {
+            RouteRefused::NoRoute => 1,
+            RouteRefused::TooFar => 2,
+            RouteRefused::NoPose => 3,
+            RouteRefused::Set(_) => 4,
+        }
     }
+}
+
+/// What a start drives: a preset path, a route, a goal (the COG's [x, y, theta], reached from
+/// [v, w]) or the host's set-points.
+enum Plan {
+    Path,
+    Route(Cursor),
+    Goal([f32; 3], [f32; 2]),
+    Teleop(Teleop),
 }
 
 /// Velocity mode while it drives: the host's last valid set-point [v, w] (m/s, rad/s) and
@@ -374,16 +402,89 @@ struct Teleop {
 /// envelope the controller is tested from.
 pub const START_ENVELOPE_M: f32 = 1.0;
 
+/// The node's state with what belongs to it: a stop's cause, and the braking while it brakes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Mode {
+    Boot,
+    WaitForNodes,
+    Enabling,
+    Ready,
+    Tracking,
+    Arrived,
+    /// A category-1 stop braking to standstill. Its cause is the first fault (a fault during
+    /// a requested stop becomes the cause).
+    Stopping {
+        cause: StopCause,
+        brake: Brake,
+    },
+    /// Stopped until the host's reset.
+    SafeStop(StopCause),
+    /// Stopped for good.
+    Fault(StopCause),
+}
+
+impl Mode {
+    /// The state the bus and the dictionary are told.
+    fn state(&self) -> State {
+        match self {
+            Mode::Boot => State::Boot,
+            Mode::WaitForNodes => State::WaitForNodes,
+            Mode::Enabling => State::Enabling,
+            Mode::Ready => State::Ready,
+            Mode::Tracking => State::Tracking,
+            Mode::Arrived => State::Arrived,
+            Mode::Stopping { .. } => State::Stopping,
+            Mode::SafeStop(_) => State::SafeStop,
+            Mode::Fault(_) => State::Fault,
+        }
+    }
+
+    fn cause(&self) -> Option<StopCause> {
+        match *self {
+            Mode::Stopping { cause, .. } | Mode::SafeStop(cause) | Mode::Fault(cause) => {
+                Some(cause)
+            }
+            _ => None,
+        }
+    }
+
+    /// The drives are enabled (and take torque).
+    fn enabled(&self) -> bool {
+        matches!(
+            self,
+            Mode::Ready | Mode::Tracking | Mode::Arrived | Mode::Stopping { .. }
+        )
+    }
+}
+
+/// What the host asked for since the last tick (its mission commands, an emergency stop
+/// frame). The tick takes it whole and acts on what its state has a use for: a start in Ready
+/// and Arrived, a stop while driving, a reset in SafeStop, an emergency stop anywhere but in
+/// SafeStop and Fault (and over a reset that came with it). The rest is for no state it was
+/// sent in and is dropped: a start is not kept for a later Ready (the host repeats it at each
+/// Ready status until the node tracks).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Asked {
+    emergency_stop: bool,
+    start: bool,
+    stop: bool,
+    reset: bool,
+}
+
 /// The controller node.
 #[derive(Clone, Debug)]
 pub struct App {
     config: AppConfig,
     limits: Limits,
+    /// Built from the configuration when it was accepted ([`App::new`], a new set at a start),
+    /// and restarted on its path at each start of tracking; `None` only in the Fault of a
+    /// configuration that cannot run, which nothing leaves.
     controller: Option<Controller>,
     /// Time along the tracked path, from whole periods (restarted with each tracking).
     clock: PathClock,
-    state: State,
-    cause: Option<StopCause>,
+    mode: Mode,
+    /// What the host asked for since the last tick.
+    asked: Asked,
     rx: Receiver,
     tx: Transmitter,
     /// Ticks modulo one 10 Hz period: the status's phase.
@@ -397,8 +498,6 @@ pub struct App {
     pose_at: Option<u64>,
     sensor_at: Option<u64>,
     estimator: Estimator,
-    /// The braking of a category-1 stop, while Stopping.
-    brake: Brake,
     /// The host's choice; without one, tracking follows the configured path.
     trajectory: Option<Trajectory>,
     /// Where the robot is on the route it drives (`Trajectory::Route`).
@@ -419,11 +518,6 @@ pub struct App {
     /// simulator's log.
     #[cfg(feature = "sim-diagnostics")]
     last_measurement: Option<Measurement>,
-    emergency_stop: bool,
-    start_requested: bool,
-    stop_requested: bool,
-    /// The host asked for a reset while in SafeStop.
-    reset_requested: bool,
     overruns: u16,
     last_errors: (f32, f32),
     /// This period's 10 Hz status, for the next [`App::view_into`].
@@ -445,22 +539,20 @@ pub struct App {
 }
 
 impl App {
-    /// A node in Boot; an invalid configuration sends it to Fault on the first tick.
+    /// A node in Boot; with a configuration that cannot run, in Fault, naming its first bad
+    /// value ([`StopCause::Config`]).
     pub fn new(config: AppConfig) -> Self {
-        let controller = config
-            .validate()
-            .and_then(|()| Controller::new(config.controller));
-        let (controller, cause) = match controller {
-            Ok(c) => (Some(c), None),
-            Err(e) => (None, Some(StopCause::Config(e))),
+        let (controller, mode) = match config.accept() {
+            Ok(c) => (Some(c), Mode::Boot),
+            Err(e) => (None, Mode::Fault(StopCause::Config(e))),
         };
         Self {
             config,
             limits: config.limits(),
             controller,
             clock: PathClock::new(&config.controller.path, config.controller.dt),
-            state: State::Boot,
-            cause,
+            mode,
+            asked: Asked::default(),
             rx: Receiver::new(config.max_lost_frames),
             tx: Transmitter::default(),
             ticks: 0,
@@ -470,7 +562,6 @@ impl App {
             pose_at: None,
             sensor_at: None,
             estimator: Estimator::default(),
-            brake: Brake::default(),
             trajectory: None,
             route: None,
             route_refused: None,
@@ -480,10 +571,6 @@ impl App {
             last_poses: None,
             #[cfg(feature = "sim-diagnostics")]
             last_measurement: None,
-            emergency_stop: false,
-            start_requested: false,
-            stop_requested: false,
-            reset_requested: false,
             overruns: 0,
             last_errors: (0.0, 0.0),
             status: None,
@@ -540,7 +627,7 @@ impl App {
     /// Whether this period may start tracking (a start is asked for in Ready): the platform
     /// then offers the dictionary's pending set before the tick ([`App::offer_set`]).
     pub fn wants_set(&self) -> bool {
-        self.state == State::Ready && self.start_requested
+        self.mode == Mode::Ready && self.asked.start
     }
 
     /// The dictionary's pending set as it last published it, taken if this tick starts tracking
@@ -557,12 +644,13 @@ impl App {
     /// two statuses, and after each change of state. Whether it wrote; `view` is left as it was
     /// after the other ticks.
     pub fn view_into(&mut self, view: &mut View) -> bool {
-        if self.cycle != self.limits.ten_hz / 2 && self.viewed == Some(self.state) {
+        let state = self.mode.state();
+        if self.cycle != self.limits.ten_hz / 2 && self.viewed == Some(state) {
             return false;
         }
-        self.viewed = Some(self.state);
-        view.state = self.state;
-        view.cause = self.cause.map_or(0, StopCause::code);
+        self.viewed = Some(state);
+        view.state = state;
+        view.cause = self.mode.cause().map_or(0, StopCause::code);
         view.overruns = self.overruns;
         // (152 bytes, copied only when they changed: the view's copy is the last one taken)
         if core::mem::take(&mut self.link_changed) {
@@ -575,37 +663,13 @@ impl App {
         true
     }
 
-    /// At a start of tracking: the pending set, if it differs (its boot rows wait for a boot).
-    fn take_pending_set(&mut self) {
-        let Some(Published {
-            set: pending,
-            generation,
-        }) = self.offered.take()
-        else {
-            return;
-        };
-        self.taken = generation;
-        if pending == self.config.params {
-            return;
-        }
-        let set = pending.with_rows_of(&self.config.params, crate::params::Access::Boot);
-        let old = self.config;
-        let mut new = AppConfig::from_params(&set);
-        new.stop_categories = old.stop_categories;
-        new.controller.path = old.controller.path;
-        new.controller.limits = old.controller.limits;
-        self.config = new;
-        self.limits = new.limits();
-        self.rx.set_max_lost(new.max_lost_frames);
-    }
-
     pub fn state(&self) -> State {
-        self.state
+        self.mode.state()
     }
 
     /// Why the node stopped, once it has.
     pub fn cause(&self) -> Option<StopCause> {
-        self.cause
+        self.mode.cause()
     }
 
     /// Frames accepted and dropped (by reason) so far; CiA 402 TPDOs dropped as implausible
@@ -682,7 +746,7 @@ impl App {
             Id::Extended(_) => None,
         };
         if raw == Some(id::EMERGENCY_STOP) {
-            self.emergency_stop = true;
+            self.asked.emergency_stop = true;
         }
         let now = self.ticks;
         // CANopen's connections are 0x080 and up; can-protocol's own IDs are under it.
@@ -712,7 +776,7 @@ impl App {
             return;
         };
         match received.message {
-            Message::EmergencyStop(_) => self.emergency_stop = true,
+            Message::EmergencyStop(_) => self.asked.emergency_stop = true,
             Message::DriveFeedback(f) => {
                 let speed = (!f.speed_clamped).then_some(f.speed_radps);
                 drive_mut(&mut self.drives, f.drive).feedback(now, f.state, speed);
@@ -737,10 +801,9 @@ impl App {
             }
             Message::MissionCommand(m) => match m {
                 MissionCommand::Select(t) => self.trajectory = Some(t),
-                MissionCommand::Start => self.start_requested = true,
-                MissionCommand::Stop => self.stop_requested = true,
-                // only a stopped robot starts over; anywhere else it means nothing
-                MissionCommand::Reset => self.reset_requested = self.state == State::SafeStop,
+                MissionCommand::Start => self.asked.start = true,
+                MissionCommand::Stop => self.asked.stop = true,
+                MissionCommand::Reset => self.asked.reset = true,
             },
             // Our own messages, seen on a bus that echoes them: nothing to do.
             Message::TorqueCommand(_) | Message::DriveControl(_) | Message::ControllerStatus(_) => {
@@ -796,43 +859,32 @@ impl App {
         {
             self.last_measurement = None;
         }
-        let mut next = self.transition();
-        if next == State::Tracking && matches!(self.state, State::Ready | State::Arrived) {
-            next = self.start_route(routes);
+        let asked = core::mem::take(&mut self.asked);
+        let mut next = self.transition(asked);
+        if next == Mode::Tracking && matches!(self.mode, Mode::Ready | Mode::Arrived) {
+            if let Err(refused) = self.start(routes) {
+                self.route_refused = Some(refused);
+                self.viewed = None;
+                next = self.mode;
+            }
         }
-        if self.state == State::Ready && next == State::Ready {
+        if self.mode == Mode::Ready && next == Mode::Ready {
             // a committed route becomes the one to drive only here, never under a moving robot
             routes.with(|r| r.take_commit());
         }
-        if next != self.state {
-            self.state = next;
+        if next.state() != self.mode.state() {
             self.entered_at = self.ticks;
-            if next == State::Tracking {
-                self.take_pending_set();
-                // A fresh controller on the chosen path: its state starts from rest.
-                let path = match self.trajectory {
-                    Some(t) => path_of(t).unwrap_or(self.config.controller.path),
-                    None => self.config.controller.path,
-                };
-                let config = ControllerConfig {
-                    path,
-                    ..self.config.controller
-                };
-                self.controller = Controller::new(config).ok();
-                self.clock = PathClock::new(&path, config.dt);
-            }
         }
-        if self.state != State::Tracking {
+        self.mode = next;
+        if self.mode != Mode::Tracking {
             self.teleop = None;
         }
         let torques = self.torques(routes);
         if let Some(master) = self.master.as_mut() {
-            let ask = match self.state {
-                State::Enabling => Ask::Enable,
-                State::Ready | State::Tracking | State::Arrived | State::Stopping => {
-                    Ask::Torque(torques)
-                }
-                State::SafeStop if self.cause == Some(StopCause::EmergencyStop) => Ask::QuickStop,
+            let ask = match self.mode {
+                Mode::Enabling => Ask::Enable,
+                m if m.enabled() => Ask::Torque(torques),
+                Mode::SafeStop(StopCause::EmergencyStop) => Ask::QuickStop,
                 _ => Ask::Disable,
             };
             master.tick(ask, |bus, f| out.push(bus, f));
@@ -855,7 +907,7 @@ impl App {
             let (pos, heading) = self.last_errors;
             // encoded by the dictionary (`App::status`), not in this period
             self.status = Some(ControllerStatus {
-                state: self.state,
+                state: self.mode.state(),
                 pos_err_m: pos.min(65.535),
                 heading_err_rad: heading.min(core::f32::consts::PI),
                 deadline_overruns: self.overruns,
@@ -872,14 +924,12 @@ impl App {
         }
     }
 
-    /// A start in Ready (or Arrived): Tracking, on a preset, on the committed route from its
-    /// first knot (a commit waiting is taken first) or to the goal pose of a go-to-pose
-    /// mission; or the state it was in when that route or goal cannot start ([`RouteRefused`],
-    /// in the next [`App::view_into`]).
-    fn start_route(&mut self, routes: &mut impl RouteAccess) -> State {
-        self.route = None;
-        self.posture = None;
-        self.teleop = None;
+    /// A start in Ready (or Arrived): on a preset, on the committed route from its first knot
+    /// (a commit waiting is taken first), to the goal pose of a go-to-pose mission, or in
+    /// velocity mode; with the dictionary's pending set if it differs, and the controller at
+    /// rest on its path. Or why it cannot start ([`RouteRefused`], in the next
+    /// [`App::view_into`]), with nothing changed: the robot stays in its state, on its set.
+    fn start(&mut self, routes: &mut impl RouteAccess) -> Result<(), RouteRefused> {
         let c = &self.config.controller;
         let (a_stop, dt, d) = (
             controller_core::route::underrun_decel(&c.commands),
@@ -887,63 +937,93 @@ impl App {
             c.vehicle.d,
         );
         let q = self.estimator.state();
-        // the COG's distance from a point (x, y), beyond the start envelope
-        let too_far = |x: f32, y: f32, q: &controller_core::RobotState| {
+        // the COG's distance from a point (x, y), within the start envelope
+        let near = |x: f32, y: f32, q: &controller_core::RobotState| {
             let cog = controller_core::kinematic::cog(d, q.x, q.y, q.theta);
             let (ex, ey) = (x - cog[0], y - cog[1]);
-            controller_core::math::sqrt(ex * ex + ey * ey) > START_ENVELOPE_M
+            if controller_core::math::sqrt(ex * ex + ey * ey) > START_ENVELOPE_M {
+                return Err(RouteRefused::TooFar);
+            }
+            Ok(())
         };
-        let refused = match self.trajectory {
+        let plan = match self.trajectory {
             Some(Trajectory::Route) => {
                 let cursor = routes.with(|r| {
                     r.take_commit();
                     Cursor::start(r.active(), a_stop, dt)
                 });
-                let refused = match (cursor, q) {
-                    (None, _) => Some(RouteRefused::NoRoute),
-                    (Some(_), None) => Some(RouteRefused::NoPose),
-                    (Some(c), Some(q)) => {
-                        let r = c.reference(d);
-                        too_far(r.q_cd[0], r.q_cd[1], &q).then_some(RouteRefused::TooFar)
-                    }
-                };
-                self.route = cursor.filter(|_| refused.is_none());
-                refused
+                let cursor = cursor.ok_or(RouteRefused::NoRoute)?;
+                let q = q.ok_or(RouteRefused::NoPose)?;
+                let r = cursor.reference(d);
+                near(r.q_cd[0], r.q_cd[1], &q)?;
+                Plan::Route(cursor)
             }
             Some(Trajectory::GoToPose) => {
-                let goal = routes.with(|r| r.goal());
-                let refused = match (goal, q) {
-                    (None, _) => Some(RouteRefused::NoRoute),
-                    (Some(_), None) => Some(RouteRefused::NoPose),
-                    (Some(g), Some(q)) => too_far(g[0], g[1], &q).then_some(RouteRefused::TooFar),
-                };
-                if let (Some(g), None) = (goal, refused) {
-                    self.aim_at(g, q.map_or([0.0; 2], |q| [q.v_x, q.w]));
-                }
-                refused
+                let goal = routes.with(|r| r.goal()).ok_or(RouteRefused::NoRoute)?;
+                let q = q.ok_or(RouteRefused::NoPose)?;
+                near(goal[0], goal[1], &q)?;
+                Plan::Goal(goal, [q.v_x, q.w])
             }
-            Some(Trajectory::Velocity) => match q {
-                None => Some(RouteRefused::NoPose),
-                Some(q) => {
-                    // from rest, until the host's first set-point; the deadman runs from now
-                    let cog = controller_core::kinematic::cog(d, q.x, q.y, q.theta);
-                    self.teleop = Some(Teleop {
-                        eta: [0.0; 2],
-                        at: self.ticks,
-                        ramped: [q.v_x, q.w],
-                        reference: Reference::at_rest([cog[0], cog[1], q.theta], d),
-                    });
-                    None
-                }
-            },
-            _ => None,
+            Some(Trajectory::Velocity) => {
+                let q = q.ok_or(RouteRefused::NoPose)?;
+                // from rest, until the host's first set-point; the deadman runs from now
+                let cog = controller_core::kinematic::cog(d, q.x, q.y, q.theta);
+                Plan::Teleop(Teleop {
+                    eta: [0.0; 2],
+                    at: self.ticks,
+                    ramped: [q.v_x, q.w],
+                    reference: Reference::at_rest([cog[0], cog[1], q.theta], d),
+                })
+            }
+            _ => Plan::Path,
         };
-        self.route_refused = refused;
-        if refused.is_some() {
-            self.viewed = None;
-            return self.state;
+        let set = self.offered_set()?;
+        self.route_refused = None;
+        (self.route, self.posture, self.teleop) = (None, None, None);
+        match plan {
+            Plan::Path => {}
+            Plan::Route(cursor) => self.route = Some(cursor),
+            Plan::Goal(goal, eta) => self.aim_at(goal, eta),
+            Plan::Teleop(t) => self.teleop = Some(t),
         }
-        State::Tracking
+        if let Some(generation) = self.offered.map(|p| p.generation) {
+            self.taken = generation;
+        }
+        if let Some((config, controller)) = set {
+            self.config = config;
+            self.limits = config.limits();
+            self.rx.set_max_lost(config.max_lost_frames);
+            self.controller = Some(controller);
+        }
+        let path = match self.trajectory {
+            Some(t) => path_of(t).unwrap_or(self.config.controller.path),
+            None => self.config.controller.path,
+        };
+        if let Some(controller) = self.controller.as_mut() {
+            controller.restart(path);
+        }
+        self.clock = PathClock::new(&path, self.config.controller.dt);
+        Ok(())
+    }
+
+    /// The dictionary's pending set offered for this start, when it differs from the running
+    /// one (its boot rows wait for a boot): the configuration and the controller it gives, or
+    /// the first value the node's own checks refuse in it.
+    fn offered_set(&self) -> Result<Option<(AppConfig, Controller)>, RouteRefused> {
+        let Some(Published { set: pending, .. }) = self.offered else {
+            return Ok(None);
+        };
+        if pending == self.config.params {
+            return Ok(None);
+        }
+        let set = pending.with_rows_of(&self.config.params, crate::params::Access::Boot);
+        let old = self.config;
+        let mut new = AppConfig::from_params(&set);
+        new.stop_categories = old.stop_categories;
+        new.controller.path = old.controller.path;
+        new.controller.limits = old.controller.limits;
+        let controller = new.accept().map_err(RouteRefused::Set)?;
+        Ok(Some((new, controller)))
     }
 
     /// The posture law towards `goal` (the COG's [x, y, theta]), for a robot moving at `eta`
@@ -963,6 +1043,11 @@ impl App {
         self.status.take()
     }
 
+    /// Why the last start did not start, if it did not (its code is 0x2301:11).
+    pub fn start_refused(&self) -> Option<RouteRefused> {
+        self.route_refused
+    }
+
     /// Where the robot is on the route it drives.
     pub fn route_progress(&self) -> Option<Progress> {
         self.route.as_ref().map(Cursor::progress)
@@ -976,21 +1061,20 @@ impl App {
         self.ticks.wrapping_sub(self.entered_at)
     }
 
-    /// The state this tick runs in, with the cause when it is a stop.
-    fn transition(&mut self) -> State {
-        use State::*;
-        if self.controller.is_none() {
-            return Fault;
-        }
-        if self.state == SafeStop && core::mem::take(&mut self.reset_requested) {
-            return self.reset();
-        }
-        if matches!(self.state, SafeStop | Fault) {
-            return self.state;
+    /// The state this tick runs in, with what the host asked for since the last tick.
+    fn transition(&mut self, asked: Asked) -> Mode {
+        use Mode::*;
+        match self.mode {
+            // an emergency stop with the reset: the reset is not taken
+            SafeStop(_) if asked.reset && !asked.emergency_stop => return self.reset(),
+            SafeStop(_) | Fault(_) => return self.mode,
+            _ => {}
         }
         if let Some(f) = self.master.as_ref().and_then(Cia402Master::config_failure) {
-            self.cause = Some(StopCause::DriveConfig(f));
-            return Fault;
+            return Fault(StopCause::DriveConfig(f));
+        }
+        if asked.emergency_stop {
+            return self.stop(StopCause::EmergencyStop);
         }
         if let Some(cause) = self.safety_violation() {
             return self.stop(cause);
@@ -1012,22 +1096,14 @@ impl App {
             .drives
             .iter()
             .all(|d| d.state != Some(DriveState::Fault));
-        match self.state {
+        match self.mode {
             Boot => WaitForNodes,
             WaitForNodes if all_alive && none_faulted => Enabling,
             Enabling if all_enabled => Ready,
-            Enabling if self.in_state() > l.enable => {
-                self.cause = Some(StopCause::EnableTimeout);
-                SafeStop
-            }
-            Ready if core::mem::take(&mut self.start_requested) => {
-                // A stop asked for before this start is not for this run.
-                self.stop_requested = false;
-                Tracking
-            }
-            Tracking | Arrived if core::mem::take(&mut self.stop_requested) => {
-                self.stop(StopCause::Requested)
-            }
+            Enabling if self.in_state() > l.enable => SafeStop(StopCause::EnableTimeout),
+            // a stop that came with the start, or before it, is not for this run
+            Ready if asked.start => Tracking,
+            Tracking | Arrived if asked.stop => self.stop(StopCause::Requested),
             Tracking
                 if self
                     .teleop
@@ -1035,55 +1111,46 @@ impl App {
             {
                 self.stop(StopCause::Deadman)
             }
-            Arrived if core::mem::take(&mut self.start_requested) => Tracking,
-            Stopping if self.stopped() => SafeStop,
-            s => s,
+            Arrived if asked.start => Tracking,
+            Stopping { cause, brake } if self.stopped(&brake) => SafeStop(cause),
+            m => m,
         }
     }
 
     /// The host's reset from SafeStop: the stop forgotten, every drive to report again (native
     /// ones get their faults cleared while the node waits for them, CiA 402 ones are reset by
     /// NMT and configured again), then the start-up as at power-up.
-    fn reset(&mut self) -> State {
-        self.cause = None;
-        self.emergency_stop = false;
-        self.start_requested = false;
-        self.stop_requested = false;
-        self.brake = Brake::default();
+    fn reset(&mut self) -> Mode {
         self.drives = [DriveView::default(); 4];
         if let Some(m) = self.master.as_mut() {
             m.restart();
         }
-        State::Boot
+        Mode::Boot
     }
 
     /// The state a stop for `cause` goes to: Stopping (braking) for a category-1 cause while
     /// the drives are enabled and braking is possible, SafeStop otherwise. A stop already
     /// braking goes on braking; its cause stays the first fault (a fault during a requested
     /// stop becomes the cause).
-    fn stop(&mut self, cause: StopCause) -> State {
-        let braking = self.state == State::Stopping;
-        if !braking || self.cause == Some(StopCause::Requested) {
-            self.cause = Some(cause);
-        }
-        let first = self.cause.unwrap_or(cause);
-        let enabled = matches!(
-            self.state,
-            State::Ready | State::Tracking | State::Arrived | State::Stopping
-        );
+    fn stop(&self, cause: StopCause) -> Mode {
+        let (braking, first) = match self.mode {
+            Mode::Stopping { cause: was, brake } if was != StopCause::Requested => {
+                (Some(brake), was)
+            }
+            Mode::Stopping { brake, .. } => (Some(brake), cause),
+            _ => (None, cause),
+        };
         // CiA 402 drives stop themselves on an emergency stop (each by its quick stop ramp).
         let drives_stop = self.master.is_some() && first == StopCause::EmergencyStop;
         let cat1 =
             first.category(&self.config.stop_categories) == StopCategory::Cat1 && !drives_stop;
-        match self.brake_speeds() {
-            Some(_) if braking && self.stopped() => State::SafeStop,
-            Some(speeds) if enabled && cat1 => {
-                if !braking {
-                    self.brake = Brake::start(speeds);
-                }
-                State::Stopping
-            }
-            _ => State::SafeStop,
+        match (self.brake_speeds(), braking) {
+            (Some(_), Some(brake)) if self.stopped(&brake) => Mode::SafeStop(first),
+            (Some(speeds), braking) if self.mode.enabled() && cat1 => Mode::Stopping {
+                cause: first,
+                brake: braking.unwrap_or_else(|| Brake::start(speeds)),
+            },
+            _ => Mode::SafeStop(first),
         }
     }
 
@@ -1098,12 +1165,7 @@ impl App {
 
     /// The first broken safety rule, in the states where it applies.
     fn safety_violation(&self) -> Option<StopCause> {
-        use State::*;
-        if self.emergency_stop {
-            return Some(StopCause::EmergencyStop);
-        }
-        let running = matches!(self.state, Enabling | Ready | Tracking | Arrived | Stopping);
-        if !running {
+        if !(self.mode == Mode::Enabling || self.mode.enabled()) {
             return None;
         }
         if let Some(bus) = self.link.off_bus() {
@@ -1119,10 +1181,11 @@ impl App {
             }
             // While enabling, only the heartbeat counts: feedback may start with the enable.
             let feedback_late = self.age(view.feedback_at) > l.feedback;
-            if self.state != Enabling && feedback_late {
+            let enabling = self.mode == Mode::Enabling;
+            if !enabling && feedback_late {
                 return Some(StopCause::FeedbackTimeout(*d));
             }
-            if self.state != Enabling && self.age(view.trusted_at) > l.feedback {
+            if !enabling && self.age(view.trusted_at) > l.feedback {
                 return Some(StopCause::MeasurementOutOfRange(*d));
             }
             if self.age(view.status_at) > l.heartbeat {
@@ -1138,10 +1201,10 @@ impl App {
         None
     }
 
-    /// Stopping is over at standstill, or when it took too long.
-    fn stopped(&self) -> bool {
+    /// Stopping with `brake` is over at standstill, or when it took too long.
+    fn stopped(&self, brake: &Brake) -> bool {
         let dt = self.config.controller.dt;
-        self.brake.at_standstill(&self.config.brake, dt) || self.in_state() > self.limits.stop
+        brake.at_standstill(&self.config.brake, dt) || self.in_state() > self.limits.stop
     }
 
     /// This tick's wheel torques: the controller while tracking, the brake while stopping,
@@ -1153,8 +1216,8 @@ impl App {
             .on_wheel_speeds(speeds, &self.config.controller.vehicle);
         let measured = self.estimator.state();
         self.estimator.predict(dt);
-        match self.state {
-            State::Tracking | State::Arrived => {
+        match self.mode {
+            Mode::Tracking | Mode::Arrived => {
                 let t = self.clock.t();
                 self.clock.advance();
                 let (Some(controller), Some(state)) = (self.controller.as_mut(), measured) else {
@@ -1177,12 +1240,12 @@ impl App {
                         );
                         // Arrived while it holds the goal (no torque), Tracking while it moves
                         let holding = if command.is_some() {
-                            State::Tracking
+                            Mode::Tracking
                         } else {
-                            State::Arrived
+                            Mode::Arrived
                         };
-                        if holding != self.state {
-                            self.state = holding;
+                        if holding != self.mode {
+                            self.mode = holding;
                             self.entered_at = self.ticks;
                         }
                         let Some(eta_c) = command else {
@@ -1229,7 +1292,7 @@ impl App {
                             match c.goal() {
                                 Some(goal) => self.aim_at(goal, [q.v_x, q.w]),
                                 None => {
-                                    self.state = self.stop(StopCause::RouteUnderrun);
+                                    self.mode = self.stop(StopCause::RouteUnderrun);
                                     self.entered_at = self.ticks;
                                 }
                             }
@@ -1243,21 +1306,23 @@ impl App {
                     }
                     Err(_) => {
                         // Zero for this tick; braking from the next.
-                        self.state = self.stop(StopCause::ControllerError);
+                        self.mode = self.stop(StopCause::ControllerError);
                         self.entered_at = self.ticks;
                         [0.0; 4]
                     }
                 }
             }
-            State::Stopping => match self.brake_speeds() {
-                Some(speeds) => {
-                    let c = &self.config;
-                    self.brake
-                        .torques(&c.brake, &c.controller.vehicle, speeds, dt)
+            Mode::Stopping { .. } => {
+                let speeds = self.brake_speeds();
+                let c = &self.config;
+                match (&mut self.mode, speeds) {
+                    (Mode::Stopping { brake, .. }, Some(speeds)) => {
+                        brake.torques(&c.brake, &c.controller.vehicle, speeds, dt)
+                    }
+                    // A side lost while braking: torque off (SafeStop from the next tick).
+                    _ => [0.0; 4],
                 }
-                // A side lost while braking: torque off (SafeStop from the next tick).
-                None => [0.0; 4],
-            },
+            }
             _ => [0.0; 4],
         }
     }
@@ -1265,10 +1330,10 @@ impl App {
     /// Enable requests while enabling, disable requests once stopped, to each drive not yet
     /// in the wanted state, at 10 Hz.
     fn drive_controls(&mut self, out: &mut Outbox) {
-        let (command, wanted) = match self.state {
-            State::Enabling => (DriveCommand::Enable, DriveState::Enabled),
+        let (command, wanted) = match self.mode {
+            Mode::Enabling => (DriveCommand::Enable, DriveState::Enabled),
             // after a reset: a faulted drive's fault cleared (the others are left alone)
-            State::WaitForNodes
+            Mode::WaitForNodes
                 if self
                     .drives
                     .iter()
@@ -1276,7 +1341,7 @@ impl App {
             {
                 (DriveCommand::ClearFault, DriveState::Disabled)
             }
-            State::SafeStop | State::Fault => (DriveCommand::Disable, DriveState::Disabled),
+            Mode::SafeStop(_) | Mode::Fault(_) => (DriveCommand::Disable, DriveState::Disabled),
             _ => return,
         };
         // (the phase in u32: past 49.7 days in one state one interval is short, harmlessly)

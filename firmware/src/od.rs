@@ -85,8 +85,9 @@ pub mod route_status {
     pub const AT_S: u8 = 9;
     /// A commit waits for the App's next Ready period (UNSIGNED8).
     pub const COMMIT_WAITS: u8 = 10;
-    /// Why the last start on the route stayed in Ready: 0 it started, 1 no route, 2 its first
-    /// knot too far, 3 no pose yet (UNSIGNED8).
+    /// Why the last start stayed in Ready (or Arrived): 0 it started, 1 no route (or goal),
+    /// 2 its first knot (or the goal) too far, 3 no pose yet, 4 the pending set refused by the
+    /// node's own checks (UNSIGNED8).
     pub const START_REFUSED: u8 = 11;
     /// The highest.
     pub const LAST: u8 = 11;

@@ -526,3 +526,33 @@ fn a_goal_pose_is_written_read_back_refused_when_bad_or_far_and_started_when_nea
     c.rig.run_until(State::Tracking, 150);
     assert_eq!(c.read(rs::START_REFUSED), 0);
 }
+
+/// A robot that holds its goal and is asked to start what cannot start (a route, with none
+/// uploaded) is refused and goes on holding: the refused start leaves the goal, the state and
+/// the torque (none, at the goal) as they were.
+#[test]
+fn a_start_refused_on_the_goal_leaves_the_robot_holding_it() {
+    let mut rig = Rig::new();
+    rig.run_until(State::Ready, 400);
+    // at rest on the pose the sensor reports: the goal is where the robot's COG is
+    rig.nodes.speeds = [0.0; 4];
+    let d = firmware::AppConfig::paper().controller.vehicle.d;
+    let theta = 1.5;
+    let cog = controller_core::kinematic::cog(d, 2.1, 0.0, theta);
+    let mut c = Client { rig };
+    let mut goal = vec![];
+    for v in [cog[0], cog[1], theta] {
+        goal.extend_from_slice(&v.to_le_bytes());
+    }
+    assert_eq!(c.download(od::ROUTE_GOAL, &goal), Ok(()));
+    c.mission(MissionCommand::Select(Trajectory::GoToPose));
+    c.mission(MissionCommand::Start);
+    c.rig.run_until(State::Arrived, 500);
+    c.mission(MissionCommand::Select(Trajectory::Route));
+    c.mission(MissionCommand::Start);
+    for k in 0..200 {
+        assert_eq!(torques(&c.rig.step()), [0.0; 4], "period {k}");
+        assert_eq!(c.rig.node.app.state(), State::Arrived, "period {k}");
+    }
+    assert_eq!(c.read(rs::START_REFUSED), 1, "no route");
+}

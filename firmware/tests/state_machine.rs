@@ -467,3 +467,92 @@ fn every_frame_a_transmitter_refuses_or_pushes_out_is_counted_by_its_message() {
     rig.node.app.record_rx_overflows(u32::MAX);
     assert_eq!(rig.node.app.link().rx_overflows, u32::MAX);
 }
+
+/// A request is for the tick after it: a start sent while the node still enables is not kept
+/// for its Ready (the robot must not move off by itself later), a stop sent in Ready is not
+/// kept for the run, and an emergency stop that comes with a reset is not reset away.
+#[test]
+fn a_request_is_for_the_next_tick_and_an_emergency_stop_beats_a_reset_that_comes_with_it() {
+    let mut rig = Rig::new();
+    rig.run_until(State::Enabling, 200);
+    rig.mission(MissionCommand::Start);
+    rig.run_until(State::Ready, 200);
+    for _ in 0..100 {
+        assert_eq!(torques(&rig.step()), [0.0; 4]);
+    }
+    assert_eq!(rig.node.app.state(), State::Ready, "a stale start moved it");
+    rig.mission(MissionCommand::Stop);
+    rig.step();
+    rig.mission(MissionCommand::Start);
+    rig.run_until(State::Tracking, 1);
+    for _ in 0..100 {
+        rig.step();
+    }
+    assert_eq!(
+        rig.node.app.state(),
+        State::Tracking,
+        "a stale stop ended it"
+    );
+    rig.mission(MissionCommand::Stop);
+    rig.step();
+    assert_brakes_to_standstill(&mut rig, StopCause::Requested);
+    let estop = CanFrame::new(StandardId::ZERO, &[0x06]).unwrap();
+    rig.node.app.on_frame(&estop);
+    rig.mission(MissionCommand::Reset);
+    for _ in 0..10 {
+        assert!(zero_and_disabling(&rig.step()) || rig.node.app.state() == State::SafeStop);
+    }
+    assert_eq!(rig.node.app.state(), State::SafeStop);
+    assert_eq!(rig.node.app.cause(), Some(StopCause::Requested));
+    // the reset alone is taken
+    rig.mission(MissionCommand::Reset);
+    rig.run_until(State::Ready, 600);
+}
+
+/// A set the node's own checks refuse, offered at a start (a dictionary's set is checked row
+/// by row and across rows before it is published; the App checks its own time limits and the
+/// controller's values again, as when it booted): the start is refused, naming the value, and
+/// the node stays in Ready on the set it runs; the next good set starts.
+#[test]
+fn a_set_the_node_refuses_at_a_start_is_named_and_changes_nothing() {
+    use firmware::app::RouteRefused;
+    use firmware::od::Published;
+    let mut rig = Rig::new();
+    rig.run_until(State::Ready, 400);
+    let running = *rig.node.app.running_params();
+    let mut bad = running;
+    bad.timeouts.pose_s = 0.0;
+    let mut good = running;
+    good.timeouts.pose_s = 0.06;
+    // one period as `Rig::step`, with `set` offered in place of the dictionary's
+    let step = |rig: &mut Rig, set: firmware::params::NodeParams, generation| {
+        for f in rig.nodes.frames(rig.tick) {
+            rig.node.on_frame(&f);
+        }
+        assert!(rig.node.app.wants_set());
+        rig.node.app.offer_set(&Published { set, generation });
+        let out = rig.node.app.tick(&mut rig.node.routes);
+        rig.nodes.obey(&out);
+        rig.tick += 1;
+    };
+    rig.mission(MissionCommand::Start);
+    step(&mut rig, bad, 1);
+    assert_eq!(rig.node.app.state(), State::Ready);
+    match rig.node.app.start_refused() {
+        Some(RouteRefused::Set(e)) => {
+            assert_eq!((e.field, e.value), ("pose_timeout_s", 0.0));
+            assert_eq!(RouteRefused::Set(e).code(), 4);
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(*rig.node.app.running_params(), running);
+    for _ in 0..200 {
+        assert_eq!(torques(&rig.step()), [0.0; 4]);
+    }
+    assert_eq!(rig.node.app.state(), State::Ready);
+    rig.mission(MissionCommand::Start);
+    step(&mut rig, good, 2);
+    assert_eq!(rig.node.app.state(), State::Tracking);
+    assert_eq!(rig.node.app.start_refused(), None);
+    assert_eq!(*rig.node.app.running_params(), good);
+}

@@ -321,7 +321,7 @@ pub fn eds() -> String {
             real("Its bound"),
             real("Where in the segment, s"),
             u8ro("A commit waits for Ready"),
-            u8ro("Last start on the route or goal refused (0 no, 1 none uploaded, 2 too far, 3 no pose)"),
+            u8ro("Last start on the route or goal refused (0 no, 1 none uploaded, 2 too far, 3 no pose, 4 set refused)"),
         ],
     );
     let mut control = wo("Route upload control (1 begin, 2 commit)", 0x0005);
