@@ -251,6 +251,15 @@ impl Controller {
         }
     }
 
+    /// `config` in place of its configuration, checked first: the first value that cannot
+    /// work, with the controller left as it was; or the controller at rest on `config`.
+    pub fn reconfigure(&mut self, config: ControllerConfig) -> Result<(), ConfigError> {
+        config.validate()?;
+        self.config = config;
+        self.restart(config.path);
+        Ok(())
+    }
+
     /// Its state after the last step.
     pub fn state(&self) -> &ControllerState {
         &self.state
@@ -745,6 +754,30 @@ mod tests {
                 assert_eq!(used.step(&m).torques, fresh.step(&m).torques, "{kind:?}");
             }
         }
+    }
+
+    #[test]
+    fn a_configuration_refused_leaves_the_controller_as_it_was() {
+        let mut c = Controller::new(ControllerConfig::paper(ControllerKind::VfoPidSmc)).unwrap();
+        let mut m = start();
+        for k in 0..100 {
+            m.t = k as f32 * 1e-3;
+            c.step(&m);
+        }
+        let before = c.clone();
+        let mut bad = ControllerConfig::paper(ControllerKind::VfoEso);
+        bad.vehicle.m = -1.0;
+        let e = c.reconfigure(bad).unwrap_err();
+        assert_eq!((e.field, e.value), ("vehicle.m", -1.0));
+        assert_eq!(c.state(), before.state());
+        let mut before = before;
+        m.t = 0.1;
+        assert_eq!(c.step(&m).torques, before.step(&m).torques);
+        // a good one: at rest on it
+        let good = ControllerConfig::paper(ControllerKind::VfoEso);
+        c.reconfigure(good).unwrap();
+        let mut fresh = Controller::new(good).unwrap();
+        assert_eq!(c.step(&m).torques, fresh.step(&m).torques);
     }
 
     #[test]

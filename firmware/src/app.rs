@@ -404,6 +404,9 @@ pub const START_ENVELOPE_M: f32 = 1.0;
 
 /// The node's state with what belongs to it: a stop's cause, and the braking while it brakes.
 #[derive(Clone, Copy, Debug, PartialEq)]
+// a tag byte of its own: each test of the state one byte load and compare, not a decoding of
+// the cause's niche (about 30 instructions a period on the Cortex-M4F)
+#[repr(u8)]
 enum Mode {
     Boot,
     WaitForNodes,
@@ -627,7 +630,7 @@ impl App {
     /// Whether this period may start tracking (a start is asked for in Ready): the platform
     /// then offers the dictionary's pending set before the tick ([`App::offer_set`]).
     pub fn wants_set(&self) -> bool {
-        self.mode == Mode::Ready && self.asked.start
+        matches!(self.mode, Mode::Ready) && self.asked.start
     }
 
     /// The dictionary's pending set as it last published it, taken if this tick starts tracking
@@ -860,23 +863,25 @@ impl App {
             self.last_measurement = None;
         }
         let asked = core::mem::take(&mut self.asked);
-        let mut next = self.transition(asked);
-        if next == Mode::Tracking && matches!(self.mode, Mode::Ready | Mode::Arrived) {
-            if let Err(refused) = self.start(routes) {
-                self.route_refused = Some(refused);
-                self.viewed = None;
-                next = self.mode;
+        let was_ready = matches!(self.mode, Mode::Ready);
+        if let Some(mut next) = self.transition(asked) {
+            if matches!(next, Mode::Tracking) && matches!(self.mode, Mode::Ready | Mode::Arrived) {
+                if let Err(refused) = self.start(routes) {
+                    self.route_refused = Some(refused);
+                    self.viewed = None;
+                    next = self.mode;
+                }
             }
+            if next.state() != self.mode.state() {
+                self.entered_at = self.ticks;
+            }
+            self.mode = next;
         }
-        if self.mode == Mode::Ready && next == Mode::Ready {
+        if was_ready && matches!(self.mode, Mode::Ready) {
             // a committed route becomes the one to drive only here, never under a moving robot
             routes.with(|r| r.take_commit());
         }
-        if next.state() != self.mode.state() {
-            self.entered_at = self.ticks;
-        }
-        self.mode = next;
-        if self.mode != Mode::Tracking {
+        if !matches!(self.mode, Mode::Tracking) {
             self.teleop = None;
         }
         let torques = self.torques(routes);
@@ -977,7 +982,14 @@ impl App {
             }
             _ => Plan::Path,
         };
-        let set = self.offered_set()?;
+        let set = self.offered_config();
+        if let Some(new) = &set {
+            new.validate().map_err(RouteRefused::Set)?;
+            // the last check: a controller that refuses its configuration stays as it was
+            if let Some(c) = self.controller.as_mut() {
+                c.reconfigure(new.controller).map_err(RouteRefused::Set)?;
+            }
+        }
         self.route_refused = None;
         (self.route, self.posture, self.teleop) = (None, None, None);
         match plan {
@@ -986,14 +998,13 @@ impl App {
             Plan::Goal(goal, eta) => self.aim_at(goal, eta),
             Plan::Teleop(t) => self.teleop = Some(t),
         }
-        if let Some(generation) = self.offered.map(|p| p.generation) {
-            self.taken = generation;
+        if let Some(p) = &self.offered {
+            self.taken = p.generation;
         }
-        if let Some((config, controller)) = set {
+        if let Some(config) = set {
             self.config = config;
             self.limits = config.limits();
             self.rx.set_max_lost(config.max_lost_frames);
-            self.controller = Some(controller);
         }
         let path = match self.trajectory {
             Some(t) => path_of(t).unwrap_or(self.config.controller.path),
@@ -1006,24 +1017,20 @@ impl App {
         Ok(())
     }
 
-    /// The dictionary's pending set offered for this start, when it differs from the running
-    /// one (its boot rows wait for a boot): the configuration and the controller it gives, or
-    /// the first value the node's own checks refuse in it.
-    fn offered_set(&self) -> Result<Option<(AppConfig, Controller)>, RouteRefused> {
-        let Some(Published { set: pending, .. }) = self.offered else {
-            return Ok(None);
-        };
-        if pending == self.config.params {
-            return Ok(None);
+    /// The configuration of the dictionary's pending set offered for this start, when it
+    /// differs from the running one (its boot rows wait for a boot); not checked yet.
+    fn offered_config(&self) -> Option<AppConfig> {
+        let pending = &self.offered.as_ref()?.set;
+        if *pending == self.config.params {
+            return None;
         }
         let set = pending.with_rows_of(&self.config.params, crate::params::Access::Boot);
-        let old = self.config;
+        let old = &self.config;
         let mut new = AppConfig::from_params(&set);
         new.stop_categories = old.stop_categories;
         new.controller.path = old.controller.path;
         new.controller.limits = old.controller.limits;
-        let controller = new.accept().map_err(RouteRefused::Set)?;
-        Ok(Some((new, controller)))
+        Some(new)
     }
 
     /// The posture law towards `goal` (the COG's [x, y, theta]), for a robot moving at `eta`
@@ -1061,23 +1068,25 @@ impl App {
         self.ticks.wrapping_sub(self.entered_at)
     }
 
-    /// The state this tick runs in, with what the host asked for since the last tick.
-    fn transition(&mut self, asked: Asked) -> Mode {
+    /// The state this tick runs in, if it is not the one it was in, with what the host asked
+    /// for since the last tick. (`None` for no change: the state is not copied out and back in
+    /// every period, about 30 instructions on the Cortex-M4F.)
+    fn transition(&mut self, asked: Asked) -> Option<Mode> {
         use Mode::*;
         match self.mode {
             // an emergency stop with the reset: the reset is not taken
-            SafeStop(_) if asked.reset && !asked.emergency_stop => return self.reset(),
-            SafeStop(_) | Fault(_) => return self.mode,
+            SafeStop(_) if asked.reset && !asked.emergency_stop => return Some(self.reset()),
+            SafeStop(_) | Fault(_) => return None,
             _ => {}
         }
         if let Some(f) = self.master.as_ref().and_then(Cia402Master::config_failure) {
-            return Fault(StopCause::DriveConfig(f));
+            return Some(Fault(StopCause::DriveConfig(f)));
         }
         if asked.emergency_stop {
-            return self.stop(StopCause::EmergencyStop);
+            return Some(self.stop(StopCause::EmergencyStop));
         }
         if let Some(cause) = self.safety_violation() {
-            return self.stop(cause);
+            return Some(self.stop(cause));
         }
         let l = self.limits;
         let all_alive = self
@@ -1096,7 +1105,7 @@ impl App {
             .drives
             .iter()
             .all(|d| d.state != Some(DriveState::Fault));
-        match self.mode {
+        let next = match self.mode {
             Boot => WaitForNodes,
             WaitForNodes if all_alive && none_faulted => Enabling,
             Enabling if all_enabled => Ready,
@@ -1113,8 +1122,9 @@ impl App {
             }
             Arrived if asked.start => Tracking,
             Stopping { cause, brake } if self.stopped(&brake) => SafeStop(cause),
-            m => m,
-        }
+            _ => return None,
+        };
+        Some(next)
     }
 
     /// The host's reset from SafeStop: the stop forgotten, every drive to report again (native
@@ -1165,7 +1175,8 @@ impl App {
 
     /// The first broken safety rule, in the states where it applies.
     fn safety_violation(&self) -> Option<StopCause> {
-        if !(self.mode == Mode::Enabling || self.mode.enabled()) {
+        let enabling = matches!(self.mode, Mode::Enabling);
+        if !(enabling || self.mode.enabled()) {
             return None;
         }
         if let Some(bus) = self.link.off_bus() {
@@ -1181,7 +1192,6 @@ impl App {
             }
             // While enabling, only the heartbeat counts: feedback may start with the enable.
             let feedback_late = self.age(view.feedback_at) > l.feedback;
-            let enabling = self.mode == Mode::Enabling;
             if !enabling && feedback_late {
                 return Some(StopCause::FeedbackTimeout(*d));
             }

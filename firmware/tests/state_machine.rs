@@ -546,12 +546,23 @@ fn a_set_the_node_refuses_at_a_start_is_named_and_changes_nothing() {
         other => panic!("{other:?}"),
     }
     assert_eq!(*rig.node.app.running_params(), running);
+    // one the controller refuses (the node's time limits pass)
+    let mut massless = running;
+    massless.vehicle.m = 0.0;
+    rig.mission(MissionCommand::Start);
+    step(&mut rig, massless, 2);
+    assert_eq!(rig.node.app.state(), State::Ready);
+    match rig.node.app.start_refused() {
+        Some(RouteRefused::Set(e)) => assert_eq!((e.field, e.value), ("vehicle.m", 0.0)),
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(*rig.node.app.running_params(), running);
     for _ in 0..200 {
         assert_eq!(torques(&rig.step()), [0.0; 4]);
     }
     assert_eq!(rig.node.app.state(), State::Ready);
     rig.mission(MissionCommand::Start);
-    step(&mut rig, good, 2);
+    step(&mut rig, good, 3);
     assert_eq!(rig.node.app.state(), State::Tracking);
     assert_eq!(rig.node.app.start_refused(), None);
     assert_eq!(*rig.node.app.running_params(), good);

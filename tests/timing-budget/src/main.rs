@@ -702,7 +702,7 @@ fn measure(config: AppConfig, run: Run, overhead: u32) -> Measured {
         serve_max
     );
     hprintln!(
-        "{} start of tracking: {} instructions (the period that takes a changed set: AppConfig::from_params, a new controller)",
+        "{} start of tracking: {} instructions (the period that takes a changed set: AppConfig::from_params, checked, the controller reconfigured)",
         name,
         start_period
     );
