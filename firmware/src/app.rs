@@ -352,7 +352,7 @@ impl DriveView {
 /// Why a start stays in Ready (or Arrived).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub enum RouteRefused {
+pub enum StartRefused {
     /// No route is committed, or it holds no segment (no goal written, for a go-to-pose).
     NoRoute,
     /// Its first knot (or the goal) is further from the robot than [`START_ENVELOPE_M`].
@@ -365,14 +365,14 @@ pub enum RouteRefused {
     Set(ConfigError),
 }
 
-impl RouteRefused {
+impl StartRefused {
     /// Its code (0x2301:11; 0 for a start that started).
     pub fn code(self) -> u8 {
         match self {
-            RouteRefused::NoRoute => 1,
-            RouteRefused::TooFar => 2,
-            RouteRefused::NoPose => 3,
-            RouteRefused::Set(_) => 4,
+            StartRefused::NoRoute => 1,
+            StartRefused::TooFar => 2,
+            StartRefused::NoPose => 3,
+            StartRefused::Set(_) => 4,
         }
     }
 }
@@ -451,6 +451,17 @@ impl Mode {
         }
     }
 
+    /// `next` in place of this one from tick `now`; `entered_at`, the tick the state was
+    /// entered, moves to `now` for a state it was not in (a stop's cause or its braking moving
+    /// on within Stopping is not a new state). A function of the fields, not of the App: the
+    /// posture hold changes the state while the controller is borrowed.
+    fn enter(&mut self, next: Mode, entered_at: &mut u64, now: u64) {
+        if next.state() != self.state() {
+            *entered_at = now;
+        }
+        *self = next;
+    }
+
     /// The drives are enabled (and take torque).
     fn enabled(&self) -> bool {
         matches!(
@@ -505,8 +516,8 @@ pub struct App {
     trajectory: Option<Trajectory>,
     /// Where the robot is on the route it drives (`Trajectory::Route`).
     route: Option<Cursor>,
-    /// Why the last start of a route did not start, if it did not.
-    route_refused: Option<RouteRefused>,
+    /// Why the last start did not start, if it did not.
+    start_refused: Option<StartRefused>,
     /// Velocity mode, while the robot drives in it.
     teleop: Option<Teleop>,
     setpoints: SetpointCounts,
@@ -567,7 +578,7 @@ impl App {
             estimator: Estimator::default(),
             trajectory: None,
             route: None,
-            route_refused: None,
+            start_refused: None,
             teleop: None,
             setpoints: SetpointCounts::default(),
             posture: None,
@@ -660,7 +671,7 @@ impl App {
             view.link = self.link;
         }
         view.taken = self.taken;
-        view.route_refused = self.route_refused.map_or(0, RouteRefused::code);
+        view.start_refused = self.start_refused.map_or(0, StartRefused::code);
         view.velocity_mode = self.teleop.is_some();
         view.setpoints = self.setpoints;
         true
@@ -867,15 +878,12 @@ impl App {
         if let Some(mut next) = self.transition(asked) {
             if matches!(next, Mode::Tracking) && matches!(self.mode, Mode::Ready | Mode::Arrived) {
                 if let Err(refused) = self.start(routes) {
-                    self.route_refused = Some(refused);
+                    self.start_refused = Some(refused);
                     self.viewed = None;
                     next = self.mode;
                 }
             }
-            if next.state() != self.mode.state() {
-                self.entered_at = self.ticks;
-            }
-            self.mode = next;
+            self.mode.enter(next, &mut self.entered_at, self.ticks);
         }
         if was_ready && matches!(self.mode, Mode::Ready) {
             // a committed route becomes the one to drive only here, never under a moving robot
@@ -932,9 +940,9 @@ impl App {
     /// A start in Ready (or Arrived): on a preset, on the committed route from its first knot
     /// (a commit waiting is taken first), to the goal pose of a go-to-pose mission, or in
     /// velocity mode; with the dictionary's pending set if it differs, and the controller at
-    /// rest on its path. Or why it cannot start ([`RouteRefused`], in the next
+    /// rest on its path. Or why it cannot start ([`StartRefused`], in the next
     /// [`App::view_into`]), with nothing changed: the robot stays in its state, on its set.
-    fn start(&mut self, routes: &mut impl RouteAccess) -> Result<(), RouteRefused> {
+    fn start(&mut self, routes: &mut impl RouteAccess) -> Result<(), StartRefused> {
         let c = &self.config.controller;
         let (a_stop, dt, d) = (
             controller_core::route::underrun_decel(&c.commands),
@@ -947,7 +955,7 @@ impl App {
             let cog = controller_core::kinematic::cog(d, q.x, q.y, q.theta);
             let (ex, ey) = (x - cog[0], y - cog[1]);
             if controller_core::math::sqrt(ex * ex + ey * ey) > START_ENVELOPE_M {
-                return Err(RouteRefused::TooFar);
+                return Err(StartRefused::TooFar);
             }
             Ok(())
         };
@@ -957,20 +965,20 @@ impl App {
                     r.take_commit();
                     Cursor::start(r.active(), a_stop, dt)
                 });
-                let cursor = cursor.ok_or(RouteRefused::NoRoute)?;
-                let q = q.ok_or(RouteRefused::NoPose)?;
+                let cursor = cursor.ok_or(StartRefused::NoRoute)?;
+                let q = q.ok_or(StartRefused::NoPose)?;
                 let r = cursor.reference(d);
                 near(r.q_cd[0], r.q_cd[1], &q)?;
                 Plan::Route(cursor)
             }
             Some(Trajectory::GoToPose) => {
-                let goal = routes.with(|r| r.goal()).ok_or(RouteRefused::NoRoute)?;
-                let q = q.ok_or(RouteRefused::NoPose)?;
+                let goal = routes.with(|r| r.goal()).ok_or(StartRefused::NoRoute)?;
+                let q = q.ok_or(StartRefused::NoPose)?;
                 near(goal[0], goal[1], &q)?;
                 Plan::Goal(goal, [q.v_x, q.w])
             }
             Some(Trajectory::Velocity) => {
-                let q = q.ok_or(RouteRefused::NoPose)?;
+                let q = q.ok_or(StartRefused::NoPose)?;
                 // from rest, until the host's first set-point; the deadman runs from now
                 let cog = controller_core::kinematic::cog(d, q.x, q.y, q.theta);
                 Plan::Teleop(Teleop {
@@ -984,13 +992,13 @@ impl App {
         };
         let set = self.offered_config();
         if let Some(new) = &set {
-            new.validate().map_err(RouteRefused::Set)?;
+            new.validate().map_err(StartRefused::Set)?;
             // the last check: a controller that refuses its configuration stays as it was
             if let Some(c) = self.controller.as_mut() {
-                c.reconfigure(new.controller).map_err(RouteRefused::Set)?;
+                c.reconfigure(new.controller).map_err(StartRefused::Set)?;
             }
         }
-        self.route_refused = None;
+        self.start_refused = None;
         (self.route, self.posture, self.teleop) = (None, None, None);
         match plan {
             Plan::Path => {}
@@ -1051,8 +1059,8 @@ impl App {
     }
 
     /// Why the last start did not start, if it did not (its code is 0x2301:11).
-    pub fn start_refused(&self) -> Option<RouteRefused> {
-        self.route_refused
+    pub fn start_refused(&self) -> Option<StartRefused> {
+        self.start_refused
     }
 
     /// Where the robot is on the route it drives.
@@ -1254,10 +1262,7 @@ impl App {
                         } else {
                             Mode::Arrived
                         };
-                        if holding != self.mode {
-                            self.mode = holding;
-                            self.entered_at = self.ticks;
-                        }
+                        self.mode.enter(holding, &mut self.entered_at, self.ticks);
                         let Some(eta_c) = command else {
                             self.last_poses = Some((r.q_d, [q.x, q.y, q.theta]));
                             return [0.0; 4];
@@ -1302,8 +1307,8 @@ impl App {
                             match c.goal() {
                                 Some(goal) => self.aim_at(goal, [q.v_x, q.w]),
                                 None => {
-                                    self.mode = self.stop(StopCause::RouteUnderrun);
-                                    self.entered_at = self.ticks;
+                                    let stop = self.stop(StopCause::RouteUnderrun);
+                                    self.mode.enter(stop, &mut self.entered_at, self.ticks);
                                 }
                             }
                             self.route = None;
@@ -1316,8 +1321,8 @@ impl App {
                     }
                     Err(_) => {
                         // Zero for this tick; braking from the next.
-                        self.mode = self.stop(StopCause::ControllerError);
-                        self.entered_at = self.ticks;
+                        let stop = self.stop(StopCause::ControllerError);
+                        self.mode.enter(stop, &mut self.entered_at, self.ticks);
                         [0.0; 4]
                     }
                 }

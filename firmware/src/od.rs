@@ -252,8 +252,9 @@ pub struct View {
     /// The generation of the set the App took at its last start of tracking
     /// ([`Published::generation`]; 0, the boot set, before any).
     pub taken: u32,
-    /// Why the last start on the uploaded route stayed in Ready (0x2301:11; 0 for none).
-    pub route_refused: u8,
+    /// Why the last start stayed in Ready or Arrived (0x2301:11, [`crate::app::StartRefused`];
+    /// 0 for none).
+    pub start_refused: u8,
     /// Whether the node drives in velocity mode: route uploads are refused, and the SDO
     /// server answers at its slower rate ([`ANSWERS_PER_S_VELOCITY_MODE`]).
     pub velocity_mode: bool,
@@ -280,7 +281,7 @@ impl View {
         overruns: 0,
         link: LinkCounts::NONE,
         taken: 0,
-        route_refused: 0,
+        start_refused: 0,
         velocity_mode: false,
         setpoints: SetpointCounts {
             taken: 0,
@@ -692,7 +693,7 @@ impl<A: RouteAccess> Od<'_, A> {
                 let waits = self.routes.with(|r| r.commit_waits());
                 put(buf, &[u8::from(waits)])
             }
-            r::START_REFUSED => put(buf, &[self.view.route_refused]),
+            r::START_REFUSED => put(buf, &[self.view.start_refused]),
             _ => Err(SdoAbort::NoSubIndex),
         }
     }

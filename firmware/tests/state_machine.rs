@@ -515,7 +515,7 @@ fn a_request_is_for_the_next_tick_and_an_emergency_stop_beats_a_reset_that_comes
 /// the node stays in Ready on the set it runs; the next good set starts.
 #[test]
 fn a_set_the_node_refuses_at_a_start_is_named_and_changes_nothing() {
-    use firmware::app::RouteRefused;
+    use firmware::app::StartRefused;
     use firmware::od::Published;
     let mut rig = Rig::new();
     rig.run_until(State::Ready, 400);
@@ -539,9 +539,9 @@ fn a_set_the_node_refuses_at_a_start_is_named_and_changes_nothing() {
     step(&mut rig, bad, 1);
     assert_eq!(rig.node.app.state(), State::Ready);
     match rig.node.app.start_refused() {
-        Some(RouteRefused::Set(e)) => {
+        Some(StartRefused::Set(e)) => {
             assert_eq!((e.field, e.value), ("pose_timeout_s", 0.0));
-            assert_eq!(RouteRefused::Set(e).code(), 4);
+            assert_eq!(StartRefused::Set(e).code(), 4);
         }
         other => panic!("{other:?}"),
     }
@@ -553,7 +553,7 @@ fn a_set_the_node_refuses_at_a_start_is_named_and_changes_nothing() {
     step(&mut rig, massless, 2);
     assert_eq!(rig.node.app.state(), State::Ready);
     match rig.node.app.start_refused() {
-        Some(RouteRefused::Set(e)) => assert_eq!((e.field, e.value), ("vehicle.m", 0.0)),
+        Some(StartRefused::Set(e)) => assert_eq!((e.field, e.value), ("vehicle.m", 0.0)),
         other => panic!("{other:?}"),
     }
     assert_eq!(*rig.node.app.running_params(), running);
