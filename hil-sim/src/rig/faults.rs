@@ -9,43 +9,31 @@ use firmware::AppConfig;
 
 /// The faults of `f` in tracking time, each with the time it is announced at.
 pub(super) fn scheduled(f: &FaultSection) -> Vec<(f64, Injected)> {
-    let mut scheduled = vec![];
-    if let Some(d) = f.drive_silent {
-        scheduled.push((d.at_s, Injected::DriveSilent { drive: d.drive }));
-    }
-    if let Some(d) = f.drive_fault {
-        scheduled.push((d.at_s, Injected::DriveOverCurrent { drive: d.drive }));
-    }
-    if let Some(w) = f.pose_dropout {
-        scheduled.push((w.start_s, Injected::PoseDropoutStarts));
-        scheduled.push((w.end_s, Injected::PoseDropoutEnds));
-    }
-    if let Some(e) = f.emergency_stop {
-        scheduled.push((e.at_s, Injected::EmergencyStop));
-    }
-    if let Some(c) = f.controller_dead {
-        scheduled.push((c.at_s, Injected::ControllerDies));
-    }
-    if let Some(w) = f.controller_tx_refused {
-        scheduled.push((w.start_s, Injected::ControllerTxRefusedStarts));
-        scheduled.push((w.end_s, Injected::ControllerTxRefusedEnds));
-    }
-    if let Some(b) = f.babbler {
-        scheduled.push((b.start_s, Injected::Babbler { id: b.id }));
-    }
-    if let Some(d) = f.drive_reboot {
-        scheduled.push((d.at_s, Injected::DriveReboots { drive: d.drive }));
-    }
-    if let Some(r) = f.host_reset {
-        scheduled.push((r.at_s, Injected::HostReset));
-    }
-    if let Some(r) = f.host_silent {
-        scheduled.push((r.at_s, Injected::HostSilent));
-    }
-    if let Some(d) = f.drive_heartbeat_lost {
-        scheduled.push((d.at_s, Injected::DriveHeartbeatLost { drive: d.drive }));
-    }
-    scheduled
+    use Injected::*;
+    [
+        f.drive_silent
+            .map(|d| (d.at_s, DriveSilent { drive: d.drive })),
+        f.drive_fault
+            .map(|d| (d.at_s, DriveOverCurrent { drive: d.drive })),
+        f.pose_dropout.map(|w| (w.start_s, PoseDropoutStarts)),
+        f.pose_dropout.map(|w| (w.end_s, PoseDropoutEnds)),
+        f.emergency_stop.map(|e| (e.at_s, EmergencyStop)),
+        f.controller_dead.map(|c| (c.at_s, ControllerDies)),
+        f.controller_tx_refused
+            .map(|w| (w.start_s, ControllerTxRefusedStarts)),
+        f.controller_tx_refused
+            .map(|w| (w.end_s, ControllerTxRefusedEnds)),
+        f.babbler.map(|b| (b.start_s, Babbler { id: b.id })),
+        f.drive_reboot
+            .map(|d| (d.at_s, DriveReboots { drive: d.drive })),
+        f.host_reset.map(|r| (r.at_s, HostReset)),
+        f.host_silent.map(|r| (r.at_s, HostSilent)),
+        f.drive_heartbeat_lost
+            .map(|d| (d.at_s, DriveHeartbeatLost { drive: d.drive })),
+    ]
+    .into_iter()
+    .flatten()
+    .collect()
 }
 
 /// The faults of `f` from power-up, set on their drive now: they are announced at once.
