@@ -252,8 +252,8 @@ pub struct View {
     /// The generation of the set the App took at its last start of tracking
     /// ([`Published::generation`]; 0, the boot set, before any).
     pub taken: u32,
-    /// Why the last start stayed in Ready or Arrived (0x2301:11, [`crate::app::StartRefused`];
-    /// 0 for none).
+    /// Why the last start stayed in Ready or Arrived (0x2301:11, the App's `StartRefused`
+    /// code; 0 for none).
     pub start_refused: u8,
     /// Whether the node drives in velocity mode: route uploads are refused, and the SDO
     /// server answers at its slower rate ([`ANSWERS_PER_S_VELOCITY_MODE`]).
